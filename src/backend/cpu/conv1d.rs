@@ -1,0 +1,75 @@
+use super::{CpuBackend, CpuTensor};
+use crate::backend::ops::conv1d::{conv1d_dims, source_index};
+use crate::backend::{expect_shape, Conv1dOps, Conv1dSpec, TensorMeta};
+use crate::error::Result;
+
+impl Conv1dOps for CpuBackend {
+    fn conv1d(&self, x: &CpuTensor, w: &CpuTensor, bias: Option<&CpuTensor>, spec: Conv1dSpec) -> Result<CpuTensor> {
+        let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
+        if let Some(b) = bias {
+            expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
+        }
+        let (xv, wv) = (x.read(), w.read());
+        let bv = bias.map(|b| b.read().clone());
+        let half = (d.kernel / 2) as isize;
+        let mut y = vec![0.0f32; d.batch * d.c_out * d.time];
+        for b in 0..d.batch {
+            for o in 0..d.c_out {
+                for t in 0..d.time {
+                    let mut acc = bv.as_ref().map_or(0.0, |bv| bv[o]);
+                    for c in 0..d.c_in {
+                        for k in 0..d.kernel {
+                            let i = t as isize + (k as isize - half) * spec.dilation as isize;
+                            if let Some(s) = source_index(i, d.time, spec.padding) {
+                                acc += wv[(o * d.c_in + c) * d.kernel + k] * xv[(b * d.c_in + c) * d.time + s];
+                            }
+                        }
+                    }
+                    y[(b * d.c_out + o) * d.time + t] = acc;
+                }
+            }
+        }
+        Ok(self.tensor(y, &[d.batch, d.c_out, d.time]))
+    }
+
+    fn conv1d_backward(&self, x: &CpuTensor, w: &CpuTensor, dy: &CpuTensor, spec: Conv1dSpec, dw: &CpuTensor, dbias: Option<&CpuTensor>) -> Result<CpuTensor> {
+        let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
+        expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
+        expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
+        let (xv, wv, gv) = (x.read().clone(), w.read().clone(), dy.read().clone());
+        let half = (d.kernel / 2) as isize;
+        let mut dx = vec![0.0f32; xv.len()];
+        {
+            let mut dwv = dw.write_guard();
+            // Scatter form: the transpose of the forward's gather, one term per (b, o, t, c, k).
+            for b in 0..d.batch {
+                for o in 0..d.c_out {
+                    for t in 0..d.time {
+                        let g = gv[(b * d.c_out + o) * d.time + t];
+                        for c in 0..d.c_in {
+                            for k in 0..d.kernel {
+                                let i = t as isize + (k as isize - half) * spec.dilation as isize;
+                                if let Some(s) = source_index(i, d.time, spec.padding) {
+                                    let wi = (o * d.c_in + c) * d.kernel + k;
+                                    let xi = (b * d.c_in + c) * d.time + s;
+                                    dx[xi] += wv[wi] * g;
+                                    dwv[wi] += xv[xi] * g;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(db) = dbias {
+            expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
+            let mut dbv = db.write_guard();
+            for b in 0..d.batch {
+                for o in 0..d.c_out {
+                    dbv[o] += gv[(b * d.c_out + o) * d.time..(b * d.c_out + o + 1) * d.time].iter().sum::<f32>();
+                }
+            }
+        }
+        Ok(self.tensor(dx, x.shape()))
+    }
+}

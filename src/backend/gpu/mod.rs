@@ -1,0 +1,416 @@
+//! The GPU runtime: a wgpu device on a Vulkan adapter, a buffer pool, a pipeline cache, and a
+//! command recorder. Ops only record dispatches; nothing is submitted until a tensor is read back
+//! (or `flush` is called), so a whole training step is one submission.
+pub mod device;
+mod ops;
+pub mod pipelines;
+pub mod pool;
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use pipelines::{KernelId, PipelineCache};
+use pool::{BufferPool, PooledBuffer};
+
+use super::{expect_same_numel, TensorMeta, TensorOps};
+use crate::error::{Error, Result};
+
+#[derive(Clone)]
+pub struct GpuTensor {
+    buf: Arc<PooledBuffer>,
+    shape: Vec<usize>,
+}
+
+impl GpuTensor {
+    pub(crate) fn buffer(&self) -> &wgpu::Buffer {
+        self.buf.buffer()
+    }
+}
+
+impl std::fmt::Debug for GpuTensor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GpuTensor{:?}", self.shape)
+    }
+}
+
+impl TensorMeta for GpuTensor {
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+}
+
+/// One recorded command. Consecutive dispatches share a compute pass; wgpu inserts the barriers
+/// that their buffer usage needs.
+enum Command {
+    Dispatch { pipeline: Arc<wgpu::ComputePipeline>, bind_group: wgpu::BindGroup, groups: [u32; 3], kernel: String },
+    Copy { src: wgpu::Buffer, dst: wgpu::Buffer, size: u64 },
+    Clear { dst: wgpu::Buffer, size: u64 },
+}
+
+/// Options for opening a device.
+#[derive(Clone, Debug, Default)]
+pub struct GpuOptions {
+    /// Adapter index or name part; None uses `GPU_STYLE_DEVICE`, then the fastest adapter.
+    pub device: Option<String>,
+    /// Skip the on-disk Vulkan pipeline cache (for measuring cold starts).
+    pub no_disk_cache: bool,
+}
+
+struct Context {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    limits: wgpu::Limits,
+    pool: BufferPool,
+    pipelines: PipelineCache,
+    pending: Mutex<Vec<Command>>,
+    /// Uniform buffers by content: shapes repeat every training step, so these are made once.
+    uniforms: Mutex<HashMap<Vec<u32>, wgpu::Buffer>>,
+    /// Bound where a kernel's optional input (e.g. a bias) is absent.
+    placeholder: wgpu::Buffer,
+    /// Submit after every op, so that an error names the exact kernel (GPU_STYLE_SYNC=1).
+    sync_each_op: bool,
+}
+
+/// A handle to the GPU runtime; cheap to clone, shareable across threads.
+#[derive(Clone)]
+pub struct GpuBackend {
+    ctx: Arc<Context>,
+}
+
+/// Dispatch grid for `n` invocations in workgroups of `wg`, wrapping into y past 65535 groups.
+pub(crate) fn grid_1d(n: usize, wg: u32) -> [u32; 3] {
+    let groups = (n as u64).div_ceil(wg as u64).max(1);
+    let x = groups.min(65535);
+    [x as u32, groups.div_ceil(x) as u32, 1]
+}
+
+/// A kernel's bindings: storage buffers at binding indices 1.. (binding 0 is the uniform).
+pub(crate) type Bindings<'a> = &'a [(u32, &'a wgpu::Buffer)];
+
+impl GpuBackend {
+    pub fn new(opts: &GpuOptions) -> Result<Self> {
+        let instance = device::instance();
+        let env = std::env::var(device::DEVICE_ENV).ok();
+        let selector = opts.device.as_deref().or(env.as_deref());
+        let adapter = device::select(&instance, selector)?;
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gpu-style"),
+            required_features: device::wanted_features(&adapter),
+            // The adapter's own limits: lavapipe and real GPUs both allow far more than WebGPU's
+            // defaults (e.g. 128 MiB storage bindings).
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| Error::NoAdapter(format!("could not open {}: {e}", info.name)))?;
+        // Errors outside our scopes must not panic the process (wgpu's default handler does).
+        device.on_uncaptured_error(Arc::new(|e| eprintln!("gpu-style: uncaptured GPU error: {e}")));
+        let pool = BufferPool::new(device.clone(), limits.max_storage_buffer_binding_size as u64);
+        let pipelines = PipelineCache::new(&device, &info, !opts.no_disk_cache);
+        let placeholder = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("placeholder"),
+            size: 256,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let sync_each_op = std::env::var_os("GPU_STYLE_SYNC").is_some();
+        Ok(GpuBackend {
+            ctx: Arc::new(Context {
+                device,
+                queue,
+                info,
+                limits,
+                pool,
+                pipelines,
+                pending: Mutex::default(),
+                uniforms: Mutex::default(),
+                placeholder,
+                sync_each_op,
+            }),
+        })
+    }
+
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.ctx.info
+    }
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.ctx.limits
+    }
+    pub fn is_cpu_adapter(&self) -> bool {
+        self.ctx.info.device_type == wgpu::DeviceType::Cpu
+    }
+    pub fn pool_stats(&self) -> pool::PoolStats {
+        self.ctx.pool.stats()
+    }
+    pub fn pipeline_count(&self) -> usize {
+        self.ctx.pipelines.len()
+    }
+    /// Persists the Vulkan pipeline cache now (it is also saved when the backend is dropped).
+    pub fn save_pipeline_cache(&self) {
+        self.ctx.pipelines.save();
+    }
+    /// Compiles a kernel's pipeline without running it (start-up measurements, warm-up).
+    pub fn prepare(&self, id: &KernelId) -> Result<()> {
+        self.ctx.pipelines.get(id).map(|_| ())
+    }
+
+    pub(crate) fn placeholder(&self) -> &wgpu::Buffer {
+        &self.ctx.placeholder
+    }
+
+    /// An uninitialised tensor for a kernel that writes every element.
+    pub(crate) fn empty(&self, shape: &[usize], what: &str) -> Result<GpuTensor> {
+        let n: usize = shape.iter().product();
+        let buf = self.ctx.pool.get((n * 4) as u64, what)?;
+        Ok(GpuTensor { buf: Arc::new(buf), shape: shape.to_vec() })
+    }
+
+    fn uniform(&self, words: &[u32]) -> wgpu::Buffer {
+        let mut padded = words.to_vec();
+        padded.resize(words.len().div_ceil(4).max(1) * 4, 0);
+        let mut cache = self.ctx.uniforms.lock().unwrap();
+        if let Some(b) = cache.get(&padded) {
+            return b.clone();
+        }
+        if cache.len() > 8192 {
+            cache.clear(); // bind groups keep the buffers they use alive
+        }
+        let buf = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("params"),
+            size: (padded.len() * 4) as u64,
+            usage: wgpu::BufferUsages::UNIFORM,
+            mapped_at_creation: true,
+        });
+        buf.slice(..).get_mapped_range_mut().expect("mapped at creation").copy_from_slice(bytemuck::cast_slice(&padded));
+        buf.unmap();
+        cache.insert(padded, buf.clone());
+        buf
+    }
+
+    /// Records one dispatch of `id` with the given uniform words and storage bindings.
+    pub(crate) fn launch(&self, id: &KernelId, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
+        let pipeline = self.ctx.pipelines.get(id)?;
+        let uniform = self.uniform(params);
+        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
+        entries.extend(bindings.iter().map(|(i, b)| wgpu::BindGroupEntry { binding: *i, resource: b.as_entire_binding() }));
+        let scope = self.ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu { context: format!("binding buffers for kernel {id}"), detail: e.to_string() });
+        }
+        self.record(Command::Dispatch { pipeline, bind_group, groups, kernel: id.to_string() })
+    }
+
+    fn record(&self, cmd: Command) -> Result<()> {
+        let len = {
+            let mut p = self.ctx.pending.lock().unwrap();
+            p.push(cmd);
+            p.len()
+        };
+        // Bound the recording so a long loop without readback cannot grow it forever.
+        if self.ctx.sync_each_op || len >= 4096 {
+            self.submit_pending()?;
+        }
+        Ok(())
+    }
+
+    /// Encodes and submits everything recorded so far, as one command buffer.
+    fn submit_pending(&self) -> Result<()> {
+        let cmds = std::mem::take(&mut *self.ctx.pending.lock().unwrap());
+        if cmds.is_empty() {
+            return Ok(());
+        }
+        let dev = &self.ctx.device;
+        let validation = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = dev.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gpu-style step") });
+        let mut i = 0;
+        while i < cmds.len() {
+            match &cmds[i] {
+                Command::Dispatch { .. } => {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
+                    while let Some(Command::Dispatch { pipeline, bind_group, groups, .. }) = cmds.get(i) {
+                        pass.set_pipeline(pipeline);
+                        pass.set_bind_group(0, bind_group, &[]);
+                        pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+                        i += 1;
+                    }
+                }
+                Command::Copy { src, dst, size } => {
+                    enc.copy_buffer_to_buffer(src, 0, dst, 0, *size);
+                    i += 1;
+                }
+                Command::Clear { dst, size } => {
+                    enc.clear_buffer(dst, 0, Some(*size));
+                    i += 1;
+                }
+            }
+        }
+        self.ctx.queue.submit([enc.finish()]);
+        let oom_err = pollster::block_on(oom.pop());
+        let val_err = pollster::block_on(validation.pop());
+        if let Some(e) = oom_err {
+            return Err(Error::OutOfMemory { context: format!("running {}", kernel_summary(&cmds)), bytes: 0 }.with_detail(e));
+        }
+        if let Some(e) = val_err {
+            return Err(Error::Gpu { context: format!("submission of {}", kernel_summary(&cmds)), detail: e.to_string() });
+        }
+        Ok(())
+    }
+
+    /// Blocks until the device has finished all submitted work.
+    pub fn wait_idle(&self) -> Result<()> {
+        self.submit_pending()?;
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu { context: "waiting for the device".into(), detail: e.to_string() })?;
+        Ok(())
+    }
+
+    fn upload(&self, dst: &wgpu::Buffer, data: &[f32]) -> Result<()> {
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        if bytes.is_empty() {
+            return Ok(());
+        }
+        let idle = self.ctx.pending.lock().unwrap().is_empty();
+        if idle {
+            // Runs at the start of the next submission, which is in order when nothing is queued.
+            self.ctx.queue.write_buffer(dst, 0, bytes);
+            return Ok(());
+        }
+        // Something is queued that may use `dst`: stage the data and copy in recording order.
+        let staging = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("upload"),
+            size: bytes.len() as u64,
+            usage: wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: true,
+        });
+        staging
+            .slice(..)
+            .get_mapped_range_mut()
+            .map_err(|e| Error::Gpu { context: "staging an upload".into(), detail: e.to_string() })?
+            .copy_from_slice(bytes);
+        staging.unmap();
+        self.record(Command::Copy { src: staging, dst: dst.clone(), size: bytes.len() as u64 })
+    }
+
+    fn download(&self, t: &GpuTensor) -> Result<Vec<f32>> {
+        let size = (t.numel() * 4) as u64;
+        if size == 0 {
+            return Ok(Vec::new());
+        }
+        let readback = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.record(Command::Copy { src: t.buffer().clone(), dst: readback.clone(), size })?;
+        self.submit_pending()?;
+        let slice = readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu { context: "waiting for a readback".into(), detail: e.to_string() })?;
+        rx.recv()
+            .map_err(|e| Error::Gpu { context: "readback".into(), detail: e.to_string() })?
+            .map_err(|e| Error::Gpu { context: "mapping a readback buffer".into(), detail: e.to_string() })?;
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| Error::Gpu { context: "reading a mapped buffer".into(), detail: e.to_string() })?;
+        let out = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
+        drop(view);
+        readback.unmap();
+        Ok(out)
+    }
+}
+
+impl Error {
+    fn with_detail(self, e: wgpu::Error) -> Self {
+        match self {
+            Error::OutOfMemory { context, bytes } => Error::OutOfMemory { context: format!("{context}: {e}"), bytes },
+            other => other,
+        }
+    }
+}
+
+fn kernel_summary(cmds: &[Command]) -> String {
+    let mut names: Vec<&str> = cmds
+        .iter()
+        .filter_map(|c| if let Command::Dispatch { kernel, .. } = c { Some(kernel.as_str()) } else { None })
+        .collect();
+    names.dedup();
+    names.truncate(12);
+    format!("{} commands (kernels {})", cmds.len(), names.join(", "))
+}
+
+impl TensorOps for GpuBackend {
+    type Tensor = GpuTensor;
+
+    fn device_name(&self) -> String {
+        device::describe(&self.ctx.info)
+    }
+
+    fn from_slice(&self, data: &[f32], shape: &[usize]) -> Result<GpuTensor> {
+        let n: usize = shape.iter().product();
+        if n != data.len() {
+            return Err(Error::shape("from_slice", format!("{} values for shape {shape:?}", data.len())));
+        }
+        let t = self.empty(shape, "uploaded tensor")?;
+        self.upload(t.buffer(), data)?;
+        Ok(t)
+    }
+
+    fn zeros(&self, shape: &[usize]) -> Result<GpuTensor> {
+        let t = self.empty(shape, "zero tensor")?;
+        self.fill(&t, 0.0)?;
+        Ok(t)
+    }
+
+    fn fill(&self, t: &GpuTensor, value: f32) -> Result<()> {
+        if value == 0.0 {
+            return self.record(Command::Clear { dst: t.buffer().clone(), size: t.buf.size() });
+        }
+        ops::elementwise::fill(self, t, value)
+    }
+
+    fn write(&self, t: &GpuTensor, data: &[f32]) -> Result<()> {
+        if data.len() != t.numel() {
+            return Err(Error::shape("write", format!("{} values for shape {:?}", data.len(), t.shape)));
+        }
+        self.upload(t.buffer(), data)
+    }
+
+    fn copy(&self, src: &GpuTensor, dst: &GpuTensor) -> Result<()> {
+        expect_same_numel("copy", &[src.numel()], &[dst.numel()])?;
+        self.record(Command::Copy { src: src.buffer().clone(), dst: dst.buffer().clone(), size: (src.numel() * 4) as u64 })
+    }
+
+    fn to_vec(&self, t: &GpuTensor) -> Result<Vec<f32>> {
+        self.download(t)
+    }
+
+    fn reshape(&self, t: &GpuTensor, shape: &[usize]) -> Result<GpuTensor> {
+        if shape.iter().product::<usize>() != t.numel() {
+            return Err(Error::shape("reshape", format!("{:?} to {shape:?}", t.shape)));
+        }
+        Ok(GpuTensor { buf: t.buf.clone(), shape: shape.to_vec() })
+    }
+
+    fn flush(&self) -> Result<()> {
+        self.submit_pending()
+    }
+}

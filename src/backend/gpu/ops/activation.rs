@@ -1,0 +1,27 @@
+//! Launcher for wgsl/activation.wgsl: one pipeline per activation through the ACT constant.
+use super::super::{grid_1d, GpuBackend, GpuTensor};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::{expect_same_numel, Activation, ActivationOps, TensorMeta};
+use crate::error::Result;
+
+fn kernel(entry: &'static str, act: Activation) -> KernelId {
+    KernelId::new("activation", entry).with("ACT", act.kernel_id() as f64)
+}
+
+impl ActivationOps for GpuBackend {
+    fn activation(&self, act: Activation, x: &GpuTensor) -> Result<GpuTensor> {
+        let n = x.numel();
+        let y = self.empty(x.shape(), "activation output")?;
+        let p = [n as u32, act.slope().to_bits(), 0, 0];
+        self.launch(&kernel("activation_forward", act), &p, &[(1, x.buffer()), (3, y.buffer())], grid_1d(n, 64))?;
+        Ok(y)
+    }
+
+    fn activation_backward(&self, act: Activation, x: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
+        let n = expect_same_numel("activation_backward", x.shape(), dy.shape())?;
+        let dx = self.empty(x.shape(), "activation dx")?;
+        let p = [n as u32, act.slope().to_bits(), 0, 0];
+        self.launch(&kernel("activation_backward", act), &p, &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())], grid_1d(n, 64))?;
+        Ok(dx)
+    }
+}

@@ -1,0 +1,38 @@
+//! Launcher for wgsl/loss.wgsl; the mean of the terms is a reduction.
+use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::reduce::sum_all_into;
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::{expect_same_numel, LossOps};
+use crate::error::Result;
+
+fn terms_mean(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+    let n = expect_same_numel(op, &p.shape, &t.shape)?;
+    let terms = be.empty(&p.shape, "loss terms")?;
+    be.launch(&KernelId::new("loss", entry), &[n as u32, 0, 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())], grid_1d(n, 64))?;
+    let out = be.empty(&[1], "loss")?;
+    sum_all_into(be, &terms, &out, 1.0 / n as f32, 0)?;
+    Ok(out)
+}
+
+fn grad(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t: &GpuTensor, s_per_n: f32) -> Result<GpuTensor> {
+    let n = expect_same_numel(op, &p.shape, &t.shape)?;
+    let g = be.empty(&p.shape, "loss gradient")?;
+    let s = s_per_n / n as f32;
+    be.launch(&KernelId::new("loss", entry), &[n as u32, s.to_bits(), 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())], grid_1d(n, 64))?;
+    Ok(g)
+}
+
+impl LossOps for GpuBackend {
+    fn mse(&self, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+        terms_mean(self, "mse", "mse_terms", p, t)
+    }
+    fn mse_backward(&self, p: &GpuTensor, t: &GpuTensor, weight: f32) -> Result<GpuTensor> {
+        grad(self, "mse_backward", "mse_backward", p, t, 2.0 * weight)
+    }
+    fn bce(&self, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+        terms_mean(self, "bce", "bce_terms", p, t)
+    }
+    fn bce_backward(&self, p: &GpuTensor, t: &GpuTensor, weight: f32) -> Result<GpuTensor> {
+        grad(self, "bce_backward", "bce_backward", p, t, weight)
+    }
+}

@@ -1,0 +1,56 @@
+//! Launcher for wgsl/matmul.wgsl. Transposes become strides of op(A) and op(B).
+use super::super::{GpuBackend, GpuTensor};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
+use crate::backend::{expect_shape, TensorMeta};
+use crate::error::{Error, Result};
+
+/// Outputs per invocation (TM×TN in the kernel) and invocations per workgroup side.
+const TILE: u32 = 4;
+const WG_SIDE: u32 = 8;
+
+const FLAG_BIAS: u32 = 1;
+const FLAG_ACCUMULATE: u32 = 2;
+const FLAG_SUM_BATCH: u32 = 4;
+
+fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col].
+    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let b_batch = if d.b_broadcast { 0 } else { k * n };
+    if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
+        return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
+    }
+    let params = [m, n, k, flags, a_row, a_col, b_row, b_col, m * k, b_batch, m * n, d.batch as u32];
+    let per_group = TILE * WG_SIDE;
+    let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
+    let groups = [n.div_ceil(per_group), m.div_ceil(per_group), z];
+    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    be.launch(
+        &KernelId::new("matmul", "matmul"),
+        &params,
+        &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())],
+        groups,
+    )
+}
+
+impl MatmulOps for GpuBackend {
+    fn matmul(&self, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, bias: Option<&GpuTensor>) -> Result<GpuTensor> {
+        let d = matmul_dims("matmul", a.shape(), ta, b.shape(), tb)?;
+        if let Some(bias) = bias {
+            expect_shape("matmul", "bias", bias.shape(), &[d.n])?;
+        }
+        let c = self.empty(&matmul_out_shape(a.shape(), &d), "matmul output")?;
+        let flags = if bias.is_some() { FLAG_BIAS } else { 0 };
+        record(self, &d, ta, tb, a, b, bias, &c, flags)?;
+        Ok(c)
+    }
+
+    fn matmul_accumulate(&self, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, c: &GpuTensor) -> Result<()> {
+        let d = matmul_dims("matmul_accumulate", a.shape(), ta, b.shape(), tb)?;
+        let sum_batch = check_accumulate_target("matmul_accumulate", &d, c.shape())?;
+        let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
+        record(self, &d, ta, tb, a, b, None, c, flags)
+    }
+}

@@ -1,0 +1,9 @@
+//! Launchers, one per WGSL file: each checks shapes (through the shared checks in
+//! `backend/ops/`), fills the kernel's uniform and records the dispatches.
+pub mod activation;
+pub mod conv1d;
+pub mod elementwise;
+pub mod loss;
+pub mod matmul;
+pub mod optim;
+pub mod reduce;

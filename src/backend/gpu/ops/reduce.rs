@@ -1,0 +1,61 @@
+//! Launcher for wgsl/reduce.wgsl.
+use super::super::{grid_1d, GpuBackend, GpuTensor};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::{expect_shape, ReduceOps, TensorMeta};
+use crate::error::{Error, Result};
+
+pub(crate) const FLAG_ACCUMULATE: u32 = 1;
+pub(crate) const FLAG_SQUARE: u32 = 2;
+/// A full sum runs as this many fixed chunks, then one sum of the partials.
+const PARTIALS: usize = 1024;
+
+fn kernel(entry: &'static str) -> KernelId {
+    KernelId::new("reduce", entry)
+}
+
+/// `out[0] (+)= s · Σ term(x)` in two deterministic passes (chunks, then the chunk sums).
+pub(crate) fn sum_all_into(be: &GpuBackend, x: &GpuTensor, out: &GpuTensor, s: f32, flags: u32) -> Result<()> {
+    let n = x.numel();
+    let groups = n.clamp(1, PARTIALS);
+    let chunk = n.div_ceil(groups);
+    let partials = be.empty(&[groups], "reduction partials")?;
+    let p1 = [groups as u32, 1, 1, flags & FLAG_SQUARE, n as u32, chunk as u32, 1f32.to_bits(), 0];
+    be.launch(&kernel("sum_partials"), &p1, &[(1, x.buffer()), (2, partials.buffer())], grid_1d(groups, 64))?;
+    let p2 = [1, 1, groups as u32, flags & FLAG_ACCUMULATE, 0, 0, s.to_bits(), 0];
+    be.launch(&kernel("sum_outer_inner"), &p2, &[(1, partials.buffer()), (2, out.buffer())], [1, 1, 1])
+}
+
+impl ReduceOps for GpuBackend {
+    fn sum(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        let out = self.empty(&[1], "sum")?;
+        sum_all_into(self, x, &out, 1.0, 0)?;
+        Ok(out)
+    }
+
+    fn mean(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        let out = self.empty(&[1], "mean")?;
+        sum_all_into(self, x, &out, 1.0 / x.numel().max(1) as f32, 0)?;
+        Ok(out)
+    }
+
+    fn broadcast_scalar(&self, dy: &GpuTensor, shape: &[usize], s: f32) -> Result<GpuTensor> {
+        expect_shape("broadcast_scalar", "dy", dy.shape(), &[1])?;
+        let y = self.empty(shape, "broadcast")?;
+        let n = y.numel();
+        let p = [0, 0, 0, 0, n as u32, 0, s.to_bits(), 0];
+        self.launch(&kernel("broadcast_scalar"), &p, &[(1, dy.buffer()), (2, y.buffer())], grid_1d(n, 64))?;
+        Ok(y)
+    }
+
+    fn sum_outer_inner(&self, x: &GpuTensor, outer: usize, mid: usize, inner: usize, out: &GpuTensor, accumulate: bool) -> Result<()> {
+        if outer * mid * inner != x.numel() {
+            return Err(Error::shape("sum_outer_inner", format!("x {:?} viewed as [{outer}, {mid}, {inner}]", x.shape())));
+        }
+        expect_shape("sum_outer_inner", "out", out.shape(), &[mid])?;
+        if mid == 1 {
+            return sum_all_into(self, x, out, 1.0, if accumulate { FLAG_ACCUMULATE } else { 0 });
+        }
+        let p = [outer as u32, mid as u32, inner as u32, accumulate as u32, 0, 0, 1f32.to_bits(), 0];
+        self.launch(&kernel("sum_outer_inner"), &p, &[(1, x.buffer()), (2, out.buffer())], grid_1d(mid, 64))
+    }
+}

@@ -1,0 +1,189 @@
+//! WGSL sources, shader modules and compute pipelines, each created once and cached by kernel id
+//! (file, entry point, override constants). On Vulkan the driver's compiled code is also kept in
+//! a wgpu `PipelineCache` persisted under the user's cache directory, so a second process start
+//! skips the driver compile.
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use crate::error::{Error, Result};
+
+/// Helpers prepended to every kernel file.
+pub const PRELUDE: &str = include_str!("../../../wgsl/prelude.wgsl");
+
+/// Every kernel file, by family name. `wgsl/<name>.wgsl` is launched by `gpu/ops/<name>.rs`.
+pub const SHADERS: &[(&str, &str)] = &[
+    ("activation", include_str!("../../../wgsl/activation.wgsl")),
+    ("adamw", include_str!("../../../wgsl/adamw.wgsl")),
+    ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
+    ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
+    ("loss", include_str!("../../../wgsl/loss.wgsl")),
+    ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
+    ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
+];
+
+/// The full source of a family: prelude plus file. Used by the runtime and by the naga test.
+pub fn shader_source(family: &str) -> Option<String> {
+    SHADERS.iter().find(|(n, _)| *n == family).map(|(_, src)| format!("{PRELUDE}\n{src}"))
+}
+
+/// Identifies one pipeline: which file, which entry point, which override constants.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KernelId {
+    pub family: &'static str,
+    pub entry: &'static str,
+    pub constants: Vec<(&'static str, f64)>,
+}
+
+impl KernelId {
+    pub fn new(family: &'static str, entry: &'static str) -> Self {
+        KernelId { family, entry, constants: Vec::new() }
+    }
+    pub fn with(mut self, name: &'static str, value: f64) -> Self {
+        self.constants.push((name, value));
+        self
+    }
+    fn key(&self) -> String {
+        let mut k = format!("{}::{}", self.family, self.entry);
+        for (n, v) in &self.constants {
+            k += &format!(",{n}={v}");
+        }
+        k
+    }
+}
+
+impl std::fmt::Display for KernelId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.key())
+    }
+}
+
+pub struct PipelineCache {
+    device: wgpu::Device,
+    modules: Mutex<HashMap<&'static str, Arc<wgpu::ShaderModule>>>,
+    pipelines: Mutex<HashMap<String, Arc<wgpu::ComputePipeline>>>,
+    disk: Option<DiskCache>,
+    compiled: Mutex<u32>,
+}
+
+struct DiskCache {
+    cache: wgpu::PipelineCache,
+    path: PathBuf,
+}
+
+/// Where the Vulkan pipeline cache lives: `$GPU_STYLE_CACHE_DIR`, else `$XDG_CACHE_HOME/gpu-style`,
+/// else `~/.cache/gpu-style`.
+pub fn cache_dir() -> Option<PathBuf> {
+    if let Some(d) = std::env::var_os("GPU_STYLE_CACHE_DIR") {
+        return Some(PathBuf::from(d));
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return Some(PathBuf::from(d).join("gpu-style"));
+    }
+    std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache").join("gpu-style"))
+}
+
+impl PipelineCache {
+    /// `use_disk` false skips the persisted Vulkan cache (GPU_STYLE_NO_PIPELINE_CACHE=1 does too).
+    pub fn new(device: &wgpu::Device, info: &wgpu::AdapterInfo, use_disk: bool) -> Self {
+        let disk = (use_disk
+            && std::env::var_os("GPU_STYLE_NO_PIPELINE_CACHE").is_none()
+            && device.features().contains(wgpu::Features::PIPELINE_CACHE))
+        .then(|| {
+            let key = wgpu::util::pipeline_cache_key(info)?;
+            let path = cache_dir()?.join(format!("pipelines-{key}.bin"));
+            let data = std::fs::read(&path).ok();
+            // SAFETY: the data was written by `get_data` of a cache with the same key; wgpu
+            // validates the header and `fallback` discards data it cannot use.
+            let cache = unsafe {
+                device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor {
+                    label: Some("gpu-style pipelines"),
+                    data: data.as_deref(),
+                    fallback: true,
+                })
+            };
+            Some(DiskCache { cache, path })
+        })
+        .flatten();
+        PipelineCache { device: device.clone(), modules: Mutex::default(), pipelines: Mutex::default(), disk, compiled: Mutex::new(0) }
+    }
+
+    fn module(&self, family: &'static str) -> Result<Arc<wgpu::ShaderModule>> {
+        if let Some(m) = self.modules.lock().unwrap().get(family) {
+            return Ok(m.clone());
+        }
+        let src = shader_source(family).ok_or_else(|| Error::Invalid(format!("unknown kernel family '{family}'")))?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(family),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu { context: format!("compiling wgsl/{family}.wgsl"), detail: e.to_string() });
+        }
+        let module = Arc::new(module);
+        self.modules.lock().unwrap().insert(family, module.clone());
+        Ok(module)
+    }
+
+    pub fn get(&self, id: &KernelId) -> Result<Arc<wgpu::ComputePipeline>> {
+        let key = id.key();
+        if let Some(p) = self.pipelines.lock().unwrap().get(&key) {
+            return Ok(p.clone());
+        }
+        let module = self.module(id.family)?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(&key),
+            layout: None,
+            module: &module,
+            entry_point: Some(id.entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: &id.constants,
+                // Every kernel writes what it reads from workgroup memory first.
+                zero_initialize_workgroup_memory: false,
+            },
+            cache: self.disk.as_ref().map(|d| &d.cache),
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu { context: format!("creating pipeline {key}"), detail: e.to_string() });
+        }
+        let pipeline = Arc::new(pipeline);
+        self.pipelines.lock().unwrap().insert(key, pipeline.clone());
+        *self.compiled.lock().unwrap() += 1;
+        Ok(pipeline)
+    }
+
+    pub fn len(&self) -> usize {
+        self.pipelines.lock().unwrap().len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Writes the Vulkan cache to disk (atomically) if pipelines were compiled since the last save.
+    pub fn save(&self) {
+        let mut compiled = self.compiled.lock().unwrap();
+        let Some(disk) = &self.disk else { return };
+        if *compiled == 0 {
+            return;
+        }
+        if let Some(data) = disk.cache.get_data() {
+            if let Some(dir) = disk.path.parent() {
+                let _ = std::fs::create_dir_all(dir);
+            }
+            let tmp = disk.path.with_extension("tmp");
+            if std::fs::write(&tmp, &data).is_ok() {
+                let _ = std::fs::rename(&tmp, &disk.path);
+            }
+        }
+        *compiled = 0;
+    }
+}
+
+impl Drop for PipelineCache {
+    fn drop(&mut self) {
+        self.save();
+    }
+}

@@ -1,0 +1,97 @@
+//! Temporal 1-D convolution over [batch, channels, time], stride 1, "same" output length.
+use super::super::TensorOps;
+use crate::error::{Error, Result};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Padding {
+    Zero,
+    /// PyTorch's `padding_mode="reflect"`: x[-i] = x[i], x[T-1+i] = x[T-1-i].
+    Reflect,
+}
+
+impl Padding {
+    pub fn kernel_id(self) -> u32 {
+        match self {
+            Padding::Zero => 0,
+            Padding::Reflect => 1,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Conv1dSpec {
+    pub padding: Padding,
+    pub dilation: usize,
+}
+
+impl Default for Conv1dSpec {
+    fn default() -> Self {
+        Conv1dSpec { padding: Padding::Zero, dilation: 1 }
+    }
+}
+
+/// Resolved sizes of a conv1d call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Conv1dDims {
+    pub batch: usize,
+    pub c_in: usize,
+    pub c_out: usize,
+    pub time: usize,
+    pub kernel: usize,
+}
+
+pub trait Conv1dOps: TensorOps {
+    /// x [B, Cin, T], w [Cout, Cin, K] (K odd), bias [Cout] → y [B, Cout, T].
+    fn conv1d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, spec: Conv1dSpec) -> Result<Self::Tensor>;
+    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`.
+    fn conv1d_backward(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        dy: &Self::Tensor,
+        spec: Conv1dSpec,
+        dw: &Self::Tensor,
+        dbias: Option<&Self::Tensor>,
+    ) -> Result<Self::Tensor>;
+}
+
+/// Shape check shared by both backends.
+pub fn conv1d_dims(op: &'static str, x: &[usize], w: &[usize], spec: Conv1dSpec) -> Result<Conv1dDims> {
+    let bad = |why: String| Error::shape(op, format!("x {x:?}, w {w:?}: {why}"));
+    if x.len() != 3 || w.len() != 3 {
+        return Err(bad("x must be [B, Cin, T] and w [Cout, Cin, K]".into()));
+    }
+    if x[1] != w[1] {
+        return Err(bad(format!("x has {} channels, w expects {}", x[1], w[1])));
+    }
+    if w[2] % 2 == 0 {
+        return Err(bad(format!("kernel size {} is even; only odd sizes keep the length", w[2])));
+    }
+    if spec.dilation == 0 {
+        return Err(bad("dilation must be at least 1".into()));
+    }
+    let pad = (w[2] / 2) * spec.dilation;
+    if spec.padding == Padding::Reflect && pad >= x[2].max(1) {
+        return Err(bad(format!("reflect padding {pad} needs more than {pad} frames, got {}", x[2])));
+    }
+    if x.iter().chain(w.iter()).any(|&d| d == 0) {
+        return Err(bad("empty tensor".into()));
+    }
+    Ok(Conv1dDims { batch: x[0], c_in: x[1], c_out: w[0], time: x[2], kernel: w[2] })
+}
+
+/// Where padded position `i` (may be negative or past the end) reads from, or None for a zero.
+/// The one definition of the padding rule on the CPU; `wgsl/conv1d.wgsl` mirrors it.
+pub fn source_index(i: isize, time: usize, padding: Padding) -> Option<usize> {
+    let t = time as isize;
+    if (0..t).contains(&i) {
+        return Some(i as usize);
+    }
+    match padding {
+        Padding::Zero => None,
+        Padding::Reflect => {
+            let r = if i < 0 { -i } else { 2 * (t - 1) - i };
+            Some(r as usize)
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! Matrix multiply with optional transposes, batch and bias: the forward of `Linear` and, with
+//! the transposes, both halves of its backward.
+use super::super::TensorOps;
+use crate::error::{Error, Result};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transpose {
+    No,
+    Yes,
+}
+
+/// Resolved sizes of `op(A)[.., M, K] · op(B)[.., K, N]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MatmulDims {
+    pub batch: usize,
+    pub m: usize,
+    pub n: usize,
+    pub k: usize,
+    /// Whether B is shared by every batch item (a 2-D weight against a 3-D input).
+    pub b_broadcast: bool,
+}
+
+pub trait MatmulOps: TensorOps {
+    /// `C = op(A)·op(B) (+ bias)`. A is [M,K] or [batch,M,K] (before its transpose), B is [K,N]
+    /// or [batch,K,N]; a 2-D B is shared across the batch. bias has N elements, added per row.
+    fn matmul(
+        &self,
+        a: &Self::Tensor,
+        ta: Transpose,
+        b: &Self::Tensor,
+        tb: Transpose,
+        bias: Option<&Self::Tensor>,
+    ) -> Result<Self::Tensor>;
+
+    /// `C += op(A)·op(B)`, summed over the batch when C is 2-D and A, B are 3-D: the weight
+    /// gradient of a linear layer applied to a batch.
+    fn matmul_accumulate(
+        &self,
+        a: &Self::Tensor,
+        ta: Transpose,
+        b: &Self::Tensor,
+        tb: Transpose,
+        c: &Self::Tensor,
+    ) -> Result<()>;
+}
+
+/// Shape check shared by every backend. Returns the sizes, or an error naming both shapes.
+pub fn matmul_dims(op: &'static str, a: &[usize], ta: Transpose, b: &[usize], tb: Transpose) -> Result<MatmulDims> {
+    let bad = |why: &str| Error::shape(op, format!("A {a:?} (transpose {ta:?}) and B {b:?} (transpose {tb:?}): {why}"));
+    let (batch_a, ar, ac) = match a.len() {
+        2 => (1, a[0], a[1]),
+        3 => (a[0], a[1], a[2]),
+        _ => return Err(bad("A must be 2-D or 3-D")),
+    };
+    let (batch_b, br, bc, b_broadcast) = match b.len() {
+        2 => (1, b[0], b[1], true),
+        3 => (b[0], b[1], b[2], false),
+        _ => return Err(bad("B must be 2-D or 3-D")),
+    };
+    if !b_broadcast && batch_b != batch_a {
+        return Err(bad("batch sizes differ"));
+    }
+    let (m, ka) = if ta == Transpose::Yes { (ac, ar) } else { (ar, ac) };
+    let (kb, n) = if tb == Transpose::Yes { (bc, br) } else { (br, bc) };
+    if ka != kb {
+        return Err(bad(&format!("inner sizes differ ({ka} vs {kb})")));
+    }
+    if m == 0 || n == 0 || ka == 0 {
+        return Err(bad("empty matrix"));
+    }
+    Ok(MatmulDims { batch: batch_a, m, n, k: ka, b_broadcast })
+}
+
+/// Shape of the output of [`MatmulOps::matmul`].
+pub fn matmul_out_shape(a: &[usize], d: &MatmulDims) -> Vec<usize> {
+    if a.len() == 3 { vec![d.batch, d.m, d.n] } else { vec![d.m, d.n] }
+}
+
+/// Checks C for [`MatmulOps::matmul_accumulate`]; returns whether C sums over the batch.
+pub fn check_accumulate_target(op: &'static str, d: &MatmulDims, c: &[usize]) -> Result<bool> {
+    if c == [d.m, d.n] {
+        Ok(d.batch > 1 || c.len() == 2)
+    } else if c == [d.batch, d.m, d.n] {
+        Ok(false)
+    } else {
+        Err(Error::shape(op, format!("C has shape {c:?}, expected [{}, {}] or [{}, {}, {}]", d.m, d.n, d.batch, d.m, d.n)))
+    }
+}

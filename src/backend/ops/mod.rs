@@ -1,0 +1,8 @@
+//! One file per op family: the trait, its parameter types and its shape checks.
+pub mod activation;
+pub mod conv1d;
+pub mod elementwise;
+pub mod loss;
+pub mod matmul;
+pub mod optim;
+pub mod reduce;

@@ -1,0 +1,57 @@
+use anyhow::Result;
+use clap::Args;
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::backend::Backend;
+use gpu_style::demo::{self, DemoOptions, DemoReport};
+use gpu_style::models::ContactNetConfig;
+
+#[derive(Args)]
+pub struct DemoArgs {
+    #[arg(long, default_value_t = 300)]
+    steps: usize,
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Use the small test network instead of the paper's f_δ.
+    #[arg(long)]
+    tiny: bool,
+    /// Run on the CPU reference instead of the GPU.
+    #[arg(long)]
+    cpu: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn train<B: Backend>(be: &B, opts: &DemoOptions, json: bool) -> Result<DemoReport> {
+    if !json {
+        println!("device: {}", be.device_name());
+        println!("training the contact net ({} params config {:?}) on synthetic gait, {} steps of batch {}", "f_δ", opts.config.kernels, opts.steps, opts.batch);
+    }
+    Ok(demo::run(be, opts, |step, loss| {
+        if !json {
+            println!("step {step:>5}  loss {loss:.4}");
+        }
+    })?)
+}
+
+pub fn run(device: Option<String>, args: DemoArgs) -> Result<()> {
+    let mut opts = DemoOptions { steps: args.steps, batch: args.batch, seed: args.seed, ..DemoOptions::default() };
+    if args.tiny {
+        opts.config = ContactNetConfig::tiny();
+    }
+    let report = if args.cpu {
+        train(&CpuBackend::new(), &opts, args.json)?
+    } else {
+        train(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &opts, args.json)?
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!("held-out contact accuracy: {:.3}", report.test_accuracy);
+        println!("training throughput: {:.0} frames/s", report.train_frames_per_s);
+    }
+    Ok(())
+}

@@ -1,0 +1,13 @@
+//! gpu-style: fine-grained motion style transfer ("Decoupling Contact for Fine-grained Motion
+//! Style Transfer", SIGGRAPH Asia 2024) on any Vulkan GPU, with hand-written WGSL kernels and
+//! hand-written backward passes.
+pub mod backend;
+pub mod demo;
+pub mod error;
+pub mod models;
+pub mod motion;
+pub mod nn;
+pub mod optim;
+pub mod rng;
+
+pub use error::{Error, Result};

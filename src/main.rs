@@ -1,0 +1,34 @@
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod cli;
+
+#[derive(Parser)]
+#[command(name = "gpu-style", version, about = "Fine-grained motion style transfer on any Vulkan GPU")]
+struct Cli {
+    /// Adapter to use: an index or part of a name from `gpu-style devices`.
+    #[arg(long, global = true, env = "GPU_STYLE_DEVICE")]
+    device: Option<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every Vulkan adapter with its type, driver and key limits.
+    Devices,
+    /// Train and evaluate the contact net on the built-in synthetic gait set.
+    Demo(cli::demo::DemoArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result: Result<()> = match cli.command {
+        Command::Devices => cli::devices::run(),
+        Command::Demo(args) => cli::demo::run(cli.device, args),
+    };
+    if let Err(e) = result {
+        eprintln!("gpu-style: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -1,0 +1,3 @@
+//! The paper's networks, each written once over any backend.
+pub mod contact_net;
+pub use contact_net::{ContactNet, ContactNetConfig};

@@ -1,0 +1,19 @@
+//! A pointwise activation as a layer: caches its input for backward.
+use crate::backend::{Activation, Backend};
+use crate::error::Result;
+
+#[derive(Clone, Copy, Debug)]
+pub struct ActivationLayer(pub Activation);
+
+pub struct ActivationCache<B: Backend> {
+    x: B::Tensor,
+}
+
+impl ActivationLayer {
+    pub fn forward<B: Backend>(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, ActivationCache<B>)> {
+        Ok((be.activation(self.0, x)?, ActivationCache { x: x.clone() }))
+    }
+    pub fn backward<B: Backend>(&self, be: &B, cache: &ActivationCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        be.activation_backward(self.0, &cache.x, dy)
+    }
+}

@@ -1,0 +1,42 @@
+//! Temporal convolution layer over [batch, channels, time].
+use super::param::{Param, ParamSet};
+use crate::backend::{Backend, Conv1dSpec};
+use crate::error::Result;
+use crate::rng::Rng;
+
+pub struct Conv1d<B: Backend> {
+    pub weight: Param<B>,
+    pub bias: Param<B>,
+    pub spec: Conv1dSpec,
+}
+
+pub struct Conv1dCache<B: Backend> {
+    x: B::Tensor,
+}
+
+impl<B: Backend> Conv1d<B> {
+    pub fn new(be: &B, name: &str, c_in: usize, c_out: usize, kernel: usize, spec: Conv1dSpec, rng: &mut Rng) -> Result<Self> {
+        let fan_in = c_in * kernel;
+        Ok(Conv1d {
+            weight: Param::uniform_fan_in(be, format!("{name}.weight"), &[c_out, c_in, kernel], fan_in, rng)?,
+            bias: Param::uniform_fan_in(be, format!("{name}.bias"), &[c_out], fan_in, rng)?,
+            spec,
+        })
+    }
+
+    pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, Conv1dCache<B>)> {
+        let y = be.conv1d(x, &self.weight.value, Some(&self.bias.value), self.spec)?;
+        Ok((y, Conv1dCache { x: x.clone() }))
+    }
+
+    pub fn backward(&self, be: &B, cache: &Conv1dCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        be.conv1d_backward(&cache.x, &self.weight.value, dy, self.spec, &self.weight.grad, Some(&self.bias.grad))
+    }
+}
+
+impl<B: Backend> ParamSet<B> for Conv1d<B> {
+    fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+        f(&self.weight);
+        f(&self.bias);
+    }
+}

@@ -1,0 +1,61 @@
+//! y = x·Wᵀ + b over the last dimension, W stored [out, in] as in PyTorch.
+use super::param::{Param, ParamSet};
+use crate::backend::{Backend, TensorMeta, Transpose};
+use crate::error::{Error, Result};
+use crate::rng::Rng;
+
+pub struct Linear<B: Backend> {
+    pub weight: Param<B>,
+    pub bias: Param<B>,
+}
+
+pub struct LinearCache<B: Backend> {
+    /// The input, flattened to [rows, in].
+    x: B::Tensor,
+    input_shape: Vec<usize>,
+}
+
+impl<B: Backend> Linear<B> {
+    pub fn new(be: &B, name: &str, d_in: usize, d_out: usize, rng: &mut Rng) -> Result<Self> {
+        Ok(Linear {
+            weight: Param::uniform_fan_in(be, format!("{name}.weight"), &[d_out, d_in], d_in, rng)?,
+            bias: Param::uniform_fan_in(be, format!("{name}.bias"), &[d_out], d_in, rng)?,
+        })
+    }
+
+    fn dims(&self) -> (usize, usize) {
+        (self.weight.shape()[1], self.weight.shape()[0])
+    }
+
+    pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, LinearCache<B>)> {
+        let (d_in, d_out) = self.dims();
+        let shape = x.shape().to_vec();
+        if shape.last() != Some(&d_in) {
+            return Err(Error::shape("linear", format!("input {shape:?} does not end in {d_in}")));
+        }
+        let rows = x.numel() / d_in;
+        let x2 = be.reshape(x, &[rows, d_in])?;
+        let y = be.matmul(&x2, Transpose::No, &self.weight.value, Transpose::Yes, Some(&self.bias.value))?;
+        let mut out_shape = shape.clone();
+        *out_shape.last_mut().unwrap() = d_out;
+        Ok((be.reshape(&y, &out_shape)?, LinearCache { x: x2, input_shape: shape }))
+    }
+
+    /// dW += dyᵀ·x, db += Σ_rows dy; returns dx = dy·W.
+    pub fn backward(&self, be: &B, cache: &LinearCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        let (_, d_out) = self.dims();
+        let rows = dy.numel() / d_out;
+        let dy2 = be.reshape(dy, &[rows, d_out])?;
+        be.matmul_accumulate(&dy2, Transpose::Yes, &cache.x, Transpose::No, &self.weight.grad)?;
+        be.sum_outer_inner(&dy2, rows, d_out, 1, &self.bias.grad, true)?;
+        let dx = be.matmul(&dy2, Transpose::No, &self.weight.value, Transpose::No, None)?;
+        be.reshape(&dx, &cache.input_shape)
+    }
+}
+
+impl<B: Backend> ParamSet<B> for Linear<B> {
+    fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+        f(&self.weight);
+        f(&self.bias);
+    }
+}

@@ -1,0 +1,12 @@
+//! Layers over any [`Backend`](crate::backend::Backend), after llm.c: each layer's forward returns
+//! its output and a cache of the activations its backward needs, named plainly; backward adds
+//! into the parameters' grads and returns dL/dinput.
+pub mod activation;
+pub mod conv1d;
+pub mod linear;
+pub mod param;
+
+pub use activation::ActivationLayer;
+pub use conv1d::Conv1d;
+pub use linear::Linear;
+pub use param::{Param, ParamSet};

@@ -1,0 +1,3 @@
+//! Optimisers over a model's [`ParamSet`](crate::nn::ParamSet).
+pub mod adamw;
+pub use adamw::AdamW;

@@ -1,0 +1,59 @@
+// Pointwise activations, selected by the ACT override constant (one pipeline per activation).
+// Backward reads the forward's input x. Launcher: src/backend/gpu/ops/activation.rs.
+// Reference: src/backend/cpu/activation.rs (activation_scalar).
+
+override ACT: u32 = 0u; // 0 ReLU, 1 LeakyReLU, 2 GELU (erf form), 3 HardSigmoid
+
+struct Params {
+    n: u32,
+    slope: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(2) var<storage, read> dy: array<f32>;
+@group(0) @binding(3) var<storage, read_write> out: array<f32>;
+
+const WG: u32 = 64u;
+
+// Abramowitz & Stegun 7.1.26, |error| < 1.5e-7; the CPU reference uses the same polynomial.
+fn erf_approx(v: f32) -> f32 {
+    let t = 1.0 / (1.0 + 0.3275911 * abs(v));
+    let poly = ((((1.0614054 * t - 1.4531521) * t + 1.4214138) * t - 0.28449674) * t + 0.2548296) * t;
+    let r = 1.0 - poly * exp(-v * v);
+    return select(r, -r, v < 0.0);
+}
+
+fn act_value(v: f32) -> f32 {
+    if (ACT == 0u) { return max(v, 0.0); }
+    if (ACT == 1u) { return select(P.slope * v, v, v > 0.0); }
+    if (ACT == 2u) { return v * 0.5 * (1.0 + erf_approx(v * 0.70710678)); }
+    return clamp(v + 3.0, 0.0, 6.0) / 6.0;
+}
+
+fn act_derivative(v: f32) -> f32 {
+    if (ACT == 0u) { return select(0.0, 1.0, v > 0.0); }
+    if (ACT == 1u) { return select(P.slope, 1.0, v > 0.0); }
+    if (ACT == 2u) {
+        let cdf = 0.5 * (1.0 + erf_approx(v * 0.70710678));
+        let pdf = exp(-0.5 * v * v) * 0.3989423;
+        return cdf + v * pdf;
+    }
+    return select(0.0, 1.0 / 6.0, v > -3.0 && v < 3.0);
+}
+
+@compute @workgroup_size(64)
+fn activation_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wg, nwg, lid, WG);
+    if (i >= P.n) { return; }
+    out[i] = act_value(x[i]);
+}
+
+@compute @workgroup_size(64)
+fn activation_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = linear_index(wg, nwg, lid, WG);
+    if (i >= P.n) { return; }
+    out[i] = dy[i] * act_derivative(x[i]);
+}
