@@ -98,3 +98,10 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
     }
     Ok(na)
 }
+
+/// Every op trait, for `use gpu_style::backend::prelude::*`.
+pub mod prelude {
+    pub use super::{
+        ActivationOps, Backend, Conv1dOps, ElementwiseOps, LossOps, MatmulOps, OptimOps, ReduceOps, TensorMeta, TensorOps,
+    };
+}

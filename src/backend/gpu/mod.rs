@@ -222,9 +222,13 @@ impl GpuBackend {
         Ok(())
     }
 
-    /// Encodes and submits everything recorded so far, as one command buffer.
+    /// Encodes and submits everything recorded so far, as one command buffer. The recording lock
+    /// is held until the submit: an upload through `queue.write_buffer` (which runs before the
+    /// next submission's commands) must never slip between taking the commands and submitting
+    /// them, or it could be overwritten by older commands on a reused buffer.
     fn submit_pending(&self) -> Result<()> {
-        let cmds = std::mem::take(&mut *self.ctx.pending.lock().unwrap());
+        let mut pending = self.ctx.pending.lock().unwrap();
+        let cmds = std::mem::take(&mut *pending);
         if cmds.is_empty() {
             return Ok(());
         }
@@ -255,6 +259,7 @@ impl GpuBackend {
             }
         }
         self.ctx.queue.submit([enc.finish()]);
+        drop(pending);
         let oom_err = pollster::block_on(oom.pop());
         let val_err = pollster::block_on(validation.pop());
         if let Some(e) = oom_err {
@@ -281,9 +286,10 @@ impl GpuBackend {
         if bytes.is_empty() {
             return Ok(());
         }
-        let idle = self.ctx.pending.lock().unwrap().is_empty();
-        if idle {
-            // Runs at the start of the next submission, which is in order when nothing is queued.
+        let mut pending = self.ctx.pending.lock().unwrap();
+        if pending.is_empty() {
+            // Runs at the start of the next submission, which is in order when nothing is queued
+            // (the lock keeps another thread from queueing before this write is staged).
             self.ctx.queue.write_buffer(dst, 0, bytes);
             return Ok(());
         }
@@ -300,7 +306,8 @@ impl GpuBackend {
             .map_err(|e| Error::Gpu { context: "staging an upload".into(), detail: e.to_string() })?
             .copy_from_slice(bytes);
         staging.unmap();
-        self.record(Command::Copy { src: staging, dst: dst.clone(), size: bytes.len() as u64 })
+        pending.push(Command::Copy { src: staging, dst: dst.clone(), size: bytes.len() as u64 });
+        Ok(())
     }
 
     fn download(&self, t: &GpuTensor) -> Result<Vec<f32>> {

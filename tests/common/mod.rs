@@ -1,0 +1,48 @@
+//! Shared by the test binaries: one GPU backend per binary (pipelines compile once), random
+//! inputs, and comparisons with stated tolerances.
+#![allow(dead_code)]
+use std::sync::OnceLock;
+
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::backend::TensorOps;
+use gpu_style::rng::Rng;
+
+/// The GPU every test runs on. There is no silent skip: without a Vulkan adapter the tests fail
+/// with the install hint, as CI must.
+pub fn gpu() -> &'static GpuBackend {
+    static GPU: OnceLock<GpuBackend> = OnceLock::new();
+    GPU.get_or_init(|| match GpuBackend::new(&GpuOptions::default()) {
+        Ok(g) => {
+            eprintln!("GPU tests run on: {}", g.device_name());
+            g
+        }
+        Err(e) => panic!("GPU tests need a Vulkan adapter: {e}"),
+    })
+}
+
+pub fn cpu() -> CpuBackend {
+    CpuBackend::new()
+}
+
+pub fn random(seed: u64, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+    Rng::new(seed).vec_uniform(n, lo, hi)
+}
+
+/// Asserts |a − b| ≤ atol + rtol·max(|a|, |b|) elementwise, naming the first bad index.
+#[track_caller]
+pub fn assert_close(what: &str, a: &[f32], b: &[f32], rtol: f32, atol: f32) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths differ");
+    let mut worst = (0usize, 0.0f32);
+    for (i, (&x, &y)) in a.iter().zip(b).enumerate() {
+        assert!(x.is_finite() == y.is_finite(), "{what}[{i}]: {x} vs {y}");
+        let err = (x - y).abs();
+        let tol = atol + rtol * x.abs().max(y.abs());
+        if err > tol {
+            panic!("{what}[{i}]: {x} vs {y} (|diff| {err:e} > tol {tol:e}), of {} values", a.len());
+        }
+        if err > worst.1 {
+            worst = (i, err);
+        }
+    }
+}

@@ -1,0 +1,60 @@
+//! End-to-end outputs compared with files in golden/. A golden file is only written by the
+//! explicit bless command `GOLDEN_BLESS=1 cargo test --release --test golden`; otherwise the test
+//! compares within the tolerance the file states.
+mod common;
+use common::{assert_close, cpu, gpu};
+use gpu_style::backend::Backend;
+use gpu_style::models::{ContactNet, ContactNetConfig};
+use gpu_style::motion::synth::gait_batch;
+use gpu_style::rng::Rng;
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Golden {
+    description: String,
+    /// |value − golden| must be ≤ atol + rtol·|golden|.
+    rtol: f32,
+    atol: f32,
+    shape: Vec<usize>,
+    values: Vec<f32>,
+}
+
+fn path(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden").join(name)
+}
+
+fn check_or_bless(name: &str, description: &str, shape: &[usize], values: &[f32], others: &[(&str, Vec<f32>)]) {
+    let p = path(name);
+    if std::env::var_os("GOLDEN_BLESS").is_some() {
+        let g = Golden { description: description.into(), rtol: 1e-4, atol: 1e-5, shape: shape.to_vec(), values: values.to_vec() };
+        std::fs::write(&p, serde_json::to_string_pretty(&g).unwrap()).unwrap();
+        eprintln!("blessed {}", p.display());
+    }
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", p.display()));
+    let g: Golden = serde_json::from_str(&text).unwrap();
+    assert_eq!(g.shape, shape, "{name}: shape");
+    assert_close(&format!("{name} (GPU)"), values, &g.values, g.rtol, g.atol);
+    for (who, v) in others {
+        assert_close(&format!("{name} ({who})"), v, &g.values, g.rtol, g.atol);
+    }
+}
+
+fn contact_net_output<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
+    let net = ContactNet::new(be, ContactNetConfig::tiny(), 7).unwrap();
+    let batch = gait_batch(&mut Rng::new(11), 2, 33);
+    let hip = be.from_slice(&batch.hip, &[2, 3, 33]).unwrap();
+    let (y, _) = net.forward(be, &hip).unwrap();
+    (vec![2, 2, 33], be.to_vec(&y).unwrap())
+}
+
+#[test]
+fn contact_net_tiny_forward_matches_golden() {
+    let (shape, g) = contact_net_output(gpu());
+    let (_, c) = contact_net_output(&cpu());
+    check_or_bless(
+        "contact_net_tiny_forward.json",
+        "ContactNetConfig::tiny() initialised with seed 7, forward on gait_batch(Rng::new(11), 2 windows, 33 frames); output contacts [2, 2, 33]",
+        &shape,
+        &g,
+        &[("CPU reference", c)],
+    );
+}

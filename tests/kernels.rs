@@ -1,0 +1,257 @@
+//! Every kernel, GPU against the CPU reference, forward and backward, on random inputs with
+//! awkward shapes (1, 7, 33, 257 and others that are no multiple of any tile or workgroup size).
+//! Tolerance: |gpu − cpu| ≤ 1e-5 + 1e-4·|value| unless a case states otherwise (sums over
+//! thousands of terms are reassociated differently, so reductions get an absolute 1e-4).
+mod common;
+use common::{assert_close, cpu, gpu, random};
+use gpu_style::backend::{Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose};
+
+const RTOL: f32 = 1e-4;
+const ATOL: f32 = 1e-5;
+
+fn t<B: Backend>(be: &B, seed: u64, shape: &[usize]) -> B::Tensor {
+    let n = shape.iter().product();
+    be.from_slice(&random(seed, n, -1.0, 1.0), shape).unwrap()
+}
+
+fn read<B: Backend>(be: &B, x: &B::Tensor) -> Vec<f32> {
+    be.to_vec(x).unwrap()
+}
+
+/// Runs the same case on both backends and compares every output.
+fn compare(name: &str, gpu_out: Vec<Vec<f32>>, cpu_out: Vec<Vec<f32>>, rtol: f32, atol: f32) {
+    assert_eq!(gpu_out.len(), cpu_out.len());
+    for (i, (g, c)) in gpu_out.iter().zip(&cpu_out).enumerate() {
+        assert_close(&format!("{name} output {i}"), g, c, rtol, atol);
+    }
+}
+
+#[test]
+fn adapter_is_vulkan_and_printed() {
+    let g = gpu();
+    println!("adapter that ran the tests: {}", gpu_style::backend::gpu::device::describe(g.adapter_info()));
+    assert_eq!(g.adapter_info().backend, wgpu::Backend::Vulkan);
+}
+
+fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[usize], tb: Transpose, bias_n: Option<usize>) -> Vec<Vec<f32>> {
+    let a = t(be, 1, a_shape);
+    let b = t(be, 2, b_shape);
+    let bias = bias_n.map(|n| t(be, 3, &[n]));
+    let c = be.matmul(&a, ta, &b, tb, bias.as_ref()).unwrap();
+    // accumulate onto a non-zero C to check the += path
+    let acc = t(be, 4, c.shape());
+    be.matmul_accumulate(&a, ta, &b, tb, &acc).unwrap();
+    vec![read(be, &c), read(be, &acc)]
+}
+
+#[test]
+fn matmul_all_transposes_awkward_shapes() {
+    use Transpose::*;
+    for &(m, k, n) in &[(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33)] {
+        for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+            let a_shape = if ta == No { [m, k] } else { [k, m] };
+            let b_shape = if tb == No { [k, n] } else { [n, k] };
+            let name = format!("matmul m{m} k{k} n{n} {ta:?}{tb:?}");
+            compare(&name, matmul_case(gpu(), &a_shape, ta, &b_shape, tb, Some(n)), matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
+        }
+    }
+}
+
+#[test]
+fn matmul_batched_and_broadcast() {
+    use Transpose::*;
+    // batched B
+    compare("batched", matmul_case(gpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), matmul_case(&cpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), RTOL, ATOL);
+    // a 2-D weight shared by the batch, transposed
+    compare("broadcast", matmul_case(gpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
+}
+
+fn matmul_sum_batch_case<B: Backend>(be: &B) -> Vec<Vec<f32>> {
+    // dW = Σ_b X_bᵀ·dY_b into a 2-D C
+    let x = t(be, 5, &[4, 33, 7]);
+    let dy = t(be, 6, &[4, 33, 5]);
+    let dw = t(be, 7, &[7, 5]);
+    be.matmul_accumulate(&x, Transpose::Yes, &dy, Transpose::No, &dw).unwrap();
+    vec![read(be, &dw)]
+}
+
+#[test]
+fn matmul_accumulate_sums_over_batch() {
+    compare("sum over batch", matmul_sum_batch_case(gpu()), matmul_sum_batch_case(&cpu()), RTOL, ATOL);
+}
+
+fn elementwise_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
+    let a = t(be, 10, &[n]);
+    let b = t(be, 11, &[n]);
+    let dy = t(be, 12, &[n]);
+    let add = be.add_scaled(&a, &b, 0.1).unwrap();
+    let (da, db) = be.add_scaled_backward(&dy, 0.1).unwrap();
+    let mul = be.mul(&a, &b).unwrap();
+    let (ma, mb) = be.mul_backward(&a, &b, &dy).unwrap();
+    let sc = be.scale(&a, -2.5).unwrap();
+    let acc = t(be, 13, &[n]);
+    be.accumulate(&acc, &b, 0.5).unwrap();
+    let filled = be.zeros(&[n]).unwrap();
+    be.fill(&filled, 3.25).unwrap();
+    [add, da, db, mul, ma, mb, sc, acc, filled].iter().map(|x| read(be, x)).collect()
+}
+
+#[test]
+fn elementwise_forward_and_backward() {
+    // 4_200_001 needs more than 65535 workgroups of 64, so it checks the 2-D grid wrap.
+    for n in [1, 7, 33, 257, 70_001, 4_200_001] {
+        compare(&format!("elementwise n{n}"), elementwise_case(gpu(), n), elementwise_case(&cpu(), n), RTOL, ATOL);
+    }
+}
+
+fn activation_case<B: Backend>(be: &B, act: Activation) -> Vec<Vec<f32>> {
+    let mut xs = random(20, 257, -5.0, 5.0);
+    xs.extend([-3.5, -3.0, -2.999, 0.0, 1e-4, -1e-4, 2.999, 3.0, 3.5, 8.0, -8.0]);
+    let n = xs.len();
+    let x = be.from_slice(&xs, &[n]).unwrap();
+    let dy = t(be, 21, &[n]);
+    let y = be.activation(act, &x).unwrap();
+    let dx = be.activation_backward(act, &x, &dy).unwrap();
+    vec![read(be, &y), read(be, &dx)]
+}
+
+#[test]
+fn activations_forward_and_backward() {
+    for act in [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid] {
+        compare(&format!("{act:?}"), activation_case(gpu(), act), activation_case(&cpu(), act), RTOL, ATOL);
+    }
+}
+
+fn conv_case<B: Backend>(be: &B, b: usize, cin: usize, cout: usize, time: usize, k: usize, spec: Conv1dSpec) -> Vec<Vec<f32>> {
+    let x = t(be, 30, &[b, cin, time]);
+    let w = t(be, 31, &[cout, cin, k]);
+    let bias = t(be, 32, &[cout]);
+    let y = be.conv1d(&x, &w, Some(&bias), spec).unwrap();
+    let y_nobias = be.conv1d(&x, &w, None, spec).unwrap();
+    let dy = t(be, 33, &[b, cout, time]);
+    let dw = t(be, 34, &[cout, cin, k]); // non-zero: backward must add into it
+    let db = t(be, 35, &[cout]);
+    let dx = be.conv1d_backward(&x, &w, &dy, spec, &dw, Some(&db)).unwrap();
+    vec![read(be, &y), read(be, &y_nobias), read(be, &dx), read(be, &dw), read(be, &db)]
+}
+
+#[test]
+fn conv1d_forward_and_backward() {
+    let zero = |d| Conv1dSpec { padding: Padding::Zero, dilation: d };
+    let reflect = |d| Conv1dSpec { padding: Padding::Reflect, dilation: d };
+    let cases = [
+        (1, 1, 1, 1, 1, zero(1)),
+        (1, 1, 1, 1, 3, zero(1)),
+        (2, 3, 5, 7, 3, reflect(1)),
+        (3, 7, 4, 33, 5, zero(2)),
+        (2, 5, 3, 33, 11, reflect(1)),
+        (1, 2, 3, 257, 5, reflect(3)),
+        (2, 3, 32, 60, 11, reflect(1)),
+        (1, 4, 2, 12, 7, reflect(1)),
+    ];
+    for (b, cin, cout, time, k, spec) in cases {
+        let name = format!("conv1d b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
+        compare(&name, conv_case(gpu(), b, cin, cout, time, k, spec), conv_case(&cpu(), b, cin, cout, time, k, spec), RTOL, 1e-4);
+    }
+}
+
+fn reduce_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
+    let x = t(be, 40, &[n]);
+    let s = be.sum(&x).unwrap();
+    let m = be.mean(&x).unwrap();
+    let g = be.broadcast_scalar(&s, &[n], 0.5).unwrap();
+    vec![read(be, &s), read(be, &m), read(be, &g)]
+}
+
+fn reduce_axes_case<B: Backend>(be: &B, outer: usize, mid: usize, inner: usize) -> Vec<Vec<f32>> {
+    let x = t(be, 41, &[outer, mid, inner]);
+    let out = be.zeros(&[mid]).unwrap();
+    be.sum_outer_inner(&x, outer, mid, inner, &out, false).unwrap();
+    let acc = t(be, 42, &[mid]);
+    be.sum_outer_inner(&x, outer, mid, inner, &acc, true).unwrap();
+    vec![read(be, &out), read(be, &acc)]
+}
+
+#[test]
+fn reductions_and_their_backward() {
+    for n in [1, 7, 33, 257, 5000, 100_003] {
+        compare(&format!("sum n{n}"), reduce_case(gpu(), n), reduce_case(&cpu(), n), 1e-4, 1e-3);
+    }
+    for (o, m, i) in [(1, 1, 1), (7, 33, 1), (3, 5, 257), (33, 1, 7)] {
+        compare(&format!("sum_outer_inner {o}x{m}x{i}"), reduce_axes_case(gpu(), o, m, i), reduce_axes_case(&cpu(), o, m, i), 1e-4, 1e-4);
+    }
+}
+
+fn loss_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
+    let p = be.from_slice(&random(50, n, 0.02, 0.98), &[n]).unwrap();
+    let labels: Vec<f32> = random(51, n, 0.0, 1.0).iter().map(|v| (*v > 0.5) as u8 as f32).collect();
+    let tgt = be.from_slice(&labels, &[n]).unwrap();
+    let soft = t(be, 52, &[n]);
+    let out = [
+        be.mse(&p, &soft).unwrap(),
+        be.mse_backward(&p, &soft, 0.7).unwrap(),
+        be.bce(&p, &tgt).unwrap(),
+        be.bce_backward(&p, &tgt, 0.7).unwrap(),
+    ];
+    out.iter().map(|x| read(be, x)).collect()
+}
+
+#[test]
+fn losses_forward_and_backward() {
+    for n in [1, 7, 257, 3001] {
+        compare(&format!("loss n{n}"), loss_case(gpu(), n), loss_case(&cpu(), n), 1e-4, 1e-5);
+    }
+}
+
+fn bce_edge_case<B: Backend>(be: &B) -> Vec<Vec<f32>> {
+    // p of exactly 0 and 1: the log clamp keeps the loss finite, as PyTorch's BCELoss does
+    let p = be.from_slice(&[0.0, 1.0, 0.0, 1.0], &[4]).unwrap();
+    let tgt = be.from_slice(&[0.0, 1.0, 1.0, 0.0], &[4]).unwrap();
+    vec![read(be, &be.bce(&p, &tgt).unwrap())]
+}
+
+#[test]
+fn bce_is_finite_at_saturation() {
+    let g = bce_edge_case(gpu());
+    compare("bce edge", g.clone(), bce_edge_case(&cpu()), 1e-5, 1e-5);
+    assert!((g[0][0] - 50.0).abs() < 1e-3, "two clamped terms of 100 over 4: {}", g[0][0]);
+}
+
+fn adamw_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
+    let p = t(be, 60, &[n]);
+    let m = be.zeros(&[n]).unwrap();
+    let v = be.zeros(&[n]).unwrap();
+    for step in 1..=3 {
+        let g = t(be, 60 + step, &[n]);
+        let h = AdamWHyper::at_step(1e-2, 1e-2, 0.9, 0.999, 1e-8, step);
+        be.adamw_step(&p, &g, &m, &v, &h).unwrap();
+    }
+    vec![read(be, &p), read(be, &m), read(be, &v)]
+}
+
+#[test]
+fn adamw_three_steps() {
+    for n in [1, 33, 257] {
+        compare(&format!("adamw n{n}"), adamw_case(gpu(), n), adamw_case(&cpu(), n), 1e-4, 1e-6);
+    }
+}
+
+fn clip_case<B: Backend>(be: &B, max_norm: f32) -> Vec<Vec<f32>> {
+    let a = t(be, 70, &[7, 33]);
+    let b = t(be, 71, &[257]);
+    let c = t(be, 72, &[1]);
+    let nc = be.clip_grad_norm(&[&a, &b, &c], max_norm).unwrap();
+    vec![read(be, &nc), read(be, &a), read(be, &b), read(be, &c)]
+}
+
+#[test]
+fn grad_clip_by_global_norm() {
+    for max_norm in [0.5, 1e6] {
+        let g = clip_case(gpu(), max_norm);
+        compare(&format!("clip {max_norm}"), g.clone(), clip_case(&cpu(), max_norm), 1e-4, 1e-5);
+        // the clipped norm is max_norm when clipping happened, else unchanged
+        let total: f32 = g[1..].iter().flatten().map(|x| x * x).sum::<f32>().sqrt();
+        let expected = g[0][0].min(max_norm);
+        assert!((total - expected).abs() < 1e-3 * expected.max(1.0), "norm after clip {total}, expected {expected}");
+    }
+}
