@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The main job on the embedded default: installs what is missing, builds, and trains and
+# evaluates the contact net on the built-in synthetic gait set on the best Vulkan adapter.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/install-deps.sh
+if ! command -v cargo >/dev/null 2>&1; then
+  echo "run-demo.sh: cargo not found; install Rust (https://rustup.rs), then rerun" >&2
+  exit 1
+fi
+cargo build --release --locked
+exec ./target/release/gpu-style demo "$@"
