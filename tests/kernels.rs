@@ -3,7 +3,7 @@
 //! Tolerance: |gpu − cpu| ≤ 1e-5 + 1e-4·|value| unless a case states otherwise (sums over
 //! thousands of terms are reassociated differently, so reductions get an absolute 1e-4).
 mod common;
-use common::{assert_close, cpu, gpu, random};
+use common::{assert_close, cpu, gpu, gpu_simple_kernels, random};
 use gpu_style::backend::{Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose};
 
 const RTOL: f32 = 1e-4;
@@ -47,13 +47,18 @@ fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[
 #[test]
 fn matmul_all_transposes_awkward_shapes() {
     use Transpose::*;
-    for &(m, k, n) in &[(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33)] {
+    // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4
+    // kernel's 32×128 workgroup tile take the vec4 kernel
+    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36)];
+    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels())] {
+    for &(m, k, n) in &shapes {
         for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
             let a_shape = if ta == No { [m, k] } else { [k, m] };
             let b_shape = if tb == No { [k, n] } else { [n, k] };
-            let name = format!("matmul m{m} k{k} n{n} {ta:?}{tb:?}");
-            compare(&name, matmul_case(gpu(), &a_shape, ta, &b_shape, tb, Some(n)), matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
+            let name = format!("matmul ({label} kernels) m{m} k{k} n{n} {ta:?}{tb:?}");
+            compare(&name, matmul_case(be, &a_shape, ta, &b_shape, tb, Some(n)), matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
         }
+    }
     }
 }
 
@@ -62,22 +67,27 @@ fn matmul_batched_and_broadcast() {
     use Transpose::*;
     // batched B
     compare("batched", matmul_case(gpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), matmul_case(&cpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), RTOL, ATOL);
+    compare("batched vec4", matmul_case(gpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None), matmul_case(&cpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None), RTOL, ATOL);
+    // a 2-D A shared by a batched B
+    compare("shared A", matmul_case(gpu(), &[12, 8], No, &[3, 8, 20], No, None), matmul_case(&cpu(), &[12, 8], No, &[3, 8, 20], No, None), RTOL, ATOL);
+    compare("shared A scalar", matmul_case(gpu(), &[7, 5], No, &[3, 5, 9], No, None), matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None), RTOL, ATOL);
     // a 2-D weight shared by the batch, transposed
     compare("broadcast", matmul_case(gpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
 }
 
-fn matmul_sum_batch_case<B: Backend>(be: &B) -> Vec<Vec<f32>> {
+fn matmul_sum_batch_case<B: Backend>(be: &B, rows: usize, cols_in: usize, cols_out: usize) -> Vec<Vec<f32>> {
     // dW = Σ_b X_bᵀ·dY_b into a 2-D C
-    let x = t(be, 5, &[4, 33, 7]);
-    let dy = t(be, 6, &[4, 33, 5]);
-    let dw = t(be, 7, &[7, 5]);
+    let x = t(be, 5, &[4, rows, cols_in]);
+    let dy = t(be, 6, &[4, rows, cols_out]);
+    let dw = t(be, 7, &[cols_in, cols_out]);
     be.matmul_accumulate(&x, Transpose::Yes, &dy, Transpose::No, &dw).unwrap();
     vec![read(be, &dw)]
 }
 
 #[test]
 fn matmul_accumulate_sums_over_batch() {
-    compare("sum over batch", matmul_sum_batch_case(gpu()), matmul_sum_batch_case(&cpu()), RTOL, ATOL);
+    compare("sum over batch", matmul_sum_batch_case(gpu(), 33, 7, 5), matmul_sum_batch_case(&cpu(), 33, 7, 5), RTOL, ATOL);
+    compare("sum over batch vec4", matmul_sum_batch_case(gpu(), 12, 8, 20), matmul_sum_batch_case(&cpu(), 12, 8, 20), RTOL, ATOL);
 }
 
 fn elementwise_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
@@ -148,10 +158,14 @@ fn conv1d_forward_and_backward() {
         (1, 2, 3, 257, 5, reflect(3)),
         (2, 3, 32, 60, 11, reflect(1)),
         (1, 4, 2, 12, 7, reflect(1)),
+        (2, 4, 8, 30, 5, reflect(1)), // every lowered matmul aligned: the vec4 kernel throughout
+        (2, 32, 32, 60, 5, reflect(1)), // f_δ's residual layers
     ];
-    for (b, cin, cout, time, k, spec) in cases {
-        let name = format!("conv1d b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
-        compare(&name, conv_case(gpu(), b, cin, cout, time, k, spec), conv_case(&cpu(), b, cin, cout, time, k, spec), RTOL, 1e-4);
+    for (label, be) in [("as matmul", gpu()), ("direct", gpu_simple_kernels())] {
+        for (b, cin, cout, time, k, spec) in cases {
+            let name = format!("conv1d ({label}) b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
+            compare(&name, conv_case(be, b, cin, cout, time, k, spec), conv_case(&cpu(), b, cin, cout, time, k, spec), RTOL, 1e-4);
+        }
     }
 }
 

@@ -112,3 +112,54 @@ fn conv1d_backward_weight(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
     }
     out[idx] = out[idx] + acc;
 }
+
+// The lowering to matmul used wherever the column buffer fits (ops/conv1d.rs):
+// cols[c·K + k, b·T + t] = x[b, c, src(t + off_k)], so that with dy' = dy as [Cout, B·T],
+// y' = W·cols, dW += dy'·colsᵀ and dcols = Wᵀ·dy' are matmuls with B·T columns.
+@compute @workgroup_size(64)
+fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    let bt_len = P.batch * P.time;
+    if (idx >= bt_len * P.c_in * P.kernel) { return; }
+    let bt = idx % bt_len;
+    let ck = idx / bt_len;
+    let t = bt % P.time;
+    let bi = bt / P.time;
+    let c = ck / P.kernel;
+    let k = ck % P.kernel;
+    let s = source_frame(i32(t) + tap_offset(k));
+    var v = 0.0;
+    if (s >= 0) { v = x[(bi * P.c_in + c) * P.time + u32(s)]; }
+    out[idx] = v;
+}
+
+// Backward of im2col (dcols in dy): dx[b, c, s] = Σ_k Σ_{t : src(t + off_k) = s} dcols[c·K + k, b·T + t],
+// gathered over the same candidate positions as conv1d_backward_input.
+@compute @workgroup_size(64)
+fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in * P.time) { return; }
+    let s = i32(idx % P.time);
+    let c = (idx / P.time) % P.c_in;
+    let bi = idx / (P.time * P.c_in);
+    let t_len = i32(P.time);
+    let bt_len = P.batch * P.time;
+    var acc = 0.0;
+    for (var k = 0u; k < P.kernel; k++) {
+        let off = tap_offset(k);
+        let row = (c * P.kernel + k) * bt_len + bi * P.time;
+        var t = s - off;
+        if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+        if (P.padding == 1u) {
+            if (s > 0) {
+                t = -s - off;
+                if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+            }
+            if (s < t_len - 1) {
+                t = 2 * (t_len - 1) - s - off;
+                if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+            }
+        }
+    }
+    out[idx] = acc;
+}

@@ -9,7 +9,7 @@ struct Params {
     m: u32,
     n: u32,
     k: u32,
-    flags: u32, // 1: add bias, 2: add into C, 4: sum all batch items into one C
+    flags: u32, // 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row
     a_row_stride: u32,
     a_col_stride: u32,
     b_row_stride: u32,
@@ -70,9 +70,10 @@ fn matmul(@builtin(global_invocation_id) gid: vec3<u32>) {
             if (col >= P.n) { break; }
             let idx = c_base + r * P.n + col;
             var v = acc[i][j];
-            if ((P.flags & 1u) != 0u) { v += bias[col]; }
+            if ((P.flags & 1u) != 0u) { v += bias[select(col, r, (P.flags & 8u) != 0u)]; }
             if ((P.flags & 2u) != 0u) { v += c[idx]; }
             c[idx] = v;
         }
     }
 }
+

@@ -4,7 +4,7 @@
 use std::sync::OnceLock;
 
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice};
 use gpu_style::backend::TensorOps;
 use gpu_style::rng::Rng;
 
@@ -18,6 +18,16 @@ pub fn gpu() -> &'static GpuBackend {
             g
         }
         Err(e) => panic!("GPU tests need a Vulkan adapter: {e}"),
+    })
+}
+
+/// The same adapter with the simple kernel variants (scalar matmul, direct conv), so that those
+/// paths stay tested although the default choice rarely takes them.
+pub fn gpu_simple_kernels() -> &'static GpuBackend {
+    static GPU: OnceLock<GpuBackend> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let kernels = KernelChoice { matmul_vec4: false, conv_as_matmul: false };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }
 

@@ -17,7 +17,7 @@ fn matmul_into(a: &[f32], a_shape: &[usize], ta: Transpose, b: &[f32], b_shape: 
     let a_cols = a_shape[a_shape.len() - 1];
     let b_cols = b_shape[b_shape.len() - 1];
     for bi in 0..d.batch {
-        let a_off = bi * d.m * d.k;
+        let a_off = if d.a_broadcast { 0 } else { bi * d.m * d.k };
         let b_off = if d.b_broadcast { 0 } else { bi * d.k * d.n };
         let c_off = if sum_batch { 0 } else { bi * d.m * d.n };
         for i in 0..d.m {
@@ -44,7 +44,7 @@ impl MatmulOps for CpuBackend {
             }
         }
         matmul_into(&a.read(), a.shape(), ta, &b.read(), b.shape(), tb, &d, &mut c, false);
-        Ok(self.tensor(c, &matmul_out_shape(a.shape(), &d)))
+        Ok(self.tensor(c, &matmul_out_shape(a.shape(), b.shape(), &d)))
     }
 
     fn matmul_accumulate(&self, a: &CpuTensor, ta: Transpose, b: &CpuTensor, tb: Transpose, c: &CpuTensor) -> Result<()> {

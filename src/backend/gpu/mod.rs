@@ -54,6 +54,30 @@ pub struct GpuOptions {
     pub device: Option<String>,
     /// Skip the on-disk Vulkan pipeline cache (for measuring cold starts).
     pub no_disk_cache: bool,
+    /// Kernel variants; None picks them for the adapter (see [`KernelChoice::for_adapter`]).
+    pub kernels: Option<KernelChoice>,
+}
+
+/// Which kernel variant runs each op family. Every variant is tested against the CPU reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct KernelChoice {
+    /// Use the vec4 register-blocked matmul (wgsl/matmul_vec4.wgsl) where sizes allow it.
+    pub matmul_vec4: bool,
+    /// Lower conv1d to im2col + matmul (else the direct kernels of wgsl/conv1d.wgsl).
+    pub conv_as_matmul: bool,
+}
+
+impl KernelChoice {
+    /// The variants measured fastest on this kind of adapter. On lavapipe (CPU type) the vec4
+    /// matmul is about 2× the scalar one and conv-as-matmul about 3.4× the direct conv at f_δ's
+    /// shapes; on discrete GPUs the same choice holds until workgroup-memory variants land.
+    /// GPU_STYLE_SCALAR_MATMUL=1 and GPU_STYLE_DIRECT_CONV=1 override.
+    pub fn for_adapter(_info: &wgpu::AdapterInfo) -> Self {
+        KernelChoice {
+            matmul_vec4: std::env::var_os("GPU_STYLE_SCALAR_MATMUL").is_none(),
+            conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
+        }
+    }
 }
 
 struct Context {
@@ -70,6 +94,7 @@ struct Context {
     placeholder: wgpu::Buffer,
     /// Submit after every op, so that an error names the exact kernel (GPU_STYLE_SYNC=1).
     sync_each_op: bool,
+    kernels: KernelChoice,
 }
 
 /// A handle to the GPU runtime; cheap to clone, shareable across threads.
@@ -118,6 +143,7 @@ impl GpuBackend {
             mapped_at_creation: false,
         });
         let sync_each_op = std::env::var_os("GPU_STYLE_SYNC").is_some();
+        let kernels = opts.kernels.unwrap_or_else(|| KernelChoice::for_adapter(&info));
         Ok(GpuBackend {
             ctx: Arc::new(Context {
                 device,
@@ -130,6 +156,7 @@ impl GpuBackend {
                 uniforms: Mutex::default(),
                 placeholder,
                 sync_each_op,
+                kernels,
             }),
         })
     }
@@ -139,6 +166,9 @@ impl GpuBackend {
     }
     pub fn limits(&self) -> &wgpu::Limits {
         &self.ctx.limits
+    }
+    pub fn kernels(&self) -> KernelChoice {
+        self.ctx.kernels
     }
     pub fn is_cpu_adapter(&self) -> bool {
         self.ctx.info.device_type == wgpu::DeviceType::Cpu

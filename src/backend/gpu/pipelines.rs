@@ -17,8 +17,10 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("adamw", include_str!("../../../wgsl/adamw.wgsl")),
     ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
+    ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
+    ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
     ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
 ];
 
@@ -114,10 +116,16 @@ impl PipelineCache {
         }
         let src = shader_source(family).ok_or_else(|| Error::Invalid(format!("unknown kernel family '{family}'")))?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(family),
-            source: wgpu::ShaderSource::Wgsl(src.into()),
-        });
+        let desc = wgpu::ShaderModuleDescriptor { label: Some(family), source: wgpu::ShaderSource::Wgsl(src.into()) };
+        // Our kernels guard or clamp every index themselves, and launchers check shapes before
+        // recording, so naga's own bounds checks are off by default: they cost about 30% of
+        // matmul throughput on lavapipe. GPU_STYLE_BOUNDS_CHECKS=1 turns them back on.
+        let module = if std::env::var_os("GPU_STYLE_BOUNDS_CHECKS").is_some() {
+            self.device.create_shader_module(desc)
+        } else {
+            // SAFETY: see above; every kernel is tested against the CPU reference on awkward shapes.
+            unsafe { self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
+        };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu { context: format!("compiling wgsl/{family}.wgsl"), detail: e.to_string() });
         }

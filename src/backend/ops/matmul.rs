@@ -16,13 +16,16 @@ pub struct MatmulDims {
     pub m: usize,
     pub n: usize,
     pub k: usize,
+    /// Whether A is shared by every batch item (a 2-D A against a 3-D B).
+    pub a_broadcast: bool,
     /// Whether B is shared by every batch item (a 2-D weight against a 3-D input).
     pub b_broadcast: bool,
 }
 
 pub trait MatmulOps: TensorOps {
     /// `C = op(A)·op(B) (+ bias)`. A is [M,K] or [batch,M,K] (before its transpose), B is [K,N]
-    /// or [batch,K,N]; a 2-D B is shared across the batch. bias has N elements, added per row.
+    /// or [batch,K,N]; a 2-D operand is shared across the other's batch. bias has N elements,
+    /// added to every row.
     fn matmul(
         &self,
         a: &Self::Tensor,
@@ -57,9 +60,12 @@ pub fn matmul_dims(op: &'static str, a: &[usize], ta: Transpose, b: &[usize], tb
         3 => (b[0], b[1], b[2], false),
         _ => return Err(bad("B must be 2-D or 3-D")),
     };
-    if !b_broadcast && batch_b != batch_a {
+    let a_broadcast = a.len() == 2 && b.len() == 3;
+    let b_broadcast = b_broadcast && a.len() == 3;
+    if a.len() == 3 && b.len() == 3 && batch_b != batch_a {
         return Err(bad("batch sizes differ"));
     }
+    let batch = batch_a.max(batch_b);
     let (m, ka) = if ta == Transpose::Yes { (ac, ar) } else { (ar, ac) };
     let (kb, n) = if tb == Transpose::Yes { (bc, br) } else { (br, bc) };
     if ka != kb {
@@ -68,12 +74,12 @@ pub fn matmul_dims(op: &'static str, a: &[usize], ta: Transpose, b: &[usize], tb
     if m == 0 || n == 0 || ka == 0 {
         return Err(bad("empty matrix"));
     }
-    Ok(MatmulDims { batch: batch_a, m, n, k: ka, b_broadcast })
+    Ok(MatmulDims { batch, m, n, k: ka, a_broadcast, b_broadcast })
 }
 
 /// Shape of the output of [`MatmulOps::matmul`].
-pub fn matmul_out_shape(a: &[usize], d: &MatmulDims) -> Vec<usize> {
-    if a.len() == 3 { vec![d.batch, d.m, d.n] } else { vec![d.m, d.n] }
+pub fn matmul_out_shape(a: &[usize], b: &[usize], d: &MatmulDims) -> Vec<usize> {
+    if a.len() == 3 || b.len() == 3 { vec![d.batch, d.m, d.n] } else { vec![d.m, d.n] }
 }
 
 /// Checks C for [`MatmulOps::matmul_accumulate`]; returns whether C sums over the batch.

@@ -1,12 +1,29 @@
-//! Launcher for wgsl/conv1d.wgsl. The bias gradient is a reduction over batch and time.
+//! Launcher for wgsl/conv1d.wgsl. Convolutions are lowered to matmul through a column buffer
+//! (im2col) wherever that buffer fits one storage binding: the matmul kernels run several times
+//! faster than the direct kernels (measured on lavapipe: 0.44 GFLOP/s direct at f_δ's shapes).
+//! The direct kernels remain for inputs too large to lower. The bias gradient is a reduction over
+//! batch and time.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims};
-use crate::backend::{expect_shape, Conv1dOps, Conv1dSpec, ReduceOps, TensorMeta};
+use super::layout::swap01;
+use super::matmul::matmul_row_bias;
+use crate::backend::{expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose};
 use crate::error::Result;
 
 fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> [u32; 8] {
     [d.batch as u32, d.c_in as u32, d.c_out as u32, d.time as u32, d.kernel as u32, spec.dilation as u32, spec.padding.kernel_id(), has_bias as u32]
+}
+
+/// The column buffer [Cin·K, B·T] when it fits one binding, else None (use the direct kernels).
+fn im2col(be: &GpuBackend, x: &GpuTensor, d: &Conv1dDims, spec: Conv1dSpec) -> Result<Option<GpuTensor>> {
+    let n = d.batch * d.time * d.c_in * d.kernel;
+    if (n * 4) as u64 > be.limits().max_storage_buffer_binding_size as u64 || !be.kernels().conv_as_matmul {
+        return Ok(None);
+    }
+    let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
+    be.launch(&KernelId::new("conv1d", "im2col"), &params(d, spec, false), &[(1, x.buffer()), (5, cols.buffer())], grid_1d(n, 64))?;
+    Ok(Some(cols))
 }
 
 impl Conv1dOps for GpuBackend {
@@ -14,6 +31,11 @@ impl Conv1dOps for GpuBackend {
         let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
         if let Some(b) = bias {
             expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
+        }
+        if let Some(cols) = im2col(self, x, &d, spec)? {
+            let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
+            let y = matmul_row_bias(self, &w2, Transpose::No, &cols, Transpose::No, bias)?;
+            return swap01(self, &self.reshape(&y, &[d.c_out, d.batch, d.time])?);
         }
         let y = self.empty(&[d.batch, d.c_out, d.time], "conv1d output")?;
         let bias_buf = bias.map_or(self.placeholder(), |b| b.buffer());
@@ -31,6 +53,21 @@ impl Conv1dOps for GpuBackend {
         expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
         expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
         let p = params(&d, spec, false);
+        if let Some(db) = dbias {
+            expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
+            self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
+        }
+        if let Some(cols) = im2col(self, x, &d, spec)? {
+            let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
+            let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
+            let dy2 = swap01(self, dy)?;
+            let dy2 = self.reshape(&dy2, &[d.c_out, d.batch * d.time])?;
+            self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
+            let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
+            let dx = self.empty(x.shape(), "conv1d dx")?;
+            self.launch(&KernelId::new("conv1d", "col2im"), &p, &[(4, dcols.buffer()), (5, dx.buffer())], grid_1d(d.batch * d.c_in * d.time, 64))?;
+            return Ok(dx);
+        }
         let dx = self.empty(x.shape(), "conv1d dx")?;
         self.launch(
             &KernelId::new("conv1d", "conv1d_backward_input"),
@@ -44,10 +81,6 @@ impl Conv1dOps for GpuBackend {
             &[(1, x.buffer()), (4, dy.buffer()), (5, dw.buffer())],
             grid_1d(d.c_out * d.c_in * d.kernel, 64),
         )?;
-        if let Some(db) = dbias {
-            expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
-            self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
-        }
         Ok(dx)
     }
 }

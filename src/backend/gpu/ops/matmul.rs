@@ -12,17 +12,42 @@ const WG_SIDE: u32 = 8;
 const FLAG_BIAS: u32 = 1;
 const FLAG_ACCUMULATE: u32 = 2;
 const FLAG_SUM_BATCH: u32 = 4;
+const FLAG_ROW_BIAS: u32 = 8;
 
-fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+/// Whether the vec4 kernel (wgsl/matmul_vec4.wgsl) can run these sizes.
+fn vec4_ok(d: &MatmulDims, ta: Transpose) -> bool {
+    d.k % 4 == 0 && d.n % 4 == 0 && (ta == Transpose::No || d.m % 4 == 0)
+}
+
+fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    let a_batch = if d.a_broadcast { 0 } else { m * k / 4 };
+    let b_batch = if d.b_broadcast { 0 } else { k * n / 4 };
+    let params = [m, n, k, flags, a_batch, b_batch, m * n / 4, d.batch as u32];
+    let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
+    // 8×8 invocations of 4 rows × 16 columns
+    let groups = [n.div_ceil(128), m.div_ceil(32), z];
+    let id = KernelId::new("matmul_vec4", "matmul_vec4")
+        .with("TA", (ta == Transpose::Yes) as u8 as f64)
+        .with("TB", (tb == Transpose::Yes) as u8 as f64);
+    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    be.launch(&id, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
+}
+
+pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
+        return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
+    }
+    if vec4_ok(d, ta) && be.kernels().matmul_vec4 {
+        return record_vec4(be, d, ta, tb, a, b, bias, c, flags);
+    }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col].
     let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
     let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let a_batch = if d.a_broadcast { 0 } else { m * k };
     let b_batch = if d.b_broadcast { 0 } else { k * n };
-    if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
-        return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
-    }
-    let params = [m, n, k, flags, a_row, a_col, b_row, b_col, m * k, b_batch, m * n, d.batch as u32];
+    let params = [m, n, k, flags, a_row, a_col, b_row, b_col, a_batch, b_batch, m * n, d.batch as u32];
     let per_group = TILE * WG_SIDE;
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
     let groups = [n.div_ceil(per_group), m.div_ceil(per_group), z];
@@ -41,7 +66,7 @@ impl MatmulOps for GpuBackend {
         if let Some(bias) = bias {
             expect_shape("matmul", "bias", bias.shape(), &[d.n])?;
         }
-        let c = self.empty(&matmul_out_shape(a.shape(), &d), "matmul output")?;
+        let c = self.empty(&matmul_out_shape(a.shape(), b.shape(), &d), "matmul output")?;
         let flags = if bias.is_some() { FLAG_BIAS } else { 0 };
         record(self, &d, ta, tb, a, b, bias, &c, flags)?;
         Ok(c)
@@ -53,4 +78,17 @@ impl MatmulOps for GpuBackend {
         let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
         record(self, &d, ta, tb, a, b, None, c, flags)
     }
+}
+
+/// `C = op(A)·op(B) + bias[row]` for the convolution lowering: bias indexed by the row of C
+/// (an output channel) rather than by its column.
+pub(crate) fn matmul_row_bias(be: &GpuBackend, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, bias: Option<&GpuTensor>) -> Result<GpuTensor> {
+    let d = matmul_dims("conv1d (as matmul)", a.shape(), ta, b.shape(), tb)?;
+    if let Some(bias) = bias {
+        expect_shape("conv1d (as matmul)", "bias", bias.shape(), &[d.m])?;
+    }
+    let c = be.empty(&matmul_out_shape(a.shape(), b.shape(), &d), "conv1d output")?;
+    let flags = if bias.is_some() { FLAG_BIAS | FLAG_ROW_BIAS } else { 0 };
+    record(be, &d, ta, tb, a, b, bias, &c, flags)?;
+    Ok(c)
 }

@@ -3,6 +3,7 @@
 pub mod activation;
 pub mod conv1d;
 pub mod elementwise;
+pub mod layout;
 pub mod loss;
 pub mod matmul;
 pub mod optim;

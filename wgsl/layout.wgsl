@@ -1,0 +1,26 @@
+// Layout ops. swap01 exchanges the two leading axes of [A, B, C] → [B, A, C]; it is its own
+// backward (apply it again with A and B exchanged). Launcher: src/backend/gpu/ops/layout.rs.
+
+struct Params {
+    a: u32,
+    b: u32,
+    c: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(2) var<storage, read_write> y: array<f32>;
+
+const WG: u32 = 64u;
+
+// y[j, i, k] = x[i, j, k] for x of shape [a, b, c]
+@compute @workgroup_size(64)
+fn swap01(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.a * P.b * P.c) { return; }
+    let k = idx % P.c;
+    let i = (idx / P.c) % P.a; // output is [b, a, c]
+    let j = idx / (P.c * P.a);
+    y[idx] = x[(i * P.b + j) * P.c + k];
+}
