@@ -19,6 +19,11 @@ enum Command {
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
     Demo(cli::demo::DemoArgs),
+    /// Measure kernels, training and inference against the CPU reference and PyTorch.
+    Bench(cli::bench::BenchArgs),
+    /// Open the device and run f_δ once (used by `bench` to time process start).
+    #[command(hide = true)]
+    FirstDispatch,
 }
 
 fn main() {
@@ -26,6 +31,8 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Devices => cli::devices::run(),
         Command::Demo(args) => cli::demo::run(cli.device, args),
+        Command::Bench(args) => cli::bench::run(cli.device, args),
+        Command::FirstDispatch => cli::bench::first_dispatch(cli.device),
     };
     if let Err(e) = result {
         eprintln!("gpu-style: {e:#}");

@@ -46,14 +46,14 @@ fn act_derivative(v: f32) -> f32 {
 
 @compute @workgroup_size(64)
 fn activation_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    out[i] = act_value(x[i]);
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = act_value(x[i]);
+    }
 }
 
 @compute @workgroup_size(64)
 fn activation_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    out[i] = dy[i] * act_derivative(x[i]);
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = dy[i] * act_derivative(x[i]);
+    }
 }

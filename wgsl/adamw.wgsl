@@ -22,14 +22,14 @@ const WG: u32 = 64u;
 
 @compute @workgroup_size(64)
 fn adamw_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    let g = grad[i];
-    var p = param[i] * (1.0 - P.lr * P.weight_decay);
-    let mi = P.beta1 * m[i] + (1.0 - P.beta1) * g;
-    let vi = P.beta2 * v[i] + (1.0 - P.beta2) * g * g;
-    p -= (P.lr / P.bias_correction1) * mi / (sqrt(vi) / sqrt(P.bias_correction2) + P.eps);
-    m[i] = mi;
-    v[i] = vi;
-    param[i] = p;
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let g = grad[i];
+        var p = param[i] * (1.0 - P.lr * P.weight_decay);
+        let mi = P.beta1 * m[i] + (1.0 - P.beta1) * g;
+        let vi = P.beta2 * v[i] + (1.0 - P.beta2) * g * g;
+        p -= (P.lr / P.bias_correction1) * mi / (sqrt(vi) / sqrt(P.bias_correction2) + P.eps);
+        m[i] = mi;
+        v[i] = vi;
+        param[i] = p;
+    }
 }

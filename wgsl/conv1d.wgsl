@@ -116,50 +116,57 @@ fn conv1d_backward_weight(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_wor
 // The lowering to matmul used wherever the column buffer fits (ops/conv1d.rs):
 // cols[c·K + k, b·T + t] = x[b, c, src(t + off_k)], so that with dy' = dy as [Cout, B·T],
 // y' = W·cols, dW += dy'·colsᵀ and dcols = Wᵀ·dy' are matmuls with B·T columns.
-@compute @workgroup_size(64)
-fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let idx = linear_index(wg, nwg, lid, WG);
-    let bt_len = P.batch * P.time;
-    if (idx >= bt_len * P.c_in * P.kernel) { return; }
-    let bt = idx % bt_len;
-    let ck = idx / bt_len;
-    let t = bt % P.time;
-    let bi = bt / P.time;
-    let c = ck / P.kernel;
-    let k = ck % P.kernel;
-    let s = source_frame(i32(t) + tap_offset(k));
-    var v = 0.0;
-    if (s >= 0) { v = x[(bi * P.c_in + c) * P.time + u32(s)]; }
-    out[idx] = v;
-}
-
 // Backward of im2col (dcols in dy): dx[b, c, s] = Σ_k Σ_{t : src(t + off_k) = s} dcols[c·K + k, b·T + t],
-// gathered over the same candidate positions as conv1d_backward_input.
+// gathered over the same candidate positions as conv1d_backward_input. One invocation per
+// (channel, batch item), looping over frames.
 @compute @workgroup_size(64)
 fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let idx = linear_index(wg, nwg, lid, WG);
-    if (idx >= P.batch * P.c_in * P.time) { return; }
-    let s = i32(idx % P.time);
-    let c = (idx / P.time) % P.c_in;
-    let bi = idx / (P.time * P.c_in);
+    if (idx >= P.batch * P.c_in) { return; }
+    let bi = idx % P.batch;
+    let c = idx / P.batch;
     let t_len = i32(P.time);
     let bt_len = P.batch * P.time;
-    var acc = 0.0;
-    for (var k = 0u; k < P.kernel; k++) {
-        let off = tap_offset(k);
-        let row = (c * P.kernel + k) * bt_len + bi * P.time;
-        var t = s - off;
-        if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
-        if (P.padding == 1u) {
-            if (s > 0) {
-                t = -s - off;
-                if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
-            }
-            if (s < t_len - 1) {
-                t = 2 * (t_len - 1) - s - off;
-                if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+    let out_row = (bi * P.c_in + c) * P.time;
+    for (var su = 0u; su < P.time; su++) {
+        let s = i32(su);
+        var acc = 0.0;
+        for (var k = 0u; k < P.kernel; k++) {
+            let off = tap_offset(k);
+            let row = (c * P.kernel + k) * bt_len + bi * P.time;
+            var t = s - off;
+            if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+            if (P.padding == 1u) {
+                if (s > 0) {
+                    t = -s - off;
+                    if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+                }
+                if (s < t_len - 1) {
+                    t = 2 * (t_len - 1) - s - off;
+                    if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
+                }
             }
         }
+        out[out_row + su] = acc;
     }
-    out[idx] = acc;
+}
+
+// One invocation per (row c·K + k, batch item), looping over time: on CPU-type adapters integer
+// division per element costs more than the copy, so indices are split once per row.
+@compute @workgroup_size(64)
+fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in * P.kernel) { return; }
+    let bi = idx % P.batch;
+    let ck = idx / P.batch;
+    let c = ck / P.kernel;
+    let off = tap_offset(ck % P.kernel);
+    let x_row = (bi * P.c_in + c) * P.time;
+    let out_row = ck * P.batch * P.time + bi * P.time;
+    for (var t = 0u; t < P.time; t++) {
+        let s = source_frame(i32(t) + off);
+        var v = 0.0;
+        if (s >= 0) { v = x[x_row + u32(s)]; }
+        out[out_row + t] = v;
+    }
 }

@@ -20,57 +20,57 @@ const WG: u32 = 64u;
 // y = a + s·b (plain add with s = 1, residual add with the block's scale)
 @compute @workgroup_size(64)
 fn add_scaled(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = a[i] + P.s * b[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = a[i] + P.s * b[i];
+    }
 }
 
 // backward of add_scaled, with dy in a: y = dL/da = dy, y2 = dL/db = s·dy
 @compute @workgroup_size(64)
 fn add_scaled_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = a[i];
-    y2[i] = P.s * a[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = a[i];
+        y2[i] = P.s * a[i];
+    }
 }
 
 // y = a ⊙ b
 @compute @workgroup_size(64)
 fn mul(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = a[i] * b[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = a[i] * b[i];
+    }
 }
 
 // backward of mul, with dy in c: y = dL/da = dy ⊙ b, y2 = dL/db = dy ⊙ a
 @compute @workgroup_size(64)
 fn mul_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = c[i] * b[i];
-    y2[i] = c[i] * a[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = c[i] * b[i];
+        y2[i] = c[i] * a[i];
+    }
 }
 
 // y = s·a (its backward is the same kernel with dy as a)
 @compute @workgroup_size(64)
 fn scale(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = P.s * a[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = P.s * a[i];
+    }
 }
 
 // y += s·a: gradient accumulation
 @compute @workgroup_size(64)
 fn accumulate(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = y[i] + P.s * a[i];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = y[i] + P.s * a[i];
+    }
 }
 
 // y = s
 @compute @workgroup_size(64)
 fn fill(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = P.s;
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = P.s;
+    }
 }

@@ -14,13 +14,15 @@ struct Params {
 
 const WG: u32 = 64u;
 
-// y[j, i, k] = x[i, j, k] for x of shape [a, b, c]
+// y[j, i, k] = x[i, j, k] for x of shape [a, b, c]. One invocation per (i, j) row of c
+// elements: integer division per element costs more than the copy on CPU-type adapters.
 @compute @workgroup_size(64)
 fn swap01(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let idx = linear_index(wg, nwg, lid, WG);
-    if (idx >= P.a * P.b * P.c) { return; }
-    let k = idx % P.c;
-    let i = (idx / P.c) % P.a; // output is [b, a, c]
-    let j = idx / (P.c * P.a);
-    y[idx] = x[(i * P.b + j) * P.c + k];
+    if (idx >= P.a * P.b) { return; }
+    let j = idx % P.b;
+    let i = idx / P.b;
+    let src = (i * P.b + j) * P.c;
+    let dst = (j * P.a + i) * P.c;
+    for (var k = 0u; k < P.c; k++) { y[dst + k] = x[src + k]; }
 }

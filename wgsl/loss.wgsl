@@ -18,35 +18,35 @@ const WG: u32 = 64u;
 
 @compute @workgroup_size(64)
 fn mse_terms(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    let d = pred[i] - truth[i];
-    out[i] = d * d;
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let d = pred[i] - truth[i];
+        out[i] = d * d;
+    }
 }
 
 // dL/dpred of weight·mean((p − t)²), with s = 2·weight / n
 @compute @workgroup_size(64)
 fn mse_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    out[i] = P.s * (pred[i] - truth[i]);
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = P.s * (pred[i] - truth[i]);
+    }
 }
 
 // −t·log p − (1 − t)·log(1 − p), logs clamped at −100 (PyTorch's BCELoss)
 @compute @workgroup_size(64)
 fn bce_terms(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    let p = pred[i];
-    let t = truth[i];
-    out[i] = -(t * max(log(p), -100.0) + (1.0 - t) * max(log(1.0 - p), -100.0));
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let p = pred[i];
+        let t = truth[i];
+        out[i] = -(t * max(log(p), -100.0) + (1.0 - t) * max(log(1.0 - p), -100.0));
+    }
 }
 
 // dL/dpred of weight·mean(BCE), with s = weight / n; denominator floored at 1e-12 as PyTorch
 @compute @workgroup_size(64)
 fn bce_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    let p = pred[i];
-    out[i] = P.s * (p - truth[i]) / max(p * (1.0 - p), 1e-12);
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let p = pred[i];
+        out[i] = P.s * (p - truth[i]) / max(p * (1.0 - p), 1e-12);
+    }
 }

@@ -6,3 +6,11 @@
 fn linear_index(wg: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {
     return (wg.y * nwg.x + wg.x) * size + lid;
 }
+
+// Grid-stride iteration for 1-D kernels: invocation g handles g, g + S, g + 2S, … where S is the
+// number of invocations launched. Launchers cap the grid (see gpu::grid_1d): on CPU-type
+// adapters each workgroup costs about a microsecond and a half of scheduling, so a few hundred
+// workgroups that loop beat tens of thousands that don't.
+fn index_stride(nwg: vec3<u32>, size: u32) -> u32 {
+    return nwg.x * nwg.y * size;
+}

@@ -53,9 +53,9 @@ fn sum_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
 // Backward of sum and mean: y[i] = s · x[0] (x is dL/d(sum))
 @compute @workgroup_size(64)
 fn broadcast_scalar(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = P.s * x[0];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = P.s * x[0];
+    }
 }
 
 // From the summed squares in x[0]: y = (norm, min(1, max_norm / (norm + 1e-6))), max_norm = s
@@ -69,7 +69,7 @@ fn clip_coefficient() {
 // Gradient clipping's rescale: y[i] *= x[1] (the coefficient above)
 @compute @workgroup_size(64)
 fn scale_by_coefficient(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let i = linear_index(wg, nwg, lid, WG);
-    if (i >= P.n) { return; }
-    y[i] = y[i] * x[1];
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = y[i] * x[1];
+    }
 }

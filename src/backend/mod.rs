@@ -69,6 +69,10 @@ pub trait TensorOps {
     fn flush(&self) -> Result<()> {
         Ok(())
     }
+    /// Submits pending work and waits until it has run (no-op on the CPU): for timing.
+    fn finish(&self) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// Everything a layer or a model may call.

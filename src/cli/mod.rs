@@ -1,3 +1,4 @@
 //! One file per subcommand.
+pub mod bench;
 pub mod demo;
 pub mod devices;

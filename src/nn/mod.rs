@@ -5,6 +5,7 @@ pub mod activation;
 pub mod conv1d;
 pub mod linear;
 pub mod param;
+pub mod weights;
 
 pub use activation::ActivationLayer;
 pub use conv1d::Conv1d;

@@ -26,7 +26,8 @@ pub fn gpu() -> &'static GpuBackend {
 pub fn gpu_simple_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul_vec4: false, conv_as_matmul: false };
+        // a cap of 3 workgroups makes every elementwise kernel loop many times
+        let kernels = KernelChoice { matmul_vec4: false, conv_as_matmul: false, elementwise_max_workgroups: 3 };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }

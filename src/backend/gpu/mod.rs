@@ -65,17 +65,23 @@ pub struct KernelChoice {
     pub matmul_vec4: bool,
     /// Lower conv1d to im2col + matmul (else the direct kernels of wgsl/conv1d.wgsl).
     pub conv_as_matmul: bool,
+    /// Most workgroups an elementwise kernel is launched with; past it, invocations loop.
+    pub elementwise_max_workgroups: u32,
 }
 
 impl KernelChoice {
     /// The variants measured fastest on this kind of adapter. On lavapipe (CPU type) the vec4
     /// matmul is about 2× the scalar one and conv-as-matmul about 3.4× the direct conv at f_δ's
     /// shapes; on discrete GPUs the same choice holds until workgroup-memory variants land.
-    /// GPU_STYLE_SCALAR_MATMUL=1 and GPU_STYLE_DIRECT_CONV=1 override.
-    pub fn for_adapter(_info: &wgpu::AdapterInfo) -> Self {
+    /// GPU_STYLE_SCALAR_MATMUL=1 and GPU_STYLE_DIRECT_CONV=1 override. On CPU-type adapters each
+    /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run at most 1024
+    /// workgroups that loop (about 2× on a 4M-element add); GPUs get one invocation per element.
+    pub fn for_adapter(info: &wgpu::AdapterInfo) -> Self {
+        let cpu_type = info.device_type == wgpu::DeviceType::Cpu;
         KernelChoice {
             matmul_vec4: std::env::var_os("GPU_STYLE_SCALAR_MATMUL").is_none(),
             conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
+            elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
         }
     }
 }
@@ -95,6 +101,16 @@ struct Context {
     /// Submit after every op, so that an error names the exact kernel (GPU_STYLE_SYNC=1).
     sync_each_op: bool,
     kernels: KernelChoice,
+    /// Per-kernel GPU time from timestamp queries, when profiling is on.
+    profile: Mutex<Option<HashMap<String, KernelTime>>>,
+}
+
+/// Summed GPU time of one kernel id under `--profile`.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct KernelTime {
+    pub kernel: String,
+    pub dispatches: u64,
+    pub total_ms: f64,
 }
 
 /// A handle to the GPU runtime; cheap to clone, shareable across threads.
@@ -108,6 +124,13 @@ pub(crate) fn grid_1d(n: usize, wg: u32) -> [u32; 3] {
     let groups = (n as u64).div_ceil(wg as u64).max(1);
     let x = groups.min(65535);
     [x as u32, groups.div_ceil(x) as u32, 1]
+}
+
+/// Grid for a grid-stride kernel over `n` elements: at most `cap` workgroups.
+pub(crate) fn grid_strided(n: usize, wg: u32, cap: u32) -> [u32; 3] {
+    let g = grid_1d(n, wg);
+    let total = (g[0] as u64 * g[1] as u64).min(cap.max(1) as u64);
+    grid_1d(total as usize * wg as usize, wg)
 }
 
 /// A kernel's bindings: storage buffers at binding indices 1.. (binding 0 is the uniform).
@@ -157,6 +180,7 @@ impl GpuBackend {
                 placeholder,
                 sync_each_op,
                 kernels,
+                profile: Mutex::new(None),
             }),
         })
     }
@@ -167,6 +191,25 @@ impl GpuBackend {
     pub fn limits(&self) -> &wgpu::Limits {
         &self.ctx.limits
     }
+    /// Starts timing every dispatch with timestamp queries (needs TIMESTAMP_QUERY_INSIDE_PASSES).
+    /// Each submission then waits for its timestamps, so use this to find slow kernels, not to
+    /// measure throughput.
+    pub fn enable_profiling(&self) -> Result<()> {
+        let need = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
+        if !self.ctx.device.features().contains(need) {
+            return Err(Error::Invalid(format!("{} has no timestamp queries inside passes; --profile is unavailable", self.ctx.info.name)));
+        }
+        *self.ctx.profile.lock().unwrap() = Some(HashMap::new());
+        Ok(())
+    }
+
+    /// Per-kernel GPU time so far, slowest first.
+    pub fn profile_report(&self) -> Vec<KernelTime> {
+        let mut v: Vec<KernelTime> = self.ctx.profile.lock().unwrap().as_ref().map(|m| m.values().cloned().collect()).unwrap_or_default();
+        v.sort_by(|a, b| b.total_ms.total_cmp(&a.total_ms));
+        v
+    }
+
     pub fn kernels(&self) -> KernelChoice {
         self.ctx.kernels
     }
@@ -186,6 +229,11 @@ impl GpuBackend {
     /// Compiles a kernel's pipeline without running it (start-up measurements, warm-up).
     pub fn prepare(&self, id: &KernelId) -> Result<()> {
         self.ctx.pipelines.get(id).map(|_| ())
+    }
+
+    /// Grid for an elementwise (grid-stride) kernel over n elements, 64 per workgroup.
+    pub(crate) fn grid_elementwise(&self, n: usize) -> [u32; 3] {
+        grid_strided(n, 64, self.ctx.kernels.elementwise_max_workgroups)
     }
 
     pub(crate) fn placeholder(&self) -> &wgpu::Buffer {
@@ -266,6 +314,12 @@ impl GpuBackend {
         let validation = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = dev.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gpu-style step") });
+        let profiling = self.ctx.profile.lock().unwrap().is_some();
+        let n_dispatch = cmds.iter().filter(|c| matches!(c, Command::Dispatch { .. })).count() as u32;
+        let queries = (profiling && n_dispatch > 0).then(|| {
+            dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("profile"), ty: wgpu::QueryType::Timestamp, count: 2 * n_dispatch })
+        });
+        let mut q = 0u32;
         let mut i = 0;
         while i < cmds.len() {
             match &cmds[i] {
@@ -274,7 +328,14 @@ impl GpuBackend {
                     while let Some(Command::Dispatch { pipeline, bind_group, groups, .. }) = cmds.get(i) {
                         pass.set_pipeline(pipeline);
                         pass.set_bind_group(0, bind_group, &[]);
+                        if let Some(qs) = &queries {
+                            pass.write_timestamp(qs, q);
+                        }
                         pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+                        if let Some(qs) = &queries {
+                            pass.write_timestamp(qs, q + 1);
+                            q += 2;
+                        }
                         i += 1;
                     }
                 }
@@ -288,8 +349,29 @@ impl GpuBackend {
                 }
             }
         }
+        let resolved = queries.as_ref().map(|qs| {
+            let size = 8 * 2 * n_dispatch as u64;
+            let resolve = dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let read = dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps readback"),
+                size,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            enc.resolve_query_set(qs, 0..2 * n_dispatch, &resolve, 0);
+            enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, size);
+            read
+        });
         self.ctx.queue.submit([enc.finish()]);
         drop(pending);
+        if let Some(read) = resolved {
+            self.record_profile(&cmds, &read)?;
+        }
         let oom_err = pollster::block_on(oom.pop());
         let val_err = pollster::block_on(validation.pop());
         if let Some(e) = oom_err {
@@ -298,6 +380,29 @@ impl GpuBackend {
         if let Some(e) = val_err {
             return Err(Error::Gpu { context: format!("submission of {}", kernel_summary(&cmds)), detail: e.to_string() });
         }
+        Ok(())
+    }
+
+    fn record_profile(&self, cmds: &[Command], read: &wgpu::Buffer) -> Result<()> {
+        let slice = read.slice(..);
+        slice.map_async(wgpu::MapMode::Read, |_| {});
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu { context: "waiting for timestamps".into(), detail: e.to_string() })?;
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu { context: "reading timestamps".into(), detail: e.to_string() })?;
+        let ticks: &[u64] = bytemuck::cast_slice(&view);
+        let period_ns = self.ctx.queue.get_timestamp_period() as f64;
+        let mut guard = self.ctx.profile.lock().unwrap();
+        let map = guard.get_or_insert_with(HashMap::new);
+        let kernels = cmds.iter().filter_map(|c| if let Command::Dispatch { kernel, .. } = c { Some(kernel) } else { None });
+        for (k, pair) in kernels.zip(ticks.chunks(2)) {
+            let e = map.entry(k.clone()).or_insert_with(|| KernelTime { kernel: k.clone(), ..Default::default() });
+            e.dispatches += 1;
+            e.total_ms += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-6;
+        }
+        drop(view);
+        read.unmap();
         Ok(())
     }
 
@@ -449,5 +554,9 @@ impl TensorOps for GpuBackend {
 
     fn flush(&self) -> Result<()> {
         self.submit_pending()
+    }
+
+    fn finish(&self) -> Result<()> {
+        self.wait_idle()
     }
 }

@@ -1,5 +1,5 @@
 //! Launcher for wgsl/activation.wgsl: one pipeline per activation through the ACT constant.
-use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::super::{GpuBackend, GpuTensor};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, Activation, ActivationOps, TensorMeta};
 use crate::error::Result;
@@ -13,7 +13,7 @@ impl ActivationOps for GpuBackend {
         let n = x.numel();
         let y = self.empty(x.shape(), "activation output")?;
         let p = [n as u32, act.slope().to_bits(), 0, 0];
-        self.launch(&kernel("activation_forward", act), &p, &[(1, x.buffer()), (3, y.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("activation_forward", act), &p, &[(1, x.buffer()), (3, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
 
@@ -21,7 +21,7 @@ impl ActivationOps for GpuBackend {
         let n = expect_same_numel("activation_backward", x.shape(), dy.shape())?;
         let dx = self.empty(x.shape(), "activation dx")?;
         let p = [n as u32, act.slope().to_bits(), 0, 0];
-        self.launch(&kernel("activation_backward", act), &p, &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("activation_backward", act), &p, &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())], self.grid_elementwise(n))?;
         Ok(dx)
     }
 }

@@ -22,7 +22,7 @@ fn im2col(be: &GpuBackend, x: &GpuTensor, d: &Conv1dDims, spec: Conv1dSpec) -> R
         return Ok(None);
     }
     let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
-    be.launch(&KernelId::new("conv1d", "im2col"), &params(d, spec, false), &[(1, x.buffer()), (5, cols.buffer())], grid_1d(n, 64))?;
+    be.launch(&KernelId::new("conv1d", "im2col"), &params(d, spec, false), &[(1, x.buffer()), (5, cols.buffer())], grid_1d(d.batch * d.c_in * d.kernel, 64))?;
     Ok(Some(cols))
 }
 
@@ -65,7 +65,7 @@ impl Conv1dOps for GpuBackend {
             self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             let dx = self.empty(x.shape(), "conv1d dx")?;
-            self.launch(&KernelId::new("conv1d", "col2im"), &p, &[(4, dcols.buffer()), (5, dx.buffer())], grid_1d(d.batch * d.c_in * d.time, 64))?;
+            self.launch(&KernelId::new("conv1d", "col2im"), &p, &[(4, dcols.buffer()), (5, dx.buffer())], grid_1d(d.batch * d.c_in, 64))?;
             return Ok(dx);
         }
         let dx = self.empty(x.shape(), "conv1d dx")?;

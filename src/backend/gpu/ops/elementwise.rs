@@ -1,5 +1,5 @@
 //! Launcher for wgsl/elementwise.wgsl.
-use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::super::{GpuBackend, GpuTensor};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, ElementwiseOps, TensorMeta};
 use crate::error::Result;
@@ -20,28 +20,28 @@ fn kernel(entry: &'static str) -> KernelId {
 
 pub(crate) fn fill(be: &GpuBackend, t: &GpuTensor, value: f32) -> Result<()> {
     let n = t.numel();
-    be.launch(&kernel("fill"), &params(n, value), &[(Y, t.buffer())], grid_1d(n, 64))
+    be.launch(&kernel("fill"), &params(n, value), &[(Y, t.buffer())], be.grid_elementwise(n))
 }
 
 impl ElementwiseOps for GpuBackend {
     fn add_scaled(&self, a: &GpuTensor, b: &GpuTensor, s: f32) -> Result<GpuTensor> {
         let n = expect_same_numel("add_scaled", a.shape(), b.shape())?;
         let y = self.empty(a.shape(), "add_scaled output")?;
-        self.launch(&kernel("add_scaled"), &params(n, s), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("add_scaled"), &params(n, s), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
 
     fn add_scaled_backward(&self, dy: &GpuTensor, s: f32) -> Result<(GpuTensor, GpuTensor)> {
         let n = dy.numel();
         let (da, db) = (self.empty(dy.shape(), "add_scaled da")?, self.empty(dy.shape(), "add_scaled db")?);
-        self.launch(&kernel("add_scaled_backward"), &params(n, s), &[(A, dy.buffer()), (Y, da.buffer()), (Y2, db.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("add_scaled_backward"), &params(n, s), &[(A, dy.buffer()), (Y, da.buffer()), (Y2, db.buffer())], self.grid_elementwise(n))?;
         Ok((da, db))
     }
 
     fn mul(&self, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
         let n = expect_same_numel("mul", a.shape(), b.shape())?;
         let y = self.empty(a.shape(), "mul output")?;
-        self.launch(&kernel("mul"), &params(n, 1.0), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("mul"), &params(n, 1.0), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
 
@@ -53,7 +53,7 @@ impl ElementwiseOps for GpuBackend {
             &kernel("mul_backward"),
             &params(n, 1.0),
             &[(A, a.buffer()), (B, b.buffer()), (C, dy.buffer()), (Y, da.buffer()), (Y2, db.buffer())],
-            grid_1d(n, 64),
+            self.grid_elementwise(n),
         )?;
         Ok((da, db))
     }
@@ -61,12 +61,12 @@ impl ElementwiseOps for GpuBackend {
     fn scale(&self, a: &GpuTensor, s: f32) -> Result<GpuTensor> {
         let n = a.numel();
         let y = self.empty(a.shape(), "scale output")?;
-        self.launch(&kernel("scale"), &params(n, s), &[(A, a.buffer()), (Y, y.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("scale"), &params(n, s), &[(A, a.buffer()), (Y, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
 
     fn accumulate(&self, y: &GpuTensor, x: &GpuTensor, s: f32) -> Result<()> {
         let n = expect_same_numel("accumulate", y.shape(), x.shape())?;
-        self.launch(&kernel("accumulate"), &params(n, s), &[(A, x.buffer()), (Y, y.buffer())], grid_1d(n, 64))
+        self.launch(&kernel("accumulate"), &params(n, s), &[(A, x.buffer()), (Y, y.buffer())], self.grid_elementwise(n))
     }
 }

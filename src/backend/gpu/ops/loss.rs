@@ -1,5 +1,5 @@
 //! Launcher for wgsl/loss.wgsl; the mean of the terms is a reduction.
-use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::super::{GpuBackend, GpuTensor};
 use super::reduce::sum_all_into;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, LossOps};
@@ -8,7 +8,7 @@ use crate::error::Result;
 fn terms_mean(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
     let n = expect_same_numel(op, &p.shape, &t.shape)?;
     let terms = be.empty(&p.shape, "loss terms")?;
-    be.launch(&KernelId::new("loss", entry), &[n as u32, 0, 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())], grid_1d(n, 64))?;
+    be.launch(&KernelId::new("loss", entry), &[n as u32, 0, 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())], be.grid_elementwise(n))?;
     let out = be.empty(&[1], "loss")?;
     sum_all_into(be, &terms, &out, 1.0 / n as f32, 0)?;
     Ok(out)
@@ -18,7 +18,7 @@ fn grad(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t
     let n = expect_same_numel(op, &p.shape, &t.shape)?;
     let g = be.empty(&p.shape, "loss gradient")?;
     let s = s_per_n / n as f32;
-    be.launch(&KernelId::new("loss", entry), &[n as u32, s.to_bits(), 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())], grid_1d(n, 64))?;
+    be.launch(&KernelId::new("loss", entry), &[n as u32, s.to_bits(), 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())], be.grid_elementwise(n))?;
     Ok(g)
 }
 

@@ -1,5 +1,5 @@
 //! Launchers for wgsl/adamw.wgsl and the clipping kernels of wgsl/reduce.wgsl.
-use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::super::{GpuBackend, GpuTensor};
 use super::reduce::{sum_all_into, FLAG_ACCUMULATE, FLAG_SQUARE};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, AdamWHyper, OptimOps, TensorMeta, TensorOps};
@@ -25,7 +25,7 @@ impl OptimOps for GpuBackend {
             &KernelId::new("adamw", "adamw_step"),
             &params,
             &[(1, g.buffer()), (2, p.buffer()), (3, m.buffer()), (4, v.buffer())],
-            grid_1d(n, 64),
+            self.grid_elementwise(n),
         )
     }
 
@@ -40,7 +40,7 @@ impl OptimOps for GpuBackend {
         for g in grads {
             let n = g.numel();
             let p = [0, 0, 0, 0, n as u32, 0, 0, 0];
-            self.launch(&KernelId::new("reduce", "scale_by_coefficient"), &p, &[(1, norm_coef.buffer()), (2, g.buffer())], grid_1d(n, 64))?;
+            self.launch(&KernelId::new("reduce", "scale_by_coefficient"), &p, &[(1, norm_coef.buffer()), (2, g.buffer())], self.grid_elementwise(n))?;
         }
         Ok(norm_coef)
     }

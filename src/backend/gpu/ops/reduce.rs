@@ -43,7 +43,7 @@ impl ReduceOps for GpuBackend {
         let y = self.empty(shape, "broadcast")?;
         let n = y.numel();
         let p = [0, 0, 0, 0, n as u32, 0, s.to_bits(), 0];
-        self.launch(&kernel("broadcast_scalar"), &p, &[(1, dy.buffer()), (2, y.buffer())], grid_1d(n, 64))?;
+        self.launch(&kernel("broadcast_scalar"), &p, &[(1, dy.buffer()), (2, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
 

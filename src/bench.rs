@@ -1,0 +1,129 @@
+//! `gpu-style bench`: the measuring stick. Every figure is measured in this run, with its
+//! baseline (the CPU reference, or PyTorch when installed) measured beside it on the same machine.
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::backend::prelude::*;
+use crate::backend::{Conv1dSpec, Padding, Transpose};
+use crate::error::Result;
+use crate::models::{ContactNet, ContactNetConfig};
+use crate::optim::adamw::AdamWConfig;
+use crate::optim::AdamW;
+use crate::rng::Rng;
+
+/// One kernel family at one shape: throughput on the GPU and on the CPU reference.
+#[derive(Clone, Debug, Serialize)]
+pub struct KernelFigure {
+    pub family: String,
+    pub shape: String,
+    /// "GFLOP/s" or "GB/s"
+    pub unit: &'static str,
+    pub gpu: f64,
+    pub cpu_reference: Option<f64>,
+    pub gpu_over_cpu: Option<f64>,
+}
+
+/// Seconds per call of `f`: one warm-up call (pipeline compiles), then calls until `min_secs`
+/// have passed or `max_iters` are done; the backend is finished before the clock stops.
+pub fn seconds_per_call<B: Backend>(be: &B, min_secs: f64, max_iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?;
+    be.finish()?;
+    let start = Instant::now();
+    let mut n = 0;
+    while n < max_iters.max(1) {
+        f()?;
+        n += 1;
+        // check the clock only after finishing a batch, so that recording stays asynchronous
+        if n % 4 == 0 || n == max_iters {
+            be.finish()?;
+            if start.elapsed().as_secs_f64() >= min_secs {
+                break;
+            }
+        }
+    }
+    be.finish()?;
+    Ok(start.elapsed().as_secs_f64() / n as f64)
+}
+
+fn random_tensor<B: Backend>(be: &B, shape: &[usize], seed: u64) -> Result<B::Tensor> {
+    let n = shape.iter().product();
+    be.from_slice(&Rng::new(seed).vec_uniform(n, -1.0, 1.0), shape)
+}
+
+/// A matmul case: (label, m, k, n, ta, tb).
+pub type MatmulCase = (&'static str, usize, usize, usize, Transpose, Transpose);
+
+pub fn matmul_cases(quick: bool) -> Vec<MatmulCase> {
+    use Transpose::*;
+    let mut v: Vec<MatmulCase> = vec![("square", 256, 256, 256, No, No), ("square", 512, 512, 512, No, No)];
+    if !quick {
+        v.push(("square", 1024, 1024, 1024, No, No));
+    }
+    // the shapes of the models: rows = batch 32 × 60 frames
+    v.push(("linear x·Wᵀ (1920 rows, 256→256)", 1920, 256, 256, No, Yes));
+    v.push(("linear dW = dyᵀ·x (256→256)", 256, 1920, 256, Yes, No));
+    v.push(("feed-forward (1920 rows, 256→1024)", 1920, 256, 1024, No, Yes));
+    v
+}
+
+pub fn matmul_gflops<B: Backend>(be: &B, c: &MatmulCase, budget: f64) -> Result<f64> {
+    let (_, m, k, n, ta, tb) = *c;
+    let a_shape = if ta == Transpose::No { [m, k] } else { [k, m] };
+    let b_shape = if tb == Transpose::No { [k, n] } else { [n, k] };
+    let a = random_tensor(be, &a_shape, 1)?;
+    let b = random_tensor(be, &b_shape, 2)?;
+    let s = seconds_per_call(be, budget, 50, || be.matmul(&a, ta, &b, tb, None).map(|_| ()))?;
+    Ok(2.0 * (m * n * k) as f64 / s / 1e9)
+}
+
+/// conv1d forward (and forward + backward) at the contact net's shapes.
+pub fn conv_gflops<B: Backend>(be: &B, batch: usize, cin: usize, cout: usize, time: usize, k: usize, backward: bool, budget: f64) -> Result<f64> {
+    let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
+    let x = random_tensor(be, &[batch, cin, time], 3)?;
+    let w = random_tensor(be, &[cout, cin, k], 4)?;
+    let bias = random_tensor(be, &[cout], 5)?;
+    let dy = random_tensor(be, &[batch, cout, time], 6)?;
+    let dw = be.zeros(&[cout, cin, k])?;
+    let db = be.zeros(&[cout])?;
+    let s = seconds_per_call(be, budget, 50, || {
+        be.conv1d(&x, &w, Some(&bias), spec)?;
+        if backward {
+            be.conv1d_backward(&x, &w, &dy, spec, &dw, Some(&db))?;
+        }
+        Ok(())
+    })?;
+    let flops = 2.0 * (batch * cout * time * cin * k) as f64 * if backward { 3.0 } else { 1.0 };
+    Ok(flops / s / 1e9)
+}
+
+/// Elementwise add: GB/s moved (two reads, one write).
+pub fn add_gbps<B: Backend>(be: &B, n: usize, budget: f64) -> Result<f64> {
+    let a = random_tensor(be, &[n], 7)?;
+    let b = random_tensor(be, &[n], 8)?;
+    let s = seconds_per_call(be, budget, 100, || be.add(&a, &b).map(|_| ()))?;
+    Ok(12.0 * n as f64 / s / 1e9)
+}
+
+/// Milliseconds per f_δ training step (forward, BCE, backward, AdamW; no readback).
+pub fn contact_train_step_ms<B: Backend>(be: &B, batch: usize, frames: usize, budget: f64) -> Result<f64> {
+    let net = ContactNet::new(be, ContactNetConfig::paper(), 1)?;
+    let mut opt = AdamW::new(be, &net, AdamWConfig::new(1e-4, 1e-2))?;
+    let hip = random_tensor(be, &[batch, 3, frames], 9)?;
+    let labels: Vec<f32> = Rng::new(10).vec_uniform(batch * 2 * frames, 0.0, 1.0).iter().map(|v| (*v > 0.5) as u8 as f32).collect();
+    let labels = be.from_slice(&labels, &[batch, 2, frames])?;
+    let s = seconds_per_call(be, budget, 200, || net.train_step(be, &mut opt, &hip, &labels).map(|_| ()))?;
+    Ok(s * 1e3)
+}
+
+/// Milliseconds for one f_δ forward of one clip, including the upload and the readback.
+pub fn contact_inference_ms<B: Backend>(be: &B, frames: usize, budget: f64) -> Result<f64> {
+    let net = ContactNet::new(be, ContactNetConfig::paper(), 1)?;
+    let hip = Rng::new(11).vec_uniform(3 * frames, -1.0, 1.0);
+    let s = seconds_per_call(be, budget, 200, || {
+        let x = be.from_slice(&hip, &[1, 3, frames])?;
+        let (y, _) = net.forward(be, &x)?;
+        be.to_vec(&y).map(|_| ())
+    })?;
+    Ok(s * 1e3)
+}

@@ -1,0 +1,259 @@
+//! `gpu-style bench`: kernel throughput, training and inference, start-up, and PyTorch beside
+//! them, as a table or JSON. Every ratio compares figures measured in this run.
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice, KernelTime};
+use gpu_style::backend::prelude::*;
+use gpu_style::bench::{self, KernelFigure};
+use gpu_style::models::{ContactNet, ContactNetConfig};
+use gpu_style::nn::weights::{self, HostTensor};
+use gpu_style::rng::Rng;
+use serde::Serialize;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Fewer and smaller cases (no 1024³ matmul), shorter timing budgets.
+    #[arg(long)]
+    quick: bool,
+    /// Also print per-kernel GPU time from timestamp queries, summed by kernel.
+    #[arg(long)]
+    profile: bool,
+    /// Python with torch and safetensors for the side-by-side baseline (default: bench/.venv/bin/python).
+    #[arg(long)]
+    torch_python: Option<PathBuf>,
+    /// Skip the PyTorch baseline.
+    #[arg(long)]
+    no_torch: bool,
+}
+
+#[derive(Serialize)]
+struct ModelFigure {
+    model: &'static str,
+    what: String,
+    gpu_ms: f64,
+    cpu_reference_ms: f64,
+    pytorch_ms: Option<f64>,
+    /// frames per second through the step (batch × frames / time); 0 for latency figures
+    gpu_frames_per_s: f64,
+    /// our time over PyTorch's: below 1 means faster than PyTorch
+    gpu_over_pytorch_time: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct StartFigure {
+    /// process start to the first f_δ result, empty pipeline cache (fresh cache directory)
+    cold_ms: f64,
+    /// the same with the Vulkan pipeline cache written by the cold run
+    warm_ms: f64,
+}
+
+#[derive(Serialize)]
+struct Report {
+    adapter: String,
+    kernel_variants: KernelChoice,
+    kernels: Vec<KernelFigure>,
+    models: Vec<ModelFigure>,
+    start: Option<StartFigure>,
+    pytorch: Option<serde_json::Value>,
+    pytorch_skipped: Option<String>,
+    profile: Vec<KernelTime>,
+}
+
+fn figure(family: &str, shape: String, unit: &'static str, gpu: f64, cpu: Option<f64>) -> KernelFigure {
+    KernelFigure { family: family.into(), shape, unit, gpu, cpu_reference: cpu, gpu_over_cpu: cpu.map(|c| gpu / c) }
+}
+
+/// Writes f_δ weights (seed 1), an input and our GPU output, for PyTorch to check and time.
+fn export_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result<()> {
+    let net = ContactNet::new(gpu, ContactNetConfig::paper(), 1)?;
+    let hip = Rng::new(12).vec_uniform(2 * 3 * 60, -2.0, 2.0);
+    let (y, _) = net.forward(gpu, &gpu.from_slice(&hip, &[2, 3, 60])?)?;
+    let extra = [
+        HostTensor { name: "input.hip".into(), shape: vec![2, 3, 60], data: hip },
+        HostTensor { name: "output.contacts".into(), shape: vec![2, 2, 60], data: gpu.to_vec(&y)? },
+    ];
+    weights::save(gpu, &net, &extra, HashMap::from([("model".to_string(), "contact_net paper, seed 1".to_string())]), path)?;
+    Ok(())
+}
+
+fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) -> std::result::Result<serde_json::Value, String> {
+    let python = args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
+    let script = PathBuf::from("bench/torch_baseline.py");
+    if !python.exists() || !script.exists() {
+        return Err(format!("no {} or {} (run bench/setup.sh from the repository root)", python.display(), script.display()));
+    }
+    let dir = std::env::temp_dir().join(format!("gpu-style-bench-{}", std::process::id()));
+    let file = dir.join("contact_net.safetensors");
+    export_for_torch(gpu, &file).map_err(|e| e.to_string())?;
+    let budget = if args.quick { "0.5" } else { "1.5" };
+    let out = Command::new(&python)
+        .arg(&script)
+        .args(["--weights", file.to_str().unwrap_or_default(), "--batch", &batch.to_string(), "--frames", &frames.to_string(), "--budget", budget])
+        .output()
+        .map_err(|e| format!("running {}: {e}", python.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    if !out.status.success() {
+        return Err(format!("torch_baseline.py failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+}
+
+/// Runs `gpu-style first-dispatch` twice with a fresh cache directory: cold, then warm.
+fn start_times(device: Option<&str>) -> Result<StartFigure> {
+    let exe = std::env::current_exe()?;
+    let cache = std::env::temp_dir().join(format!("gpu-style-start-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let run = || -> Result<f64> {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("first-dispatch").env("GPU_STYLE_CACHE_DIR", &cache);
+        if let Some(d) = device {
+            cmd.env("GPU_STYLE_DEVICE", d);
+        }
+        let t = Instant::now();
+        let out = cmd.output()?;
+        anyhow::ensure!(out.status.success(), "first-dispatch failed: {}", String::from_utf8_lossy(&out.stderr));
+        Ok(t.elapsed().as_secs_f64() * 1e3)
+    };
+    let cold = run()?;
+    let warm = run()?;
+    let _ = std::fs::remove_dir_all(&cache);
+    Ok(StartFigure { cold_ms: cold, warm_ms: warm })
+}
+
+/// The hidden `first-dispatch` command: open the device, run f_δ on one window, read it back.
+pub fn first_dispatch(device: Option<String>) -> Result<()> {
+    let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+    bench::contact_inference_ms(&gpu, 60, 0.0)?;
+    gpu.save_pipeline_cache();
+    Ok(())
+}
+
+pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
+    let gpu = GpuBackend::new(&GpuOptions { device: device.clone(), ..Default::default() })?;
+    let cpu = CpuBackend::new();
+    let budget = if args.quick { 0.3 } else { 1.0 };
+    let cpu_budget = if args.quick { 0.2 } else { 0.5 };
+    let say = |s: &str| {
+        if !args.json {
+            eprintln!("{s}");
+        }
+    };
+    say(&format!("adapter: {}", gpu.device_name()));
+    if args.profile {
+        gpu.enable_profiling()?;
+    }
+
+    let mut kernels = Vec::new();
+    for c in bench::matmul_cases(args.quick) {
+        let (label, m, k, n, ..) = c;
+        say(&format!("matmul {label} {m}×{k}×{n}"));
+        let g = bench::matmul_gflops(&gpu, &c, budget)?;
+        let cpu_fig = if m * n * k <= 512 * 512 * 512 || !args.quick { Some(bench::matmul_gflops(&cpu, &c, cpu_budget)?) } else { None };
+        kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
+    }
+    for &(cin, k, what) in &[(32usize, 5usize, "residual layer"), (3, 11, "first layer")] {
+        for backward in [false, true] {
+            let shape = format!("f_δ {what}: B64 {cin}→32 T60 K{k}, {}", if backward { "forward + backward" } else { "forward" });
+            say(&format!("conv1d {shape}"));
+            let g = bench::conv_gflops(&gpu, 64, cin, 32, 60, k, backward, budget)?;
+            let c = bench::conv_gflops(&cpu, 64, cin, 32, 60, k, backward, cpu_budget)?;
+            kernels.push(figure("conv1d", shape, "GFLOP/s", g, Some(c)));
+        }
+    }
+    let n = 1 << 22;
+    say("elementwise add");
+    kernels.push(figure("elementwise add", format!("{n} elements"), "GB/s", bench::add_gbps(&gpu, n, budget)?, Some(bench::add_gbps(&cpu, n, cpu_budget)?)));
+
+    let (batch, frames) = (64, 60);
+    let torch = if args.no_torch { Err("--no-torch".to_string()) } else { say("PyTorch baseline"); run_torch(&args, &gpu, batch, frames) };
+    let torch_ms = |key: &str| torch.as_ref().ok().and_then(|v| v.get(key)).and_then(|v| v.as_f64());
+
+    let mut models = Vec::new();
+    say("f_δ training step");
+    let g = bench::contact_train_step_ms(&gpu, batch, frames, budget * 2.0)?;
+    let c = bench::contact_train_step_ms(&cpu, batch, frames, cpu_budget)?;
+    let t = torch_ms("contact_train_step_ms");
+    models.push(ModelFigure {
+        model: "contact net f_δ",
+        what: format!("training step, batch {batch} × {frames} frames, AdamW"),
+        gpu_ms: g,
+        cpu_reference_ms: c,
+        pytorch_ms: t,
+        gpu_frames_per_s: (batch * frames) as f64 / (g / 1e3),
+        gpu_over_pytorch_time: t.map(|t| g / t),
+    });
+    for (frames, key, label) in [(60, "contact_inference_ms_60", "one 60-frame window"), (300, "contact_inference_ms_300", "a 10 s clip (300 frames)")] {
+        say(&format!("f_δ inference, {label}"));
+        let g = bench::contact_inference_ms(&gpu, frames, budget)?;
+        let c = bench::contact_inference_ms(&cpu, frames, cpu_budget)?;
+        let t = torch_ms(key);
+        models.push(ModelFigure {
+            model: "contact net f_δ",
+            what: format!("inference latency, {label}, upload to readback"),
+            gpu_ms: g,
+            cpu_reference_ms: c,
+            pytorch_ms: t,
+            gpu_frames_per_s: 0.0,
+            gpu_over_pytorch_time: t.map(|t| g / t),
+        });
+    }
+    say("process start");
+    let start = start_times(device.as_deref()).context("measuring start-up")?;
+    let profile = gpu.profile_report();
+    let report = Report {
+        adapter: gpu.device_name(),
+        kernel_variants: gpu.kernels(),
+        kernels,
+        models,
+        start: Some(start),
+        pytorch_skipped: torch.as_ref().err().cloned(),
+        pytorch: torch.ok(),
+        profile,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_table(&report);
+    }
+    Ok(())
+}
+
+fn print_table(r: &Report) {
+    println!("adapter: {}", r.adapter);
+    println!("kernel variants: {:?}\n", r.kernel_variants);
+    println!("{:<16} {:<58} {:>10} {:>10} {:>8}", "family", "shape", "GPU", "CPU ref", "GPU/CPU");
+    for k in &r.kernels {
+        let cpu = k.cpu_reference.map_or("-".into(), |c| format!("{c:.2}"));
+        let ratio = k.gpu_over_cpu.map_or("-".into(), |c| format!("{c:.1}×"));
+        println!("{:<16} {:<58} {:>6.2} {:<3} {:>10} {:>8}", k.family, k.shape, k.gpu, if k.unit == "GB/s" { "GB/s" } else { "GF/s" }, cpu, ratio);
+    }
+    println!("\n{:<62} {:>10} {:>10} {:>10} {:>12}", "model", "GPU ms", "CPU ms", "torch ms", "ours/torch");
+    for m in &r.models {
+        let t = m.pytorch_ms.map_or("-".into(), |t| format!("{t:.2}"));
+        let ratio = m.gpu_over_pytorch_time.map_or("-".into(), |x| format!("{x:.2}× time"));
+        println!("{:<62} {:>10.2} {:>10.2} {:>10} {:>12}", format!("{}: {}", m.model, m.what), m.gpu_ms, m.cpu_reference_ms, t, ratio);
+    }
+    if let Some(s) = &r.start {
+        println!("\nstart to first f_δ result: cold {:.0} ms, warm (pipeline cache) {:.0} ms", s.cold_ms, s.warm_ms);
+    }
+    match (&r.pytorch, &r.pytorch_skipped) {
+        (Some(p), _) => println!("PyTorch {}: forward max |diff| vs ours {:.2e}; matmul GFLOP/s {}", p["torch"], p["forward_max_abs_diff"].as_f64().unwrap_or(f64::NAN), p["matmul_gflops"]),
+        (None, Some(why)) => println!("PyTorch baseline skipped: {why}"),
+        _ => {}
+    }
+    if !r.profile.is_empty() {
+        println!("\nGPU time by kernel (timestamp queries):");
+        for k in r.profile.iter().take(20) {
+            println!("  {:>10.2} ms  {:>7} dispatches  {}", k.total_ms, k.dispatches, k.kernel);
+        }
+    }
+}

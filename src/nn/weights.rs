@@ -1,0 +1,72 @@
+//! Weights in safetensors files, named as the layers name their params. Files are written
+//! atomically (a temporary file, then a rename), so a crash never leaves half a file behind.
+use std::collections::HashMap;
+use std::path::Path;
+
+use safetensors::tensor::{SafeTensors, TensorView};
+use safetensors::Dtype;
+
+use super::{Param, ParamSet};
+use crate::backend::{Backend, TensorMeta};
+use crate::error::{Error, Result};
+
+/// A host-side named tensor, for data saved next to the weights (inputs, statistics).
+pub struct HostTensor {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// Writes every param of `model`, then `extra`, with string metadata.
+pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, extra: &[HostTensor], metadata: HashMap<String, String>, path: &Path) -> Result<()> {
+    let mut host: Vec<HostTensor> = Vec::new();
+    for p in model.params() {
+        host.push(HostTensor { name: p.name.clone(), shape: p.value.shape().to_vec(), data: be.to_vec(&p.value)? });
+    }
+    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = host
+        .iter()
+        .chain(extra)
+        .map(|t| (t.name.clone(), bytemuck::cast_slice::<f32, u8>(&t.data).to_vec(), t.shape.clone()))
+        .collect();
+    let views = bytes
+        .iter()
+        .map(|(n, b, s)| TensorView::new(Dtype::F32, s.clone(), b).map(|v| (n.clone(), v)))
+        .collect::<std::result::Result<Vec<_>, _>>()
+        .map_err(|e| Error::Invalid(format!("building {}: {e}", path.display())))?;
+    let buf = safetensors::serialize(views, &Some(metadata)).map_err(|e| Error::Invalid(format!("serialising {}: {e}", path.display())))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let tmp = path.with_extension("safetensors.tmp");
+    std::fs::write(&tmp, &buf).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Reads one f32 tensor by name from safetensors bytes.
+pub fn read_tensor(buf: &[u8], name: &str, path: &Path) -> Result<HostTensor> {
+    let st = SafeTensors::deserialize(buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    let v = st.tensor(name).map_err(|_| Error::Invalid(format!("{}: no tensor named '{name}'", path.display())))?;
+    if v.dtype() != Dtype::F32 {
+        return Err(Error::Invalid(format!("{}: tensor '{name}' is {:?}, expected F32", path.display(), v.dtype())));
+    }
+    let data = v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    Ok(HostTensor { name: name.into(), shape: v.shape().to_vec(), data })
+}
+
+/// Loads every param of `model` from `path`, checking names and shapes.
+pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, path: &Path) -> Result<()> {
+    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    for p in model.params() {
+        let t = read_tensor(&buf, &p.name, path)?;
+        check_shape(p, &t, path)?;
+        be.write(&p.value, &t.data)?;
+    }
+    Ok(())
+}
+
+fn check_shape<B: Backend>(p: &Param<B>, t: &HostTensor, path: &Path) -> Result<()> {
+    if t.shape != p.value.shape() {
+        return Err(Error::Invalid(format!("{}: '{}' has shape {:?}, the model expects {:?}", path.display(), p.name, t.shape, p.value.shape())));
+    }
+    Ok(())
+}
