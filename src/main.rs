@@ -19,6 +19,8 @@ enum Command {
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
     Demo(cli::demo::DemoArgs),
+    /// Print what the pipeline makes of a BVH file: frames, fps, roles, units, floor, contacts.
+    Inspect(cli::inspect::InspectArgs),
     /// Measure kernels, training and inference against the CPU reference and PyTorch.
     Bench(cli::bench::BenchArgs),
     /// Open the device and run f_δ once (used by `bench` to time process start).
@@ -32,6 +34,7 @@ fn main() {
         Command::Devices => cli::devices::run(),
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Bench(args) => cli::bench::run(cli.device, args),
+        Command::Inspect(args) => cli::inspect::run(args),
         Command::FirstDispatch => cli::bench::first_dispatch(cli.device),
     };
     if let Err(e) = result {

@@ -2,3 +2,4 @@
 pub mod bench;
 pub mod demo;
 pub mod devices;
+pub mod inspect;

@@ -1,3 +1,12 @@
-//! Motion data. For now only the built-in synthetic gait set; the BVH pipeline and the paper's
-//! representation land here with the motion-data issue.
+//! Motion data: BVH in and out, skeletons and roles, clips (FK, units, floor, resampling), the
+//! paper's representation and its inverse, contacts, mirroring, datasets, and the built-in
+//! synthetic gait set.
+pub mod bvh;
+pub mod clip;
+pub mod contact;
+pub mod dataset;
+pub mod features;
+pub mod mirror;
+pub mod skeleton;
 pub mod synth;
+pub mod windows;

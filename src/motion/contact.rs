@@ -1,0 +1,36 @@
+//! Foot contacts by the supplement's Eq. 2: a foot joint is in contact at frame i when
+//! ‖p(i+1) − p(i)‖² < ε_v and its height above the estimated floor is below ε_H. ε_v is applied
+//! to the squared per-frame displacement in cm at 30 fps (as RSMT does): 0.02 cm² per frame²,
+//! about 4.2 cm/s. A foot (left, right) is in contact when its ankle or its toe is.
+use super::clip::Pose;
+use super::skeleton::{Role, Skeleton};
+
+pub const EPS_V_CM2_PER_FRAME2: f64 = 0.02;
+pub const EPS_H_CM: f64 = 10.0;
+
+/// Per frame, (left, right) contact. Poses must be in cm at 30 fps with the floor at 0.
+pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
+    let feet = [[s.role(Role::LeftAnkle), s.role(Role::LeftToe)], [s.role(Role::RightAnkle), s.role(Role::RightToe)]];
+    let n = poses.len();
+    (0..n)
+        .map(|i| {
+            // the last frame has no successor: use the step into it
+            let (a, b) = if i + 1 < n { (i, i + 1) } else { (i.saturating_sub(1), i) };
+            feet.map(|joints| {
+                joints.iter().any(|&j| {
+                    let d = poses[b].positions[j] - poses[a].positions[j];
+                    d.length_squared() < EPS_V_CM2_PER_FRAME2 && poses[i].positions[j].y < EPS_H_CM
+                })
+            })
+        })
+        .collect()
+}
+
+/// Per-foot fraction of frames in contact and number of steps (contact onsets).
+pub fn stance_stats(contacts: &[[bool; 2]]) -> [(f64, usize); 2] {
+    [0, 1].map(|k| {
+        let down = contacts.iter().filter(|c| c[k]).count();
+        let onsets = contacts.windows(2).filter(|w| !w[0][k] && w[1][k]).count();
+        (down as f64 / contacts.len().max(1) as f64, onsets)
+    })
+}

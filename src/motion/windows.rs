@@ -1,0 +1,63 @@
+//! Temporal windows and normalisation statistics.
+use serde::{Deserialize, Serialize};
+
+/// Start frames of windows of `len` frames every `stride` frames (the last window ends at or
+/// before the clip's end; a clip shorter than `len` gives none).
+pub fn window_starts(frames: usize, len: usize, stride: usize) -> Vec<usize> {
+    if frames < len || len == 0 {
+        return Vec::new();
+    }
+    (0..=frames - len).step_by(stride.max(1)).collect()
+}
+
+/// Mean and standard deviation per feature dimension; each std is averaged over its 3-dim group
+/// (x, y, z of a position, a velocity, or one column of a 6D rotation), as Holden et al. do, so
+/// that normalisation does not distort directions. Saved with every model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NormStats {
+    pub mean: Vec<f32>,
+    pub std: Vec<f32>,
+}
+
+/// Stds below this are raised to it, so constant dimensions do not blow up.
+pub const MIN_STD: f64 = 1e-4;
+
+impl NormStats {
+    /// From rows of `dim` values (f64 accumulation).
+    pub fn compute<'a>(rows: impl IntoIterator<Item = &'a [f32]>, dim: usize) -> NormStats {
+        let mut sum = vec![0f64; dim];
+        let mut sq = vec![0f64; dim];
+        let mut n = 0f64;
+        for r in rows {
+            for (k, &x) in r.iter().take(dim).enumerate() {
+                sum[k] += x as f64;
+                sq[k] += x as f64 * x as f64;
+            }
+            n += 1.0;
+        }
+        let n = n.max(1.0);
+        let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
+        let var: Vec<f64> = sq.iter().zip(&mean).map(|(s, m)| (s / n - m * m).max(0.0)).collect();
+        let mut std = vec![0f32; dim];
+        for g in (0..dim).step_by(3) {
+            let end = (g + 3).min(dim);
+            let avg = (g..end).map(|k| var[k].sqrt()).sum::<f64>() / (end - g) as f64;
+            for s in &mut std[g..end] {
+                *s = avg.max(MIN_STD) as f32;
+            }
+        }
+        NormStats { mean: mean.iter().map(|&m| m as f32).collect(), std }
+    }
+
+    pub fn normalise(&self, row: &mut [f32]) {
+        for (k, x) in row.iter_mut().enumerate() {
+            *x = (*x - self.mean[k]) / self.std[k];
+        }
+    }
+
+    pub fn denormalise(&self, row: &mut [f32]) {
+        for (k, x) in row.iter_mut().enumerate() {
+            *x = *x * self.std[k] + self.mean[k];
+        }
+    }
+}
