@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what gpu-style needs on a Debian/Ubuntu machine: a Vulkan loader and, only where no
-# Vulkan driver is present, Mesa's lavapipe (software Vulkan). Idempotent: a machine that already
-# has a Vulkan ICD returns at once.
+# Vulkan driver is present, Mesa's lavapipe (software Vulkan); and, for the tests, the real CMU
+# BVH clips of Debian's assimp-testmodels (optional: its absence never fails the install).
+# Idempotent: a machine that has both returns at once.
 #
 # lavapipe comes from bookworm-backports (Mesa 25, 3-4x faster than bookworm's Mesa 22.3 on our
 # matmul probes) when that suite is reachable, else from the stock suite. The backports source is
@@ -20,8 +21,23 @@ have_loader() {
   ldconfig -p 2>/dev/null | grep -q 'libvulkan.so.1'
 }
 
+CMU_DIR=/usr/share/assimp/models/BVH
+install_test_clips() {
+  [ -d "$CMU_DIR" ] && return 0
+  command -v apt-get >/dev/null 2>&1 || return 0
+  local sudo=""
+  [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  if $sudo apt-get install -y -qq assimp-testmodels >/dev/null 2>&1 \
+     || { $sudo apt-get update -qq >/dev/null 2>&1 && $sudo apt-get install -y -qq assimp-testmodels >/dev/null 2>&1; }; then
+    echo "install-deps: installed assimp-testmodels (CMU BVH clips for the tests)"
+  else
+    echo "install-deps: assimp-testmodels is unavailable; the CMU checks will not run"
+  fi
+}
+
 if have_vulkan_icd && have_loader; then
   echo "install-deps: a Vulkan driver is already installed"
+  install_test_clips
   exit 0
 fi
 
@@ -55,3 +71,4 @@ if ! have_vulkan_icd; then
   echo "install-deps: mesa-vulkan-drivers installed but no Vulkan ICD file appeared" >&2
   exit 1
 fi
+install_test_clips

@@ -21,6 +21,8 @@ enum Command {
     Demo(cli::demo::DemoArgs),
     /// Print what the pipeline makes of a BVH file: frames, fps, roles, units, floor, contacts.
     Inspect(cli::inspect::InspectArgs),
+    /// Generate stylised locomotion on the built-in skeleton, with exact contacts.
+    Synth(cli::synth::SynthArgs),
     /// Measure kernels, training and inference against the CPU reference and PyTorch.
     Bench(cli::bench::BenchArgs),
     /// Open the device and run f_δ once (used by `bench` to time process start).
@@ -35,6 +37,7 @@ fn main() {
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
+        Command::Synth(args) => cli::synth::run(args),
         Command::FirstDispatch => cli::bench::first_dispatch(cli.device),
     };
     if let Err(e) = result {

@@ -57,12 +57,26 @@ struct StartFigure {
 }
 
 #[derive(Serialize)]
+struct DataFigure {
+    dataset: String,
+    clips: usize,
+    frames: usize,
+    megabytes: f64,
+    /// BVH parse, units, resampling, FK, features and contacts for every clip, empty cache
+    cold_s: f64,
+    /// the same from the feature cache
+    cached_s: f64,
+    cold_over_cached: f64,
+}
+
+#[derive(Serialize)]
 struct Report {
     adapter: String,
     kernel_variants: KernelChoice,
     kernels: Vec<KernelFigure>,
     models: Vec<ModelFigure>,
     start: Option<StartFigure>,
+    data: Option<DataFigure>,
     pytorch: Option<serde_json::Value>,
     pytorch_skipped: Option<String>,
     profile: Vec<KernelTime>,
@@ -105,6 +119,28 @@ fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) ->
         return Err(format!("torch_baseline.py failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")));
     }
     serde_json::from_slice(&out.stdout).map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+}
+
+/// Loads the shared Bandai data (when `../shared` has it) with an empty cache, then from it.
+fn data_figure() -> Result<Option<DataFigure>> {
+    use gpu_style::motion::dataset::{self, Layout};
+    let Some(dir) = dataset::shared_bandai(std::path::Path::new("."))? else { return Ok(None) };
+    let entries = dataset::list_clips(&dir, &Layout::BandaiNamco)?;
+    let bytes: u64 = entries.iter().filter_map(|e| std::fs::metadata(&e.path).ok()).map(|m| m.len()).sum();
+    let cache = std::env::temp_dir().join(format!("gpu-style-bench-cache-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&cache);
+    let cold = dataset::load(&entries, None, Some(&cache))?;
+    let warm = dataset::load(&entries, None, Some(&cache))?;
+    let _ = std::fs::remove_dir_all(&cache);
+    Ok(Some(DataFigure {
+        dataset: dir.display().to_string(),
+        clips: cold.clips.len(),
+        frames: cold.clips.iter().map(|c| c.frames).sum(),
+        megabytes: bytes as f64 / 1e6,
+        cold_s: cold.seconds,
+        cached_s: warm.seconds,
+        cold_over_cached: cold.seconds / warm.seconds.max(1e-9),
+    }))
 }
 
 /// Runs `gpu-style first-dispatch` twice with a fresh cache directory: cold, then warm.
@@ -208,6 +244,8 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
     }
     say("process start");
     let start = start_times(device.as_deref()).context("measuring start-up")?;
+    say("data pipeline");
+    let data = data_figure().context("timing the data pipeline")?;
     let profile = gpu.profile_report();
     let report = Report {
         adapter: gpu.device_name(),
@@ -215,6 +253,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         kernels,
         models,
         start: Some(start),
+        data,
         pytorch_skipped: torch.as_ref().err().cloned(),
         pytorch: torch.ok(),
         profile,
@@ -244,6 +283,9 @@ fn print_table(r: &Report) {
     }
     if let Some(s) = &r.start {
         println!("\nstart to first f_δ result: cold {:.0} ms, warm (pipeline cache) {:.0} ms", s.cold_ms, s.warm_ms);
+    }
+    if let Some(d) = &r.data {
+        println!("data: {} clips, {} frames, {:.0} MB of BVH: parsed and featurised in {:.2} s, from the cache in {:.2} s", d.clips, d.frames, d.megabytes, d.cold_s, d.cached_s);
     }
     match (&r.pytorch, &r.pytorch_skipped) {
         (Some(p), _) => println!("PyTorch {}: forward max |diff| vs ours {:.2e}; matmul GFLOP/s {}", p["torch"], p["forward_max_abs_diff"].as_f64().unwrap_or(f64::NAN), p["matmul_gflops"]),

@@ -3,3 +3,4 @@ pub mod bench;
 pub mod demo;
 pub mod devices;
 pub mod inspect;
+pub mod synth;

@@ -26,11 +26,42 @@ pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
         .collect()
 }
 
-/// Per-foot fraction of frames in contact and number of steps (contact onsets).
+/// Frames shorter than this are flicker, not a step or a lift: see [`debounce`].
+pub const MIN_PHASE_FRAMES: usize = 3;
+
+/// Contacts with gaps and blips shorter than `min_frames` removed (gaps filled first), for
+/// counting steps: a planted foot that creeps past ε_v for a frame has not taken a step.
+pub fn debounce(contacts: &[[bool; 2]], min_frames: usize) -> Vec<[bool; 2]> {
+    let mut out = contacts.to_vec();
+    for k in 0..2 {
+        for want in [false, true] {
+            // runs of `want` shorter than min_frames (not touching the ends) are flipped
+            let mut i = 0;
+            while i < out.len() {
+                let start = i;
+                while i < out.len() && out[i][k] == want {
+                    i += 1;
+                }
+                if i > start && start > 0 && i < out.len() && i - start < min_frames {
+                    for c in &mut out[start..i] {
+                        c[k] = !want;
+                    }
+                }
+                if i == start {
+                    i += 1;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Per foot: fraction of frames in contact (raw), and steps: contact onsets after [`debounce`].
 pub fn stance_stats(contacts: &[[bool; 2]]) -> [(f64, usize); 2] {
+    let clean = debounce(contacts, MIN_PHASE_FRAMES);
     [0, 1].map(|k| {
         let down = contacts.iter().filter(|c| c[k]).count();
-        let onsets = contacts.windows(2).filter(|w| !w[0][k] && w[1][k]).count();
+        let onsets = clean.windows(2).filter(|w| !w[0][k] && w[1][k]).count();
         (down as f64 / contacts.len().max(1) as f64, onsets)
     })
 }

@@ -30,7 +30,9 @@ pub fn local_reflection(clip: &Clip) -> Result<DMat3> {
             best = (err, axis);
         }
     }
-    if best.0 > 0.02 * scale {
+    // real rigs are a few percent asymmetric (CMU's up to 4%); the mirrored clip gets mirrored
+    // offsets, so its positions are exact reflections all the same
+    if best.0 > 0.1 * scale {
         return Err(Error::Invalid(format!(
             "cannot mirror this skeleton: its left and right offsets differ by up to {:.2} (of bones up to {scale:.2}) under every axis reflection",
             best.0
