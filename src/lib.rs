@@ -5,10 +5,12 @@ pub mod backend;
 pub mod bench;
 pub mod demo;
 pub mod error;
+pub mod eval;
 pub mod models;
 pub mod motion;
 pub mod nn;
 pub mod optim;
 pub mod rng;
+pub mod train;
 
 pub use error::{Error, Result};

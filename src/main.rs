@@ -23,6 +23,15 @@ enum Command {
     Inspect(cli::inspect::InspectArgs),
     /// Generate stylised locomotion on the built-in skeleton, with exact contacts.
     Synth(cli::synth::SynthArgs),
+    /// Train a network of the paper.
+    #[command(subcommand)]
+    Train(cli::train::TrainModel),
+    /// Evaluate a trained network with the paper's metrics.
+    #[command(subcommand)]
+    Eval(cli::eval::EvalModel),
+    /// Analyses of the paper's claims.
+    #[command(subcommand)]
+    Analyze(cli::analyze::Analysis),
     /// Measure kernels, training and inference against the CPU reference and PyTorch.
     Bench(cli::bench::BenchArgs),
     /// Open the device and run f_δ once (used by `bench` to time process start).
@@ -38,6 +47,9 @@ fn main() {
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),
+        Command::Train(model) => cli::train::run(cli.device, model),
+        Command::Eval(model) => cli::eval::run(cli.device, model),
+        Command::Analyze(a) => cli::analyze::run(a),
         Command::FirstDispatch => cli::bench::first_dispatch(cli.device),
     };
     if let Err(e) = result {

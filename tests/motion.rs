@@ -316,7 +316,9 @@ fn windows_statistics_and_split() {
     assert_eq!(window_starts(59, 60, 20), Vec::<usize>::new());
     assert_eq!(window_starts(60, 60, 1), vec![0]);
     let rows: Vec<Vec<f32>> = (0..50).map(|i| (0..6).map(|k| (i * (k + 1)) as f32 * 0.1).collect()).collect();
-    let s = NormStats::compute(rows.iter().map(|r| r.as_slice()), 6);
+    let s = NormStats::compute(rows.iter().map(|r| r.as_slice()), 6, 3);
+    let per_dim = NormStats::compute(rows.iter().map(|r| r.as_slice()), 6, 1);
+    assert!(per_dim.std[0] < per_dim.std[2]);
     assert_eq!(s.std[0], s.std[1]);
     assert_eq!(s.std[1], s.std[2]);
     assert_eq!(s.std[3], s.std[5]);

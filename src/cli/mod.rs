@@ -1,6 +1,9 @@
 //! One file per subcommand.
+pub mod analyze;
 pub mod bench;
 pub mod demo;
 pub mod devices;
+pub mod eval;
 pub mod inspect;
 pub mod synth;
+pub mod train;

@@ -167,10 +167,16 @@ pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Result<Proce
         clip.rotations = clip.rotations[a..b].to_vec();
         clip.translations = clip.translations[a..b].to_vec();
     }
+    Ok(process_clip(clip, &entry.name, entry.style.clone(), entry.content.clone()))
+}
+
+/// A clip already in memory through the same pipeline.
+pub fn process_clip(clip: Clip, name: &str, style: Option<String>, content: Option<String>) -> ProcessedClip {
+    let entry = ClipEntry { path: PathBuf::new(), name: name.to_string(), style, content, cut: None };
     let (clip, poses, units, floor) = features::prepare(clip);
     let f = features::encode(&clip, &poses);
     let contacts = foot_contacts(&clip.skeleton, &poses).iter().flat_map(|c| [c[0] as u8 as f32, c[1] as u8 as f32]).collect();
-    Ok(ProcessedClip {
+    ProcessedClip {
         name: entry.name.clone(),
         style: entry.style.clone(),
         content: entry.content.clone(),
@@ -183,7 +189,7 @@ pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Result<Proce
         motion: f.motion,
         hip: f.hip,
         contacts,
-    })
+    }
 }
 
 fn cache_key(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Option<String> {

@@ -10,9 +10,10 @@ pub fn window_starts(frames: usize, len: usize, stride: usize) -> Vec<usize> {
     (0..=frames - len).step_by(stride.max(1)).collect()
 }
 
-/// Mean and standard deviation per feature dimension; each std is averaged over its 3-dim group
-/// (x, y, z of a position, a velocity, or one column of a 6D rotation), as Holden et al. do, so
-/// that normalisation does not distort directions. Saved with every model.
+/// Mean and standard deviation per feature dimension; for motion features each std is averaged
+/// over its 3-dim group (x, y, z of a position, a velocity, or one column of a 6D rotation), as
+/// Holden et al. do, so that normalisation does not distort directions. The hip signal, whose
+/// three dimensions have different units, uses groups of 1. Saved with every model.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NormStats {
     pub mean: Vec<f32>,
@@ -24,7 +25,7 @@ pub const MIN_STD: f64 = 1e-4;
 
 impl NormStats {
     /// From rows of `dim` values (f64 accumulation).
-    pub fn compute<'a>(rows: impl IntoIterator<Item = &'a [f32]>, dim: usize) -> NormStats {
+    pub fn compute<'a>(rows: impl IntoIterator<Item = &'a [f32]>, dim: usize, group: usize) -> NormStats {
         let mut sum = vec![0f64; dim];
         let mut sq = vec![0f64; dim];
         let mut n = 0f64;
@@ -39,8 +40,8 @@ impl NormStats {
         let mean: Vec<f64> = sum.iter().map(|s| s / n).collect();
         let var: Vec<f64> = sq.iter().zip(&mean).map(|(s, m)| (s / n - m * m).max(0.0)).collect();
         let mut std = vec![0f32; dim];
-        for g in (0..dim).step_by(3) {
-            let end = (g + 3).min(dim);
+        for g in (0..dim).step_by(group.max(1)) {
+            let end = (g + group.max(1)).min(dim);
             let avg = (g..end).map(|k| var[k].sqrt()).sum::<f64>() / (end - g) as f64;
             for s in &mut std[g..end] {
                 *s = avg.max(MIN_STD) as f32;

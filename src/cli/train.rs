@@ -1,0 +1,139 @@
+//! `gpu-style train <model>`.
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::backend::Backend;
+use gpu_style::motion::dataset::{self, Layout};
+use gpu_style::motion::skeleton::read_mapping;
+use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI_CREDIT};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Subcommand)]
+pub enum TrainModel {
+    /// The contact function f_δ: hip velocity → foot contacts.
+    Contact(ContactArgs),
+}
+
+/// Where training data comes from.
+#[derive(Args, Clone)]
+pub struct DataArgs {
+    /// Folder of BVH clips; omitted: the built-in synthetic set.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// bandai, style100, cmu, or regex:<pattern with optional (?P<style>…) and (?P<content>…)>.
+    #[arg(long, default_value = "bandai")]
+    pub layout: String,
+    /// Role mapping file for skeletons that detection cannot map.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Feature cache folder.
+    #[arg(long, default_value = "target/feature-cache")]
+    pub cache: PathBuf,
+}
+
+impl DataArgs {
+    pub fn layout(&self) -> Result<Layout> {
+        Ok(match self.layout.as_str() {
+            "bandai" => Layout::BandaiNamco,
+            "style100" => Layout::Style100,
+            "cmu" => Layout::Cmu,
+            r if r.starts_with("regex:") => Layout::Regex(r["regex:".len()..].to_string()),
+            other => anyhow::bail!("unknown --layout '{other}': use bandai, style100, cmu or regex:<pattern>"),
+        })
+    }
+
+    /// The clips as a contact set, or the synthetic set.
+    pub fn contact_set(&self, seed: u64) -> Result<ContactSet> {
+        let Some(dir) = &self.data else { return Ok(ContactSet::synthetic(24, seed)?) };
+        let mapping = self.map.as_deref().map(read_mapping).transpose()?;
+        let entries = dataset::list_clips(dir, &self.layout()?)?;
+        anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
+        let ds = dataset::load(&entries, mapping.as_ref(), Some(&self.cache))?;
+        for s in ds.skipped.iter().take(5) {
+            eprintln!("skipped: {s}");
+        }
+        anyhow::ensure!(!ds.clips.is_empty(), "{}: no clip could be read", dir.display());
+        eprintln!("{} clips ({} from the cache) in {:.1} s, {} skipped", ds.clips.len(), ds.cache_hits, ds.seconds, ds.skipped.len());
+        let credit = if self.layout == "bandai" { BANDAI_CREDIT.to_string() } else { format!("Trained on clips from {}", dir.display()) };
+        Ok(ContactSet::from_processed(&ds.clips, format!("{} ({})", dir.display(), self.layout), credit))
+    }
+}
+
+#[derive(Args)]
+pub struct ContactArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[arg(long, default_value_t = 30)]
+    epochs: usize,
+    #[arg(long, default_value_t = 64)]
+    batch: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Learning rate (the paper's is 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f32,
+    /// Stop after this many steps in total.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    #[arg(long, default_value = "contact_net.safetensors")]
+    out: PathBuf,
+    /// Continue from a checkpoint (weights, AdamW moments, step, epoch, normalisation).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Train on the CPU reference instead of the GPU.
+    #[arg(long)]
+    cpu: bool,
+}
+
+pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
+    match model {
+        TrainModel::Contact(args) => {
+            let set = args.data.contact_set(args.seed)?;
+            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, ..Default::default() };
+            opts.optimiser.lr = args.lr;
+            eprintln!("data: {} ({} train clips, {} test clips)", set.source, set.train.len(), set.test.len());
+            if args.cpu {
+                train_contact(&CpuBackend::new(), &set, &opts)
+            } else {
+                train_contact(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &opts)
+            }
+        }
+    }
+}
+
+fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> Result<()> {
+    eprintln!("device: {}", be.device_name());
+    let bar = ProgressBar::new(0);
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    // without a terminal the bar draws nothing, so log plain lines instead
+    let plain = bar.is_hidden();
+    let say = |line: String| if plain { eprintln!("{line}") } else { bar.println(line) };
+    let mut last_plain = std::time::Instant::now();
+    let report = contact::train(be, set, opts, |p| match p {
+        Progress::Start { steps_per_epoch, windows, first_step } => {
+            bar.set_length((steps_per_epoch * opts.epochs) as u64);
+            bar.set_position(first_step);
+            say(format!("{windows} windows (with mirrored copies), {steps_per_epoch} steps per epoch"));
+        }
+        Progress::Step { step, epoch, loss, frames_per_s } => {
+            bar.set_position(step);
+            bar.set_message(format!("epoch {} loss {loss:.4} {frames_per_s:.0} frames/s", epoch + 1));
+            if plain && last_plain.elapsed().as_secs() >= 10 {
+                last_plain = std::time::Instant::now();
+                eprintln!("step {step} epoch {} loss {loss:.4} {frames_per_s:.0} frames/s", epoch + 1);
+            }
+        }
+        Progress::Epoch { epoch, step, eval } => {
+            let [p, r, sp, sr] = eval.table_row();
+            say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {}", opts.out.display()));
+        }
+    })
+    .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
+    bar.finish_and_clear();
+    let [p, r, sp, sr] = report.eval.table_row();
+    println!("done: {} steps, last loss {:.4}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}", report.steps, report.last_loss, opts.out.display());
+    Ok(())
+}

@@ -1,0 +1,65 @@
+//! Contact Precision-Recall (supplement §3.2). State-change frames are the frames where a foot
+//! lands or lifts off (its contact state differs from the previous frame's). A predicted change
+//! matches a ground-truth change of the same foot and the same kind (landing or lift-off) less
+//! than 2 frames away at 30 fps (|Δ| ≤ 1); matching is one-to-one, nearest first. Precision is
+//! matched / predicted changes, recall matched / ground-truth changes, both summed over clips.
+use serde::Serialize;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct PrCounts {
+    pub predicted: usize,
+    pub truth: usize,
+    pub matched: usize,
+}
+
+impl PrCounts {
+    pub fn precision(&self) -> f64 {
+        if self.predicted == 0 { if self.truth == 0 { 1.0 } else { 0.0 } } else { self.matched as f64 / self.predicted as f64 }
+    }
+    pub fn recall(&self) -> f64 {
+        if self.truth == 0 { 1.0 } else { self.matched as f64 / self.truth as f64 }
+    }
+    pub fn add(&mut self, o: PrCounts) {
+        self.predicted += o.predicted;
+        self.truth += o.truth;
+        self.matched += o.matched;
+    }
+}
+
+/// Frames where foot `k` changes state, with the new state.
+fn changes(c: &[[bool; 2]], k: usize) -> Vec<(usize, bool)> {
+    (1..c.len()).filter(|&i| c[i][k] != c[i - 1][k]).map(|i| (i, c[i][k])).collect()
+}
+
+/// The frames (less than `2` apart) within which a predicted change counts as the true one.
+pub const MATCH_TOLERANCE_FRAMES: usize = 1;
+
+pub fn contact_pr(predicted: &[[bool; 2]], truth: &[[bool; 2]]) -> PrCounts {
+    let mut out = PrCounts::default();
+    for k in 0..2 {
+        let (p, t) = (changes(predicted, k), changes(truth, k));
+        out.predicted += p.len();
+        out.truth += t.len();
+        let mut used = vec![false; t.len()];
+        // nearest pairs first, so a close match is never taken by a farther one
+        let mut pairs: Vec<(usize, usize, usize)> = Vec::new();
+        for (i, &(fp, sp)) in p.iter().enumerate() {
+            for (j, &(ft, st)) in t.iter().enumerate() {
+                let d = fp.abs_diff(ft);
+                if sp == st && d <= MATCH_TOLERANCE_FRAMES {
+                    pairs.push((d, i, j));
+                }
+            }
+        }
+        pairs.sort();
+        let mut taken = vec![false; p.len()];
+        for (_, i, j) in pairs {
+            if !taken[i] && !used[j] {
+                taken[i] = true;
+                used[j] = true;
+                out.matched += 1;
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,3 @@
+//! The paper's metrics.
+pub mod clusters;
+pub mod contact_pr;

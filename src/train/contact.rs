@@ -1,0 +1,322 @@
+//! Training and evaluating the contact function f_δ (supplement §1.2.1, §3.2).
+//!
+//! Input: the hip signal h of a window, normalised per dimension; labels: Eq. 2 contacts of the
+//! two feet. Loss: binary cross-entropy of the HardSigmoid output against the labels (the labels
+//! are binary, and BCE's gradient does not vanish where HardSigmoid saturates the way MSE's
+//! does). Optimiser: AdamW, lr 1e-4 and weight decay 1e-2 as in the paper. Every training window
+//! is also used mirrored: mirroring the world in x maps h = (v_x, v_z, ω) to (−v_x, v_z, −ω) and
+//! swaps the feet, exactly.
+use std::path::PathBuf;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::checkpoint::{self, CheckpointMeta};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::models::{ContactNet, ContactNetConfig};
+use crate::motion::clip::Clip;
+use crate::motion::contact::debounce;
+use crate::motion::dataset::{self, ProcessedClip, Split};
+use crate::motion::synth::{self, GaitParams, ALL_STYLES};
+use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::ParamSet;
+use crate::optim::adamw::AdamWConfig;
+use crate::optim::AdamW;
+use crate::rng::Rng;
+
+/// One clip's hip signal (frames × 3, raw) and contacts.
+#[derive(Clone, Debug)]
+pub struct ContactClip {
+    pub name: String,
+    pub hip: Vec<f32>,
+    pub contacts: Vec<[bool; 2]>,
+}
+
+impl ContactClip {
+    pub fn from_processed(c: &ProcessedClip) -> Self {
+        ContactClip { name: c.name.clone(), hip: c.hip.clone(), contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect() }
+    }
+    pub fn frames(&self) -> usize {
+        self.contacts.len()
+    }
+}
+
+pub struct ContactSet {
+    pub source: String,
+    pub credit: String,
+    pub train: Vec<ContactClip>,
+    pub test: Vec<ContactClip>,
+}
+
+pub const BANDAI_CREDIT: &str = "Trained on the Bandai Namco Research Motion Dataset 2 (https://github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset), licensed CC BY-NC 4.0: non-commercial use only, with attribution.";
+pub const SYNTH_CREDIT: &str = "Trained on gpu-style's own synthetic locomotion (gpu-style synth); no third-party data.";
+
+impl ContactSet {
+    pub fn from_processed(clips: &[ProcessedClip], source: String, credit: String) -> Self {
+        let pick = |s: Split| clips.iter().filter(|c| c.split == s).map(ContactClip::from_processed).collect();
+        ContactSet { source, credit, train: pick(Split::Train), test: pick(Split::Test) }
+    }
+
+    /// The built-in set: `per_style` clips of each synthetic style with varied speed, cadence
+    /// and turning, 300 frames each, through the same pipeline as real data.
+    pub fn synthetic(per_style: usize, seed: u64) -> Result<Self> {
+        let mut rng = Rng::new(seed);
+        let mut clips = Vec::new();
+        for style in ALL_STYLES {
+            for k in 0..per_style {
+                let mut p = GaitParams::for_style(style);
+                p.speed *= rng.range(0.7, 1.3) as f64;
+                p.cadence *= rng.range(0.85, 1.15) as f64;
+                p.turn_rate = (rng.range(-25.0, 25.0) as f64).to_radians();
+                let c = synth::generate(style, p, 300, rng.next_u64())?;
+                let clip = Clip::from_bvh(&c.bvh, None, "synth")?;
+                let name = format!("synth_{}_{k:03}.bvh", style.name());
+                clips.push(dataset::process_clip(clip, &name, Some(style.name()), Some("walk".into())));
+            }
+        }
+        Ok(Self::from_processed(&clips, format!("synthetic ({per_style} clips per style, seed {seed})"), SYNTH_CREDIT.into()))
+    }
+
+    /// Per-dimension statistics of the training hip signal with its mirrored copy.
+    pub fn hip_norm(&self) -> NormStats {
+        let rows: Vec<[f32; 3]> = self.train.iter().flat_map(|c| c.hip.chunks(3).flat_map(|h| [[h[0], h[1], h[2]], [-h[0], h[1], -h[2]]])).collect();
+        NormStats::compute(rows.iter().map(|r| r.as_slice()), 3, 1)
+    }
+}
+
+/// Training windows in the network's layout: hip [N, 3, T] (normalised) and labels [N, 2, T].
+pub struct Windows {
+    pub n: usize,
+    pub frames: usize,
+    pub hip: Vec<f32>,
+    pub labels: Vec<f32>,
+}
+
+pub fn windows(clips: &[ContactClip], norm: &NormStats, frames: usize, stride: usize, mirror: bool) -> Windows {
+    let mut w = Windows { n: 0, frames, hip: Vec::new(), labels: Vec::new() };
+    for c in clips {
+        for s in window_starts(c.frames(), frames, stride) {
+            for mirrored in [false, true].into_iter().take(if mirror { 2 } else { 1 }) {
+                let (sign, feet) = if mirrored { (-1.0, [1, 0]) } else { (1.0, [0, 1]) };
+                for d in 0..3 {
+                    let flip = if d == 1 { 1.0 } else { sign };
+                    w.hip.extend((s..s + frames).map(|t| (flip * c.hip[t * 3 + d] - norm.mean[d]) / norm.std[d]));
+                }
+                for &foot in &feet {
+                    w.labels.extend((s..s + frames).map(|t| c.contacts[t][foot] as u8 as f32));
+                }
+                w.n += 1;
+            }
+        }
+    }
+    w
+}
+
+/// Contacts predicted for a whole clip (any length of at least 11 frames).
+pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
+    let t = hip.len() / 3;
+    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    if t <= min {
+        return Err(Error::Invalid(format!("a clip of {t} frames is too short for the contact net (needs more than {min})")));
+    }
+    let mut x = vec![0f32; 3 * t];
+    for f in 0..t {
+        for d in 0..3 {
+            let s = if d < 2 { velocity_scale } else { 1.0 };
+            x[d * t + f] = (s * hip[f * 3 + d] - norm.mean[d]) / norm.std[d];
+        }
+    }
+    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, 3, t])?)?;
+    let y = be.to_vec(&y)?;
+    Ok((0..t).map(|f| [y[f] > 0.5, y[t + f] > 0.5]).collect())
+}
+
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct ContactEval {
+    pub plain: PrCounts,
+    /// With the hip XZ velocity of each clip scaled by a factor drawn from U[0.5, 1.5].
+    pub scaled: PrCounts,
+    pub clips: usize,
+}
+
+impl ContactEval {
+    pub fn table_row(&self) -> [f64; 4] {
+        [self.plain.precision(), self.plain.recall(), self.scaled.precision(), self.scaled.recall()]
+    }
+}
+
+/// Contact Precision-Recall over clips, plain and under the scale test (seeded factors).
+pub fn evaluate<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip], seed: u64) -> Result<ContactEval> {
+    evaluate_debounced(be, net, norm, clips, seed, 0)
+}
+
+/// As [`evaluate`], with prediction and ground truth first cleared of contact phases shorter
+/// than `min_frames` ([`debounce`]; 0 leaves them as they are, the paper's definition).
+pub fn evaluate_debounced<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip], seed: u64, min_frames: usize) -> Result<ContactEval> {
+    let clean = |c: Vec<[bool; 2]>| if min_frames > 1 { debounce(&c, min_frames) } else { c };
+    let mut rng = Rng::new(seed);
+    let mut e = ContactEval::default();
+    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    for c in clips.iter().filter(|c| c.frames() > min) {
+        let truth = clean(c.contacts.clone());
+        e.plain.add(contact_pr(&clean(predict(be, net, norm, &c.hip, 1.0)?), &truth));
+        let s = rng.range(0.5, 1.5);
+        e.scaled.add(contact_pr(&clean(predict(be, net, norm, &c.hip, s)?), &truth));
+        e.clips += 1;
+    }
+    Ok(e)
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    pub config: ContactNetConfig,
+    pub epochs: usize,
+    pub batch: usize,
+    pub seed: u64,
+    pub optimiser: AdamWConfig,
+    pub frames: usize,
+    pub stride: usize,
+    pub out: PathBuf,
+    pub resume: Option<PathBuf>,
+    /// Stop after this many steps in total (for short runs); None trains all epochs.
+    pub max_steps: Option<u64>,
+    /// Read the loss back every this many steps.
+    pub log_every: u64,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            config: ContactNetConfig::paper(),
+            epochs: 30,
+            batch: 64,
+            seed: 1,
+            optimiser: AdamWConfig::new(1e-4, 1e-2),
+            frames: 60,
+            stride: 15,
+            out: PathBuf::from("contact_net.safetensors"),
+            resume: None,
+            max_steps: None,
+            log_every: 20,
+        }
+    }
+}
+
+/// What the loop tells its caller as it goes.
+pub enum Progress {
+    Start { steps_per_epoch: usize, windows: usize, first_step: u64 },
+    Step { step: u64, epoch: usize, loss: f32, frames_per_s: f64 },
+    Epoch { epoch: usize, step: u64, eval: ContactEval },
+}
+
+#[derive(Debug)]
+pub struct TrainReport {
+    pub steps: u64,
+    pub last_loss: f32,
+    pub eval: ContactEval,
+}
+
+pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<TrainReport> {
+    // NaN inputs must be refused here: on the GPU, ReLU's max(NaN, 0) returns 0, so they would
+    // not even show in the loss
+    for c in set.train.iter().chain(&set.test) {
+        if let Some(i) = c.hip.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite(format!("clip {}: hip signal value {} at frame {} is not finite", c.name, c.hip[i], i / 3)));
+        }
+    }
+    let net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
+    let mut opt = AdamW::new(be, &net, opts.optimiser)?;
+    let (mut norm, mut first_epoch) = (set.hip_norm(), 0);
+    if let Some(path) = &opts.resume {
+        let meta = checkpoint::load(be, &net, Some(&mut opt), path)?;
+        if meta.model != "contact_net" || serde_json::to_value(&opts.config).ok() != Some(meta.config.clone()) {
+            return Err(Error::Invalid(format!("{}: a {} checkpoint with config {}, not this contact net", path.display(), meta.model, meta.config)));
+        }
+        norm = meta.input_norm;
+        first_epoch = meta.epoch;
+    }
+    let data = windows(&set.train, &norm, opts.frames, opts.stride, true);
+    if data.n < opts.batch {
+        return Err(Error::Invalid(format!("{} training windows of {} frames, fewer than one batch of {}", data.n, opts.frames, opts.batch)));
+    }
+    let steps_per_epoch = data.n / opts.batch;
+    progress(Progress::Start { steps_per_epoch, windows: data.n, first_step: opt.step });
+    let (t, b) = (opts.frames, opts.batch);
+    let mut last_loss = f32::NAN;
+    let mut eval = ContactEval::default();
+    let started = Instant::now();
+    let start_step = opt.step;
+    'epochs: for epoch in first_epoch..opts.epochs {
+        let mut order: Vec<usize> = (0..data.n).collect();
+        Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64)).shuffle(&mut order);
+        for chunk in order.chunks_exact(b) {
+            let mut hip = Vec::with_capacity(b * 3 * t);
+            let mut labels = Vec::with_capacity(b * 2 * t);
+            for &i in chunk {
+                hip.extend_from_slice(&data.hip[i * 3 * t..(i + 1) * 3 * t]);
+                labels.extend_from_slice(&data.labels[i * 2 * t..(i + 1) * 2 * t]);
+            }
+            let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, 3, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
+            let step = opt.step;
+            if step % opts.log_every == 0 {
+                // The loss alone is no sentinel: BCE clamps its logs, HardSigmoid saturates and
+                // ReLU turns NaN into 0, so a diverged net can show a finite loss. The global
+                // gradient norm (the clip kernel with an infinite bound rescales nothing) is.
+                let grads: Vec<&B::Tensor> = net.params().iter().map(|p| &p.grad).collect();
+                let norm = be.to_vec(&be.clip_grad_norm(&grads, f32::INFINITY)?)?[0];
+                let l = be.to_vec(&loss)?[0];
+                if !l.is_finite() || !norm.is_finite() {
+                    return Err(Error::NonFinite(format!(
+                        "the contact net's training diverged at step {step} (loss {l}, gradient norm {norm}); stopped. The last good checkpoint, {}, is intact",
+                        opts.out.display()
+                    )));
+                }
+                last_loss = l;
+                let fps = ((step - start_step) as usize * b * t) as f64 / started.elapsed().as_secs_f64();
+                progress(Progress::Step { step, epoch, loss: l, frames_per_s: fps });
+            } else {
+                be.flush()?;
+            }
+            if opts.max_steps.is_some_and(|m| step >= m) {
+                eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
+                save(be, &net, &opt, &norm, set, opts, epoch, &eval)?;
+                break 'epochs;
+            }
+        }
+        eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
+        save(be, &net, &opt, &norm, set, opts, epoch + 1, &eval)?;
+        progress(Progress::Epoch { epoch: epoch + 1, step: opt.step, eval });
+    }
+    Ok(TrainReport { steps: opt.step, last_loss, eval })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn save<B: Backend>(be: &B, net: &ContactNet<B>, opt: &AdamW<B>, norm: &NormStats, set: &ContactSet, opts: &TrainOptions, epoch: usize, eval: &ContactEval) -> Result<()> {
+    let meta = CheckpointMeta {
+        model: "contact_net".into(),
+        config: serde_json::to_value(&opts.config).map_err(|e| Error::Invalid(e.to_string()))?,
+        input_norm: norm.clone(),
+        step: opt.step,
+        epoch,
+        dataset: set.source.clone(),
+        split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
+        code_revision: checkpoint::CODE_REVISION.into(),
+        data_credit: set.credit.clone(),
+        metrics: serde_json::to_value(eval).unwrap_or_default(),
+    };
+    checkpoint::save(be, net, Some(opt), &meta, &opts.out)
+}
+
+/// Loads a trained contact net and its input normalisation.
+pub fn load_model<B: Backend>(be: &B, path: &std::path::Path) -> Result<(ContactNet<B>, NormStats, CheckpointMeta)> {
+    let meta = checkpoint::read_meta(path)?;
+    if meta.model != "contact_net" {
+        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a contact net", path.display(), meta.model)));
+    }
+    let config: ContactNetConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let net = ContactNet::new(be, config, 0)?;
+    checkpoint::load(be, &net, None, path)?;
+    Ok((net, meta.input_norm.clone(), meta))
+}

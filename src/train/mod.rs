@@ -1,0 +1,3 @@
+//! Training: checkpoints shared by every model, and one file per model's loop.
+pub mod checkpoint;
+pub mod contact;

@@ -1,0 +1,127 @@
+//! The contact function f_δ end to end: the metric, a training step GPU against CPU, a short
+//! training run that must learn, checkpoints that resume, and a NaN that stops training without
+//! touching the last good checkpoint.
+mod common;
+use common::{assert_close, cpu, gpu, random};
+use gpu_style::backend::Backend;
+use gpu_style::eval::contact_pr::contact_pr;
+use gpu_style::models::{ContactNet, ContactNetConfig};
+use gpu_style::nn::ParamSet;
+use gpu_style::optim::adamw::AdamWConfig;
+use gpu_style::train::checkpoint;
+use gpu_style::train::contact::{self, ContactSet, TrainOptions};
+use gpu_style::Error;
+
+fn seq(l: &str, r: &str) -> Vec<[bool; 2]> {
+    l.chars().zip(r.chars()).map(|(a, b)| [a == 'x', b == 'x']).collect()
+}
+
+#[test]
+fn contact_precision_recall_counts_state_changes_within_one_frame() {
+    let truth = seq("..xxxx....xxxx..", "xx....xxxx......");
+    assert_eq!(contact_pr(&truth, &truth).precision(), 1.0);
+    let c = contact_pr(&truth, &truth);
+    assert_eq!((c.predicted, c.truth, c.matched), (7, 7, 7));
+    // every change one frame late still matches; two frames late does not
+    let late1 = seq("...xxxx....xxxx.", ".xx....xxxx.....");
+    assert_eq!(contact_pr(&late1, &truth).matched, 7);
+    let late2 = seq("....xxxx....xxxx", "..xx....xxxx....");
+    let c = contact_pr(&late2, &truth);
+    assert_eq!(c.matched, 0);
+    assert_eq!(c.recall(), 0.0);
+    // a spurious blip adds two predicted changes that match nothing
+    let blip = seq("..xxxx.x..xxxx..", "xx....xxxx......");
+    let c = contact_pr(&blip, &truth);
+    assert_eq!((c.predicted, c.matched), (9, 7));
+    assert!((c.precision() - 7.0 / 9.0).abs() < 1e-12);
+    // a landing never matches a lift-off
+    let inverted = seq("xx....xxxx....xx", "..xxxx....xxxxxx");
+    assert_eq!(contact_pr(&inverted, &truth).matched, 0);
+}
+
+fn paper_step<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
+    let net = ContactNet::new(be, ContactNetConfig::paper(), 3).unwrap();
+    let (b, t) = (3, 60);
+    let hip = be.from_slice(&random(1, b * 3 * t, -2.0, 2.0), &[b, 3, t]).unwrap();
+    let labels: Vec<f32> = random(2, b * 2 * t, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
+    let labels = be.from_slice(&labels, &[b, 2, t]).unwrap();
+    net.zero_grads(be).unwrap();
+    let (pred, cache) = net.forward(be, &hip).unwrap();
+    let loss = be.bce(&pred, &labels).unwrap();
+    net.backward(be, &cache, &be.bce_backward(&pred, &labels, 1.0).unwrap()).unwrap();
+    (be.to_vec(&loss).unwrap()[0], net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect())
+}
+
+#[test]
+fn paper_contact_net_step_matches_cpu() {
+    let (lg, gg) = paper_step(gpu());
+    let (lc, gc) = paper_step(&cpu());
+    assert_close("loss", &[lg], &[lc], 1e-5, 1e-6);
+    for ((name, g), (_, c)) in gg.iter().zip(&gc) {
+        assert_close(name, g, c, 1e-3, 1e-5);
+    }
+}
+
+fn short_options(out: &std::path::Path) -> TrainOptions {
+    TrainOptions { epochs: 100, batch: 32, max_steps: Some(250), out: out.to_path_buf(), optimiser: AdamWConfig::new(3e-3, 1e-2), log_every: 25, ..Default::default() }
+}
+
+/// 250 steps of batch 32 on the built-in synthetic set (lr 3e-3) must reach contact precision
+/// and recall of at least 0.6 on its held-out clips (measured: about 0.8).
+#[test]
+fn short_synthetic_training_learns_and_resumes() {
+    let dir = std::env::temp_dir().join(format!("gpu-style-contact-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("net.safetensors");
+    let set = ContactSet::synthetic(10, 4).unwrap();
+    let report = contact::train(gpu(), &set, &short_options(&out), |_| {}).unwrap();
+    let [p, r, _, _] = report.eval.table_row();
+    eprintln!("synthetic 250 steps: P {p:.3} R {r:.3} over {} test clips", report.eval.clips);
+    assert!(report.eval.clips > 0);
+    assert!(p >= 0.6 && r >= 0.6, "P {p:.3} R {r:.3}");
+    let meta = checkpoint::read_meta(&out).unwrap();
+    assert_eq!(meta.step, 250);
+    assert_eq!(meta.model, "contact_net");
+    assert!(meta.data_credit.contains("synthetic"));
+    // resuming continues the step count from the checkpoint
+    let resumed = dir.join("resumed.safetensors");
+    let mut opts = short_options(&resumed);
+    opts.resume = Some(out.clone());
+    opts.max_steps = Some(260);
+    let again = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
+    assert_eq!(again.steps, 260);
+    // the saved model predicts the same on both backends
+    let (net_g, norm, _) = contact::load_model(gpu(), &out).unwrap();
+    let (net_c, _, _) = contact::load_model(&cpu(), &out).unwrap();
+    let clip = &set.test[0];
+    assert_eq!(contact::predict(gpu(), &net_g, &norm, &clip.hip, 1.0).unwrap(), contact::predict(&cpu(), &net_c, &norm, &clip.hip, 1.0).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn nan_stops_training_and_keeps_the_checkpoint() {
+    let dir = std::env::temp_dir().join(format!("gpu-style-nan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("net.safetensors");
+    let mut set = ContactSet::synthetic(2, 9).unwrap();
+    let mut opts = short_options(&out);
+    opts.max_steps = Some(5);
+    opts.log_every = 1;
+    contact::train(gpu(), &set, &opts, |_| {}).unwrap();
+    let before = std::fs::read(&out).unwrap();
+    // a learning rate that makes the weights overflow: the loss turns non-finite mid-run
+    opts.max_steps = Some(50);
+    opts.optimiser.lr = 1e30;
+    let err = contact::train(gpu(), &set, &opts, |_| {}).unwrap_err();
+    assert!(matches!(err, Error::NonFinite(_)), "{err}");
+    assert!(err.to_string().contains("last good checkpoint"), "{err}");
+    assert_eq!(std::fs::read(&out).unwrap(), before, "the checkpoint is untouched");
+    // NaN in the data is refused before training, naming the clip
+    opts.optimiser.lr = 3e-3;
+    let name = set.train[0].name.clone();
+    set.train[0].hip[3] = f32::NAN;
+    let err = contact::train(gpu(), &set, &opts, |_| {}).unwrap_err();
+    assert!(matches!(err, Error::NonFinite(_)) && err.to_string().contains(&name), "{err}");
+    assert_eq!(std::fs::read(&out).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&dir);
+}
