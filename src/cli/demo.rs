@@ -28,7 +28,7 @@ pub struct DemoArgs {
 fn train<B: Backend>(be: &B, opts: &DemoOptions, json: bool) -> Result<DemoReport> {
     if !json {
         println!("device: {}", be.device_name());
-        println!("training the contact net ({} params config {:?}) on synthetic gait, {} steps of batch {}", "f_δ", opts.config.kernels, opts.steps, opts.batch);
+        println!("training the contact net f_δ (kernels {:?}) on the synthetic gait set, {} steps of batch {}", opts.config.kernels, opts.steps, opts.batch);
     }
     Ok(demo::run(be, opts, |step, loss| {
         if !json {

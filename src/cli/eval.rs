@@ -30,6 +30,9 @@ pub struct ContactEvalArgs {
     /// before matching (0: the paper's definition, every change counts).
     #[arg(long, default_value_t = 0)]
     debounce: usize,
+    /// Evaluate on every clip, not only the test split (for folders that are not a dataset).
+    #[arg(long)]
+    all: bool,
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -45,9 +48,10 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
                 data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
             }
             let set = data.contact_set(1)?;
-            let e = contact::evaluate_debounced(&gpu, &net, &norm, &set.test, args.seed, args.debounce)?;
+            let clips: Vec<_> = if args.all { set.train.iter().chain(&set.test).cloned().collect() } else { set.test.clone() };
+            let e = contact::evaluate_debounced(&gpu, &net, &norm, &clips, args.seed, args.debounce)?;
             let [p, r, sp, sr] = e.table_row();
-            println!("Contact Precision-Recall of {} (trained on {}, code {}) on {} test clips of {}", args.model.display(), meta.dataset, meta.code_revision, e.clips, set.source);
+            println!("Contact Precision-Recall of {} (trained on {}, code {}) on {} {} clips of {}", args.model.display(), meta.dataset, meta.code_revision, e.clips, if args.all { "" } else { "test" }, set.source);
             if args.debounce > 1 {
                 println!("(contact phases shorter than {} frames cleared from prediction and ground truth)", args.debounce);
             }

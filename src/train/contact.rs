@@ -114,8 +114,17 @@ pub fn windows(clips: &[ContactClip], norm: &NormStats, frames: usize, stride: u
     w
 }
 
-/// Contacts predicted for a whole clip (any length of at least 11 frames).
+/// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
+/// thresholded at 0.5.
 pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
+    let p = probabilities(be, net, norm, hip, velocity_scale)?;
+    let t = p.len() / 2;
+    Ok((0..t).map(|f| [p[f] > 0.5, p[t + f] > 0.5]).collect())
+}
+
+/// The net's output for a whole clip, [2, T] (left foot, then right), with the hip XZ velocity
+/// scaled by `velocity_scale` (1 for none).
+pub fn probabilities<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<f32>> {
     let t = hip.len() / 3;
     let min = net.config.kernels.iter().max().copied().unwrap_or(1);
     if t <= min {
@@ -129,8 +138,7 @@ pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &
         }
     }
     let (y, _) = net.forward(be, &be.from_slice(&x, &[1, 3, t])?)?;
-    let y = be.to_vec(&y)?;
-    Ok((0..t).map(|f| [y[f] > 0.5, y[t + f] > 0.5]).collect())
+    be.to_vec(&y)
 }
 
 #[derive(Clone, Copy, Debug, Default, Serialize)]
