@@ -4,12 +4,7 @@
 # built-in synthetic gait set, on the best Vulkan adapter.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/install-deps.sh
-if ! command -v cargo >/dev/null 2>&1; then
-  echo "run-demo.sh: cargo not found; install Rust (https://rustup.rs), then rerun" >&2
-  exit 1
-fi
-cargo build --release --locked
+./scripts/setup.sh
 echo "== the shipped contact net f_δ on the shipped example clips (contact precision-recall)"
 ./target/release/gpu-style eval contact --model models/contact_net_bandai.safetensors --data assets/clips --layout cmu --all
 echo "== training f_δ on the built-in synthetic gait set"

@@ -3,12 +3,7 @@
 # the GPU. GPU tests never skip: without a Vulkan adapter they fail with the install hint.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/install-deps.sh
-if ! command -v cargo >/dev/null 2>&1; then
-  echo "test.sh: cargo not found; install Rust (https://rustup.rs), then rerun" >&2
-  exit 1
-fi
-cargo build --release --locked
+./scripts/setup.sh
 echo "== Vulkan adapters"
 ./target/release/gpu-style devices
 echo "== tests"
