@@ -359,3 +359,32 @@ fn dataset_loads_through_the_cache() {
     }
     let _ = std::fs::remove_dir_all(&cache);
 }
+
+#[test]
+fn style100_and_regex_layouts_label_clips() {
+    // a 100STYLE-shaped folder made of our synthetic clips: {Style}/{Style}_{Content}.bvh plus
+    // Frame_Cuts.csv, whose cuts are honoured
+    let root = std::env::temp_dir().join(format!("gpu-style-100style-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    for (style, synth_style) in [("Proud", synth::SynthStyle::Proud), ("Old", synth::SynthStyle::Old)] {
+        std::fs::create_dir_all(root.join(style)).unwrap();
+        for content in ["FW", "BR"] {
+            let c = synth::generate(synth_style, GaitParams::for_style(synth_style), 120, 1).unwrap();
+            c.bvh.write(&root.join(style).join(format!("{style}_{content}.bvh"))).unwrap();
+        }
+    }
+    std::fs::write(root.join("Frame_Cuts.csv"), "STYLE_NAME,BR_START,BR_STOP,FW_START,FW_STOP\nProud,10,70,N/A,N/A\nOld,0,120,20,100\n").unwrap();
+    let entries = dataset::list_clips(&root, &Layout::Style100).unwrap();
+    assert_eq!(entries.len(), 4);
+    let proud_br = entries.iter().find(|e| e.name == "Proud_BR.bvh").unwrap();
+    assert_eq!((proud_br.style.as_deref(), proud_br.content.as_deref(), proud_br.cut), (Some("Proud"), Some("BR"), Some((10, 70))));
+    assert_eq!(entries.iter().find(|e| e.name == "Proud_FW.bvh").unwrap().cut, None);
+    let processed = dataset::process(proud_br, None).unwrap();
+    assert_eq!(processed.frames, 60, "the cut keeps frames 10..70 (30 fps source)");
+    let re = Layout::Regex(r"^(?P<style>[A-Za-z]+)/[A-Za-z]+_(?P<content>FW)\.bvh$".into());
+    let fw = dataset::list_clips(&root, &re).unwrap();
+    assert_eq!(fw.len(), 2);
+    assert!(fw.iter().all(|e| e.content.as_deref() == Some("FW") && e.style.is_some()));
+    assert!(dataset::list_clips(&root, &Layout::Regex("(".into())).unwrap_err().to_string().contains("regex"));
+    let _ = std::fs::remove_dir_all(&root);
+}
