@@ -3,7 +3,7 @@
 //! Tolerance: |gpu − cpu| ≤ 1e-5 + 1e-4·|value| unless a case states otherwise (sums over
 //! thousands of terms are reassociated differently, so reductions get an absolute 1e-4).
 mod common;
-use common::{assert_close, cpu, gpu, gpu_simple_kernels, random};
+use common::{assert_close, cpu, gpu, gpu_autotuned, gpu_simple_kernels, gpu_tiled_kernels, random};
 use gpu_style::backend::{Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose};
 
 const RTOL: f32 = 1e-4;
@@ -50,7 +50,7 @@ fn matmul_all_transposes_awkward_shapes() {
     // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4
     // kernel's 32×128 workgroup tile take the vec4 kernel
     let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36)];
-    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels())] {
+    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("autotuned", gpu_autotuned())] {
     for &(m, k, n) in &shapes {
         for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
             let a_shape = if ta == No { [m, k] } else { [k, m] };
@@ -85,9 +85,20 @@ fn matmul_sum_batch_case<B: Backend>(be: &B, rows: usize, cols_in: usize, cols_o
 }
 
 #[test]
+fn autotune_records_a_choice_per_shape_bucket() {
+    let g = gpu_autotuned();
+    let _ = matmul_case(g, &[36, 20], Transpose::No, &[20, 132], Transpose::No, None);
+    let picks = g.autotune_picks();
+    let key = "matmul m64 n256 k32 NN batch1";
+    assert!(["scalar", "vec4", "tiled"].contains(&picks.get(key).map(String::as_str).unwrap_or("none")), "{picks:?}");
+}
+
+#[test]
 fn matmul_accumulate_sums_over_batch() {
     compare("sum over batch", matmul_sum_batch_case(gpu(), 33, 7, 5), matmul_sum_batch_case(&cpu(), 33, 7, 5), RTOL, ATOL);
     compare("sum over batch vec4", matmul_sum_batch_case(gpu(), 12, 8, 20), matmul_sum_batch_case(&cpu(), 12, 8, 20), RTOL, ATOL);
+    compare("sum over batch tiled", matmul_sum_batch_case(gpu_tiled_kernels(), 70, 9, 66), matmul_sum_batch_case(&cpu(), 70, 9, 66), RTOL, ATOL);
+    compare("batched tiled", matmul_case(gpu_tiled_kernels(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), matmul_case(&cpu(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), RTOL, ATOL);
 }
 
 fn elementwise_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
@@ -161,7 +172,7 @@ fn conv1d_forward_and_backward() {
         (2, 4, 8, 30, 5, reflect(1)), // every lowered matmul aligned: the vec4 kernel throughout
         (2, 32, 32, 60, 5, reflect(1)), // f_δ's residual layers
     ];
-    for (label, be) in [("as matmul", gpu()), ("direct", gpu_simple_kernels())] {
+    for (label, be) in [("as matmul", gpu()), ("direct", gpu_simple_kernels()), ("as tiled matmul", gpu_tiled_kernels())] {
         for (b, cin, cout, time, k, spec) in cases {
             let name = format!("conv1d ({label}) b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
             compare(&name, conv_case(be, b, cin, cout, time, k, spec), conv_case(&cpu(), b, cin, cout, time, k, spec), RTOL, 1e-4);

@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::Args;
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice, KernelTime};
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice, KernelTime, MatmulChoice};
 use gpu_style::backend::prelude::*;
 use gpu_style::bench::{self, KernelFigure};
 use gpu_style::models::{ContactNet, ContactNetConfig};
@@ -189,12 +189,24 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
     }
 
     let mut kernels = Vec::new();
+    let mut kernels_out: Vec<KernelFigure> = Vec::new();
     for c in bench::matmul_cases(args.quick) {
         let (label, m, k, n, ..) = c;
         say(&format!("matmul {label} {m}×{k}×{n}"));
         let g = bench::matmul_gflops(&gpu, &c, budget)?;
         let cpu_fig = if m * n * k <= 512 * 512 * 512 || !args.quick { Some(bench::matmul_gflops(&cpu, &c, cpu_budget)?) } else { None };
         kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
+    }
+    // every matmul variant at two shapes, each on its own backend, in this same run
+    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Tiled, "tiled")] {
+        let kernels = KernelChoice { matmul: choice, ..gpu.kernels() };
+        let variant = GpuBackend::new(&GpuOptions { device: device.clone(), kernels: Some(kernels), ..Default::default() })?;
+        for c in bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed")) {
+            let (label, m, k, n, ..) = c;
+            say(&format!("matmul variant {name}: {label}"));
+            let g = bench::matmul_gflops(&variant, &c, budget)?;
+            kernels_out.push(figure(&format!("matmul/{name}"), format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, None));
+        }
     }
     for &(cin, k, what) in &[(32usize, 5usize, "residual layer"), (3, 11, "first layer")] {
         for backward in [false, true] {
@@ -205,6 +217,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
             kernels.push(figure("conv1d", shape, "GFLOP/s", g, Some(c)));
         }
     }
+    kernels.extend(kernels_out);
     let n = 1 << 22;
     say("elementwise add");
     kernels.push(figure("elementwise add", format!("{n} elements"), "GB/s", bench::add_gbps(&gpu, n, budget)?, Some(bench::add_gbps(&cpu, n, cpu_budget)?)));

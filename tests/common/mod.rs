@@ -4,7 +4,7 @@
 use std::sync::OnceLock;
 
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice};
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice, MatmulChoice};
 use gpu_style::backend::TensorOps;
 use gpu_style::rng::Rng;
 
@@ -27,7 +27,26 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
         // a cap of 3 workgroups makes every elementwise kernel loop many times
-        let kernels = KernelChoice { matmul_vec4: false, conv_as_matmul: false, elementwise_max_workgroups: 3 };
+        let kernels = KernelChoice { matmul: MatmulChoice::Scalar, conv_as_matmul: false, elementwise_max_workgroups: 3 };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+    })
+}
+
+/// The same adapter with the GPU variants (workgroup-memory tiled matmul), so they are tested
+/// here although lavapipe does not pick them.
+pub fn gpu_tiled_kernels() -> &'static GpuBackend {
+    static GPU: OnceLock<GpuBackend> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let kernels = KernelChoice { matmul: MatmulChoice::Tiled, conv_as_matmul: true, elementwise_max_workgroups: u32::MAX };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+    })
+}
+
+/// The same adapter choosing matmul kernels by measurement.
+pub fn gpu_autotuned() -> &'static GpuBackend {
+    static GPU: OnceLock<GpuBackend> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let kernels = KernelChoice { matmul: MatmulChoice::Autotune, conv_as_matmul: true, elementwise_max_workgroups: 1024 };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }

@@ -1,6 +1,7 @@
 //! The GPU runtime: a wgpu device on a Vulkan adapter, a buffer pool, a pipeline cache, and a
 //! command recorder. Ops only record dispatches; nothing is submitted until a tensor is read back
 //! (or `flush` is called), so a whole training step is one submission.
+pub mod autotune;
 pub mod device;
 mod ops;
 pub mod pipelines;
@@ -58,11 +59,23 @@ pub struct GpuOptions {
     pub kernels: Option<KernelChoice>,
 }
 
+/// How matmuls pick their kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum MatmulChoice {
+    /// wgsl/matmul.wgsl: scalar loads, 4×4 outputs per invocation.
+    Scalar,
+    /// wgsl/matmul_vec4.wgsl where sizes are multiples of 4 (else Scalar): for CPU-type adapters.
+    Vec4,
+    /// wgsl/matmul_tiled.wgsl: workgroup-memory tiles, for GPUs.
+    Tiled,
+    /// Measure the candidates once per shape bucket and keep the fastest (see `autotune.rs`).
+    Autotune,
+}
+
 /// Which kernel variant runs each op family. Every variant is tested against the CPU reference.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct KernelChoice {
-    /// Use the vec4 register-blocked matmul (wgsl/matmul_vec4.wgsl) where sizes allow it.
-    pub matmul_vec4: bool,
+    pub matmul: MatmulChoice,
     /// Lower conv1d to im2col + matmul (else the direct kernels of wgsl/conv1d.wgsl).
     pub conv_as_matmul: bool,
     /// Most workgroups an elementwise kernel is launched with; past it, invocations loop.
@@ -70,16 +83,25 @@ pub struct KernelChoice {
 }
 
 impl KernelChoice {
-    /// The variants measured fastest on this kind of adapter. On lavapipe (CPU type) the vec4
-    /// matmul is about 2× the scalar one and conv-as-matmul about 3.4× the direct conv at f_δ's
-    /// shapes; on discrete GPUs the same choice holds until workgroup-memory variants land.
-    /// GPU_STYLE_SCALAR_MATMUL=1 and GPU_STYLE_DIRECT_CONV=1 override. On CPU-type adapters each
+    /// The variants for this kind of adapter. On lavapipe (CPU type) the vec4 matmul measured
+    /// about 2× the scalar one and 1.5-2× the tiled one (barriers and workgroup memory cost more
+    /// than they save there); GPUs get the workgroup-memory tiles. Conv-as-matmul measured about
+    /// 3.4× the direct conv at f_δ's shapes on lavapipe. GPU_STYLE_MATMUL=scalar|vec4|tiled|autotune
+    /// and GPU_STYLE_DIRECT_CONV=1 override. On CPU-type adapters each
     /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run at most 1024
     /// workgroups that loop (about 2× on a 4M-element add); GPUs get one invocation per element.
     pub fn for_adapter(info: &wgpu::AdapterInfo) -> Self {
         let cpu_type = info.device_type == wgpu::DeviceType::Cpu;
+        let matmul = match std::env::var("GPU_STYLE_MATMUL").as_deref() {
+            Ok("scalar") => MatmulChoice::Scalar,
+            Ok("vec4") => MatmulChoice::Vec4,
+            Ok("tiled") => MatmulChoice::Tiled,
+            Ok("autotune") => MatmulChoice::Autotune,
+            _ if cpu_type => MatmulChoice::Vec4,
+            _ => MatmulChoice::Tiled,
+        };
         KernelChoice {
-            matmul_vec4: std::env::var_os("GPU_STYLE_SCALAR_MATMUL").is_none(),
+            matmul,
             conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
             elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
         }
@@ -103,6 +125,7 @@ struct Context {
     kernels: KernelChoice,
     /// Per-kernel GPU time from timestamp queries, when profiling is on.
     profile: Mutex<Option<HashMap<String, KernelTime>>>,
+    autotune: autotune::Autotune,
 }
 
 /// Summed GPU time of one kernel id under `--profile`.
@@ -167,6 +190,7 @@ impl GpuBackend {
         });
         let sync_each_op = std::env::var_os("GPU_STYLE_SYNC").is_some();
         let kernels = opts.kernels.unwrap_or_else(|| KernelChoice::for_adapter(&info));
+        let info_for_tune = info.clone();
         Ok(GpuBackend {
             ctx: Arc::new(Context {
                 device,
@@ -181,6 +205,7 @@ impl GpuBackend {
                 sync_each_op,
                 kernels,
                 profile: Mutex::new(None),
+                autotune: autotune::Autotune::new(&info_for_tune),
             }),
         })
     }
@@ -208,6 +233,15 @@ impl GpuBackend {
         let mut v: Vec<KernelTime> = self.ctx.profile.lock().unwrap().as_ref().map(|m| m.values().cloned().collect()).unwrap_or_default();
         v.sort_by(|a, b| b.total_ms.total_cmp(&a.total_ms));
         v
+    }
+
+    /// The autotune's choices so far: shape bucket → variant.
+    pub fn autotune_picks(&self) -> std::collections::BTreeMap<String, String> {
+        self.ctx.autotune.picks()
+    }
+
+    pub(crate) fn autotune(&self) -> &autotune::Autotune {
+        &self.ctx.autotune
     }
 
     pub fn kernels(&self) -> KernelChoice {

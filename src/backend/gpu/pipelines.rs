@@ -20,6 +20,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
+    ("matmul_tiled", include_str!("../../../wgsl/matmul_tiled.wgsl")),
     ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
     ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
 ];

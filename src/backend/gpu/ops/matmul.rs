@@ -1,4 +1,10 @@
-//! Launcher for wgsl/matmul.wgsl. Transposes become strides of op(A) and op(B).
+//! Launcher for the matmul kernels: wgsl/matmul.wgsl (scalar), wgsl/matmul_vec4.wgsl (vec4
+//! loads, for CPU-type adapters) and wgsl/matmul_tiled.wgsl (workgroup-memory tiles, for GPUs).
+//! Transposes become strides of op(A) and op(B) (or TA/TB constants in the vec4 kernel).
+use std::time::Instant;
+
+use super::super::autotune::bucket;
+use super::super::MatmulChoice;
 use super::super::{GpuBackend, GpuTensor};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
@@ -34,11 +40,91 @@ fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a:
     be.launch(&id, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Variant {
+    Scalar,
+    Vec4,
+    Tiled,
+}
+
+impl Variant {
+    fn name(self) -> &'static str {
+        match self {
+            Variant::Scalar => "scalar",
+            Variant::Vec4 => "vec4",
+            Variant::Tiled => "tiled",
+        }
+    }
+    fn parse(s: &str) -> Option<Variant> {
+        [Variant::Scalar, Variant::Vec4, Variant::Tiled].into_iter().find(|v| v.name() == s)
+    }
+}
+
 pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
     if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
         return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
     }
-    if vec4_ok(d, ta) && be.kernels().matmul_vec4 {
+    let variant = match be.kernels().matmul {
+        MatmulChoice::Scalar => Variant::Scalar,
+        MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
+        MatmulChoice::Vec4 => Variant::Scalar,
+        MatmulChoice::Tiled => Variant::Tiled,
+        MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
+    };
+    record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
+}
+
+/// The autotune's pick for this shape bucket, measuring the candidates on first sight: each runs
+/// once to warm up and three times timed, on the real inputs into a scratch output.
+fn tuned_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, flags: u32) -> Result<Variant> {
+    let key = format!(
+        "matmul m{} n{} k{} {}{} batch{}{}",
+        bucket(d.m),
+        bucket(d.n),
+        bucket(d.k),
+        if ta == Transpose::Yes { "T" } else { "N" },
+        if tb == Transpose::Yes { "T" } else { "N" },
+        bucket(d.batch),
+        if vec4_ok(d, ta) { "" } else { " unaligned" }
+    );
+    if let Some(v) = be.autotune().get(&key).as_deref().and_then(Variant::parse) {
+        return Ok(v);
+    }
+    let mut candidates = vec![Variant::Scalar, Variant::Tiled];
+    if vec4_ok(d, ta) {
+        candidates.push(Variant::Vec4);
+    }
+    let scratch_shape = if flags & FLAG_SUM_BATCH != 0 { vec![d.m, d.n] } else { vec![d.batch, d.m, d.n] };
+    let scratch = be.empty(&scratch_shape, "autotune scratch")?;
+    let timed_flags = flags & FLAG_SUM_BATCH;
+    let mut best = (f64::INFINITY, Variant::Scalar);
+    for v in candidates {
+        record_variant(be, v, d, ta, tb, a, b, None, &scratch, timed_flags)?;
+        be.wait_idle()?;
+        let start = Instant::now();
+        for _ in 0..3 {
+            record_variant(be, v, d, ta, tb, a, b, None, &scratch, timed_flags)?;
+        }
+        be.wait_idle()?;
+        let t = start.elapsed().as_secs_f64();
+        if t < best.0 {
+            best = (t, v);
+        }
+    }
+    be.autotune().put(key, best.1.name());
+    Ok(best.1)
+}
+
+fn record_tiled(be: &GpuBackend, d: &MatmulDims, params: &[u32; 12], a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
+    let groups = [(d.n as u32).div_ceil(64), (d.m as u32).div_ceil(64), z];
+    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    be.launch(&KernelId::new("matmul_tiled", "matmul_tiled"), params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record_variant(be: &GpuBackend, variant: Variant, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    if variant == Variant::Vec4 {
         return record_vec4(be, d, ta, tb, a, b, bias, c, flags);
     }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
@@ -48,6 +134,9 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
     let a_batch = if d.a_broadcast { 0 } else { m * k };
     let b_batch = if d.b_broadcast { 0 } else { k * n };
     let params = [m, n, k, flags, a_row, a_col, b_row, b_col, a_batch, b_batch, m * n, d.batch as u32];
+    if variant == Variant::Tiled {
+        return record_tiled(be, d, &params, a, b, bias, c, flags);
+    }
     let per_group = TILE * WG_SIDE;
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
     let groups = [n.div_ceil(per_group), m.div_ceil(per_group), z];
