@@ -125,3 +125,20 @@ fn nan_stops_training_and_keeps_the_checkpoint() {
     assert_eq!(std::fs::read(&out).unwrap(), before);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn scale_augmented_training_runs_and_checkpoints() {
+    let dir = std::env::temp_dir().join(format!("gpu-style-aug-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("net.safetensors");
+    let set = ContactSet::synthetic(2, 11).unwrap();
+    let mut opts = short_options(&out);
+    opts.max_steps = Some(10);
+    opts.log_every = 5;
+    opts.scale_augment = true;
+    let r = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
+    assert_eq!(r.steps, 10);
+    assert!(r.last_loss.is_finite());
+    assert_eq!(checkpoint::read_meta(&out).unwrap().step, 10);
+    let _ = std::fs::remove_dir_all(&dir);
+}

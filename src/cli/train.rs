@@ -86,13 +86,16 @@ pub struct ContactArgs {
     /// Train on the CPU reference instead of the GPU.
     #[arg(long)]
     cpu: bool,
+    /// Scale each window's hip XZ velocity by U[0.5, 1.5] (the scale test's range; not in the paper).
+    #[arg(long)]
+    scale_augment: bool,
 }
 
 pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
     match model {
         TrainModel::Contact(args) => {
             let set = args.data.contact_set(args.seed)?;
-            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, ..Default::default() };
+            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, scale_augment: args.scale_augment, ..Default::default() };
             opts.optimiser.lr = args.lr;
             eprintln!("data: {} ({} train clips, {} test clips)", set.source, set.train.len(), set.test.len());
             if args.cpu {

@@ -192,6 +192,9 @@ pub struct TrainOptions {
     pub max_steps: Option<u64>,
     /// Read the loss back every this many steps.
     pub log_every: u64,
+    /// Scale each training window's hip XZ velocity by a factor from U[0.5, 1.5], the range of
+    /// the scale test (not in the paper, which trains without it).
+    pub scale_augment: bool,
 }
 
 impl Default for TrainOptions {
@@ -208,6 +211,7 @@ impl Default for TrainOptions {
             resume: None,
             max_steps: None,
             log_every: 20,
+            scale_augment: false,
         }
     }
 }
@@ -258,12 +262,23 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
     let start_step = opt.step;
     'epochs: for epoch in first_epoch..opts.epochs {
         let mut order: Vec<usize> = (0..data.n).collect();
-        Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64)).shuffle(&mut order);
+        let mut rng = Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
+        rng.shuffle(&mut order);
         for chunk in order.chunks_exact(b) {
             let mut hip = Vec::with_capacity(b * 3 * t);
             let mut labels = Vec::with_capacity(b * 2 * t);
             for &i in chunk {
+                let start = hip.len();
                 hip.extend_from_slice(&data.hip[i * 3 * t..(i + 1) * 3 * t]);
+                if opts.scale_augment {
+                    // on normalised values: x' = (s·(x·std + mean) − mean) / std, XZ only
+                    let s = rng.range(0.5, 1.5);
+                    for d in 0..2 {
+                        for x in &mut hip[start + d * t..start + (d + 1) * t] {
+                            *x = (s * (*x * norm.std[d] + norm.mean[d]) - norm.mean[d]) / norm.std[d];
+                        }
+                    }
+                }
                 labels.extend_from_slice(&data.labels[i * 2 * t..(i + 1) * 2 * t]);
             }
             let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, 3, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
