@@ -4,7 +4,7 @@
 struct Params {
     n: u32,
     s: f32,
-    _pad0: u32,
+    period: u32, // add_broadcast: the numel of b
     _pad1: u32,
 }
 
@@ -72,5 +72,14 @@ fn accumulate(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg
 fn fill(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
         y[i] = P.s;
+    }
+}
+
+// y = a + b[i mod period]: b broadcast over the leading dimension (positional embeddings); the
+// backward of b is a reduction over the batch (reduce.wgsl)
+@compute @workgroup_size(64)
+fn add_broadcast(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y[i] = a[i] + b[i % P.period];
     }
 }

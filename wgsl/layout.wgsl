@@ -1,11 +1,18 @@
 // Layout ops. swap01 exchanges the two leading axes of [A, B, C] → [B, A, C]; it is its own
-// backward (apply it again with A and B exchanged). Launcher: src/backend/gpu/ops/layout.rs.
+// backward (apply it again with A and B exchanged). concat/slice along the last dimension are
+// each other's backward; add_broadcast's backward is a reduction (reduce.wgsl).
+// Launcher: src/backend/gpu/ops/layout.rs and ops/conv1d.rs. Reference: src/backend/cpu/layout.rs.
 
+// swap01 reads a, b, c; copy_columns reads all six
 struct Params {
     a: u32,
     b: u32,
     c: u32,
-    _pad: u32,
+    d: u32,
+    e: u32,
+    f: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -25,4 +32,15 @@ fn swap01(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let src = (i * P.b + j) * P.c;
     let dst = (j * P.a + i) * P.c;
     for (var k = 0u; k < P.c; k++) { y[dst + k] = x[src + k]; }
+}
+
+// Row-wise copies for concat and slice: y[r, f + k] = x[r, e + k] for k < d, for rows r < a,
+// with x rows b wide and y rows c wide.
+@compute @workgroup_size(64)
+fn copy_columns(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.a) { return; }
+    for (var k = 0u; k < P.d; k++) {
+        y[r * P.c + P.f + k] = x[r * P.b + P.e + k];
+    }
 }

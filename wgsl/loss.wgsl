@@ -50,3 +50,55 @@ fn bce_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         out[i] = P.s * (p - truth[i]) / max(p * (1.0 - p), 1e-12);
     }
 }
+
+// mean(|p − t|) terms and gradient (s = weight / n; sign(0) = 0 as PyTorch)
+@compute @workgroup_size(64)
+fn l1_terms(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = abs(pred[i] - truth[i]);
+    }
+}
+
+@compute @workgroup_size(64)
+fn l1_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = P.s * sign(pred[i] - truth[i]);
+    }
+}
+
+// SmoothL1 with β = 1: 0.5·d² where |d| < 1, else |d| − 0.5; gradient clamp(d, −1, 1)
+@compute @workgroup_size(64)
+fn smooth_l1_terms(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let d = abs(pred[i] - truth[i]);
+        out[i] = select(d - 0.5, 0.5 * d * d, d < 1.0);
+    }
+}
+
+@compute @workgroup_size(64)
+fn smooth_l1_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = P.s * clamp(pred[i] - truth[i], -1.0, 1.0);
+    }
+}
+
+// KL(N(μ, σ²) ‖ N(0, I)) terms with μ in pred and logσ² in truth: −½(1 + lv − μ² − e^lv)
+@compute @workgroup_size(64)
+fn kl_normal_terms(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        let m = pred[i];
+        let lv = truth[i];
+        out[i] = -0.5 * (1.0 + lv - m * m - exp(lv));
+    }
+}
+
+// its gradient: out = dμ = s·μ, out2 = dlogσ² = s·½(e^lv − 1)
+@group(0) @binding(4) var<storage, read_write> out2: array<f32>;
+
+@compute @workgroup_size(64)
+fn kl_normal_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out[i] = P.s * pred[i];
+        out2[i] = P.s * 0.5 * (exp(truth[i]) - 1.0);
+    }
+}

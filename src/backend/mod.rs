@@ -14,9 +14,12 @@ pub mod ops;
 pub use ops::activation::{Activation, ActivationOps};
 pub use ops::conv1d::{Conv1dOps, Conv1dSpec, Padding};
 pub use ops::elementwise::ElementwiseOps;
+pub use ops::layout::LayoutOps;
 pub use ops::loss::LossOps;
 pub use ops::matmul::{MatmulOps, Transpose};
+pub use ops::norm::NormOps;
 pub use ops::optim::{AdamWHyper, OptimOps};
+pub use ops::random::RandomOps;
 pub use ops::reduce::ReduceOps;
 
 use crate::error::Result;
@@ -77,12 +80,12 @@ pub trait TensorOps {
 
 /// Everything a layer or a model may call.
 pub trait Backend:
-    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps
+    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps
 {
 }
 
 impl<B> Backend for B where
-    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps
+    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps
 {
 }
 
@@ -106,6 +109,6 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
 /// Every op trait, for `use gpu_style::backend::prelude::*`.
 pub mod prelude {
     pub use super::{
-        ActivationOps, Backend, Conv1dOps, ElementwiseOps, LossOps, MatmulOps, OptimOps, ReduceOps, TensorMeta, TensorOps,
+        ActivationOps, Backend, Conv1dOps, ElementwiseOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TensorMeta, TensorOps,
     };
 }

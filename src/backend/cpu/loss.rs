@@ -29,4 +29,29 @@ impl LossOps for CpuBackend {
         let s = weight / p.numel() as f32;
         elementwise_grad(self, "bce_backward", p, t, |p, t| s * (p - t) / (p * (1.0 - p)).max(BCE_EPS))
     }
+    fn l1(&self, p: &CpuTensor, t: &CpuTensor) -> Result<CpuTensor> {
+        Ok(self.tensor(vec![elementwise_mean("l1", p, t, |a, b| (a - b).abs())?], &[1]))
+    }
+    fn l1_backward(&self, p: &CpuTensor, t: &CpuTensor, weight: f32) -> Result<CpuTensor> {
+        let s = weight / p.numel() as f32;
+        elementwise_grad(self, "l1_backward", p, t, |a, b| if a > b { s } else if a < b { -s } else { 0.0 })
+    }
+    fn smooth_l1(&self, p: &CpuTensor, t: &CpuTensor) -> Result<CpuTensor> {
+        let f = |a: f32, b: f32| {
+            let d = (a - b).abs();
+            if d < 1.0 { 0.5 * d * d } else { d - 0.5 }
+        };
+        Ok(self.tensor(vec![elementwise_mean("smooth_l1", p, t, f)?], &[1]))
+    }
+    fn smooth_l1_backward(&self, p: &CpuTensor, t: &CpuTensor, weight: f32) -> Result<CpuTensor> {
+        let s = weight / p.numel() as f32;
+        elementwise_grad(self, "smooth_l1_backward", p, t, |a, b| s * (a - b).clamp(-1.0, 1.0))
+    }
+    fn kl_normal(&self, mu: &CpuTensor, logvar: &CpuTensor) -> Result<CpuTensor> {
+        Ok(self.tensor(vec![elementwise_mean("kl_normal", mu, logvar, |m, lv| -0.5 * (1.0 + lv - m * m - lv.exp()))?], &[1]))
+    }
+    fn kl_normal_backward(&self, mu: &CpuTensor, logvar: &CpuTensor, weight: f32) -> Result<(CpuTensor, CpuTensor)> {
+        let s = weight / mu.numel() as f32;
+        Ok((elementwise_grad(self, "kl_normal_backward", mu, logvar, |m, _| s * m)?, elementwise_grad(self, "kl_normal_backward", mu, logvar, |_, lv| s * 0.5 * (lv.exp() - 1.0))?))
+    }
 }

@@ -3,9 +3,12 @@
 mod activation;
 mod conv1d;
 mod elementwise;
+mod layout;
 mod loss;
 mod matmul;
+mod norm;
 mod optim;
+mod random;
 mod reduce;
 
 use std::cell::{Ref, RefCell, RefMut};

@@ -22,6 +22,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
     ("matmul_tiled", include_str!("../../../wgsl/matmul_tiled.wgsl")),
     ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
+    ("norm", include_str!("../../../wgsl/norm.wgsl")),
+    ("random", include_str!("../../../wgsl/random.wgsl")),
     ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
 ];
 

@@ -2,7 +2,10 @@
 pub mod activation;
 pub mod conv1d;
 pub mod elementwise;
+pub mod layout;
 pub mod loss;
 pub mod matmul;
+pub mod norm;
 pub mod optim;
+pub mod random;
 pub mod reduce;

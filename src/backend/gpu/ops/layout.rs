@@ -1,7 +1,8 @@
 //! Launcher for wgsl/layout.wgsl.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::TensorMeta;
+use crate::backend::ops::layout::{concat_dims, slice_dims, with_last};
+use crate::backend::{LayoutOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 /// [a, b, c] → [b, a, c]. Its backward is the same call on the gradient.
@@ -11,6 +12,46 @@ pub(crate) fn swap01(be: &GpuBackend, x: &GpuTensor) -> Result<GpuTensor> {
         return Err(Error::shape("swap01", format!("expected a 3-D tensor, got {s:?}")));
     }
     let y = be.empty(&[s[1], s[0], s[2]], "swap01 output")?;
-    be.launch(&KernelId::new("layout", "swap01"), &[s[0] as u32, s[1] as u32, s[2] as u32, 0], &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1], 64))?;
+    be.launch(&KernelId::new("layout", "swap01"), &[s[0] as u32, s[1] as u32, s[2] as u32, 0, 0, 0, 0, 0], &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1], 64))?;
     Ok(y)
+}
+
+/// y[r, dst_off + k] = x[r, src_off + k] for k < len.
+fn copy_columns(be: &GpuBackend, x: &GpuTensor, y: &GpuTensor, rows: usize, src_width: usize, dst_width: usize, len: usize, src_off: usize, dst_off: usize) -> Result<()> {
+    let p = [rows, src_width, dst_width, len, src_off, dst_off, 0, 0].map(|v| v as u32);
+    be.launch(&KernelId::new("layout", "copy_columns"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(rows, 64))
+}
+
+impl LayoutOps for GpuBackend {
+    fn concat_last(&self, a: &GpuTensor, b: &GpuTensor) -> Result<GpuTensor> {
+        let (rows, da, db) = concat_dims(a.shape(), b.shape())?;
+        let y = self.empty(&with_last(a.shape(), da + db), "concat output")?;
+        copy_columns(self, a, &y, rows, da, da + db, da, 0, 0)?;
+        copy_columns(self, b, &y, rows, db, da + db, db, 0, da)?;
+        Ok(y)
+    }
+    fn slice_last(&self, x: &GpuTensor, start: usize, len: usize) -> Result<GpuTensor> {
+        let (rows, d) = slice_dims(x.shape(), start, len)?;
+        let y = self.empty(&with_last(x.shape(), len), "slice output")?;
+        copy_columns(self, x, &y, rows, d, len, len, start, 0)?;
+        Ok(y)
+    }
+    fn slice_last_backward(&self, dy: &GpuTensor, full: usize, start: usize) -> Result<GpuTensor> {
+        let len = *dy.shape().last().unwrap_or(&0);
+        slice_dims(&with_last(dy.shape(), full), start, len)?;
+        let rows = dy.numel() / len.max(1);
+        let dx = self.zeros(&with_last(dy.shape(), full))?;
+        copy_columns(self, dy, &dx, rows, len, full, len, 0, start)?;
+        Ok(dx)
+    }
+    fn add_broadcast(&self, x: &GpuTensor, p: &GpuTensor) -> Result<GpuTensor> {
+        let item = p.numel();
+        if item == 0 || x.shape().first().map(|b| b * item) != Some(x.numel()) {
+            return Err(Error::shape("add_broadcast", format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape())));
+        }
+        let y = self.empty(x.shape(), "add_broadcast output")?;
+        let n = x.numel();
+        self.launch(&KernelId::new("elementwise", "add_broadcast"), &[n as u32, 1f32.to_bits(), item as u32, 0], &[(1, x.buffer()), (2, p.buffer()), (4, y.buffer())], self.grid_elementwise(n))?;
+        Ok(y)
+    }
 }

@@ -35,4 +35,31 @@ impl LossOps for GpuBackend {
     fn bce_backward(&self, p: &GpuTensor, t: &GpuTensor, weight: f32) -> Result<GpuTensor> {
         grad(self, "bce_backward", "bce_backward", p, t, weight)
     }
+    fn l1(&self, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+        terms_mean(self, "l1", "l1_terms", p, t)
+    }
+    fn l1_backward(&self, p: &GpuTensor, t: &GpuTensor, weight: f32) -> Result<GpuTensor> {
+        grad(self, "l1_backward", "l1_backward", p, t, weight)
+    }
+    fn smooth_l1(&self, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+        terms_mean(self, "smooth_l1", "smooth_l1_terms", p, t)
+    }
+    fn smooth_l1_backward(&self, p: &GpuTensor, t: &GpuTensor, weight: f32) -> Result<GpuTensor> {
+        grad(self, "smooth_l1_backward", "smooth_l1_backward", p, t, weight)
+    }
+    fn kl_normal(&self, mu: &GpuTensor, logvar: &GpuTensor) -> Result<GpuTensor> {
+        terms_mean(self, "kl_normal", "kl_normal_terms", mu, logvar)
+    }
+    fn kl_normal_backward(&self, mu: &GpuTensor, logvar: &GpuTensor, weight: f32) -> Result<(GpuTensor, GpuTensor)> {
+        let n = expect_same_numel("kl_normal_backward", &mu.shape, &logvar.shape)?;
+        let (dmu, dlv) = (self.empty(&mu.shape, "kl dmu")?, self.empty(&mu.shape, "kl dlogvar")?);
+        let s = weight / n as f32;
+        self.launch(
+            &KernelId::new("loss", "kl_normal_backward"),
+            &[n as u32, s.to_bits(), 0, 0],
+            &[(1, mu.buffer()), (2, logvar.buffer()), (3, dmu.buffer()), (4, dlv.buffer())],
+            self.grid_elementwise(n),
+        )?;
+        Ok((dmu, dlv))
+    }
 }

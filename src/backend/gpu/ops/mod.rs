@@ -6,5 +6,7 @@ pub mod elementwise;
 pub mod layout;
 pub mod loss;
 pub mod matmul;
+pub mod norm;
 pub mod optim;
+pub mod random;
 pub mod reduce;

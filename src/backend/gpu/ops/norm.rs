@@ -1,0 +1,44 @@
+//! Launcher for wgsl/norm.wgsl.
+use super::super::{grid_1d, GpuBackend, GpuTensor};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::ops::norm::layer_norm_dims;
+use crate::backend::{expect_shape, NormOps, TensorMeta};
+use crate::error::Result;
+
+impl NormOps for GpuBackend {
+    fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+        let (rows, d) = layer_norm_dims("layer_norm", x.shape(), gamma.shape(), beta.shape())?;
+        let y = self.empty(x.shape(), "layer_norm output")?;
+        let (mean, rstd) = (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
+        let p = [rows as u32, d as u32, eps.to_bits(), 0];
+        self.launch(
+            &KernelId::new("norm", "layer_norm_forward"),
+            &p,
+            &[(1, x.buffer()), (2, gamma.buffer()), (3, beta.buffer()), (4, y.buffer()), (5, mean.buffer()), (6, rstd.buffer())],
+            grid_1d(rows, 64),
+        )?;
+        Ok((y, mean, rstd))
+    }
+
+    fn layer_norm_backward(&self, x: &GpuTensor, gamma: &GpuTensor, mean: &GpuTensor, rstd: &GpuTensor, dy: &GpuTensor, dgamma: &GpuTensor, dbeta: &GpuTensor) -> Result<GpuTensor> {
+        let (rows, d) = layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), dgamma.shape())?;
+        expect_shape("layer_norm_backward", "dy", dy.shape(), x.shape())?;
+        expect_shape("layer_norm_backward", "mean", mean.shape(), &[rows])?;
+        expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
+        let p = [rows as u32, d as u32, 0, 0];
+        let dx = self.empty(x.shape(), "layer_norm dx")?;
+        self.launch(
+            &KernelId::new("norm", "layer_norm_backward_input"),
+            &p,
+            &[(1, x.buffer()), (2, gamma.buffer()), (3, dy.buffer()), (4, dx.buffer()), (5, mean.buffer()), (6, rstd.buffer())],
+            grid_1d(rows, 64),
+        )?;
+        self.launch(
+            &KernelId::new("norm", "layer_norm_backward_params"),
+            &p,
+            &[(1, x.buffer()), (3, dy.buffer()), (5, mean.buffer()), (6, rstd.buffer()), (7, dgamma.buffer()), (8, dbeta.buffer())],
+            grid_1d(d, 64),
+        )?;
+        Ok(dx)
+    }
+}

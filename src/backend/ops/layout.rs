@@ -1,0 +1,42 @@
+//! Layout ops along the last dimension, for skip connections and embeddings.
+use super::super::TensorOps;
+use crate::error::{Error, Result};
+
+pub trait LayoutOps: TensorOps {
+    /// [.., Da] ++ [.., Db] → [.., Da + Db]. Its backward is two `slice_last` calls.
+    fn concat_last(&self, a: &Self::Tensor, b: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Columns start .. start + len of the last dimension.
+    fn slice_last(&self, x: &Self::Tensor, start: usize, len: usize) -> Result<Self::Tensor>;
+    /// Backward of `slice_last`: dy placed at columns start .. start + len of zeros of width `full`.
+    fn slice_last_backward(&self, dy: &Self::Tensor, full: usize, start: usize) -> Result<Self::Tensor>;
+    /// y = x + p broadcast over the leading dimension: x is [B, …] and p has the numel of one
+    /// item (positional embeddings). Backward: dx = dy, dp = Σ_b dy[b].
+    fn add_broadcast(&self, x: &Self::Tensor, p: &Self::Tensor) -> Result<Self::Tensor>;
+}
+
+/// (rows, Da, Db) for a concat.
+pub fn concat_dims(a: &[usize], b: &[usize]) -> Result<(usize, usize, usize)> {
+    let bad = || Error::shape("concat_last", format!("{a:?} and {b:?} differ outside the last dimension"));
+    if a.len() != b.len() || a.is_empty() || a[..a.len() - 1] != b[..b.len() - 1] {
+        return Err(bad());
+    }
+    let (da, db) = (a[a.len() - 1], b[b.len() - 1]);
+    Ok((a.iter().product::<usize>() / da.max(1), da, db))
+}
+
+/// (rows, D) for a slice, checking the range.
+pub fn slice_dims(x: &[usize], start: usize, len: usize) -> Result<(usize, usize)> {
+    let d = *x.last().ok_or_else(|| Error::shape("slice_last", "x is a scalar"))?;
+    if len == 0 || start + len > d {
+        return Err(Error::shape("slice_last", format!("columns {start}..{} of {x:?}", start + len)));
+    }
+    Ok((x.iter().product::<usize>() / d, d))
+}
+
+pub fn with_last(shape: &[usize], last: usize) -> Vec<usize> {
+    let mut s = shape.to_vec();
+    if let Some(l) = s.last_mut() {
+        *l = last;
+    }
+    s
+}

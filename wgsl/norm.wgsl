@@ -1,0 +1,77 @@
+// Layer norm over the last dimension, forward and backward side by side.
+// Launcher: src/backend/gpu/ops/norm.rs. Reference: src/backend/cpu/norm.rs.
+// One invocation per row (forward, dx) or per column (dγ, dβ): deterministic, no atomics.
+
+struct Params {
+    rows: u32,
+    d: u32,
+    eps: f32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(2) var<storage, read> gamma: array<f32>;
+@group(0) @binding(3) var<storage, read> beta_or_dy: array<f32>; // β in forward, dy in backward
+@group(0) @binding(4) var<storage, read_write> y: array<f32>;      // y, or dx
+@group(0) @binding(5) var<storage, read_write> mean: array<f32>;
+@group(0) @binding(6) var<storage, read_write> rstd: array<f32>;
+@group(0) @binding(7) var<storage, read_write> dgamma: array<f32>;
+@group(0) @binding(8) var<storage, read_write> dbeta: array<f32>;
+
+const WG: u32 = 64u;
+
+@compute @workgroup_size(64)
+fn layer_norm_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.rows) { return; }
+    let base = r * P.d;
+    var m = 0.0;
+    for (var k = 0u; k < P.d; k++) { m += x[base + k]; }
+    m /= f32(P.d);
+    var v = 0.0;
+    for (var k = 0u; k < P.d; k++) { let c = x[base + k] - m; v += c * c; }
+    let s = 1.0 / sqrt(v / f32(P.d) + P.eps);
+    for (var k = 0u; k < P.d; k++) { y[base + k] = (x[base + k] - m) * s * gamma[k] + beta_or_dy[k]; }
+    mean[r] = m;
+    rstd[r] = s;
+}
+
+// dx = rstd·(dx̂ − mean(dx̂) − x̂·mean(dx̂·x̂)) with x̂ = (x − mean)·rstd and dx̂ = dy·γ
+@compute @workgroup_size(64)
+fn layer_norm_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.rows) { return; }
+    let base = r * P.d;
+    let m = mean[r];
+    let s = rstd[r];
+    var a = 0.0;
+    var b = 0.0;
+    for (var k = 0u; k < P.d; k++) {
+        let dxh = beta_or_dy[base + k] * gamma[k];
+        a += dxh;
+        b += dxh * (x[base + k] - m) * s;
+    }
+    a /= f32(P.d);
+    b /= f32(P.d);
+    for (var k = 0u; k < P.d; k++) {
+        let xh = (x[base + k] - m) * s;
+        y[base + k] = s * (beta_or_dy[base + k] * gamma[k] - a - xh * b);
+    }
+}
+
+// dγ[k] += Σ_r dy·x̂, dβ[k] += Σ_r dy
+@compute @workgroup_size(64)
+fn layer_norm_backward_params(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wg, nwg, lid, WG);
+    if (k >= P.d) { return; }
+    var g = 0.0;
+    var bsum = 0.0;
+    for (var r = 0u; r < P.rows; r++) {
+        let dyv = beta_or_dy[r * P.d + k];
+        g += dyv * (x[r * P.d + k] - mean[r]) * rstd[r];
+        bsum += dyv;
+    }
+    dgamma[k] = dgamma[k] + g;
+    dbeta[k] = dbeta[k] + bsum;
+}
