@@ -1,5 +1,6 @@
 // C = op(A)·op(B) (+ bias) (+ C), batched. Strides describe op(A) and op(B), so one kernel serves
-// every transpose that a linear layer's backward needs (dX = dY·Wᵀ, dW = Xᵀ·dY).
+// every transpose that a linear layer's backward needs (dX = dY·Wᵀ, dW = Xᵀ·dY): the backward
+// is this kernel again.
 // Launcher: src/backend/gpu/ops/matmul.rs. Reference: src/backend/cpu/matmul.rs.
 //
 // Each invocation computes a TM×TN = 4×4 block in registers. Out-of-range rows and columns are

@@ -1,5 +1,7 @@
 // Matmul with workgroup-memory tiles, the variant for discrete GPUs: C = op(A)·op(B) (+ bias)
 // (+ C), batched, any sizes and transposes (the same strides and flags as matmul.wgsl).
+// Backward: dA and dB are this same kernel with other transposes (dX = dY·W, dW = dYᵀ·X;
+// see src/nn/linear.rs), so there is no separate backward entry point.
 // Launcher: src/backend/gpu/ops/matmul.rs. Reference: src/backend/cpu/matmul.rs.
 //
 // A workgroup of 16×16 invocations computes a 64×64 tile of C, each invocation 4×4 outputs in

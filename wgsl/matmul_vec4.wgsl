@@ -7,6 +7,8 @@
 // contiguous in memory, and turns them the right way with 4×4 register transposes (TA, TB).
 // No workgroup memory and no barriers: on CPU-type adapters (lavapipe) those cost more than they
 // save. Requires K % 4 = 0, N % 4 = 0, and M % 4 = 0 when A is transposed.
+// Backward: dA and dB are this same kernel with other transposes (dX = dY·W, dW = dYᵀ·X;
+// see src/nn/linear.rs), so there is no separate backward entry point.
 
 override TA: bool = false; // A stored [K, M] (else [M, K])
 override TB: bool = false; // B stored [N, K] (else [K, N])

@@ -1,5 +1,6 @@
 // Prepended to every kernel file by src/backend/gpu/pipelines.rs (and by the naga validation
-// test), so each family file can use these helpers.
+// test), so each family file can use these helpers. Index helpers only: nothing here has a
+// gradient (no backward).
 
 // Linear invocation index for 1-D work spread over a 2-D grid of workgroups: one grid dimension
 // holds at most 65535 workgroups, so large tensors wrap into y.
