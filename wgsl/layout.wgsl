@@ -44,3 +44,17 @@ fn copy_columns(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
         y[r * P.c + P.f + k] = x[r * P.b + P.e + k];
     }
 }
+
+// [a, b, c, d] → [a, c, b, d] (split or merge attention heads); its own backward. One invocation
+// per (i, j, k) row of d elements.
+@compute @workgroup_size(64)
+fn swap_axes12(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.a * P.b * P.c) { return; }
+    let k = idx % P.c;
+    let j = (idx / P.c) % P.b;
+    let i = idx / (P.c * P.b);
+    let src = ((i * P.b + j) * P.c + k) * P.d;
+    let dst = ((i * P.c + k) * P.b + j) * P.d;
+    for (var e = 0u; e < P.d; e++) { y[dst + e] = x[src + e]; }
+}

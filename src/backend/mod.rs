@@ -12,6 +12,7 @@ pub mod gpu;
 pub mod ops;
 
 pub use ops::activation::{Activation, ActivationOps};
+pub use ops::attention::{AttentionOps, KeyMask};
 pub use ops::conv1d::{Conv1dOps, Conv1dSpec, Padding};
 pub use ops::elementwise::ElementwiseOps;
 pub use ops::layout::LayoutOps;
@@ -80,12 +81,12 @@ pub trait TensorOps {
 
 /// Everything a layer or a model may call.
 pub trait Backend:
-    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps
+    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps
 {
 }
 
 impl<B> Backend for B where
-    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps
+    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps
 {
 }
 
@@ -109,6 +110,6 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
 /// Every op trait, for `use gpu_style::backend::prelude::*`.
 pub mod prelude {
     pub use super::{
-        ActivationOps, Backend, Conv1dOps, ElementwiseOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TensorMeta, TensorOps,
+        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TensorMeta, TensorOps,
     };
 }

@@ -2,6 +2,7 @@
 //! its output and a cache of the activations its backward needs, named plainly; backward adds
 //! into the parameters' grads and returns dL/dinput.
 pub mod activation;
+pub mod attention;
 pub mod conv1d;
 pub mod linear;
 pub mod param;

@@ -40,4 +40,23 @@ impl LayoutOps for CpuBackend {
         let y = x.read().iter().enumerate().map(|(i, &v)| v + pv[i % item]).collect();
         Ok(self.tensor(y, x.shape()))
     }
+    fn swap_axes12(&self, x: &CpuTensor) -> Result<CpuTensor> {
+        let s = x.shape();
+        if s.len() != 4 {
+            return Err(Error::shape("swap_axes12", format!("expected a 4-D tensor, got {s:?}")));
+        }
+        let (a, b, c, d) = (s[0], s[1], s[2], s[3]);
+        let xv = x.read();
+        let mut y = vec![0f32; xv.len()];
+        for i in 0..a {
+            for j in 0..b {
+                for k in 0..c {
+                    let src = ((i * b + j) * c + k) * d;
+                    let dst = ((i * c + k) * b + j) * d;
+                    y[dst..dst + d].copy_from_slice(&xv[src..src + d]);
+                }
+            }
+        }
+        Ok(self.tensor(y, &[a, c, b, d]))
+    }
 }

@@ -1,6 +1,7 @@
 //! The plain-Rust CPU reference: straightforward loops, written for obviousness rather than
 //! speed. Every GPU kernel is tested against it, and it is tested against finite differences.
 mod activation;
+mod attention;
 mod conv1d;
 mod elementwise;
 mod layout;

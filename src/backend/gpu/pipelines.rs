@@ -15,6 +15,7 @@ pub const PRELUDE: &str = include_str!("../../../wgsl/prelude.wgsl");
 pub const SHADERS: &[(&str, &str)] = &[
     ("activation", include_str!("../../../wgsl/activation.wgsl")),
     ("adamw", include_str!("../../../wgsl/adamw.wgsl")),
+    ("attention", include_str!("../../../wgsl/attention.wgsl")),
     ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
     ("layout", include_str!("../../../wgsl/layout.wgsl")),

@@ -12,6 +12,9 @@ pub trait LayoutOps: TensorOps {
     /// y = x + p broadcast over the leading dimension: x is [B, …] and p has the numel of one
     /// item (positional embeddings). Backward: dx = dy, dp = Σ_b dy[b].
     fn add_broadcast(&self, x: &Self::Tensor, p: &Self::Tensor) -> Result<Self::Tensor>;
+    /// [A, B, C, D] → [A, C, B, D]: splits heads ([batch, time, heads, dim] → [batch, heads,
+    /// time, dim]) and merges them back. Its backward is the same call on the gradient.
+    fn swap_axes12(&self, x: &Self::Tensor) -> Result<Self::Tensor>;
 }
 
 /// (rows, Da, Db) for a concat.

@@ -1,5 +1,6 @@
 //! One file per op family: the trait, its parameter types and its shape checks.
 pub mod activation;
+pub mod attention;
 pub mod conv1d;
 pub mod elementwise;
 pub mod layout;

@@ -54,4 +54,14 @@ impl LayoutOps for GpuBackend {
         self.launch(&KernelId::new("elementwise", "add_broadcast"), &[n as u32, 1f32.to_bits(), item as u32, 0], &[(1, x.buffer()), (2, p.buffer()), (4, y.buffer())], self.grid_elementwise(n))?;
         Ok(y)
     }
+    fn swap_axes12(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        let s = x.shape();
+        if s.len() != 4 {
+            return Err(Error::shape("swap_axes12", format!("expected a 4-D tensor, got {s:?}")));
+        }
+        let y = self.empty(&[s[0], s[2], s[1], s[3]], "swap_axes12 output")?;
+        let p = [s[0], s[1], s[2], s[3], 0, 0, 0, 0].map(|v| v as u32);
+        self.launch(&KernelId::new("layout", "swap_axes12"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1] * s[2], 64))?;
+        Ok(y)
+    }
 }

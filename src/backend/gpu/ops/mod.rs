@@ -1,6 +1,7 @@
 //! Launchers, one per WGSL file: each checks shapes (through the shared checks in
 //! `backend/ops/`), fills the kernel's uniform and records the dispatches.
 pub mod activation;
+pub mod attention;
 pub mod conv1d;
 pub mod elementwise;
 pub mod layout;

@@ -1,0 +1,112 @@
+//! Multi-head attention (self and cross) with a key-padding mask, over any backend.
+//! Q = x_q·W_qᵀ, K = x_kv·W_kᵀ, V = x_kv·W_vᵀ, split into H heads of D/H; per head
+//! P = softmax(Q·Kᵀ/√(D/H), masked), O = P·V; heads merged and projected by W_o.
+use super::linear::{Linear, LinearCache};
+use super::param::{Param, ParamSet};
+use crate::backend::{Backend, KeyMask, TensorMeta, Transpose};
+use crate::error::{Error, Result};
+use crate::rng::Rng;
+
+pub struct MultiHeadAttention<B: Backend> {
+    pub q: Linear<B>,
+    pub k: Linear<B>,
+    pub v: Linear<B>,
+    pub out: Linear<B>,
+    pub heads: usize,
+}
+
+/// Activations kept for backward.
+pub struct AttentionCache<B: Backend> {
+    q_in: LinearCache<B>,
+    k_in: LinearCache<B>,
+    v_in: LinearCache<B>,
+    out_in: LinearCache<B>,
+    /// [B·H, Tq, dh], [B·H, Tk, dh], [B·H, Tk, dh]
+    q: B::Tensor,
+    k: B::Tensor,
+    v: B::Tensor,
+    /// attention weights [B·H, Tq, Tk]
+    probs: B::Tensor,
+    dims: (usize, usize, usize), // batch, Tq, Tk
+}
+
+impl<B: Backend> MultiHeadAttention<B> {
+    pub fn new(be: &B, name: &str, d: usize, heads: usize, rng: &mut Rng) -> Result<Self> {
+        if heads == 0 || d % heads != 0 {
+            return Err(Error::Invalid(format!("{name}: model width {d} is not a multiple of {heads} heads")));
+        }
+        Ok(MultiHeadAttention {
+            q: Linear::new(be, &format!("{name}.q"), d, d, rng)?,
+            k: Linear::new(be, &format!("{name}.k"), d, d, rng)?,
+            v: Linear::new(be, &format!("{name}.v"), d, d, rng)?,
+            out: Linear::new(be, &format!("{name}.out"), d, d, rng)?,
+            heads,
+        })
+    }
+
+    fn width(&self) -> usize {
+        self.q.weight.shape()[0]
+    }
+
+    /// [B, T, D] → [B·H, T, dh]
+    fn split(&self, be: &B, x: &B::Tensor, b: usize, t: usize) -> Result<B::Tensor> {
+        let (h, d) = (self.heads, self.width());
+        let x4 = be.reshape(x, &[b, t, h, d / h])?;
+        be.reshape(&be.swap_axes12(&x4)?, &[b * h, t, d / h])
+    }
+
+    /// [B·H, T, dh] → [B, T, D]
+    fn merge(&self, be: &B, x: &B::Tensor, b: usize, t: usize) -> Result<B::Tensor> {
+        let (h, d) = (self.heads, self.width());
+        let x4 = be.reshape(x, &[b, h, t, d / h])?;
+        be.reshape(&be.swap_axes12(&x4)?, &[b, t, d])
+    }
+
+    fn scale(&self) -> f32 {
+        1.0 / ((self.width() / self.heads) as f32).sqrt()
+    }
+
+    /// x_q [B, Tq, D] attends to x_kv [B, Tk, D] (pass the same tensor for self-attention);
+    /// `key_mask` is [B, Tk] with 1 for real keys.
+    pub fn forward(&self, be: &B, x_q: &B::Tensor, x_kv: &B::Tensor, key_mask: Option<&B::Tensor>) -> Result<(B::Tensor, AttentionCache<B>)> {
+        let (sq, skv) = (x_q.shape().to_vec(), x_kv.shape().to_vec());
+        if sq.len() != 3 || skv.len() != 3 || sq[0] != skv[0] || sq[2] != self.width() || skv[2] != self.width() {
+            return Err(Error::shape("attention", format!("queries {sq:?} and keys {skv:?} must be [B, T, {}] with one B", self.width())));
+        }
+        let (b, tq, tk) = (sq[0], sq[1], skv[1]);
+        let (q, q_in) = self.q.forward(be, x_q)?;
+        let (k, k_in) = self.k.forward(be, x_kv)?;
+        let (v, v_in) = self.v.forward(be, x_kv)?;
+        let (q, k, v) = (self.split(be, &q, b, tq)?, self.split(be, &k, b, tk)?, self.split(be, &v, b, tk)?);
+        let scores = be.matmul(&q, Transpose::No, &k, Transpose::Yes, None)?;
+        let mask = key_mask.map(|m| KeyMask { mask: m, rows_per_item: self.heads * tq });
+        let probs = be.softmax(&scores, self.scale(), mask)?;
+        let o = be.matmul(&probs, Transpose::No, &v, Transpose::No, None)?;
+        let (y, out_in) = self.out.forward(be, &self.merge(be, &o, b, tq)?)?;
+        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, probs, dims: (b, tq, tk) }))
+    }
+
+    /// Adds every parameter's gradient; returns (dL/dx_q, dL/dx_kv). For self-attention add them.
+    pub fn backward(&self, be: &B, c: &AttentionCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
+        let (b, tq, tk) = c.dims;
+        let d_merged = self.out.backward(be, &c.out_in, dy)?;
+        let d_o = self.split(be, &d_merged, b, tq)?;
+        let d_probs = be.matmul(&d_o, Transpose::No, &c.v, Transpose::Yes, None)?;
+        let d_v = be.matmul(&c.probs, Transpose::Yes, &d_o, Transpose::No, None)?;
+        let d_scores = be.softmax_backward(&c.probs, &d_probs, self.scale())?;
+        let d_q = be.matmul(&d_scores, Transpose::No, &c.k, Transpose::No, None)?;
+        let d_k = be.matmul(&d_scores, Transpose::Yes, &c.q, Transpose::No, None)?;
+        let dx_q = self.q.backward(be, &c.q_in, &self.merge(be, &d_q, b, tq)?)?;
+        let dx_k = self.k.backward(be, &c.k_in, &self.merge(be, &d_k, b, tk)?)?;
+        let dx_v = self.v.backward(be, &c.v_in, &self.merge(be, &d_v, b, tk)?)?;
+        Ok((dx_q, be.add(&dx_k, &dx_v)?))
+    }
+}
+
+impl<B: Backend> ParamSet<B> for MultiHeadAttention<B> {
+    fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+        for l in [&self.q, &self.k, &self.v, &self.out] {
+            l.visit_params(f);
+        }
+    }
+}

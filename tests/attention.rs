@@ -1,0 +1,140 @@
+//! Attention: the masked softmax and head split kernels GPU against CPU, their backward against
+//! finite differences, and a whole multi-head attention layer (self and cross, with a key
+//! mask) GPU against CPU on output and every gradient, and against finite differences.
+mod common;
+use common::{assert_close, cpu, gpu, random};
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::prelude::*;
+use gpu_style::backend::KeyMask;
+use gpu_style::nn::attention::MultiHeadAttention;
+use gpu_style::nn::ParamSet;
+use gpu_style::rng::Rng;
+
+fn t<B: Backend>(be: &B, seed: u64, shape: &[usize]) -> B::Tensor {
+    be.from_slice(&random(seed, shape.iter().product(), -1.0, 1.0), shape).unwrap()
+}
+
+fn mask<B: Backend>(be: &B, batch: usize, keys: usize) -> B::Tensor {
+    // item i keeps keys < keys - i (item 2 of 3 with keys = 2 keeps none: an all-masked row)
+    let m: Vec<f32> = (0..batch).flat_map(|i| (0..keys).map(move |k| (k + i < keys) as u8 as f32)).collect();
+    be.from_slice(&m, &[batch, keys]).unwrap()
+}
+
+fn softmax_case<B: Backend>(be: &B, batch: usize, rows_per: usize, keys: usize) -> Vec<Vec<f32>> {
+    let x = t(be, 1, &[batch * rows_per, keys]);
+    let m = mask(be, batch, keys);
+    let y = be.softmax(&x, 0.7, None).unwrap();
+    let ym = be.softmax(&x, 0.7, Some(KeyMask { mask: &m, rows_per_item: rows_per })).unwrap();
+    let dy = t(be, 2, &[batch * rows_per, keys]);
+    let dx = be.softmax_backward(&ym, &dy, 0.7).unwrap();
+    let s = be.swap_axes12(&t(be, 3, &[2, 3, 5, 7])).unwrap();
+    [y, ym, dx, s].iter().map(|x| be.to_vec(x).unwrap()).collect()
+}
+
+#[test]
+fn softmax_and_head_split_gpu_match_cpu() {
+    for (b, r, k) in [(1, 1, 1), (3, 7, 2), (2, 5, 33), (3, 2, 257)] {
+        let (g, c) = (softmax_case(gpu(), b, r, k), softmax_case(&cpu(), b, r, k));
+        for (i, (x, y)) in g.iter().zip(&c).enumerate() {
+            assert_close(&format!("softmax b{b} r{r} k{k} output {i}"), x, y, 1e-4, 1e-6);
+        }
+        // rows sum to 1, and masked keys get exactly 0
+        let ym = &c[1];
+        for row in ym.chunks(k) {
+            let s: f32 = row.iter().sum();
+            assert!(s == 0.0 || (s - 1.0).abs() < 1e-5, "row sum {s}");
+        }
+    }
+    let big = cpu().from_slice(&[1000.0, 1001.0, -1000.0], &[1, 3]).unwrap();
+    let y = cpu().to_vec(&cpu().softmax(&big, 1.0, None).unwrap()).unwrap();
+    assert!(y.iter().all(|v| v.is_finite()) && (y[1] - 0.7310586).abs() < 1e-5, "stable for large scores: {y:?}");
+}
+
+fn c(be: &CpuBackend, data: &[f32], shape: &[usize]) -> <CpuBackend as TensorOps>::Tensor {
+    be.from_slice(data, shape).unwrap()
+}
+
+fn fd_check(name: &str, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
+    let h = 1e-2f32;
+    for j in 0..x0.len() {
+        let mut x = x0.to_vec();
+        x[j] += h;
+        let lp: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
+        x[j] = x0[j] - h;
+        let lm: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
+        let fd = ((lp - lm) / (2.0 * h as f64)) as f32;
+        assert!((fd - analytic[j]).abs() <= 2e-3 + 1e-2 * analytic[j].abs(), "{name}[{j}]: fd {fd} vs {}", analytic[j]);
+    }
+}
+
+#[test]
+fn softmax_backward_matches_finite_differences() {
+    let be = cpu();
+    let x0 = random(10, 2 * 5, -2.0, 2.0);
+    let r = random(11, 2 * 5, -1.0, 1.0);
+    let m = c(&be, &[1.0, 1.0, 0.0, 1.0, 1.0], &[1, 5]);
+    let f = |x: &[f32]| be.to_vec(&be.softmax(&c(&be, x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap()).unwrap();
+    let y = be.softmax(&c(&be, &x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap();
+    let dx = be.softmax_backward(&y, &c(&be, &r, &[2, 5]), 0.8).unwrap();
+    fd_check("softmax", &x0, &r, f, &be.to_vec(&dx).unwrap());
+}
+
+fn attention_case<B: Backend>(be: &B, cross: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<(String, Vec<f32>)>) {
+    let (b, tq, tk, d, h) = (2, 5, if cross { 3 } else { 5 }, 8, 2);
+    let mha = MultiHeadAttention::new(be, "att", d, h, &mut Rng::new(4)).unwrap();
+    let xq = t(be, 20, &[b, tq, d]);
+    let xkv = if cross { t(be, 21, &[b, tk, d]) } else { xq.clone() };
+    let m = mask(be, b, tk);
+    mha.zero_grads(be).unwrap();
+    let (y, cache) = mha.forward(be, &xq, &xkv, Some(&m)).unwrap();
+    let dy = t(be, 22, &[b, tq, d]);
+    let (dq, dkv) = mha.backward(be, &cache, &dy).unwrap();
+    let grads = mha.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    (be.to_vec(&y).unwrap(), be.to_vec(&dq).unwrap(), be.to_vec(&dkv).unwrap(), grads)
+}
+
+#[test]
+fn attention_layer_gpu_matches_cpu() {
+    for cross in [false, true] {
+        let (yg, qg, kg, gg) = attention_case(gpu(), cross);
+        let (yc, qc, kc, gc) = attention_case(&cpu(), cross);
+        assert_close("attention y", &yg, &yc, 1e-4, 1e-5);
+        assert_close("attention dx_q", &qg, &qc, 1e-3, 1e-5);
+        assert_close("attention dx_kv", &kg, &kc, 1e-3, 1e-5);
+        for ((n, g), (_, c)) in gg.iter().zip(&gc) {
+            assert_close(n, g, c, 1e-3, 1e-5);
+        }
+    }
+}
+
+#[test]
+fn attention_layer_backward_matches_finite_differences() {
+    let be = cpu();
+    let (b, tq, tk, d) = (1, 3, 4, 4);
+    let mha = MultiHeadAttention::new(&be, "att", d, 2, &mut Rng::new(8)).unwrap();
+    let xq0 = random(30, b * tq * d, -1.0, 1.0);
+    let xkv0 = random(31, b * tk * d, -1.0, 1.0);
+    let r = random(32, b * tq * d, -1.0, 1.0);
+    let m = c(&be, &[1.0, 1.0, 1.0, 0.0], &[1, 4]);
+    let run = |q: &[f32], kv: &[f32]| be.to_vec(&mha.forward(&be, &c(&be, q, &[b, tq, d]), &c(&be, kv, &[b, tk, d]), Some(&m)).unwrap().0).unwrap();
+    mha.zero_grads(&be).unwrap();
+    let (_, cache) = mha.forward(&be, &c(&be, &xq0, &[b, tq, d]), &c(&be, &xkv0, &[b, tk, d]), Some(&m)).unwrap();
+    let (dq, dkv) = mha.backward(&be, &cache, &c(&be, &r, &[b, tq, d])).unwrap();
+    fd_check("attention dx_q", &xq0, &r, |q| run(q, &xkv0), &be.to_vec(&dq).unwrap());
+    fd_check("attention dx_kv", &xkv0, &r, |kv| run(&xq0, kv), &be.to_vec(&dkv).unwrap());
+    let wq = mha.params()[0];
+    let w0 = be.to_vec(&wq.value).unwrap();
+    let g = be.to_vec(&wq.grad).unwrap();
+    fd_check(
+        "attention dW_q",
+        &w0,
+        &r,
+        |w| {
+            be.write(&wq.value, w).unwrap();
+            let y = run(&xq0, &xkv0);
+            be.write(&wq.value, &w0).unwrap();
+            y
+        },
+        &g,
+    );
+}
