@@ -138,3 +138,32 @@ fn attention_layer_backward_matches_finite_differences() {
         &g,
     );
 }
+
+fn positional_case<B: Backend>(be: &B) -> Vec<Vec<f32>> {
+    use gpu_style::nn::positional::PositionalEmbedding;
+    let x = t(be, 40, &[3, 7, 6]);
+    let learned = PositionalEmbedding::learned(be, "pe", 7, 6, &mut Rng::new(2)).unwrap();
+    let sin = PositionalEmbedding::sinusoidal(be, 7, 6).unwrap();
+    let y1 = learned.forward(be, &x).unwrap();
+    let y2 = sin.forward(be, &x).unwrap();
+    learned.zero_grads(be).unwrap();
+    let dy = t(be, 41, &[3, 7, 6]);
+    let dx = learned.backward(be, &dy).unwrap();
+    let g = &learned.params()[0].grad;
+    [y1, y2, dx, g.clone()].iter().map(|x| be.to_vec(x).unwrap()).collect()
+}
+
+#[test]
+fn positional_embeddings_gpu_match_cpu() {
+    let (g, c) = (positional_case(gpu()), positional_case(&cpu()));
+    for (i, (a, b)) in g.iter().zip(&c).enumerate() {
+        assert_close(&format!("positional output {i}"), a, b, 1e-5, 1e-6);
+    }
+    // the table gradient is the batch sum of dy
+    let dy = random(41, 3 * 7 * 6, -1.0, 1.0);
+    let expected: Vec<f32> = (0..42).map(|i| dy[i] + dy[42 + i] + dy[84 + i]).collect();
+    assert_close("table gradient", &c[3], &expected, 1e-5, 1e-6);
+    let table = gpu_style::nn::positional::sinusoidal_table(3, 4);
+    assert_eq!(table[0..4], [0.0, 1.0, 0.0, 1.0]);
+    assert!((table[4] - 1f32.sin()).abs() < 1e-6);
+}

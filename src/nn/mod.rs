@@ -6,6 +6,7 @@ pub mod attention;
 pub mod conv1d;
 pub mod linear;
 pub mod param;
+pub mod positional;
 pub mod weights;
 
 pub use activation::ActivationLayer;
