@@ -167,3 +167,49 @@ fn positional_embeddings_gpu_match_cpu() {
     assert_eq!(table[0..4], [0.0, 1.0, 0.0, 1.0]);
     assert!((table[4] - 1f32.sin()).abs() < 1e-6);
 }
+
+type BlockOut = (Vec<f32>, Vec<f32>, Vec<f32>, Vec<(String, Vec<f32>)>);
+
+fn block_case<B: Backend>(be: &B) -> BlockOut {
+    use gpu_style::nn::transformer::TransformerBlock;
+    let (b, t_len, tm, d) = (2, 5, 3, 8);
+    let block = TransformerBlock::new(be, "blk", d, 2, 16, true, true, &mut Rng::new(12)).unwrap();
+    let x = t(be, 50, &[b, t_len, d]);
+    let mem = t(be, 51, &[b, tm, d]);
+    let m = mask(be, b, t_len);
+    block.zero_grads(be).unwrap();
+    let (y, cache) = block.forward(be, &x, Some(&mem), Some(&m)).unwrap();
+    let (dx, dmem) = block.backward(be, &cache, &t(be, 52, &[b, t_len, d])).unwrap();
+    let grads = block.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    (be.to_vec(&y).unwrap(), be.to_vec(&dx).unwrap(), be.to_vec(&dmem.unwrap()).unwrap(), grads)
+}
+
+#[test]
+fn transformer_block_gpu_matches_cpu() {
+    let (yg, xg, mg, gg) = block_case(gpu());
+    let (yc, xc, mc, gc) = block_case(&cpu());
+    assert_close("block y", &yg, &yc, 1e-4, 1e-5);
+    assert_close("block dx", &xg, &xc, 1e-3, 1e-4);
+    assert_close("block dmemory", &mg, &mc, 1e-3, 1e-4);
+    assert_eq!(gg.len(), 2 * 8 + 2 * 2 + 4 + 2, "self and cross attention (4 linears each), 3 norms, 2 linears");
+    for ((n, g), (_, c)) in gg.iter().zip(&gc) {
+        assert_close(n, g, c, 1e-3, 1e-4);
+    }
+}
+
+#[test]
+fn transformer_block_backward_matches_finite_differences() {
+    use gpu_style::nn::transformer::TransformerBlock;
+    let be = cpu();
+    let (b, t_len, tm, d) = (1, 3, 2, 4);
+    let block = TransformerBlock::new(&be, "blk", d, 2, 8, true, true, &mut Rng::new(13)).unwrap();
+    let x0 = random(60, b * t_len * d, -1.0, 1.0);
+    let m0 = random(61, b * tm * d, -1.0, 1.0);
+    let r = random(62, b * t_len * d, -1.0, 1.0);
+    let run = |x: &[f32], m: &[f32]| be.to_vec(&block.forward(&be, &c(&be, x, &[b, t_len, d]), Some(&c(&be, m, &[b, tm, d])), None).unwrap().0).unwrap();
+    block.zero_grads(&be).unwrap();
+    let (_, cache) = block.forward(&be, &c(&be, &x0, &[b, t_len, d]), Some(&c(&be, &m0, &[b, tm, d])), None).unwrap();
+    let (dx, dm) = block.backward(&be, &cache, &c(&be, &r, &[b, t_len, d])).unwrap();
+    fd_check("block dx", &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
+    fd_check("block dmemory", &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
+}

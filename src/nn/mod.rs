@@ -5,8 +5,10 @@ pub mod activation;
 pub mod attention;
 pub mod conv1d;
 pub mod linear;
+pub mod norm;
 pub mod param;
 pub mod positional;
+pub mod transformer;
 pub mod weights;
 
 pub use activation::ActivationLayer;
