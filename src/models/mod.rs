@@ -1,3 +1,4 @@
 //! The paper's networks, each written once over any backend.
 pub mod contact_net;
+pub mod manifold;
 pub use contact_net::{ContactNet, ContactNetConfig};

@@ -1,0 +1,181 @@
+//! The CVAE motion manifold (supplement §1.2.2, after MLD): (hip h, latent z) → motion.
+//!
+//! Encoder: Linear(12·J → d) on the frames; 2·n_z learned tokens (n_z for μ, n_z for logσ²)
+//! prepended; a learned positional embedding; a skip transformer with self-attention. The
+//! first n_z outputs are μ, the next n_z logσ², so z ∈ R^{n_z × d}.
+//! Decoder: Linear(3 → d) on the hip signal, a learned positional embedding, a skip transformer
+//! whose blocks cross-attend from the hip tokens (queries) to z (keys and values) and have a
+//! feed-forward block, then Linear(d → 12·J).
+//! Loss (this stage): SmoothL1 on the normalised features plus kl_weight·KL(μ, logσ²) against
+//! N(0, I), KL averaged over all latent elements. The global-joint-position term through FK is
+//! not in yet.
+use crate::backend::{Backend, TensorMeta};
+use crate::error::{Error, Result};
+use crate::nn::linear::LinearCache;
+use crate::nn::positional::PositionalEmbedding;
+use crate::nn::transformer::{SkipCache, SkipTransformer};
+use crate::nn::{Linear, Param, ParamSet};
+use crate::optim::AdamW;
+use crate::rng::Rng;
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ManifoldConfig {
+    /// 12·J motion features per frame
+    pub features: usize,
+    pub frames: usize,
+    pub d: usize,
+    /// blocks of each skip transformer (odd)
+    pub layers: usize,
+    pub heads: usize,
+    pub ff: usize,
+    /// n_z: latent tokens of width d
+    pub latent_tokens: usize,
+    pub kl_weight: f32,
+}
+
+impl ManifoldConfig {
+    /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
+    pub fn paper(features: usize, frames: usize) -> Self {
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4 }
+    }
+    /// A manifold small enough to train on lavapipe.
+    pub fn small(features: usize, frames: usize) -> Self {
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4 }
+    }
+}
+
+pub struct Manifold<B: Backend> {
+    pub config: ManifoldConfig,
+    enc_in: Linear<B>,
+    enc_tokens: Param<B>,
+    enc_pos: PositionalEmbedding<B>,
+    encoder: SkipTransformer<B>,
+    dec_in: Linear<B>,
+    dec_pos: PositionalEmbedding<B>,
+    decoder: SkipTransformer<B>,
+    dec_out: Linear<B>,
+}
+
+pub struct EncodeCache<B: Backend> {
+    enc_in: LinearCache<B>,
+    encoder: SkipCache<B>,
+    batch: usize,
+}
+
+pub struct DecodeCache<B: Backend> {
+    dec_in: LinearCache<B>,
+    decoder: SkipCache<B>,
+    dec_out: LinearCache<B>,
+}
+
+impl<B: Backend> Manifold<B> {
+    pub fn new(be: &B, config: ManifoldConfig, seed: u64) -> Result<Self> {
+        let mut rng = Rng::new(seed);
+        let c = &config;
+        let (d, nz) = (c.d, c.latent_tokens);
+        Ok(Manifold {
+            enc_in: Linear::new(be, "enc_in", c.features, d, &mut rng)?,
+            enc_tokens: Param::from_vec(be, "enc_tokens", &rng.vec_normal(2 * nz * d, 0.02), &[2 * nz, d])?,
+            enc_pos: PositionalEmbedding::learned(be, "enc_pos", 2 * nz + c.frames, d, &mut rng)?,
+            encoder: SkipTransformer::new(be, "encoder", c.layers, d, c.heads, c.ff, true, false, &mut rng)?,
+            dec_in: Linear::new(be, "dec_in", 3, d, &mut rng)?,
+            dec_pos: PositionalEmbedding::learned(be, "dec_pos", c.frames, d, &mut rng)?,
+            decoder: SkipTransformer::new(be, "decoder", c.layers, d, c.heads, c.ff, false, true, &mut rng)?,
+            dec_out: Linear::new(be, "dec_out", d, c.features, &mut rng)?,
+            config,
+        })
+    }
+
+    fn token_cols(&self) -> usize {
+        2 * self.config.latent_tokens * self.config.d
+    }
+
+    /// motion [B, T, 12·J] → (μ, logσ²), each [B, n_z, d].
+    pub fn encode(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, B::Tensor, EncodeCache<B>)> {
+        let c = &self.config;
+        let s = motion.shape();
+        if s.len() != 3 || s[1] != c.frames || s[2] != c.features {
+            return Err(Error::shape("manifold encode", format!("motion {s:?}, expected [B, {}, {}]", c.frames, c.features)));
+        }
+        let (b, t, d, nz) = (s[0], c.frames, c.d, c.latent_tokens);
+        let (x, enc_in) = self.enc_in.forward(be, motion)?;
+        let tokens = be.add_broadcast(&be.zeros(&[b, self.token_cols()])?, &be.reshape(&self.enc_tokens.value, &[self.token_cols()])?)?;
+        let seq = be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?;
+        let seq = self.enc_pos.forward(be, &be.reshape(&seq, &[b, 2 * nz + t, d])?)?;
+        let (h, encoder) = self.encoder.forward(be, &seq, None, None)?;
+        let flat = be.reshape(&h, &[b, (2 * nz + t) * d])?;
+        let mu = be.reshape(&be.slice_last(&flat, 0, nz * d)?, &[b, nz, d])?;
+        let logvar = be.reshape(&be.slice_last(&flat, nz * d, nz * d)?, &[b, nz, d])?;
+        Ok((mu, logvar, EncodeCache { enc_in, encoder, batch: b }))
+    }
+
+    pub fn encode_backward(&self, be: &B, c: &EncodeCache<B>, d_mu: &B::Tensor, d_logvar: &B::Tensor) -> Result<()> {
+        let (b, t, d, nz) = (c.batch, self.config.frames, self.config.d, self.config.latent_tokens);
+        let full = (2 * nz + t) * d;
+        let d_h = be.add(
+            &be.slice_last_backward(&be.reshape(d_mu, &[b, nz * d])?, full, 0)?,
+            &be.slice_last_backward(&be.reshape(d_logvar, &[b, nz * d])?, full, nz * d)?,
+        )?;
+        let (d_seq, _) = self.encoder.backward(be, &c.encoder, &be.reshape(&d_h, &[b, 2 * nz + t, d])?)?;
+        let d_seq = be.reshape(&self.enc_pos.backward(be, &d_seq)?, &[b, full])?;
+        let d_tokens = be.slice_last(&d_seq, 0, self.token_cols())?;
+        be.sum_outer_inner(&d_tokens, b, self.token_cols(), 1, &be.reshape(&self.enc_tokens.grad, &[self.token_cols()])?, true)?;
+        let d_x = be.slice_last(&d_seq, self.token_cols(), t * d)?;
+        self.enc_in.backward(be, &c.enc_in, &be.reshape(&d_x, &[b, t, d])?)?;
+        Ok(())
+    }
+
+    /// (hip [B, T, 3], z [B, n_z, d]) → motion [B, T, 12·J].
+    pub fn decode(&self, be: &B, hip: &B::Tensor, z: &B::Tensor) -> Result<(B::Tensor, DecodeCache<B>)> {
+        let (q, dec_in) = self.dec_in.forward(be, hip)?;
+        let q = self.dec_pos.forward(be, &q)?;
+        let (h, decoder) = self.decoder.forward(be, &q, Some(z), None)?;
+        let (y, dec_out) = self.dec_out.forward(be, &h)?;
+        Ok((y, DecodeCache { dec_in, decoder, dec_out }))
+    }
+
+    /// Adds the decoder's gradients; returns dL/dz (and drops dL/dhip, an input).
+    pub fn decode_backward(&self, be: &B, c: &DecodeCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        let d_h = self.dec_out.backward(be, &c.dec_out, dy)?;
+        let (d_q, d_z) = self.decoder.backward(be, &c.decoder, &d_h)?;
+        let d_q = self.dec_pos.backward(be, &d_q)?;
+        self.dec_in.backward(be, &c.dec_in, &d_q)?;
+        d_z.ok_or_else(|| Error::Invalid("the decoder returned no latent gradient".into()))
+    }
+
+    /// Forward and backward of one batch (grads zeroed first); returns the loss tensors
+    /// (reconstruction, KL), still on the device.
+    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32) -> Result<(B::Tensor, B::Tensor)> {
+        self.zero_grads(be)?;
+        let (mu, logvar, ec) = self.encode(be, motion)?;
+        let z = be.reparameterize(&mu, &logvar, seed)?;
+        let (y, dc) = self.decode(be, hip, &z)?;
+        let rec = be.smooth_l1(&y, motion)?;
+        let kl = be.kl_normal(&mu, &logvar)?;
+        let d_z = self.decode_backward(be, &dc, &be.smooth_l1_backward(&y, motion, 1.0)?)?;
+        let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
+        let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
+        self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;
+        Ok((rec, kl))
+    }
+
+    /// One AdamW step on a batch; the reparameterisation noise comes from `seed`.
+    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32) -> Result<(B::Tensor, B::Tensor)> {
+        let losses = self.forward_backward(be, motion, hip, seed)?;
+        opt.step(be, self)?;
+        Ok(losses)
+    }
+}
+
+impl<B: Backend> ParamSet<B> for Manifold<B> {
+    fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+        self.enc_in.visit_params(f);
+        f(&self.enc_tokens);
+        self.enc_pos.visit_params(f);
+        self.encoder.visit_params(f);
+        self.dec_in.visit_params(f);
+        self.dec_pos.visit_params(f);
+        self.decoder.visit_params(f);
+        self.dec_out.visit_params(f);
+    }
+}

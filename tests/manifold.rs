@@ -1,0 +1,57 @@
+//! The CVAE manifold: a whole forward and backward GPU against CPU (both losses and every
+//! parameter's gradient), and a short run that must fit a fixed batch.
+mod common;
+use common::{assert_close, cpu, gpu, random};
+use gpu_style::backend::prelude::*;
+use gpu_style::models::manifold::{Manifold, ManifoldConfig};
+use gpu_style::nn::ParamSet;
+use gpu_style::optim::adamw::AdamWConfig;
+use gpu_style::optim::AdamW;
+
+fn tiny() -> ManifoldConfig {
+    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2 }
+}
+
+fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::Tensor) {
+    let motion = be.from_slice(&random(1, b * cfg.frames * cfg.features, -1.0, 1.0), &[b, cfg.frames, cfg.features]).unwrap();
+    let hip = be.from_slice(&random(2, b * cfg.frames * 3, -1.0, 1.0), &[b, cfg.frames, 3]).unwrap();
+    (motion, hip)
+}
+
+fn step<B: Backend>(be: &B) -> (f32, f32, Vec<(String, Vec<f32>)>) {
+    let cfg = tiny();
+    let m = Manifold::new(be, cfg.clone(), 3).unwrap();
+    let (motion, hip) = batch(be, &cfg, 2);
+    let (rec, kl) = m.forward_backward(be, &motion, &hip, 17).unwrap();
+    let grads = m.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    (be.to_vec(&rec).unwrap()[0], be.to_vec(&kl).unwrap()[0], grads)
+}
+
+#[test]
+fn manifold_step_gpu_matches_cpu() {
+    let (rg, kg, gg) = step(gpu());
+    let (rc, kc, gc) = step(&cpu());
+    assert_close("reconstruction", &[rg], &[rc], 1e-4, 1e-6);
+    assert_close("kl", &[kg], &[kc], 1e-4, 1e-6);
+    assert!(gg.len() > 40, "{} params", gg.len());
+    for ((n, g), (_, c)) in gg.iter().zip(&gc) {
+        assert_close(n, g, c, 2e-3, 1e-5);
+        assert!(g.iter().any(|x| *x != 0.0), "{n} received no gradient");
+    }
+}
+
+#[test]
+fn manifold_fits_a_fixed_batch() {
+    let g = gpu();
+    let cfg = tiny();
+    let m = Manifold::new(g, cfg.clone(), 5).unwrap();
+    let mut opt = AdamW::new(g, &m, AdamWConfig::new(3e-3, 0.0)).unwrap();
+    let (motion, hip) = batch(g, &cfg, 4);
+    let first = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, 0).unwrap().0).unwrap()[0];
+    let mut last = first;
+    for s in 1..120 {
+        last = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, s).unwrap().0).unwrap()[0];
+    }
+    eprintln!("manifold reconstruction loss {first:.4} → {last:.4} in 120 steps");
+    assert!(last < 0.6 * first, "{first} → {last}");
+}
