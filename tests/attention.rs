@@ -2,7 +2,7 @@
 //! finite differences, and a whole multi-head attention layer (self and cross, with a key
 //! mask) GPU against CPU on output and every gradient, and against finite differences.
 mod common;
-use common::{assert_close, cpu, gpu, random};
+use common::{assert_close, cpu, fd_check, gpu, random};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::prelude::*;
 use gpu_style::backend::KeyMask;
@@ -54,19 +54,6 @@ fn c(be: &CpuBackend, data: &[f32], shape: &[usize]) -> <CpuBackend as TensorOps
     be.from_slice(data, shape).unwrap()
 }
 
-fn fd_check(name: &str, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
-    let h = 1e-2f32;
-    for j in 0..x0.len() {
-        let mut x = x0.to_vec();
-        x[j] += h;
-        let lp: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
-        x[j] = x0[j] - h;
-        let lm: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
-        let fd = ((lp - lm) / (2.0 * h as f64)) as f32;
-        assert!((fd - analytic[j]).abs() <= 2e-3 + 1e-2 * analytic[j].abs(), "{name}[{j}]: fd {fd} vs {}", analytic[j]);
-    }
-}
-
 #[test]
 fn softmax_backward_matches_finite_differences() {
     let be = cpu();
@@ -76,7 +63,7 @@ fn softmax_backward_matches_finite_differences() {
     let f = |x: &[f32]| be.to_vec(&be.softmax(&c(&be, x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap()).unwrap();
     let y = be.softmax(&c(&be, &x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap();
     let dx = be.softmax_backward(&y, &c(&be, &r, &[2, 5]), 0.8).unwrap();
-    fd_check("softmax", &x0, &r, f, &be.to_vec(&dx).unwrap());
+    fd_check("softmax", 1e-2, &x0, &r, f, &be.to_vec(&dx).unwrap());
 }
 
 fn attention_case<B: Backend>(be: &B, cross: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<(String, Vec<f32>)>) {
@@ -120,13 +107,14 @@ fn attention_layer_backward_matches_finite_differences() {
     mha.zero_grads(&be).unwrap();
     let (_, cache) = mha.forward(&be, &c(&be, &xq0, &[b, tq, d]), &c(&be, &xkv0, &[b, tk, d]), Some(&m)).unwrap();
     let (dq, dkv) = mha.backward(&be, &cache, &c(&be, &r, &[b, tq, d])).unwrap();
-    fd_check("attention dx_q", &xq0, &r, |q| run(q, &xkv0), &be.to_vec(&dq).unwrap());
-    fd_check("attention dx_kv", &xkv0, &r, |kv| run(&xq0, kv), &be.to_vec(&dkv).unwrap());
+    fd_check("attention dx_q", 1e-2, &xq0, &r, |q| run(q, &xkv0), &be.to_vec(&dq).unwrap());
+    fd_check("attention dx_kv", 1e-2, &xkv0, &r, |kv| run(&xq0, kv), &be.to_vec(&dkv).unwrap());
     let wq = mha.params()[0];
     let w0 = be.to_vec(&wq.value).unwrap();
     let g = be.to_vec(&wq.grad).unwrap();
     fd_check(
         "attention dW_q",
+        1e-2,
         &w0,
         &r,
         |w| {
@@ -210,6 +198,6 @@ fn transformer_block_backward_matches_finite_differences() {
     block.zero_grads(&be).unwrap();
     let (_, cache) = block.forward(&be, &c(&be, &x0, &[b, t_len, d]), Some(&c(&be, &m0, &[b, tm, d])), None).unwrap();
     let (dx, dm) = block.backward(&be, &cache, &c(&be, &r, &[b, t_len, d])).unwrap();
-    fd_check("block dx", &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
-    fd_check("block dmemory", &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
+    fd_check("block dx", 1e-2, &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
+    fd_check("block dmemory", 1e-2, &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
 }

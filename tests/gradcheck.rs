@@ -5,7 +5,7 @@
 //! 2e-3 + 1e-2·|analytic|, which f32 forwards at this h meet with margin. Inputs keep away from
 //! the kinks of ReLU and HardSigmoid so the derivative is defined.
 mod common;
-use common::random;
+use common::{fd_check, random};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::prelude::*;
 use gpu_style::backend::{Activation, Conv1dSpec, Padding, Transpose};
@@ -16,29 +16,10 @@ use gpu_style::rng::Rng;
 const H: f32 = 1e-2;
 const H_NET: f32 = 1e-3;
 
-fn project(y: &[f32], r: &[f32]) -> f64 {
-    y.iter().zip(r).map(|(&a, &b)| a as f64 * b as f64).sum()
-}
-
 /// Checks `analytic` = dL/dx for L(x) = Σ r·forward(x).
 #[track_caller]
 fn check(name: &str, x0: &[f32], r: &[f32], forward: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
-    check_with_step(name, H, x0, r, forward, analytic)
-}
-
-#[track_caller]
-fn check_with_step(name: &str, h: f32, x0: &[f32], r: &[f32], forward: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
-    assert_eq!(x0.len(), analytic.len(), "{name}: gradient length");
-    for j in 0..x0.len() {
-        let mut x = x0.to_vec();
-        x[j] = x0[j] + h;
-        let lp = project(&forward(&x), r);
-        x[j] = x0[j] - h;
-        let lm = project(&forward(&x), r);
-        let fd = ((lp - lm) / (2.0 * h as f64)) as f32;
-        let a = analytic[j];
-        assert!((fd - a).abs() <= 2e-3 + 1e-2 * a.abs(), "{name}: d/dx[{j}] finite difference {fd} vs backward {a}");
-    }
+    fd_check(name, H, x0, r, forward, analytic)
 }
 
 fn be() -> CpuBackend {
@@ -185,11 +166,11 @@ fn whole_contact_net_backward() {
     let (_, cache) = net.forward(&b, &tensor(&x0, &[bs, 3, time])).unwrap();
     net.zero_grads(&b).unwrap();
     let dx = net.backward(&b, &cache, &tensor(&r, &[bs, 2, time])).unwrap();
-    check_with_step("contact net dx", H_NET, &x0, &r, |x| v(&net.forward(&b, &tensor(x, &[bs, 3, time])).unwrap().0), &v(&dx));
+    fd_check("contact net dx", H_NET, &x0, &r, |x| v(&net.forward(&b, &tensor(x, &[bs, 3, time])).unwrap().0), &v(&dx));
     let first_w = net.params()[0];
     let w0 = v(&first_w.value);
     let grad = v(&first_w.grad);
-    check_with_step(
+    fd_check(
         "contact net d first.weight",
         H_NET,
         &w0,

@@ -2,7 +2,7 @@
 //! broadcast add): GPU against the CPU reference on awkward shapes, and the CPU backward against
 //! central finite differences (f32 forward, f64 accumulation, h = 1e-2; tolerance 2e-3 + 1e-2·|g|).
 mod common;
-use common::{assert_close, cpu, gpu, gpu_simple_kernels, random};
+use common::{assert_close, cpu, fd_check, gpu, gpu_simple_kernels, random};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::ops::random::{normal, uniform};
 use gpu_style::backend::prelude::*;
@@ -107,15 +107,7 @@ fn random_streams_have_the_right_statistics() {
 const H: f32 = 1e-2;
 
 fn check(name: &str, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
-    for j in 0..x0.len() {
-        let mut x = x0.to_vec();
-        x[j] += H;
-        let lp: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
-        x[j] = x0[j] - H;
-        let lm: f64 = f(&x).iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum();
-        let fd = ((lp - lm) / (2.0 * H as f64)) as f32;
-        assert!((fd - analytic[j]).abs() <= 2e-3 + 1e-2 * analytic[j].abs(), "{name}[{j}]: fd {fd} vs {}", analytic[j]);
-    }
+    fd_check(name, H, x0, r, f, analytic)
 }
 
 fn c(data: &[f32], shape: &[usize]) -> <CpuBackend as TensorOps>::Tensor {

@@ -76,3 +76,21 @@ pub fn assert_close(what: &str, a: &[f32], b: &[f32], rtol: f32, atol: f32) {
         }
     }
 }
+
+/// Central finite differences of L(x) = Σ r·f(x) (f32 forward, f64 accumulation) against an
+/// analytic gradient, with step h; tolerance |fd − g| ≤ 2e-3 + 1e-2·|g|.
+#[track_caller]
+pub fn fd_check(name: &str, h: f32, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
+    assert_eq!(x0.len(), analytic.len(), "{name}: gradient length");
+    let project = |y: Vec<f32>| y.iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum::<f64>();
+    for j in 0..x0.len() {
+        let mut x = x0.to_vec();
+        x[j] = x0[j] + h;
+        let lp = project(f(&x));
+        x[j] = x0[j] - h;
+        let lm = project(f(&x));
+        let fd = ((lp - lm) / (2.0 * h as f64)) as f32;
+        let a = analytic[j];
+        assert!((fd - a).abs() <= 2e-3 + 1e-2 * a.abs(), "{name}: d/dx[{j}] finite difference {fd} vs backward {a}");
+    }
+}
