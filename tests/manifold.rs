@@ -55,3 +55,34 @@ fn manifold_fits_a_fixed_batch() {
     eprintln!("manifold reconstruction loss {first:.4} → {last:.4} in 120 steps");
     assert!(last < 0.6 * first, "{first} → {last}");
 }
+
+#[test]
+fn short_manifold_training_lowers_the_reconstruction_error() {
+    use gpu_style::train::contact::synthetic_clips;
+    use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
+    let set = ManifoldSet::new(synthetic_clips(4, 3).unwrap(), synthetic_template().unwrap(), "synthetic".into(), "ours".into()).unwrap();
+    assert!(!set.test.is_empty() && !set.train.is_empty());
+    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4 };
+    let dir = std::env::temp_dir().join(format!("gpu-style-manifold-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("m.safetensors");
+    let opts = TrainOptions { epochs: 50, batch: 8, seed: 1, stride: 15, optimiser: AdamWConfig::new(3e-3, 0.0), out: out.clone(), resume: None, max_steps: Some(150), log_every: 50 };
+    let g = gpu();
+    let untrained = Manifold::new(g, cfg.clone(), 1).unwrap();
+    let before = manifold::evaluate(g, &untrained, &set.norms(), &set).unwrap();
+    let (_, steps) = manifold::train(g, &set, &cfg, &opts, |_| {}).unwrap();
+    assert_eq!(steps, 150);
+    let (model, norms, meta) = manifold::load_model(g, &out).unwrap();
+    assert_eq!(meta.model, "manifold");
+    let after = manifold::evaluate(g, &model, &norms, &set).unwrap();
+    eprintln!(
+        "manifold on {} synthetic test windows: rotation-based error {:.2} → {:.2} cm, position-based {:.2} → {:.2}, velocity-based {:.2} → {:.2}",
+        after.windows, before.rotation.position_error_cm, after.rotation.position_error_cm, before.position.position_error_cm, after.position.position_error_cm,
+        before.velocity.position_error_cm, after.velocity.position_error_cm
+    );
+    assert!(after.windows > 0);
+    for (b, a) in [(before.rotation, after.rotation), (before.position, after.position), (before.velocity, after.velocity)] {
+        assert!(a.position_error_cm.is_finite() && a.position_error_cm < 0.8 * b.position_error_cm, "{} → {}", b.position_error_cm, a.position_error_cm);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

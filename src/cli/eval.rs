@@ -15,6 +15,18 @@ pub const SHIPPED_CONTACT_NET: &str = "models/contact_net_bandai.safetensors";
 pub enum EvalModel {
     /// Contact Precision-Recall of f_δ (supplement §3.2, Table 1) on the test split.
     Contact(ContactEvalArgs),
+    /// Reconstruction error (cm) and contact precision-recall of a manifold, per reconstruction.
+    Manifold(ManifoldEvalArgs),
+}
+
+#[derive(Args)]
+pub struct ManifoldEvalArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[arg(long)]
+    model: PathBuf,
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -40,6 +52,23 @@ pub struct ContactEvalArgs {
 
 pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
     match model {
+        EvalModel::Manifold(args) => {
+            let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+            let (net, norms, meta) = gpu_style::train::manifold::load_model(&gpu, &args.model)?;
+            let set = args.data.manifold_set(1)?;
+            let e = gpu_style::train::manifold::evaluate(&gpu, &net, &norms, &set)?;
+            println!("{} (trained on {}, step {}) on {} test windows of {}", args.model.display(), meta.dataset, meta.step, e.windows, set.source);
+            println!();
+            println!("| reconstruction | joint position error (cm) | contact precision | contact recall |");
+            println!("|---|---|---|---|");
+            for (name, m) in [("rotation-based", e.rotation), ("position-based", e.position), ("velocity-based", e.velocity)] {
+                println!("| {name} | {:.2} | {:.3} | {:.3} |", m.position_error_cm, m.contacts.precision(), m.contacts.recall());
+            }
+            if let Some(path) = args.json {
+                std::fs::write(&path, serde_json::to_string_pretty(&e)?)?;
+            }
+            Ok(())
+        }
         EvalModel::Contact(args) => {
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (net, norm, meta) = contact::load_model(&gpu, &args.model)?;

@@ -8,13 +8,49 @@ use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
 use gpu_style::motion::dataset::{self, Layout};
 use gpu_style::motion::skeleton::read_mapping;
+use gpu_style::models::manifold::ManifoldConfig;
+use gpu_style::motion::clip::Clip;
+use gpu_style::motion::dataset::ProcessedClip;
+use gpu_style::motion::features;
+use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI_CREDIT};
+use gpu_style::train::manifold::{self, ManifoldSet};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
 pub enum TrainModel {
     /// The contact function f_δ: hip velocity → foot contacts.
     Contact(ContactArgs),
+    /// The CVAE motion manifold: (hip, z) → motion.
+    Manifold(ManifoldArgs),
+}
+
+#[derive(Args)]
+pub struct ManifoldArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// small (trainable on lavapipe) or paper (9 layers, d = 256).
+    #[arg(long, default_value = "small")]
+    preset: String,
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    #[arg(long, default_value_t = 20)]
+    epochs: usize,
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Learning rate (the paper's is 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f32,
+    #[arg(long)]
+    max_steps: Option<u64>,
+    #[arg(long, default_value = "manifold.safetensors")]
+    out: PathBuf,
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    #[arg(long)]
+    cpu: bool,
 }
 
 /// Where training data comes from.
@@ -45,9 +81,13 @@ impl DataArgs {
         })
     }
 
-    /// The clips as a contact set, or the synthetic set.
-    pub fn contact_set(&self, seed: u64) -> Result<ContactSet> {
-        let Some(dir) = &self.data else { return Ok(ContactSet::synthetic(24, seed)?) };
+    /// The processed clips, a template clip on their skeleton, a description and the credit;
+    /// the built-in synthetic set without --data.
+    pub fn load(&self, seed: u64) -> Result<(Vec<ProcessedClip>, Clip, String, String)> {
+        let Some(dir) = &self.data else {
+            let clips = contact::synthetic_clips(24, seed)?;
+            return Ok((clips, manifold::synthetic_template()?, format!("synthetic (24 clips per style, seed {seed})"), contact::SYNTH_CREDIT.into()));
+        };
         let mapping = self.map.as_deref().map(read_mapping).transpose()?;
         let entries = dataset::list_clips(dir, &self.layout()?)?;
         anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
@@ -57,8 +97,21 @@ impl DataArgs {
         }
         anyhow::ensure!(!ds.clips.is_empty(), "{}: no clip could be read", dir.display());
         eprintln!("{} clips ({} from the cache) in {:.1} s, {} skipped", ds.clips.len(), ds.cache_hits, ds.seconds, ds.skipped.len());
+        let first = entries.iter().find(|e| ds.clips.iter().any(|c| c.name == e.name)).expect("a loaded clip has an entry");
+        let template = features::prepare(Clip::read(&first.path, mapping.as_ref())?).0;
         let credit = if self.layout == "bandai" { BANDAI_CREDIT.to_string() } else { format!("Trained on clips from {}", dir.display()) };
-        Ok(ContactSet::from_processed(&ds.clips, format!("{} ({})", dir.display(), self.layout), credit))
+        Ok((ds.clips, template, format!("{} ({})", dir.display(), self.layout), credit))
+    }
+
+    /// The clips as a contact set, or the synthetic set.
+    pub fn contact_set(&self, seed: u64) -> Result<ContactSet> {
+        let (clips, _, source, credit) = self.load(seed)?;
+        Ok(ContactSet::from_processed(&clips, source, credit))
+    }
+
+    pub fn manifold_set(&self, seed: u64) -> Result<ManifoldSet> {
+        let (clips, template, source, credit) = self.load(seed)?;
+        Ok(ManifoldSet::new(clips, template, source, credit)?)
     }
 }
 
@@ -93,6 +146,33 @@ pub struct ContactArgs {
 
 pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
     match model {
+        TrainModel::Manifold(args) => {
+            let set = args.data.manifold_set(args.seed)?;
+            let f = set.joints * 12;
+            let config = match args.preset.as_str() {
+                "small" => ManifoldConfig::small(f, args.frames),
+                "paper" => ManifoldConfig::paper(f, args.frames),
+                other => anyhow::bail!("unknown --preset '{other}': small or paper"),
+            };
+            let opts = manifold::TrainOptions {
+                epochs: args.epochs,
+                batch: args.batch,
+                seed: args.seed,
+                stride: args.frames / 2,
+                // weight decay 1e-2 as in the paper
+                optimiser: AdamWConfig::new(args.lr, 1e-2),
+                out: args.out.clone(),
+                resume: args.resume.clone(),
+                max_steps: args.max_steps,
+                log_every: 10,
+            };
+            eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.joints);
+            if args.cpu {
+                train_manifold(&CpuBackend::new(), &set, &config, &opts)
+            } else {
+                train_manifold(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &config, &opts)
+            }
+        }
         TrainModel::Contact(args) => {
             let set = args.data.contact_set(args.seed)?;
             let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, scale_augment: args.scale_augment, ..Default::default() };
@@ -138,5 +218,21 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
     bar.finish_and_clear();
     let [p, r, sp, sr] = report.eval.table_row();
     println!("done: {} steps, last loss {:.4}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}", report.steps, report.last_loss, opts.out.display());
+    Ok(())
+}
+
+fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &manifold::TrainOptions) -> Result<()> {
+    eprintln!("device: {}", be.device_name());
+    let started = std::time::Instant::now();
+    let (model, steps) = manifold::train(be, set, config, opts, |p| match p {
+        manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
+        manifold::Progress::Step { step, reconstruction, kl } => {
+            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
+        }
+        manifold::Progress::Epoch { epoch, step } => eprintln!("epoch {epoch} (step {step}); saved {}", opts.out.display()),
+    })
+    .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
+    let e = manifold::evaluate(be, &model, &set.norms(), set)?;
+    println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display());
     Ok(())
 }

@@ -24,6 +24,9 @@ pub struct CheckpointMeta {
     pub config: serde_json::Value,
     /// Normalisation of the model's input.
     pub input_norm: NormStats,
+    /// Normalisation of the model's output, where it differs (the manifold's motion features).
+    #[serde(default)]
+    pub output_norm: Option<NormStats>,
     pub step: u64,
     pub epoch: usize,
     pub dataset: String,

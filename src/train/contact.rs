@@ -59,23 +59,9 @@ impl ContactSet {
         ContactSet { source, credit, train: pick(Split::Train), test: pick(Split::Test) }
     }
 
-    /// The built-in set: `per_style` clips of each synthetic style with varied speed, cadence
-    /// and turning, 300 frames each, through the same pipeline as real data.
+    /// The built-in set: `per_style` clips of each synthetic style (see [`synthetic_clips`]).
     pub fn synthetic(per_style: usize, seed: u64) -> Result<Self> {
-        let mut rng = Rng::new(seed);
-        let mut clips = Vec::new();
-        for style in ALL_STYLES {
-            for k in 0..per_style {
-                let mut p = GaitParams::for_style(style);
-                p.speed *= rng.range(0.7, 1.3) as f64;
-                p.cadence *= rng.range(0.85, 1.15) as f64;
-                p.turn_rate = (rng.range(-25.0, 25.0) as f64).to_radians();
-                let c = synth::generate(style, p, 300, rng.next_u64())?;
-                let clip = Clip::from_bvh(&c.bvh, None, "synth")?;
-                let name = format!("synth_{}_{k:03}.bvh", style.name());
-                clips.push(dataset::process_clip(clip, &name, Some(style.name()), Some("walk".into())));
-            }
-        }
+        let clips = synthetic_clips(per_style, seed)?;
         Ok(Self::from_processed(&clips, format!("synthetic ({per_style} clips per style, seed {seed})"), SYNTH_CREDIT.into()))
     }
 
@@ -84,6 +70,26 @@ impl ContactSet {
         let rows: Vec<[f32; 3]> = self.train.iter().flat_map(|c| c.hip.chunks(3).flat_map(|h| [[h[0], h[1], h[2]], [-h[0], h[1], -h[2]]])).collect();
         NormStats::compute(rows.iter().map(|r| r.as_slice()), 3, 1)
     }
+}
+
+/// `per_style` clips of each synthetic style with varied speed, cadence and turning, 300 frames
+/// each, through the same pipeline as real data: the built-in training set of every model.
+pub fn synthetic_clips(per_style: usize, seed: u64) -> Result<Vec<ProcessedClip>> {
+    let mut rng = Rng::new(seed);
+    let mut clips = Vec::new();
+    for style in ALL_STYLES {
+        for k in 0..per_style {
+            let mut p = GaitParams::for_style(style);
+            p.speed *= rng.range(0.7, 1.3) as f64;
+            p.cadence *= rng.range(0.85, 1.15) as f64;
+            p.turn_rate = (rng.range(-25.0, 25.0) as f64).to_radians();
+            let c = synth::generate(style, p, 300, rng.next_u64())?;
+            let clip = Clip::from_bvh(&c.bvh, None, "synth")?;
+            let name = format!("synth_{}_{k:03}.bvh", style.name());
+            clips.push(dataset::process_clip(clip, &name, Some(style.name()), Some("walk".into())));
+        }
+    }
+    Ok(clips)
 }
 
 /// Training windows in the network's layout: hip [N, 3, T] (normalised) and labels [N, 2, T].
@@ -321,6 +327,7 @@ fn save<B: Backend>(be: &B, net: &ContactNet<B>, opt: &AdamW<B>, norm: &NormStat
         model: "contact_net".into(),
         config: serde_json::to_value(&opts.config).map_err(|e| Error::Invalid(e.to_string()))?,
         input_norm: norm.clone(),
+        output_norm: None,
         step: opt.step,
         epoch,
         dataset: set.source.clone(),

@@ -1,0 +1,256 @@
+//! Training and evaluating the CVAE manifold (supplement §1.2.2, §3.3.2).
+//!
+//! Windows of T frames of the motion features (normalised per 3-dim group) and the hip signal
+//! (normalised per dimension) train the CVAE on SmoothL1 + kl_weight·KL. Evaluation encodes each
+//! held-out window, decodes its μ with the window's own hip signal, and turns the features back
+//! into joint rotations by each of the three reconstructions; it reports the mean distance of
+//! global joint positions (cm) from the same reconstruction of the source window, and the
+//! contact precision-recall of the reconstructed feet against the source's Eq. 2 contacts.
+use std::path::PathBuf;
+
+use glam::{DQuat, DVec3};
+use serde::Serialize;
+
+use super::checkpoint::{self, CheckpointMeta};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::models::manifold::{Manifold, ManifoldConfig};
+use crate::motion::clip::{Clip, Pose};
+use crate::motion::contact::foot_contacts;
+use crate::motion::dataset::{ProcessedClip, Split};
+use crate::motion::features::{self, Features, Reconstruction, RootStart, FEATURES_PER_JOINT};
+use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::ParamSet;
+use crate::optim::adamw::AdamWConfig;
+use crate::optim::AdamW;
+use crate::rng::Rng;
+
+pub struct ManifoldSet {
+    pub source: String,
+    pub credit: String,
+    pub joints: usize,
+    pub train: Vec<ProcessedClip>,
+    pub test: Vec<ProcessedClip>,
+    /// A clip on the set's skeleton (cm, 30 fps), for turning features back into rotations.
+    pub template: Clip,
+}
+
+/// A template clip on the built-in synthetic skeleton.
+pub fn synthetic_template() -> Result<Clip> {
+    use crate::motion::synth;
+    let style = synth::SynthStyle::Neutral;
+    let c = synth::generate(style, synth::GaitParams::for_style(style), 2, 0)?;
+    Ok(features::prepare(Clip::from_bvh(&c.bvh, None, "synth")?).0)
+}
+
+impl ManifoldSet {
+    /// All clips must share one skeleton (the manifold's width is 12·J).
+    pub fn new(clips: Vec<ProcessedClip>, template: Clip, source: String, credit: String) -> Result<Self> {
+        let joints = template.skeleton.len();
+        if let Some(c) = clips.iter().find(|c| c.joints != joints) {
+            return Err(Error::Invalid(format!("clip {} has {} joints, the set's skeleton {joints}: a manifold needs one skeleton", c.name, c.joints)));
+        }
+        let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
+        Ok(ManifoldSet { source, credit, joints, train, test, template })
+    }
+
+    pub fn norms(&self) -> (NormStats, NormStats) {
+        let f = self.joints * FEATURES_PER_JOINT;
+        let motion = NormStats::compute(self.train.iter().flat_map(|c| c.motion.chunks(f)), f, 3);
+        let hip = NormStats::compute(self.train.iter().flat_map(|c| c.hip.chunks(3)), 3, 1);
+        (motion, hip)
+    }
+}
+
+/// Windows [N, T, F] and [N, T, 3], normalised.
+fn windows(clips: &[ProcessedClip], f: usize, t: usize, stride: usize, norms: &(NormStats, NormStats)) -> (usize, Vec<f32>, Vec<f32>) {
+    let (mut n, mut motion, mut hip) = (0, Vec::new(), Vec::new());
+    for c in clips {
+        for s in window_starts(c.frames, t, stride) {
+            for fr in s..s + t {
+                let mut m = c.motion[fr * f..(fr + 1) * f].to_vec();
+                norms.0.normalise(&mut m);
+                motion.extend(m);
+                let mut h = c.hip[fr * 3..fr * 3 + 3].to_vec();
+                norms.1.normalise(&mut h);
+                hip.extend(h);
+            }
+            n += 1;
+        }
+    }
+    (n, motion, hip)
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    pub epochs: usize,
+    pub batch: usize,
+    pub seed: u64,
+    pub stride: usize,
+    pub optimiser: AdamWConfig,
+    pub out: PathBuf,
+    pub resume: Option<PathBuf>,
+    pub max_steps: Option<u64>,
+    pub log_every: u64,
+}
+
+pub enum Progress {
+    Start { steps_per_epoch: usize, windows: usize },
+    Step { step: u64, reconstruction: f32, kl: f32 },
+    Epoch { epoch: usize, step: u64 },
+}
+
+pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<(Manifold<B>, u64)> {
+    let f = set.joints * FEATURES_PER_JOINT;
+    if config.features != f {
+        return Err(Error::Invalid(format!("the config has {} features, the data {f} (12 × {} joints)", config.features, set.joints)));
+    }
+    let model = Manifold::new(be, config.clone(), opts.seed)?;
+    let mut opt = AdamW::new(be, &model, opts.optimiser)?;
+    let mut norms = set.norms();
+    let mut first_epoch = 0;
+    if let Some(path) = &opts.resume {
+        let meta = checkpoint::load(be, &model, Some(&mut opt), path)?;
+        norms = (meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?, meta.input_norm);
+        first_epoch = meta.epoch;
+    }
+    let t = config.frames;
+    let (n, motion, hip) = windows(&set.train, f, t, opts.stride, &norms);
+    if n < opts.batch {
+        return Err(Error::Invalid(format!("{n} training windows of {t} frames, fewer than one batch of {}", opts.batch)));
+    }
+    progress(Progress::Start { steps_per_epoch: n / opts.batch, windows: n });
+    let b = opts.batch;
+    'epochs: for epoch in first_epoch..opts.epochs {
+        let mut order: Vec<usize> = (0..n).collect();
+        Rng::new(opts.seed ^ (epoch as u64).wrapping_mul(0x9E37)).shuffle(&mut order);
+        for chunk in order.chunks_exact(b) {
+            let mut mb = Vec::with_capacity(b * t * f);
+            let mut hb = Vec::with_capacity(b * t * 3);
+            for &i in chunk {
+                mb.extend_from_slice(&motion[i * t * f..(i + 1) * t * f]);
+                hb.extend_from_slice(&hip[i * t * 3..(i + 1) * t * 3]);
+            }
+            let seed = (opt.step as u32).wrapping_mul(2_654_435_761) ^ opts.seed as u32;
+            let (rec, kl) = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed)?;
+            let step = opt.step;
+            if step % opts.log_every == 0 {
+                let grads: Vec<&B::Tensor> = model.params().iter().map(|p| &p.grad).collect();
+                let norm = be.to_vec(&be.clip_grad_norm(&grads, f32::INFINITY)?)?[0];
+                let (r, k) = (be.to_vec(&rec)?[0], be.to_vec(&kl)?[0]);
+                if !(r.is_finite() && k.is_finite() && norm.is_finite()) {
+                    return Err(Error::NonFinite(format!(
+                        "manifold training diverged at step {step} (reconstruction {r}, KL {k}, gradient norm {norm}); the last good checkpoint, {}, is intact",
+                        opts.out.display()
+                    )));
+                }
+                progress(Progress::Step { step, reconstruction: r, kl: k });
+            } else {
+                be.flush()?;
+            }
+            if opts.max_steps.is_some_and(|m| step >= m) {
+                save(be, &model, &opt, &norms, set, config, epoch, &opts.out)?;
+                break 'epochs;
+            }
+        }
+        save(be, &model, &opt, &norms, set, config, epoch + 1, &opts.out)?;
+        progress(Progress::Epoch { epoch: epoch + 1, step: opt.step });
+    }
+    Ok((model, opt.step))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn save<B: Backend>(be: &B, model: &Manifold<B>, opt: &AdamW<B>, norms: &(NormStats, NormStats), set: &ManifoldSet, config: &ManifoldConfig, epoch: usize, out: &std::path::Path) -> Result<()> {
+    let meta = CheckpointMeta {
+        model: "manifold".into(),
+        config: serde_json::to_value(config).map_err(|e| Error::Invalid(e.to_string()))?,
+        input_norm: norms.1.clone(),
+        output_norm: Some(norms.0.clone()),
+        step: opt.step,
+        epoch,
+        dataset: set.source.clone(),
+        split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
+        code_revision: checkpoint::CODE_REVISION.into(),
+        data_credit: set.credit.clone(),
+        metrics: serde_json::Value::Null,
+    };
+    checkpoint::save(be, model, Some(opt), &meta, out)
+}
+
+/// Loads a trained manifold with its (motion, hip) normalisation.
+pub fn load_model<B: Backend>(be: &B, path: &std::path::Path) -> Result<(Manifold<B>, (NormStats, NormStats), CheckpointMeta)> {
+    let meta = checkpoint::read_meta(path)?;
+    if meta.model != "manifold" {
+        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a manifold", path.display(), meta.model)));
+    }
+    let config: ManifoldConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let model = Manifold::new(be, config, 0)?;
+    checkpoint::load(be, &model, None, path)?;
+    let motion = meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?;
+    Ok((model, (motion, meta.input_norm.clone()), meta))
+}
+
+/// One reconstruction method's figures.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct MethodEval {
+    /// mean distance of global joint positions from the source window's, cm
+    pub position_error_cm: f64,
+    pub contacts: PrCounts,
+}
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ManifoldEval {
+    pub windows: usize,
+    pub rotation: MethodEval,
+    pub position: MethodEval,
+    pub velocity: MethodEval,
+}
+
+fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
+    positions.into_iter().map(|p| Pose { rotations: vec![DQuat::IDENTITY; p.len()], positions: p }).collect()
+}
+
+/// Reconstruction error and contact precision-recall over non-overlapping test windows.
+pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, NormStats), set: &ManifoldSet) -> Result<ManifoldEval> {
+    let (t, f) = (model.config.frames, set.joints * FEATURES_PER_JOINT);
+    let start = RootStart { position: [0.0; 3], yaw: 0.0 };
+    let mut e = ManifoldEval::default();
+    let mut sums = [0f64; 3];
+    let mut counts = 0f64;
+    for c in &set.test {
+        let (_, all_motion, all_hip) = windows(std::slice::from_ref(c), f, t, t, norms);
+        for (w, s) in window_starts(c.frames, t, t).into_iter().enumerate() {
+            let (motion, hip) = (&all_motion[w * t * f..(w + 1) * t * f], &all_hip[w * t * 3..(w + 1) * t * 3]);
+            let (mu, _, _) = model.encode(be, &be.from_slice(motion, &[1, t, f])?)?;
+            let (y, _) = model.decode(be, &be.from_slice(hip, &[1, t, 3])?, &mu)?;
+            let mut pred = be.to_vec(&y)?;
+            for row in pred.chunks_mut(f) {
+                norms.0.denormalise(row);
+            }
+            let raw_hip = c.hip[s * 3..(s + t) * 3].to_vec();
+            let source = Features { frames: t, joints: set.joints, motion: c.motion[s * f..(s + t) * f].to_vec(), hip: raw_hip.clone(), start };
+            let predicted = Features { frames: t, joints: set.joints, motion: pred, hip: raw_hip, start };
+            let truth_contacts: Vec<[bool; 2]> = c.contacts[s * 2..(s + t) * 2].chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect();
+            for (k, method) in [Reconstruction::Rotation, Reconstruction::Position, Reconstruction::Velocity].into_iter().enumerate() {
+                let a = features::positions(&features::decode(&source, &set.template, method));
+                let b = features::positions(&features::decode(&predicted, &set.template, method));
+                let dist: f64 = a.iter().zip(&b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p - *q).length())).sum::<f64>() / (t * set.joints) as f64;
+                sums[k] += dist;
+                let pr = contact_pr(&foot_contacts(&set.template.skeleton, &poses(b)), &truth_contacts);
+                match k {
+                    0 => e.rotation.contacts.add(pr),
+                    1 => e.position.contacts.add(pr),
+                    _ => e.velocity.contacts.add(pr),
+                }
+            }
+            counts += 1.0;
+        }
+    }
+    e.windows = counts as usize;
+    let n = counts.max(1.0);
+    e.rotation.position_error_cm = sums[0] / n;
+    e.position.position_error_cm = sums[1] / n;
+    e.velocity.position_error_cm = sums[2] / n;
+    Ok(e)
+}
