@@ -70,7 +70,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     let g = gpu();
     let untrained = Manifold::new(g, cfg.clone(), 1).unwrap();
     let before = manifold::evaluate(g, &untrained, &set.norms(), &set).unwrap();
-    let (_, steps) = manifold::train(g, &set, &cfg, &opts, |_| {}).unwrap();
+    let (_, steps, _) = manifold::train(g, &set, &cfg, &opts, |_| {}).unwrap();
     assert_eq!(steps, 150);
     let (model, norms, meta) = manifold::load_model(g, &out).unwrap();
     assert_eq!(meta.model, "manifold");

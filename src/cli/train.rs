@@ -224,7 +224,7 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
 fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &manifold::TrainOptions) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let started = std::time::Instant::now();
-    let (model, steps) = manifold::train(be, set, config, opts, |p| match p {
+    let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
         manifold::Progress::Step { step, reconstruction, kl } => {
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
@@ -232,7 +232,7 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
         manifold::Progress::Epoch { epoch, step } => eprintln!("epoch {epoch} (step {step}); saved {}", opts.out.display()),
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
-    let e = manifold::evaluate(be, &model, &set.norms(), set)?;
+    let e = manifold::evaluate(be, &model, &norms, set)?;
     println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display());
     Ok(())
 }

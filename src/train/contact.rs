@@ -21,7 +21,6 @@ use crate::motion::contact::debounce;
 use crate::motion::dataset::{self, ProcessedClip, Split};
 use crate::motion::synth::{self, GaitParams, ALL_STYLES};
 use crate::motion::windows::{window_starts, NormStats};
-use crate::nn::ParamSet;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
@@ -290,18 +289,7 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
             let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, 3, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
             let step = opt.step;
             if step % opts.log_every == 0 {
-                // The loss alone is no sentinel: BCE clamps its logs, HardSigmoid saturates and
-                // ReLU turns NaN into 0, so a diverged net can show a finite loss. The global
-                // gradient norm (the clip kernel with an infinite bound rescales nothing) is.
-                let grads: Vec<&B::Tensor> = net.params().iter().map(|p| &p.grad).collect();
-                let norm = be.to_vec(&be.clip_grad_norm(&grads, f32::INFINITY)?)?[0];
-                let l = be.to_vec(&loss)?[0];
-                if !l.is_finite() || !norm.is_finite() {
-                    return Err(Error::NonFinite(format!(
-                        "the contact net's training diverged at step {step} (loss {l}, gradient norm {norm}); stopped. The last good checkpoint, {}, is intact",
-                        opts.out.display()
-                    )));
-                }
+                let l = super::read_losses_or_stop(be, &net, "the contact net's", &[("loss", &loss)], step, &opts.out)?[0];
                 last_loss = l;
                 let fps = ((step - start_step) as usize * b * t) as f64 / started.elapsed().as_secs_f64();
                 progress(Progress::Step { step, epoch, loss: l, frames_per_s: fps });

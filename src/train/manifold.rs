@@ -21,7 +21,6 @@ use crate::motion::contact::foot_contacts;
 use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::{self, Features, Reconstruction, RootStart, FEATURES_PER_JOINT};
 use crate::motion::windows::{window_starts, NormStats};
-use crate::nn::ParamSet;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
@@ -101,7 +100,8 @@ pub enum Progress {
     Epoch { epoch: usize, step: u64 },
 }
 
-pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<(Manifold<B>, u64)> {
+/// Returns the model, its step count and the (motion, hip) normalisation it was trained with.
+pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<(Manifold<B>, u64, (NormStats, NormStats))> {
     let f = set.joints * FEATURES_PER_JOINT;
     if config.features != f {
         return Err(Error::Invalid(format!("the config has {} features, the data {f} (12 × {} joints)", config.features, set.joints)));
@@ -136,15 +136,8 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
             let (rec, kl) = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed)?;
             let step = opt.step;
             if step % opts.log_every == 0 {
-                let grads: Vec<&B::Tensor> = model.params().iter().map(|p| &p.grad).collect();
-                let norm = be.to_vec(&be.clip_grad_norm(&grads, f32::INFINITY)?)?[0];
-                let (r, k) = (be.to_vec(&rec)?[0], be.to_vec(&kl)?[0]);
-                if !(r.is_finite() && k.is_finite() && norm.is_finite()) {
-                    return Err(Error::NonFinite(format!(
-                        "manifold training diverged at step {step} (reconstruction {r}, KL {k}, gradient norm {norm}); the last good checkpoint, {}, is intact",
-                        opts.out.display()
-                    )));
-                }
+                let v = super::read_losses_or_stop(be, &model, "manifold", &[("reconstruction", &rec), ("KL", &kl)], step, &opts.out)?;
+                let (r, k) = (v[0], v[1]);
                 progress(Progress::Step { step, reconstruction: r, kl: k });
             } else {
                 be.flush()?;
@@ -157,7 +150,7 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
         save(be, &model, &opt, &norms, set, config, epoch + 1, &opts.out)?;
         progress(Progress::Epoch { epoch: epoch + 1, step: opt.step });
     }
-    Ok((model, opt.step))
+    Ok((model, opt.step, norms))
 }
 
 #[allow(clippy::too_many_arguments)]
