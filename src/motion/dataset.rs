@@ -290,6 +290,11 @@ pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Opt
 /// The shared Bandai Namco data, unpacked once into `target/data` of the repository at
 /// `repo_root`. None when `../shared` does not have it.
 pub fn shared_bandai(repo_root: &Path) -> Result<Option<PathBuf>> {
+    // Tests in one process run on several threads and may all ask at once: serialise them, so
+    // one unpacks and the others find the result. Separate processes use separate temporary
+    // folders and the atomic rename below, so the first finished unpack wins.
+    static UNPACK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = UNPACK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
     let dir = repo_root.join("target/data/bandai-namco-2-locomotion/data");
     if dir.is_dir() {
         return Ok(Some(dir));
@@ -301,10 +306,12 @@ pub fn shared_bandai(repo_root: &Path) -> Result<Option<PathBuf>> {
     let out = repo_root.join("target/data");
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     // unpack into a temporary folder, then rename, so an interrupted unpack is never used
-    let tmp = out.join(format!("unpack-{}", std::process::id()));
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+    let tmp = out.join(format!("unpack-{}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
     let status = std::process::Command::new("tar").arg("-xJf").arg(&archive).arg("-C").arg(&tmp).status().map_err(|e| Error::io(&archive, e))?;
     if !status.success() {
+        let _ = std::fs::remove_dir_all(&tmp);
         return Err(Error::Invalid(format!("{}: tar -xJf failed ({status})", archive.display())));
     }
     let _ = std::fs::rename(tmp.join("bandai-namco-2-locomotion"), out.join("bandai-namco-2-locomotion"));
