@@ -75,3 +75,4 @@ fn layer_norm_backward_params(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num
     dgamma[k] = dgamma[k] + g;
     dbeta[k] = dbeta[k] + bsum;
 }
+

@@ -15,6 +15,7 @@ pub use ops::activation::{Activation, ActivationOps};
 pub use ops::attention::{AttentionOps, KeyMask};
 pub use ops::conv1d::{Conv1dOps, Conv1dSpec, Padding};
 pub use ops::elementwise::ElementwiseOps;
+pub use ops::graph::GraphOps;
 pub use ops::layout::LayoutOps;
 pub use ops::loss::LossOps;
 pub use ops::matmul::{MatmulOps, Transpose};
@@ -22,6 +23,7 @@ pub use ops::norm::NormOps;
 pub use ops::optim::{AdamWHyper, OptimOps};
 pub use ops::random::RandomOps;
 pub use ops::reduce::ReduceOps;
+pub use ops::temporal::TemporalOps;
 
 use crate::error::Result;
 
@@ -81,12 +83,12 @@ pub trait TensorOps {
 
 /// Everything a layer or a model may call.
 pub trait Backend:
-    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps
+    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps
 {
 }
 
 impl<B> Backend for B where
-    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps
+    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps
 {
 }
 
@@ -110,6 +112,6 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
 /// Every op trait, for `use gpu_style::backend::prelude::*`.
 pub mod prelude {
     pub use super::{
-        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TensorMeta, TensorOps,
+        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, GraphOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TemporalOps, TensorMeta, TensorOps,
     };
 }

@@ -4,6 +4,7 @@ mod activation;
 mod attention;
 mod conv1d;
 mod elementwise;
+mod graph;
 mod layout;
 mod loss;
 mod matmul;
@@ -11,6 +12,7 @@ mod norm;
 mod optim;
 mod random;
 mod reduce;
+mod temporal;
 
 use std::cell::{Ref, RefCell, RefMut};
 use std::rc::Rc;

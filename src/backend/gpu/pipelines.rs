@@ -18,6 +18,8 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("attention", include_str!("../../../wgsl/attention.wgsl")),
     ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
+    ("graph", include_str!("../../../wgsl/graph.wgsl")),
+    ("instance_norm", include_str!("../../../wgsl/instance_norm.wgsl")),
     ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
@@ -26,6 +28,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("norm", include_str!("../../../wgsl/norm.wgsl")),
     ("random", include_str!("../../../wgsl/random.wgsl")),
     ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
+    ("temporal", include_str!("../../../wgsl/temporal.wgsl")),
 ];
 
 /// The full source of a family: prelude plus file. Used by the runtime and by the naga test.

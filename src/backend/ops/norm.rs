@@ -1,5 +1,9 @@
 //! Layer norm over the last dimension: y = (x − mean)·rstd·γ + β, with mean and rstd per row
 //! kept as the cached activations for backward (rstd = 1/√(var + eps), biased variance).
+//!
+//! Instance norm over time, non-affine (as Motion Puzzle's): x is [B, T, C], each (b, c) is
+//! normalised over its T frames; mean and rstd [B, C] are cached. AdaIN then applies a
+//! per-item scale and shift from the style code: y = x̂·(1 + γ[b, c]) + β[b, c].
 use super::super::TensorOps;
 use crate::error::{Error, Result};
 
@@ -9,6 +13,27 @@ pub trait NormOps: TensorOps {
     /// Returns dL/dx and adds dL/dγ, dL/dβ into `dgamma`, `dbeta`.
     #[allow(clippy::too_many_arguments)]
     fn layer_norm_backward(&self, x: &Self::Tensor, gamma: &Self::Tensor, mean: &Self::Tensor, rstd: &Self::Tensor, dy: &Self::Tensor, dgamma: &Self::Tensor, dbeta: &Self::Tensor) -> Result<Self::Tensor>;
+
+    /// x [B, T, C]; returns (x̂, mean [B, C], rstd [B, C]).
+    fn instance_norm(&self, x: &Self::Tensor, eps: f32) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+    fn instance_norm_backward(&self, x: &Self::Tensor, mean: &Self::Tensor, rstd: &Self::Tensor, dy: &Self::Tensor) -> Result<Self::Tensor>;
+    /// x̂ [B, T, C], γ and β [B, C] → x̂·(1 + γ) + β.
+    fn adain(&self, xhat: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor) -> Result<Self::Tensor>;
+    /// Returns (dL/dx̂, dL/dγ, dL/dβ).
+    fn adain_backward(&self, xhat: &Self::Tensor, gamma: &Self::Tensor, dy: &Self::Tensor) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+}
+
+/// (B, T, C) of an instance norm or AdaIN call; `per_item` shapes must be [B, C].
+pub fn instance_dims(op: &'static str, x: &[usize], per_item: &[&[usize]]) -> Result<(usize, usize, usize)> {
+    if x.len() != 3 {
+        return Err(Error::shape(op, format!("x {x:?} must be [B, T, C]")));
+    }
+    for s in per_item {
+        if *s != [x[0], x[2]] {
+            return Err(Error::shape(op, format!("x {x:?} needs per-item tensors of [{}, {}], got {s:?}", x[0], x[2])));
+        }
+    }
+    Ok((x[0], x[1], x[2]))
 }
 
 /// (rows, D) of a layer norm call, checking γ and β.

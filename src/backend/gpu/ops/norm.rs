@@ -41,4 +41,17 @@ impl NormOps for GpuBackend {
         )?;
         Ok(dx)
     }
+
+    fn instance_norm(&self, x: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+        super::instance_norm::instance_norm(self, x, eps)
+    }
+    fn instance_norm_backward(&self, x: &GpuTensor, mean: &GpuTensor, rstd: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
+        super::instance_norm::instance_norm_backward(self, x, mean, rstd, dy)
+    }
+    fn adain(&self, xhat: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor) -> Result<GpuTensor> {
+        super::instance_norm::adain(self, xhat, gamma, beta)
+    }
+    fn adain_backward(&self, xhat: &GpuTensor, gamma: &GpuTensor, dy: &GpuTensor) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+        super::instance_norm::adain_backward(self, xhat, gamma, dy)
+    }
 }

@@ -1,0 +1,46 @@
+//! Launcher for wgsl/graph.wgsl.
+use super::super::{grid_1d, GpuBackend, GpuTensor};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::ops::graph::{graph_dims, GraphDims};
+use crate::backend::{expect_shape, GraphOps, TensorMeta};
+use crate::error::Result;
+
+fn params(g: &GraphDims) -> [u32; 8] {
+    [g.rows, g.slices, g.nodes_out, g.nodes_in, g.channels, 0, 0, 0].map(|v| v as u32)
+}
+
+impl GraphOps for GpuBackend {
+    fn graph_mix(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor) -> Result<GpuTensor> {
+        let g = graph_dims("graph_mix", x.shape(), adjacency.shape(), importance.shape())?;
+        let y = self.empty(&[g.rows, g.nodes_out, g.channels], "graph_mix output")?;
+        self.launch(
+            &KernelId::new("graph", "graph_mix_forward"),
+            &params(&g),
+            &[(1, x.buffer()), (2, adjacency.buffer()), (3, importance.buffer()), (5, y.buffer())],
+            self.grid_elementwise(y.numel()),
+        )?;
+        Ok(y)
+    }
+
+    fn graph_mix_backward(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor, dy: &GpuTensor, d_importance: Option<&GpuTensor>) -> Result<GpuTensor> {
+        let g = graph_dims("graph_mix_backward", x.shape(), adjacency.shape(), importance.shape())?;
+        expect_shape("graph_mix_backward", "dy", dy.shape(), &[g.rows, g.nodes_out, g.channels])?;
+        let dx = self.empty(x.shape(), "graph_mix dx")?;
+        self.launch(
+            &KernelId::new("graph", "graph_mix_backward_input"),
+            &params(&g),
+            &[(2, adjacency.buffer()), (3, importance.buffer()), (4, dy.buffer()), (5, dx.buffer())],
+            self.grid_elementwise(dx.numel()),
+        )?;
+        if let Some(dm) = d_importance {
+            expect_shape("graph_mix_backward", "d_importance", dm.shape(), adjacency.shape())?;
+            self.launch(
+                &KernelId::new("graph", "graph_mix_backward_importance"),
+                &params(&g),
+                &[(1, x.buffer()), (2, adjacency.buffer()), (4, dy.buffer()), (5, dm.buffer())],
+                grid_1d(adjacency.numel(), 64),
+            )?;
+        }
+        Ok(dx)
+    }
+}

@@ -1,0 +1,88 @@
+// Mixing over skeleton-graph nodes (the node half of a graph convolution; with one slice, body-
+// part pooling and unpooling), forward and backward side by side.
+// Launcher: src/backend/gpu/ops/graph.rs. Reference: src/backend/cpu/graph.rs.
+// x is [R, N_in, K·C], A and M are [K, N_out, N_in], y is [R, N_out, C]:
+//   y[r, i, c] = Σ_k Σ_j A[k, i, j]·M[k, i, j]·x[r, j, k·C + c].
+// Every kernel is one invocation per output element with plain loops: the graphs are small
+// (tens of nodes), so there is nothing worth staging in workgroup memory. No atomics.
+
+struct Params {
+    rows: u32,
+    slices: u32,
+    nodes_out: u32,
+    nodes_in: u32,
+    channels: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var<storage, read> x: array<f32>;
+@group(0) @binding(2) var<storage, read> adjacency: array<f32>;
+@group(0) @binding(3) var<storage, read> importance: array<f32>;
+@group(0) @binding(4) var<storage, read> dy: array<f32>;
+@group(0) @binding(5) var<storage, read_write> out: array<f32>; // y, dx, or dM (accumulated)
+
+const WG: u32 = 64u;
+
+fn edge(k: u32, i: u32, j: u32) -> u32 {
+    return (k * P.nodes_out + i) * P.nodes_in + j;
+}
+
+@compute @workgroup_size(64)
+fn graph_mix_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let n = P.rows * P.nodes_out * P.channels;
+    let kc = P.slices * P.channels;
+    for (var e = linear_index(wg, nwg, lid, WG); e < n; e += index_stride(nwg, WG)) {
+        let c = e % P.channels;
+        let i = (e / P.channels) % P.nodes_out;
+        let r = e / (P.channels * P.nodes_out);
+        var acc = 0.0;
+        for (var k = 0u; k < P.slices; k++) {
+            for (var j = 0u; j < P.nodes_in; j++) {
+                let w = adjacency[edge(k, i, j)] * importance[edge(k, i, j)];
+                acc += w * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
+            }
+        }
+        out[e] = acc;
+    }
+}
+
+// dx[r, j, k·C + c] = Σ_i A·M[k, i, j]·dy[r, i, c]
+@compute @workgroup_size(64)
+fn graph_mix_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let kc = P.slices * P.channels;
+    let n = P.rows * P.nodes_in * kc;
+    for (var e = linear_index(wg, nwg, lid, WG); e < n; e += index_stride(nwg, WG)) {
+        let c = e % P.channels;
+        let k = (e / P.channels) % P.slices;
+        let j = (e / kc) % P.nodes_in;
+        let r = e / (kc * P.nodes_in);
+        var acc = 0.0;
+        for (var i = 0u; i < P.nodes_out; i++) {
+            acc += adjacency[edge(k, i, j)] * importance[edge(k, i, j)] * dy[(r * P.nodes_out + i) * P.channels + c];
+        }
+        out[e] = acc;
+    }
+}
+
+// dM[k, i, j] += A[k, i, j]·Σ_r Σ_c dy[r, i, c]·x[r, j, k·C + c]; one invocation per edge
+@compute @workgroup_size(64)
+fn graph_mix_backward_importance(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let e = linear_index(wg, nwg, lid, WG);
+    if (e >= P.slices * P.nodes_out * P.nodes_in) { return; }
+    let a = adjacency[e];
+    if (a == 0.0) { return; }
+    let j = e % P.nodes_in;
+    let i = (e / P.nodes_in) % P.nodes_out;
+    let k = e / (P.nodes_in * P.nodes_out);
+    let kc = P.slices * P.channels;
+    var acc = 0.0;
+    for (var r = 0u; r < P.rows; r++) {
+        for (var c = 0u; c < P.channels; c++) {
+            acc += dy[(r * P.nodes_out + i) * P.channels + c] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
+        }
+    }
+    out[e] = out[e] + a * acc;
+}
