@@ -134,13 +134,14 @@ impl<B: Backend> Manifold<B> {
         Ok((y, DecodeCache { dec_in, decoder, dec_out }))
     }
 
-    /// Adds the decoder's gradients; returns dL/dz (and drops dL/dhip, an input).
-    pub fn decode_backward(&self, be: &B, c: &DecodeCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+    /// Adds the decoder's gradients; returns (dL/dhip, dL/dz). The style-transfer generator
+    /// trains through the frozen decoder with both.
+    pub fn decode_backward(&self, be: &B, c: &DecodeCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
         let d_h = self.dec_out.backward(be, &c.dec_out, dy)?;
         let (d_q, d_z) = self.decoder.backward(be, &c.decoder, &d_h)?;
         let d_q = self.dec_pos.backward(be, &d_q)?;
-        self.dec_in.backward(be, &c.dec_in, &d_q)?;
-        d_z.ok_or_else(|| Error::Invalid("the decoder returned no latent gradient".into()))
+        let d_hip = self.dec_in.backward(be, &c.dec_in, &d_q)?;
+        Ok((d_hip, d_z.ok_or_else(|| Error::Invalid("the decoder returned no latent gradient".into()))?))
     }
 
     /// Forward and backward of one batch (grads zeroed first); returns the loss tensors
@@ -152,7 +153,7 @@ impl<B: Backend> Manifold<B> {
         let (y, dc) = self.decode(be, hip, &z)?;
         let rec = be.smooth_l1(&y, motion)?;
         let kl = be.kl_normal(&mu, &logvar)?;
-        let d_z = self.decode_backward(be, &dc, &be.smooth_l1_backward(&y, motion, 1.0)?)?;
+        let (_, d_z) = self.decode_backward(be, &dc, &be.smooth_l1_backward(&y, motion, 1.0)?)?;
         let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
         let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
         self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;

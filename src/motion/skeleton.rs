@@ -175,6 +175,39 @@ impl Skeleton {
         self.roles[&r]
     }
 
+    /// Each joint's body part, Motion Puzzle's five: 0 left leg, 1 right leg, 2 spine (hips,
+    /// back, neck, head and anything unassigned), 3 left arm, 4 right arm. A joint belongs to
+    /// the limb whose hip or shoulder role it is, or descends from.
+    pub fn body_parts(&self) -> Vec<usize> {
+        let limbs = [(Role::LeftHip, 0), (Role::RightHip, 1), (Role::LeftShoulder, 3), (Role::RightShoulder, 4)];
+        (0..self.len())
+            .map(|j| {
+                let mut a = Some(j);
+                while let Some(k) = a {
+                    if let Some(&(_, part)) = limbs.iter().find(|(r, _)| self.roles.get(r) == Some(&k)) {
+                        return part;
+                    }
+                    a = self.parents[k];
+                }
+                2
+            })
+            .collect()
+    }
+
+    /// Tree distance of each joint from the root.
+    pub fn depths(&self) -> Vec<usize> {
+        (0..self.len())
+            .map(|j| {
+                let (mut d, mut a) = (0, self.parents[j]);
+                while let Some(k) = a {
+                    d += 1;
+                    a = self.parents[k];
+                }
+                d
+            })
+            .collect()
+    }
+
     /// The joints from the hips up to the neck, inclusive: the spine chain.
     pub fn spine_chain(&self) -> Vec<usize> {
         let (hips, mut j) = (self.role(Role::Hips), self.role(Role::Neck));

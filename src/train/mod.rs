@@ -3,6 +3,7 @@
 pub mod checkpoint;
 pub mod contact;
 pub mod manifold;
+pub mod transfer;
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};

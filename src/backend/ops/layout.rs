@@ -1,5 +1,5 @@
 //! Layout ops along the last dimension, for skip connections and embeddings.
-use super::super::TensorOps;
+use super::super::{TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 pub trait LayoutOps: TensorOps {
@@ -15,6 +15,16 @@ pub trait LayoutOps: TensorOps {
     /// [A, B, C, D] → [A, C, B, D]: splits heads ([batch, time, heads, dim] → [batch, heads,
     /// time, dim]) and merges them back. Its backward is the same call on the gradient.
     fn swap_axes12(&self, x: &Self::Tensor) -> Result<Self::Tensor>;
+    /// [A, B, C] → [A, C, B]: between time-major [B, T, C] and channels-first [B, C, T] (the
+    /// conv layout). Its backward is the same call on the gradient.
+    fn transpose_last2(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
+        let s = x.shape().to_vec();
+        if s.len() != 3 {
+            return Err(Error::shape("transpose_last2", format!("expected a 3-D tensor, got {s:?}")));
+        }
+        let y = self.swap_axes12(&self.reshape(x, &[s[0], s[1], s[2], 1])?)?;
+        self.reshape(&y, &[s[0], s[2], s[1]])
+    }
 }
 
 /// (rows, Da, Db) for a concat.

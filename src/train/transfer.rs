@@ -1,0 +1,448 @@
+//! Training the style-transfer generator (supplement §1.2.2, Eq. 3) through the frozen CVAE
+//! decoder and the frozen contact function f_δ.
+//!
+//! Each step draws B pairs of windows (A, B) from clips of different styles and runs the
+//! generator once on a stacked batch of three cases, named by their (style, contact,
+//! trajectory) sources:
+//!   case 0, (A, A, A): reconstruction;
+//!   case 1, (B, A, A): H_scc of Eq. 3 — style from B, contact timing and path from A;
+//!   case 2, (B, B, A): H_ssc of Eq. 3 — style and contact timing from B, path from A.
+//! Losses, each a mean, with their default weights:
+//!   reconstruction (1.0): L1 between case 0's decoded motion features and A's (normalised);
+//!   hip reconstruction (1.0): L1 between case 0's hip signal and A's;
+//!   trajectory (1.0): L1 between every case's hip signal and A's, both averaged over blocks of
+//!     8 frames, so the path follows the trajectory source while the within-step oscillation
+//!     that sets contact timing is left to the contact source;
+//!   contact, Eq. 3 (1.0): MSE between f_δ of each case's hip and f_δ of its contact source's
+//!     hip: ‖f_δ(H_scc) − f_δ(h_A)‖² + ‖f_δ(H_ssc) − f_δ(h_B)‖² (and case 0 against h_A);
+//!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
+//!     encoder's code of the decoded output and that of its style source.
+//! No cycle or smoothness terms: the frozen decoder already produces smooth motion from the
+//! manifold, and the trajectory and contact terms constrain the cases a cycle would.
+use std::path::{Path, PathBuf};
+
+use super::checkpoint::{self, CheckpointMeta};
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::models::generator::{Generator, GeneratorConfig};
+use crate::models::manifold::Manifold;
+use crate::models::ContactNet;
+use crate::motion::clip::Clip;
+use crate::motion::dataset::{ProcessedClip, Split};
+use crate::motion::features::FEATURES_PER_JOINT;
+use crate::motion::skeleton::Role;
+use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::ParamSet;
+use crate::optim::adamw::AdamWConfig;
+use crate::optim::AdamW;
+use crate::rng::Rng;
+
+/// Frames averaged together by the trajectory loss.
+pub const TRAJECTORY_BLOCK: usize = 8;
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LossWeights {
+    pub reconstruction: f32,
+    pub hip_reconstruction: f32,
+    pub trajectory: f32,
+    pub contact: f32,
+    /// Table 4's "+ Style loss"; None leaves it out (the paper's choice)
+    pub style: Option<f32>,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None }
+    }
+}
+
+/// The trained generator with the frozen networks it trains and runs through.
+pub struct TransferModels<B: Backend> {
+    pub generator: Generator<B>,
+    pub manifold: Manifold<B>,
+    pub contact_net: ContactNet<B>,
+    /// (motion, hip) normalisation of the manifold, which the generator's inputs and outputs use
+    pub norms: (NormStats, NormStats),
+    /// f_δ's input normalisation
+    pub contact_norm: NormStats,
+    /// index of the hips joint, whose features are zeroed in the encoders' inputs
+    pub hips: usize,
+}
+
+/// One step's inputs, already normalised, on the host. `b` pairs; tensors of 3·b items stack the
+/// three cases.
+pub struct StepData {
+    pub b: usize,
+    pub frames: usize,
+    pub features: usize,
+    /// [3b, T, F], hips zeroed: (A; B; B)
+    pub style: Vec<f32>,
+    /// [3b, T, F], hips zeroed: (A; A; B)
+    pub contact: Vec<f32>,
+    /// [3b, T, 3]: (A; A; A)
+    pub trajectory: Vec<f32>,
+    /// [b, T, F]: A, as the reconstruction target
+    pub target_motion: Vec<f32>,
+    /// [3b, 3, T] in f_δ's normalisation: the contact sources' hips (A; A; B)
+    pub contact_hip: Vec<f32>,
+}
+
+/// The loss tensors of one step, still on the device.
+pub struct StepLosses<B: Backend> {
+    pub reconstruction: B::Tensor,
+    pub hip_reconstruction: B::Tensor,
+    pub trajectory: B::Tensor,
+    pub contact: B::Tensor,
+    pub style: Option<B::Tensor>,
+}
+
+impl<B: Backend> StepLosses<B> {
+    pub fn named(&self) -> Vec<(&'static str, &B::Tensor)> {
+        let mut v = vec![("reconstruction", &self.reconstruction), ("hip", &self.hip_reconstruction), ("trajectory", &self.trajectory), ("contact", &self.contact)];
+        if let Some(s) = &self.style {
+            v.push(("style", s));
+        }
+        v
+    }
+}
+
+impl<B: Backend> TransferModels<B> {
+    /// hip in the manifold's normalisation [N, T, 3] → f_δ's, as x·scale + shift per dimension.
+    fn hip_conversion(&self, be: &B, n: usize, t: usize) -> Result<(B::Tensor, B::Tensor)> {
+        let (m, f) = (&self.norms.1, &self.contact_norm);
+        let scale: Vec<f32> = (0..3).map(|k| m.std[k] / f.std[k]).collect();
+        let shift: Vec<f32> = (0..3).map(|k| (m.mean[k] - f.mean[k]) / f.std[k]).collect();
+        let rep = |v: &[f32]| (0..n * t).flat_map(|_| v.to_vec()).collect::<Vec<f32>>();
+        Ok((be.from_slice(&rep(&scale), &[n, t, 3])?, be.from_slice(&rep(&shift), &[n, t, 3])?))
+    }
+
+    fn hips_mask(&self, be: &B, n: usize, t: usize, f: usize) -> Result<B::Tensor> {
+        let mut row = vec![1f32; f];
+        row[self.hips * FEATURES_PER_JOINT..(self.hips + 1) * FEATURES_PER_JOINT].fill(0.0);
+        be.from_slice(&(0..n * t).flat_map(|_| row.clone()).collect::<Vec<f32>>(), &[n, t, f])
+    }
+
+    /// Forward and backward of one step (every grad zeroed first); returns the losses.
+    pub fn forward_backward(&self, be: &B, w: &LossWeights, d: &StepData) -> Result<StepLosses<B>> {
+        let (b, t, f) = (d.b, d.frames, d.features);
+        let n = 3 * b;
+        self.generator.zero_grads(be)?;
+        self.manifold.zero_grads(be)?;
+        self.contact_net.zero_grads(be)?;
+        let style = be.from_slice(&d.style, &[n, t, f])?;
+        let contact = be.from_slice(&d.contact, &[n, t, f])?;
+        let trajectory = be.from_slice(&d.trajectory, &[n, t, 3])?;
+        let (out, cache) = self.generator.forward(be, &style, &contact, &trajectory)?;
+        let (motion, decoded) = match &out.motion {
+            Some(m) => (m.clone(), None),
+            None => {
+                let (y, dc) = self.manifold.decode(be, &out.hip, &out.z)?;
+                (y, Some(dc))
+            }
+        };
+
+        // reconstruction of case 0, as a slice of the stacked batch
+        let flat = be.reshape(&motion, &[1, n * t * f])?;
+        let case0 = be.slice_last(&flat, 0, b * t * f)?;
+        let target = be.from_slice(&d.target_motion, &[1, b * t * f])?;
+        let reconstruction = be.l1(&case0, &target)?;
+        let d_case0 = be.l1_backward(&case0, &target, w.reconstruction)?;
+        let mut d_motion = be.reshape(&be.slice_last_backward(&d_case0, n * t * f, 0)?, &[n, t, f])?;
+
+        let hip_flat = be.reshape(&out.hip, &[1, n * t * 3])?;
+        let hip0 = be.slice_last(&hip_flat, 0, b * t * 3)?;
+        let target_hip = be.reshape(&be.slice_last(&be.reshape(&trajectory, &[1, n * t * 3])?, 0, b * t * 3)?, &[1, b * t * 3])?;
+        let hip_reconstruction = be.l1(&hip0, &target_hip)?;
+        let d_hip0 = be.l1_backward(&hip0, &target_hip, w.hip_reconstruction)?;
+        let mut d_hip = be.reshape(&be.slice_last_backward(&d_hip0, n * t * 3, 0)?, &[n, t, 3])?;
+
+        // trajectory: block averages of the hip signal against the trajectory source's
+        let pooled = be.avg_pool_time(&out.hip, TRAJECTORY_BLOCK)?;
+        let pooled_target = be.avg_pool_time(&trajectory, TRAJECTORY_BLOCK)?;
+        let traj = be.l1(&pooled, &pooled_target)?;
+        let d_pooled = be.l1_backward(&pooled, &pooled_target, w.trajectory)?;
+        d_hip = be.add(&d_hip, &be.avg_pool_time_backward(&d_pooled, TRAJECTORY_BLOCK, t)?)?;
+
+        // Eq. 3 through the frozen f_δ
+        let (scale, shift) = self.hip_conversion(be, n, t)?;
+        let hip_f = be.transpose_last2(&be.add(&be.mul(&out.hip, &scale)?, &shift)?)?;
+        let (pred, fc) = self.contact_net.forward(be, &hip_f)?;
+        let (target_contacts, _) = self.contact_net.forward(be, &be.from_slice(&d.contact_hip, &[n, 3, t])?)?;
+        let contact_loss = be.mse(&pred, &target_contacts)?;
+        let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
+        let d_hip_f = self.contact_net.backward(be, &fc, &d_pred)?;
+        d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
+
+        // optional style loss on the decoded output (hips zeroed, as the encoder's inputs)
+        let style_loss = match w.style {
+            Some(ws) => {
+                let mask = self.hips_mask(be, n, t, f)?;
+                let (code, sc) = self.generator.style_code(be, &be.mul(&motion, &mask)?)?;
+                let l = be.l1(&code, &out.style_code)?;
+                let d_code = be.l1_backward(&code, &out.style_code, ws)?;
+                let d_m = self.generator.style_code_backward(be, &sc, &d_code)?;
+                d_motion = be.add(&d_motion, &be.mul(&d_m, &mask)?)?;
+                Some(l)
+            }
+            None => None,
+        };
+
+        let d_z = match &decoded {
+            Some(dc) => {
+                let (d_hip_dec, d_z) = self.manifold.decode_backward(be, dc, &d_motion)?;
+                d_hip = be.add(&d_hip, &d_hip_dec)?;
+                Some(d_z)
+            }
+            None => None,
+        };
+        let direct = if decoded.is_none() { Some(&d_motion) } else { None };
+        self.generator.backward(be, &cache, &d_hip, d_z.as_ref(), direct, None)?;
+        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss })
+    }
+}
+
+/// Training windows of one clip, normalised.
+pub struct TransferWindow {
+    pub style: usize,
+    /// [T, F] in the manifold's normalisation
+    pub motion: Vec<f32>,
+    /// [T, 3] in the manifold's normalisation
+    pub hip: Vec<f32>,
+    /// [3, T] in f_δ's normalisation
+    pub contact_hip: Vec<f32>,
+}
+
+/// Cuts clips into windows and labels each with its style's index (clips without a style label
+/// get their own index, so that pairs still differ).
+pub fn windows(clips: &[ProcessedClip], frames: usize, stride: usize, norms: &(NormStats, NormStats), contact_norm: &NormStats) -> Vec<TransferWindow> {
+    let mut styles: Vec<String> = Vec::new();
+    let mut out = Vec::new();
+    for c in clips {
+        let label = c.style.clone().unwrap_or_else(|| c.name.clone());
+        let style = styles.iter().position(|s| *s == label).unwrap_or_else(|| {
+            styles.push(label);
+            styles.len() - 1
+        });
+        let f = c.joints * FEATURES_PER_JOINT;
+        for s in window_starts(c.frames, frames, stride) {
+            let mut motion = c.motion[s * f..(s + frames) * f].to_vec();
+            for row in motion.chunks_mut(f) {
+                norms.0.normalise(row);
+            }
+            let mut hip = c.hip[s * 3..(s + frames) * 3].to_vec();
+            let mut contact_hip = vec![0f32; 3 * frames];
+            for (fr, row) in hip.chunks_mut(3).enumerate() {
+                let mut raw = row.to_vec();
+                contact_norm.normalise(&mut raw);
+                for k in 0..3 {
+                    contact_hip[k * frames + fr] = raw[k];
+                }
+                norms.1.normalise(row);
+            }
+            out.push(TransferWindow { style, motion, hip, contact_hip });
+        }
+    }
+    out
+}
+
+/// Stacks pairs (A, B) into one step's three cases.
+pub fn step_data(windows: &[TransferWindow], pairs: &[(usize, usize)], frames: usize, features: usize, hips: usize) -> StepData {
+    let zero_hips = |m: &[f32]| {
+        let mut m = m.to_vec();
+        for row in m.chunks_mut(features) {
+            row[hips * FEATURES_PER_JOINT..(hips + 1) * FEATURES_PER_JOINT].fill(0.0);
+        }
+        m
+    };
+    let (mut style, mut contact, mut trajectory, mut target_motion, mut contact_hip) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // case order: all case-0 items, then case 1, then case 2
+    for case in 0..3 {
+        for &(a, b) in pairs {
+            let (wa, wb) = (&windows[a], &windows[b]);
+            style.extend(zero_hips(if case == 0 { &wa.motion } else { &wb.motion }));
+            contact.extend(zero_hips(if case == 2 { &wb.motion } else { &wa.motion }));
+            trajectory.extend_from_slice(&wa.hip);
+            contact_hip.extend_from_slice(if case == 2 { &wb.contact_hip } else { &wa.contact_hip });
+            if case == 0 {
+                target_motion.extend_from_slice(&wa.motion);
+            }
+        }
+    }
+    StepData { b: pairs.len(), frames, features, style, contact, trajectory, target_motion, contact_hip }
+}
+
+/// Random pairs of windows of different styles.
+pub fn draw_pairs(windows: &[TransferWindow], b: usize, rng: &mut Rng) -> Vec<(usize, usize)> {
+    (0..b)
+        .map(|_| {
+            let a = rng.below(windows.len());
+            let mut other = rng.below(windows.len());
+            for _ in 0..32 {
+                if windows[other].style != windows[a].style {
+                    break;
+                }
+                other = rng.below(windows.len());
+            }
+            (a, other)
+        })
+        .collect()
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    pub steps: u64,
+    pub batch: usize,
+    pub seed: u64,
+    pub stride: usize,
+    pub optimiser: AdamWConfig,
+    pub weights: LossWeights,
+    pub out: PathBuf,
+    pub resume: Option<PathBuf>,
+    pub log_every: u64,
+    pub save_every: u64,
+}
+
+pub enum Progress {
+    Start { windows: usize, params: usize },
+    Step { step: u64, losses: Vec<(&'static str, f32)>, seconds_per_step: f64 },
+    Saved { step: u64 },
+}
+
+/// What the generator's checkpoint records beside its config, so that inference can refuse
+/// weights meant for another skeleton or feature layout.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TransferConfig {
+    pub generator: GeneratorConfig,
+    pub weights: LossWeights,
+    /// the joint names of the skeleton the generator was trained on, in order
+    pub joint_names: Vec<String>,
+    /// the manifold checkpoint it decodes through
+    pub manifold: String,
+    /// the f_δ checkpoint of its contact loss
+    pub contact_net: String,
+}
+
+/// The training clips with a template clip for their skeleton.
+pub struct TransferSet {
+    pub source: String,
+    pub credit: String,
+    pub template: Clip,
+    pub train: Vec<ProcessedClip>,
+    pub test: Vec<ProcessedClip>,
+}
+
+impl TransferSet {
+    pub fn new(clips: Vec<ProcessedClip>, template: Clip, source: String, credit: String) -> Result<Self> {
+        let joints = template.skeleton.len();
+        if let Some(c) = clips.iter().find(|c| c.joints != joints) {
+            return Err(Error::Invalid(format!("clip {} has {} joints, the set's skeleton {joints}", c.name, c.joints)));
+        }
+        let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
+        Ok(TransferSet { source, credit, template, train, test })
+    }
+}
+
+/// Loads the frozen networks and builds (or resumes) the generator.
+pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfig, manifold_path: &Path, contact_path: &Path, seed: u64) -> Result<TransferModels<B>> {
+    let (manifold, norms, _) = super::manifold::load_model(be, manifold_path)?;
+    let (contact_net, contact_norm, _) = super::contact::load_model(be, contact_path)?;
+    let mc = &manifold.config;
+    if mc.features != config.features() || mc.frames != config.frames || mc.latent_tokens != config.latent_tokens || mc.d != config.latent_dim {
+        return Err(Error::Invalid(format!(
+            "{}: the manifold ({} features, {} frames, z {}×{}) does not fit the generator ({} features, {} frames, z {}×{})",
+            manifold_path.display(),
+            mc.features,
+            mc.frames,
+            mc.latent_tokens,
+            mc.d,
+            config.features(),
+            config.frames,
+            config.latent_tokens,
+            config.latent_dim
+        )));
+    }
+    let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
+    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: template.skeleton.role(Role::Hips) })
+}
+
+pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
+    let c = &models.generator.config;
+    let (t, f) = (c.frames, c.features());
+    let mut opt = AdamW::new(be, &models.generator, opts.optimiser)?;
+    if let Some(path) = &opts.resume {
+        let meta = checkpoint::load(be, &models.generator, Some(&mut opt), path)?;
+        let saved: TransferConfig = serde_json::from_value(meta.config).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+        if saved.generator != *c {
+            return Err(Error::Invalid(format!("{}: trained with another generator config; resume with the same preset", path.display())));
+        }
+    }
+    let windows = windows(&set.train, t, opts.stride, &models.norms, &models.contact_norm);
+    if windows.len() < 2 {
+        return Err(Error::Invalid(format!("{} training windows of {t} frames: too few to pair", windows.len())));
+    }
+    progress(Progress::Start { windows: windows.len(), params: models.generator.num_params() });
+    let mut rng = Rng::new(opts.seed ^ opt.step.wrapping_mul(0x9E37_79B9));
+    let mut last = std::time::Instant::now();
+    while opt.step < opts.steps {
+        let pairs = draw_pairs(&windows, opts.batch, &mut rng);
+        let data = step_data(&windows, &pairs, t, f, models.hips);
+        let losses = models.forward_backward(be, &opts.weights, &data)?;
+        opt.step(be, &models.generator)?;
+        let step = opt.step;
+        if step % opts.log_every == 0 || step == opts.steps {
+            let named = losses.named();
+            let v = super::read_losses_or_stop(be, &models.generator, "transfer", &named, step, &opts.out)?;
+            let dt = last.elapsed().as_secs_f64() / opts.log_every as f64;
+            last = std::time::Instant::now();
+            progress(Progress::Step { step, losses: named.iter().map(|(n, _)| *n).zip(v).collect(), seconds_per_step: dt });
+        } else {
+            be.flush()?;
+        }
+        if step % opts.save_every == 0 || step == opts.steps {
+            save(be, models, &opt, set, tc, &opts.out)?;
+            progress(Progress::Saved { step });
+        }
+    }
+    Ok(opt.step)
+}
+
+fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &TransferSet, tc: &TransferConfig, out: &Path) -> Result<()> {
+    let meta = CheckpointMeta {
+        model: "transfer".into(),
+        config: serde_json::to_value(tc).map_err(|e| Error::Invalid(e.to_string()))?,
+        input_norm: models.norms.1.clone(),
+        output_norm: Some(models.norms.0.clone()),
+        step: opt.step,
+        epoch: 0,
+        dataset: set.source.clone(),
+        split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
+        code_revision: checkpoint::CODE_REVISION.into(),
+        data_credit: set.credit.clone(),
+        metrics: serde_json::Value::Null,
+    };
+    checkpoint::save(be, &models.generator, Some(opt), &meta, out)
+}
+
+/// Loads a trained generator with its frozen networks (paths from its metadata, unless given).
+pub fn load<B: Backend>(be: &B, path: &Path, template: &Clip, manifold: Option<&Path>, contact_net: Option<&Path>) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
+    let meta = checkpoint::read_meta(path)?;
+    if meta.model != "transfer" {
+        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a style-transfer generator", path.display(), meta.model)));
+    }
+    let tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    if tc.joint_names != template.skeleton.names {
+        return Err(Error::Invalid(format!(
+            "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton",
+            path.display(),
+            tc.joint_names.len(),
+            tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
+            template.skeleton.len(),
+            template.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        )));
+    }
+    let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(&tc.manifold));
+    let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(&tc.contact_net));
+    let models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
+    checkpoint::load(be, &models.generator, None, path)?;
+    Ok((models, tc, meta))
+}
