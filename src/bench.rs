@@ -127,3 +127,57 @@ pub fn contact_inference_ms<B: Backend>(be: &B, frames: usize, budget: f64) -> R
     })?;
     Ok(s * 1e3)
 }
+
+/// Milliseconds per manifold training step (small preset on the 20-joint synthetic skeleton,
+/// batch × 64 frames: encode, reparameterise, decode, SmoothL1 + KL, backward, AdamW).
+pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> Result<f64> {
+    use crate::models::manifold::{Manifold, ManifoldConfig};
+    let cfg = ManifoldConfig::small(20 * 12, 64);
+    let m = Manifold::new(be, cfg.clone(), 1)?;
+    let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
+    let motion = random_tensor(be, &[batch, 64, cfg.features], 12)?;
+    let hip = random_tensor(be, &[batch, 64, 3], 13)?;
+    let mut seed = 0;
+    let s = seconds_per_call(be, budget, 50, || {
+        seed += 1;
+        m.train_step(be, &mut opt, &motion, &hip, seed).map(|_| ())
+    })?;
+    Ok(s * 1e3)
+}
+
+/// Random-initialised transfer models (small presets) on the synthetic skeleton, 64 frames.
+pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::TransferModels<B>> {
+    use crate::models::generator::{Generator, GeneratorConfig};
+    use crate::models::manifold::{Manifold, ManifoldConfig};
+    use crate::motion::windows::NormStats;
+    let template = crate::train::manifold::synthetic_template()?;
+    let j = template.skeleton.len();
+    let mc = ManifoldConfig::small(12 * j, 64);
+    let gc = GeneratorConfig::small(j, 64, mc.latent_tokens, mc.d);
+    let unit = |d: usize| NormStats { mean: vec![0.0; d], std: vec![1.0; d] };
+    Ok(crate::train::transfer::TransferModels {
+        generator: Generator::new(be, &template.skeleton, gc, 1)?,
+        manifold: Manifold::new(be, mc, 2)?,
+        contact_net: ContactNet::new(be, ContactNetConfig::paper(), 3)?,
+        norms: (unit(12 * j), unit(3)),
+        contact_norm: unit(3),
+        hips: template.skeleton.role(crate::motion::skeleton::Role::Hips),
+    })
+}
+
+/// Milliseconds per generator training step: `pairs` pairs, so 3 × pairs windows of 64 frames
+/// through the generator, the frozen decoder and f_δ, with backward and AdamW.
+pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> Result<f64> {
+    use crate::train::transfer::{draw_pairs, step_data, LossWeights, TransferWindow};
+    let m = transfer_models(be)?;
+    let f = m.generator.config.features();
+    let mut rng = Rng::new(14);
+    let windows: Vec<TransferWindow> = (0..8).map(|i| TransferWindow { style: i % 3, motion: rng.vec_uniform(64 * f, -1.0, 1.0), hip: rng.vec_uniform(64 * 3, -1.0, 1.0), contact_hip: rng.vec_uniform(64 * 3, -1.0, 1.0) }).collect();
+    let mut opt = AdamW::new(be, &m.generator, AdamWConfig::new(1e-4, 1e-4))?;
+    let s = seconds_per_call(be, budget, 50, || {
+        let data = step_data(&windows, &draw_pairs(&windows, pairs, &mut rng), 64, f, m.hips);
+        m.forward_backward(be, &LossWeights::default(), &data)?;
+        opt.step(be, &m.generator).map(|_| ())
+    })?;
+    Ok(s * 1e3)
+}

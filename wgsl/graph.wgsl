@@ -41,8 +41,11 @@ fn graph_mix_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
         var acc = 0.0;
         for (var k = 0u; k < P.slices; k++) {
             for (var j = 0u; j < P.nodes_in; j++) {
-                let w = adjacency[edge(k, i, j)] * importance[edge(k, i, j)];
-                acc += w * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
+                // skeleton graphs are sparse (a handful of neighbours per slice) and the lanes of
+                // a workgroup share i, so skipping absent edges is a uniform branch
+                let a = adjacency[edge(k, i, j)];
+                if (a == 0.0) { continue; }
+                acc += a * importance[edge(k, i, j)] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
             }
         }
         out[e] = acc;
@@ -61,7 +64,9 @@ fn graph_mix_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_w
         let r = e / (kc * P.nodes_in);
         var acc = 0.0;
         for (var i = 0u; i < P.nodes_out; i++) {
-            acc += adjacency[edge(k, i, j)] * importance[edge(k, i, j)] * dy[(r * P.nodes_out + i) * P.channels + c];
+            let a = adjacency[edge(k, i, j)];
+            if (a == 0.0) { continue; }
+            acc += a * importance[edge(k, i, j)] * dy[(r * P.nodes_out + i) * P.channels + c];
         }
         out[e] = acc;
     }

@@ -33,6 +33,9 @@ pub struct BenchArgs {
     /// Skip the PyTorch baseline.
     #[arg(long)]
     no_torch: bool,
+    /// Only the model figures (training steps, inference), not kernels, start-up or data.
+    #[arg(long)]
+    models_only: bool,
 }
 
 #[derive(Serialize)]
@@ -190,7 +193,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
 
     let mut kernels = Vec::new();
     let mut kernels_out: Vec<KernelFigure> = Vec::new();
-    for c in bench::matmul_cases(args.quick) {
+    for c in bench::matmul_cases(args.quick).into_iter().filter(|_| !args.models_only) {
         let (label, m, k, n, ..) = c;
         say(&format!("matmul {label} {m}×{k}×{n}"));
         let g = bench::matmul_gflops(&gpu, &c, budget)?;
@@ -198,7 +201,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
     }
     // every matmul variant at two shapes, each on its own backend, in this same run
-    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Tiled, "tiled")] {
+    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Tiled, "tiled")].into_iter().filter(|_| !args.models_only) {
         let kernels = KernelChoice { matmul: choice, ..gpu.kernels() };
         let variant = GpuBackend::new(&GpuOptions { device: device.clone(), kernels: Some(kernels), ..Default::default() })?;
         for c in bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed")) {
@@ -208,7 +211,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
             kernels_out.push(figure(&format!("matmul/{name}"), format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, None));
         }
     }
-    for &(cin, k, what) in &[(32usize, 5usize, "residual layer"), (3, 11, "first layer")] {
+    for &(cin, k, what) in [(32usize, 5usize, "residual layer"), (3, 11, "first layer")].iter().filter(|_| !args.models_only) {
         for backward in [false, true] {
             let shape = format!("f_δ {what}: B64 {cin}→32 T60 K{k}, {}", if backward { "forward + backward" } else { "forward" });
             say(&format!("conv1d {shape}"));
@@ -220,7 +223,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
     kernels.extend(kernels_out);
     let n = 1 << 22;
     say("elementwise add");
-    kernels.push(figure("elementwise add", format!("{n} elements"), "GB/s", bench::add_gbps(&gpu, n, budget)?, Some(bench::add_gbps(&cpu, n, cpu_budget)?)));
+    if !args.models_only { kernels.push(figure("elementwise add", format!("{n} elements"), "GB/s", bench::add_gbps(&gpu, n, budget)?, Some(bench::add_gbps(&cpu, n, cpu_budget)?))); }
 
     let (batch, frames) = (64, 60);
     let torch = if args.no_torch { Err("--no-torch".to_string()) } else { say("PyTorch baseline"); run_torch(&args, &gpu, batch, frames) };
@@ -255,17 +258,34 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
             gpu_over_pytorch_time: t.map(|t| g / t),
         });
     }
-    say("process start");
-    let start = start_times(device.as_deref()).context("measuring start-up")?;
-    say("data pipeline");
-    let data = data_figure().context("timing the data pipeline")?;
+    for (what, batch) in [("manifold (CVAE, small preset)", 16usize)] {
+        say(&format!("{what} training step"));
+        let g = bench::manifold_train_step_ms(&gpu, batch, budget * 2.0)?;
+        let c = bench::manifold_train_step_ms(&cpu, batch, cpu_budget)?;
+        models.push(ModelFigure { model: "manifold", what: format!("training step, batch {batch} × 64 frames, 20 joints, AdamW"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (batch * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
+    }
+    {
+        let pairs = 8;
+        say("generator training step");
+        let g = bench::transfer_train_step_ms(&gpu, pairs, budget * 2.0)?;
+        let c = bench::transfer_train_step_ms(&cpu, pairs, cpu_budget)?;
+        models.push(ModelFigure { model: "style-transfer generator", what: format!("training step, {pairs} pairs = {} windows × 64 frames through generator, frozen decoder and f_δ, AdamW", 3 * pairs), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (3 * pairs * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
+    }
+    let (start, data) = if args.models_only {
+        (None, None)
+    } else {
+        say("process start");
+        let start = start_times(device.as_deref()).context("measuring start-up")?;
+        say("data pipeline");
+        (Some(start), data_figure().context("timing the data pipeline")?)
+    };
     let profile = gpu.profile_report();
     let report = Report {
         adapter: gpu.device_name(),
         kernel_variants: gpu.kernels(),
         kernels,
         models,
-        start: Some(start),
+        start,
         data,
         pytorch_skipped: torch.as_ref().err().cloned(),
         pytorch: torch.ok(),

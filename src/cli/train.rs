@@ -15,6 +15,8 @@ use gpu_style::motion::features;
 use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI_CREDIT};
 use gpu_style::train::manifold::{self, ManifoldSet};
+use gpu_style::train::transfer::{self, LossWeights, TransferConfig, TransferSet};
+use gpu_style::models::generator::GeneratorConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -23,6 +25,51 @@ pub enum TrainModel {
     Contact(ContactArgs),
     /// The CVAE motion manifold: (hip, z) → motion.
     Manifold(ManifoldArgs),
+    /// The style-transfer generator, through the frozen manifold decoder and f_δ.
+    Transfer(TransferArgs),
+}
+
+#[derive(Args)]
+pub struct TransferArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// The trained manifold whose frozen decoder the generator drives (its window length is the
+    /// generator's).
+    #[arg(long, default_value = "models/manifold_bandai.safetensors")]
+    manifold: PathBuf,
+    /// The trained f_δ of the contact loss (Eq. 3).
+    #[arg(long, default_value = "models/contact_net_bandai.safetensors")]
+    contact_net: PathBuf,
+    /// small (trainable on lavapipe) or paper (transformer d = 256, 3 layers).
+    #[arg(long, default_value = "small")]
+    preset: String,
+    #[arg(long, default_value_t = 2000)]
+    steps: u64,
+    /// Pairs per step; each step runs 3 × batch windows (the three cases of Eq. 3).
+    #[arg(long, default_value_t = 8)]
+    batch: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Learning rate (the paper's is 1e-4; weight decay is the paper's 1e-4).
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f32,
+    /// Add Table 4's style loss with this weight.
+    #[arg(long)]
+    style_loss: Option<f32>,
+    /// Weight of the contact loss of Eq. 3.
+    #[arg(long, default_value_t = 1.0)]
+    contact_loss: f32,
+    /// Table 2's ablation: no manifold, the transformer outputs the motion directly.
+    #[arg(long)]
+    direct: bool,
+    #[arg(long, default_value = "transfer.safetensors")]
+    out: PathBuf,
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    #[arg(long, default_value_t = 100)]
+    save_every: u64,
+    #[arg(long)]
+    cpu: bool,
 }
 
 #[derive(Args)]
@@ -173,6 +220,16 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 train_manifold(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &config, &opts)
             }
         }
+        TrainModel::Transfer(args) => {
+            let (clips, template, source, credit) = args.data.load(args.seed)?;
+            let set = TransferSet::new(clips, template, source, credit)?;
+            eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.template.skeleton.len());
+            if args.cpu {
+                train_transfer(&CpuBackend::new(), &set, &args)
+            } else {
+                train_transfer(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &args)
+            }
+        }
         TrainModel::Contact(args) => {
             let set = args.data.contact_set(args.seed)?;
             let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, scale_augment: args.scale_augment, ..Default::default() };
@@ -234,5 +291,51 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     let e = manifold::evaluate(be, &model, &norms, set)?;
     println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display());
+    Ok(())
+}
+
+fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) -> Result<()> {
+    eprintln!("device: {}", be.device_name());
+    let mmeta = gpu_style::train::checkpoint::read_meta(&args.manifold).with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
+    let mc: ManifoldConfig = serde_json::from_value(mmeta.config).with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;
+    let joints = set.template.skeleton.len();
+    anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", args.manifold.display(), mc.features);
+    let mut config = match args.preset.as_str() {
+        "small" => GeneratorConfig::small(joints, mc.frames, mc.latent_tokens, mc.d),
+        "paper" => GeneratorConfig::paper(joints, mc.frames, mc.latent_tokens, mc.d),
+        other => anyhow::bail!("unknown --preset '{other}': small or paper"),
+    };
+    config.direct_output = args.direct;
+    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, ..Default::default() };
+    let models = transfer::build_models(be, &set.template, &config, &args.manifold, &args.contact_net, args.seed)?;
+    let tc = TransferConfig {
+        generator: config,
+        weights,
+        joint_names: set.template.skeleton.names.clone(),
+        manifold: args.manifold.display().to_string(),
+        contact_net: args.contact_net.display().to_string(),
+    };
+    let opts = transfer::TrainOptions {
+        steps: args.steps,
+        batch: args.batch,
+        seed: args.seed,
+        stride: mc.frames / 4,
+        optimiser: AdamWConfig::new(args.lr, 1e-4),
+        weights,
+        out: args.out.clone(),
+        resume: args.resume.clone(),
+        log_every: 10,
+        save_every: args.save_every,
+    };
+    let steps = transfer::train(be, set, &models, &tc, &opts, |p| match p {
+        transfer::Progress::Start { windows, params } => eprintln!("{windows} windows, generator of {params} parameters"),
+        transfer::Progress::Step { step, losses, seconds_per_step } => {
+            let shown: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.4}")).collect();
+            eprintln!("step {step}: {}, {seconds_per_step:.2} s/step", shown.join(", "));
+        }
+        transfer::Progress::Saved { step } => eprintln!("step {step}: saved {}", opts.out.display()),
+    })
+    .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
+    println!("done: {steps} steps; generator in {}", opts.out.display());
     Ok(())
 }

@@ -327,8 +327,10 @@ impl GpuBackend {
             p.push(cmd);
             p.len()
         };
-        // Bound the recording so a long loop without readback cannot grow it forever.
-        if self.ctx.sync_each_op || len >= 4096 {
+        // Bound the recording so a long loop without readback cannot grow it forever; under
+        // profiling, so that its two timestamps per dispatch fit one query set (4096 queries).
+        let limit = if self.ctx.profile.lock().unwrap().is_some() { 2048 } else { 4096 };
+        if self.ctx.sync_each_op || len >= limit {
             self.submit_pending()?;
         }
         Ok(())
