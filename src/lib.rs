@@ -12,5 +12,6 @@ pub mod nn;
 pub mod optim;
 pub mod rng;
 pub mod train;
+pub mod transfer;
 
 pub use error::{Error, Result};

@@ -15,6 +15,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Stylise a BVH clip: style, contact timing and trajectory each from its own clip (the
+    /// main job; with no arguments, the shipped example clips).
+    Transfer(cli::transfer::TransferArgs),
     /// List every Vulkan adapter with its type, driver and key limits.
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
@@ -44,6 +47,7 @@ fn main() {
     let result: Result<()> = match cli.command {
         Command::Devices => cli::devices::run(),
         Command::Demo(args) => cli::demo::run(cli.device, args),
+        Command::Transfer(args) => cli::transfer::run(cli.device, args),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),

@@ -7,3 +7,4 @@ pub mod eval;
 pub mod inspect;
 pub mod synth;
 pub mod train;
+pub mod transfer;

@@ -1,0 +1,140 @@
+//! `gpu-style transfer`: the main job.
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use gpu_style::backend::cpu::CpuBackend;
+use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::backend::Backend;
+use gpu_style::motion::clip::Clip;
+use gpu_style::motion::features::Reconstruction;
+use gpu_style::motion::skeleton::read_mapping;
+use gpu_style::train::checkpoint;
+use gpu_style::train::transfer::{self as training, TransferConfig};
+use gpu_style::transfer::{self, PreparedClip, Sources, Weights};
+
+/// The shipped generators; without --model the one trained on the content's skeleton is used.
+pub const SHIPPED_MODELS: &[&str] = &["models/transfer_synth.safetensors", "models/transfer_bandai.safetensors"];
+pub const EXAMPLE_CONTENT: &str = "assets/clips/synth_neutral.bvh";
+pub const EXAMPLE_STYLE: &str = "assets/clips/synth_proud.bvh";
+
+#[derive(Args)]
+pub struct TransferArgs {
+    /// The clip whose motion is stylised (default: the shipped neutral example).
+    #[arg(long)]
+    content: Option<PathBuf>,
+    /// The clip that gives the style (default: the shipped proud example).
+    #[arg(long)]
+    style: Option<PathBuf>,
+    /// The clip that gives the contact timing (default: the content).
+    #[arg(long)]
+    contact: Option<PathBuf>,
+    /// The clip that gives the trajectory (default: the content); any skeleton.
+    #[arg(long)]
+    trajectory: Option<PathBuf>,
+    /// 0 keeps the content's own style, 1 takes the style clip's.
+    #[arg(long, default_value_t = 1.0)]
+    style_weight: f32,
+    /// 0 keeps the content's own contact timing, 1 takes the contact clip's.
+    #[arg(long, default_value_t = 1.0)]
+    contact_weight: f32,
+    /// 0 keeps the content's own path, 1 takes the trajectory clip's.
+    #[arg(long, default_value_t = 1.0)]
+    trajectory_weight: f32,
+    /// Output BVH, on the content clip's skeleton.
+    #[arg(short, long, default_value = "transfer_out.bvh")]
+    out: PathBuf,
+    /// A generator checkpoint from `gpu-style train transfer` (default: the shipped one that
+    /// matches the content's skeleton).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Override the manifold checkpoint named in the generator's metadata.
+    #[arg(long)]
+    manifold: Option<PathBuf>,
+    /// Role mapping file for skeletons that detection cannot map.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// How features become joint rotations: rotation, position or velocity.
+    #[arg(long, default_value = "rotation")]
+    reconstruction: String,
+    #[arg(long)]
+    cpu: bool,
+}
+
+fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
+    let mapping = map.map(read_mapping).transpose()?;
+    let clip = Clip::read(path, mapping.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    Ok(PreparedClip::new(&path.display().to_string(), clip))
+}
+
+/// The generator checkpoint to use: the given one, or the shipped one whose skeleton is the
+/// content's.
+fn choose_model(given: Option<&Path>, content: &PreparedClip) -> Result<PathBuf> {
+    if let Some(p) = given {
+        return Ok(p.to_path_buf());
+    }
+    let mut tried = Vec::new();
+    for m in SHIPPED_MODELS {
+        let Ok(meta) = checkpoint::read_meta(Path::new(m)) else { continue };
+        let Ok(tc) = serde_json::from_value::<TransferConfig>(meta.config) else { continue };
+        if tc.joint_names == content.clip.skeleton.names {
+            return Ok(PathBuf::from(m));
+        }
+        tried.push(format!("{m} ({} joints)", tc.joint_names.len()));
+    }
+    anyhow::bail!(
+        "no shipped generator was trained on the skeleton of {} ({} joints; tried {}). Train one with `gpu-style train transfer --data <folder of clips on this skeleton>` and pass --model",
+        content.name,
+        content.clip.skeleton.len(),
+        if tried.is_empty() { "none found".to_string() } else { tried.join(", ") }
+    )
+}
+
+fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
+    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight };
+    weights.check()?;
+    let method = match args.reconstruction.as_str() {
+        "rotation" => Reconstruction::Rotation,
+        "position" => Reconstruction::Position,
+        "velocity" => Reconstruction::Velocity,
+        other => anyhow::bail!("unknown --reconstruction '{other}': rotation, position or velocity"),
+    };
+    let map = args.map.as_deref();
+    let content = read(args.content.as_deref().unwrap_or(Path::new(EXAMPLE_CONTENT)), map)?;
+    let style = read(args.style.as_deref().unwrap_or(Path::new(EXAMPLE_STYLE)), map)?;
+    let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
+    let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
+    let model = choose_model(args.model.as_deref(), &content)?;
+    let started = std::time::Instant::now();
+    let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
+    let src = Sources { content: &content, style: &style, contact: contact.as_ref(), trajectory: trajectory.as_ref() };
+    let clip = transfer::transfer(be, &models, &src, weights, method)?;
+    clip.to_bvh().write(&args.out)?;
+    println!(
+        "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}; model {} (step {}); {:.2} s on {}",
+        args.out.display(),
+        clip.frames(),
+        style.name,
+        weights.style,
+        contact.as_ref().unwrap_or(&content).name,
+        weights.contact,
+        trajectory.as_ref().unwrap_or(&content).name,
+        weights.trajectory,
+        model.display(),
+        meta.step,
+        started.elapsed().as_secs_f64(),
+        be.device_name()
+    );
+    if !meta.data_credit.is_empty() {
+        println!("model data credit: {}", meta.data_credit);
+    }
+    Ok(())
+}
+
+pub fn run(device: Option<String>, args: TransferArgs) -> Result<()> {
+    if args.cpu {
+        go(&CpuBackend::new(), &args)
+    } else {
+        go(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &args)
+    }
+}

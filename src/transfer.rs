@@ -1,0 +1,191 @@
+//! The main job: stylise a content clip. Style, contact timing and trajectory may each come from
+//! another clip, each with a weight that interpolates between that source and the content's own
+//! (Table 5's style, contact and trajectory interpolation).
+//!
+//! Clips of any length of at least one window (the generator's T frames at 30 fps) are cut
+//! into windows every T/2 frames, the last aligned to the clip's end; each window is stylised,
+//! and overlapping windows are blended with triangular weights (highest mid-window) before the
+//! features are turned back into joint rotations. The style source gives one window, its
+//! middle, as the style code is a time average. Contact and trajectory sources are read frame
+//! by frame beside the content (looped when shorter). The output is written on the content
+//! clip's own skeleton and channel layout, in its own units, at 30 fps.
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::models::generator::Blend;
+use crate::motion::clip::Clip;
+use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
+use crate::train::transfer::TransferModels;
+
+/// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
+/// it takes to put a result back where the input was.
+pub struct PreparedClip {
+    pub name: String,
+    pub clip: Clip,
+    pub features: Features,
+    /// cm per unit of the original file
+    pub units_to_cm: f64,
+    /// the floor height removed, in cm
+    pub floor: f64,
+}
+
+impl PreparedClip {
+    pub fn new(name: &str, raw: Clip) -> PreparedClip {
+        let (clip, poses, units, floor) = features::prepare(raw);
+        let features = features::encode(&clip, &poses);
+        PreparedClip { name: name.to_string(), clip, features, units_to_cm: units.scale, floor }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    pub style: f32,
+    pub contact: f32,
+    pub trajectory: f32,
+}
+
+impl Weights {
+    pub fn check(&self) -> Result<()> {
+        for (name, w) in [("style", self.style), ("contact", self.contact), ("trajectory", self.trajectory)] {
+            if !(0.0..=1.0).contains(&w) || !w.is_finite() {
+                return Err(Error::Invalid(format!("--{name}-weight {w} is outside [0, 1]")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The sources of one transfer; `None` takes the factor from the content.
+pub struct Sources<'a> {
+    pub content: &'a PreparedClip,
+    pub style: &'a PreparedClip,
+    pub contact: Option<&'a PreparedClip>,
+    pub trajectory: Option<&'a PreparedClip>,
+}
+
+/// Window starts covering `frames`: every `t / 2`, the last ending at the clip's end.
+pub fn cover(frames: usize, t: usize) -> Vec<usize> {
+    let mut starts: Vec<usize> = (0..=frames - t).step_by((t / 2).max(1)).collect();
+    if *starts.last().unwrap() != frames - t {
+        starts.push(frames - t);
+    }
+    starts
+}
+
+/// The stylised content as features on the content's skeleton (cm, 30 fps).
+pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<Features> {
+    w.check()?;
+    let cfg = &m.generator.config;
+    let (t, f) = (cfg.frames, cfg.features());
+    for (role, c) in [("content", Some(src.content)), ("style", Some(src.style)), ("contact", src.contact), ("trajectory", src.trajectory)] {
+        let Some(c) = c else { continue };
+        if c.features.frames < t {
+            return Err(Error::Invalid(format!(
+                "{} clip {}: {} frames at 30 fps, shorter than the minimum of {t} frames ({:.1} s), the model's window",
+                role,
+                c.name,
+                c.features.frames,
+                t as f64 / 30.0
+            )));
+        }
+        // the trajectory source only lends its hip signal, which any skeleton has
+        if role != "trajectory" && c.features.joints * FEATURES_PER_JOINT != f {
+            return Err(Error::Invalid(format!(
+                "{role} clip {}: a {}-joint skeleton; the model was trained on {} joints. Style, content and contact clips must be on the model's skeleton (trajectory clips may be on any)",
+                c.name,
+                c.features.joints,
+                f / FEATURES_PER_JOINT
+            )));
+        }
+    }
+    let frames = src.content.features.frames;
+    let starts = cover(frames, t);
+    let n = starts.len();
+    let (mnorm, hnorm) = (&m.norms.0, &m.norms.1);
+    let hips = m.hips;
+    // a window of a clip's motion (normalised, hips zeroed) or hip signal (normalised), read
+    // beside the content's frames and looped when the source is shorter
+    let motion_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
+        let mut out = Vec::with_capacity(t * f);
+        for k in 0..t {
+            let fr = (s + k) % c.features.frames;
+            let mut row = c.features.motion[fr * f..(fr + 1) * f].to_vec();
+            mnorm.normalise(&mut row);
+            row[hips * FEATURES_PER_JOINT..(hips + 1) * FEATURES_PER_JOINT].fill(0.0);
+            out.extend(row);
+        }
+        out
+    };
+    let hip_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
+        let mut out = Vec::with_capacity(t * 3);
+        for k in 0..t {
+            let fr = (s + k) % c.features.frames;
+            let mut row = c.features.hip[fr * 3..fr * 3 + 3].to_vec();
+            hnorm.normalise(&mut row);
+            out.extend(row);
+        }
+        out
+    };
+    let style_start = (src.style.features.frames - t) / 2;
+    let (mut own_motion, mut own_hip, mut style_m, mut contact_m, mut traj_h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for &s in &starts {
+        own_motion.extend(motion_window(src.content, s));
+        own_hip.extend(hip_window(src.content, s));
+        style_m.extend(motion_window(src.style, style_start));
+        contact_m.extend(motion_window(src.contact.unwrap_or(src.content), s));
+        traj_h.extend(hip_window(src.trajectory.unwrap_or(src.content), s));
+    }
+    let own_motion = be.from_slice(&own_motion, &[n, t, f])?;
+    let own_hip = be.from_slice(&own_hip, &[n, t, 3])?;
+    let (style_t, contact_t, traj_t) = (be.from_slice(&style_m, &[n, t, f])?, be.from_slice(&contact_m, &[n, t, f])?, be.from_slice(&traj_h, &[n, t, 3])?);
+    let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
+    let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
+    let motion = match &out.motion {
+        Some(direct) => direct.clone(),
+        None => m.manifold.decode(be, &out.hip, &out.z)?.0,
+    };
+    let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&out.hip)?);
+
+    // blend the windows: triangular weights, so each frame leans on the windows it is central in
+    let (mut acc_m, mut acc_h, mut acc_w) = (vec![0f64; frames * f], vec![0f64; frames * 3], vec![0f64; frames]);
+    for (i, &s) in starts.iter().enumerate() {
+        for k in 0..t {
+            let wk = (k.min(t - 1 - k) + 1) as f64;
+            let fr = s + k;
+            let mut row = motion[(i * t + k) * f..(i * t + k + 1) * f].to_vec();
+            mnorm.denormalise(&mut row);
+            let mut h = hip[(i * t + k) * 3..(i * t + k + 1) * 3].to_vec();
+            hnorm.denormalise(&mut h);
+            for (a, v) in acc_m[fr * f..(fr + 1) * f].iter_mut().zip(&row) {
+                *a += wk * *v as f64;
+            }
+            for (a, v) in acc_h[fr * 3..fr * 3 + 3].iter_mut().zip(&h) {
+                *a += wk * *v as f64;
+            }
+            acc_w[fr] += wk;
+        }
+    }
+    let motion = acc_m.iter().enumerate().map(|(e, v)| (v / acc_w[e / f]) as f32).collect();
+    let hip = acc_h.iter().enumerate().map(|(e, v)| (v / acc_w[e / 3]) as f32).collect();
+    Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
+}
+
+/// Features back to a clip on the content's skeleton, in the content file's units, floor and
+/// channel layout (at 30 fps).
+pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruction) -> Clip {
+    let mut clip = features::decode(f, &content.clip, method);
+    let root = clip.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
+    for fr in &mut clip.translations {
+        fr[root].y += content.floor;
+    }
+    clip.scale(1.0 / content.units_to_cm);
+    clip
+}
+
+/// Stylise and return the clip (see the module's docs).
+pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction) -> Result<Clip> {
+    let f = stylise_features(be, m, src, w)?;
+    if f.motion.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
+    }
+    Ok(to_content_clip(src.content, &f, method))
+}
