@@ -72,3 +72,63 @@ fn generator_step_gpu_matches_cpu() {
         assert_eq!(silent, expected_silent, "parameters without gradient (direct {direct})");
     }
 }
+
+// ---- inference: windows, blending, interpolation weights, bad input ----
+
+use gpu_style::motion::clip::Clip;
+use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
+use gpu_style::transfer::{cover, stylise_features, PreparedClip, Sources, Weights};
+
+fn synth_clip(style: SynthStyle, frames: usize, seed: u64) -> PreparedClip {
+    let c = synth::generate(style, GaitParams::for_style(style), frames, seed).unwrap();
+    PreparedClip::new(&style.name(), Clip::from_bvh(&c.bvh, None, "synth").unwrap())
+}
+
+#[test]
+fn windows_cover_every_frame() {
+    assert_eq!(cover(64, 64), vec![0]);
+    assert_eq!(cover(100, 64), vec![0, 32, 36]);
+    assert_eq!(cover(128, 64), vec![0, 32, 64]);
+}
+
+#[test]
+fn weight_zero_gives_the_content_reconstruction() {
+    let be = gpu();
+    let m = gpu_style::bench::transfer_models(be).unwrap();
+    let content = synth_clip(SynthStyle::Neutral, 150, 1);
+    let style = synth_clip(SynthStyle::Proud, 90, 2);
+    let contact = synth_clip(SynthStyle::Limping, 120, 3);
+    let trajectory = synth_clip(SynthStyle::Bouncy, 200, 4);
+    let own = Sources { content: &content, style: &content, contact: None, trajectory: None };
+    let zero = Weights { style: 0.0, contact: 0.0, trajectory: 0.0 };
+    // the content's own reconstruction: every factor from the content (its style code per
+    // window, where a style source lends its middle window)
+    let reference = stylise_features(be, &m, &own, zero).unwrap();
+    assert_eq!(reference.frames, 150, "a clip longer than the window comes back whole");
+    let others = Sources { content: &content, style: &style, contact: Some(&contact), trajectory: Some(&trajectory) };
+    let at_zero = stylise_features(be, &m, &others, zero).unwrap();
+    assert_close("weights 0 with other sources vs the content alone", &at_zero.motion, &reference.motion, 1e-4, 1e-4);
+    assert_close("hip at weights 0", &at_zero.hip, &reference.hip, 1e-4, 1e-4);
+    // each factor alone changes the output
+    for w in [Weights { style: 1.0, ..zero }, Weights { contact: 1.0, ..zero }, Weights { trajectory: 1.0, ..zero }] {
+        let out = stylise_features(be, &m, &others, w).unwrap();
+        let diff = out.motion.iter().zip(&reference.motion).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        assert!(diff > 1e-3, "{w:?} left the output unchanged (max diff {diff})");
+    }
+}
+
+#[test]
+fn transfer_refuses_bad_input_with_clear_errors() {
+    let be = gpu();
+    let m = gpu_style::bench::transfer_models(be).unwrap();
+    let content = synth_clip(SynthStyle::Neutral, 90, 1);
+    let short = synth_clip(SynthStyle::Proud, 40, 2);
+    let src = Sources { content: &content, style: &short, contact: None, trajectory: None };
+    let e = stylise_features(be, &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).unwrap_err().to_string();
+    assert!(e.contains("shorter than the minimum of 64 frames"), "{e}");
+    let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
+    let e = stylise_features(be, &m, &src, Weights { style: 1.5, contact: 1.0, trajectory: 1.0 }).unwrap_err().to_string();
+    assert!(e.contains("--style-weight 1.5 is outside [0, 1]"), "{e}");
+    let e = stylise_features(be, &m, &src, Weights { style: 1.0, contact: f32::NAN, trajectory: 1.0 }).unwrap_err().to_string();
+    assert!(e.contains("--contact-weight"), "{e}");
+}
