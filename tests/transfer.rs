@@ -132,3 +132,37 @@ fn transfer_refuses_bad_input_with_clear_errors() {
     let e = stylise_features(be, &m, &src, Weights { style: 1.0, contact: f32::NAN, trajectory: 1.0 }).unwrap_err().to_string();
     assert!(e.contains("--contact-weight"), "{e}");
 }
+
+#[test]
+fn content_features_come_back_on_the_content_skeleton_in_its_units() {
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::Reconstruction;
+    let c = synth_clip(SynthStyle::Bouncy, 120, 9);
+    // a file in metres with the floor 5 cm up: the output must come back in metres, on that floor
+    let mut raw = Clip::from_bvh(&synth::generate(SynthStyle::Bouncy, GaitParams::for_style(SynthStyle::Bouncy), 120, 9).unwrap().bvh, None, "synth").unwrap();
+    let root = raw.skeleton.parents.iter().position(|p| p.is_none()).unwrap();
+    for f in &mut raw.translations {
+        f[root].y += 5.0;
+    }
+    raw.scale(0.01);
+    let metres = PreparedClip::new("metres", raw.clone());
+    assert!((metres.units_to_cm - 100.0).abs() < 1e-9, "detected {} cm per unit", metres.units_to_cm);
+    let out = gpu_style::transfer::to_content_clip(&metres, &metres.features, Reconstruction::Rotation);
+    assert_eq!(out.skeleton.names, raw.skeleton.names);
+    let (a, b) = (raw.poses(), out.poses());
+    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    assert!(worst < 0.002, "round trip moved a joint by {worst} m");
+    // and the Eq. 2 contacts of the round trip are the content's
+    let back = gpu_style::transfer::to_content_clip(&c, &c.features, Reconstruction::Rotation);
+    let mut cm = back.clone();
+    cm.scale(c.units_to_cm);
+    let own = foot_contacts(&c.clip.skeleton, &c.clip.poses());
+    let round: Vec<[bool; 2]> = {
+        for f in &mut cm.translations {
+            f[root].y -= c.floor;
+        }
+        foot_contacts(&cm.skeleton, &cm.poses())
+    };
+    let agree = own.iter().zip(&round).filter(|(a, b)| a == b).count() as f64 / own.len() as f64;
+    assert!(agree > 0.97, "contacts agree on {agree:.3} of frames");
+}

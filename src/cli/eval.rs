@@ -17,6 +17,25 @@ pub enum EvalModel {
     Contact(ContactEvalArgs),
     /// Reconstruction error (cm) and contact precision-recall of a manifold, per reconstruction.
     Manifold(ManifoldEvalArgs),
+    /// Table 5's rows for our generator: style, contact and trajectory interpolation at 0.5
+    /// and 1.0 on held-out clips (trajectory XZ/Angle, contact P/R, Fv; not yet FMD/SA).
+    Transfer(TransferEvalArgs),
+}
+
+#[derive(Args)]
+pub struct TransferEvalArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[arg(long, default_value = "models/transfer_bandai.safetensors")]
+    model: PathBuf,
+    /// Transfers per row (each held-out clip is content once, with a source of another style,
+    /// until this many); default: every held-out clip.
+    #[arg(long)]
+    pairs: Option<usize>,
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -69,6 +88,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             }
             Ok(())
         }
+        EvalModel::Transfer(args) => eval_transfer(device, args),
         EvalModel::Contact(args) => {
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (net, norm, meta) = contact::load_model(&gpu, &args.model)?;
@@ -101,4 +121,70 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
+    use gpu_style::eval::transfer_table::{self, PAPER_DATASET_FV, PAPER_TABLE5};
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::motion::dataset::{self, Split};
+    use gpu_style::transfer::PreparedClip;
+    let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+    let mut data = args.data.clone();
+    if data.data.is_none() {
+        data.data = dataset::shared_bandai(std::path::Path::new("."))?;
+    }
+    let dir = data.data.clone().ok_or_else(|| anyhow::anyhow!("no --data given and no shared Bandai data found"))?;
+    let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
+    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?.into_iter().filter(|e| dataset::split_of(&e.name) == Split::Test).collect();
+    anyhow::ensure!(!entries.is_empty(), "{}: no held-out clips", dir.display());
+    let started = std::time::Instant::now();
+    let mut clips = Vec::new();
+    let mut styles = Vec::new();
+    for e in &entries {
+        let clip = Clip::read(&e.path, mapping.as_ref())?;
+        let p = PreparedClip::new(&e.name, clip);
+        if p.features.frames >= 64 {
+            clips.push(p);
+            styles.push(e.style.clone());
+        }
+    }
+    let first = clips.first().ok_or_else(|| anyhow::anyhow!("no held-out clip is long enough"))?;
+    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
+    let (fnet, fnorm, _) = contact::load_model(&gpu, std::path::Path::new(&serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(meta.config.clone())?.contact_net))?;
+    let mut rng = gpu_style::rng::Rng::new(args.seed);
+    let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
+    let pairs: Vec<(usize, usize)> = (0..n)
+        .map(|c| {
+            let mut s = rng.below(clips.len());
+            for _ in 0..64 {
+                if styles[s] != styles[c] {
+                    break;
+                }
+                s = rng.below(clips.len());
+            }
+            (c, s)
+        })
+        .collect();
+    let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 1.0);
+    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta)?;
+    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, started.elapsed().as_secs_f64());
+    println!();
+    println!("| factor | weight | XZ (cm) | Angle (rad) | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let show = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x}") };
+    for r in &table.rows {
+        let paper = PAPER_TABLE5.iter().find(|(f, w, _)| *f == r.factor && *w == r.weight).map(|p| p.2).unwrap_or([f64::NAN; 7]);
+        println!(
+            "| {:?} | {} | {:.2} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
+            r.factor, r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad, r.precision, r.recall, r.fv,
+            paper.iter().map(|&x| show(x)).collect::<Vec<_>>().join(" | ")
+        );
+    }
+    println!();
+    println!("Fv of the held-out clips themselves: {:.2} cm/frame (the paper's dataset, STYLE100: {PAPER_DATASET_FV})", table.dataset_fv);
+    println!("FMD and SA need the style classifier (not yet trained); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).");
+    if let Some(path) = args.json {
+        std::fs::write(&path, serde_json::to_string_pretty(&serde_json::json!({"model": args.model.display().to_string(), "step": meta.step, "table": table}))?)?;
+    }
+    Ok(())
 }

@@ -1,3 +1,5 @@
 //! The paper's metrics.
 pub mod clusters;
 pub mod contact_pr;
+pub mod motion_metrics;
+pub mod transfer_table;

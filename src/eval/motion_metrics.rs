@@ -1,0 +1,67 @@
+//! Foot skating and trajectory metrics (Table 5's Fv, XZ and Angle columns).
+//!
+//! Fv, foot skating, after RSMT (Tang et al. 2023; see `../shared/design/peers.md`): for the
+//! ankle and toe joints of both feet, Σ_t |Δp_t|·w_t / #{(t, joint) with w_t > 0}, where |Δp_t|
+//! is the joint's horizontal (XZ) displacement from frame t to t + 1 in cm, h_t its height in
+//! cm above the floor, and w_t = clamp(2 − 2^{h_t / H}, 0, 1) with H = 2.5 cm, so a foot on
+//! the floor counts fully and one above 2.5 cm not at all. Units: cm per frame at 30 fps.
+//!
+//! Trajectory: both hip signals are integrated from the same start (origin, yaw 0); XZ error
+//! is the mean distance of the root positions (cm), Angle error the mean absolute difference
+//! of the facing angles (radians, wrapped to [−π, π]).
+use crate::motion::clip::Pose;
+use crate::motion::features::{integrate_root, RootStart};
+use crate::motion::skeleton::{Role, Skeleton};
+
+/// Height, in cm, above which a foot no longer counts towards Fv.
+pub const SKATING_HEIGHT_CM: f64 = 2.5;
+
+/// Fv summed and counted, so that clips add up.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Skating {
+    pub weighted_slide_cm: f64,
+    pub counted: usize,
+}
+
+impl Skating {
+    pub fn add(&mut self, o: Skating) {
+        self.weighted_slide_cm += o.weighted_slide_cm;
+        self.counted += o.counted;
+    }
+    pub fn fv(&self) -> f64 {
+        if self.counted == 0 { 0.0 } else { self.weighted_slide_cm / self.counted as f64 }
+    }
+}
+
+/// Fv terms of one clip's global poses (cm, floor at 0).
+pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
+    let joints = [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
+    let mut out = Skating::default();
+    for t in 0..poses.len().saturating_sub(1) {
+        for &j in &joints {
+            let (a, b) = (poses[t].positions[j], poses[t + 1].positions[j]);
+            let w = (2.0 - 2f64.powf(a.y / SKATING_HEIGHT_CM)).clamp(0.0, 1.0);
+            if w > 0.0 {
+                out.weighted_slide_cm += ((b.x - a.x).powi(2) + (b.z - a.z).powi(2)).sqrt() * w;
+                out.counted += 1;
+            }
+        }
+    }
+    out
+}
+
+/// (mean XZ distance in cm, mean |angle difference| in radians) between two hip signals of the
+/// same length.
+pub fn trajectory_error(hip: &[f32], reference: &[f32]) -> (f64, f64) {
+    let frames = hip.len().min(reference.len()) / 3;
+    if frames == 0 {
+        return (0.0, 0.0);
+    }
+    let start = RootStart { position: [0.0; 3], yaw: 0.0 };
+    let (pa, ya) = integrate_root(hip, frames, start);
+    let (pb, yb) = integrate_root(reference, frames, start);
+    let xz = pa.iter().zip(&pb).map(|(a, b)| ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt()).sum::<f64>() / frames as f64;
+    let wrap = |x: f64| (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let angle = ya.iter().zip(&yb).map(|(a, b)| wrap(a - b).abs()).sum::<f64>() / frames as f64;
+    (xz, angle)
+}

@@ -1,0 +1,131 @@
+//! Table 5's rows that are ours (style, contact and trajectory interpolation at factors 0.5 and
+//! 1.0), Table 2's comparison with the "constrain foot velocity" ablation, and Table 4's with
+//! and without style loss, all from the same measurement: held-out clips as content, each with
+//! a source clip of another style, transferred one factor at a time.
+//!
+//! Per row: trajectory XZ (cm) and Angle (rad) errors against the trajectory reference (the
+//! source's hip signal at factor 1.0, the average of source and content at 0.5, the content's
+//! for the rows that keep the content's path); contact precision and recall (supplement §3.2)
+//! of the output's Eq. 2 contacts against the contact reference (the source's Eq. 2 contacts at
+//! factor 1.0; at 0.5, Table 5's rule: f_δ on the output's own hip signal; the content's for
+//! rows that keep its timing); and Fv (see `motion_metrics`). FMD and SA need the style
+//! classifier and are not measured here.
+use serde::Serialize;
+
+use super::contact_pr::{contact_pr, PrCounts};
+use super::motion_metrics::{foot_skating, trajectory_error, Skating};
+use crate::backend::Backend;
+use crate::error::Result;
+use crate::motion::contact::foot_contacts;
+use crate::motion::features::Reconstruction;
+use crate::train::transfer::TransferModels;
+use crate::transfer::{stylise_features, to_content_clip, PreparedClip, Sources, Weights};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Factor {
+    Style,
+    Contact,
+    Trajectory,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Row {
+    pub factor: Factor,
+    pub weight: f32,
+    pub transfers: usize,
+    pub trajectory_xz_cm: f64,
+    pub trajectory_angle_rad: f64,
+    pub contacts: PrCounts,
+    pub precision: f64,
+    pub recall: f64,
+    pub fv: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Table {
+    pub rows: Vec<Row>,
+    /// Fv of the held-out clips themselves
+    pub dataset_fv: f64,
+    pub clips: usize,
+}
+
+/// Loops a per-frame sequence to `n` frames (sources are read beside the content this way).
+fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
+    (0..n).map(|i| v[i % v.len()].clone()).collect()
+}
+
+fn looped_hip(h: &[f32], n: usize) -> Vec<f32> {
+    let frames = h.len() / 3;
+    (0..n).flat_map(|i| h[(i % frames) * 3..(i % frames) * 3 + 3].to_vec()).collect()
+}
+
+/// `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>) -> Result<Table> {
+    let mut dataset = Skating::default();
+    let own_contacts: Vec<Vec<[bool; 2]>> = clips
+        .iter()
+        .map(|c| {
+            let poses = c.clip.poses();
+            dataset.add(foot_skating(&c.clip.skeleton, &poses));
+            foot_contacts(&c.clip.skeleton, &poses)
+        })
+        .collect();
+    let mut rows = Vec::new();
+    for factor in [Factor::Style, Factor::Contact, Factor::Trajectory] {
+        for weight in [0.5f32, 1.0] {
+            let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
+            for &(ci, si) in pairs {
+                let (content, source) = (&clips[ci], &clips[si]);
+                let n = content.features.frames;
+                let w = match factor {
+                    Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
+                    Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
+                    Factor::Trajectory => Weights { style: 0.0, contact: 0.0, trajectory: weight },
+                };
+                let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
+                let f = stylise_features(be, m, &src, w)?;
+                let out = to_content_clip(content, &f, Reconstruction::Rotation);
+                // the metrics read the output in cm on the floor, as the features were made
+                let mut cm = out.clone();
+                cm.scale(content.units_to_cm);
+                let root = cm.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
+                for fr in &mut cm.translations {
+                    fr[root].y -= content.floor;
+                }
+                let poses = cm.poses();
+                fv.add(foot_skating(&cm.skeleton, &poses));
+                let predicted = foot_contacts(&cm.skeleton, &poses);
+                let truth = match (factor, weight == 1.0) {
+                    (Factor::Contact, true) => looped(&own_contacts[si], n),
+                    (Factor::Contact, false) => contact_of_hip(&f.hip)?,
+                    _ => own_contacts[ci].clone(),
+                };
+                pr.add(contact_pr(&predicted, &truth));
+                let source_hip = looped_hip(&source.features.hip, n);
+                let reference: Vec<f32> = match factor {
+                    Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
+                    _ => content.features.hip.clone(),
+                };
+                let (e_xz, e_angle) = trajectory_error(&f.hip, &reference);
+                xz += e_xz;
+                angle += e_angle;
+            }
+            let k = pairs.len().max(1) as f64;
+            rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv() });
+        }
+    }
+    Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
+}
+
+/// The paper's "Ours" rows of Table 5 (XZ, Angle, FMD, SA, contact P, contact R, Fv; NaN where
+/// the paper gives none or the row is cut from the supplement's text), by (factor, weight).
+/// The paper's XZ unit is not stated.
+pub const PAPER_TABLE5: &[(Factor, f32, [f64; 7])] = &[
+    (Factor::Style, 0.5, [2.2, 0.017, f64::NAN, f64::NAN, 0.889, 0.889, 0.53]),
+    (Factor::Style, 1.0, [1.6, 0.014, 72.0, 0.943, 0.782, 0.799, 0.63]),
+    (Factor::Contact, 0.5, [6.4, 0.034, 65.0, 0.948, 0.677, 0.660, 0.60]),
+    (Factor::Contact, 1.0, [2.9, 0.031, 70.0, 0.931, 0.741, 0.784, 0.58]),
+    (Factor::Trajectory, 0.5, [f64::NAN, f64::NAN, 55.0, 0.963, 0.682, 0.702, 0.46]),
+];
+/// Fv of the paper's dataset (STYLE100), Table 5's caption.
+pub const PAPER_DATASET_FV: f64 = 0.64;
