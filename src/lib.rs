@@ -8,6 +8,7 @@ pub mod error;
 pub mod eval;
 pub mod models;
 pub mod motion;
+pub mod reconstruct;
 pub mod nn;
 pub mod optim;
 pub mod rng;

@@ -18,6 +18,8 @@ enum Command {
     /// Stylise a BVH clip: style, contact timing and trajectory each from its own clip (the
     /// main job; with no arguments, the shipped example clips).
     Transfer(cli::transfer::TransferArgs),
+    /// Encode and decode a clip through a trained manifold, to see what it keeps.
+    Reconstruct(cli::transfer::ReconstructArgs),
     /// List every Vulkan adapter with its type, driver and key limits.
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
@@ -48,6 +50,7 @@ fn main() {
         Command::Devices => cli::devices::run(),
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Transfer(args) => cli::transfer::run(cli.device, args),
+        Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),

@@ -3,17 +3,19 @@
 //! (Table 5's style, contact and trajectory interpolation).
 //!
 //! Clips of any length of at least one window (the generator's T frames at 30 fps) are cut
-//! into windows every T/2 frames, the last aligned to the clip's end; each window is stylised,
-//! and overlapping windows are blended with triangular weights (highest mid-window) before the
-//! features are turned back into joint rotations. The style source gives one window, its
-//! middle, as the style code is a time average. Contact and trajectory sources are read frame
-//! by frame beside the content (looped when shorter). The output is written on the content
-//! clip's own skeleton and channel layout, in its own units, at 30 fps.
+//! into windows every T/2 frames, the last aligned to the clip's end (`windows::cover`); each
+//! window is stylised, and overlapping windows are blended with triangular weights
+//! (`windows::blend_windows`) before the features are turned back into joint rotations. The
+//! style source gives one window, its middle, as the style code is a time average. Contact and
+//! trajectory sources are read frame by frame beside the content (looped when shorter). The
+//! output is written on the content clip's own skeleton and channel layout, in its own units,
+//! at 30 fps.
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
+use crate::motion::windows::{blend_windows, cover};
 use crate::train::transfer::TransferModels;
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
@@ -60,15 +62,6 @@ pub struct Sources<'a> {
     pub style: &'a PreparedClip,
     pub contact: Option<&'a PreparedClip>,
     pub trajectory: Option<&'a PreparedClip>,
-}
-
-/// Window starts covering `frames`: every `t / 2`, the last ending at the clip's end.
-pub fn cover(frames: usize, t: usize) -> Vec<usize> {
-    let mut starts: Vec<usize> = (0..=frames - t).step_by((t / 2).max(1)).collect();
-    if *starts.last().unwrap() != frames - t {
-        starts.push(frames - t);
-    }
-    starts
 }
 
 /// The stylised content as features on the content's skeleton (cm, 30 fps).
@@ -145,27 +138,15 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     };
     let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&out.hip)?);
 
-    // blend the windows: triangular weights, so each frame leans on the windows it is central in
-    let (mut acc_m, mut acc_h, mut acc_w) = (vec![0f64; frames * f], vec![0f64; frames * 3], vec![0f64; frames]);
-    for (i, &s) in starts.iter().enumerate() {
-        for k in 0..t {
-            let wk = (k.min(t - 1 - k) + 1) as f64;
-            let fr = s + k;
-            let mut row = motion[(i * t + k) * f..(i * t + k + 1) * f].to_vec();
-            mnorm.denormalise(&mut row);
-            let mut h = hip[(i * t + k) * 3..(i * t + k + 1) * 3].to_vec();
-            hnorm.denormalise(&mut h);
-            for (a, v) in acc_m[fr * f..(fr + 1) * f].iter_mut().zip(&row) {
-                *a += wk * *v as f64;
-            }
-            for (a, v) in acc_h[fr * 3..fr * 3 + 3].iter_mut().zip(&h) {
-                *a += wk * *v as f64;
-            }
-            acc_w[fr] += wk;
-        }
+    let (mut motion, mut hip) = (motion, hip);
+    for row in motion.chunks_mut(f) {
+        mnorm.denormalise(row);
     }
-    let motion = acc_m.iter().enumerate().map(|(e, v)| (v / acc_w[e / f]) as f32).collect();
-    let hip = acc_h.iter().enumerate().map(|(e, v)| (v / acc_w[e / 3]) as f32).collect();
+    for row in hip.chunks_mut(3) {
+        hnorm.denormalise(row);
+    }
+    let motion = blend_windows(&starts, frames, t, f, &motion);
+    let hip = blend_windows(&starts, frames, t, 3, &hip);
     Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
 }
 

@@ -77,7 +77,8 @@ fn generator_step_gpu_matches_cpu() {
 
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
-use gpu_style::transfer::{cover, stylise_features, PreparedClip, Sources, Weights};
+use gpu_style::motion::windows::cover;
+use gpu_style::transfer::{stylise_features, PreparedClip, Sources, Weights};
 
 fn synth_clip(style: SynthStyle, frames: usize, seed: u64) -> PreparedClip {
     let c = synth::generate(style, GaitParams::for_style(style), frames, seed).unwrap();

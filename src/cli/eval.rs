@@ -78,11 +78,15 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             let e = gpu_style::train::manifold::evaluate(&gpu, &net, &norms, &set)?;
             println!("{} (trained on {}, step {}) on {} test windows of {}", args.model.display(), meta.dataset, meta.step, e.windows, set.source);
             println!();
-            println!("| reconstruction | joint position error (cm) | contact precision | contact recall |");
-            println!("|---|---|---|---|");
-            for (name, m) in [("rotation-based", e.rotation), ("position-based", e.position), ("velocity-based", e.velocity)] {
-                println!("| {name} | {:.2} | {:.3} | {:.3} |", m.position_error_cm, m.contacts.precision(), m.contacts.recall());
+            // Table 3's form: the paper's rows (contact P, R, then the columns its text gives
+            // without headers) beside ours
+            println!("| reconstruction | joint position error (cm) | contact precision | contact recall | Fv (cm/frame) | paper P | paper R |");
+            println!("|---|---|---|---|---|---|---|");
+            for (name, m, paper) in [("rotation-based", e.rotation, (0.8117, 0.8917)), ("position-based", e.position, (0.8156, 0.8875)), ("velocity-based", e.velocity, (0.8782, 0.8712))] {
+                println!("| {name} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {} |", m.position_error_cm, m.contacts.precision(), m.contacts.recall(), m.skating.fv(), paper.0, paper.1);
             }
+            println!();
+            println!("Fv of the source windows themselves: {:.2} cm/frame", e.dataset_skating.fv());
             if let Some(path) = args.json {
                 std::fs::write(&path, serde_json::to_string_pretty(&e)?)?;
             }

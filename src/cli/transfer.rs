@@ -93,12 +93,7 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip) -> Result<PathBuf>
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight };
     weights.check()?;
-    let method = match args.reconstruction.as_str() {
-        "rotation" => Reconstruction::Rotation,
-        "position" => Reconstruction::Position,
-        "velocity" => Reconstruction::Velocity,
-        other => anyhow::bail!("unknown --reconstruction '{other}': rotation, position or velocity"),
-    };
+    let method = parse_reconstruction(&args.reconstruction)?;
     let map = args.map.as_deref();
     let content = read(args.content.as_deref().unwrap_or(Path::new(EXAMPLE_CONTENT)), map)?;
     let style = read(args.style.as_deref().unwrap_or(Path::new(EXAMPLE_STYLE)), map)?;
@@ -137,4 +132,41 @@ pub fn run(device: Option<String>, args: TransferArgs) -> Result<()> {
     } else {
         go(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &args)
     }
+}
+
+#[derive(Args)]
+pub struct ReconstructArgs {
+    /// The clip to encode and decode.
+    input: PathBuf,
+    /// Output BVH, on the input's skeleton.
+    output: PathBuf,
+    /// A manifold checkpoint from `gpu-style train manifold`.
+    #[arg(long, default_value = "models/manifold_bandai.safetensors")]
+    model: PathBuf,
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// How features become joint rotations: rotation, position or velocity.
+    #[arg(long, default_value = "rotation")]
+    reconstruction: String,
+}
+
+pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> {
+    let be = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+    let method = parse_reconstruction(&args.reconstruction)?;
+    let clip = read(&args.input, args.map.as_deref())?;
+    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &clip.features).with_context(|| format!("reconstructing {}", clip.name))?;
+    let out = transfer::to_content_clip(&clip, &f, method);
+    out.to_bvh().write(&args.output)?;
+    println!("{}: {} frames through {} (step {}), {:?}-based reconstruction", args.output.display(), out.frames(), args.model.display(), meta.step, method);
+    Ok(())
+}
+
+fn parse_reconstruction(s: &str) -> Result<Reconstruction> {
+    Ok(match s {
+        "rotation" => Reconstruction::Rotation,
+        "position" => Reconstruction::Position,
+        "velocity" => Reconstruction::Velocity,
+        other => anyhow::bail!("unknown --reconstruction '{other}': rotation, position or velocity"),
+    })
 }

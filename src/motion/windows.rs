@@ -10,6 +10,34 @@ pub fn window_starts(frames: usize, len: usize, stride: usize) -> Vec<usize> {
     (0..=frames - len).step_by(stride.max(1)).collect()
 }
 
+/// Window starts covering all of `frames` (at least `len`): every `len / 2`, the last one
+/// ending at the clip's end, for models run over clips longer than their window.
+pub fn cover(frames: usize, len: usize) -> Vec<usize> {
+    let mut starts: Vec<usize> = (0..=frames - len).step_by((len / 2).max(1)).collect();
+    if *starts.last().unwrap() != frames - len {
+        starts.push(frames - len);
+    }
+    starts
+}
+
+/// Blends per-window outputs `values` ([windows, len, width], window i starting at
+/// `starts[i]`) into one sequence [frames, width], each frame a weighted mean of the windows
+/// that hold it, with triangular weights (highest mid-window) so seams do not show.
+pub fn blend_windows(starts: &[usize], frames: usize, len: usize, width: usize, values: &[f32]) -> Vec<f32> {
+    let (mut acc, mut weight) = (vec![0f64; frames * width], vec![0f64; frames]);
+    for (i, &s) in starts.iter().enumerate() {
+        for k in 0..len {
+            let w = (k.min(len - 1 - k) + 1) as f64;
+            let row = &values[(i * len + k) * width..(i * len + k + 1) * width];
+            for (a, v) in acc[(s + k) * width..(s + k + 1) * width].iter_mut().zip(row) {
+                *a += w * *v as f64;
+            }
+            weight[s + k] += w;
+        }
+    }
+    acc.iter().enumerate().map(|(e, v)| (v / weight[e / width]) as f32).collect()
+}
+
 /// Mean and standard deviation per feature dimension; for motion features each std is averaged
 /// over its 3-dim group (x, y, z of a position, a velocity, or one column of a 6D rotation), as
 /// Holden et al. do, so that normalisation does not distort directions. The hip signal, whose

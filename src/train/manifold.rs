@@ -15,6 +15,7 @@ use super::checkpoint::{self, CheckpointMeta};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::eval::motion_metrics::{foot_skating, Skating};
 use crate::models::manifold::{Manifold, ManifoldConfig};
 use crate::motion::clip::{Clip, Pose};
 use crate::motion::contact::foot_contacts;
@@ -190,6 +191,8 @@ pub struct MethodEval {
     /// mean distance of global joint positions from the source window's, cm
     pub position_error_cm: f64,
     pub contacts: PrCounts,
+    /// foot skating of the reconstruction (see `eval::motion_metrics`)
+    pub skating: Skating,
 }
 
 #[derive(Clone, Debug, Default, Serialize)]
@@ -198,6 +201,8 @@ pub struct ManifoldEval {
     pub rotation: MethodEval,
     pub position: MethodEval,
     pub velocity: MethodEval,
+    /// foot skating of the source windows themselves
+    pub dataset_skating: Skating,
 }
 
 fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
@@ -230,12 +235,19 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
                 let b = features::positions(&features::decode(&predicted, &set.template, method));
                 let dist: f64 = a.iter().zip(&b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p - *q).length())).sum::<f64>() / (t * set.joints) as f64;
                 sums[k] += dist;
-                let pr = contact_pr(&foot_contacts(&set.template.skeleton, &poses(b)), &truth_contacts);
-                match k {
-                    0 => e.rotation.contacts.add(pr),
-                    1 => e.position.contacts.add(pr),
-                    _ => e.velocity.contacts.add(pr),
+                let skel = &set.template.skeleton;
+                if k == 0 {
+                    e.dataset_skating.add(foot_skating(skel, &poses(a)));
                 }
+                let b = poses(b);
+                let pr = contact_pr(&foot_contacts(skel, &b), &truth_contacts);
+                let m = match k {
+                    0 => &mut e.rotation,
+                    1 => &mut e.position,
+                    _ => &mut e.velocity,
+                };
+                m.contacts.add(pr);
+                m.skating.add(foot_skating(skel, &b));
             }
             counts += 1.0;
         }
