@@ -9,7 +9,7 @@ use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::optim::AdamW;
 
 fn tiny() -> ManifoldConfig {
-    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2 }
+    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8 }
 }
 
 fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::Tensor) {
@@ -18,8 +18,8 @@ fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::T
     (motion, hip)
 }
 
-fn step<B: Backend>(be: &B) -> (f32, f32, Vec<(String, Vec<f32>)>) {
-    let cfg = tiny();
+fn step<B: Backend>(be: &B, frame_level: bool) -> (f32, f32, Vec<(String, Vec<f32>)>) {
+    let cfg = ManifoldConfig { frame_level, frame_latent: 3, ..tiny() };
     let m = Manifold::new(be, cfg.clone(), 3).unwrap();
     let (motion, hip) = batch(be, &cfg, 2);
     let (rec, kl) = m.forward_backward(be, &motion, &hip, 17).unwrap();
@@ -29,14 +29,17 @@ fn step<B: Backend>(be: &B) -> (f32, f32, Vec<(String, Vec<f32>)>) {
 
 #[test]
 fn manifold_step_gpu_matches_cpu() {
-    let (rg, kg, gg) = step(gpu());
-    let (rc, kc, gc) = step(&cpu());
-    assert_close("reconstruction", &[rg], &[rc], 1e-4, 1e-6);
-    assert_close("kl", &[kg], &[kc], 1e-4, 1e-6);
-    assert!(gg.len() > 40, "{} params", gg.len());
-    for ((n, g), (_, c)) in gg.iter().zip(&gc) {
-        assert_close(n, g, c, 2e-3, 1e-5);
-        assert!(g.iter().any(|x| *x != 0.0), "{n} received no gradient");
+    // the global-token CVAE and the frame-level variant (per-frame z, learned phase keys)
+    for frame_level in [false, true] {
+        let (rg, kg, gg) = step(gpu(), frame_level);
+        let (rc, kc, gc) = step(&cpu(), frame_level);
+        assert_close("reconstruction", &[rg], &[rc], 1e-4, 1e-6);
+        assert_close("kl", &[kg], &[kc], 1e-4, 1e-6);
+        assert!(gg.len() > 40, "{} params", gg.len());
+        for ((n, g), (_, c)) in gg.iter().zip(&gc) {
+            assert_close(&format!("{n} (frame level {frame_level})"), g, c, 2e-3, 1e-5);
+            assert!(g.iter().any(|x| *x != 0.0), "{n} received no gradient (frame level {frame_level})");
+        }
     }
 }
 
@@ -62,7 +65,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
     let set = ManifoldSet::new(synthetic_clips(4, 3).unwrap(), synthetic_template().unwrap(), "synthetic".into(), "ours".into()).unwrap();
     assert!(!set.test.is_empty() && !set.train.is_empty());
-    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4 };
+    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8 };
     let dir = std::env::temp_dir().join(format!("gpu-style-manifold-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("m.safetensors");

@@ -16,17 +16,18 @@ use gpu_style::train::transfer::{step_data, LossWeights, TransferModels, Transfe
 
 const FRAMES: usize = 16;
 
-fn tiny_generator(joints: usize, direct: bool) -> GeneratorConfig {
-    GeneratorConfig { joints, frames: FRAMES, gcn_channels: [4, 6, 4], style_hidden: 8, trajectory_channels: [4, 4, 4], d_model: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, latent_dim: 8, direct_output: direct }
+fn tiny_generator(joints: usize, direct: bool, frame_level: bool) -> GeneratorConfig {
+    let latent_dim = if frame_level { 3 } else { 8 };
+    GeneratorConfig { joints, frames: FRAMES, gcn_channels: [4, 6, 4], style_hidden: 8, trajectory_channels: [4, 4, 4], d_model: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, latent_dim, direct_output: direct, frame_level }
 }
 
-fn models<B: Backend>(be: &B, direct: bool) -> TransferModels<B> {
+fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels<B> {
     let template = gpu_style::train::manifold::synthetic_template().unwrap();
     let j = template.skeleton.len();
-    let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4 };
+    let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4, frame_level, frame_latent: 3 };
     let norm = |d: usize, s: f32| NormStats { mean: vec![0.1; d], std: vec![s; d] };
     TransferModels {
-        generator: Generator::new(be, &template.skeleton, tiny_generator(j, direct), 5).unwrap(),
+        generator: Generator::new(be, &template.skeleton, tiny_generator(j, direct, frame_level), 5).unwrap(),
         manifold: Manifold::new(be, mc, 6).unwrap(),
         contact_net: ContactNet::new(be, ContactNetConfig::tiny(), 7).unwrap(),
         norms: (norm(12 * j, 1.0), norm(3, 2.0)),
@@ -40,8 +41,8 @@ fn windows(j: usize) -> Vec<TransferWindow> {
     (0..4).map(|i| TransferWindow { style: i % 2, motion: rng.vec_uniform(FRAMES * 12 * j, -1.0, 1.0), hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0), contact_hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0) }).collect()
 }
 
-fn step<B: Backend>(be: &B, direct: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
-    let m = models(be, direct);
+fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
+    let m = models(be, direct, frame_level);
     let j = m.generator.config.joints;
     let w = windows(j);
     let data = step_data(&w, &[(0, 1), (2, 3)], FRAMES, 12 * j, m.hips);
@@ -54,9 +55,11 @@ fn step<B: Backend>(be: &B, direct: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>)
 
 #[test]
 fn generator_step_gpu_matches_cpu() {
-    for direct in [false, true] {
-        let (lg, gg) = step(gpu(), direct);
-        let (lc, gc) = step(&cpu(), direct);
+    // the paper's generator, the direct-output ablation, and the generator for a frame-level
+    // manifold (per-frame z, no latent query tokens)
+    for (direct, frame_level) in [(false, false), (true, false), (false, true)] {
+        let (lg, gg) = step(gpu(), direct, frame_level);
+        let (lc, gc) = step(&cpu(), direct, frame_level);
         assert_eq!(lg.len(), 5, "four losses and the style loss");
         assert_close(&format!("losses (direct {direct})"), &lg, &lc, 1e-4, 1e-6);
         assert!(gg.len() > 60, "{} params", gg.len());

@@ -92,6 +92,9 @@ pub struct ManifoldArgs {
     lr: f32,
     #[arg(long)]
     max_steps: Option<u64>,
+    /// The frame-level variant (supplement §2.1): per-frame z^i ∈ R⁸, 8 learned phase keys.
+    #[arg(long)]
+    frame_level: bool,
     #[arg(long, default_value = "manifold.safetensors")]
     out: PathBuf,
     #[arg(long)]
@@ -196,11 +199,14 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
         TrainModel::Manifold(args) => {
             let set = args.data.manifold_set(args.seed)?;
             let f = set.joints * 12;
-            let config = match args.preset.as_str() {
+            let mut config = match args.preset.as_str() {
                 "small" => ManifoldConfig::small(f, args.frames),
                 "paper" => ManifoldConfig::paper(f, args.frames),
                 other => anyhow::bail!("unknown --preset '{other}': small or paper"),
             };
+            if args.frame_level {
+                config = config.frame_level();
+            }
             let opts = manifold::TrainOptions {
                 epochs: args.epochs,
                 batch: args.batch,
@@ -300,12 +306,14 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     let mc: ManifoldConfig = serde_json::from_value(mmeta.config).with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;
     let joints = set.template.skeleton.len();
     anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", args.manifold.display(), mc.features);
+    let [zt, zd] = mc.latent_shape();
     let mut config = match args.preset.as_str() {
-        "small" => GeneratorConfig::small(joints, mc.frames, mc.latent_tokens, mc.d),
-        "paper" => GeneratorConfig::paper(joints, mc.frames, mc.latent_tokens, mc.d),
+        "small" => GeneratorConfig::small(joints, mc.frames, zt, zd),
+        "paper" => GeneratorConfig::paper(joints, mc.frames, zt, zd),
         other => anyhow::bail!("unknown --preset '{other}': small or paper"),
     };
     config.direct_output = args.direct;
+    config.frame_level = mc.frame_level;
     let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, ..Default::default() };
     let models = transfer::build_models(be, &set.template, &config, &args.manifold, &args.contact_net, args.seed)?;
     let tc = TransferConfig {

@@ -55,17 +55,25 @@ pub struct GeneratorConfig {
     pub latent_dim: usize,
     /// Table 2's ablation: no manifold, the transformer outputs the motion directly
     pub direct_output: bool,
+    /// for the frame-level manifold: z is per frame, [T, latent_dim], read from the frame
+    /// outputs, and there are no latent query tokens
+    #[serde(default)]
+    pub frame_level: bool,
 }
 
 impl GeneratorConfig {
     /// The paper's sizes where it gives them (trajectory CNN 16/32/32, transformer d = 256 with
     /// 3 layers), Motion Puzzle's GCN widths otherwise.
     pub fn paper(joints: usize, frames: usize, latent_tokens: usize, latent_dim: usize) -> Self {
-        GeneratorConfig { joints, frames, gcn_channels: [64, 128, 256], style_hidden: 256, trajectory_channels: [16, 32, 32], d_model: 256, layers: 3, heads: 4, ff: 1024, latent_tokens, latent_dim, direct_output: false }
+        GeneratorConfig { joints, frames, gcn_channels: [64, 128, 256], style_hidden: 256, trajectory_channels: [16, 32, 32], d_model: 256, layers: 3, heads: 4, ff: 1024, latent_tokens, latent_dim, direct_output: false, frame_level: false }
     }
     /// Small enough to train on lavapipe.
     pub fn small(joints: usize, frames: usize, latent_tokens: usize, latent_dim: usize) -> Self {
-        GeneratorConfig { joints, frames, gcn_channels: [16, 32, 32], style_hidden: 64, trajectory_channels: [16, 32, 32], d_model: 64, layers: 3, heads: 4, ff: 128, latent_tokens, latent_dim, direct_output: false }
+        GeneratorConfig { joints, frames, gcn_channels: [16, 32, 32], style_hidden: 64, trajectory_channels: [16, 32, 32], d_model: 64, layers: 3, heads: 4, ff: 128, latent_tokens, latent_dim, direct_output: false, frame_level: false }
+    }
+    /// Latent query tokens of the transformer (none for a frame-level manifold).
+    pub fn query_tokens(&self) -> usize {
+        if self.frame_level { 0 } else { self.latent_tokens }
     }
     pub fn features(&self) -> usize {
         self.joints * 12
@@ -277,8 +285,8 @@ impl<B: Backend> Generator<B> {
                 TrajectoryBlock::new(be, "trajectory.2", tc[1], tc[2], &mut rng)?,
             ],
             mix: Linear::new(be, "mix", code + tc[2], d, &mut rng)?,
-            tokens: Param::from_vec(be, "tokens", &rng.vec_normal(c.latent_tokens * d, 0.02), &[c.latent_tokens, d])?,
-            positional: PositionalEmbedding::learned(be, "positional", c.latent_tokens + c.frames, d, &mut rng)?,
+            tokens: Param::from_vec(be, "tokens", &rng.vec_normal(c.query_tokens().max(1) * d, 0.02), &[c.query_tokens().max(1), d])?,
+            positional: PositionalEmbedding::learned(be, "positional", c.query_tokens() + c.frames, d, &mut rng)?,
             blocks: (0..c.layers).map(|i| TransformerBlock::new(be, &format!("transformer.{i}"), d, c.heads, c.ff, true, false, &mut rng)).collect::<Result<_>>()?,
             z_out: Linear::new(be, "z_out", d, c.latent_dim, &mut rng)?,
             hip_out: Linear::new(be, "hip_out", d, 3, &mut rng)?,
@@ -310,7 +318,7 @@ impl<B: Backend> Generator<B> {
         self.check_input("style motion", style, f)?;
         self.check_input("contact motion", contact, f)?;
         self.check_input("trajectory hip", trajectory, 3)?;
-        let (b, t, d, nz, code) = (style.shape()[0], c.frames, c.d_model, c.latent_tokens, c.code_width());
+        let (b, t, d, nz, code) = (style.shape()[0], c.frames, c.d_model, c.query_tokens(), c.code_width());
         let lerp = |own: &B::Tensor, other: &B::Tensor, w: f32| -> Result<B::Tensor> { be.add_scaled(&be.scale(own, 1.0 - w)?, other, w) };
 
         // style: encoder → time average → MLP → (γ, β)
@@ -357,8 +365,12 @@ impl<B: Backend> Generator<B> {
         // transformer over latent tokens and frames
         let (x, mix) = self.mix.forward(be, &be.concat_last(&styled, &traj_features)?)?;
         let x = be.upsample_time(&x, 2, 1.0)?;
-        let tokens = be.add_broadcast(&be.zeros(&[b, nz * d])?, &be.reshape(&self.tokens.value, &[nz * d])?)?;
-        let seq = be.reshape(&be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?, &[b, nz + t, d])?;
+        let seq = if nz == 0 {
+            x
+        } else {
+            let tokens = be.add_broadcast(&be.zeros(&[b, nz * d])?, &be.reshape(&self.tokens.value, &[nz * d])?)?;
+            be.reshape(&be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?, &[b, nz + t, d])?
+        };
         let mut h = self.positional.forward(be, &seq)?;
         let mut blocks = Vec::new();
         for block in &self.blocks {
@@ -366,10 +378,13 @@ impl<B: Backend> Generator<B> {
             h = y;
             blocks.push(cache);
         }
-        let flat = be.reshape(&h, &[b, (nz + t) * d])?;
-        let token_out = be.reshape(&be.slice_last(&flat, 0, nz * d)?, &[b, nz, d])?;
-        let frame_out = be.reshape(&be.slice_last(&flat, nz * d, t * d)?, &[b, t, d])?;
-        let (z, z_out) = self.z_out.forward(be, &token_out)?;
+        let frame_out = if nz == 0 { h.clone() } else { be.reshape(&be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, nz * d, t * d)?, &[b, t, d])? };
+        // z from the latent tokens, or per frame for a frame-level manifold
+        let (z, z_out) = if nz == 0 {
+            self.z_out.forward(be, &frame_out)?
+        } else {
+            self.z_out.forward(be, &be.reshape(&be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, 0, nz * d)?, &[b, nz, d])?)?
+        };
         let (hip, hip_out) = self.hip_out.forward(be, &frame_out)?;
         let (motion, motion_out) = match &self.motion_out {
             Some(l) => {
@@ -413,24 +428,35 @@ impl<B: Backend> Generator<B> {
     /// and dL/d(style code) when a loss reads it. The trajectory input's gradient is dropped.
     pub fn backward(&self, be: &B, c: &GeneratorCache<B>, d_hip: &B::Tensor, d_z: Option<&B::Tensor>, d_motion: Option<&B::Tensor>, d_style_code: Option<&B::Tensor>) -> Result<()> {
         let cfg = &self.config;
-        let (b, t, d, nz, code) = (c.batch, cfg.frames, cfg.d_model, cfg.latent_tokens, cfg.code_width());
+        let (b, t, d, nz, code) = (c.batch, cfg.frames, cfg.d_model, cfg.query_tokens(), cfg.code_width());
         let full = (nz + t) * d;
         let mut d_frame = self.hip_out.backward(be, &c.hip_out, d_hip)?;
         if let (Some(l), Some(mc), Some(dm)) = (&self.motion_out, &c.motion_out, d_motion) {
             d_frame = be.add(&d_frame, &l.backward(be, mc, dm)?)?;
         }
-        let mut d_flat = be.slice_last_backward(&be.reshape(&d_frame, &[b, t * d])?, full, nz * d)?;
-        if let Some(dz) = d_z {
-            let d_tok = self.z_out.backward(be, &c.z_out, dz)?;
-            d_flat = be.add(&d_flat, &be.slice_last_backward(&be.reshape(&d_tok, &[b, nz * d])?, full, 0)?)?;
-        }
-        let mut d_h = be.reshape(&d_flat, &[b, nz + t, d])?;
+        let mut d_h = if nz == 0 {
+            if let Some(dz) = d_z {
+                d_frame = be.add(&d_frame, &self.z_out.backward(be, &c.z_out, dz)?)?;
+            }
+            d_frame
+        } else {
+            let mut d_flat = be.slice_last_backward(&be.reshape(&d_frame, &[b, t * d])?, full, nz * d)?;
+            if let Some(dz) = d_z {
+                let d_tok = self.z_out.backward(be, &c.z_out, dz)?;
+                d_flat = be.add(&d_flat, &be.slice_last_backward(&be.reshape(&d_tok, &[b, nz * d])?, full, 0)?)?;
+            }
+            be.reshape(&d_flat, &[b, nz + t, d])?
+        };
         for (block, cache) in self.blocks.iter().zip(&c.blocks).rev() {
             d_h = block.backward(be, cache, &d_h)?.0;
         }
         let d_seq = be.reshape(&self.positional.backward(be, &d_h)?, &[b, full])?;
-        be.sum_outer_inner(&be.slice_last(&d_seq, 0, nz * d)?, b, nz * d, 1, &be.reshape(&self.tokens.grad, &[nz * d])?, true)?;
-        let d_x = be.reshape(&be.slice_last(&d_seq, nz * d, t * d)?, &[b, t, d])?;
+        let d_x = if nz == 0 {
+            be.reshape(&d_seq, &[b, t, d])?
+        } else {
+            be.sum_outer_inner(&be.slice_last(&d_seq, 0, nz * d)?, b, nz * d, 1, &be.reshape(&self.tokens.grad, &[nz * d])?, true)?;
+            be.reshape(&be.slice_last(&d_seq, nz * d, t * d)?, &[b, t, d])?
+        };
         let d_x = be.upsample_time_backward(&d_x, 2)?;
         let d_cat = self.mix.backward(be, &c.mix, &d_x)?;
         let tc = cfg.trajectory_channels[2];
@@ -471,7 +497,9 @@ impl<B: Backend> ParamSet<B> for Generator<B> {
             }
         }
         self.mix.visit_params(f);
-        f(&self.tokens);
+        if self.config.query_tokens() > 0 {
+            f(&self.tokens);
+        }
         self.positional.visit_params(f);
         for b in &self.blocks {
             b.visit_params(f);

@@ -9,6 +9,11 @@
 //! Loss (this stage): SmoothL1 on the normalised features plus kl_weight·KL(μ, logσ²) against
 //! N(0, I), KL averaged over all latent elements. The global-joint-position term through FK is
 //! not in yet.
+//!
+//! The frame-level variant (supplement §2.1, Table 4's "Frame-Level"): z = z^{1..T} with
+//! z^i ∈ R^{frame_latent}. Its encoder has no latent tokens: Linear(d → 2·frame_latent) on each
+//! frame's output gives μ^i and logσ²^i. Its decoder's query is Linear(concat(z^i, h^i) → d),
+//! and its keys and values are `latent_tokens` learned phase vectors of width d.
 use crate::backend::{Backend, TensorMeta};
 use crate::error::{Error, Result};
 use crate::nn::linear::LinearCache;
@@ -31,25 +36,47 @@ pub struct ManifoldConfig {
     /// n_z: latent tokens of width d
     pub latent_tokens: usize,
     pub kl_weight: f32,
+    /// the frame-level variant: per-frame latents, `latent_tokens` learned phase keys
+    #[serde(default)]
+    pub frame_level: bool,
+    /// width of each frame's latent z^i in the frame-level variant
+    #[serde(default = "default_frame_latent")]
+    pub frame_latent: usize,
+}
+
+fn default_frame_latent() -> usize {
+    8
 }
 
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4 }
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8 }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4 }
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8 }
+    }
+    /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
+    pub fn frame_level(mut self) -> Self {
+        self.frame_level = true;
+        self
+    }
+    /// The latent's shape per item: [n_z, d], or [T, frame_latent] for the frame-level variant.
+    pub fn latent_shape(&self) -> [usize; 2] {
+        if self.frame_level { [self.frames, self.frame_latent] } else { [self.latent_tokens, self.d] }
     }
 }
 
 pub struct Manifold<B: Backend> {
     pub config: ManifoldConfig,
     enc_in: Linear<B>,
+    /// the global latent tokens (μ then logσ²), or, frame-level, the phase keys of the decoder
     enc_tokens: Param<B>,
     enc_pos: PositionalEmbedding<B>,
     encoder: SkipTransformer<B>,
+    /// frame-level only: Linear(d → 2·frame_latent) on each frame's encoding
+    enc_out: Option<Linear<B>>,
     dec_in: Linear<B>,
     dec_pos: PositionalEmbedding<B>,
     decoder: SkipTransformer<B>,
@@ -59,6 +86,7 @@ pub struct Manifold<B: Backend> {
 pub struct EncodeCache<B: Backend> {
     enc_in: LinearCache<B>,
     encoder: SkipCache<B>,
+    enc_out: Option<LinearCache<B>>,
     batch: usize,
 }
 
@@ -73,12 +101,15 @@ impl<B: Backend> Manifold<B> {
         let mut rng = Rng::new(seed);
         let c = &config;
         let (d, nz) = (c.d, c.latent_tokens);
+        // frame-level: no latent tokens in the encoder; the same parameter holds the phase keys
+        let (tokens, enc_len) = if c.frame_level { (nz, c.frames) } else { (2 * nz, 2 * nz + c.frames) };
         Ok(Manifold {
             enc_in: Linear::new(be, "enc_in", c.features, d, &mut rng)?,
-            enc_tokens: Param::from_vec(be, "enc_tokens", &rng.vec_normal(2 * nz * d, 0.02), &[2 * nz, d])?,
-            enc_pos: PositionalEmbedding::learned(be, "enc_pos", 2 * nz + c.frames, d, &mut rng)?,
+            enc_tokens: Param::from_vec(be, "enc_tokens", &rng.vec_normal(tokens * d, if c.frame_level { 1.0 } else { 0.02 }), &[tokens, d])?,
+            enc_pos: PositionalEmbedding::learned(be, "enc_pos", enc_len, d, &mut rng)?,
             encoder: SkipTransformer::new(be, "encoder", c.layers, d, c.heads, c.ff, true, false, &mut rng)?,
-            dec_in: Linear::new(be, "dec_in", 3, d, &mut rng)?,
+            enc_out: if c.frame_level { Some(Linear::new(be, "enc_out", d, 2 * c.frame_latent, &mut rng)?) } else { None },
+            dec_in: Linear::new(be, "dec_in", if c.frame_level { 3 + c.frame_latent } else { 3 }, d, &mut rng)?,
             dec_pos: PositionalEmbedding::learned(be, "dec_pos", c.frames, d, &mut rng)?,
             decoder: SkipTransformer::new(be, "decoder", c.layers, d, c.heads, c.ff, false, true, &mut rng)?,
             dec_out: Linear::new(be, "dec_out", d, c.features, &mut rng)?,
@@ -99,6 +130,14 @@ impl<B: Backend> Manifold<B> {
         }
         let (b, t, d, nz) = (s[0], c.frames, c.d, c.latent_tokens);
         let (x, enc_in) = self.enc_in.forward(be, motion)?;
+        if c.frame_level {
+            let seq = self.enc_pos.forward(be, &x)?;
+            let (h, encoder) = self.encoder.forward(be, &seq, None, None)?;
+            let (y, enc_out) = self.enc_out.as_ref().expect("frame-level encoder output").forward(be, &h)?;
+            let mu = be.slice_last(&y, 0, c.frame_latent)?;
+            let logvar = be.slice_last(&y, c.frame_latent, c.frame_latent)?;
+            return Ok((mu, logvar, EncodeCache { enc_in, encoder, enc_out: Some(enc_out), batch: b }));
+        }
         let tokens = be.add_broadcast(&be.zeros(&[b, self.token_cols()])?, &be.reshape(&self.enc_tokens.value, &[self.token_cols()])?)?;
         let seq = be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?;
         let seq = self.enc_pos.forward(be, &be.reshape(&seq, &[b, 2 * nz + t, d])?)?;
@@ -106,11 +145,18 @@ impl<B: Backend> Manifold<B> {
         let flat = be.reshape(&h, &[b, (2 * nz + t) * d])?;
         let mu = be.reshape(&be.slice_last(&flat, 0, nz * d)?, &[b, nz, d])?;
         let logvar = be.reshape(&be.slice_last(&flat, nz * d, nz * d)?, &[b, nz, d])?;
-        Ok((mu, logvar, EncodeCache { enc_in, encoder, batch: b }))
+        Ok((mu, logvar, EncodeCache { enc_in, encoder, enc_out: None, batch: b }))
     }
 
     pub fn encode_backward(&self, be: &B, c: &EncodeCache<B>, d_mu: &B::Tensor, d_logvar: &B::Tensor) -> Result<()> {
         let (b, t, d, nz) = (c.batch, self.config.frames, self.config.d, self.config.latent_tokens);
+        if let (Some(out), Some(oc)) = (&self.enc_out, &c.enc_out) {
+            let d_y = be.concat_last(d_mu, d_logvar)?;
+            let d_h = out.backward(be, oc, &d_y)?;
+            let (d_seq, _) = self.encoder.backward(be, &c.encoder, &d_h)?;
+            self.enc_in.backward(be, &c.enc_in, &self.enc_pos.backward(be, &d_seq)?)?;
+            return Ok(());
+        }
         let full = (2 * nz + t) * d;
         let d_h = be.add(
             &be.slice_last_backward(&be.reshape(d_mu, &[b, nz * d])?, full, 0)?,
@@ -126,10 +172,26 @@ impl<B: Backend> Manifold<B> {
     }
 
     /// (hip [B, T, 3], z [B, n_z, d]) → motion [B, T, 12·J].
+    /// Frame-level: z is [B, T, frame_latent] and the memory is the phase keys.
     pub fn decode(&self, be: &B, hip: &B::Tensor, z: &B::Tensor) -> Result<(B::Tensor, DecodeCache<B>)> {
-        let (q, dec_in) = self.dec_in.forward(be, hip)?;
+        let c = &self.config;
+        let [zt, zd] = c.latent_shape();
+        let (zs, hs) = (z.shape(), hip.shape());
+        if zs.len() != 3 || zs[1..] != [zt, zd] || hs.len() != 3 || hs[0] != zs[0] || hs[1..] != [c.frames, 3] {
+            return Err(Error::shape("manifold decode", format!("hip {hs:?} and z {zs:?}, expected [B, {}, 3] and [B, {zt}, {zd}]", c.frames)));
+        }
+        let (q, dec_in, memory) = if c.frame_level {
+            let (q, dec_in) = self.dec_in.forward(be, &be.concat_last(z, hip)?)?;
+            let b = zs[0];
+            let n = c.latent_tokens * c.d;
+            let keys = be.add_broadcast(&be.zeros(&[b, n])?, &be.reshape(&self.enc_tokens.value, &[n])?)?;
+            (q, dec_in, be.reshape(&keys, &[b, c.latent_tokens, c.d])?)
+        } else {
+            let (q, dec_in) = self.dec_in.forward(be, hip)?;
+            (q, dec_in, z.clone())
+        };
         let q = self.dec_pos.forward(be, &q)?;
-        let (h, decoder) = self.decoder.forward(be, &q, Some(z), None)?;
+        let (h, decoder) = self.decoder.forward(be, &q, Some(&memory), None)?;
         let (y, dec_out) = self.dec_out.forward(be, &h)?;
         Ok((y, DecodeCache { dec_in, decoder, dec_out }))
     }
@@ -140,8 +202,17 @@ impl<B: Backend> Manifold<B> {
         let d_h = self.dec_out.backward(be, &c.dec_out, dy)?;
         let (d_q, d_z) = self.decoder.backward(be, &c.decoder, &d_h)?;
         let d_q = self.dec_pos.backward(be, &d_q)?;
-        let d_hip = self.dec_in.backward(be, &c.dec_in, &d_q)?;
-        Ok((d_hip, d_z.ok_or_else(|| Error::Invalid("the decoder returned no latent gradient".into()))?))
+        let d_in = self.dec_in.backward(be, &c.dec_in, &d_q)?;
+        let d_memory = d_z.ok_or_else(|| Error::Invalid("the decoder returned no memory gradient".into()))?;
+        let cfg = &self.config;
+        if cfg.frame_level {
+            // the memory is the phase keys: their gradient sums over the batch
+            let b = d_memory.shape()[0];
+            let n = cfg.latent_tokens * cfg.d;
+            be.sum_outer_inner(&be.reshape(&d_memory, &[b, n])?, b, n, 1, &be.reshape(&self.enc_tokens.grad, &[n])?, true)?;
+            return Ok((be.slice_last(&d_in, cfg.frame_latent, 3)?, be.slice_last(&d_in, 0, cfg.frame_latent)?));
+        }
+        Ok((d_in, d_memory))
     }
 
     /// Forward and backward of one batch (grads zeroed first); returns the loss tensors
@@ -174,6 +245,9 @@ impl<B: Backend> ParamSet<B> for Manifold<B> {
         f(&self.enc_tokens);
         self.enc_pos.visit_params(f);
         self.encoder.visit_params(f);
+        if let Some(l) = &self.enc_out {
+            l.visit_params(f);
+        }
         self.dec_in.visit_params(f);
         self.dec_pos.visit_params(f);
         self.decoder.visit_params(f);

@@ -347,18 +347,18 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
     let (manifold, norms, _) = super::manifold::load_model(be, manifold_path)?;
     let (contact_net, contact_norm, _) = super::contact::load_model(be, contact_path)?;
     let mc = &manifold.config;
-    if mc.features != config.features() || mc.frames != config.frames || mc.latent_tokens != config.latent_tokens || mc.d != config.latent_dim {
+    let [zt, zd] = mc.latent_shape();
+    let generator_z = if config.frame_level { [config.frames, config.latent_dim] } else { [config.latent_tokens, config.latent_dim] };
+    if mc.features != config.features() || mc.frames != config.frames || [zt, zd] != generator_z || mc.frame_level != config.frame_level {
         return Err(Error::Invalid(format!(
-            "{}: the manifold ({} features, {} frames, z {}×{}) does not fit the generator ({} features, {} frames, z {}×{})",
+            "{}: the manifold ({} features, {} frames, z {zt}×{zd}) does not fit the generator ({} features, {} frames, z {}×{})",
             manifold_path.display(),
             mc.features,
             mc.frames,
-            mc.latent_tokens,
-            mc.d,
             config.features(),
             config.frames,
-            config.latent_tokens,
-            config.latent_dim
+            generator_z[0],
+            generator_z[1]
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
