@@ -181,3 +181,19 @@ pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> 
     })?;
     Ok(s * 1e3)
 }
+
+/// Milliseconds to stylise a 10 s clip (300 frames at 30 fps): features in, blended features
+/// out (windows, generator, frozen decoder, readback), with the small presets, random weights.
+pub fn transfer_clip_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
+    use crate::motion::synth::{self, GaitParams, SynthStyle};
+    use crate::transfer::{stylise_features, PreparedClip, Sources, Weights};
+    let m = transfer_models(be)?;
+    let clip = |style: SynthStyle, seed: u64| -> Result<PreparedClip> {
+        let c = synth::generate(style, GaitParams::for_style(style), 300, seed)?;
+        Ok(PreparedClip::new(&style.name(), crate::motion::clip::Clip::from_bvh(&c.bvh, None, "synth")?))
+    };
+    let (content, style) = (clip(SynthStyle::Neutral, 1)?, clip(SynthStyle::Proud, 2)?);
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let s = seconds_per_call(be, budget, 20, || stylise_features(be, &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).map(|_| ()))?;
+    Ok(s * 1e3)
+}

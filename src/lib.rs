@@ -9,6 +9,7 @@ pub mod eval;
 pub mod models;
 pub mod motion;
 pub mod reconstruct;
+pub mod render;
 pub mod nn;
 pub mod optim;
 pub mod rng;

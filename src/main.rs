@@ -20,6 +20,11 @@ enum Command {
     Transfer(cli::transfer::TransferArgs),
     /// Encode and decode a clip through a trained manifold, to see what it keeps.
     Reconstruct(cli::transfer::ReconstructArgs),
+    /// Draw clips side by side as an animated GIF (or a PNG contact sheet with --png).
+    Preview(cli::preview::PreviewArgs),
+    /// Plots of clips.
+    #[command(subcommand)]
+    Plot(cli::preview::PlotKind),
     /// List every Vulkan adapter with its type, driver and key limits.
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
@@ -51,6 +56,8 @@ fn main() {
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Transfer(args) => cli::transfer::run(cli.device, args),
         Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
+        Command::Preview(args) => cli::preview::run(args),
+        Command::Plot(kind) => cli::preview::plot(kind),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),

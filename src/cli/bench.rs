@@ -271,6 +271,12 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         let c = bench::transfer_train_step_ms(&cpu, pairs, cpu_budget)?;
         models.push(ModelFigure { model: "style-transfer generator", what: format!("training step, {pairs} pairs = {} windows × 64 frames through generator, frozen decoder and f_δ, AdamW", 3 * pairs), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (3 * pairs * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
     }
+    {
+        say("transfer of a 10 s clip");
+        let g = bench::transfer_clip_ms(&gpu, budget)?;
+        let c = bench::transfer_clip_ms(&cpu, cpu_budget)?;
+        models.push(ModelFigure { model: "style transfer", what: "a 10 s clip (300 frames, 9 windows of 64): generator + frozen decoder, features in, blended features out".into(), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: 300.0 / (g / 1e3), gpu_over_pytorch_time: None });
+    }
     let (start, data) = if args.models_only {
         (None, None)
     } else {

@@ -5,6 +5,7 @@ pub mod demo;
 pub mod devices;
 pub mod eval;
 pub mod inspect;
+pub mod preview;
 pub mod synth;
 pub mod train;
 pub mod transfer;

@@ -1,0 +1,80 @@
+//! `gpu-style preview` and `gpu-style plot contacts`.
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use gpu_style::motion::clip::Clip;
+use gpu_style::motion::features;
+use gpu_style::motion::skeleton::read_mapping;
+use gpu_style::render::{preview, timeline};
+
+#[derive(Args)]
+pub struct PreviewArgs {
+    /// Clips to draw side by side, left to right (for instance content, style, output).
+    #[arg(required = true)]
+    clips: Vec<PathBuf>,
+    #[arg(short, long, default_value = "preview.gif")]
+    out: PathBuf,
+    /// A PNG contact sheet instead of an animated GIF.
+    #[arg(long)]
+    png: bool,
+    /// Rows (frames) of the contact sheet.
+    #[arg(long, default_value_t = 6)]
+    rows: usize,
+    /// Draw every this many frames of 30 fps in the GIF.
+    #[arg(long, default_value_t = 2)]
+    stride: usize,
+    #[arg(long)]
+    map: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+pub enum PlotKind {
+    /// Per-foot contact timelines (Eq. 2) of several clips, one above another, as PNG.
+    Contacts(ContactsArgs),
+}
+
+#[derive(Args)]
+pub struct ContactsArgs {
+    #[arg(required = true)]
+    clips: Vec<PathBuf>,
+    #[arg(short, long, default_value = "contacts.png")]
+    out: PathBuf,
+    #[arg(long)]
+    map: Option<PathBuf>,
+}
+
+fn load(paths: &[PathBuf], map: Option<&std::path::Path>) -> Result<Vec<preview::PreviewClip>> {
+    let mapping = map.map(read_mapping).transpose()?;
+    paths
+        .iter()
+        .map(|p| {
+            let clip = Clip::read(p, mapping.as_ref()).with_context(|| format!("reading {}", p.display()))?;
+            Ok(preview::PreviewClip::new(&p.display().to_string(), features::prepare(clip).0))
+        })
+        .collect()
+}
+
+pub fn run(args: PreviewArgs) -> Result<()> {
+    let clips = load(&args.clips, args.map.as_deref())?;
+    if args.png {
+        preview::write_sheet(&clips, &args.out, args.rows)?;
+    } else {
+        preview::write_gif(&clips, &args.out, args.stride)?;
+    }
+    let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
+    println!("{}: panels left to right: {} (red: left side and left-foot contacts, blue: right)", args.out.display(), names.join(", "));
+    Ok(())
+}
+
+pub fn plot(kind: PlotKind) -> Result<()> {
+    match kind {
+        PlotKind::Contacts(args) => {
+            let clips = load(&args.clips, args.map.as_deref())?;
+            timeline::write_png(&clips.iter().map(|c| c.contacts.clone()).collect::<Vec<_>>(), &args.out)?;
+            let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
+            println!("{}: top to bottom: {} (each: left foot red, right foot blue, filled where in contact; 3 px per frame)", args.out.display(), names.join(", "));
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,43 @@
+//! Pictures for people who would rather look than read: skeleton previews (animated GIF or a
+//! PNG contact sheet) and per-foot contact timelines. Encoding is the `image` crate's; this
+//! module only rasterises lines and dots.
+pub mod preview;
+pub mod timeline;
+
+use image::{Rgb, RgbImage};
+
+pub const WHITE: Rgb<u8> = Rgb([255, 255, 255]);
+pub const INK: Rgb<u8> = Rgb([40, 40, 48]);
+pub const FLOOR: Rgb<u8> = Rgb([205, 205, 210]);
+pub const LEFT: Rgb<u8> = Rgb([200, 60, 40]);
+pub const RIGHT: Rgb<u8> = Rgb([40, 90, 200]);
+
+/// A line of the given width, by stamping discs along it (anti-aliasing is not worth it here).
+pub fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), width: f64, c: Rgb<u8>) {
+    let len = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+    let steps = (len.ceil() as usize).max(1);
+    for i in 0..=steps {
+        let t = i as f64 / steps as f64;
+        disc(img, (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t), width / 2.0, c);
+    }
+}
+
+pub fn disc(img: &mut RgbImage, p: (f64, f64), r: f64, c: Rgb<u8>) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let r2 = r.max(0.5).powi(2);
+    for y in (p.1 - r).floor() as i64..=(p.1 + r).ceil() as i64 {
+        for x in (p.0 - r).floor() as i64..=(p.0 + r).ceil() as i64 {
+            if x >= 0 && y >= 0 && x < w && y < h && ((x as f64 - p.0).powi(2) + (y as f64 - p.1).powi(2)) <= r2 {
+                img.put_pixel(x as u32, y as u32, c);
+            }
+        }
+    }
+}
+
+pub fn rect(img: &mut RgbImage, x0: u32, y0: u32, w: u32, h: u32, c: Rgb<u8>) {
+    for y in y0..(y0 + h).min(img.height()) {
+        for x in x0..(x0 + w).min(img.width()) {
+            img.put_pixel(x, y, c);
+        }
+    }
+}

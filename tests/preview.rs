@@ -1,0 +1,42 @@
+//! Previews: a golden frame of a shipped clip (pixel for pixel; bless with GOLDEN_BLESS=1), and
+//! every joint inside its panel for clips at any scale.
+use gpu_style::motion::clip::Clip;
+use gpu_style::motion::features;
+use gpu_style::render::preview::{joint_pixels, render_frame, PreviewClip, PANEL};
+
+fn shipped(name: &str) -> Clip {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips").join(name);
+    Clip::read(&p, None).unwrap()
+}
+
+#[test]
+fn golden_preview_frame_of_a_shipped_clip() {
+    let clip = PreviewClip::new("neutral", features::prepare(shipped("synth_neutral.bvh")).0);
+    let img = render_frame(&[clip], 20);
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/preview_synth_neutral_frame20.png");
+    if std::env::var_os("GOLDEN_BLESS").is_some() {
+        img.save(&golden).unwrap();
+    }
+    let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
+    assert_eq!(img.dimensions(), want.dimensions());
+    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a != b).count();
+    assert_eq!(differing, 0, "{differing} pixels differ from {}", golden.display());
+    // and it is a drawing, not a blank panel
+    let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    assert!(inked > 500, "only {inked} pixels drawn");
+}
+
+#[test]
+fn every_joint_is_inside_the_panel_at_any_scale() {
+    for scale in [0.001, 0.01, 1.0, 2.54, 100.0] {
+        // unprepared on purpose: the framing must not depend on units
+        let mut clip = shipped("synth_proud.bvh");
+        clip.scale(scale);
+        let c = PreviewClip::new("scaled", clip);
+        for f in [0, c.poses.len() / 2, c.poses.len() - 1] {
+            for (x, y) in joint_pixels(&c, f) {
+                assert!((0.0..PANEL as f64).contains(&x) && (0.0..PANEL as f64).contains(&y), "scale {scale} frame {f}: joint at ({x:.1}, {y:.1})");
+            }
+        }
+    }
+}
