@@ -43,3 +43,34 @@ fn trajectory_error_of_known_paths() {
     let (_, angle) = trajectory_error(&turn, &b);
     assert!((angle - 0.5).abs() < 1e-6, "{angle}");
 }
+
+use gpu_style::eval::fmd::{fmd, frechet, style_accuracy, Gaussian};
+
+#[test]
+fn frechet_distance_of_known_gaussians() {
+    // diagonal covariances: d² = |μ₁ − μ₂|² + Σ (σ₁ − σ₂)²
+    let a = Gaussian { mean: vec![0.0, 1.0], cov: vec![4.0, 0.0, 0.0, 1.0], dim: 2 };
+    let b = Gaussian { mean: vec![3.0, 1.0], cov: vec![1.0, 0.0, 0.0, 9.0], dim: 2 };
+    let want = 9.0 + (2.0f64 - 1.0).powi(2) + (1.0f64 - 3.0).powi(2);
+    assert!((frechet(&a, &b) - want).abs() < 1e-9, "{} vs {want}", frechet(&a, &b));
+    // a rotated (non-diagonal) pair: the distance is rotation invariant
+    let (c, s) = (0.6f64, 0.8f64);
+    let rot = |d: [f64; 2]| vec![c * c * d[0] + s * s * d[1], c * s * (d[0] - d[1]), c * s * (d[0] - d[1]), s * s * d[0] + c * c * d[1]];
+    let ar = Gaussian { mean: vec![0.0, 0.0], cov: rot([4.0, 1.0]), dim: 2 };
+    let br = Gaussian { mean: vec![0.0, 0.0], cov: rot([1.0, 9.0]), dim: 2 };
+    assert!((frechet(&ar, &br) - (1.0 + 4.0)).abs() < 1e-9, "{}", frechet(&ar, &br));
+}
+
+#[test]
+fn fmd_of_a_set_against_itself_is_zero_even_when_singular() {
+    // rows on a line: a rank-1 covariance in 3 dimensions
+    let rows: Vec<Vec<f64>> = (0..50).map(|i| { let t = i as f64 / 7.0; vec![t, 2.0 * t, -t] }).collect();
+    let g = Gaussian::fit(&rows);
+    assert!(frechet(&g, &g).abs() < 1e-9, "{}", frechet(&g, &g));
+    assert!(fmd(&[rows.clone()], &[rows]).abs() < 1e-9);
+}
+
+#[test]
+fn style_accuracy_counts_agreements() {
+    assert_eq!(style_accuracy(&[(0, 0), (1, 2), (2, 2), (3, 1)]), 0.5);
+}

@@ -34,6 +34,9 @@ pub struct TransferEvalArgs {
     pairs: Option<usize>,
     #[arg(long, default_value_t = 7)]
     seed: u64,
+    /// Style classifier for FMD and SA (default: the shipped one, when present).
+    #[arg(long)]
+    classifier: Option<PathBuf>,
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -170,23 +173,39 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         })
         .collect();
     let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 1.0);
-    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta)?;
+    let classifier_path = args.classifier.clone().or_else(|| Some(PathBuf::from("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
+    let classifier = classifier_path.as_deref().map(|p| gpu_style::train::classifier::load(&gpu, p)).transpose()?;
+    let probe_fn = |m: &[f32], frames: usize| match &classifier {
+        Some((net, norm, _)) => gpu_style::train::classifier::probe(&gpu, net, norm, m, frames),
+        None => unreachable!("the probe is only passed with a classifier"),
+    };
+    let clip_styles: Vec<Option<usize>> = match &classifier {
+        Some((net, _, _)) => styles.iter().map(|s| s.as_ref().and_then(|s| net.config.styles.iter().position(|x| x == s))).collect(),
+        None => Vec::new(),
+    };
+    let probe = classifier.as_ref().map(|(net, _, _)| (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len()));
+    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta, probe)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, started.elapsed().as_secs_f64());
     println!();
-    println!("| factor | weight | XZ (cm) | Angle (rad) | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let show = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x}") };
     for r in &table.rows {
         let paper = PAPER_TABLE5.iter().find(|(f, w, _)| *f == r.factor && *w == r.weight).map(|p| p.2).unwrap_or([f64::NAN; 7]);
         println!(
-            "| {:?} | {} | {:.2} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
-            r.factor, r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad, r.precision, r.recall, r.fv,
+            "| {:?} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.2} | {} |",
+            r.factor, r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad,
+            r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
+            r.precision, r.recall, r.fv,
             paper.iter().map(|&x| show(x)).collect::<Vec<_>>().join(" | ")
         );
     }
     println!();
     println!("Fv of the held-out clips themselves: {:.2} cm/frame (the paper's dataset, STYLE100: {PAPER_DATASET_FV})", table.dataset_fv);
-    println!("FMD and SA need the style classifier (not yet trained); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).");
+    match &classifier {
+        Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"]),
+        None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),
+    }
     if let Some(path) = args.json {
         std::fs::write(&path, serde_json::to_string_pretty(&serde_json::json!({"model": args.model.display().to_string(), "step": meta.step, "table": table}))?)?;
     }

@@ -27,6 +27,26 @@ pub enum TrainModel {
     Manifold(ManifoldArgs),
     /// The style-transfer generator, through the frozen manifold decoder and f_δ.
     Transfer(TransferArgs),
+    /// The style classifier behind FMD and SA.
+    Classifier(ClassifierArgs),
+}
+
+#[derive(Args)]
+pub struct ClassifierArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    #[arg(long, default_value_t = 64)]
+    frames: usize,
+    #[arg(long, default_value_t = 600)]
+    steps: u64,
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f32,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value = "classifier.safetensors")]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -235,6 +255,16 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             } else {
                 train_transfer(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &args)
             }
+        }
+        TrainModel::Classifier(args) => {
+            let (clips, _, source, credit) = args.data.load(args.seed)?;
+            let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
+            let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+            eprintln!("device: {}", gpu_style::backend::TensorOps::device_name(&gpu));
+            let opts = gpu_style::train::classifier::TrainOptions { frames: args.frames, steps: args.steps, batch: args.batch, lr: args.lr, seed: args.seed, out: args.out.clone() };
+            let (tr, te) = gpu_style::train::classifier::train(&gpu, &train, &test, &source, &credit, &opts, |l| eprintln!("{l}"))?;
+            println!("done: window accuracy train {tr:.3}, test {te:.3}; model in {}", args.out.display());
+            Ok(())
         }
         TrainModel::Contact(args) => {
             let set = args.data.contact_set(args.seed)?;

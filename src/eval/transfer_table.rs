@@ -8,11 +8,13 @@
 //! for the rows that keep the content's path); contact precision and recall (supplement §3.2)
 //! of the output's Eq. 2 contacts against the contact reference (the source's Eq. 2 contacts at
 //! factor 1.0; at 0.5, Table 5's rule: f_δ on the output's own hip signal; the content's for
-//! rows that keep its timing); and Fv (see `motion_metrics`). FMD and SA need the style
-//! classifier and are not measured here.
+//! rows that keep its timing); Fv (see `motion_metrics`); and, given a style classifier, FMD
+//! and SA (see `fmd`) against the target style: the style source's for the style rows, the
+//! content's otherwise.
 use serde::Serialize;
 
 use super::contact_pr::{contact_pr, PrCounts};
+use super::fmd::{fmd, style_accuracy};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
 use crate::error::Result;
@@ -39,7 +41,13 @@ pub struct Row {
     pub precision: f64,
     pub recall: f64,
     pub fv: f64,
+    pub fmd: Option<f64>,
+    pub style_accuracy: Option<f64>,
 }
+
+/// What the style classifier says about a clip's motion features ([frames, F], not
+/// normalised): its style probabilities and per-frame feature rows.
+pub type StyleProbe<'a> = &'a dyn Fn(&[f32], usize) -> Result<(Vec<f32>, Vec<Vec<f64>>)>;
 
 #[derive(Clone, Debug, Serialize)]
 pub struct Table {
@@ -60,7 +68,8 @@ fn looped_hip(h: &[f32], n: usize) -> Vec<f32> {
 }
 
 /// `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>) -> Result<Table> {
+/// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>) -> Result<Table> {
     let mut dataset = Skating::default();
     let own_contacts: Vec<Vec<[bool; 2]>> = clips
         .iter()
@@ -70,10 +79,25 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
             foot_contacts(&c.clip.skeleton, &poses)
         })
         .collect();
+    // the classifier's features of the real clips, by style
+    let real: Option<Vec<Vec<Vec<f64>>>> = match &probe {
+        Some((f, styles, n)) => {
+            let mut by_style = vec![Vec::new(); *n];
+            for (c, s) in clips.iter().zip(styles.iter()) {
+                if let Some(s) = s {
+                    by_style[*s].extend(f(&c.features.motion, c.features.frames)?.1);
+                }
+            }
+            Some(by_style)
+        }
+        None => None,
+    };
     let mut rows = Vec::new();
     for factor in [Factor::Style, Factor::Contact, Factor::Trajectory] {
         for weight in [0.5f32, 1.0] {
             let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
+            let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
+            let mut predictions = Vec::new();
             for &(ci, si) in pairs {
                 let (content, source) = (&clips[ci], &clips[si]);
                 let n = content.features.frames;
@@ -109,9 +133,22 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
                 let (e_xz, e_angle) = trajectory_error(&f.hip, &reference);
                 xz += e_xz;
                 angle += e_angle;
+                if let Some((probe_fn, styles, _)) = &probe {
+                    let target = if factor == Factor::Style { styles[si] } else { styles[ci] };
+                    if let Some(target) = target {
+                        let (p, feats) = probe_fn(&f.motion, f.frames)?;
+                        let best = (0..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap_or(0);
+                        predictions.push((best, target));
+                        out_features[target].extend(feats);
+                    }
+                }
             }
             let k = pairs.len().max(1) as f64;
-            rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv() });
+            let (fmd_v, sa) = match &real {
+                Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
+                None => (None, None),
+            };
+            rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
         }
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })

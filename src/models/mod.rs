@@ -1,4 +1,5 @@
 //! The paper's networks, each written once over any backend.
+pub mod classifier;
 pub mod contact_net;
 pub mod generator;
 pub mod manifold;

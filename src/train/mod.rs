@@ -1,6 +1,7 @@
 //! Training: what every model's loop shares (checkpoints, the divergence stop), and one file
 //! per model's loop.
 pub mod checkpoint;
+pub mod classifier;
 pub mod contact;
 pub mod manifold;
 pub mod transfer;
