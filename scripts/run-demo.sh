@@ -1,11 +1,18 @@
 #!/usr/bin/env bash
-# The main job on the embedded default: installs what is missing, builds, runs the shipped
-# contact net on the shipped example clips, then trains and evaluates the contact net on the
-# built-in synthetic gait set, on the best Vulkan adapter.
+# The main job on the embedded default: installs what is missing, builds, and runs style
+# transfer on the shipped example clips with the shipped generator, then draws content, style
+# and output side by side. Everything runs on the best Vulkan adapter, without downloaded data.
+# Extra arguments go to `gpu-style transfer` (for instance --style-weight 0.5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ./scripts/setup.sh
-echo "== the shipped contact net f_δ on the shipped example clips (contact precision-recall)"
-./target/release/gpu-style eval contact --model models/contact_net_bandai.safetensors --data assets/clips --layout cmu --all
-echo "== training f_δ on the built-in synthetic gait set"
-exec ./target/release/gpu-style demo "$@"
+mkdir -p target/demo
+echo "== style transfer: the neutral example walk in the proud example's style"
+./target/release/gpu-style transfer --content assets/clips/synth_neutral.bvh --style assets/clips/synth_proud.bvh -o target/demo/proud.bvh "$@"
+echo "== the same walk with the limping example's contact timing, style unchanged"
+./target/release/gpu-style transfer --content assets/clips/synth_neutral.bvh --style assets/clips/synth_neutral.bvh \
+    --contact assets/clips/synth_limping.bvh -o target/demo/limp_timing.bvh
+echo "== previews (content, style source, output)"
+./target/release/gpu-style preview assets/clips/synth_neutral.bvh assets/clips/synth_proud.bvh target/demo/proud.bvh -o target/demo/proud.gif
+./target/release/gpu-style plot contacts assets/clips/synth_neutral.bvh assets/clips/synth_limping.bvh target/demo/limp_timing.bvh -o target/demo/limp_timing_contacts.png
+echo "outputs in target/demo/"

@@ -23,9 +23,15 @@ fn path(name: &str) -> std::path::PathBuf {
 }
 
 fn check_or_bless(name: &str, description: &str, shape: &[usize], values: &[f32], others: &[(&str, Vec<f32>)]) {
+    check_or_bless_within(name, description, shape, values, others, (1e-4, 1e-5))
+}
+
+/// As `check_or_bless`, blessing with the given (rtol, atol): deep nets on features in cm need
+/// more room than a small conv net.
+fn check_or_bless_within(name: &str, description: &str, shape: &[usize], values: &[f32], others: &[(&str, Vec<f32>)], tol: (f32, f32)) {
     let p = path(name);
     if std::env::var_os("GOLDEN_BLESS").is_some() {
-        let g = Golden { description: description.into(), rtol: 1e-4, atol: 1e-5, shape: shape.to_vec(), values: values.to_vec() };
+        let g = Golden { description: description.into(), rtol: tol.0, atol: tol.1, shape: shape.to_vec(), values: values.to_vec() };
         std::fs::write(&p, serde_json::to_string_pretty(&g).unwrap()).unwrap();
         eprintln!("blessed {}", p.display());
     }
@@ -78,5 +84,29 @@ fn shipped_contact_net_on_a_shipped_clip_matches_golden() {
         &[2, processed.frames],
         &g,
         &[("CPU reference", c)],
+    );
+}
+
+fn decode_shipped_clip<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::transfer::PreparedClip;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (model, norms, _) = gpu_style::train::manifold::load_model(be, &root.join("models/manifold_synth.safetensors")).unwrap();
+    let clip = PreparedClip::new("synth_neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
+    let f = gpu_style::reconstruct::reconstruct(be, &model, &norms, &clip.features).unwrap();
+    (vec![f.frames, f.joints * 12], f.motion)
+}
+
+#[test]
+fn shipped_manifold_decode_of_a_shipped_clip_matches_golden() {
+    let (shape, g) = decode_shipped_clip(gpu());
+    let (_, c) = decode_shipped_clip(&cpu());
+    check_or_bless_within(
+        "manifold_synth_reconstruct_synth_neutral.json",
+        "models/manifold_synth.safetensors: gpu-style reconstruct of assets/clips/synth_neutral.bvh (encode μ, decode, windows blended); motion features [frames, 12·J] (cm, cm/frame, 6D)",
+        &shape,
+        &g,
+        &[("CPU reference", c)],
+        (1e-3, 1e-3),
     );
 }

@@ -440,8 +440,16 @@ pub fn load<B: Backend>(be: &B, path: &Path, template: &Clip, manifold: Option<&
             template.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
         )));
     }
-    let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(&tc.manifold));
-    let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(&tc.contact_net));
+    // the frozen networks as recorded, or, when moved, beside the generator under the same name
+    let resolve = |recorded: &str| {
+        let p = PathBuf::from(recorded);
+        match (p.exists(), p.file_name(), path.parent()) {
+            (false, Some(name), Some(dir)) if dir.join(name).exists() => dir.join(name),
+            _ => p,
+        }
+    };
+    let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.manifold));
+    let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.contact_net));
     let models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
     checkpoint::load(be, &models.generator, None, path)?;
     Ok((models, tc, meta))
