@@ -40,3 +40,16 @@ fn every_joint_is_inside_the_panel_at_any_scale() {
         }
     }
 }
+
+#[test]
+fn loss_curve_draws_each_series_and_skips_bad_values() {
+    use gpu_style::render::curve::{render, COLOURS};
+    let points: Vec<(u64, Vec<f32>)> = (0..50).map(|i| (i * 10, vec![1.0 / (1.0 + i as f32), if i == 20 { f32::NAN } else { 0.01 }])).collect();
+    let img = render(&points, 320, 200);
+    for (k, c) in COLOURS.iter().take(2).enumerate() {
+        let n = img.pixels().filter(|p| *p == c).count();
+        assert!(n > 100, "series {k} has {n} pixels");
+    }
+    let p = gpu_style::render::curve::path_beside(std::path::Path::new("out/transfer.safetensors"));
+    assert_eq!(p, std::path::Path::new("out/transfer.loss.png"));
+}

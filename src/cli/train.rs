@@ -288,6 +288,8 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
     let plain = bar.is_hidden();
     let say = |line: String| if plain { eprintln!("{line}") } else { bar.println(line) };
     let mut last_plain = std::time::Instant::now();
+    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
+    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
     let report = contact::train(be, set, opts, |p| match p {
         Progress::Start { steps_per_epoch, windows, first_step } => {
             bar.set_length((steps_per_epoch * opts.epochs) as u64);
@@ -295,6 +297,7 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
             say(format!("{windows} windows (with mirrored copies), {steps_per_epoch} steps per epoch"));
         }
         Progress::Step { step, epoch, loss, frames_per_s } => {
+            curve.push((step, vec![loss]));
             bar.set_position(step);
             bar.set_message(format!("epoch {} loss {loss:.4} {frames_per_s:.0} frames/s", epoch + 1));
             if plain && last_plain.elapsed().as_secs() >= 10 {
@@ -304,7 +307,8 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
         }
         Progress::Epoch { epoch, step, eval } => {
             let [p, r, sp, sr] = eval.table_row();
-            say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {}", opts.out.display()));
+            let _ = gpu_style::render::curve::write_png(&curve, &curve_path);
+            say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {} and its loss curve {}", opts.out.display(), curve_path.display()));
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
@@ -317,12 +321,18 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
 fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &manifold::TrainOptions) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let started = std::time::Instant::now();
+    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
+    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
         manifold::Progress::Step { step, reconstruction, kl } => {
+            curve.push((step, vec![reconstruction, kl]));
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
         }
-        manifold::Progress::Epoch { epoch, step } => eprintln!("epoch {epoch} (step {step}); saved {}", opts.out.display()),
+        manifold::Progress::Epoch { epoch, step } => {
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue)", curve_path.display())).unwrap_or_default();
+            eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
+        }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     let e = manifold::evaluate(be, &model, &norms, set)?;
@@ -365,15 +375,24 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         log_every: 10,
         save_every: args.save_every,
     };
+    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
+    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
+    let mut names: Vec<&'static str> = Vec::new();
     let steps = transfer::train(be, set, &models, &tc, &opts, |p| match p {
         transfer::Progress::Start { windows, params } => eprintln!("{windows} windows, generator of {params} parameters"),
         transfer::Progress::Step { step, losses, seconds_per_step } => {
             let shown: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.4}")).collect();
             eprintln!("step {step}: {}, {seconds_per_step:.2} s/step", shown.join(", "));
+            names = losses.iter().map(|(n, _)| *n).collect();
+            curve.push((step, losses.iter().map(|(_, v)| *v).collect()));
         }
-        transfer::Progress::Saved { step } => eprintln!("step {step}: saved {}", opts.out.display()),
+        transfer::Progress::Saved { step } => {
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {}", curve_path.display())).unwrap_or_default();
+            eprintln!("step {step}: saved {}{drawn}", opts.out.display())
+        }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
-    println!("done: {steps} steps; generator in {}", opts.out.display());
+    let legend: Vec<String> = names.iter().zip(gpu_style::render::curve::COLOUR_NAMES).map(|(n, c)| format!("{n} {c}")).collect();
+    println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), legend.join(", "));
     Ok(())
 }
