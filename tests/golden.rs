@@ -110,3 +110,30 @@ fn shipped_manifold_decode_of_a_shipped_clip_matches_golden() {
         (1e-3, 1e-3),
     );
 }
+
+fn transfer_shipped_clips<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::transfer::{stylise_features, PreparedClip, Sources, Weights};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |n: &str| PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap());
+    let (content, style) = (read("synth_neutral.bvh"), read("synth_proud.bvh"));
+    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_synth.safetensors"), &content.clip, None, None).unwrap();
+    let f = stylise_features(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).unwrap();
+    let mut v = f.motion;
+    v.extend(f.hip);
+    (vec![v.len()], v)
+}
+
+#[test]
+fn shipped_transfer_of_the_example_clips_matches_golden() {
+    let (shape, g) = transfer_shipped_clips(gpu());
+    let (_, c) = transfer_shipped_clips(&cpu());
+    check_or_bless_within(
+        "transfer_synth_neutral_in_proud_style.json",
+        "models/transfer_synth.safetensors: assets/clips/synth_neutral.bvh in the style of synth_proud.bvh, all weights 1; motion features [frames, 12·J] then the hip signal [frames, 3], flattened",
+        &shape,
+        &g,
+        &[("CPU reference", c)],
+        (1e-3, 1e-3),
+    );
+}

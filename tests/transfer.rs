@@ -170,3 +170,55 @@ fn content_features_come_back_on_the_content_skeleton_in_its_units() {
     let agree = own.iter().zip(&round).filter(|(a, b)| a == b).count() as f64 / own.len() as f64;
     assert!(agree > 0.97, "contacts agree on {agree:.3} of frames");
 }
+
+// ---- with the shipped synthetic-data generator: each factor follows its source ----
+
+fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedClip) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let content = PreparedClip::new("neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
+    let (m, _, _) = gpu_style::train::transfer::load(gpu(), &root.join("models/transfer_synth.safetensors"), &content.clip, None, None).unwrap();
+    (m, content)
+}
+
+fn f1(p: gpu_style::eval::contact_pr::PrCounts) -> f64 {
+    let (a, b) = (p.precision(), p.recall());
+    if a + b == 0.0 { 0.0 } else { 2.0 * a * b / (a + b) }
+}
+
+#[test]
+fn output_contact_timing_follows_the_contact_source() {
+    use gpu_style::eval::contact_pr::contact_pr;
+    use gpu_style::train::contact::predict;
+    let (m, content) = shipped();
+    let limp = synth_clip(SynthStyle::Limping, 90, 21);
+    let src = Sources { content: &content, style: &content, contact: Some(&limp), trajectory: None };
+    let out = stylise_features(gpu(), &m, &src, Weights { style: 0.0, contact: 1.0, trajectory: 0.0 }).unwrap();
+    // the output's contact timing as the frozen f_δ reads it from the output hip signal, the
+    // signal the generator controls (Eq. 3), against each clip's own f_δ contacts
+    let fd = |hip: &[f32]| predict(gpu(), &m.contact_net, &m.contact_norm, hip, 1.0).unwrap();
+    let timing = fd(&out.hip);
+    let n = timing.len();
+    let looped: Vec<f32> = (0..n).flat_map(|i| limp.features.hip[(i % limp.features.frames) * 3..(i % limp.features.frames) * 3 + 3].to_vec()).collect();
+    let vs_source = f1(contact_pr(&timing, &fd(&looped)));
+    let vs_content = f1(contact_pr(&timing, &fd(&content.features.hip)));
+    eprintln!("contact-timing F1: against the contact source {vs_source:.3}, against the content {vs_content:.3}");
+    assert!(vs_source > vs_content, "the output's contact timing follows the content ({vs_content:.3}) more than the contact source ({vs_source:.3})");
+}
+
+#[test]
+fn output_trajectory_follows_the_trajectory_source() {
+    use gpu_style::eval::motion_metrics::trajectory_error;
+    let (m, content) = shipped();
+    let mut p = GaitParams::for_style(SynthStyle::Neutral);
+    p.turn_rate = 20f64.to_radians();
+    let c = synth::generate(SynthStyle::Neutral, p, 90, 22).unwrap();
+    let turning = PreparedClip::new("turning", Clip::from_bvh(&c.bvh, None, "synth").unwrap());
+    let src = Sources { content: &content, style: &content, contact: None, trajectory: Some(&turning) };
+    let out = stylise_features(gpu(), &m, &src, Weights { style: 0.0, contact: 0.0, trajectory: 1.0 }).unwrap();
+    let n = out.frames;
+    let looped: Vec<f32> = (0..n).flat_map(|i| turning.features.hip[(i % turning.features.frames) * 3..(i % turning.features.frames) * 3 + 3].to_vec()).collect();
+    let (xz_s, ang_s) = trajectory_error(&out.hip, &looped);
+    let (xz_c, ang_c) = trajectory_error(&out.hip, &content.features.hip);
+    eprintln!("trajectory error: against the source {xz_s:.1} cm {ang_s:.3} rad, against the content {xz_c:.1} cm {ang_c:.3} rad");
+    assert!(ang_s < ang_c, "the output turns like the content ({ang_c:.3} rad) more than like the trajectory source ({ang_s:.3} rad)");
+}
