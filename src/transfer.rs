@@ -15,6 +15,8 @@ use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
+use crate::motion::contact::debounce;
+use crate::motion::foot_lock::lock_feet;
 use crate::motion::windows::{blend_windows, cover};
 use crate::train::transfer::TransferModels;
 
@@ -151,9 +153,17 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
 }
 
 /// Features back to a clip on the content's skeleton, in the content file's units, floor and
-/// channel layout (at 30 fps).
+/// channel layout (at 30 fps). With `lock`, each foot is pinned during those contacts first
+/// (see `motion::foot_lock`).
 pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruction) -> Clip {
+    to_content_clip_locked(content, f, method, None)
+}
+
+pub fn to_content_clip_locked(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
     let mut clip = features::decode(f, &content.clip, method);
+    if let Some(contacts) = lock {
+        lock_feet(&mut clip, contacts);
+    }
     let root = clip.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
     for fr in &mut clip.translations {
         fr[root].y += content.floor;
@@ -162,11 +172,20 @@ pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruct
     clip
 }
 
-/// Stylise and return the clip (see the module's docs).
-pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction) -> Result<Clip> {
+/// The output's contact timing as the frozen f_δ reads it from the output hip signal (the
+/// signal Eq. 3 trains), with phases under 3 frames cleared: what foot locking pins.
+pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) -> Result<Vec<[bool; 2]>> {
+    let c = crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 1.0)?;
+    Ok(debounce(&c, 3))
+}
+
+/// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
+/// output's contacts.
+pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: bool) -> Result<Clip> {
     let f = stylise_features(be, m, src, w)?;
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
-    Ok(to_content_clip(src.content, &f, method))
+    let contacts = if foot_lock { Some(output_contacts(be, m, &f)?) } else { None };
+    Ok(to_content_clip_locked(src.content, &f, method, contacts.as_deref()))
 }

@@ -222,3 +222,29 @@ fn output_trajectory_follows_the_trajectory_source() {
     eprintln!("trajectory error: against the source {xz_s:.1} cm {ang_s:.3} rad, against the content {xz_c:.1} cm {ang_c:.3} rad");
     assert!(ang_s < ang_c, "the output turns like the content ({ang_c:.3} rad) more than like the trajectory source ({ang_s:.3} rad)");
 }
+
+#[test]
+fn foot_lock_pins_the_ankle_through_a_contact_phase() {
+    use gpu_style::motion::clip::fk;
+    use gpu_style::motion::foot_lock::lock_feet;
+    use gpu_style::motion::skeleton::Role;
+    let c = synth_clip(SynthStyle::Bouncy, 60, 3);
+    let mut clip = c.clip.clone();
+    let ankle = clip.skeleton.role(Role::LeftAnkle);
+    let before: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
+    // a made-up phase of 4 frames where the free left ankle swings, moving at least 5 cm
+    let t0 = (0..50).find(|&t| (before[t + 3] - before[t]).length() > 5.0).expect("a swing phase");
+    let phase = t0..t0 + 4;
+    let contacts: Vec<[bool; 2]> = (0..60).map(|t| [phase.contains(&t), false]).collect();
+    lock_feet(&mut clip, &contacts);
+    let after: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
+    let moved_after = phase.clone().map(|t| (after[t] - after[t0]).length()).fold(0f64, f64::max);
+    assert!(moved_after < 0.5, "locked ankle drifted {moved_after} cm");
+    assert!((after[t0] - before[t0]).length() < 1e-6, "the lock is where the phase begins");
+    // frames outside the phase and its blend are untouched; the right leg is never touched
+    let right = clip.skeleton.role(Role::RightAnkle);
+    for t in (0..t0).chain(t0 + 4 + 3..60) {
+        assert!((after[t] - before[t]).length() < 1e-9, "frame {t} changed");
+    }
+    assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
+}

@@ -37,6 +37,10 @@ pub struct TransferEvalArgs {
     /// Style classifier for FMD and SA (default: the shipped one, when present).
     #[arg(long)]
     classifier: Option<PathBuf>,
+    /// Measure foot-locked outputs (as `gpu-style transfer` writes them by default); without
+    /// it, the network's own output as the paper measures it.
+    #[arg(long)]
+    foot_lock: bool,
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -184,8 +188,8 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         None => Vec::new(),
     };
     let probe = classifier.as_ref().map(|(net, _, _)| (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len()));
-    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta, probe)?;
-    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, started.elapsed().as_secs_f64());
+    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
+    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");

@@ -57,6 +57,10 @@ pub struct TransferArgs {
     /// How features become joint rotations: rotation, position or velocity.
     #[arg(long, default_value = "rotation")]
     reconstruction: String,
+    /// Leave the feet as the network made them (no foot locking during the contacts f_δ reads
+    /// from the output's hip signal).
+    #[arg(long)]
+    no_foot_lock: bool,
     #[arg(long)]
     cpu: bool,
 }
@@ -103,7 +107,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
     let src = Sources { content: &content, style: &style, contact: contact.as_ref(), trajectory: trajectory.as_ref() };
-    let clip = transfer::transfer(be, &models, &src, weights, method)?;
+    let clip = transfer::transfer(be, &models, &src, weights, method, !args.no_foot_lock)?;
     clip.to_bvh().write(&args.out)?;
     println!(
         "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}; model {} (step {}); {:.2} s on {}",

@@ -21,7 +21,7 @@ use crate::error::Result;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
 use crate::train::transfer::TransferModels;
-use crate::transfer::{stylise_features, to_content_clip, PreparedClip, Sources, Weights};
+use crate::transfer::{stylise_features, to_content_clip_locked, PreparedClip, Sources, Weights};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Factor {
@@ -69,7 +69,10 @@ fn looped_hip(h: &[f32], n: usize) -> Vec<f32> {
 
 /// `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>) -> Result<Table> {
+/// With `foot_lock`, outputs are foot-locked during f_δ's contacts of their hip signal (the
+/// transfer command's default) before they are measured.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: bool) -> Result<Table> {
     let mut dataset = Skating::default();
     let own_contacts: Vec<Vec<[bool; 2]>> = clips
         .iter()
@@ -108,7 +111,8 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
                 };
                 let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
                 let f = stylise_features(be, m, &src, w)?;
-                let out = to_content_clip(content, &f, Reconstruction::Rotation);
+                let lock = if foot_lock { Some(crate::motion::contact::debounce(&contact_of_hip(&f.hip)?, 3)) } else { None };
+                let out = to_content_clip_locked(content, &f, Reconstruction::Rotation, lock.as_deref());
                 // the metrics read the output in cm on the floor, as the features were made
                 let mut cm = out.clone();
                 cm.scale(content.units_to_cm);

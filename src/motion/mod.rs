@@ -6,6 +6,7 @@ pub mod clip;
 pub mod contact;
 pub mod dataset;
 pub mod features;
+pub mod foot_lock;
 pub mod mirror;
 pub mod skeleton;
 pub mod synth;
