@@ -17,7 +17,7 @@ use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::contact::debounce;
 use crate::motion::foot_lock::lock_feet;
-use crate::motion::windows::{blend_windows, cover};
+use crate::motion::windows::{blend_windows, cover, looped_rows};
 use crate::train::transfer::TransferModels;
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
@@ -100,23 +100,17 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     // a window of a clip's motion (normalised, hips zeroed) or hip signal (normalised), read
     // beside the content's frames and looped when the source is shorter
     let motion_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
-        let mut out = Vec::with_capacity(t * f);
-        for k in 0..t {
-            let fr = (s + k) % c.features.frames;
-            let mut row = c.features.motion[fr * f..(fr + 1) * f].to_vec();
-            mnorm.normalise(&mut row);
+        let mut out = looped_rows(&c.features.motion, f, s, t);
+        for row in out.chunks_mut(f) {
+            mnorm.normalise(row);
             row[hips * FEATURES_PER_JOINT..(hips + 1) * FEATURES_PER_JOINT].fill(0.0);
-            out.extend(row);
         }
         out
     };
     let hip_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
-        let mut out = Vec::with_capacity(t * 3);
-        for k in 0..t {
-            let fr = (s + k) % c.features.frames;
-            let mut row = c.features.hip[fr * 3..fr * 3 + 3].to_vec();
-            hnorm.normalise(&mut row);
-            out.extend(row);
+        let mut out = looped_rows(&c.features.hip, 3, s, t);
+        for row in out.chunks_mut(3) {
+            hnorm.normalise(row);
         }
         out
     };
@@ -160,15 +154,22 @@ pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruct
 }
 
 pub fn to_content_clip_locked(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
-    let mut clip = features::decode(f, &content.clip, method);
-    if let Some(contacts) = lock {
-        lock_feet(&mut clip, contacts);
-    }
+    let mut clip = decode_cm(content, f, method, lock);
     let root = clip.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
     for fr in &mut clip.translations {
         fr[root].y += content.floor;
     }
     clip.scale(1.0 / content.units_to_cm);
+    clip
+}
+
+/// Features back to joint rotations on the content's skeleton as the pipeline measures them:
+/// cm, 30 fps, floor at 0; with `lock`, feet pinned during those contacts.
+pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
+    let mut clip = features::decode(f, &content.clip, method);
+    if let Some(contacts) = lock {
+        lock_feet(&mut clip, contacts);
+    }
     clip
 }
 

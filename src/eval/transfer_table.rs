@@ -20,8 +20,9 @@ use crate::backend::Backend;
 use crate::error::Result;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
+use crate::motion::windows::looped_rows;
 use crate::train::transfer::TransferModels;
-use crate::transfer::{stylise_features, to_content_clip_locked, PreparedClip, Sources, Weights};
+use crate::transfer::{decode_cm, stylise_features, PreparedClip, Sources, Weights};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Factor {
@@ -62,10 +63,6 @@ fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
     (0..n).map(|i| v[i % v.len()].clone()).collect()
 }
 
-fn looped_hip(h: &[f32], n: usize) -> Vec<f32> {
-    let frames = h.len() / 3;
-    (0..n).flat_map(|i| h[(i % frames) * 3..(i % frames) * 3 + 3].to_vec()).collect()
-}
 
 /// `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
@@ -112,14 +109,8 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
                 let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
                 let f = stylise_features(be, m, &src, w)?;
                 let lock = if foot_lock { Some(crate::motion::contact::debounce(&contact_of_hip(&f.hip)?, 3)) } else { None };
-                let out = to_content_clip_locked(content, &f, Reconstruction::Rotation, lock.as_deref());
-                // the metrics read the output in cm on the floor, as the features were made
-                let mut cm = out.clone();
-                cm.scale(content.units_to_cm);
-                let root = cm.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
-                for fr in &mut cm.translations {
-                    fr[root].y -= content.floor;
-                }
+                // measured as the features were made: cm, floor at 0
+                let cm = decode_cm(content, &f, Reconstruction::Rotation, lock.as_deref());
                 let poses = cm.poses();
                 fv.add(foot_skating(&cm.skeleton, &poses));
                 let predicted = foot_contacts(&cm.skeleton, &poses);
@@ -129,7 +120,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
                     _ => own_contacts[ci].clone(),
                 };
                 pr.add(contact_pr(&predicted, &truth));
-                let source_hip = looped_hip(&source.features.hip, n);
+                let source_hip = looped_rows(&source.features.hip, 3, 0, n);
                 let reference: Vec<f32> = match factor {
                     Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
                     _ => content.features.hip.clone(),

@@ -322,17 +322,11 @@ impl<B: Backend> Generator<B> {
         let lerp = |own: &B::Tensor, other: &B::Tensor, w: f32| -> Result<B::Tensor> { be.add_scaled(&be.scale(own, 1.0 - w)?, other, w) };
 
         // style: encoder → time average → MLP → (γ, β)
-        let (s_code, style_cache) = self.style_encoder.forward(be, style, c.joints)?;
-        let style_code = be.reshape(&be.pool_time(&s_code, t / 2, 2.0 / t as f32)?, &[b, code])?;
-        let (h, l0) = self.style_mlp.0.forward(be, &style_code)?;
-        let (h, a0) = LEAKY.forward(be, &h)?;
-        let (mut gamma_beta, l1) = self.style_mlp.1.forward(be, &h)?;
+        let (style_code, style_cache) = self.style_code(be, style)?;
+        let (mut gamma_beta, style_mlp) = self.style_parameters(be, &style_code)?;
         if let Some(bl) = blend {
-            let (other, _) = self.style_encoder.forward(be, bl.style.0, c.joints)?;
-            let other = be.reshape(&be.pool_time(&other, t / 2, 2.0 / t as f32)?, &[b, code])?;
-            let (h, _) = self.style_mlp.0.forward(be, &other)?;
-            let (gb, _) = self.style_mlp.1.forward(be, &be.activation(Activation::LeakyRelu(0.2), &h)?)?;
-            gamma_beta = lerp(&gamma_beta, &gb, bl.style.1)?;
+            let (other, _) = self.style_parameters(be, &self.style_code(be, bl.style.0)?.0)?;
+            gamma_beta = lerp(&gamma_beta, &other, bl.style.1)?;
         }
         let gamma = be.slice_last(&gamma_beta, 0, code)?;
         let beta = be.slice_last(&gamma_beta, code, code)?;
@@ -395,7 +389,7 @@ impl<B: Backend> Generator<B> {
         };
         let cache = GeneratorCache {
             style: style_cache,
-            style_mlp: (l0, a0, l1),
+            style_mlp,
             contact: contact_cache,
             adain: (contact_code, mean, rstd, xhat, gamma),
             trajectory: trajectory_caches,
@@ -415,6 +409,15 @@ impl<B: Backend> Generator<B> {
         let (b, t) = (motion.shape()[0], self.config.frames);
         let (code, cache) = self.style_encoder.forward(be, motion, self.config.joints)?;
         Ok((be.reshape(&be.pool_time(&code, t / 2, 2.0 / t as f32)?, &[b, self.config.code_width()])?, cache))
+    }
+
+    /// The style MLP: style code [B, P·C] → (γ, β) concatenated, [B, 2·P·C].
+    #[allow(clippy::type_complexity)]
+    fn style_parameters(&self, be: &B, style_code: &B::Tensor) -> Result<(B::Tensor, (LinearCache<B>, ActivationCache<B>, LinearCache<B>))> {
+        let (h, l0) = self.style_mlp.0.forward(be, style_code)?;
+        let (h, a0) = LEAKY.forward(be, &h)?;
+        let (gamma_beta, l1) = self.style_mlp.1.forward(be, &h)?;
+        Ok((gamma_beta, (l0, a0, l1)))
     }
 
     /// Backward of `style_code`: adds the style encoder's gradients, returns dL/dmotion.

@@ -20,6 +20,13 @@ pub fn cover(frames: usize, len: usize) -> Vec<usize> {
     starts
 }
 
+/// Rows `start .. start + n` of `data` ([frames, width]), wrapping past the end: how a source
+/// shorter than the clip it is read beside is looped.
+pub fn looped_rows(data: &[f32], width: usize, start: usize, n: usize) -> Vec<f32> {
+    let frames = data.len() / width;
+    (start..start + n).flat_map(|i| data[(i % frames) * width..(i % frames + 1) * width].iter().copied()).collect()
+}
+
 /// Blends per-window outputs `values` ([windows, len, width], window i starting at
 /// `starts[i]`) into one sequence [frames, width], each frame a weighted mean of the windows
 /// that hold it, with triangular weights (highest mid-window) so seams do not show.

@@ -22,15 +22,47 @@ pub struct PreviewClip {
     pub clip: Clip,
     pub poses: Vec<Pose>,
     pub contacts: Vec<[bool; 2]>,
+    /// what every frame shares, worked out once: the camera framing, each bone's colour
+    /// (by its joint's side), and the floor grid's extent in 50 cm cells
+    framing: Framing,
+    bone_colours: Vec<image::Rgb<u8>>,
+    floor_cells: (f64, f64, f64, f64),
 }
+
+/// Floor grid spacing, cm.
+const FLOOR_CELL: f64 = 50.0;
 
 impl PreviewClip {
     /// From a prepared clip (cm, 30 fps, floor at 0; see `features::prepare`).
     pub fn new(title: &str, clip: Clip) -> Self {
         let poses = clip.poses();
-        let contacts = foot_contacts(&clip.skeleton, &poses);
-        PreviewClip { title: title.to_string(), clip, poses, contacts }
+        let s = &clip.skeleton;
+        let contacts = foot_contacts(s, &poses);
+        let framing = Framing::fit(&poses);
+        let bone_colours = s
+            .body_parts()
+            .into_iter()
+            .map(|part| match part {
+                0 | 3 => soften(LEFT),
+                1 | 4 => soften(RIGHT),
+                _ => INK,
+            })
+            .collect();
+        // under the clip's travelled area, one cell beyond
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for p in &poses {
+            lo = lo.min(p.positions[s.role(Role::Hips)]);
+            hi = hi.max(p.positions[s.role(Role::Hips)]);
+        }
+        let step = FLOOR_CELL;
+        let floor_cells = ((lo.x / step).floor() - 1.0, (hi.x / step).ceil() + 1.0, (lo.z / step).floor() - 1.0, (hi.z / step).ceil() + 1.0);
+        PreviewClip { title: title.to_string(), clip, poses, contacts, framing, bone_colours, floor_cells }
     }
+}
+
+/// A side's colour, lighter, for bones (the contact dots keep the full colour).
+fn soften(c: image::Rgb<u8>) -> image::Rgb<u8> {
+    image::Rgb(c.0.map(|v| (v as u16 / 2 + 60) as u8))
 }
 
 /// The camera: yaw 35°, pitch 20°, orthographic.
@@ -75,18 +107,13 @@ impl Framing {
 }
 
 /// Draws into its own panel-sized image, so nothing spills into a neighbour.
-fn draw_panel(img: &mut RgbImage, c: &PreviewClip, framing: &Framing, frame: usize) {
+fn draw_panel(img: &mut RgbImage, c: &PreviewClip, frame: usize) {
     let f = frame.min(c.poses.len() - 1);
     let pose = &c.poses[f];
     let s = &c.clip.skeleton;
-    // floor grid under the clip's travelled area, every 50 cm
-    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for p in &c.poses {
-        lo = lo.min(p.positions[s.role(Role::Hips)]);
-        hi = hi.max(p.positions[s.role(Role::Hips)]);
-    }
-    let step = 50.0;
-    let (x_lo, x_hi, z_lo, z_hi) = ((lo.x / step).floor() - 1.0, (hi.x / step).ceil() + 1.0, (lo.z / step).floor() - 1.0, (hi.z / step).ceil() + 1.0);
+    let framing = &c.framing;
+    let step = FLOOR_CELL;
+    let (x_lo, x_hi, z_lo, z_hi) = c.floor_cells;
     for i in x_lo as i64..=x_hi as i64 {
         let (a, b) = (DVec3::new(i as f64 * step, 0.0, z_lo * step), DVec3::new(i as f64 * step, 0.0, z_hi * step));
         line(img, framing.px(a), framing.px(b), 1.0, FLOOR);
@@ -98,9 +125,7 @@ fn draw_panel(img: &mut RgbImage, c: &PreviewClip, framing: &Framing, frame: usi
     let width = (framing.scale * 3.0).clamp(1.5, 4.0);
     for (j, parent) in s.parents.iter().enumerate() {
         if let Some(p) = parent {
-            let side = if s.body_parts()[j] == 0 || s.body_parts()[j] == 3 { LEFT } else if s.body_parts()[j] == 1 || s.body_parts()[j] == 4 { RIGHT } else { INK };
-            let colour = if side == INK { INK } else { image::Rgb([(side.0[0] as u16 / 2 + 60) as u8, (side.0[1] as u16 / 2 + 60) as u8, (side.0[2] as u16 / 2 + 60) as u8]) };
-            line(img, framing.px(pose.positions[*p]), framing.px(pose.positions[j]), width, colour);
+            line(img, framing.px(pose.positions[*p]), framing.px(pose.positions[j]), width, c.bone_colours[j]);
         }
     }
     for (k, (role, colour)) in [(Role::LeftToe, LEFT), (Role::RightToe, RIGHT)].into_iter().enumerate() {
@@ -117,11 +142,10 @@ fn draw_panel(img: &mut RgbImage, c: &PreviewClip, framing: &Framing, frame: usi
 
 /// One frame of all panels side by side.
 pub fn render_frame(clips: &[PreviewClip], frame: usize) -> RgbImage {
-    let framings: Vec<Framing> = clips.iter().map(|c| Framing::fit(&c.poses)).collect();
     let mut img = RgbImage::from_pixel(PANEL * clips.len() as u32, PANEL, WHITE);
-    for (i, (c, fr)) in clips.iter().zip(&framings).enumerate() {
+    for (i, c) in clips.iter().enumerate() {
         let mut panel = RgbImage::from_pixel(PANEL, PANEL, WHITE);
-        draw_panel(&mut panel, c, fr, frame);
+        draw_panel(&mut panel, c, frame);
         image::imageops::replace(&mut img, &panel, (i as u32 * PANEL) as i64, 0);
     }
     img
@@ -162,6 +186,5 @@ pub fn write_sheet(clips: &[PreviewClip], path: &Path, rows: usize) -> Result<()
 
 /// Where each joint of `frame` lands in its panel, in pixels (for the framing test).
 pub fn joint_pixels(c: &PreviewClip, frame: usize) -> Vec<(f64, f64)> {
-    let framing = Framing::fit(&c.poses);
-    c.poses[frame].positions.iter().map(|&p| framing.px(p)).collect()
+    c.poses[frame].positions.iter().map(|&p| c.framing.px(p)).collect()
 }
