@@ -128,11 +128,15 @@ pub fn contact_inference_ms<B: Backend>(be: &B, frames: usize, budget: f64) -> R
     Ok(s * 1e3)
 }
 
-/// Milliseconds per manifold training step (small preset on the 20-joint synthetic skeleton,
-/// batch × 64 frames: encode, reparameterise, decode, SmoothL1 + KL, backward, AdamW).
+/// Milliseconds per manifold training step (small preset on the synthetic skeleton, batch × 64
+/// frames: encode, reparameterise, decode, SmoothL1 + KL + joint positions through FK, backward,
+/// AdamW).
 pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> Result<f64> {
-    use crate::models::manifold::{Manifold, ManifoldConfig};
-    let cfg = ManifoldConfig::small(20 * 12, 64);
+    use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
+    let template = crate::train::manifold::synthetic_template()?;
+    let cfg = ManifoldConfig::small(template.skeleton.len() * 12, 64);
+    let unit = crate::motion::windows::NormStats { mean: vec![0.0; cfg.features], std: vec![1.0; cfg.features] };
+    let position = PositionTerm::new(be, &template.skeleton, &unit, cfg.position_weight)?;
     let m = Manifold::new(be, cfg.clone(), 1)?;
     let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
     let motion = random_tensor(be, &[batch, 64, cfg.features], 12)?;
@@ -140,7 +144,7 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     let mut seed = 0;
     let s = seconds_per_call(be, budget, 50, || {
         seed += 1;
-        m.train_step(be, &mut opt, &motion, &hip, seed).map(|_| ())
+        m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position)).map(|_| ())
     })?;
     Ok(s * 1e3)
 }

@@ -1,15 +1,17 @@
-//! The CVAE manifold: a whole forward and backward GPU against CPU (both losses and every
-//! parameter's gradient), and a short run that must fit a fixed batch.
+//! The CVAE manifold: a whole forward and backward GPU against CPU (every loss, the joint-position
+//! term through FK included, and every parameter's gradient), and a short run that must fit a fixed batch.
 mod common;
 use common::{assert_close, cpu, gpu, random};
 use gpu_style::backend::prelude::*;
-use gpu_style::models::manifold::{Manifold, ManifoldConfig};
+use gpu_style::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
+use gpu_style::motion::windows::NormStats;
+use gpu_style::nn::kinematics::ForwardKinematics;
 use gpu_style::nn::ParamSet;
 use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::optim::AdamW;
 
 fn tiny() -> ManifoldConfig {
-    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8 }
+    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8, position_weight: 0.5 }
 }
 
 fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::Tensor) {
@@ -18,23 +20,33 @@ fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::T
     (motion, hip)
 }
 
-fn step<B: Backend>(be: &B, frame_level: bool) -> (f32, f32, Vec<(String, Vec<f32>)>) {
+/// The joint-position term for tiny()'s two joints: a root and a child 3 cm off it, features
+/// normalised by std 2 and mean 0.1.
+fn position_term<B: Backend>(be: &B, cfg: &ManifoldConfig) -> PositionTerm<B> {
+    let norm = NormStats { mean: vec![0.1; cfg.features], std: vec![2.0; cfg.features] };
+    let fk = ForwardKinematics::from_rig(be, &[-1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 3.0, -0.5], Some(&norm)).unwrap();
+    PositionTerm::with_kinematics(fk, &norm, cfg.position_weight).unwrap()
+}
+
+/// (reconstruction, KL, joint position) losses and every gradient.
+fn step<B: Backend>(be: &B, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
     let cfg = ManifoldConfig { frame_level, frame_latent: 3, ..tiny() };
     let m = Manifold::new(be, cfg.clone(), 3).unwrap();
     let (motion, hip) = batch(be, &cfg, 2);
-    let (rec, kl) = m.forward_backward(be, &motion, &hip, 17).unwrap();
+    let l = m.forward_backward(be, &motion, &hip, 17, Some(&position_term(be, &cfg))).unwrap();
     let grads = m.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
-    (be.to_vec(&rec).unwrap()[0], be.to_vec(&kl).unwrap()[0], grads)
+    let losses = [&l.reconstruction, &l.kl, l.position.as_ref().unwrap()].iter().map(|t| be.to_vec(t).unwrap()[0]).collect();
+    (losses, grads)
 }
 
 #[test]
 fn manifold_step_gpu_matches_cpu() {
     // the global-token CVAE and the frame-level variant (per-frame z, learned phase keys)
     for frame_level in [false, true] {
-        let (rg, kg, gg) = step(gpu(), frame_level);
-        let (rc, kc, gc) = step(&cpu(), frame_level);
-        assert_close("reconstruction", &[rg], &[rc], 1e-4, 1e-6);
-        assert_close("kl", &[kg], &[kc], 1e-4, 1e-6);
+        let (lg, gg) = step(gpu(), frame_level);
+        let (lc, gc) = step(&cpu(), frame_level);
+        assert_close("reconstruction, KL, joint position", &lg, &lc, 1e-4, 1e-6);
+        assert!(lg[2] > 0.0, "the joint-position term is {}", lg[2]);
         assert!(gg.len() > 40, "{} params", gg.len());
         for ((n, g), (_, c)) in gg.iter().zip(&gc) {
             assert_close(&format!("{n} (frame level {frame_level})"), g, c, 2e-3, 1e-5);
@@ -50,10 +62,10 @@ fn manifold_fits_a_fixed_batch() {
     let m = Manifold::new(g, cfg.clone(), 5).unwrap();
     let mut opt = AdamW::new(g, &m, AdamWConfig::new(3e-3, 0.0)).unwrap();
     let (motion, hip) = batch(g, &cfg, 4);
-    let first = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, 0).unwrap().0).unwrap()[0];
+    let first = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, 0, None).unwrap().reconstruction).unwrap()[0];
     let mut last = first;
     for s in 1..120 {
-        last = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, s).unwrap().0).unwrap()[0];
+        last = g.to_vec(&m.train_step(g, &mut opt, &motion, &hip, s, None).unwrap().reconstruction).unwrap()[0];
     }
     eprintln!("manifold reconstruction loss {first:.4} → {last:.4} in 120 steps");
     assert!(last < 0.6 * first, "{first} → {last}");
@@ -65,7 +77,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
     let set = ManifoldSet::new(synthetic_clips(4, 3).unwrap(), synthetic_template().unwrap(), "synthetic".into(), "ours".into()).unwrap();
     assert!(!set.test.is_empty() && !set.train.is_empty());
-    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8 };
+    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 };
     let dir = std::env::temp_dir().join(format!("gpu-style-manifold-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("m.safetensors");

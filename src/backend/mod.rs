@@ -16,6 +16,7 @@ pub use ops::attention::{AttentionOps, KeyMask};
 pub use ops::conv1d::{Conv1dOps, Conv1dSpec, Padding};
 pub use ops::elementwise::ElementwiseOps;
 pub use ops::graph::GraphOps;
+pub use ops::kinematics::KinematicsOps;
 pub use ops::layout::LayoutOps;
 pub use ops::loss::LossOps;
 pub use ops::matmul::{MatmulOps, Transpose};
@@ -83,12 +84,12 @@ pub trait TensorOps {
 
 /// Everything a layer or a model may call.
 pub trait Backend:
-    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps
+    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps + KinematicsOps
 {
 }
 
 impl<B> Backend for B where
-    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps
+    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps + KinematicsOps
 {
 }
 
@@ -112,6 +113,6 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
 /// Every op trait, for `use gpu_style::backend::prelude::*`.
 pub mod prelude {
     pub use super::{
-        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, GraphOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TemporalOps, TensorMeta, TensorOps,
+        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, GraphOps, KinematicsOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TemporalOps, TensorMeta, TensorOps,
     };
 }

@@ -325,12 +325,13 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
-        manifold::Progress::Step { step, reconstruction, kl } => {
-            curve.push((step, vec![reconstruction, kl]));
-            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
+        manifold::Progress::Step { step, reconstruction, kl, position } => {
+            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0)]));
+            let position = position.map(|p| format!(", joint position {p:.4}")).unwrap_or_default();
+            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
         }
         manifold::Progress::Epoch { epoch, step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue)", curve_path.display())).unwrap_or_default();
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue, joint position green)", curve_path.display())).unwrap_or_default();
             eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
         }
     })

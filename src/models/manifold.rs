@@ -6,9 +6,15 @@
 //! Decoder: Linear(3 → d) on the hip signal, a learned positional embedding, a skip transformer
 //! whose blocks cross-attend from the hip tokens (queries) to z (keys and values) and have a
 //! feed-forward block, then Linear(d → 12·J).
-//! Loss (this stage): SmoothL1 on the normalised features plus kl_weight·KL(μ, logσ²) against
-//! N(0, I), KL averaged over all latent elements. The global-joint-position term through FK is
-//! not in yet.
+//! Loss: SmoothL1 on the normalised features, plus kl_weight·KL(μ, logσ²) against N(0, I) (KL
+//! averaged over all latent elements), plus the joint-position term
+//! position_weight·SmoothL1(FK(ŷ)/s, FK(x)/s) ([`PositionTerm`]): every joint's position by
+//! forward kinematics from the decoded rotations and the skeleton's offsets, in the root frame
+//! (the hip signal that places the root frame in the world is the decoder's input, not its
+//! output), scaled by s = the RMS of the stored positions' stds so that 1 is one standard
+//! deviation as in the feature term. It ties the rotations, which the rotation-based
+//! reconstruction uses, to the positions. `position_weight` is 1 in the presets and 0 in
+//! checkpoints from before the term existed.
 //!
 //! The frame-level variant (supplement §2.1, Table 4's "Frame-Level"): z = z^{1..T} with
 //! z^i ∈ R^{frame_latent}. Its encoder has no latent tokens: Linear(d → 2·frame_latent) on each
@@ -16,6 +22,9 @@
 //! and its keys and values are `latent_tokens` learned phase vectors of width d.
 use crate::backend::{Backend, TensorMeta};
 use crate::error::{Error, Result};
+use crate::motion::skeleton::Skeleton;
+use crate::motion::windows::NormStats;
+use crate::nn::kinematics::ForwardKinematics;
 use crate::nn::linear::LinearCache;
 use crate::nn::positional::PositionalEmbedding;
 use crate::nn::transformer::{SkipCache, SkipTransformer};
@@ -42,6 +51,9 @@ pub struct ManifoldConfig {
     /// width of each frame's latent z^i in the frame-level variant
     #[serde(default = "default_frame_latent")]
     pub frame_latent: usize,
+    /// weight of the joint-position term (0: off)
+    #[serde(default)]
+    pub position_weight: f32,
 }
 
 fn default_frame_latent() -> usize {
@@ -51,11 +63,11 @@ fn default_frame_latent() -> usize {
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8 }
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8 }
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 }
     }
     /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
     pub fn frame_level(mut self) -> Self {
@@ -215,27 +227,78 @@ impl<B: Backend> Manifold<B> {
         Ok((d_in, d_memory))
     }
 
-    /// Forward and backward of one batch (grads zeroed first); returns the loss tensors
-    /// (reconstruction, KL), still on the device.
-    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32) -> Result<(B::Tensor, B::Tensor)> {
+    /// Forward and backward of one batch (grads zeroed first); returns the losses, still on the
+    /// device. `position` adds the joint-position term.
+    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>) -> Result<ManifoldLosses<B>> {
         self.zero_grads(be)?;
         let (mu, logvar, ec) = self.encode(be, motion)?;
         let z = be.reparameterize(&mu, &logvar, seed)?;
         let (y, dc) = self.decode(be, hip, &z)?;
-        let rec = be.smooth_l1(&y, motion)?;
+        let reconstruction = be.smooth_l1(&y, motion)?;
         let kl = be.kl_normal(&mu, &logvar)?;
-        let (_, d_z) = self.decode_backward(be, &dc, &be.smooth_l1_backward(&y, motion, 1.0)?)?;
+        let mut d_y = be.smooth_l1_backward(&y, motion, 1.0)?;
+        let position = match position {
+            Some(term) => {
+                let (loss, d_y_position) = term.forward_backward(be, &y, motion)?;
+                d_y = be.add(&d_y, &d_y_position)?;
+                Some(loss)
+            }
+            None => None,
+        };
+        let (_, d_z) = self.decode_backward(be, &dc, &d_y)?;
         let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
         let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
         self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;
-        Ok((rec, kl))
+        Ok(ManifoldLosses { reconstruction, kl, position })
     }
 
     /// One AdamW step on a batch; the reparameterisation noise comes from `seed`.
-    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32) -> Result<(B::Tensor, B::Tensor)> {
-        let losses = self.forward_backward(be, motion, hip, seed)?;
+    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>) -> Result<ManifoldLosses<B>> {
+        let losses = self.forward_backward(be, motion, hip, seed, position)?;
         opt.step(be, self)?;
         Ok(losses)
+    }
+}
+
+/// One step's losses (unweighted), as device scalars.
+pub struct ManifoldLosses<B: Backend> {
+    pub reconstruction: B::Tensor,
+    pub kl: B::Tensor,
+    /// the joint-position term before its weight, when it is on
+    pub position: Option<B::Tensor>,
+}
+
+/// The joint-position term of the loss (see the module doc).
+pub struct PositionTerm<B: Backend> {
+    fk: ForwardKinematics<B>,
+    /// 1/s, s the RMS of the stored positions' stds (cm)
+    inv_scale: f32,
+    weight: f32,
+}
+
+impl<B: Backend> PositionTerm<B> {
+    /// For features of `skeleton` normalised by `norm`.
+    pub fn new(be: &B, skeleton: &Skeleton, norm: &NormStats, weight: f32) -> Result<Self> {
+        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, weight)
+    }
+
+    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, weight: f32) -> Result<Self> {
+        let position_std: Vec<f64> = (0..fk.joints).flat_map(|j| norm.std[12 * j..12 * j + 3].iter().map(|&s| s as f64)).collect();
+        let rms = (position_std.iter().map(|s| s * s).sum::<f64>() / position_std.len().max(1) as f64).sqrt();
+        if !(rms > 0.0) {
+            return Err(Error::Invalid("the position features have no spread: the joint-position term needs a scale".into()));
+        }
+        Ok(PositionTerm { fk, inv_scale: (1.0 / rms) as f32, weight })
+    }
+
+    /// (loss before weighting, weight·dloss/dy).
+    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
+        let (predicted, cache) = self.fk.forward(be, y)?;
+        let (wanted, _) = self.fk.forward(be, target)?;
+        let (predicted, wanted) = (be.scale(&predicted, self.inv_scale)?, be.scale(&wanted, self.inv_scale)?);
+        let loss = be.smooth_l1(&predicted, &wanted)?;
+        let d_predicted = be.scale(&be.smooth_l1_backward(&predicted, &wanted, self.weight)?, self.inv_scale)?;
+        Ok((loss, self.fk.backward(be, &cache, &d_predicted)?))
     }
 }
 

@@ -5,6 +5,7 @@ pub mod activation;
 pub mod attention;
 pub mod conv1d;
 pub mod gcn;
+pub mod kinematics;
 pub mod linear;
 pub mod norm;
 pub mod param;

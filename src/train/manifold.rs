@@ -1,7 +1,8 @@
 //! Training and evaluating the CVAE manifold (supplement §1.2.2, §3.3.2).
 //!
 //! Windows of T frames of the motion features (normalised per 3-dim group) and the hip signal
-//! (normalised per dimension) train the CVAE on SmoothL1 + kl_weight·KL. Evaluation encodes each
+//! (normalised per dimension) train the CVAE on SmoothL1 + kl_weight·KL + the joint-position
+//! term through FK on the set's skeleton (`models::manifold`). Evaluation encodes each
 //! held-out window, decodes its μ with the window's own hip signal, and turns the features back
 //! into joint rotations by each of the three reconstructions; it reports the mean distance of
 //! global joint positions (cm) from the same reconstruction of the source window, and the
@@ -16,7 +17,7 @@ use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::eval::contact_pr::{contact_pr, PrCounts};
 use crate::eval::motion_metrics::{foot_skating, Skating};
-use crate::models::manifold::{Manifold, ManifoldConfig};
+use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
 use crate::motion::clip::{Clip, Pose};
 use crate::motion::contact::foot_contacts;
 use crate::motion::dataset::{ProcessedClip, Split};
@@ -97,7 +98,8 @@ pub struct TrainOptions {
 
 pub enum Progress {
     Start { steps_per_epoch: usize, windows: usize },
-    Step { step: u64, reconstruction: f32, kl: f32 },
+    /// `position`: the joint-position term, when it is on
+    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32> },
     Epoch { epoch: usize, step: u64 },
 }
 
@@ -116,6 +118,7 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
         norms = (meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?, meta.input_norm);
         first_epoch = meta.epoch;
     }
+    let position = if config.position_weight > 0.0 { Some(PositionTerm::new(be, &set.template.skeleton, &norms.0, config.position_weight)?) } else { None };
     let t = config.frames;
     let (n, motion, hip) = windows(&set.train, f, t, opts.stride, &norms);
     if n < opts.batch {
@@ -134,12 +137,15 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                 hb.extend_from_slice(&hip[i * t * 3..(i + 1) * t * 3]);
             }
             let seed = (opt.step as u32).wrapping_mul(2_654_435_761) ^ opts.seed as u32;
-            let (rec, kl) = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed)?;
+            let losses = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed, position.as_ref())?;
             let step = opt.step;
             if step % opts.log_every == 0 {
-                let v = super::read_losses_or_stop(be, &model, "manifold", &[("reconstruction", &rec), ("KL", &kl)], step, &opts.out)?;
-                let (r, k) = (v[0], v[1]);
-                progress(Progress::Step { step, reconstruction: r, kl: k });
+                let mut named = vec![("reconstruction", &losses.reconstruction), ("KL", &losses.kl)];
+                if let Some(p) = &losses.position {
+                    named.push(("joint position", p));
+                }
+                let v = super::read_losses_or_stop(be, &model, "manifold", &named, step, &opts.out)?;
+                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied() });
             } else {
                 be.flush()?;
             }

@@ -5,6 +5,7 @@ mod attention;
 mod conv1d;
 mod elementwise;
 mod graph;
+mod kinematics;
 mod layout;
 mod loss;
 mod matmul;

@@ -20,6 +20,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
     ("graph", include_str!("../../../wgsl/graph.wgsl")),
     ("instance_norm", include_str!("../../../wgsl/instance_norm.wgsl")),
+    ("kinematics", include_str!("../../../wgsl/kinematics.wgsl")),
     ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),

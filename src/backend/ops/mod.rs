@@ -4,6 +4,7 @@ pub mod attention;
 pub mod conv1d;
 pub mod elementwise;
 pub mod graph;
+pub mod kinematics;
 pub mod layout;
 pub mod loss;
 pub mod matmul;

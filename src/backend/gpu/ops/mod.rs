@@ -6,6 +6,7 @@ pub mod conv1d;
 pub mod elementwise;
 pub mod graph;
 pub mod instance_norm;
+pub mod kinematics;
 pub mod layout;
 pub mod loss;
 pub mod matmul;
