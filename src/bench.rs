@@ -166,6 +166,7 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
         norms: (unit(12 * j), unit(3)),
         contact_norm: unit(3),
         hips: template.skeleton.role(crate::motion::skeleton::Role::Hips),
+        feet: crate::motion::contact::foot_joints(&template.skeleton),
     })
 }
 

@@ -1,7 +1,8 @@
 //! The style-transfer generator: one whole training step (generator, frozen decoder, frozen
 //! f_δ, every loss including the optional style loss) GPU against the CPU reference, for the
-//! main model and for the "constrain foot velocity" ablation's direct output; and a short run
-//! that must lower the losses.
+//! main model and for the "constrain foot velocity" ablation's direct output (with its foot
+//! velocity contact term, also checked against finite differences); and a short run that must
+//! lower the losses.
 mod common;
 use common::{assert_close, cpu, gpu};
 use gpu_style::backend::prelude::*;
@@ -33,6 +34,7 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
         norms: (norm(12 * j, 1.0), norm(3, 2.0)),
         contact_norm: norm(3, 0.5),
         hips: template.skeleton.role(Role::Hips),
+        feet: gpu_style::motion::contact::foot_joints(&template.skeleton),
     }
 }
 
@@ -86,6 +88,39 @@ use gpu_style::transfer::{stylise_features, PreparedClip, Sources, Weights};
 fn synth_clip(style: SynthStyle, frames: usize, seed: u64) -> PreparedClip {
     let c = synth::generate(style, GaitParams::for_style(style), frames, seed).unwrap();
     PreparedClip::new(&style.name(), Clip::from_bvh(&c.bvh, None, "synth").unwrap())
+}
+
+#[test]
+fn foot_velocity_contacts_match_finite_differences() {
+    use gpu_style::train::transfer::FootVelocityContacts;
+    let be = cpu();
+    let (n, t, joints) = (2, 3, 5);
+    let f = 12 * joints;
+    let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
+    let feet = FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
+    let x0 = common::random(3, n * t * f, -1.0, 1.0);
+    let r = common::random(4, n * t * 4, -1.0, 1.0);
+    let run = |x: &[f32]| be.to_vec(&feet.forward(&be, &be.from_slice(x, &[n, t, f]).unwrap()).unwrap().0).unwrap();
+    let states = run(&x0);
+    assert!(states.iter().all(|c| (0.0..=1.0).contains(c)) && states.iter().any(|c| *c > 0.0 && *c < 1.0), "{states:?}");
+    let (_, cache) = feet.forward(&be, &be.from_slice(&x0, &[n, t, f]).unwrap()).unwrap();
+    let dx = be.to_vec(&feet.backward(&be, &cache, &be.from_slice(&r, &[n * t, 4]).unwrap()).unwrap()).unwrap();
+    common::fd_check("foot velocity contact states", 1e-3, &x0, &r, run, &dx);
+    // a still foot is in contact, one at the threshold speed (along x) is not
+    let states_of = |speed: f32| {
+        let mut row = vec![0f32; f];
+        for (k, j) in [1usize, 2, 3, 4].into_iter().enumerate() {
+            for c in 0..3 {
+                let ch = j * 12 + 3 + c;
+                let cm = if c == 0 && k % 2 == 0 { speed } else { 0.0 };
+                row[ch] = (cm - norm.mean[ch]) / norm.std[ch];
+            }
+        }
+        be.to_vec(&feet.forward(&be, &be.from_slice(&row, &[1, 1, f]).unwrap()).unwrap().0).unwrap()
+    };
+    assert_close("still feet", &states_of(0.0), &[1.0; 4], 0.0, 1e-5);
+    let speed = gpu_style::train::transfer::FOOT_CONTACT_SPEED;
+    assert_close("ankles at the threshold speed", &states_of(speed), &[0.0, 1.0, 0.0, 1.0], 0.0, 1e-5);
 }
 
 #[test]

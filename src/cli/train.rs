@@ -79,8 +79,10 @@ pub struct TransferArgs {
     /// Weight of the contact loss of Eq. 3.
     #[arg(long, default_value_t = 1.0)]
     contact_loss: f32,
-    /// Table 2's ablation: no manifold, the transformer outputs the motion directly.
-    #[arg(long)]
+    /// Table 2's "constrain foot velocity" ablation: no manifold, the transformer outputs the
+    /// motion directly, and the contact loss compares contact states from foot velocity
+    /// instead of f_δ of the hip (Eq. 3).
+    #[arg(long, alias = "constrain-foot-velocity")]
     direct: bool,
     #[arg(long, default_value = "transfer.safetensors")]
     out: PathBuf,
@@ -323,12 +325,15 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     let started = std::time::Instant::now();
     let curve_path = gpu_style::render::curve::path_beside(&opts.out);
     let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
+    // the first step seen, so that a resumed run reports its own speed
+    let mut first_step: Option<u64> = None;
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
         manifold::Progress::Step { step, reconstruction, kl, position } => {
             curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0)]));
             let position = position.map(|p| format!(", joint position {p:.4}")).unwrap_or_default();
-            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / step as f64)
+            let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
+            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)
         }
         manifold::Progress::Epoch { epoch, step } => {
             let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue, joint position green)", curve_path.display())).unwrap_or_default();

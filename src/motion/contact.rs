@@ -8,9 +8,15 @@ use super::skeleton::{Role, Skeleton};
 pub const EPS_V_CM2_PER_FRAME2: f64 = 0.02;
 pub const EPS_H_CM: f64 = 10.0;
 
+/// The joints whose motion Eq. 2 reads: left ankle, left toe, right ankle, right toe.
+pub fn foot_joints(s: &Skeleton) -> [usize; 4] {
+    [s.role(Role::LeftAnkle), s.role(Role::LeftToe), s.role(Role::RightAnkle), s.role(Role::RightToe)]
+}
+
 /// Per frame, (left, right) contact. Poses must be in cm at 30 fps with the floor at 0.
 pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
-    let feet = [[s.role(Role::LeftAnkle), s.role(Role::LeftToe)], [s.role(Role::RightAnkle), s.role(Role::RightToe)]];
+    let [la, lt, ra, rt] = foot_joints(s);
+    let feet = [[la, lt], [ra, rt]];
     let n = poses.len();
     (0..n)
         .map(|i| {

@@ -15,6 +15,9 @@
 //!     that sets contact timing is left to the contact source;
 //!   contact, Eq. 3 (1.0): MSE between f_δ of each case's hip and f_δ of its contact source's
 //!     hip: ‖f_δ(H_scc) − f_δ(h_A)‖² + ‖f_δ(H_ssc) − f_δ(h_B)‖² (and case 0 against h_A);
+//!     in Table 2's ablation (the generator's `direct_output`, which has no manifold), f_δ(H)
+//!     is replaced, as §3.3.1 says, by contact states from foot velocity
+//!     ([`FootVelocityContacts`]), compared the same way with its contact source's;
 //!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
 //!     encoder's code of the decoded output and that of its style source.
 //! No cycle or smoothness terms: the frozen decoder already produces smooth motion from the
@@ -22,7 +25,7 @@
 use std::path::{Path, PathBuf};
 
 use super::checkpoint::{self, CheckpointMeta};
-use crate::backend::Backend;
+use crate::backend::{Activation, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
 use crate::models::generator::{Generator, GeneratorConfig};
 use crate::models::manifold::Manifold;
@@ -67,6 +70,80 @@ pub struct TransferModels<B: Backend> {
     pub contact_norm: NormStats,
     /// index of the hips joint, whose features are zeroed in the encoders' inputs
     pub hips: usize,
+    /// the foot joints of Eq. 2 (`motion::contact::foot_joints`), for the ablation's contact term
+    pub feet: [usize; 4],
+}
+
+/// Speed (cm/frame) at which the ablation's soft contact state reaches 0. Eq. 2's own threshold
+/// (√0.02 ≈ 0.14 cm/frame) is too narrow a band to give a sliding foot any gradient, so the
+/// soft state is wider: 2 cm/frame, 60 cm/s.
+pub const FOOT_CONTACT_SPEED: f32 = 2.0;
+
+/// Table 2's "constrain foot velocity" contact states: per foot joint j (ankles and toes),
+/// c_j = HardSigmoid(3 − 6·‖v_j‖²/V²), which is 1 for a still foot and 0 from ‖v_j‖ = V
+/// (`FOOT_CONTACT_SPEED`) up; v_j is the joint's velocity feature in cm/frame. On the device:
+/// v = motion·S + mean (S picks the 12 velocity channels and multiplies by their std), then
+/// x = (v ⊙ v)·G + 3 (G sums each joint's 3 squares, times −6/V²), c = HardSigmoid(x).
+pub struct FootVelocityContacts<B: Backend> {
+    /// [F, 12]
+    select: B::Tensor,
+    /// [12]
+    mean: B::Tensor,
+    /// [12, 4]
+    sum_squares: B::Tensor,
+    /// [4], all 3
+    offset: B::Tensor,
+}
+
+/// What the backward needs.
+pub struct FootContactCache<B: Backend> {
+    velocity: B::Tensor,
+    pre_activation: B::Tensor,
+    input_shape: Vec<usize>,
+}
+
+impl<B: Backend> FootVelocityContacts<B> {
+    pub fn new(be: &B, feet: [usize; 4], norm: &NormStats) -> Result<Self> {
+        let f = norm.std.len();
+        let (mut select, mut mean) = (vec![0f32; f * 12], vec![0f32; 12]);
+        for (k, &j) in feet.iter().enumerate() {
+            for c in 0..3 {
+                let channel = j * FEATURES_PER_JOINT + 3 + c;
+                select[channel * 12 + 3 * k + c] = norm.std[channel];
+                mean[3 * k + c] = norm.mean[channel];
+            }
+        }
+        let mut sum_squares = vec![0f32; 12 * 4];
+        for r in 0..12 {
+            sum_squares[r * 4 + r / 3] = -6.0 / (FOOT_CONTACT_SPEED * FOOT_CONTACT_SPEED);
+        }
+        Ok(FootVelocityContacts {
+            select: be.from_slice(&select, &[f, 12])?,
+            mean: be.from_slice(&mean, &[12])?,
+            sum_squares: be.from_slice(&sum_squares, &[12, 4])?,
+            offset: be.from_slice(&[3.0; 4], &[4])?,
+        })
+    }
+
+    /// motion [N, T, F] (normalised) → contact states [N·T, 4].
+    pub fn forward(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, FootContactCache<B>)> {
+        let shape = motion.shape().to_vec();
+        let rows = shape[..shape.len() - 1].iter().product();
+        let flat = be.reshape(motion, &[rows, shape[shape.len() - 1]])?;
+        let velocity = be.matmul(&flat, Transpose::No, &self.select, Transpose::No, Some(&self.mean))?;
+        let pre_activation = be.matmul(&be.mul(&velocity, &velocity)?, Transpose::No, &self.sum_squares, Transpose::No, Some(&self.offset))?;
+        let contacts = be.activation(Activation::HardSigmoid, &pre_activation)?;
+        Ok((contacts, FootContactCache { velocity, pre_activation, input_shape: shape }))
+    }
+
+    /// dL/dmotion in the input's shape.
+    pub fn backward(&self, be: &B, cache: &FootContactCache<B>, d_contacts: &B::Tensor) -> Result<B::Tensor> {
+        let d_pre = be.activation_backward(Activation::HardSigmoid, &cache.pre_activation, d_contacts)?;
+        let d_squares = be.matmul(&d_pre, Transpose::No, &self.sum_squares, Transpose::Yes, None)?;
+        let d_velocity = be.mul(&be.scale(&cache.velocity, 2.0)?, &d_squares)?;
+        let d_flat = be.matmul(&d_velocity, Transpose::No, &self.select, Transpose::Yes, None)?;
+        be.reshape(&d_flat, &cache.input_shape)
+    }
 }
 
 /// One step's inputs, already normalised, on the host. `b` pairs; tensors of 3·b items stack the
@@ -163,15 +240,27 @@ impl<B: Backend> TransferModels<B> {
         let d_pooled = be.l1_backward(&pooled, &pooled_target, w.trajectory)?;
         d_hip = be.add(&d_hip, &be.avg_pool_time_backward(&d_pooled, TRAJECTORY_BLOCK, t)?)?;
 
-        // Eq. 3 through the frozen f_δ
-        let (scale, shift) = self.hip_conversion(be, n, t)?;
-        let hip_f = be.transpose_last2(&be.add(&be.mul(&out.hip, &scale)?, &shift)?)?;
-        let (pred, fc) = self.contact_net.forward(be, &hip_f)?;
-        let (target_contacts, _) = self.contact_net.forward(be, &be.from_slice(&d.contact_hip, &[n, 3, t])?)?;
-        let contact_loss = be.mse(&pred, &target_contacts)?;
-        let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
-        let d_hip_f = self.contact_net.backward(be, &fc, &d_pred)?;
-        d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
+        let contact_loss = if decoded.is_some() {
+            // Eq. 3 through the frozen f_δ
+            let (scale, shift) = self.hip_conversion(be, n, t)?;
+            let hip_f = be.transpose_last2(&be.add(&be.mul(&out.hip, &scale)?, &shift)?)?;
+            let (pred, fc) = self.contact_net.forward(be, &hip_f)?;
+            let (target_contacts, _) = self.contact_net.forward(be, &be.from_slice(&d.contact_hip, &[n, 3, t])?)?;
+            let loss = be.mse(&pred, &target_contacts)?;
+            let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
+            let d_hip_f = self.contact_net.backward(be, &fc, &d_pred)?;
+            d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
+            loss
+        } else {
+            // Table 2's ablation: contact states from foot velocity, against the contact source's
+            let feet = FootVelocityContacts::new(be, self.feet, &self.norms.0)?;
+            let (pred, fc) = feet.forward(be, &motion)?;
+            let (target_contacts, _) = feet.forward(be, &contact)?;
+            let loss = be.mse(&pred, &target_contacts)?;
+            let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
+            d_motion = be.add(&d_motion, &feet.backward(be, &fc, &d_pred)?)?;
+            loss
+        };
 
         // optional style loss on the decoded output (hips zeroed, as the encoder's inputs)
         let style_loss = match w.style {
@@ -362,7 +451,7 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: template.skeleton.role(Role::Hips) })
+    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: template.skeleton.role(Role::Hips), feet: crate::motion::contact::foot_joints(&template.skeleton) })
 }
 
 pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
