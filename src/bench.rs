@@ -167,6 +167,7 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
         contact_norm: unit(3),
         hips: template.skeleton.role(crate::motion::skeleton::Role::Hips),
         feet: crate::motion::contact::foot_joints(&template.skeleton),
+        reference: None,
     })
 }
 

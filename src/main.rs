@@ -20,6 +20,11 @@ enum Command {
     Transfer(cli::transfer::TransferArgs),
     /// Encode and decode a clip through a trained manifold, to see what it keeps.
     Reconstruct(cli::transfer::ReconstructArgs),
+    /// Move a clip onto another skeleton through the role map (bone directions from the clip,
+    /// twist from a reference pose on the other skeleton, feet planted through its contacts).
+    Retarget(cli::retarget::RetargetArgs),
+    /// Set the pose that a generator retargets clips on other skeletons from.
+    SetReference(cli::retarget::SetReferenceArgs),
     /// Draw clips side by side as an animated GIF (or a PNG contact sheet with --png).
     Preview(cli::preview::PreviewArgs),
     /// Plots of clips.
@@ -62,6 +67,8 @@ fn main() {
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Transfer(args) => cli::transfer::run(cli.device, args),
         Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
+        Command::Retarget(args) => cli::retarget::retarget(args),
+        Command::SetReference(args) => cli::retarget::set_reference(args),
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
         Command::Bench(args) => cli::bench::run(cli.device, args),

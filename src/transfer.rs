@@ -10,6 +10,13 @@
 //! trajectory sources are read frame by frame beside the content (looped when shorter). The
 //! output is written on the content clip's own skeleton and channel layout, in its own units,
 //! at 30 fps.
+//!
+//! Content, style and contact clips on another skeleton than the model's are retargeted onto
+//! it from the model's reference pose (`motion::retarget`, feet planted through their Eq. 2
+//! contacts); a retargeted content's output is retargeted back onto the content's skeleton,
+//! with the content's own frames as the reference poses, before it is written.
+use std::borrow::Cow;
+
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::models::generator::Blend;
@@ -17,11 +24,13 @@ use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::contact::debounce;
 use crate::motion::foot_lock::lock_feet;
+use crate::motion::retarget::retarget_planted;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
 use crate::train::transfer::TransferModels;
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
 /// it takes to put a result back where the input was.
+#[derive(Clone)]
 pub struct PreparedClip {
     pub name: String,
     pub clip: Clip,
@@ -85,7 +94,7 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
         // the trajectory source only lends its hip signal, which any skeleton has
         if role != "trajectory" && c.features.joints * FEATURES_PER_JOINT != f {
             return Err(Error::Invalid(format!(
-                "{role} clip {}: a {}-joint skeleton; the model was trained on {} joints. Style, content and contact clips must be on the model's skeleton (trajectory clips may be on any)",
+                "{role} clip {}: a {}-joint skeleton; the model was trained on {} joints and has no reference pose to retarget it from. Style, content and contact clips must be on the model's skeleton (trajectory clips may be on any), or the model needs a reference pose (`gpu-style set-reference`)",
                 c.name,
                 c.features.joints,
                 f / FEATURES_PER_JOINT
@@ -154,13 +163,28 @@ pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruct
 }
 
 pub fn to_content_clip_locked(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
-    let mut clip = decode_cm(content, f, method, lock);
+    in_content_units(content, decode_cm(content, f, method, lock))
+}
+
+/// A clip in cm with the floor at 0 put back at the content file's floor and units.
+fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
     let root = clip.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
     for fr in &mut clip.translations {
         fr[root].y += content.floor;
     }
     clip.scale(1.0 / content.units_to_cm);
     clip
+}
+
+/// The clip on the model's skeleton: itself when it is on it (or when the model has no
+/// reference pose to retarget from, which `stylise_features` then reports), else retargeted.
+pub fn onto_model<'a, B: Backend>(m: &TransferModels<B>, clip: &'a PreparedClip) -> Cow<'a, PreparedClip> {
+    match &m.reference {
+        Some(reference) if reference.skeleton.names != clip.clip.skeleton.names => {
+            Cow::Owned(PreparedClip::new(&format!("{} (retargeted)", clip.name), retarget_planted(&clip.clip, reference)))
+        }
+        _ => Cow::Borrowed(clip),
+    }
 }
 
 /// Features back to joint rotations on the content's skeleton as the pipeline measures them:
@@ -183,10 +207,19 @@ pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
 /// output's contacts.
 pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: bool) -> Result<Clip> {
-    let f = stylise_features(be, m, src, w)?;
+    let (content, style) = (onto_model(m, src.content), onto_model(m, src.style));
+    let contact = src.contact.map(|c| onto_model(m, c));
+    let on_model = Sources { content: &content, style: &style, contact: contact.as_deref(), trajectory: src.trajectory };
+    let f = stylise_features(be, m, &on_model, w)?;
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
     let contacts = if foot_lock { Some(output_contacts(be, m, &f)?) } else { None };
-    Ok(to_content_clip_locked(src.content, &f, method, contacts.as_deref()))
+    let out = decode_cm(&content, &f, method, contacts.as_deref());
+    let out = match content {
+        Cow::Borrowed(_) => out,
+        // back onto the content's skeleton, its own frames as the reference poses
+        Cow::Owned(_) => retarget_planted(&out, &src.content.clip),
+    };
+    Ok(in_content_units(src.content, out))
 }

@@ -35,6 +35,7 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
         contact_norm: norm(3, 0.5),
         hips: template.skeleton.role(Role::Hips),
         feet: gpu_style::motion::contact::foot_joints(&template.skeleton),
+        reference: None,
     }
 }
 
@@ -282,4 +283,44 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
         assert!((after[t] - before[t]).length() < 1e-9, "frame {t} changed");
     }
     assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
+}
+
+#[test]
+fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
+    // a CMU clip (31 joints, ASF units) through the shipped 19-joint synthetic generator, which
+    // retargets it from its reference pose and the output back onto the CMU skeleton
+    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
+    if !cmu.exists() {
+        eprintln!("NOTE: {} is missing (install assimp-testmodels); retargeted transfer did not run", cmu.display());
+        return;
+    }
+    let (m, style) = shipped();
+    assert!(m.reference.is_some(), "the shipped generator has no reference pose");
+    let raw = Clip::read(cmu, None).unwrap();
+    let mut content = PreparedClip::new("cmu", raw.clone());
+    // 8 s are plenty
+    content.clip.rotations.truncate(240);
+    content.clip.translations.truncate(240);
+    let content = PreparedClip { features: gpu_style::motion::features::encode(&content.clip, &content.clip.poses()), ..content };
+    let on_model = gpu_style::transfer::onto_model(&m, &content);
+    assert_eq!(on_model.clip.skeleton.names, m.reference.as_ref().unwrap().skeleton.names);
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }, gpu_style::motion::features::Reconstruction::Rotation, true).unwrap();
+    assert_eq!(out.skeleton.names, raw.skeleton.names);
+    assert_eq!(out.layout.len(), raw.layout.len());
+    assert_eq!(out.frames(), 240);
+    // in the file's own units: the skeleton's offsets are the file's
+    for (a, b) in out.skeleton.offsets.iter().zip(&raw.skeleton.offsets) {
+        assert!((*a - *b).length() < 1e-9, "offset {a} vs the file's {b}");
+    }
+    // starts where the content starts and keeps its feet on the content's floor
+    let (p_in, p_out) = (raw.pose(0), out.pose(0));
+    let hips = raw.skeleton.role(Role::Hips);
+    let start_gap_cm = (p_in.positions[hips] - p_out.positions[hips]).length() * content.units_to_cm;
+    assert!(start_gap_cm < 15.0, "the output starts {start_gap_cm:.1} cm from the content");
+    // the floor as the pipeline estimates it (a low percentile of the lowest foot joint)
+    let floor = |c: &Clip| c.floor_height(&c.poses()) * content.units_to_cm;
+    let (floor_in, floor_out) = (floor(&raw), floor(&out));
+    eprintln!("retargeted transfer: start {start_gap_cm:.1} cm off; floor {floor_out:.1} cm against the content's {floor_in:.1}");
+    assert!((floor_in - floor_out).abs() < 5.0, "the output's floor is at {floor_out:.1} cm, the content's at {floor_in:.1}");
 }

@@ -6,6 +6,7 @@ pub mod devices;
 pub mod eval;
 pub mod inspect;
 pub mod preview;
+pub mod retarget;
 pub mod synth;
 pub mod train;
 pub mod transfer;

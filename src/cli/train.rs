@@ -368,6 +368,7 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         joint_names: set.template.skeleton.names.clone(),
         manifold: args.manifold.display().to_string(),
         contact_net: args.contact_net.display().to_string(),
+        reference_pose: Some(transfer::reference_pose_text(&set.template, 0)?),
     };
     let opts = transfer::TrainOptions {
         steps: args.steps,

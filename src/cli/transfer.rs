@@ -71,26 +71,31 @@ fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
     Ok(PreparedClip::new(&path.display().to_string(), clip))
 }
 
-/// The generator checkpoint to use: the given one, or the shipped one whose skeleton is the
-/// content's.
-fn choose_model(given: Option<&Path>, content: &PreparedClip) -> Result<PathBuf> {
+/// The generator checkpoint to use: the given one; else the shipped one whose skeleton is the
+/// content's, or the style clip's; else the shipped model trained on real motion capture
+/// (Bandai), which retargets the clips from its reference pose.
+fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedClip) -> Result<PathBuf> {
     if let Some(p) = given {
         return Ok(p.to_path_buf());
     }
-    let mut tried = Vec::new();
-    for m in SHIPPED_MODELS {
-        let Ok(meta) = checkpoint::read_meta(Path::new(m)) else { continue };
-        let Ok(tc) = serde_json::from_value::<TransferConfig>(meta.config) else { continue };
-        if tc.joint_names == content.clip.skeleton.names {
+    let shipped: Vec<(&str, TransferConfig)> = SHIPPED_MODELS
+        .iter()
+        .filter_map(|m| Some((*m, serde_json::from_value::<TransferConfig>(checkpoint::read_meta(Path::new(m)).ok()?.config).ok()?)))
+        .collect();
+    for clip in [content, style] {
+        if let Some((m, _)) = shipped.iter().find(|(_, tc)| tc.joint_names == clip.clip.skeleton.names) {
             return Ok(PathBuf::from(m));
         }
-        tried.push(format!("{m} ({} joints)", tc.joint_names.len()));
+    }
+    if let Some((m, _)) = shipped.iter().rev().find(|(_, tc)| tc.reference_pose.is_some()) {
+        eprintln!("no shipped generator is on the skeleton of {}: using {m}, retargeting through the role map", content.name);
+        return Ok(PathBuf::from(m));
     }
     anyhow::bail!(
-        "no shipped generator was trained on the skeleton of {} ({} joints; tried {}). Train one with `gpu-style train transfer --data <folder of clips on this skeleton>` and pass --model",
+        "no shipped generator was trained on the skeleton of {} ({} joints; found {}). Train one with `gpu-style train transfer --data <folder of clips on this skeleton>` and pass --model",
         content.name,
         content.clip.skeleton.len(),
-        if tried.is_empty() { "none found".to_string() } else { tried.join(", ") }
+        if shipped.is_empty() { "none".to_string() } else { shipped.iter().map(|(m, tc)| format!("{m} ({} joints)", tc.joint_names.len())).collect::<Vec<_>>().join(", ") }
     )
 }
 
@@ -103,7 +108,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let style = read(args.style.as_deref().unwrap_or(Path::new(EXAMPLE_STYLE)), map)?;
     let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
     let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
-    let model = choose_model(args.model.as_deref(), &content)?;
+    let model = choose_model(args.model.as_deref(), &content, &style)?;
     let started = std::time::Instant::now();
     let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
     let src = Sources { content: &content, style: &style, contact: contact.as_ref(), trajectory: trajectory.as_ref() };

@@ -8,6 +8,7 @@ pub mod dataset;
 pub mod features;
 pub mod foot_lock;
 pub mod mirror;
+pub mod retarget;
 pub mod skeleton;
 pub mod synth;
 pub mod windows;

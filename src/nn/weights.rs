@@ -34,11 +34,24 @@ pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, extra: &[HostTensor], 
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| Error::Invalid(format!("building {}: {e}", path.display())))?;
     let buf = safetensors::serialize(views, &Some(metadata)).map_err(|e| Error::Invalid(format!("serialising {}: {e}", path.display())))?;
+    write_atomic(path, &buf)
+}
+
+/// Replaces a file's metadata, keeping every tensor as it is.
+pub fn rewrite_metadata(path: &Path, metadata: HashMap<String, String>) -> Result<()> {
+    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let st = SafeTensors::deserialize(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    let out = safetensors::serialize(st.tensors(), &Some(metadata)).map_err(|e| Error::Invalid(format!("serialising {}: {e}", path.display())))?;
+    write_atomic(path, &out)
+}
+
+/// A temporary file, then a rename: a crash never leaves half a file behind.
+fn write_atomic(path: &Path, buf: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     }
     let tmp = path.with_extension("safetensors.tmp");
-    std::fs::write(&tmp, &buf).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::write(&tmp, buf).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 

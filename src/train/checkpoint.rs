@@ -50,6 +50,14 @@ pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&AdamW<B>>
     weights::save(be, model, &extra, HashMap::from([(META_KEY.to_string(), json)]), path)
 }
 
+/// Changes a checkpoint's metadata in place (atomically), keeping its tensors.
+pub fn update_meta(path: &Path, change: impl FnOnce(&mut CheckpointMeta) -> Result<()>) -> Result<()> {
+    let mut meta = read_meta(path)?;
+    change(&mut meta)?;
+    let json = serde_json::to_string(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
+    weights::rewrite_metadata(path, HashMap::from([(META_KEY.to_string(), json)]))
+}
+
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
     let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let (_, st) = safetensors::SafeTensors::read_metadata(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;

@@ -72,6 +72,9 @@ pub struct TransferModels<B: Backend> {
     pub hips: usize,
     /// the foot joints of Eq. 2 (`motion::contact::foot_joints`), for the ablation's contact term
     pub feet: [usize; 4],
+    /// a pose on the model's skeleton (cm, floor at 0) that clips on other skeletons are
+    /// retargeted from; None for checkpoints without one
+    pub reference: Option<Clip>,
 }
 
 /// Speed (cm/frame) at which the ablation's soft contact state reaches 0. Eq. 2's own threshold
@@ -409,6 +412,31 @@ pub struct TransferConfig {
     pub manifold: String,
     /// the f_δ checkpoint of its contact loss
     pub contact_net: String,
+    /// One frame on the model's skeleton (cm, floor at 0) as BVH text: the reference pose that
+    /// clips on other skeletons are retargeted from (`motion::retarget`). Checkpoints from
+    /// before retargeting have none; `gpu-style set-reference` adds one.
+    #[serde(default)]
+    pub reference_pose: Option<String>,
+}
+
+/// The first frame of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
+pub fn reference_pose_text(clip: &Clip, frame: usize) -> Result<String> {
+    if frame >= clip.frames() {
+        return Err(Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames())));
+    }
+    let one = Clip { rotations: vec![clip.rotations[frame].clone()], translations: vec![clip.translations[frame].clone()], ..clip.clone() };
+    Ok(one.to_bvh().to_text())
+}
+
+/// The reference pose of a config, parsed.
+pub fn reference_pose(tc: &TransferConfig, source: &str) -> Result<Option<Clip>> {
+    let Some(text) = &tc.reference_pose else { return Ok(None) };
+    let bvh = crate::motion::bvh::Bvh::parse(source, text)?;
+    let clip = Clip::from_bvh(&bvh, None, source)?;
+    if clip.skeleton.names != tc.joint_names {
+        return Err(Error::Invalid(format!("{source}: the reference pose is on another skeleton than the model's")));
+    }
+    Ok(Some(clip))
 }
 
 /// The training clips with a template clip for their skeleton.
@@ -451,7 +479,9 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: template.skeleton.role(Role::Hips), feet: crate::motion::contact::foot_joints(&template.skeleton) })
+    let (hips, feet) = (template.skeleton.role(Role::Hips), crate::motion::contact::foot_joints(&template.skeleton));
+    let reference = Some(Clip { rotations: vec![template.rotations[0].clone()], translations: vec![template.translations[0].clone()], ..template.clone() });
+    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips, feet, reference })
 }
 
 pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
@@ -513,22 +543,29 @@ fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &Tr
 }
 
 /// Loads a trained generator with its frozen networks (paths from its metadata, unless given).
-pub fn load<B: Backend>(be: &B, path: &Path, template: &Clip, manifold: Option<&Path>, contact_net: Option<&Path>) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
+/// `clip` is a clip to be stylised: on the model's skeleton, or on any skeleton when the
+/// checkpoint has a reference pose to retarget it from (the caller retargets: `transfer`).
+pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path>, contact_net: Option<&Path>) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)?;
     if meta.model != "transfer" {
         return Err(Error::Invalid(format!("{}: a {} checkpoint, not a style-transfer generator", path.display(), meta.model)));
     }
     let tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
-    if tc.joint_names != template.skeleton.names {
-        return Err(Error::Invalid(format!(
-            "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton",
-            path.display(),
-            tc.joint_names.len(),
-            tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
-            template.skeleton.len(),
-            template.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
-        )));
-    }
+    let reference = reference_pose(&tc, &format!("{} (reference pose)", path.display()))?;
+    let template = match &reference {
+        _ if tc.joint_names == clip.skeleton.names => clip,
+        Some(r) => r,
+        None => {
+            return Err(Error::Invalid(format!(
+                "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton, and the checkpoint has no reference pose to retarget from (add one with `gpu-style set-reference`)",
+                path.display(),
+                tc.joint_names.len(),
+                tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
+                clip.skeleton.len(),
+                clip.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+            )))
+        }
+    };
     // the frozen networks as recorded, or, when moved, beside the generator under the same name
     let resolve = |recorded: &str| {
         let p = PathBuf::from(recorded);
@@ -539,7 +576,8 @@ pub fn load<B: Backend>(be: &B, path: &Path, template: &Clip, manifold: Option<&
     };
     let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.manifold));
     let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.contact_net));
-    let models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
+    let mut models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
+    models.reference = reference;
     checkpoint::load(be, &models.generator, None, path)?;
     Ok((models, tc, meta))
 }
