@@ -136,7 +136,7 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     let template = crate::train::manifold::synthetic_template()?;
     let cfg = ManifoldConfig::small(template.skeleton.len() * 12, 64);
     let unit = crate::motion::windows::NormStats { mean: vec![0.0; cfg.features], std: vec![1.0; cfg.features] };
-    let position = PositionTerm::new(be, &template.skeleton, &unit, cfg.position_weight)?;
+    let position = PositionTerm::new(be, &template.skeleton, &unit, &cfg)?;
     let m = Manifold::new(be, cfg.clone(), 1)?;
     let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
     let motion = random_tensor(be, &[batch, 64, cfg.features], 12)?;

@@ -11,7 +11,7 @@ use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::optim::AdamW;
 
 fn tiny() -> ManifoldConfig {
-    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8, position_weight: 0.5 }
+    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8, position_weight: 0.5, joint_velocity_weight: 0.7 }
 }
 
 fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::Tensor) {
@@ -25,17 +25,17 @@ fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::T
 fn position_term<B: Backend>(be: &B, cfg: &ManifoldConfig) -> PositionTerm<B> {
     let norm = NormStats { mean: vec![0.1; cfg.features], std: vec![2.0; cfg.features] };
     let fk = ForwardKinematics::from_rig(be, &[-1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 3.0, -0.5], Some(&norm)).unwrap();
-    PositionTerm::with_kinematics(fk, &norm, cfg.position_weight).unwrap()
+    PositionTerm::with_kinematics(fk, &norm, cfg).unwrap()
 }
 
-/// (reconstruction, KL, joint position) losses and every gradient.
+/// (reconstruction, KL, joint position, joint velocity) losses and every gradient.
 fn step<B: Backend>(be: &B, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
     let cfg = ManifoldConfig { frame_level, frame_latent: 3, ..tiny() };
     let m = Manifold::new(be, cfg.clone(), 3).unwrap();
     let (motion, hip) = batch(be, &cfg, 2);
     let l = m.forward_backward(be, &motion, &hip, 17, Some(&position_term(be, &cfg))).unwrap();
     let grads = m.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
-    let losses = [&l.reconstruction, &l.kl, l.position.as_ref().unwrap()].iter().map(|t| be.to_vec(t).unwrap()[0]).collect();
+    let losses = [&l.reconstruction, &l.kl, l.position.as_ref().unwrap(), l.joint_velocity.as_ref().unwrap()].iter().map(|t| be.to_vec(t).unwrap()[0]).collect();
     (losses, grads)
 }
 
@@ -45,8 +45,8 @@ fn manifold_step_gpu_matches_cpu() {
     for frame_level in [false, true] {
         let (lg, gg) = step(gpu(), frame_level);
         let (lc, gc) = step(&cpu(), frame_level);
-        assert_close("reconstruction, KL, joint position", &lg, &lc, 1e-4, 1e-6);
-        assert!(lg[2] > 0.0, "the joint-position term is {}", lg[2]);
+        assert_close("reconstruction, KL, joint position, joint velocity", &lg, &lc, 1e-4, 1e-6);
+        assert!(lg[2] > 0.0 && lg[3] > 0.0, "the joint-position terms are {lg:?}");
         assert!(gg.len() > 40, "{} params", gg.len());
         for ((n, g), (_, c)) in gg.iter().zip(&gc) {
             assert_close(&format!("{n} (frame level {frame_level})"), g, c, 2e-3, 1e-5);
@@ -77,7 +77,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
     let set = ManifoldSet::new(synthetic_clips(4, 3).unwrap(), synthetic_template().unwrap(), "synthetic".into(), "ours".into()).unwrap();
     assert!(!set.test.is_empty() && !set.train.is_empty());
-    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 };
+    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0 };
     let dir = std::env::temp_dir().join(format!("gpu-style-manifold-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("m.safetensors");
@@ -100,4 +100,25 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
         assert!(a.position_error_cm.is_finite() && a.position_error_cm < 0.8 * b.position_error_cm, "{} → {}", b.position_error_cm, a.position_error_cm);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn joint_position_terms_match_finite_differences() {
+    // the two FK terms' gradient dL/dy (L = w_p·position + w_v·velocity) on the CPU reference
+    let be = cpu();
+    let cfg = tiny();
+    let term = position_term(&be, &cfg);
+    let (b, t, f) = (2, 4, cfg.features);
+    let y0 = random(40, b * t * f, -1.0, 1.0);
+    let target = be.from_slice(&random(41, b * t * f, -1.0, 1.0), &[b, t, f]).unwrap();
+    let loss = |y: &[f32]| {
+        let (p, v, _) = term.forward_backward(&be, &be.from_slice(y, &[b, t, f]).unwrap(), &target).unwrap();
+        vec![cfg.position_weight * be.to_vec(&p).unwrap()[0] + cfg.joint_velocity_weight * be.to_vec(&v).unwrap()[0]]
+    };
+    let (_, _, d_y) = term.forward_backward(&be, &be.from_slice(&y0, &[b, t, f]).unwrap(), &target).unwrap();
+    // L is a mean over few elements, so its gradient is small: compare 100·L, so that the check's
+    // absolute tolerance (2e-3) is small against it
+    let scaled: Vec<f32> = be.to_vec(&d_y).unwrap().iter().map(|g| 100.0 * g).collect();
+    assert!(scaled.iter().map(|g| g.abs()).fold(0.0, f32::max) > 0.1, "the gradient is too small to check");
+    common::fd_check("joint position + velocity terms", 1e-2, &y0, &[100.0], loss, &scaled);
 }

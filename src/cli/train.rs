@@ -329,14 +329,17 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     let mut first_step: Option<u64> = None;
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
-        manifold::Progress::Step { step, reconstruction, kl, position } => {
-            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0)]));
-            let position = position.map(|p| format!(", joint position {p:.4}")).unwrap_or_default();
+        manifold::Progress::Step { step, reconstruction, kl, position, joint_velocity } => {
+            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0), joint_velocity.unwrap_or(0.0)]));
+            let position = match (position, joint_velocity) {
+                (Some(p), Some(v)) => format!(", joint position {p:.4}, joint velocity {v:.4}"),
+                _ => String::new(),
+            };
             let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)
         }
         manifold::Progress::Epoch { epoch, step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue, joint position green)", curve_path.display())).unwrap_or_default();
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue, joint position green, joint velocity orange)", curve_path.display())).unwrap_or_default();
             eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
         }
     })

@@ -13,8 +13,12 @@
 //! (the hip signal that places the root frame in the world is the decoder's input, not its
 //! output), scaled by s = the RMS of the stored positions' stds so that 1 is one standard
 //! deviation as in the feature term. It ties the rotations, which the rotation-based
-//! reconstruction uses, to the positions. `position_weight` is 1 in the presets and 0 in
-//! checkpoints from before the term existed.
+//! reconstruction uses, to the positions. With it, the joint-velocity term
+//! joint_velocity_weight·SmoothL1(ΔFK(ŷ)/s_v, ΔFK(x)/s_v), Δ the difference of consecutive
+//! frames (cm/frame) and s_v the RMS of the stored velocities' stds: per-frame position errors
+//! that do not move together are jitter, the foot skating that Fv and the contact precision of
+//! the reconstruction measure. Both weights are 1 in the presets and 0 in checkpoints from
+//! before the terms existed.
 //!
 //! The frame-level variant (supplement §2.1, Table 4's "Frame-Level"): z = z^{1..T} with
 //! z^i ∈ R^{frame_latent}. Its encoder has no latent tokens: Linear(d → 2·frame_latent) on each
@@ -54,6 +58,9 @@ pub struct ManifoldConfig {
     /// weight of the joint-position term (0: off)
     #[serde(default)]
     pub position_weight: f32,
+    /// weight of the joint-velocity term, which comes with the position term (0: off)
+    #[serde(default)]
+    pub joint_velocity_weight: f32,
 }
 
 fn default_frame_latent() -> usize {
@@ -63,11 +70,11 @@ fn default_frame_latent() -> usize {
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 }
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0 }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0 }
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0 }
     }
     /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
     pub fn frame_level(mut self) -> Self {
@@ -237,19 +244,19 @@ impl<B: Backend> Manifold<B> {
         let reconstruction = be.smooth_l1(&y, motion)?;
         let kl = be.kl_normal(&mu, &logvar)?;
         let mut d_y = be.smooth_l1_backward(&y, motion, 1.0)?;
-        let position = match position {
+        let (position, joint_velocity) = match position {
             Some(term) => {
-                let (loss, d_y_position) = term.forward_backward(be, &y, motion)?;
-                d_y = be.add(&d_y, &d_y_position)?;
-                Some(loss)
+                let (p, v, d_y_terms) = term.forward_backward(be, &y, motion)?;
+                d_y = be.add(&d_y, &d_y_terms)?;
+                (Some(p), Some(v))
             }
-            None => None,
+            None => (None, None),
         };
         let (_, d_z) = self.decode_backward(be, &dc, &d_y)?;
         let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
         let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
         self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;
-        Ok(ManifoldLosses { reconstruction, kl, position })
+        Ok(ManifoldLosses { reconstruction, kl, position, joint_velocity })
     }
 
     /// One AdamW step on a batch; the reparameterisation noise comes from `seed`.
@@ -264,41 +271,64 @@ impl<B: Backend> Manifold<B> {
 pub struct ManifoldLosses<B: Backend> {
     pub reconstruction: B::Tensor,
     pub kl: B::Tensor,
-    /// the joint-position term before its weight, when it is on
+    /// the joint-position and joint-velocity terms before their weights, when they are on
     pub position: Option<B::Tensor>,
+    pub joint_velocity: Option<B::Tensor>,
 }
 
-/// The joint-position term of the loss (see the module doc).
+/// The joint-position and joint-velocity terms of the loss (see the module doc).
 pub struct PositionTerm<B: Backend> {
     fk: ForwardKinematics<B>,
-    /// 1/s, s the RMS of the stored positions' stds (cm)
+    /// 1/s and 1/s_v (the RMS of the stored positions' and velocities' stds, cm and cm/frame)
     inv_scale: f32,
+    inv_velocity_scale: f32,
     weight: f32,
+    velocity_weight: f32,
+}
+
+/// RMS over joints of the stds of one 3-channel group of the features (0: p, 3: v).
+fn rms_std(norm: &NormStats, joints: usize, first: usize) -> f64 {
+    let stds: Vec<f64> = (0..joints).flat_map(|j| norm.std[12 * j + first..12 * j + first + 3].iter().map(|&s| s as f64)).collect();
+    (stds.iter().map(|s| s * s).sum::<f64>() / stds.len().max(1) as f64).sqrt()
 }
 
 impl<B: Backend> PositionTerm<B> {
-    /// For features of `skeleton` normalised by `norm`.
-    pub fn new(be: &B, skeleton: &Skeleton, norm: &NormStats, weight: f32) -> Result<Self> {
-        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, weight)
+    /// For features of `skeleton` normalised by `norm`, with the config's two weights.
+    pub fn new(be: &B, skeleton: &Skeleton, norm: &NormStats, config: &ManifoldConfig) -> Result<Self> {
+        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, config)
     }
 
-    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, weight: f32) -> Result<Self> {
-        let position_std: Vec<f64> = (0..fk.joints).flat_map(|j| norm.std[12 * j..12 * j + 3].iter().map(|&s| s as f64)).collect();
-        let rms = (position_std.iter().map(|s| s * s).sum::<f64>() / position_std.len().max(1) as f64).sqrt();
-        if !(rms > 0.0) {
-            return Err(Error::Invalid("the position features have no spread: the joint-position term needs a scale".into()));
+    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, config: &ManifoldConfig) -> Result<Self> {
+        let (s, s_v) = (rms_std(norm, fk.joints, 0), rms_std(norm, fk.joints, 3));
+        if !(s > 0.0 && s_v > 0.0) {
+            return Err(Error::Invalid("the position or velocity features have no spread: the joint-position terms need a scale".into()));
         }
-        Ok(PositionTerm { fk, inv_scale: (1.0 / rms) as f32, weight })
+        Ok(PositionTerm { fk, inv_scale: (1.0 / s) as f32, inv_velocity_scale: (1.0 / s_v) as f32, weight: config.position_weight, velocity_weight: config.joint_velocity_weight })
     }
 
-    /// (loss before weighting, weight·dloss/dy).
-    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
+    /// y and target [B, T, F] → (position loss, velocity loss, both weighted terms' dL/dy).
+    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor) -> Result<(B::Tensor, B::Tensor, B::Tensor)> {
+        let (b, t) = (y.shape()[0], y.shape()[1]);
         let (predicted, cache) = self.fk.forward(be, y)?;
         let (wanted, _) = self.fk.forward(be, target)?;
-        let (predicted, wanted) = (be.scale(&predicted, self.inv_scale)?, be.scale(&wanted, self.inv_scale)?);
-        let loss = be.smooth_l1(&predicted, &wanted)?;
-        let d_predicted = be.scale(&be.smooth_l1_backward(&predicted, &wanted, self.weight)?, self.inv_scale)?;
-        Ok((loss, self.fk.backward(be, &cache, &d_predicted)?))
+        // positions, in units of s
+        let (p_hat, p) = (be.scale(&predicted, self.inv_scale)?, be.scale(&wanted, self.inv_scale)?);
+        let position = be.smooth_l1(&p_hat, &p)?;
+        let mut d_predicted = be.scale(&be.smooth_l1_backward(&p_hat, &p, self.weight)?, self.inv_scale)?;
+        // velocities: consecutive-frame differences along time, in units of s_v
+        let j3 = 3 * self.fk.joints;
+        let by_time = |x: &B::Tensor| -> Result<B::Tensor> { be.transpose_last2(&be.reshape(x, &[b, t, j3])?) };
+        let difference = |x: &B::Tensor| -> Result<B::Tensor> {
+            let x = by_time(x)?;
+            be.scale(&be.add(&be.slice_last(&x, 1, t - 1)?, &be.scale(&be.slice_last(&x, 0, t - 1)?, -1.0)?)?, self.inv_velocity_scale)
+        };
+        let (v_hat, v) = (difference(&predicted)?, difference(&wanted)?);
+        let velocity = be.smooth_l1(&v_hat, &v)?;
+        let d_v = be.scale(&be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?, self.inv_velocity_scale)?;
+        let d_by_time = be.add(&be.slice_last_backward(&d_v, t, 1)?, &be.scale(&be.slice_last_backward(&d_v, t, 0)?, -1.0)?)?;
+        let d_from_velocity = be.reshape(&be.transpose_last2(&d_by_time)?, predicted.shape())?;
+        d_predicted = be.add(&d_predicted, &d_from_velocity)?;
+        Ok((position, velocity, self.fk.backward(be, &cache, &d_predicted)?))
     }
 }
 

@@ -98,8 +98,8 @@ pub struct TrainOptions {
 
 pub enum Progress {
     Start { steps_per_epoch: usize, windows: usize },
-    /// `position`: the joint-position term, when it is on
-    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32> },
+    /// `position`, `joint_velocity`: the FK terms, when they are on
+    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32>, joint_velocity: Option<f32> },
     Epoch { epoch: usize, step: u64 },
 }
 
@@ -118,7 +118,7 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
         norms = (meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?, meta.input_norm);
         first_epoch = meta.epoch;
     }
-    let position = if config.position_weight > 0.0 { Some(PositionTerm::new(be, &set.template.skeleton, &norms.0, config.position_weight)?) } else { None };
+    let position = if config.position_weight > 0.0 { Some(PositionTerm::new(be, &set.template.skeleton, &norms.0, config)?) } else { None };
     let t = config.frames;
     let (n, motion, hip) = windows(&set.train, f, t, opts.stride, &norms);
     if n < opts.batch {
@@ -141,11 +141,12 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
             let step = opt.step;
             if step % opts.log_every == 0 {
                 let mut named = vec![("reconstruction", &losses.reconstruction), ("KL", &losses.kl)];
-                if let Some(p) = &losses.position {
+                if let (Some(p), Some(v)) = (&losses.position, &losses.joint_velocity) {
                     named.push(("joint position", p));
+                    named.push(("joint velocity", v));
                 }
                 let v = super::read_losses_or_stop(be, &model, "manifold", &named, step, &opts.out)?;
-                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied() });
+                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied(), joint_velocity: v.get(3).copied() });
             } else {
                 be.flush()?;
             }
