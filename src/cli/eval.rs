@@ -1,7 +1,7 @@
 //! `gpu-style eval <model>`.
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::train::contact;
@@ -18,7 +18,8 @@ pub enum EvalModel {
     /// Reconstruction error (cm) and contact precision-recall of a manifold, per reconstruction.
     Manifold(ManifoldEvalArgs),
     /// Table 5's rows for our generator: style, contact and trajectory interpolation at 0.5
-    /// and 1.0 on held-out clips (trajectory XZ/Angle, contact P/R, Fv; not yet FMD/SA).
+    /// and 1.0 on held-out clips (trajectory XZ/Angle, FMD, SA, contact P/R, Fv); with
+    /// --compare, Tables 2 and 4: generators side by side on style transfer.
     Transfer(TransferEvalArgs),
 }
 
@@ -41,6 +42,14 @@ pub struct TransferEvalArgs {
     /// it, the network's own output as the paper measures it.
     #[arg(long)]
     foot_lock: bool,
+    /// Tables 2 and 4: instead of Table 5's rows for --model, compare generators on style
+    /// transfer at factor 1.0 (the same pairs for each), as LABEL=PATH, e.g.
+    /// `--compare ours=models/transfer_bandai.safetensors --compare "constrain velocity=direct.safetensors"`.
+    #[arg(long, value_name = "LABEL=PATH")]
+    compare: Vec<String>,
+    /// Which paper table to print beside a --compare: 2 or 4.
+    #[arg(long, default_value_t = 2)]
+    paper_table: u32,
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -160,7 +169,14 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         }
     }
     let first = clips.first().ok_or_else(|| anyhow::anyhow!("no held-out clip is long enough"))?;
-    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
+    // the generators to measure: --model for Table 5, or each --compare for Tables 2 and 4
+    let compared: Vec<(String, PathBuf)> = args
+        .compare
+        .iter()
+        .map(|c| c.split_once('=').map(|(l, p)| (l.to_string(), PathBuf::from(p))).ok_or_else(|| anyhow::anyhow!("--compare '{c}': expected LABEL=PATH")))
+        .collect::<Result<_>>()?;
+    anyhow::ensure!(compared.is_empty() || matches!(args.paper_table, 2 | 4), "--paper-table {}: 2 or 4", args.paper_table);
+    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, compared.first().map(|c| &c.1).unwrap_or(&args.model), &first.clip, None, None)?;
     let (fnet, fnorm, _) = contact::load_model(&gpu, std::path::Path::new(&serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(meta.config.clone())?.contact_net))?;
     let mut rng = gpu_style::rng::Rng::new(args.seed);
     let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
@@ -188,7 +204,46 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         None => Vec::new(),
     };
     let probe = classifier.as_ref().map(|(net, _, _)| (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len()));
-    let table = transfer_table::evaluate(&gpu, &models, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
+    if !compared.is_empty() {
+        drop(models);
+        let mut measured = Vec::new();
+        for (label, path) in &compared {
+            let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
+            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
+            measured.push((label.clone(), path.display().to_string(), meta.step, table));
+        }
+        println!("Style transfer at factor 1.0 on {} held-out clips of {}, {} transfers per model, {}, {:.0} s", clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
+        println!();
+        println!("| model | steps | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) |");
+        println!("|---|---|---|---|---|---|---|---|---|");
+        for (label, _, step, t) in &measured {
+            let r = &t.rows[0];
+            println!(
+                "| {label} | {step} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.2} |",
+                r.trajectory_xz_cm, r.trajectory_angle_rad,
+                r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
+                r.precision, r.recall, r.fv
+            );
+        }
+        println!();
+        if args.paper_table == 2 {
+            println!("The paper's Table 2:\n\n| method | FMD | SA |\n|---|---|---|");
+            for (name, [fmd, sa]) in transfer_table::PAPER_TABLE2 {
+                println!("| {name} | {fmd} | {sa} |");
+            }
+        } else {
+            println!("The paper's Table 4:\n\n| method | XZ | Angle | FMD | SA | contact P | contact R | Fv |\n|---|---|---|---|---|---|---|---|");
+            for (name, v) in transfer_table::PAPER_TABLE4 {
+                println!("| {name} | {} |", v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" | "));
+            }
+        }
+        if let Some(path) = args.json {
+            let rows: Vec<_> = measured.iter().map(|(label, path, step, t)| serde_json::json!({"label": label, "model": path, "step": step, "row": t.rows[0], "dataset_fv": t.dataset_fv})).collect();
+            std::fs::write(&path, serde_json::to_string_pretty(&serde_json::json!({"paper_table": args.paper_table, "models": rows}))?)?;
+        }
+        return Ok(());
+    }
+    let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");

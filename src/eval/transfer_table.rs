@@ -64,12 +64,17 @@ fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
 }
 
 
-/// `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
+/// Table 5's rows that are ours, in order.
+pub const TABLE5_ROWS: [(Factor, f32); 6] = [(Factor::Style, 0.5), (Factor::Style, 1.0), (Factor::Contact, 0.5), (Factor::Contact, 1.0), (Factor::Trajectory, 0.5), (Factor::Trajectory, 1.0)];
+/// The one row Tables 2 and 4 compare models on: style transfer at factor 1.0.
+pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
+
+/// `rows`: which (factor, weight) rows to measure. `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
 /// With `foot_lock`, outputs are foot-locked during f_δ's contacts of their hip signal (the
 /// transfer command's default) before they are measured.
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: bool) -> Result<Table> {
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: bool) -> Result<Table> {
     let mut dataset = Skating::default();
     let own_contacts: Vec<Vec<[bool; 2]>> = clips
         .iter()
@@ -93,8 +98,8 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, clips: &[PreparedClip
         None => None,
     };
     let mut rows = Vec::new();
-    for factor in [Factor::Style, Factor::Contact, Factor::Trajectory] {
-        for weight in [0.5f32, 1.0] {
+    for &(factor, weight) in rows_wanted {
+        {
             let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
             let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
             let mut predictions = Vec::new();
@@ -158,6 +163,19 @@ pub const PAPER_TABLE5: &[(Factor, f32, [f64; 7])] = &[
     (Factor::Contact, 0.5, [6.4, 0.034, 65.0, 0.948, 0.677, 0.660, 0.60]),
     (Factor::Contact, 1.0, [2.9, 0.031, 70.0, 0.931, 0.741, 0.784, 0.58]),
     (Factor::Trajectory, 0.5, [f64::NAN, f64::NAN, 55.0, 0.963, 0.682, 0.702, 0.46]),
+];
+/// The paper's Table 2 (FMD, SA): ours against constraining foot velocity.
+pub const PAPER_TABLE2: &[(&str, [f64; 2])] = &[("Constrain velocity", [1222.0, 0.185]), ("Ours", [72.0, 0.943])];
+/// The paper's Table 4 (XZ, Angle, FMD, SA, contact P, contact R, Fv): manifolds for the
+/// framework, without and with the style loss.
+pub const PAPER_TABLE4: &[(&str, [f64; 7])] = &[
+    ("MotionPuzzle", [5.5, 0.046, 87.0, 0.920, 0.467, 0.476, 1.68]),
+    ("MLD", [3.3, 0.027, 135.0, 0.751, 0.862, 0.872, 0.60]),
+    ("Frame-Level", [2.5, 0.027, 194.0, 0.571, 0.919, 0.926, 0.61]),
+    ("Ours", [2.4, 0.013, 85.0, 0.879, 0.849, 0.849, 0.61]),
+    ("MLD + style loss", [3.2, 0.029, 282.0, 0.574, 0.804, 0.813, 0.83]),
+    ("Frame-Level + style loss", [2.9, 0.036, 134.0, 0.729, 0.798, 0.841, 0.61]),
+    ("Ours + style loss", [2.7, 0.023, 69.0, 0.931, 0.785, 0.802, 0.60]),
 ];
 /// Fv of the paper's dataset (STYLE100), Table 5's caption.
 pub const PAPER_DATASET_FV: f64 = 0.64;
