@@ -97,6 +97,70 @@ pub fn conv_gflops<B: Backend>(be: &B, batch: usize, cin: usize, cout: usize, ti
     Ok(flops / s / 1e9)
 }
 
+/// Multi-head self-attention (`nn::attention`, projections included), forward and backward, on
+/// [batch, t, d]: GFLOP/s counting the four projections (4·2·B·T·d² forward), the scores and
+/// the weighted sum (2·2·B·T²·d forward), and twice each for the backward.
+pub fn attention_gflops<B: Backend>(be: &B, batch: usize, t: usize, d: usize, heads: usize, budget: f64) -> Result<f64> {
+    use crate::nn::attention::MultiHeadAttention;
+    let mha = MultiHeadAttention::new(be, "bench", d, heads, &mut crate::rng::Rng::new(1))?;
+    let x = random_tensor(be, &[batch, t, d], 20)?;
+    let dy = random_tensor(be, &[batch, t, d], 21)?;
+    let s = seconds_per_call(be, budget, 50, || {
+        let (_, cache) = mha.forward(be, &x, &x, None)?;
+        mha.backward(be, &cache, &dy).map(|_| ())
+    })?;
+    let forward = 8.0 * (batch * t * d * d) as f64 + 4.0 * (batch * t * t * d) as f64;
+    Ok(3.0 * forward / s / 1e9)
+}
+
+/// Layer norm forward and backward over [rows, d]: GB/s (x read twice and dy once, y and dx
+/// written once each).
+pub fn layer_norm_gbps<B: Backend>(be: &B, rows: usize, d: usize, budget: f64) -> Result<f64> {
+    let ln = crate::nn::norm::LayerNorm::new(be, "bench", d)?;
+    let x = random_tensor(be, &[rows, d], 22)?;
+    let dy = random_tensor(be, &[rows, d], 23)?;
+    let s = seconds_per_call(be, budget, 100, || {
+        let (_, cache) = ln.forward(be, &x)?;
+        ln.backward(be, &cache, &dy).map(|_| ())
+    })?;
+    Ok(20.0 * (rows * d) as f64 / s / 1e9)
+}
+
+/// Skeleton-graph mixing (the node half of a graph conv) forward and backward with the edge
+/// importance gradient, on `rows` rows of the synthetic skeleton's joints: GFLOP/s of the dense
+/// count 2·R·K·N²·C per pass, three passes.
+pub fn graph_mix_gflops<B: Backend>(be: &B, rows: usize, slices: usize, channels: usize, budget: f64) -> Result<f64> {
+    let template = crate::train::manifold::synthetic_template()?;
+    let graph = crate::nn::gcn::SkeletonGraph::new(&template.skeleton);
+    let level = &graph.levels[0];
+    let n = template.skeleton.len();
+    let adjacency = be.from_slice(&level.hop_adjacency(slices), &[slices, n, n])?;
+    let importance = be.from_slice(&vec![1.0; slices * n * n], &[slices, n, n])?;
+    let d_importance = be.zeros(&[slices, n, n])?;
+    let x = random_tensor(be, &[rows, n, slices * channels], 24)?;
+    let dy = random_tensor(be, &[rows, n, channels], 25)?;
+    let s = seconds_per_call(be, budget, 50, || {
+        be.graph_mix(&x, &adjacency, &importance)?;
+        be.graph_mix_backward(&x, &adjacency, &importance, &dy, Some(&d_importance)).map(|_| ())
+    })?;
+    Ok(3.0 * 2.0 * (rows * slices * n * n * channels) as f64 / s / 1e9)
+}
+
+/// Forward kinematics of the features (`nn::kinematics`) forward and backward, on `frames`
+/// frames of the synthetic skeleton: million frames per second.
+pub fn fk_mframes_per_s<B: Backend>(be: &B, frames: usize, budget: f64) -> Result<f64> {
+    let template = crate::train::manifold::synthetic_template()?;
+    let fk = crate::nn::kinematics::ForwardKinematics::new(be, &template.skeleton, None)?;
+    let j = template.skeleton.len();
+    let x = random_tensor(be, &[frames, 12 * j], 26)?;
+    let dp = random_tensor(be, &[frames, j, 3], 27)?;
+    let s = seconds_per_call(be, budget, 50, || {
+        let (_, cache) = fk.forward(be, &x)?;
+        fk.backward(be, &cache, &dp).map(|_| ())
+    })?;
+    Ok(frames as f64 / s / 1e6)
+}
+
 /// Elementwise add: GB/s moved (two reads, one write).
 pub fn add_gbps<B: Backend>(be: &B, n: usize, budget: f64) -> Result<f64> {
     let a = random_tensor(be, &[n], 7)?;

@@ -220,6 +220,25 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
             kernels.push(figure("conv1d", shape, "GFLOP/s", g, Some(c)));
         }
     }
+    if !args.models_only {
+        // the later families, at the shapes the small models use
+        let (b, t, d, heads) = (16, 64, 64, 4);
+        let shape = format!("self-attention B{b} T{t} d{d} {heads} heads, forward + backward");
+        say(&format!("attention {shape}"));
+        kernels.push(figure("attention", shape, "GFLOP/s", bench::attention_gflops(&gpu, b, t, d, heads, budget)?, Some(bench::attention_gflops(&cpu, b, t, d, heads, cpu_budget)?)));
+        let (rows, d) = (b * t, 64);
+        let shape = format!("[{rows}, {d}], forward + backward");
+        say(&format!("layer norm {shape}"));
+        kernels.push(figure("layer norm", shape, "GB/s", bench::layer_norm_gbps(&gpu, rows, d, budget)?, Some(bench::layer_norm_gbps(&cpu, rows, d, cpu_budget)?)));
+        let (rows, slices, channels) = (8 * 64, 3, 16);
+        let shape = format!("{rows} rows × 19 joints, {slices} slices × {channels} channels, forward + backward");
+        say(&format!("graph mix {shape}"));
+        kernels.push(figure("graph mix", shape, "GFLOP/s", bench::graph_mix_gflops(&gpu, rows, slices, channels, budget)?, Some(bench::graph_mix_gflops(&cpu, rows, slices, channels, cpu_budget)?)));
+        let frames = 16 * 64;
+        let shape = format!("{frames} frames × 19 joints, forward + backward");
+        say(&format!("forward kinematics {shape}"));
+        kernels.push(figure("kinematics", shape, "Mframes/s", bench::fk_mframes_per_s(&gpu, frames, budget)?, Some(bench::fk_mframes_per_s(&cpu, frames, cpu_budget)?)));
+    }
     kernels.extend(kernels_out);
     let n = 1 << 22;
     say("elementwise add");
@@ -312,7 +331,7 @@ fn print_table(r: &Report) {
     for k in &r.kernels {
         let cpu = k.cpu_reference.map_or("-".into(), |c| format!("{c:.2}"));
         let ratio = k.gpu_over_cpu.map_or("-".into(), |c| format!("{c:.1}×"));
-        println!("{:<16} {:<58} {:>6.2} {:<3} {:>10} {:>8}", k.family, k.shape, k.gpu, if k.unit == "GB/s" { "GB/s" } else { "GF/s" }, cpu, ratio);
+        println!("{:<16} {:<58} {:>6.2} {:<3} {:>10} {:>8}", k.family, k.shape, k.gpu, match k.unit { "GFLOP/s" => "GF/s", other => other }, cpu, ratio);
     }
     println!("\n{:<62} {:>10} {:>10} {:>10} {:>12}", "model", "GPU ms", "CPU ms", "torch ms", "ours/torch");
     for m in &r.models {
