@@ -213,6 +213,22 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     Ok(s * 1e3)
 }
 
+/// Milliseconds for one manifold decode of a 64-frame window (small preset on the synthetic
+/// skeleton): hip signal and z uploaded, features read back.
+pub fn manifold_decode_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
+    use crate::models::manifold::{Manifold, ManifoldConfig};
+    let template = crate::train::manifold::synthetic_template()?;
+    let cfg = ManifoldConfig::small(template.skeleton.len() * 12, 64);
+    let m = Manifold::new(be, cfg.clone(), 1)?;
+    let [zt, zd] = cfg.latent_shape();
+    let (hip, z) = (Rng::new(14).vec_uniform(64 * 3, -1.0, 1.0), Rng::new(15).vec_uniform(zt * zd, -1.0, 1.0));
+    let s = seconds_per_call(be, budget, 100, || {
+        let (y, _) = m.decode(be, &be.from_slice(&hip, &[1, 64, 3])?, &be.from_slice(&z, &[1, zt, zd])?)?;
+        be.to_vec(&y).map(|_| ())
+    })?;
+    Ok(s * 1e3)
+}
+
 /// Random-initialised transfer models (small presets) on the synthetic skeleton, 64 frames.
 pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::TransferModels<B>> {
     use crate::models::generator::{Generator, GeneratorConfig};

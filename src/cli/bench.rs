@@ -281,7 +281,10 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         say(&format!("{what} training step"));
         let g = bench::manifold_train_step_ms(&gpu, batch, budget * 2.0)?;
         let c = bench::manifold_train_step_ms(&cpu, batch, cpu_budget)?;
-        models.push(ModelFigure { model: "manifold", what: format!("training step, batch {batch} × 64 frames, 20 joints, AdamW"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (batch * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
+        say("manifold decode");
+        let (gd, cd) = (bench::manifold_decode_ms(&gpu, budget)?, bench::manifold_decode_ms(&cpu, cpu_budget)?);
+        models.push(ModelFigure { model: "manifold", what: "decode of one 64-frame window, upload to readback".into(), gpu_ms: gd, cpu_reference_ms: cd, pytorch_ms: None, gpu_frames_per_s: 64.0 / (gd / 1e3), gpu_over_pytorch_time: None });
+        models.push(ModelFigure { model: "manifold", what: format!("training step, batch {batch} × 64 frames, 19 joints, FK terms, AdamW"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (batch * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
     }
     {
         let pairs = 8;
