@@ -1,6 +1,6 @@
 //! Built-in synthetic data, so that everything runs with no files at all.
 //!
-//! 1. [`generate`]: stylised locomotion on the project's own 20-joint skeleton ([`SKELETON_BVH`],
+//! 1. [`generate`]: stylised locomotion on the project's own 19-joint skeleton ([`SKELETON_BVH`],
 //!    cm, Y up, facing +Z), with foot contacts known exactly. A gait phase drives planted foot
 //!    targets (a stance foot does not move; a swing foot travels to the next plant on a lifted
 //!    arc), the hips follow a trajectory with speed, turning and vertical bob, the legs reach
