@@ -72,22 +72,46 @@ fn graph_mix_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_w
     }
 }
 
-// dM[k, i, j] += A[k, i, j]·Σ_r Σ_c dy[r, i, c]·x[r, j, k·C + c]; one invocation per edge
+// dM[k, i, j] += A[k, i, j]·Σ_r Σ_c dy[r, i, c]·x[r, j, k·C + c], in two passes so that the
+// sum over rows (thousands: batch × frames) runs in parallel. Pass 1: one invocation per
+// (edge, chunk of ROW_CHUNK rows), chunks fastest so that the lanes of an edge take its
+// absent-edge branch together; partial sums into `out` as [edges, chunks]. Pass 2 (binding 4 is
+// then the partial sums): one invocation per edge adds A·Σ_chunks into dM.
+const ROW_CHUNK: u32 = 16u;
+
+@compute @workgroup_size(64)
+fn graph_mix_backward_importance_partial(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let chunks = (P.rows + ROW_CHUNK - 1u) / ROW_CHUNK;
+    let g = linear_index(wg, nwg, lid, WG);
+    if (g >= P.slices * P.nodes_out * P.nodes_in * chunks) { return; }
+    let chunk = g % chunks;
+    let e = g / chunks;
+    var acc = 0.0;
+    if (adjacency[e] != 0.0) {
+        let j = e % P.nodes_in;
+        let i = (e / P.nodes_in) % P.nodes_out;
+        let k = e / (P.nodes_in * P.nodes_out);
+        let kc = P.slices * P.channels;
+        let end = min(P.rows, (chunk + 1u) * ROW_CHUNK);
+        for (var r = chunk * ROW_CHUNK; r < end; r++) {
+            for (var c = 0u; c < P.channels; c++) {
+                acc += dy[(r * P.nodes_out + i) * P.channels + c] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
+            }
+        }
+    }
+    out[g] = acc;
+}
+
 @compute @workgroup_size(64)
 fn graph_mix_backward_importance(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let e = linear_index(wg, nwg, lid, WG);
     if (e >= P.slices * P.nodes_out * P.nodes_in) { return; }
     let a = adjacency[e];
     if (a == 0.0) { return; }
-    let j = e % P.nodes_in;
-    let i = (e / P.nodes_in) % P.nodes_out;
-    let k = e / (P.nodes_in * P.nodes_out);
-    let kc = P.slices * P.channels;
+    let chunks = (P.rows + ROW_CHUNK - 1u) / ROW_CHUNK;
     var acc = 0.0;
-    for (var r = 0u; r < P.rows; r++) {
-        for (var c = 0u; c < P.channels; c++) {
-            acc += dy[(r * P.nodes_out + i) * P.channels + c] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
-        }
+    for (var q = 0u; q < chunks; q++) {
+        acc += dy[e * chunks + q];
     }
     out[e] = out[e] + a * acc;
 }

@@ -5,6 +5,9 @@ use crate::backend::ops::graph::{graph_dims, GraphDims};
 use crate::backend::{expect_shape, GraphOps, TensorMeta};
 use crate::error::Result;
 
+/// Rows per partial sum of the importance gradient (ROW_CHUNK in wgsl/graph.wgsl).
+const ROW_CHUNK: usize = 16;
+
 fn params(g: &GraphDims) -> [u32; 8] {
     [g.rows, g.slices, g.nodes_out, g.nodes_in, g.channels, 0, 0, 0].map(|v| v as u32)
 }
@@ -34,10 +37,19 @@ impl GraphOps for GpuBackend {
         )?;
         if let Some(dm) = d_importance {
             expect_shape("graph_mix_backward", "d_importance", dm.shape(), adjacency.shape())?;
+            // partial sums over chunks of ROW_CHUNK rows (wgsl/graph.wgsl), then their sum
+            let chunks = g.rows.div_ceil(ROW_CHUNK);
+            let partial = self.empty(&[adjacency.numel(), chunks], "graph_mix importance partial sums")?;
+            self.launch(
+                &KernelId::new("graph", "graph_mix_backward_importance_partial"),
+                &params(&g),
+                &[(1, x.buffer()), (2, adjacency.buffer()), (4, dy.buffer()), (5, partial.buffer())],
+                grid_1d(partial.numel(), 64),
+            )?;
             self.launch(
                 &KernelId::new("graph", "graph_mix_backward_importance"),
                 &params(&g),
-                &[(1, x.buffer()), (2, adjacency.buffer()), (4, dy.buffer()), (5, dm.buffer())],
+                &[(2, adjacency.buffer()), (4, partial.buffer()), (5, dm.buffer())],
                 grid_1d(adjacency.numel(), 64),
             )?;
         }
