@@ -117,6 +117,12 @@ pub struct ManifoldArgs {
     /// The frame-level variant (supplement §2.1): per-frame z^i ∈ R⁸, 8 learned phase keys.
     #[arg(long)]
     frame_level: bool,
+    /// Weight of the joint-position term through FK (0 turns it off, and the velocity term with it).
+    #[arg(long, default_value_t = 1.0)]
+    position_weight: f32,
+    /// Weight of the joint-velocity term on the FK positions.
+    #[arg(long, default_value_t = 1.0)]
+    joint_velocity_weight: f32,
     #[arg(long, default_value = "manifold.safetensors")]
     out: PathBuf,
     #[arg(long)]
@@ -229,6 +235,9 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             if args.frame_level {
                 config = config.frame_level();
             }
+            anyhow::ensure!(args.position_weight >= 0.0 && args.joint_velocity_weight >= 0.0, "loss weights must not be negative");
+            config.position_weight = args.position_weight;
+            config.joint_velocity_weight = args.joint_velocity_weight;
             let opts = manifold::TrainOptions {
                 epochs: args.epochs,
                 batch: args.batch,
