@@ -246,7 +246,7 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
         norms: (unit(12 * j), unit(3)),
         contact_norm: unit(3),
         hips: template.skeleton.role(crate::motion::skeleton::Role::Hips),
-        feet: crate::motion::contact::foot_joints(&template.skeleton),
+        foot_velocity: crate::train::transfer::FootVelocityContacts::new(be, crate::motion::contact::foot_joints(&template.skeleton), &unit(12 * j))?,
         reference: None,
     })
 }

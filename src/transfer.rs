@@ -168,11 +168,7 @@ pub fn to_content_clip_locked(content: &PreparedClip, f: &Features, method: Reco
 
 /// A clip in cm with the floor at 0 put back at the content file's floor and units.
 fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
-    let root = clip.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
-    for fr in &mut clip.translations {
-        fr[root].y += content.floor;
-    }
-    clip.scale(1.0 / content.units_to_cm);
+    clip.to_file_units(content.floor, content.units_to_cm);
     clip
 }
 

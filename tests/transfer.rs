@@ -34,7 +34,7 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
         norms: (norm(12 * j, 1.0), norm(3, 2.0)),
         contact_norm: norm(3, 0.5),
         hips: template.skeleton.role(Role::Hips),
-        feet: gpu_style::motion::contact::foot_joints(&template.skeleton),
+        foot_velocity: gpu_style::train::transfer::FootVelocityContacts::new(be, gpu_style::motion::contact::foot_joints(&template.skeleton), &norm(12 * j, 1.0)).unwrap(),
         reference: None,
     }
 }

@@ -176,8 +176,10 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         .map(|c| c.split_once('=').map(|(l, p)| (l.to_string(), PathBuf::from(p))).ok_or_else(|| anyhow::anyhow!("--compare '{c}': expected LABEL=PATH")))
         .collect::<Result<_>>()?;
     anyhow::ensure!(compared.is_empty() || matches!(args.paper_table, 2 | 4), "--paper-table {}: 2 or 4", args.paper_table);
-    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, compared.first().map(|c| &c.1).unwrap_or(&args.model), &first.clip, None, None)?;
-    let (fnet, fnorm, _) = contact::load_model(&gpu, std::path::Path::new(&serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(meta.config.clone())?.contact_net))?;
+    // f_δ for Table 5's contact rule: the one the (first) generator was trained with
+    let first_model = compared.first().map(|c| &c.1).unwrap_or(&args.model);
+    let first_meta = gpu_style::train::checkpoint::read_meta(first_model)?;
+    let (fnet, fnorm, _) = contact::load_model(&gpu, std::path::Path::new(&serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(first_meta.config)?.contact_net))?;
     let mut rng = gpu_style::rng::Rng::new(args.seed);
     let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
     let pairs: Vec<(usize, usize)> = (0..n)
@@ -205,7 +207,6 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     };
     let probe = classifier.as_ref().map(|(net, _, _)| (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len()));
     if !compared.is_empty() {
-        drop(models);
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
@@ -243,6 +244,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         }
         return Ok(());
     }
+    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
     let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
     println!();

@@ -39,23 +39,13 @@ fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64)> {
     Ok((clip, units.scale, floor))
 }
 
-/// One frame of a prepared clip.
-fn single_frame(clip: &Clip, frame: usize, path: &Path) -> Result<Clip> {
-    anyhow::ensure!(frame < clip.frames(), "{}: --frame {frame}, but the clip has {} frames at 30 fps", path.display(), clip.frames());
-    Ok(Clip { rotations: vec![clip.rotations[frame].clone()], translations: vec![clip.translations[frame].clone()], ..clip.clone() })
-}
-
 pub fn retarget(args: RetargetArgs) -> Result<()> {
     let (source, _, _) = read(&args.input, args.map.as_deref())?;
     let (onto, units_to_cm, floor) = read(&args.onto, args.onto_map.as_deref())?;
-    let reference = single_frame(&onto, args.frame, &args.onto)?;
+    let reference = onto.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.frames()))?;
     let mut out = retarget_planted(&source, &reference);
     // back to --onto's floor and units, as it was read
-    let root = out.skeleton.parents.iter().position(|p| p.is_none()).unwrap_or(0);
-    for f in &mut out.translations {
-        f[root].y += floor;
-    }
-    out.scale(1.0 / units_to_cm);
+    out.to_file_units(floor, units_to_cm);
     out.to_bvh().write(&args.out)?;
     println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
     Ok(())

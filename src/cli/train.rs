@@ -348,7 +348,7 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)
         }
         manifold::Progress::Epoch { epoch, step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} (reconstruction red, KL blue, joint position green, joint velocity orange)", curve_path.display())).unwrap_or_default();
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} ({})", curve_path.display(), gpu_style::render::curve::legend(&["reconstruction", "KL", "joint position", "joint velocity"]))).unwrap_or_default();
             eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
         }
     })
@@ -411,7 +411,6 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
-    let legend: Vec<String> = names.iter().zip(gpu_style::render::curve::COLOUR_NAMES).map(|(n, c)| format!("{n} {c}")).collect();
-    println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), legend.join(", "));
+    println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), gpu_style::render::curve::legend(&names));
     Ok(())
 }

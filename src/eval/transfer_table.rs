@@ -63,13 +63,12 @@ fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
     (0..n).map(|i| v[i % v.len()].clone()).collect()
 }
 
-
 /// Table 5's rows that are ours, in order.
 pub const TABLE5_ROWS: [(Factor, f32); 6] = [(Factor::Style, 0.5), (Factor::Style, 1.0), (Factor::Contact, 0.5), (Factor::Contact, 1.0), (Factor::Trajectory, 0.5), (Factor::Trajectory, 1.0)];
 /// The one row Tables 2 and 4 compare models on: style transfer at factor 1.0.
 pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 
-/// `rows`: which (factor, weight) rows to measure. `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
+/// `rows_wanted`: which (factor, weight) rows to measure. `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
 /// With `foot_lock`, outputs are foot-locked during f_δ's contacts of their hip signal (the
 /// transfer command's default) before they are measured.
@@ -99,57 +98,55 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
     };
     let mut rows = Vec::new();
     for &(factor, weight) in rows_wanted {
-        {
-            let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
-            let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
-            let mut predictions = Vec::new();
-            for &(ci, si) in pairs {
-                let (content, source) = (&clips[ci], &clips[si]);
-                let n = content.features.frames;
-                let w = match factor {
-                    Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
-                    Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
-                    Factor::Trajectory => Weights { style: 0.0, contact: 0.0, trajectory: weight },
-                };
-                let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
-                let f = stylise_features(be, m, &src, w)?;
-                let lock = if foot_lock { Some(crate::motion::contact::debounce(&contact_of_hip(&f.hip)?, 3)) } else { None };
-                // measured as the features were made: cm, floor at 0
-                let cm = decode_cm(content, &f, Reconstruction::Rotation, lock.as_deref());
-                let poses = cm.poses();
-                fv.add(foot_skating(&cm.skeleton, &poses));
-                let predicted = foot_contacts(&cm.skeleton, &poses);
-                let truth = match (factor, weight == 1.0) {
-                    (Factor::Contact, true) => looped(&own_contacts[si], n),
-                    (Factor::Contact, false) => contact_of_hip(&f.hip)?,
-                    _ => own_contacts[ci].clone(),
-                };
-                pr.add(contact_pr(&predicted, &truth));
-                let source_hip = looped_rows(&source.features.hip, 3, 0, n);
-                let reference: Vec<f32> = match factor {
-                    Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
-                    _ => content.features.hip.clone(),
-                };
-                let (e_xz, e_angle) = trajectory_error(&f.hip, &reference);
-                xz += e_xz;
-                angle += e_angle;
-                if let Some((probe_fn, styles, _)) = &probe {
-                    let target = if factor == Factor::Style { styles[si] } else { styles[ci] };
-                    if let Some(target) = target {
-                        let (p, feats) = probe_fn(&f.motion, f.frames)?;
-                        let best = (0..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap_or(0);
-                        predictions.push((best, target));
-                        out_features[target].extend(feats);
-                    }
+        let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
+        let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
+        let mut predictions = Vec::new();
+        for &(ci, si) in pairs {
+            let (content, source) = (&clips[ci], &clips[si]);
+            let n = content.features.frames;
+            let w = match factor {
+                Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
+                Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
+                Factor::Trajectory => Weights { style: 0.0, contact: 0.0, trajectory: weight },
+            };
+            let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
+            let f = stylise_features(be, m, &src, w)?;
+            let lock = if foot_lock { Some(crate::motion::contact::debounce(&contact_of_hip(&f.hip)?, 3)) } else { None };
+            // measured as the features were made: cm, floor at 0
+            let cm = decode_cm(content, &f, Reconstruction::Rotation, lock.as_deref());
+            let poses = cm.poses();
+            fv.add(foot_skating(&cm.skeleton, &poses));
+            let predicted = foot_contacts(&cm.skeleton, &poses);
+            let truth = match (factor, weight == 1.0) {
+                (Factor::Contact, true) => looped(&own_contacts[si], n),
+                (Factor::Contact, false) => contact_of_hip(&f.hip)?,
+                _ => own_contacts[ci].clone(),
+            };
+            pr.add(contact_pr(&predicted, &truth));
+            let source_hip = looped_rows(&source.features.hip, 3, 0, n);
+            let reference: Vec<f32> = match factor {
+                Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
+                _ => content.features.hip.clone(),
+            };
+            let (e_xz, e_angle) = trajectory_error(&f.hip, &reference);
+            xz += e_xz;
+            angle += e_angle;
+            if let Some((probe_fn, styles, _)) = &probe {
+                let target = if factor == Factor::Style { styles[si] } else { styles[ci] };
+                if let Some(target) = target {
+                    let (p, feats) = probe_fn(&f.motion, f.frames)?;
+                    let best = (0..p.len()).max_by(|&a, &b| p[a].total_cmp(&p[b])).unwrap_or(0);
+                    predictions.push((best, target));
+                    out_features[target].extend(feats);
                 }
             }
-            let k = pairs.len().max(1) as f64;
-            let (fmd_v, sa) = match &real {
-                Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
-                None => (None, None),
-            };
-            rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
         }
+        let k = pairs.len().max(1) as f64;
+        let (fmd_v, sa) = match &real {
+            Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
+            None => (None, None),
+        };
+        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
 }

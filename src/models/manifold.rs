@@ -320,12 +320,12 @@ impl<B: Backend> PositionTerm<B> {
         let by_time = |x: &B::Tensor| -> Result<B::Tensor> { be.transpose_last2(&be.reshape(x, &[b, t, j3])?) };
         let difference = |x: &B::Tensor| -> Result<B::Tensor> {
             let x = by_time(x)?;
-            be.scale(&be.add(&be.slice_last(&x, 1, t - 1)?, &be.scale(&be.slice_last(&x, 0, t - 1)?, -1.0)?)?, self.inv_velocity_scale)
+            be.scale(&be.add_scaled(&be.slice_last(&x, 1, t - 1)?, &be.slice_last(&x, 0, t - 1)?, -1.0)?, self.inv_velocity_scale)
         };
         let (v_hat, v) = (difference(&predicted)?, difference(&wanted)?);
         let velocity = be.smooth_l1(&v_hat, &v)?;
         let d_v = be.scale(&be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?, self.inv_velocity_scale)?;
-        let d_by_time = be.add(&be.slice_last_backward(&d_v, t, 1)?, &be.scale(&be.slice_last_backward(&d_v, t, 0)?, -1.0)?)?;
+        let d_by_time = be.add_scaled(&be.slice_last_backward(&d_v, t, 1)?, &be.slice_last_backward(&d_v, t, 0)?, -1.0)?;
         let d_from_velocity = be.reshape(&be.transpose_last2(&d_by_time)?, predicted.shape())?;
         d_predicted = be.add(&d_predicted, &d_from_velocity)?;
         Ok((position, velocity, self.fk.backward(be, &cache, &d_predicted)?))

@@ -107,6 +107,21 @@ impl Clip {
         UnitReport { unit, scale, height_in_file_units: height }
     }
 
+    /// Frame `frame` alone, as a one-frame clip (a reference pose), or None past the end.
+    pub fn single_frame(&self, frame: usize) -> Option<Clip> {
+        Some(Clip { rotations: vec![self.rotations.get(frame)?.clone()], translations: vec![self.translations.get(frame)?.clone()], ..self.clone() })
+    }
+
+    /// A clip in cm with the floor at 0 put back at a file's floor (cm) and units, the inverse
+    /// of what `features::prepare` did to that file.
+    pub fn to_file_units(&mut self, floor_cm: f64, units_to_cm: f64) {
+        let root = self.skeleton.root();
+        for f in &mut self.translations {
+            f[root].y += floor_cm;
+        }
+        self.scale(1.0 / units_to_cm);
+    }
+
     pub fn scale(&mut self, k: f64) {
         for o in &mut self.skeleton.offsets {
             *o *= k;

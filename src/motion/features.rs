@@ -47,17 +47,12 @@ pub fn prepare(mut clip: Clip) -> (Clip, Vec<Pose>, super::clip::UnitReport, f64
     let mut clip = clip.resample(30.0);
     let poses = clip.poses();
     let floor = clip.floor_height(&poses);
-    let root = root_joint(&clip.skeleton);
+    let root = clip.skeleton.root();
     for f in &mut clip.translations {
         f[root].y -= floor;
     }
     let poses = clip.poses();
     (clip, poses, units, floor)
-}
-
-/// The skeleton's topmost joint.
-fn root_joint(s: &Skeleton) -> usize {
-    s.parents.iter().position(|p| p.is_none()).unwrap_or(0)
 }
 
 /// The hips and their ancestors: their rotations are stored in the root frame, not locally.

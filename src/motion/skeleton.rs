@@ -171,6 +171,10 @@ impl Skeleton {
     pub fn is_empty(&self) -> bool {
         self.names.is_empty()
     }
+    /// The topmost joint (the one without a parent).
+    pub fn root(&self) -> usize {
+        self.parents.iter().position(|p| p.is_none()).unwrap_or(0)
+    }
     pub fn role(&self, r: Role) -> usize {
         self.roles[&r]
     }

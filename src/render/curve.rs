@@ -11,6 +11,11 @@ use crate::error::{Error, Result};
 pub const COLOURS: [Rgb<u8>; 6] = [Rgb([200, 60, 40]), Rgb([40, 90, 200]), Rgb([40, 150, 70]), Rgb([200, 140, 20]), Rgb([130, 60, 170]), Rgb([90, 90, 90])];
 pub const COLOUR_NAMES: [&str; 6] = ["red", "blue", "green", "orange", "purple", "grey"];
 
+/// Which colour is which series, in words: "reconstruction red, KL blue".
+pub fn legend(names: &[&str]) -> String {
+    names.iter().zip(COLOUR_NAMES).map(|(n, c)| format!("{n} {c}")).collect::<Vec<_>>().join(", ")
+}
+
 /// `points`: (step, one value per series). Non-positive or non-finite values are skipped.
 pub fn render(points: &[(u64, Vec<f32>)], width: u32, height: u32) -> RgbImage {
     let mut img = RgbImage::from_pixel(width, height, WHITE);

@@ -70,8 +70,9 @@ pub struct TransferModels<B: Backend> {
     pub contact_norm: NormStats,
     /// index of the hips joint, whose features are zeroed in the encoders' inputs
     pub hips: usize,
-    /// the foot joints of Eq. 2 (`motion::contact::foot_joints`), for the ablation's contact term
-    pub feet: [usize; 4],
+    /// the ablation's contact states from the velocity features of Eq. 2's foot joints, built
+    /// once for the manifold's normalisation
+    pub foot_velocity: FootVelocityContacts<B>,
     /// a pose on the model's skeleton (cm, floor at 0) that clips on other skeletons are
     /// retargeted from; None for checkpoints without one
     pub reference: Option<Clip>,
@@ -106,6 +107,7 @@ pub struct FootContactCache<B: Backend> {
 }
 
 impl<B: Backend> FootVelocityContacts<B> {
+    /// `feet`: the joints of `motion::contact::foot_joints`.
     pub fn new(be: &B, feet: [usize; 4], norm: &NormStats) -> Result<Self> {
         let f = norm.std.len();
         let (mut select, mut mean) = (vec![0f32; f * 12], vec![0f32; 12]);
@@ -256,7 +258,7 @@ impl<B: Backend> TransferModels<B> {
             loss
         } else {
             // Table 2's ablation: contact states from foot velocity, against the contact source's
-            let feet = FootVelocityContacts::new(be, self.feet, &self.norms.0)?;
+            let feet = &self.foot_velocity;
             let (pred, fc) = feet.forward(be, &motion)?;
             let (target_contacts, _) = feet.forward(be, &contact)?;
             let loss = be.mse(&pred, &target_contacts)?;
@@ -419,12 +421,9 @@ pub struct TransferConfig {
     pub reference_pose: Option<String>,
 }
 
-/// The first frame of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
+/// Frame `frame` of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
 pub fn reference_pose_text(clip: &Clip, frame: usize) -> Result<String> {
-    if frame >= clip.frames() {
-        return Err(Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames())));
-    }
-    let one = Clip { rotations: vec![clip.rotations[frame].clone()], translations: vec![clip.translations[frame].clone()], ..clip.clone() };
+    let one = clip.single_frame(frame).ok_or_else(|| Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames())))?;
     Ok(one.to_bvh().to_text())
 }
 
@@ -479,9 +478,10 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    let (hips, feet) = (template.skeleton.role(Role::Hips), crate::motion::contact::foot_joints(&template.skeleton));
-    let reference = Some(Clip { rotations: vec![template.rotations[0].clone()], translations: vec![template.translations[0].clone()], ..template.clone() });
-    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips, feet, reference })
+    let hips = template.skeleton.role(Role::Hips);
+    let foot_velocity = FootVelocityContacts::new(be, crate::motion::contact::foot_joints(&template.skeleton), &norms.0)?;
+    let reference = template.single_frame(0);
+    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips, foot_velocity, reference })
 }
 
 pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
@@ -552,19 +552,19 @@ pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path
     }
     let tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
     let reference = reference_pose(&tc, &format!("{} (reference pose)", path.display()))?;
-    let template = match &reference {
-        _ if tc.joint_names == clip.skeleton.names => clip,
-        Some(r) => r,
-        None => {
-            return Err(Error::Invalid(format!(
-                "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton, and the checkpoint has no reference pose to retarget from (add one with `gpu-style set-reference`)",
-                path.display(),
-                tc.joint_names.len(),
-                tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
-                clip.skeleton.len(),
-                clip.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
-            )))
-        }
+    let template = if tc.joint_names == clip.skeleton.names {
+        clip
+    } else if let Some(r) = &reference {
+        r
+    } else {
+        return Err(Error::Invalid(format!(
+            "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton, and the checkpoint has no reference pose to retarget from (add one with `gpu-style set-reference`)",
+            path.display(),
+            tc.joint_names.len(),
+            tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
+            clip.skeleton.len(),
+            clip.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        )));
     };
     // the frozen networks as recorded, or, when moved, beside the generator under the same name
     let resolve = |recorded: &str| {
