@@ -3,7 +3,7 @@
 //! Tolerance: |gpu − cpu| ≤ 1e-5 + 1e-4·|value| unless a case states otherwise (sums over
 //! thousands of terms are reassociated differently, so reductions get an absolute 1e-4).
 mod common;
-use common::{assert_close, cpu, gpu, gpu_autotuned, gpu_simple_kernels, gpu_tiled_kernels, random};
+use common::{assert_close, cpu, gpu, gpu_autotuned, gpu_simple_kernels, gpu_texture_kernels, gpu_tiled_kernels, random};
 use gpu_style::backend::{Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose};
 
 const RTOL: f32 = 1e-4;
@@ -48,9 +48,11 @@ fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[
 fn matmul_all_transposes_awkward_shapes() {
     use Transpose::*;
     // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4
-    // kernel's 32×128 workgroup tile take the vec4 kernel
-    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36)];
-    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("autotuned", gpu_autotuned())] {
+    // kernel's 32×128 workgroup tile take the vec4 kernel; the texture kernel reads A in place
+    // where n ≤ 64 (e.g. 1×4×8) and copies rather than packs B where n % 64 = k % 32 = 0
+    // (9×64×128, 33×32×64)
+    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36), (9, 64, 128), (33, 32, 64)];
+    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("texture", gpu_texture_kernels()), ("autotuned", gpu_autotuned())] {
     for &(m, k, n) in &shapes {
         for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
             let a_shape = if ta == No { [m, k] } else { [k, m] };
@@ -73,6 +75,12 @@ fn matmul_batched_and_broadcast() {
     compare("shared A scalar", matmul_case(gpu(), &[7, 5], No, &[3, 5, 9], No, None), matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None), RTOL, ATOL);
     // a 2-D weight shared by the batch, transposed
     compare("broadcast", matmul_case(gpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
+    // the texture kernel: batched, shared A, shared transposed weight, edges past every tile
+    let tex = gpu_texture_kernels();
+    compare("batched texture", matmul_case(tex, &[3, 37, 70], Yes, &[3, 37, 45], No, None), matmul_case(&cpu(), &[3, 37, 70], Yes, &[3, 37, 45], No, None), RTOL, ATOL);
+    compare("shared A texture", matmul_case(tex, &[7, 5], No, &[3, 5, 9], No, None), matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None), RTOL, ATOL);
+    compare("batched texture, B copied", matmul_case(tex, &[3, 5, 32], No, &[3, 32, 64], No, Some(64)), matmul_case(&cpu(), &[3, 5, 32], No, &[3, 32, 64], No, Some(64)), RTOL, ATOL);
+    compare("broadcast texture", matmul_case(tex, &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
 }
 
 fn matmul_sum_batch_case<B: Backend>(be: &B, rows: usize, cols_in: usize, cols_out: usize) -> Vec<Vec<f32>> {
@@ -90,13 +98,14 @@ fn autotune_records_a_choice_per_shape_bucket() {
     let _ = matmul_case(g, &[36, 20], Transpose::No, &[20, 132], Transpose::No, None);
     let picks = g.autotune_picks();
     let key = "matmul m64 n256 k32 NN batch1";
-    assert!(["scalar", "vec4", "tiled"].contains(&picks.get(key).map(String::as_str).unwrap_or("none")), "{picks:?}");
+    assert!(["scalar", "vec4", "tiled", "texture"].contains(&picks.get(key).map(String::as_str).unwrap_or("none")), "{picks:?}");
 }
 
 #[test]
 fn matmul_accumulate_sums_over_batch() {
     compare("sum over batch", matmul_sum_batch_case(gpu(), 33, 7, 5), matmul_sum_batch_case(&cpu(), 33, 7, 5), RTOL, ATOL);
     compare("sum over batch vec4", matmul_sum_batch_case(gpu(), 12, 8, 20), matmul_sum_batch_case(&cpu(), 12, 8, 20), RTOL, ATOL);
+    compare("sum over batch texture", matmul_sum_batch_case(gpu_texture_kernels(), 70, 9, 66), matmul_sum_batch_case(&cpu(), 70, 9, 66), RTOL, ATOL);
     compare("sum over batch tiled", matmul_sum_batch_case(gpu_tiled_kernels(), 70, 9, 66), matmul_sum_batch_case(&cpu(), 70, 9, 66), RTOL, ATOL);
     compare("batched tiled", matmul_case(gpu_tiled_kernels(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), matmul_case(&cpu(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), RTOL, ATOL);
 }
@@ -279,4 +288,24 @@ fn grad_clip_by_global_norm() {
         let expected = g[0][0].min(max_norm);
         assert!((total - expected).abs() < 1e-3 * expected.max(1.0), "norm after clip {total}, expected {expected}");
     }
+}
+
+#[test]
+fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
+    // The comparisons above only mean something for the texture kernel if it really ran: on an
+    // adapter with 8-lane subgroups (lavapipe) it must be the one dispatched.
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    let kernels = gpu_texture_kernels().kernels();
+    let be = GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).unwrap();
+    let info = be.adapter_info();
+    if !(info.subgroup_min_size == 8 && info.subgroup_max_size == 8) {
+        eprintln!("NOTE: {} has subgroups of {}..{} lanes; the texture matmul does not apply", info.name, info.subgroup_min_size, info.subgroup_max_size);
+        return;
+    }
+    be.enable_profiling().unwrap();
+    let out = matmul_case(&be, &[40, 12], Transpose::No, &[9, 12], Transpose::Yes, Some(9));
+    compare("profiled texture", out, matmul_case(&cpu(), &[40, 12], Transpose::No, &[9, 12], Transpose::Yes, Some(9)), RTOL, ATOL);
+    let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+    assert!(kernels.iter().any(|k| k.contains("matmul_texture::matmul_texture")), "{kernels:?}");
+    assert!(kernels.iter().any(|k| k.contains("matmul_texture::pack")), "{kernels:?}");
 }

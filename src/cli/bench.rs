@@ -201,7 +201,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
     }
     // every matmul variant at two shapes, each on its own backend, in this same run
-    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Tiled, "tiled")].into_iter().filter(|_| !args.models_only) {
+    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Texture, "texture"), (MatmulChoice::Tiled, "tiled")].into_iter().filter(|_| !args.models_only) {
         let kernels = KernelChoice { matmul: choice, ..gpu.kernels() };
         let variant = GpuBackend::new(&GpuOptions { device: device.clone(), kernels: Some(kernels), ..Default::default() })?;
         for c in bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed")) {

@@ -46,6 +46,9 @@ enum Command {
     Dispatch { pipeline: Arc<wgpu::ComputePipeline>, bind_group: wgpu::BindGroup, groups: [u32; 3], kernel: String },
     Copy { src: wgpu::Buffer, dst: wgpu::Buffer, size: u64 },
     Clear { dst: wgpu::Buffer, size: u64 },
+    /// A row-major buffer into a texture: `extent` texels of 16 bytes, `bytes_per_row` a
+    /// multiple of 256.
+    CopyToTexture { src: wgpu::Buffer, dst: wgpu::Texture, bytes_per_row: u32, extent: [u32; 3] },
 }
 
 /// Options for opening a device.
@@ -68,6 +71,10 @@ pub enum MatmulChoice {
     Vec4,
     /// wgsl/matmul_tiled.wgsl: workgroup-memory tiles, for GPUs.
     Tiled,
+    /// wgsl/matmul_texture.wgsl (operands packed into textures, shared through subgroup
+    /// shuffles) where the adapter has 8-lane subgroups and the work is at least
+    /// [`KernelChoice::texture_min_work`]; else Vec4 (or Scalar). For CPU-type adapters.
+    Texture,
     /// Measure the candidates once per shape bucket and keep the fastest (see `autotune.rs`).
     Autotune,
 }
@@ -80,6 +87,9 @@ pub struct KernelChoice {
     pub conv_as_matmul: bool,
     /// Most workgroups an elementwise kernel is launched with; past it, invocations loop.
     pub elementwise_max_workgroups: u32,
+    /// Under [`MatmulChoice::Texture`], the smallest batch·m·n·k that takes the texture kernel:
+    /// below it, packing the operands costs more than the faster loop saves.
+    pub texture_min_work: u64,
 }
 
 impl KernelChoice {
@@ -96,14 +106,16 @@ impl KernelChoice {
             Ok("scalar") => MatmulChoice::Scalar,
             Ok("vec4") => MatmulChoice::Vec4,
             Ok("tiled") => MatmulChoice::Tiled,
+            Ok("texture") => MatmulChoice::Texture,
             Ok("autotune") => MatmulChoice::Autotune,
-            _ if cpu_type => MatmulChoice::Vec4,
+            _ if cpu_type => MatmulChoice::Texture,
             _ => MatmulChoice::Tiled,
         };
         KernelChoice {
             matmul,
             conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
             elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
+            texture_min_work: TEXTURE_MIN_WORK,
         }
     }
 }
@@ -126,6 +138,7 @@ struct Context {
     /// Per-kernel GPU time from timestamp queries, when profiling is on.
     profile: Mutex<Option<HashMap<String, KernelTime>>>,
     autotune: autotune::Autotune,
+    textures: Mutex<ScratchTextures>,
 }
 
 /// Summed GPU time of one kernel id under `--profile`.
@@ -158,6 +171,29 @@ pub(crate) fn grid_strided(n: usize, wg: u32, cap: u32) -> [u32; 3] {
 
 /// A kernel's bindings: storage buffers at binding indices 1.. (binding 0 is the uniform).
 pub(crate) type Bindings<'a> = &'a [(u32, &'a wgpu::Buffer)];
+
+/// One binding of a kernel that also reads or writes textures.
+pub(crate) enum Resource<'a> {
+    Buffer(&'a wgpu::Buffer),
+    Texture(&'a wgpu::TextureView),
+}
+
+/// Smallest batch·m·n·k for the texture matmul on CPU-type adapters. Measured on lavapipe
+/// (2 cores, examples/matmul_probe.rs): at 64³ the vec4 kernel is still 15% faster (packing
+/// both operands costs more than the faster loop saves); from 64×128×128 on the texture kernel
+/// wins (5.1 against 4.6 GFLOP/s, 15 against 5 at 1920×256×256, 19.5 against 5.5 at 1024³).
+pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
+
+/// Scratch textures for the texture matmul's packed operands, by (slot, width, height, layers).
+/// One texture per slot and size serves every matmul of that size: wgpu orders each pack after
+/// the previous matmul's reads.
+type ScratchTextures = HashMap<(u8, u32, u32, u32), ScratchTexture>;
+
+#[derive(Clone)]
+pub(crate) struct ScratchTexture {
+    pub texture: wgpu::Texture,
+    pub view: wgpu::TextureView,
+}
 
 impl GpuBackend {
     pub fn new(opts: &GpuOptions) -> Result<Self> {
@@ -206,6 +242,7 @@ impl GpuBackend {
                 kernels,
                 profile: Mutex::new(None),
                 autotune: autotune::Autotune::new(&info_for_tune),
+                textures: Mutex::default(),
             }),
         })
     }
@@ -270,6 +307,45 @@ impl GpuBackend {
         grid_strided(n, 64, self.ctx.kernels.elementwise_max_workgroups)
     }
 
+    /// Whether every subgroup has exactly `lanes` lanes (kernels that shuffle across a fixed
+    /// number of lanes need it).
+    pub(crate) fn subgroup_is(&self, lanes: u32) -> bool {
+        self.ctx.device.features().contains(wgpu::Features::SUBGROUP) && self.ctx.info.subgroup_min_size == lanes && self.ctx.info.subgroup_max_size == lanes
+    }
+
+    /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, made
+    /// once per size.
+    pub(crate) fn scratch_texture(&self, slot: u8, width: u32, height: u32, layers: u32) -> Result<ScratchTexture> {
+        let mut cache = self.ctx.textures.lock().unwrap();
+        if let Some(t) = cache.get(&(slot, width, height, layers)) {
+            return Ok(t.clone());
+        }
+        let scope = self.ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let texture = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("matmul operand"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: layers },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            let bytes = width as u64 * height as u64 * layers as u64 * 16;
+            return Err(Error::OutOfMemory { context: format!("allocating a {width}×{height}×{layers} matmul operand texture"), bytes }.with_detail(e));
+        }
+        let view = texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
+        let t = ScratchTexture { texture, view };
+        cache.insert((slot, width, height, layers), t.clone());
+        Ok(t)
+    }
+
+    /// Records a copy of a row-major tensor into a texture (see [`Command::CopyToTexture`]).
+    pub(crate) fn copy_to_texture(&self, src: &GpuTensor, dst: &wgpu::Texture, bytes_per_row: u32, extent: [u32; 3]) -> Result<()> {
+        self.record(Command::CopyToTexture { src: src.buffer().clone(), dst: dst.clone(), bytes_per_row, extent })
+    }
+
     pub(crate) fn placeholder(&self) -> &wgpu::Buffer {
         &self.ctx.placeholder
     }
@@ -305,10 +381,22 @@ impl GpuBackend {
 
     /// Records one dispatch of `id` with the given uniform words and storage bindings.
     pub(crate) fn launch(&self, id: &KernelId, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
+        let resources: Vec<(u32, Resource)> = bindings.iter().map(|(i, b)| (*i, Resource::Buffer(b))).collect();
+        self.launch_resources(id, params, &resources, groups)
+    }
+
+    /// Records one dispatch whose bindings may include textures.
+    pub(crate) fn launch_resources(&self, id: &KernelId, params: &[u32], bindings: &[(u32, Resource)], groups: [u32; 3]) -> Result<()> {
         let pipeline = self.ctx.pipelines.get(id)?;
         let uniform = self.uniform(params);
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
-        entries.extend(bindings.iter().map(|(i, b)| wgpu::BindGroupEntry { binding: *i, resource: b.as_entire_binding() }));
+        entries.extend(bindings.iter().map(|(i, r)| wgpu::BindGroupEntry {
+            binding: *i,
+            resource: match r {
+                Resource::Buffer(b) => b.as_entire_binding(),
+                Resource::Texture(v) => wgpu::BindingResource::TextureView(v),
+            },
+        }));
         let scope = self.ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
@@ -381,6 +469,17 @@ impl GpuBackend {
                 }
                 Command::Clear { dst, size } => {
                     enc.clear_buffer(dst, 0, Some(*size));
+                    i += 1;
+                }
+                Command::CopyToTexture { src, dst, bytes_per_row, extent } => {
+                    enc.copy_buffer_to_texture(
+                        wgpu::TexelCopyBufferInfo {
+                            buffer: src,
+                            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(*bytes_per_row), rows_per_image: Some(extent[1]) },
+                        },
+                        wgpu::TexelCopyTextureInfo { texture: dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                        wgpu::Extent3d { width: extent[0], height: extent[1], depth_or_array_layers: extent[2] },
+                    );
                     i += 1;
                 }
             }

@@ -24,6 +24,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
+    ("matmul_texture", include_str!("../../../wgsl/matmul_texture.wgsl")),
     ("matmul_tiled", include_str!("../../../wgsl/matmul_tiled.wgsl")),
     ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
     ("norm", include_str!("../../../wgsl/norm.wgsl")),
@@ -33,8 +34,18 @@ pub const SHADERS: &[(&str, &str)] = &[
 ];
 
 /// The full source of a family: prelude plus file. Used by the runtime and by the naga test.
+/// `GPU_STYLE_WGSL_DIR=wgsl` reads the files from that folder at run time instead, so a kernel
+/// can be edited and measured without rebuilding (kernel development only).
 pub fn shader_source(family: &str) -> Option<String> {
-    SHADERS.iter().find(|(n, _)| *n == family).map(|(_, src)| format!("{PRELUDE}\n{src}"))
+    let embedded = SHADERS.iter().find(|(n, _)| *n == family).map(|(_, src)| *src)?;
+    if let Some(dir) = std::env::var_os("GPU_STYLE_WGSL_DIR") {
+        let dir = PathBuf::from(dir);
+        let read = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.wgsl"))).ok();
+        if let (Some(prelude), Some(src)) = (read("prelude"), read(family)) {
+            return Some(format!("{prelude}\n{src}"));
+        }
+    }
+    Some(format!("{PRELUDE}\n{embedded}"))
 }
 
 /// Identifies one pipeline: which file, which entry point, which override constants.

@@ -22,6 +22,13 @@ pub struct MatmulDims {
     pub b_broadcast: bool,
 }
 
+impl MatmulDims {
+    /// Multiply-adds: batch·m·n·k.
+    pub fn work(&self) -> u64 {
+        (self.batch * self.m * self.n * self.k) as u64
+    }
+}
+
 pub trait MatmulOps: TensorOps {
     /// `C = op(A)·op(B) (+ bias)`. A is [M,K] or [batch,M,K] (before its transpose), B is [K,N]
     /// or [batch,K,N]; a 2-D operand is shared across the other's batch. bias has N elements,

@@ -1,11 +1,12 @@
 //! Launcher for the matmul kernels: wgsl/matmul.wgsl (scalar), wgsl/matmul_vec4.wgsl (vec4
-//! loads, for CPU-type adapters) and wgsl/matmul_tiled.wgsl (workgroup-memory tiles, for GPUs).
-//! Transposes become strides of op(A) and op(B) (or TA/TB constants in the vec4 kernel).
+//! loads), wgsl/matmul_texture.wgsl (operands packed into textures, for CPU-type adapters) and
+//! wgsl/matmul_tiled.wgsl (workgroup-memory tiles, for GPUs). Transposes become strides of op(A)
+//! and op(B) (TA/TB constants in the vec4 kernel; the packing in the texture kernel).
 use std::time::Instant;
 
 use super::super::autotune::bucket;
 use super::super::MatmulChoice;
-use super::super::{GpuBackend, GpuTensor};
+use super::super::{GpuBackend, GpuTensor, Resource};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
 use crate::backend::{expect_shape, TensorMeta};
@@ -40,11 +41,105 @@ fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a:
     be.launch(&id, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
 }
 
+/// The texture kernel's subgroup width, output tile side and K padding (wgsl/matmul_texture.wgsl).
+const TEXTURE_LANES: u32 = 8;
+const TEXTURE_TILE: u32 = 32;
+const TEXTURE_K_STEP: u32 = 4 * TEXTURE_LANES;
+
+/// The packed textures' sizes for these dims: (A width, A height, B width, B height, layers of
+/// A, layers of B), or None where they exceed the adapter's texture limits.
+fn texture_extents(be: &GpuBackend, d: &MatmulDims) -> Option<[u32; 6]> {
+    let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    let kp = k.div_ceil(TEXTURE_K_STEP) * TEXTURE_K_STEP;
+    let mp = m.div_ceil(TEXTURE_TILE) * TEXTURE_TILE;
+    let np = n.div_ceil(TEXTURE_TILE) * TEXTURE_TILE;
+    let a_layers = if d.a_broadcast { 1 } else { d.batch as u32 };
+    let b_layers = if d.b_broadcast { 1 } else { d.batch as u32 };
+    let lim = be.limits();
+    let side = lim.max_texture_dimension_2d;
+    let fits = kp / 4 <= side && mp <= side && np / 4 <= side && kp <= side && a_layers.max(b_layers) <= lim.max_texture_array_layers;
+    fits.then_some([kp / 4, mp, np / 4, kp, a_layers, b_layers])
+}
+
+/// Whether the texture kernel can run these sizes here: 8-lane subgroups and textures in limits.
+fn texture_ok(be: &GpuBackend, d: &MatmulDims) -> bool {
+    be.subgroup_is(TEXTURE_LANES) && texture_extents(be, d).is_some()
+}
+
+/// Writes op(X) (rows × cols, element (i, p) at x[b·batch_stride + i·row_stride + p·col_stride])
+/// into `dst`, zero-padded to its extent. Layouts contiguous along rows or columns, with sizes
+/// and strides that allow it, take the vec4 entry point.
+#[allow(clippy::too_many_arguments)]
+fn pack(be: &GpuBackend, x: &GpuTensor, rows: u32, cols: u32, row_stride: u32, col_stride: u32, batch_stride: u32, extent: [u32; 3], dst: &wgpu::TextureView) -> Result<()> {
+    let [width, height, layers] = extent;
+    let params = [rows, cols, row_stride, col_stride, batch_stride, width, height, layers];
+    let bindings = [(1, Resource::Buffer(x.buffer())), (2, Resource::Texture(dst))];
+    let aligned = |v: u32| v % 4 == 0;
+    let along_cols = col_stride == 1 && aligned(cols) && aligned(row_stride) && aligned(batch_stride);
+    let along_rows = row_stride == 1 && aligned(rows) && aligned(col_stride) && aligned(batch_stride);
+    if along_cols || along_rows {
+        let id = KernelId::new("matmul_texture", "pack_vec4").with("ROWS_CONTIGUOUS", along_rows as u8 as f64);
+        return be.launch_resources(&id, &params, &bindings, [width.div_ceil(8), height.div_ceil(32), layers]);
+    }
+    be.launch_resources(&KernelId::new("matmul_texture", "pack"), &params, &bindings, [width.div_ceil(8), height.div_ceil(8), layers])
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+    let Some([aw, ah, bw, bh, a_layers, b_layers]) = texture_extents(be, d) else {
+        return Err(Error::shape("matmul", format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch)));
+    };
+    let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    // op(A)(i, p) = a[i·row + p·col], packed as M rows of K. Reading a row-major A in place
+    // instead loads each of its texels once per 32 columns of C, packing loads and stores it
+    // once: in place wins only for narrow C (in f_δ's step, reading every row-major A in place
+    // made the matmuls 14% slower).
+    let a_from_buffer = ta == Transpose::No && k % 4 == 0 && n <= 2 * TEXTURE_TILE;
+    let a_tex = if a_from_buffer {
+        be.scratch_texture(0, 1, 1, 1)? // bound but unread
+    } else {
+        let t = be.scratch_texture(0, aw, ah, a_layers)?;
+        let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+        pack(be, a, m, k, a_row, a_col, m * k, [aw, ah, a_layers], &t.view)?;
+        t
+    };
+    // op(B)(p, j) = b[p·row + j·col], as K rows of N texels: a plain copy when B is row-major,
+    // its rows a multiple of 256 bytes (the copy's alignment) and K a multiple of the padding
+    // (so no stale padding row can meet A's zeros), else packed
+    let b_tex = be.scratch_texture(1, bw, bh, b_layers)?;
+    if tb == Transpose::No && n % 64 == 0 && k % TEXTURE_K_STEP == 0 {
+        be.copy_to_texture(b, &b_tex.texture, n * 4, [n / 4, k, b_layers])?;
+    } else {
+        let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+        pack(be, b, k, n, b_row, b_col, k * n, [bw, bh, b_layers], &b_tex.view)?;
+    }
+    let sum_batch = flags & FLAG_SUM_BATCH != 0;
+    let a_step = (!d.a_broadcast) as u32;
+    let params = [m, n, aw, flags, d.batch as u32, a_step, (!d.b_broadcast) as u32, m * n, k / 4, m * k / 4];
+    let groups = [bw / TEXTURE_LANES, ah / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
+    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    let a_buf = if a_from_buffer { a.buffer() } else { be.placeholder() };
+    let id = KernelId::new("matmul_texture", "matmul_texture").with("A_FROM_BUFFER", a_from_buffer as u8 as f64);
+    be.launch_resources(
+        &id,
+        &params,
+        &[
+            (1, Resource::Texture(&a_tex.view)),
+            (2, Resource::Texture(&b_tex.view)),
+            (3, Resource::Buffer(bias_buf)),
+            (4, Resource::Buffer(c.buffer())),
+            (5, Resource::Buffer(a_buf)),
+        ],
+        groups,
+    )
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Variant {
     Scalar,
     Vec4,
     Tiled,
+    Texture,
 }
 
 impl Variant {
@@ -53,10 +148,11 @@ impl Variant {
             Variant::Scalar => "scalar",
             Variant::Vec4 => "vec4",
             Variant::Tiled => "tiled",
+            Variant::Texture => "texture",
         }
     }
     fn parse(s: &str) -> Option<Variant> {
-        [Variant::Scalar, Variant::Vec4, Variant::Tiled].into_iter().find(|v| v.name() == s)
+        [Variant::Scalar, Variant::Vec4, Variant::Tiled, Variant::Texture].into_iter().find(|v| v.name() == s)
     }
 }
 
@@ -69,6 +165,9 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
         MatmulChoice::Tiled => Variant::Tiled,
+        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work && texture_ok(be, d) => Variant::Texture,
+        MatmulChoice::Texture if vec4_ok(d, ta) => Variant::Vec4,
+        MatmulChoice::Texture => Variant::Scalar,
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
     };
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
@@ -93,6 +192,9 @@ fn tuned_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, 
     let mut candidates = vec![Variant::Scalar, Variant::Tiled];
     if vec4_ok(d, ta) {
         candidates.push(Variant::Vec4);
+    }
+    if texture_ok(be, d) {
+        candidates.push(Variant::Texture);
     }
     let scratch_shape = if flags & FLAG_SUM_BATCH != 0 { vec![d.m, d.n] } else { vec![d.batch, d.m, d.n] };
     let scratch = be.empty(&scratch_shape, "autotune scratch")?;
@@ -124,8 +226,10 @@ fn record_tiled(be: &GpuBackend, d: &MatmulDims, params: &[u32; 12], a: &GpuTens
 
 #[allow(clippy::too_many_arguments)]
 fn record_variant(be: &GpuBackend, variant: Variant, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
-    if variant == Variant::Vec4 {
-        return record_vec4(be, d, ta, tb, a, b, bias, c, flags);
+    match variant {
+        Variant::Vec4 => return record_vec4(be, d, ta, tb, a, b, bias, c, flags),
+        Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags),
+        _ => {}
     }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col].

@@ -1,0 +1,220 @@
+// The matmul for CPU-type adapters (lavapipe): C = op(A)·op(B) (+ bias) (+ C), batched, with
+// both operands read through textures. Launcher: src/backend/gpu/ops/matmul.rs. Reference:
+// src/backend/cpu/matmul.rs.
+//
+// Why textures: lavapipe (Mesa 25.0) loads a storage-buffer element whose address differs across
+// a subgroup's lanes one lane at a time, with a branch and a bounds check each, so the vec4
+// kernel spends most of its time loading. A texel fetch goes through the texture unit's code,
+// which fetches 8 lanes' texels at once. Measured at 1024³: about 19 GFLOP/s against 5.5 for
+// wgsl/matmul_vec4.wgsl.
+//
+// Two entry points:
+// - `pack` (and `pack_vec4`) writes op(X) of one operand, any transpose and any size, into a 2-D array texture of
+//   rgba32f texels: texel (x, y) of layer b holds op(X_b)(y, 4x .. 4x+3), zero past the edges.
+//   A is packed as rows of k, B as rows of k too (op(B) transposed): texel (x, k) holds
+//   op(B)(k, 4x .. 4x+3), four columns of C.
+// - `matmul_texture`: one workgroup is one subgroup of LANES = 8 lanes (lavapipe's SIMD width)
+//   and computes a 32×32 tile of C. Lane l owns columns 4·(8·tile + l) .. +3 and all 32 rows, in
+//   8 mat4x4 accumulators (4 rows each). The lanes share A: each fetches a different group of 4
+//   k for the 32 rows, and subgroupShuffle hands lane j's values to everyone, so each A texel is
+//   fetched once per subgroup rather than once per lane. The launcher pads K to a multiple of
+//   4·LANES and M to a multiple of 32 in the packed textures, so the loop needs no edge checks.
+// The launcher skips packing where it can: a row-major A of a narrow C is read from its buffer,
+// and a row-major B whose rows are a multiple of 64 floats and whose K needs no padding is copied
+// into its texture (a memcpy) instead of packed.
+// Backward: dA and dB are this kernel with other transposes, packed differently.
+
+const LANES: u32 = 8u;
+const TILE: u32 = 32u;
+
+struct PackParams {
+    rows: u32,         // of op(X)
+    cols: u32,
+    row_stride: u32,   // op(X)(i, p) = x[layer · batch_stride + i · row_stride + p · col_stride]
+    col_stride: u32,
+    batch_stride: u32,
+    width: u32,        // texels of the packed texture
+    height: u32,
+    layers: u32,
+}
+
+@group(0) @binding(0) var<uniform> PK: PackParams;
+@group(0) @binding(1) var<storage, read> src: array<f32>;
+@group(0) @binding(1) var<storage, read> src4: array<vec4<f32>>;
+@group(0) @binding(2) var packed: texture_storage_2d_array<rgba32float, write>;
+
+// Any strides and sizes, one element at a time: each invocation writes texel (x, y).
+@compute @workgroup_size(8, 8, 1)
+fn pack(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let x = gid.x;
+    let y = gid.y;
+    let layer = gid.z;
+    if (x >= PK.width || y >= PK.height || layer >= PK.layers) { return; }
+    var v = vec4<f32>(0.0);
+    if (y < PK.rows) {
+        let base = layer * PK.batch_stride + y * PK.row_stride;
+        for (var q = 0u; q < 4u; q++) {
+            let p = 4u * x + q;
+            if (p < PK.cols) { v[q] = src[base + p * PK.col_stride]; }
+        }
+    }
+    textureStore(packed, vec2<u32>(x, y), layer, v);
+}
+
+// A layout contiguous along rows (ROWS_CONTIGUOUS: row_stride 1) or along columns (col_stride 1),
+// with that count and every other stride a multiple of 4: each invocation writes the texels
+// (x, 4y .. 4y+3) from four vec4 loads (per-lane loads are what packing costs on lavapipe, and a
+// vec4 costs little more than one float).
+override ROWS_CONTIGUOUS: bool = false;
+
+@compute @workgroup_size(8, 8, 1)
+fn pack_vec4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let x = gid.x;
+    let y0 = 4u * gid.y;
+    let layer = gid.z;
+    if (x >= PK.width || y0 >= PK.height || layer >= PK.layers) { return; }
+    let base = layer * PK.batch_stride;
+    var block = mat4x4<f32>(); // column r: texel (x, y0 + r)
+    if (ROWS_CONTIGUOUS) {
+        // a vec4 holds rows y0 .. y0+3 of one column: load the 4 columns, then transpose
+        if (y0 < PK.rows) {
+            var cols4 = mat4x4<f32>();
+            for (var q = 0u; q < 4u; q++) {
+                let p = 4u * x + q;
+                if (p < PK.cols) { cols4[q] = src4[(base + p * PK.col_stride + y0) / 4u]; }
+            }
+            block = transpose(cols4);
+        }
+    } else {
+        // a vec4 holds one texel
+        if (4u * x < PK.cols) {
+            for (var r = 0u; r < 4u; r++) {
+                let y = y0 + r;
+                if (y < PK.rows) { block[r] = src4[(base + y * PK.row_stride) / 4u + x]; }
+            }
+        }
+    }
+    for (var r = 0u; r < 4u; r++) {
+        if (y0 + r < PK.height) { textureStore(packed, vec2<u32>(x, y0 + r), layer, block[r]); }
+    }
+}
+
+struct Params {
+    m: u32,
+    n: u32,
+    k_texels: u32,     // padded K / 4, a multiple of LANES
+    flags: u32,        // 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row
+    batch: u32,
+    a_layer_step: u32, // 0 when one A serves every batch item
+    b_layer_step: u32,
+    c_batch_stride: u32,
+    k4: u32,           // K / 4 (A read from its buffer)
+    a_batch_stride4: u32,
+}
+
+// A row-major A ([M, K], K % 4 = 0) can be read from its buffer rather than packed: each lane
+// loads one vec4 per row per 8 texels of k. That costs about 7% at 1024³ against packed A, so the
+// launcher reads in place only when C is narrow (few column tiles re-read A).
+override A_FROM_BUFFER: bool = false;
+
+@group(0) @binding(0) var<uniform> P: Params;
+@group(0) @binding(1) var a_tex: texture_2d_array<f32>;
+@group(0) @binding(2) var b_tex: texture_2d_array<f32>;
+@group(0) @binding(3) var<storage, read> bias: array<f32>;
+@group(0) @binding(4) var<storage, read_write> c: array<f32>;
+@group(0) @binding(5) var<storage, read> a_buf: array<vec4<f32>>;
+
+fn a_texel(x: u32, row: u32, layer: u32) -> vec4<f32> {
+    if (A_FROM_BUFFER) {
+        // past K: zero; past M: a valid row, never stored
+        let idx = layer * P.a_batch_stride4 + min(row, P.m - 1u) * P.k4 + min(x, P.k4 - 1u);
+        return select(vec4<f32>(0.0), a_buf[idx], x < P.k4);
+    }
+    return textureLoad(a_tex, vec2<u32>(x, row), layer, 0);
+}
+
+// Column i is op(A)(row + i, 4x .. 4x+3).
+fn a_rows(x: u32, row: u32, layer: u32) -> mat4x4<f32> {
+    return mat4x4<f32>(a_texel(x, row, layer), a_texel(x, row + 1u, layer), a_texel(x, row + 2u, layer), a_texel(x, row + 3u, layer));
+}
+
+// Column q is op(B)(k + q, 4x .. 4x+3).
+fn b_rows(x: u32, k: u32, layer: u32) -> mat4x4<f32> {
+    return mat4x4<f32>(
+        textureLoad(b_tex, vec2<u32>(x, k), layer, 0),
+        textureLoad(b_tex, vec2<u32>(x, k + 1u), layer, 0),
+        textureLoad(b_tex, vec2<u32>(x, k + 2u), layer, 0),
+        textureLoad(b_tex, vec2<u32>(x, k + 3u), layer, 0));
+}
+
+// Lane j's copy of m, in every lane.
+fn from_lane(m: mat4x4<f32>, j: u32) -> mat4x4<f32> {
+    return mat4x4<f32>(subgroupShuffle(m[0], j), subgroupShuffle(m[1], j), subgroupShuffle(m[2], j), subgroupShuffle(m[3], j));
+}
+
+// Rows row .. row+3 of C at columns col .. col+3, from acc (column i = row + i).
+fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
+    for (var i = 0u; i < 4u; i++) {
+        let r = row + i;
+        if (r >= P.m) { return; }
+        for (var q = 0u; q < 4u; q++) {
+            let j = col + q;
+            if (j >= P.n) { break; }
+            let idx = c_base + r * P.n + j;
+            var v = acc[i][q];
+            if ((P.flags & 1u) != 0u) { v += bias[select(j, r, (P.flags & 8u) != 0u)]; }
+            if ((P.flags & 2u) != 0u) { v += c[idx]; }
+            c[idx] = v;
+        }
+    }
+}
+
+@compute @workgroup_size(8, 1, 1)
+fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let lane = lid.x;
+    let col_texel = wid.x * LANES + lane;
+    let row0 = wid.y * TILE;
+    let sum_batch = (P.flags & 4u) != 0u;
+    let batches = select(1u, P.batch, sum_batch);
+    // acc_g holds rows row0 + 4g .. row0 + 4g + 3
+    var acc0 = mat4x4<f32>(); var acc1 = mat4x4<f32>(); var acc2 = mat4x4<f32>(); var acc3 = mat4x4<f32>();
+    var acc4 = mat4x4<f32>(); var acc5 = mat4x4<f32>(); var acc6 = mat4x4<f32>(); var acc7 = mat4x4<f32>();
+    for (var bz = 0u; bz < batches; bz++) {
+        let item = select(wid.z, bz, sum_batch);
+        let la = item * P.a_layer_step;
+        let lb = item * P.b_layer_step;
+        for (var p = 0u; p < P.k_texels; p += LANES) {
+            // this lane's 4 k (texel p + lane) for all 32 rows
+            let a0 = a_rows(p + lane, row0, la);
+            let a1 = a_rows(p + lane, row0 + 4u, la);
+            let a2 = a_rows(p + lane, row0 + 8u, la);
+            let a3 = a_rows(p + lane, row0 + 12u, la);
+            let a4 = a_rows(p + lane, row0 + 16u, la);
+            let a5 = a_rows(p + lane, row0 + 20u, la);
+            let a6 = a_rows(p + lane, row0 + 24u, la);
+            let a7 = a_rows(p + lane, row0 + 28u, la);
+            for (var j = 0u; j < LANES; j++) {
+                let b = b_rows(col_texel, 4u * (p + j), lb);
+                // (b · A4)[i] = Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
+                acc0 += b * from_lane(a0, j);
+                acc1 += b * from_lane(a1, j);
+                acc2 += b * from_lane(a2, j);
+                acc3 += b * from_lane(a3, j);
+                acc4 += b * from_lane(a4, j);
+                acc5 += b * from_lane(a5, j);
+                acc6 += b * from_lane(a6, j);
+                acc7 += b * from_lane(a7, j);
+            }
+        }
+    }
+    let c_base = select(wid.z, 0u, sum_batch) * P.c_batch_stride;
+    let col = 4u * col_texel;
+    store_rows(row0, col, acc0, c_base);
+    store_rows(row0 + 4u, col, acc1, c_base);
+    store_rows(row0 + 8u, col, acc2, c_base);
+    store_rows(row0 + 12u, col, acc3, c_base);
+    store_rows(row0 + 16u, col, acc4, c_base);
+    store_rows(row0 + 20u, col, acc5, c_base);
+    store_rows(row0 + 24u, col, acc6, c_base);
+    store_rows(row0 + 28u, col, acc7, c_base);
+}
