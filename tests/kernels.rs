@@ -309,3 +309,27 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
     assert!(kernels.iter().any(|k| k.contains("matmul_texture::matmul_texture")), "{kernels:?}");
     assert!(kernels.iter().any(|k| k.contains("matmul_texture::pack")), "{kernels:?}");
 }
+
+#[test]
+fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
+    // Every texture matmul of one size packs into the same scratch textures; threads recording
+    // at once must not repack them between another matmul's packs and its dispatch.
+    use gpu_style::backend::{MatmulOps, TensorOps};
+    let be = gpu_texture_kernels();
+    std::thread::scope(|s| {
+        for seed in 0..4u64 {
+            s.spawn(move || {
+                for round in 0..12u64 {
+                    let a = be.from_slice(&random(100 + seed * 31 + round, 40 * 24, -1.0, 1.0), &[40, 24]).unwrap();
+                    let b = be.from_slice(&random(200 + seed * 17 + round, 24 * 36, -1.0, 1.0), &[24, 36]).unwrap();
+                    let c = be.matmul(&a, Transpose::No, &b, Transpose::No, None).unwrap();
+                    let host = cpu();
+                    let ca = host.from_slice(&read(be, &a), &[40, 24]).unwrap();
+                    let cb = host.from_slice(&read(be, &b), &[24, 36]).unwrap();
+                    let expect = host.matmul(&ca, Transpose::No, &cb, Transpose::No, None).unwrap();
+                    assert_close(&format!("thread {seed} round {round}"), &read(be, &c), &read(&host, &expect), RTOL, ATOL);
+                }
+            });
+        }
+    });
+}

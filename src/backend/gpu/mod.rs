@@ -139,6 +139,9 @@ struct Context {
     profile: Mutex<Option<HashMap<String, KernelTime>>>,
     autotune: autotune::Autotune,
     textures: Mutex<ScratchTextures>,
+    /// Held while one texture matmul records its packs and its dispatch, so that another
+    /// thread's matmul cannot repack a shared scratch texture in between.
+    texture_matmul: Mutex<()>,
 }
 
 /// Summed GPU time of one kernel id under `--profile`.
@@ -186,7 +189,8 @@ pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
 
 /// Scratch textures for the texture matmul's packed operands, by (slot, width, height, layers).
 /// One texture per slot and size serves every matmul of that size: wgpu orders each pack after
-/// the previous matmul's reads.
+/// the previous matmul's reads, and a lock keeps each matmul's packs and dispatch together in the
+/// recording when several threads share the backend.
 type ScratchTextures = HashMap<(u8, u32, u32, u32), ScratchTexture>;
 
 #[derive(Clone)]
@@ -243,6 +247,7 @@ impl GpuBackend {
                 profile: Mutex::new(None),
                 autotune: autotune::Autotune::new(&info_for_tune),
                 textures: Mutex::default(),
+                texture_matmul: Mutex::default(),
             }),
         })
     }
@@ -311,6 +316,11 @@ impl GpuBackend {
     /// number of lanes need it).
     pub(crate) fn subgroup_is(&self, lanes: u32) -> bool {
         self.ctx.device.features().contains(wgpu::Features::SUBGROUP) && self.ctx.info.subgroup_min_size == lanes && self.ctx.info.subgroup_max_size == lanes
+    }
+
+    /// Exclusive use of the scratch textures while the guard lives (see `Context::texture_matmul`).
+    pub(crate) fn lock_scratch_textures(&self) -> std::sync::MutexGuard<'_, ()> {
+        self.ctx.texture_matmul.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, made

@@ -90,6 +90,7 @@ fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose,
         return Err(Error::shape("matmul", format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch)));
     };
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    let _exclusive = be.lock_scratch_textures();
     // op(A)(i, p) = a[i·row + p·col], packed as M rows of K. Reading a row-major A in place
     // instead loads each of its texels once per 32 columns of C, packing loads and stores it
     // once: in place wins only for narrow C (in f_δ's step, reading every row-major A in place
