@@ -2,7 +2,7 @@
 //! variant named on the command line. With GPU_STYLE_WGSL_DIR=wgsl the kernels are read from
 //! disk, so an edited kernel is measured without rebuilding.
 //!
-//! cargo run --release --example matmul_probe -- 1024 1024 1024 vec4 [NN|NT|TN]
+//! cargo run --release --example matmul_probe -- M K N vec4|texture|scalar|tiled [NN|NT|TN] [BATCH]
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions, KernelChoice, MatmulChoice};
 use gpu_style::backend::ops::matmul::Transpose;
 
@@ -24,8 +24,8 @@ fn main() -> anyhow::Result<()> {
     let kernels = KernelChoice { matmul, texture_min_work: 0, ..probe.kernels() };
     drop(probe);
     let be = GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..GpuOptions::default() })?;
-    let case = ("probe", m, k, n, ta, tb);
-    let gflops = gpu_style::bench::matmul_gflops(&be, &case, 2.0)?;
-    println!("{m}x{k}x{n} {trans} {variant}: {gflops:.2} GFLOP/s");
+    let batch = num(5, 1);
+    let gflops = gpu_style::bench::batched_matmul_gflops(&be, batch, m, k, n, ta, tb, 2.0)?;
+    println!("{batch}x {m}x{k}x{n} {trans} {variant}: {gflops:.2} GFLOP/s");
     Ok(())
 }

@@ -77,6 +77,17 @@ pub fn matmul_gflops<B: Backend>(be: &B, c: &MatmulCase, budget: f64) -> Result<
     Ok(2.0 * (m * n * k) as f64 / s / 1e9)
 }
 
+/// GFLOP/s of `batch` independent matmuls op(A)·op(B) in one call.
+#[allow(clippy::too_many_arguments)]
+pub fn batched_matmul_gflops<B: Backend>(be: &B, batch: usize, m: usize, k: usize, n: usize, ta: Transpose, tb: Transpose, budget: f64) -> Result<f64> {
+    let a_shape = if ta == Transpose::No { [batch, m, k] } else { [batch, k, m] };
+    let b_shape = if tb == Transpose::No { [batch, k, n] } else { [batch, n, k] };
+    let a = random_tensor(be, &a_shape, 1)?;
+    let b = random_tensor(be, &b_shape, 2)?;
+    let s = seconds_per_call(be, budget, 50, || be.matmul(&a, ta, &b, tb, None).map(|_| ()))?;
+    Ok(2.0 * (batch * m * n * k) as f64 / s / 1e9)
+}
+
 /// conv1d forward (and forward + backward) at the contact net's shapes.
 pub fn conv_gflops<B: Backend>(be: &B, batch: usize, cin: usize, cout: usize, time: usize, k: usize, backward: bool, budget: f64) -> Result<f64> {
     let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };

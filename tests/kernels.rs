@@ -48,8 +48,8 @@ fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[
 fn matmul_all_transposes_awkward_shapes() {
     use Transpose::*;
     // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4
-    // kernel's 32×128 workgroup tile take the vec4 kernel; the texture kernel reads A in place
-    // where n ≤ 64 (e.g. 1×4×8) and copies rather than packs B where n % 64 = k % 32 = 0
+    // kernel's 32×128 workgroup tile take the vec4 kernel; the texture kernel
+    // copies rather than packs B where n % 64 = k % 32 = 0
     // (9×64×128, 33×32×64)
     let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36), (9, 64, 128), (33, 32, 64)];
     for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("texture", gpu_texture_kernels()), ("autotuned", gpu_autotuned())] {

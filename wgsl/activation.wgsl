@@ -15,6 +15,12 @@ struct Params {
 @group(0) @binding(1) var<storage, read> x: array<f32>;
 @group(0) @binding(2) var<storage, read> dy: array<f32>;
 @group(0) @binding(3) var<storage, read_write> out: array<f32>;
+// The same buffers four floats at a time, for the *4 entry points (n a multiple of 4, bound by
+// the launcher to n / 4 vec4s): lavapipe loads per lane, so one vec4 costs about what one float
+// does.
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> dy4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> out4: array<vec4<f32>>;
 
 const WG: u32 = 64u;
 
@@ -26,34 +32,53 @@ fn erf_approx(v: f32) -> f32 {
     return select(r, -r, v < 0.0);
 }
 
-fn act_value(v: f32) -> f32 {
-    if (ACT == 0u) { return max(v, 0.0); }
-    if (ACT == 1u) { return select(P.slope * v, v, v > 0.0); }
-    if (ACT == 2u) { return v * 0.5 * (1.0 + erf_approx(v * 0.70710678)); }
-    return clamp(v + 3.0, 0.0, 6.0) / 6.0;
+fn erf_approx4(v: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(erf_approx(v.x), erf_approx(v.y), erf_approx(v.z), erf_approx(v.w));
 }
 
-fn act_derivative(v: f32) -> f32 {
-    if (ACT == 0u) { return select(0.0, 1.0, v > 0.0); }
-    if (ACT == 1u) { return select(P.slope, 1.0, v > 0.0); }
+// Four values at once; the scalar entry points use lane x.
+fn act_value(v: vec4<f32>) -> vec4<f32> {
+    if (ACT == 0u) { return max(v, vec4<f32>(0.0)); }
+    if (ACT == 1u) { return select(P.slope * v, v, v > vec4<f32>(0.0)); }
+    if (ACT == 2u) { return v * 0.5 * (1.0 + erf_approx4(v * 0.70710678)); }
+    return clamp(v + 3.0, vec4<f32>(0.0), vec4<f32>(6.0)) / 6.0;
+}
+
+fn act_derivative(v: vec4<f32>) -> vec4<f32> {
+    if (ACT == 0u) { return select(vec4<f32>(0.0), vec4<f32>(1.0), v > vec4<f32>(0.0)); }
+    if (ACT == 1u) { return select(vec4<f32>(P.slope), vec4<f32>(1.0), v > vec4<f32>(0.0)); }
     if (ACT == 2u) {
-        let cdf = 0.5 * (1.0 + erf_approx(v * 0.70710678));
+        let cdf = 0.5 * (1.0 + erf_approx4(v * 0.70710678));
         let pdf = exp(-0.5 * v * v) * 0.3989423;
         return cdf + v * pdf;
     }
-    return select(0.0, 1.0 / 6.0, v > -3.0 && v < 3.0);
+    return select(vec4<f32>(0.0), vec4<f32>(1.0 / 6.0), v > vec4<f32>(-3.0) & v < vec4<f32>(3.0));
 }
 
 @compute @workgroup_size(64)
 fn activation_forward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
-        out[i] = act_value(x[i]);
+        out[i] = act_value(vec4<f32>(x[i])).x;
+    }
+}
+
+@compute @workgroup_size(64)
+fn activation_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out4[i] = act_value(x4[i]);
     }
 }
 
 @compute @workgroup_size(64)
 fn activation_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
-        out[i] = dy[i] * act_derivative(x[i]);
+        out[i] = dy[i] * act_derivative(vec4<f32>(x[i])).x;
+    }
+}
+
+@compute @workgroup_size(64)
+fn activation_backward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out4[i] = dy4[i] * act_derivative(x4[i]);
     }
 }

@@ -14,6 +14,11 @@ struct Params {
 @group(0) @binding(3) var<storage, read> c: array<f32>;
 @group(0) @binding(4) var<storage, read_write> y: array<f32>;
 @group(0) @binding(5) var<storage, read_write> y2: array<f32>;
+// The same buffers four floats at a time, for add_scaled4 (the launcher's n is then a count of
+// vec4s): lavapipe loads per lane, so one vec4 costs about what one float does.
+@group(0) @binding(1) var<storage, read> a4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> b4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> y4: array<vec4<f32>>;
 
 const WG: u32 = 64u;
 
@@ -22,6 +27,13 @@ const WG: u32 = 64u;
 fn add_scaled(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
         y[i] = a[i] + P.s * b[i];
+    }
+}
+
+@compute @workgroup_size(64)
+fn add_scaled4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        y4[i] = a4[i] + P.s * b4[i];
     }
 }
 

@@ -19,9 +19,11 @@
 //   k for the 32 rows, and subgroupShuffle hands lane j's values to everyone, so each A texel is
 //   fetched once per subgroup rather than once per lane. The launcher pads K to a multiple of
 //   4·LANES and M to a multiple of 32 in the packed textures, so the loop needs no edge checks.
-// The launcher skips packing where it can: a row-major A of a narrow C is read from its buffer,
-// and a row-major B whose rows are a multiple of 64 floats and whose K needs no padding is copied
-// into its texture (a memcpy) instead of packed.
+// The launcher copies a row-major B whose rows are a multiple of 64 floats and whose K needs no
+// padding into its texture (a memcpy) instead of packing it. Reading a row-major A from its buffer
+// in place of packing it was tried and measured slower at every model shape but one (each lane
+// then loads its A texels itself, once per 32 columns of C): 7.8 against 9.5 GFLOP/s at
+// 1024×64×64, 2.1 against 3.4 for attention scores (64 × 64×16×64).
 // Backward: dA and dB are this kernel with other transposes, packed differently.
 
 const LANES: u32 = 8u;
@@ -108,34 +110,21 @@ struct Params {
     a_layer_step: u32, // 0 when one A serves every batch item
     b_layer_step: u32,
     c_batch_stride: u32,
-    k4: u32,           // K / 4 (A read from its buffer)
-    a_batch_stride4: u32,
 }
-
-// A row-major A ([M, K], K % 4 = 0) can be read from its buffer rather than packed: each lane
-// loads one vec4 per row per 8 texels of k. That costs about 7% at 1024³ against packed A, so the
-// launcher reads in place only when C is narrow (few column tiles re-read A).
-override A_FROM_BUFFER: bool = false;
 
 @group(0) @binding(0) var<uniform> P: Params;
 @group(0) @binding(1) var a_tex: texture_2d_array<f32>;
 @group(0) @binding(2) var b_tex: texture_2d_array<f32>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> c: array<f32>;
-@group(0) @binding(5) var<storage, read> a_buf: array<vec4<f32>>;
-
-fn a_texel(x: u32, row: u32, layer: u32) -> vec4<f32> {
-    if (A_FROM_BUFFER) {
-        // past K: zero; past M: a valid row, never stored
-        let idx = layer * P.a_batch_stride4 + min(row, P.m - 1u) * P.k4 + min(x, P.k4 - 1u);
-        return select(vec4<f32>(0.0), a_buf[idx], x < P.k4);
-    }
-    return textureLoad(a_tex, vec2<u32>(x, row), layer, 0);
-}
 
 // Column i is op(A)(row + i, 4x .. 4x+3).
 fn a_rows(x: u32, row: u32, layer: u32) -> mat4x4<f32> {
-    return mat4x4<f32>(a_texel(x, row, layer), a_texel(x, row + 1u, layer), a_texel(x, row + 2u, layer), a_texel(x, row + 3u, layer));
+    return mat4x4<f32>(
+        textureLoad(a_tex, vec2<u32>(x, row), layer, 0),
+        textureLoad(a_tex, vec2<u32>(x, row + 1u), layer, 0),
+        textureLoad(a_tex, vec2<u32>(x, row + 2u), layer, 0),
+        textureLoad(a_tex, vec2<u32>(x, row + 3u), layer, 0));
 }
 
 // Column q is op(B)(k + q, 4x .. 4x+3).

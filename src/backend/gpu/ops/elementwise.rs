@@ -27,7 +27,9 @@ impl ElementwiseOps for GpuBackend {
     fn add_scaled(&self, a: &GpuTensor, b: &GpuTensor, s: f32) -> Result<GpuTensor> {
         let n = expect_same_numel("add_scaled", a.shape(), b.shape())?;
         let y = self.empty(a.shape(), "add_scaled output")?;
-        self.launch(&kernel("add_scaled"), &params(n, s), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], self.grid_elementwise(n))?;
+        // four floats per step where n allows (the most frequent elementwise op of every model)
+        let (name, count) = if n % 4 == 0 { ("add_scaled4", n / 4) } else { ("add_scaled", n) };
+        self.launch(&kernel(name), &params(count, s), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], self.grid_elementwise(count))?;
         Ok(y)
     }
 

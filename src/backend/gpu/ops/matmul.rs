@@ -91,19 +91,10 @@ fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose,
     };
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let _exclusive = be.lock_scratch_textures();
-    // op(A)(i, p) = a[i·row + p·col], packed as M rows of K. Reading a row-major A in place
-    // instead loads each of its texels once per 32 columns of C, packing loads and stores it
-    // once: in place wins only for narrow C (in f_δ's step, reading every row-major A in place
-    // made the matmuls 14% slower).
-    let a_from_buffer = ta == Transpose::No && k % 4 == 0 && n <= 2 * TEXTURE_TILE;
-    let a_tex = if a_from_buffer {
-        be.scratch_texture(0, 1, 1, 1)? // bound but unread
-    } else {
-        let t = be.scratch_texture(0, aw, ah, a_layers)?;
-        let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-        pack(be, a, m, k, a_row, a_col, m * k, [aw, ah, a_layers], &t.view)?;
-        t
-    };
+    // op(A)(i, p) = a[i·row + p·col], packed as M rows of K
+    let a_tex = be.scratch_texture(0, aw, ah, a_layers)?;
+    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+    pack(be, a, m, k, a_row, a_col, m * k, [aw, ah, a_layers], &a_tex.view)?;
     // op(B)(p, j) = b[p·row + j·col], as K rows of N texels: a plain copy when B is row-major,
     // its rows a multiple of 256 bytes (the copy's alignment) and K a multiple of the padding
     // (so no stale padding row can meet A's zeros), else packed
@@ -115,22 +106,13 @@ fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose,
         pack(be, b, k, n, b_row, b_col, k * n, [bw, bh, b_layers], &b_tex.view)?;
     }
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
-    let a_step = (!d.a_broadcast) as u32;
-    let params = [m, n, aw, flags, d.batch as u32, a_step, (!d.b_broadcast) as u32, m * n, k / 4, m * k / 4];
+    let params = [m, n, aw, flags, d.batch as u32, (!d.a_broadcast) as u32, (!d.b_broadcast) as u32, m * n];
     let groups = [bw / TEXTURE_LANES, ah / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
-    let a_buf = if a_from_buffer { a.buffer() } else { be.placeholder() };
-    let id = KernelId::new("matmul_texture", "matmul_texture").with("A_FROM_BUFFER", a_from_buffer as u8 as f64);
     be.launch_resources(
-        &id,
+        &KernelId::new("matmul_texture", "matmul_texture"),
         &params,
-        &[
-            (1, Resource::Texture(&a_tex.view)),
-            (2, Resource::Texture(&b_tex.view)),
-            (3, Resource::Buffer(bias_buf)),
-            (4, Resource::Buffer(c.buffer())),
-            (5, Resource::Buffer(a_buf)),
-        ],
+        &[(1, Resource::Texture(&a_tex.view)), (2, Resource::Texture(&b_tex.view)), (3, Resource::Buffer(bias_buf)), (4, Resource::Buffer(c.buffer()))],
         groups,
     )
 }
