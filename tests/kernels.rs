@@ -333,3 +333,19 @@ fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
         }
     });
 }
+
+#[test]
+fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
+    // Clips of many lengths must not each get their own packed-operand textures: sides round
+    // up to powers of two, so lengths 70..=90 share one pair, and every result stays right.
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    let be = GpuBackend::new(&GpuOptions { kernels: Some(gpu_texture_kernels().kernels()), ..Default::default() }).unwrap();
+    let mut after_first = None;
+    for frames in 70..=90 {
+        let out = matmul_case(&be, &[32, 96], Transpose::No, &[96, frames], Transpose::No, None);
+        compare(&format!("frames {frames}"), out, matmul_case(&cpu(), &[32, 96], Transpose::No, &[96, frames], Transpose::No, None), RTOL, ATOL);
+        let bytes = be.scratch_texture_bytes();
+        assert!(bytes > 0 || be.adapter_info().subgroup_min_size != 8, "the texture kernel did not run");
+        assert_eq!(*after_first.get_or_insert(bytes), bytes, "frames {frames}: scratch textures grew");
+    }
+}

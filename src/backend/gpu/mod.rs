@@ -187,11 +187,20 @@ pub(crate) enum Resource<'a> {
 /// wins (5.1 against 4.6 GFLOP/s, 15 against 5 at 1920×256×256, 19.5 against 5.5 at 1024³).
 pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
 
-/// Scratch textures for the texture matmul's packed operands, by (slot, width, height, layers).
-/// One texture per slot and size serves every matmul of that size: wgpu orders each pack after
-/// the previous matmul's reads, and a lock keeps each matmul's packs and dispatch together in the
-/// recording when several threads share the backend.
-type ScratchTextures = HashMap<(u8, u32, u32, u32), ScratchTexture>;
+/// Scratch textures for the texture matmul's packed operands, by (slot, width, height, layers),
+/// each side rounded up to a power of two so that nearby shapes (clips of different lengths)
+/// share one. One texture per slot and size serves every matmul of that size: wgpu orders each
+/// pack after the previous matmul's reads, and a lock keeps each matmul's packs and dispatch
+/// together in the recording when several threads share the backend. Past
+/// `SCRATCH_TEXTURE_BUDGET` bytes the cache starts over (recorded commands keep the textures
+/// they use alive).
+#[derive(Default)]
+struct ScratchTextures {
+    by_size: HashMap<(u8, u32, u32, u32), ScratchTexture>,
+    bytes: u64,
+}
+
+const SCRATCH_TEXTURE_BUDGET: u64 = 256 << 20;
 
 #[derive(Clone)]
 pub(crate) struct ScratchTexture {
@@ -323,12 +332,20 @@ impl GpuBackend {
         self.ctx.texture_matmul.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, made
-    /// once per size.
+    /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, at
+    /// least `width` × `height` × `layers` (see [`ScratchTextures`]).
     pub(crate) fn scratch_texture(&self, slot: u8, width: u32, height: u32, layers: u32) -> Result<ScratchTexture> {
+        let round = |v: u32, max: u32| if v.next_power_of_two() <= max { v.next_power_of_two() } else { v };
+        let side = self.ctx.limits.max_texture_dimension_2d;
+        let (width, height, layers) = (round(width, side), round(height, side), round(layers, self.ctx.limits.max_texture_array_layers));
+        let key = (slot, width, height, layers);
         let mut cache = self.ctx.textures.lock().unwrap();
-        if let Some(t) = cache.get(&(slot, width, height, layers)) {
+        if let Some(t) = cache.by_size.get(&key) {
             return Ok(t.clone());
+        }
+        let bytes = width as u64 * height as u64 * layers as u64 * 16;
+        if cache.bytes + bytes > SCRATCH_TEXTURE_BUDGET {
+            *cache = ScratchTextures::default();
         }
         let scope = self.ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let texture = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
@@ -342,13 +359,18 @@ impl GpuBackend {
             view_formats: &[],
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
-            let bytes = width as u64 * height as u64 * layers as u64 * 16;
             return Err(Error::OutOfMemory { context: format!("allocating a {width}×{height}×{layers} matmul operand texture"), bytes }.with_detail(e));
         }
         let view = texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
         let t = ScratchTexture { texture, view };
-        cache.insert((slot, width, height, layers), t.clone());
+        cache.by_size.insert(key, t.clone());
+        cache.bytes += bytes;
         Ok(t)
+    }
+
+    /// Bytes held by the texture matmul's scratch textures.
+    pub fn scratch_texture_bytes(&self) -> u64 {
+        self.ctx.textures.lock().unwrap().bytes
     }
 
     /// Records a copy of a row-major tensor into a texture (see [`Command::CopyToTexture`]).
