@@ -24,8 +24,10 @@ pub enum Error {
     #[error("non-finite value: {0}")]
     NonFinite(String),
 
-    #[error("{path}: {source}")]
-    Io { path: String, #[source] source: std::io::Error },
+    /// The I/O error's text is part of the message and not a separate source, so that error
+    /// chains (`{:#}`) do not print it twice.
+    #[error("{path}: {cause}")]
+    Io { path: String, cause: std::io::Error },
 
     #[error("{0}")]
     Invalid(String),
@@ -38,6 +40,6 @@ impl Error {
         Error::Shape { op, detail: detail.into() }
     }
     pub fn io(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
-        Error::Io { path: path.as_ref().display().to_string(), source }
+        Error::Io { path: path.as_ref().display().to_string(), cause: source }
     }
 }

@@ -1,7 +1,7 @@
 //! `gpu-style preview` and `gpu-style plot contacts`.
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Subcommand};
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features;
@@ -49,7 +49,7 @@ fn load(paths: &[PathBuf], map: Option<&std::path::Path>) -> Result<Vec<preview:
     paths
         .iter()
         .map(|p| {
-            let clip = Clip::read(p, mapping.as_ref()).with_context(|| format!("reading {}", p.display()))?;
+            let clip = Clip::read(p, mapping.as_ref())?;
             Ok(preview::PreviewClip::new(&p.display().to_string(), features::prepare(clip).0))
         })
         .collect()

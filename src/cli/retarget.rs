@@ -34,7 +34,7 @@ pub struct RetargetArgs {
 
 fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64)> {
     let mapping = map.map(read_mapping).transpose()?;
-    let clip = Clip::read(path, mapping.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    let clip = Clip::read(path, mapping.as_ref())?;
     let (clip, _, units, floor) = prepare(clip);
     Ok((clip, units.scale, floor))
 }

@@ -67,7 +67,7 @@ pub struct TransferArgs {
 
 fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
     let mapping = map.map(read_mapping).transpose()?;
-    let clip = Clip::read(path, mapping.as_ref()).with_context(|| format!("reading {}", path.display()))?;
+    let clip = Clip::read(path, mapping.as_ref())?;
     Ok(PreparedClip::new(&path.display().to_string(), clip))
 }
 
