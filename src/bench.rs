@@ -69,21 +69,16 @@ pub fn matmul_cases(quick: bool) -> Vec<MatmulCase> {
 
 pub fn matmul_gflops<B: Backend>(be: &B, c: &MatmulCase, budget: f64) -> Result<f64> {
     let (_, m, k, n, ta, tb) = *c;
-    let a_shape = if ta == Transpose::No { [m, k] } else { [k, m] };
-    let b_shape = if tb == Transpose::No { [k, n] } else { [n, k] };
-    let a = random_tensor(be, &a_shape, 1)?;
-    let b = random_tensor(be, &b_shape, 2)?;
-    let s = seconds_per_call(be, budget, 50, || be.matmul(&a, ta, &b, tb, None).map(|_| ()))?;
-    Ok(2.0 * (m * n * k) as f64 / s / 1e9)
+    batched_matmul_gflops(be, 1, m, k, n, ta, tb, budget)
 }
 
-/// GFLOP/s of `batch` independent matmuls op(A)·op(B) in one call.
+/// GFLOP/s of `batch` independent matmuls op(A)·op(B) in one call (2-D operands for batch 1).
 #[allow(clippy::too_many_arguments)]
 pub fn batched_matmul_gflops<B: Backend>(be: &B, batch: usize, m: usize, k: usize, n: usize, ta: Transpose, tb: Transpose, budget: f64) -> Result<f64> {
-    let a_shape = if ta == Transpose::No { [batch, m, k] } else { [batch, k, m] };
-    let b_shape = if tb == Transpose::No { [batch, k, n] } else { [batch, n, k] };
-    let a = random_tensor(be, &a_shape, 1)?;
-    let b = random_tensor(be, &b_shape, 2)?;
+    let (a_dims, b_dims) = (if ta == Transpose::No { [m, k] } else { [k, m] }, if tb == Transpose::No { [k, n] } else { [n, k] });
+    let with_batch = |d: [usize; 2]| if batch == 1 { d.to_vec() } else { vec![batch, d[0], d[1]] };
+    let a = random_tensor(be, &with_batch(a_dims), 1)?;
+    let b = random_tensor(be, &with_batch(b_dims), 2)?;
     let s = seconds_per_call(be, budget, 50, || be.matmul(&a, ta, &b, tb, None).map(|_| ()))?;
     Ok(2.0 * (batch * m * n * k) as f64 / s / 1e9)
 }

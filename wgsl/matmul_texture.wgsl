@@ -118,22 +118,14 @@ struct Params {
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> c: array<f32>;
 
-// Column i is op(A)(row + i, 4x .. 4x+3).
-fn a_rows(x: u32, row: u32, layer: u32) -> mat4x4<f32> {
+// Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is
+// op(A)(y + i, 4x .. 4x+3); for B, column q is op(B)(y + q, 4x .. 4x+3).
+fn four_rows(t: texture_2d_array<f32>, x: u32, y: u32, layer: u32) -> mat4x4<f32> {
     return mat4x4<f32>(
-        textureLoad(a_tex, vec2<u32>(x, row), layer, 0),
-        textureLoad(a_tex, vec2<u32>(x, row + 1u), layer, 0),
-        textureLoad(a_tex, vec2<u32>(x, row + 2u), layer, 0),
-        textureLoad(a_tex, vec2<u32>(x, row + 3u), layer, 0));
-}
-
-// Column q is op(B)(k + q, 4x .. 4x+3).
-fn b_rows(x: u32, k: u32, layer: u32) -> mat4x4<f32> {
-    return mat4x4<f32>(
-        textureLoad(b_tex, vec2<u32>(x, k), layer, 0),
-        textureLoad(b_tex, vec2<u32>(x, k + 1u), layer, 0),
-        textureLoad(b_tex, vec2<u32>(x, k + 2u), layer, 0),
-        textureLoad(b_tex, vec2<u32>(x, k + 3u), layer, 0));
+        textureLoad(t, vec2<u32>(x, y), layer, 0),
+        textureLoad(t, vec2<u32>(x, y + 1u), layer, 0),
+        textureLoad(t, vec2<u32>(x, y + 2u), layer, 0),
+        textureLoad(t, vec2<u32>(x, y + 3u), layer, 0));
 }
 
 // Lane j's copy of m, in every lane.
@@ -174,16 +166,16 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         let lb = item * P.b_layer_step;
         for (var p = 0u; p < P.k_texels; p += LANES) {
             // this lane's 4 k (texel p + lane) for all 32 rows
-            let a0 = a_rows(p + lane, row0, la);
-            let a1 = a_rows(p + lane, row0 + 4u, la);
-            let a2 = a_rows(p + lane, row0 + 8u, la);
-            let a3 = a_rows(p + lane, row0 + 12u, la);
-            let a4 = a_rows(p + lane, row0 + 16u, la);
-            let a5 = a_rows(p + lane, row0 + 20u, la);
-            let a6 = a_rows(p + lane, row0 + 24u, la);
-            let a7 = a_rows(p + lane, row0 + 28u, la);
+            let a0 = four_rows(a_tex, p + lane, row0, la);
+            let a1 = four_rows(a_tex, p + lane, row0 + 4u, la);
+            let a2 = four_rows(a_tex, p + lane, row0 + 8u, la);
+            let a3 = four_rows(a_tex, p + lane, row0 + 12u, la);
+            let a4 = four_rows(a_tex, p + lane, row0 + 16u, la);
+            let a5 = four_rows(a_tex, p + lane, row0 + 20u, la);
+            let a6 = four_rows(a_tex, p + lane, row0 + 24u, la);
+            let a7 = four_rows(a_tex, p + lane, row0 + 28u, la);
             for (var j = 0u; j < LANES; j++) {
-                let b = b_rows(col_texel, 4u * (p + j), lb);
+                let b = four_rows(b_tex, col_texel, 4u * (p + j), lb);
                 // (b · A4)[i] = Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
                 acc0 += b * from_lane(a0, j);
                 acc1 += b * from_lane(a1, j);

@@ -138,10 +138,9 @@ struct Context {
     /// Per-kernel GPU time from timestamp queries, when profiling is on.
     profile: Mutex<Option<HashMap<String, KernelTime>>>,
     autotune: autotune::Autotune,
+    /// Held by a texture matmul from its first pack to its dispatch, so that another thread's
+    /// matmul cannot repack a shared scratch texture in between.
     textures: Mutex<ScratchTextures>,
-    /// Held while one texture matmul records its packs and its dispatch, so that another
-    /// thread's matmul cannot repack a shared scratch texture in between.
-    texture_matmul: Mutex<()>,
 }
 
 /// Summed GPU time of one kernel id under `--profile`.
@@ -195,9 +194,48 @@ pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
 /// `SCRATCH_TEXTURE_BUDGET` bytes the cache starts over (recorded commands keep the textures
 /// they use alive).
 #[derive(Default)]
-struct ScratchTextures {
+pub(crate) struct ScratchTextures {
     by_size: HashMap<(u8, u32, u32, u32), ScratchTexture>,
     bytes: u64,
+}
+
+impl ScratchTextures {
+    /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, at
+    /// least `width` × `height` × `layers`.
+    pub(crate) fn get(&mut self, be: &GpuBackend, slot: u8, width: u32, height: u32, layers: u32) -> Result<ScratchTexture> {
+        let limits = &be.ctx.limits;
+        let round = |v: u32, max: u32| if v.next_power_of_two() <= max { v.next_power_of_two() } else { v };
+        let side = limits.max_texture_dimension_2d;
+        let (width, height, layers) = (round(width, side), round(height, side), round(layers, limits.max_texture_array_layers));
+        let key = (slot, width, height, layers);
+        if let Some(t) = self.by_size.get(&key) {
+            return Ok(t.clone());
+        }
+        let bytes = width as u64 * height as u64 * layers as u64 * 16;
+        if self.bytes + bytes > SCRATCH_TEXTURE_BUDGET {
+            *self = ScratchTextures::default();
+        }
+        let device = &be.ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("matmul operand"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: layers },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::OutOfMemory { context: format!("allocating a {width}×{height}×{layers} matmul operand texture"), bytes }.with_detail(e));
+        }
+        let view = texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
+        let t = ScratchTexture { texture, view };
+        self.by_size.insert(key, t.clone());
+        self.bytes += bytes;
+        Ok(t)
+    }
 }
 
 const SCRATCH_TEXTURE_BUDGET: u64 = 256 << 20;
@@ -256,7 +294,6 @@ impl GpuBackend {
                 profile: Mutex::new(None),
                 autotune: autotune::Autotune::new(&info_for_tune),
                 textures: Mutex::default(),
-                texture_matmul: Mutex::default(),
             }),
         })
     }
@@ -327,50 +364,14 @@ impl GpuBackend {
         self.ctx.device.features().contains(wgpu::Features::SUBGROUP) && self.ctx.info.subgroup_min_size == lanes && self.ctx.info.subgroup_max_size == lanes
     }
 
-    /// Exclusive use of the scratch textures while the guard lives (see `Context::texture_matmul`).
-    pub(crate) fn lock_scratch_textures(&self) -> std::sync::MutexGuard<'_, ()> {
-        self.ctx.texture_matmul.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, at
-    /// least `width` × `height` × `layers` (see [`ScratchTextures`]).
-    pub(crate) fn scratch_texture(&self, slot: u8, width: u32, height: u32, layers: u32) -> Result<ScratchTexture> {
-        let round = |v: u32, max: u32| if v.next_power_of_two() <= max { v.next_power_of_two() } else { v };
-        let side = self.ctx.limits.max_texture_dimension_2d;
-        let (width, height, layers) = (round(width, side), round(height, side), round(layers, self.ctx.limits.max_texture_array_layers));
-        let key = (slot, width, height, layers);
-        let mut cache = self.ctx.textures.lock().unwrap();
-        if let Some(t) = cache.by_size.get(&key) {
-            return Ok(t.clone());
-        }
-        let bytes = width as u64 * height as u64 * layers as u64 * 16;
-        if cache.bytes + bytes > SCRATCH_TEXTURE_BUDGET {
-            *cache = ScratchTextures::default();
-        }
-        let scope = self.ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let texture = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("matmul operand"),
-            size: wgpu::Extent3d { width, height, depth_or_array_layers: layers },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::OutOfMemory { context: format!("allocating a {width}×{height}×{layers} matmul operand texture"), bytes }.with_detail(e));
-        }
-        let view = texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
-        let t = ScratchTexture { texture, view };
-        cache.by_size.insert(key, t.clone());
-        cache.bytes += bytes;
-        Ok(t)
+    /// The scratch textures, exclusively while the guard lives (see [`ScratchTextures`]).
+    pub(crate) fn scratch_textures(&self) -> std::sync::MutexGuard<'_, ScratchTextures> {
+        self.ctx.textures.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// Bytes held by the texture matmul's scratch textures.
     pub fn scratch_texture_bytes(&self) -> u64 {
-        self.ctx.textures.lock().unwrap().bytes
+        self.scratch_textures().bytes
     }
 
     /// Records a copy of a row-major tensor into a texture (see [`Command::CopyToTexture`]).

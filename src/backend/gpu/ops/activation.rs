@@ -1,6 +1,7 @@
 //! Launcher for wgsl/activation.wgsl: one pipeline per activation through the ACT constant, and
 //! the vec4 entry points where the element count is a multiple of 4.
 use super::super::{GpuBackend, GpuTensor};
+use super::vec4_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, Activation, ActivationOps, TensorMeta};
 use crate::error::Result;
@@ -9,20 +10,11 @@ fn kernel(entry: &'static str, act: Activation) -> KernelId {
     KernelId::new("activation", entry).with("ACT", act.kernel_id() as f64)
 }
 
-/// (entry point, the count it iterates over): four floats per step where n allows.
-fn entry(scalar: &'static str, vec4: &'static str, n: usize) -> (&'static str, usize) {
-    if n % 4 == 0 {
-        (vec4, n / 4)
-    } else {
-        (scalar, n)
-    }
-}
-
 impl ActivationOps for GpuBackend {
     fn activation(&self, act: Activation, x: &GpuTensor) -> Result<GpuTensor> {
         let n = x.numel();
         let y = self.empty(x.shape(), "activation output")?;
-        let (name, count) = entry("activation_forward", "activation_forward4", n);
+        let (name, count) = vec4_entry("activation_forward", "activation_forward4", n);
         let p = [count as u32, act.slope().to_bits(), 0, 0];
         self.launch(&kernel(name, act), &p, &[(1, x.buffer()), (3, y.buffer())], self.grid_elementwise(count))?;
         Ok(y)
@@ -31,7 +23,7 @@ impl ActivationOps for GpuBackend {
     fn activation_backward(&self, act: Activation, x: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
         let n = expect_same_numel("activation_backward", x.shape(), dy.shape())?;
         let dx = self.empty(x.shape(), "activation dx")?;
-        let (name, count) = entry("activation_backward", "activation_backward4", n);
+        let (name, count) = vec4_entry("activation_backward", "activation_backward4", n);
         let p = [count as u32, act.slope().to_bits(), 0, 0];
         self.launch(&kernel(name, act), &p, &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())], self.grid_elementwise(count))?;
         Ok(dx)

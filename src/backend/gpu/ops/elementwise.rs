@@ -1,5 +1,6 @@
 //! Launcher for wgsl/elementwise.wgsl.
 use super::super::{GpuBackend, GpuTensor};
+use super::vec4_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, ElementwiseOps, TensorMeta};
 use crate::error::Result;
@@ -27,8 +28,8 @@ impl ElementwiseOps for GpuBackend {
     fn add_scaled(&self, a: &GpuTensor, b: &GpuTensor, s: f32) -> Result<GpuTensor> {
         let n = expect_same_numel("add_scaled", a.shape(), b.shape())?;
         let y = self.empty(a.shape(), "add_scaled output")?;
-        // four floats per step where n allows (the most frequent elementwise op of every model)
-        let (name, count) = if n % 4 == 0 { ("add_scaled4", n / 4) } else { ("add_scaled", n) };
+        // the most frequent elementwise op of every model
+        let (name, count) = vec4_entry("add_scaled", "add_scaled4", n);
         self.launch(&kernel(name), &params(count, s), &[(A, a.buffer()), (B, b.buffer()), (Y, y.buffer())], self.grid_elementwise(count))?;
         Ok(y)
     }

@@ -90,15 +90,15 @@ fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose,
         return Err(Error::shape("matmul", format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch)));
     };
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
-    let _exclusive = be.lock_scratch_textures();
+    let mut textures = be.scratch_textures(); // held until the dispatch is recorded
     // op(A)(i, p) = a[i·row + p·col], packed as M rows of K
-    let a_tex = be.scratch_texture(0, aw, ah, a_layers)?;
+    let a_tex = textures.get(be, 0, aw, ah, a_layers)?;
     let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
     pack(be, a, m, k, a_row, a_col, m * k, [aw, ah, a_layers], &a_tex.view)?;
     // op(B)(p, j) = b[p·row + j·col], as K rows of N texels: a plain copy when B is row-major,
     // its rows a multiple of 256 bytes (the copy's alignment) and K a multiple of the padding
     // (so no stale padding row can meet A's zeros), else packed
-    let b_tex = be.scratch_texture(1, bw, bh, b_layers)?;
+    let b_tex = textures.get(be, 1, bw, bh, b_layers)?;
     if tb == Transpose::No && n % 64 == 0 && k % TEXTURE_K_STEP == 0 {
         be.copy_to_texture(b, &b_tex.texture, n * 4, [n / 4, k, b_layers])?;
     } else {

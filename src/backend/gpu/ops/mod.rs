@@ -15,3 +15,14 @@ pub mod optim;
 pub mod random;
 pub mod reduce;
 pub mod temporal;
+
+/// (entry point, the count it iterates over) for an elementwise kernel with a vec4 twin: four
+/// floats per step where n is a multiple of 4 (lavapipe loads per lane, so a vec4 costs about
+/// what a float does), else the scalar entry.
+pub(crate) fn vec4_entry(scalar: &'static str, vec4: &'static str, n: usize) -> (&'static str, usize) {
+    if n % 4 == 0 {
+        (vec4, n / 4)
+    } else {
+        (scalar, n)
+    }
+}
