@@ -209,12 +209,15 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     let position = PositionTerm::new(be, &template.skeleton, &unit, &cfg)?;
     let m = Manifold::new(be, cfg.clone(), 1)?;
     let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
-    let motion = random_tensor(be, &[batch, 64, cfg.features], 12)?;
+    let motion_host = Rng::new(12).vec_uniform(batch * 64 * cfg.features, -1.0, 1.0);
+    let motion = be.from_slice(&motion_host, &[batch, 64, cfg.features])?;
     let hip = random_tensor(be, &[batch, 64, 3], 13)?;
+    // unit-normalised random features: some feet fall under Eq. 2's thresholds
+    let contacts = position.foot_contacts(be, &motion_host, batch, 64)?;
     let mut seed = 0;
     let s = seconds_per_call(be, budget, 50, || {
         seed += 1;
-        m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position)).map(|_| ())
+        m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position), contacts.as_ref()).map(|_| ())
     })?;
     Ok(s * 1e3)
 }

@@ -123,6 +123,10 @@ pub struct ManifoldArgs {
     /// Weight of the joint-velocity term on the FK positions.
     #[arg(long, default_value_t = 1.0)]
     joint_velocity_weight: f32,
+    /// Weight of the foot-contact term: the decoded feet's slip (cm²/frame²) where the
+    /// target's feet are planted by Eq. 2 (0 turns it off; it needs the position term).
+    #[arg(long, default_value_t = gpu_style::models::manifold::FOOT_CONTACT_WEIGHT)]
+    foot_contact_weight: f32,
     #[arg(long, default_value = "manifold.safetensors")]
     out: PathBuf,
     #[arg(long)]
@@ -235,9 +239,10 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             if args.frame_level {
                 config = config.frame_level();
             }
-            anyhow::ensure!(args.position_weight >= 0.0 && args.joint_velocity_weight >= 0.0, "loss weights must not be negative");
+            anyhow::ensure!(args.position_weight >= 0.0 && args.joint_velocity_weight >= 0.0 && args.foot_contact_weight >= 0.0, "loss weights must not be negative");
             config.position_weight = args.position_weight;
             config.joint_velocity_weight = args.joint_velocity_weight;
+            config.foot_contact_weight = args.foot_contact_weight;
             let opts = manifold::TrainOptions {
                 epochs: args.epochs,
                 batch: args.batch,
@@ -338,17 +343,20 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     let mut first_step: Option<u64> = None;
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
         manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
-        manifold::Progress::Step { step, reconstruction, kl, position, joint_velocity } => {
-            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0), joint_velocity.unwrap_or(0.0)]));
-            let position = match (position, joint_velocity) {
+        manifold::Progress::Step { step, reconstruction, kl, position, joint_velocity, foot_contact } => {
+            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0), joint_velocity.unwrap_or(0.0), foot_contact.unwrap_or(0.0)]));
+            let mut position = match (position, joint_velocity) {
                 (Some(p), Some(v)) => format!(", joint position {p:.4}, joint velocity {v:.4}"),
                 _ => String::new(),
             };
+            if let Some(c) = foot_contact {
+                position += &format!(", foot contact {c:.4} cm²/frame²");
+            }
             let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)
         }
         manifold::Progress::Epoch { epoch, step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} ({})", curve_path.display(), gpu_style::render::curve::legend(&["reconstruction", "KL", "joint position", "joint velocity"]))).unwrap_or_default();
+            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} ({})", curve_path.display(), gpu_style::render::curve::legend(&["reconstruction", "KL", "joint position", "joint velocity", "foot contact"]))).unwrap_or_default();
             eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
         }
     })

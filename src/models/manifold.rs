@@ -18,13 +18,19 @@
 //! frames (cm/frame) and s_v the RMS of the stored velocities' stds: per-frame position errors
 //! that do not move together are jitter, the foot skating that Fv and the contact precision of
 //! the reconstruction measure. Both weights are 1 in the presets and 0 in checkpoints from
-//! before the terms existed.
+//! before the terms existed. With them, the foot-contact term (RSMT's manifold has one, at 0.1)
+//! foot_contact_weight·mean over the target's Eq. 2 contact frames of each ankle and toe of
+//! ‖ΔFK(ŷ) − ΔFK(x)‖² in cm²/frame² ([`PositionTerm::forward_backward`]): Eq. 2 calls a foot
+//! planted below 0.14 cm a frame, far inside one s_v, where the SmoothL1 velocity term has
+//! almost no pull, so without it the decoded feet creep where the source's are planted.
 //!
 //! The frame-level variant (supplement §2.1, Table 4's "Frame-Level"): z = z^{1..T} with
 //! z^i ∈ R^{frame_latent}. Its encoder has no latent tokens: Linear(d → 2·frame_latent) on each
 //! frame's output gives μ^i and logσ²^i. Its decoder's query is Linear(concat(z^i, h^i) → d),
 //! and its keys and values are `latent_tokens` learned phase vectors of width d.
-use crate::backend::{Backend, TensorMeta};
+use crate::backend::{expect_shape, Backend, TensorMeta};
+use crate::motion::contact::{foot_joints, EPS_H_CM, EPS_V_CM2_PER_FRAME2};
+use crate::motion::features::FEATURES_PER_JOINT;
 use crate::error::{Error, Result};
 use crate::motion::skeleton::Skeleton;
 use crate::motion::windows::NormStats;
@@ -61,7 +67,15 @@ pub struct ManifoldConfig {
     /// weight of the joint-velocity term, which comes with the position term (0: off)
     #[serde(default)]
     pub joint_velocity_weight: f32,
+    /// weight of the foot-contact term, which comes with the position term (0: off)
+    #[serde(default)]
+    pub foot_contact_weight: f32,
 }
+
+/// The presets' foot-contact weight. The term is in cm²/frame², so a foot that slips by
+/// Eq. 2's own threshold (0.02 cm²/frame², 0.14 cm a frame) costs 0.02·weight: about what a
+/// one-std error of the features costs in their SmoothL1 term at this weight.
+pub const FOOT_CONTACT_WEIGHT: f32 = 1.0;
 
 fn default_frame_latent() -> usize {
     8
@@ -70,11 +84,11 @@ fn default_frame_latent() -> usize {
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0 }
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0 }
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT }
     }
     /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
     pub fn frame_level(mut self) -> Self {
@@ -235,8 +249,9 @@ impl<B: Backend> Manifold<B> {
     }
 
     /// Forward and backward of one batch (grads zeroed first); returns the losses, still on the
-    /// device. `position` adds the joint-position term.
-    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>) -> Result<ManifoldLosses<B>> {
+    /// device. `position` adds the joint-position terms, and `contacts` (the batch's
+    /// [`PositionTerm::foot_contacts`]) the foot-contact term.
+    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>, contacts: Option<&FootContacts<B>>) -> Result<ManifoldLosses<B>> {
         self.zero_grads(be)?;
         let (mu, logvar, ec) = self.encode(be, motion)?;
         let z = be.reparameterize(&mu, &logvar, seed)?;
@@ -244,24 +259,25 @@ impl<B: Backend> Manifold<B> {
         let reconstruction = be.smooth_l1(&y, motion)?;
         let kl = be.kl_normal(&mu, &logvar)?;
         let mut d_y = be.smooth_l1_backward(&y, motion, 1.0)?;
-        let (position, joint_velocity) = match position {
+        let (position, joint_velocity, foot_contact) = match position {
             Some(term) => {
-                let (p, v, d_y_terms) = term.forward_backward(be, &y, motion)?;
-                d_y = be.add(&d_y, &d_y_terms)?;
-                (Some(p), Some(v))
+                let terms = term.forward_backward(be, &y, motion, contacts)?;
+                d_y = be.add(&d_y, &terms.d_y)?;
+                (Some(terms.position), Some(terms.velocity), terms.foot_contact)
             }
-            None => (None, None),
+            None => (None, None, None),
         };
         let (_, d_z) = self.decode_backward(be, &dc, &d_y)?;
         let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
         let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
         self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;
-        Ok(ManifoldLosses { reconstruction, kl, position, joint_velocity })
+        Ok(ManifoldLosses { reconstruction, kl, position, joint_velocity, foot_contact })
     }
 
     /// One AdamW step on a batch; the reparameterisation noise comes from `seed`.
-    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>) -> Result<ManifoldLosses<B>> {
-        let losses = self.forward_backward(be, motion, hip, seed, position)?;
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>, contacts: Option<&FootContacts<B>>) -> Result<ManifoldLosses<B>> {
+        let losses = self.forward_backward(be, motion, hip, seed, position, contacts)?;
         opt.step(be, self)?;
         Ok(losses)
     }
@@ -274,9 +290,11 @@ pub struct ManifoldLosses<B: Backend> {
     /// the joint-position and joint-velocity terms before their weights, when they are on
     pub position: Option<B::Tensor>,
     pub joint_velocity: Option<B::Tensor>,
+    /// the foot-contact term before its weight, when it is on and the batch has contacts
+    pub foot_contact: Option<B::Tensor>,
 }
 
-/// The joint-position and joint-velocity terms of the loss (see the module doc).
+/// The joint-position, joint-velocity and foot-contact terms of the loss (see the module doc).
 pub struct PositionTerm<B: Backend> {
     fk: ForwardKinematics<B>,
     /// 1/s and 1/s_v (the RMS of the stored positions' and velocities' stds, cm and cm/frame)
@@ -284,6 +302,28 @@ pub struct PositionTerm<B: Backend> {
     inv_velocity_scale: f32,
     weight: f32,
     velocity_weight: f32,
+    foot_contact_weight: f32,
+    /// the joints whose Eq. 2 contacts the foot-contact term reads (ankles and toes)
+    feet: Vec<usize>,
+    /// the features' normalisation, to read the target's foot heights and velocities in cm
+    norm: NormStats,
+}
+
+/// The Eq. 2 contacts of a batch's target foot joints, in the layout of the velocity term
+/// ([B, 3J, T−1]): 1 on a foot joint's three channels at each frame i where that joint of the
+/// target is in contact from frame i to i+1, else 0.
+pub struct FootContacts<B: Backend> {
+    pub mask: B::Tensor,
+    /// how many mask elements are 1 (three per planted joint and frame)
+    pub count: usize,
+}
+
+/// The position, velocity and foot-contact terms (unweighted) and their weighted dL/dy.
+pub struct PositionLosses<B: Backend> {
+    pub position: B::Tensor,
+    pub velocity: B::Tensor,
+    pub foot_contact: Option<B::Tensor>,
+    pub d_y: B::Tensor,
 }
 
 /// RMS over joints of the stds of one 3-channel group of the features (0: p, 3: v).
@@ -293,21 +333,71 @@ fn rms_std(norm: &NormStats, joints: usize, first: usize) -> f64 {
 }
 
 impl<B: Backend> PositionTerm<B> {
-    /// For features of `skeleton` normalised by `norm`, with the config's two weights.
+    /// For features of `skeleton` normalised by `norm`, with the config's three weights.
     pub fn new(be: &B, skeleton: &Skeleton, norm: &NormStats, config: &ManifoldConfig) -> Result<Self> {
-        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, config)
+        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, config, &foot_joints(skeleton))
     }
 
-    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, config: &ManifoldConfig) -> Result<Self> {
+    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, config: &ManifoldConfig, feet: &[usize]) -> Result<Self> {
         let (s, s_v) = (rms_std(norm, fk.joints, 0), rms_std(norm, fk.joints, 3));
         if !(s > 0.0 && s_v > 0.0) {
             return Err(Error::Invalid("the position or velocity features have no spread: the joint-position terms need a scale".into()));
         }
-        Ok(PositionTerm { fk, inv_scale: (1.0 / s) as f32, inv_velocity_scale: (1.0 / s_v) as f32, weight: config.position_weight, velocity_weight: config.joint_velocity_weight })
+        if let Some(&j) = feet.iter().find(|&&j| j >= fk.joints) {
+            return Err(Error::Invalid(format!("foot joint {j} is not one of the skeleton's {} joints", fk.joints)));
+        }
+        Ok(PositionTerm {
+            inv_scale: (1.0 / s) as f32,
+            inv_velocity_scale: (1.0 / s_v) as f32,
+            weight: config.position_weight,
+            velocity_weight: config.joint_velocity_weight,
+            foot_contact_weight: config.foot_contact_weight,
+            feet: feet.to_vec(),
+            norm: norm.clone(),
+            fk,
+        })
     }
 
-    /// y and target [B, T, F] → (position loss, velocity loss, both weighted terms' dL/dy).
-    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor) -> Result<(B::Tensor, B::Tensor, B::Tensor)> {
+    /// The foot contacts of a batch of normalised target features ([B, T, 12·J], on the host,
+    /// as the training loop builds it), by Eq. 2 on each foot joint's stored velocity (the
+    /// world displacement to the next frame) and height; None when the term is off or no foot
+    /// is in contact.
+    pub fn foot_contacts(&self, be: &B, motion: &[f32], b: usize, t: usize) -> Result<Option<FootContacts<B>>> {
+        let (j3, f) = (3 * self.fk.joints, FEATURES_PER_JOINT * self.fk.joints);
+        if self.foot_contact_weight == 0.0 || t < 2 {
+            return Ok(None);
+        }
+        expect_shape("foot contacts", "motion", &[motion.len()], &[b * t * f])?;
+        let cm = |i: usize, k: usize| (motion[i * f + k] * self.norm.std[k] + self.norm.mean[k]) as f64;
+        let mut mask = vec![0f32; b * j3 * (t - 1)];
+        let mut count = 0;
+        for item in 0..b {
+            for &j in &self.feet {
+                for i in 0..t - 1 {
+                    let frame = item * t + i;
+                    let (p, v) = (FEATURES_PER_JOINT * j, FEATURES_PER_JOINT * j + 3);
+                    let speed2 = (0..3).map(|c| cm(frame, v + c).powi(2)).sum::<f64>();
+                    if speed2 < EPS_V_CM2_PER_FRAME2 && cm(frame, p + 1) < EPS_H_CM {
+                        for c in 0..3 {
+                            mask[(item * j3 + 3 * j + c) * (t - 1) + i] = 1.0;
+                        }
+                        count += 3;
+                    }
+                }
+            }
+        }
+        if count == 0 {
+            return Ok(None);
+        }
+        Ok(Some(FootContacts { mask: be.from_slice(&mask, &[b, j3, t - 1])?, count }))
+    }
+
+    /// y and target [B, T, F] → the three terms and their weighted dL/dy. The foot-contact term
+    /// is the mean, over the target's contact frames of each foot joint, of the squared
+    /// difference between the decoded and the target per-frame displacement (cm²/frame²): the
+    /// root frame's own motion is the same in both (the decoder's input), so this is the
+    /// decoded foot's slip where the target's foot is planted.
+    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor, contacts: Option<&FootContacts<B>>) -> Result<PositionLosses<B>> {
         let (b, t) = (y.shape()[0], y.shape()[1]);
         let (predicted, cache) = self.fk.forward(be, y)?;
         let (wanted, _) = self.fk.forward(be, target)?;
@@ -324,11 +414,27 @@ impl<B: Backend> PositionTerm<B> {
         };
         let (v_hat, v) = (difference(&predicted)?, difference(&wanted)?);
         let velocity = be.smooth_l1(&v_hat, &v)?;
-        let d_v = be.scale(&be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?, self.inv_velocity_scale)?;
+        let mut d_v = be.scale(&be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?, self.inv_velocity_scale)?;
+        let foot_contact = match contacts {
+            Some(c) => {
+                expect_shape("foot-contact term", "contact mask", c.mask.shape(), v.shape())?;
+                // mse over all n elements of the masked displacements, rescaled to a mean over
+                // the contact elements and from units of s_v to cm
+                let s_v = 1.0 / self.inv_velocity_scale;
+                let to_mean_cm2 = c.mask.numel() as f32 / c.count as f32 * s_v * s_v;
+                let (m_hat, m) = (be.mul(&c.mask, &v_hat)?, be.mul(&c.mask, &v)?);
+                let loss = be.scale(&be.mse(&m_hat, &m)?, to_mean_cm2)?;
+                // d/dv̂ of w·to_mean_cm2·mse(mask⊙v̂, mask⊙v), back to cm like d_v above
+                let d_masked = be.mse_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm2)?;
+                d_v = be.add(&d_v, &be.scale(&be.mul(&c.mask, &d_masked)?, self.inv_velocity_scale)?)?;
+                Some(loss)
+            }
+            None => None,
+        };
         let d_by_time = be.add_scaled(&be.slice_last_backward(&d_v, t, 1)?, &be.slice_last_backward(&d_v, t, 0)?, -1.0)?;
         let d_from_velocity = be.reshape(&be.transpose_last2(&d_by_time)?, predicted.shape())?;
         d_predicted = be.add(&d_predicted, &d_from_velocity)?;
-        Ok((position, velocity, self.fk.backward(be, &cache, &d_predicted)?))
+        Ok(PositionLosses { position, velocity, foot_contact, d_y: self.fk.backward(be, &cache, &d_predicted)? })
     }
 }
 

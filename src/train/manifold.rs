@@ -99,7 +99,8 @@ pub struct TrainOptions {
 pub enum Progress {
     Start { steps_per_epoch: usize, windows: usize },
     /// `position`, `joint_velocity`: the FK terms, when they are on
-    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32>, joint_velocity: Option<f32> },
+    /// `foot_contact`: that term (cm²/frame²), when it is on and the batch had contacts
+    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32>, joint_velocity: Option<f32>, foot_contact: Option<f32> },
     Epoch { epoch: usize, step: u64 },
 }
 
@@ -137,7 +138,11 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                 hb.extend_from_slice(&hip[i * t * 3..(i + 1) * t * 3]);
             }
             let seed = (opt.step as u32).wrapping_mul(2_654_435_761) ^ opts.seed as u32;
-            let losses = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed, position.as_ref())?;
+            let contacts = match &position {
+                Some(term) => term.foot_contacts(be, &mb, b, t)?,
+                None => None,
+            };
+            let losses = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed, position.as_ref(), contacts.as_ref())?;
             let step = opt.step;
             if step % opts.log_every == 0 {
                 let mut named = vec![("reconstruction", &losses.reconstruction), ("KL", &losses.kl)];
@@ -145,8 +150,12 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                     named.push(("joint position", p));
                     named.push(("joint velocity", v));
                 }
+                if let Some(c) = &losses.foot_contact {
+                    named.push(("foot contact", c));
+                }
                 let v = super::read_losses_or_stop(be, &model, "manifold", &named, step, &opts.out)?;
-                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied(), joint_velocity: v.get(3).copied() });
+                let foot_contact = losses.foot_contact.as_ref().map(|_| v[v.len() - 1]);
+                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied(), joint_velocity: v.get(3).copied(), foot_contact });
             } else {
                 be.flush()?;
             }
