@@ -198,22 +198,40 @@ pub fn contact_inference_ms<B: Backend>(be: &B, frames: usize, budget: f64) -> R
     Ok(s * 1e3)
 }
 
-/// Milliseconds per manifold training step (small preset on the synthetic skeleton, batch × 64
-/// frames: encode, reparameterise, decode, SmoothL1 + KL + joint positions through FK, backward,
-/// AdamW).
+/// The manifold the benchmarks time and the PyTorch baseline mirrors: the small preset on the
+/// synthetic skeleton, 64 frames, seed 1, with unit feature normalisation.
+pub struct BenchManifold<B: Backend> {
+    pub model: crate::models::manifold::Manifold<B>,
+    pub skeleton: crate::motion::skeleton::Skeleton,
+    pub norm: crate::motion::windows::NormStats,
+}
+
+pub const BENCH_MANIFOLD_FRAMES: usize = 64;
+
+impl<B: Backend> BenchManifold<B> {
+    pub fn new(be: &B) -> Result<Self> {
+        use crate::models::manifold::{Manifold, ManifoldConfig};
+        let skeleton = crate::train::manifold::synthetic_template()?.skeleton;
+        let cfg = ManifoldConfig::small(skeleton.len() * 12, BENCH_MANIFOLD_FRAMES);
+        let norm = crate::motion::windows::NormStats { mean: vec![0.0; cfg.features], std: vec![1.0; cfg.features] };
+        Ok(BenchManifold { model: Manifold::new(be, cfg, 1)?, skeleton, norm })
+    }
+}
+
+/// Milliseconds per manifold training step ([`BenchManifold`], batch × 64 frames: encode,
+/// reparameterise, decode, SmoothL1 + KL + the joint-position, joint-velocity and foot-contact
+/// terms through FK, backward, AdamW).
 pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> Result<f64> {
-    use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
-    let template = crate::train::manifold::synthetic_template()?;
-    let cfg = ManifoldConfig::small(template.skeleton.len() * 12, 64);
-    let unit = crate::motion::windows::NormStats { mean: vec![0.0; cfg.features], std: vec![1.0; cfg.features] };
-    let position = PositionTerm::new(be, &template.skeleton, &unit, &cfg)?;
-    let m = Manifold::new(be, cfg.clone(), 1)?;
+    use crate::models::manifold::PositionTerm;
+    let BenchManifold { model: m, skeleton, norm } = BenchManifold::new(be)?;
+    let (t, f) = (BENCH_MANIFOLD_FRAMES, m.config.features);
+    let position = PositionTerm::new(be, &skeleton, &norm, &m.config)?;
     let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
-    let motion_host = Rng::new(12).vec_uniform(batch * 64 * cfg.features, -1.0, 1.0);
-    let motion = be.from_slice(&motion_host, &[batch, 64, cfg.features])?;
-    let hip = random_tensor(be, &[batch, 64, 3], 13)?;
+    let motion_host = Rng::new(12).vec_uniform(batch * t * f, -1.0, 1.0);
+    let motion = be.from_slice(&motion_host, &[batch, t, f])?;
+    let hip = random_tensor(be, &[batch, t, 3], 13)?;
     // unit-normalised random features: some feet fall under Eq. 2's thresholds
-    let contacts = position.foot_contacts(be, &motion_host, batch, 64)?;
+    let contacts = position.foot_contacts(be, &motion_host, batch, t)?;
     let mut seed = 0;
     let s = seconds_per_call(be, budget, 50, || {
         seed += 1;
@@ -222,17 +240,15 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     Ok(s * 1e3)
 }
 
-/// Milliseconds for one manifold decode of a 64-frame window (small preset on the synthetic
-/// skeleton): hip signal and z uploaded, features read back.
+/// Milliseconds for one manifold decode of a 64-frame window ([`BenchManifold`]): hip signal and
+/// z uploaded, features read back.
 pub fn manifold_decode_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
-    use crate::models::manifold::{Manifold, ManifoldConfig};
-    let template = crate::train::manifold::synthetic_template()?;
-    let cfg = ManifoldConfig::small(template.skeleton.len() * 12, 64);
-    let m = Manifold::new(be, cfg.clone(), 1)?;
-    let [zt, zd] = cfg.latent_shape();
-    let (hip, z) = (Rng::new(14).vec_uniform(64 * 3, -1.0, 1.0), Rng::new(15).vec_uniform(zt * zd, -1.0, 1.0));
+    let m = BenchManifold::new(be)?.model;
+    let [zt, zd] = m.config.latent_shape();
+    let t = BENCH_MANIFOLD_FRAMES;
+    let (hip, z) = (Rng::new(14).vec_uniform(t * 3, -1.0, 1.0), Rng::new(15).vec_uniform(zt * zd, -1.0, 1.0));
     let s = seconds_per_call(be, budget, 100, || {
-        let (y, _) = m.decode(be, &be.from_slice(&hip, &[1, 64, 3])?, &be.from_slice(&z, &[1, zt, zd])?)?;
+        let (y, _) = m.decode(be, &be.from_slice(&hip, &[1, t, 3])?, &be.from_slice(&z, &[1, zt, zd])?)?;
         be.to_vec(&y).map(|_| ())
     })?;
     Ok(s * 1e3)

@@ -102,6 +102,44 @@ fn export_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
+/// The manifold training step's batch, here and in the PyTorch baseline.
+const MANIFOLD_BATCH: usize = 16;
+
+/// Writes the [`bench::BenchManifold`]'s weights, its sizes, rig and normalisation, an input
+/// batch of 2 and our GPU outputs (μ, logσ², the decode of μ, its FK positions), for PyTorch to
+/// check and time.
+fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result<()> {
+    use gpu_style::motion::contact::foot_joints;
+    use gpu_style::nn::kinematics::{rig_table, ForwardKinematics};
+    let bench::BenchManifold { model, skeleton, norm } = bench::BenchManifold::new(gpu)?;
+    let c = &model.config;
+    let (b, t, f) = (2, bench::BENCH_MANIFOLD_FRAMES, c.features);
+    let motion = Rng::new(21).vec_uniform(b * t * f, -1.0, 1.0);
+    let hip = Rng::new(22).vec_uniform(b * t * 3, -1.0, 1.0);
+    let (mu, logvar, _) = model.encode(gpu, &gpu.from_slice(&motion, &[b, t, f])?)?;
+    let (y, _) = model.decode(gpu, &gpu.from_slice(&hip, &[b, t, 3])?, &mu)?;
+    let (positions, _) = ForwardKinematics::new(gpu, &skeleton, Some(&norm))?.forward(gpu, &y)?;
+    let host = |name: &str, t: &<GpuBackend as TensorOps>::Tensor| -> Result<HostTensor> { Ok(HostTensor { name: name.into(), shape: t.shape().to_vec(), data: gpu.to_vec(t)? }) };
+    let sizes = [c.features, c.frames, c.d, c.layers, c.heads, c.ff, c.latent_tokens].map(|x| x as f32);
+    let feet = foot_joints(&skeleton).map(|j| j as f32);
+    let extra = vec![
+        HostTensor { name: "config.sizes".into(), shape: vec![sizes.len()], data: sizes.to_vec() },
+        HostTensor { name: "config.weights".into(), shape: vec![4], data: vec![c.kl_weight, c.position_weight, c.joint_velocity_weight, c.foot_contact_weight] },
+        HostTensor { name: "rig.table".into(), shape: vec![skeleton.len(), 4], data: rig_table(&skeleton) },
+        HostTensor { name: "rig.feet".into(), shape: vec![feet.len()], data: feet.to_vec() },
+        HostTensor { name: "norm.std".into(), shape: vec![f], data: norm.std.clone() },
+        HostTensor { name: "norm.mean".into(), shape: vec![f], data: norm.mean.clone() },
+        HostTensor { name: "input.motion".into(), shape: vec![b, t, f], data: motion },
+        HostTensor { name: "input.hip".into(), shape: vec![b, t, 3], data: hip },
+        host("output.mu", &mu)?,
+        host("output.logvar", &logvar)?,
+        host("output.decoded", &y)?,
+        host("output.positions", &positions)?,
+    ];
+    weights::save(gpu, &model, &extra, HashMap::from([("model".to_string(), "manifold small, seed 1".to_string())]), path)?;
+    Ok(())
+}
+
 fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) -> std::result::Result<serde_json::Value, String> {
     let python = args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
     let script = PathBuf::from("bench/torch_baseline.py");
@@ -111,10 +149,13 @@ fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) ->
     let dir = std::env::temp_dir().join(format!("gpu-style-bench-{}", std::process::id()));
     let file = dir.join("contact_net.safetensors");
     export_for_torch(gpu, &file).map_err(|e| e.to_string())?;
+    let manifold_file = dir.join("manifold.safetensors");
+    export_manifold_for_torch(gpu, &manifold_file).map_err(|e| e.to_string())?;
     let budget = if args.quick { "0.5" } else { "1.5" };
     let out = Command::new(&python)
         .arg(&script)
         .args(["--weights", file.to_str().unwrap_or_default(), "--batch", &batch.to_string(), "--frames", &frames.to_string(), "--budget", budget])
+        .args(["--manifold-weights", manifold_file.to_str().unwrap_or_default(), "--manifold-batch", &MANIFOLD_BATCH.to_string()])
         .output()
         .map_err(|e| format!("running {}: {e}", python.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
@@ -277,14 +318,24 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
             gpu_over_pytorch_time: t.map(|t| g / t),
         });
     }
-    for (what, batch) in [("manifold (CVAE, small preset)", 16usize)] {
-        say(&format!("{what} training step"));
+    {
+        let batch = MANIFOLD_BATCH;
+        say("manifold (CVAE, small preset) training step");
         let g = bench::manifold_train_step_ms(&gpu, batch, budget * 2.0)?;
         let c = bench::manifold_train_step_ms(&cpu, batch, cpu_budget)?;
         say("manifold decode");
         let (gd, cd) = (bench::manifold_decode_ms(&gpu, budget)?, bench::manifold_decode_ms(&cpu, cpu_budget)?);
-        models.push(ModelFigure { model: "manifold", what: "decode of one 64-frame window, upload to readback".into(), gpu_ms: gd, cpu_reference_ms: cd, pytorch_ms: None, gpu_frames_per_s: 64.0 / (gd / 1e3), gpu_over_pytorch_time: None });
-        models.push(ModelFigure { model: "manifold", what: format!("training step, batch {batch} × 64 frames, 19 joints, FK terms, AdamW"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (batch * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
+        let (td, t) = (torch_ms("manifold_decode_ms_64"), torch_ms("manifold_train_step_ms"));
+        models.push(ModelFigure { model: "manifold", what: "decode of one 64-frame window, upload to readback".into(), gpu_ms: gd, cpu_reference_ms: cd, pytorch_ms: td, gpu_frames_per_s: 64.0 / (gd / 1e3), gpu_over_pytorch_time: td.map(|t| gd / t) });
+        models.push(ModelFigure {
+            model: "manifold",
+            what: format!("training step, batch {batch} × 64 frames, 19 joints, FK and foot-contact terms, AdamW"),
+            gpu_ms: g,
+            cpu_reference_ms: c,
+            pytorch_ms: t,
+            gpu_frames_per_s: (batch * 64) as f64 / (g / 1e3),
+            gpu_over_pytorch_time: t.map(|t| g / t),
+        });
     }
     {
         let pairs = 8;
@@ -349,7 +400,13 @@ fn print_table(r: &Report) {
         println!("data: {} clips, {} frames, {:.0} MB of BVH: parsed and featurised in {:.2} s, from the cache in {:.2} s", d.clips, d.frames, d.megabytes, d.cold_s, d.cached_s);
     }
     match (&r.pytorch, &r.pytorch_skipped) {
-        (Some(p), _) => println!("PyTorch {}: forward max |diff| vs ours {:.2e}; matmul GFLOP/s {}", p["torch"], p["forward_max_abs_diff"].as_f64().unwrap_or(f64::NAN), p["matmul_gflops"]),
+        (Some(p), _) => println!(
+            "PyTorch {}: f_δ forward max |diff| vs ours {:.2e}; manifold max |diff| {}; matmul GFLOP/s {}",
+            p["torch"],
+            p["forward_max_abs_diff"].as_f64().unwrap_or(f64::NAN),
+            p["manifold_forward_max_abs_diff"],
+            p["matmul_gflops"]
+        ),
         (None, Some(why)) => println!("PyTorch baseline skipped: {why}"),
         _ => {}
     }
