@@ -216,6 +216,34 @@ fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedCl
     (m, content)
 }
 
+#[test]
+fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
+    use gpu_style::train::checkpoint;
+    use gpu_style::train::transfer::{load, FrozenFingerprints};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("gpu-style-fingerprints-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let generator = dir.join("transfer.safetensors");
+    std::fs::copy(root.join("models/transfer_synth.safetensors"), &generator).unwrap();
+    let (manifold, contact) = (root.join("models/manifold_synth.safetensors"), root.join("models/contact_net_synth.safetensors"));
+    let content = PreparedClip::new("neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
+    let record = |f: &FrozenFingerprints| checkpoint::update_meta(&generator, |meta| Ok(meta.config["frozen_fingerprints"] = serde_json::to_value(f).unwrap())).unwrap();
+    let (m, _, _) = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).unwrap();
+    let right = FrozenFingerprints::of(gpu(), &m).unwrap();
+    assert_eq!(right.manifold.len(), 16);
+    // the networks it records: loads
+    record(&right);
+    load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).expect("the recorded manifold and f_δ");
+    // another manifold under the same path: refused, naming the file and what to do
+    record(&FrozenFingerprints { manifold: "0123456789abcdef".into(), ..right.clone() });
+    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).err().expect("a different manifold").to_string();
+    assert!(e.contains("trained through a manifold with weights 0123456789abcdef") && e.contains("manifold_synth.safetensors") && e.contains("--resume"), "{e}");
+    record(&FrozenFingerprints { contact_net: "0123456789abcdef".into(), ..right });
+    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).err().expect("a different f_δ").to_string();
+    assert!(e.contains("through a contact function f_δ") && e.contains("contact_net_synth.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn f1(p: gpu_style::eval::contact_pr::PrCounts) -> f64 {
     let (a, b) = (p.precision(), p.recall());
     if a + b == 0.0 { 0.0 } else { 2.0 * a * b / (a + b) }

@@ -389,6 +389,7 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         manifold: args.manifold.display().to_string(),
         contact_net: args.contact_net.display().to_string(),
         reference_pose: Some(transfer::reference_pose_text(&set.template, 0)?),
+        frozen_fingerprints: None,
     };
     let opts = transfer::TrainOptions {
         steps: args.steps,

@@ -17,6 +17,21 @@ pub struct HostTensor {
     pub data: Vec<f32>,
 }
 
+/// A fingerprint of a model's weights: FNV-1a over every param's name, shape and f32 bytes, as
+/// 16 hex digits. A checkpoint that trained through frozen networks records theirs, so that
+/// loading it through different ones (a retrained manifold under the same path) is caught.
+pub fn fingerprint<B: Backend>(be: &B, model: &impl ParamSet<B>) -> Result<String> {
+    let mut bytes = Vec::new();
+    for p in model.params() {
+        bytes.extend_from_slice(p.name.as_bytes());
+        for &d in p.value.shape() {
+            bytes.extend_from_slice(&(d as u64).to_le_bytes());
+        }
+        bytes.extend_from_slice(bytemuck::cast_slice(&be.to_vec(&p.value)?));
+    }
+    Ok(format!("{:016x}", crate::motion::dataset::fnv1a(&bytes)))
+}
+
 /// Writes every param of `model`, then `extra`, with string metadata.
 pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, extra: &[HostTensor], metadata: HashMap<String, String>, path: &Path) -> Result<()> {
     let mut host: Vec<HostTensor> = Vec::new();

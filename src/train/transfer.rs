@@ -30,6 +30,7 @@ use crate::error::{Error, Result};
 use crate::models::generator::{Generator, GeneratorConfig};
 use crate::models::manifold::Manifold;
 use crate::models::ContactNet;
+use crate::nn::weights;
 use crate::motion::clip::Clip;
 use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::FEATURES_PER_JOINT;
@@ -419,6 +420,22 @@ pub struct TransferConfig {
     /// before retargeting have none; `gpu-style set-reference` adds one.
     #[serde(default)]
     pub reference_pose: Option<String>,
+    /// [`weights::fingerprint`]s of the manifold and f_δ it was trained through, written at
+    /// every save; checkpoints from before them have none and are not checked.
+    #[serde(default)]
+    pub frozen_fingerprints: Option<FrozenFingerprints>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrozenFingerprints {
+    pub manifold: String,
+    pub contact_net: String,
+}
+
+impl FrozenFingerprints {
+    pub fn of<B: Backend>(be: &B, models: &TransferModels<B>) -> Result<Self> {
+        Ok(FrozenFingerprints { manifold: weights::fingerprint(be, &models.manifold)?, contact_net: weights::fingerprint(be, &models.contact_net)? })
+    }
 }
 
 /// Frame `frame` of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
@@ -526,9 +543,10 @@ pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, 
 }
 
 fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &TransferSet, tc: &TransferConfig, out: &Path) -> Result<()> {
+    let tc = TransferConfig { frozen_fingerprints: Some(FrozenFingerprints::of(be, models)?), ..tc.clone() };
     let meta = CheckpointMeta {
         model: "transfer".into(),
-        config: serde_json::to_value(tc).map_err(|e| Error::Invalid(e.to_string()))?,
+        config: serde_json::to_value(&tc).map_err(|e| Error::Invalid(e.to_string()))?,
         input_norm: models.norms.1.clone(),
         output_norm: Some(models.norms.0.clone()),
         step: opt.step,
@@ -577,6 +595,18 @@ pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path
     let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.manifold));
     let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.contact_net));
     let mut models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
+    if let Some(recorded) = &tc.frozen_fingerprints {
+        let now = FrozenFingerprints::of(be, &models)?;
+        for (what, file, was, is) in [("manifold", &manifold, &recorded.manifold, &now.manifold), ("contact function f_δ", &contact, &recorded.contact_net, &now.contact_net)] {
+            if was != is {
+                return Err(Error::Invalid(format!(
+                    "{}: the generator was trained through a {what} with weights {was}, but {} holds other weights ({is}): it was retrained or replaced since. Pass the {what} the generator was trained through, or fine-tune the generator through this one (`gpu-style train transfer --resume`)",
+                    path.display(),
+                    file.display()
+                )));
+            }
+        }
+    }
     models.reference = reference;
     checkpoint::load(be, &models.generator, None, path)?;
     Ok((models, tc, meta))
