@@ -22,7 +22,7 @@ use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::contact::debounce;
+use crate::motion::contact::{debounce, foot_contacts_within, EPS_H_CM};
 use crate::motion::foot_lock::lock_feet;
 use crate::motion::retarget::retarget_planted;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -156,14 +156,9 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
 }
 
 /// Features back to a clip on the content's skeleton, in the content file's units, floor and
-/// channel layout (at 30 fps). With `lock`, each foot is pinned during those contacts first
-/// (see `motion::foot_lock`).
+/// channel layout (at 30 fps), without foot locking.
 pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruction) -> Clip {
-    to_content_clip_locked(content, f, method, None)
-}
-
-pub fn to_content_clip_locked(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
-    in_content_units(content, decode_cm(content, f, method, lock))
+    in_content_units(content, decode_cm(content, f, method))
 }
 
 /// A clip in cm with the floor at 0 put back at the content file's floor and units.
@@ -184,25 +179,59 @@ pub fn onto_model<'a, B: Backend>(m: &TransferModels<B>, clip: &'a PreparedClip)
 }
 
 /// Features back to joint rotations on the content's skeleton as the pipeline measures them:
-/// cm, 30 fps, floor at 0; with `lock`, feet pinned during those contacts.
-pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction, lock: Option<&[[bool; 2]]>) -> Clip {
-    let mut clip = features::decode(f, &content.clip, method);
-    if let Some(contacts) = lock {
-        lock_feet(&mut clip, contacts);
+/// cm, 30 fps, floor at 0.
+pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -> Clip {
+    features::decode(f, &content.clip, method)
+}
+
+/// Which frames foot locking pins each foot through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LockSource {
+    /// The contacts the frozen f_δ reads from the output's hip signal: the timing Eq. 3 trains.
+    ContactNet,
+    /// The decoded feet's own near-contacts: an ankle or toe below Eq. 2's ε_H and slower than
+    /// [`LOCK_SPEED_CM_PER_FRAME`], which lets a foot that the decoder nearly planted be pinned.
+    Decoded,
+    /// Either of the two.
+    Either,
+}
+
+/// The speed under which [`LockSource::Decoded`] counts a decoded foot as planted: 0.5 cm a
+/// frame (15 cm/s), against Eq. 2's 0.14.
+pub const LOCK_SPEED_CM_PER_FRAME: f64 = 0.5;
+
+impl LockSource {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "contact-net" => Ok(LockSource::ContactNet),
+            "decoded" => Ok(LockSource::Decoded),
+            "either" => Ok(LockSource::Either),
+            other => Err(Error::Invalid(format!("unknown foot-lock source '{other}': contact-net, decoded or either"))),
+        }
     }
-    clip
+
+    /// The contacts to lock `decoded` (cm, floor at 0) through, phases under 3 frames cleared;
+    /// `of_hip` gives f_δ's contacts of the output hip signal when this source needs them.
+    pub fn contacts(self, decoded: &Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<Vec<[bool; 2]>> {
+        let near = || foot_contacts_within(&decoded.skeleton, &decoded.poses(), LOCK_SPEED_CM_PER_FRAME.powi(2), EPS_H_CM);
+        let contacts = match self {
+            LockSource::ContactNet => of_hip()?,
+            LockSource::Decoded => near(),
+            LockSource::Either => of_hip()?.iter().zip(near()).map(|(a, b)| [a[0] || b[0], a[1] || b[1]]).collect(),
+        };
+        Ok(debounce(&contacts, 3))
+    }
 }
 
 /// The output's contact timing as the frozen f_δ reads it from the output hip signal (the
-/// signal Eq. 3 trains), with phases under 3 frames cleared: what foot locking pins.
+/// signal Eq. 3 trains).
 pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) -> Result<Vec<[bool; 2]>> {
-    let c = crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 1.0)?;
-    Ok(debounce(&c, 3))
+    crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 1.0)
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
-/// output's contacts.
-pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: bool) -> Result<Clip> {
+/// contacts of that source.
+pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
     let (content, style) = (onto_model(m, src.content), onto_model(m, src.style));
     let contact = src.contact.map(|c| onto_model(m, c));
     let on_model = Sources { content: &content, style: &style, contact: contact.as_deref(), trajectory: src.trajectory };
@@ -210,8 +239,11 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
-    let contacts = if foot_lock { Some(output_contacts(be, m, &f)?) } else { None };
-    let out = decode_cm(&content, &f, method, contacts.as_deref());
+    let mut out = decode_cm(&content, &f, method);
+    if let Some(source) = foot_lock {
+        let contacts = source.contacts(&out, || output_contacts(be, m, &f))?;
+        lock_feet(&mut out, &contacts);
+    }
     let out = match content {
         Cow::Borrowed(_) => out,
         // back onto the content's skeleton, its own frames as the reference poses

@@ -333,7 +333,7 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     let on_model = gpu_style::transfer::onto_model(&m, &content);
     assert_eq!(on_model.clip.skeleton.names, m.reference.as_ref().unwrap().skeleton.names);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
-    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }, gpu_style::motion::features::Reconstruction::Rotation, true).unwrap();
+    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }, gpu_style::motion::features::Reconstruction::Rotation, Some(gpu_style::transfer::LockSource::ContactNet)).unwrap();
     assert_eq!(out.skeleton.names, raw.skeleton.names);
     assert_eq!(out.layout.len(), raw.layout.len());
     assert_eq!(out.frames(), 240);
@@ -351,4 +351,28 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     let (floor_in, floor_out) = (floor(&raw), floor(&out));
     eprintln!("retargeted transfer: start {start_gap_cm:.1} cm off; floor {floor_out:.1} cm against the content's {floor_in:.1}");
     assert!((floor_in - floor_out).abs() < 5.0, "the output's floor is at {floor_out:.1} cm, the content's at {floor_in:.1}");
+}
+
+#[test]
+fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::foot_lock::lock_feet;
+    use gpu_style::transfer::LockSource;
+    let c = synth_clip(SynthStyle::Neutral, 90, 4);
+    let eq2 = foot_contacts(&c.clip.skeleton, &c.clip.poses());
+    let count = |x: &[[bool; 2]]| x.iter().map(|f| f[0] as usize + f[1] as usize).sum::<usize>();
+    let near = LockSource::Decoded.contacts(&c.clip, || panic!("the decoded source needs no f_δ")).unwrap();
+    // a looser speed than Eq. 2's: every (debounced) Eq. 2 contact and more
+    let covered = eq2.iter().zip(&near).map(|(a, b)| (a[0] && b[0]) as usize + (a[1] && b[1]) as usize).sum::<usize>();
+    assert!(count(&eq2) > 0 && covered as f64 >= 0.9 * count(&eq2) as f64 && count(&near) >= count(&eq2), "Eq. 2 {} contacts, {covered} of them near-contacts, of {}", count(&eq2), count(&near));
+    // either: the union with f_δ's
+    let none = vec![[false; 2]; 90];
+    assert_eq!(LockSource::Either.contacts(&c.clip, || Ok(none.clone())).unwrap(), near);
+    assert_eq!(LockSource::ContactNet.contacts(&c.clip, || Ok(vec![[true; 2]; 90])).unwrap(), vec![[true; 2]; 90]);
+    // locking through them leaves Eq. 2 at least as many contacts as the near-contacts
+    let mut locked = c.clip.clone();
+    lock_feet(&mut locked, &near);
+    let after = foot_contacts(&locked.skeleton, &locked.poses());
+    assert!(count(&after) >= count(&eq2), "locked: {} Eq. 2 contacts, before {}", count(&after), count(&eq2));
+    assert!(LockSource::parse("hips").unwrap_err().to_string().contains("contact-net, decoded or either"));
 }

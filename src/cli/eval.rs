@@ -42,6 +42,10 @@ pub struct TransferEvalArgs {
     /// it, the network's own output as the paper measures it.
     #[arg(long)]
     foot_lock: bool,
+    /// Which contacts --foot-lock pins the feet through: contact-net (f_δ of the output hip),
+    /// decoded (the decoded feet's own near-contacts) or either.
+    #[arg(long, default_value = "contact-net")]
+    lock_source: String,
     /// Tables 2 and 4: instead of Table 5's rows for --model, compare generators on style
     /// transfer at factor 1.0 (the same pairs for each), as LABEL=PATH, e.g.
     /// `--compare ours=models/transfer_bandai.safetensors --compare "constrain velocity=direct.safetensors"`.
@@ -195,6 +199,11 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         })
         .collect();
     let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 1.0);
+    let lock = if args.foot_lock { Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?) } else { None };
+    let lock_label = match lock {
+        Some(_) => format!("outputs foot-locked through {} contacts", args.lock_source),
+        None => "outputs without foot locking".to_string(),
+    };
     let classifier_path = args.classifier.clone().or_else(|| Some(PathBuf::from("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
     let classifier = classifier_path.as_deref().map(|p| gpu_style::train::classifier::load(&gpu, p)).transpose()?;
     let probe_fn = |m: &[f32], frames: usize| match &classifier {
@@ -210,10 +219,10 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
-            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
+            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock)?;
             measured.push((label.clone(), path.display().to_string(), meta.step, table));
         }
-        println!("Style transfer at factor 1.0 on {} held-out clips of {}, {} transfers per model, {}, {:.0} s", clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
+        println!("Style transfer at factor 1.0 on {} held-out clips of {}, {} transfers per model, {}, {:.0} s", clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
         println!();
         println!("| model | steps | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) |");
         println!("|---|---|---|---|---|---|---|---|---|");
@@ -245,8 +254,8 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         return Ok(());
     }
     let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
-    let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, args.foot_lock)?;
-    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, if args.foot_lock { "foot-locked outputs" } else { "outputs without foot locking" }, started.elapsed().as_secs_f64());
+    let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, lock)?;
+    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");

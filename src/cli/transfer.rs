@@ -61,6 +61,10 @@ pub struct TransferArgs {
     /// from the output's hip signal).
     #[arg(long)]
     no_foot_lock: bool,
+    /// Which contacts foot locking pins the feet through: contact-net (f_δ of the output hip),
+    /// decoded (the decoded feet's own near-contacts) or either.
+    #[arg(long, default_value = "contact-net")]
+    lock_source: String,
     #[arg(long)]
     cpu: bool,
 }
@@ -112,7 +116,8 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
     let src = Sources { content: &content, style: &style, contact: contact.as_ref(), trajectory: trajectory.as_ref() };
-    let clip = transfer::transfer(be, &models, &src, weights, method, !args.no_foot_lock)?;
+    let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
+    let clip = transfer::transfer(be, &models, &src, weights, method, lock)?;
     clip.to_bvh().write(&args.out)?;
     println!(
         "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}; model {} (step {}); {:.2} s on {}",

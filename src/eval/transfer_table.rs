@@ -22,7 +22,8 @@ use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
 use crate::motion::windows::looped_rows;
 use crate::train::transfer::TransferModels;
-use crate::transfer::{decode_cm, stylise_features, PreparedClip, Sources, Weights};
+use crate::motion::foot_lock::lock_feet;
+use crate::transfer::{decode_cm, stylise_features, LockSource, PreparedClip, Sources, Weights};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Factor {
@@ -70,10 +71,10 @@ pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 
 /// `rows_wanted`: which (factor, weight) rows to measure. `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
-/// With `foot_lock`, outputs are foot-locked during f_δ's contacts of their hip signal (the
-/// transfer command's default) before they are measured.
+/// With `foot_lock`, outputs are foot-locked through that source's contacts (as the transfer
+/// command writes them) before they are measured.
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: bool) -> Result<Table> {
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: Option<LockSource>) -> Result<Table> {
     let mut dataset = Skating::default();
     let own_contacts: Vec<Vec<[bool; 2]>> = clips
         .iter()
@@ -111,9 +112,12 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             };
             let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
             let f = stylise_features(be, m, &src, w)?;
-            let lock = if foot_lock { Some(crate::motion::contact::debounce(&contact_of_hip(&f.hip)?, 3)) } else { None };
             // measured as the features were made: cm, floor at 0
-            let cm = decode_cm(content, &f, Reconstruction::Rotation, lock.as_deref());
+            let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
+            if let Some(source) = foot_lock {
+                let contacts = source.contacts(&cm, || contact_of_hip(&f.hip))?;
+                lock_feet(&mut cm, &contacts);
+            }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));
             let predicted = foot_contacts(&cm.skeleton, &poses);

@@ -15,6 +15,11 @@ pub fn foot_joints(s: &Skeleton) -> [usize; 4] {
 
 /// Per frame, (left, right) contact. Poses must be in cm at 30 fps with the floor at 0.
 pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
+    foot_contacts_within(s, poses, EPS_V_CM2_PER_FRAME2, EPS_H_CM)
+}
+
+/// Eq. 2 with other thresholds: squared displacement per frame (cm²) and height (cm).
+pub fn foot_contacts_within(s: &Skeleton, poses: &[Pose], eps_v: f64, eps_h: f64) -> Vec<[bool; 2]> {
     let [la, lt, ra, rt] = foot_joints(s);
     let feet = [[la, lt], [ra, rt]];
     let n = poses.len();
@@ -25,7 +30,7 @@ pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
             feet.map(|joints| {
                 joints.iter().any(|&j| {
                     let d = poses[b].positions[j] - poses[a].positions[j];
-                    d.length_squared() < EPS_V_CM2_PER_FRAME2 && poses[i].positions[j].y < EPS_H_CM
+                    d.length_squared() < eps_v && poses[i].positions[j].y < eps_h
                 })
             })
         })
