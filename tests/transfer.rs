@@ -63,7 +63,8 @@ fn generator_step_gpu_matches_cpu() {
     for (direct, frame_level) in [(false, false), (true, false), (false, true)] {
         let (lg, gg) = step(gpu(), direct, frame_level);
         let (lc, gc) = step(&cpu(), direct, frame_level);
-        assert_eq!(lg.len(), 5, "four losses and the style loss");
+        // the foot-planting term needs the decoder's f_δ path, which the ablation has not
+        assert_eq!(lg.len(), if direct { 5 } else { 6 }, "four losses, the style loss and foot planting");
         assert_close(&format!("losses (direct {direct})"), &lg, &lc, 1e-4, 1e-6);
         assert!(gg.len() > 60, "{} params", gg.len());
         let mut silent = Vec::new();
@@ -122,6 +123,33 @@ fn foot_velocity_contacts_match_finite_differences() {
     assert_close("still feet", &states_of(0.0), &[1.0; 4], 0.0, 1e-5);
     let speed = gpu_style::train::transfer::FOOT_CONTACT_SPEED;
     assert_close("ankles at the threshold speed", &states_of(speed), &[0.0, 1.0, 0.0, 1.0], 0.0, 1e-5);
+}
+
+#[test]
+fn foot_planting_matches_finite_differences_and_weights_each_foot_by_its_contact() {
+    use gpu_style::train::transfer::FootVelocityContacts;
+    let be = cpu();
+    let (n, t, joints) = (2, 3, 5);
+    let f = 12 * joints;
+    let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
+    let feet = FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
+    let x0 = common::random(3, n * t * f, -1.0, 1.0);
+    let p = be.from_slice(&common::random(4, n * 2 * t, 0.0, 1.0), &[n, 2, t]).unwrap();
+    let run = |x: &[f32]| be.to_vec(&feet.planting(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &p, 1.0).unwrap().0).unwrap();
+    let dx = be.to_vec(&feet.planting(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &p, 1.0).unwrap().1).unwrap();
+    common::fd_check("foot planting", 1e-3, &x0, &[1.0], run, &dx);
+    // one frame, left foot down (p = 1), right up (p = 0): only the left ankle's and toe's
+    // velocities count, as the mean of 12 squared channels
+    let mut row = vec![0f32; f];
+    for (k, j) in [1usize, 2, 3, 4].into_iter().enumerate() {
+        for c in 0..3 {
+            let ch = j * 12 + 3 + c;
+            row[ch] = (if c == 0 { 1.0 + k as f32 } else { 0.0 } - norm.mean[ch]) / norm.std[ch];
+        }
+    }
+    let down = be.from_slice(&[1.0, 0.0], &[1, 2, 1]).unwrap();
+    let loss = be.to_vec(&feet.planting(&be, &be.from_slice(&row, &[1, 1, f]).unwrap(), &down, 1.0).unwrap().0).unwrap()[0];
+    assert_close("left foot only", &[loss], &[(1.0 + 4.0) / 12.0], 1e-5, 1e-5);
 }
 
 #[test]

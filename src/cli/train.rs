@@ -79,6 +79,10 @@ pub struct TransferArgs {
     /// Weight of the contact loss of Eq. 3.
     #[arg(long, default_value_t = 1.0)]
     contact_loss: f32,
+    /// Weight of the foot-planting term (not in the paper): the decoded feet's velocity
+    /// (cm²/frame²) weighted by f_δ's contact probability of the output's own hip; 0 turns it off.
+    #[arg(long, default_value_t = gpu_style::train::transfer::FOOT_PLANTING_WEIGHT)]
+    foot_planting_loss: f32,
     /// Table 2's "constrain foot velocity" ablation: no manifold, the transformer outputs the
     /// motion directly, and the contact loss compares contact states from foot velocity
     /// instead of f_δ of the hip (Eq. 3).
@@ -380,7 +384,8 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
-    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, ..Default::default() };
+    anyhow::ensure!(args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0, "loss weights must not be negative");
+    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, foot_planting: args.foot_planting_loss, ..Default::default() };
     let models = transfer::build_models(be, &set.template, &config, &args.manifold, &args.contact_net, args.seed)?;
     let tc = TransferConfig {
         generator: config,

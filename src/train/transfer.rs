@@ -19,7 +19,13 @@
 //!     is replaced, as §3.3.1 says, by contact states from foot velocity
 //!     ([`FootVelocityContacts`]), compared the same way with its contact source's;
 //!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
-//!     encoder's code of the decoded output and that of its style source.
+//!     encoder's code of the decoded output and that of its style source;
+//!   foot planting (0.1, `FOOT_PLANTING_WEIGHT`; not in the paper): for every case, the decoded
+//!     velocity features of each foot's ankle and toe, squared (cm²/frame²), weighted by f_δ's
+//!     contact probability of that foot from the case's own output hip (held fixed, so the
+//!     term cannot be lowered by lifting the contacts): the frozen decoder turns some (h, z)
+//!     into feet that slide through the contacts their hip implies, and Eq. 2 then finds no
+//!     contact; this pulls z towards the decoder's planted feet at the timing Eq. 3 sets.
 //! No cycle or smoothness terms: the frozen decoder already produces smooth motion from the
 //! manifold, and the trajectory and contact terms constrain the cases a cycle would.
 use std::path::{Path, PathBuf};
@@ -52,11 +58,18 @@ pub struct LossWeights {
     pub contact: f32,
     /// Table 4's "+ Style loss"; None leaves it out (the paper's choice)
     pub style: Option<f32>,
+    /// the foot-planting term (0: off, as in checkpoints from before it)
+    #[serde(default)]
+    pub foot_planting: f32,
 }
+
+/// The default weight of the foot-planting term. It is in cm²/frame², where a decoded foot that
+/// slides 2 cm a frame through a certain contact costs 4·weight.
+pub const FOOT_PLANTING_WEIGHT: f32 = 0.1;
 
 impl Default for LossWeights {
     fn default() -> Self {
-        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None }
+        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None, foot_planting: FOOT_PLANTING_WEIGHT }
     }
 }
 
@@ -98,6 +111,8 @@ pub struct FootVelocityContacts<B: Backend> {
     sum_squares: B::Tensor,
     /// [4], all 3
     offset: B::Tensor,
+    /// [2, 12]: 1 where a foot (left, right) owns a velocity channel (its ankle's and toe's)
+    sides: B::Tensor,
 }
 
 /// What the backward needs.
@@ -123,12 +138,33 @@ impl<B: Backend> FootVelocityContacts<B> {
         for r in 0..12 {
             sum_squares[r * 4 + r / 3] = -6.0 / (FOOT_CONTACT_SPEED * FOOT_CONTACT_SPEED);
         }
+        // feet are (left ankle, left toe, right ankle, right toe): channels 0..6 left, 6..12 right
+        let sides: Vec<f32> = (0..2).flat_map(|k| (0..12).map(move |r| if r / 6 == k { 1.0 } else { 0.0 })).collect();
         Ok(FootVelocityContacts {
             select: be.from_slice(&select, &[f, 12])?,
             mean: be.from_slice(&mean, &[12])?,
             sum_squares: be.from_slice(&sum_squares, &[12, 4])?,
             offset: be.from_slice(&[3.0; 4], &[4])?,
+            sides: be.from_slice(&sides, &[2, 12])?,
         })
+    }
+
+    /// The foot-planting term: mean over frames and the feet's 12 velocity channels of
+    /// p_foot · v² (cm²/frame²), where p [N, 2, T] is each foot's contact probability, held
+    /// fixed (f_δ of the output hip), and v the decoded velocity features of its ankle and toe.
+    /// Returns (loss, weight·dL/dmotion) for motion [N, T, F].
+    pub fn planting(&self, be: &B, motion: &B::Tensor, contact: &B::Tensor, weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+        let shape = motion.shape().to_vec();
+        let rows = shape[..shape.len() - 1].iter().product();
+        let flat = be.reshape(motion, &[rows, shape[shape.len() - 1]])?;
+        let velocity = be.matmul(&flat, Transpose::No, &self.select, Transpose::No, Some(&self.mean))?;
+        let p = be.reshape(&be.transpose_last2(contact)?, &[rows, 2])?;
+        let w = be.matmul(&p, Transpose::No, &self.sides, Transpose::No, None)?;
+        let weighted = be.mul(&w, &velocity)?;
+        let loss = be.mean(&be.mul(&weighted, &velocity)?)?;
+        let d_velocity = be.scale(&weighted, 2.0 * weight / (rows * 12) as f32)?;
+        let d_flat = be.matmul(&d_velocity, Transpose::No, &self.select, Transpose::Yes, None)?;
+        Ok((loss, be.reshape(&d_flat, &shape)?))
     }
 
     /// motion [N, T, F] (normalised) → contact states [N·T, 4].
@@ -177,6 +213,7 @@ pub struct StepLosses<B: Backend> {
     pub trajectory: B::Tensor,
     pub contact: B::Tensor,
     pub style: Option<B::Tensor>,
+    pub foot_planting: Option<B::Tensor>,
 }
 
 impl<B: Backend> StepLosses<B> {
@@ -184,6 +221,9 @@ impl<B: Backend> StepLosses<B> {
         let mut v = vec![("reconstruction", &self.reconstruction), ("hip", &self.hip_reconstruction), ("trajectory", &self.trajectory), ("contact", &self.contact)];
         if let Some(s) = &self.style {
             v.push(("style", s));
+        }
+        if let Some(p) = &self.foot_planting {
+            v.push(("foot planting", p));
         }
         v
     }
@@ -246,6 +286,7 @@ impl<B: Backend> TransferModels<B> {
         let d_pooled = be.l1_backward(&pooled, &pooled_target, w.trajectory)?;
         d_hip = be.add(&d_hip, &be.avg_pool_time_backward(&d_pooled, TRAJECTORY_BLOCK, t)?)?;
 
+        let mut foot_planting = None;
         let contact_loss = if decoded.is_some() {
             // Eq. 3 through the frozen f_δ
             let (scale, shift) = self.hip_conversion(be, n, t)?;
@@ -256,6 +297,12 @@ impl<B: Backend> TransferModels<B> {
             let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
             let d_hip_f = self.contact_net.backward(be, &fc, &d_pred)?;
             d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
+            if w.foot_planting > 0.0 {
+                // the decoded feet held still where the output's own hip says they are down
+                let (l, d_m) = self.foot_velocity.planting(be, &motion, &pred, w.foot_planting)?;
+                d_motion = be.add(&d_motion, &d_m)?;
+                foot_planting = Some(l);
+            }
             loss
         } else {
             // Table 2's ablation: contact states from foot velocity, against the contact source's
@@ -292,7 +339,7 @@ impl<B: Backend> TransferModels<B> {
         };
         let direct = if decoded.is_none() { Some(&d_motion) } else { None };
         self.generator.backward(be, &cache, &d_hip, d_z.as_ref(), direct, None)?;
-        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss })
+        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss, foot_planting })
     }
 }
 
