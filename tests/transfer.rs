@@ -49,7 +49,8 @@ fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(
     let j = m.generator.config.joints;
     let w = windows(j);
     let data = step_data(&w, &[(0, 1), (2, 3)], FRAMES, 12 * j, m.hips);
-    let weights = LossWeights { style: Some(0.5), ..Default::default() };
+    // every optional term on
+    let weights = LossWeights { style: Some(0.5), foot_planting: 0.1, ..Default::default() };
     let losses = m.forward_backward(be, &weights, &data).unwrap();
     let values = losses.named().iter().map(|(_, t)| be.to_vec(t).unwrap()[0]).collect();
     let grads = m.generator.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();

@@ -79,8 +79,9 @@ pub struct TransferArgs {
     /// Weight of the contact loss of Eq. 3.
     #[arg(long, default_value_t = 1.0)]
     contact_loss: f32,
-    /// Weight of the foot-planting term (not in the paper): the decoded feet's velocity
-    /// (cm²/frame²) weighted by f_δ's contact probability of the output's own hip; 0 turns it off.
+    /// Weight of the foot-planting term (not in the paper; off by default, as 0.1 made the feet
+    /// slide more): the decoded feet's velocity (cm²/frame²) weighted by f_δ's contact
+    /// probability of the output's own hip.
     #[arg(long, default_value_t = gpu_style::train::transfer::FOOT_PLANTING_WEIGHT)]
     foot_planting_loss: f32,
     /// Table 2's "constrain foot velocity" ablation: no manifold, the transformer outputs the

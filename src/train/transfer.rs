@@ -20,7 +20,8 @@
 //!     ([`FootVelocityContacts`]), compared the same way with its contact source's;
 //!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
 //!     encoder's code of the decoded output and that of its style source;
-//!   foot planting (0.1, `FOOT_PLANTING_WEIGHT`; not in the paper): for every case, the decoded
+//!   foot planting (off by default, `FOOT_PLANTING_WEIGHT`; not in the paper, and measured to
+//!     hurt at 0.1): for every case, the decoded
 //!     velocity features of each foot's ankle and toe, squared (cm²/frame²), weighted by f_δ's
 //!     contact probability of that foot from the case's own output hip (held fixed, so the
 //!     term cannot be lowered by lifting the contacts): the frozen decoder turns some (h, z)
@@ -63,9 +64,10 @@ pub struct LossWeights {
     pub foot_planting: f32,
 }
 
-/// The default weight of the foot-planting term. It is in cm²/frame², where a decoded foot that
-/// slides 2 cm a frame through a certain contact costs 4·weight.
-pub const FOOT_PLANTING_WEIGHT: f32 = 0.1;
+/// The default weight of the foot-planting term: off. At 0.1 (in cm²/frame², where a decoded
+/// foot that slides 2 cm a frame through a certain contact costs 0.4) 500 fine-tuning steps
+/// made the Bandai generator's feet slide more, not less, and weakened its style (README).
+pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
 
 impl Default for LossWeights {
     fn default() -> Self {
