@@ -221,6 +221,13 @@ impl LockSource {
         };
         Ok(debounce(&contacts, 3))
     }
+
+    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`].
+    pub fn lock(self, decoded: &mut Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
+        let contacts = self.contacts(decoded, of_hip)?;
+        lock_feet(decoded, &contacts);
+        Ok(())
+    }
 }
 
 /// The output's contact timing as the frozen f_δ reads it from the output hip signal (the
@@ -241,8 +248,7 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     }
     let mut out = decode_cm(&content, &f, method);
     if let Some(source) = foot_lock {
-        let contacts = source.contacts(&out, || output_contacts(be, m, &f))?;
-        lock_feet(&mut out, &contacts);
+        source.lock(&mut out, || output_contacts(be, m, &f))?;
     }
     let out = match content {
         Cow::Borrowed(_) => out,

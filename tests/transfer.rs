@@ -93,33 +93,55 @@ fn synth_clip(style: SynthStyle, frames: usize, seed: u64) -> PreparedClip {
     PreparedClip::new(&style.name(), Clip::from_bvh(&c.bvh, None, "synth").unwrap())
 }
 
-#[test]
-fn foot_velocity_contacts_match_finite_differences() {
-    use gpu_style::train::transfer::FootVelocityContacts;
-    let be = cpu();
-    let (n, t, joints) = (2, 3, 5);
-    let f = 12 * joints;
-    let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
-    let feet = FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
-    let x0 = common::random(3, n * t * f, -1.0, 1.0);
-    let r = common::random(4, n * t * 4, -1.0, 1.0);
-    let run = |x: &[f32]| be.to_vec(&feet.forward(&be, &be.from_slice(x, &[n, t, f]).unwrap()).unwrap().0).unwrap();
-    let states = run(&x0);
-    assert!(states.iter().all(|c| (0.0..=1.0).contains(c)) && states.iter().any(|c| *c > 0.0 && *c < 1.0), "{states:?}");
-    let (_, cache) = feet.forward(&be, &be.from_slice(&x0, &[n, t, f]).unwrap()).unwrap();
-    let dx = be.to_vec(&feet.backward(&be, &cache, &be.from_slice(&r, &[n * t, 4]).unwrap()).unwrap()).unwrap();
-    common::fd_check("foot velocity contact states", 1e-3, &x0, &r, run, &dx);
-    // a still foot is in contact, one at the threshold speed (along x) is not
-    let states_of = |speed: f32| {
-        let mut row = vec![0f32; f];
+/// Foot-velocity states on 5 joints (feet 1–4) under a random normalisation, and a random
+/// normalised input of 2 × 3 frames.
+struct FeetFixture {
+    be: gpu_style::backend::cpu::CpuBackend,
+    n: usize,
+    t: usize,
+    f: usize,
+    norm: NormStats,
+    feet: gpu_style::train::transfer::FootVelocityContacts<gpu_style::backend::cpu::CpuBackend>,
+    x0: Vec<f32>,
+}
+
+impl FeetFixture {
+    fn new() -> Self {
+        let be = cpu();
+        let (n, t, f) = (2, 3, 12 * 5);
+        let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
+        let feet = gpu_style::train::transfer::FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
+        FeetFixture { x0: common::random(3, n * t * f, -1.0, 1.0), be, n, t, f, norm, feet }
+    }
+
+    /// One frame whose foot joint k (of 4) has velocity channel c at `cm(k, c)` cm/frame.
+    fn velocity_row(&self, cm: impl Fn(usize, usize) -> f32) -> Vec<f32> {
+        let mut row = vec![0f32; self.f];
         for (k, j) in [1usize, 2, 3, 4].into_iter().enumerate() {
             for c in 0..3 {
                 let ch = j * 12 + 3 + c;
-                let cm = if c == 0 && k % 2 == 0 { speed } else { 0.0 };
-                row[ch] = (cm - norm.mean[ch]) / norm.std[ch];
+                row[ch] = (cm(k, c) - self.norm.mean[ch]) / self.norm.std[ch];
             }
         }
-        be.to_vec(&feet.forward(&be, &be.from_slice(&row, &[1, 1, f]).unwrap()).unwrap().0).unwrap()
+        row
+    }
+}
+
+#[test]
+fn foot_velocity_contacts_match_finite_differences() {
+    let fx = FeetFixture::new();
+    let (be, n, t, f, feet, x0) = (&fx.be, fx.n, fx.t, fx.f, &fx.feet, &fx.x0);
+    let r = common::random(4, n * t * 4, -1.0, 1.0);
+    let run = |x: &[f32]| be.to_vec(&feet.forward(be, &be.from_slice(x, &[n, t, f]).unwrap()).unwrap().0).unwrap();
+    let states = run(x0);
+    assert!(states.iter().all(|c| (0.0..=1.0).contains(c)) && states.iter().any(|c| *c > 0.0 && *c < 1.0), "{states:?}");
+    let (_, cache) = feet.forward(be, &be.from_slice(x0, &[n, t, f]).unwrap()).unwrap();
+    let dx = be.to_vec(&feet.backward(be, &cache, &be.from_slice(&r, &[n * t, 4]).unwrap()).unwrap()).unwrap();
+    common::fd_check("foot velocity contact states", 1e-3, x0, &r, run, &dx);
+    // a still foot is in contact, one at the threshold speed (along x) is not
+    let states_of = |speed: f32| {
+        let row = fx.velocity_row(|k, c| if c == 0 && k % 2 == 0 { speed } else { 0.0 });
+        be.to_vec(&feet.forward(be, &be.from_slice(&row, &[1, 1, f]).unwrap()).unwrap().0).unwrap()
     };
     assert_close("still feet", &states_of(0.0), &[1.0; 4], 0.0, 1e-5);
     let speed = gpu_style::train::transfer::FOOT_CONTACT_SPEED;
@@ -128,28 +150,17 @@ fn foot_velocity_contacts_match_finite_differences() {
 
 #[test]
 fn foot_planting_matches_finite_differences_and_weights_each_foot_by_its_contact() {
-    use gpu_style::train::transfer::FootVelocityContacts;
-    let be = cpu();
-    let (n, t, joints) = (2, 3, 5);
-    let f = 12 * joints;
-    let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
-    let feet = FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
-    let x0 = common::random(3, n * t * f, -1.0, 1.0);
+    let fx = FeetFixture::new();
+    let (be, n, t, f, feet, x0) = (&fx.be, fx.n, fx.t, fx.f, &fx.feet, &fx.x0);
     let p = be.from_slice(&common::random(4, n * 2 * t, 0.0, 1.0), &[n, 2, t]).unwrap();
-    let run = |x: &[f32]| be.to_vec(&feet.planting(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &p, 1.0).unwrap().0).unwrap();
-    let dx = be.to_vec(&feet.planting(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &p, 1.0).unwrap().1).unwrap();
-    common::fd_check("foot planting", 1e-3, &x0, &[1.0], run, &dx);
+    let run = |x: &[f32]| be.to_vec(&feet.planting(be, &be.from_slice(x, &[n, t, f]).unwrap(), &p, 1.0).unwrap().0).unwrap();
+    let dx = be.to_vec(&feet.planting(be, &be.from_slice(x0, &[n, t, f]).unwrap(), &p, 1.0).unwrap().1).unwrap();
+    common::fd_check("foot planting", 1e-3, x0, &[1.0], run, &dx);
     // one frame, left foot down (p = 1), right up (p = 0): only the left ankle's and toe's
     // velocities count, as the mean of 12 squared channels
-    let mut row = vec![0f32; f];
-    for (k, j) in [1usize, 2, 3, 4].into_iter().enumerate() {
-        for c in 0..3 {
-            let ch = j * 12 + 3 + c;
-            row[ch] = (if c == 0 { 1.0 + k as f32 } else { 0.0 } - norm.mean[ch]) / norm.std[ch];
-        }
-    }
+    let row = fx.velocity_row(|k, c| if c == 0 { 1.0 + k as f32 } else { 0.0 });
     let down = be.from_slice(&[1.0, 0.0], &[1, 2, 1]).unwrap();
-    let loss = be.to_vec(&feet.planting(&be, &be.from_slice(&row, &[1, 1, f]).unwrap(), &down, 1.0).unwrap().0).unwrap()[0];
+    let loss = be.to_vec(&feet.planting(be, &be.from_slice(&row, &[1, 1, f]).unwrap(), &down, 1.0).unwrap().0).unwrap()[0];
     assert_close("left foot only", &[loss], &[(1.0 + 4.0) / 12.0], 1e-5, 1e-5);
 }
 

@@ -22,7 +22,6 @@ use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
 use crate::motion::windows::looped_rows;
 use crate::train::transfer::TransferModels;
-use crate::motion::foot_lock::lock_feet;
 use crate::transfer::{decode_cm, stylise_features, LockSource, PreparedClip, Sources, Weights};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -115,8 +114,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
             if let Some(source) = foot_lock {
-                let contacts = source.contacts(&cm, || contact_of_hip(&f.hip))?;
-                lock_feet(&mut cm, &contacts);
+                source.lock(&mut cm, || contact_of_hip(&f.hip))?;
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

@@ -29,7 +29,7 @@
 //! frame's output gives μ^i and logσ²^i. Its decoder's query is Linear(concat(z^i, h^i) → d),
 //! and its keys and values are `latent_tokens` learned phase vectors of width d.
 use crate::backend::{expect_shape, Backend, TensorMeta};
-use crate::motion::contact::{foot_joints, EPS_H_CM, EPS_V_CM2_PER_FRAME2};
+use crate::motion::contact::{foot_joints, planted};
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::error::{Error, Result};
 use crate::motion::skeleton::Skeleton;
@@ -377,7 +377,7 @@ impl<B: Backend> PositionTerm<B> {
                     let frame = item * t + i;
                     let (p, v) = (FEATURES_PER_JOINT * j, FEATURES_PER_JOINT * j + 3);
                     let speed2 = (0..3).map(|c| cm(frame, v + c).powi(2)).sum::<f64>();
-                    if speed2 < EPS_V_CM2_PER_FRAME2 && cm(frame, p + 1) < EPS_H_CM {
+                    if planted(speed2, cm(frame, p + 1)) {
                         for c in 0..3 {
                             mask[(item * j3 + 3 * j + c) * (t - 1) + i] = 1.0;
                         }

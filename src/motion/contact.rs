@@ -13,6 +13,12 @@ pub fn foot_joints(s: &Skeleton) -> [usize; 4] {
     [s.role(Role::LeftAnkle), s.role(Role::LeftToe), s.role(Role::RightAnkle), s.role(Role::RightToe)]
 }
 
+/// Eq. 2 for one foot joint at one frame: its squared displacement to the next frame (cm²) and
+/// its height above the floor (cm).
+pub fn planted(displacement_sq: f64, height: f64) -> bool {
+    displacement_sq < EPS_V_CM2_PER_FRAME2 && height < EPS_H_CM
+}
+
 /// Per frame, (left, right) contact. Poses must be in cm at 30 fps with the floor at 0.
 pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
     foot_contacts_within(s, poses, EPS_V_CM2_PER_FRAME2, EPS_H_CM)

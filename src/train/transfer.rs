@@ -157,9 +157,8 @@ impl<B: Backend> FootVelocityContacts<B> {
     /// Returns (loss, weight·dL/dmotion) for motion [N, T, F].
     pub fn planting(&self, be: &B, motion: &B::Tensor, contact: &B::Tensor, weight: f32) -> Result<(B::Tensor, B::Tensor)> {
         let shape = motion.shape().to_vec();
-        let rows = shape[..shape.len() - 1].iter().product();
-        let flat = be.reshape(motion, &[rows, shape[shape.len() - 1]])?;
-        let velocity = be.matmul(&flat, Transpose::No, &self.select, Transpose::No, Some(&self.mean))?;
+        let velocity = self.velocity(be, motion)?;
+        let rows = velocity.shape()[0];
         let p = be.reshape(&be.transpose_last2(contact)?, &[rows, 2])?;
         let w = be.matmul(&p, Transpose::No, &self.sides, Transpose::No, None)?;
         let weighted = be.mul(&w, &velocity)?;
@@ -169,12 +168,19 @@ impl<B: Backend> FootVelocityContacts<B> {
         Ok((loss, be.reshape(&d_flat, &shape)?))
     }
 
+    /// motion [N, T, F] (normalised) → the 12 velocity channels of the feet in cm/frame,
+    /// [N·T, 12].
+    fn velocity(&self, be: &B, motion: &B::Tensor) -> Result<B::Tensor> {
+        let shape = motion.shape();
+        let rows = shape[..shape.len() - 1].iter().product();
+        let flat = be.reshape(motion, &[rows, shape[shape.len() - 1]])?;
+        be.matmul(&flat, Transpose::No, &self.select, Transpose::No, Some(&self.mean))
+    }
+
     /// motion [N, T, F] (normalised) → contact states [N·T, 4].
     pub fn forward(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, FootContactCache<B>)> {
         let shape = motion.shape().to_vec();
-        let rows = shape[..shape.len() - 1].iter().product();
-        let flat = be.reshape(motion, &[rows, shape[shape.len() - 1]])?;
-        let velocity = be.matmul(&flat, Transpose::No, &self.select, Transpose::No, Some(&self.mean))?;
+        let velocity = self.velocity(be, motion)?;
         let pre_activation = be.matmul(&be.mul(&velocity, &velocity)?, Transpose::No, &self.sum_squares, Transpose::No, Some(&self.offset))?;
         let contacts = be.activation(Activation::HardSigmoid, &pre_activation)?;
         Ok((contacts, FootContactCache { velocity, pre_activation, input_shape: shape }))
@@ -566,6 +572,8 @@ pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, 
         return Err(Error::Invalid(format!("{} training windows of {t} frames: too few to pair", windows.len())));
     }
     progress(Progress::Start { windows: windows.len(), params: models.generator.num_params() });
+    // the frozen networks do not change: fingerprint them once for every save
+    let tc = &TransferConfig { frozen_fingerprints: Some(FrozenFingerprints::of(be, models)?), ..tc.clone() };
     let mut rng = Rng::new(opts.seed ^ opt.step.wrapping_mul(0x9E37_79B9));
     let mut last = std::time::Instant::now();
     while opt.step < opts.steps {
@@ -592,10 +600,9 @@ pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, 
 }
 
 fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &TransferSet, tc: &TransferConfig, out: &Path) -> Result<()> {
-    let tc = TransferConfig { frozen_fingerprints: Some(FrozenFingerprints::of(be, models)?), ..tc.clone() };
     let meta = CheckpointMeta {
         model: "transfer".into(),
-        config: serde_json::to_value(&tc).map_err(|e| Error::Invalid(e.to_string()))?,
+        config: serde_json::to_value(tc).map_err(|e| Error::Invalid(e.to_string()))?,
         input_norm: models.norms.1.clone(),
         output_norm: Some(models.norms.0.clone()),
         step: opt.step,
