@@ -4,7 +4,7 @@
 mod common;
 use common::{assert_close, cpu, gpu, random};
 use gpu_style::backend::Backend;
-use gpu_style::eval::contact_pr::contact_pr;
+use gpu_style::eval::contact_pr::{contact_pr, smooth_predictor_ceiling};
 use gpu_style::models::{ContactNet, ContactNetConfig};
 use gpu_style::nn::ParamSet;
 use gpu_style::optim::adamw::AdamWConfig;
@@ -37,6 +37,22 @@ fn contact_precision_recall_counts_state_changes_within_one_frame() {
     // a landing never matches a lift-off
     let inverted = seq("xx....xxxx....xx", "..xxxx....xxxxxx");
     assert_eq!(contact_pr(&inverted, &truth).matched, 0);
+}
+
+#[test]
+fn smooth_predictor_ceiling_counts_what_flicker_holds() {
+    // left: a stance with a one-frame gap in it (2 changes of flicker) and a one-frame blip
+    // (2 more); right: clean. 9 true changes, 4 of them from phases shorter than 2 frames.
+    let truth = seq("..xxx.xx....x..", "xxx....xxxx....");
+    let c = smooth_predictor_ceiling(&[truth.clone()], 2);
+    assert_eq!((c.truth, c.predicted, c.matched), (9, 5, 5));
+    assert_eq!(c.precision(), 1.0);
+    assert!((c.recall() - 5.0 / 9.0).abs() < 1e-12);
+    // a clean sequence has nothing to lose
+    let clean = seq("..xxxx....xxxx..", "xx....xxxx......");
+    assert_eq!(smooth_predictor_ceiling(&[clean], 3).recall(), 1.0);
+    // and the F1 of a perfect prediction is 1
+    assert_eq!(contact_pr(&truth, &truth).f1(), 1.0);
 }
 
 fn paper_step<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
@@ -81,6 +97,23 @@ fn short_synthetic_training_learns_and_resumes() {
     assert!(p >= 0.6 && r >= 0.6, "P {p:.3} R {r:.3}");
     let meta = checkpoint::read_meta(&out).unwrap();
     assert_eq!(meta.step, 250);
+    // the decision threshold was chosen on the training clips: it does at least as well there
+    // as 0.5, and the saved config carries it
+    let (mut net, norm, _) = contact::load_model(gpu(), &out).unwrap();
+    let chosen = net.config.decision_threshold;
+    assert!(contact::THRESHOLD_GRID.contains(&chosen), "{chosen}");
+    let f1_on_train = |net: &ContactNet<_>| {
+        let mut c = gpu_style::eval::contact_pr::PrCounts::default();
+        for clip in &set.train {
+            c.add(contact_pr(&contact::predict(gpu(), net, &norm, &clip.hip, 1.0).unwrap(), &clip.contacts));
+        }
+        c.f1()
+    };
+    let at_chosen = f1_on_train(&net);
+    net.config.decision_threshold = 0.5;
+    let at_half = f1_on_train(&net);
+    eprintln!("threshold {chosen}: training F1 {at_chosen:.3} (0.5: {at_half:.3})");
+    assert!(at_chosen >= at_half, "{at_chosen} < {at_half}");
     assert_eq!(meta.model, "contact_net");
     assert!(meta.data_credit.contains("synthetic"));
     // resuming continues the step count from the checkpoint

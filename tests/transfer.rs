@@ -284,11 +284,6 @@ fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn f1(p: gpu_style::eval::contact_pr::PrCounts) -> f64 {
-    let (a, b) = (p.precision(), p.recall());
-    if a + b == 0.0 { 0.0 } else { 2.0 * a * b / (a + b) }
-}
-
 #[test]
 fn output_contact_timing_follows_the_contact_source() {
     use gpu_style::eval::contact_pr::contact_pr;
@@ -303,8 +298,8 @@ fn output_contact_timing_follows_the_contact_source() {
     let timing = fd(&out.hip);
     let n = timing.len();
     let looped: Vec<f32> = (0..n).flat_map(|i| limp.features.hip[(i % limp.features.frames) * 3..(i % limp.features.frames) * 3 + 3].to_vec()).collect();
-    let vs_source = f1(contact_pr(&timing, &fd(&looped)));
-    let vs_content = f1(contact_pr(&timing, &fd(&content.features.hip)));
+    let vs_source = contact_pr(&timing, &fd(&looped)).f1();
+    let vs_content = contact_pr(&timing, &fd(&content.features.hip)).f1();
     eprintln!("contact-timing F1: against the contact source {vs_source:.3}, against the content {vs_content:.3}");
     assert!(vs_source > vs_content, "the output's contact timing follows the content ({vs_content:.3}) more than the contact source ({vs_source:.3})");
 }

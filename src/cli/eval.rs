@@ -4,6 +4,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+use gpu_style::eval::contact_pr::smooth_predictor_ceiling;
+use gpu_style::motion::contact::debounce;
 use gpu_style::train::contact;
 
 use super::train::DataArgs;
@@ -84,6 +86,13 @@ pub struct ContactEvalArgs {
     /// Evaluate on every clip, not only the test split (for folders that are not a dataset).
     #[arg(long)]
     all: bool,
+    /// Threshold the net's output here instead of at the model's own decision threshold.
+    #[arg(long)]
+    threshold: Option<f32>,
+    /// Choose the decision threshold on the training split (best F1) and write it into the
+    /// model file, then evaluate with it; for models trained before training chose it.
+    #[arg(long, conflicts_with = "threshold")]
+    calibrate: bool,
     /// Also write the results as JSON here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -115,16 +124,42 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
         EvalModel::Transfer(args) => eval_transfer(device, args),
         EvalModel::Contact(args) => {
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
-            let (net, norm, meta) = contact::load_model(&gpu, &args.model)?;
+            let (mut net, norm, meta) = contact::load_model(&gpu, &args.model)?;
             let mut data = args.data.clone();
             if data.data.is_none() {
                 data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
             }
             let set = data.contact_set(1)?;
+            if args.calibrate {
+                anyhow::ensure!(!set.train.is_empty(), "{}: no training clips to calibrate on", set.source);
+                let (at, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
+                gpu_style::train::checkpoint::update_meta(&args.model, |m| {
+                    let mut config: gpu_style::models::ContactNetConfig =
+                        serde_json::from_value(m.config.clone()).map_err(|e| gpu_style::Error::Invalid(format!("bad contact net config ({e})")))?;
+                    config.decision_threshold = at;
+                    m.config = serde_json::to_value(&config).map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
+                    Ok(())
+                })?;
+                println!("decision threshold {at} (was {}), chosen on {} training clips: P {:.4} R {:.4}; written into {}", net.config.decision_threshold, set.train.len(), counts.precision(), counts.recall(), args.model.display());
+                net.config.decision_threshold = at;
+            }
+            if let Some(at) = args.threshold {
+                anyhow::ensure!(at.is_finite() && at > 0.0 && at < 1.0, "--threshold {at}: give a value between 0 and 1");
+                net.config.decision_threshold = at;
+            }
             let clips: Vec<_> = if args.all { set.train.iter().chain(&set.test).cloned().collect() } else { set.test.clone() };
             let e = contact::evaluate_debounced(&gpu, &net, &norm, &clips, args.seed, args.debounce)?;
             let [p, r, sp, sr] = e.table_row();
-            println!("Contact Precision-Recall of {} (trained on {}, code {}) on {} {} clips of {}", args.model.display(), meta.dataset, meta.code_revision, e.clips, if args.all { "" } else { "test" }, set.source);
+            println!(
+                "Contact Precision-Recall of {} (trained on {}, code {}, decision threshold {}) on {} {} clips of {}",
+                args.model.display(),
+                meta.dataset,
+                meta.code_revision,
+                net.config.decision_threshold,
+                e.clips,
+                if args.all { "" } else { "test" },
+                set.source
+            );
             if args.debounce > 1 {
                 println!("(contact phases shorter than {} frames cleared from prediction and ground truth)", args.debounce);
             }
@@ -134,10 +169,19 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             println!("| ours: {} | {p:.4} | {r:.4} | {sp:.4} | {sr:.4} |", set.source);
             println!("| paper: STYLE100 | 0.8229 | 0.8754 | 0.7676 | 0.8455 |");
             println!("| paper: CMU | 0.7182 | 0.7083 | 0.6188 | 0.7005 |");
+            // how much of the ground truth's changes sit in flicker no smooth output can follow
+            let truths: Vec<_> = clips.iter().map(|c| if args.debounce > 1 { debounce(&c.contacts, args.debounce) } else { c.contacts.clone() }).collect();
+            let ceilings: Vec<(usize, f64)> = (2..=3).map(|k| (k, smooth_predictor_ceiling(&truths, k).recall())).collect();
+            println!();
+            for (k, r) in &ceilings {
+                println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");
+            }
             if let Some(path) = args.json {
                 let j = serde_json::json!({
                     "model": args.model.display().to_string(), "data": set.source, "test_clips": e.clips,
+                    "decision_threshold": net.config.decision_threshold,
                     "debounce_frames": args.debounce, "precision": p, "recall": r, "scale_precision": sp, "scale_recall": sr, "counts": e,
+                    "smooth_predictor_recall_ceiling": ceilings.iter().map(|(k, r)| (format!("phases_under_{k}_frames_removed"), *r)).collect::<std::collections::BTreeMap<_, _>>(),
                     "paper": {"STYLE100": [0.8229, 0.8754, 0.7676, 0.8455], "CMU": [0.7182, 0.7083, 0.6188, 0.7005]},
                 });
                 std::fs::write(&path, serde_json::to_string_pretty(&j)?)?;

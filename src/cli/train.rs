@@ -331,11 +331,20 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
             let _ = gpu_style::render::curve::write_png(&curve, &curve_path);
             say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {} and its loss curve {}", opts.out.display(), curve_path.display()));
         }
+        Progress::Calibrated { threshold, train, eval } => {
+            let [p, r, sp, sr] = eval.table_row();
+            say(format!(
+                "decision threshold {threshold} (best F1 on the training clips: P {:.3} R {:.3}); test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}",
+                train.precision(),
+                train.recall()
+            ));
+        }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     bar.finish_and_clear();
     let [p, r, sp, sr] = report.eval.table_row();
-    println!("done: {} steps, last loss {:.4}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}", report.steps, report.last_loss, opts.out.display());
+    let last_loss = if report.last_loss.is_finite() { format!("{:.4}", report.last_loss) } else { "not read".into() };
+    println!("done: {} steps, last loss {last_loss}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}", report.steps, opts.out.display());
     Ok(())
 }
 

@@ -5,6 +5,8 @@
 //! matched / predicted changes, recall matched / ground-truth changes, both summed over clips.
 use serde::Serialize;
 
+use crate::motion::contact::debounce;
+
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct PrCounts {
     pub predicted: usize,
@@ -18,6 +20,11 @@ impl PrCounts {
     }
     pub fn recall(&self) -> f64 {
         if self.truth == 0 { 1.0 } else { self.matched as f64 / self.truth as f64 }
+    }
+    /// The harmonic mean of precision and recall (0 when both are 0).
+    pub fn f1(&self) -> f64 {
+        let (p, r) = (self.precision(), self.recall());
+        if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 }
     }
     pub fn add(&mut self, o: PrCounts) {
         self.predicted += o.predicted;
@@ -60,6 +67,20 @@ pub fn contact_pr(predicted: &[[bool; 2]], truth: &[[bool; 2]]) -> PrCounts {
                 out.matched += 1;
             }
         }
+    }
+    out
+}
+
+/// The best a predictor that never makes a contact or gap phase shorter than `min_frames` can
+/// do: the ground truth itself with those phases removed ([`debounce`]), scored against the
+/// ground truth. Its precision is 1; its recall bounds the recall of any output that is smooth
+/// at that scale, as a network reading only the hip signal is. Eq. 2 on real mocap flickers
+/// (a planted foot creeping past ε_v for one frame makes two changes), and this measures how
+/// much of the metric those flickers hold.
+pub fn smooth_predictor_ceiling(truths: &[Vec<[bool; 2]>], min_frames: usize) -> PrCounts {
+    let mut out = PrCounts::default();
+    for t in truths {
+        out.add(contact_pr(&debounce(t, min_frames), t));
     }
     out
 }

@@ -18,16 +18,29 @@ pub struct ContactNetConfig {
     /// Kernel sizes: the first layer, the residual layers, the last layer.
     pub kernels: Vec<usize>,
     pub reflect_padding: bool,
+    /// A foot is in contact where the output exceeds this. Training sets it at the end to the
+    /// value that maximises Contact Precision-Recall's F1 on the training split
+    /// (`train::contact::calibrate_threshold`); checkpoints from before it have 0.5.
+    #[serde(default = "ContactNetConfig::default_threshold")]
+    pub decision_threshold: f32,
 }
 
 impl ContactNetConfig {
     /// The paper's f_δ.
     pub fn paper() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true }
+        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5 }
     }
     /// A small net of the same shape, for tests and the golden file.
     pub fn tiny() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true }
+        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5 }
+    }
+    fn default_threshold() -> f32 {
+        0.5
+    }
+    /// Whether a checkpoint of `other` has this net's shape (the decision threshold aside,
+    /// which training recalibrates).
+    pub fn same_architecture(&self, other: &ContactNetConfig) -> bool {
+        ContactNetConfig { decision_threshold: self.decision_threshold, ..other.clone() } == *self
     }
     fn spec(&self) -> Conv1dSpec {
         Conv1dSpec { padding: if self.reflect_padding { Padding::Reflect } else { Padding::Zero }, dilation: 1 }

@@ -120,11 +120,40 @@ pub fn windows(clips: &[ContactClip], norm: &NormStats, frames: usize, stride: u
 }
 
 /// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
-/// thresholded at 0.5.
+/// above the net's decision threshold.
 pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
-    let p = probabilities(be, net, norm, hip, velocity_scale)?;
+    Ok(threshold(&probabilities(be, net, norm, hip, velocity_scale)?, net.config.decision_threshold))
+}
+
+/// Per frame (left, right) contact from the net's output [2, T].
+fn threshold(p: &[f32], at: f32) -> Vec<[bool; 2]> {
     let t = p.len() / 2;
-    Ok((0..t).map(|f| [p[f] > 0.5, p[t + f] > 0.5]).collect())
+    (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect()
+}
+
+/// The thresholds [`calibrate_threshold`] tries.
+pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7];
+
+/// The decision threshold that maximises the F1 of Contact Precision-Recall (plain, no scale
+/// test) over `clips`, with the counts it gives. BCE fits probabilities per frame, but the
+/// metric counts state changes: where a foot's stance is short or its labels flicker the net's
+/// output peaks below 0.5 and the whole step goes unpredicted. On Bandai's training split 0.4
+/// beats 0.5 in both precision and recall. Choose it on training clips, not the test split.
+pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, PrCounts)> {
+    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
+    let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, 1.0)).collect::<Result<Vec<_>>>()?;
+    let mut best: Option<(f32, PrCounts)> = None;
+    for at in THRESHOLD_GRID {
+        let mut counts = PrCounts::default();
+        for (c, p) in usable.iter().zip(&outputs) {
+            counts.add(contact_pr(&threshold(p, at), &c.contacts));
+        }
+        if best.as_ref().is_none_or(|(_, b)| counts.f1() > b.f1()) {
+            best = Some((at, counts));
+        }
+    }
+    best.ok_or_else(|| Error::Invalid(format!("no clip longer than {min} frames to calibrate the contact net's threshold on")))
 }
 
 /// The net's output for a whole clip, [2, T] (left foot, then right), with the hip XZ velocity
@@ -226,6 +255,9 @@ pub enum Progress {
     Start { steps_per_epoch: usize, windows: usize, first_step: u64 },
     Step { step: u64, epoch: usize, loss: f32, frames_per_s: f64 },
     Epoch { epoch: usize, step: u64, eval: ContactEval },
+    /// The decision threshold chosen on the training clips (with their counts there), and the
+    /// test split's figures under it.
+    Calibrated { threshold: f32, train: PrCounts, eval: ContactEval },
 }
 
 #[derive(Debug)]
@@ -243,12 +275,13 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
             return Err(Error::NonFinite(format!("clip {}: hip signal value {} at frame {} is not finite", c.name, c.hip[i], i / 3)));
         }
     }
-    let net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
+    let mut net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &net, opts.optimiser)?;
     let (mut norm, mut first_epoch) = (set.hip_norm(), 0);
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &net, Some(&mut opt), path)?;
-        if meta.model != "contact_net" || serde_json::to_value(&opts.config).ok() != Some(meta.config.clone()) {
+        let saved: Option<ContactNetConfig> = serde_json::from_value(meta.config.clone()).ok();
+        if meta.model != "contact_net" || !saved.as_ref().is_some_and(|c| c.same_architecture(&opts.config)) {
             return Err(Error::Invalid(format!("{}: a {} checkpoint with config {}, not this contact net", path.display(), meta.model, meta.config)));
         }
         norm = meta.input_norm;
@@ -262,9 +295,9 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
     progress(Progress::Start { steps_per_epoch, windows: data.n, first_step: opt.step });
     let (t, b) = (opts.frames, opts.batch);
     let mut last_loss = f32::NAN;
-    let mut eval = ContactEval::default();
     let started = Instant::now();
     let start_step = opt.step;
+    let mut last_epoch = first_epoch;
     'epochs: for epoch in first_epoch..opts.epochs {
         let mut order: Vec<usize> = (0..data.n).collect();
         let mut rng = Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
@@ -297,15 +330,21 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                 be.flush()?;
             }
             if opts.max_steps.is_some_and(|m| step >= m) {
-                eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
-                save(be, &net, &opt, &norm, set, opts, epoch, &eval)?;
+                last_epoch = epoch;
                 break 'epochs;
             }
         }
-        eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
+        let eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
         save(be, &net, &opt, &norm, set, opts, epoch + 1, &eval)?;
         progress(Progress::Epoch { epoch: epoch + 1, step: opt.step, eval });
+        last_epoch = epoch + 1;
     }
+    // the threshold is chosen once, on the finished weights and the training clips
+    let (at, train_counts) = calibrate_threshold(be, &net, &norm, &set.train)?;
+    net.config.decision_threshold = at;
+    let eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
+    save(be, &net, &opt, &norm, set, opts, last_epoch, &eval)?;
+    progress(Progress::Calibrated { threshold: at, train: train_counts, eval });
     Ok(TrainReport { steps: opt.step, last_loss, eval })
 }
 
@@ -313,7 +352,7 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
 fn save<B: Backend>(be: &B, net: &ContactNet<B>, opt: &AdamW<B>, norm: &NormStats, set: &ContactSet, opts: &TrainOptions, epoch: usize, eval: &ContactEval) -> Result<()> {
     let meta = CheckpointMeta {
         model: "contact_net".into(),
-        config: serde_json::to_value(&opts.config).map_err(|e| Error::Invalid(e.to_string()))?,
+        config: serde_json::to_value(&net.config).map_err(|e| Error::Invalid(e.to_string()))?,
         input_norm: norm.clone(),
         output_norm: None,
         step: opt.step,
