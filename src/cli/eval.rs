@@ -116,6 +116,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             }
             println!();
             println!("Fv of the source windows themselves: {:.2} cm/frame", e.dataset_skating.fv());
+            println!("Recall ceiling: the source windows' own contacts without their 1-frame phases reach recall {:.3} (precision 1)", e.contact_recall_ceiling);
             if let Some(path) = args.json {
                 std::fs::write(&path, serde_json::to_string_pretty(&e)?)?;
             }
@@ -301,21 +302,22 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, lock)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
     println!();
-    println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | R ceiling | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let show = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x}") };
     for r in &table.rows {
         let paper = PAPER_TABLE5.iter().find(|(f, w, _)| *f == r.factor && *w == r.weight).map(|p| p.2).unwrap_or([f64::NAN; 7]);
         println!(
-            "| {:?} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.2} | {} |",
+            "| {:?} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
             r.factor, r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad,
             r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
-            r.precision, r.recall, r.fv,
+            r.precision, r.recall, r.recall_ceiling, r.fv,
             paper.iter().map(|&x| show(x)).collect::<Vec<_>>().join(" | ")
         );
     }
     println!();
     println!("Fv of the held-out clips themselves: {:.2} cm/frame (the paper's dataset, STYLE100: {PAPER_DATASET_FV})", table.dataset_fv);
+    println!("R ceiling: the recall of the row's ground truth itself without its 1-frame contact or gap phases (Eq. 2 flicker that a smooth output cannot place).");
     match &classifier {
         Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"]),
         None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),

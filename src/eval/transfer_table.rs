@@ -13,7 +13,7 @@
 //! content's otherwise.
 use serde::Serialize;
 
-use super::contact_pr::{contact_pr, PrCounts};
+use super::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts};
 use super::fmd::{fmd, style_accuracy};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
@@ -41,6 +41,9 @@ pub struct Row {
     pub contacts: PrCounts,
     pub precision: f64,
     pub recall: f64,
+    /// The contact recall an output smooth at one frame could reach at best: the row's ground
+    /// truth without its 1-frame phases ([`smooth_predictor_ceiling`]).
+    pub recall_ceiling: f64,
     pub fv: f64,
     pub fmd: Option<f64>,
     pub style_accuracy: Option<f64>,
@@ -101,6 +104,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
         let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
         let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
         let mut predictions = Vec::new();
+        let mut truths = Vec::new();
         for &(ci, si) in pairs {
             let (content, source) = (&clips[ci], &clips[si]);
             let n = content.features.frames;
@@ -125,6 +129,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
                 _ => own_contacts[ci].clone(),
             };
             pr.add(contact_pr(&predicted, &truth));
+            truths.push(truth);
             let source_hip = looped_rows(&source.features.hip, 3, 0, n);
             let reference: Vec<f32> = match factor {
                 Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
@@ -148,7 +153,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
             None => (None, None),
         };
-        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
+        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, 2).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
 }

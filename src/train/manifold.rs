@@ -15,7 +15,7 @@ use serde::Serialize;
 use super::checkpoint::{self, CheckpointMeta};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::eval::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts};
 use crate::eval::motion_metrics::{foot_skating, Skating};
 use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
 use crate::motion::clip::{Clip, Pose};
@@ -219,6 +219,10 @@ pub struct ManifoldEval {
     pub velocity: MethodEval,
     /// foot skating of the source windows themselves
     pub dataset_skating: Skating,
+    /// The recall a reconstruction smooth at one frame could reach at best: the source
+    /// windows' own contacts without their 1-frame phases
+    /// ([`crate::eval::contact_pr::smooth_predictor_ceiling`]).
+    pub contact_recall_ceiling: f64,
 }
 
 fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
@@ -232,6 +236,7 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
     let mut e = ManifoldEval::default();
     let mut sums = [0f64; 3];
     let mut counts = 0f64;
+    let mut truths = Vec::new();
     for c in &set.test {
         let (_, all_motion, all_hip) = windows(std::slice::from_ref(c), f, t, t, norms);
         for (w, s) in window_starts(c.frames, t, t).into_iter().enumerate() {
@@ -265,9 +270,11 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
                 m.contacts.add(pr);
                 m.skating.add(foot_skating(skel, &b));
             }
+            truths.push(truth_contacts);
             counts += 1.0;
         }
     }
+    e.contact_recall_ceiling = smooth_predictor_ceiling(&truths, 2).recall();
     e.windows = counts as usize;
     let n = counts.max(1.0);
     e.rotation.position_error_cm = sums[0] / n;
