@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
-use gpu_style::eval::contact_pr::smooth_predictor_ceiling;
+use gpu_style::eval::contact_pr::{smooth_predictor_ceiling, WITHOUT_SINGLE_FRAME_PHASES};
 use gpu_style::motion::contact::debounce;
 use gpu_style::train::contact;
 
@@ -134,11 +134,9 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             if args.calibrate {
                 anyhow::ensure!(!set.train.is_empty(), "{}: no training clips to calibrate on", set.source);
                 let (at, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
+                let calibrated = gpu_style::models::ContactNetConfig { decision_threshold: at, ..net.config.clone() };
                 gpu_style::train::checkpoint::update_meta(&args.model, |m| {
-                    let mut config: gpu_style::models::ContactNetConfig =
-                        serde_json::from_value(m.config.clone()).map_err(|e| gpu_style::Error::Invalid(format!("bad contact net config ({e})")))?;
-                    config.decision_threshold = at;
-                    m.config = serde_json::to_value(&config).map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
+                    m.config = serde_json::to_value(&calibrated).map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
                     Ok(())
                 })?;
                 println!("decision threshold {at} (was {}), chosen on {} training clips: P {:.4} R {:.4}; written into {}", net.config.decision_threshold, set.train.len(), counts.precision(), counts.recall(), args.model.display());
@@ -172,7 +170,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             println!("| paper: CMU | 0.7182 | 0.7083 | 0.6188 | 0.7005 |");
             // how much of the ground truth's changes sit in flicker no smooth output can follow
             let truths: Vec<_> = clips.iter().map(|c| if args.debounce > 1 { debounce(&c.contacts, args.debounce) } else { c.contacts.clone() }).collect();
-            let ceilings: Vec<(usize, f64)> = (2..=3).map(|k| (k, smooth_predictor_ceiling(&truths, k).recall())).collect();
+            let ceilings: Vec<(usize, f64)> = (WITHOUT_SINGLE_FRAME_PHASES..=3).map(|k| (k, smooth_predictor_ceiling(&truths, k).recall())).collect();
             println!();
             for (k, r) in &ceilings {
                 println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");

@@ -71,6 +71,10 @@ pub fn contact_pr(predicted: &[[bool; 2]], truth: &[[bool; 2]]) -> PrCounts {
     out
 }
 
+/// The `min_frames` of [`smooth_predictor_ceiling`] that removes single-frame phases only, the
+/// ceiling the evaluations report beside their contact recall.
+pub const WITHOUT_SINGLE_FRAME_PHASES: usize = 2;
+
 /// The best a predictor that never makes a contact or gap phase shorter than `min_frames` can
 /// do: the ground truth itself with those phases removed ([`debounce`]), scored against the
 /// ground truth. Its precision is 1; its recall bounds the recall of any output that is smooth

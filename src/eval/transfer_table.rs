@@ -13,7 +13,7 @@
 //! content's otherwise.
 use serde::Serialize;
 
-use super::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts};
+use super::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES};
 use super::fmd::{fmd, style_accuracy};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
@@ -153,7 +153,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
             None => (None, None),
         };
-        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, 2).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
+        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
 }

@@ -34,6 +34,11 @@ impl ContactNetConfig {
     pub fn tiny() -> Self {
         ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5 }
     }
+    /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
+    /// shorter ones are refused or skipped by the callers in `train::contact`.
+    pub fn min_clip_frames(&self) -> usize {
+        self.kernels.iter().max().copied().unwrap_or(1)
+    }
     fn default_threshold() -> f32 {
         0.5
     }

@@ -140,7 +140,7 @@ pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.5
 /// output peaks below 0.5 and the whole step goes unpredicted. On Bandai's training split 0.4
 /// beats 0.5 in both precision and recall. Choose it on training clips, not the test split.
 pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, PrCounts)> {
-    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    let min = net.config.min_clip_frames();
     let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
     let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, 1.0)).collect::<Result<Vec<_>>>()?;
     let mut best: Option<(f32, PrCounts)> = None;
@@ -160,7 +160,7 @@ pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormS
 /// scaled by `velocity_scale` (1 for none).
 pub fn probabilities<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<f32>> {
     let t = hip.len() / 3;
-    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    let min = net.config.min_clip_frames();
     if t <= min {
         return Err(Error::Invalid(format!("a clip of {t} frames is too short for the contact net (needs more than {min})")));
     }
@@ -200,7 +200,7 @@ pub fn evaluate_debounced<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormSt
     let clean = |c: Vec<[bool; 2]>| if min_frames > 1 { debounce(&c, min_frames) } else { c };
     let mut rng = Rng::new(seed);
     let mut e = ContactEval::default();
-    let min = net.config.kernels.iter().max().copied().unwrap_or(1);
+    let min = net.config.min_clip_frames();
     for c in clips.iter().filter(|c| c.frames() > min) {
         let truth = clean(c.contacts.clone());
         e.plain.add(contact_pr(&clean(predict(be, net, norm, &c.hip, 1.0)?), &truth));

@@ -15,7 +15,7 @@ use serde::Serialize;
 use super::checkpoint::{self, CheckpointMeta};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts};
+use crate::eval::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES};
 use crate::eval::motion_metrics::{foot_skating, Skating};
 use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
 use crate::motion::clip::{Clip, Pose};
@@ -274,7 +274,7 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
             counts += 1.0;
         }
     }
-    e.contact_recall_ceiling = smooth_predictor_ceiling(&truths, 2).recall();
+    e.contact_recall_ceiling = smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall();
     e.windows = counts as usize;
     let n = counts.max(1.0);
     e.rotation.position_error_cm = sums[0] / n;
