@@ -23,7 +23,7 @@ use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::contact::{debounce, foot_contacts_within, EPS_H_CM};
-use crate::motion::foot_lock::lock_feet;
+use crate::motion::foot_lock::{lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget_planted;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
 use crate::train::transfer::TransferModels;
@@ -222,10 +222,11 @@ impl LockSource {
         Ok(debounce(&contacts, 3))
     }
 
-    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`].
-    pub fn lock(self, decoded: &mut Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
+    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded where
+    /// `content` (the same skeleton, cm, floor at 0) rests its toes.
+    pub fn lock(self, decoded: &mut Clip, content: &Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
         let contacts = self.contacts(decoded, of_hip)?;
-        lock_feet(decoded, &contacts);
+        lock_feet(decoded, &contacts, resting_toe_height(content));
         Ok(())
     }
 }
@@ -248,7 +249,7 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     }
     let mut out = decode_cm(&content, &f, method);
     if let Some(source) = foot_lock {
-        source.lock(&mut out, || output_contacts(be, m, &f))?;
+        source.lock(&mut out, &content.clip, || output_contacts(be, m, &f))?;
     }
     let out = match content {
         Cow::Borrowed(_) => out,

@@ -335,7 +335,7 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
     let t0 = (0..50).find(|&t| (before[t + 3] - before[t]).length() > 5.0).expect("a swing phase");
     let phase = t0..t0 + 4;
     let contacts: Vec<[bool; 2]> = (0..60).map(|t| [phase.contains(&t), false]).collect();
-    lock_feet(&mut clip, &contacts);
+    lock_feet(&mut clip, &contacts, None);
     let after: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
     let moved_after = phase.clone().map(|t| (after[t] - after[t0]).length()).fold(0f64, f64::max);
     assert!(moved_after < 0.5, "locked ankle drifted {moved_after} cm");
@@ -346,6 +346,70 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
         assert!((after[t] - before[t]).length() < 1e-9, "frame {t} changed");
     }
     assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
+}
+
+#[test]
+fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
+    use gpu_style::motion::clip::fk;
+    use gpu_style::motion::contact::{debounce, foot_contacts};
+    use gpu_style::motion::foot_lock::{lock_feet, resting_toe_height, TOE_DOWN_CM};
+    use gpu_style::motion::skeleton::Role;
+    let c = synth_clip(SynthStyle::Neutral, 90, 5);
+    let s = c.clip.skeleton.clone();
+    let (ankle, toe) = (s.role(Role::LeftAnkle), s.role(Role::LeftToe));
+    // the left foot's longest stance phase, made to skate: the whole body drifts 0.5 cm a frame,
+    let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
+    let mut phases = Vec::new();
+    let mut t = 0;
+    while t < 90 {
+        let start = t;
+        while t < 90 && eq2[t][0] {
+            t += 1;
+        }
+        if t > start {
+            phases.push(start..t);
+        }
+        t += 1;
+    }
+    let phase = phases.into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
+    assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
+    let mut skating = c.clip.clone();
+    for (i, f) in (phase.start..90).enumerate() {
+        skating.translations[f][s.root()].x += 0.5 * (i + 1) as f64;
+    }
+    // and the foot twists through the stance, so a pinned ankle alone leaves the toe sliding
+    for (i, f) in phase.clone().enumerate() {
+        skating.rotations[f][ankle] = (skating.rotations[f][ankle] * glam::DQuat::from_rotation_y(0.03 * i as f64)).normalize();
+    }
+    let contacts: Vec<[bool; 2]> = (0..90).map(|t| [phase.contains(&t), false]).collect();
+    let at = |clip: &gpu_style::motion::clip::Clip, j: usize| -> Vec<_> { (0..90).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t]).positions[j]).collect() };
+    let toe_before = at(&skating, toe);
+    let mut locked = skating.clone();
+    lock_feet(&mut locked, &contacts, None);
+    let (ankle_after, toe_after) = (at(&locked, ankle), at(&locked, toe));
+    let end = phase.end - 1;
+    for f in phase.clone() {
+        assert!((ankle_after[f] - ankle_after[phase.start]).length() < 0.05, "frame {f}: the ankle left its pin");
+    }
+    // the toe is still from some frame on, which is in the phase's first half: a stance toe is
+    // down early; before the lock it slid with the body
+    let down = (phase.start..=end).find(|&d| (d..=end).all(|f| (toe_after[f] - toe_after[d]).length() < 0.05)).unwrap();
+    assert!(down <= phase.start + phase.len() / 2, "the toe is pinned only from frame {down} of {phase:?}");
+    assert!((toe_before[end] - toe_before[down]).length() > 0.45 * (end - down) as f64, "the toe did not skate before locking");
+    // the toe's pin is at its lowest (the foot rolled onto it), within TOE_DOWN_CM
+    let lowest = phase.clone().map(|f| toe_after[f].y).fold(f64::INFINITY, f64::min);
+    assert!(toe_after[down].y <= lowest + TOE_DOWN_CM + 1e-6);
+    // grounding: the same lock with the toe resting 2 cm higher than it came down
+    let ground = toe_after[down].y + 2.0;
+    let mut grounded = skating.clone();
+    lock_feet(&mut grounded, &contacts, Some(ground));
+    let toe_grounded = at(&grounded, toe);
+    for f in down..=end {
+        assert!((toe_grounded[f].y - ground).abs() < 0.05, "frame {f}: the grounded toe is at {:.2} cm, not {ground:.2}", toe_grounded[f].y);
+    }
+    // the clip's own resting toe height is a planted toe's: on or just above the floor
+    let rest = resting_toe_height(&c.clip).expect("the synthetic walk plants its toes");
+    assert!((-1.0..gpu_style::motion::contact::EPS_H_CM).contains(&rest), "resting toe height {rest:.2} cm");
 }
 
 #[test]
@@ -406,7 +470,7 @@ fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
     assert_eq!(LockSource::ContactNet.contacts(&c.clip, || Ok(vec![[true; 2]; 90])).unwrap(), vec![[true; 2]; 90]);
     // locking through them leaves Eq. 2 at least as many contacts as the near-contacts
     let mut locked = c.clip.clone();
-    lock_feet(&mut locked, &near);
+    lock_feet(&mut locked, &near, None);
     let after = foot_contacts(&locked.skeleton, &locked.poses());
     assert!(count(&after) >= count(&eq2), "locked: {} Eq. 2 contacts, before {}", count(&after), count(&eq2));
     assert!(LockSource::parse("hips").unwrap_err().to_string().contains("contact-net, decoded or either"));

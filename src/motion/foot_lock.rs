@@ -1,52 +1,113 @@
 //! Foot locking: a post-process (not in the paper; Aberman et al.'s bracketed Table 5 figures use
-//! one like it) that pins each foot's ankle where its contact phase began and bends the leg to
-//! reach it with two-bone IK, keeping the knee in the leg's current bending plane and the foot's
-//! global orientation. The blend back to the free pose takes `BLEND_FRAMES` after each phase so
-//! nothing pops.
+//! one like it) that holds each foot still through its contact phases, as a mocap clean-up does.
+//!
+//! In a phase, the ankle is pinned where the phase began; the toe follows the foot's free roll
+//! until it comes down (the first frame within [`TOE_DOWN_CM`] of its lowest height in the
+//! phase) and is pinned there, the foot turned about the ankle to reach it. So a heel strike
+//! still rolls onto the sole, and from then on neither joint slides. With a ground height, each
+//! phase's pins are moved up or down (at most [`MAX_GROUNDING_CM`]) so the toe rests at that
+//! height: a decoded foot that hovers or sinks while in contact stands on the floor. Two-bone IK
+//! bends the leg to the ankle pin, keeping the knee in the leg's current bending plane. The
+//! blends into and out of each phase take [`BLEND_FRAMES`], so nothing pops.
 use glam::{DQuat, DVec3};
 
 use super::clip::{fk, Clip};
+use super::contact::{foot_joints, planted};
 use super::skeleton::Role;
 
 pub const BLEND_FRAMES: usize = 3;
 
+/// A toe within this height of its lowest in a phase has come down, and is pinned.
+pub const TOE_DOWN_CM: f64 = 0.5;
+
+/// The furthest grounding moves a phase's pins: a foot further off the floor than this is
+/// where the motion puts it, not a decoding error.
+pub const MAX_GROUNDING_CM: f64 = 5.0;
+
+/// The height (cm, floor at 0) a clip's toes rest at when Eq. 2 finds them planted: the median
+/// over those frames, or None when none are. A skeleton's toe joint sits some way above the
+/// sole, so this is the height locked toes are grounded at for outputs on that skeleton.
+pub fn resting_toe_height(clip: &Clip) -> Option<f64> {
+    let poses = clip.poses();
+    let [_, left_toe, _, right_toe] = foot_joints(&clip.skeleton);
+    let mut heights: Vec<f64> = poses
+        .windows(2)
+        .flat_map(|w| [left_toe, right_toe].map(|j| (w[0].positions[j], w[1].positions[j])))
+        .filter(|(a, b)| planted((*b - *a).length_squared(), a.y))
+        .map(|(a, _)| a.y)
+        .collect();
+    if heights.is_empty() {
+        return None;
+    }
+    heights.sort_by(f64::total_cmp);
+    Some(heights[heights.len() / 2])
+}
+
 /// `contacts[t][k]`: foot k (left, right) is down at frame t. The clip is in cm with the floor
-/// at 0 (as `features::decode` returns it).
-pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]]) {
+/// at 0 (as `features::decode` returns it); `ground`: the toe height a planted foot rests at
+/// (see [`resting_toe_height`]), None to leave heights as they are.
+pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
     let s = clip.skeleton.clone();
-    let legs = [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle], [Role::RightHip, Role::RightKnee, Role::RightAnkle]].map(|l| l.map(|r| s.role(r)));
+    let legs = [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe]].map(|l| l.map(|r| s.role(r)));
     let frames = clip.frames().min(contacts.len());
-    for (k, [hip, knee, ankle]) in legs.into_iter().enumerate() {
-        // the ankle target of every frame: locked in phases, blended out after them
-        let free: Vec<DVec3> = (0..frames).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
-        let mut target: Vec<Option<DVec3>> = vec![None; frames];
+    for (k, [hip, knee, ankle, toe]) in legs.into_iter().enumerate() {
+        let poses: Vec<_> = (0..frames).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t])).collect();
+        let free_ankle: Vec<DVec3> = poses.iter().map(|p| p.positions[ankle]).collect();
+        let free_toe: Vec<DVec3> = poses.iter().map(|p| p.positions[toe]).collect();
+        // every frame's ankle goal and, where pinned, toe goal: pinned in phases, blended
+        // into and out of them
+        let mut ankle_goal: Vec<Option<DVec3>> = vec![None; frames];
+        let mut toe_goal: Vec<Option<DVec3>> = vec![None; frames];
         let mut t = 0;
         while t < frames {
             if !contacts[t][k] {
                 t += 1;
                 continue;
             }
-            let lock = free[t];
+            let start = t;
             while t < frames && contacts[t][k] {
-                target[t] = Some(lock);
                 t += 1;
+            }
+            let phase = start..t;
+            // where the toe is with the ankle pinned and the foot's own free rotation
+            let rolled_toe = |f: usize| free_ankle[start] + (free_toe[f] - free_ankle[f]);
+            let lowest = phase.clone().map(|f| rolled_toe(f).y).fold(f64::INFINITY, f64::min);
+            let down = phase.clone().find(|&f| rolled_toe(f).y <= lowest + TOE_DOWN_CM).unwrap_or(start);
+            let lift = ground.map_or(0.0, |g| (g - rolled_toe(down).y).clamp(-MAX_GROUNDING_CM, MAX_GROUNDING_CM));
+            let shift = DVec3::Y * lift;
+            let ankle_pin = free_ankle[start] + shift;
+            let toe_pin = rolled_toe(down) + shift;
+            // into the phase: only the grounding shift has to blend in (the pin is where the
+            // free ankle already is); frames another phase's blend-out holds are left to it
+            for (i, f) in (start.saturating_sub(BLEND_FRAMES)..start).enumerate() {
+                if lift != 0.0 && ankle_goal[f].is_none() {
+                    let a = (i + 1) as f64 / (BLEND_FRAMES + 1) as f64;
+                    ankle_goal[f] = Some(free_ankle[f] + shift * a);
+                }
+            }
+            for f in phase {
+                ankle_goal[f] = Some(ankle_pin);
+                // before the toe is down the foot rolls freely about the pinned ankle
+                toe_goal[f] = (f >= down).then_some(toe_pin);
             }
             for (i, f) in (t..(t + BLEND_FRAMES).min(frames)).enumerate() {
                 let a = (i + 1) as f64 / (BLEND_FRAMES + 1) as f64;
-                target[f] = Some(lock.lerp(free[f], a));
+                ankle_goal[f] = Some(ankle_pin.lerp(free_ankle[f], a));
+                toe_goal[f] = Some(toe_pin.lerp(free_toe[f], a));
             }
         }
-        for (f, goal) in target.iter().enumerate() {
-            if let Some(goal) = goal {
-                reach(clip, f, hip, knee, ankle, *goal);
+        for f in 0..frames {
+            if let Some(goal) = ankle_goal[f] {
+                reach(clip, f, [hip, knee, ankle, toe], goal, toe_goal[f]);
             }
         }
     }
 }
 
 /// Two-bone IK at frame `f`: turns the hip and knee joints so the ankle lands on `goal` (as far
-/// as the leg reaches), keeping the ankle's global rotation.
-fn reach(clip: &mut Clip, f: usize, hip: usize, knee: usize, ankle: usize, goal: DVec3) {
+/// as the leg reaches). The foot keeps its global rotation, or with `toe_goal` is turned about
+/// the ankle (the shortest turn) so the toe points at it.
+fn reach(clip: &mut Clip, f: usize, [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>) {
     let s = &clip.skeleton;
     let pose = fk(s, &clip.rotations[f], &clip.translations[f]);
     let (a, b, c) = (pose.positions[hip], pose.positions[knee], pose.positions[ankle]);
@@ -70,11 +131,20 @@ fn reach(clip: &mut Clip, f: usize, hip: usize, knee: usize, ankle: usize, goal:
     let turned_ankle = a + (thigh * g(hip).inverse()) * (c - a);
     let shin_now = (thigh * g(hip).inverse() * g(knee)).normalize();
     let shin = (DQuat::from_rotation_arc((turned_ankle - new_knee).normalize(), (new_ankle - new_knee).normalize()) * shin_now).normalize();
+    // the foot: its own global rotation, or turned so the toe (which rides along rigidly)
+    // points at its goal
+    let foot_offset = pose.positions[toe] - c;
+    let foot = match toe_goal {
+        Some(target) if foot_offset.length() > 1e-6 && (target - new_ankle).length() > 1e-6 => {
+            (DQuat::from_rotation_arc(foot_offset.normalize(), (target - new_ankle).normalize()) * g(ankle)).normalize()
+        }
+        _ => g(ankle),
+    };
     // local rotations: the knee's parent chain may hold joints between hip and knee (twist
     // bones); they are kept, so the knee's local rotation is taken against its actual parent
     let knee_parent_new = if s.parents[knee] == Some(hip) { thigh } else { (thigh * g(hip).inverse() * parent_rot(knee)).normalize() };
     let ankle_parent_new = if s.parents[ankle] == Some(knee) { shin } else { (shin * g(knee).inverse() * parent_rot(ankle)).normalize() };
     clip.rotations[f][hip] = (parent_rot(hip).inverse() * thigh).normalize();
     clip.rotations[f][knee] = (knee_parent_new.inverse() * shin).normalize();
-    clip.rotations[f][ankle] = (ankle_parent_new.inverse() * g(ankle)).normalize();
+    clip.rotations[f][ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }

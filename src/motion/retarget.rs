@@ -153,6 +153,6 @@ pub fn retarget_planted(source: &Clip, reference: &Clip) -> Clip {
     let poses = source.poses();
     let mut out = retarget_posed(source, &poses, reference);
     let contacts = debounce(&foot_contacts(&source.skeleton, &poses), MIN_PHASE_FRAMES);
-    lock_feet(&mut out, &contacts);
+    lock_feet(&mut out, &contacts, None);
     out
 }
