@@ -44,7 +44,7 @@ fn trajectory_error_of_known_paths() {
     assert!((angle - 0.5).abs() < 1e-6, "{angle}");
 }
 
-use gpu_style::eval::fmd::{fmd, frechet, style_accuracy, Gaussian};
+use gpu_style::eval::fmd::{fmd, frechet, style_accuracy, style_confusion, Gaussian};
 
 #[test]
 fn frechet_distance_of_known_gaussians() {
@@ -73,4 +73,14 @@ fn fmd_of_a_set_against_itself_is_zero_even_when_singular() {
 #[test]
 fn style_accuracy_counts_agreements() {
     assert_eq!(style_accuracy(&[(0, 0), (1, 2), (2, 2), (3, 1)]), 0.5);
+}
+
+#[test]
+fn style_confusion_counts_by_target_then_prediction() {
+    // (predicted, target): target 2 is hit once and taken for 1 once; target 1 for 3 once
+    let c = style_confusion(&[(0, 0), (1, 2), (2, 2), (3, 1)], 4);
+    assert_eq!(c, vec![vec![1, 0, 0, 0], vec![0, 0, 0, 1], vec![0, 1, 1, 0], vec![0, 0, 0, 0]]);
+    // the diagonal over the total is SA
+    let hits: usize = (0..4).map(|i| c[i][i]).sum();
+    assert_eq!(hits as f64 / 4.0, style_accuracy(&[(0, 0), (1, 2), (2, 2), (3, 1)]));
 }

@@ -316,6 +316,21 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     println!();
     println!("Fv of the held-out clips themselves: {:.2} cm/frame (the paper's dataset, STYLE100: {PAPER_DATASET_FV})", table.dataset_fv);
     println!("R ceiling: the recall of the row's ground truth itself without its 1-frame contact or gap phases (Eq. 2 flicker that a smooth output cannot place).");
+    // which target styles SA misses at style weight 1, and what they are taken for
+    if let (Some((net, _, _)), Some(row)) = (&classifier, table.rows.iter().find(|r| r.factor == transfer_table::Factor::Style && r.weight == 1.0)) {
+        if let Some(confusion) = &row.style_confusion {
+            println!("SA at style weight 1 by target style (correct / transfers; most frequent wrong call):");
+            for (i, (name, counts)) in net.config.styles.iter().zip(confusion).enumerate() {
+                let total = counts.iter().sum::<usize>();
+                if total == 0 {
+                    continue;
+                }
+                let wrong = (0..counts.len()).filter(|&p| p != i && counts[p] > 0).max_by_key(|&p| counts[p]);
+                let wrong = wrong.map(|p| format!("; {} as {}", counts[p], net.config.styles[p])).unwrap_or_default();
+                println!("  {name}: {} / {total}{wrong}", counts[i]);
+            }
+        }
+    }
     match &classifier {
         Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"]),
         None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),

@@ -144,3 +144,15 @@ pub fn style_accuracy(pairs: &[(usize, usize)]) -> f64 {
     }
     pairs.iter().filter(|(p, t)| p == t).count() as f64 / pairs.len() as f64
 }
+
+/// Style confusion: `counts[target][predicted]` over (predicted, target) pairs of `n` styles,
+/// so each target style's own accuracy can be read (its row's diagonal over the row's sum).
+pub fn style_confusion(pairs: &[(usize, usize)], n: usize) -> Vec<Vec<usize>> {
+    let mut counts = vec![vec![0; n]; n];
+    for &(p, t) in pairs {
+        if p < n && t < n {
+            counts[t][p] += 1;
+        }
+    }
+    counts
+}

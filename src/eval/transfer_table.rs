@@ -14,7 +14,7 @@
 use serde::Serialize;
 
 use super::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES};
-use super::fmd::{fmd, style_accuracy};
+use super::fmd::{fmd, style_accuracy, style_confusion};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
 use crate::error::Result;
@@ -47,6 +47,9 @@ pub struct Row {
     pub fv: f64,
     pub fmd: Option<f64>,
     pub style_accuracy: Option<f64>,
+    /// With a classifier: `[target][predicted]` counts of the transfers (see [`style_confusion`]),
+    /// which show which target styles SA misses and what they are taken for.
+    pub style_confusion: Option<Vec<Vec<usize>>>,
 }
 
 /// What the style classifier says about a clip's motion features ([frames, F], not
@@ -149,11 +152,11 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             }
         }
         let k = pairs.len().max(1) as f64;
-        let (fmd_v, sa) = match &real {
-            Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions))),
-            None => (None, None),
+        let (fmd_v, sa, confusion) = match &real {
+            Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions)), Some(style_confusion(&predictions, r.len()))),
+            None => (None, None, None),
         };
-        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa });
+        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa, style_confusion: confusion });
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
 }
