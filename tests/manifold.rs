@@ -114,6 +114,10 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     for (b, a) in [(before.rotation, after.rotation), (before.position, after.position), (before.velocity, after.velocity)] {
         assert!(a.position_error_cm.is_finite() && a.position_error_cm < 0.8 * b.position_error_cm, "{} → {}", b.position_error_cm, a.position_error_cm);
     }
+    // a manifold of another skeleton's width is refused by name, not at a kernel's shape check
+    let other = Manifold::new(g, ManifoldConfig { features: (set.joints + 3) * 12, ..cfg.clone() }, 1).unwrap();
+    let err = manifold::evaluate(g, &other, &set.norms(), &set).err().expect("a 3-joint-wider manifold was evaluated").to_string();
+    assert!(err.contains(&format!("{} joints", set.joints + 3)) && err.contains(&format!("{} joints", set.joints)), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

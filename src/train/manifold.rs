@@ -232,6 +232,15 @@ fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
 /// Reconstruction error and contact precision-recall over non-overlapping test windows.
 pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, NormStats), set: &ManifoldSet) -> Result<ManifoldEval> {
     let (t, f) = (model.config.frames, set.joints * FEATURES_PER_JOINT);
+    if model.config.features != f {
+        return Err(Error::Invalid(format!(
+            "the manifold reads {} features ({} joints) and {} has {} joints ({f} features): evaluate it on clips of the skeleton it was trained on",
+            model.config.features,
+            model.config.features / FEATURES_PER_JOINT,
+            set.source,
+            set.joints
+        )));
+    }
     let start = RootStart { position: [0.0; 3], yaw: 0.0 };
     let mut e = ManifoldEval::default();
     let mut sums = [0f64; 3];
