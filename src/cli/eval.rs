@@ -64,6 +64,8 @@ pub struct TransferEvalArgs {
 pub struct ManifoldEvalArgs {
     #[command(flatten)]
     data: DataArgs,
+    /// The manifold checkpoint. Without --data it is measured on the shared Bandai data (unpacked
+    /// under target/ when ../shared has it), or on the synthetic set if it was trained on that.
     #[arg(long)]
     model: PathBuf,
     #[arg(long)]
@@ -103,7 +105,13 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
         EvalModel::Manifold(args) => {
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (net, norms, meta) = gpu_style::train::manifold::load_model(&gpu, &args.model)?;
-            let set = args.data.manifold_set(1)?;
+            // without --data: the shared Bandai data for a model trained on data, the built-in
+            // synthetic set for one trained on it
+            let mut data = args.data.clone();
+            if data.data.is_none() && !meta.dataset.starts_with("synthetic") {
+                data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
+            }
+            let set = data.manifold_set(1)?;
             let e = gpu_style::train::manifold::evaluate(&gpu, &net, &norms, &set)?;
             println!("{} (trained on {}, step {}) on {} test windows of {}", args.model.display(), meta.dataset, meta.step, e.windows, set.source);
             println!();
