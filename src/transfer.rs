@@ -222,11 +222,11 @@ impl LockSource {
         Ok(debounce(&contacts, 3))
     }
 
-    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded where
-    /// `content` (the same skeleton, cm, floor at 0) rests its toes.
-    pub fn lock(self, decoded: &mut Clip, content: &Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
+    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded at
+    /// `ground` (the content's [`resting_toe_height`] on the same skeleton).
+    pub fn lock(self, decoded: &mut Clip, ground: Option<f64>, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
         let contacts = self.contacts(decoded, of_hip)?;
-        lock_feet(decoded, &contacts, resting_toe_height(content));
+        lock_feet(decoded, &contacts, ground);
         Ok(())
     }
 }
@@ -249,7 +249,7 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     }
     let mut out = decode_cm(&content, &f, method);
     if let Some(source) = foot_lock {
-        source.lock(&mut out, &content.clip, || output_contacts(be, m, &f))?;
+        source.lock(&mut out, resting_toe_height(&content.clip.skeleton, &content.clip.poses()), || output_contacts(be, m, &f))?;
     }
     let out = match content {
         Cow::Borrowed(_) => out,

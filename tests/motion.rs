@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use glam::{DQuat, DVec3, EulerRot};
 use gpu_style::motion::bvh::Bvh;
 use gpu_style::motion::clip::{Clip, Pose};
-use gpu_style::motion::contact::{debounce, foot_contacts, stance_stats, MIN_PHASE_FRAMES};
+use gpu_style::motion::contact::{debounce, foot_contacts, phases, stance_stats, MIN_PHASE_FRAMES};
 use gpu_style::motion::dataset::{self, split_of, Layout, Split};
 use gpu_style::motion::features::{self, Reconstruction};
 use gpu_style::motion::mirror::mirror;
@@ -387,4 +387,12 @@ fn style100_and_regex_layouts_label_clips() {
     assert!(fw.iter().all(|e| e.content.as_deref() == Some("FW") && e.style.is_some()));
     assert!(dataset::list_clips(&root, &Layout::Regex("(".into())).unwrap_err().to_string().contains("regex"));
     let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn contact_phases_are_the_runs_of_each_foot() {
+    let c: Vec<[bool; 2]> = [(1, 0), (1, 0), (0, 0), (0, 1), (1, 1), (1, 1)].iter().map(|&(l, r)| [l == 1, r == 1]).collect();
+    assert_eq!(phases(&c, 0), vec![0..2, 4..6]);
+    assert_eq!(phases(&c, 1), vec![3..6]);
+    assert!(phases(&[], 0).is_empty());
 }

@@ -351,7 +351,7 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
 #[test]
 fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
     use gpu_style::motion::clip::fk;
-    use gpu_style::motion::contact::{debounce, foot_contacts};
+    use gpu_style::motion::contact::{debounce, foot_contacts, phases};
     use gpu_style::motion::foot_lock::{lock_feet, resting_toe_height, TOE_DOWN_CM};
     use gpu_style::motion::skeleton::Role;
     let c = synth_clip(SynthStyle::Neutral, 90, 5);
@@ -359,19 +359,7 @@ fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
     let (ankle, toe) = (s.role(Role::LeftAnkle), s.role(Role::LeftToe));
     // the left foot's longest stance phase, made to skate: the whole body drifts 0.5 cm a frame,
     let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
-    let mut phases = Vec::new();
-    let mut t = 0;
-    while t < 90 {
-        let start = t;
-        while t < 90 && eq2[t][0] {
-            t += 1;
-        }
-        if t > start {
-            phases.push(start..t);
-        }
-        t += 1;
-    }
-    let phase = phases.into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
+    let phase = phases(&eq2, 0).into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
     assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
     let mut skating = c.clip.clone();
     for (i, f) in (phase.start..90).enumerate() {
@@ -408,7 +396,7 @@ fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
         assert!((toe_grounded[f].y - ground).abs() < 0.05, "frame {f}: the grounded toe is at {:.2} cm, not {ground:.2}", toe_grounded[f].y);
     }
     // the clip's own resting toe height is a planted toe's: on or just above the floor
-    let rest = resting_toe_height(&c.clip).expect("the synthetic walk plants its toes");
+    let rest = resting_toe_height(&s, &c.clip.poses()).expect("the synthetic walk plants its toes");
     assert!((-1.0..gpu_style::motion::contact::EPS_H_CM).contains(&rest), "resting toe height {rest:.2} cm");
 }
 

@@ -19,6 +19,7 @@ use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
 use crate::error::Result;
 use crate::motion::contact::foot_contacts;
+use crate::motion::foot_lock::resting_toe_height;
 use crate::motion::features::Reconstruction;
 use crate::motion::windows::looped_rows;
 use crate::train::transfer::TransferModels;
@@ -81,14 +82,15 @@ pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: Option<LockSource>) -> Result<Table> {
     let mut dataset = Skating::default();
-    let own_contacts: Vec<Vec<[bool; 2]>> = clips
+    // each clip's own contacts, and the height its planted toes rest at (where a lock grounds)
+    let (own_contacts, resting_toes): (Vec<Vec<[bool; 2]>>, Vec<Option<f64>>) = clips
         .iter()
         .map(|c| {
             let poses = c.clip.poses();
             dataset.add(foot_skating(&c.clip.skeleton, &poses));
-            foot_contacts(&c.clip.skeleton, &poses)
+            (foot_contacts(&c.clip.skeleton, &poses), resting_toe_height(&c.clip.skeleton, &poses))
         })
-        .collect();
+        .unzip();
     // the classifier's features of the real clips, by style
     let real: Option<Vec<Vec<Vec<f64>>>> = match &probe {
         Some((f, styles, n)) => {
@@ -121,7 +123,7 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
             if let Some(source) = foot_lock {
-                source.lock(&mut cm, &content.clip, || contact_of_hip(&f.hip))?;
+                source.lock(&mut cm, resting_toes[ci], || contact_of_hip(&f.hip))?;
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

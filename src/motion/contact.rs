@@ -73,6 +73,24 @@ pub fn debounce(contacts: &[[bool; 2]], min_frames: usize) -> Vec<[bool; 2]> {
     out
 }
 
+/// Foot k's contact phases: the runs of frames in contact, in order.
+pub fn phases(contacts: &[[bool; 2]], k: usize) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut t = 0;
+    while t < contacts.len() {
+        if contacts[t][k] {
+            let start = t;
+            while t < contacts.len() && contacts[t][k] {
+                t += 1;
+            }
+            out.push(start..t);
+        } else {
+            t += 1;
+        }
+    }
+    out
+}
+
 /// Per foot: fraction of frames in contact (raw), and steps: contact onsets after [`debounce`].
 pub fn stance_stats(contacts: &[[bool; 2]]) -> [(f64, usize); 2] {
     let clean = debounce(contacts, MIN_PHASE_FRAMES);

@@ -11,9 +11,9 @@
 //! blends into and out of each phase take [`BLEND_FRAMES`], so nothing pops.
 use glam::{DQuat, DVec3};
 
-use super::clip::{fk, Clip};
-use super::contact::{foot_joints, planted};
-use super::skeleton::Role;
+use super::clip::{Clip, Pose};
+use super::contact::{foot_joints, phases, planted};
+use super::skeleton::{Role, Skeleton};
 
 pub const BLEND_FRAMES: usize = 3;
 
@@ -27,9 +27,8 @@ pub const MAX_GROUNDING_CM: f64 = 5.0;
 /// The height (cm, floor at 0) a clip's toes rest at when Eq. 2 finds them planted: the median
 /// over those frames, or None when none are. A skeleton's toe joint sits some way above the
 /// sole, so this is the height locked toes are grounded at for outputs on that skeleton.
-pub fn resting_toe_height(clip: &Clip) -> Option<f64> {
-    let poses = clip.poses();
-    let [_, left_toe, _, right_toe] = foot_joints(&clip.skeleton);
+pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
+    let [_, left_toe, _, right_toe] = foot_joints(s);
     let mut heights: Vec<f64> = poses
         .windows(2)
         .flat_map(|w| [left_toe, right_toe].map(|j| (w[0].positions[j], w[1].positions[j])))
@@ -50,25 +49,17 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
     let s = clip.skeleton.clone();
     let legs = [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe]].map(|l| l.map(|r| s.role(r)));
     let frames = clip.frames().min(contacts.len());
+    // the free poses, once: locking one leg leaves the other's joints where they were
+    let poses = clip.poses();
     for (k, [hip, knee, ankle, toe]) in legs.into_iter().enumerate() {
-        let poses: Vec<_> = (0..frames).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t])).collect();
         let free_ankle: Vec<DVec3> = poses.iter().map(|p| p.positions[ankle]).collect();
         let free_toe: Vec<DVec3> = poses.iter().map(|p| p.positions[toe]).collect();
         // every frame's ankle goal and, where pinned, toe goal: pinned in phases, blended
         // into and out of them
         let mut ankle_goal: Vec<Option<DVec3>> = vec![None; frames];
         let mut toe_goal: Vec<Option<DVec3>> = vec![None; frames];
-        let mut t = 0;
-        while t < frames {
-            if !contacts[t][k] {
-                t += 1;
-                continue;
-            }
-            let start = t;
-            while t < frames && contacts[t][k] {
-                t += 1;
-            }
-            let phase = start..t;
+        for phase in phases(&contacts[..frames], k) {
+            let (start, end) = (phase.start, phase.end);
             // where the toe is with the ankle pinned and the foot's own free rotation
             let rolled_toe = |f: usize| free_ankle[start] + (free_toe[f] - free_ankle[f]);
             let lowest = phase.clone().map(|f| rolled_toe(f).y).fold(f64::INFINITY, f64::min);
@@ -90,7 +81,7 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
                 // before the toe is down the foot rolls freely about the pinned ankle
                 toe_goal[f] = (f >= down).then_some(toe_pin);
             }
-            for (i, f) in (t..(t + BLEND_FRAMES).min(frames)).enumerate() {
+            for (i, f) in (end..(end + BLEND_FRAMES).min(frames)).enumerate() {
                 let a = (i + 1) as f64 / (BLEND_FRAMES + 1) as f64;
                 ankle_goal[f] = Some(ankle_pin.lerp(free_ankle[f], a));
                 toe_goal[f] = Some(toe_pin.lerp(free_toe[f], a));
@@ -98,18 +89,17 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
         }
         for f in 0..frames {
             if let Some(goal) = ankle_goal[f] {
-                reach(clip, f, [hip, knee, ankle, toe], goal, toe_goal[f]);
+                reach(clip, &poses[f], f, [hip, knee, ankle, toe], goal, toe_goal[f]);
             }
         }
     }
 }
 
-/// Two-bone IK at frame `f`: turns the hip and knee joints so the ankle lands on `goal` (as far
-/// as the leg reaches). The foot keeps its global rotation, or with `toe_goal` is turned about
+/// Two-bone IK at frame `f`, whose global pose (of this leg and its parents) is `pose`: turns
+/// the hip and knee joints so the ankle lands on `goal` (as far as the leg reaches). The foot keeps its global rotation, or with `toe_goal` is turned about
 /// the ankle (the shortest turn) so the toe points at it.
-fn reach(clip: &mut Clip, f: usize, [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>) {
+fn reach(clip: &mut Clip, pose: &Pose, f: usize, [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>) {
     let s = &clip.skeleton;
-    let pose = fk(s, &clip.rotations[f], &clip.translations[f]);
     let (a, b, c) = (pose.positions[hip], pose.positions[knee], pose.positions[ankle]);
     let (l1, l2) = ((b - a).length(), (c - b).length());
     if l1 < 1e-6 || l2 < 1e-6 {

@@ -56,6 +56,21 @@ impl ManifoldSet {
         Ok(ManifoldSet { source, credit, joints, train, test, template })
     }
 
+    /// A manifold of `features` per frame fits this set's skeleton (12 per joint), or the error
+    /// naming both joint counts; `what`: "trained" or "evaluated", for the message.
+    pub fn check_width(&self, features: usize, what: &str) -> Result<()> {
+        let f = self.joints * FEATURES_PER_JOINT;
+        if features == f {
+            return Ok(());
+        }
+        Err(Error::Invalid(format!(
+            "the manifold reads {features} features ({} joints) and {} has {} joints ({f} features): a manifold is {what} on clips of one skeleton, its own",
+            features / FEATURES_PER_JOINT,
+            self.source,
+            self.joints
+        )))
+    }
+
     pub fn norms(&self) -> (NormStats, NormStats) {
         let f = self.joints * FEATURES_PER_JOINT;
         let motion = NormStats::compute(self.train.iter().flat_map(|c| c.motion.chunks(f)), f, 3);
@@ -106,10 +121,8 @@ pub enum Progress {
 
 /// Returns the model, its step count and the (motion, hip) normalisation it was trained with.
 pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<(Manifold<B>, u64, (NormStats, NormStats))> {
-    let f = set.joints * FEATURES_PER_JOINT;
-    if config.features != f {
-        return Err(Error::Invalid(format!("the config has {} features, the data {f} (12 × {} joints)", config.features, set.joints)));
-    }
+    set.check_width(config.features, "trained")?;
+    let f = config.features;
     let model = Manifold::new(be, config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &model, opts.optimiser)?;
     let mut norms = set.norms();
@@ -231,16 +244,8 @@ fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
 
 /// Reconstruction error and contact precision-recall over non-overlapping test windows.
 pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, NormStats), set: &ManifoldSet) -> Result<ManifoldEval> {
-    let (t, f) = (model.config.frames, set.joints * FEATURES_PER_JOINT);
-    if model.config.features != f {
-        return Err(Error::Invalid(format!(
-            "the manifold reads {} features ({} joints) and {} has {} joints ({f} features): evaluate it on clips of the skeleton it was trained on",
-            model.config.features,
-            model.config.features / FEATURES_PER_JOINT,
-            set.source,
-            set.joints
-        )));
-    }
+    set.check_width(model.config.features, "evaluated")?;
+    let (t, f) = (model.config.frames, model.config.features);
     let start = RootStart { position: [0.0; 3], yaw: 0.0 };
     let mut e = ManifoldEval::default();
     let mut sums = [0f64; 3];
