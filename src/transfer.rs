@@ -123,18 +123,18 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
         }
         out
     };
-    let style_start = (src.style.features.frames - t) / 2;
-    let (mut own_motion, mut own_hip, mut style_m, mut contact_m, mut traj_h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut own_motion, mut own_hip, mut contact_m, mut traj_h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for &s in &starts {
         own_motion.extend(motion_window(src.content, s));
         own_hip.extend(hip_window(src.content, s));
-        style_m.extend(motion_window(src.style, style_start));
         contact_m.extend(motion_window(src.contact.unwrap_or(src.content), s));
         traj_h.extend(hip_window(src.trajectory.unwrap_or(src.content), s));
     }
     let own_motion = be.from_slice(&own_motion, &[n, t, f])?;
     let own_hip = be.from_slice(&own_hip, &[n, t, 3])?;
-    let (style_t, contact_t, traj_t) = (be.from_slice(&style_m, &[n, t, f])?, be.from_slice(&contact_m, &[n, t, f])?, be.from_slice(&traj_h, &[n, t, 3])?);
+    let (contact_t, traj_t) = (be.from_slice(&contact_m, &[n, t, f])?, be.from_slice(&traj_h, &[n, t, 3])?);
+    let style_code = clip_style_code(be, m, src.style, &motion_window)?;
+    let style_t = be.from_slice(&(0..n).flat_map(|_| style_code.iter().copied()).collect::<Vec<f32>>(), &[n, style_code.len()])?;
     let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
     let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
     let motion = match &out.motion {
@@ -153,6 +153,20 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let motion = blend_windows(&starts, frames, t, f, &motion);
     let hip = blend_windows(&starts, frames, t, 3, &hip);
     Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
+}
+
+/// The style clip's code: the style encoder's time-averaged code of every window covering the
+/// clip, averaged, so the whole clip sets the style rather than one window of it (the encoder
+/// saw single windows in training, and any one window's code is a noisy reading of the clip's
+/// style). `window(clip, start)` is a normalised, hips-zeroed window.
+fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &PreparedClip, window: &dyn Fn(&PreparedClip, usize) -> Vec<f32>) -> Result<Vec<f32>> {
+    let (t, f) = (m.generator.config.frames, m.generator.config.features());
+    let starts = cover(style.features.frames, t);
+    let windows: Vec<f32> = starts.iter().flat_map(|&s| window(style, s)).collect();
+    let (code, _) = m.generator.style_code(be, &be.from_slice(&windows, &[starts.len(), t, f])?)?;
+    let code = be.to_vec(&code)?;
+    let width = code.len() / starts.len();
+    Ok((0..width).map(|k| code.iter().skip(k).step_by(width).sum::<f32>() / starts.len() as f32).collect())
 }
 
 /// Features back to a clip on the content's skeleton, in the content file's units, floor and

@@ -463,3 +463,32 @@ fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
     assert!(count(&after) >= count(&eq2), "locked: {} Eq. 2 contacts, before {}", count(&after), count(&eq2));
     assert!(LockSource::parse("hips").unwrap_err().to_string().contains("contact-net, decoded or either"));
 }
+
+#[test]
+fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
+    use gpu_style::eval::contact_pr::{contact_pr, PrCounts};
+    use gpu_style::eval::motion_metrics::{foot_skating, Skating};
+    use gpu_style::eval::transfer_table::{evaluate, Factor, MANIFOLD_REFERENCE_ROW};
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::{decode, Reconstruction};
+    let (m, content) = shipped();
+    let clips = vec![content, synth_clip(SynthStyle::Limping, 90, 31), synth_clip(SynthStyle::Proud, 80, 32)];
+    let pairs = [(0, 1), (1, 2), (2, 0)];
+    let no_contacts = |_: &[f32]| -> gpu_style::error::Result<Vec<[bool; 2]>> { unreachable!("the reference row neither locks nor reads f_δ") };
+    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None).unwrap();
+    let row = &table.rows[0];
+    assert_eq!((row.factor, row.transfers), (Factor::ManifoldReconstruction, 3));
+    // the reconstruction keeps each content's own hip signal, so its path is the content's
+    assert_eq!((row.trajectory_xz_cm, row.trajectory_angle_rad), (0.0, 0.0));
+    // and its contacts and Fv are those of `reconstruct`'s output, against the content's own
+    let (mut pr, mut fv) = (PrCounts::default(), Skating::default());
+    for &(c, _) in &pairs {
+        let f = gpu_style::reconstruct::reconstruct(gpu(), &m.manifold, &m.norms, &clips[c].features).unwrap();
+        let poses = decode(&f, &clips[c].clip, Reconstruction::Rotation).poses();
+        fv.add(foot_skating(&clips[c].clip.skeleton, &poses));
+        pr.add(contact_pr(&foot_contacts(&clips[c].clip.skeleton, &poses), &foot_contacts(&clips[c].clip.skeleton, &clips[c].clip.poses())));
+    }
+    assert_eq!(row.contacts, pr);
+    assert!((row.fv - fv.fv()).abs() < 1e-9 && row.fv > 0.0, "Fv {} against {}", row.fv, fv.fv());
+    assert!(pr.precision().is_finite() && pr != PrCounts::default(), "the contents have Eq. 2 contacts to measure against");
+}

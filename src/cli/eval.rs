@@ -305,7 +305,9 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         return Ok(());
     }
     let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
-    let table = transfer_table::evaluate(&gpu, &models, &transfer_table::TABLE5_ROWS, &clips, &pairs, &f_delta, probe, lock)?;
+    // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
+    let rows: Vec<_> = transfer_table::TABLE5_ROWS.iter().copied().chain([transfer_table::MANIFOLD_REFERENCE_ROW]).collect();
+    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | R ceiling | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
@@ -314,8 +316,12 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     for r in &table.rows {
         let paper = PAPER_TABLE5.iter().find(|(f, w, _)| *f == r.factor && *w == r.weight).map(|p| p.2).unwrap_or([f64::NAN; 7]);
         println!(
-            "| {:?} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
-            r.factor, r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad,
+            "| {} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
+            match r.factor {
+                transfer_table::Factor::ManifoldReconstruction => "manifold reconstruction (reference)".to_string(),
+                f => format!("{f:?}"),
+            },
+            r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad,
             r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
             r.precision, r.recall, r.recall_ceiling, r.fv,
             paper.iter().map(|&x| show(x)).collect::<Vec<_>>().join(" | ")
@@ -323,6 +329,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     }
     println!();
     println!("Fv of the held-out clips themselves: {:.2} cm/frame (the paper's dataset, STYLE100: {PAPER_DATASET_FV})", table.dataset_fv);
+    println!("Manifold reconstruction: each content clip encoded and decoded by the frozen manifold with its own hip, against its own style and contacts: what the decoder the generator works through keeps at best.");
     println!("R ceiling: the recall of the row's ground truth itself without its 1-frame contact or gap phases (Eq. 2 flicker that a smooth output cannot place).");
     // which target styles SA misses at style weight 1, and what they are taken for
     if let (Some((net, _, _)), Some(row)) = (&classifier, table.rows.iter().find(|r| r.factor == transfer_table::Factor::Style && r.weight == 1.0)) {

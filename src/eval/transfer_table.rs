@@ -22,6 +22,7 @@ use crate::motion::contact::foot_contacts;
 use crate::motion::foot_lock::resting_toe_height;
 use crate::motion::features::Reconstruction;
 use crate::motion::windows::looped_rows;
+use crate::reconstruct::reconstruct;
 use crate::train::transfer::TransferModels;
 use crate::transfer::{decode_cm, stylise_features, LockSource, PreparedClip, Sources, Weights};
 
@@ -30,6 +31,11 @@ pub enum Factor {
     Style,
     Contact,
     Trajectory,
+    /// Not a transfer: each content clip encoded and decoded by the frozen manifold with its
+    /// own hip signal (`reconstruct`), measured against its own style, contacts and path. It
+    /// shows how much of a clip's style, contact and foot placement the decoder the generator
+    /// works through keeps at best, so a row above it points at the manifold, not the generator.
+    ManifoldReconstruction,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -72,6 +78,8 @@ fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
 
 /// Table 5's rows that are ours, in order.
 pub const TABLE5_ROWS: [(Factor, f32); 6] = [(Factor::Style, 0.5), (Factor::Style, 1.0), (Factor::Contact, 0.5), (Factor::Contact, 1.0), (Factor::Trajectory, 0.5), (Factor::Trajectory, 1.0)];
+/// The manifold's own reconstruction, the reference row printed under Table 5's.
+pub const MANIFOLD_REFERENCE_ROW: (Factor, f32) = (Factor::ManifoldReconstruction, 0.0);
 /// The one row Tables 2 and 4 compare models on: style transfer at factor 1.0.
 pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 
@@ -113,13 +121,18 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
         for &(ci, si) in pairs {
             let (content, source) = (&clips[ci], &clips[si]);
             let n = content.features.frames;
-            let w = match factor {
-                Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
-                Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
-                Factor::Trajectory => Weights { style: 0.0, contact: 0.0, trajectory: weight },
+            let f = match factor {
+                Factor::ManifoldReconstruction => reconstruct(be, &m.manifold, &m.norms, &content.features)?,
+                _ => {
+                    let w = match factor {
+                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
+                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
+                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight },
+                    };
+                    let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
+                    stylise_features(be, m, &src, w)?
+                }
             };
-            let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
-            let f = stylise_features(be, m, &src, w)?;
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
             if let Some(source) = foot_lock {

@@ -257,7 +257,9 @@ pub struct Generator<B: Backend> {
 }
 
 /// Which source feeds each factor, and how far: weight w mixes w·(source) + (1 − w)·(content).
-/// The caller supplies the content's own inputs beside each source.
+/// The caller supplies the content's own inputs beside each source. The style source comes as
+/// its code ([`Generator::style_code`], [B, P·C]), so a caller can pool it over more of the
+/// style clip than one window.
 pub struct Blend<'a, B: Backend> {
     pub style: (&'a B::Tensor, f32),
     pub contact: (&'a B::Tensor, f32),
@@ -325,7 +327,7 @@ impl<B: Backend> Generator<B> {
         let (style_code, style_cache) = self.style_code(be, style)?;
         let (mut gamma_beta, style_mlp) = self.style_parameters(be, &style_code)?;
         if let Some(bl) = blend {
-            let (other, _) = self.style_parameters(be, &self.style_code(be, bl.style.0)?.0)?;
+            let (other, _) = self.style_parameters(be, bl.style.0)?;
             gamma_beta = lerp(&gamma_beta, &other, bl.style.1)?;
         }
         let gamma = be.slice_last(&gamma_beta, 0, code)?;
