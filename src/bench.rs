@@ -264,16 +264,15 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
     let mc = ManifoldConfig::small(12 * j, 64);
     let gc = GeneratorConfig::small(j, 64, mc.latent_tokens, mc.d);
     let unit = |d: usize| NormStats { mean: vec![0.0; d], std: vec![1.0; d] };
-    Ok(crate::train::transfer::TransferModels {
-        generator: Generator::new(be, &template.skeleton, gc, 1)?,
-        manifold: Manifold::new(be, mc, 2)?,
-        contact_net: ContactNet::new(be, ContactNetConfig::paper(), 3)?,
-        norms: (unit(12 * j), unit(3)),
-        contact_norm: unit(3),
-        hips: template.skeleton.role(crate::motion::skeleton::Role::Hips),
-        foot_velocity: crate::train::transfer::FootVelocityContacts::new(be, crate::motion::contact::foot_joints(&template.skeleton), &unit(12 * j))?,
-        reference: None,
-    })
+    crate::train::transfer::TransferModels::assemble(
+        be,
+        &template.skeleton,
+        Generator::new(be, &template.skeleton, gc, 1)?,
+        Manifold::new(be, mc, 2)?,
+        ContactNet::new(be, ContactNetConfig::paper(), 3)?,
+        ((unit(12 * j), unit(3)), unit(3)),
+        None,
+    )
 }
 
 /// Milliseconds per generator training step: `pairs` pairs, so 3 × pairs windows of 64 frames

@@ -25,6 +25,9 @@ enum Command {
     Retarget(cli::retarget::RetargetArgs),
     /// Set the pose that a generator retargets clips on other skeletons from.
     SetReference(cli::retarget::SetReferenceArgs),
+    /// Average checkpoints of one model weight by weight (several checkpoints of a run, or
+    /// fine-tunes from one base).
+    Average(cli::train::AverageArgs),
     /// Draw clips side by side as an animated GIF (or a PNG contact sheet with --png).
     Preview(cli::preview::PreviewArgs),
     /// Plots of clips.
@@ -69,6 +72,7 @@ fn main() {
         Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
         Command::Retarget(args) => cli::retarget::retarget(args),
         Command::SetReference(args) => cli::retarget::set_reference(args),
+        Command::Average(args) => cli::train::average(args),
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
         Command::Bench(args) => cli::bench::run(cli.device, args),

@@ -27,16 +27,16 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
     let j = template.skeleton.len();
     let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4, position_weight: 0.0, joint_velocity_weight: 0.0, foot_contact_weight: 0.0, frame_level, frame_latent: 3 };
     let norm = |d: usize, s: f32| NormStats { mean: vec![0.1; d], std: vec![s; d] };
-    TransferModels {
-        generator: Generator::new(be, &template.skeleton, tiny_generator(j, direct, frame_level), 5).unwrap(),
-        manifold: Manifold::new(be, mc, 6).unwrap(),
-        contact_net: ContactNet::new(be, ContactNetConfig::tiny(), 7).unwrap(),
-        norms: (norm(12 * j, 1.0), norm(3, 2.0)),
-        contact_norm: norm(3, 0.5),
-        hips: template.skeleton.role(Role::Hips),
-        foot_velocity: gpu_style::train::transfer::FootVelocityContacts::new(be, gpu_style::motion::contact::foot_joints(&template.skeleton), &norm(12 * j, 1.0)).unwrap(),
-        reference: None,
-    }
+    TransferModels::assemble(
+        be,
+        &template.skeleton,
+        Generator::new(be, &template.skeleton, tiny_generator(j, direct, frame_level), 5).unwrap(),
+        Manifold::new(be, mc, 6).unwrap(),
+        ContactNet::new(be, ContactNetConfig::tiny(), 7).unwrap(),
+        ((norm(12 * j, 1.0), norm(3, 2.0)), norm(3, 0.5)),
+        None,
+    )
+    .unwrap()
 }
 
 fn windows(j: usize) -> Vec<TransferWindow> {
@@ -49,8 +49,10 @@ fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(
     let j = m.generator.config.joints;
     let w = windows(j);
     let data = step_data(&w, &[(0, 1), (2, 3)], FRAMES, 12 * j, m.hips);
-    // every optional term on
-    let weights = LossWeights { style: Some(0.5), foot_planting: 0.1, ..Default::default() };
+    // every optional term on; random features put the decoded feet tens of cm apart from frame
+    // to frame (a foot-planting loss in the thousands of cm²), so its weight is small enough to
+    // keep its gradient at the other terms' scale, where f32 tolerances hold
+    let weights = LossWeights { style: Some(0.5), foot_planting: 1e-4, ..Default::default() };
     let losses = m.forward_backward(be, &weights, &data).unwrap();
     let values = losses.named().iter().map(|(_, t)| be.to_vec(t).unwrap()[0]).collect();
     let grads = m.generator.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
@@ -149,19 +151,65 @@ fn foot_velocity_contacts_match_finite_differences() {
 }
 
 #[test]
-fn foot_planting_matches_finite_differences_and_weights_each_foot_by_its_contact() {
-    let fx = FeetFixture::new();
-    let (be, n, t, f, feet, x0) = (&fx.be, fx.n, fx.t, fx.f, &fx.feet, &fx.x0);
-    let p = be.from_slice(&common::random(4, n * 2 * t, 0.0, 1.0), &[n, 2, t]).unwrap();
-    let run = |x: &[f32]| be.to_vec(&feet.planting(be, &be.from_slice(x, &[n, t, f]).unwrap(), &p, 1.0).unwrap().0).unwrap();
-    let dx = be.to_vec(&feet.planting(be, &be.from_slice(x0, &[n, t, f]).unwrap(), &p, 1.0).unwrap().1).unwrap();
-    common::fd_check("foot planting", 1e-3, x0, &[1.0], run, &dx);
-    // one frame, left foot down (p = 1), right up (p = 0): only the left ankle's and toe's
-    // velocities count, as the mean of 12 squared channels
-    let row = fx.velocity_row(|k, c| if c == 0 { 1.0 + k as f32 } else { 0.0 });
-    let down = be.from_slice(&[1.0, 0.0], &[1, 2, 1]).unwrap();
-    let loss = be.to_vec(&feet.planting(be, &be.from_slice(&row, &[1, 1, f]).unwrap(), &down, 1.0).unwrap().0).unwrap()[0];
-    assert_close("left foot only", &[loss], &[(1.0 + 4.0) / 12.0], 1e-5, 1e-5);
+fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
+    // FK of the rotations and the clip's own hip signal give each foot joint's world
+    // displacement; the velocity features store it directly (a turning, limping clip, so that
+    // the yaw term and uneven steps count)
+    use gpu_style::motion::contact::foot_joints;
+    use gpu_style::train::transfer::FootSlip;
+    let be = cpu();
+    let mut p = GaitParams::for_style(SynthStyle::Limping);
+    p.turn_rate = 25f64.to_radians();
+    let c = synth::generate(SynthStyle::Limping, p, 40, 41).unwrap();
+    let clip = PreparedClip::new("turning", Clip::from_bvh(&c.bvh, None, "synth").unwrap());
+    let (t, j) = (clip.features.frames, clip.features.joints);
+    let f = 12 * j;
+    let unit = NormStats { mean: vec![0.0; f], std: vec![1.0; f] };
+    let feet = foot_joints(&clip.clip.skeleton);
+    let slip = FootSlip::new(&be, &clip.clip.skeleton, &unit, feet).unwrap();
+    let (d, heights, _) = slip.slip(&be, &be.from_slice(&clip.features.motion, &[1, t, f]).unwrap(), &clip.features.hip).unwrap();
+    let d = be.to_vec(&d).unwrap();
+    let stored: Vec<f32> = (0..8).flat_map(|slot| (0..t - 1).map(move |fr| (slot, fr))).map(|(slot, fr)| clip.features.motion[fr * f + 12 * feet[slot / 2] + 3 + if slot % 2 == 0 { 0 } else { 2 }]).collect();
+    assert!(stored.iter().any(|v| v.abs() > 1.0), "the clip's feet move");
+    assert_close("foot slip against the stored velocities (cm/frame)", &d, &stored, 0.0, 2e-3);
+    let stored_heights: Vec<f32> = (0..t).flat_map(|fr| feet.map(|k| clip.features.motion[fr * f + 12 * k + 1])).collect();
+    assert_close("foot heights (cm)", &heights, &stored_heights, 0.0, 2e-3);
+}
+
+#[test]
+fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
+    use gpu_style::motion::contact::foot_joints;
+    use gpu_style::train::transfer::FootSlip;
+    // three frames of a synthetic walk, normalised by its own statistics and jittered, so the
+    // poses are plausible (random 6D features give ill-conditioned rotations and feet metres
+    // apart) while the feet still slide
+    let be = cpu();
+    let template = gpu_style::train::manifold::synthetic_template().unwrap();
+    let clip = synth_clip(SynthStyle::Neutral, 40, 42);
+    let (n, t, f) = (1, 3, 12 * template.skeleton.len());
+    let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
+    let slip = FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
+    let noise = common::random(3, n * t * f, -0.2, 0.2);
+    let x0: Vec<f32> = clip.features.motion[10 * f..(10 + t) * f].chunks(f).flat_map(|row| {
+        let mut r = row.to_vec();
+        norm.normalise(&mut r);
+        r
+    }).zip(&noise).map(|(x, e)| x + e).collect();
+    let hip = clip.features.hip[30..30 + 3 * t].to_vec();
+    let w = common::random(5, n * 8 * (t - 1), 0.0, 1.0);
+    let run = |x: &[f32]| be.to_vec(&slip.planting_with(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &hip, &w, 1.0).unwrap().0).unwrap();
+    let dx = be.to_vec(&slip.planting_with(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &hip, &w, 1.0).unwrap().1).unwrap();
+    common::fd_check("foot planting", 1e-2, &x0, &[1.0], run, &dx);
+    // the loss is the W-weighted mean of the squared slips
+    let x = be.from_slice(&x0, &[n, t, f]).unwrap();
+    let d = be.to_vec(&slip.slip(&be, &x, &hip).unwrap().0).unwrap();
+    let want = d.iter().zip(&w).map(|(d, w)| w * d * d).sum::<f32>() / w.iter().sum::<f32>();
+    assert_close("weighted mean", &run(&x0), &[want], 1e-5, 1e-5);
+    // one slot weighted: the loss is that slot's squared slip alone
+    let mut one = vec![0f32; w.len()];
+    one[3] = 0.5;
+    let only = be.to_vec(&slip.planting_with(&be, &x, &hip, &one, 1.0).unwrap().0).unwrap()[0];
+    assert_close("one slot", &[only], &[d[3] * d[3]], 1e-5, 1e-5);
 }
 
 #[test]

@@ -50,3 +50,54 @@ fn profiler_reports_each_kernel() {
     assert!(names.iter().any(|n| n.starts_with("elementwise::add_scaled")), "{names:?}");
     assert!(report.iter().all(|k| k.dispatches >= 1 && k.total_ms >= 0.0));
 }
+
+#[test]
+fn checkpoints_of_one_model_average_weight_by_weight() {
+    use gpu_style::motion::windows::NormStats;
+    use gpu_style::train::checkpoint::{self, CheckpointMeta};
+    let be = cpu();
+    let dir = std::env::temp_dir().join(format!("gpu-style-average-{}", std::process::id()));
+    let meta = |step: u64, config: serde_json::Value| CheckpointMeta {
+        model: "contact_net".into(),
+        config,
+        input_norm: NormStats { mean: vec![0.0; 3], std: vec![1.0; 3] },
+        output_norm: None,
+        step,
+        epoch: 0,
+        dataset: "test".into(),
+        split: "none".into(),
+        code_revision: "test".into(),
+        data_credit: String::new(),
+        metrics: serde_json::Value::Null,
+    };
+    let config = serde_json::json!({"hidden": 8, "weights": {"style": null}});
+    let nets: Vec<_> = [1, 2, 3].map(|seed| ContactNet::new(&be, ContactNetConfig::tiny(), seed).unwrap()).into();
+    let paths: Vec<_> = (0..3).map(|i| dir.join(format!("c{i}.safetensors"))).collect();
+    for (i, (net, p)) in nets.iter().zip(&paths).enumerate() {
+        // loss weights may differ between fine-tunes of one model
+        let mut c = config.clone();
+        c["weights"]["style"] = serde_json::json!(i as f32 * 0.1);
+        checkpoint::save(&be, net, None, &meta(100 + 10 * i as u64, c), p).unwrap();
+    }
+    let out = dir.join("average.safetensors");
+    let m = checkpoint::average(&paths, &out).unwrap();
+    assert_eq!(m.step, 120, "the latest checkpoint's metadata");
+    assert_eq!(m.metrics["averaged_from"].as_array().map(|a| a.len()), Some(3));
+    let avg = ContactNet::new(&be, ContactNetConfig::tiny(), 9).unwrap();
+    checkpoint::load(&be, &avg, None, &out).unwrap();
+    for (k, p) in avg.params().iter().enumerate() {
+        let got = be.to_vec(&p.value).unwrap();
+        let want: Vec<f32> = (0..got.len()).map(|i| nets.iter().map(|n| be.to_vec(&n.params()[k].value).unwrap()[i]).sum::<f32>() / 3.0).collect();
+        common::assert_close(&p.name, &got, &want, 1e-6, 1e-7);
+    }
+    // another model (another config, or other tensors) is refused, naming both files
+    checkpoint::save(&be, &nets[0], None, &meta(5, serde_json::json!({"hidden": 9})), &dir.join("other.safetensors")).unwrap();
+    let e = checkpoint::average(&[paths[0].clone(), dir.join("other.safetensors")], &out).unwrap_err().to_string();
+    assert!(e.contains("different model configs") && e.contains("other.safetensors"), "{e}");
+    let mut small = ContactNetConfig::tiny();
+    small.hidden = 5;
+    checkpoint::save(&be, &ContactNet::new(&be, small, 1).unwrap(), None, &meta(5, config.clone()), &dir.join("small.safetensors")).unwrap();
+    let e = checkpoint::average(&[paths[0].clone(), dir.join("small.safetensors")], &out).unwrap_err().to_string();
+    assert!(e.contains("different tensors") && e.contains("small.safetensors"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

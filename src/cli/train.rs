@@ -79,9 +79,10 @@ pub struct TransferArgs {
     /// Weight of the contact loss of Eq. 3.
     #[arg(long, default_value_t = 1.0)]
     contact_loss: f32,
-    /// Weight of the foot-planting term (not in the paper; off by default, as 0.1 made the feet
-    /// slide more): the decoded feet's velocity (cm²/frame²) weighted by f_δ's contact
-    /// probability of the output's own hip.
+    /// Weight of the foot-planting term (not in the paper; off by default, as it made the feet
+    /// slide more in every fine-tuning run measured): the squared slip over the floor of the
+    /// decoded feet (cm²/frame², FK of the decoded rotations placed by the output hip), where
+    /// f_δ of the output's own hip or Fv's height weight says the foot is down.
     #[arg(long, default_value_t = gpu_style::train::transfer::FOOT_PLANTING_WEIGHT)]
     foot_planting_loss: f32,
     /// Table 2's "constrain foot velocity" ablation: no manifold, the transformer outputs the
@@ -436,5 +437,20 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), gpu_style::render::curve::legend(&names));
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct AverageArgs {
+    /// Checkpoints of one model (same config, same frozen networks).
+    #[arg(required = true, num_args = 2..)]
+    checkpoints: Vec<PathBuf>,
+    #[arg(short, long)]
+    out: PathBuf,
+}
+
+pub fn average(args: AverageArgs) -> Result<()> {
+    let meta = gpu_style::train::checkpoint::average(&args.checkpoints, &args.out)?;
+    println!("{}: the average of {} checkpoints (metadata of step {})", args.out.display(), args.checkpoints.len(), meta.step);
     Ok(())
 }

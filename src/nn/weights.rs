@@ -38,9 +38,13 @@ pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, extra: &[HostTensor], 
     for p in model.params() {
         host.push(HostTensor { name: p.name.clone(), shape: p.value.shape().to_vec(), data: be.to_vec(&p.value)? });
     }
-    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = host
-        .iter()
-        .chain(extra)
+    save_host(host.iter().chain(extra), metadata, path)
+}
+
+/// Writes host tensors with string metadata.
+pub fn save_host<'a>(tensors: impl IntoIterator<Item = &'a HostTensor>, metadata: HashMap<String, String>, path: &Path) -> Result<()> {
+    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = tensors
+        .into_iter()
         .map(|t| (t.name.clone(), bytemuck::cast_slice::<f32, u8>(&t.data).to_vec(), t.shape.clone()))
         .collect();
     let views = bytes
@@ -68,6 +72,15 @@ fn write_atomic(path: &Path, buf: &[u8]) -> Result<()> {
     let tmp = path.with_extension("safetensors.tmp");
     std::fs::write(&tmp, buf).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Every tensor of a safetensors file, which must all be f32, in the file's order.
+pub fn read_all(path: &Path) -> Result<Vec<HostTensor>> {
+    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let st = SafeTensors::deserialize(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+    names.sort();
+    names.iter().map(|n| read_tensor(&buf, n, path)).collect()
 }
 
 /// Reads one f32 tensor by name from safetensors bytes.

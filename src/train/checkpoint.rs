@@ -85,3 +85,46 @@ pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&mut AdamW
     }
     Ok(meta)
 }
+
+/// Averages checkpoints of one model, weight by weight (and AdamW moment by moment, so the
+/// average can be resumed): Polyak averaging over checkpoints of one run, or a "soup" of
+/// fine-tunes from one base, which is steadier than any one of them. The checkpoints must
+/// hold the same tensors and the same config apart from the loss weights (for a generator the
+/// config includes the frozen networks' fingerprints). The output keeps the metadata of the latest (highest step), with
+/// the inputs named in its metrics.
+pub fn average(paths: &[std::path::PathBuf], out: &Path) -> Result<CheckpointMeta> {
+    let first = paths.first().ok_or_else(|| Error::Invalid("no checkpoints to average".into()))?;
+    let metas = paths.iter().map(|p| read_meta(p)).collect::<Result<Vec<_>>>()?;
+    // what the model is, not how it was trained: loss weights may differ between fine-tunes
+    let model_config = |m: &CheckpointMeta| {
+        let mut c = m.config.clone();
+        if let Some(o) = c.as_object_mut() {
+            o.remove("weights");
+        }
+        c
+    };
+    let mut sum = weights::read_all(first)?;
+    for (p, meta) in paths.iter().zip(&metas).skip(1) {
+        if model_config(meta) != model_config(&metas[0]) {
+            return Err(Error::Invalid(format!("{} and {}: different model configs (or frozen networks); only checkpoints of one model average", first.display(), p.display())));
+        }
+        let tensors = weights::read_all(p)?;
+        let names = |ts: &[HostTensor]| ts.iter().map(|t| (t.name.clone(), t.shape.clone())).collect::<Vec<_>>();
+        if names(&tensors) != names(&sum) {
+            return Err(Error::Invalid(format!("{} and {}: different tensors (names or shapes)", first.display(), p.display())));
+        }
+        for (a, b) in sum.iter_mut().zip(&tensors) {
+            a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x += y);
+        }
+    }
+    let k = paths.len() as f32;
+    for t in &mut sum {
+        t.data.iter_mut().for_each(|x| *x /= k);
+    }
+    let latest = metas.iter().enumerate().max_by_key(|(_, m)| m.step).map(|(i, _)| i).unwrap_or(0);
+    let mut meta = metas[latest].clone();
+    meta.metrics = serde_json::json!({ "averaged_from": paths.iter().zip(&metas).map(|(p, m)| serde_json::json!({"path": p.display().to_string(), "step": m.step})).collect::<Vec<_>>() });
+    let json = serde_json::to_string(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
+    weights::save_host(&sum, HashMap::from([(META_KEY.to_string(), json)]), out)?;
+    Ok(meta)
+}

@@ -20,19 +20,20 @@
 //!     ([`FootVelocityContacts`]), compared the same way with its contact source's;
 //!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
 //!     encoder's code of the decoded output and that of its style source;
-//!   foot planting (off by default, `FOOT_PLANTING_WEIGHT`; not in the paper, and measured to
-//!     hurt at 0.1): for every case, the decoded
-//!     velocity features of each foot's ankle and toe, squared (cm²/frame²), weighted by f_δ's
-//!     contact probability of that foot from the case's own output hip (held fixed, so the
-//!     term cannot be lowered by lifting the contacts): the frozen decoder turns some (h, z)
-//!     into feet that slide through the contacts their hip implies, and Eq. 2 then finds no
-//!     contact; this pulls z towards the decoder's planted feet at the timing Eq. 3 sets.
+//!   foot planting (off by default, `FOOT_PLANTING_WEIGHT`; not in the paper): for every case,
+//!     the squared horizontal slip of each foot's ankle and toe over the floor from frame to
+//!     frame (cm²/frame², [`FootSlip`]: FK of the decoded rotations placed by the output hip,
+//!     as the rotation-based reconstruction that Fv and Eq. 2 measure places them), weighted by
+//!     the larger of f_δ's contact probability of that foot from the case's own output hip and
+//!     Fv's height weight of the joint, both held fixed (so the term cannot be lowered by moving
+//!     the contacts); this pulls z towards the decoder's planted feet at the timing Eq. 3 sets.
 //! No cycle or smoothness terms: the frozen decoder already produces smooth motion from the
 //! manifold, and the trajectory and contact terms constrain the cases a cycle would.
 use std::path::{Path, PathBuf};
 
 use super::checkpoint::{self, CheckpointMeta};
-use crate::backend::{Activation, Backend, TensorMeta, Transpose};
+use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
+use crate::nn::kinematics::{FkCache, ForwardKinematics};
 use crate::error::{Error, Result};
 use crate::models::generator::{Generator, GeneratorConfig};
 use crate::models::manifold::Manifold;
@@ -64,9 +65,10 @@ pub struct LossWeights {
     pub foot_planting: f32,
 }
 
-/// The default weight of the foot-planting term: off. At 0.1 (in cm²/frame², where a decoded
-/// foot that slides 2 cm a frame through a certain contact costs 0.4) 500 fine-tuning steps
-/// made the Bandai generator's feet slide more, not less, and weakened its style (README).
+/// The default weight of the foot-planting term: off. Fine-tuning the shipped Bandai generator
+/// with it at 0.05 (100 steps) and 0.005 (200 steps) left the term itself where it was (about
+/// 7 cm²/frame²) and raised the outputs' Fv (README): the generator cannot make the frozen
+/// decoder plant the feet.
 pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
 
 impl Default for LossWeights {
@@ -89,6 +91,8 @@ pub struct TransferModels<B: Backend> {
     /// the ablation's contact states from the velocity features of Eq. 2's foot joints, built
     /// once for the manifold's normalisation
     pub foot_velocity: FootVelocityContacts<B>,
+    /// the foot-planting term's slip of the decoded feet, through FK on the model's skeleton
+    pub foot_slip: FootSlip<B>,
     /// a pose on the model's skeleton (cm, floor at 0) that clips on other skeletons are
     /// retargeted from; None for checkpoints without one
     pub reference: Option<Clip>,
@@ -113,8 +117,6 @@ pub struct FootVelocityContacts<B: Backend> {
     sum_squares: B::Tensor,
     /// [4], all 3
     offset: B::Tensor,
-    /// [2, 12]: 1 where a foot (left, right) owns a velocity channel (its ankle's and toe's)
-    sides: B::Tensor,
 }
 
 /// What the backward needs.
@@ -140,32 +142,12 @@ impl<B: Backend> FootVelocityContacts<B> {
         for r in 0..12 {
             sum_squares[r * 4 + r / 3] = -6.0 / (FOOT_CONTACT_SPEED * FOOT_CONTACT_SPEED);
         }
-        // feet are (left ankle, left toe, right ankle, right toe): channels 0..6 left, 6..12 right
-        let sides: Vec<f32> = (0..2).flat_map(|k| (0..12).map(move |r| if r / 6 == k { 1.0 } else { 0.0 })).collect();
         Ok(FootVelocityContacts {
             select: be.from_slice(&select, &[f, 12])?,
             mean: be.from_slice(&mean, &[12])?,
             sum_squares: be.from_slice(&sum_squares, &[12, 4])?,
             offset: be.from_slice(&[3.0; 4], &[4])?,
-            sides: be.from_slice(&sides, &[2, 12])?,
         })
-    }
-
-    /// The foot-planting term: mean over frames and the feet's 12 velocity channels of
-    /// p_foot · v² (cm²/frame²), where p [N, 2, T] is each foot's contact probability, held
-    /// fixed (f_δ of the output hip), and v the decoded velocity features of its ankle and toe.
-    /// Returns (loss, weight·dL/dmotion) for motion [N, T, F].
-    pub fn planting(&self, be: &B, motion: &B::Tensor, contact: &B::Tensor, weight: f32) -> Result<(B::Tensor, B::Tensor)> {
-        let shape = motion.shape().to_vec();
-        let velocity = self.velocity(be, motion)?;
-        let rows = velocity.shape()[0];
-        let p = be.reshape(&be.transpose_last2(contact)?, &[rows, 2])?;
-        let w = be.matmul(&p, Transpose::No, &self.sides, Transpose::No, None)?;
-        let weighted = be.mul(&w, &velocity)?;
-        let loss = be.mean(&be.mul(&weighted, &velocity)?)?;
-        let d_velocity = be.scale(&weighted, 2.0 * weight / (rows * 12) as f32)?;
-        let d_flat = be.matmul(&d_velocity, Transpose::No, &self.select, Transpose::Yes, None)?;
-        Ok((loss, be.reshape(&d_flat, &shape)?))
     }
 
     /// motion [N, T, F] (normalised) → the 12 velocity channels of the feet in cm/frame,
@@ -193,6 +175,139 @@ impl<B: Backend> FootVelocityContacts<B> {
         let d_velocity = be.mul(&be.scale(&cache.velocity, 2.0)?, &d_squares)?;
         let d_flat = be.matmul(&d_velocity, Transpose::No, &self.select, Transpose::Yes, None)?;
         be.reshape(&d_flat, &cache.input_shape)
+    }
+}
+
+/// The foot-planting term's measure: how far each foot joint (ankles and toes) slides over the
+/// floor from frame t to t + 1, from FK of the decoded rotations, as the rotation-based
+/// reconstruction that Fv and Eq. 2 measure places the feet. In frame t's root frame the world
+/// displacement of a joint at root-frame position p is
+///   d_t = R_y(ω_t)·p_{t+1} − p_t + (h_x, 0, h_z)_t,
+/// h = (root XZ velocity in the root frame, yaw rate ω) the output's hip signal (cm/frame,
+/// rad/frame), so d is exactly what the velocity features store for a clip's own motion. Only
+/// the horizontal part is kept, as Fv counts it: per foot joint (x, z), 8 slots. On the device,
+/// with P the FK positions [N·T, 3J]: F = P·pick (each foot joint's (x, z)), G = P·turn (its
+/// (z, −x)), so R_y(ω)·p = cos ω·F + sin ω·G; the hip enters as per-frame constants.
+pub struct FootSlip<B: Backend> {
+    fk: ForwardKinematics<B>,
+    /// [3J, 8]
+    pick: B::Tensor,
+    /// [3J, 8]
+    turn: B::Tensor,
+    feet: [usize; 4],
+}
+
+/// What the slip's backward needs.
+pub struct FootSlipCache<B: Backend> {
+    fk: FkCache<B>,
+    cos: B::Tensor,
+    sin: B::Tensor,
+    frames: usize,
+}
+
+impl<B: Backend> FootSlip<B> {
+    /// For features of `skeleton` in the normalisation `norm`; `feet` as
+    /// `motion::contact::foot_joints` gives them.
+    pub fn new(be: &B, skeleton: &crate::motion::skeleton::Skeleton, norm: &NormStats, feet: [usize; 4]) -> Result<Self> {
+        let fk = ForwardKinematics::new(be, skeleton, Some(norm))?;
+        let j3 = 3 * fk.joints;
+        let (mut pick, mut turn) = (vec![0f32; j3 * 8], vec![0f32; j3 * 8]);
+        for (k, &j) in feet.iter().enumerate() {
+            let (x, z) = (3 * j, 3 * j + 2);
+            pick[x * 8 + 2 * k] = 1.0;
+            pick[z * 8 + 2 * k + 1] = 1.0;
+            turn[z * 8 + 2 * k] = 1.0;
+            turn[x * 8 + 2 * k + 1] = -1.0;
+        }
+        Ok(FootSlip { pick: be.from_slice(&pick, &[j3, 8])?, turn: be.from_slice(&turn, &[j3, 8])?, feet, fk })
+    }
+
+    /// motion [N, T, F] (normalised) and its hip signal in cm/frame and rad/frame ([N, T, 3],
+    /// on the host) → the slip d [N, 8, T − 1] in cm/frame, slots (x, z) of the left ankle, left
+    /// toe, right ankle, right toe; and the foot joints' FK heights [N, T, 4] in cm.
+    pub fn slip(&self, be: &B, motion: &B::Tensor, hip_cm: &[f32]) -> Result<(B::Tensor, Vec<f32>, FootSlipCache<B>)> {
+        let (n, t) = (motion.shape()[0], motion.shape()[1]);
+        expect_shape("foot slip", "hip", &[hip_cm.len()], &[n * t * 3])?;
+        if t < 2 {
+            return Err(Error::shape("foot slip", format!("{t} frames: a slip needs two")));
+        }
+        let (positions, fk) = self.fk.forward(be, motion)?;
+        let heights: Vec<f32> = {
+            let p = be.to_vec(&positions)?;
+            let j = self.fk.joints;
+            (0..n * t).flat_map(|r| self.feet.map(|f| p[(r * j + f) * 3 + 1])).collect()
+        };
+        let flat = be.reshape(&positions, &[n * t, 3 * self.fk.joints])?;
+        let by_time = |x: &B::Tensor| -> Result<B::Tensor> { be.transpose_last2(&be.reshape(x, &[n, t, 8])?) };
+        let picked = by_time(&be.matmul(&flat, Transpose::No, &self.pick, Transpose::No, None)?)?;
+        let turned = by_time(&be.matmul(&flat, Transpose::No, &self.turn, Transpose::No, None)?)?;
+        // per-frame constants from the hip, in the slip's layout [N, 8, T − 1]
+        let per_slot = |value: &dyn Fn(&[f32], usize) -> f32| -> Vec<f32> {
+            (0..n).flat_map(|i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f)))).map(|(i, slot, f)| value(&hip_cm[(i * t + f) * 3..(i * t + f) * 3 + 3], slot)).collect()
+        };
+        let shape = [n, 8, t - 1];
+        let cos = be.from_slice(&per_slot(&|h, _| h[2].cos()), &shape)?;
+        let sin = be.from_slice(&per_slot(&|h, _| h[2].sin()), &shape)?;
+        let root = be.from_slice(&per_slot(&|h, slot| h[slot % 2]), &shape)?;
+        let next = be.add(&be.mul(&cos, &be.slice_last(&picked, 1, t - 1)?)?, &be.mul(&sin, &be.slice_last(&turned, 1, t - 1)?)?)?;
+        let d = be.add(&be.add_scaled(&next, &be.slice_last(&picked, 0, t - 1)?, -1.0)?, &root)?;
+        Ok((d, heights, FootSlipCache { fk, cos, sin, frames: t }))
+    }
+
+    /// dL/dmotion from dL/dd.
+    pub fn slip_backward(&self, be: &B, c: &FootSlipCache<B>, d_slip: &B::Tensor) -> Result<B::Tensor> {
+        let t = c.frames;
+        let n = d_slip.shape()[0];
+        let d_picked = be.add_scaled(&be.slice_last_backward(&be.mul(&c.cos, d_slip)?, t, 1)?, &be.slice_last_backward(d_slip, t, 0)?, -1.0)?;
+        let d_turned = be.slice_last_backward(&be.mul(&c.sin, d_slip)?, t, 1)?;
+        let flat = |x: &B::Tensor| -> Result<B::Tensor> { be.reshape(&be.transpose_last2(x)?, &[n * t, 8]) };
+        let d_positions = be.add(
+            &be.matmul(&flat(&d_picked)?, Transpose::No, &self.pick, Transpose::Yes, None)?,
+            &be.matmul(&flat(&d_turned)?, Transpose::No, &self.turn, Transpose::Yes, None)?,
+        )?;
+        self.fk.backward(be, &c.fk, &be.reshape(&d_positions, &[n * t, self.fk.joints, 3])?)
+    }
+
+    /// The foot-planting term with given per-slot weights W [N, 8, T − 1] (held fixed):
+    /// Σ W·d² / Σ W in cm²/frame². Returns (loss, weight·dL/dmotion).
+    pub fn planting_with(&self, be: &B, motion: &B::Tensor, hip_cm: &[f32], w: &[f32], weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+        let (d, _, cache) = self.slip(be, motion, hip_cm)?;
+        self.planting_of(be, &d, &cache, w, weight)
+    }
+
+    fn planting_of(&self, be: &B, d: &B::Tensor, cache: &FootSlipCache<B>, w: &[f32], weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+        expect_shape("foot planting", "weights", &[w.len()], &[d.numel()])?;
+        let total: f32 = w.iter().sum::<f32>().max(1e-6);
+        let w_t = be.from_slice(w, d.shape())?;
+        let weighted = be.mul(&w_t, d)?;
+        let loss = be.scale(&be.mean(&be.mul(&weighted, d)?)?, d.numel() as f32 / total)?;
+        let d_motion = self.slip_backward(be, cache, &be.scale(&weighted, 2.0 * weight / total)?)?;
+        Ok((loss, d_motion))
+    }
+
+    /// The foot-planting term of a step: [`planting_with`](Self::planting_with) where a foot
+    /// joint counts by the larger of f_δ's contact probability of its foot from the case's own
+    /// hip (`contact` [N, 2, T]) and Fv's height weight clamp(2 − 2^{y/H}, 0, 1) of the joint at
+    /// frame t. Both are held fixed, so the term cannot be lowered by moving the contacts;
+    /// `hip` is the output hip [N, T, 3] in `hip_norm`.
+    pub fn planting(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, hip_norm: &NormStats, contact: &B::Tensor, weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+        let (n, t) = (motion.shape()[0], motion.shape()[1]);
+        let mut hip_cm = be.to_vec(hip)?;
+        for row in hip_cm.chunks_mut(3) {
+            hip_norm.denormalise(row);
+        }
+        let p = be.to_vec(contact)?;
+        let (d, heights, cache) = self.slip(be, motion, &hip_cm)?;
+        let h = crate::eval::motion_metrics::SKATING_HEIGHT_CM as f32;
+        let w: Vec<f32> = (0..n)
+            .flat_map(|i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f))))
+            .map(|(i, slot, f)| {
+                let (joint, foot) = (slot / 2, slot / 4);
+                let height = heights[(i * t + f) * 4 + joint];
+                p[(i * 2 + foot) * t + f].max((2.0 - 2f32.powf(height / h)).clamp(0.0, 1.0))
+            })
+            .collect();
+        self.planting_of(be, &d, &cache, &w, weight)
     }
 }
 
@@ -238,6 +353,16 @@ impl<B: Backend> StepLosses<B> {
 }
 
 impl<B: Backend> TransferModels<B> {
+    /// The networks with what the losses derive from the skeleton (the hips joint, the feet's
+    /// velocity channels, FK for the feet's slip). `norms`: the manifold's (motion, hip) and
+    /// f_δ's input normalisation.
+    pub fn assemble(be: &B, skeleton: &crate::motion::skeleton::Skeleton, generator: Generator<B>, manifold: Manifold<B>, contact_net: ContactNet<B>, norms: ((NormStats, NormStats), NormStats), reference: Option<Clip>) -> Result<Self> {
+        let ((norms, contact_norm), feet) = (norms, crate::motion::contact::foot_joints(skeleton));
+        let foot_velocity = FootVelocityContacts::new(be, feet, &norms.0)?;
+        let foot_slip = FootSlip::new(be, skeleton, &norms.0, feet)?;
+        Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: skeleton.role(Role::Hips), foot_velocity, foot_slip, reference })
+    }
+
     /// hip in the manifold's normalisation [N, T, 3] → f_δ's, as x·scale + shift per dimension.
     fn hip_conversion(&self, be: &B, n: usize, t: usize) -> Result<(B::Tensor, B::Tensor)> {
         let (m, f) = (&self.norms.1, &self.contact_norm);
@@ -307,7 +432,7 @@ impl<B: Backend> TransferModels<B> {
             d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
             if w.foot_planting > 0.0 {
                 // the decoded feet held still where the output's own hip says they are down
-                let (l, d_m) = self.foot_velocity.planting(be, &motion, &pred, w.foot_planting)?;
+                let (l, d_m) = self.foot_slip.planting(be, &motion, &out.hip, &self.norms.1, &pred, w.foot_planting)?;
                 d_motion = be.add(&d_motion, &d_m)?;
                 foot_planting = Some(l);
             }
@@ -550,10 +675,7 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    let hips = template.skeleton.role(Role::Hips);
-    let foot_velocity = FootVelocityContacts::new(be, crate::motion::contact::foot_joints(&template.skeleton), &norms.0)?;
-    let reference = template.single_frame(0);
-    Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips, foot_velocity, reference })
+    TransferModels::assemble(be, &template.skeleton, generator, manifold, contact_net, (norms, contact_norm), template.single_frame(0))
 }
 
 pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
