@@ -162,12 +162,21 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
 fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &PreparedClip, window: &dyn Fn(&PreparedClip, usize) -> Vec<f32>) -> Result<Vec<f32>> {
     let (t, f) = (m.generator.config.frames, m.generator.config.features());
     let starts = cover(style.features.frames, t);
-    let windows: Vec<f32> = starts.iter().flat_map(|&s| window(style, s)).collect();
-    let (code, _) = m.generator.style_code(be, &be.from_slice(&windows, &[starts.len(), t, f])?)?;
-    let code = be.to_vec(&code)?;
-    let width = code.len() / starts.len();
-    Ok((0..width).map(|k| code.iter().skip(k).step_by(width).sum::<f32>() / starts.len() as f32).collect())
+    let mut sum = vec![0f32; m.generator.config.code_width()];
+    // a bounded number of windows at a time, so a long style clip stays inside the device's
+    // buffer limits
+    for chunk in starts.chunks(STYLE_WINDOWS_PER_PASS) {
+        let windows: Vec<f32> = chunk.iter().flat_map(|&s| window(style, s)).collect();
+        let (code, _) = m.generator.style_code(be, &be.from_slice(&windows, &[chunk.len(), t, f])?)?;
+        for row in be.to_vec(&code)?.chunks(sum.len()) {
+            sum.iter_mut().zip(row).for_each(|(a, b)| *a += b);
+        }
+    }
+    Ok(sum.into_iter().map(|x| x / starts.len() as f32).collect())
 }
+
+/// Style windows encoded in one pass by [`clip_style_code`].
+const STYLE_WINDOWS_PER_PASS: usize = 64;
 
 /// Features back to a clip on the content's skeleton, in the content file's units, floor and
 /// channel layout (at 30 fps), without foot locking.
