@@ -33,6 +33,12 @@ impl Skating {
     }
 }
 
+/// Fv's weight of a foot joint at `height_cm` above the floor: 1 on the floor, falling to 0 at
+/// [`SKATING_HEIGHT_CM`].
+pub fn skating_weight(height_cm: f64) -> f64 {
+    (2.0 - 2f64.powf(height_cm / SKATING_HEIGHT_CM)).clamp(0.0, 1.0)
+}
+
 /// Fv terms of one clip's global poses (cm, floor at 0).
 pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
     let joints = [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
@@ -40,7 +46,7 @@ pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
     for t in 0..poses.len().saturating_sub(1) {
         for &j in &joints {
             let (a, b) = (poses[t].positions[j], poses[t + 1].positions[j]);
-            let w = (2.0 - 2f64.powf(a.y / SKATING_HEIGHT_CM)).clamp(0.0, 1.0);
+            let w = skating_weight(a.y);
             if w > 0.0 {
                 out.weighted_slide_cm += ((b.x - a.x).powi(2) + (b.z - a.z).powi(2)).sqrt() * w;
                 out.counted += 1;

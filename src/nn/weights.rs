@@ -80,12 +80,17 @@ pub fn read_all(path: &Path) -> Result<Vec<HostTensor>> {
     let st = SafeTensors::deserialize(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
     let mut names: Vec<String> = st.names().into_iter().cloned().collect();
     names.sort();
-    names.iter().map(|n| read_tensor(&buf, n, path)).collect()
+    names.iter().map(|n| tensor_of(&st, n, path)).collect()
 }
 
 /// Reads one f32 tensor by name from safetensors bytes.
 pub fn read_tensor(buf: &[u8], name: &str, path: &Path) -> Result<HostTensor> {
     let st = SafeTensors::deserialize(buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    tensor_of(&st, name, path)
+}
+
+/// One f32 tensor by name from a parsed file.
+fn tensor_of(st: &SafeTensors, name: &str, path: &Path) -> Result<HostTensor> {
     let v = st.tensor(name).map_err(|_| Error::Invalid(format!("{}: no tensor named '{name}'", path.display())))?;
     if v.dtype() != Dtype::F32 {
         return Err(Error::Invalid(format!("{}: tensor '{name}' is {:?}, expected F32", path.display(), v.dtype())));

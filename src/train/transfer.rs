@@ -197,6 +197,11 @@ pub struct FootSlip<B: Backend> {
     feet: [usize; 4],
 }
 
+/// (item, slot, frame) of every element of a slip [N, 8, T − 1], in memory order.
+fn slip_slots(n: usize, t: usize) -> impl Iterator<Item = (usize, usize, usize)> {
+    (0..n).flat_map(move |i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f))))
+}
+
 /// What the slip's backward needs.
 pub struct FootSlipCache<B: Backend> {
     fk: FkCache<B>,
@@ -242,9 +247,7 @@ impl<B: Backend> FootSlip<B> {
         let picked = by_time(&be.matmul(&flat, Transpose::No, &self.pick, Transpose::No, None)?)?;
         let turned = by_time(&be.matmul(&flat, Transpose::No, &self.turn, Transpose::No, None)?)?;
         // per-frame constants from the hip, in the slip's layout [N, 8, T − 1]
-        let per_slot = |value: &dyn Fn(&[f32], usize) -> f32| -> Vec<f32> {
-            (0..n).flat_map(|i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f)))).map(|(i, slot, f)| value(&hip_cm[(i * t + f) * 3..(i * t + f) * 3 + 3], slot)).collect()
-        };
+        let per_slot = |value: &dyn Fn(&[f32], usize) -> f32| -> Vec<f32> { slip_slots(n, t).map(|(i, slot, f)| value(&hip_cm[(i * t + f) * 3..(i * t + f) * 3 + 3], slot)).collect() };
         let shape = [n, 8, t - 1];
         let cos = be.from_slice(&per_slot(&|h, _| h[2].cos()), &shape)?;
         let sin = be.from_slice(&per_slot(&|h, _| h[2].sin()), &shape)?;
@@ -298,13 +301,11 @@ impl<B: Backend> FootSlip<B> {
         }
         let p = be.to_vec(contact)?;
         let (d, heights, cache) = self.slip(be, motion, &hip_cm)?;
-        let h = crate::eval::motion_metrics::SKATING_HEIGHT_CM as f32;
-        let w: Vec<f32> = (0..n)
-            .flat_map(|i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f))))
+        let w: Vec<f32> = slip_slots(n, t)
             .map(|(i, slot, f)| {
                 let (joint, foot) = (slot / 2, slot / 4);
                 let height = heights[(i * t + f) * 4 + joint];
-                p[(i * 2 + foot) * t + f].max((2.0 - 2f32.powf(height / h)).clamp(0.0, 1.0))
+                p[(i * 2 + foot) * t + f].max(crate::eval::motion_metrics::skating_weight(height as f64) as f32)
             })
             .collect();
         self.planting_of(be, &d, &cache, &w, weight)
