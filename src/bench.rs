@@ -304,6 +304,6 @@ pub fn transfer_clip_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
     };
     let (content, style) = (clip(SynthStyle::Neutral, 1)?, clip(SynthStyle::Proud, 2)?);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
-    let s = seconds_per_call(be, budget, 20, || stylise_features(be, &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).map(|_| ()))?;
+    let s = seconds_per_call(be, budget, 20, || stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).map(|_| ()))?;
     Ok(s * 1e3)
 }

@@ -54,11 +54,20 @@ pub struct Weights {
     pub style: f32,
     pub contact: f32,
     pub trajectory: f32,
+    /// Not in the paper, 0 there: the share of the generator's latent z that is replaced by
+    /// the manifold encoder's reading (μ) of the motion z decodes to, before the final decode
+    /// (see [`project_latent`]). It trades style strength for feet that follow the hip.
+    pub projection: f32,
 }
 
 impl Weights {
+    /// Each factor at its source's weight, the generator's latent as it is (the paper's).
+    pub const fn new(style: f32, contact: f32, trajectory: f32) -> Self {
+        Weights { style, contact, trajectory, projection: 0.0 }
+    }
+
     pub fn check(&self) -> Result<()> {
-        for (name, w) in [("style", self.style), ("contact", self.contact), ("trajectory", self.trajectory)] {
+        for (name, w) in [("style", self.style), ("contact", self.contact), ("trajectory", self.trajectory), ("projection", self.projection)] {
             if !(0.0..=1.0).contains(&w) || !w.is_finite() {
                 return Err(Error::Invalid(format!("--{name}-weight {w} is outside [0, 1]")));
             }
@@ -139,7 +148,7 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
     let motion = match &out.motion {
         Some(direct) => direct.clone(),
-        None => m.manifold.decode(be, &out.hip, &out.z)?.0,
+        None => project_latent(be, &m.manifold, &out.hip, &out.z, w.projection)?,
     };
     let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&out.hip)?);
 
@@ -153,6 +162,26 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let motion = blend_windows(&starts, frames, t, f, &motion);
     let hip = blend_windows(&starts, frames, t, 3, &hip);
     Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
+}
+
+/// The decoded motion (normalised) of (hip, z), with `share` of z replaced by the encoder's μ
+/// of the motion z first decodes to: z' = z + share·(μ(D(h, z)) − z), then D(h, z').
+///
+/// Why: the generator's z for a style it did not see with this content lies off the set of
+/// latents the encoder gives real clips, and there the decoder's legs do not follow the hip
+/// (feet glide along with the body). The encoder maps any motion back into that set, so the
+/// re-encoded latent decodes with feet that follow h, and the encoder reads the style back
+/// only in part. Measured on the Bandai test split with the shipped generator (README):
+/// share 0.5 lowered style 1.0's Fv from 1.06 to 0.90 cm a frame and its SA from 0.890 to
+/// 0.862; share 1 gave the same Fv and SA 0.835.
+pub fn project_latent<B: Backend>(be: &B, manifold: &crate::models::manifold::Manifold<B>, hip: &B::Tensor, z: &B::Tensor, share: f32) -> Result<B::Tensor> {
+    let (y, _) = manifold.decode(be, hip, z)?;
+    if share == 0.0 {
+        return Ok(y);
+    }
+    let (mu, _, _) = manifold.encode(be, &y)?;
+    let z = be.add_scaled(z, &be.add_scaled(&mu, z, -1.0)?, share)?;
+    Ok(manifold.decode(be, hip, &z)?.0)
 }
 
 /// The style clip's code: the style encoder's time-averaged code of every window covering the

@@ -118,7 +118,7 @@ fn transfer_shipped_clips<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
     let read = |n: &str| PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap());
     let (content, style) = (read("synth_neutral.bvh"), read("synth_proud.bvh"));
     let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_synth.safetensors"), &content.clip, None, None).unwrap();
-    let f = stylise_features(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).unwrap();
+    let f = stylise_features(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, Weights::new(1.0, 1.0, 1.0)).unwrap();
     let mut v = f.motion;
     v.extend(f.hip);
     (vec![v.len()], v)

@@ -228,7 +228,7 @@ fn weight_zero_gives_the_content_reconstruction() {
     let contact = synth_clip(SynthStyle::Limping, 120, 3);
     let trajectory = synth_clip(SynthStyle::Bouncy, 200, 4);
     let own = Sources { content: &content, style: &content, contact: None, trajectory: None };
-    let zero = Weights { style: 0.0, contact: 0.0, trajectory: 0.0 };
+    let zero = Weights::new(0.0, 0.0, 0.0);
     // the content's own reconstruction: every factor from the content (its style code per
     // window, where a style source lends its middle window)
     let reference = stylise_features(be, &m, &own, zero).unwrap();
@@ -252,12 +252,12 @@ fn transfer_refuses_bad_input_with_clear_errors() {
     let content = synth_clip(SynthStyle::Neutral, 90, 1);
     let short = synth_clip(SynthStyle::Proud, 40, 2);
     let src = Sources { content: &content, style: &short, contact: None, trajectory: None };
-    let e = stylise_features(be, &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }).unwrap_err().to_string();
+    let e = stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).unwrap_err().to_string();
     assert!(e.contains("shorter than the minimum of 64 frames"), "{e}");
     let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
-    let e = stylise_features(be, &m, &src, Weights { style: 1.5, contact: 1.0, trajectory: 1.0 }).unwrap_err().to_string();
+    let e = stylise_features(be, &m, &src, Weights::new(1.5, 1.0, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--style-weight 1.5 is outside [0, 1]"), "{e}");
-    let e = stylise_features(be, &m, &src, Weights { style: 1.0, contact: f32::NAN, trajectory: 1.0 }).unwrap_err().to_string();
+    let e = stylise_features(be, &m, &src, Weights::new(1.0, f32::NAN, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--contact-weight"), "{e}");
 }
 
@@ -339,7 +339,7 @@ fn output_contact_timing_follows_the_contact_source() {
     let (m, content) = shipped();
     let limp = synth_clip(SynthStyle::Limping, 90, 21);
     let src = Sources { content: &content, style: &content, contact: Some(&limp), trajectory: None };
-    let out = stylise_features(gpu(), &m, &src, Weights { style: 0.0, contact: 1.0, trajectory: 0.0 }).unwrap();
+    let out = stylise_features(gpu(), &m, &src, Weights::new(0.0, 1.0, 0.0)).unwrap();
     // the output's contact timing as the frozen f_δ reads it from the output hip signal, the
     // signal the generator controls (Eq. 3), against each clip's own f_δ contacts
     let fd = |hip: &[f32]| predict(gpu(), &m.contact_net, &m.contact_norm, hip, 1.0).unwrap();
@@ -361,7 +361,7 @@ fn output_trajectory_follows_the_trajectory_source() {
     let c = synth::generate(SynthStyle::Neutral, p, 90, 22).unwrap();
     let turning = PreparedClip::new("turning", Clip::from_bvh(&c.bvh, None, "synth").unwrap());
     let src = Sources { content: &content, style: &content, contact: None, trajectory: Some(&turning) };
-    let out = stylise_features(gpu(), &m, &src, Weights { style: 0.0, contact: 0.0, trajectory: 1.0 }).unwrap();
+    let out = stylise_features(gpu(), &m, &src, Weights::new(0.0, 0.0, 1.0)).unwrap();
     let n = out.frames;
     let looped: Vec<f32> = (0..n).flat_map(|i| turning.features.hip[(i % turning.features.frames) * 3..(i % turning.features.frames) * 3 + 3].to_vec()).collect();
     let (xz_s, ang_s) = trajectory_error(&out.hip, &looped);
@@ -468,7 +468,7 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     let on_model = gpu_style::transfer::onto_model(&m, &content);
     assert_eq!(on_model.clip.skeleton.names, m.reference.as_ref().unwrap().skeleton.names);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
-    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights { style: 1.0, contact: 1.0, trajectory: 1.0 }, gpu_style::motion::features::Reconstruction::Rotation, Some(gpu_style::transfer::LockSource::ContactNet)).unwrap();
+    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights::new(1.0, 1.0, 1.0), gpu_style::motion::features::Reconstruction::Rotation, Some(gpu_style::transfer::LockSource::ContactNet)).unwrap();
     assert_eq!(out.skeleton.names, raw.skeleton.names);
     assert_eq!(out.layout.len(), raw.layout.len());
     assert_eq!(out.frames(), 240);
@@ -523,7 +523,7 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
     let clips = vec![content, synth_clip(SynthStyle::Limping, 90, 31), synth_clip(SynthStyle::Proud, 80, 32)];
     let pairs = [(0, 1), (1, 2), (2, 0)];
     let no_contacts = |_: &[f32]| -> gpu_style::error::Result<Vec<[bool; 2]>> { unreachable!("the reference row neither locks nor reads f_δ") };
-    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None).unwrap();
+    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None, 0.0).unwrap();
     let row = &table.rows[0];
     assert_eq!((row.factor, row.transfers), (Factor::ManifoldReconstruction, 3));
     // the reconstruction keeps each content's own hip signal, so its path is the content's
@@ -539,4 +539,44 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
     assert_eq!(row.contacts, pr);
     assert!((row.fv - fv.fv()).abs() < 1e-9 && row.fv > 0.0, "Fv {} against {}", row.fv, fv.fv());
     assert!(pr.precision().is_finite() && pr != PrCounts::default(), "the contents have Eq. 2 contacts to measure against");
+}
+
+#[test]
+fn projection_pulls_an_off_manifold_latent_back_to_what_the_encoder_reads() {
+    use gpu_style::backend::{TensorMeta, TensorOps};
+    use gpu_style::transfer::project_latent;
+    let (m, content) = shipped();
+    let be = gpu();
+    let (t, f) = (m.manifold.config.frames, m.manifold.config.features);
+    // the content's first window, normalised as the manifold's inputs are
+    let mut motion = content.features.motion[..t * f].to_vec();
+    motion.chunks_mut(f).for_each(|r| m.norms.0.normalise(r));
+    let mut hip = content.features.hip[..t * 3].to_vec();
+    hip.chunks_mut(3).for_each(|r| m.norms.1.normalise(r));
+    let (motion, hip) = (be.from_slice(&motion, &[1, t, f]).unwrap(), be.from_slice(&hip, &[1, t, 3]).unwrap());
+    let (mu, _, _) = m.manifold.encode(be, &motion).unwrap();
+    // a latent off the encoder's readings: the content's, pushed far along a random direction
+    let mu_v = be.to_vec(&mu).unwrap();
+    let spread = (mu_v.iter().map(|x| x * x).sum::<f32>() / mu_v.len() as f32).sqrt();
+    let noise = common::random(41, mu_v.len(), -2.0 * spread, 2.0 * spread);
+    let z = be.from_slice(&mu_v.iter().zip(&noise).map(|(a, b)| a + b).collect::<Vec<f32>>(), mu.shape()).unwrap();
+    // how far a latent is from the encoder's reading of what it decodes to
+    let gap = |z: &gpu_style::backend::gpu::GpuTensor| {
+        let (y, _) = m.manifold.decode(be, &hip, z).unwrap();
+        let (back, _, _) = m.manifold.encode(be, &y).unwrap();
+        let (a, b) = (be.to_vec(z).unwrap(), be.to_vec(&back).unwrap());
+        a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+    };
+    // share 0 is the plain decode, share 1 the decode of the encoder's reading
+    let plain = be.to_vec(&m.manifold.decode(be, &hip, &z).unwrap().0).unwrap();
+    assert_close("projection 0 vs the plain decode", &be.to_vec(&project_latent(be, &m.manifold, &hip, &z, 0.0).unwrap()).unwrap(), &plain, 0.0, 0.0);
+    let (reading, _, _) = m.manifold.encode(be, &m.manifold.decode(be, &hip, &z).unwrap().0).unwrap();
+    let full = be.to_vec(&project_latent(be, &m.manifold, &hip, &z, 1.0).unwrap()).unwrap();
+    assert_close("projection 1 vs decoding the encoder's reading", &full, &be.to_vec(&m.manifold.decode(be, &hip, &reading).unwrap().0).unwrap(), 1e-5, 1e-5);
+    let (before, after) = (gap(&z), gap(&reading));
+    assert!(after < 0.5 * before, "re-encoding left the latent {after} from the encoder's reading of its decode (the pushed latent: {before})");
+    // out of [0, 1] is refused, naming the flag
+    let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
+    let e = stylise_features(be, &m, &src, Weights { projection: 1.5, ..Weights::new(1.0, 1.0, 1.0) }).unwrap_err().to_string();
+    assert!(e.contains("--projection-weight 1.5 is outside [0, 1]"), "{e}");
 }

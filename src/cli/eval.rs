@@ -48,6 +48,10 @@ pub struct TransferEvalArgs {
     /// decoded (the decoded feet's own near-contacts) or either.
     #[arg(long, default_value = "contact-net")]
     lock_source: String,
+    /// Measure with this share of the generator's latent re-encoded through the manifold
+    /// (`gpu-style transfer --projection-weight`; 0, the paper's output, by default).
+    #[arg(long, default_value_t = 0.0)]
+    projection_weight: f32,
     /// Tables 2 and 4: instead of Table 5's rows for --model, compare generators on style
     /// transfer at factor 1.0 (the same pairs for each), as LABEL=PATH, e.g.
     /// `--compare ours=models/transfer_bandai.safetensors --compare "constrain velocity=direct.safetensors"`.
@@ -255,6 +259,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         Some(_) => format!("outputs foot-locked through {} contacts", args.lock_source),
         None => "outputs without foot locking".to_string(),
     };
+    let lock_label = if args.projection_weight > 0.0 { format!("{lock_label}, latents re-encoded at projection weight {}", args.projection_weight) } else { lock_label };
     let classifier_path = args.classifier.clone().or_else(|| Some(PathBuf::from("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
     let classifier = classifier_path.as_deref().map(|p| gpu_style::train::classifier::load(&gpu, p)).transpose()?;
     let probe_fn = |m: &[f32], frames: usize| match &classifier {
@@ -270,7 +275,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
-            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock)?;
+            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock, args.projection_weight)?;
             measured.push((label.clone(), path.display().to_string(), meta.step, table));
         }
         println!("Style transfer at factor 1.0 on {} held-out clips of {}, {} transfers per model, {}, {:.0} s", clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
@@ -307,7 +312,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
     // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
     let rows: Vec<_> = transfer_table::TABLE5_ROWS.iter().copied().chain([transfer_table::MANIFOLD_REFERENCE_ROW]).collect();
-    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock)?;
+    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock, args.projection_weight)?;
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | R ceiling | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");

@@ -41,6 +41,11 @@ pub struct TransferArgs {
     /// 0 keeps the content's own path, 1 takes the trajectory clip's.
     #[arg(long, default_value_t = 1.0)]
     trajectory_weight: f32,
+    /// Not in the paper: the share of the generator's latent replaced by the manifold
+    /// encoder's reading of the motion it decodes to. Higher keeps the feet with the hip (less
+    /// gliding) and weakens the style; 0 (the default) is the paper's output.
+    #[arg(long, default_value_t = 0.0)]
+    projection_weight: f32,
     /// Output BVH, on the content clip's skeleton.
     #[arg(short, long, default_value = "transfer_out.bvh")]
     out: PathBuf,
@@ -104,7 +109,7 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedCl
 }
 
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
-    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight };
+    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight };
     weights.check()?;
     let method = parse_reconstruction(&args.reconstruction)?;
     let map = args.map.as_deref();

@@ -86,9 +86,10 @@ pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 /// `rows_wanted`: which (factor, weight) rows to measure. `pairs`: (content, source) indices into `clips`. `contact_of_hip` is f_δ on a raw hip signal.
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
 /// With `foot_lock`, outputs are foot-locked through that source's contacts (as the transfer
-/// command writes them) before they are measured.
+/// command writes them) before they are measured; `projection` is [`Weights::projection`] for
+/// every transfer (0: the paper's output).
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: Option<LockSource>) -> Result<Table> {
+pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: Option<LockSource>, projection: f32) -> Result<Table> {
     let mut dataset = Skating::default();
     // each clip's own contacts, and the height its planted toes rest at (where a lock grounds)
     let (own_contacts, resting_toes): (Vec<Vec<[bool; 2]>>, Vec<Option<f64>>) = clips
@@ -125,9 +126,9 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
                 Factor::ManifoldReconstruction => reconstruct(be, &m.manifold, &m.norms, &content.features)?,
                 _ => {
                     let w = match factor {
-                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0 },
-                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0 },
-                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight },
+                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0, projection },
+                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0, projection },
+                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight, projection },
                     };
                     let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
                     stylise_features(be, m, &src, w)?
