@@ -52,7 +52,7 @@ fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(
     // every optional term on; random features put the decoded feet tens of cm apart from frame
     // to frame (a foot-planting loss in the thousands of cm²), so its weight is small enough to
     // keep its gradient at the other terms' scale, where f32 tolerances hold
-    let weights = LossWeights { style: Some(0.5), foot_planting: 1e-4, ..Default::default() };
+    let weights = LossWeights { style: Some(0.5), foot_planting: 1e-4, latent_cycle: 0.5, ..Default::default() };
     let losses = m.forward_backward(be, &weights, &data).unwrap();
     let values = losses.named().iter().map(|(_, t)| be.to_vec(t).unwrap()[0]).collect();
     let grads = m.generator.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
@@ -67,7 +67,7 @@ fn generator_step_gpu_matches_cpu() {
         let (lg, gg) = step(gpu(), direct, frame_level);
         let (lc, gc) = step(&cpu(), direct, frame_level);
         // the foot-planting term needs the decoder's f_δ path, which the ablation has not
-        assert_eq!(lg.len(), if direct { 5 } else { 6 }, "four losses, the style loss and foot planting");
+        assert_eq!(lg.len(), if direct { 5 } else { 7 }, "four losses, the style loss, foot planting and the latent cycle");
         assert_close(&format!("losses (direct {direct})"), &lg, &lc, 1e-4, 1e-6);
         assert!(gg.len() > 60, "{} params", gg.len());
         let mut silent = Vec::new();

@@ -85,6 +85,12 @@ pub struct TransferArgs {
     /// f_δ of the output's own hip or Fv's height weight says the foot is down.
     #[arg(long, default_value_t = gpu_style::train::transfer::FOOT_PLANTING_WEIGHT)]
     foot_planting_loss: f32,
+    /// Weight of the latent-cycle term (not in the paper; off by default): L1 between the
+    /// generator's z and the manifold encoder's reading of the motion z decodes to, so the
+    /// generator learns latents whose decoded legs follow the hip (what `transfer
+    /// --projection-weight` does at inference).
+    #[arg(long, default_value_t = 0.0)]
+    latent_cycle_loss: f32,
     /// Table 2's "constrain foot velocity" ablation: no manifold, the transformer outputs the
     /// motion directly, and the contact loss compares contact states from foot velocity
     /// instead of f_δ of the hip (Eq. 3).
@@ -395,8 +401,8 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
-    anyhow::ensure!(args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0, "loss weights must not be negative");
-    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, foot_planting: args.foot_planting_loss, ..Default::default() };
+    anyhow::ensure!(args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0 && args.latent_cycle_loss >= 0.0, "loss weights must not be negative");
+    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, foot_planting: args.foot_planting_loss, latent_cycle: args.latent_cycle_loss, ..Default::default() };
     let models = transfer::build_models(be, &set.template, &config, &args.manifold, &args.contact_net, args.seed)?;
     let tc = TransferConfig {
         generator: config,

@@ -26,9 +26,13 @@
 //!     as the rotation-based reconstruction that Fv and Eq. 2 measure places them), weighted by
 //!     the larger of f_δ's contact probability of that foot from the case's own output hip and
 //!     Fv's height weight of the joint, both held fixed (so the term cannot be lowered by moving
-//!     the contacts); this pulls z towards the decoder's planted feet at the timing Eq. 3 sets.
-//! No cycle or smoothness terms: the frozen decoder already produces smooth motion from the
-//! manifold, and the trajectory and contact terms constrain the cases a cycle would.
+//!     the contacts); this pulls z towards the decoder's planted feet at the timing Eq. 3 sets;
+//!   latent cycle (off by default; not in the paper): for every case, L1 between z and the
+//!     frozen encoder's μ of the motion z decodes to, μ held fixed. Cases 1 and 2 have no
+//!     target for their motion, and their z drifts off the latents the encoder gives real
+//!     clips, where the decoded legs glide with the body instead of following the hip; this
+//!     learns what `transfer::project_latent` applies at inference.
+//! No smoothness term: the frozen decoder already produces smooth motion from the manifold.
 use std::path::{Path, PathBuf};
 
 use super::checkpoint::{self, CheckpointMeta};
@@ -63,6 +67,11 @@ pub struct LossWeights {
     /// the foot-planting term (0: off, as in checkpoints from before it)
     #[serde(default)]
     pub foot_planting: f32,
+    /// the latent-cycle term (not in the paper; 0: off, as in checkpoints from before it): L1
+    /// between the generator's z and the manifold encoder's reading μ of the motion z decodes
+    /// to, the reading held fixed. It is `transfer::project_latent` learned instead of applied.
+    #[serde(default)]
+    pub latent_cycle: f32,
 }
 
 /// The default weight of the foot-planting term: off. Fine-tuning the shipped Bandai generator
@@ -73,7 +82,7 @@ pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
 
 impl Default for LossWeights {
     fn default() -> Self {
-        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None, foot_planting: FOOT_PLANTING_WEIGHT }
+        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None, foot_planting: FOOT_PLANTING_WEIGHT, latent_cycle: 0.0 }
     }
 }
 
@@ -338,6 +347,7 @@ pub struct StepLosses<B: Backend> {
     pub contact: B::Tensor,
     pub style: Option<B::Tensor>,
     pub foot_planting: Option<B::Tensor>,
+    pub latent_cycle: Option<B::Tensor>,
 }
 
 impl<B: Backend> StepLosses<B> {
@@ -348,6 +358,9 @@ impl<B: Backend> StepLosses<B> {
         }
         if let Some(p) = &self.foot_planting {
             v.push(("foot planting", p));
+        }
+        if let Some(c) = &self.latent_cycle {
+            v.push(("latent cycle", c));
         }
         v
     }
@@ -463,17 +476,31 @@ impl<B: Backend> TransferModels<B> {
             None => None,
         };
 
+        // the latent cycle: z pulled towards the encoder's reading of its own decode, which
+        // the gradient does not flow through (the frozen encoder is a target here, as the
+        // inference-time projection uses it)
+        let mut latent_cycle = None;
+        let mut d_z_cycle = None;
+        if w.latent_cycle > 0.0 && decoded.is_some() {
+            let (reading, _, _) = self.manifold.encode(be, &motion)?;
+            latent_cycle = Some(be.l1(&out.z, &reading)?);
+            d_z_cycle = Some(be.l1_backward(&out.z, &reading, w.latent_cycle)?);
+        }
+
         let d_z = match &decoded {
             Some(dc) => {
                 let (d_hip_dec, d_z) = self.manifold.decode_backward(be, dc, &d_motion)?;
                 d_hip = be.add(&d_hip, &d_hip_dec)?;
-                Some(d_z)
+                Some(match &d_z_cycle {
+                    Some(c) => be.add(&d_z, c)?,
+                    None => d_z,
+                })
             }
             None => None,
         };
         let direct = if decoded.is_none() { Some(&d_motion) } else { None };
         self.generator.backward(be, &cache, &d_hip, d_z.as_ref(), direct, None)?;
-        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss, foot_planting })
+        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss, foot_planting, latent_cycle })
     }
 }
 
