@@ -125,7 +125,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let clip = transfer::transfer(be, &models, &src, weights, method, lock)?;
     clip.to_bvh().write(&args.out)?;
     println!(
-        "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}; model {} (step {}); {:.2} s on {}",
+        "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}{}; model {} (step {}); {:.2} s on {}",
         args.out.display(),
         clip.frames(),
         style.name,
@@ -134,6 +134,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
         weights.contact,
         trajectory.as_ref().unwrap_or(&content).name,
         weights.trajectory,
+        if weights.projection > 0.0 { format!(", latent re-encoded ×{}", weights.projection) } else { String::new() },
         model.display(),
         meta.step,
         started.elapsed().as_secs_f64(),
