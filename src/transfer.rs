@@ -172,8 +172,8 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
 /// (feet glide along with the body). The encoder maps any motion back into that set, so the
 /// re-encoded latent decodes with feet that follow h, and the encoder reads the style back
 /// only in part. Measured on the Bandai test split with the shipped generator (README):
-/// share 0.5 lowered style 1.0's Fv from 1.06 to 0.90 cm a frame and its SA from 0.890 to
-/// 0.862; share 1 gave the same Fv and SA 0.835.
+/// share 0.5 lowered style 1.0's Fv from 1.05 to 0.89 cm a frame and its SA from 0.881 to
+/// 0.844; share 1 gave the same Fv and SA 0.817.
 pub fn project_latent<B: Backend>(be: &B, manifold: &crate::models::manifold::Manifold<B>, hip: &B::Tensor, z: &B::Tensor, share: f32) -> Result<B::Tensor> {
     let (y, _) = manifold.decode(be, hip, z)?;
     if share == 0.0 {
