@@ -166,14 +166,12 @@ impl Bvh {
             return Err(lx.err(if first.eq_ignore_ascii_case("MOTION") { "empty hierarchy: no ROOT joint".to_string() } else { format!("expected 'ROOT', found '{first}'") }));
         }
         parse_joint(&mut lx, &mut joints, None)?;
-        loop {
-            let t = lx.next("'MOTION'")?;
-            if t.eq_ignore_ascii_case("MOTION") {
-                break;
-            }
-            if t.eq_ignore_ascii_case("ROOT") {
-                return Err(lx.err("more than one ROOT; only single-rooted skeletons are supported"));
-            }
+        // after the one root's hierarchy, the motion section must follow
+        let t = lx.next("'MOTION'")?;
+        if t.eq_ignore_ascii_case("ROOT") {
+            return Err(lx.err("more than one ROOT; only single-rooted skeletons are supported"));
+        }
+        if !t.eq_ignore_ascii_case("MOTION") {
             lx.pos -= 1;
             return Err(lx.err(format!("expected 'MOTION', found '{t}'")));
         }
