@@ -74,10 +74,9 @@ fn write_atomic(path: &Path, buf: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// Every tensor of a safetensors file, which must all be f32, in the file's order.
-pub fn read_all(path: &Path) -> Result<Vec<HostTensor>> {
-    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let st = SafeTensors::deserialize(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+/// Every tensor of a safetensors file's bytes (read from `path`), which must all be f32, by name.
+pub fn read_all(buf: &[u8], path: &Path) -> Result<Vec<HostTensor>> {
+    let st = SafeTensors::deserialize(buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
     let mut names: Vec<String> = st.names().into_iter().cloned().collect();
     names.sort();
     names.iter().map(|n| tensor_of(&st, n, path)).collect()

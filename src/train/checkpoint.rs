@@ -59,8 +59,12 @@ pub fn update_meta(path: &Path, change: impl FnOnce(&mut CheckpointMeta) -> Resu
 }
 
 pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
-    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let (_, st) = safetensors::SafeTensors::read_metadata(&buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    meta_of(&std::fs::read(path).map_err(|e| Error::io(path, e))?, path)
+}
+
+/// The metadata of a checkpoint's bytes, read from `path`.
+fn meta_of(buf: &[u8], path: &Path) -> Result<CheckpointMeta> {
+    let (_, st) = safetensors::SafeTensors::read_metadata(buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
     let json = st
         .metadata()
         .as_ref()
@@ -94,7 +98,9 @@ pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&mut AdamW
 /// the inputs named in its metrics.
 pub fn average(paths: &[std::path::PathBuf], out: &Path) -> Result<CheckpointMeta> {
     let first = paths.first().ok_or_else(|| Error::Invalid("no checkpoints to average".into()))?;
-    let metas = paths.iter().map(|p| read_meta(p)).collect::<Result<Vec<_>>>()?;
+    // each file read once: its metadata and its tensors come from the same bytes
+    let files = paths.iter().map(|p| std::fs::read(p).map_err(|e| Error::io(p, e))).collect::<Result<Vec<_>>>()?;
+    let metas = paths.iter().zip(&files).map(|(p, buf)| meta_of(buf, p)).collect::<Result<Vec<_>>>()?;
     // what the model is, not how it was trained: loss weights may differ between fine-tunes
     let model_config = |m: &CheckpointMeta| {
         let mut c = m.config.clone();
@@ -103,12 +109,12 @@ pub fn average(paths: &[std::path::PathBuf], out: &Path) -> Result<CheckpointMet
         }
         c
     };
-    let mut sum = weights::read_all(first)?;
-    for (p, meta) in paths.iter().zip(&metas).skip(1) {
+    let mut sum = weights::read_all(&files[0], first)?;
+    for ((p, meta), buf) in paths.iter().zip(&metas).zip(&files).skip(1) {
         if model_config(meta) != model_config(&metas[0]) {
             return Err(Error::Invalid(format!("{} and {}: different model configs (or frozen networks); only checkpoints of one model average", first.display(), p.display())));
         }
-        let tensors = weights::read_all(p)?;
+        let tensors = weights::read_all(buf, p)?;
         let names = |ts: &[HostTensor]| ts.iter().map(|t| (t.name.clone(), t.shape.clone())).collect::<Vec<_>>();
         if names(&tensors) != names(&sum) {
             return Err(Error::Invalid(format!("{} and {}: different tensors (names or shapes)", first.display(), p.display())));
