@@ -13,6 +13,7 @@ pub mod render;
 pub mod nn;
 pub mod optim;
 pub mod rng;
+pub mod shipped;
 pub mod train;
 pub mod transfer;
 

@@ -3,7 +3,7 @@
 mod common;
 use common::{assert_close, cpu, gpu, random};
 use gpu_style::backend::prelude::*;
-use gpu_style::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
+use gpu_style::models::manifold::{Manifold, ManifoldConfig, PositionTerm, SlipPenalty};
 use gpu_style::motion::windows::NormStats;
 use gpu_style::nn::kinematics::ForwardKinematics;
 use gpu_style::nn::ParamSet;
@@ -11,7 +11,7 @@ use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::optim::AdamW;
 
 fn tiny() -> ManifoldConfig {
-    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8, position_weight: 0.5, joint_velocity_weight: 0.7, foot_contact_weight: 0.3 }
+    ManifoldConfig { features: 24, frames: 6, d: 8, layers: 3, heads: 2, ff: 16, latent_tokens: 2, kl_weight: 1e-2, frame_level: false, frame_latent: 8, position_weight: 0.5, joint_velocity_weight: 0.7, foot_contact_weight: 0.3, foot_contact_penalty: SlipPenalty::Squared }
 }
 
 fn batch<B: Backend>(be: &B, cfg: &ManifoldConfig, b: usize) -> (B::Tensor, B::Tensor) {
@@ -42,8 +42,8 @@ fn position_term<B: Backend>(be: &B, cfg: &ManifoldConfig) -> PositionTerm<B> {
 }
 
 /// (reconstruction, KL, joint position, joint velocity, foot contact) losses and every gradient.
-fn step<B: Backend>(be: &B, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
-    let cfg = ManifoldConfig { frame_level, frame_latent: 3, ..tiny() };
+fn step<B: Backend>(be: &B, frame_level: bool, foot_contact_penalty: SlipPenalty) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
+    let cfg = ManifoldConfig { frame_level, frame_latent: 3, foot_contact_penalty, ..tiny() };
     let m = Manifold::new(be, cfg.clone(), 3).unwrap();
     let (motion, hip) = batch(be, &cfg, 2);
     let term = position_term(be, &cfg);
@@ -56,16 +56,17 @@ fn step<B: Backend>(be: &B, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f3
 
 #[test]
 fn manifold_step_gpu_matches_cpu() {
-    // the global-token CVAE and the frame-level variant (per-frame z, learned phase keys)
-    for frame_level in [false, true] {
-        let (lg, gg) = step(gpu(), frame_level);
-        let (lc, gc) = step(&cpu(), frame_level);
+    // the global-token CVAE and the frame-level variant (per-frame z, learned phase keys), and
+    // the global one with the absolute foot-contact penalty
+    for (frame_level, penalty) in [(false, SlipPenalty::Squared), (true, SlipPenalty::Squared), (false, SlipPenalty::Absolute)] {
+        let (lg, gg) = step(gpu(), frame_level, penalty);
+        let (lc, gc) = step(&cpu(), frame_level, penalty);
         assert_close("reconstruction, KL, joint position, joint velocity, foot contact", &lg, &lc, 1e-4, 1e-6);
         assert!(lg[2] > 0.0 && lg[3] > 0.0 && lg[4] > 0.0, "the joint-position terms are {lg:?}");
         assert!(gg.len() > 40, "{} params", gg.len());
         for ((n, g), (_, c)) in gg.iter().zip(&gc) {
-            assert_close(&format!("{n} (frame level {frame_level})"), g, c, 2e-3, 1e-5);
-            assert!(g.iter().any(|x| *x != 0.0), "{n} received no gradient (frame level {frame_level})");
+            assert_close(&format!("{n} (frame level {frame_level}, {penalty:?})"), g, c, 2e-3, 1e-5);
+            assert!(g.iter().any(|x| *x != 0.0), "{n} received no gradient (frame level {frame_level}, {penalty:?})");
         }
     }
 }
@@ -92,7 +93,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
     let set = ManifoldSet::new(synthetic_clips(4, 3).unwrap(), synthetic_template().unwrap(), "synthetic".into(), "ours".into()).unwrap();
     assert!(!set.test.is_empty() && !set.train.is_empty());
-    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: 1.0 };
+    let cfg = ManifoldConfig { features: set.joints * 12, frames: 30, d: 16, layers: 1, heads: 2, ff: 32, latent_tokens: 2, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: 1.0, foot_contact_penalty: SlipPenalty::Squared };
     let dir = std::env::temp_dir().join(format!("gpu-style-manifold-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("m.safetensors");
@@ -126,26 +127,29 @@ fn joint_position_terms_match_finite_differences() {
     // the three FK terms' gradient dL/dy (L = w_p·position + w_v·velocity + w_c·foot contact)
     // on the CPU reference
     let be = cpu();
-    // the foot-contact term is in cm² of displacements of a few cm: a small weight keeps L
-    // small enough for f32 differences to resolve its gradient
-    let cfg = ManifoldConfig { foot_contact_weight: 0.05, ..tiny() };
-    let term = position_term(&be, &cfg);
-    let (b, t, f) = (2, 4, cfg.features);
-    let y0 = random(40, b * t * f, -1.0, 1.0);
-    let target_host = planted_motion(41, b, t, f);
-    let target = be.from_slice(&target_host, &[b, t, f]).unwrap();
-    let contacts = term.foot_contacts(&be, &target_host, b, t).unwrap().expect("the target has planted frames");
-    let loss = |y: &[f32]| {
-        let l = term.forward_backward(&be, &be.from_slice(y, &[b, t, f]).unwrap(), &target, Some(&contacts)).unwrap();
-        let value = |x: &_| be.to_vec(x).unwrap()[0];
-        vec![cfg.position_weight * value(&l.position) + cfg.joint_velocity_weight * value(&l.velocity) + cfg.foot_contact_weight * value(l.foot_contact.as_ref().unwrap())]
-    };
-    let d_y = term.forward_backward(&be, &be.from_slice(&y0, &[b, t, f]).unwrap(), &target, Some(&contacts)).unwrap().d_y;
-    // L is a mean over few elements, so its gradient is small: compare 100·L, so that the check's
-    // absolute tolerance (2e-3) is small against it
-    let scaled: Vec<f32> = be.to_vec(&d_y).unwrap().iter().map(|g| 100.0 * g).collect();
-    assert!(scaled.iter().map(|g| g.abs()).fold(0.0, f32::max) > 0.1, "the gradient is too small to check");
-    common::fd_check("joint position + velocity + foot-contact terms", 1e-2, &y0, &[100.0], loss, &scaled);
+    // the foot-contact term is in cm² (or cm) of displacements of a few cm: a small weight keeps
+    // L small enough for f32 differences to resolve its gradient. The absolute penalty's kink
+    // at 0 is not hit: y is random, so no decoded displacement equals the target's.
+    for foot_contact_penalty in [SlipPenalty::Squared, SlipPenalty::Absolute] {
+        let cfg = ManifoldConfig { foot_contact_weight: 0.05, foot_contact_penalty, ..tiny() };
+        let term = position_term(&be, &cfg);
+        let (b, t, f) = (2, 4, cfg.features);
+        let y0 = random(40, b * t * f, -1.0, 1.0);
+        let target_host = planted_motion(41, b, t, f);
+        let target = be.from_slice(&target_host, &[b, t, f]).unwrap();
+        let contacts = term.foot_contacts(&be, &target_host, b, t).unwrap().expect("the target has planted frames");
+        let loss = |y: &[f32]| {
+            let l = term.forward_backward(&be, &be.from_slice(y, &[b, t, f]).unwrap(), &target, Some(&contacts)).unwrap();
+            let value = |x: &_| be.to_vec(x).unwrap()[0];
+            vec![cfg.position_weight * value(&l.position) + cfg.joint_velocity_weight * value(&l.velocity) + cfg.foot_contact_weight * value(l.foot_contact.as_ref().unwrap())]
+        };
+        let d_y = term.forward_backward(&be, &be.from_slice(&y0, &[b, t, f]).unwrap(), &target, Some(&contacts)).unwrap().d_y;
+        // L is a mean over few elements, so its gradient is small: compare 100·L, so that the
+        // check's absolute tolerance (2e-3) is small against it
+        let scaled: Vec<f32> = be.to_vec(&d_y).unwrap().iter().map(|g| 100.0 * g).collect();
+        assert!(scaled.iter().map(|g| g.abs()).fold(0.0, f32::max) > 0.1, "the gradient is too small to check");
+        common::fd_check(&format!("joint position + velocity + foot-contact terms ({foot_contact_penalty:?})"), 1e-2, &y0, &[100.0], loss, &scaled);
+    }
 }
 
 #[test]

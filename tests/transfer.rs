@@ -25,7 +25,7 @@ fn tiny_generator(joints: usize, direct: bool, frame_level: bool) -> GeneratorCo
 fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels<B> {
     let template = gpu_style::train::manifold::synthetic_template().unwrap();
     let j = template.skeleton.len();
-    let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4, position_weight: 0.0, joint_velocity_weight: 0.0, foot_contact_weight: 0.0, frame_level, frame_latent: 3 };
+    let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4, position_weight: 0.0, joint_velocity_weight: 0.0, foot_contact_weight: 0.0, foot_contact_penalty: Default::default(), frame_level, frame_latent: 3 };
     let norm = |d: usize, s: f32| NormStats { mean: vec![0.1; d], std: vec![s; d] };
     TransferModels::assemble(
         be,

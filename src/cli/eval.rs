@@ -106,7 +106,8 @@ pub struct ContactEvalArgs {
 
 pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
     match model {
-        EvalModel::Manifold(args) => {
+        EvalModel::Manifold(mut args) => {
+            args.model = gpu_style::shipped::locate(&args.model);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (net, norms, meta) = gpu_style::train::manifold::load_model(&gpu, &args.model)?;
             // without --data: the shared Bandai data for a model trained on data, the built-in
@@ -135,7 +136,8 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             Ok(())
         }
         EvalModel::Transfer(args) => eval_transfer(device, args),
-        EvalModel::Contact(args) => {
+        EvalModel::Contact(mut args) => {
+            args.model = gpu_style::shipped::locate(&args.model);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (mut net, norm, meta) = contact::load_model(&gpu, &args.model)?;
             let mut data = args.data.clone();
@@ -202,7 +204,8 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
     }
 }
 
-fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
+fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<()> {
+    args.model = gpu_style::shipped::locate(&args.model);
     use gpu_style::eval::transfer_table::{self, PAPER_DATASET_FV, PAPER_TABLE5};
     use gpu_style::motion::clip::Clip;
     use gpu_style::motion::dataset::{self, Split};
@@ -238,7 +241,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
     // f_δ for Table 5's contact rule: the one the (first) generator was trained with
     let first_model = compared.first().map(|c| &c.1).unwrap_or(&args.model);
     let first_meta = gpu_style::train::checkpoint::read_meta(first_model)?;
-    let (fnet, fnorm, _) = contact::load_model(&gpu, std::path::Path::new(&serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(first_meta.config)?.contact_net))?;
+    let (fnet, fnorm, _) = contact::load_model(&gpu, &gpu_style::shipped::locate(serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(first_meta.config)?.contact_net))?;
     let mut rng = gpu_style::rng::Rng::new(args.seed);
     let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
     let pairs: Vec<(usize, usize)> = (0..n)
@@ -260,7 +263,7 @@ fn eval_transfer(device: Option<String>, args: TransferEvalArgs) -> Result<()> {
         None => "outputs without foot locking".to_string(),
     };
     let lock_label = if args.projection_weight > 0.0 { format!("{lock_label}, latents re-encoded at projection weight {}", args.projection_weight) } else { lock_label };
-    let classifier_path = args.classifier.clone().or_else(|| Some(PathBuf::from("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
+    let classifier_path = args.classifier.clone().or_else(|| Some(gpu_style::shipped::locate("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
     let classifier = classifier_path.as_deref().map(|p| gpu_style::train::classifier::load(&gpu, p)).transpose()?;
     let probe_fn = |m: &[f32], frames: usize| match &classifier {
         Some((net, norm, _)) => gpu_style::train::classifier::probe(&gpu, net, norm, m, frames),

@@ -139,6 +139,10 @@ pub struct ManifoldArgs {
     /// target's feet are planted by Eq. 2 (0 turns it off; it needs the position term).
     #[arg(long, default_value_t = gpu_style::models::manifold::FOOT_CONTACT_WEIGHT)]
     foot_contact_weight: f32,
+    /// How the foot-contact term penalises a slip: squared (cm²/frame²) or absolute (cm/frame),
+    /// which pulls slips just above Eq. 2's 0.14 cm a frame as hard as large ones.
+    #[arg(long, default_value = "squared")]
+    foot_contact_penalty: gpu_style::models::manifold::SlipPenalty,
     #[arg(long, default_value = "manifold.safetensors")]
     out: PathBuf,
     #[arg(long)]
@@ -255,6 +259,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             config.position_weight = args.position_weight;
             config.joint_velocity_weight = args.joint_velocity_weight;
             config.foot_contact_weight = args.foot_contact_weight;
+            config.foot_contact_penalty = args.foot_contact_penalty;
             let opts = manifold::TrainOptions {
                 epochs: args.epochs,
                 batch: args.batch,
@@ -371,7 +376,11 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
                 _ => String::new(),
             };
             if let Some(c) = foot_contact {
-                position += &format!(", foot contact {c:.4} cm²/frame²");
+                let unit = match config.foot_contact_penalty {
+                    gpu_style::models::manifold::SlipPenalty::Squared => "cm²/frame²",
+                    gpu_style::models::manifold::SlipPenalty::Absolute => "cm/frame",
+                };
+                position += &format!(", foot contact {c:.4} {unit}");
             }
             let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)

@@ -87,24 +87,36 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedCl
     if let Some(p) = given {
         return Ok(p.to_path_buf());
     }
-    let shipped: Vec<(&str, TransferConfig)> = SHIPPED_MODELS
+    let shipped: Vec<(PathBuf, TransferConfig)> = SHIPPED_MODELS
         .iter()
-        .filter_map(|m| Some((*m, serde_json::from_value::<TransferConfig>(checkpoint::read_meta(Path::new(m)).ok()?.config).ok()?)))
+        .map(gpu_style::shipped::locate)
+        .filter_map(|m| {
+            let tc = serde_json::from_value::<TransferConfig>(checkpoint::read_meta(&m).ok()?.config).ok()?;
+            Some((m, tc))
+        })
         .collect();
     for clip in [content, style] {
         if let Some((m, _)) = shipped.iter().find(|(_, tc)| tc.joint_names == clip.clip.skeleton.names) {
-            return Ok(PathBuf::from(m));
+            return Ok(m.clone());
         }
     }
     if let Some((m, _)) = shipped.iter().rev().find(|(_, tc)| tc.reference_pose.is_some()) {
-        eprintln!("no shipped generator is on the skeleton of {}: using {m}, retargeting through the role map", content.name);
-        return Ok(PathBuf::from(m));
+        eprintln!("no shipped generator is on the skeleton of {}: using {}, retargeting through the role map", content.name, m.display());
+        return Ok(m.clone());
+    }
+    if shipped.is_empty() {
+        anyhow::bail!(
+            "none of the shipped generators ({}) was found here or under {} (set {} to the folder that holds models/), and --model was not given",
+            SHIPPED_MODELS.join(", "),
+            gpu_style::shipped::search_roots().iter().map(|r| r.display().to_string()).collect::<Vec<_>>().join(", "),
+            gpu_style::shipped::HOME_VAR
+        );
     }
     anyhow::bail!(
         "no shipped generator was trained on the skeleton of {} ({} joints; found {}). Train one with `gpu-style train transfer --data <folder of clips on this skeleton>` and pass --model",
         content.name,
         content.clip.skeleton.len(),
-        if shipped.is_empty() { "none".to_string() } else { shipped.iter().map(|(m, tc)| format!("{m} ({} joints)", tc.joint_names.len())).collect::<Vec<_>>().join(", ") }
+        shipped.iter().map(|(m, tc)| format!("{} ({} joints)", m.display(), tc.joint_names.len())).collect::<Vec<_>>().join(", ")
     )
 }
 
@@ -113,8 +125,8 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     weights.check()?;
     let method = parse_reconstruction(&args.reconstruction)?;
     let map = args.map.as_deref();
-    let content = read(args.content.as_deref().unwrap_or(Path::new(EXAMPLE_CONTENT)), map)?;
-    let style = read(args.style.as_deref().unwrap_or(Path::new(EXAMPLE_STYLE)), map)?;
+    let content = read(&args.content.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
+    let style = read(&args.style.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)), map)?;
     let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
     let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
     let model = choose_model(args.model.as_deref(), &content, &style)?;
@@ -174,11 +186,12 @@ pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> 
     let be = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
     let method = parse_reconstruction(&args.reconstruction)?;
     let clip = read(&args.input, args.map.as_deref())?;
-    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &args.model).with_context(|| format!("loading {}", args.model.display()))?;
+    let model_path = gpu_style::shipped::locate(&args.model);
+    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path).with_context(|| format!("loading {}", model_path.display()))?;
     let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &clip.features).with_context(|| format!("reconstructing {}", clip.name))?;
     let out = transfer::to_content_clip(&clip, &f, method);
     out.to_bvh().write(&args.output)?;
-    println!("{}: {} frames through {} (step {}), {:?}-based reconstruction", args.output.display(), out.frames(), args.model.display(), meta.step, method);
+    println!("{}: {} frames through {} (step {}), {:?}-based reconstruction", args.output.display(), out.frames(), model_path.display(), meta.step, method);
     Ok(())
 }
 

@@ -20,7 +20,8 @@
 //! the reconstruction measure. Both weights are 1 in the presets and 0 in checkpoints from
 //! before the terms existed. With them, the foot-contact term (RSMT's manifold has one, at 0.1)
 //! foot_contact_weight·mean over the target's Eq. 2 contact frames of each ankle and toe of
-//! ‖ΔFK(ŷ) − ΔFK(x)‖² in cm²/frame² ([`PositionTerm::forward_backward`]): Eq. 2 calls a foot
+//! ‖ΔFK(ŷ) − ΔFK(x)‖² in cm²/frame², or with `foot_contact_penalty` absolute the mean of
+//! |ΔFK(ŷ) − ΔFK(x)| per channel in cm/frame ([`PositionTerm::forward_backward`]): Eq. 2 calls a foot
 //! planted below 0.14 cm a frame, far inside one s_v, where the SmoothL1 velocity term has
 //! almost no pull, so without it the decoded feet creep where the source's are planted.
 //!
@@ -70,6 +71,37 @@ pub struct ManifoldConfig {
     /// weight of the foot-contact term, which comes with the position term (0: off)
     #[serde(default)]
     pub foot_contact_weight: f32,
+    /// how the foot-contact term penalises a slip: squared (cm²/frame², the default and every
+    /// checkpoint's before the choice existed) or absolute (cm/frame)
+    #[serde(default)]
+    pub foot_contact_penalty: SlipPenalty,
+}
+
+/// The foot-contact term's penalty on the decoded foot's slip where the target's is planted.
+///
+/// Eq. 2 calls a foot planted below 0.14 cm a frame. A squared penalty's pull shrinks with the
+/// slip, so it leaves many slips just above that threshold; an absolute one pulls each slip
+/// towards 0 as hard at 0.15 cm a frame as at 1, which is what the contact precision and recall
+/// of the reconstruction count.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SlipPenalty {
+    /// mean over the contact frames' displacement channels of (decoded − target)², cm²/frame²
+    #[default]
+    Squared,
+    /// mean of |decoded − target|, cm/frame
+    Absolute,
+}
+
+impl std::str::FromStr for SlipPenalty {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "squared" => Ok(SlipPenalty::Squared),
+            "absolute" => Ok(SlipPenalty::Absolute),
+            other => Err(Error::Invalid(format!("unknown foot-contact penalty '{other}': squared or absolute"))),
+        }
+    }
 }
 
 /// The presets' foot-contact weight. The term is in cm²/frame², so a foot that slips by
@@ -84,11 +116,11 @@ fn default_frame_latent() -> usize {
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT }
+        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT, foot_contact_penalty: SlipPenalty::Squared }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT }
+        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT, foot_contact_penalty: SlipPenalty::Squared }
     }
     /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
     pub fn frame_level(mut self) -> Self {
@@ -303,6 +335,7 @@ pub struct PositionTerm<B: Backend> {
     weight: f32,
     velocity_weight: f32,
     foot_contact_weight: f32,
+    foot_contact_penalty: SlipPenalty,
     /// the joints whose Eq. 2 contacts the foot-contact term reads (ankles and toes)
     feet: Vec<usize>,
     /// the features' normalisation, to read the target's foot heights and velocities in cm
@@ -352,6 +385,7 @@ impl<B: Backend> PositionTerm<B> {
             weight: config.position_weight,
             velocity_weight: config.joint_velocity_weight,
             foot_contact_weight: config.foot_contact_weight,
+            foot_contact_penalty: config.foot_contact_penalty,
             feet: feet.to_vec(),
             norm: norm.clone(),
             fk,
@@ -394,7 +428,8 @@ impl<B: Backend> PositionTerm<B> {
 
     /// y and target [B, T, F] → the three terms and their weighted dL/dy. The foot-contact term
     /// is the mean, over the target's contact frames of each foot joint, of the squared
-    /// difference between the decoded and the target per-frame displacement (cm²/frame²): the
+    /// (cm²/frame²) or absolute (cm/frame, [`SlipPenalty`]) difference between the decoded and
+    /// the target per-frame displacement: the
     /// root frame's own motion is the same in both (the decoder's input), so this is the
     /// decoded foot's slip where the target's foot is planted.
     pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor, contacts: Option<&FootContacts<B>>) -> Result<PositionLosses<B>> {
@@ -418,14 +453,23 @@ impl<B: Backend> PositionTerm<B> {
         let foot_contact = match contacts {
             Some(c) => {
                 expect_shape("foot-contact term", "contact mask", c.mask.shape(), v.shape())?;
-                // mse over all n elements of the masked displacements, rescaled to a mean over
-                // the contact elements and from units of s_v to cm
+                // the penalty's mean over all n elements of the masked displacements (the
+                // others are 0 in both), rescaled to a mean over the contact elements and from
+                // units of s_v to cm
                 let s_v = 1.0 / self.inv_velocity_scale;
-                let to_mean_cm2 = c.mask.numel() as f32 / c.count as f32 * s_v * s_v;
+                let per_contact = c.mask.numel() as f32 / c.count as f32;
                 let (m_hat, m) = (be.mul(&c.mask, &v_hat)?, be.mul(&c.mask, &v)?);
-                let loss = be.scale(&be.mse(&m_hat, &m)?, to_mean_cm2)?;
-                // d/dv̂ of w·to_mean_cm2·mse(mask⊙v̂, mask⊙v), back to cm like d_v above
-                let d_masked = be.mse_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm2)?;
+                // d/dv̂ of w·(the term), back to cm like d_v above
+                let (loss, d_masked) = match self.foot_contact_penalty {
+                    SlipPenalty::Squared => {
+                        let to_mean_cm2 = per_contact * s_v * s_v;
+                        (be.scale(&be.mse(&m_hat, &m)?, to_mean_cm2)?, be.mse_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm2)?)
+                    }
+                    SlipPenalty::Absolute => {
+                        let to_mean_cm = per_contact * s_v;
+                        (be.scale(&be.l1(&m_hat, &m)?, to_mean_cm)?, be.l1_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm)?)
+                    }
+                };
                 d_v = be.add(&d_v, &be.scale(&be.mul(&c.mask, &d_masked)?, self.inv_velocity_scale)?)?;
                 Some(loss)
             }

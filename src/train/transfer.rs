@@ -790,12 +790,13 @@ pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path
             clip.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
         )));
     };
-    // the frozen networks as recorded, or, when moved, beside the generator under the same name
+    // the frozen networks as recorded, or, when moved, beside the generator under the same name,
+    // or under the project root (run from another folder)
     let resolve = |recorded: &str| {
         let p = PathBuf::from(recorded);
         match (p.exists(), p.file_name(), path.parent()) {
             (false, Some(name), Some(dir)) if dir.join(name).exists() => dir.join(name),
-            _ => p,
+            _ => crate::shipped::locate(&p),
         }
     };
     let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.manifold));

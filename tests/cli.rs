@@ -1,0 +1,65 @@
+//! The `gpu-style` binary as a user runs it: the main job from a folder other than the project
+//! root, and bad input that must end in a named error with a failing exit status, not a panic.
+//! The CPU reference runs the (small) synthetic models, so these need no Vulkan driver.
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use gpu_style::motion::clip::Clip;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gpu-style-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs the binary in `cwd` with `args`.
+fn gpu_style(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gpu-style")).current_dir(cwd).args(args).output().expect("the gpu-style binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn the_main_job_runs_from_another_folder() {
+    // the shipped models and example clips are named relative to the project root; started
+    // elsewhere, the binary must still find them (gpu_style::shipped)
+    let dir = scratch("main-job");
+    let out = dir.join("out.bvh");
+    let o = gpu_style(&dir, &["transfer", "--cpu", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "the main job failed from {}: {}", dir.display(), stderr(&o));
+    let example = Clip::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh"), None).unwrap();
+    let written = Clip::read(&out, None).unwrap();
+    assert_eq!(written.skeleton.names, example.skeleton.names, "the output is on the content's skeleton");
+    assert_eq!(written.frames(), example.frames());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_input_ends_in_a_named_error() {
+    let dir = scratch("bad-input");
+    let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh");
+    let text = std::fs::read_to_string(&example).unwrap();
+    // a clip cut to 10 frames: shorter than the generator's 64-frame window
+    let lines: Vec<&str> = text.lines().collect();
+    let at = lines.iter().position(|l| l.starts_with("Frame Time")).unwrap();
+    let short: Vec<String> = lines[..at - 1].iter().map(|l| l.to_string()).chain(["Frames: 10".to_string(), lines[at].to_string()]).chain(lines[at + 1..at + 11].iter().map(|l| l.to_string())).collect();
+    std::fs::write(dir.join("short.bvh"), short.join("\n") + "\n").unwrap();
+    std::fs::write(dir.join("cut.bvh"), &text[..text.len() / 3]).unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&["transfer", "--cpu", "--content", "missing.bvh"], "missing.bvh"),
+        (&["transfer", "--cpu", "--content", "short.bvh"], "shorter than the minimum of 64 frames"),
+        (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),
+        (&["transfer", "--cpu", "--style-weight", "1.5"], "[0, 1]"),
+    ];
+    for (args, named) in cases {
+        let o = gpu_style(&dir, args);
+        let err = stderr(&o);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(named), "{args:?}: the error does not name {named:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
