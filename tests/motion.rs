@@ -96,6 +96,19 @@ fn malformed_files_give_clear_errors() {
 }
 
 #[test]
+fn whole_frames_beyond_the_header_count_are_read_and_a_partial_one_is_refused() {
+    // CMU's Boxing_Toes.bvh (Debian's assimp-testmodels) says 3069 frames and holds 3070
+    let text = std::fs::read_to_string(repo().join("tests/data/bad/frame_count_mismatch.bvh")).unwrap();
+    let one_short = text.replace("Frames: 3", "Frames: 1");
+    let bvh = Bvh::parse("one_short.bvh", &one_short).expect("an undercounting header is read");
+    assert_eq!(bvh.values.len(), 2, "both whole frames are read");
+    assert_eq!(bvh.values[1][1], 91.0);
+    let partial = one_short.trim_end().to_string() + " 0 0 0\n";
+    let msg = Bvh::parse("partial.bvh", &partial).expect_err("a partial frame is read").to_string();
+    assert!(msg.contains("partial.bvh") && msg.contains("header says 1 frames"), "{msg}");
+}
+
+#[test]
 fn euler_channels_compose_in_order_and_round_trip() {
     let mut bvh = Bvh::parse("t", synth::SKELETON_BVH).unwrap();
     let n: usize = bvh.joints.iter().map(|j| j.channels.len()).sum();

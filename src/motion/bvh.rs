@@ -198,6 +198,16 @@ impl Bvh {
         }
         let per_frame: usize = joints.iter().map(|j| j.channels.len()).sum();
         let available = lx.tokens.len() - lx.pos;
+        // Some exporters count the frames one short (CMU's Boxing_Toes.bvh, as Debian's
+        // assimp-testmodels ships it, says 3069 and holds 3070): whole frames beyond the
+        // header's count are motion, so they are read, with a warning. Fewer values than the
+        // header says, or a partial frame, is a damaged file.
+        let frames = if per_frame > 0 && available > frames * per_frame && available % per_frame == 0 && available / per_frame <= MAX_FRAMES {
+            eprintln!("warning: {path}: the header says {frames} frames, the file holds {}; reading all of them", available / per_frame);
+            available / per_frame
+        } else {
+            frames
+        };
         if available != frames * per_frame {
             let line = lx.line();
             let got_frames = available as f64 / per_frame.max(1) as f64;
