@@ -39,13 +39,17 @@ pub struct PreparedClip {
     pub units_to_cm: f64,
     /// the floor height removed, in cm
     pub floor: f64,
+    /// the original file's frame rate and frame count (the pipeline runs at 30 fps)
+    pub file_fps: f64,
+    pub file_frames: usize,
 }
 
 impl PreparedClip {
     pub fn new(name: &str, raw: Clip) -> PreparedClip {
+        let (file_fps, file_frames) = (raw.fps, raw.frames());
         let (clip, poses, units, floor) = features::prepare(raw);
         let features = features::encode(&clip, &poses);
-        PreparedClip { name: name.to_string(), clip, features, units_to_cm: units.scale, floor }
+        PreparedClip { name: name.to_string(), clip, features, units_to_cm: units.scale, floor, file_fps, file_frames }
     }
 }
 
@@ -213,9 +217,19 @@ pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruct
     in_content_units(content, decode_cm(content, f, method))
 }
 
-/// A clip in cm with the floor at 0 put back at the content file's floor and units.
+/// A clip in cm at 30 fps with the floor at 0 put back at the content file's floor, units,
+/// frame rate and frame count, so that it lines up with the content on a timeline. Going to 30
+/// fps and back drops the last fraction of a 30 fps frame (at most 3 frames at 120 fps): those
+/// frames hold the last pose.
 fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
     clip.to_file_units(content.floor, content.units_to_cm);
+    let mut clip = clip.resample(content.file_fps);
+    let short = content.file_frames.saturating_sub(clip.frames());
+    if short > 0 && short <= (content.file_fps / 30.0).ceil() as usize {
+        let (r, t) = (clip.rotations[clip.frames() - 1].clone(), clip.translations[clip.frames() - 1].clone());
+        clip.rotations.extend(std::iter::repeat_n(r, short));
+        clip.translations.extend(std::iter::repeat_n(t, short));
+    }
     clip
 }
 

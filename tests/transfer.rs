@@ -293,6 +293,14 @@ fn content_features_come_back_on_the_content_skeleton_in_its_units() {
     };
     let agree = own.iter().zip(&round).filter(|(a, b)| a == b).count() as f64 / own.len() as f64;
     assert!(agree > 0.97, "contacts agree on {agree:.3} of frames");
+    // a 120 fps file comes back at 120 fps with its own frame count, on its own motion
+    let fast_raw = raw.resample(120.0);
+    let fast = PreparedClip::new("120 fps", fast_raw.clone());
+    let out = gpu_style::transfer::to_content_clip(&fast, &fast.features, Reconstruction::Rotation);
+    assert_eq!((out.fps, out.frames()), (120.0, fast_raw.frames()));
+    let (a, b) = (fast_raw.poses(), out.poses());
+    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    assert!(worst < 0.01, "the 120 fps round trip moved a joint by {worst} m");
 }
 
 // ---- with the shipped synthetic-data generator: each factor follows its source ----
