@@ -123,6 +123,12 @@ fn short_synthetic_training_learns_and_resumes() {
     opts.max_steps = Some(260);
     let again = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
     assert_eq!(again.steps, 260);
+    // and a run resumed at its step limit takes no step
+    let at_limit = dir.join("at_limit.safetensors");
+    let mut opts = short_options(&at_limit);
+    opts.resume = Some(out.clone());
+    let none = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
+    assert_eq!(none.steps, 250, "a run resumed at its 250-step limit went on");
     // the saved model predicts the same on both backends
     let (net_g, norm, _) = contact::load_model(gpu(), &out).unwrap();
     let (net_c, _, _) = contact::load_model(&cpu(), &out).unwrap();

@@ -105,6 +105,13 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     assert_eq!(steps, 150);
     let (model, norms, meta) = manifold::load_model(g, &out).unwrap();
     assert_eq!(meta.model, "manifold");
+    // resumed at its step limit, a run takes no step and leaves the weights as they were
+    let at_limit = dir.join("at_limit.safetensors");
+    let again = TrainOptions { resume: Some(out.clone()), out: at_limit.clone(), ..opts.clone() };
+    let (_, steps_again, _) = manifold::train(g, &set, &cfg, &again, |_| {}).unwrap();
+    assert_eq!(steps_again, 150, "a run resumed at its 150-step limit went on");
+    let fingerprint = |p: &std::path::Path| gpu_style::nn::weights::fingerprint(g, &manifold::load_model(g, p).unwrap().0).unwrap();
+    assert_eq!(fingerprint(&at_limit), fingerprint(&out));
     let after = manifold::evaluate(g, &model, &norms, &set).unwrap();
     eprintln!(
         "manifold on {} synthetic test windows: rotation-based error {:.2} → {:.2} cm, position-based {:.2} → {:.2}, velocity-based {:.2} → {:.2}",

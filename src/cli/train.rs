@@ -451,7 +451,11 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
-    println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), gpu_style::render::curve::legend(&names));
+    if curve.is_empty() {
+        println!("done: {steps} steps (the checkpoint had reached --steps already; nothing trained); generator in {}", opts.out.display());
+    } else {
+        println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), gpu_style::render::curve::legend(&names));
+    }
     Ok(())
 }
 

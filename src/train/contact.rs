@@ -303,6 +303,11 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
         let mut rng = Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
         rng.shuffle(&mut order);
         for chunk in order.chunks_exact(b) {
+            // checked before the step, so that a run resumed at its step limit takes none
+            if opts.max_steps.is_some_and(|m| opt.step >= m) {
+                last_epoch = epoch;
+                break 'epochs;
+            }
             let mut hip = Vec::with_capacity(b * 3 * t);
             let mut labels = Vec::with_capacity(b * 2 * t);
             for &i in chunk {
@@ -328,10 +333,6 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                 progress(Progress::Step { step, epoch, loss: l, frames_per_s: fps });
             } else {
                 be.flush()?;
-            }
-            if opts.max_steps.is_some_and(|m| step >= m) {
-                last_epoch = epoch;
-                break 'epochs;
             }
         }
         let eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;

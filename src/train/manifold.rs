@@ -144,6 +144,11 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
         let mut order: Vec<usize> = (0..n).collect();
         Rng::new(opts.seed ^ (epoch as u64).wrapping_mul(0x9E37)).shuffle(&mut order);
         for chunk in order.chunks_exact(b) {
+            // checked before the step, so that a run resumed at its step limit takes none
+            if opts.max_steps.is_some_and(|m| opt.step >= m) {
+                save(be, &model, &opt, &norms, set, config, epoch, &opts.out)?;
+                break 'epochs;
+            }
             let mut mb = Vec::with_capacity(b * t * f);
             let mut hb = Vec::with_capacity(b * t * 3);
             for &i in chunk {
@@ -171,10 +176,6 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                 progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied(), joint_velocity: v.get(3).copied(), foot_contact });
             } else {
                 be.flush()?;
-            }
-            if opts.max_steps.is_some_and(|m| step >= m) {
-                save(be, &model, &opt, &norms, set, config, epoch, &opts.out)?;
-                break 'epochs;
             }
         }
         save(be, &model, &opt, &norms, set, config, epoch + 1, &opts.out)?;
