@@ -48,7 +48,8 @@ fn bad_input_ends_in_a_named_error() {
     let short: Vec<String> = lines[..at - 1].iter().map(|l| l.to_string()).chain(["Frames: 10".to_string(), lines[at].to_string()]).chain(lines[at + 1..at + 11].iter().map(|l| l.to_string())).collect();
     std::fs::write(dir.join("short.bvh"), short.join("\n") + "\n").unwrap();
     std::fs::write(dir.join("cut.bvh"), &text[..text.len() / 3]).unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 5] = [
+        (&["transfer", "--cpu", "-o", "no-such-folder/out.bvh"], "the folder no-such-folder does not exist"),
         (&["transfer", "--cpu", "--content", "missing.bvh"], "missing.bvh"),
         (&["transfer", "--cpu", "--content", "short.bvh"], "shorter than the minimum of 64 frames"),
         (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),

@@ -355,7 +355,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         }
     }
     match &classifier {
-        Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"]),
+        Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"].as_f64().map_or("unknown".to_string(), |a| format!("{a:.3}"))),
         None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),
     }
     if let Some(path) = args.json {

@@ -123,6 +123,7 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedCl
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight };
     weights.check()?;
+    gpu_style::motion::bvh::check_output_folder(&args.out)?;
     let method = parse_reconstruction(&args.reconstruction)?;
     let map = args.map.as_deref();
     let content = read(&args.content.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;

@@ -261,6 +261,7 @@ impl Bvh {
     }
 
     pub fn write(&self, path: &Path) -> Result<()> {
+        check_output_folder(path)?;
         let tmp = path.with_extension("bvh.tmp");
         std::fs::write(&tmp, self.to_text()).map_err(|e| Error::io(&tmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
@@ -369,5 +370,14 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
                 return Err(lx.err(format!("expected 'JOINT', 'End Site' or '}}', found '{t}'")));
             }
         }
+    }
+}
+
+/// An error naming the folder when `path`'s folder does not exist: checked before long work
+/// whose result goes there, as well as at the write.
+pub fn check_output_folder(path: &Path) -> Result<()> {
+    match path.parent().filter(|d| !d.as_os_str().is_empty() && !d.is_dir()) {
+        Some(dir) => Err(Error::Invalid(format!("cannot write {}: the folder {} does not exist", path.display(), dir.display()))),
+        None => Ok(()),
     }
 }
