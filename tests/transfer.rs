@@ -469,17 +469,18 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     assert!(m.reference.is_some(), "the shipped generator has no reference pose");
     let raw = Clip::read(cmu, None).unwrap();
     let mut content = PreparedClip::new("cmu", raw.clone());
-    // 8 s are plenty
+    // 8 s are plenty: 240 frames at the pipeline's 30 fps, 960 of the file's 120
     content.clip.rotations.truncate(240);
     content.clip.translations.truncate(240);
-    let content = PreparedClip { features: gpu_style::motion::features::encode(&content.clip, &content.clip.poses()), ..content };
+    let content = PreparedClip { features: gpu_style::motion::features::encode(&content.clip, &content.clip.poses()), file_frames: 960, ..content };
     let on_model = gpu_style::transfer::onto_model(&m, &content);
     assert_eq!(on_model.clip.skeleton.names, m.reference.as_ref().unwrap().skeleton.names);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
     let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights::new(1.0, 1.0, 1.0), gpu_style::motion::features::Reconstruction::Rotation, Some(gpu_style::transfer::LockSource::ContactNet)).unwrap();
     assert_eq!(out.skeleton.names, raw.skeleton.names);
     assert_eq!(out.layout.len(), raw.layout.len());
-    assert_eq!(out.frames(), 240);
+    // at the file's own frame rate and length
+    assert_eq!((out.fps, out.frames()), (raw.fps, 960));
     // in the file's own units: the skeleton's offsets are the file's
     for (a, b) in out.skeleton.offsets.iter().zip(&raw.skeleton.offsets) {
         assert!((*a - *b).length() < 1e-9, "offset {a} vs the file's {b}");
