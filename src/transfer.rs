@@ -225,7 +225,7 @@ fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
     clip.to_file_units(content.floor, content.units_to_cm);
     let mut clip = clip.resample(content.file_fps);
     let short = content.file_frames.saturating_sub(clip.frames());
-    if short > 0 && short <= (content.file_fps / 30.0).ceil() as usize {
+    if short > 0 && short <= (content.file_fps / features::PIPELINE_FPS).ceil() as usize {
         let (r, t) = (clip.rotations[clip.frames() - 1].clone(), clip.translations[clip.frames() - 1].clone());
         clip.rotations.extend(std::iter::repeat_n(r, short));
         clip.translations.extend(std::iter::repeat_n(t, short));

@@ -40,11 +40,14 @@ pub struct Features {
     pub start: RootStart,
 }
 
+/// The frame rate the whole pipeline runs at (the paper's data, and Eq. 2's thresholds, are 30 fps).
+pub const PIPELINE_FPS: f64 = 30.0;
+
 /// Converts to cm, resamples to 30 fps and puts the floor at height 0. Returns the clip and its
 /// global poses.
 pub fn prepare(mut clip: Clip) -> (Clip, Vec<Pose>, super::clip::UnitReport, f64) {
     let units = clip.convert_to_cm();
-    let mut clip = clip.resample(30.0);
+    let mut clip = clip.resample(PIPELINE_FPS);
     let poses = clip.poses();
     let floor = clip.floor_height(&poses);
     let root = clip.skeleton.root();
@@ -247,7 +250,7 @@ pub fn decode(f: &Features, template: &Clip, method: Reconstruction) -> Clip {
         rotations.push(l_rot);
         translations.push(l_trans);
     }
-    Clip { rotations, translations, fps: 30.0, ..template.clone() }
+    Clip { rotations, translations, fps: PIPELINE_FPS, ..template.clone() }
 }
 
 /// Eq. 1 from root to leaves (p_i ← b_i·(p_i − p_j)/‖p_i − p_j‖ + p_j, on the corrected parent),
