@@ -202,9 +202,10 @@ impl Bvh {
         // assimp-testmodels ships it, says 3069 and holds 3070): whole frames beyond the
         // header's count are motion, so they are read, with a warning. Fewer values than the
         // header says, or a partial frame, is a damaged file.
-        let frames = if per_frame > 0 && available > frames * per_frame && available % per_frame == 0 && available / per_frame <= MAX_FRAMES {
-            eprintln!("warning: {path}: the header says {frames} frames, the file holds {}; reading all of them", available / per_frame);
-            available / per_frame
+        let (whole_frames, partial_values) = (available / per_frame.max(1), available % per_frame.max(1));
+        let frames = if per_frame > 0 && partial_values == 0 && whole_frames > frames && whole_frames <= MAX_FRAMES {
+            eprintln!("warning: {path}: the header says {frames} frames, the file holds {whole_frames}; reading all of them");
+            whole_frames
         } else {
             frames
         };
