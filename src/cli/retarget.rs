@@ -21,7 +21,7 @@ pub struct RetargetArgs {
     /// Which frame of --onto is the reference pose (its twist conventions are kept).
     #[arg(long, default_value_t = 0)]
     frame: usize,
-    /// Output BVH, on --onto's skeleton, channel layout and units, at 30 fps.
+    /// Output BVH, on --onto's skeleton, channel layout and units, at the input's frame rate.
     #[arg(short, long, default_value = "retargeted.bvh")]
     out: PathBuf,
     /// Role mapping file for the input's skeleton, where detection cannot map it.
@@ -32,20 +32,23 @@ pub struct RetargetArgs {
     onto_map: Option<PathBuf>,
 }
 
-fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64)> {
+/// The clip as the pipeline reads it (cm, 30 fps, floor at 0), its units, floor and file frame rate.
+fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64, f64)> {
     let mapping = map.map(read_mapping).transpose()?;
     let clip = Clip::read(path, mapping.as_ref())?;
+    let file_fps = clip.fps;
     let (clip, _, units, floor) = prepare(clip);
-    Ok((clip, units.scale, floor))
+    Ok((clip, units.scale, floor, file_fps))
 }
 
 pub fn retarget(args: RetargetArgs) -> Result<()> {
-    let (source, _, _) = read(&args.input, args.map.as_deref())?;
-    let (onto, units_to_cm, floor) = read(&args.onto, args.onto_map.as_deref())?;
+    let (source, _, _, source_fps) = read(&args.input, args.map.as_deref())?;
+    let (onto, units_to_cm, floor, _) = read(&args.onto, args.onto_map.as_deref())?;
     let reference = onto.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.frames()))?;
     let mut out = retarget_planted(&source, &reference);
     // back to --onto's floor and units, as it was read
     out.to_file_units(floor, units_to_cm);
+    let out = out.resample(source_fps);
     out.to_bvh().write(&args.out)?;
     println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
     Ok(())
@@ -62,7 +65,7 @@ pub struct SetReferenceArgs {
 }
 
 pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
-    let (clip, _, _) = read(&args.clip, None)?;
+    let (clip, _, _, _) = read(&args.clip, None)?;
     checkpoint::update_meta(&args.model, |meta| {
         let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| gpu_style::error::Error::Invalid(format!("{}: not a generator checkpoint ({e})", args.model.display())))?;
         if tc.joint_names != clip.skeleton.names {
