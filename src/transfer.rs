@@ -218,19 +218,10 @@ pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruct
 }
 
 /// A clip in cm at 30 fps with the floor at 0 put back at the content file's floor, units,
-/// frame rate and frame count, so that it lines up with the content on a timeline. Going to 30
-/// fps and back drops the last fraction of a 30 fps frame (at most 3 frames at 120 fps): those
-/// frames hold the last pose.
+/// frame rate and frame count, so that it lines up with the content on a timeline.
 fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
     clip.to_file_units(content.floor, content.units_to_cm);
-    let mut clip = clip.resample(content.file_fps);
-    let short = content.file_frames.saturating_sub(clip.frames());
-    if short > 0 && short <= (content.file_fps / features::PIPELINE_FPS).ceil() as usize {
-        let (r, t) = (clip.rotations[clip.frames() - 1].clone(), clip.translations[clip.frames() - 1].clone());
-        clip.rotations.extend(std::iter::repeat_n(r, short));
-        clip.translations.extend(std::iter::repeat_n(t, short));
-    }
-    clip
+    clip.resample_to_file(content.file_fps, content.file_frames)
 }
 
 /// The clip on the model's skeleton: itself when it is on it (or when the model has no

@@ -67,7 +67,8 @@ fn bad_input_ends_in_a_named_error() {
 
 #[test]
 fn retarget_writes_the_input_frame_rate() {
-    // a 60 fps walk onto the example skeleton comes back at 60 fps, not the pipeline's 30
+    // a 60 fps walk onto the example skeleton comes back at 60 fps, not the pipeline's 30, with
+    // the input's frame count
     let dir = scratch("retarget");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
@@ -79,6 +80,6 @@ fn retarget_writes_the_input_frame_rate() {
     assert!(o.status.success(), "retarget failed: {}", stderr(&o));
     let written = Clip::read(&out, None).unwrap();
     assert!((written.fps - 60.0).abs() < 1e-6, "written at {} fps", written.fps);
-    assert!(written.frames().abs_diff(walk.frames()) <= 2, "{} frames against the input's {}", written.frames(), walk.frames());
+    assert_eq!(written.frames(), walk.frames());
     let _ = std::fs::remove_dir_all(&dir);
 }

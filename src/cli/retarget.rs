@@ -32,23 +32,24 @@ pub struct RetargetArgs {
     onto_map: Option<PathBuf>,
 }
 
-/// The clip as the pipeline reads it (cm, 30 fps, floor at 0), its units, floor and file frame rate.
-fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64, f64)> {
+/// The clip as the pipeline reads it (cm, 30 fps, floor at 0), its units, floor, and the file's
+/// frame rate and frame count.
+fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64, (f64, usize))> {
     let mapping = map.map(read_mapping).transpose()?;
     let clip = Clip::read(path, mapping.as_ref())?;
-    let file_fps = clip.fps;
+    let file_rate = (clip.fps, clip.frames());
     let (clip, _, units, floor) = prepare(clip);
-    Ok((clip, units.scale, floor, file_fps))
+    Ok((clip, units.scale, floor, file_rate))
 }
 
 pub fn retarget(args: RetargetArgs) -> Result<()> {
-    let (source, _, _, source_fps) = read(&args.input, args.map.as_deref())?;
+    let (source, _, _, (source_fps, source_frames)) = read(&args.input, args.map.as_deref())?;
     let (onto, units_to_cm, floor, _) = read(&args.onto, args.onto_map.as_deref())?;
     let reference = onto.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.frames()))?;
     let mut out = retarget_planted(&source, &reference);
     // back to --onto's floor and units, as it was read
     out.to_file_units(floor, units_to_cm);
-    let out = out.resample(source_fps);
+    let out = out.resample_to_file(source_fps, source_frames);
     out.to_bvh().write(&args.out)?;
     println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
     Ok(())

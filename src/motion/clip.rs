@@ -147,6 +147,20 @@ impl Clip {
         lows[(lows.len() as f64 * 0.05) as usize]
     }
 
+    /// Back from the pipeline's rate to a file's `fps` and `frames`: [`Clip::resample`], then the
+    /// last pose held for the frames that the round trip through the lower rate cut from the
+    /// end (at most one pipeline frame's worth, 3 frames at 120 fps from 30).
+    pub fn resample_to_file(&self, fps: f64, frames: usize) -> Clip {
+        let mut clip = self.resample(fps);
+        let short = frames.saturating_sub(clip.frames());
+        if clip.frames() > 0 && short > 0 && short <= (fps / self.fps).ceil() as usize {
+            let (r, t) = (clip.rotations[clip.frames() - 1].clone(), clip.translations[clip.frames() - 1].clone());
+            clip.rotations.extend(std::iter::repeat_n(r, short));
+            clip.translations.extend(std::iter::repeat_n(t, short));
+        }
+        clip
+    }
+
     /// Resamples to `fps` (slerp for rotations, lerp for translations), keeping the duration.
     pub fn resample(&self, fps: f64) -> Clip {
         if (fps - self.fps).abs() < 1e-6 * fps || self.frames() < 2 {
