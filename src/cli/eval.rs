@@ -205,10 +205,10 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
 }
 
 fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<()> {
-    args.model = gpu_style::shipped::locate(&args.model);
     use gpu_style::eval::transfer_table::{self, PAPER_DATASET_FV, PAPER_TABLE5};
     use gpu_style::motion::clip::Clip;
     use gpu_style::motion::dataset::{self, Split};
+    args.model = gpu_style::shipped::locate(&args.model);
     use gpu_style::transfer::PreparedClip;
     let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
     let mut data = args.data.clone();

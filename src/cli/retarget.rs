@@ -1,15 +1,14 @@
 //! `gpu-style retarget` (a clip onto another skeleton) and `gpu-style set-reference` (the pose a
 //! generator retargets clips from other skeletons from).
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use gpu_style::motion::clip::Clip;
-use gpu_style::motion::features::prepare;
 use gpu_style::motion::retarget::retarget_planted;
-use gpu_style::motion::skeleton::read_mapping;
 use gpu_style::train::checkpoint;
 use gpu_style::train::transfer::{reference_pose_text, TransferConfig};
+
+use super::transfer::read;
 
 #[derive(Args)]
 pub struct RetargetArgs {
@@ -32,24 +31,14 @@ pub struct RetargetArgs {
     onto_map: Option<PathBuf>,
 }
 
-/// The clip as the pipeline reads it (cm, 30 fps, floor at 0), its units, floor, and the file's
-/// frame rate and frame count.
-fn read(path: &Path, map: Option<&Path>) -> Result<(Clip, f64, f64, (f64, usize))> {
-    let mapping = map.map(read_mapping).transpose()?;
-    let clip = Clip::read(path, mapping.as_ref())?;
-    let file_rate = (clip.fps, clip.frames());
-    let (clip, _, units, floor) = prepare(clip);
-    Ok((clip, units.scale, floor, file_rate))
-}
-
 pub fn retarget(args: RetargetArgs) -> Result<()> {
-    let (source, _, _, (source_fps, source_frames)) = read(&args.input, args.map.as_deref())?;
-    let (onto, units_to_cm, floor, _) = read(&args.onto, args.onto_map.as_deref())?;
-    let reference = onto.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.frames()))?;
-    let mut out = retarget_planted(&source, &reference);
-    // back to --onto's floor and units, as it was read
-    out.to_file_units(floor, units_to_cm);
-    let out = out.resample_to_file(source_fps, source_frames);
+    let source = read(&args.input, args.map.as_deref())?;
+    let onto = read(&args.onto, args.onto_map.as_deref())?;
+    let reference = onto.clip.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.clip.frames()))?;
+    let mut out = retarget_planted(&source.clip, &reference);
+    // back to --onto's floor and units, as it was read, at the input's frame rate and length
+    out.to_file_units(onto.floor, onto.units_to_cm);
+    let out = out.resample_to_file(source.file_fps, source.file_frames);
     out.to_bvh().write(&args.out)?;
     println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
     Ok(())
@@ -66,7 +55,7 @@ pub struct SetReferenceArgs {
 }
 
 pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
-    let (clip, _, _, _) = read(&args.clip, None)?;
+    let clip = read(&args.clip, None)?.clip;
     checkpoint::update_meta(&args.model, |meta| {
         let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| gpu_style::error::Error::Invalid(format!("{}: not a generator checkpoint ({e})", args.model.display())))?;
         if tc.joint_names != clip.skeleton.names {

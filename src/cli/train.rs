@@ -376,11 +376,7 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
                 _ => String::new(),
             };
             if let Some(c) = foot_contact {
-                let unit = match config.foot_contact_penalty {
-                    gpu_style::models::manifold::SlipPenalty::Squared => "cm²/frame²",
-                    gpu_style::models::manifold::SlipPenalty::Absolute => "cm/frame",
-                };
-                position += &format!(", foot contact {c:.4} {unit}");
+                position += &format!(", foot contact {c:.4} {}", config.foot_contact_penalty.unit());
             }
             let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
             eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)

@@ -74,7 +74,8 @@ pub struct TransferArgs {
     cpu: bool,
 }
 
-fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
+/// A clip as the pipeline reads it (cm, 30 fps, floor at 0), with its file's units, floor and rate.
+pub(crate) fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
     let mapping = map.map(read_mapping).transpose()?;
     let clip = Clip::read(path, mapping.as_ref())?;
     Ok(PreparedClip::new(&path.display().to_string(), clip))

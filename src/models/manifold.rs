@@ -93,6 +93,16 @@ pub enum SlipPenalty {
     Absolute,
 }
 
+impl SlipPenalty {
+    /// The unit the term is reported in.
+    pub fn unit(self) -> &'static str {
+        match self {
+            SlipPenalty::Squared => "cm²/frame²",
+            SlipPenalty::Absolute => "cm/frame",
+        }
+    }
+}
+
 impl std::str::FromStr for SlipPenalty {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
