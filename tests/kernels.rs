@@ -48,10 +48,11 @@ fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[
 fn matmul_all_transposes_awkward_shapes() {
     use Transpose::*;
     // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4
-    // kernel's 32×128 workgroup tile take the vec4 kernel; the texture kernel
-    // copies rather than packs B where n % 64 = k % 32 = 0
-    // (9×64×128, 33×32×64)
-    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36), (9, 64, 128), (33, 32, 64)];
+    // kernel's 32×128 workgroup tile take the vec4 kernel; the texture kernel copies rather
+    // than packs an operand whose stored rows are a multiple of 64 floats where k % 32 = 0:
+    // untransposed A and B (9×64×128, 33×32×64), transposed A (128×96×40: A_KMAJOR) and both
+    // transposed (128×64×72: A_KMAJOR and B_NMAJOR, with N past a tile edge)
+    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36), (9, 64, 128), (33, 32, 64), (128, 96, 40), (128, 64, 72)];
     for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("texture", gpu_texture_kernels()), ("autotuned", gpu_autotuned())] {
     for &(m, k, n) in &shapes {
         for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
@@ -332,6 +333,29 @@ fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
             });
         }
     });
+}
+
+#[test]
+fn texture_matmul_copied_operands_ignore_stale_padding() {
+    // A copied operand leaves its texture's rows past M (or past N) as the previous matmul of
+    // that texture size left them. Fill the textures with NaN through a full-size matmul first:
+    // a result that read those rows would be NaN.
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    use gpu_style::backend::{MatmulOps, TensorOps};
+    use Transpose::*;
+    let be = GpuBackend::new(&GpuOptions { kernels: Some(gpu_texture_kernels().kernels()), ..Default::default() }).unwrap();
+    for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+        let nan = be.from_slice(&vec![f32::NAN; 64 * 64], &[64, 64]).unwrap();
+        be.matmul(&nan, ta, &nan, tb, None).unwrap();
+        // m = n = 40: A rows 40..64 stale where A is copied untransposed, B rows where copied
+        // transposed (k = 64 allows both copies)
+        let (m, k, n) = (40, 64, 40);
+        let a_shape = if ta == No { [m, k] } else { [k, m] };
+        let b_shape = if tb == No { [k, n] } else { [n, k] };
+        let out = matmul_case(&be, &a_shape, ta, &b_shape, tb, Some(n));
+        assert!(out.iter().flatten().all(|v| v.is_finite()), "{ta:?}{tb:?}: stale padding reached C");
+        compare(&format!("after NaN {ta:?}{tb:?}"), out, matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
+    }
 }
 
 #[test]

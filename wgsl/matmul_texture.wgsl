@@ -128,6 +128,28 @@ fn four_rows(t: texture_2d_array<f32>, x: u32, y: u32, layer: u32) -> mat4x4<f32
         textureLoad(t, vec2<u32>(x, y + 3u), layer, 0));
 }
 
+// Operand layouts (override constants, chosen by the launcher): by default A's texel (x, y) holds
+// op(A)(y, 4x .. 4x+3) and B's texel (x, k) holds op(B)(k, 4x .. 4x+3), as packed above. With
+// A_KMAJOR, A's texel (x, k) holds op(A)(4x .. 4x+3, k), and with B_NMAJOR, B's texel (k4, j)
+// holds op(B)(4·k4 .. 4·k4+3, j). Those are the row-major layouts of a transposed operand
+// (op(A) = Xᵀ with X row-major: texel (x, k) = X(k, 4x .. 4x+3)), so the launcher copies such
+// an operand into its texture instead of transposing it in a pack pass. Loading four texels the
+// other way and transposing the 4×4 block gives the kernel the same matrices either way.
+override A_KMAJOR: bool = false;
+override B_NMAJOR: bool = false;
+
+// Rows row .. row+3 of op(A) at k = 4·kt .. 4·kt+3: column i is op(A)(row + i, 4·kt .. +3).
+fn a_block(kt: u32, row: u32, layer: u32) -> mat4x4<f32> {
+    if (A_KMAJOR) { return transpose(four_rows(a_tex, row / 4u, 4u * kt, layer)); }
+    return four_rows(a_tex, kt, row, layer);
+}
+
+// op(B) at k = 4·kt .. 4·kt+3 and columns 4·ct .. 4·ct+3: column q is op(B)(4·kt + q, 4·ct .. +3).
+fn b_block(kt: u32, ct: u32, layer: u32) -> mat4x4<f32> {
+    if (B_NMAJOR) { return transpose(four_rows(b_tex, kt, 4u * ct, layer)); }
+    return four_rows(b_tex, ct, 4u * kt, layer);
+}
+
 // Lane j's copy of m, in every lane.
 fn from_lane(m: mat4x4<f32>, j: u32) -> mat4x4<f32> {
     return mat4x4<f32>(subgroupShuffle(m[0], j), subgroupShuffle(m[1], j), subgroupShuffle(m[2], j), subgroupShuffle(m[3], j));
@@ -166,16 +188,16 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         let lb = item * P.b_layer_step;
         for (var p = 0u; p < P.k_texels; p += LANES) {
             // this lane's 4 k (texel p + lane) for all 32 rows
-            let a0 = four_rows(a_tex, p + lane, row0, la);
-            let a1 = four_rows(a_tex, p + lane, row0 + 4u, la);
-            let a2 = four_rows(a_tex, p + lane, row0 + 8u, la);
-            let a3 = four_rows(a_tex, p + lane, row0 + 12u, la);
-            let a4 = four_rows(a_tex, p + lane, row0 + 16u, la);
-            let a5 = four_rows(a_tex, p + lane, row0 + 20u, la);
-            let a6 = four_rows(a_tex, p + lane, row0 + 24u, la);
-            let a7 = four_rows(a_tex, p + lane, row0 + 28u, la);
+            let a0 = a_block(p + lane, row0, la);
+            let a1 = a_block(p + lane, row0 + 4u, la);
+            let a2 = a_block(p + lane, row0 + 8u, la);
+            let a3 = a_block(p + lane, row0 + 12u, la);
+            let a4 = a_block(p + lane, row0 + 16u, la);
+            let a5 = a_block(p + lane, row0 + 20u, la);
+            let a6 = a_block(p + lane, row0 + 24u, la);
+            let a7 = a_block(p + lane, row0 + 28u, la);
             for (var j = 0u; j < LANES; j++) {
-                let b = four_rows(b_tex, col_texel, 4u * (p + j), lb);
+                let b = b_block(p + j, col_texel, lb);
                 // (b · A4)[i] = Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
                 acc0 += b * from_lane(a0, j);
                 acc1 += b * from_lane(a1, j);

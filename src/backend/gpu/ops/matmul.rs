@@ -46,19 +46,30 @@ const TEXTURE_LANES: u32 = 8;
 const TEXTURE_TILE: u32 = 32;
 const TEXTURE_K_STEP: u32 = 4 * TEXTURE_LANES;
 
-/// The packed textures' sizes for these dims: (A width, A height, B width, B height, layers of
-/// A, layers of B), or None where they exceed the adapter's texture limits.
-fn texture_extents(be: &GpuBackend, d: &MatmulDims) -> Option<[u32; 6]> {
+/// The texture kernel's padded sizes for these dims: K to a multiple of [`TEXTURE_K_STEP`], M
+/// and N to multiples of [`TEXTURE_TILE`], and the layers of each operand.
+struct TextureDims {
+    kp: u32,
+    mp: u32,
+    np: u32,
+    a_layers: u32,
+    b_layers: u32,
+}
+
+/// The padded sizes, or None where the default layouts exceed the adapter's texture limits.
+fn texture_extents(be: &GpuBackend, d: &MatmulDims) -> Option<TextureDims> {
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
-    let kp = k.div_ceil(TEXTURE_K_STEP) * TEXTURE_K_STEP;
-    let mp = m.div_ceil(TEXTURE_TILE) * TEXTURE_TILE;
-    let np = n.div_ceil(TEXTURE_TILE) * TEXTURE_TILE;
-    let a_layers = if d.a_broadcast { 1 } else { d.batch as u32 };
-    let b_layers = if d.b_broadcast { 1 } else { d.batch as u32 };
+    let t = TextureDims {
+        kp: k.div_ceil(TEXTURE_K_STEP) * TEXTURE_K_STEP,
+        mp: m.div_ceil(TEXTURE_TILE) * TEXTURE_TILE,
+        np: n.div_ceil(TEXTURE_TILE) * TEXTURE_TILE,
+        a_layers: if d.a_broadcast { 1 } else { d.batch as u32 },
+        b_layers: if d.b_broadcast { 1 } else { d.batch as u32 },
+    };
     let lim = be.limits();
     let side = lim.max_texture_dimension_2d;
-    let fits = kp / 4 <= side && mp <= side && np / 4 <= side && kp <= side && a_layers.max(b_layers) <= lim.max_texture_array_layers;
-    fits.then_some([kp / 4, mp, np / 4, kp, a_layers, b_layers])
+    let fits = t.kp <= side && t.mp <= side && t.np / 4 <= side && t.a_layers.max(t.b_layers) <= lim.max_texture_array_layers;
+    fits.then_some(t)
 }
 
 /// Whether the texture kernel can run these sizes here: 8-lane subgroups and textures in limits.
@@ -84,33 +95,74 @@ fn pack(be: &GpuBackend, x: &GpuTensor, rows: u32, cols: u32, row_stride: u32, c
     be.launch_resources(&KernelId::new("matmul_texture", "pack"), &params, &bindings, [width.div_ceil(8), height.div_ceil(8), layers])
 }
 
+/// Whether a row-major tensor with rows of `row_floats` can be copied straight into a texture:
+/// a copy's rows must be a multiple of 256 bytes.
+fn copyable(row_floats: u32) -> bool {
+    row_floats % 64 == 0
+}
+
+/// Records the texture matmul. Each operand reaches its texture by a plain copy (a memcpy on
+/// lavapipe) where its stored layout is one the kernel reads, else by a pack pass:
+/// - A untransposed, rows of K: the default layout (texel (x, i) = A(i, 4x ..)).
+/// - A transposed (op(A) = Aᵀ, A stored K × M): copied in the A_KMAJOR layout.
+/// - B untransposed (stored K × N): the default layout.
+/// - B transposed (op(B) = Bᵀ, B stored N × K): copied in the B_NMAJOR layout.
+///
+/// A copy leaves the texture's padding as it was, so it is used only where K needs no padding
+/// (stale K padding in both operands could multiply garbage into C); stale rows past M or
+/// columns past N reach only the rows and columns of C that are not stored. The backward
+/// matmuls (dX = dY·Wᵀ, dW = Xᵀ·dY) are the transposed cases, so at the models' sizes no
+/// operand is packed.
 #[allow(clippy::too_many_arguments)]
 fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
-    let Some([aw, ah, bw, bh, a_layers, b_layers]) = texture_extents(be, d) else {
+    let Some(t) = texture_extents(be, d) else {
         return Err(Error::shape("matmul", format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch)));
     };
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    let side = be.limits().max_texture_dimension_2d;
+    let k_unpadded = k == t.kp;
+    let a_copy = k_unpadded && copyable(if ta == Transpose::No { k } else { m });
+    let b_copy = k_unpadded && copyable(if tb == Transpose::No { n } else { k }) && (tb == Transpose::No || t.np <= side);
+    let a_kmajor = a_copy && ta == Transpose::Yes;
+    let b_nmajor = b_copy && tb == Transpose::Yes;
     let mut textures = be.scratch_textures(); // held until the dispatch is recorded
-    // op(A)(i, p) = a[i·row + p·col], packed as M rows of K
-    let a_tex = textures.get(be, 0, aw, ah, a_layers)?;
-    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-    pack(be, a, m, k, a_row, a_col, m * k, [aw, ah, a_layers], &a_tex.view)?;
-    // op(B)(p, j) = b[p·row + j·col], as K rows of N texels: a plain copy when B is row-major,
-    // its rows a multiple of 256 bytes (the copy's alignment) and K a multiple of the padding
-    // (so no stale padding row can meet A's zeros), else packed
-    let b_tex = textures.get(be, 1, bw, bh, b_layers)?;
-    if tb == Transpose::No && n % 64 == 0 && k % TEXTURE_K_STEP == 0 {
-        be.copy_to_texture(b, &b_tex.texture, n * 4, [n / 4, k, b_layers])?;
+    // op(A)(i, p) = a[i·row + p·col]
+    let a_tex = if a_kmajor {
+        let tex = textures.get(be, 0, t.mp / 4, t.kp, t.a_layers)?;
+        be.copy_to_texture(a, &tex.texture, m * 4, [m / 4, k, t.a_layers])?;
+        tex
     } else {
-        let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
-        pack(be, b, k, n, b_row, b_col, k * n, [bw, bh, b_layers], &b_tex.view)?;
-    }
+        let tex = textures.get(be, 0, t.kp / 4, t.mp, t.a_layers)?;
+        if a_copy {
+            be.copy_to_texture(a, &tex.texture, k * 4, [k / 4, m, t.a_layers])?;
+        } else {
+            let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+            pack(be, a, m, k, a_row, a_col, m * k, [t.kp / 4, t.mp, t.a_layers], &tex.view)?;
+        }
+        tex
+    };
+    // op(B)(p, j) = b[p·row + j·col]
+    let b_tex = if b_nmajor {
+        let tex = textures.get(be, 1, t.kp / 4, t.np, t.b_layers)?;
+        be.copy_to_texture(b, &tex.texture, k * 4, [k / 4, n, t.b_layers])?;
+        tex
+    } else {
+        let tex = textures.get(be, 1, t.np / 4, t.kp, t.b_layers)?;
+        if b_copy {
+            be.copy_to_texture(b, &tex.texture, n * 4, [n / 4, k, t.b_layers])?;
+        } else {
+            let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+            pack(be, b, k, n, b_row, b_col, k * n, [t.np / 4, t.kp, t.b_layers], &tex.view)?;
+        }
+        tex
+    };
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
-    let params = [m, n, aw, flags, d.batch as u32, (!d.a_broadcast) as u32, (!d.b_broadcast) as u32, m * n];
-    let groups = [bw / TEXTURE_LANES, ah / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
+    let params = [m, n, t.kp / 4, flags, d.batch as u32, (!d.a_broadcast) as u32, (!d.b_broadcast) as u32, m * n];
+    let groups = [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    let id = KernelId::new("matmul_texture", "matmul_texture").with("A_KMAJOR", a_kmajor as u8 as f64).with("B_NMAJOR", b_nmajor as u8 as f64);
     be.launch_resources(
-        &KernelId::new("matmul_texture", "matmul_texture"),
+        &id,
         &params,
         &[(1, Resource::Texture(&a_tex.view)), (2, Resource::Texture(&b_tex.view)), (3, Resource::Buffer(bias_buf)), (4, Resource::Buffer(c.buffer()))],
         groups,
