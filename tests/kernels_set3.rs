@@ -59,8 +59,10 @@ fn compare(name: &str, g: Vec<Vec<f32>>, c: Vec<Vec<f32>>, rtol: f32, atol: f32)
 
 #[test]
 fn set3_gpu_matches_cpu() {
-    // (rows, K, N_out, N_in, C): a 22-joint graph with 3 hop slices, pooling 22 → 5, one row
-    for (rows, k, n_out, n_in, c) in [(1, 1, 1, 1, 1), (7, 3, 22, 22, 5), (33, 1, 5, 22, 17), (2, 2, 10, 10, 64)] {
+    // (rows, K, N_out, N_in, C): a 22-joint graph with 3 hop slices, pooling 22 → 5, one row;
+    // C a multiple of 4 takes the four-channel kernels (a 19-joint graph, pooling 19 → 11 over
+    // rows in three chunks of the importance gradient)
+    for (rows, k, n_out, n_in, c) in [(1, 1, 1, 1, 1), (7, 3, 22, 22, 5), (33, 1, 5, 22, 17), (2, 2, 10, 10, 64), (9, 3, 19, 19, 16), (37, 1, 11, 19, 12)] {
         compare(&format!("graph_mix {rows} {k} {n_out}x{n_in} c{c}"), graph_case(gpu(), rows, k, n_out, n_in, c), graph_case(&cpu(), rows, k, n_out, n_in, c), 1e-4, 1e-4);
     }
     for (outer, frames, inner, factor) in [(1, 1, 1, 1), (3, 7, 5, 2), (2, 64, 33, 8), (5, 9, 1, 4)] {

@@ -72,6 +72,56 @@ fn graph_mix_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_w
     }
 }
 
+// The same two kernels four channels at a time, for C a multiple of 4 (every graph conv of the
+// models): one vec4 load of x or dy per edge instead of four scalar ones, and a quarter of the
+// index arithmetic. On lavapipe a load whose address differs across lanes costs about as much
+// for a vec4 as for one float, and so do the adjacency and importance loads, now shared by four
+// channels.
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> dy4: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> out4: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn graph_mix_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let c4n = P.channels / 4u;
+    let n = P.rows * P.nodes_out * c4n;
+    let kc4 = P.slices * c4n;
+    for (var e = linear_index(wg, nwg, lid, WG); e < n; e += index_stride(nwg, WG)) {
+        let c4 = e % c4n;
+        let i = (e / c4n) % P.nodes_out;
+        let r = e / (c4n * P.nodes_out);
+        var acc = vec4<f32>(0.0);
+        for (var k = 0u; k < P.slices; k++) {
+            for (var j = 0u; j < P.nodes_in; j++) {
+                let a = adjacency[edge(k, i, j)];
+                if (a == 0.0) { continue; }
+                acc += a * importance[edge(k, i, j)] * x4[(r * P.nodes_in + j) * kc4 + k * c4n + c4];
+            }
+        }
+        out4[e] = acc;
+    }
+}
+
+@compute @workgroup_size(64)
+fn graph_mix_backward_input4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let c4n = P.channels / 4u;
+    let kc4 = P.slices * c4n;
+    let n = P.rows * P.nodes_in * kc4;
+    for (var e = linear_index(wg, nwg, lid, WG); e < n; e += index_stride(nwg, WG)) {
+        let c4 = e % c4n;
+        let k = (e / c4n) % P.slices;
+        let j = (e / kc4) % P.nodes_in;
+        let r = e / (kc4 * P.nodes_in);
+        var acc = vec4<f32>(0.0);
+        for (var i = 0u; i < P.nodes_out; i++) {
+            let a = adjacency[edge(k, i, j)];
+            if (a == 0.0) { continue; }
+            acc += a * importance[edge(k, i, j)] * dy4[(r * P.nodes_out + i) * c4n + c4];
+        }
+        out4[e] = acc;
+    }
+}
+
 // dM[k, i, j] += A[k, i, j]·Σ_r Σ_c dy[r, i, c]·x[r, j, k·C + c], in two passes so that the
 // sum over rows (thousands: batch × frames) runs in parallel. Pass 1: one invocation per
 // (edge, chunk of ROW_CHUNK rows), chunks fastest so that the lanes of an edge take its
@@ -96,6 +146,33 @@ fn graph_mix_backward_importance_partial(@builtin(workgroup_id) wg: vec3<u32>, @
         for (var r = chunk * ROW_CHUNK; r < end; r++) {
             for (var c = 0u; c < P.channels; c++) {
                 acc += dy[(r * P.nodes_out + i) * P.channels + c] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
+            }
+        }
+    }
+    out[g] = acc;
+}
+
+// The same partial sums for C a multiple of 4: dot products of vec4 loads.
+@compute @workgroup_size(64)
+fn graph_mix_backward_importance_partial4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let chunks = (P.rows + ROW_CHUNK - 1u) / ROW_CHUNK;
+    let g = linear_index(wg, nwg, lid, WG);
+    if (g >= P.slices * P.nodes_out * P.nodes_in * chunks) { return; }
+    let chunk = g % chunks;
+    let e = g / chunks;
+    var acc = 0.0;
+    if (adjacency[e] != 0.0) {
+        let j = e % P.nodes_in;
+        let i = (e / P.nodes_in) % P.nodes_out;
+        let k = e / (P.nodes_in * P.nodes_out);
+        let c4n = P.channels / 4u;
+        let kc4 = P.slices * c4n;
+        let end = min(P.rows, (chunk + 1u) * ROW_CHUNK);
+        for (var r = chunk * ROW_CHUNK; r < end; r++) {
+            let dy_row = (r * P.nodes_out + i) * c4n;
+            let x_row = (r * P.nodes_in + j) * kc4 + k * c4n;
+            for (var c4 = 0u; c4 < c4n; c4++) {
+                acc += dot(dy4[dy_row + c4], x4[x_row + c4]);
             }
         }
     }

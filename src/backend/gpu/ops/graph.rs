@@ -8,6 +8,15 @@ use crate::error::Result;
 /// Rows per partial sum of the importance gradient (ROW_CHUNK in wgsl/graph.wgsl).
 const ROW_CHUNK: usize = 16;
 
+/// The forward or input-gradient kernel: four channels per invocation where C allows it.
+fn mix_kernel(entry: &'static str, g: &GraphDims) -> (KernelId, usize) {
+    if g.channels % 4 == 0 {
+        (KernelId::new("graph", if entry == "forward" { "graph_mix_forward4" } else { "graph_mix_backward_input4" }), 4)
+    } else {
+        (KernelId::new("graph", if entry == "forward" { "graph_mix_forward" } else { "graph_mix_backward_input" }), 1)
+    }
+}
+
 fn params(g: &GraphDims) -> [u32; 8] {
     [g.rows, g.slices, g.nodes_out, g.nodes_in, g.channels, 0, 0, 0].map(|v| v as u32)
 }
@@ -16,11 +25,12 @@ impl GraphOps for GpuBackend {
     fn graph_mix(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor) -> Result<GpuTensor> {
         let g = graph_dims("graph_mix", x.shape(), adjacency.shape(), importance.shape())?;
         let y = self.empty(&[g.rows, g.nodes_out, g.channels], "graph_mix output")?;
+        let (id, per_invocation) = mix_kernel("forward", &g);
         self.launch(
-            &KernelId::new("graph", "graph_mix_forward"),
+            &id,
             &params(&g),
             &[(1, x.buffer()), (2, adjacency.buffer()), (3, importance.buffer()), (5, y.buffer())],
-            self.grid_elementwise(y.numel()),
+            self.grid_elementwise(y.numel() / per_invocation),
         )?;
         Ok(y)
     }
@@ -29,11 +39,12 @@ impl GraphOps for GpuBackend {
         let g = graph_dims("graph_mix_backward", x.shape(), adjacency.shape(), importance.shape())?;
         expect_shape("graph_mix_backward", "dy", dy.shape(), &[g.rows, g.nodes_out, g.channels])?;
         let dx = self.empty(x.shape(), "graph_mix dx")?;
+        let (id, per_invocation) = mix_kernel("backward_input", &g);
         self.launch(
-            &KernelId::new("graph", "graph_mix_backward_input"),
+            &id,
             &params(&g),
             &[(2, adjacency.buffer()), (3, importance.buffer()), (4, dy.buffer()), (5, dx.buffer())],
-            self.grid_elementwise(dx.numel()),
+            self.grid_elementwise(dx.numel() / per_invocation),
         )?;
         if let Some(dm) = d_importance {
             expect_shape("graph_mix_backward", "d_importance", dm.shape(), adjacency.shape())?;
@@ -41,7 +52,7 @@ impl GraphOps for GpuBackend {
             let chunks = g.rows.div_ceil(ROW_CHUNK);
             let partial = self.empty(&[adjacency.numel(), chunks], "graph_mix importance partial sums")?;
             self.launch(
-                &KernelId::new("graph", "graph_mix_backward_importance_partial"),
+                &KernelId::new("graph", if g.channels % 4 == 0 { "graph_mix_backward_importance_partial4" } else { "graph_mix_backward_importance_partial" }),
                 &params(&g),
                 &[(1, x.buffer()), (2, adjacency.buffer()), (4, dy.buffer()), (5, partial.buffer())],
                 grid_1d(partial.numel(), 64),

@@ -200,12 +200,33 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
         MatmulChoice::Tiled => Variant::Tiled,
-        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work && texture_ok(be, d) => Variant::Texture,
+        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work && texture_ok(be, d) => small_head_variant(d, ta).unwrap_or(Variant::Texture),
         MatmulChoice::Texture if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Texture => Variant::Scalar,
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
     };
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
+}
+
+/// The buffer kernel that beats the texture kernel on a batched product of small heads, if any.
+/// The texture kernel pads M and N to 32 and K to 32, so on attention's per-head products (head
+/// width 16 in the small presets) most of its work is padding, and its packs cost as much as
+/// the product. Measured on lavapipe (2 cores, GFLOP/s, texture / vec4 / scalar; batch × m×k×n):
+/// - N ≤ 16: 64 × 80×80×16 3.4 / 3.2 / 5.1; 64 × 8×64×16 0.85 / 2.4 / 3.1; 64 × 64×16×8 0.81 /
+///   1.3 / 2.0; 64 × 64×64×16 5.2 / 2.9 / 4.7 (the one loss): scalar.
+/// - K ≤ 32: 64 × 80×16×80 4.0 / 7.6 / 5.6; 64 × 64×16×64 4.1 / 6.6 / 5.8; 32 × 80×32×80 6.6 /
+///   8.4 / 6.4: vec4.
+///
+/// Unbatched products (the linear layers, rows of every frame) stay on the texture kernel:
+/// 1024×64×228 19.0 / 9.9 / 7.4.
+fn small_head_variant(d: &MatmulDims, ta: Transpose) -> Option<Variant> {
+    if d.batch == 1 || d.a_broadcast || d.b_broadcast {
+        return None;
+    }
+    if d.n <= 16 {
+        return Some(Variant::Scalar);
+    }
+    (d.k <= 32 && vec4_ok(d, ta)).then_some(Variant::Vec4)
 }
 
 /// The autotune's pick for this shape bucket, measuring the candidates on first sight: each runs
