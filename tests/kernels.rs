@@ -312,6 +312,32 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
 }
 
 #[test]
+fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
+    // With the default kernels of a CPU-type adapter, attention's per-head products (here
+    // 80 tokens × head width 16) go to the buffer kernels and a wide linear stays on textures.
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions, MatmulChoice};
+    let be = GpuBackend::new(&GpuOptions::default()).unwrap();
+    if be.kernels().matmul != MatmulChoice::Texture || !be.kernels().narrow_on_buffer_kernels {
+        eprintln!("NOTE: {} does not use the texture matmul by default", be.adapter_info().name);
+        return;
+    }
+    be.enable_profiling().unwrap();
+    let kernels_of = |a: &[usize], ta: Transpose, b: &[usize], tb: Transpose| {
+        let out = matmul_case(&be, a, ta, b, tb, None);
+        compare(&format!("default kernels {a:?}·{b:?}"), out, matmul_case(&cpu(), a, ta, b, tb, None), RTOL, ATOL);
+        let names: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+        be.enable_profiling().unwrap(); // a fresh report for the next case
+        names
+    };
+    let scores_times_values = kernels_of(&[16, 80, 80], Transpose::No, &[16, 80, 16], Transpose::No);
+    assert!(scores_times_values.iter().all(|k| !k.contains("matmul_texture")) && scores_times_values.iter().any(|k| k.starts_with("matmul::")), "{scores_times_values:?}");
+    let scores = kernels_of(&[16, 80, 16], Transpose::No, &[16, 80, 16], Transpose::Yes);
+    assert!(scores.iter().any(|k| k.starts_with("matmul_vec4::")), "{scores:?}");
+    let linear = kernels_of(&[256, 64], Transpose::No, &[64, 128], Transpose::No);
+    assert!(linear.iter().any(|k| k.starts_with("matmul_texture::matmul_texture")), "{linear:?}");
+}
+
+#[test]
 fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
     // Every texture matmul of one size packs into the same scratch textures; threads recording
     // at once must not repack them between another matmul's packs and its dispatch.

@@ -27,7 +27,7 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
         // a cap of 3 workgroups makes every elementwise kernel loop many times
-        let kernels = KernelChoice { matmul: MatmulChoice::Scalar, conv_as_matmul: false, elementwise_max_workgroups: 3, texture_min_work: 0 };
+        let kernels = KernelChoice { matmul: MatmulChoice::Scalar, conv_as_matmul: false, elementwise_max_workgroups: 3, texture_min_work: 0, narrow_on_buffer_kernels: false };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }
@@ -37,7 +37,7 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
 pub fn gpu_tiled_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Tiled, conv_as_matmul: true, elementwise_max_workgroups: u32::MAX, texture_min_work: 0 };
+        let kernels = KernelChoice { matmul: MatmulChoice::Tiled, conv_as_matmul: true, elementwise_max_workgroups: u32::MAX, texture_min_work: 0, narrow_on_buffer_kernels: false };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }
@@ -47,7 +47,7 @@ pub fn gpu_tiled_kernels() -> &'static GpuBackend {
 pub fn gpu_texture_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Texture, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0 };
+        let kernels = KernelChoice { matmul: MatmulChoice::Texture, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0, narrow_on_buffer_kernels: false };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }
@@ -56,7 +56,7 @@ pub fn gpu_texture_kernels() -> &'static GpuBackend {
 pub fn gpu_autotuned() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Autotune, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0 };
+        let kernels = KernelChoice { matmul: MatmulChoice::Autotune, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0, narrow_on_buffer_kernels: false };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
     })
 }

@@ -90,6 +90,10 @@ pub struct KernelChoice {
     /// Under [`MatmulChoice::Texture`], the smallest batch·m·n·k that takes the texture kernel:
     /// below it, packing the operands costs more than the faster loop saves.
     pub texture_min_work: u64,
+    /// Under [`MatmulChoice::Texture`], send narrow products (N ≤ 16, M ≤ 16, or batched with
+    /// K ≤ 32) to the buffer kernels, which beat the padded texture kernel there (measurements
+    /// at `narrow_variant` in ops/matmul.rs). Tests of the texture kernel turn it off.
+    pub narrow_on_buffer_kernels: bool,
 }
 
 impl KernelChoice {
@@ -116,6 +120,7 @@ impl KernelChoice {
             conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
             elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
             texture_min_work: TEXTURE_MIN_WORK,
+            narrow_on_buffer_kernels: true,
         }
     }
 }

@@ -200,7 +200,13 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
         MatmulChoice::Tiled => Variant::Tiled,
-        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work && texture_ok(be, d) => small_head_variant(d, ta).unwrap_or(Variant::Texture),
+        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work => narrow_variant(be, d, ta).unwrap_or(if texture_ok(be, d) {
+            Variant::Texture
+        } else if vec4_ok(d, ta) {
+            Variant::Vec4
+        } else {
+            Variant::Scalar
+        }),
         MatmulChoice::Texture if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Texture => Variant::Scalar,
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
@@ -208,25 +214,29 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
 }
 
-/// The buffer kernel that beats the texture kernel on a batched product of small heads, if any.
-/// The texture kernel pads M and N to 32 and K to 32, so on attention's per-head products (head
-/// width 16 in the small presets) most of its work is padding, and its packs cost as much as
-/// the product. Measured on lavapipe (2 cores, GFLOP/s, texture / vec4 / scalar; batch × m×k×n):
-/// - N ≤ 16: 64 × 80×80×16 3.4 / 3.2 / 5.1; 64 × 8×64×16 0.85 / 2.4 / 3.1; 64 × 64×16×8 0.81 /
-///   1.3 / 2.0; 64 × 64×64×16 5.2 / 2.9 / 4.7 (the one loss): scalar.
-/// - K ≤ 32: 64 × 80×16×80 4.0 / 7.6 / 5.6; 64 × 64×16×64 4.1 / 6.6 / 5.8; 32 × 80×32×80 6.6 /
-///   8.4 / 6.4: vec4.
+/// The buffer kernel that beats the texture kernel (and the vec4 kernel) on a narrow product, if
+/// any, for CPU-type adapters. The texture kernel pads M, N and K to 32, so where one of them is
+/// small most of its work is padding and its packs cost as much as the product; the vec4
+/// kernel's workgroup tile is 128 columns wide. Measured on lavapipe (2 cores, GFLOP/s, texture /
+/// vec4 / scalar; batch × m×k×n; "–": over the texture limits):
+/// - N ≤ 16: 64 × 80×80×16 (attention, head width 16) 3.4 / 3.2 / 5.1; 64 × 8×64×16 0.85 / 2.4 /
+///   3.1; 64 × 64×16×8 0.81 / 1.3 / 2.0; 29184×48×12 (a per-joint linear) – / 1.5 / 2.7;
+///   48×29184×12 (its weight gradient) – / 1.6 / 2.8; 64 × 64×64×16 5.2 / 2.9 / 4.7 (the one
+///   loss): scalar.
+/// - M ≤ 16: 16×80×29184 (a graph conv's temporal conv as im2col) 1.8 / 5.5 / 3.4: vec4.
+/// - batched with K ≤ 32: 64 × 80×16×80 4.0 / 7.6 / 5.6; 64 × 64×16×64 4.1 / 6.6 / 5.8; 32 ×
+///   80×32×80 6.6 / 8.4 / 6.4: vec4.
 ///
-/// Unbatched products (the linear layers, rows of every frame) stay on the texture kernel:
-/// 1024×64×228 19.0 / 9.9 / 7.4.
-fn small_head_variant(d: &MatmulDims, ta: Transpose) -> Option<Variant> {
-    if d.batch == 1 || d.a_broadcast || d.b_broadcast {
+/// Wider products stay on the texture kernel: 1024×64×228 19.0 / 9.9 / 7.4.
+fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Variant> {
+    if !be.kernels().narrow_on_buffer_kernels {
         return None;
     }
     if d.n <= 16 {
         return Some(Variant::Scalar);
     }
-    (d.k <= 32 && vec4_ok(d, ta)).then_some(Variant::Vec4)
+    let batched = d.batch > 1 && !d.a_broadcast && !d.b_broadcast;
+    ((d.m <= 16 || (batched && d.k <= 32)) && vec4_ok(d, ta)).then_some(Variant::Vec4)
 }
 
 /// The autotune's pick for this shape bucket, measuring the candidates on first sight: each runs
