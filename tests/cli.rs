@@ -38,6 +38,43 @@ fn the_main_job_runs_from_another_folder() {
 }
 
 #[test]
+fn a_folder_of_content_clips_is_transferred_clip_by_clip() {
+    // every .bvh of the folder into the output folder under its own name; a bad clip is named
+    // and skipped, and the call fails at the end
+    let dir = scratch("folder");
+    let clips = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips");
+    std::fs::create_dir_all(dir.join("in")).unwrap();
+    for name in ["synth_neutral.bvh", "synth_old.bvh"] {
+        std::fs::copy(clips.join(name), dir.join("in").join(name)).unwrap();
+    }
+    std::fs::write(dir.join("in/notes.txt"), "not a clip").unwrap();
+    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "in", "-o", "out"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["synth_neutral.bvh", "synth_old.bvh"] {
+        let input = Clip::read(&dir.join("in").join(name), None).unwrap();
+        let output = Clip::read(&dir.join("out").join(name), None).unwrap();
+        assert_eq!((output.frames(), &output.skeleton.names), (input.frames(), &input.skeleton.names), "{name}");
+    }
+    assert_eq!(std::fs::read_dir(dir.join("out")).unwrap().count(), 2, "only the .bvh files are transferred");
+
+    let text = std::fs::read_to_string(clips.join("synth_limping.bvh")).unwrap();
+    std::fs::write(dir.join("in/cut.bvh"), &text[..text.len() / 3]).unwrap();
+    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "in", "-o", "out2"]);
+    let err = stderr(&o);
+    assert!(!o.status.success() && err.contains("1 of 3 clips failed") && err.contains("cut.bvh") && !err.contains("panicked"), "{err}");
+    assert!(dir.join("out2/synth_old.bvh").is_file(), "the good clips are still written");
+
+    for (args, named) in [
+        (&["transfer", "--cpu", "--content", "in", "-o", "in"][..], "is the content folder"),
+        (&["transfer", "--cpu", "--content", "in", "-o", "x.bvh"][..], "names the folder"),
+    ] {
+        let o = gpu_style(&dir, args);
+        assert!(!o.status.success() && stderr(&o).contains(named), "{args:?}: {}", stderr(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn bad_input_ends_in_a_named_error() {
     let dir = scratch("bad-input");
     let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh");

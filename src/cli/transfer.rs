@@ -20,7 +20,9 @@ pub const EXAMPLE_STYLE: &str = "assets/clips/synth_proud.bvh";
 
 #[derive(Args)]
 pub struct TransferArgs {
-    /// The clip whose motion is stylised (default: the shipped neutral example).
+    /// The clip whose motion is stylised (default: the shipped neutral example), or a folder:
+    /// every .bvh in it is stylised with the same sources and weights, each into the output
+    /// folder under its own name.
     #[arg(long)]
     content: Option<PathBuf>,
     /// The clip that gives the style (default: the shipped proud example).
@@ -46,9 +48,10 @@ pub struct TransferArgs {
     /// gliding) and weakens the style; 0 (the default) is the paper's output.
     #[arg(long, default_value_t = 0.0)]
     projection_weight: f32,
-    /// Output BVH, on the content clip's skeleton.
-    #[arg(short, long, default_value = "transfer_out.bvh")]
-    out: PathBuf,
+    /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); with a folder of
+    /// content clips, the folder the outputs go to (default: transfer_out; created if missing).
+    #[arg(short, long)]
+    out: Option<PathBuf>,
     /// A generator checkpoint from `gpu-style train transfer` (default: the shipped one that
     /// matches the content's skeleton).
     #[arg(long)]
@@ -121,32 +124,116 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedCl
     )
 }
 
+/// What every clip of one `transfer` call shares: the sources other than the content, the
+/// weights and the output's reconstruction.
+struct Job<'a> {
+    args: &'a TransferArgs,
+    style: PreparedClip,
+    contact: Option<PreparedClip>,
+    trajectory: Option<PreparedClip>,
+    weights: Weights,
+    method: Reconstruction,
+    lock: Option<transfer::LockSource>,
+}
+
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight };
     weights.check()?;
-    gpu_style::motion::bvh::check_output_folder(&args.out)?;
+    let folder = args.content.as_deref().filter(|p| p.is_dir());
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if folder.is_some() { "transfer_out" } else { "transfer_out.bvh" }));
+    if let Some(dir) = folder {
+        check_batch_output(dir, &out)?;
+    } else {
+        gpu_style::motion::bvh::check_output_folder(&out)?;
+    }
     let method = parse_reconstruction(&args.reconstruction)?;
+    let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
     let map = args.map.as_deref();
-    let content = read(&args.content.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
     let style = read(&args.style.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)), map)?;
     let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
     let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
-    let model = choose_model(args.model.as_deref(), &content, &style)?;
+    let job = Job { args, style, contact, trajectory, weights, method, lock };
+    let Some(dir) = folder else {
+        let content = read(&args.content.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
+        let credit = transfer_one(be, &job, &content, &out)?;
+        if !credit.is_empty() {
+            println!("model data credit: {credit}");
+        }
+        return Ok(());
+    };
+    transfer_folder(be, &job, dir, &out)
+}
+
+/// A folder of content clips needs an output folder that is not the content folder itself (the
+/// outputs keep the inputs' names) and not a .bvh file name.
+fn check_batch_output(content_dir: &Path, out: &Path) -> Result<()> {
+    if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) {
+        anyhow::bail!("--content {} is a folder, so -o names the folder the outputs go to, not a file ({})", content_dir.display(), out.display());
+    }
+    if out.is_file() {
+        anyhow::bail!("-o {}: a file, not a folder for the outputs of --content {}", out.display(), content_dir.display());
+    }
+    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    if same(content_dir, out) {
+        anyhow::bail!("-o {} is the content folder: the outputs keep the inputs' names and would replace them", out.display());
+    }
+    Ok(())
+}
+
+/// Every .bvh in `dir` (sorted by name) through the same job into `out_dir`. A clip that fails
+/// is reported and skipped; the call fails at the end, naming every clip that did.
+fn transfer_folder<B: Backend>(be: &B, job: &Job, dir: &Path, out_dir: &Path) -> Result<()> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading the folder {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        anyhow::bail!("--content {}: the folder holds no .bvh files", dir.display());
+    }
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating the output folder {}", out_dir.display()))?;
+    let started = std::time::Instant::now();
+    let mut failed = Vec::new();
+    let mut credit = String::new();
+    for file in &files {
+        let out = out_dir.join(file.file_name().expect("a file from read_dir has a name"));
+        match read(file, job.args.map.as_deref()).and_then(|content| transfer_one(be, job, &content, &out)) {
+            Ok(c) => credit = c,
+            Err(e) => {
+                eprintln!("error: {}: {e:#}", file.display());
+                failed.push(file.display().to_string());
+            }
+        }
+    }
+    println!("{} of {} clips of {} transferred into {} in {:.1} s", files.len() - failed.len(), files.len(), dir.display(), out_dir.display(), started.elapsed().as_secs_f64());
+    if !credit.is_empty() {
+        println!("model data credit: {credit}");
+    }
+    if !failed.is_empty() {
+        anyhow::bail!("{} of {} clips failed (each error is above): {}", failed.len(), files.len(), failed.join(", "));
+    }
+    Ok(())
+}
+
+/// One content clip through the job into `out`; returns the model's data credit.
+fn transfer_one<B: Backend>(be: &B, job: &Job, content: &PreparedClip, out: &Path) -> Result<String> {
+    let (args, weights) = (job.args, job.weights);
+    let model = choose_model(args.model.as_deref(), content, &job.style)?;
     let started = std::time::Instant::now();
     let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
-    let src = Sources { content: &content, style: &style, contact: contact.as_ref(), trajectory: trajectory.as_ref() };
-    let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
-    let clip = transfer::transfer(be, &models, &src, weights, method, lock)?;
-    clip.to_bvh().write(&args.out)?;
+    let src = Sources { content, style: &job.style, contact: job.contact.as_ref(), trajectory: job.trajectory.as_ref() };
+    let clip = transfer::transfer(be, &models, &src, weights, job.method, job.lock)?;
+    clip.to_bvh().write(out)?;
     println!(
         "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}{}; model {} (step {}); {:.2} s on {}",
-        args.out.display(),
+        out.display(),
         clip.frames(),
-        style.name,
+        job.style.name,
         weights.style,
-        contact.as_ref().unwrap_or(&content).name,
+        job.contact.as_ref().unwrap_or(content).name,
         weights.contact,
-        trajectory.as_ref().unwrap_or(&content).name,
+        job.trajectory.as_ref().unwrap_or(content).name,
         weights.trajectory,
         if weights.projection > 0.0 { format!(", latent re-encoded ×{}", weights.projection) } else { String::new() },
         model.display(),
@@ -154,10 +241,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
         started.elapsed().as_secs_f64(),
         be.device_name()
     );
-    if !meta.data_credit.is_empty() {
-        println!("model data credit: {}", meta.data_credit);
-    }
-    Ok(())
+    Ok(meta.data_credit)
 }
 
 pub fn run(device: Option<String>, args: TransferArgs) -> Result<()> {
