@@ -28,7 +28,9 @@ fn softmax_case<B: Backend>(be: &B, batch: usize, rows_per: usize, keys: usize) 
     let dy = t(be, 2, &[batch * rows_per, keys]);
     let dx = be.softmax_backward(&ym, &dy, 0.7).unwrap();
     let s = be.swap_axes12(&t(be, 3, &[2, 3, 5, 7])).unwrap();
-    [y, ym, dx, s].iter().map(|x| be.to_vec(x).unwrap()).collect()
+    // d = 1 with both swapped axes multiples of 4: the 4×4 block kernel (the graph convs' layout)
+    let blocks = be.swap_axes12(&t(be, 4, &[3, 8, 12, 1])).unwrap();
+    [y, ym, dx, s, blocks].iter().map(|x| be.to_vec(x).unwrap()).collect()
 }
 
 #[test]
