@@ -82,7 +82,7 @@ impl GeneratorConfig {
         BODY_PARTS * self.gcn_channels[2]
     }
     fn check(&self) -> Result<()> {
-        if self.frames < 8 || self.frames % 8 != 0 {
+        if self.frames < 8 || !self.frames.is_multiple_of(8) {
             return Err(Error::Invalid(format!("the generator's window ({} frames) must be a positive multiple of 8", self.frames)));
         }
         Ok(())

@@ -52,7 +52,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 /// The deterministic 9:1 split: a clip is in the test set when the hash of its file name is 0
 /// mod 10. Mirrored copies follow their source clip.
 pub fn split_of(name: &str) -> Split {
-    if fnv1a(name.as_bytes()) % 10 == 0 { Split::Test } else { Split::Train }
+    if fnv1a(name.as_bytes()).is_multiple_of(10) { Split::Test } else { Split::Train }
 }
 
 fn bvh_files(dir: &Path) -> Result<Vec<PathBuf>> {

@@ -32,7 +32,7 @@ pub struct AttentionCache<B: Backend> {
 
 impl<B: Backend> MultiHeadAttention<B> {
     pub fn new(be: &B, name: &str, d: usize, heads: usize, rng: &mut Rng) -> Result<Self> {
-        if heads == 0 || d % heads != 0 {
+        if heads == 0 || !d.is_multiple_of(heads) {
             return Err(Error::Invalid(format!("{name}: model width {d} is not a multiple of {heads} heads")));
         }
         Ok(MultiHeadAttention {

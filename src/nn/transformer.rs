@@ -131,7 +131,7 @@ impl<B: Backend> SkipTransformer<B> {
     /// `layers` = 2n + 1 blocks (MLD uses 9); self- and/or cross-attention in every block.
     #[allow(clippy::too_many_arguments)]
     pub fn new(be: &B, name: &str, layers: usize, d: usize, heads: usize, ff: usize, self_attention: bool, cross_attention: bool, rng: &mut Rng) -> Result<Self> {
-        if layers % 2 == 0 {
+        if layers.is_multiple_of(2) {
             return Err(Error::Invalid(format!("{name}: a skip transformer has an odd number of layers, not {layers}")));
         }
         let n = layers / 2;

@@ -33,7 +33,7 @@ impl LayoutOps for CpuBackend {
     }
     fn add_broadcast(&self, x: &CpuTensor, p: &CpuTensor) -> Result<CpuTensor> {
         let item = p.numel();
-        if item == 0 || x.numel() % item != 0 || x.shape().first().map(|b| b * item) != Some(x.numel()) {
+        if item == 0 || !x.numel().is_multiple_of(item) || x.shape().first().map(|b| b * item) != Some(x.numel()) {
             return Err(Error::shape("add_broadcast", format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape())));
         }
         let pv = p.read();

@@ -64,7 +64,7 @@ pub fn conv1d_dims(op: &'static str, x: &[usize], w: &[usize], spec: Conv1dSpec)
     if x[1] != w[1] {
         return Err(bad(format!("x has {} channels, w expects {}", x[1], w[1])));
     }
-    if w[2] % 2 == 0 {
+    if w[2].is_multiple_of(2) {
         return Err(bad(format!("kernel size {} is even; only odd sizes keep the length", w[2])));
     }
     if spec.dilation == 0 {

@@ -31,7 +31,7 @@ pub fn graph_dims(op: &'static str, x: &[usize], adjacency: &[usize], importance
         return Err(Error::shape(op, format!("adjacency {adjacency:?} and importance {importance:?} must both be [K, N_out, N_in]")));
     }
     let (k, n_out, n_in) = (adjacency[0], adjacency[1], adjacency[2]);
-    if x.len() != 3 || x[1] != n_in || k == 0 || x[2] % k != 0 {
+    if x.len() != 3 || x[1] != n_in || k == 0 || !x[2].is_multiple_of(k) {
         return Err(Error::shape(op, format!("x {x:?} must be [R, {n_in}, K·C] with K = {k}")));
     }
     Ok(GraphDims { rows: x[0], slices: k, nodes_out: n_out, nodes_in: n_in, channels: x[2] / k })

@@ -10,7 +10,7 @@ const ROW_CHUNK: usize = 16;
 
 /// The forward or input-gradient kernel: four channels per invocation where C allows it.
 fn mix_kernel(entry: &'static str, g: &GraphDims) -> (KernelId, usize) {
-    if g.channels % 4 == 0 {
+    if g.channels.is_multiple_of(4) {
         (KernelId::new("graph", if entry == "forward" { "graph_mix_forward4" } else { "graph_mix_backward_input4" }), 4)
     } else {
         (KernelId::new("graph", if entry == "forward" { "graph_mix_forward" } else { "graph_mix_backward_input" }), 1)

@@ -61,7 +61,7 @@ impl LayoutOps for GpuBackend {
         }
         let y = self.empty(&[s[0], s[2], s[1], s[3]], "swap_axes12 output")?;
         let p = [s[0], s[1], s[2], s[3], 0, 0, 0, 0].map(|v| v as u32);
-        if s[3] == 1 && s[1] % 4 == 0 && s[2] % 4 == 0 {
+        if s[3] == 1 && s[1].is_multiple_of(4) && s[2].is_multiple_of(4) {
             // a batch of plain transposes, in 4×4 blocks
             self.launch(&KernelId::new("layout", "swap_axes12_blocks4"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1] * s[2] / 16, 64))?;
             return Ok(y);

@@ -23,7 +23,7 @@ const FLAG_ROW_BIAS: u32 = 8;
 
 /// Whether the vec4 kernel (wgsl/matmul_vec4.wgsl) can run these sizes.
 fn vec4_ok(d: &MatmulDims, ta: Transpose) -> bool {
-    d.k % 4 == 0 && d.n % 4 == 0 && (ta == Transpose::No || d.m % 4 == 0)
+    d.k.is_multiple_of(4) && d.n.is_multiple_of(4) && (ta == Transpose::No || d.m.is_multiple_of(4))
 }
 
 fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
@@ -85,7 +85,7 @@ fn pack(be: &GpuBackend, x: &GpuTensor, rows: u32, cols: u32, row_stride: u32, c
     let [width, height, layers] = extent;
     let params = [rows, cols, row_stride, col_stride, batch_stride, width, height, layers];
     let bindings = [(1, Resource::Buffer(x.buffer())), (2, Resource::Texture(dst))];
-    let aligned = |v: u32| v % 4 == 0;
+    let aligned = |v: u32| v.is_multiple_of(4);
     let along_cols = col_stride == 1 && aligned(cols) && aligned(row_stride) && aligned(batch_stride);
     let along_rows = row_stride == 1 && aligned(rows) && aligned(col_stride) && aligned(batch_stride);
     if along_cols || along_rows {
@@ -98,7 +98,7 @@ fn pack(be: &GpuBackend, x: &GpuTensor, rows: u32, cols: u32, row_stride: u32, c
 /// Whether a row-major tensor with rows of `row_floats` can be copied straight into a texture:
 /// a copy's rows must be a multiple of 256 bytes.
 fn copyable(row_floats: u32) -> bool {
-    row_floats % 64 == 0
+    row_floats.is_multiple_of(64)
 }
 
 /// Records the texture matmul. Each operand reaches its texture by a plain copy (a memcpy on

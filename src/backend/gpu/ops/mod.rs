@@ -20,7 +20,7 @@ pub mod temporal;
 /// floats per step where n is a multiple of 4 (lavapipe loads per lane, so a vec4 costs about
 /// what a float does), else the scalar entry.
 pub(crate) fn vec4_entry(scalar: &'static str, vec4: &'static str, n: usize) -> (&'static str, usize) {
-    if n % 4 == 0 {
+    if n.is_multiple_of(4) {
         (vec4, n / 4)
     } else {
         (scalar, n)
