@@ -19,8 +19,9 @@
 //   k for the 32 rows, and subgroupShuffle hands lane j's values to everyone, so each A texel is
 //   fetched once per subgroup rather than once per lane. The launcher pads K to a multiple of
 //   4·LANES and M to a multiple of 32 in the packed textures, so the loop needs no edge checks.
-// The launcher copies a row-major B whose rows are a multiple of 64 floats and whose K needs no
-// padding into its texture (a memcpy) instead of packing it. Reading a row-major A from its buffer
+// The launcher copies an operand whose stored rows are a multiple of 64 floats and whose K needs
+// no padding into its texture (a memcpy) instead of packing it: untransposed A and B in these
+// layouts, transposed ones in the A_KMAJOR / B_NMAJOR layouts below. Reading a row-major A from its buffer
 // in place of packing it was tried and measured slower at every model shape but one (each lane
 // then loads its A texels itself, once per 32 columns of C): 7.8 against 9.5 GFLOP/s at
 // 1024×64×64, 2.1 against 3.4 for attention scores (64 × 64×16×64).
