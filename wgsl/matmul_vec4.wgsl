@@ -33,8 +33,21 @@ struct Params {
 const ROWS: u32 = 4u;  // rows of C per invocation
 const COLS: u32 = 16u; // columns of C per invocation (4 vec4s)
 
+// Workgroups of 8 × 8 invocations: 32 rows × 128 columns of C.
 @compute @workgroup_size(8, 8, 1)
 fn matmul_vec4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    matmul_block(gid);
+}
+
+// For N ≤ 16, one invocation already spans every column, so a wide workgroup would leave 7 of
+// every 8 lanes (consecutive x) idle: 1 × 64 invocations, 256 rows × 16 columns.
+@compute @workgroup_size(1, 64, 1)
+fn matmul_vec4_tall(@builtin(global_invocation_id) gid: vec3<u32>) {
+    matmul_block(gid);
+}
+
+// The 4 × 16 block of C at (gid.y · ROWS, gid.x · COLS) of batch item gid.z.
+fn matmul_block(gid: vec3<u32>) {
     let row0 = gid.y * ROWS;
     let col0 = gid.x * COLS;
     if (row0 >= P.m || col0 >= P.n) { return; }

@@ -32,9 +32,10 @@ fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a:
     let b_batch = if d.b_broadcast { 0 } else { k * n / 4 };
     let params = [m, n, k, flags, a_batch, b_batch, m * n / 4, d.batch as u32];
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
-    // 8×8 invocations of 4 rows × 16 columns
-    let groups = [n.div_ceil(128), m.div_ceil(32), z];
-    let id = KernelId::new("matmul_vec4", "matmul_vec4")
+    // invocations of 4 rows × 16 columns: 8 × 8 to a workgroup, or 1 × 64 where one invocation
+    // spans every column
+    let (entry, groups) = if n <= 16 { ("matmul_vec4_tall", [1, m.div_ceil(256), z]) } else { ("matmul_vec4", [n.div_ceil(128), m.div_ceil(32), z]) };
+    let id = KernelId::new("matmul_vec4", entry)
         .with("TA", (ta == Transpose::Yes) as u8 as f64)
         .with("TB", (tb == Transpose::Yes) as u8 as f64);
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
@@ -214,16 +215,16 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
 }
 
-/// The buffer kernel that beats the texture kernel (and the vec4 kernel) on a narrow product, if
-/// any, for CPU-type adapters. The texture kernel pads M, N and K to 32, so where one of them is
-/// small most of its work is padding and its packs cost as much as the product; the vec4
-/// kernel's workgroup tile is 128 columns wide. Measured on lavapipe (2 cores, GFLOP/s, texture /
-/// vec4 / scalar; batch × m×k×n; "–": over the texture limits):
-/// - N ≤ 16: 64 × 80×80×16 (attention, head width 16) 3.4 / 3.2 / 5.1; 64 × 8×64×16 0.85 / 2.4 /
-///   3.1; 64 × 64×16×8 0.81 / 1.3 / 2.0; 29184×48×12 (a per-joint linear) – / 1.5 / 2.7;
-///   48×29184×12 (its weight gradient) – / 1.6 / 2.8; 64 × 64×64×16 5.2 / 2.9 / 4.7 (the one
-///   loss): scalar.
-/// - M ≤ 16: 16×80×29184 (a graph conv's temporal conv as im2col) 1.8 / 5.5 / 3.4: vec4.
+/// The buffer kernel that beats the texture kernel on a narrow product, if any, for CPU-type
+/// adapters. The texture kernel pads M, N and K to 32, so where one of them is small most of its
+/// work is padding and its packs cost as much as the product. Measured on lavapipe (2 cores,
+/// GFLOP/s; batch × m×k×n; "–": over the texture limits):
+/// - N ≤ 16, texture / vec4 (`matmul_vec4_tall` for N ≤ 16) / scalar: 64 × 80×80×16 (attention,
+///   head width 16) 3.4 / 5.8 / 4.0; 64 × 64×64×16 5.2 / 6.5 / 4.1; 64 × 80×80×16 TN – / 5.0 /
+///   3.6; 29184×48×12 (a per-joint linear) – / 5.0 / 3.8; but 64 × 64×16×8 0.81 / 1.6 / 1.7 and
+///   64 × 8×64×16 0.85 / 2.3 / 2.5: vec4, and scalar where M or N is 8 or less.
+/// - M ≤ 16, texture / vec4 / scalar: 16×80×29184 (a graph conv's temporal conv as im2col) 1.8 /
+///   5.5 / 3.4: vec4.
 /// - batched with K ≤ 32: 64 × 80×16×80 4.0 / 7.6 / 5.6; 64 × 64×16×64 4.1 / 6.6 / 5.8; 32 ×
 ///   80×32×80 6.6 / 8.4 / 6.4: vec4.
 ///
@@ -233,7 +234,7 @@ fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Vari
         return None;
     }
     if d.n <= 16 {
-        return Some(Variant::Scalar);
+        return Some(if d.n > 8 && d.m > 8 && vec4_ok(d, ta) { Variant::Vec4 } else { Variant::Scalar });
     }
     let batched = d.batch > 1 && !d.a_broadcast && !d.b_broadcast;
     ((d.m <= 16 || (batched && d.k <= 32)) && vec4_ok(d, ta)).then_some(Variant::Vec4)
