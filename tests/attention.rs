@@ -35,7 +35,9 @@ fn softmax_case<B: Backend>(be: &B, batch: usize, rows_per: usize, keys: usize) 
 
 #[test]
 fn softmax_and_head_split_gpu_match_cpu() {
-    for (b, r, k) in [(1, 1, 1), (3, 7, 2), (2, 5, 33), (3, 2, 257)] {
+    // lengths that are multiples of 4 take the vec4 kernels (8, 80: the models' sequences;
+    // item 8 of 9 with 8 keys keeps none)
+    for (b, r, k) in [(1, 1, 1), (3, 7, 2), (2, 5, 33), (3, 2, 257), (9, 2, 8), (2, 5, 80)] {
         let (g, c) = (softmax_case(gpu(), b, r, k), softmax_case(&cpu(), b, r, k));
         for (i, (x, y)) in g.iter().zip(&c).enumerate() {
             assert_close(&format!("softmax b{b} r{r} k{k} output {i}"), x, y, 1e-4, 1e-6);

@@ -5,6 +5,15 @@ use crate::backend::ops::attention::{softmax_dims, AttentionOps, KeyMask};
 use crate::backend::{expect_same_numel, TensorMeta};
 use crate::error::Result;
 
+/// The row kernel, or its vec4 form where rows are a multiple of 4 long.
+fn softmax_kernel(entry: &'static str, len: usize) -> KernelId {
+    if len.is_multiple_of(4) {
+        KernelId::new("attention", if entry == "softmax_forward" { "softmax_forward4" } else { "softmax_backward4" })
+    } else {
+        KernelId::new("attention", entry)
+    }
+}
+
 impl AttentionOps for GpuBackend {
     fn softmax(&self, x: &GpuTensor, scale: f32, mask: Option<KeyMask<'_, GpuTensor>>) -> Result<GpuTensor> {
         let (rows, l) = softmax_dims(x.shape(), mask.as_ref())?;
@@ -12,7 +21,7 @@ impl AttentionOps for GpuBackend {
         let per = mask.as_ref().map_or(0, |m| m.rows_per_item);
         let mask_buf = mask.as_ref().map_or(self.placeholder(), |m| m.mask.buffer());
         self.launch(
-            &KernelId::new("attention", "softmax_forward"),
+            &softmax_kernel("softmax_forward", l),
             &[rows as u32, l as u32, scale.to_bits(), per as u32],
             &[(1, x.buffer()), (2, mask_buf), (4, y.buffer())],
             grid_1d(rows, 64),
@@ -25,7 +34,7 @@ impl AttentionOps for GpuBackend {
         let (rows, l) = softmax_dims::<GpuTensor>(y.shape(), None)?;
         let dx = self.empty(y.shape(), "softmax dx")?;
         self.launch(
-            &KernelId::new("attention", "softmax_backward"),
+            &softmax_kernel("softmax_backward", l),
             &[rows as u32, l as u32, scale.to_bits(), 0],
             &[(1, y.buffer()), (3, dy.buffer()), (4, dx.buffer())],
             grid_1d(rows, 64),
