@@ -71,7 +71,8 @@ fn compare(name: &str, g: Vec<Vec<f32>>, c: Vec<Vec<f32>>, rtol: f32, atol: f32)
 
 #[test]
 fn set2_gpu_matches_cpu() {
-    for (rows, d) in [(1, 1), (7, 33), (257, 7), (3, 256)] {
+    // d a multiple of 4 takes the four-column kernels (3×256, 65×12)
+    for (rows, d) in [(1, 1), (7, 33), (257, 7), (3, 256), (65, 12)] {
         compare(&format!("layer_norm {rows}x{d}"), layer_norm_case(gpu(), rows, d), layer_norm_case(&cpu(), rows, d), 1e-4, 1e-4);
     }
     for n in [1, 7, 257, 5003] {

@@ -76,3 +76,72 @@ fn layer_norm_backward_params(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num
     dbeta[k] = dbeta[k] + bsum;
 }
 
+// The same three kernels four columns at a time, for d a multiple of 4 (every layer norm of the
+// models): vec4 loads and stores of x, γ, β or dy, y or dx, dγ and dβ. On lavapipe a per-lane
+// vec4 load costs about as much as one float.
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> gamma4: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> beta_or_dy4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> y4: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> dgamma4: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read_write> dbeta4: array<vec4<f32>>;
+
+fn sum4(v: vec4<f32>) -> f32 {
+    return v.x + v.y + v.z + v.w;
+}
+
+@compute @workgroup_size(64)
+fn layer_norm_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.rows) { return; }
+    let d4 = P.d / 4u;
+    let base = r * d4;
+    var acc = vec4<f32>(0.0);
+    for (var k = 0u; k < d4; k++) { acc += x4[base + k]; }
+    let m = sum4(acc) / f32(P.d);
+    var vacc = vec4<f32>(0.0);
+    for (var k = 0u; k < d4; k++) { let c = x4[base + k] - vec4<f32>(m); vacc += c * c; }
+    let s = 1.0 / sqrt(sum4(vacc) / f32(P.d) + P.eps);
+    for (var k = 0u; k < d4; k++) { y4[base + k] = (x4[base + k] - vec4<f32>(m)) * s * gamma4[k] + beta_or_dy4[k]; }
+    mean[r] = m;
+    rstd[r] = s;
+}
+
+@compute @workgroup_size(64)
+fn layer_norm_backward_input4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.rows) { return; }
+    let d4 = P.d / 4u;
+    let base = r * d4;
+    let m = vec4<f32>(mean[r]);
+    let s = rstd[r];
+    var a4 = vec4<f32>(0.0);
+    var b4 = vec4<f32>(0.0);
+    for (var k = 0u; k < d4; k++) {
+        let dxh = beta_or_dy4[base + k] * gamma4[k];
+        a4 += dxh;
+        b4 += dxh * (x4[base + k] - m) * s;
+    }
+    let a = sum4(a4) / f32(P.d);
+    let b = sum4(b4) / f32(P.d);
+    for (var k = 0u; k < d4; k++) {
+        let xh = (x4[base + k] - m) * s;
+        y4[base + k] = s * (beta_or_dy4[base + k] * gamma4[k] - vec4<f32>(a) - xh * b);
+    }
+}
+
+@compute @workgroup_size(64)
+fn layer_norm_backward_params4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let k = linear_index(wg, nwg, lid, WG);
+    let d4 = P.d / 4u;
+    if (k >= d4) { return; }
+    var g = vec4<f32>(0.0);
+    var bsum = vec4<f32>(0.0);
+    for (var r = 0u; r < P.rows; r++) {
+        let dyv = beta_or_dy4[r * d4 + k];
+        g += dyv * (x4[r * d4 + k] - vec4<f32>(mean[r])) * rstd[r];
+        bsum += dyv;
+    }
+    dgamma4[k] = dgamma4[k] + g;
+    dbeta4[k] = dbeta4[k] + bsum;
+}
