@@ -212,7 +212,9 @@ fn reductions_and_their_backward() {
     for n in [1, 7, 33, 257, 5000, 100_003] {
         compare(&format!("sum n{n}"), reduce_case(gpu(), n), reduce_case(&cpu(), n), 1e-4, 1e-3);
     }
-    for (o, m, i) in [(1, 1, 1), (7, 33, 1), (3, 5, 257), (33, 1, 7)] {
+    // many rows of few columns (bias gradients) sum in row chunks first: 1280×64 in 16 chunks,
+    // 1000×3 in 15 (the last one short)
+    for (o, m, i) in [(1, 1, 1), (7, 33, 1), (3, 5, 257), (33, 1, 7), (1280, 64, 1), (1000, 3, 1)] {
         compare(&format!("sum_outer_inner {o}x{m}x{i}"), reduce_axes_case(gpu(), o, m, i), reduce_axes_case(&cpu(), o, m, i), 1e-4, 1e-4);
     }
 }

@@ -38,6 +38,22 @@ fn sum_outer_inner(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups
     y[m] = acc;
 }
 
+// First pass of a column sum over many rows (inner = 1, few columns), where one invocation per
+// column would leave the work to one or two workgroups, that is one or two threads of a
+// CPU-type adapter: y[c·mid + m] = Σ x[o, m] over the rows o of chunk c (P.chunk rows each).
+// The launcher then sums the chunks with sum_outer_inner. P.n holds the number of chunks.
+@compute @workgroup_size(64)
+fn sum_rows_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let g = linear_index(wg, nwg, lid, WG);
+    if (g >= P.n * P.mid) { return; }
+    let m = g % P.mid;
+    let c = g / P.mid;
+    let end = min((c + 1u) * P.chunk, P.outer);
+    var acc = 0.0;
+    for (var o = c * P.chunk; o < end; o++) { acc += term(x[o * P.mid + m]); }
+    y[g] = acc;
+}
+
 // First pass of a full sum: y[g] = Σ x[g·chunk .. min((g+1)·chunk, n)] for g < outer
 @compute @workgroup_size(64)
 fn sum_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

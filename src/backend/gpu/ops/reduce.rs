@@ -8,6 +8,10 @@ pub(crate) const FLAG_ACCUMULATE: u32 = 1;
 pub(crate) const FLAG_SQUARE: u32 = 2;
 /// A full sum runs as this many fixed chunks, then one sum of the partials.
 const PARTIALS: usize = 1024;
+/// Column sums over rows run as chunks of at least this many rows, with at most
+/// [`COLUMN_SUM_INVOCATIONS`] invocations in the first pass.
+const ROWS_PER_CHUNK_MIN: usize = 64;
+const COLUMN_SUM_INVOCATIONS: usize = 1024;
 
 fn kernel(entry: &'static str) -> KernelId {
     KernelId::new("reduce", entry)
@@ -55,7 +59,20 @@ impl ReduceOps for GpuBackend {
         if mid == 1 {
             return sum_all_into(self, x, out, 1.0, if accumulate { FLAG_ACCUMULATE } else { 0 });
         }
-        let p = [outer as u32, mid as u32, inner as u32, accumulate as u32, 0, 0, 1f32.to_bits(), 0];
+        let flags = if accumulate { FLAG_ACCUMULATE } else { 0 };
+        // A column sum (a bias gradient) over many rows with few columns: per-column invocations
+        // would fit in one or two workgroups, so sum chunks of rows first, then the chunks.
+        let chunks = (outer / ROWS_PER_CHUNK_MIN).min(COLUMN_SUM_INVOCATIONS / mid.max(1));
+        if inner == 1 && chunks >= 2 {
+            let chunk = outer.div_ceil(chunks);
+            let chunks = outer.div_ceil(chunk);
+            let partials = self.empty(&[chunks, mid], "column-sum partials")?;
+            let p1 = [outer as u32, mid as u32, 1, 0, chunks as u32, chunk as u32, 1f32.to_bits(), 0];
+            self.launch(&kernel("sum_rows_partials"), &p1, &[(1, x.buffer()), (2, partials.buffer())], grid_1d(chunks * mid, 64))?;
+            let p2 = [chunks as u32, mid as u32, 1, flags, 0, 0, 1f32.to_bits(), 0];
+            return self.launch(&kernel("sum_outer_inner"), &p2, &[(1, partials.buffer()), (2, out.buffer())], grid_1d(mid, 64));
+        }
+        let p = [outer as u32, mid as u32, inner as u32, flags, 0, 0, 1f32.to_bits(), 0];
         self.launch(&kernel("sum_outer_inner"), &p, &[(1, x.buffer()), (2, out.buffer())], grid_1d(mid, 64))
     }
 }
