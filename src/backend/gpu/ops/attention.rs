@@ -1,18 +1,10 @@
 //! Launcher for wgsl/attention.wgsl.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::attention::{softmax_dims, AttentionOps, KeyMask};
 use crate::backend::{expect_same_numel, TensorMeta};
 use crate::error::Result;
-
-/// The row kernel, or its vec4 form where rows are a multiple of 4 long.
-fn softmax_kernel(entry: &'static str, len: usize) -> KernelId {
-    if len.is_multiple_of(4) {
-        KernelId::new("attention", if entry == "softmax_forward" { "softmax_forward4" } else { "softmax_backward4" })
-    } else {
-        KernelId::new("attention", entry)
-    }
-}
 
 impl AttentionOps for GpuBackend {
     fn softmax(&self, x: &GpuTensor, scale: f32, mask: Option<KeyMask<'_, GpuTensor>>) -> Result<GpuTensor> {
@@ -21,7 +13,7 @@ impl AttentionOps for GpuBackend {
         let per = mask.as_ref().map_or(0, |m| m.rows_per_item);
         let mask_buf = mask.as_ref().map_or(self.placeholder(), |m| m.mask.buffer());
         self.launch(
-            &softmax_kernel("softmax_forward", l),
+            &KernelId::new("attention", vec4_rows_entry("softmax_forward", "softmax_forward4", l).0),
             &[rows as u32, l as u32, scale.to_bits(), per as u32],
             &[(1, x.buffer()), (2, mask_buf), (4, y.buffer())],
             grid_1d(rows, 64),
@@ -34,7 +26,7 @@ impl AttentionOps for GpuBackend {
         let (rows, l) = softmax_dims::<GpuTensor>(y.shape(), None)?;
         let dx = self.empty(y.shape(), "softmax dx")?;
         self.launch(
-            &softmax_kernel("softmax_backward", l),
+            &KernelId::new("attention", vec4_rows_entry("softmax_backward", "softmax_backward4", l).0),
             &[rows as u32, l as u32, scale.to_bits(), 0],
             &[(1, y.buffer()), (3, dy.buffer()), (4, dx.buffer())],
             grid_1d(rows, 64),

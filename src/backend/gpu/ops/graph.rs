@@ -1,5 +1,6 @@
 //! Launcher for wgsl/graph.wgsl.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::graph::{graph_dims, GraphDims};
 use crate::backend::{expect_shape, GraphOps, TensorMeta};
@@ -7,15 +8,6 @@ use crate::error::Result;
 
 /// Rows per partial sum of the importance gradient (ROW_CHUNK in wgsl/graph.wgsl).
 const ROW_CHUNK: usize = 16;
-
-/// The forward or input-gradient kernel: four channels per invocation where C allows it.
-fn mix_kernel(entry: &'static str, g: &GraphDims) -> (KernelId, usize) {
-    if g.channels.is_multiple_of(4) {
-        (KernelId::new("graph", if entry == "forward" { "graph_mix_forward4" } else { "graph_mix_backward_input4" }), 4)
-    } else {
-        (KernelId::new("graph", if entry == "forward" { "graph_mix_forward" } else { "graph_mix_backward_input" }), 1)
-    }
-}
 
 fn params(g: &GraphDims) -> [u32; 8] {
     [g.rows, g.slices, g.nodes_out, g.nodes_in, g.channels, 0, 0, 0].map(|v| v as u32)
@@ -25,9 +17,9 @@ impl GraphOps for GpuBackend {
     fn graph_mix(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor) -> Result<GpuTensor> {
         let g = graph_dims("graph_mix", x.shape(), adjacency.shape(), importance.shape())?;
         let y = self.empty(&[g.rows, g.nodes_out, g.channels], "graph_mix output")?;
-        let (id, per_invocation) = mix_kernel("forward", &g);
+        let (entry, per_invocation) = vec4_rows_entry("graph_mix_forward", "graph_mix_forward4", g.channels);
         self.launch(
-            &id,
+            &KernelId::new("graph", entry),
             &params(&g),
             &[(1, x.buffer()), (2, adjacency.buffer()), (3, importance.buffer()), (5, y.buffer())],
             self.grid_elementwise(y.numel() / per_invocation),
@@ -39,9 +31,9 @@ impl GraphOps for GpuBackend {
         let g = graph_dims("graph_mix_backward", x.shape(), adjacency.shape(), importance.shape())?;
         expect_shape("graph_mix_backward", "dy", dy.shape(), &[g.rows, g.nodes_out, g.channels])?;
         let dx = self.empty(x.shape(), "graph_mix dx")?;
-        let (id, per_invocation) = mix_kernel("backward_input", &g);
+        let (entry, per_invocation) = vec4_rows_entry("graph_mix_backward_input", "graph_mix_backward_input4", g.channels);
         self.launch(
-            &id,
+            &KernelId::new("graph", entry),
             &params(&g),
             &[(2, adjacency.buffer()), (3, importance.buffer()), (4, dy.buffer()), (5, dx.buffer())],
             self.grid_elementwise(dx.numel() / per_invocation),

@@ -26,3 +26,15 @@ pub(crate) fn vec4_entry(scalar: &'static str, vec4: &'static str, n: usize) -> 
         (scalar, n)
     }
 }
+
+/// (entry point, elements of a row per invocation step) for a kernel that walks rows of `width`
+/// elements and has a vec4 twin: the twin where the width is a multiple of 4 (so every row
+/// starts on a vec4), else the scalar entry. Used by graph mixing (channels), softmax (keys)
+/// and layer norm (features).
+pub(crate) fn vec4_rows_entry(scalar: &'static str, vec4: &'static str, width: usize) -> (&'static str, usize) {
+    if width.is_multiple_of(4) {
+        (vec4, 4)
+    } else {
+        (scalar, 1)
+    }
+}

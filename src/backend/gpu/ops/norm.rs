@@ -1,24 +1,10 @@
 //! Launcher for wgsl/norm.wgsl.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::norm::layer_norm_dims;
 use crate::backend::{expect_shape, NormOps, TensorMeta};
 use crate::error::Result;
-
-/// The kernel `entry` of wgsl/norm.wgsl, in its four-column form where d is a multiple of 4,
-/// with the invocations it needs for `items` rows or columns.
-fn norm_kernel(entry: &'static str, d: usize, items: usize, per_column: bool) -> (KernelId, [u32; 3]) {
-    if d.is_multiple_of(4) {
-        let entry4 = match entry {
-            "layer_norm_forward" => "layer_norm_forward4",
-            "layer_norm_backward_input" => "layer_norm_backward_input4",
-            _ => "layer_norm_backward_params4",
-        };
-        (KernelId::new("norm", entry4), grid_1d(if per_column { items / 4 } else { items }, 64))
-    } else {
-        (KernelId::new("norm", entry), grid_1d(items, 64))
-    }
-}
 
 impl NormOps for GpuBackend {
     fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
@@ -26,8 +12,8 @@ impl NormOps for GpuBackend {
         let y = self.empty(x.shape(), "layer_norm output")?;
         let (mean, rstd) = (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
         let p = [rows as u32, d as u32, eps.to_bits(), 0];
-        let (id, grid) = norm_kernel("layer_norm_forward", d, rows, false);
-        self.launch(&id, &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, beta.buffer()), (4, y.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid)?;
+        let (entry, _) = vec4_rows_entry("layer_norm_forward", "layer_norm_forward4", d);
+        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, beta.buffer()), (4, y.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid_1d(rows, 64))?;
         Ok((y, mean, rstd))
     }
 
@@ -38,10 +24,11 @@ impl NormOps for GpuBackend {
         expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
         let p = [rows as u32, d as u32, 0, 0];
         let dx = self.empty(x.shape(), "layer_norm dx")?;
-        let (id, grid) = norm_kernel("layer_norm_backward_input", d, rows, false);
-        self.launch(&id, &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, dy.buffer()), (4, dx.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid)?;
-        let (id, grid) = norm_kernel("layer_norm_backward_params", d, d, true);
-        self.launch(&id, &p, &[(1, x.buffer()), (3, dy.buffer()), (5, mean.buffer()), (6, rstd.buffer()), (7, dgamma.buffer()), (8, dbeta.buffer())], grid)?;
+        let (entry, _) = vec4_rows_entry("layer_norm_backward_input", "layer_norm_backward_input4", d);
+        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, dy.buffer()), (4, dx.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid_1d(rows, 64))?;
+        // one invocation per column, or per four
+        let (entry, per_invocation) = vec4_rows_entry("layer_norm_backward_params", "layer_norm_backward_params4", d);
+        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (3, dy.buffer()), (5, mean.buffer()), (6, rstd.buffer()), (7, dgamma.buffer()), (8, dbeta.buffer())], grid_1d(d / per_invocation, 64))?;
         Ok(dx)
     }
 
