@@ -129,24 +129,42 @@ fn graph_mix_backward_input4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_
 // then the partial sums): one invocation per edge adds A·Σ_chunks into dM.
 const ROW_CHUNK: u32 = 16u;
 
-@compute @workgroup_size(64)
-fn graph_mix_backward_importance_partial(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+// Partial sum g of pass 1: edge e = (k, i, j) and its chunk's rows [start, end). present is
+// false where g is past the last partial sum; absent edges get zero rows.
+struct PartialSum {
+    present: bool,
+    k: u32,
+    i: u32,
+    j: u32,
+    start: u32,
+    end: u32,
+}
+
+fn partial_sum(g: u32) -> PartialSum {
     let chunks = (P.rows + ROW_CHUNK - 1u) / ROW_CHUNK;
-    let g = linear_index(wg, nwg, lid, WG);
-    if (g >= P.slices * P.nodes_out * P.nodes_in * chunks) { return; }
+    var ps = PartialSum(false, 0u, 0u, 0u, 0u, 0u);
+    if (g >= P.slices * P.nodes_out * P.nodes_in * chunks) { return ps; }
     let chunk = g % chunks;
     let e = g / chunks;
+    ps.present = true;
+    ps.j = e % P.nodes_in;
+    ps.i = (e / P.nodes_in) % P.nodes_out;
+    ps.k = e / (P.nodes_in * P.nodes_out);
+    ps.start = chunk * ROW_CHUNK;
+    ps.end = select(ps.start, min(P.rows, (chunk + 1u) * ROW_CHUNK), adjacency[e] != 0.0);
+    return ps;
+}
+
+@compute @workgroup_size(64)
+fn graph_mix_backward_importance_partial(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let g = linear_index(wg, nwg, lid, WG);
+    let ps = partial_sum(g);
+    if (!ps.present) { return; }
+    let kc = P.slices * P.channels;
     var acc = 0.0;
-    if (adjacency[e] != 0.0) {
-        let j = e % P.nodes_in;
-        let i = (e / P.nodes_in) % P.nodes_out;
-        let k = e / (P.nodes_in * P.nodes_out);
-        let kc = P.slices * P.channels;
-        let end = min(P.rows, (chunk + 1u) * ROW_CHUNK);
-        for (var r = chunk * ROW_CHUNK; r < end; r++) {
-            for (var c = 0u; c < P.channels; c++) {
-                acc += dy[(r * P.nodes_out + i) * P.channels + c] * x[(r * P.nodes_in + j) * kc + k * P.channels + c];
-            }
+    for (var r = ps.start; r < ps.end; r++) {
+        for (var c = 0u; c < P.channels; c++) {
+            acc += dy[(r * P.nodes_out + ps.i) * P.channels + c] * x[(r * P.nodes_in + ps.j) * kc + ps.k * P.channels + c];
         }
     }
     out[g] = acc;
@@ -155,25 +173,17 @@ fn graph_mix_backward_importance_partial(@builtin(workgroup_id) wg: vec3<u32>, @
 // The same partial sums for C a multiple of 4: dot products of vec4 loads.
 @compute @workgroup_size(64)
 fn graph_mix_backward_importance_partial4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let chunks = (P.rows + ROW_CHUNK - 1u) / ROW_CHUNK;
     let g = linear_index(wg, nwg, lid, WG);
-    if (g >= P.slices * P.nodes_out * P.nodes_in * chunks) { return; }
-    let chunk = g % chunks;
-    let e = g / chunks;
+    let ps = partial_sum(g);
+    if (!ps.present) { return; }
+    let c4n = P.channels / 4u;
+    let kc4 = P.slices * c4n;
     var acc = 0.0;
-    if (adjacency[e] != 0.0) {
-        let j = e % P.nodes_in;
-        let i = (e / P.nodes_in) % P.nodes_out;
-        let k = e / (P.nodes_in * P.nodes_out);
-        let c4n = P.channels / 4u;
-        let kc4 = P.slices * c4n;
-        let end = min(P.rows, (chunk + 1u) * ROW_CHUNK);
-        for (var r = chunk * ROW_CHUNK; r < end; r++) {
-            let dy_row = (r * P.nodes_out + i) * c4n;
-            let x_row = (r * P.nodes_in + j) * kc4 + k * c4n;
-            for (var c4 = 0u; c4 < c4n; c4++) {
-                acc += dot(dy4[dy_row + c4], x4[x_row + c4]);
-            }
+    for (var r = ps.start; r < ps.end; r++) {
+        let dy_row = (r * P.nodes_out + ps.i) * c4n;
+        let x_row = (r * P.nodes_in + ps.j) * kc4 + ps.k * c4n;
+        for (var c4 = 0u; c4 < c4n; c4++) {
+            acc += dot(dy4[dy_row + c4], x4[x_row + c4]);
         }
     }
     out[g] = acc;

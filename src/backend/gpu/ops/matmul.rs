@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use super::super::autotune::bucket;
 use super::super::MatmulChoice;
-use super::super::{GpuBackend, GpuTensor, Resource};
+use super::super::{GpuBackend, GpuTensor, Resource, ScratchTexture, ScratchTextures};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
 use crate::backend::{expect_shape, TensorMeta};
@@ -102,6 +102,24 @@ fn copyable(row_floats: u32) -> bool {
     row_floats.is_multiple_of(64)
 }
 
+/// How an operand reaches its texture: a copy of its stored rows (`rows` rows of `texels`
+/// texels, row-major, layer after layer), or a pack pass of op(X) (`rows` × `cols`, element
+/// (i, p) at i·row_stride + p·col_stride).
+enum Fill {
+    Copy { texels: u32, rows: u32 },
+    Pack { rows: u32, cols: u32, row_stride: u32, col_stride: u32 },
+}
+
+/// Scratch texture `slot`, at least `extent` = [width, height, layers], filled from `x`.
+fn fill_texture(be: &GpuBackend, textures: &mut ScratchTextures, slot: u8, x: &GpuTensor, extent: [u32; 3], fill: Fill) -> Result<ScratchTexture> {
+    let tex = textures.get(be, slot, extent[0], extent[1], extent[2])?;
+    match fill {
+        Fill::Copy { texels, rows } => be.copy_to_texture(x, &tex.texture, texels * 16, [texels, rows, extent[2]])?,
+        Fill::Pack { rows, cols, row_stride, col_stride } => pack(be, x, rows, cols, row_stride, col_stride, rows * cols, extent, &tex.view)?,
+    }
+    Ok(tex)
+}
+
 /// Records the texture matmul. Each operand reaches its texture by a plain copy (a memcpy on
 /// lavapipe) where its stored layout is one the kernel reads, else by a pack pass:
 /// - A untransposed, rows of K: the default layout (texel (x, i) = A(i, 4x ..)).
@@ -127,35 +145,18 @@ fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose,
     let a_kmajor = a_copy && ta == Transpose::Yes;
     let b_nmajor = b_copy && tb == Transpose::Yes;
     let mut textures = be.scratch_textures(); // held until the dispatch is recorded
-    // op(A)(i, p) = a[i·row + p·col]
-    let a_tex = if a_kmajor {
-        let tex = textures.get(be, 0, t.mp / 4, t.kp, t.a_layers)?;
-        be.copy_to_texture(a, &tex.texture, m * 4, [m / 4, k, t.a_layers])?;
-        tex
-    } else {
-        let tex = textures.get(be, 0, t.kp / 4, t.mp, t.a_layers)?;
-        if a_copy {
-            be.copy_to_texture(a, &tex.texture, k * 4, [k / 4, m, t.a_layers])?;
-        } else {
-            let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-            pack(be, a, m, k, a_row, a_col, m * k, [t.kp / 4, t.mp, t.a_layers], &tex.view)?;
-        }
-        tex
+    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
+    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let a_tex = match (a_kmajor, a_copy) {
+        (true, _) => fill_texture(be, &mut textures, 0, a, [t.mp / 4, t.kp, t.a_layers], Fill::Copy { texels: m / 4, rows: k })?,
+        (false, true) => fill_texture(be, &mut textures, 0, a, [t.kp / 4, t.mp, t.a_layers], Fill::Copy { texels: k / 4, rows: m })?,
+        (false, false) => fill_texture(be, &mut textures, 0, a, [t.kp / 4, t.mp, t.a_layers], Fill::Pack { rows: m, cols: k, row_stride: a_row, col_stride: a_col })?,
     };
-    // op(B)(p, j) = b[p·row + j·col]
-    let b_tex = if b_nmajor {
-        let tex = textures.get(be, 1, t.kp / 4, t.np, t.b_layers)?;
-        be.copy_to_texture(b, &tex.texture, k * 4, [k / 4, n, t.b_layers])?;
-        tex
-    } else {
-        let tex = textures.get(be, 1, t.np / 4, t.kp, t.b_layers)?;
-        if b_copy {
-            be.copy_to_texture(b, &tex.texture, n * 4, [n / 4, k, t.b_layers])?;
-        } else {
-            let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
-            pack(be, b, k, n, b_row, b_col, k * n, [t.np / 4, t.kp, t.b_layers], &tex.view)?;
-        }
-        tex
+    let b_tex = match (b_nmajor, b_copy) {
+        (true, _) => fill_texture(be, &mut textures, 1, b, [t.kp / 4, t.np, t.b_layers], Fill::Copy { texels: k / 4, rows: n })?,
+        (false, true) => fill_texture(be, &mut textures, 1, b, [t.np / 4, t.kp, t.b_layers], Fill::Copy { texels: n / 4, rows: k })?,
+        (false, false) => fill_texture(be, &mut textures, 1, b, [t.np / 4, t.kp, t.b_layers], Fill::Pack { rows: k, cols: n, row_stride: b_row, col_stride: b_col })?,
     };
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
     let params = [m, n, t.kp / 4, flags, d.batch as u32, (!d.a_broadcast) as u32, (!d.b_broadcast) as u32, m * n];
@@ -201,18 +202,29 @@ pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpo
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
         MatmulChoice::Tiled => Variant::Tiled,
-        MatmulChoice::Texture if d.work() >= be.kernels().texture_min_work => narrow_variant(be, d, ta).unwrap_or(if texture_ok(be, d) {
-            Variant::Texture
-        } else if vec4_ok(d, ta) {
-            Variant::Vec4
-        } else {
-            Variant::Scalar
-        }),
-        MatmulChoice::Texture if vec4_ok(d, ta) => Variant::Vec4,
-        MatmulChoice::Texture => Variant::Scalar,
+        MatmulChoice::Texture => texture_choice(be, d, ta),
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
     };
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
+}
+
+/// The kernel under [`MatmulChoice::Texture`]: for enough work, a narrow product's buffer kernel
+/// or else the texture kernel where its textures fit; otherwise vec4 where sizes allow, else
+/// scalar.
+fn texture_choice(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Variant {
+    if d.work() >= be.kernels().texture_min_work {
+        if let Some(v) = narrow_variant(be, d, ta) {
+            return v;
+        }
+        if texture_ok(be, d) {
+            return Variant::Texture;
+        }
+    }
+    if vec4_ok(d, ta) {
+        Variant::Vec4
+    } else {
+        Variant::Scalar
+    }
 }
 
 /// The buffer kernel that beats the texture kernel on a narrow product, if any, for CPU-type
