@@ -54,7 +54,10 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Open the device and run f_δ once (used by `bench` to time process start).
     #[command(hide = true)]
-    FirstDispatch,
+    FirstDispatch {
+        #[arg(long, value_enum, default_value_t)]
+        work: cli::bench::FirstWork,
+    },
 }
 
 fn main() {
@@ -81,7 +84,7 @@ fn main() {
         Command::Train(model) => cli::train::run(cli.device, model),
         Command::Eval(model) => cli::eval::run(cli.device, model),
         Command::Analyze(a) => cli::analyze::run(a),
-        Command::FirstDispatch => cli::bench::first_dispatch(cli.device),
+        Command::FirstDispatch { work } => cli::bench::first_dispatch(cli.device, work),
     };
     if let Err(e) = result {
         eprintln!("gpu-style: {e:#}");

@@ -317,7 +317,7 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
 fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
     // With the default kernels of a CPU-type adapter, attention's per-head products (here
     // 80 tokens × head width 16) go to the buffer kernels and a wide linear stays on textures.
-    // The 16-column product takes the vec4 kernel's tall workgroups, an 8-column one the
+    // The 16-column product takes the vec4 kernel's tall blocks, an 8-column one the
     // scalar kernel.
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions, MatmulChoice};
     let be = GpuBackend::new(&GpuOptions::default()).unwrap();
@@ -334,7 +334,7 @@ fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
         names
     };
     let scores_times_values = kernels_of(&[16, 80, 80], Transpose::No, &[16, 80, 16], Transpose::No);
-    assert!(scores_times_values.iter().all(|k| !k.contains("matmul_texture")) && scores_times_values.iter().any(|k| k.starts_with("matmul_vec4::matmul_vec4_tall")), "{scores_times_values:?}");
+    assert!(scores_times_values.iter().all(|k| !k.contains("matmul_texture")) && scores_times_values.iter().any(|k| k.starts_with("matmul_vec4::") && k.ends_with("[tall]")), "{scores_times_values:?}");
     let eight_wide = kernels_of(&[80, 64, 16], Transpose::No, &[80, 8, 16], Transpose::Yes);
     assert!(eight_wide.iter().any(|k| k.starts_with("matmul::")), "{eight_wide:?}");
     let scores = kernels_of(&[16, 80, 16], Transpose::No, &[16, 80, 16], Transpose::Yes);

@@ -213,12 +213,23 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     }
     let c_base = select(wid.z, 0u, sum_batch) * P.c_batch_stride;
     let col = 4u * col_texel;
-    store_rows(row0, col, acc0, c_base);
-    store_rows(row0 + 4u, col, acc1, c_base);
-    store_rows(row0 + 8u, col, acc2, c_base);
-    store_rows(row0 + 12u, col, acc3, c_base);
-    store_rows(row0 + 16u, col, acc4, c_base);
-    store_rows(row0 + 20u, col, acc5, c_base);
-    store_rows(row0 + 24u, col, acc6, c_base);
-    store_rows(row0 + 28u, col, acc7, c_base);
+    // One store site in a loop whose trip count depends on M, so the compiler cannot unroll it.
+    // lavapipe expands every storage access into a bounds-checked branch per lane: eight
+    // unrolled copies of store_rows made up nine tenths of this kernel's LLVM IR and most of
+    // its 15 s first compile. The loop costs only the accumulator selection.
+    let groups = min(TILE / 4u, (P.m - min(row0, P.m) + 3u) / 4u);
+    for (var g = 0u; g < groups; g++) {
+        var acc = acc0;
+        switch g {
+            case 1u: { acc = acc1; }
+            case 2u: { acc = acc2; }
+            case 3u: { acc = acc3; }
+            case 4u: { acc = acc4; }
+            case 5u: { acc = acc5; }
+            case 6u: { acc = acc6; }
+            case 7u: { acc = acc7; }
+            default: {}
+        }
+        store_rows(row0 + 4u * g, col, acc, c_base);
+    }
 }

@@ -17,7 +17,7 @@ struct Params {
     m: u32,
     n: u32,
     k: u32,
-    flags: u32, // 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row
+    flags: u32, // 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row, 16: tall blocks
     a_batch_stride4: u32, // in vec4s
     b_batch_stride4: u32,
     c_batch_stride4: u32,
@@ -33,17 +33,18 @@ struct Params {
 const ROWS: u32 = 4u;  // rows of C per invocation
 const COLS: u32 = 16u; // columns of C per invocation (4 vec4s)
 
-// Workgroups of 8 × 8 invocations: 32 rows × 128 columns of C.
+// Workgroups of 64 invocations, each computing one 4 × 16 block of C. Normally they are 8 × 8
+// blocks: 32 rows × 128 columns of C. For N ≤ 16 (flag 16, "tall") one invocation already spans
+// every column, so 8 × 8 would leave 7 of every 8 lanes (consecutive x) idle: there they are
+// 1 × 64 blocks, 256 rows × 16 columns. One entry point serves both, since each pipeline costs
+// lavapipe seconds to compile at its first dispatch.
 @compute @workgroup_size(8, 8, 1)
-fn matmul_vec4(@builtin(global_invocation_id) gid: vec3<u32>) {
-    matmul_block(gid);
-}
-
-// For N ≤ 16, one invocation already spans every column, so a wide workgroup would leave 7 of
-// every 8 lanes (consecutive x) idle: 1 × 64 invocations, 256 rows × 16 columns.
-@compute @workgroup_size(1, 64, 1)
-fn matmul_vec4_tall(@builtin(global_invocation_id) gid: vec3<u32>) {
-    matmul_block(gid);
+fn matmul_vec4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(local_invocation_index) lidx: u32) {
+    // one call site: the block is inlined wherever it is called
+    let tall = (P.flags & 16u) != 0u;
+    let x = select(wid.x * 8u + lid.x, wid.x, tall);
+    let y = select(wid.y * 8u + lid.y, wid.y * 64u + lidx, tall);
+    matmul_block(vec3<u32>(x, y, wid.z));
 }
 
 // The 4 × 16 block of C at (gid.y · ROWS, gid.x · COLS) of batch item gid.z.
@@ -110,14 +111,36 @@ fn matmul_block(gid: vec3<u32>) {
     }
 
     let c_base = select(gid.z, 0u, sum_batch) * P.c_batch_stride4;
-    for (var i = 0u; i < 4u; i++) {
+    // One store site in loops whose trip counts depend on M and N, so the compiler cannot
+    // unroll them: lavapipe expands every storage access into a bounds-checked branch per lane,
+    // and sixteen unrolled stores (with their bias and C reads) made up three quarters of this
+    // kernel's LLVM IR and most of its 7 s first compile. Only the accumulator selection repeats.
+    let rows_here = min(ROWS, P.m - row0);
+    let vecs_here = min(COLS / 4u, (P.n - col0) / 4u);
+    for (var i = 0u; i < rows_here; i++) {
         let r = row0 + i;
-        if (r >= P.m) { break; }
-        for (var j = 0u; j < 4u; j++) {
+        for (var j = 0u; j < vecs_here; j++) {
             let col = col0 + 4u * j;
-            if (col >= P.n) { break; }
             let idx = c_base + r * n4 + col / 4u;
-            var v = acc[i * 4u + j];
+            var v = acc[0];
+            switch i * 4u + j {
+                case 1u: { v = acc[1]; }
+                case 2u: { v = acc[2]; }
+                case 3u: { v = acc[3]; }
+                case 4u: { v = acc[4]; }
+                case 5u: { v = acc[5]; }
+                case 6u: { v = acc[6]; }
+                case 7u: { v = acc[7]; }
+                case 8u: { v = acc[8]; }
+                case 9u: { v = acc[9]; }
+                case 10u: { v = acc[10]; }
+                case 11u: { v = acc[11]; }
+                case 12u: { v = acc[12]; }
+                case 13u: { v = acc[13]; }
+                case 14u: { v = acc[14]; }
+                case 15u: { v = acc[15]; }
+                default: {}
+            }
             if ((P.flags & 1u) != 0u) {
                 if ((P.flags & 8u) != 0u) {
                     v += vec4<f32>(bias[r]);
@@ -130,4 +153,3 @@ fn matmul_block(gid: vec3<u32>) {
         }
     }
 }
-

@@ -51,12 +51,18 @@ struct ModelFigure {
     gpu_over_pytorch_time: Option<f64>,
 }
 
+/// Process start to a first result, from empty caches and again from the caches that run wrote.
+/// On lavapipe most of a cold start is the driver compiling each pipeline's code at its first
+/// dispatch; Mesa keeps that code in its own shader cache, so "cold" empties both that cache
+/// (`MESA_SHADER_CACHE_DIR`) and our Vulkan pipeline cache (`GPU_STYLE_CACHE_DIR`).
 #[derive(Serialize)]
 struct StartFigure {
-    /// process start to the first f_δ result, empty pipeline cache (fresh cache directory)
+    what: &'static str,
+    /// fresh cache directories
     cold_ms: f64,
-    /// the same with the Vulkan pipeline cache written by the cold run
+    /// the caches written by the cold run
     warm_ms: f64,
+    cold_over_warm: f64,
 }
 
 #[derive(Serialize)]
@@ -78,7 +84,7 @@ struct Report {
     kernel_variants: KernelChoice,
     kernels: Vec<KernelFigure>,
     models: Vec<ModelFigure>,
-    start: Option<StartFigure>,
+    start: Option<Vec<StartFigure>>,
     data: Option<DataFigure>,
     pytorch: Option<serde_json::Value>,
     pytorch_skipped: Option<String>,
@@ -187,32 +193,59 @@ fn data_figure() -> Result<Option<DataFigure>> {
     }))
 }
 
-/// Runs `gpu-style first-dispatch` twice with a fresh cache directory: cold, then warm.
-fn start_times(device: Option<&str>) -> Result<StartFigure> {
-    let exe = std::env::current_exe()?;
-    let cache = std::env::temp_dir().join(format!("gpu-style-start-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&cache);
-    let run = || -> Result<f64> {
-        let mut cmd = Command::new(&exe);
-        cmd.arg("first-dispatch").env("GPU_STYLE_CACHE_DIR", &cache);
-        if let Some(d) = device {
-            cmd.env("GPU_STYLE_DEVICE", d);
-        }
-        let t = Instant::now();
-        let out = cmd.output()?;
-        anyhow::ensure!(out.status.success(), "first-dispatch failed: {}", String::from_utf8_lossy(&out.stderr));
-        Ok(t.elapsed().as_secs_f64() * 1e3)
-    };
-    let cold = run()?;
-    let warm = run()?;
-    let _ = std::fs::remove_dir_all(&cache);
-    Ok(StartFigure { cold_ms: cold, warm_ms: warm })
+/// What the hidden `first-dispatch` command runs after opening the device.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default)]
+pub enum FirstWork {
+    /// f_δ on one 60-frame window, read back
+    #[default]
+    ContactInference,
+    /// f_δ training steps (batch 64 × 60 frames), the first result a training run waits for
+    ContactTrainStep,
 }
 
-/// The hidden `first-dispatch` command: open the device, run f_δ on one window, read it back.
-pub fn first_dispatch(device: Option<String>) -> Result<()> {
+/// Times each start-up case twice in a fresh cache directory: cold, then warm. `quick` leaves
+/// out the main job, whose cold run compiles every kernel of a transfer.
+fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
+    let exe = std::env::current_exe()?;
+    let scratch = std::env::temp_dir().join(format!("gpu-style-start-{}", std::process::id()));
+    let mut cases: Vec<(&'static str, Vec<String>)> = vec![
+        ("process start to the first f_δ result", vec!["first-dispatch".into(), "--work".into(), "contact-inference".into()]),
+        ("process start to the first f_δ training steps", vec!["first-dispatch".into(), "--work".into(), "contact-train-step".into()]),
+    ];
+    if !quick {
+        let out = scratch.join("main_job.bvh").to_string_lossy().into_owned();
+        cases.push(("the main job (`gpu-style transfer` with no arguments), whole process", vec!["transfer".into(), "-o".into(), out]));
+    }
+    let mut figures = Vec::new();
+    for (i, (what, args)) in cases.into_iter().enumerate() {
+        let cache = scratch.join(format!("cache{i}"));
+        let _ = std::fs::remove_dir_all(&cache);
+        let run = || -> Result<f64> {
+            let mut cmd = Command::new(&exe);
+            cmd.args(&args).env("GPU_STYLE_CACHE_DIR", cache.join("gpu-style")).env("MESA_SHADER_CACHE_DIR", cache.join("mesa")).env_remove("MESA_SHADER_CACHE_DISABLE");
+            if let Some(d) = device {
+                cmd.env("GPU_STYLE_DEVICE", d);
+            }
+            let t = Instant::now();
+            let out = cmd.output()?;
+            anyhow::ensure!(out.status.success(), "{what} failed: {}", String::from_utf8_lossy(&out.stderr));
+            Ok(t.elapsed().as_secs_f64() * 1e3)
+        };
+        let cold = run()?;
+        let warm = run()?;
+        figures.push(StartFigure { what, cold_ms: cold, warm_ms: warm, cold_over_warm: cold / warm.max(1e-9) });
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok(figures)
+}
+
+/// The hidden `first-dispatch` command: open the device, run `work`, read it back.
+pub fn first_dispatch(device: Option<String>, work: FirstWork) -> Result<()> {
     let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
-    bench::contact_inference_ms(&gpu, 60, 0.0)?;
+    match work {
+        FirstWork::ContactInference => bench::contact_inference_ms(&gpu, 60, 0.0)?,
+        FirstWork::ContactTrainStep => bench::contact_train_step_ms(&gpu, 64, 60, 0.0)?,
+    };
     gpu.save_pipeline_cache();
     Ok(())
 }
@@ -354,7 +387,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         (None, None)
     } else {
         say("process start");
-        let start = start_times(device.as_deref()).context("measuring start-up")?;
+        let start = start_times(device.as_deref(), args.quick).context("measuring start-up")?;
         say("data pipeline");
         (Some(start), data_figure().context("timing the data pipeline")?)
     };
@@ -393,8 +426,11 @@ fn print_table(r: &Report) {
         let ratio = m.gpu_over_pytorch_time.map_or("-".into(), |x| format!("{x:.2}× time"));
         println!("{:<62} {:>10.2} {:>10.2} {:>10} {:>12}", format!("{}: {}", m.model, m.what), m.gpu_ms, m.cpu_reference_ms, t, ratio);
     }
-    if let Some(s) = &r.start {
-        println!("\nstart to first f_δ result: cold {:.0} ms, warm (pipeline cache) {:.0} ms", s.cold_ms, s.warm_ms);
+    if let Some(start) = &r.start {
+        println!("\n{:<72} {:>10} {:>10} {:>10}", "start-up (cold: empty driver and pipeline caches)", "cold ms", "warm ms", "cold/warm");
+        for s in start {
+            println!("{:<72} {:>10.0} {:>10.0} {:>9.1}×", s.what, s.cold_ms, s.warm_ms, s.cold_over_warm);
+        }
     }
     if let Some(d) = &r.data {
         println!("data: {} clips, {} frames, {:.0} MB of BVH: parsed and featurised in {:.2} s, from the cache in {:.2} s", d.clips, d.frames, d.megabytes, d.cold_s, d.cached_s);

@@ -139,6 +139,10 @@ struct Context {
     placeholder: wgpu::Buffer,
     /// Submit after every op, so that an error names the exact kernel (GPU_STYLE_SYNC=1).
     sync_each_op: bool,
+    /// GPU_STYLE_LOG_FIRST_DISPATCH=1: the kernel ids dispatched so far. The first dispatch of
+    /// each is run on its own and its time printed, since lavapipe compiles a pipeline's code at
+    /// its first dispatch, not at pipeline creation (kernel development only).
+    first_dispatch_log: Option<Mutex<std::collections::HashSet<String>>>,
     kernels: KernelChoice,
     /// Per-kernel GPU time from timestamp queries, when profiling is on.
     profile: Mutex<Option<HashMap<String, KernelTime>>>,
@@ -295,6 +299,7 @@ impl GpuBackend {
                 uniforms: Mutex::default(),
                 placeholder,
                 sync_each_op,
+                first_dispatch_log: std::env::var_os("GPU_STYLE_LOG_FIRST_DISPATCH").map(|_| Mutex::default()),
                 kernels,
                 profile: Mutex::new(None),
                 autotune: autotune::Autotune::new(&info_for_tune),
@@ -423,8 +428,19 @@ impl GpuBackend {
         self.launch_resources(id, params, &resources, groups)
     }
 
+    /// Records one dispatch of `id` under the label `id[variant]` in profiles, for a kernel
+    /// that runs two ways from one pipeline (a flag in its uniform).
+    pub(crate) fn launch_variant(&self, id: &KernelId, variant: &str, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
+        let resources: Vec<(u32, Resource)> = bindings.iter().map(|(i, b)| (*i, Resource::Buffer(b))).collect();
+        self.dispatch(id, format!("{id}[{variant}]"), params, &resources, groups)
+    }
+
     /// Records one dispatch whose bindings may include textures.
     pub(crate) fn launch_resources(&self, id: &KernelId, params: &[u32], bindings: &[(u32, Resource)], groups: [u32; 3]) -> Result<()> {
+        self.dispatch(id, id.to_string(), params, bindings, groups)
+    }
+
+    fn dispatch(&self, id: &KernelId, label: String, params: &[u32], bindings: &[(u32, Resource)], groups: [u32; 3]) -> Result<()> {
         let pipeline = self.ctx.pipelines.get(id)?;
         let uniform = self.uniform(params);
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
@@ -444,10 +460,21 @@ impl GpuBackend {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu { context: format!("binding buffers for kernel {id}"), detail: e.to_string() });
         }
-        self.record(Command::Dispatch { pipeline, bind_group, groups, kernel: id.to_string() })
+        self.record(Command::Dispatch { pipeline, bind_group, groups, kernel: label })
     }
 
     fn record(&self, cmd: Command) -> Result<()> {
+        if let (Some(seen), Command::Dispatch { kernel, .. }) = (&self.ctx.first_dispatch_log, &cmd) {
+            if seen.lock().unwrap().insert(kernel.clone()) {
+                let kernel = kernel.clone();
+                self.wait_idle()?;
+                self.ctx.pending.lock().unwrap().push(cmd);
+                let started = std::time::Instant::now();
+                self.wait_idle()?;
+                eprintln!("first dispatch of {kernel}: {:.0} ms", started.elapsed().as_secs_f64() * 1e3);
+                return Ok(());
+            }
+        }
         let len = {
             let mut p = self.ctx.pending.lock().unwrap();
             p.push(cmd);

@@ -20,6 +20,8 @@ const FLAG_BIAS: u32 = 1;
 const FLAG_ACCUMULATE: u32 = 2;
 const FLAG_SUM_BATCH: u32 = 4;
 const FLAG_ROW_BIAS: u32 = 8;
+/// The vec4 kernel's 1 × 64 blocks of invocations (for N ≤ 16).
+const FLAG_VEC4_TALL: u32 = 16;
 
 /// Whether the vec4 kernel (wgsl/matmul_vec4.wgsl) can run these sizes.
 fn vec4_ok(d: &MatmulDims, ta: Transpose) -> bool {
@@ -30,16 +32,18 @@ fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a:
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let a_batch = if d.a_broadcast { 0 } else { m * k / 4 };
     let b_batch = if d.b_broadcast { 0 } else { k * n / 4 };
-    let params = [m, n, k, flags, a_batch, b_batch, m * n / 4, d.batch as u32];
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
     // invocations of 4 rows × 16 columns: 8 × 8 to a workgroup, or 1 × 64 where one invocation
     // spans every column
-    let (entry, groups) = if n <= 16 { ("matmul_vec4_tall", [1, m.div_ceil(256), z]) } else { ("matmul_vec4", [n.div_ceil(128), m.div_ceil(32), z]) };
-    let id = KernelId::new("matmul_vec4", entry)
+    let tall = n <= 16;
+    let groups = if tall { [1, m.div_ceil(256), z] } else { [n.div_ceil(128), m.div_ceil(32), z] };
+    let flags = if tall { flags | FLAG_VEC4_TALL } else { flags };
+    let params = [m, n, k, flags, a_batch, b_batch, m * n / 4, d.batch as u32];
+    let id = KernelId::new("matmul_vec4", "matmul_vec4")
         .with("TA", (ta == Transpose::Yes) as u8 as f64)
         .with("TB", (tb == Transpose::Yes) as u8 as f64);
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
-    be.launch(&id, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
+    be.launch_variant(&id, if tall { "tall" } else { "wide" }, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
 }
 
 /// The texture kernel's subgroup width, output tile side and K padding (wgsl/matmul_texture.wgsl).
@@ -231,7 +235,7 @@ fn texture_choice(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Variant {
 /// adapters. The texture kernel pads M, N and K to 32, so where one of them is small most of its
 /// work is padding and its packs cost as much as the product. Measured on lavapipe (2 cores,
 /// GFLOP/s; batch × m×k×n; "–": over the texture limits):
-/// - N ≤ 16, texture / vec4 (`matmul_vec4_tall` for N ≤ 16) / scalar: 64 × 80×80×16 (attention,
+/// - N ≤ 16, texture / vec4 (tall blocks for N ≤ 16) / scalar: 64 × 80×80×16 (attention,
 ///   head width 16) 3.4 / 5.8 / 4.0; 64 × 64×64×16 5.2 / 6.5 / 4.1; 64 × 80×80×16 TN – / 5.0 /
 ///   3.6; 29184×48×12 (a per-joint linear) – / 5.0 / 3.8; but 64 × 64×16×8 0.81 / 1.6 / 1.7 and
 ///   64 × 8×64×16 0.85 / 2.3 / 2.5: vec4, and scalar where M or N is 8 or less.
