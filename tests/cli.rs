@@ -1,6 +1,7 @@
 //! The `gpu-style` binary as a user runs it: the main job from a folder other than the project
 //! root, and bad input that must end in a named error with a failing exit status, not a panic.
-//! The CPU reference runs the (small) synthetic models, so these need no Vulkan driver.
+//! The CPU reference runs the (small) synthetic models, so these need no Vulkan driver (the
+//! first-run notice test needs one and says so where there is none).
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -118,5 +119,24 @@ fn retarget_writes_the_input_frame_rate() {
     let written = Clip::read(&out, None).unwrap();
     assert!((written.fps - 60.0).abs() < 1e-6, "written at {} fps", written.fps);
     assert_eq!(written.frames(), walk.frames());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_first_run_with_a_driver_says_it_is_compiling_once() {
+    // A first run compiles every kernel it uses (tens of seconds on lavapipe), so it says so,
+    // and a marker in the cache folder keeps the next run quiet.
+    let dir = scratch("first-run");
+    let run = || Command::new(env!("CARGO_BIN_EXE_gpu-style")).arg("first-dispatch").env("GPU_STYLE_CACHE_DIR", &dir).output().expect("the gpu-style binary runs");
+    let first = run();
+    if !first.status.success() {
+        eprintln!("NOTE: no Vulkan adapter here ({}); skipped", stderr(&first).lines().last().unwrap_or(""));
+        return;
+    }
+    let notice = "first run of these kernels with this driver";
+    assert!(stderr(&first).contains(notice), "the first run does not say it compiles: {}", stderr(&first));
+    let second = run();
+    assert!(second.status.success(), "{}", stderr(&second));
+    assert!(!stderr(&second).contains(notice), "the second run repeats the notice: {}", stderr(&second));
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -85,6 +85,45 @@ pub struct PipelineCache {
     pipelines: Mutex<HashMap<String, Arc<wgpu::ComputePipeline>>>,
     disk: Option<DiskCache>,
     compiled: Mutex<u32>,
+    first_run: Option<FirstRun>,
+}
+
+/// The first run of these kernels with this driver compiles every pipeline it uses, which on
+/// lavapipe takes seconds each at its first dispatch (later runs load them from the driver's
+/// cache). So that the wait is not mistaken for a hang, the first pipeline created says so once;
+/// a marker file, written when the cache is saved, keeps later runs quiet. The marker is keyed by
+/// driver and kernel sources, so an upgrade of either announces itself again.
+struct FirstRun {
+    marker: PathBuf,
+    announced: Mutex<bool>,
+}
+
+impl FirstRun {
+    fn new(info: &wgpu::AdapterInfo) -> Option<Self> {
+        use std::hash::{Hash, Hasher};
+        // a cache marker only: a hash that changes with the Rust version merely announces again
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        (&info.name, &info.driver, &info.driver_info, PRELUDE, SHADERS).hash(&mut h);
+        let marker = cache_dir()?.join(format!("compiled-{:016x}", h.finish()));
+        (!marker.exists()).then(|| FirstRun { marker, announced: Mutex::new(false) })
+    }
+
+    fn announce(&self) {
+        let mut announced = self.announced.lock().unwrap();
+        if !*announced {
+            eprintln!("gpu-style: first run of these kernels with this driver: compiling them (on lavapipe 10 to 30 s; later runs reuse them)");
+            *announced = true;
+        }
+    }
+
+    fn mark(&self) {
+        if *self.announced.lock().unwrap() {
+            if let Some(dir) = self.marker.parent() {
+                let _ = std::fs::create_dir_all(dir);
+            }
+            let _ = std::fs::write(&self.marker, b"");
+        }
+    }
 }
 
 struct DiskCache {
@@ -126,7 +165,8 @@ impl PipelineCache {
             Some(DiskCache { cache, path })
         })
         .flatten();
-        PipelineCache { device: device.clone(), modules: Mutex::default(), pipelines: Mutex::default(), disk, compiled: Mutex::new(0) }
+        let first_run = FirstRun::new(info);
+        PipelineCache { device: device.clone(), modules: Mutex::default(), pipelines: Mutex::default(), disk, compiled: Mutex::new(0), first_run }
     }
 
     fn module(&self, family: &'static str) -> Result<Arc<wgpu::ShaderModule>> {
@@ -157,6 +197,9 @@ impl PipelineCache {
         let key = id.key();
         if let Some(p) = self.pipelines.lock().unwrap().get(&key) {
             return Ok(p.clone());
+        }
+        if let Some(first_run) = &self.first_run {
+            first_run.announce();
         }
         let module = self.module(id.family)?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -191,6 +234,9 @@ impl PipelineCache {
 
     /// Writes the Vulkan cache to disk (atomically) if pipelines were compiled since the last save.
     pub fn save(&self) {
+        if let Some(first_run) = &self.first_run {
+            first_run.mark();
+        }
         let mut compiled = self.compiled.lock().unwrap();
         let Some(disk) = &self.disk else { return };
         if *compiled == 0 {
