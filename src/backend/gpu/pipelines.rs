@@ -109,11 +109,13 @@ impl FirstRun {
     }
 
     fn announce(&self) {
+        // once per process, however many devices it opens
+        static SAID: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
         let mut announced = self.announced.lock().unwrap();
-        if !*announced {
+        if !*announced && !SAID.swap(true, std::sync::atomic::Ordering::Relaxed) {
             eprintln!("gpu-style: first run of these kernels with this driver: compiling them (on lavapipe 10 to 30 s; later runs reuse them)");
-            *announced = true;
         }
+        *announced = true;
     }
 
     fn mark(&self) {
