@@ -52,7 +52,7 @@ enum Command {
     Analyze(cli::analyze::Analysis),
     /// Measure kernels, training and inference against the CPU reference and PyTorch.
     Bench(cli::bench::BenchArgs),
-    /// Open the device and run f_δ once (used by `bench` to time process start).
+    /// Open the device and run f_δ, inference or training steps (used by `bench` to time process start).
     #[command(hide = true)]
     FirstDispatch {
         #[arg(long, value_enum, default_value_t)]

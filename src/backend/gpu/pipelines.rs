@@ -1,7 +1,8 @@
 //! WGSL sources, shader modules and compute pipelines, each created once and cached by kernel id
 //! (file, entry point, override constants). On Vulkan the driver's compiled code is also kept in
 //! a wgpu `PipelineCache` persisted under the user's cache directory, so a second process start
-//! skips the driver compile.
+//! skips the driver compile. lavapipe leaves that cache empty and compiles at a pipeline's first
+//! dispatch instead, keeping the code in Mesa's own shader cache, which serves the same end.
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
