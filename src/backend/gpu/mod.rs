@@ -183,6 +183,10 @@ pub(crate) fn grid_strided(n: usize, wg: u32, cap: u32) -> [u32; 3] {
 /// A kernel's bindings: storage buffers at binding indices 1.. (binding 0 is the uniform).
 pub(crate) type Bindings<'a> = &'a [(u32, &'a wgpu::Buffer)];
 
+fn buffer_resources<'a>(bindings: Bindings<'a>) -> Vec<(u32, Resource<'a>)> {
+    bindings.iter().map(|(i, b)| (*i, Resource::Buffer(b))).collect()
+}
+
 /// One binding of a kernel that also reads or writes textures.
 pub(crate) enum Resource<'a> {
     Buffer(&'a wgpu::Buffer),
@@ -424,15 +428,13 @@ impl GpuBackend {
 
     /// Records one dispatch of `id` with the given uniform words and storage bindings.
     pub(crate) fn launch(&self, id: &KernelId, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
-        let resources: Vec<(u32, Resource)> = bindings.iter().map(|(i, b)| (*i, Resource::Buffer(b))).collect();
-        self.launch_resources(id, params, &resources, groups)
+        self.dispatch(id, id.to_string(), params, &buffer_resources(bindings), groups)
     }
 
     /// Records one dispatch of `id` under the label `id[variant]` in profiles, for a kernel
     /// that runs two ways from one pipeline (a flag in its uniform).
     pub(crate) fn launch_variant(&self, id: &KernelId, variant: &str, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
-        let resources: Vec<(u32, Resource)> = bindings.iter().map(|(i, b)| (*i, Resource::Buffer(b))).collect();
-        self.dispatch(id, format!("{id}[{variant}]"), params, &resources, groups)
+        self.dispatch(id, format!("{id}[{variant}]"), params, &buffer_resources(bindings), groups)
     }
 
     /// Records one dispatch whose bindings may include textures.

@@ -5,6 +5,7 @@
 //! dispatch instead, keeping the code in Mesa's own shader cache, which serves the same end.
 use std::collections::HashMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use crate::error::{Error, Result};
@@ -96,7 +97,8 @@ pub struct PipelineCache {
 /// driver and kernel sources, so an upgrade of either announces itself again.
 struct FirstRun {
     marker: PathBuf,
-    announced: Mutex<bool>,
+    /// whether this cache created a pipeline (so the marker is due)
+    compiled: AtomicBool,
 }
 
 impl FirstRun {
@@ -106,21 +108,19 @@ impl FirstRun {
         let mut h = std::collections::hash_map::DefaultHasher::new();
         (&info.name, &info.driver, &info.driver_info, PRELUDE, SHADERS).hash(&mut h);
         let marker = cache_dir()?.join(format!("compiled-{:016x}", h.finish()));
-        (!marker.exists()).then(|| FirstRun { marker, announced: Mutex::new(false) })
+        (!marker.exists()).then(|| FirstRun { marker, compiled: AtomicBool::new(false) })
     }
 
     fn announce(&self) {
         // once per process, however many devices it opens
-        static SAID: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-        let mut announced = self.announced.lock().unwrap();
-        if !*announced && !SAID.swap(true, std::sync::atomic::Ordering::Relaxed) {
+        static SAID: AtomicBool = AtomicBool::new(false);
+        if !self.compiled.swap(true, Ordering::Relaxed) && !SAID.swap(true, Ordering::Relaxed) {
             eprintln!("gpu-style: first run of these kernels with this driver: compiling them (on lavapipe 10 to 30 s; later runs reuse them)");
         }
-        *announced = true;
     }
 
     fn mark(&self) {
-        if *self.announced.lock().unwrap() {
+        if self.compiled.load(Ordering::Relaxed) {
             if let Some(dir) = self.marker.parent() {
                 let _ = std::fs::create_dir_all(dir);
             }
