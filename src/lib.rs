@@ -2,10 +2,12 @@
 //! Style Transfer", SIGGRAPH Asia 2024) on any Vulkan GPU, with hand-written WGSL kernels and
 //! hand-written backward passes.
 pub mod backend;
+pub mod contacts;
 pub mod bench;
 pub mod demo;
 pub mod error;
 pub mod eval;
+pub mod fsio;
 pub mod models;
 pub mod motion;
 pub mod reconstruct;

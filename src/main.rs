@@ -18,6 +18,9 @@ enum Command {
     /// Stylise a BVH clip: style, contact timing and trajectory each from its own clip (the
     /// main job; with no arguments, the shipped example clips).
     Transfer(cli::transfer::TransferArgs),
+    /// Foot contacts of BVH clips: f_δ's probability and decision and the Eq. 2 label, per foot
+    /// and frame, on each clip's own frame rate (--json for the timelines).
+    Contacts(cli::contacts::ContactsArgs),
     /// Encode and decode a clip through a trained manifold, to see what it keeps.
     Reconstruct(cli::transfer::ReconstructArgs),
     /// Move a clip onto another skeleton through the role map (bone directions from the clip,
@@ -72,6 +75,7 @@ fn main() {
         Command::Devices => cli::devices::run(),
         Command::Demo(args) => cli::demo::run(cli.device, args),
         Command::Transfer(args) => cli::transfer::run(cli.device, args),
+        Command::Contacts(args) => cli::contacts::run(cli.device, args),
         Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
         Command::Retarget(args) => cli::retarget::retarget(args),
         Command::SetReference(args) => cli::retarget::set_reference(args),

@@ -291,7 +291,9 @@ impl LockSource {
 /// The output's contact timing as the frozen f_δ reads it from the output hip signal (the
 /// signal Eq. 3 trains).
 pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) -> Result<Vec<[bool; 2]>> {
-    crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 1.0)
+    // the generator's f_δ reads h in cm per frame (`TransferModels::assemble` checks), so it
+    // needs no body measure: 0 stands for none
+    crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 0.0, 1.0)
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the

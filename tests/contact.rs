@@ -105,7 +105,7 @@ fn short_synthetic_training_learns_and_resumes() {
     let f1_on_train = |net: &ContactNet<_>| {
         let mut c = gpu_style::eval::contact_pr::PrCounts::default();
         for clip in &set.train {
-            c.add(contact_pr(&contact::predict(gpu(), net, &norm, &clip.hip, 1.0).unwrap(), &clip.contacts));
+            c.add(contact_pr(&contact::predict(gpu(), net, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(), &clip.contacts));
         }
         c.f1()
     };
@@ -133,7 +133,7 @@ fn short_synthetic_training_learns_and_resumes() {
     let (net_g, norm, _) = contact::load_model(gpu(), &out).unwrap();
     let (net_c, _, _) = contact::load_model(&cpu(), &out).unwrap();
     let clip = &set.test[0];
-    assert_eq!(contact::predict(gpu(), &net_g, &norm, &clip.hip, 1.0).unwrap(), contact::predict(&cpu(), &net_c, &norm, &clip.hip, 1.0).unwrap());
+    assert_eq!(contact::predict(gpu(), &net_g, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(), contact::predict(&cpu(), &net_c, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

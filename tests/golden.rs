@@ -71,16 +71,16 @@ fn shipped_contact_net_on_a_shipped_clip_matches_golden() {
     use gpu_style::motion::dataset::process_clip;
     use gpu_style::train::contact;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let model = root.join("models/contact_net_bandai.safetensors");
+    let model = root.join("models/contact_net_bandai_paper.safetensors");
     let clip = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap();
     let processed = process_clip(clip, "synth_neutral.bvh", None, None);
     let (net, norm, _) = contact::load_model(gpu(), &model).unwrap();
-    let g = contact::probabilities(gpu(), &net, &norm, &processed.hip, 1.0).unwrap();
+    let g = contact::probabilities(gpu(), &net, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
     let (net_c, _, _) = contact::load_model(&cpu(), &model).unwrap();
-    let c = contact::probabilities(&cpu(), &net_c, &norm, &processed.hip, 1.0).unwrap();
+    let c = contact::probabilities(&cpu(), &net_c, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
     check_or_bless(
         "contact_net_bandai_on_synth_neutral.json",
-        "models/contact_net_bandai.safetensors on assets/clips/synth_neutral.bvh: contact probabilities [2, frames], left foot then right",
+        "models/contact_net_bandai_paper.safetensors on assets/clips/synth_neutral.bvh: contact probabilities [2, frames], left foot then right",
         &[2, processed.frames],
         &g,
         &[("CPU reference", c)],

@@ -269,22 +269,22 @@ fn alternation(contacts: &[[bool; 2]]) -> f64 {
 
 #[test]
 fn real_walks_have_alternating_contacts() {
-    // Eq. 2 with ε_v = 0.02 cm²/frame² at 30 fps gives these Bandai walks a stance of 0.14-0.43
-    // per foot (median 0.21 over 40 clips): their planted feet creep faster than 4.2 cm/s near
-    // heel strike and toe-off. The bound asserted is what the paper's rule yields, not the
-    // 0.4-0.75 of textbook gait (which the synthetic styles, with exact contacts, meet).
+    // the physical labels (30 cm/s, 6 cm above each joint's ground) give walks the stance of
+    // textbook gait: about half of each foot's frames (docs/contacts.md); the paper's literal
+    // ε_v = 0.02 cm²/frame² gave these walks 0.14-0.43
     let walks = bandai(20, "_walk_");
     let mut alternations = Vec::new();
+    let mut stances = Vec::new();
     for path in &walks {
         let clip = Clip::read(path, None).unwrap();
         let (clip, poses, _, _) = features::prepare(clip);
         let c = foot_contacts(&clip.skeleton, &poses);
         for (k, (frac, steps)) in stance_stats(&c).iter().enumerate() {
-            assert!((0.1..=0.75).contains(frac), "{} foot {k}: stance {frac}", path.display());
+            assert!((0.3..=0.75).contains(frac), "{} foot {k}: stance {frac}", path.display());
             assert!(*steps >= 2, "{} foot {k}: {steps} steps", path.display());
+            stances.push(*frac);
         }
         let alt = alternation(&debounce(&c, MIN_PHASE_FRAMES));
-        // energetic walks lose whole stances to the strict ε_v, which breaks alternation there
         assert!(alt >= 0.5, "{}: the feet alternate in only {alt:.2} of steps", path.display());
         alternations.push(alt);
     }
@@ -292,7 +292,9 @@ fn real_walks_have_alternating_contacts() {
         alternations.sort_by(f64::total_cmp);
         let median = alternations[alternations.len() / 2];
         eprintln!("alternation over {} Bandai walks: min {:.2}, median {median:.2}", alternations.len(), alternations[0]);
-        assert!(median >= 0.8, "median alternation {median:.2}");
+        assert!(median >= 0.9, "median alternation {median:.2}");
+        let mean = stances.iter().sum::<f64>() / stances.len() as f64;
+        assert!((0.45..=0.70).contains(&mean), "mean walking stance per foot {mean:.3}");
     }
 }
 
@@ -359,8 +361,8 @@ fn dataset_loads_through_the_cache() {
     assert!(entries.iter().all(|e| e.style.is_some() && e.content.is_some()));
     entries.truncate(24);
     let cache = std::env::temp_dir().join(format!("gpu-style-cache-test-{}", std::process::id()));
-    let first = dataset::load(&entries, None, Some(&cache)).unwrap();
-    let second = dataset::load(&entries, None, Some(&cache)).unwrap();
+    let first = dataset::load(&entries, None, Some(&cache), Default::default()).unwrap();
+    let second = dataset::load(&entries, None, Some(&cache), Default::default()).unwrap();
     assert_eq!(first.cache_hits, 0);
     assert_eq!(second.cache_hits, 24);
     for (a, b) in first.clips.iter().zip(&second.clips) {
@@ -392,7 +394,7 @@ fn style100_and_regex_layouts_label_clips() {
     let proud_br = entries.iter().find(|e| e.name == "Proud_BR.bvh").unwrap();
     assert_eq!((proud_br.style.as_deref(), proud_br.content.as_deref(), proud_br.cut), (Some("Proud"), Some("BR"), Some((10, 70))));
     assert_eq!(entries.iter().find(|e| e.name == "Proud_FW.bvh").unwrap().cut, None);
-    let processed = dataset::process(proud_br, None).unwrap();
+    let processed = dataset::process(proud_br, None, Default::default()).unwrap();
     assert_eq!(processed.frames, 60, "the cut keeps frames 10..70 (30 fps source)");
     let re = Layout::Regex(r"^(?P<style>[A-Za-z]+)/[A-Za-z]+_(?P<content>FW)\.bvh$".into());
     let fw = dataset::list_clips(&root, &re).unwrap();

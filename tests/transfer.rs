@@ -350,7 +350,7 @@ fn output_contact_timing_follows_the_contact_source() {
     let out = stylise_features(gpu(), &m, &src, Weights::new(0.0, 1.0, 0.0)).unwrap();
     // the output's contact timing as the frozen f_δ reads it from the output hip signal, the
     // signal the generator controls (Eq. 3), against each clip's own f_δ contacts
-    let fd = |hip: &[f32]| predict(gpu(), &m.contact_net, &m.contact_norm, hip, 1.0).unwrap();
+    let fd = |hip: &[f32]| predict(gpu(), &m.contact_net, &m.contact_norm, hip, 0.0, 1.0).unwrap();
     let timing = fd(&out.hip);
     let n = timing.len();
     let looped: Vec<f32> = (0..n).flat_map(|i| limp.features.hip[(i % limp.features.frames) * 3..(i % limp.features.frames) * 3 + 3].to_vec()).collect();

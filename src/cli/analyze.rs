@@ -1,4 +1,5 @@
-//! `gpu-style analyze contact-clusters`: the supplement's §3.1 analysis.
+//! `gpu-style analyze contact-clusters` (the supplement's §3.1 analysis) and
+//! `gpu-style analyze contact-labels` (what a contact labelling gives on real clips).
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -11,6 +12,33 @@ use super::train::DataArgs;
 pub enum Analysis {
     /// K-means on 20-frame hip-velocity pieces of walking clips; contact patterns per cluster.
     ContactClusters(ClusterArgs),
+    /// Contact labels without a network, by content: stance fraction per foot, the share of
+    /// phases of 1-2 frames, and the labels' P/R against the clip sampled half a frame later.
+    ContactLabels(LabelArgs),
+}
+
+#[derive(Args)]
+pub struct LabelArgs {
+    /// BVH files or folders (searched recursively); default: the shared Bandai data.
+    clips: Vec<PathBuf>,
+    /// Role mapping file for skeletons that detection cannot map.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// physical (the default labels) or literal (the paper's ε_v = 0.02 cm²/frame²).
+    #[arg(long, default_value = "physical")]
+    labels: String,
+    /// Override the rule's speed threshold (cm/s).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Override the rule's height threshold (cm).
+    #[arg(long)]
+    height: Option<f64>,
+    /// Override the rule's shortest kept phase (frames; 1 keeps every phase).
+    #[arg(long)]
+    min_phase: Option<usize>,
+    /// Also print a sweep over speed thresholds 10-60 cm/s and heights 4-10 cm.
+    #[arg(long)]
+    sweep: bool,
 }
 
 #[derive(Args)]
@@ -29,7 +57,63 @@ pub struct ClusterArgs {
 }
 
 pub fn run(a: Analysis) -> Result<()> {
-    let Analysis::ContactClusters(args) = a;
+    match a {
+        Analysis::ContactClusters(args) => clusters(args),
+        Analysis::ContactLabels(args) => labels(args),
+    }
+}
+
+fn labels(args: LabelArgs) -> Result<()> {
+    use gpu_style::eval::contact_labels::{ContentKind, LabelStats};
+    use gpu_style::motion::contact::{ContactThresholds, LabelRule};
+    let mut th = LabelRule::parse(&args.labels)?.thresholds();
+    th.speed_cm_per_s = args.speed.unwrap_or(th.speed_cm_per_s);
+    th.height_cm = args.height.unwrap_or(th.height_cm);
+    th.min_phase_frames = args.min_phase.unwrap_or(th.min_phase_frames).max(1);
+    let mut inputs = args.clips.clone();
+    if inputs.is_empty() {
+        inputs.push(gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?.ok_or_else(|| anyhow::anyhow!("no clips given and no shared Bandai data found"))?);
+    }
+    let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
+    let files = gpu_style::motion::dataset::bvh_paths(&inputs)?;
+    anyhow::ensure!(!files.is_empty(), "no .bvh files in {:?}", inputs);
+    let mut clips = Vec::new();
+    for f in &files {
+        match gpu_style::motion::clip::Clip::read(f, mapping.as_ref()) {
+            Ok(c) => clips.push((ContentKind::of_name(&f.display().to_string()), gpu_style::motion::features::prepare(c).0)),
+            Err(e) => eprintln!("skipped {}: {e}", f.display()),
+        }
+    }
+    let table = |th: &ContactThresholds| {
+        let mut by: std::collections::BTreeMap<ContentKind, LabelStats> = Default::default();
+        for (kind, clip) in &clips {
+            by.entry(*kind).or_default().add(&LabelStats::of_clip(clip, th));
+        }
+        by
+    };
+    println!("{} clips; speed < {} cm/s, height < {} cm above {}, phases under {} frames removed", clips.len(), th.speed_cm_per_s, th.height_cm, if th.per_joint_ground { "each joint's ground level" } else { "the floor" }, th.min_phase_frames);
+    println!("| content | clips | stance per foot | phases of 1-2 frames | half-frame shift P | R |");
+    println!("|---|---|---|---|---|---|");
+    for (kind, s) in table(&th) {
+        println!("| {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |", kind.name(), s.clips, s.mean_stance(), 100.0 * s.short_phase_share(), s.shift.precision(), s.shift.recall());
+    }
+    if args.sweep {
+        println!();
+        println!("| speed cm/s | height cm | min phase | content | stance | short phases | shift P | R |");
+        println!("|---|---|---|---|---|---|---|---|");
+        for speed in [10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 60.0] {
+            for height in [4.0, 6.0, 8.0, 10.0] {
+                let t = ContactThresholds { speed_cm_per_s: speed, height_cm: height, ..th };
+                for (kind, s) in table(&t) {
+                    println!("| {speed} | {height} | {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |", t.min_phase_frames, kind.name(), s.mean_stance(), 100.0 * s.short_phase_share(), s.shift.precision(), s.shift.recall());
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn clusters(args: ClusterArgs) -> Result<()> {
     let mut data = args.data.clone();
     if data.data.is_none() {
         data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;

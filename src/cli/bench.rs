@@ -179,8 +179,8 @@ fn data_figure() -> Result<Option<DataFigure>> {
     let bytes: u64 = entries.iter().filter_map(|e| std::fs::metadata(&e.path).ok()).map(|m| m.len()).sum();
     let cache = std::env::temp_dir().join(format!("gpu-style-bench-cache-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&cache);
-    let cold = dataset::load(&entries, None, Some(&cache))?;
-    let warm = dataset::load(&entries, None, Some(&cache))?;
+    let cold = dataset::load(&entries, None, Some(&cache), Default::default())?;
+    let warm = dataset::load(&entries, None, Some(&cache), Default::default())?;
     let _ = std::fs::remove_dir_all(&cache);
     Ok(Some(DataFigure {
         dataset: dir.display().to_string(),

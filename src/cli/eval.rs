@@ -78,6 +78,9 @@ pub struct ManifoldEvalArgs {
 
 #[derive(Args)]
 pub struct ContactEvalArgs {
+    /// Plain BVH files or folders (searched recursively) to evaluate on, every clip of them,
+    /// instead of a dataset's test split.
+    clips: Vec<PathBuf>,
     #[command(flatten)]
     data: DataArgs,
     #[arg(long, default_value = SHIPPED_CONTACT_NET)]
@@ -131,7 +134,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             println!("Fv of the source windows themselves: {:.2} cm/frame", e.dataset_skating.fv());
             println!("Recall ceiling: the source windows' own contacts without their 1-frame phases reach recall {:.3} (precision 1)", e.contact_recall_ceiling);
             if let Some(path) = args.json {
-                std::fs::write(&path, serde_json::to_string_pretty(&e)?)?;
+                gpu_style::fsio::write_atomic(&path, serde_json::to_string_pretty(&e)?.as_bytes())?;
             }
             Ok(())
         }
@@ -140,11 +143,16 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             args.model = gpu_style::shipped::locate(&args.model);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             let (mut net, norm, meta) = contact::load_model(&gpu, &args.model)?;
-            let mut data = args.data.clone();
-            if data.data.is_none() {
-                data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
-            }
-            let set = data.contact_set(1)?;
+            let set = if args.clips.is_empty() {
+                let mut data = args.data.clone();
+                if data.data.is_none() {
+                    data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
+                }
+                data.contact_set(1)?
+            } else {
+                args.all = true;
+                plain_contact_set(&args.clips, &args.data)?
+            };
             if args.calibrate {
                 anyhow::ensure!(!set.train.is_empty(), "{}: no training clips to calibrate on", set.source);
                 let (at, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
@@ -189,19 +197,81 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             for (k, r) in &ceilings {
                 println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");
             }
+            let breakdown = contact_breakdown(&gpu, &net, &norm, &clips, args.seed)?;
+            println!();
+            println!("By content and rig (every change counted; then with phases under 3 frames cleared):");
+            println!();
+            println!("| group | clips | P | R | scale P | scale R | debounced P | debounced R |");
+            println!("|---|---|---|---|---|---|---|---|");
+            for g in &breakdown {
+                println!("| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |", g.group, g.plain.clips, g.plain.plain.precision(), g.plain.plain.recall(), g.plain.scaled.precision(), g.plain.scaled.recall(), g.debounced.plain.precision(), g.debounced.plain.recall());
+            }
             if let Some(path) = args.json {
                 let j = serde_json::json!({
+                    "breakdown": breakdown,
                     "model": args.model.display().to_string(), "data": set.source, "test_clips": e.clips,
                     "decision_threshold": net.config.decision_threshold,
                     "debounce_frames": args.debounce, "precision": p, "recall": r, "scale_precision": sp, "scale_recall": sr, "counts": e,
                     "smooth_predictor_recall_ceiling": ceilings.iter().map(|(k, r)| (format!("phases_under_{k}_frames_removed"), *r)).collect::<std::collections::BTreeMap<_, _>>(),
                     "paper": {"STYLE100": [0.8229, 0.8754, 0.7676, 0.8455], "CMU": [0.7182, 0.7083, 0.6188, 0.7005]},
                 });
-                std::fs::write(&path, serde_json::to_string_pretty(&j)?)?;
+                gpu_style::fsio::write_atomic(&path, serde_json::to_string_pretty(&j)?.as_bytes())?;
             }
             Ok(())
         }
     }
+}
+
+/// Every BVH clip under `inputs` as an evaluation set (all of it in `test`), labelled by the
+/// data arguments' rule.
+fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::ContactSet> {
+    use gpu_style::motion::{clip::Clip, contact::LabelRule, dataset};
+    let rule = LabelRule::parse(&data.labels)?;
+    let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
+    let files = dataset::bvh_paths(inputs)?;
+    anyhow::ensure!(!files.is_empty(), "no .bvh files in {inputs:?}");
+    let mut test = Vec::new();
+    for f in &files {
+        match Clip::read(f, mapping.as_ref()) {
+            Ok(c) => {
+                let rig = format!("{} joints, root {}", c.skeleton.len(), c.skeleton.names[c.skeleton.root()]);
+                let p = dataset::process_clip_with(c, &f.display().to_string(), None, None, rule);
+                let mut clip = contact::ContactClip::from_processed(&p);
+                clip.rig = rig;
+                test.push(clip);
+            }
+            Err(e) => eprintln!("skipped {}: {e}", f.display()),
+        }
+    }
+    anyhow::ensure!(!test.is_empty(), "no clip under {inputs:?} could be read");
+    Ok(contact::ContactSet { source: format!("{} clips from {}", test.len(), inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")), credit: String::new(), train: Vec::new(), test })
+}
+
+#[derive(serde::Serialize)]
+struct ContactGroup {
+    group: String,
+    plain: contact::ContactEval,
+    debounced: contact::ContactEval,
+}
+
+/// Contact P/R over all clips, then per content kind (from the file names) and per rig.
+fn contact_breakdown<B: gpu_style::backend::Backend>(be: &B, net: &gpu_style::models::ContactNet<B>, norm: &gpu_style::motion::windows::NormStats, clips: &[contact::ContactClip], seed: u64) -> Result<Vec<ContactGroup>> {
+    use gpu_style::eval::contact_labels::ContentKind;
+    let mut groups: Vec<(String, Vec<contact::ContactClip>)> = vec![("all".into(), clips.to_vec())];
+    let mut kinds: std::collections::BTreeMap<ContentKind, Vec<contact::ContactClip>> = Default::default();
+    let mut rigs: std::collections::BTreeMap<String, Vec<contact::ContactClip>> = Default::default();
+    for c in clips {
+        kinds.entry(ContentKind::of_name(&c.name)).or_default().push(c.clone());
+        rigs.entry(c.rig.clone()).or_default().push(c.clone());
+    }
+    groups.extend(kinds.into_iter().map(|(k, v)| (format!("content: {}", k.name()), v)));
+    if rigs.len() > 1 || rigs.keys().any(|r| !r.is_empty()) {
+        groups.extend(rigs.into_iter().map(|(r, v)| (format!("rig: {}", if r.is_empty() { "the dataset's" } else { &r }), v)));
+    }
+    groups
+        .into_iter()
+        .map(|(group, v)| Ok(ContactGroup { group, plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?, debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)? }))
+        .collect()
 }
 
 fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<()> {
@@ -256,7 +326,8 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
             (c, s)
         })
         .collect();
-    let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 1.0);
+    // the generator's own f_δ, which reads h in cm per frame: no body measure needed
+    let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 0.0, 1.0);
     let lock = if args.foot_lock { Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?) } else { None };
     let lock_label = match lock {
         Some(_) => format!("outputs foot-locked through {} contacts", args.lock_source),
@@ -308,7 +379,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         }
         if let Some(path) = args.json {
             let rows: Vec<_> = measured.iter().map(|(label, path, step, t)| serde_json::json!({"label": label, "model": path, "step": step, "row": t.rows[0], "dataset_fv": t.dataset_fv})).collect();
-            std::fs::write(&path, serde_json::to_string_pretty(&serde_json::json!({"paper_table": args.paper_table, "models": rows}))?)?;
+            gpu_style::fsio::write_atomic(&path, serde_json::to_string_pretty(&serde_json::json!({"paper_table": args.paper_table, "models": rows}))?.as_bytes())?;
         }
         return Ok(());
     }
@@ -359,7 +430,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),
     }
     if let Some(path) = args.json {
-        std::fs::write(&path, serde_json::to_string_pretty(&serde_json::json!({"model": args.model.display().to_string(), "step": meta.step, "table": table}))?)?;
+        gpu_style::fsio::write_atomic(&path, serde_json::to_string_pretty(&serde_json::json!({"model": args.model.display().to_string(), "step": meta.step, "table": table}))?.as_bytes())?;
     }
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! One file per subcommand.
 pub mod analyze;
+pub mod contacts;
 pub mod bench;
 pub mod demo;
 pub mod devices;

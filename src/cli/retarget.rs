@@ -29,6 +29,9 @@ pub struct RetargetArgs {
     /// Role mapping file for --onto's skeleton.
     #[arg(long)]
     onto_map: Option<PathBuf>,
+    /// Write at this frame rate instead of the input's (the duration is kept).
+    #[arg(long)]
+    fps: Option<f64>,
 }
 
 pub fn retarget(args: RetargetArgs) -> Result<()> {
@@ -38,7 +41,14 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     let mut out = retarget_planted(&source.clip, &reference);
     // back to --onto's floor and units, as it was read, at the input's frame rate and length
     out.to_file_units(onto.floor, onto.units_to_cm);
-    let out = out.resample_to_file(source.file_fps, source.file_frames);
+    let out = match args.fps {
+        Some(fps) => {
+            anyhow::ensure!(fps.is_finite() && (1.0..=1000.0).contains(&fps), "--fps {fps}: give a frame rate from 1 to 1000");
+            let frames = (source.file_frames as f64 * fps / source.file_fps).round() as usize;
+            out.resample_to_file(fps, frames)
+        }
+        None => out.resample_to_file(source.file_fps, source.file_frames),
+    };
     out.to_bvh().write(&args.out)?;
     println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
     Ok(())

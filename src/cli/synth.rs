@@ -44,6 +44,9 @@ pub fn run(args: SynthArgs) -> Result<()> {
     if args.frames == 0 || args.frames > 1_000_000 {
         bail!("--frames must be between 1 and 1000000");
     }
+    if !(args.turn.is_finite() && args.turn.abs() <= 720.0) {
+        bail!("--turn {}: give a turning rate between -720 and 720 degrees per second", args.turn);
+    }
     for style in styles {
         let mut p = GaitParams::for_style(style);
         p.speed = args.speed.unwrap_or(p.speed);
@@ -62,7 +65,7 @@ pub fn run(args: SynthArgs) -> Result<()> {
         clip.bvh.write(&path)?;
         if args.contacts {
             let c: Vec<[u8; 2]> = clip.contacts.iter().map(|c| [c[0] as u8, c[1] as u8]).collect();
-            std::fs::write(path.with_extension("contacts.json"), serde_json::to_string(&c)?)?;
+            gpu_style::fsio::write_atomic(&path.with_extension("contacts.json"), serde_json::to_string(&c)?.as_bytes())?;
         }
         println!("wrote {} ({} frames, {})", path.display(), args.frames, style.name());
     }

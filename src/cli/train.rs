@@ -58,7 +58,7 @@ pub struct TransferArgs {
     #[arg(long, default_value = "models/manifold_bandai.safetensors")]
     manifold: PathBuf,
     /// The trained f_δ of the contact loss (Eq. 3).
-    #[arg(long, default_value = "models/contact_net_bandai.safetensors")]
+    #[arg(long, default_value = "models/contact_net_bandai_paper.safetensors")]
     contact_net: PathBuf,
     /// small (trainable on lavapipe) or paper (transformer d = 256, 3 layers).
     #[arg(long, default_value = "small")]
@@ -166,6 +166,10 @@ pub struct DataArgs {
     /// Feature cache folder.
     #[arg(long, default_value = "target/feature-cache")]
     pub cache: PathBuf,
+    /// Contact labels: physical (speed and height thresholds in cm/s and cm, docs/contacts.md)
+    /// or literal (the paper's ε_v = 0.02 cm²/frame², for comparison).
+    #[arg(long, default_value = "physical")]
+    pub labels: String,
 }
 
 impl DataArgs {
@@ -189,7 +193,7 @@ impl DataArgs {
         let mapping = self.map.as_deref().map(read_mapping).transpose()?;
         let entries = dataset::list_clips(dir, &self.layout()?)?;
         anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
-        let ds = dataset::load(&entries, mapping.as_ref(), Some(&self.cache))?;
+        let ds = dataset::load(&entries, mapping.as_ref(), Some(&self.cache), gpu_style::motion::contact::LabelRule::parse(&self.labels)?)?;
         for s in ds.skipped.iter().take(5) {
             eprintln!("skipped: {s}");
         }
@@ -237,14 +241,35 @@ pub struct ContactArgs {
     /// Train on the CPU reference instead of the GPU.
     #[arg(long)]
     cpu: bool,
-    /// Scale each window's hip XZ velocity by U[0.5, 1.5] (the scale test's range; not in the paper).
-    #[arg(long)]
-    scale_augment: bool,
+    /// Augmentations, comma-separated: scale (each window's hip XZ velocity times U[0.5, 1.5],
+    /// the scale test's range), reverse (every clip also played backwards: backward walks),
+    /// noise (Gaussian noise of 0.05 standard deviations on the input); none for the paper's
+    /// training.
+    #[arg(long, default_value = "scale,reverse,noise")]
+    augment: String,
+    /// The unit f_δ reads the hip velocity in: leg (leg lengths per second, invariant to body
+    /// size and file units) or cm (cm per frame at 30 fps, the paper's).
+    #[arg(long, default_value = "leg")]
+    hip_units: String,
+    /// The channels f_δ reads: travel (velocity in the direction of travel, turn rate and the
+    /// facing against it; robust to the trunk's rocking) or hip (h itself, the paper's, which
+    /// a generator's training needs).
+    #[arg(long, default_value = "travel")]
+    input: String,
+}
+
+/// The checks every trainer makes on its settings before it reads any data.
+pub fn check_training_settings(lr: f32, batch: usize, epochs: usize) -> Result<()> {
+    anyhow::ensure!(lr.is_finite() && lr > 0.0 && lr < 1.0, "--lr {lr}: the learning rate must be a finite number above 0 and below 1");
+    anyhow::ensure!(batch >= 1, "--batch {batch}: a batch needs at least one window");
+    anyhow::ensure!(epochs >= 1, "--epochs {epochs}: train for at least one epoch");
+    Ok(())
 }
 
 pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
     match model {
         TrainModel::Manifold(args) => {
+            check_training_settings(args.lr, args.batch, args.epochs)?;
             let set = args.data.manifold_set(args.seed)?;
             let f = set.joints * 12;
             let mut config = match args.preset.as_str() {
@@ -280,6 +305,8 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             }
         }
         TrainModel::Transfer(args) => {
+            check_training_settings(args.lr, args.batch, 1)?;
+            anyhow::ensure!(args.steps >= 1, "--steps 0: train for at least one step");
             let (clips, template, source, credit) = args.data.load(args.seed)?;
             let set = TransferSet::new(clips, template, source, credit)?;
             eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.template.skeleton.len());
@@ -290,6 +317,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             }
         }
         TrainModel::Classifier(args) => {
+            check_training_settings(args.lr, args.batch, 1)?;
             let (clips, _, source, credit) = args.data.load(args.seed)?;
             let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
@@ -300,8 +328,29 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             Ok(())
         }
         TrainModel::Contact(args) => {
+            check_training_settings(args.lr, args.batch, args.epochs)?;
             let set = args.data.contact_set(args.seed)?;
-            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, scale_augment: args.scale_augment, ..Default::default() };
+            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, ..Default::default() };
+            for a in args.augment.split(',').map(str::trim).filter(|a| !a.is_empty()) {
+                match a {
+                    "scale" => opts.scale_augment = true,
+                    "reverse" => opts.reverse_augment = true,
+                    "noise" => opts.input_noise = 0.05,
+                    "none" => {}
+                    other => anyhow::bail!("--augment '{other}': scale, reverse, noise or none"),
+                }
+            }
+            opts.config.input = match args.input.as_str() {
+                "travel" => gpu_style::models::ContactInput::TravelFrame,
+                "hip" => gpu_style::models::ContactInput::Hip,
+                other => anyhow::bail!("--input '{other}': travel or hip"),
+            };
+            opts.config.in_channels = opts.config.input.channels();
+            opts.config.hip_units = match args.hip_units.as_str() {
+                "leg" => gpu_style::models::HipUnits::LegLengthsPerSecond,
+                "cm" => gpu_style::models::HipUnits::CmPerFrame,
+                other => anyhow::bail!("--hip-units '{other}': leg or cm"),
+            };
             opts.optimiser.lr = args.lr;
             eprintln!("data: {} ({} train clips, {} test clips)", set.source, set.train.len(), set.test.len());
             if args.cpu {

@@ -145,6 +145,9 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
         check_batch_output(dir, &out)?;
     } else {
         gpu_style::motion::bvh::check_output_folder(&out)?;
+        gpu_style::fsio::check_target(&out)?;
+        let inputs: Vec<&Path> = [&args.content, &args.style, &args.contact, &args.trajectory].into_iter().flatten().map(PathBuf::as_path).collect();
+        gpu_style::fsio::check_not_input(&out, &inputs)?;
     }
     let method = parse_reconstruction(&args.reconstruction)?;
     let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
@@ -271,6 +274,8 @@ pub struct ReconstructArgs {
 pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> {
     let be = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
     let method = parse_reconstruction(&args.reconstruction)?;
+    gpu_style::fsio::check_target(&args.output)?;
+    gpu_style::fsio::check_not_input(&args.output, &[&args.input])?;
     let clip = read(&args.input, args.map.as_deref())?;
     let model_path = gpu_style::shipped::locate(&args.model);
     let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path).with_context(|| format!("loading {}", model_path.display()))?;

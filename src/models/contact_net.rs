@@ -23,16 +23,163 @@ pub struct ContactNetConfig {
     /// (`train::contact::calibrate_threshold`); checkpoints from before it have 0.5.
     #[serde(default = "ContactNetConfig::default_threshold")]
     pub decision_threshold: f32,
+    /// The unit of the hip XZ velocity the net reads; checkpoints from before it have cm per frame.
+    #[serde(default)]
+    pub hip_units: HipUnits,
+    /// Which channels the net reads, made from h; checkpoints from before it read h itself.
+    #[serde(default)]
+    pub input: ContactInput,
+}
+
+/// The channels f_δ reads, computed from the hip signal h = (v_x, v_z, ω) on the host.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactInput {
+    /// h itself (3 channels), the paper's: velocity in the facing frame, yaw rate.
+    #[default]
+    Hip,
+    /// 5 channels in the frame of the direction of travel (the hip's world velocity smoothed
+    /// by a Gaussian of [`TRAVEL_SMOOTHING_FRAMES`]): lateral and forward velocity, the travel
+    /// direction's turn rate, and the cosine and sine of the smoothed facing against it. h's
+    /// facing comes from the hips and shoulders, which rock with every step by an amount that
+    /// differs between actors, styles and retargeted rigs; in h that rocking mixes the forward
+    /// speed into the lateral channel. Travel is what the feet produce, so it carries the
+    /// contact timing without that rocking, and the facing angle still tells a backward or
+    /// sideways walk from a forward one.
+    TravelFrame,
+}
+
+/// Standard deviation (frames at 30 fps) of the Gaussian that gives the direction of travel
+/// and the smoothed facing: longer than a step (15-20 frames in a walk), so the per-step sway
+/// averages out.
+pub const TRAVEL_SMOOTHING_FRAMES: f64 = 10.0;
+
+impl ContactInput {
+    pub fn channels(self) -> usize {
+        match self {
+            ContactInput::Hip => 3,
+            ContactInput::TravelFrame => 5,
+        }
+    }
+    /// Per channel, the sign that mirroring the world in x gives it (the feet swap).
+    pub fn mirror_signs(self) -> &'static [f32] {
+        match self {
+            ContactInput::Hip => &[-1.0, 1.0, -1.0],
+            ContactInput::TravelFrame => &[-1.0, 1.0, -1.0, 1.0, -1.0],
+        }
+    }
+    /// Frames × channels from h (frames × 3, XZ velocity already in the net's unit).
+    pub fn from_hip(self, hip: &[f32]) -> Vec<f32> {
+        match self {
+            ContactInput::Hip => hip.to_vec(),
+            ContactInput::TravelFrame => travel_frame(hip),
+        }
+    }
+}
+
+/// See [`ContactInput::TravelFrame`]. Integrates the yaw rate into a world facing, turns the
+/// velocity into the world, smooths it and the facing, and reads the velocity back in the
+/// smoothed travel frame.
+fn travel_frame(hip: &[f32]) -> Vec<f32> {
+    let n = hip.len() / 3;
+    let mut yaw = 0f64;
+    let mut world = Vec::with_capacity(n);
+    let mut facing = Vec::with_capacity(n);
+    for t in 0..n {
+        let (vx, vz) = (hip[t * 3] as f64, hip[t * 3 + 1] as f64);
+        let (s, c) = yaw.sin_cos();
+        // the facing frame's x (lateral) and z (forward) axes in the world at this yaw
+        world.push((c * vx + s * vz, -s * vx + c * vz));
+        facing.push((s, c));
+        yaw += hip[t * 3 + 2] as f64;
+    }
+    let radius = (3.0 * TRAVEL_SMOOTHING_FRAMES).ceil() as isize;
+    let weights: Vec<f64> = (-radius..=radius).map(|k| (-(k * k) as f64 / (2.0 * TRAVEL_SMOOTHING_FRAMES * TRAVEL_SMOOTHING_FRAMES)).exp()).collect();
+    let smooth = |v: &[(f64, f64)], t: usize| {
+        let mut acc = (0.0, 0.0);
+        for (i, k) in (-radius..=radius).enumerate() {
+            let j = (t as isize + k).clamp(0, n as isize - 1) as usize;
+            acc.0 += weights[i] * v[j].0;
+            acc.1 += weights[i] * v[j].1;
+        }
+        acc
+    };
+    let norm2 = |v: (f64, f64)| (v.0 * v.0 + v.1 * v.1).sqrt();
+    let mut travel = Vec::with_capacity(n);
+    let mut face = Vec::with_capacity(n);
+    for t in 0..n {
+        let f = smooth(&facing, t);
+        let f = { let l = norm2(f).max(1e-9); (f.0 / l, f.1 / l) };
+        let v = smooth(&world, t);
+        // standing still has no direction of travel: lean on the facing as the speed fades
+        let lean = 0.05;
+        let d = (v.0 + lean * f.0, v.1 + lean * f.1);
+        let l = norm2(d).max(1e-9);
+        travel.push((d.0 / l, d.1 / l));
+        face.push(f);
+    }
+    let mut out = Vec::with_capacity(n * 5);
+    for t in 0..n {
+        let (dx, dz) = travel[t]; // forward axis of the travel frame; lateral is (dz, -dx)
+        let (wx, wz) = world[t];
+        let lateral = wx * dz - wz * dx;
+        let forward = wx * dx + wz * dz;
+        let next = travel[(t + 1).min(n - 1)];
+        let prev = travel[t.saturating_sub(1)];
+        let span = ((t + 1).min(n - 1) - t.saturating_sub(1)).max(1) as f64;
+        // turn rate: the signed angle from the previous travel direction to the next, per frame
+        let turn = (prev.1 * next.0 - prev.0 * next.1).atan2(prev.0 * next.0 + prev.1 * next.1) / span;
+        let (fx, fz) = face[t];
+        let cos = fx * dx + fz * dz;
+        let sin = fx * dz - fz * dx;
+        out.extend([lateral as f32, forward as f32, turn as f32, cos as f32, sin as f32]);
+    }
+    out
+}
+
+/// How the hip signal's XZ velocity reaches f_δ. The yaw rate is rad per frame at 30 fps in both.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HipUnits {
+    /// cm per frame at 30 fps, the paper's h: a taller actor walking alike reads faster.
+    #[default]
+    CmPerFrame,
+    /// Leg lengths per second ([`crate::motion::skeleton::Skeleton::leg_length`]): the same gait
+    /// reads the same on any body size, unit and rig.
+    LegLengthsPerSecond,
+}
+
+impl HipUnits {
+    /// The factor from cm per frame at 30 fps to these units, for a body of leg length `leg_cm`.
+    pub fn per_cm_per_frame(self, leg_cm: f64) -> f32 {
+        match self {
+            HipUnits::CmPerFrame => 1.0,
+            HipUnits::LegLengthsPerSecond => (crate::motion::features::PIPELINE_FPS / leg_cm.max(1.0)) as f32,
+        }
+    }
 }
 
 impl ContactNetConfig {
     /// The paper's f_δ.
     pub fn paper() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5 }
+        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
+    }
+    /// f_δ as shipped: the paper's net reading leg lengths per second.
+    pub fn body_normalised() -> Self {
+        let input = ContactInput::TravelFrame;
+        ContactNetConfig { hip_units: HipUnits::LegLengthsPerSecond, input, in_channels: input.channels(), ..Self::paper() }
+    }
+    /// The net's input rows (frames × channels, before normalisation) for a raw hip signal (cm
+    /// per frame at 30 fps) of a body with leg length `leg_cm`, its XZ velocity scaled by
+    /// `velocity_scale` (the scale test; 1 for none).
+    pub fn input_rows(&self, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Vec<f32> {
+        let k = self.hip_units.per_cm_per_frame(leg_cm) * velocity_scale;
+        let h: Vec<f32> = hip.chunks(3).flat_map(|h| [h[0] * k, h[1] * k, h[2]]).collect();
+        self.input.from_hip(&h)
     }
     /// A small net of the same shape, for tests and the golden file.
     pub fn tiny() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5 }
+        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
     }
     /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
     /// shorter ones are refused or skipped by the callers in `train::contact`.
@@ -46,6 +193,12 @@ impl ContactNetConfig {
     /// which training recalibrates).
     pub fn same_architecture(&self, other: &ContactNetConfig) -> bool {
         ContactNetConfig { decision_threshold: self.decision_threshold, ..other.clone() } == *self
+    }
+    /// Whether the net reads the raw hip signal h itself (the paper's f_δ), as the generator's
+    /// training feeds it on the device; nets in other units or channels are read on the host
+    /// through [`Self::input_rows`] only.
+    pub fn reads_raw_hip(&self) -> bool {
+        self.input == ContactInput::Hip && self.hip_units == HipUnits::CmPerFrame
     }
     fn spec(&self) -> Conv1dSpec {
         Conv1dSpec { padding: if self.reflect_padding { Padding::Reflect } else { Padding::Zero }, dilation: 1 }

@@ -3,4 +3,4 @@ pub mod classifier;
 pub mod contact_net;
 pub mod generator;
 pub mod manifold;
-pub use contact_net::{ContactNet, ContactNetConfig};
+pub use contact_net::{ContactInput, ContactNet, ContactNetConfig, HipUnits};

@@ -114,6 +114,14 @@ impl<'a> Lexer<'a> {
     fn err(&self, msg: impl std::fmt::Display) -> Error {
         Error::Invalid(format!("{}:{}: {msg}", self.path, self.line()))
     }
+    /// A token as an error message shows it: control bytes escaped, at most 40 characters.
+    fn shown(t: &str) -> String {
+        let mut s: String = t.chars().take(40).flat_map(char::escape_debug).collect();
+        if t.chars().count() > 40 {
+            s.push_str(&format!("… ({} bytes)", t.len()));
+        }
+        s
+    }
     fn next(&mut self, what: &str) -> Result<&'a str> {
         let t = self.tokens.get(self.pos).ok_or_else(|| self.err(format!("file ends where {what} was expected (truncated?)")))?;
         self.pos += 1;
@@ -123,7 +131,7 @@ impl<'a> Lexer<'a> {
         let t = self.next(&format!("'{word}'"))?;
         if !t.eq_ignore_ascii_case(word) {
             self.pos -= 1;
-            return Err(self.err(format!("expected '{word}', found '{t}'")));
+            return Err(self.err(format!("expected '{word}', found '{}'", Self::shown(t))));
         }
         Ok(())
     }
@@ -131,11 +139,11 @@ impl<'a> Lexer<'a> {
         let t = self.next(what)?;
         let v: f64 = t.parse().map_err(|_| {
             self.pos -= 1;
-            self.err(format!("'{t}' is not a number ({what})"))
+            self.err(format!("'{}' is not a number ({what})", Self::shown(t)))
         })?;
         if !v.is_finite() {
             self.pos -= 1;
-            return Err(self.err(format!("{what} is {t}; BVH values must be finite")));
+            return Err(self.err(format!("{what} is {}; BVH values must be finite", Self::shown(t))));
         }
         Ok(v)
     }
@@ -157,13 +165,15 @@ impl Bvh {
 
     /// Parses BVH text; `path` only labels errors.
     pub fn parse(path: &str, text: &str) -> Result<Bvh> {
+        // editors on Windows start UTF-8 files with a byte-order mark
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut lx = Lexer::new(path, text);
         lx.expect("HIERARCHY")?;
         let mut joints: Vec<BvhJoint> = Vec::new();
         let first = lx.next("ROOT")?;
         if !first.eq_ignore_ascii_case("ROOT") {
             lx.pos -= 1;
-            return Err(lx.err(if first.eq_ignore_ascii_case("MOTION") { "empty hierarchy: no ROOT joint".to_string() } else { format!("expected 'ROOT', found '{first}'") }));
+            return Err(lx.err(if first.eq_ignore_ascii_case("MOTION") { "empty hierarchy: no ROOT joint".to_string() } else { format!("expected 'ROOT', found '{}'", Lexer::shown(first)) }));
         }
         parse_joint(&mut lx, &mut joints, None)?;
         // after the one root's hierarchy, the motion section must follow
@@ -173,7 +183,7 @@ impl Bvh {
         }
         if !t.eq_ignore_ascii_case("MOTION") {
             lx.pos -= 1;
-            return Err(lx.err(format!("expected 'MOTION', found '{t}'")));
+            return Err(lx.err(format!("expected 'MOTION', found '{}'", Lexer::shown(t))));
         }
         let mut names = std::collections::HashSet::new();
         for j in &joints {
@@ -193,8 +203,10 @@ impl Bvh {
         lx.expect("Frame")?;
         lx.expect("Time:")?;
         let frame_time = lx.number("frame time")?;
-        if frame_time <= 0.0 || frame_time > 10.0 {
-            return Err(lx.err(format!("frame time {frame_time} s is not plausible")));
+        // motion capture runs at 1 fps or faster; slower "frame times" are corrupt headers, and
+        // resampling them to 30 fps would multiply the frames past any memory
+        if frame_time <= 0.0 || frame_time > 1.0 {
+            return Err(lx.err(format!("frame time {frame_time} s is not plausible (a BVH clip has at least 1 frame per second)")));
         }
         let per_frame: usize = joints.iter().map(|j| j.channels.len()).sum();
         let available = lx.tokens.len() - lx.pos;
@@ -263,9 +275,7 @@ impl Bvh {
 
     pub fn write(&self, path: &Path) -> Result<()> {
         check_output_folder(path)?;
-        let tmp = path.with_extension("bvh.tmp");
-        std::fs::write(&tmp, self.to_text()).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        crate::fsio::write_atomic(path, self.to_text().as_bytes())
     }
 
     /// Per frame and joint: the local rotation and, where the joint has position channels, its
@@ -346,7 +356,7 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
         let t = lx.next("a channel name")?;
         let c = Channel::parse(t).ok_or_else(|| {
             lx.pos -= 1;
-            lx.err(format!("'{t}' is not a channel name (joint '{}' declares {n} channels)", joints[index].name))
+            lx.err(format!("'{}' is not a channel name (joint '{}' declares {n} channels)", Lexer::shown(t), joints[index].name))
         })?;
         joints[index].channels.push(c);
     }
@@ -368,7 +378,7 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
             "}" => return Ok(()),
             _ => {
                 lx.pos -= 1;
-                return Err(lx.err(format!("expected 'JOINT', 'End Site' or '}}', found '{t}'")));
+                return Err(lx.err(format!("expected 'JOINT', 'End Site' or '}}', found '{}'", Lexer::shown(t))));
             }
         }
     }

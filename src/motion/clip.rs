@@ -167,7 +167,8 @@ impl Clip {
             return Clip { fps, ..self.clone() };
         }
         let duration = (self.frames() - 1) as f64 / self.fps;
-        let n = (duration * fps).floor() as usize + 1;
+        // a Frame Time written with 7 digits (0.0333333) must not lose the last frame to rounding
+        let n = (duration * fps + 1e-3).floor() as usize + 1;
         let mut rotations = Vec::with_capacity(n);
         let mut translations = Vec::with_capacity(n);
         for i in 0..n {

@@ -7,13 +7,13 @@ use regex::Regex;
 use serde::{Deserialize, Serialize};
 
 use super::clip::Clip;
-use super::contact::foot_contacts;
+use super::contact::{foot_contacts_by, LabelRule};
 use super::features::{self, Features, RootStart};
 use super::skeleton::RoleMapping;
 use crate::error::{Error, Result};
 
 /// Bumped whenever the features change, so stale cache entries are never read.
-pub const FEATURE_VERSION: u32 = 1;
+pub const FEATURE_VERSION: u32 = 2;
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum Layout {
@@ -72,6 +72,21 @@ fn bvh_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// The BVH files named by `inputs`: files as given, folders searched recursively, in order.
+pub fn bvh_paths(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            out.extend(bvh_files(p)?);
+        } else if p.exists() {
+            out.push(p.clone());
+        } else {
+            return Err(Error::Invalid(format!("{}: no such file or folder", p.display())));
+        }
+    }
+    Ok(out)
+}
+
 /// Reads 100STYLE's Frame_Cuts.csv: style → content code → [start, stop).
 fn frame_cuts(dir: &Path) -> Result<std::collections::HashMap<(String, String), (usize, usize)>> {
     let path = dir.join("Frame_Cuts.csv");
@@ -105,7 +120,7 @@ pub fn list_clips(dir: &Path, layout: &Layout) -> Result<Vec<ClipEntry>> {
     let files = bvh_files(dir)?;
     let name_of = |p: &Path| p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
     let pattern = match layout {
-        Layout::BandaiNamco => Some(Regex::new(r"^(?:.*/)?dataset-\d+_(?P<content>[A-Za-z-]+)_(?P<style>[A-Za-z]+)_(?P<id>\d+)\.bvh$").unwrap()),
+        Layout::BandaiNamco => Some(Regex::new(r"^(?:.*/)?dataset-\d+_(?P<content>[A-Za-z-]+)_(?P<style>[A-Za-z-]+)_(?P<id>\d+)\.bvh$").unwrap()),
         Layout::Style100 => Some(Regex::new(r"^(?:.*/)?(?P<style>[A-Za-z0-9]+)_(?P<content>[A-Za-z0-9]+)\.bvh$").unwrap()),
         Layout::Cmu => None,
         Layout::Regex(r) => Some(Regex::new(r).map_err(|e| Error::Invalid(format!("bad --pattern regex: {e}")))?),
@@ -142,6 +157,9 @@ pub struct ProcessedClip {
     pub start: RootStart,
     pub unit: String,
     pub floor: f64,
+    /// Leg length in cm ([`super::skeleton::Skeleton::leg_length`]).
+    #[serde(default)]
+    pub leg_cm: f64,
     #[serde(skip)]
     pub motion: Vec<f32>,
     #[serde(skip)]
@@ -157,7 +175,7 @@ impl ProcessedClip {
     }
 }
 
-pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Result<ProcessedClip> {
+pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>, rule: LabelRule) -> Result<ProcessedClip> {
     let mut clip = Clip::read(&entry.path, mapping)?;
     if let Some((a, b)) = entry.cut {
         let b = b.min(clip.frames());
@@ -167,15 +185,20 @@ pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Result<Proce
         clip.rotations = clip.rotations[a..b].to_vec();
         clip.translations = clip.translations[a..b].to_vec();
     }
-    Ok(process_clip(clip, &entry.name, entry.style.clone(), entry.content.clone()))
+    Ok(process_clip_with(clip, &entry.name, entry.style.clone(), entry.content.clone(), rule))
 }
 
-/// A clip already in memory through the same pipeline.
+/// A clip already in memory through the same pipeline, with the default contact labels.
 pub fn process_clip(clip: Clip, name: &str, style: Option<String>, content: Option<String>) -> ProcessedClip {
+    process_clip_with(clip, name, style, content, LabelRule::default())
+}
+
+/// [`process_clip`] with contact labels by `rule`.
+pub fn process_clip_with(clip: Clip, name: &str, style: Option<String>, content: Option<String>, rule: LabelRule) -> ProcessedClip {
     let entry = ClipEntry { path: PathBuf::new(), name: name.to_string(), style, content, cut: None };
     let (clip, poses, units, floor) = features::prepare(clip);
     let f = features::encode(&clip, &poses);
-    let contacts = foot_contacts(&clip.skeleton, &poses).iter().flat_map(|c| [c[0] as u8 as f32, c[1] as u8 as f32]).collect();
+    let contacts = foot_contacts_by(&clip.skeleton, &poses, &rule.thresholds()).iter().flat_map(|c| [c[0] as u8 as f32, c[1] as u8 as f32]).collect();
     ProcessedClip {
         name: entry.name.clone(),
         style: entry.style.clone(),
@@ -186,18 +209,19 @@ pub fn process_clip(clip: Clip, name: &str, style: Option<String>, content: Opti
         start: f.start,
         unit: units.unit,
         floor,
+        leg_cm: clip.skeleton.leg_length(),
         motion: f.motion,
         hip: f.hip,
         contacts,
     }
 }
 
-fn cache_key(entry: &ClipEntry, mapping: Option<&RoleMapping>) -> Option<String> {
+fn cache_key(entry: &ClipEntry, mapping: Option<&RoleMapping>, rule: LabelRule) -> Option<String> {
     let meta = std::fs::metadata(&entry.path).ok()?;
     let mtime = meta.modified().ok()?.duration_since(std::time::UNIX_EPOCH).ok()?.as_nanos();
     let path = std::fs::canonicalize(&entry.path).ok()?;
     let map = mapping.map(|m| format!("{:?}", { let mut v: Vec<_> = m.iter().collect(); v.sort(); v })).unwrap_or_default();
-    let key = format!("{}|{}|{mtime}|{FEATURE_VERSION}|{:?}|{map}", path.display(), meta.len(), entry.cut);
+    let key = format!("{}|{}|{mtime}|{FEATURE_VERSION}|{:?}|{map}|{rule:?}", path.display(), meta.len(), entry.cut);
     Some(format!("{:016x}", fnv1a(key.as_bytes())))
 }
 
@@ -212,9 +236,7 @@ fn write_cache(path: &Path, c: &ProcessedClip) -> Result<()> {
     for part in [&c.motion, &c.hip, &c.contacts] {
         buf.extend_from_slice(bytemuck::cast_slice(part));
     }
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, &buf).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    crate::fsio::write_atomic(path, &buf)
 }
 
 fn read_cache(path: &Path) -> Option<ProcessedClip> {
@@ -245,7 +267,7 @@ pub struct Dataset {
 }
 
 /// Loads every clip (two threads), through the cache in `cache_dir` when given.
-pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>) -> Result<Dataset> {
+pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>, rule: LabelRule) -> Result<Dataset> {
     let start = Instant::now();
     if let Some(d) = cache_dir {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
@@ -259,11 +281,11 @@ pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Opt
                 scope.spawn(move || {
                     part.iter()
                         .map(|e| {
-                            let cached = cache_dir.zip(cache_key(e, mapping)).map(|(d, k)| d.join(format!("{k}.gsf")));
+                            let cached = cache_dir.zip(cache_key(e, mapping, rule)).map(|(d, k)| d.join(format!("{k}.gsf")));
                             if let Some(c) = cached.as_deref().and_then(read_cache) {
                                 return (Ok(c), true);
                             }
-                            let r = process(e, mapping);
+                            let r = process(e, mapping, rule);
                             if let (Ok(c), Some(p)) = (&r, &cached) {
                                 let _ = write_cache(p, c);
                             }

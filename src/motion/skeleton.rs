@@ -248,6 +248,14 @@ impl Skeleton {
         partner
     }
 
+    /// Leg length (cm in a converted clip): hip joint to ankle along the bones, the mean of the
+    /// two legs. A body measure that does not depend on the rest pose, for inputs that should
+    /// not see the actor's size.
+    pub fn leg_length(&self) -> f64 {
+        let leg = |h: Role, a: Role| self.path_length(self.role(h), self.role(a));
+        0.5 * (leg(Role::LeftHip, Role::LeftAnkle) + leg(Role::RightHip, Role::RightAnkle))
+    }
+
     /// Sum of rest bone lengths along the tree path between two joints.
     pub fn path_length(&self, a: usize, b: usize) -> f64 {
         let ancestors = |mut j: usize| {

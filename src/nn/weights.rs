@@ -64,15 +64,7 @@ pub fn rewrite_metadata(path: &Path, metadata: HashMap<String, String>) -> Resul
     write_atomic(path, &out)
 }
 
-/// A temporary file, then a rename: a crash never leaves half a file behind.
-fn write_atomic(path: &Path, buf: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    }
-    let tmp = path.with_extension("safetensors.tmp");
-    std::fs::write(&tmp, buf).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
+use crate::fsio::write_atomic;
 
 /// Every tensor of a safetensors file's bytes (read from `path`), which must all be f32, by name.
 pub fn read_all(buf: &[u8], path: &Path) -> Result<Vec<HostTensor>> {

@@ -39,6 +39,14 @@ pub struct CheckpointMeta {
 }
 
 pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&AdamW<B>>, meta: &CheckpointMeta, path: &Path) -> Result<()> {
+    // a model with a non-finite weight is never written: the file at `path` (the last good
+    // checkpoint, when there is one) stays as it was
+    for p in model.params() {
+        let w = be.to_vec(&p.value)?;
+        if let Some(i) = w.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite(format!("not saving {}: weight {}[{i}] is {} (training diverged; lower --lr)", path.display(), p.name, w[i])));
+        }
+    }
     let mut extra = Vec::new();
     if let Some(opt) = opt {
         for (p, (m, v)) in model.params().iter().zip(opt.moments()) {

@@ -5,7 +5,12 @@
 //! are binary, and BCE's gradient does not vanish where HardSigmoid saturates the way MSE's
 //! does). Optimiser: AdamW, lr 1e-4 and weight decay 1e-2 as in the paper. Every training window
 //! is also used mirrored: mirroring the world in x maps h = (v_x, v_z, ω) to (−v_x, v_z, −ω) and
-//! swaps the feet, exactly.
+//! swaps the feet, exactly. With `reverse_augment` every clip is also used time-reversed, which
+//! turns a walk into a backward walk with the same stances (h(t) → −h(T−2−t), contacts
+//! c(t) → c(T−2−t): the velocity at a frame is the step to the next one). The net reads the hip
+//! velocity in the unit of its config's `hip_units` (leg lengths per second for the shipped
+//! net), so that actors of other sizes, files in other units and clips at other frame rates
+//! (all resampled to 30 fps first) read alike.
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -29,16 +34,35 @@ use crate::rng::Rng;
 #[derive(Clone, Debug)]
 pub struct ContactClip {
     pub name: String,
+    /// cm per frame at 30 fps, and rad per frame
     pub hip: Vec<f32>,
     pub contacts: Vec<[bool; 2]>,
+    /// The actor's leg length (cm), for nets that read the hip in leg lengths.
+    pub leg_cm: f64,
+    /// The skeleton it came on, for breakdowns by rig (empty: the dataset's one).
+    pub rig: String,
 }
 
 impl ContactClip {
     pub fn from_processed(c: &ProcessedClip) -> Self {
-        ContactClip { name: c.name.clone(), hip: c.hip.clone(), contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect() }
+        ContactClip { name: c.name.clone(), hip: c.hip.clone(), contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect(), leg_cm: c.leg_cm, rig: String::new() }
     }
     pub fn frames(&self) -> usize {
         self.contacts.len()
+    }
+    /// The same motion played backwards, one frame shorter: a backward walk with the same
+    /// stances (see the module's docs).
+    pub fn reversed(&self) -> ContactClip {
+        let n = self.frames();
+        let m = n.saturating_sub(1);
+        let src = |t: usize| n.saturating_sub(2).saturating_sub(t).min(n.saturating_sub(1));
+        ContactClip {
+            name: format!("{} (reversed)", self.name),
+            hip: (0..m).flat_map(|t| { let i = src(t); [-self.hip[i * 3], -self.hip[i * 3 + 1], -self.hip[i * 3 + 2]] }).collect(),
+            contacts: (0..m).map(|t| self.contacts[src(t)]).collect(),
+            leg_cm: self.leg_cm,
+            rig: self.rig.clone(),
+        }
     }
 }
 
@@ -64,10 +88,17 @@ impl ContactSet {
         Ok(Self::from_processed(&clips, format!("synthetic ({per_style} clips per style, seed {seed})"), SYNTH_CREDIT.into()))
     }
 
-    /// Per-dimension statistics of the training hip signal with its mirrored copy.
-    pub fn hip_norm(&self) -> NormStats {
-        let rows: Vec<[f32; 3]> = self.train.iter().flat_map(|c| c.hip.chunks(3).flat_map(|h| [[h[0], h[1], h[2]], [-h[0], h[1], -h[2]]])).collect();
-        NormStats::compute(rows.iter().map(|r| r.as_slice()), 3, 1)
+    /// Per-channel statistics of the net's input on the training clips, with their mirrored copies.
+    pub fn input_norm(&self, config: &ContactNetConfig) -> NormStats {
+        let (c, signs) = (config.in_channels, config.input.mirror_signs());
+        let mut rows: Vec<Vec<f32>> = Vec::new();
+        for clip in &self.train {
+            for r in config.input_rows(&clip.hip, clip.leg_cm, 1.0).chunks(c) {
+                rows.push(r.iter().zip(signs).map(|(x, s)| x * s).collect());
+                rows.push(r.to_vec());
+            }
+        }
+        NormStats::compute(rows.iter().map(|r| r.as_slice()), c, 1)
     }
 }
 
@@ -91,7 +122,7 @@ pub fn synthetic_clips(per_style: usize, seed: u64) -> Result<Vec<ProcessedClip>
     Ok(clips)
 }
 
-/// Training windows in the network's layout: hip [N, 3, T] (normalised) and labels [N, 2, T].
+/// Training windows in the network's layout: input [N, C, T] (normalised) and labels [N, 2, T].
 pub struct Windows {
     pub n: usize,
     pub frames: usize,
@@ -99,15 +130,17 @@ pub struct Windows {
     pub labels: Vec<f32>,
 }
 
-pub fn windows(clips: &[ContactClip], norm: &NormStats, frames: usize, stride: usize, mirror: bool) -> Windows {
+pub fn windows(clips: &[ContactClip], config: &ContactNetConfig, norm: &NormStats, frames: usize, stride: usize, mirror: bool) -> Windows {
     let mut w = Windows { n: 0, frames, hip: Vec::new(), labels: Vec::new() };
+    let (ch, signs) = (config.in_channels, config.input.mirror_signs());
     for c in clips {
+        let x = config.input_rows(&c.hip, c.leg_cm, 1.0);
         for s in window_starts(c.frames(), frames, stride) {
             for mirrored in [false, true].into_iter().take(if mirror { 2 } else { 1 }) {
-                let (sign, feet) = if mirrored { (-1.0, [1, 0]) } else { (1.0, [0, 1]) };
-                for d in 0..3 {
-                    let flip = if d == 1 { 1.0 } else { sign };
-                    w.hip.extend((s..s + frames).map(|t| (flip * c.hip[t * 3 + d] - norm.mean[d]) / norm.std[d]));
+                let feet = if mirrored { [1, 0] } else { [0, 1] };
+                for d in 0..ch {
+                    let flip = if mirrored { signs[d] } else { 1.0 };
+                    w.hip.extend((s..s + frames).map(|t| (flip * x[t * ch + d] - norm.mean[d]) / norm.std[d]));
                 }
                 for &foot in &feet {
                     w.labels.extend((s..s + frames).map(|t| c.contacts[t][foot] as u8 as f32));
@@ -120,9 +153,10 @@ pub fn windows(clips: &[ContactClip], norm: &NormStats, frames: usize, stride: u
 }
 
 /// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
-/// above the net's decision threshold.
-pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
-    Ok(threshold(&probabilities(be, net, norm, hip, velocity_scale)?, net.config.decision_threshold))
+/// above the net's decision threshold. `hip` is raw (cm per frame at 30 fps) and `leg_cm` the
+/// body's leg length; `norm` is the net's stored input normalisation.
+pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
+    Ok(threshold(&probabilities(be, net, norm, hip, leg_cm, velocity_scale)?, net.config.decision_threshold))
 }
 
 /// Per frame (left, right) contact from the net's output [2, T].
@@ -142,7 +176,7 @@ pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.5
 pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, PrCounts)> {
     let min = net.config.min_clip_frames();
     let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
-    let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, 1.0)).collect::<Result<Vec<_>>>()?;
+    let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, c.leg_cm, 1.0)).collect::<Result<Vec<_>>>()?;
     let mut best: Option<(f32, PrCounts)> = None;
     for at in THRESHOLD_GRID {
         let mut counts = PrCounts::default();
@@ -156,22 +190,23 @@ pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormS
     best.ok_or_else(|| Error::Invalid(format!("no clip longer than {min} frames to calibrate the contact net's threshold on")))
 }
 
-/// The net's output for a whole clip, [2, T] (left foot, then right), with the hip XZ velocity
-/// scaled by `velocity_scale` (1 for none).
-pub fn probabilities<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], velocity_scale: f32) -> Result<Vec<f32>> {
+/// The net's output for a whole clip, [2, T] (left foot, then right), from the raw hip signal
+/// of a body with leg length `leg_cm`, its XZ velocity scaled by `velocity_scale` (1 for none).
+pub fn probabilities<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Result<Vec<f32>> {
     let t = hip.len() / 3;
     let min = net.config.min_clip_frames();
     if t <= min {
         return Err(Error::Invalid(format!("a clip of {t} frames is too short for the contact net (needs more than {min})")));
     }
-    let mut x = vec![0f32; 3 * t];
+    let c = net.config.in_channels;
+    let rows = net.config.input_rows(hip, leg_cm, velocity_scale);
+    let mut x = vec![0f32; c * t];
     for f in 0..t {
-        for d in 0..3 {
-            let s = if d < 2 { velocity_scale } else { 1.0 };
-            x[d * t + f] = (s * hip[f * 3 + d] - norm.mean[d]) / norm.std[d];
+        for d in 0..c {
+            x[d * t + f] = (rows[f * c + d] - norm.mean[d]) / norm.std[d];
         }
     }
-    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, 3, t])?)?;
+    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
     be.to_vec(&y)
 }
 
@@ -203,9 +238,9 @@ pub fn evaluate_debounced<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormSt
     let min = net.config.min_clip_frames();
     for c in clips.iter().filter(|c| c.frames() > min) {
         let truth = clean(c.contacts.clone());
-        e.plain.add(contact_pr(&clean(predict(be, net, norm, &c.hip, 1.0)?), &truth));
+        e.plain.add(contact_pr(&clean(predict(be, net, norm, &c.hip, c.leg_cm, 1.0)?), &truth));
         let s = rng.range(0.5, 1.5);
-        e.scaled.add(contact_pr(&clean(predict(be, net, norm, &c.hip, s)?), &truth));
+        e.scaled.add(contact_pr(&clean(predict(be, net, norm, &c.hip, c.leg_cm, s)?), &truth));
         e.clips += 1;
     }
     Ok(e)
@@ -229,6 +264,10 @@ pub struct TrainOptions {
     /// Scale each training window's hip XZ velocity by a factor from U[0.5, 1.5], the range of
     /// the scale test (not in the paper, which trains without it).
     pub scale_augment: bool,
+    /// Also train on every clip played backwards (backward walks, exact labels).
+    pub reverse_augment: bool,
+    /// Standard deviation of Gaussian noise added to the normalised input (0: none).
+    pub input_noise: f32,
 }
 
 impl Default for TrainOptions {
@@ -246,6 +285,8 @@ impl Default for TrainOptions {
             max_steps: None,
             log_every: 20,
             scale_augment: false,
+            reverse_augment: false,
+            input_noise: 0.0,
         }
     }
 }
@@ -277,7 +318,7 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
     }
     let mut net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &net, opts.optimiser)?;
-    let (mut norm, mut first_epoch) = (set.hip_norm(), 0);
+    let (mut norm, mut first_epoch) = (set.input_norm(&opts.config), 0);
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &net, Some(&mut opt), path)?;
         let saved: Option<ContactNetConfig> = serde_json::from_value(meta.config.clone()).ok();
@@ -287,13 +328,15 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
         norm = meta.input_norm;
         first_epoch = meta.epoch;
     }
-    let data = windows(&set.train, &norm, opts.frames, opts.stride, true);
+    let reversed: Vec<ContactClip> = if opts.reverse_augment { set.train.iter().map(ContactClip::reversed).collect() } else { Vec::new() };
+    let train_clips: Vec<ContactClip> = set.train.iter().cloned().chain(reversed).collect();
+    let data = windows(&train_clips, &opts.config, &norm, opts.frames, opts.stride, true);
     if data.n < opts.batch {
         return Err(Error::Invalid(format!("{} training windows of {} frames, fewer than one batch of {}", data.n, opts.frames, opts.batch)));
     }
     let steps_per_epoch = data.n / opts.batch;
     progress(Progress::Start { steps_per_epoch, windows: data.n, first_step: opt.step });
-    let (t, b) = (opts.frames, opts.batch);
+    let (t, b, ch) = (opts.frames, opts.batch, opts.config.in_channels);
     let mut last_loss = f32::NAN;
     let started = Instant::now();
     let start_step = opt.step;
@@ -308,11 +351,11 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                 last_epoch = epoch;
                 break 'epochs;
             }
-            let mut hip = Vec::with_capacity(b * 3 * t);
+            let mut hip = Vec::with_capacity(b * ch * t);
             let mut labels = Vec::with_capacity(b * 2 * t);
             for &i in chunk {
                 let start = hip.len();
-                hip.extend_from_slice(&data.hip[i * 3 * t..(i + 1) * 3 * t]);
+                hip.extend_from_slice(&data.hip[i * ch * t..(i + 1) * ch * t]);
                 if opts.scale_augment {
                     // on normalised values: x' = (s·(x·std + mean) − mean) / std, XZ only
                     let s = rng.range(0.5, 1.5);
@@ -322,9 +365,14 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                         }
                     }
                 }
+                if opts.input_noise > 0.0 {
+                    for x in &mut hip[start..] {
+                        *x += opts.input_noise * rng.normal();
+                    }
+                }
                 labels.extend_from_slice(&data.labels[i * 2 * t..(i + 1) * 2 * t]);
             }
-            let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, 3, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
+            let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, ch, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
             let step = opt.step;
             if step % opts.log_every == 0 {
                 let l = super::read_losses_or_stop(be, &net, "the contact net's", &[("loss", &loss)], step, &opts.out)?[0];

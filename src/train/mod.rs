@@ -20,11 +20,9 @@ pub fn read_losses_or_stop<B: Backend>(be: &B, model: &impl ParamSet<B>, what: &
     let values = losses.iter().map(|(_, t)| be.to_vec(t).map(|v| v[0])).collect::<Result<Vec<f32>>>()?;
     if !norm.is_finite() || values.iter().any(|v| !v.is_finite()) {
         let shown: Vec<String> = losses.iter().zip(&values).map(|((n, _), v)| format!("{n} {v}")).collect();
-        return Err(Error::NonFinite(format!(
-            "{what} training diverged at step {step} ({}, gradient norm {norm}); stopped. The last good checkpoint, {}, is intact",
-            shown.join(", "),
-            checkpoint.display()
-        )));
+        // checkpoint::save never writes non-finite weights, so a file there is a good one
+        let kept = if checkpoint.is_file() { format!("the last good checkpoint, {}, is intact", checkpoint.display()) } else { format!("no checkpoint was written to {} yet", checkpoint.display()) };
+        return Err(Error::NonFinite(format!("{what} training diverged at step {step} ({}, gradient norm {norm}); stopped: {kept}. Try a lower --lr", shown.join(", "))));
     }
     Ok(values)
 }

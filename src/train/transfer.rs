@@ -372,6 +372,12 @@ impl<B: Backend> TransferModels<B> {
     /// f_δ's input normalisation.
     pub fn assemble(be: &B, skeleton: &crate::motion::skeleton::Skeleton, generator: Generator<B>, manifold: Manifold<B>, contact_net: ContactNet<B>, norms: ((NormStats, NormStats), NormStats), reference: Option<Clip>) -> Result<Self> {
         let ((norms, contact_norm), feet) = (norms, crate::motion::contact::foot_joints(skeleton));
+        if !contact_net.config.reads_raw_hip() {
+            return Err(Error::Invalid(format!(
+                "the generator feeds f_δ the hip signal on the device, in cm per frame; this contact net reads {:?} in {:?} (train one for the generator with --input hip --hip-units cm)",
+                contact_net.config.input, contact_net.config.hip_units
+            )));
+        }
         let foot_velocity = FootVelocityContacts::new(be, feet, &norms.0)?;
         let foot_slip = FootSlip::new(be, skeleton, &norms.0, feet)?;
         Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: skeleton.role(Role::Hips), foot_velocity, foot_slip, reference })

@@ -31,14 +31,9 @@ impl Autotune {
         let mut picks = self.picks.lock().unwrap();
         picks.insert(key, variant.to_string());
         if let Some(path) = &self.path {
-            if let Some(dir) = path.parent() {
-                let _ = std::fs::create_dir_all(dir);
-            }
             if let Ok(text) = serde_json::to_string_pretty(&*picks) {
-                let tmp = path.with_extension("tmp");
-                if std::fs::write(&tmp, text).is_ok() {
-                    let _ = std::fs::rename(&tmp, path);
-                }
+                // a cache of measurements: a failed write only costs a re-measurement
+                let _ = crate::fsio::write_atomic(path, text.as_bytes());
             }
         }
     }

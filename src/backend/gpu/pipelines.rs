@@ -246,13 +246,8 @@ impl PipelineCache {
             return;
         }
         if let Some(data) = disk.cache.get_data() {
-            if let Some(dir) = disk.path.parent() {
-                let _ = std::fs::create_dir_all(dir);
-            }
-            let tmp = disk.path.with_extension("tmp");
-            if std::fs::write(&tmp, &data).is_ok() {
-                let _ = std::fs::rename(&tmp, &disk.path);
-            }
+            // a cache: failing to write it only costs the next start its compile time
+            let _ = crate::fsio::write_atomic(&disk.path, &data);
         }
         *compiled = 0;
     }
