@@ -88,11 +88,13 @@ impl ContactSet {
         Ok(Self::from_processed(&clips, format!("synthetic ({per_style} clips per style, seed {seed})"), SYNTH_CREDIT.into()))
     }
 
-    /// Per-channel statistics of the net's input on the training clips, with their mirrored copies.
-    pub fn input_norm(&self, config: &ContactNetConfig) -> NormStats {
+    /// Per-channel statistics of the net's input on the training clips, with their mirrored
+    /// copies and, where training uses them, the reversed ones (a backward walk's facing
+    /// channel is −1, far outside the forward clips' spread).
+    pub fn input_norm(&self, config: &ContactNetConfig, reversed: &[ContactClip]) -> NormStats {
         let (c, signs) = (config.in_channels, config.input.mirror_signs());
         let mut rows: Vec<Vec<f32>> = Vec::new();
-        for clip in &self.train {
+        for clip in self.train.iter().chain(reversed) {
             for r in config.input_rows(&clip.hip, clip.leg_cm, 1.0).chunks(c) {
                 rows.push(r.iter().zip(signs).map(|(x, s)| x * s).collect());
                 rows.push(r.to_vec());
@@ -318,7 +320,8 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
     }
     let mut net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &net, opts.optimiser)?;
-    let (mut norm, mut first_epoch) = (set.input_norm(&opts.config), 0);
+    let reversed: Vec<ContactClip> = if opts.reverse_augment { set.train.iter().map(ContactClip::reversed).collect() } else { Vec::new() };
+    let (mut norm, mut first_epoch) = (set.input_norm(&opts.config, &reversed), 0);
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &net, Some(&mut opt), path)?;
         let saved: Option<ContactNetConfig> = serde_json::from_value(meta.config.clone()).ok();
@@ -328,7 +331,6 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
         norm = meta.input_norm;
         first_epoch = meta.epoch;
     }
-    let reversed: Vec<ContactClip> = if opts.reverse_augment { set.train.iter().map(ContactClip::reversed).collect() } else { Vec::new() };
     let train_clips: Vec<ContactClip> = set.train.iter().cloned().chain(reversed).collect();
     let data = windows(&train_clips, &opts.config, &norm, opts.frames, opts.stride, true);
     if data.n < opts.batch {
