@@ -2,11 +2,12 @@
 //! another clip, each with a weight that interpolates between that source and the content's own
 //! (Table 5's style, contact and trajectory interpolation).
 //!
-//! Clips of any length of at least one window (the generator's T frames at 30 fps) are cut
-//! into windows every T/2 frames, the last aligned to the clip's end (`windows::cover`); each
+//! Clips of any length are cut into windows of the generator's T frames at 30 fps every T/2
+//! frames (a content shorter than T is looped to one window and cut back after), the last aligned to the clip's end (`windows::cover`); each
 //! window is stylised, and overlapping windows are blended with triangular weights
 //! (`windows::blend_windows`) before the features are turned back into joint rotations. The
-//! style source gives one window, its middle, as the style code is a time average. Contact and
+//! style code is the average over the windows covering the style clip. Style, contact and
+//! trajectory sources shorter than a window, down to one frame, are looped; contact and
 //! trajectory sources are read frame by frame beside the content (looped when shorter). The
 //! output is written on the content clip's own skeleton and channel layout, in its own units,
 //! at 30 fps.
@@ -22,7 +23,7 @@ use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::contact::{debounce, foot_contacts_within, EPS_H_CM};
+use crate::motion::contact::{debounce, foot_contacts_by, ContactThresholds};
 use crate::motion::foot_lock::{lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget_planted;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -95,14 +96,8 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let (t, f) = (cfg.frames, cfg.features());
     for (role, c) in [("content", Some(src.content)), ("style", Some(src.style)), ("contact", src.contact), ("trajectory", src.trajectory)] {
         let Some(c) = c else { continue };
-        if c.features.frames < t {
-            return Err(Error::Invalid(format!(
-                "{} clip {}: {} frames at 30 fps, shorter than the minimum of {t} frames ({:.1} s), the model's window",
-                role,
-                c.name,
-                c.features.frames,
-                t as f64 / 30.0
-            )));
+        if c.features.frames == 0 {
+            return Err(Error::Invalid(format!("{role} clip {}: no frames", c.name)));
         }
         // the trajectory source only lends its hip signal, which any skeleton has
         if role != "trajectory" && c.features.joints * FEATURES_PER_JOINT != f {
@@ -114,23 +109,26 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
             )));
         }
     }
+    // a content shorter than the model's window is looped to one window, and cut back after
     let frames = src.content.features.frames;
-    let starts = cover(frames, t);
+    let content = looped_features(&src.content.features, frames.max(t));
+    let starts = cover(content.frames, t);
     let n = starts.len();
     let (mnorm, hnorm) = (&m.norms.0, &m.norms.1);
     let hips = m.hips;
     // a window of a clip's motion (normalised, hips zeroed) or hip signal (normalised), read
-    // beside the content's frames and looped when the source is shorter
-    let motion_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
-        let mut out = looped_rows(&c.features.motion, f, s, t);
+    // beside the content's frames and looped when the source is shorter (style, contact and
+    // trajectory clips of any length, down to one frame)
+    let motion_window = |c: &Features, s: usize| -> Vec<f32> {
+        let mut out = looped_rows(&c.motion, f, s, t);
         for row in out.chunks_mut(f) {
             mnorm.normalise(row);
             row[hips * FEATURES_PER_JOINT..(hips + 1) * FEATURES_PER_JOINT].fill(0.0);
         }
         out
     };
-    let hip_window = |c: &PreparedClip, s: usize| -> Vec<f32> {
-        let mut out = looped_rows(&c.features.hip, 3, s, t);
+    let hip_window = |c: &Features, s: usize| -> Vec<f32> {
+        let mut out = looped_rows(&c.hip, 3, s, t);
         for row in out.chunks_mut(3) {
             hnorm.normalise(row);
         }
@@ -138,15 +136,15 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     };
     let (mut own_motion, mut own_hip, mut contact_m, mut traj_h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for &s in &starts {
-        own_motion.extend(motion_window(src.content, s));
-        own_hip.extend(hip_window(src.content, s));
-        contact_m.extend(motion_window(src.contact.unwrap_or(src.content), s));
-        traj_h.extend(hip_window(src.trajectory.unwrap_or(src.content), s));
+        own_motion.extend(motion_window(&content, s));
+        own_hip.extend(hip_window(&content, s));
+        contact_m.extend(motion_window(src.contact.map_or(&content, |c| &c.features), s));
+        traj_h.extend(hip_window(src.trajectory.map_or(&content, |c| &c.features), s));
     }
     let own_motion = be.from_slice(&own_motion, &[n, t, f])?;
     let own_hip = be.from_slice(&own_hip, &[n, t, 3])?;
     let (contact_t, traj_t) = (be.from_slice(&contact_m, &[n, t, f])?, be.from_slice(&traj_h, &[n, t, 3])?);
-    let style_code = clip_style_code(be, m, src.style, &motion_window)?;
+    let style_code = clip_style_code(be, m, &src.style.features, &motion_window)?;
     let style_t = be.from_slice(&(0..n).flat_map(|_| style_code.iter().copied()).collect::<Vec<f32>>(), &[n, style_code.len()])?;
     let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
     let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
@@ -163,9 +161,20 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     for row in hip.chunks_mut(3) {
         hnorm.denormalise(row);
     }
-    let motion = blend_windows(&starts, frames, t, f, &motion);
-    let hip = blend_windows(&starts, frames, t, 3, &hip);
+    let mut motion = blend_windows(&starts, content.frames, t, f, &motion);
+    let mut hip = blend_windows(&starts, content.frames, t, 3, &hip);
+    motion.truncate(frames * f);
+    hip.truncate(frames * 3);
     Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
+}
+
+/// `c` looped to `frames` frames (as it is when it already has that many or more).
+fn looped_features(c: &Features, frames: usize) -> Features {
+    if c.frames >= frames {
+        return c.clone();
+    }
+    let width = c.motion.len() / c.frames;
+    Features { frames, joints: c.joints, motion: looped_rows(&c.motion, width, 0, frames), hip: looped_rows(&c.hip, 3, 0, frames), start: c.start }
 }
 
 /// The decoded motion (normalised) of (hip, z), with `share` of z replaced by the encoder's μ
@@ -191,10 +200,11 @@ pub fn project_latent<B: Backend>(be: &B, manifold: &crate::models::manifold::Ma
 /// The style clip's code: the style encoder's time-averaged code of every window covering the
 /// clip, averaged, so the whole clip sets the style rather than one window of it (the encoder
 /// saw single windows in training, and any one window's code is a noisy reading of the clip's
-/// style). `window(clip, start)` is a normalised, hips-zeroed window.
-fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &PreparedClip, window: &dyn Fn(&PreparedClip, usize) -> Vec<f32>) -> Result<Vec<f32>> {
+/// style). `window(clip, start)` is a normalised, hips-zeroed window, looped where the clip is
+/// shorter: a style clip shorter than one window is read as that one looped window.
+fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &Features, window: &dyn Fn(&Features, usize) -> Vec<f32>) -> Result<Vec<f32>> {
     let (t, f) = (m.generator.config.frames, m.generator.config.features());
-    let starts = cover(style.features.frames, t);
+    let starts = cover(style.frames.max(t), t);
     let mut sum = vec![0f32; m.generator.config.code_width()];
     // a bounded number of windows at a time, so a long style clip stays inside the device's
     // buffer limits
@@ -246,16 +256,16 @@ pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -
 pub enum LockSource {
     /// The contacts the frozen f_δ reads from the output's hip signal: the timing Eq. 3 trains.
     ContactNet,
-    /// The decoded feet's own near-contacts: an ankle or toe below Eq. 2's ε_H and slower than
-    /// [`LOCK_SPEED_CM_PER_FRAME`], which lets a foot that the decoder nearly planted be pinned.
+    /// The decoded feet's own near-contacts: the contact labels with a looser speed,
+    /// [`LOCK_SPEED_CM_PER_S`], which lets a foot that the decoder nearly planted be pinned.
     Decoded,
     /// Either of the two.
     Either,
 }
 
-/// The speed under which [`LockSource::Decoded`] counts a decoded foot as planted: 0.5 cm a
-/// frame (15 cm/s), against Eq. 2's 0.14.
-pub const LOCK_SPEED_CM_PER_FRAME: f64 = 0.5;
+/// The speed under which [`LockSource::Decoded`] counts a decoded foot as planted: 45 cm/s,
+/// half again the contact labels' 30 cm/s.
+pub const LOCK_SPEED_CM_PER_S: f64 = 1.5 * ContactThresholds::PHYSICAL.speed_cm_per_s;
 
 impl LockSource {
     pub fn parse(name: &str) -> Result<Self> {
@@ -270,7 +280,7 @@ impl LockSource {
     /// The contacts to lock `decoded` (cm, floor at 0) through, phases under 3 frames cleared;
     /// `of_hip` gives f_δ's contacts of the output hip signal when this source needs them.
     pub fn contacts(self, decoded: &Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<Vec<[bool; 2]>> {
-        let near = || foot_contacts_within(&decoded.skeleton, &decoded.poses(), LOCK_SPEED_CM_PER_FRAME.powi(2), EPS_H_CM);
+        let near = || foot_contacts_by(&decoded.skeleton, &decoded.poses(), &ContactThresholds { speed_cm_per_s: LOCK_SPEED_CM_PER_S, ..ContactThresholds::PHYSICAL });
         let contacts = match self {
             LockSource::ContactNet => of_hip()?,
             LockSource::Decoded => near(),

@@ -250,15 +250,41 @@ fn transfer_refuses_bad_input_with_clear_errors() {
     let be = gpu();
     let m = gpu_style::bench::transfer_models(be).unwrap();
     let content = synth_clip(SynthStyle::Neutral, 90, 1);
-    let short = synth_clip(SynthStyle::Proud, 40, 2);
-    let src = Sources { content: &content, style: &short, contact: None, trajectory: None };
-    let e = stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).unwrap_err().to_string();
-    assert!(e.contains("shorter than the minimum of 64 frames"), "{e}");
     let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
     let e = stylise_features(be, &m, &src, Weights::new(1.5, 1.0, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--style-weight 1.5 is outside [0, 1]"), "{e}");
     let e = stylise_features(be, &m, &src, Weights::new(1.0, f32::NAN, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--contact-weight"), "{e}");
+}
+
+#[test]
+fn short_style_contact_and_content_clips_are_looped() {
+    let be = gpu();
+    let m = gpu_style::bench::transfer_models(be).unwrap();
+    let content = synth_clip(SynthStyle::Neutral, 90, 1);
+    for frames in [1, 10, 40] {
+        let short = synth_clip(SynthStyle::Proud, frames, 2);
+        let src = Sources { content: &content, style: &short, contact: Some(&short), trajectory: Some(&short) };
+        let f = stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).unwrap();
+        assert_eq!(f.frames, content.features.frames, "a {frames}-frame source: the output has the content's length");
+        assert!(f.motion.iter().all(|x| x.is_finite()), "a {frames}-frame source: finite output");
+    }
+    // a content shorter than the model's window comes back at its own length
+    let short_content = synth_clip(SynthStyle::Neutral, 20, 3);
+    let src = Sources { content: &short_content, style: &content, contact: None, trajectory: None };
+    let f = stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).unwrap();
+    assert_eq!((f.frames, f.motion.len()), (20, 20 * m.generator.config.features()));
+}
+
+#[test]
+fn a_frame_time_of_seven_digits_keeps_every_frame() {
+    // 64 frames at 0.0333333 s last 2.1333 s: resampling to 30 fps must not round one away
+    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 64, 1).unwrap();
+    let mut bvh = c.bvh.clone();
+    bvh.frame_time = 0.0333333;
+    let clip = Clip::from_bvh(&bvh, None, "synth").unwrap();
+    assert_eq!(clip.resample(30.0).frames(), 64);
+    assert_eq!(PreparedClip::new("x", clip).features.frames, 64);
 }
 
 #[test]

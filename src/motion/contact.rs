@@ -127,13 +127,6 @@ pub fn planted(displacement_sq: f64, height: f64) -> bool {
     displacement_sq < EPS_V_CM2_PER_FRAME2 && height < EPS_H_CM
 }
 
-/// Eq. 2 with other thresholds: squared displacement per frame (cm²) and height above the
-/// clip's floor (cm), no clean-up.
-pub fn foot_contacts_within(s: &Skeleton, poses: &[Pose], eps_v: f64, eps_h: f64) -> Vec<[bool; 2]> {
-    let th = ContactThresholds { speed_cm_per_s: eps_v.sqrt() * LABEL_FPS, height_cm: eps_h, per_joint_ground: false, min_phase_frames: 1 };
-    foot_contacts_by(s, poses, &th)
-}
-
 /// Frames shorter than this are flicker, not a step or a lift: see [`debounce`].
 pub const MIN_PHASE_FRAMES: usize = 3;
 
