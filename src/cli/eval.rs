@@ -52,6 +52,10 @@ pub struct TransferEvalArgs {
     /// (`gpu-style transfer --projection-weight`; 0, the paper's output, by default).
     #[arg(long, default_value_t = 0.0)]
     projection_weight: f32,
+    /// Measure on every clip of --data, not only the held-out split (for folders that are not
+    /// the training data).
+    #[arg(long)]
+    all: bool,
     /// Tables 2 and 4: instead of Table 5's rows for --model, compare generators on style
     /// transfer at factor 1.0 (the same pairs for each), as LABEL=PATH, e.g.
     /// `--compare ours=models/transfer_bandai.safetensors --compare "constrain velocity=direct.safetensors"`.
@@ -287,7 +291,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     }
     let dir = data.data.clone().ok_or_else(|| anyhow::anyhow!("no --data given and no shared Bandai data found"))?;
     let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?.into_iter().filter(|e| dataset::split_of(&e.name) == Split::Test).collect();
+    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?.into_iter().filter(|e| args.all || dataset::split_of(&e.name) == Split::Test).collect();
     anyhow::ensure!(!entries.is_empty(), "{}: no held-out clips", dir.display());
     let started = std::time::Instant::now();
     let mut clips = Vec::new();

@@ -191,14 +191,17 @@ impl DataArgs {
             return Ok((clips, manifold::synthetic_template()?, format!("synthetic (24 clips per style, seed {seed})"), contact::SYNTH_CREDIT.into()));
         };
         let mapping = self.map.as_deref().map(read_mapping).transpose()?;
-        let entries = dataset::list_clips(dir, &self.layout()?)?;
+        let (entries, unmatched) = dataset::list_clips_and_unmatched(dir, &self.layout()?)?;
+        for p in &unmatched {
+            eprintln!("skipped {}: its name does not match the {} layout", p.display(), self.layout);
+        }
         anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
         let ds = dataset::load(&entries, mapping.as_ref(), Some(&self.cache), gpu_style::motion::contact::LabelRule::parse(&self.labels)?)?;
-        for s in ds.skipped.iter().take(5) {
+        for s in &ds.skipped {
             eprintln!("skipped: {s}");
         }
         anyhow::ensure!(!ds.clips.is_empty(), "{}: no clip could be read", dir.display());
-        eprintln!("{} clips ({} from the cache) in {:.1} s, {} skipped", ds.clips.len(), ds.cache_hits, ds.seconds, ds.skipped.len());
+        eprintln!("{} clips ({} from the cache) in {:.1} s, {} skipped", ds.clips.len(), ds.cache_hits, ds.seconds, ds.skipped.len() + unmatched.len());
         let first = entries.iter().find(|e| ds.clips.iter().any(|c| c.name == e.name)).expect("a loaded clip has an entry");
         let template = features::prepare(Clip::read(&first.path, mapping.as_ref())?).0;
         let credit = if self.layout == "bandai" { BANDAI_CREDIT.to_string() } else { format!("Trained on clips from {}", dir.display()) };

@@ -35,18 +35,18 @@ pub struct TransferArgs {
     #[arg(long)]
     trajectory: Option<PathBuf>,
     /// 0 keeps the content's own style, 1 takes the style clip's.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     style_weight: f32,
     /// 0 keeps the content's own contact timing, 1 takes the contact clip's.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     contact_weight: f32,
     /// 0 keeps the content's own path, 1 takes the trajectory clip's.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     trajectory_weight: f32,
     /// Not in the paper: the share of the generator's latent replaced by the manifold
     /// encoder's reading of the motion it decodes to. Higher keeps the feet with the hip (less
     /// gliding) and weakens the style; 0 (the default) is the paper's output.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     projection_weight: f32,
     /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); with a folder of
     /// content clips, the folder the outputs go to (default: transfer_out; created if missing).

@@ -114,6 +114,11 @@ fn frame_cuts(dir: &Path) -> Result<std::collections::HashMap<(String, String), 
 
 /// Lists a folder's clips with their labels.
 pub fn list_clips(dir: &Path, layout: &Layout) -> Result<Vec<ClipEntry>> {
+    Ok(list_clips_and_unmatched(dir, layout)?.0)
+}
+
+/// [`list_clips`], and the BVH files whose names the layout does not match (left out).
+pub fn list_clips_and_unmatched(dir: &Path, layout: &Layout) -> Result<(Vec<ClipEntry>, Vec<PathBuf>)> {
     if !dir.is_dir() {
         return Err(Error::Invalid(format!("{}: not a folder of BVH files", dir.display())));
     }
@@ -127,13 +132,17 @@ pub fn list_clips(dir: &Path, layout: &Layout) -> Result<Vec<ClipEntry>> {
     };
     let cuts = if *layout == Layout::Style100 { frame_cuts(dir)? } else { Default::default() };
     let mut out = Vec::new();
+    let mut unmatched = Vec::new();
     for path in files {
         let rel = path.strip_prefix(dir).unwrap_or(&path).to_string_lossy().replace('\\', "/");
         let (style, content) = match &pattern {
             None => (None, None),
             Some(re) => match re.captures(&rel) {
                 Some(c) => (c.name("style").map(|m| m.as_str().to_string()), c.name("content").map(|m| m.as_str().to_string())),
-                None => continue,
+                None => {
+                    unmatched.push(path);
+                    continue;
+                }
             },
         };
         let cut = match (&style, &content) {
@@ -142,7 +151,7 @@ pub fn list_clips(dir: &Path, layout: &Layout) -> Result<Vec<ClipEntry>> {
         };
         out.push(ClipEntry { name: name_of(&path), path, style, content, cut });
     }
-    Ok(out)
+    Ok((out, unmatched))
 }
 
 /// One clip through the pipeline: features, contacts and labels.
