@@ -69,3 +69,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         Error::io(path, e)
     })
 }
+
+/// Encodes `img` as a PNG and writes it atomically.
+pub fn write_png(img: &image::RgbImage, path: &Path) -> Result<()> {
+    let mut buf = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| Error::Invalid(format!("{}: encoding the PNG ({e})", path.display())))?;
+    write_atomic(path, buf.get_ref())
+}

@@ -163,5 +163,5 @@ pub fn render(pieces: &[Piece], assign: &[usize], k: usize, per_cluster: usize, 
             }
         }
     }
-    img.save(path).map_err(|e| crate::Error::Invalid(format!("writing {}: {e}", path.display())))
+    crate::fsio::write_png(&img, path)
 }

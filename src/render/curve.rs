@@ -6,7 +6,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 
 use super::{line, FLOOR, INK, WHITE};
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 pub const COLOURS: [Rgb<u8>; 6] = [Rgb([200, 60, 40]), Rgb([40, 90, 200]), Rgb([40, 150, 70]), Rgb([200, 140, 20]), Rgb([130, 60, 170]), Rgb([90, 90, 90])];
 pub const COLOUR_NAMES: [&str; 6] = ["red", "blue", "green", "orange", "purple", "grey"];
@@ -56,7 +56,7 @@ pub fn render(points: &[(u64, Vec<f32>)], width: u32, height: u32) -> RgbImage {
 }
 
 pub fn write_png(points: &[(u64, Vec<f32>)], path: &Path) -> Result<()> {
-    render(points, 640, 360).save(path).map_err(|e| Error::Invalid(format!("{}: writing the loss curve ({e})", path.display())))
+    crate::fsio::write_png(&render(points, 640, 360), path)
 }
 
 /// Where a checkpoint's loss curve goes: beside it, `<name>.loss.png`.

@@ -157,15 +157,16 @@ pub fn write_gif(clips: &[PreviewClip], path: &Path, stride: usize) -> Result<()
         return Err(Error::Invalid("nothing to preview".into()));
     }
     let frames = clips.iter().map(|c| c.poses.len()).max().unwrap_or(0);
-    let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
+    let mut bytes = Vec::new();
+    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 10);
     enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
     let delay = image::Delay::from_numer_denom_ms(1000 * stride as u32, 30);
     for f in (0..frames).step_by(stride.max(1)) {
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(render_frame(clips, f)).to_rgba8();
         enc.encode_frame(Frame::from_parts(rgba, 0, 0, delay)).map_err(|e| Error::Invalid(format!("{}: writing the GIF ({e})", path.display())))?;
     }
-    Ok(())
+    drop(enc);
+    crate::fsio::write_atomic(path, &bytes)
 }
 
 /// A PNG contact sheet: `rows` frames spread over the clip, one row each, clips side by side.
@@ -181,7 +182,7 @@ pub fn write_sheet(clips: &[PreviewClip], path: &Path, rows: usize) -> Result<()
         let img = render_frame(clips, f);
         image::imageops::replace(&mut sheet, &img, 0, (r as u32 * PANEL) as i64);
     }
-    sheet.save(path).map_err(|e| Error::Invalid(format!("{}: writing the PNG ({e})", path.display())))
+    crate::fsio::write_png(&sheet, path)
 }
 
 /// Where each joint of `frame` lands in its panel, in pixels (for the framing test).

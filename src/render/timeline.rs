@@ -34,5 +34,5 @@ pub fn write_png(timelines: &[Vec<[bool; 2]>], path: &Path) -> Result<()> {
     if timelines.is_empty() {
         return Err(Error::Invalid("no clips to plot".into()));
     }
-    render(timelines).save(path).map_err(|e| Error::Invalid(format!("{}: writing the PNG ({e})", path.display())))
+    crate::fsio::write_png(&render(timelines), path)
 }
