@@ -302,8 +302,13 @@ impl LockSource {
 /// signal Eq. 3 trains).
 pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) -> Result<Vec<[bool; 2]>> {
     // the generator's f_δ reads h in cm per frame (`TransferModels::assemble` checks), so it
-    // needs no body measure: 0 stands for none
-    crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &f.hip, 0.0, 1.0)
+    // needs no body measure: 0 stands for none. An output shorter than f_δ's widest kernel is
+    // read looped, and cut back.
+    let need = m.contact_net.config.min_clip_frames() + 1;
+    let hip = if f.frames < need { looped_rows(&f.hip, 3, 0, need) } else { f.hip.clone() };
+    let mut contacts = crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &hip, 0.0, 1.0)?;
+    contacts.truncate(f.frames);
+    Ok(contacts)
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the

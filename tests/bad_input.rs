@@ -59,3 +59,68 @@ fn oversized_tensor_is_out_of_memory_error() {
     assert!(matches!(e, Error::OutOfMemory { .. }), "{e}");
     assert!(e.to_string().contains("binding limit"), "{e}");
 }
+
+#[test]
+fn a_diverged_model_is_never_saved_and_the_good_checkpoint_stays_byte_identical() {
+    use gpu_style::backend::cpu::CpuBackend;
+    use gpu_style::models::{ContactNet, ContactNetConfig};
+    use gpu_style::nn::ParamSet;
+    use gpu_style::train::checkpoint::{self, CheckpointMeta};
+    let be = CpuBackend::new();
+    let net = ContactNet::new(&be, ContactNetConfig::tiny(), 1).unwrap();
+    let dir = std::env::temp_dir().join(format!("gpu-style-nan-save-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("good.safetensors");
+    let meta = CheckpointMeta {
+        model: "contact_net".into(),
+        config: serde_json::to_value(&net.config).unwrap(),
+        input_norm: gpu_style::motion::windows::NormStats { mean: vec![0.0; 3], std: vec![1.0; 3] },
+        output_norm: None,
+        step: 1,
+        epoch: 1,
+        dataset: "test".into(),
+        split: "none".into(),
+        code_revision: "test".into(),
+        data_credit: String::new(),
+        metrics: serde_json::Value::Null,
+    };
+    checkpoint::save(&be, &net, None, &meta, &path).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let p = &net.params()[0];
+    let mut w = be.to_vec(&p.value).unwrap();
+    w[0] = f32::NAN;
+    be.write(&p.value, &w).unwrap();
+    let e = checkpoint::save(&be, &net, None, &meta, &path).unwrap_err().to_string();
+    assert!(e.contains("not saving") && e.contains(&p.name), "{e}");
+    assert_eq!(std::fs::read(&path).unwrap(), before, "the good checkpoint is byte-identical");
+    // a file with a non-finite weight is refused by the loader, naming the tensor
+    let bad = dir.join("bad.safetensors");
+    gpu_style::nn::weights::save(&be, &net, &[], Default::default(), &bad).unwrap();
+    let fresh = ContactNet::new(&be, ContactNetConfig::tiny(), 2).unwrap();
+    let e = gpu_style::nn::weights::load(&be, &fresh, &bad).unwrap_err().to_string();
+    assert!(e.contains(&p.name) && e.contains("NaN"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn hostile_headers_are_refused_before_they_allocate() {
+    use gpu_style::motion::bvh::Bvh;
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/clips/synth_neutral.bvh")).unwrap();
+    let with_time = |t: &str| {
+        let mut lines: Vec<String> = text.lines().map(String::from).collect();
+        let k = lines.iter().position(|l| l.starts_with("Frame Time")).unwrap();
+        lines[k] = format!("Frame Time: {t}");
+        lines.join("\n")
+    };
+    for t in ["10", "5", "0.0000001"] {
+        let e = Bvh::parse("clip.bvh", &with_time(t)).unwrap_err().to_string();
+        assert!(e.contains("clip.bvh") && e.contains("frame time"), "Frame Time {t}: {e}");
+    }
+    // a byte-order mark is skipped
+    let bom = format!("\u{feff}{text}");
+    assert!(Bvh::parse("bom.bvh", &bom).is_ok());
+    // a huge token is cut in the message, its control bytes escaped
+    let token = format!("{}\u{7}", "x".repeat(5_000_000));
+    let e = Bvh::parse("big.bvh", &text.replacen("HIERARCHY", &token, 1)).unwrap_err().to_string();
+    assert!(e.len() < 300 && !e.contains('\u{7}'), "{} bytes: {}", e.len(), &e[..e.len().min(200)]);
+}

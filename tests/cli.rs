@@ -80,16 +80,18 @@ fn bad_input_ends_in_a_named_error() {
     let dir = scratch("bad-input");
     let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh");
     let text = std::fs::read_to_string(&example).unwrap();
-    // a clip cut to 10 frames: shorter than the generator's 64-frame window
+    // a clip cut to 10 frames, shorter than the generator's 64-frame window: it is looped
     let lines: Vec<&str> = text.lines().collect();
     let at = lines.iter().position(|l| l.starts_with("Frame Time")).unwrap();
     let short: Vec<String> = lines[..at - 1].iter().map(|l| l.to_string()).chain(["Frames: 10".to_string(), lines[at].to_string()]).chain(lines[at + 1..at + 11].iter().map(|l| l.to_string())).collect();
     std::fs::write(dir.join("short.bvh"), short.join("\n") + "\n").unwrap();
     std::fs::write(dir.join("cut.bvh"), &text[..text.len() / 3]).unwrap();
-    let cases: [(&[&str], &str); 5] = [
+    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "short.bvh", "-o", "short_out.bvh"]);
+    assert!(o.status.success(), "a 10-frame content: {}", stderr(&o));
+    assert_eq!(Clip::read(&dir.join("short_out.bvh"), None).unwrap().frames(), 10, "the output keeps the content's 10 frames");
+    let cases: [(&[&str], &str); 4] = [
         (&["transfer", "--cpu", "-o", "no-such-folder/out.bvh"], "the folder no-such-folder does not exist"),
         (&["transfer", "--cpu", "--content", "missing.bvh"], "missing.bvh"),
-        (&["transfer", "--cpu", "--content", "short.bvh"], "shorter than the minimum of 64 frames"),
         (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),
         (&["transfer", "--cpu", "--style-weight", "1.5"], "[0, 1]"),
     ];
@@ -138,5 +140,61 @@ fn the_first_run_with_a_driver_says_it_is_compiling_once() {
     let second = run();
     assert!(second.status.success(), "{}", stderr(&second));
     assert!(!stderr(&second).contains(notice), "the second run repeats the notice: {}", stderr(&second));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_training_settings_are_refused_before_any_work() {
+    let dir = scratch("bad-settings");
+    for (args, says) in [
+        (vec!["train", "contact", "--cpu", "--lr", "nan"], "--lr NaN"),
+        (vec!["train", "contact", "--cpu", "--lr", "0"], "--lr 0"),
+        (vec!["train", "contact", "--cpu", "--lr=-1"], "--lr -1"),
+        (vec!["train", "contact", "--cpu", "--batch", "0"], "--batch 0"),
+        (vec!["train", "contact", "--cpu", "--epochs", "0"], "--epochs 0"),
+        (vec!["train", "manifold", "--cpu", "--batch", "0"], "--batch 0"),
+        (vec!["synth", "--turn", "nan", "-o", "x.bvh"], "--turn NaN"),
+    ] {
+        let o = gpu_style(&dir, &args);
+        let err = stderr(&o);
+        assert!(!o.status.success(), "{args:?} exited 0");
+        assert!(err.contains(says) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+    assert!(std::fs::read_dir(&dir).unwrap().next().is_none(), "nothing was written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn outputs_never_replace_inputs_links_or_devices() {
+    let dir = scratch("outputs");
+    let content = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh");
+    let copy = dir.join("content.bvh");
+    std::fs::copy(&content, &copy).unwrap();
+    let before = std::fs::read(&copy).unwrap();
+    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "content.bvh"]);
+    assert!(!o.status.success() && stderr(&o).contains("overwrite the input"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&copy).unwrap(), before, "the input is untouched");
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(dir.join("elsewhere.bvh"), dir.join("link.bvh")).unwrap();
+        let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "link.bvh"]);
+        assert!(!o.status.success() && stderr(&o).contains("symbolic link"), "{}", stderr(&o));
+        let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "/dev/null"]);
+        assert!(!o.status.success() && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
+    }
+    // a write that fails leaves no temporary file behind
+    let target = dir.join("a_folder");
+    std::fs::create_dir(&target).unwrap();
+    assert!(gpu_style::fsio::write_atomic(&target, b"x").is_err());
+    let names: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "stray temporary files: {names:?}");
+    // two writers of one path: every write completes whole, and one of them is what is left
+    let shared = dir.join("shared.txt");
+    let writers: Vec<_> = (0..8u8).map(|k| { let p = shared.clone(); std::thread::spawn(move || gpu_style::fsio::write_atomic(&p, &vec![b'a' + k; 100_000])) }).collect();
+    for w in writers {
+        w.join().unwrap().unwrap();
+    }
+    let left = std::fs::read(&shared).unwrap();
+    assert!(left.len() == 100_000 && left.iter().all(|&b| b == left[0]), "the file is one writer's whole output");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,6 +11,11 @@ use crate::error::{Error, Result};
 
 /// Frame counts above this are refused as absurd (about 9 hours at 120 fps).
 pub const MAX_FRAMES: usize = 4_000_000;
+/// Frame times outside 1/1000 s to 1 s are refused (1 to 1000 fps).
+pub const MIN_FRAME_TIME_S: f64 = 0.001;
+pub const MAX_FRAME_TIME_S: f64 = 1.0;
+/// The longest clip read: 3 hours, 324,000 frames at the pipeline's 30 fps.
+pub const MAX_DURATION_S: f64 = 3.0 * 3600.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Channel {
@@ -203,10 +208,14 @@ impl Bvh {
         lx.expect("Frame")?;
         lx.expect("Time:")?;
         let frame_time = lx.number("frame time")?;
-        // motion capture runs at 1 fps or faster; slower "frame times" are corrupt headers, and
+        // motion capture runs at 1 to 1000 fps; other "frame times" are corrupt headers, and
         // resampling them to 30 fps would multiply the frames past any memory
-        if frame_time <= 0.0 || frame_time > 1.0 {
-            return Err(lx.err(format!("frame time {frame_time} s is not plausible (a BVH clip has at least 1 frame per second)")));
+        if !(MIN_FRAME_TIME_S..=MAX_FRAME_TIME_S).contains(&frame_time) {
+            return Err(lx.err(format!("frame time {frame_time} s is not plausible (a BVH clip runs at 1 to 1000 frames per second)")));
+        }
+        // the pipeline resamples to 30 fps: bound what that allocates before it does
+        if frames as f64 * frame_time > MAX_DURATION_S {
+            return Err(lx.err(format!("{frames} frames of {frame_time} s last {:.1} hours, more than the {} hours a clip may last", frames as f64 * frame_time / 3600.0, MAX_DURATION_S / 3600.0)));
         }
         let per_frame: usize = joints.iter().map(|j| j.channels.len()).sum();
         let available = lx.tokens.len() - lx.pos;

@@ -96,6 +96,9 @@ pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, path: &Path) -> Result
     for p in model.params() {
         let t = read_tensor(&buf, &p.name, path)?;
         check_shape(p, &t, path)?;
+        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite(format!("{}: tensor '{}' holds {} at index {i}; the file is damaged or from a diverged run", path.display(), p.name, t.data[i])));
+        }
         be.write(&p.value, &t.data)?;
     }
     Ok(())

@@ -54,6 +54,11 @@ pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&AdamW<B>>
             extra.push(HostTensor { name: format!("adamw.v.{}", p.name), shape: v.shape().to_vec(), data: be.to_vec(v)? });
         }
     }
+    for t in &extra {
+        if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
+            return Err(Error::NonFinite(format!("not saving {}: AdamW moment {}[{i}] is {} (training diverged; lower --lr)", path.display(), t.name, t.data[i])));
+        }
+    }
     let json = serde_json::to_string(meta).map_err(|e| Error::Invalid(e.to_string()))?;
     weights::save(be, model, &extra, HashMap::from([(META_KEY.to_string(), json)]), path)
 }
