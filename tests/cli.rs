@@ -150,9 +150,10 @@ fn bad_training_settings_are_refused_before_any_work() {
         (vec!["train", "contact", "--cpu", "--lr", "nan"], "--lr NaN"),
         (vec!["train", "contact", "--cpu", "--lr", "0"], "--lr 0"),
         (vec!["train", "contact", "--cpu", "--lr=-1"], "--lr -1"),
-        (vec!["train", "contact", "--cpu", "--batch", "0"], "--batch 0"),
-        (vec!["train", "contact", "--cpu", "--epochs", "0"], "--epochs 0"),
-        (vec!["train", "manifold", "--cpu", "--batch", "0"], "--batch 0"),
+        (vec!["train", "contact", "--cpu", "--batch", "0"], "'0' for '--batch <BATCH>': must be at least 1"),
+        (vec!["train", "contact", "--cpu", "--epochs", "0"], "'0' for '--epochs <EPOCHS>': must be at least 1"),
+        (vec!["train", "manifold", "--cpu", "--batch", "0"], "'0' for '--batch <BATCH>': must be at least 1"),
+        (vec!["synth", "--frames", "0", "-o", "x.bvh"], "must be at least 1"),
         (vec!["synth", "--turn", "nan", "-o", "x.bvh"], "--turn NaN"),
     ] {
         let o = gpu_style(&dir, &args);

@@ -45,7 +45,7 @@ pub struct LabelArgs {
 pub struct ClusterArgs {
     #[command(flatten)]
     data: DataArgs,
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 6, value_parser = crate::cli::at_least_one)]
     k: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,

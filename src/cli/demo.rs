@@ -8,9 +8,9 @@ use gpu_style::models::ContactNetConfig;
 
 #[derive(Args)]
 pub struct DemoArgs {
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = crate::cli::at_least_one)]
     steps: usize,
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = crate::cli::at_least_one)]
     batch: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,

@@ -33,7 +33,7 @@ pub struct TransferEvalArgs {
     model: PathBuf,
     /// Transfers per row (each held-out clip is content once, with a source of another style,
     /// until this many); default: every held-out clip.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cli::at_least_one)]
     pairs: Option<usize>,
     #[arg(long, default_value_t = 7)]
     seed: u64,

@@ -19,10 +19,10 @@ pub struct PreviewArgs {
     #[arg(long)]
     png: bool,
     /// Rows (frames) of the contact sheet.
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 6, value_parser = crate::cli::at_least_one)]
     rows: usize,
     /// Draw every this many frames of 30 fps in the GIF.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::cli::at_least_one)]
     stride: usize,
     #[arg(long)]
     map: Option<PathBuf>,

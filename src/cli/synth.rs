@@ -11,7 +11,7 @@ pub struct SynthArgs {
     /// into the folder given by -o.
     #[arg(long, default_value = "neutral")]
     style: String,
-    #[arg(long, default_value_t = 150)]
+    #[arg(long, default_value_t = 150, value_parser = crate::cli::at_least_one)]
     frames: usize,
     /// Walking speed in cm/s (default: the style's).
     #[arg(long)]

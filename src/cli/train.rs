@@ -35,11 +35,11 @@ pub enum TrainModel {
 pub struct ClassifierArgs {
     #[command(flatten)]
     data: DataArgs,
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = crate::cli::at_least_one)]
     frames: usize,
-    #[arg(long, default_value_t = 600)]
+    #[arg(long, default_value_t = 600, value_parser = crate::cli::at_least_one_u64)]
     steps: u64,
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = crate::cli::at_least_one)]
     batch: usize,
     #[arg(long, default_value_t = 1e-3)]
     lr: f32,
@@ -63,10 +63,10 @@ pub struct TransferArgs {
     /// small (trainable on lavapipe) or paper (transformer d = 256, 3 layers).
     #[arg(long, default_value = "small")]
     preset: String,
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = crate::cli::at_least_one_u64)]
     steps: u64,
     /// Pairs per step; each step runs 3 × batch windows (the three cases of Eq. 3).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = crate::cli::at_least_one)]
     batch: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -113,18 +113,18 @@ pub struct ManifoldArgs {
     /// small (trainable on lavapipe) or paper (9 layers, d = 256).
     #[arg(long, default_value = "small")]
     preset: String,
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = crate::cli::at_least_one)]
     frames: usize,
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = crate::cli::at_least_one)]
     epochs: usize,
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = crate::cli::at_least_one)]
     batch: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Learning rate (the paper's is 1e-4).
     #[arg(long, default_value_t = 1e-4)]
     lr: f32,
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cli::at_least_one_u64)]
     max_steps: Option<u64>,
     /// The frame-level variant (supplement §2.1): per-frame z^i ∈ R⁸, 8 learned phase keys.
     #[arg(long)]
@@ -224,9 +224,9 @@ impl DataArgs {
 pub struct ContactArgs {
     #[command(flatten)]
     data: DataArgs,
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = crate::cli::at_least_one)]
     epochs: usize,
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = crate::cli::at_least_one)]
     batch: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -234,7 +234,7 @@ pub struct ContactArgs {
     #[arg(long, default_value_t = 1e-4)]
     lr: f32,
     /// Stop after this many steps in total.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cli::at_least_one_u64)]
     max_steps: Option<u64>,
     #[arg(long, default_value = "contact_net.safetensors")]
     out: PathBuf,
@@ -261,18 +261,17 @@ pub struct ContactArgs {
     input: String,
 }
 
-/// The checks every trainer makes on its settings before it reads any data.
-pub fn check_training_settings(lr: f32, batch: usize, epochs: usize) -> Result<()> {
+/// The learning-rate check every trainer makes before it reads any data (counts such as
+/// --batch and --epochs are checked by clap, [`crate::cli::at_least_one`]).
+pub fn check_learning_rate(lr: f32) -> Result<()> {
     anyhow::ensure!(lr.is_finite() && lr > 0.0 && lr < 1.0, "--lr {lr}: the learning rate must be a finite number above 0 and below 1");
-    anyhow::ensure!(batch >= 1, "--batch {batch}: a batch needs at least one window");
-    anyhow::ensure!(epochs >= 1, "--epochs {epochs}: train for at least one epoch");
     Ok(())
 }
 
 pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
     match model {
         TrainModel::Manifold(args) => {
-            check_training_settings(args.lr, args.batch, args.epochs)?;
+            check_learning_rate(args.lr)?;
             let set = args.data.manifold_set(args.seed)?;
             let f = set.joints * 12;
             let mut config = match args.preset.as_str() {
@@ -308,8 +307,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             }
         }
         TrainModel::Transfer(args) => {
-            check_training_settings(args.lr, args.batch, 1)?;
-            anyhow::ensure!(args.steps >= 1, "--steps 0: train for at least one step");
+            check_learning_rate(args.lr)?;
             let (clips, template, source, credit) = args.data.load(args.seed)?;
             let set = TransferSet::new(clips, template, source, credit)?;
             eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.template.skeleton.len());
@@ -320,7 +318,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             }
         }
         TrainModel::Classifier(args) => {
-            check_training_settings(args.lr, args.batch, 1)?;
+            check_learning_rate(args.lr)?;
             let (clips, _, source, credit) = args.data.load(args.seed)?;
             let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
@@ -331,7 +329,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             Ok(())
         }
         TrainModel::Contact(args) => {
-            check_training_settings(args.lr, args.batch, args.epochs)?;
+            check_learning_rate(args.lr)?;
             let set = args.data.contact_set(args.seed)?;
             let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, ..Default::default() };
             for a in args.augment.split(',').map(str::trim).filter(|a| !a.is_empty()) {
