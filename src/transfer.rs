@@ -10,7 +10,7 @@
 //! trajectory sources shorter than a window, down to one frame, are looped; contact and
 //! trajectory sources are read frame by frame beside the content (looped when shorter). The
 //! output is written on the content clip's own skeleton and channel layout, in its own units,
-//! at 30 fps.
+//! at its own frame rate and length.
 //!
 //! Content, style and contact clips on another skeleton than the model's are retargeted onto
 //! it from the model's reference pose (`motion::retarget`, feet planted through their Eq. 2

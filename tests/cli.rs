@@ -199,3 +199,17 @@ fn outputs_never_replace_inputs_links_or_devices() {
     assert!(left.len() == 100_000 && left.iter().all(|&b| b == left[0]), "the file is one writer's whole output");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn transfer_writes_the_content_frame_rate_and_length() {
+    let dir = scratch("transfer-fps");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
+    walk.to_bvh().write(&dir.join("walk60.bvh")).unwrap();
+    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "walk60.bvh", "-o", "out.bvh"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = Clip::read(&dir.join("out.bvh"), None).unwrap();
+    assert!((out.fps - 60.0).abs() < 1e-6, "written at {} fps", out.fps);
+    assert_eq!(out.frames(), walk.frames());
+    let _ = std::fs::remove_dir_all(&dir);
+}
