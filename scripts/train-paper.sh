@@ -50,7 +50,9 @@ resume() { if [ -f "$1" ]; then echo --resume "$1"; fi; }
 DATA_ARGS=(--data "$DATA" --layout "$LAYOUT")
 
 echo "== f_δ (the paper's residual conv net; lr 1e-4, weight decay 1e-2)"
-$GS train contact "${DATA_ARGS[@]}" "${CONTACT[@]}" --out "$OUT/contact_net.safetensors" $(resume "$OUT/contact_net.safetensors")
+# the generator feeds f_δ the hip signal h on the device, so its f_δ reads h itself, in cm per
+# frame (the paper's input); `gpu-style contacts` ships a travel-frame f_δ for use on its own
+$GS train contact "${DATA_ARGS[@]}" "${CONTACT[@]}" --input hip --hip-units cm --out "$OUT/contact_net.safetensors" $(resume "$OUT/contact_net.safetensors")
 echo "== the CVAE manifold, paper preset (lr 1e-4, weight decay 1e-2)"
 $GS train manifold "${DATA_ARGS[@]}" --preset paper --frames 64 --batch 32 "${MANIFOLD[@]}" \
   --out "$OUT/manifold.safetensors" $(resume "$OUT/manifold.safetensors")
