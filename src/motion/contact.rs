@@ -7,10 +7,10 @@
 //!
 //! Two readings are kept ([`LabelRule`]):
 //! - **physical** (the default): speed below 30 cm/s, height below 6 cm above that joint's own
-//!   ground level in the clip (the ankle's stance height differs between rigs: 7 to 10 cm on
-//!   Bandai, CMU and Mixamo skeletons), then phases of 1 or 2 frames removed. `docs/contacts.md`
+//!   ground level in the clip (the ankle joint sits at another height above the sole on each
+//!   rig), then phases of 1 or 2 frames removed. `docs/contacts.md`
 //!   holds the measurements behind these values: stance fractions on walks and runs, the share
-//!   of short phases, and the labels' ceiling under one frame of jitter.
+//!   of short phases, and the labels' ceiling under a half-frame shift of the sampling.
 //! - **literal**: the paper's ε_v = 0.02 read as cm² per frame² at 30 fps (about 4.2 cm/s, as
 //!   RSMT does) and ε_H = 10 cm above the clip's floor, no clean-up. On real mocap it flickers:
 //!   a planted foot creeps past 4 cm/s for a frame, and walks come out at about a third stance.
