@@ -82,11 +82,11 @@ impl LabelStats {
         self.shift.add(o.shift);
     }
 
-    /// One clip (cm, floor at 0, any frame rate: it is resampled to 30 fps here).
+    /// One clip as `features::prepare` leaves it (cm, 30 fps, floor at 0).
     pub fn of_clip(clip: &Clip, th: &ContactThresholds) -> LabelStats {
-        let at_rate = clip.resample(PIPELINE_FPS);
-        let labels = foot_contacts_by(&at_rate.skeleton, &at_rate.poses(), th);
-        let shifted = foot_contacts_by(&at_rate.skeleton, &shift_half_frame(&at_rate).poses(), th);
+        debug_assert!((clip.fps - PIPELINE_FPS).abs() < 1e-6, "labels are stated at 30 fps");
+        let labels = foot_contacts_by(&clip.skeleton, &clip.poses(), th);
+        let shifted = foot_contacts_by(&clip.skeleton, &shift_half_frame(clip).poses(), th);
         let n = labels.len();
         let mut s = LabelStats { clips: 1, ..Default::default() };
         s.stance_sum = (0..2).map(|k| labels.iter().filter(|c| c[k]).count() as f64 / n.max(1) as f64).sum::<f64>() / 2.0;
