@@ -13,8 +13,8 @@
 //! at its own frame rate and length.
 //!
 //! Content, style and contact clips on another skeleton than the model's are retargeted onto
-//! it from the model's reference pose (`motion::retarget`, feet planted through their Eq. 2
-//! contacts); a retargeted content's output is retargeted back onto the content's skeleton,
+//! it from the model's reference pose (`motion::retarget`: ankles onto the mapped source ankles by IK,
+//! so planted feet stay planted); a retargeted content's output is retargeted back onto the content's skeleton,
 //! with the content's own frames as the reference poses, before it is written.
 use std::borrow::Cow;
 
@@ -25,7 +25,7 @@ use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::contact::{debounce, foot_contacts_by, ContactThresholds};
 use crate::motion::foot_lock::{lock_feet, resting_toe_height};
-use crate::motion::retarget::retarget_planted;
+use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
 use crate::train::transfer::TransferModels;
 
@@ -239,7 +239,7 @@ fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
 pub fn onto_model<'a, B: Backend>(m: &TransferModels<B>, clip: &'a PreparedClip) -> Cow<'a, PreparedClip> {
     match &m.reference {
         Some(reference) if reference.skeleton.names != clip.clip.skeleton.names => {
-            Cow::Owned(PreparedClip::new(&format!("{} (retargeted)", clip.name), retarget_planted(&clip.clip, reference)))
+            Cow::Owned(PreparedClip::new(&format!("{} (retargeted)", clip.name), retarget(&clip.clip, reference)))
         }
         _ => Cow::Borrowed(clip),
     }
@@ -328,7 +328,7 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     let out = match content {
         Cow::Borrowed(_) => out,
         // back onto the content's skeleton, its own frames as the reference poses
-        Cow::Owned(_) => retarget_planted(&out, &src.content.clip),
+        Cow::Owned(_) => retarget(&out, &src.content.clip),
     };
     Ok(in_content_units(src.content, out))
 }

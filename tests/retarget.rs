@@ -1,13 +1,14 @@
 //! Retargeting through the role map (`motion::retarget`): bone directions follow the source,
-//! the hips follow it scaled by the legs' ratio (the floor levelled), foot contacts survive, and a round trip onto a
-//! CMU skeleton and back lands near where it started.
+//! the legs' tops and the ankles follow it through the body map (scaled by the legs' ratio, the
+//! ankles' ground level onto the target's), and foot contacts survive. Round trips on every rig
+//! are in `tests/retarget_rigs.rs`.
 use std::path::Path;
 
 use glam::DVec3;
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::contact::foot_contacts;
 use gpu_style::motion::features::prepare;
-use gpu_style::motion::retarget::{leg_length, retarget, retarget_planted};
+use gpu_style::motion::retarget::{retarget, BodyMap};
 use gpu_style::motion::skeleton::Role;
 use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
 
@@ -42,56 +43,50 @@ fn retargeted_bones_point_along_the_source() {
     let out = retarget(&source, &reference);
     assert_eq!(out.frames(), source.frames());
     assert_eq!(out.skeleton.names, reference.skeleton.names);
-    let scale = leg_length(&reference.skeleton) / leg_length(&source.skeleton);
+    let map = BodyMap::between(&source.skeleton, &source.poses(), &reference.skeleton, &reference.poses());
     let (ps, pt) = (source.poses(), out.poses());
+    // the foot bone is pitched from one rig's flat foot to the other's, so it is not compared
     let bones = [
         (Role::Hips, Role::Neck),
-        (Role::LeftHip, Role::LeftKnee),
-        (Role::LeftKnee, Role::LeftAnkle),
-        (Role::RightAnkle, Role::RightToe),
         (Role::LeftShoulder, Role::LeftElbow),
         (Role::RightElbow, Role::RightWrist),
         (Role::Neck, Role::Head),
     ];
     let mut worst: f64 = 0.0;
+    let mut worst_cm: f64 = 0.0;
     for (s, t) in ps.iter().zip(&pt) {
         for (a, b) in bones {
             let ds = s.positions[source.skeleton.role(b)] - s.positions[source.skeleton.role(a)];
             let dt = t.positions[out.skeleton.role(b)] - t.positions[out.skeleton.role(a)];
             worst = worst.max(angle(ds, dt));
         }
-        // the hips follow the source's, scaled, up to one vertical shift for the whole clip
-        // (the levelling of the floor)
-        let gap = t.positions[out.skeleton.role(Role::Hips)] - s.positions[source.skeleton.role(Role::Hips)] * scale;
-        let first = pt[0].positions[out.skeleton.role(Role::Hips)] - ps[0].positions[source.skeleton.role(Role::Hips)] * scale;
-        assert!((gap - first).length() < 1e-6 && gap.x.abs() < 1e-6 && gap.z.abs() < 1e-6, "hips off the scaled source's by {gap}, the first frame by {first}");
+        // the ankles and the midpoint of the hip joints land on the source's, mapped
+        let top = |p: &gpu_style::motion::clip::Pose, sk: &gpu_style::motion::skeleton::Skeleton| 0.5 * (p.positions[sk.role(Role::LeftHip)] + p.positions[sk.role(Role::RightHip)]);
+        worst_cm = worst_cm.max((map.position(top(s, &source.skeleton)) - top(t, &out.skeleton)).length());
+        for r in [Role::LeftAnkle, Role::RightAnkle] {
+            worst_cm = worst_cm.max((map.position(s.positions[source.skeleton.role(r)]) - t.positions[out.skeleton.role(r)]).length());
+        }
     }
-    let floor = out.floor_height(&pt);
-    assert!(floor.abs() < 1e-6, "the retargeted clip's floor is at {floor} cm");
+    eprintln!("worst mapped-position difference: {worst_cm:.4} cm");
+    assert!(worst_cm < 1e-3, "an ankle or the hips' midpoint is {worst_cm} cm off the mapped source's");
+    // the feet stand as the reference's do (its one frame: both feet down)
+    let (floor, own) = (out.floor_height(&pt), reference.floor_height(&reference.poses()));
+    assert!((floor - own).abs() < 1.0, "the retargeted clip's floor is at {floor} cm, the reference's at {own} cm");
     eprintln!("worst bone-direction difference: {worst:.4}°");
     assert!(worst < 0.01, "a bone is {worst}° off the source's");
 }
 
 #[test]
-fn retargeting_keeps_the_foot_contacts_and_round_trips() {
+fn retargeting_keeps_the_foot_contacts() {
     let Some(reference) = cmu_reference() else { return };
     let source = synthetic_walk();
-    let free = retarget(&source, &reference);
-    let on_cmu = retarget_planted(&source, &reference);
+    let on_cmu = retarget(&source, &reference);
     let cs = foot_contacts(&source.skeleton, &source.poses());
     let agreement = |c: &Clip| {
         let ct = foot_contacts(&c.skeleton, &c.poses());
         cs.iter().zip(&ct).map(|(a, b)| (a[0] == b[0]) as usize + (a[1] == b[1]) as usize).sum::<usize>() as f64 / (2 * cs.len()) as f64
     };
-    eprintln!("Eq. 2 contacts agree on {:.1}% of foot-frames without planting", 100.0 * agreement(&free));
     let agree = agreement(&on_cmu);
     eprintln!("Eq. 2 contacts agree on {:.1}% of foot-frames", 100.0 * agree);
     assert!(agree > 0.9, "contacts agree on only {agree}");
-
-    // back onto the synthetic skeleton, with the source itself as the reference pose
-    let back = retarget(&on_cmu, &source);
-    let (p0, p1) = (source.poses(), back.poses());
-    let mean = p0.iter().zip(&p1).flat_map(|(a, b)| a.positions.iter().zip(&b.positions).map(|(x, y)| (*x - *y).length())).sum::<f64>() / (p0.len() * source.skeleton.len()) as f64;
-    eprintln!("round trip synthetic → CMU → synthetic: mean joint distance {mean:.3} cm");
-    assert!(mean < 2.0, "the round trip moved joints by {mean} cm on average");
 }

@@ -15,6 +15,34 @@ pub enum Analysis {
     /// Contact labels without a network, by content: stance fraction per foot, the share of
     /// phases of 1-2 frames, and the labels' P/R against the clip sampled half a frame later.
     ContactLabels(LabelArgs),
+    /// A stylised output against its sources, from the BVH files alone: stance, steps per
+    /// second, Fv, planted foot pitch and hips height of each, and how the output follows its
+    /// trajectory and contact sources (time-warped to its length).
+    Output(OutputArgs),
+}
+
+#[derive(Args)]
+pub struct OutputArgs {
+    /// The output BVH (from `gpu-style transfer`).
+    output: PathBuf,
+    /// The content clip it was made from.
+    #[arg(long)]
+    content: PathBuf,
+    /// The trajectory source (default: the content).
+    #[arg(long)]
+    trajectory: Option<PathBuf>,
+    /// The contact source, when one was given.
+    #[arg(long)]
+    contact: Option<PathBuf>,
+    /// The style source, for its stance and cadence.
+    #[arg(long)]
+    style: Option<PathBuf>,
+    /// Role mapping file for skeletons that detection cannot map (all clips).
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -60,7 +88,54 @@ pub fn run(a: Analysis) -> Result<()> {
     match a {
         Analysis::ContactClusters(args) => clusters(args),
         Analysis::ContactLabels(args) => labels(args),
+        Analysis::Output(args) => output(args),
     }
+}
+
+fn output(args: OutputArgs) -> Result<()> {
+    use gpu_style::eval::output_report::{follow, motion_stats, Measured};
+    let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
+    let read = |p: &std::path::Path| -> Result<Measured> { Ok(Measured::of(gpu_style::motion::clip::Clip::read(p, mapping.as_ref())?)) };
+    let out = read(&args.output)?;
+    let content = read(&args.content)?;
+    let trajectory = args.trajectory.as_deref().map(read).transpose()?;
+    let contact = args.contact.as_deref().map(read).transpose()?;
+    let style = args.style.as_deref().map(read).transpose()?;
+    let mut clips = vec![("output", motion_stats(&out)), ("content", motion_stats(&content))];
+    for (name, m) in [("trajectory", &trajectory), ("contact", &contact), ("style", &style)] {
+        if let Some(m) = m {
+            clips.push((name, motion_stats(m)));
+        }
+    }
+    let path_source = trajectory.as_ref().unwrap_or(&content);
+    let follows = [("trajectory", Some(follow(&out, path_source))), ("content", Some(follow(&out, &content))), ("contact", contact.as_ref().map(|c| follow(&out, c)))];
+    if args.json {
+        let stats: serde_json::Map<String, serde_json::Value> = clips.iter().map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default())).collect();
+        let fol: serde_json::Map<String, serde_json::Value> = follows.iter().filter_map(|(n, f)| f.as_ref().map(|f| (n.to_string(), serde_json::to_value(f).unwrap_or_default()))).collect();
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "clips": stats, "output_against": fol }))?);
+        return Ok(());
+    }
+    let pitch = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}°"));
+    println!("| clip | frames (30 fps) | stance L / R | steps/s | Fv cm/frame | planted foot pitch L / R | hips height cm |");
+    println!("|---|---|---|---|---|---|---|");
+    for (name, s) in &clips {
+        println!(
+            "| {name} | {} | {:.3} / {:.3} | {:.2} | {:.3} | {} / {} | {:.1} |",
+            s.frames, s.stance[0], s.stance[1], s.steps_per_s, s.fv, pitch(s.planted_foot_pitch_deg[0]), pitch(s.planted_foot_pitch_deg[1]), s.mean_hips_height_cm
+        );
+    }
+    println!();
+    println!("| output against | hips XZ error cm | facing error | hips height diff cm | stance diff L / R | contact changes P / R |");
+    println!("|---|---|---|---|---|---|");
+    for (name, f) in &follows {
+        if let Some(f) = f {
+            println!(
+                "| {name} | {:.1} | {:.1}° | {:+.1} | {:+.3} / {:+.3} | {:.3} / {:.3} |",
+                f.hips_xz_error_cm, f.facing_error_deg, f.hips_height_difference_cm, f.stance_difference[0], f.stance_difference[1], f.contact_changes.precision(), f.contact_changes.recall()
+            );
+        }
+    }
+    Ok(())
 }
 
 fn labels(args: LabelArgs) -> Result<()> {

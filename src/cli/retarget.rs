@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use gpu_style::motion::retarget::retarget_planted;
+use gpu_style::motion::retarget;
 use gpu_style::train::checkpoint;
 use gpu_style::train::transfer::{reference_pose_text, TransferConfig};
 
@@ -38,7 +38,7 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
     let source = read(&args.input, args.map.as_deref())?;
     let onto = read(&args.onto, args.onto_map.as_deref())?;
     let reference = onto.clip.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.clip.frames()))?;
-    let mut out = retarget_planted(&source.clip, &reference);
+    let mut out = retarget::retarget(&source.clip, &reference);
     // back to --onto's floor and units, as it was read, at the input's frame rate and length
     out.to_file_units(onto.floor, onto.units_to_cm);
     let out = match args.fps {

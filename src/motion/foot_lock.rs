@@ -89,17 +89,18 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
         }
         for f in 0..frames {
             if let Some(goal) = ankle_goal[f] {
-                reach(clip, &poses[f], f, [hip, knee, ankle, toe], goal, toe_goal[f]);
+                reach(&s, &poses[f], &mut clip.rotations[f], [hip, knee, ankle, toe], goal, toe_goal[f], None);
             }
         }
     }
 }
 
-/// Two-bone IK at frame `f`, whose global pose (of this leg and its parents) is `pose`: turns
-/// the hip and knee joints so the ankle lands on `goal` (as far as the leg reaches). The foot keeps its global rotation, or with `toe_goal` is turned about
-/// the ankle (the shortest turn) so the toe points at it.
-fn reach(clip: &mut Clip, pose: &Pose, f: usize, [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>) {
-    let s = &clip.skeleton;
+/// Two-bone IK on one frame's local rotations `l_rot`, whose global pose (of this leg and its
+/// parents) is `pose`: turns the hip and knee joints so the ankle lands on `goal` (as far as the
+/// leg reaches), keeping the knee in the leg's current bending plane, or with `bend` on that
+/// side of the hip-to-goal line. The foot keeps its global rotation, or with `toe_goal` is
+/// turned about the ankle (the shortest turn) so the toe points at it.
+pub fn reach(s: &Skeleton, pose: &Pose, l_rot: &mut [DQuat], [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>, bend: Option<DVec3>) {
     let (a, b, c) = (pose.positions[hip], pose.positions[knee], pose.positions[ankle]);
     let (l1, l2) = ((b - a).length(), (c - b).length());
     if l1 < 1e-6 || l2 < 1e-6 {
@@ -109,7 +110,8 @@ fn reach(clip: &mut Clip, pose: &Pose, f: usize, [hip, knee, ankle, toe]: [usize
     let d = to_goal.length().clamp((l1 - l2).abs() + 1e-4, l1 + l2 - 1e-4);
     let u = to_goal.normalize_or(DVec3::NEG_Y);
     // bend direction: the current knee's offset across the hip-to-goal line
-    let across = (b - a) - u * (b - a).dot(u);
+    let across_of = |v: DVec3| v - u * v.dot(u);
+    let across = bend.map(across_of).filter(|v| v.length() > 1e-6).unwrap_or_else(|| across_of(b - a));
     let w = across.normalize_or((c - a).cross(DVec3::Y).cross(u).normalize_or(DVec3::Z));
     let cos = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
     let new_knee = a + l1 * (cos * u + (1.0 - cos * cos).sqrt() * w);
@@ -134,7 +136,7 @@ fn reach(clip: &mut Clip, pose: &Pose, f: usize, [hip, knee, ankle, toe]: [usize
     // bones); they are kept, so the knee's local rotation is taken against its actual parent
     let knee_parent_new = if s.parents[knee] == Some(hip) { thigh } else { (thigh * g(hip).inverse() * parent_rot(knee)).normalize() };
     let ankle_parent_new = if s.parents[ankle] == Some(knee) { shin } else { (shin * g(knee).inverse() * parent_rot(ankle)).normalize() };
-    clip.rotations[f][hip] = (parent_rot(hip).inverse() * thigh).normalize();
-    clip.rotations[f][knee] = (knee_parent_new.inverse() * shin).normalize();
-    clip.rotations[f][ankle] = (ankle_parent_new.inverse() * foot).normalize();
+    l_rot[hip] = (parent_rot(hip).inverse() * thigh).normalize();
+    l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
+    l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }

@@ -6,26 +6,34 @@
 //! frame), by the smallest rotation that points each bone the source's way; the reference
 //! supplies the twist that a direction cannot. Per frame:
 //! - the hips: the rotation that takes the reference's (hips → neck, right hip → left hip) pair
-//!   of directions to the source's, and the source's hips position times the ratio of the two
-//!   skeletons' leg lengths, so that strides stay in step with the legs; the whole result is
-//!   then levelled so that its floor estimate is the source's;
+//!   of directions to the source's, and a translation that puts the midpoint of the hip joints
+//!   on the source's, mapped into the target's body ([`BodyMap`]: scaled by the ratio of leg
+//!   lengths, the ankles' ground level onto the target's), so that strides stay in step with
+//!   the legs;
 //! - the spine: the joints strictly between the hips and the neck share the swing that points
 //!   hips → neck the source's way, in equal parts;
 //! - each limb bone from a role joint to the next one down (hip → knee → ankle → toe,
 //!   shoulder → elbow → wrist, neck → head) points along the source's;
-//! - every other joint (clavicles, hands, toes' ends, extra spine or twist joints) keeps its
-//!   local rotation from the reference.
+//! - the legs: two-bone IK puts each ankle where the source's is from its hip joint, scaled by
+//!   that leg's ratio of lengths, so a planted source foot stays planted (to a few mm over a
+//!   stance where the two sides' ratios differ) and a straight leg stays straight; the foot bone
+//!   (ankle → toe) points the source's way pitched by the difference of the two rigs' flat-foot
+//!   pitches (a CMU foot bone slopes down more than Bandai's when the sole is flat), so a flat
+//!   foot stays flat rather than on tiptoe;
+//! - every other joint (clavicles, hands, toes' ends, fingers, extra spine or twist joints) keeps
+//!   its local rotation from the reference.
 //!
-//! Different leg proportions make a planted foot creep, so [`retarget_planted`] then pins each
-//! foot through the source's contact phases (Eq. 2, `motion::foot_lock`).
-//! Both clips must be in cm with the floor at 0 (`features::prepare`); the result has the
-//! source's frames and frame rate, on the target skeleton and the reference's channel layout.
+//! Every mapping is invertible and measured on the clips themselves, so a round trip onto
+//! another skeleton and back (with the input as the reference) returns the input
+//! (`tests/retarget_rigs.rs`). Both clips must be in cm with the floor at 0
+//! (`features::prepare`); the result has the source's frames and frame rate, on the target
+//! skeleton and the reference's channel layout.
 use glam::{DMat3, DQuat, DVec3};
 
 use super::bvh::Channel;
 use super::clip::{fk, Clip, Pose};
-use super::contact::{debounce, foot_contacts, MIN_PHASE_FRAMES};
-use super::foot_lock::lock_feet;
+use super::contact::ground_level;
+use super::foot_lock::reach;
 use super::skeleton::{Role, Skeleton};
 
 /// Limb bones aimed along the source's, parents first.
@@ -43,9 +51,96 @@ const LIMB_BONES: [(Role, Role); 11] = [
     (Role::Neck, Role::Head),
 ];
 
-/// Mean hip-to-ankle bone path of the two legs.
-pub fn leg_length(s: &Skeleton) -> f64 {
-    0.5 * (s.path_length(s.role(Role::LeftHip), s.role(Role::LeftAnkle)) + s.path_length(s.role(Role::RightHip), s.role(Role::RightAnkle)))
+/// How far above the floor a rig's ankles sit when the foot is down, and how the foot bone
+/// (ankle → toe) is pitched then: measured on a clip (cm, floor at 0), so on the rig as it
+/// moves. Each ankle's ground level is its 5th-percentile height; the feet standing are those
+/// within [`STANDING_BAND_CM`] of the lower one (both in a walk, the lower foot of a one-frame
+/// pose). The ground level is the mean of theirs (a mean, so that one leg a little longer than
+/// the other leaves it where it was), and the flat pitch the median pitch over the frames where
+/// a standing foot's ankle is within [`FLAT_BAND_CM`] of its own level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FootRest {
+    pub ankle_ground_cm: f64,
+    pub flat_pitch_rad: f64,
+}
+
+/// Frames whose ankle is this close to its ground level count as foot-flat.
+pub const FLAT_BAND_CM: f64 = 1.0;
+
+/// A foot whose ground level is this close to the lower foot's stands (see [`FootRest`]).
+pub const STANDING_BAND_CM: f64 = 2.0;
+
+/// Elevation of a direction above the horizontal (negative: pointing down).
+fn pitch(d: DVec3) -> f64 {
+    d.y.atan2(DVec3::new(d.x, 0.0, d.z).length())
+}
+
+/// The elevation map from one rig's feet to another's: within [`FOOT_BAND_RAD`] of the flat
+/// pitch it is a shift (`from_flat` onto `to_flat`, so foot angles to the floor carry over), and
+/// beyond it a linear ramp to straight up or down, so a pointed foot stays pointed. It is
+/// monotone and symmetric in the two rigs, so its inverse is the map with them swapped.
+fn map_elevation(e: f64, from_flat: f64, to_flat: f64) -> f64 {
+    use std::f64::consts::FRAC_PI_2;
+    let band = FOOT_BAND_RAD.min(0.9 * (FRAC_PI_2 - from_flat.abs().max(to_flat.abs())));
+    let knots = [(-FRAC_PI_2, -FRAC_PI_2), (from_flat - band, to_flat - band), (from_flat + band, to_flat + band), (FRAC_PI_2, FRAC_PI_2)];
+    let e = e.clamp(-FRAC_PI_2, FRAC_PI_2);
+    for w in knots.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        if e <= x1 {
+            return y0 + (e - x0) * (y1 - y0) / (x1 - x0).max(1e-12);
+        }
+    }
+    e
+}
+
+/// How far from the flat pitch [`map_elevation`] shifts foot angles unchanged: 45°.
+pub const FOOT_BAND_RAD: f64 = std::f64::consts::FRAC_PI_4;
+
+/// `d` with its elevation mapped by [`map_elevation`], heading kept; None for a vertical `d`.
+fn pitched(d: DVec3, from_flat: f64, to_flat: f64) -> Option<DVec3> {
+    let h = DVec3::new(d.x, 0.0, d.z).try_normalize()?;
+    let e = map_elevation(pitch(d), from_flat, to_flat);
+    Some(h * e.cos() + DVec3::Y * e.sin())
+}
+
+impl FootRest {
+    pub fn of(s: &Skeleton, poses: &[Pose]) -> FootRest {
+        let feet = [(s.role(Role::LeftAnkle), s.role(Role::LeftToe)), (s.role(Role::RightAnkle), s.role(Role::RightToe))];
+        let levels = feet.map(|(a, _)| ground_level(poses, a));
+        let lowest = levels[0].min(levels[1]);
+        let standing: Vec<usize> = (0..2).filter(|&k| levels[k] <= lowest + STANDING_BAND_CM).collect();
+        let ground = standing.iter().map(|&k| levels[k]).sum::<f64>() / standing.len() as f64;
+        let mut flat: Vec<f64> = poses
+            .iter()
+            .flat_map(|p| standing.iter().filter(|&&k| p.positions[feet[k].0].y <= levels[k] + FLAT_BAND_CM).map(|&k| pitch(p.positions[feet[k].1] - p.positions[feet[k].0])))
+            .collect();
+        flat.sort_by(f64::total_cmp);
+        FootRest { ankle_ground_cm: if ground.is_finite() { ground } else { 0.0 }, flat_pitch_rad: flat.get(flat.len() / 2).copied().unwrap_or(0.0) }
+    }
+}
+
+/// The map of positions from the source's body into the target's: scaled about the source's
+/// ankle ground level by the ratio of leg lengths, that level put on the target's.
+#[derive(Clone, Copy, Debug)]
+pub struct BodyMap {
+    pub scale: f64,
+    pub from: FootRest,
+    pub to: FootRest,
+}
+
+impl BodyMap {
+    pub fn between(source: &Skeleton, source_poses: &[Pose], target: &Skeleton, target_poses: &[Pose]) -> BodyMap {
+        BodyMap { scale: target.leg_length() / source.leg_length().max(1e-9), from: FootRest::of(source, source_poses), to: FootRest::of(target, target_poses) }
+    }
+
+    pub fn position(&self, p: DVec3) -> DVec3 {
+        DVec3::new(p.x * self.scale, (p.y - self.from.ankle_ground_cm) * self.scale + self.to.ankle_ground_cm, p.z * self.scale)
+    }
+
+    /// The foot bone's direction on the target for the source's `d`.
+    pub fn foot_direction(&self, d: DVec3) -> Option<DVec3> {
+        pitched(d, self.from.flat_pitch_rad, self.to.flat_pitch_rad)
+    }
 }
 
 /// An orthonormal frame whose first axis is `a` and whose second lies in the plane of `a`, `b`.
@@ -69,13 +164,9 @@ fn swing(s: &Skeleton, pose: &Pose, l_rot: &mut [DQuat], j: usize, turn: DQuat) 
 /// The source retargeted onto `reference`'s skeleton (see the module doc). Frame f uses the
 /// reference's frame f, or its last frame where it is shorter.
 pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
-    retarget_posed(source, &source.poses(), reference)
-}
-
-/// [`retarget`] with the source's global poses already computed.
-fn retarget_posed(source: &Clip, source_poses: &[Pose], reference: &Clip) -> Clip {
+    let source_poses = source.poses();
     let (ss, ts) = (&source.skeleton, &reference.skeleton);
-    let scale = leg_length(ts) / leg_length(ss).max(1e-9);
+    let map = BodyMap::between(ss, &source_poses, ts, &reference.poses());
     let spine = ts.spine_chain();
     // the joint that carries the hips' translation: the hips if they have position channels
     let hips = ts.role(Role::Hips);
@@ -96,7 +187,10 @@ fn retarget_posed(source: &Clip, source_poses: &[Pose], reference: &Clip) -> Cli
             swing(ts, &pose, &mut l_rot, hips, turn);
         }
         let pose = fk(ts, &l_rot, &l_trans);
-        move_hips(ts, &pose, &mut l_trans, hips_move, at(src, ss, Role::Hips) * scale - pose.positions[hips]);
+        // placed by the midpoint of the hip joints, the legs' tops, so that a leg the source
+        // holds straight is just long enough on the target
+        let legs_top = |p: &Pose, s: &Skeleton| 0.5 * (at(p, s, Role::LeftHip) + at(p, s, Role::RightHip));
+        move_hips(ts, &pose, &mut l_trans, hips_move, map.position(legs_top(src, ss)) - legs_top(&pose, ts));
 
         // the spine: equal shares of the swing that points hips → neck the source's way
         let neck = ts.role(Role::Neck);
@@ -121,19 +215,31 @@ fn retarget_posed(source: &Clip, source_poses: &[Pose], reference: &Clip) -> Cli
                 swing(ts, &pose, &mut l_rot, ja, DQuat::from_rotation_arc(from, to));
             }
         }
+
+        // the legs: each ankle onto the source's, mapped; the foot bone the source's way,
+        // pitched from one rig's flat foot to the other's
+        for leg in [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe]] {
+            let pose = fk(ts, &l_rot, &l_trans);
+            let joints = leg.map(|r| ts.role(r));
+            let (hip, knee, ankle) = (at(src, ss, leg[0]), at(src, ss, leg[1]), at(src, ss, leg[2]));
+            // the ankle: the source's, from its leg's top, scaled by this leg's ratio of
+            // lengths, so that it is always within reach (CMU's legs differ by 2% between the
+            // sides, Bandai's not at all) and the way back is exact; a source ankle at rest
+            // stays at rest but for the ratio's difference from the body's, a creep of a few
+            // mm over a stance
+            let (top, top_s) = (pose.positions[joints[0]], hip);
+            let ratio = ts.path_length(joints[0], joints[2]) / ss.path_length(ss.role(leg[0]), ss.role(leg[2])).max(1e-9);
+            let goal = top + (ankle - top_s) * ratio;
+            let toe_goal = map.foot_direction(at(src, ss, leg[3]) - ankle).map(|d| goal + d * (pose.positions[joints[3]] - pose.positions[joints[2]]).length());
+            // the knee bends the way the source's does, across its own hip-to-ankle line
+            let line = (ankle - hip).normalize_or(DVec3::NEG_Y);
+            let bend = (knee - hip) - line * (knee - hip).dot(line);
+            reach(ts, &pose, &mut l_rot, joints, goal, toe_goal, Some(bend));
+        }
         rotations.push(l_rot);
         translations.push(l_trans);
     }
-    let mut out = Clip { skeleton: ts.clone(), fps: source.fps, rotations, translations, layout: reference.layout.clone(), units_to_cm: 1.0 };
-    // feet differ in build (the ankle's height over the sole, the toe joint's place), so the
-    // result is levelled: its floor estimate is put where the source's is
-    let out_poses = out.poses();
-    let shift = source.floor_height(source_poses) - out.floor_height(&out_poses);
-    // a translation leaves the rotations that move_hips reads as they were
-    for (l_trans, pose) in out.translations.iter_mut().zip(&out_poses) {
-        move_hips(ts, pose, l_trans, hips_move, DVec3::new(0.0, shift, 0.0));
-    }
-    out
+    Clip { skeleton: ts.clone(), fps: source.fps, rotations, translations, layout: reference.layout.clone(), units_to_cm: 1.0 }
 }
 
 /// Moves the hips by `delta` (global): through their own translation where they have position
@@ -146,13 +252,4 @@ fn move_hips(s: &Skeleton, pose: &Pose, l_trans: &mut [DVec3], hips_move: bool, 
     } else {
         l_trans[s.root()] += delta;
     }
-}
-
-/// [`retarget`], then each foot pinned through the source's contact phases.
-pub fn retarget_planted(source: &Clip, reference: &Clip) -> Clip {
-    let poses = source.poses();
-    let mut out = retarget_posed(source, &poses, reference);
-    let contacts = debounce(&foot_contacts(&source.skeleton, &poses), MIN_PHASE_FRAMES);
-    lock_feet(&mut out, &contacts, None);
-    out
 }
