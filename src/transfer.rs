@@ -63,12 +63,37 @@ pub struct Weights {
     /// the manifold encoder's reading (μ) of the motion z decodes to, before the final decode
     /// (see [`project_latent`]). It trades style strength for feet that follow the hip.
     pub projection: f32,
+    /// Which hip signal the output is decoded along and walks.
+    pub path: PathSource,
+}
+
+/// The hip signal (root velocity and turn rate) an output is decoded along.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PathSource {
+    /// The sources' own: the content's, blended towards the trajectory clip's by the trajectory
+    /// weight. The output then walks the trajectory source's path exactly (to the integration's
+    /// rounding), and the manifold's decoder, queried with that hip, moves the legs to it.
+    Source,
+    /// The paper's: the hip the generator's trajectory CNN makes of that blend, which may
+    /// drift from it (Table 5's XZ and Angle columns measure by how much).
+    Generator,
+}
+
+impl PathSource {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "source" => Ok(PathSource::Source),
+            "generator" => Ok(PathSource::Generator),
+            other => Err(Error::Invalid(format!("unknown path source '{other}': source or generator"))),
+        }
+    }
 }
 
 impl Weights {
-    /// Each factor at its source's weight, the generator's latent as it is (the paper's).
+    /// Each factor at its source's weight, the generator's latent and path as they are (the
+    /// paper's).
     pub const fn new(style: f32, contact: f32, trajectory: f32) -> Self {
-        Weights { style, contact, trajectory, projection: 0.0 }
+        Weights { style, contact, trajectory, projection: 0.0, path: PathSource::Generator }
     }
 
     pub fn check(&self) -> Result<()> {
@@ -148,11 +173,16 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let style_t = be.from_slice(&(0..n).flat_map(|_| style_code.iter().copied()).collect::<Vec<f32>>(), &[n, style_code.len()])?;
     let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
     let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
+    let path = match w.path {
+        // h = own + w·(trajectory − own), in the normalised space (an affine map of cm/frame)
+        PathSource::Source => be.add_scaled(&own_hip, &be.add_scaled(&traj_t, &own_hip, -1.0)?, w.trajectory)?,
+        PathSource::Generator => out.hip.clone(),
+    };
     let motion = match &out.motion {
         Some(direct) => direct.clone(),
-        None => project_latent(be, &m.manifold, &out.hip, &out.z, w.projection)?,
+        None => project_latent(be, &m.manifold, &path, &out.z, w.projection)?,
     };
-    let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&out.hip)?);
+    let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
 
     let (mut motion, mut hip) = (motion, hip);
     for row in motion.chunks_mut(f) {
@@ -165,7 +195,18 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
     let mut hip = blend_windows(&starts, content.frames, t, 3, &hip);
     motion.truncate(frames * f);
     hip.truncate(frames * 3);
-    Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: src.content.features.start })
+    // walking the sources' path, the output starts where that path does: the trajectory
+    // clip's start, or the content's, blended by the trajectory weight
+    let start = match (w.path, src.trajectory) {
+        (PathSource::Source, Some(t)) => {
+            let (a, b) = (src.content.features.start, t.features.start);
+            let w = w.trajectory as f64;
+            let turn = (b.yaw - a.yaw + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+            features::RootStart { position: std::array::from_fn(|i| a.position[i] + w * (b.position[i] - a.position[i])), yaw: a.yaw + w * turn }
+        }
+        _ => src.content.features.start,
+    };
+    Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start })
 }
 
 /// `c` looped to `frames` frames (as it is when it already has that many or more).
@@ -316,7 +357,24 @@ pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) 
 pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
     let (content, style) = (onto_model(m, src.content), onto_model(m, src.style));
     let contact = src.contact.map(|c| onto_model(m, c));
-    let on_model = Sources { content: &content, style: &style, contact: contact.as_deref(), trajectory: src.trajectory };
+    // a trajectory source lends its path in cm; a retargeted content's output is scaled back by
+    // the legs' ratio on its way home, so the path is scaled into the model's body first, and
+    // the output walks the source's path in cm
+    let trajectory = match (&content, src.trajectory, &m.reference) {
+        (Cow::Owned(_), Some(t), Some(reference)) => {
+            let scale = (reference.skeleton.leg_length() / src.content.clip.skeleton.leg_length().max(1e-9)) as f32;
+            let mut scaled = t.clone();
+            for row in scaled.features.hip.chunks_mut(3) {
+                row[0] *= scale;
+                row[1] *= scale;
+            }
+            scaled.features.start.position[0] *= scale as f64;
+            scaled.features.start.position[2] *= scale as f64;
+            Some(Cow::Owned(scaled))
+        }
+        (_, t, _) => t.map(Cow::Borrowed),
+    };
+    let on_model = Sources { content: &content, style: &style, contact: contact.as_deref(), trajectory: trajectory.as_deref() };
     let f = stylise_features(be, m, &on_model, w)?;
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));

@@ -60,11 +60,15 @@ fn retargeted_bones_point_along_the_source() {
             let dt = t.positions[out.skeleton.role(b)] - t.positions[out.skeleton.role(a)];
             worst = worst.max(angle(ds, dt));
         }
-        // the ankles and the midpoint of the hip joints land on the source's, mapped
+        // the midpoint of the hip joints lands on the source's, mapped
         let top = |p: &gpu_style::motion::clip::Pose, sk: &gpu_style::motion::skeleton::Skeleton| 0.5 * (p.positions[sk.role(Role::LeftHip)] + p.positions[sk.role(Role::RightHip)]);
         worst_cm = worst_cm.max((map.position(top(s, &source.skeleton)) - top(t, &out.skeleton)).length());
-        for r in [Role::LeftAnkle, Role::RightAnkle] {
-            worst_cm = worst_cm.max((map.position(s.positions[source.skeleton.role(r)]) - t.positions[out.skeleton.role(r)]).length());
+        // each ankle lies from its leg's top as the source's, scaled by that leg's ratio
+        for (hip, ankle) in [(Role::LeftHip, Role::LeftAnkle), (Role::RightHip, Role::RightAnkle)] {
+            let (ss, ts) = (&source.skeleton, &out.skeleton);
+            let ratio = ts.path_length(ts.role(hip), ts.role(ankle)) / ss.path_length(ss.role(hip), ss.role(ankle));
+            let wanted = t.positions[ts.role(hip)] + (s.positions[ss.role(ankle)] - s.positions[ss.role(hip)]) * ratio;
+            worst_cm = worst_cm.max((wanted - t.positions[ts.role(ankle)]).length());
         }
     }
     eprintln!("worst mapped-position difference: {worst_cm:.4} cm");

@@ -118,6 +118,8 @@ fn foot_pitch(s: &Skeleton, p: &Pose, ankle: Role, toe: Role) -> f64 {
 
 struct RoundTrip {
     worst_cm: f64,
+    /// frames where some mapped joint came back more than 1 cm off
+    frames_over_1cm: usize,
     mean_cm: f64,
     worst_pitch_deg: f64,
     worst_unmapped_deg: f64,
@@ -134,20 +136,26 @@ fn round_trip(clip: &Clip, model: &Clip) -> RoundTrip {
     let (a, b) = (clip.poses(), back.poses());
     let mapped: Vec<usize> = ALL_ROLES.iter().map(|&r| s.role(r)).collect();
     let (mut worst, mut sum, mut pitch, mut unmapped) = (0f64, 0f64, 0f64, 0f64);
+    let mut frames_over = 0;
     for (f, (p, q)) in a.iter().zip(&b).enumerate() {
+        let mut frame_worst: f64 = 0.0;
         for &j in &mapped {
             let d = (p.positions[j] - q.positions[j]).length();
-            worst = worst.max(d);
+            frame_worst = frame_worst.max(d);
             sum += d;
         }
+        worst = worst.max(frame_worst);
+        frames_over += (frame_worst > 1.0) as usize;
         for (ankle, toe) in [(Role::LeftAnkle, Role::LeftToe), (Role::RightAnkle, Role::RightToe)] {
             pitch = pitch.max((foot_pitch(s, p, ankle, toe) - foot_pitch(s, q, ankle, toe)).abs());
         }
-        for j in (0..s.len()).filter(|j| !mapped.contains(j) && !s.spine_chain().contains(j)) {
+        // clavicles are set by the retarget (the shoulder's place), not kept
+        let clavicles = [Role::LeftShoulder, Role::RightShoulder].map(|r| s.parents[s.role(r)]);
+        for j in (0..s.len()).filter(|j| !mapped.contains(j) && !s.spine_chain().contains(j) && !clavicles.contains(&Some(*j))) {
             unmapped = unmapped.max(clip.rotations[f][j].angle_between(back.rotations[f][j]).to_degrees());
         }
     }
-    RoundTrip { worst_cm: worst, mean_cm: sum / (a.len() * mapped.len()) as f64, worst_pitch_deg: pitch, worst_unmapped_deg: unmapped }
+    RoundTrip { worst_cm: worst, frames_over_1cm: frames_over, mean_cm: sum / (a.len() * mapped.len()) as f64, worst_pitch_deg: pitch, worst_unmapped_deg: unmapped }
 }
 
 fn check(name: &str, raw: Clip) {
@@ -161,7 +169,7 @@ fn check_through(name: &str, raw: Clip, model: &Clip) {
     eprintln!("{name}: model rig {rm:?}, this rig {rc:?}");
     let r = round_trip(&clip, model);
     eprintln!("{name}: worst joint {:.3} cm, mean {:.3} cm, foot pitch {:.3}°, unmapped rotations {:.3}°", r.worst_cm, r.mean_cm, r.worst_pitch_deg, r.worst_unmapped_deg);
-    assert!(r.worst_cm <= 1.0, "{name}: a mapped joint came back {:.2} cm off", r.worst_cm);
+    assert!(r.worst_cm <= 1.0, "{name}: a mapped joint came back {:.2} cm off ({} of {} frames over 1 cm)", r.worst_cm, r.frames_over_1cm, clip.frames());
     assert!(r.worst_pitch_deg <= 2.0, "{name}: foot pitch came back {:.2}° off", r.worst_pitch_deg);
     assert!(r.worst_unmapped_deg <= 0.01, "{name}: an unmapped joint's rotation changed by {:.3}°", r.worst_unmapped_deg);
 }

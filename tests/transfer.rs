@@ -615,3 +615,39 @@ fn projection_pulls_an_off_manifold_latent_back_to_what_the_encoder_reads() {
     let e = stylise_features(be, &m, &src, Weights { projection: 1.5, ..Weights::new(1.0, 1.0, 1.0) }).unwrap_err().to_string();
     assert!(e.contains("--projection-weight 1.5 is outside [0, 1]"), "{e}");
 }
+
+#[test]
+fn the_source_path_is_walked_exactly_and_the_generators_is_not() {
+    use gpu_style::motion::features::{integrate_root, Reconstruction};
+    use gpu_style::transfer::{transfer, PathSource};
+    let be = gpu();
+    let m = gpu_style::bench::transfer_models(be).unwrap();
+    let content = synth_clip(SynthStyle::Neutral, 120, 1);
+    // a turning trajectory clip, longer than the content, so frame f of the output walks its
+    // frame f
+    let trajectory = synth_clip(SynthStyle::Bouncy, 150, 4);
+    let src = Sources { content: &content, style: &content, contact: None, trajectory: Some(&trajectory) };
+    let path_of = |w: Weights| {
+        let f = stylise_features(be, &m, &src, w).unwrap();
+        integrate_root(&f.hip, f.frames, f.start).0
+    };
+    let (want, _) = integrate_root(&trajectory.features.hip, trajectory.features.frames, trajectory.features.start);
+    let error = |p: &[glam::DVec3]| p.iter().zip(&want).map(|(a, b)| (*a - *b).length()).sum::<f64>() / p.len() as f64;
+    let followed = error(&path_of(Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) }));
+    let generated = error(&path_of(Weights::new(1.0, 1.0, 1.0)));
+    eprintln!("root path error against the trajectory clip: source {followed:.4} cm, generator {generated:.2} cm");
+    assert!(followed < 0.01, "the source path is off by {followed} cm on average");
+    assert!(generated > followed, "the (untrained) generator's path should drift");
+    // and the written clip's hips walk it, on the content's skeleton
+    let out = transfer(be, &m, &src, Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) }, Reconstruction::Rotation, None).unwrap();
+    let mut cm = out.clone();
+    cm.scale(content.units_to_cm);
+    let hips = cm.skeleton.role(Role::Hips);
+    let (traj_poses, out_poses) = (trajectory.clip.poses(), cm.poses());
+    let xz = |v: glam::DVec3| glam::DVec2::new(v.x, v.z);
+    let hips_error = out_poses.iter().zip(&traj_poses).map(|(a, b)| (xz(a.positions[hips]) - xz(b.positions[trajectory.clip.skeleton.role(Role::Hips)])).length()).sum::<f64>() / out_poses.len() as f64;
+    eprintln!("written hips against the trajectory clip's: {hips_error:.3} cm");
+    // the hips sit over the root as the decoded motion puts them (this untrained model's
+    // offsets reach about a centimetre)
+    assert!(hips_error < 2.0, "the written hips are {hips_error} cm off the trajectory clip's on average");
+}

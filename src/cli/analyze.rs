@@ -17,7 +17,7 @@ pub enum Analysis {
     ContactLabels(LabelArgs),
     /// A stylised output against its sources, from the BVH files alone: stance, steps per
     /// second, Fv, planted foot pitch and hips height of each, and how the output follows its
-    /// trajectory and contact sources (time-warped to its length).
+    /// trajectory source (frame by frame) and contact source (time-warped to its length).
     Output(OutputArgs),
 }
 
@@ -93,7 +93,7 @@ pub fn run(a: Analysis) -> Result<()> {
 }
 
 fn output(args: OutputArgs) -> Result<()> {
-    use gpu_style::eval::output_report::{follow, motion_stats, Measured};
+    use gpu_style::eval::output_report::{follow, motion_stats, Alignment, Measured};
     let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
     let read = |p: &std::path::Path| -> Result<Measured> { Ok(Measured::of(gpu_style::motion::clip::Clip::read(p, mapping.as_ref())?)) };
     let out = read(&args.output)?;
@@ -108,7 +108,11 @@ fn output(args: OutputArgs) -> Result<()> {
         }
     }
     let path_source = trajectory.as_ref().unwrap_or(&content);
-    let follows = [("trajectory", Some(follow(&out, path_source))), ("content", Some(follow(&out, &content))), ("contact", contact.as_ref().map(|c| follow(&out, c)))];
+    let follows = [
+        ("trajectory", Some(follow(&out, path_source, Alignment::FrameByFrame))),
+        ("content", Some(follow(&out, &content, Alignment::FrameByFrame))),
+        ("contact (time-warped)", contact.as_ref().map(|c| follow(&out, c, Alignment::TimeWarped))),
+    ];
     if args.json {
         let stats: serde_json::Map<String, serde_json::Value> = clips.iter().map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default())).collect();
         let fol: serde_json::Map<String, serde_json::Value> = follows.iter().filter_map(|(n, f)| f.as_ref().map(|f| (n.to_string(), serde_json::to_value(f).unwrap_or_default()))).collect();
@@ -116,12 +120,22 @@ fn output(args: OutputArgs) -> Result<()> {
         return Ok(());
     }
     let pitch = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}°"));
-    println!("| clip | frames (30 fps) | stance L / R | steps/s | Fv cm/frame | planted foot pitch L / R | hips height cm |");
-    println!("|---|---|---|---|---|---|---|");
+    let cm = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}"));
+    println!("| clip | frames (30 fps) | stance L / R | steps/s | Fv cm/frame | planted foot pitch L / R | planted toe height cm L / R | hips height cm |");
+    println!("|---|---|---|---|---|---|---|---|");
     for (name, s) in &clips {
         println!(
-            "| {name} | {} | {:.3} / {:.3} | {:.2} | {:.3} | {} / {} | {:.1} |",
-            s.frames, s.stance[0], s.stance[1], s.steps_per_s, s.fv, pitch(s.planted_foot_pitch_deg[0]), pitch(s.planted_foot_pitch_deg[1]), s.mean_hips_height_cm
+            "| {name} | {} | {:.3} / {:.3} | {:.2} | {:.3} | {} / {} | {} / {} | {:.1} |",
+            s.frames,
+            s.stance[0],
+            s.stance[1],
+            s.steps_per_s,
+            s.fv,
+            pitch(s.planted_foot_pitch_deg[0]),
+            pitch(s.planted_foot_pitch_deg[1]),
+            cm(s.planted_toe_height_cm[0]),
+            cm(s.planted_toe_height_cm[1]),
+            s.mean_hips_height_cm
         );
     }
     println!();

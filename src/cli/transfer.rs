@@ -48,6 +48,11 @@ pub struct TransferArgs {
     /// gliding) and weakens the style; 0 (the default) is the paper's output.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     projection_weight: f32,
+    /// Which path the output walks: source (the content's, blended towards the trajectory
+    /// clip's by --trajectory-weight, followed exactly; the default) or generator (the paper's:
+    /// the trajectory CNN's reading of that blend, which may drift from it).
+    #[arg(long, default_value = "source")]
+    path: String,
     /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); with a folder of
     /// content clips, the folder the outputs go to (default: transfer_out; created if missing).
     #[arg(short, long)]
@@ -137,7 +142,7 @@ struct Job<'a> {
 }
 
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
-    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight };
+    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight, path: transfer::PathSource::parse(&args.path)? };
     weights.check()?;
     let folder = args.content.as_deref().filter(|p| p.is_dir());
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if folder.is_some() { "transfer_out" } else { "transfer_out.bvh" }));

@@ -7,11 +7,11 @@
 //! Fv (`motion_metrics`), the foot bone's pitch (ankle → toe) averaged over the frames where
 //! that foot is down, the mean hips height, and the hips' horizontal path.
 //!
-//! Between an output and a source ([`Follow`]): with the source time-warped onto the output's
-//! frames (frame f reads the source's frame f·(n_source − 1)/(n_output − 1), nearest), the
-//! mean hips XZ distance (cm), the mean facing difference (degrees), the difference of mean
-//! hips heights (cm), of stance fractions, and the contact timeline's state changes matched
-//! with the supplement's §3.2 rule (`contact_pr`, the source's as the truth).
+//! Between an output and a source ([`Follow`]), frame by frame or with the source time-warped
+//! onto the output's frames (frame f reads the source's frame f·(n_source − 1)/(n_output − 1),
+//! nearest): the mean hips XZ distance (cm), the mean facing difference (degrees), the
+//! difference of mean hips heights (cm), of stance fractions, and the contact timeline's state
+//! changes matched with the supplement's §3.2 rule (`contact_pr`, the source's as the truth).
 use serde::Serialize;
 
 use crate::eval::contact_pr::{contact_pr, PrCounts};
@@ -53,6 +53,9 @@ pub struct MotionStats {
     /// per foot: the mean ankle → toe pitch (degrees, negative: toe below the ankle) over the
     /// frames where that foot is down; None where it never is
     pub planted_foot_pitch_deg: [Option<f64>; 2],
+    /// per foot: the toe joint's mean height over the frames where that foot is down (cm
+    /// above the floor estimate); None where it never is
+    pub planted_toe_height_cm: [Option<f64>; 2],
     pub mean_hips_height_cm: f64,
 }
 
@@ -75,8 +78,14 @@ pub fn motion_stats(m: &Measured) -> MotionStats {
             .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     });
+    let planted_toe_height_cm = [0, 1].map(|k| {
+        let t = pitch[k].1;
+        let v: Vec<f64> = m.poses.iter().zip(&m.contacts).filter(|(_, c)| c[k]).map(|(p, _)| p.positions[t].y).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    });
     let hips = m.hips();
     MotionStats {
+        planted_toe_height_cm,
         frames: m.poses.len(),
         stance: [stats[0].0, stats[1].0],
         steps_per_s: (stats[0].1 + stats[1].1) as f64 / seconds.max(1e-9),
@@ -103,22 +112,36 @@ fn warp(n_out: usize, n_src: usize) -> Vec<usize> {
     (0..n_out).map(|f| if n_out < 2 { 0 } else { ((f as f64 * (n_src - 1) as f64 / (n_out - 1) as f64).round() as usize).min(n_src - 1) }).collect()
 }
 
-pub fn follow(out: &Measured, source: &Measured) -> Follow {
-    let idx = warp(out.poses.len(), source.poses.len());
+/// How an output's frames line up with a source's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Alignment {
+    /// frame by frame, over the frames both have (how transfer reads a trajectory clip)
+    FrameByFrame,
+    /// the source stretched or squeezed to the output's length (a contact timeline)
+    TimeWarped,
+}
+
+pub fn follow(out: &Measured, source: &Measured, alignment: Alignment) -> Follow {
+    let idx = match alignment {
+        Alignment::TimeWarped => warp(out.poses.len(), source.poses.len()),
+        Alignment::FrameByFrame => (0..out.poses.len().min(source.poses.len())).collect(),
+    };
     let (ho, hs) = (out.hips(), source.hips());
     let (yo, ys) = (facing_yaw(&out.clip.skeleton, &out.poses), facing_yaw(&source.clip.skeleton, &source.poses));
     let n = idx.len().max(1) as f64;
+    let ho = &ho[..idx.len()];
     let xz = idx.iter().enumerate().map(|(f, &g)| ((ho[f].x - hs[g].x).powi(2) + (ho[f].z - hs[g].z).powi(2)).sqrt()).sum::<f64>() / n;
     let wrap = |x: f64| (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
     let facing = idx.iter().enumerate().map(|(f, &g)| wrap(yo[f] - ys[g]).abs()).sum::<f64>() / n;
     let height = ho.iter().map(|h| h.y).sum::<f64>() / n - idx.iter().map(|&g| hs[g].y).sum::<f64>() / n;
     let warped: Vec<[bool; 2]> = idx.iter().map(|&g| source.contacts[g]).collect();
+    let own = &out.contacts[..idx.len()];
     let stance = |c: &[[bool; 2]], k: usize| c.iter().filter(|x| x[k]).count() as f64 / c.len().max(1) as f64;
     Follow {
         hips_xz_error_cm: xz,
         facing_error_deg: facing.to_degrees(),
         hips_height_difference_cm: height,
-        stance_difference: [0, 1].map(|k| stance(&out.contacts, k) - stance(&warped, k)),
-        contact_changes: contact_pr(&out.contacts, &warped),
+        stance_difference: [0, 1].map(|k| stance(own, k) - stance(&warped, k)),
+        contact_changes: contact_pr(own, &warped),
     }
 }

@@ -24,7 +24,7 @@ use crate::motion::features::Reconstruction;
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::train::transfer::TransferModels;
-use crate::transfer::{decode_cm, stylise_features, LockSource, PreparedClip, Sources, Weights};
+use crate::transfer::{decode_cm, stylise_features, LockSource, PathSource, PreparedClip, Sources, Weights};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Factor {
@@ -126,9 +126,9 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
                 Factor::ManifoldReconstruction => reconstruct(be, &m.manifold, &m.norms, &content.features)?,
                 _ => {
                     let w = match factor {
-                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0, projection },
-                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0, projection },
-                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight, projection },
+                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0, projection, path: PathSource::Generator },
+                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0, projection, path: PathSource::Generator },
+                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight, projection, path: PathSource::Generator },
                     };
                     let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
                     stylise_features(be, m, &src, w)?

@@ -20,7 +20,9 @@
 //!   (ankle → toe) points the source's way pitched by the difference of the two rigs' flat-foot
 //!   pitches (a CMU foot bone slopes down more than Bandai's when the sole is flat), so a flat
 //!   foot stays flat rather than on tiptoe;
-//! - every other joint (clavicles, hands, toes' ends, fingers, extra spine or twist joints) keeps
+//! - a clavicle (the shoulder's parent, when off the spine on both skeletons) points along the
+//!   source's;
+//! - every other joint (hands, toes' ends, fingers, extra spine or twist joints) keeps
 //!   its local rotation from the reference.
 //!
 //! Every mapping is invertible and measured on the clips themselves, so a round trip onto
@@ -167,7 +169,7 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
     let source_poses = source.poses();
     let (ss, ts) = (&source.skeleton, &reference.skeleton);
     let map = BodyMap::between(ss, &source_poses, ts, &reference.poses());
-    let spine = ts.spine_chain();
+    let (spine, source_spine) = (ts.spine_chain(), ss.spine_chain());
     // the joint that carries the hips' translation: the hips if they have position channels
     let hips = ts.role(Role::Hips);
     let hips_move = reference.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition)) || ts.parents[hips].is_none();
@@ -204,6 +206,18 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
                     let share = 1.0 / (between.len() - i) as f64;
                     swing(ts, &pose, &mut l_rot, j, DQuat::IDENTITY.slerp(DQuat::from_rotation_arc(from, to), share));
                 }
+            }
+        }
+
+        // the clavicles (a shoulder's parent off the spine, on both skeletons): aimed along the
+        // source's, so the shoulder line (and the facing read from it) follows the source's
+        // shrug and not the reference's
+        for shoulder in [Role::LeftShoulder, Role::RightShoulder] {
+            let (sh_t, sh_s) = (ts.role(shoulder), ss.role(shoulder));
+            let (Some(ct), Some(cs)) = (ts.parents[sh_t].filter(|c| !spine.contains(c)), ss.parents[sh_s].filter(|c| !source_spine.contains(c))) else { continue };
+            let pose = fk(ts, &l_rot, &l_trans);
+            if let (Some(from), Some(to)) = ((pose.positions[sh_t] - pose.positions[ct]).try_normalize(), (src.positions[sh_s] - src.positions[cs]).try_normalize()) {
+                swing(ts, &pose, &mut l_rot, ct, DQuat::from_rotation_arc(from, to));
             }
         }
 
