@@ -87,6 +87,15 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
                 toe_goal[f] = Some(toe_pin.lerp(free_toe[f], a));
             }
         }
+        // out of the phases, a decoded toe below the ground a planted toe rests at is lifted
+        // to it (the foot kept as it is): a swinging foot does not pass through the floor
+        if let Some(g) = ground {
+            for f in 0..frames {
+                if ankle_goal[f].is_none() && free_toe[f].y < g {
+                    ankle_goal[f] = Some(free_ankle[f] + DVec3::Y * (g - free_toe[f].y));
+                }
+            }
+        }
         for f in 0..frames {
             if let Some(goal) = ankle_goal[f] {
                 reach(&s, &poses[f], &mut clip.rotations[f], [hip, knee, ankle, toe], goal, toe_goal[f], None);
@@ -140,3 +149,4 @@ pub fn reach(s: &Skeleton, pose: &Pose, l_rot: &mut [DQuat], [hip, knee, ankle, 
     l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }
+
