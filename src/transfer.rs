@@ -383,10 +383,13 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
     if let Some(source) = foot_lock {
         source.lock(&mut out, resting_toe_height(&content.clip.skeleton, &content.clip.poses()), || output_contacts(be, m, &f))?;
     }
-    let out = match content {
-        Cow::Borrowed(_) => out,
-        // back onto the content's skeleton, its own frames as the reference poses
-        Cow::Owned(_) => retarget(&out, &src.content.clip),
-    };
-    Ok(in_content_units(src.content, out))
+    Ok(back_onto_content(src.content, out))
+}
+
+/// A decoded clip (cm, 30 fps, floor at 0) written as the content file was: retargeted back
+/// onto the content's skeleton when it is on another (the content's own frames as the
+/// reference poses), then in the content file's floor, units, frame rate and frame count.
+pub fn back_onto_content(content: &PreparedClip, decoded: Clip) -> Clip {
+    let on_content = if decoded.skeleton.names == content.clip.skeleton.names { decoded } else { retarget(&decoded, &content.clip) };
+    in_content_units(content, on_content)
 }

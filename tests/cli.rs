@@ -213,3 +213,27 @@ fn transfer_writes_the_content_frame_rate_and_length() {
     assert_eq!(out.frames(), walk.frames());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn reconstruct_writes_on_the_input_rig() {
+    // a clip on the synthetic skeleton through the Bandai manifold (retargeted from the shipped
+    // generator's reference pose and back) comes back on its own skeleton, rate and length
+    let dir = scratch("reconstruct");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
+    let input = dir.join("walk60.bvh");
+    walk.to_bvh().write(&input).unwrap();
+    let out = dir.join("out.bvh");
+    let o = gpu_style(&dir, &["reconstruct", input.to_str().unwrap(), out.to_str().unwrap()]);
+    assert!(o.status.success(), "reconstruct failed: {}", stderr(&o));
+    let written = Clip::read(&out, None).unwrap();
+    assert_eq!(written.skeleton.names, walk.skeleton.names);
+    assert!((written.fps - 60.0).abs() < 1e-6, "written at {} fps", written.fps);
+    assert_eq!(written.frames(), walk.frames());
+    // the reconstruction walks where the input does
+    let hips = walk.skeleton.role(gpu_style::motion::skeleton::Role::Hips);
+    let (a, b) = (walk.poses(), written.poses());
+    let gap = a.iter().zip(&b).map(|(p, q)| (p.positions[hips] - q.positions[hips]).length()).sum::<f64>() / a.len() as f64;
+    assert!(gap < 10.0, "the reconstruction's hips are {gap} cm from the input's on average");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -274,6 +274,33 @@ pub struct ReconstructArgs {
     /// How features become joint rotations: rotation, position or velocity.
     #[arg(long, default_value = "rotation")]
     reconstruction: String,
+    /// For an input on another skeleton than the manifold's: a clip on the manifold's skeleton
+    /// whose first frame is the pose to retarget from (default: the reference pose of the
+    /// shipped Bandai generator, for a manifold on its skeleton). The output is retargeted
+    /// back onto the input's skeleton.
+    #[arg(long)]
+    reference: Option<PathBuf>,
+}
+
+/// The pose a clip on another skeleton is retargeted onto a manifold's from: frame 0 of
+/// `given`, else the shipped Bandai generator's reference pose; it must have `joints` joints.
+fn manifold_reference(given: Option<&std::path::Path>, joints: usize) -> Result<gpu_style::motion::clip::Clip> {
+    let reference = match given {
+        Some(p) => read(p, None)?.clip.single_frame(0).ok_or_else(|| anyhow::anyhow!("{}: no frames", p.display()))?,
+        None => {
+            let path = gpu_style::shipped::locate(std::path::Path::new("models/transfer_bandai.safetensors"));
+            let meta = gpu_style::train::checkpoint::read_meta(&path)?;
+            let tc: gpu_style::train::transfer::TransferConfig = serde_json::from_value(meta.config).with_context(|| format!("{}: bad config", path.display()))?;
+            gpu_style::train::transfer::reference_pose(&tc, &path.display().to_string())?.ok_or_else(|| anyhow::anyhow!("{} has no reference pose", path.display()))?
+        }
+    };
+    anyhow::ensure!(
+        reference.skeleton.len() == joints,
+        "the reference pose has {} joints and the manifold {}: give --reference, a clip on the manifold's skeleton",
+        reference.skeleton.len(),
+        joints
+    );
+    Ok(reference)
 }
 
 pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> {
@@ -284,8 +311,17 @@ pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> 
     let clip = read(&args.input, args.map.as_deref())?;
     let model_path = gpu_style::shipped::locate(&args.model);
     let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path).with_context(|| format!("loading {}", model_path.display()))?;
-    let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &clip.features).with_context(|| format!("reconstructing {}", clip.name))?;
-    let out = transfer::to_content_clip(&clip, &f, method);
+    // a clip on another skeleton goes through the manifold on its own, and comes back
+    let joints = model.config.features / gpu_style::motion::features::FEATURES_PER_JOINT;
+    let on_model = if clip.features.joints == joints {
+        None
+    } else {
+        let reference = manifold_reference(args.reference.as_deref(), joints)?;
+        Some(transfer::PreparedClip::new(&format!("{} (retargeted)", clip.name), gpu_style::motion::retarget::retarget(&clip.clip, &reference)))
+    };
+    let through = on_model.as_ref().unwrap_or(&clip);
+    let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &through.features).with_context(|| format!("reconstructing {}", clip.name))?;
+    let out = transfer::back_onto_content(&clip, transfer::decode_cm(through, &f, method));
     out.to_bvh().write(&args.output)?;
     println!("{}: {} frames through {} (step {}), {:?}-based reconstruction", args.output.display(), out.frames(), model_path.display(), meta.step, method);
     Ok(())
