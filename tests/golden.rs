@@ -137,3 +137,49 @@ fn shipped_transfer_of_the_example_clips_matches_golden() {
         (1e-3, 1e-3),
     );
 }
+
+/// The whole transfer of a CMU-rig clip (Debian's assimp-testmodels, 120 fps, 31 joints)
+/// through the Bandai generator: retargeted in, stylised along its own path, retargeted back
+/// onto its own skeleton and written at 120 fps. Hips, ankles and toes, cm; None without the
+/// clip.
+fn transfer_cmu_clip<B: Backend>(be: &B) -> Option<(Vec<usize>, Vec<f32>)> {
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::motion::skeleton::Role;
+    use gpu_style::transfer::{transfer, PathSource, PreparedClip, Sources, Weights};
+    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
+    if !cmu.exists() {
+        eprintln!("NOTE: {} is missing (install assimp-testmodels); the CMU-rig golden did not run", cmu.display());
+        return None;
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut raw = Clip::read(cmu, None).unwrap();
+    // 3 s from the middle of the clip
+    raw.rotations = raw.rotations[240..600].to_vec();
+    raw.translations = raw.translations[240..600].to_vec();
+    let content = PreparedClip::new("01_01", raw);
+    let style = PreparedClip::new("proud", Clip::read(&root.join("assets/clips/synth_proud.bvh"), None).unwrap());
+    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_bandai.safetensors"), &content.clip, None, None).unwrap();
+    let w = Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) };
+    let out = transfer(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, w, Reconstruction::Rotation, None).unwrap();
+    assert_eq!((out.frames(), out.skeleton.names.clone()), (360, content.clip.skeleton.names.clone()), "the output is on the content's rig, rate and length");
+    let mut cm = out;
+    cm.scale(content.units_to_cm);
+    let joints = [Role::Hips, Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| cm.skeleton.role(r));
+    let v: Vec<f32> = cm.poses().iter().flat_map(|p| joints.iter().flat_map(|&j| p.positions[j].to_array().map(|x| x as f32)).collect::<Vec<_>>()).collect();
+    Some((vec![360, 5, 3], v))
+}
+
+#[test]
+fn transfer_of_a_cmu_rig_clip_matches_golden() {
+    let Some((shape, g)) = transfer_cmu_clip(gpu()) else { return };
+    let (_, c) = transfer_cmu_clip(&cpu()).unwrap();
+    check_or_bless_within(
+        "transfer_bandai_cmu_01_01_in_proud_style.json",
+        "models/transfer_bandai.safetensors: frames 240-599 of assimp-testmodels' CMU 01_01.bvh (120 fps, 31 joints) in the style of assets/clips/synth_proud.bvh, all weights 1, --path source, no foot lock; written clip's hips, left ankle, left toe, right ankle, right toe positions [frames, 5, xyz], cm",
+        &shape,
+        &g,
+        &[("CPU reference", c)],
+        (1e-3, 2e-2),
+    );
+}
