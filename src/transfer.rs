@@ -265,7 +265,7 @@ const STYLE_WINDOWS_PER_PASS: usize = 64;
 /// Features back to a clip on the content's skeleton, in the content file's units, floor and
 /// channel layout (at 30 fps), without foot locking.
 pub fn to_content_clip(content: &PreparedClip, f: &Features, method: Reconstruction) -> Clip {
-    in_content_units(content, decode_cm(content, f, method))
+    back_onto_content(content, decode_cm(content, f, method))
 }
 
 /// A clip in cm at 30 fps with the floor at 0 put back at the content file's floor, units,
@@ -390,6 +390,50 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
 /// onto the content's skeleton when it is on another (the content's own frames as the
 /// reference poses), then in the content file's floor, units, frame rate and frame count.
 pub fn back_onto_content(content: &PreparedClip, decoded: Clip) -> Clip {
-    let on_content = if decoded.skeleton.names == content.clip.skeleton.names { decoded } else { retarget(&decoded, &content.clip) };
+    let on_content = if decoded.skeleton.names == content.clip.skeleton.names { keep_root_convention(decoded, &content.clip) } else { retarget(&decoded, &content.clip) };
     in_content_units(content, on_content)
+}
+
+/// A joint above the hips moving less than this over a whole clip (cm) holds still there.
+pub const STILL_ROOT_CM: f64 = 1.0;
+
+/// The content's convention for the joints above the hips, on a clip decoded onto its
+/// skeleton. Where the content holds such a joint still (Bandai's `joint_Root` stays at the
+/// origin while `Hips` carries the motion, as game engines' root-motion setups expect), the
+/// output holds it at the content's first-frame pose too, and the hips take the whole motion
+/// through their own channels; a content whose root moves is left as decoded. Only done when
+/// the content's hips have position channels to carry it.
+fn keep_root_convention(mut out: Clip, content: &Clip) -> Clip {
+    use crate::motion::bvh::Channel;
+    let s = &content.skeleton;
+    let hips = s.role(crate::motion::skeleton::Role::Hips);
+    if !content.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition)) || content.frames() == 0 {
+        return out;
+    }
+    let mut above = Vec::new();
+    let mut a = s.parents[hips];
+    while let Some(j) = a {
+        above.push(j);
+        a = s.parents[j];
+    }
+    let poses = content.poses();
+    let still = |j: usize| poses.iter().all(|p| (p.positions[j] - poses[0].positions[j]).length() < STILL_ROOT_CM && p.rotations[j].angle_between(poses[0].rotations[j]) < 1e-3);
+    let held: Vec<usize> = above.into_iter().filter(|&j| still(j)).collect();
+    if held.is_empty() {
+        return out;
+    }
+    let decoded = out.poses();
+    for (f, pose) in decoded.iter().enumerate() {
+        for &j in &held {
+            out.rotations[f][j] = content.rotations[0][j];
+            out.translations[f][j] = content.translations[0][j];
+        }
+        // the hips where they were decoded, under the held joints
+        let parent = s.parents[hips].expect("a joint above the hips");
+        let held_pose = crate::motion::clip::fk(s, &out.rotations[f], &out.translations[f]);
+        let (pr, pp) = (held_pose.rotations[parent], held_pose.positions[parent]);
+        out.rotations[f][hips] = (pr.inverse() * pose.rotations[hips]).normalize();
+        out.translations[f][hips] = pr.inverse() * (pose.positions[hips] - pp);
+    }
+    out
 }

@@ -651,3 +651,24 @@ fn the_source_path_is_walked_exactly_and_the_generators_is_not() {
     // offsets reach about a centimetre)
     assert!(hips_error < 2.0, "the written hips are {hips_error} cm off the trajectory clip's on average");
 }
+
+#[test]
+fn a_still_root_above_the_hips_stays_still_and_the_hips_carry_the_motion() {
+    use gpu_style::motion::features::Reconstruction;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let Some(data) = gpu_style::motion::dataset::shared_bandai(root).unwrap() else {
+        eprintln!("NOTE: the shared Bandai data is missing; the root-convention check did not run");
+        return;
+    };
+    // Bandai's joint_Root stays at the origin and Hips moves; the content's own features,
+    // decoded and written back, must keep that and every joint where it was
+    let raw = Clip::read(&data.join("dataset-2_walk_normal_001.bvh"), None).unwrap();
+    let content = PreparedClip::new("walk", raw.clone());
+    let out = gpu_style::transfer::to_content_clip(&content, &content.features, Reconstruction::Rotation);
+    let (a, b) = (raw.poses(), out.poses());
+    let top = raw.skeleton.root();
+    let moved = b.iter().map(|p| (p.positions[top] - b[0].positions[top]).length()).fold(0f64, f64::max);
+    assert!(moved < 1e-6, "the output's root moved {moved} cm");
+    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    assert!(worst < 0.01, "a joint came back {worst} cm off");
+}

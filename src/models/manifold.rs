@@ -30,7 +30,7 @@
 //! frame's output gives μ^i and logσ²^i. Its decoder's query is Linear(concat(z^i, h^i) → d),
 //! and its keys and values are `latent_tokens` learned phase vectors of width d.
 use crate::backend::{expect_shape, Backend, TensorMeta};
-use crate::motion::contact::{foot_joints, planted};
+use crate::motion::contact::{foot_joints, ContactThresholds};
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::error::{Error, Result};
 use crate::motion::skeleton::Skeleton;
@@ -403,9 +403,11 @@ impl<B: Backend> PositionTerm<B> {
     }
 
     /// The foot contacts of a batch of normalised target features ([B, T, 12·J], on the host,
-    /// as the training loop builds it), by Eq. 2 on each foot joint's stored velocity (the
-    /// world displacement to the next frame) and height; None when the term is off or no foot
-    /// is in contact.
+    /// as the training loop builds it), by the contact labels' physical test
+    /// (`ContactThresholds::PHYSICAL`) on each foot joint's stored velocity (the world
+    /// displacement to the next frame) and its height above its ground level in the window;
+    /// None when the term is off or no foot is in contact. The shipped manifolds were trained
+    /// with the literal Eq. 2 test (0.02 cm²/frame², 10 cm above the floor).
     pub fn foot_contacts(&self, be: &B, motion: &[f32], b: usize, t: usize) -> Result<Option<FootContacts<B>>> {
         let (j3, f) = (3 * self.fk.joints, FEATURES_PER_JOINT * self.fk.joints);
         if self.foot_contact_weight == 0.0 || t < 2 {
@@ -415,13 +417,19 @@ impl<B: Backend> PositionTerm<B> {
         let cm = |i: usize, k: usize| (motion[i * f + k] * self.norm.std[k] + self.norm.mean[k]) as f64;
         let mut mask = vec![0f32; b * j3 * (t - 1)];
         let mut count = 0;
+        let th = ContactThresholds::PHYSICAL;
         for item in 0..b {
             for &j in &self.feet {
+                let (p, v) = (FEATURES_PER_JOINT * j, FEATURES_PER_JOINT * j + 3);
+                // the joint's ground level: its 5th-percentile height over the window, as the
+                // labels take it over a clip
+                let mut heights: Vec<f64> = (0..t).map(|i| cm(item * t + i, p + 1)).collect();
+                heights.sort_by(f64::total_cmp);
+                let ground = heights[(heights.len() as f64 * 0.05) as usize].max(0.0);
                 for i in 0..t - 1 {
                     let frame = item * t + i;
-                    let (p, v) = (FEATURES_PER_JOINT * j, FEATURES_PER_JOINT * j + 3);
                     let speed2 = (0..3).map(|c| cm(frame, v + c).powi(2)).sum::<f64>();
-                    if planted(speed2, cm(frame, p + 1)) {
+                    if th.planted(speed2, cm(frame, p + 1) - ground) {
                         for c in 0..3 {
                             mask[(item * j3 + 3 * j + c) * (t - 1) + i] = 1.0;
                         }

@@ -102,8 +102,6 @@ pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
 pub fn foot_contacts_by(s: &Skeleton, poses: &[Pose], th: &ContactThresholds) -> Vec<[bool; 2]> {
     let joints = foot_joints(s);
     let ground = joints.map(|j| if th.per_joint_ground { ground_level(poses, j).max(0.0) } else { 0.0 });
-    // compared squared, per frame, so that the literal reading is exactly 0.02 cm² per frame²
-    let max_step_sq = (th.speed_cm_per_s / LABEL_FPS).powi(2);
     let n = poses.len();
     let raw: Vec<[bool; 2]> = (0..n)
         .map(|i| {
@@ -112,7 +110,7 @@ pub fn foot_contacts_by(s: &Skeleton, poses: &[Pose], th: &ContactThresholds) ->
             let planted = |k: usize| {
                 let j = joints[k];
                 let d = poses[b].positions[j] - poses[a].positions[j];
-                d.length_squared() < max_step_sq && poses[i].positions[j].y - ground[k] < th.height_cm
+                th.planted(d.length_squared(), poses[i].positions[j].y - ground[k])
             };
             [planted(0) || planted(1), planted(2) || planted(3)]
         })
@@ -120,11 +118,13 @@ pub fn foot_contacts_by(s: &Skeleton, poses: &[Pose], th: &ContactThresholds) ->
     if th.min_phase_frames > 1 { debounce(&raw, th.min_phase_frames) } else { raw }
 }
 
-/// The literal Eq. 2 for one foot joint at one frame: its squared displacement to the next frame
-/// (cm²) and its height above the floor (cm). Per-joint tests without a clip around them (the
-/// manifold's contact term, resting toe heights) use it.
-pub fn planted(displacement_sq: f64, height: f64) -> bool {
-    displacement_sq < EPS_V_CM2_PER_FRAME2 && height < EPS_H_CM
+impl ContactThresholds {
+    /// One foot joint at one frame: its squared displacement to the next frame (cm², at 30
+    /// fps) and its height above its ground level (cm). Per-joint tests without a whole clip
+    /// around them (the manifold's contact term) use it; [`foot_contacts_by`] is the same test.
+    pub fn planted(&self, displacement_sq: f64, height_above_ground: f64) -> bool {
+        displacement_sq < (self.speed_cm_per_s / LABEL_FPS).powi(2) && height_above_ground < self.height_cm
+    }
 }
 
 /// Frames shorter than this are flicker, not a step or a lift: see [`debounce`].

@@ -12,7 +12,7 @@
 use glam::{DQuat, DVec3};
 
 use super::clip::{Clip, Pose};
-use super::contact::{foot_joints, phases, planted};
+use super::contact::{foot_contacts, foot_joints, phases};
 use super::skeleton::{Role, Skeleton};
 
 pub const BLEND_FRAMES: usize = 3;
@@ -24,17 +24,14 @@ pub const TOE_DOWN_CM: f64 = 0.5;
 /// where the motion puts it, not a decoding error.
 pub const MAX_GROUNDING_CM: f64 = 5.0;
 
-/// The height (cm, floor at 0) a clip's toes rest at when Eq. 2 finds them planted: the median
-/// over those frames, or None when none are. A skeleton's toe joint sits some way above the
-/// sole, so this is the height locked toes are grounded at for outputs on that skeleton.
+/// The height (cm, floor at 0) a clip's toes rest at when the contact labels find that foot
+/// down (`contact::foot_contacts`): the median over those frames, or None when none are. A
+/// skeleton's toe joint sits some way above the sole, so this is the height locked toes are
+/// grounded at for outputs on that skeleton.
 pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     let [_, left_toe, _, right_toe] = foot_joints(s);
-    let mut heights: Vec<f64> = poses
-        .windows(2)
-        .flat_map(|w| [left_toe, right_toe].map(|j| (w[0].positions[j], w[1].positions[j])))
-        .filter(|(a, b)| planted((*b - *a).length_squared(), a.y))
-        .map(|(a, _)| a.y)
-        .collect();
+    let contacts = foot_contacts(s, poses);
+    let mut heights: Vec<f64> = poses.iter().zip(&contacts).flat_map(|(p, c)| [(c[0], left_toe), (c[1], right_toe)].into_iter().filter(|(down, _)| *down).map(|(_, j)| p.positions[j].y)).collect();
     if heights.is_empty() {
         return None;
     }
