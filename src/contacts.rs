@@ -62,7 +62,7 @@ pub fn clip_contacts<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, 
     let p = crate::train::contact::probabilities(be, net, norm, &encoded.hip, leg, 1.0)?;
     let eq2 = foot_contacts_by(&clip.skeleton, &poses, labels);
     let t = clip.frames();
-    let at = net.config.decision_threshold;
+    let decided = crate::train::contact::decide(&p, net.config.decision_threshold, net.config.decision_min_phase_frames);
     let foot = |k: usize| {
         let prob: Vec<f32> = (0..file_frames)
             .map(|i| {
@@ -74,12 +74,11 @@ pub fn clip_contacts<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, 
             .collect();
         let nearest = |i: usize| ((i as f64 * PIPELINE_FPS / file_fps).round() as usize).min(t - 1);
         FootTimeline {
-            contact: (0..file_frames).map(|i| (p[k * t + nearest(i)] > at) as u8).collect(),
+            contact: (0..file_frames).map(|i| decided[nearest(i)][k] as u8).collect(),
             label: (0..file_frames).map(|i| eq2[nearest(i)][k] as u8).collect(),
             probability: prob,
         }
     };
-    let decided: Vec<[bool; 2]> = (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect();
     let agreement = contact_pr(&decided, &eq2);
     Ok(ClipContacts { clip: name.to_string(), fps: file_fps, frames: file_frames, unit: units.unit, leg_length_cm: leg, left: foot(0), right: foot(1), agreement })
 }

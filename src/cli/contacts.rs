@@ -67,6 +67,7 @@ pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
             "model_dataset": meta.dataset,
             // f32 → f64 without the binary tail (0.45, not 0.44999998807907104)
             "decision_threshold": (net.config.decision_threshold as f64 * 1e6).round() / 1e6,
+            "decision_min_phase_frames": net.config.decision_min_phase_frames,
             "labels": {"rule": args.labels, "speed_cm_per_s": th.speed_cm_per_s, "height_cm": th.height_cm, "per_joint_ground": th.per_joint_ground, "min_phase_frames": th.min_phase_frames},
             "clips": out,
         });

@@ -159,14 +159,22 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             };
             if args.calibrate {
                 anyhow::ensure!(!set.train.is_empty(), "{}: no training clips to calibrate on", set.source);
-                let (at, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
-                let calibrated = gpu_style::models::ContactNetConfig { decision_threshold: at, ..net.config.clone() };
+                let (at, min_phase, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
+                let calibrated = gpu_style::models::ContactNetConfig { decision_threshold: at, decision_min_phase_frames: min_phase, ..net.config.clone() };
                 gpu_style::train::checkpoint::update_meta(&args.model, |m| {
                     m.config = serde_json::to_value(&calibrated).map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
                     Ok(())
                 })?;
-                println!("decision threshold {at} (was {}), chosen on {} training clips: P {:.4} R {:.4}; written into {}", net.config.decision_threshold, set.train.len(), counts.precision(), counts.recall(), args.model.display());
-                net.config.decision_threshold = at;
+                println!(
+                    "decision threshold {at} (was {}) and shortest kept phase {min_phase} frames (was {}), chosen on {} training clips: P {:.4} R {:.4}; written into {}",
+                    net.config.decision_threshold,
+                    net.config.decision_min_phase_frames,
+                    set.train.len(),
+                    counts.precision(),
+                    counts.recall(),
+                    args.model.display()
+                );
+                net.config = calibrated;
             }
             if let Some(at) = args.threshold {
                 anyhow::ensure!(at.is_finite() && at > 0.0 && at < 1.0, "--threshold {at}: give a value between 0 and 1");

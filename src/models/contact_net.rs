@@ -23,6 +23,12 @@ pub struct ContactNetConfig {
     /// (`train::contact::calibrate_threshold`); checkpoints from before it have 0.5.
     #[serde(default = "ContactNetConfig::default_threshold")]
     pub decision_threshold: f32,
+    /// After thresholding, contact and gap phases shorter than this many frames (at 30 fps)
+    /// are cleared (`motion::contact::debounce`): the labels have none shorter than 3, so a
+    /// 1-frame blip of the output is noise. Chosen with the threshold on the training split;
+    /// 1 (every phase kept) for checkpoints from before it.
+    #[serde(default = "ContactNetConfig::default_min_phase")]
+    pub decision_min_phase_frames: usize,
     /// The unit of the hip XZ velocity the net reads; checkpoints from before it have cm per frame.
     #[serde(default)]
     pub hip_units: HipUnits,
@@ -162,7 +168,7 @@ impl HipUnits {
 impl ContactNetConfig {
     /// The paper's f_δ.
     pub fn paper() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
+        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5, decision_min_phase_frames: 1, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
     }
     /// f_δ as shipped: the paper's net reading leg lengths per second.
     pub fn body_normalised() -> Self {
@@ -179,7 +185,7 @@ impl ContactNetConfig {
     }
     /// A small net of the same shape, for tests and the golden file.
     pub fn tiny() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
+        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5, decision_min_phase_frames: 1, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
     }
     /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
     /// shorter ones are refused or skipped by the callers in `train::contact`.
@@ -189,10 +195,13 @@ impl ContactNetConfig {
     fn default_threshold() -> f32 {
         0.5
     }
-    /// Whether a checkpoint of `other` has this net's shape (the decision threshold aside,
-    /// which training recalibrates).
+    fn default_min_phase() -> usize {
+        1
+    }
+    /// Whether a checkpoint of `other` has this net's shape (the decision rule aside, which
+    /// training recalibrates).
     pub fn same_architecture(&self, other: &ContactNetConfig) -> bool {
-        ContactNetConfig { decision_threshold: self.decision_threshold, ..other.clone() } == *self
+        ContactNetConfig { decision_threshold: self.decision_threshold, decision_min_phase_frames: self.decision_min_phase_frames, ..other.clone() } == *self
     }
     /// Whether the net reads the raw hip signal h itself (the paper's f_δ), as the generator's
     /// training feeds it on the device; nets in other units or channels are read on the host

@@ -158,35 +158,42 @@ pub fn windows(clips: &[ContactClip], config: &ContactNetConfig, norm: &NormStat
 /// above the net's decision threshold. `hip` is raw (cm per frame at 30 fps) and `leg_cm` the
 /// body's leg length; `norm` is the net's stored input normalisation.
 pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
-    Ok(threshold(&probabilities(be, net, norm, hip, leg_cm, velocity_scale)?, net.config.decision_threshold))
+    Ok(decide(&probabilities(be, net, norm, hip, leg_cm, velocity_scale)?, net.config.decision_threshold, net.config.decision_min_phase_frames))
 }
 
-/// Per frame (left, right) contact from the net's output [2, T].
-fn threshold(p: &[f32], at: f32) -> Vec<[bool; 2]> {
+/// Per frame (left, right) contact from the net's output [2, T]: above `at`, then phases
+/// shorter than `min_phase` frames cleared (the net's decision rule).
+pub fn decide(p: &[f32], at: f32, min_phase: usize) -> Vec<[bool; 2]> {
     let t = p.len() / 2;
-    (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect()
+    let raw: Vec<[bool; 2]> = (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect();
+    if min_phase > 1 { crate::motion::contact::debounce(&raw, min_phase) } else { raw }
 }
+
+/// The shortest kept phases [`calibrate_threshold`] tries with each threshold.
+pub const MIN_PHASE_GRID: [usize; 3] = [1, 2, 3];
 
 /// The thresholds [`calibrate_threshold`] tries.
 pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7];
 
-/// The decision threshold that maximises the F1 of Contact Precision-Recall (plain, no scale
-/// test) over `clips`, with the counts it gives. BCE fits probabilities per frame, but the
+/// The decision threshold and shortest kept phase that maximise the F1 of Contact
+/// Precision-Recall (plain, no scale test) over `clips`, with the counts they give. BCE fits probabilities per frame, but the
 /// metric counts state changes: where a foot's stance is short or its labels flicker the net's
 /// output peaks below 0.5 and the whole step goes unpredicted. On Bandai's training split 0.4
 /// beats 0.5 in both precision and recall. Choose it on training clips, not the test split.
-pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, PrCounts)> {
+pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, usize, PrCounts)> {
     let min = net.config.min_clip_frames();
     let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
     let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, c.leg_cm, 1.0)).collect::<Result<Vec<_>>>()?;
-    let mut best: Option<(f32, PrCounts)> = None;
+    let mut best: Option<(f32, usize, PrCounts)> = None;
     for at in THRESHOLD_GRID {
-        let mut counts = PrCounts::default();
-        for (c, p) in usable.iter().zip(&outputs) {
-            counts.add(contact_pr(&threshold(p, at), &c.contacts));
-        }
-        if best.as_ref().is_none_or(|(_, b)| counts.f1() > b.f1()) {
-            best = Some((at, counts));
+        for min_phase in MIN_PHASE_GRID {
+            let mut counts = PrCounts::default();
+            for (c, p) in usable.iter().zip(&outputs) {
+                counts.add(contact_pr(&decide(p, at, min_phase), &c.contacts));
+            }
+            if best.as_ref().is_none_or(|(_, _, b)| counts.f1() > b.f1()) {
+                best = Some((at, min_phase, counts));
+            }
         }
     }
     best.ok_or_else(|| Error::Invalid(format!("no clip longer than {min} frames to calibrate the contact net's threshold on")))
@@ -390,9 +397,10 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
         progress(Progress::Epoch { epoch: epoch + 1, step: opt.step, eval });
         last_epoch = epoch + 1;
     }
-    // the threshold is chosen once, on the finished weights and the training clips
-    let (at, train_counts) = calibrate_threshold(be, &net, &norm, &set.train)?;
+    // the decision rule is chosen once, on the finished weights and the training clips
+    let (at, min_phase, train_counts) = calibrate_threshold(be, &net, &norm, &set.train)?;
     net.config.decision_threshold = at;
+    net.config.decision_min_phase_frames = min_phase;
     let eval = evaluate(be, &net, &norm, &set.test, opts.seed)?;
     save(be, &net, &opt, &norm, set, opts, last_epoch, &eval)?;
     progress(Progress::Calibrated { threshold: at, train: train_counts, eval });
