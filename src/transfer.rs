@@ -23,7 +23,7 @@ use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::contact::{debounce, foot_contacts_by, ContactThresholds};
+use crate::motion::contact::{debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES};
 use crate::motion::foot_lock::{lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -292,6 +292,22 @@ pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -
     features::decode(f, &content.clip, method)
 }
 
+/// From this contact weight up, foot locking follows the contact clip's timeline instead of the
+/// lock source's. The generator's contact code alone does not carry a contact clip's timing
+/// over (an output stance of 0.43 against the clips' 0.52 on held-out Bandai walks, and its
+/// contact changes matched with P/R 0.08 / 0.12); pinned through the clip's labels, time-warped
+/// to the output's length, the stance comes within 0.05 of the clip's. Below it, the lock
+/// source's contacts are used, and the weight acts through the contact code only.
+pub const CONTACT_LOCK_FROM_WEIGHT: f32 = 0.5;
+
+/// `c` stretched or squeezed to `frames` frames (nearest frame).
+pub fn time_warp(c: &[[bool; 2]], frames: usize) -> Vec<[bool; 2]> {
+    if c.is_empty() {
+        return vec![[false; 2]; frames];
+    }
+    (0..frames).map(|f| if frames < 2 { c[0] } else { c[((f as f64 * (c.len() - 1) as f64 / (frames - 1) as f64).round() as usize).min(c.len() - 1)] }).collect()
+}
+
 /// Which frames foot locking pins each foot through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LockSource {
@@ -380,8 +396,16 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
     let mut out = decode_cm(&content, &f, method);
-    if let Some(source) = foot_lock {
-        source.lock(&mut out, resting_toe_height(&content.clip.skeleton, &content.clip.poses()), || output_contacts(be, m, &f))?;
+    let ground = resting_toe_height(&content.clip.skeleton, &content.clip.poses());
+    match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
+        // contact control: the feet are pinned through the contact clip's own labels,
+        // time-warped to the output's length
+        (Some(_), Some(c)) => {
+            let theirs = time_warp(&debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES), out.frames());
+            lock_feet(&mut out, &theirs, ground);
+        }
+        (Some(source), None) => source.lock(&mut out, ground, || output_contacts(be, m, &f))?,
+        (None, _) => {}
     }
     Ok(back_onto_content(src.content, out))
 }

@@ -421,10 +421,11 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
     let after: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
     let moved_after = phase.clone().map(|t| (after[t] - after[t0]).length()).fold(0f64, f64::max);
     assert!(moved_after < 0.5, "locked ankle drifted {moved_after} cm");
-    assert!((after[t0] - before[t0]).length() < 1e-6, "the lock is where the phase begins");
-    // frames outside the phase and its blend are untouched; the right leg is never touched
+    let mid = t0 + 2;
+    assert!((after[t0] - before[mid]).length() < 1e-6, "the lock is where the free ankle is halfway through the phase");
+    // frames outside the phase and its blends are untouched; the right leg is never touched
     let right = clip.skeleton.role(Role::RightAnkle);
-    for t in (0..t0).chain(t0 + 4 + 3..60) {
+    for t in (0..t0.saturating_sub(3)).chain(t0 + 4 + 3..60) {
         assert!((after[t] - before[t]).length() < 1e-9, "frame {t} changed");
     }
     assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
@@ -671,4 +672,42 @@ fn a_still_root_above_the_hips_stays_still_and_the_hips_carry_the_motion() {
     assert!(moved < 1e-6, "the output's root moved {moved} cm");
     let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
     assert!(worst < 0.01, "a joint came back {worst} cm off");
+}
+
+#[test]
+fn the_contact_clips_timeline_is_followed() {
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::{prepare, Reconstruction};
+    use gpu_style::transfer::{time_warp, transfer, LockSource};
+    let (m, content) = shipped();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let stance = |c: &[[bool; 2]]| [0, 1].map(|k| c.iter().filter(|x| x[k]).count() as f64 / c.len() as f64);
+    let labels = |clip: &Clip| {
+        let mut cm = clip.clone();
+        cm.scale(content.units_to_cm);
+        let (p, poses, ..) = prepare(cm);
+        foot_contacts(&p.skeleton, &poses)
+    };
+    let own = stance(&foot_contacts(&content.clip.skeleton, &content.clip.poses()));
+    let (mut off_locked, mut off_free, mut n) = (0.0, 0.0, 0);
+    for name in ["synth_old", "synth_bouncy", "synth_crouched", "synth_proud", "synth_limping"] {
+        let c = PreparedClip::new(name, Clip::read(&root.join("assets/clips").join(format!("{name}.bvh")), None).unwrap());
+        let src = Sources { content: &content, style: &content, contact: Some(&c), trajectory: None };
+        let locked = labels(&transfer(gpu(), &m, &src, Weights::new(0.0, 1.0, 0.0), Reconstruction::Rotation, Some(LockSource::ContactNet)).unwrap());
+        let free = labels(&transfer(gpu(), &m, &src, Weights::new(0.0, 0.4, 0.0), Reconstruction::Rotation, Some(LockSource::ContactNet)).unwrap());
+        let want = stance(&time_warp(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), locked.len()));
+        let (g, f) = (stance(&locked), stance(&free));
+        eprintln!("{name}: stance per foot {g:.3?} at contact weight 1, {f:.3?} at 0.4 (the contact code alone); the clip's {want:.3?}; the content's {own:.3?}");
+        for k in 0..2 {
+            off_locked += (g[k] - want[k]).abs();
+            off_free += (f[k] - want[k]).abs();
+            n += 1;
+        }
+    }
+    let (off_locked, off_free) = (off_locked / n as f64, off_free / n as f64);
+    eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} through the contact code alone");
+    // a long stance at the content's speed can outrun the leg (the limping clip's good foot
+    // is down for 74% of its cycle), so the bound is on the mean over clips and feet
+    assert!(off_locked <= 0.05, "the output's stance is {off_locked:.3} off the contact clips' on average");
+    assert!(off_locked < off_free, "following the contact clip's timeline should bring the stance nearer to it");
 }

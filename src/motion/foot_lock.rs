@@ -1,8 +1,8 @@
 //! Foot locking: a post-process (not in the paper; Aberman et al.'s bracketed Table 5 figures use
 //! one like it) that holds each foot still through its contact phases, as a mocap clean-up does.
 //!
-//! In a phase, the ankle is pinned where the phase began; the toe follows the foot's free roll
-//! until it comes down (the first frame within [`TOE_DOWN_CM`] of its lowest height in the
+//! In a phase, the ankle is pinned where the free ankle is halfway through it; the toe follows
+//! the foot's free roll until it comes down (the first frame within [`TOE_DOWN_CM`] of its lowest height in the
 //! phase) and is pinned there, the foot turned about the ankle to reach it. So a heel strike
 //! still rolls onto the sole, and from then on neither joint slides. With a ground height, each
 //! phase's pins are moved up or down (at most [`MAX_GROUNDING_CM`]) so the toe rests at that
@@ -21,8 +21,9 @@ pub const BLEND_FRAMES: usize = 3;
 pub const TOE_DOWN_CM: f64 = 0.5;
 
 /// The furthest grounding moves a phase's pins: a foot further off the floor than this is
-/// where the motion puts it, not a decoding error.
-pub const MAX_GROUNDING_CM: f64 = 5.0;
+/// where the motion puts it. A phase given by a contact clip's timeline may fall where the
+/// decoded foot is still in the air, so this allows a swing's height.
+pub const MAX_GROUNDING_CM: f64 = 20.0;
 
 /// The height (cm, floor at 0) a clip's toes rest at when the contact labels find that foot
 /// down (`contact::foot_contacts`): the median over those frames, or None when none are. A
@@ -57,20 +58,23 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
         let mut toe_goal: Vec<Option<DVec3>> = vec![None; frames];
         for phase in phases(&contacts[..frames], k) {
             let (start, end) = (phase.start, phase.end);
+            // pinned where the free foot is halfway through the phase, so that the leg reaches
+            // the pin from the body's place at either end of it
+            let anchor = (start + end) / 2;
             // where the toe is with the ankle pinned and the foot's own free rotation
-            let rolled_toe = |f: usize| free_ankle[start] + (free_toe[f] - free_ankle[f]);
+            let rolled_toe = |f: usize| free_ankle[anchor] + (free_toe[f] - free_ankle[f]);
             let lowest = phase.clone().map(|f| rolled_toe(f).y).fold(f64::INFINITY, f64::min);
             let down = phase.clone().find(|&f| rolled_toe(f).y <= lowest + TOE_DOWN_CM).unwrap_or(start);
             let lift = ground.map_or(0.0, |g| (g - rolled_toe(down).y).clamp(-MAX_GROUNDING_CM, MAX_GROUNDING_CM));
             let shift = DVec3::Y * lift;
-            let ankle_pin = free_ankle[start] + shift;
+            let ankle_pin = free_ankle[anchor] + shift;
             let toe_pin = rolled_toe(down) + shift;
-            // into the phase: only the grounding shift has to blend in (the pin is where the
-            // free ankle already is); frames another phase's blend-out holds are left to it
+            // into the phase: the free ankle blends onto the pin; frames another phase's
+            // blend-out holds are left to it
             for (i, f) in (start.saturating_sub(BLEND_FRAMES)..start).enumerate() {
-                if lift != 0.0 && ankle_goal[f].is_none() {
+                if ankle_goal[f].is_none() {
                     let a = (i + 1) as f64 / (BLEND_FRAMES + 1) as f64;
-                    ankle_goal[f] = Some(free_ankle[f] + shift * a);
+                    ankle_goal[f] = Some(free_ankle[f].lerp(ankle_pin, a));
                 }
             }
             for f in phase {
