@@ -1,4 +1,4 @@
-//! Previews: a golden frame of a shipped clip (pixel for pixel; bless with GOLDEN_BLESS=1), and
+//! Previews: a golden frame of a shipped clip (within a tolerance; bless with GOLDEN_BLESS=1), and
 //! every joint inside its panel for clips at any scale.
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features;
@@ -19,8 +19,10 @@ fn golden_preview_frame_of_a_shipped_clip() {
     }
     let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
     assert_eq!(img.dimensions(), want.dimensions());
-    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a != b).count();
-    assert_eq!(differing, 0, "{differing} pixels differ from {}", golden.display());
+    // within a tolerance: a pixel counts as differing past 24 levels in a channel, and 0.2% of
+    // them may (text edges from another rasteriser build)
+    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24)).count();
+    assert!(differing * 500 <= (img.width() * img.height()) as usize, "{differing} pixels differ from {}", golden.display());
     // and it is a drawing, not a blank panel
     let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
     assert!(inked > 500, "only {inked} pixels drawn");

@@ -24,6 +24,10 @@ pub struct PreviewArgs {
     /// Draw every this many frames of 30 fps in the GIF.
     #[arg(long, default_value_t = 2, value_parser = crate::cli::at_least_one)]
     stride: usize,
+    /// What each clip is, left to right, for the panel titles (for instance
+    /// content,style,output); the titles are the file names without it.
+    #[arg(long, value_delimiter = ',')]
+    roles: Vec<String>,
     #[arg(long)]
     map: Option<PathBuf>,
 }
@@ -44,19 +48,26 @@ pub struct ContactsArgs {
     map: Option<PathBuf>,
 }
 
-fn load(paths: &[PathBuf], map: Option<&std::path::Path>) -> Result<Vec<preview::PreviewClip>> {
+fn load(paths: &[PathBuf], roles: &[String], map: Option<&std::path::Path>) -> Result<Vec<preview::PreviewClip>> {
+    anyhow::ensure!(roles.is_empty() || roles.len() == paths.len(), "--roles names {} clips, {} are given", roles.len(), paths.len());
     let mapping = map.map(read_mapping).transpose()?;
     paths
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(i, p)| {
             let clip = Clip::read(p, mapping.as_ref())?;
-            Ok(preview::PreviewClip::new(&p.display().to_string(), features::prepare(clip).0))
+            let file = p.file_name().map_or_else(|| p.display().to_string(), |f| f.to_string_lossy().into_owned());
+            let title = match roles.get(i) {
+                Some(role) => format!("{role}: {file}"),
+                None => file,
+            };
+            Ok(preview::PreviewClip::new(&title, features::prepare(clip).0))
         })
         .collect()
 }
 
 pub fn run(args: PreviewArgs) -> Result<()> {
-    let clips = load(&args.clips, args.map.as_deref())?;
+    let clips = load(&args.clips, &args.roles, args.map.as_deref())?;
     if args.png {
         preview::write_sheet(&clips, &args.out, args.rows)?;
     } else {
@@ -70,7 +81,7 @@ pub fn run(args: PreviewArgs) -> Result<()> {
 pub fn plot(kind: PlotKind) -> Result<()> {
     match kind {
         PlotKind::Contacts(args) => {
-            let clips = load(&args.clips, args.map.as_deref())?;
+            let clips = load(&args.clips, &[], args.map.as_deref())?;
             timeline::write_png(&clips.iter().map(|c| c.contacts.clone()).collect::<Vec<_>>(), &args.out)?;
             let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
             println!("{}: top to bottom: {} (each: left foot red, right foot blue, filled where in contact; 3 px per frame)", args.out.display(), names.join(", "));

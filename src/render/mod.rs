@@ -3,6 +3,7 @@
 //! module only rasterises lines and dots.
 pub mod curve;
 pub mod preview;
+pub mod text;
 pub mod timeline;
 
 use image::{Rgb, RgbImage};

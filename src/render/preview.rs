@@ -1,20 +1,27 @@
-//! Skeleton previews: several clips side by side, each in its own panel, from one fixed camera
-//! per panel (a three-quarter view from the front-right and above, orthographic), framed so that
-//! every joint of every frame of the clip is inside it whatever the clip's scale. The floor is
-//! drawn as a grid at height 0; a foot in Eq. 2 contact gets a dot in its side's colour (left
-//! red, right blue).
+//! Skeleton previews: several clips side by side, each in its own panel, titled with its role
+//! and file, from a camera that follows the character (a three-quarter view from the
+//! front-right and above, orthographic, at one scale for the whole clip fitted to the body's
+//! reach around its hips). The floor is a 50 cm grid under the character; a foot in contact
+//! (the contact labels) gets a dot in its side's colour (left red, right blue), and each panel
+//! counts frames and seconds. Joints above the hips (a root that stays at the origin while the
+//! hips carry the motion, as Bandai's does) are not drawn.
 use std::path::Path;
 
 use glam::DVec3;
 use image::{Frame, RgbImage, RgbaImage};
 
-use super::{disc, line, rect, FLOOR, INK, LEFT, RIGHT, WHITE};
+use super::{disc, line, rect, text, FLOOR, INK, LEFT, RIGHT, WHITE};
 use crate::error::{Error, Result};
 use crate::motion::clip::{Clip, Pose};
 use crate::motion::contact::foot_contacts;
 use crate::motion::skeleton::Role;
 
-pub const PANEL: u32 = 240;
+/// A panel's side, pixels: three panels make a 1440×480 picture.
+pub const PANEL: u32 = 480;
+
+/// The title band above the drawing and the counter band below it, pixels.
+const TITLE_BAND: u32 = 34;
+const COUNTER_BAND: u32 = 28;
 
 /// A clip ready to draw: global poses in cm with the floor at 0, and its contacts.
 pub struct PreviewClip {
@@ -26,7 +33,8 @@ pub struct PreviewClip {
     /// (by its joint's side), and the floor grid's extent in 50 cm cells
     framing: Framing,
     bone_colours: Vec<image::Rgb<u8>>,
-    floor_cells: (f64, f64, f64, f64),
+    /// joints above the hips, left undrawn
+    above_hips: Vec<bool>,
 }
 
 /// Floor grid spacing, cm.
@@ -38,7 +46,15 @@ impl PreviewClip {
         let poses = clip.poses();
         let s = &clip.skeleton;
         let contacts = foot_contacts(s, &poses);
-        let framing = Framing::fit(&poses);
+        let hips = s.role(Role::Hips);
+        let mut above_hips = vec![false; s.len()];
+        let mut a = s.parents[hips];
+        while let Some(j) = a {
+            above_hips[j] = true;
+            a = s.parents[j];
+        }
+        let drawn: Vec<bool> = above_hips.iter().map(|a| !a).collect();
+        let framing = Framing::fit(&poses, hips, &drawn);
         let bone_colours = s
             .body_parts()
             .into_iter()
@@ -48,15 +64,7 @@ impl PreviewClip {
                 _ => INK,
             })
             .collect();
-        // under the clip's travelled area, one cell beyond
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for p in &poses {
-            lo = lo.min(p.positions[s.role(Role::Hips)]);
-            hi = hi.max(p.positions[s.role(Role::Hips)]);
-        }
-        let step = FLOOR_CELL;
-        let floor_cells = ((lo.x / step).floor() - 1.0, (hi.x / step).ceil() + 1.0, (lo.z / step).floor() - 1.0, (hi.z / step).ceil() + 1.0);
-        PreviewClip { title: title.to_string(), clip, poses, contacts, framing, bone_colours, floor_cells }
+        PreviewClip { title: title.to_string(), clip, poses, contacts, framing, bone_colours, above_hips }
     }
 }
 
@@ -74,35 +82,58 @@ fn project(p: DVec3) -> (f64, f64, f64) {
     (x, y, z)
 }
 
-/// Maps projected (x, y) to a panel's pixels, fitted to every joint of every frame.
+/// Maps projected (x, y) to a panel's pixels: one scale for the clip, fitted to every drawn
+/// joint's place around the point on the floor under the hips over all frames, and a centre
+/// that follows that point frame by frame.
 struct Framing {
     scale: f64,
-    x0: f64,
+    /// projected (x, y) of the floor under the hips, per frame
+    centre: Vec<(f64, f64)>,
     y0: f64,
 }
 
 impl Framing {
-    fn fit(poses: &[Pose]) -> Framing {
-        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
-        for p in poses {
-            for &q in &p.positions {
+    fn fit(poses: &[Pose], hips: usize, drawn: &[bool]) -> Framing {
+        let unit = Self::unit(poses);
+        let centre: Vec<(f64, f64)> = poses
+            .iter()
+            .map(|p| {
+                let (x, y, _) = project(p.positions[hips] * DVec3::new(1.0, 0.0, 1.0));
+                (x, y)
+            })
+            .collect();
+        let (mut reach, mut lo, mut hi) = (0f64, 0f64, 0f64);
+        for (p, &(cx, cy)) in poses.iter().zip(&centre) {
+            for (j, &q) in p.positions.iter().enumerate().filter(|(j, _)| drawn[*j]) {
+                let _ = j;
                 let (x, y, _) = project(q);
-                lo = (lo.0.min(x), lo.1.min(y));
-                hi = (hi.0.max(x), hi.1.max(y));
+                reach = reach.max((x - cx).abs());
+                lo = lo.min(y - cy);
+                hi = hi.max(y - cy);
             }
         }
-        let margin = 0.08 * PANEL as f64;
-        let usable = PANEL as f64 - 2.0 * margin;
-        let span = (hi.0 - lo.0).max(hi.1 - lo.1).max(1e-9);
-        let scale = usable / span;
-        // centre the box in the panel
-        let x0 = margin + (usable - (hi.0 - lo.0) * scale) / 2.0 - lo.0 * scale;
-        let y0 = margin + (usable - (hi.1 - lo.1) * scale) / 2.0 + hi.1 * scale;
-        Framing { scale, x0, y0 }
+        // the floor grid's near and far corners, 1 m each way, stay in view too
+        for (dx, dz) in [(-100.0, -100.0), (100.0, 100.0), (-100.0, 100.0), (100.0, -100.0)] {
+            let (x, y, _) = project(DVec3::new(dx, 0.0, dz) * unit);
+            reach = reach.max(x.abs());
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+        let margin = 0.04 * PANEL as f64;
+        let (w, h) = (PANEL as f64 - 2.0 * margin, (PANEL - TITLE_BAND - COUNTER_BAND) as f64 - 2.0 * margin);
+        let scale = (w / (2.0 * reach).max(1e-9)).min(h / (hi - lo).max(1e-9));
+        let y0 = TITLE_BAND as f64 + margin + (h - (hi - lo) * scale) / 2.0 + hi * scale;
+        Framing { scale, centre, y0 }
     }
-    fn px(&self, p: DVec3) -> (f64, f64) {
+    /// scene units per cm, from the body's height (1 for a clip in cm)
+    fn unit(poses: &[Pose]) -> f64 {
+        let top = poses.iter().flat_map(|p| p.positions.iter().map(|q| q.y)).fold(0f64, f64::max);
+        (top / 170.0).clamp(1e-6, 1e6)
+    }
+    fn px(&self, p: DVec3, frame: usize) -> (f64, f64) {
         let (x, y, _) = project(p);
-        (self.x0 + x * self.scale, self.y0 - y * self.scale)
+        let (cx, cy) = self.centre[frame.min(self.centre.len() - 1)];
+        (PANEL as f64 / 2.0 + (x - cx) * self.scale, self.y0 - (y - cy) * self.scale)
     }
 }
 
@@ -112,32 +143,57 @@ fn draw_panel(img: &mut RgbImage, c: &PreviewClip, frame: usize) {
     let pose = &c.poses[f];
     let s = &c.clip.skeleton;
     let framing = &c.framing;
-    let step = FLOOR_CELL;
-    let (x_lo, x_hi, z_lo, z_hi) = c.floor_cells;
-    for i in x_lo as i64..=x_hi as i64 {
-        let (a, b) = (DVec3::new(i as f64 * step, 0.0, z_lo * step), DVec3::new(i as f64 * step, 0.0, z_hi * step));
-        line(img, framing.px(a), framing.px(b), 1.0, FLOOR);
+    // the floor: a grid of 50 cm cells (in the clip's own units) around the hips
+    let unit = Framing::unit(&c.poses);
+    let step = FLOOR_CELL * unit;
+    let h = pose.positions[s.role(Role::Hips)];
+    let (cx, cz) = ((h.x / step).round(), (h.z / step).round());
+    let cells = 2.0;
+    let _ = h;
+    for i in -cells as i64..=cells as i64 {
+        let x = (cx + i as f64) * step;
+        line(img, framing.px(DVec3::new(x, 0.0, (cz - cells) * step), f), framing.px(DVec3::new(x, 0.0, (cz + cells) * step), f), 1.0, FLOOR);
+        let z = (cz + i as f64) * step;
+        line(img, framing.px(DVec3::new((cx - cells) * step, 0.0, z), f), framing.px(DVec3::new((cx + cells) * step, 0.0, z), f), 1.0, FLOOR);
     }
-    for k in z_lo as i64..=z_hi as i64 {
-        let (a, b) = (DVec3::new(x_lo * step, 0.0, k as f64 * step), DVec3::new(x_hi * step, 0.0, k as f64 * step));
-        line(img, framing.px(a), framing.px(b), 1.0, FLOOR);
-    }
-    let width = (framing.scale * 3.0).clamp(1.5, 4.0);
+    let width = (framing.scale * 3.0 * unit).clamp(2.0, 6.0);
     for (j, parent) in s.parents.iter().enumerate() {
-        if let Some(p) = parent {
-            line(img, framing.px(pose.positions[*p]), framing.px(pose.positions[j]), width, c.bone_colours[j]);
+        if let Some(p) = parent.filter(|&p| !c.above_hips[p]) {
+            line(img, framing.px(pose.positions[p], f), framing.px(pose.positions[j], f), width, c.bone_colours[j]);
         }
     }
     for (k, (role, colour)) in [(Role::LeftToe, LEFT), (Role::RightToe, RIGHT)].into_iter().enumerate() {
         if c.contacts[f][k] {
             let mut at = pose.positions[s.role(role)];
             at.y = 0.0;
-            disc(img, framing.px(at), width * 1.8, colour);
+            disc(img, framing.px(at, f), width * 1.8, colour);
         }
     }
-    // a progress bar along the top of the panel
-    let done = ((f + 1) as f64 / c.poses.len() as f64 * (PANEL - 8) as f64) as u32;
-    rect(img, 4, 4, done, 3, FLOOR);
+    // the title band, and the counter band with a progress bar
+    rect(img, 0, 0, PANEL, TITLE_BAND, TITLE_BACKGROUND);
+    text::draw(img, 10, 8, 18.0, &fit(&c.title, 18.0, PANEL as i64 - 20), INK);
+    let y = (PANEL - COUNTER_BAND) as i64;
+    let done = ((f + 1) as f64 / c.poses.len() as f64 * (PANEL - 20) as f64) as u32;
+    rect(img, 10, y as u32, done, 3, FLOOR);
+    text::draw(img, 10, y + 7, 14.0, &format!("frame {:>4} / {}   {:6.2} s", f + 1, c.poses.len(), f as f64 / PREVIEW_FPS), INK);
+    let legend_x = PANEL as i64 - 10 - text::width("● left  ● right contact", 14.0);
+    let after_left = legend_x + text::draw(img, legend_x, y + 7, 14.0, "● left  ", LEFT);
+    text::draw(img, after_left, y + 7, 14.0, "● right contact", RIGHT);
+}
+
+/// The frame rate previews are drawn at (the pipeline's).
+const PREVIEW_FPS: f64 = 30.0;
+
+const TITLE_BACKGROUND: image::Rgb<u8> = image::Rgb([238, 238, 242]);
+
+/// `title` cut from the left with "…" so that it fits `room` pixels (file names end in what
+/// tells them apart).
+fn fit(title: &str, px: f32, room: i64) -> String {
+    if text::width(title, px) <= room {
+        return title.to_string();
+    }
+    let chars: Vec<char> = title.chars().collect();
+    (1..chars.len()).map(|i| format!("…{}", chars[i..].iter().collect::<String>())).find(|t| text::width(t, px) <= room).unwrap_or_default()
 }
 
 /// One frame of all panels side by side.
@@ -187,5 +243,5 @@ pub fn write_sheet(clips: &[PreviewClip], path: &Path, rows: usize) -> Result<()
 
 /// Where each joint of `frame` lands in its panel, in pixels (for the framing test).
 pub fn joint_pixels(c: &PreviewClip, frame: usize) -> Vec<(f64, f64)> {
-    c.poses[frame].positions.iter().map(|&p| c.framing.px(p)).collect()
+    c.poses[frame].positions.iter().map(|&p| c.framing.px(p, frame)).collect()
 }
