@@ -55,3 +55,27 @@ fn loss_curve_draws_each_series_and_skips_bad_values() {
     let p = gpu_style::render::curve::path_beside(std::path::Path::new("out/transfer.safetensors"));
     assert_eq!(p, std::path::Path::new("out/transfer.loss.png"));
 }
+
+#[test]
+fn golden_contact_plot_of_the_shipped_clips() {
+    use gpu_style::render::timeline::{render, svg, Timeline};
+    let timelines: Vec<Timeline> = ["synth_neutral.bvh", "synth_limping.bvh"]
+        .iter()
+        .map(|n| Timeline { name: n.to_string(), contacts: PreviewClip::new(n, features::prepare(shipped(n)).0).contacts })
+        .collect();
+    let img = render("Foot contacts", &timelines);
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/plot_contacts_synth.png");
+    if std::env::var_os("GOLDEN_BLESS").is_some() {
+        img.save(&golden).unwrap();
+    }
+    let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
+    assert_eq!(img.dimensions(), want.dimensions());
+    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24)).count();
+    assert!(differing * 500 <= (img.width() * img.height()) as usize, "{differing} pixels differ from {}", golden.display());
+    // the SVG carries the same marks: a title, a labelled row per clip and foot, the axis
+    let text = svg("Foot contacts", &timelines);
+    assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));
+    for label in ["Foot contacts", "synth_neutral.bvh · left", "synth_limping.bvh · right", "1 s", "left foot in contact"] {
+        assert!(text.contains(label), "the SVG lacks {label:?}");
+    }
+}

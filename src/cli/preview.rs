@@ -34,7 +34,8 @@ pub struct PreviewArgs {
 
 #[derive(Subcommand)]
 pub enum PlotKind {
-    /// Per-foot contact timelines (Eq. 2) of several clips, one above another, as PNG.
+    /// Per-foot contact timelines (the contact labels) of several clips, one above another, with
+    /// a time axis and a legend, as PNG (-o) and SVG beside it.
     Contacts(ContactsArgs),
 }
 
@@ -82,9 +83,13 @@ pub fn plot(kind: PlotKind) -> Result<()> {
     match kind {
         PlotKind::Contacts(args) => {
             let clips = load(&args.clips, &[], args.map.as_deref())?;
-            timeline::write_png(&clips.iter().map(|c| c.contacts.clone()).collect::<Vec<_>>(), &args.out)?;
+            let timelines: Vec<timeline::Timeline> = clips.iter().map(|c| timeline::Timeline { name: c.title.clone(), contacts: c.contacts.clone() }).collect();
+            let title = "Foot contacts by the contact labels (30 cm/s, 6 cm above each foot's ground level)";
+            let svg = args.out.with_extension("svg");
+            timeline::write_png(title, &timelines, &args.out)?;
+            timeline::write_svg(title, &timelines, &svg)?;
             let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
-            println!("{}: top to bottom: {} (each: left foot red, right foot blue, filled where in contact; 3 px per frame)", args.out.display(), names.join(", "));
+            println!("{} and {}: top to bottom: {}", args.out.display(), svg.display(), names.join(", "));
             Ok(())
         }
     }
