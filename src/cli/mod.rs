@@ -10,6 +10,7 @@ pub mod preview;
 pub mod retarget;
 pub mod synth;
 pub mod train;
+pub mod progress;
 pub mod transfer;
 
 /// clap's parser for counts that must be at least 1 (batch sizes, epochs, steps, frames, …).

@@ -366,7 +366,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
 fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let bar = ProgressBar::new(0);
-    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps ({per_sec}, {eta} left) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     // without a terminal the bar draws nothing, so log plain lines instead
     let plain = bar.is_hidden();
     let say = |line: String| if plain { eprintln!("{line}") } else { bar.println(line) };
@@ -417,8 +417,13 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
     let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
     // the first step seen, so that a resumed run reports its own speed
     let mut first_step: Option<u64> = None;
+    let bar = super::progress::Progress::new(0, "steps");
     let (model, steps, norms) = manifold::train(be, set, config, opts, |p| match p {
-        manifold::Progress::Start { steps_per_epoch, windows } => eprintln!("{windows} windows, {steps_per_epoch} steps per epoch"),
+        manifold::Progress::Start { steps_per_epoch, windows } => {
+            let total = (steps_per_epoch * opts.epochs) as u64;
+            bar.set_total(opts.max_steps.map_or(total, |m| m.min(total)));
+            bar.say(format!("{windows} windows, {steps_per_epoch} steps per epoch"))
+        }
         manifold::Progress::Step { step, reconstruction, kl, position, joint_velocity, foot_contact } => {
             curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0), joint_velocity.unwrap_or(0.0), foot_contact.unwrap_or(0.0)]));
             let mut position = match (position, joint_velocity) {
@@ -429,14 +434,16 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
                 position += &format!(", foot contact {c:.4} {}", config.foot_contact_penalty.unit());
             }
             let since = step - *first_step.get_or_insert(step.saturating_sub(opts.log_every));
-            eprintln!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64)
+            bar.set_position(step);
+            bar.say(format!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64))
         }
         manifold::Progress::Epoch { epoch, step } => {
             let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} ({})", curve_path.display(), gpu_style::render::curve::legend(&["reconstruction", "KL", "joint position", "joint velocity", "foot contact"]))).unwrap_or_default();
-            eprintln!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display())
+            bar.say(format!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display()))
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
+    bar.finish();
     let e = manifold::evaluate(be, &model, &norms, set)?;
     println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display());
     Ok(())
@@ -483,20 +490,23 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     let curve_path = gpu_style::render::curve::path_beside(&opts.out);
     let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
     let mut names: Vec<&'static str> = Vec::new();
+    let bar = super::progress::Progress::new(opts.steps as u64, "steps");
     let steps = transfer::train(be, set, &models, &tc, &opts, |p| match p {
-        transfer::Progress::Start { windows, params } => eprintln!("{windows} windows, generator of {params} parameters"),
+        transfer::Progress::Start { windows, params } => bar.say(format!("{windows} windows, generator of {params} parameters")),
         transfer::Progress::Step { step, losses, seconds_per_step } => {
             let shown: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.4}")).collect();
-            eprintln!("step {step}: {}, {seconds_per_step:.2} s/step", shown.join(", "));
+            bar.set_position(step);
+            bar.say(format!("step {step}: {}, {seconds_per_step:.2} s/step", shown.join(", ")));
             names = losses.iter().map(|(n, _)| *n).collect();
             curve.push((step, losses.iter().map(|(_, v)| *v).collect()));
         }
         transfer::Progress::Saved { step } => {
             let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {}", curve_path.display())).unwrap_or_default();
-            eprintln!("step {step}: saved {}{drawn}", opts.out.display())
+            bar.say(format!("step {step}: saved {}{drawn}", opts.out.display()))
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
+    bar.finish();
     if curve.is_empty() {
         println!("done: {steps} steps (the checkpoint had reached --steps already; nothing trained); generator in {}", opts.out.display());
     } else {

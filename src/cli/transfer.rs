@@ -204,16 +204,19 @@ fn transfer_folder<B: Backend>(be: &B, job: &Job, dir: &Path, out_dir: &Path) ->
     let started = std::time::Instant::now();
     let mut failed = Vec::new();
     let mut credit = String::new();
+    let mut progress = super::progress::Progress::new(files.len() as u64, "clips");
     for file in &files {
         let out = out_dir.join(file.file_name().expect("a file from read_dir has a name"));
         match read(file, job.args.map.as_deref()).and_then(|content| transfer_one(be, job, &content, &out)) {
             Ok(c) => credit = c,
             Err(e) => {
-                eprintln!("error: {}: {e:#}", file.display());
+                progress.say(format!("error: {}: {e:#}", file.display()));
                 failed.push(file.display().to_string());
             }
         }
+        progress.inc(1);
     }
+    progress.finish();
     println!("{} of {} clips of {} transferred into {} in {:.1} s", files.len() - failed.len(), files.len(), dir.display(), out_dir.display(), started.elapsed().as_secs_f64());
     if !credit.is_empty() {
         println!("model data credit: {credit}");
