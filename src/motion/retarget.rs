@@ -17,9 +17,9 @@
 //! - the legs: two-bone IK puts each ankle where the source's is from its hip joint, scaled by
 //!   that leg's ratio of lengths, so a planted source foot stays planted (to a few mm over a
 //!   stance where the two sides' ratios differ) and a straight leg stays straight; the foot bone
-//!   (ankle → toe) points the source's way pitched by the difference of the two rigs' flat-foot
-//!   pitches (a CMU foot bone slopes down more than Bandai's when the sole is flat), so a flat
-//!   foot stays flat rather than on tiptoe;
+//!   (ankle → toe) points the source's way, its pitch moved from the source rig's flat-foot
+//!   pitch to the target's ([`FootRest`]; Bandai's foot bone slopes 41° down when the sole is
+//!   flat, CMU's 15°), so a flat foot stays flat rather than on tiptoe;
 //! - a clavicle (the shoulder's parent, when off the spine on both skeletons) points along the
 //!   source's;
 //! - every other joint (hands, toes' ends, fingers, extra spine or twist joints) keeps
