@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what gpu-style needs on a Debian/Ubuntu machine: a Vulkan loader and, only where no
 # Vulkan driver is present, Mesa's lavapipe (software Vulkan); and, for the tests, the real CMU
-# BVH clips of Debian's assimp-testmodels (optional: its absence never fails the install).
+# BVH clips of Debian's assimp-testmodels and chromium for the viewer's browser test (both
+# optional: their absence never fails the install).
 # Idempotent: a machine that has both returns at once.
 #
 # lavapipe comes from bookworm-backports (Mesa 25, 3-4x faster than bookworm's Mesa 22.3 on our
@@ -35,9 +36,24 @@ install_test_clips() {
   fi
 }
 
+# Debian's chromium, for the viewer's browser test (optional: its absence never fails the install)
+install_browser() {
+  command -v chromium >/dev/null 2>&1 && return 0
+  command -v apt-get >/dev/null 2>&1 || return 0
+  local sudo=""
+  [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  if $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1 \
+     || { $sudo apt-get update -qq >/dev/null 2>&1 && $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1; }; then
+    echo "install-deps: installed chromium (the viewer's browser test)"
+  else
+    echo "install-deps: chromium is unavailable; the viewer's browser test will not run"
+  fi
+}
+
 if have_vulkan_icd && have_loader; then
   echo "install-deps: a Vulkan driver is already installed"
   install_test_clips
+  install_browser
   exit 0
 fi
 
@@ -72,3 +88,4 @@ if ! have_vulkan_icd; then
   exit 1
 fi
 install_test_clips
+install_browser

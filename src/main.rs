@@ -36,6 +36,9 @@ enum Command {
     /// Plots of clips.
     #[command(subcommand)]
     Plot(cli::preview::PlotKind),
+    /// One self-contained HTML page that plays clips side by side in 3D, with their contact
+    /// timelines.
+    View(cli::preview::ViewArgs),
     /// List every Vulkan adapter with its type, driver and key limits.
     Devices,
     /// Train and evaluate the contact net on the built-in synthetic gait set.
@@ -82,6 +85,7 @@ fn main() {
         Command::Average(args) => cli::train::average(args),
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
+        Command::View(args) => cli::preview::view(args),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),

@@ -94,3 +94,26 @@ pub fn plot(kind: PlotKind) -> Result<()> {
         }
     }
 }
+
+#[derive(Args)]
+pub struct ViewArgs {
+    /// Clips to show side by side, left to right (for instance content, style, output).
+    #[arg(required = true)]
+    clips: Vec<PathBuf>,
+    #[arg(short, long, default_value = "view.html")]
+    out: PathBuf,
+    /// What each clip is, left to right, for the titles (for instance content,style,output).
+    #[arg(long, value_delimiter = ',')]
+    roles: Vec<String>,
+    #[arg(long)]
+    map: Option<PathBuf>,
+}
+
+/// `gpu-style view`: one self-contained HTML page (`render::viewer`).
+pub fn view(args: ViewArgs) -> Result<()> {
+    let clips = load(&args.clips, &args.roles, args.map.as_deref())?;
+    let shown: Vec<gpu_style::render::viewer::ViewerClip> = clips.iter().map(|c| gpu_style::render::viewer::ViewerClip::new(&c.title, &c.clip)).collect();
+    gpu_style::fsio::write_atomic(&args.out, gpu_style::render::viewer::page(&shown).as_bytes())?;
+    println!("{}: open it in a browser (no network needed); drag a player to turn the camera", args.out.display());
+    Ok(())
+}

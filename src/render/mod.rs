@@ -5,6 +5,7 @@ pub mod curve;
 pub mod preview;
 pub mod text;
 pub mod timeline;
+pub mod viewer;
 
 use image::{Rgb, RgbImage};
 
