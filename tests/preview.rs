@@ -79,3 +79,25 @@ fn golden_contact_plot_of_the_shipped_clips() {
         assert!(text.contains(label), "the SVG lacks {label:?}");
     }
 }
+
+#[test]
+fn trajectory_plot_draws_every_path_with_axes() {
+    use gpu_style::render::paths::{render, svg, FloorPath};
+    let paths: Vec<FloorPath> = ["synth_neutral.bvh", "synth_bouncy.bvh"]
+        .iter()
+        .map(|n| {
+            let c = PreviewClip::new(n, features::prepare(shipped(n)).0);
+            let hips = c.clip.skeleton.role(gpu_style::motion::skeleton::Role::Hips);
+            FloorPath { name: n.to_string(), points: c.poses.iter().map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0)).collect() }
+        })
+        .collect();
+    let img = render("paths", &paths);
+    // both path colours are on the picture
+    for colour in [[40u8, 40, 48], [40, 150, 90]] {
+        assert!(img.pixels().any(|p| p.0 == colour), "no pixel of colour {colour:?}");
+    }
+    let text = svg("paths", &paths);
+    for label in ["paths", "synth_neutral.bvh", "synth_bouncy.bvh", "x (cm)", "z (cm)", "<circle"] {
+        assert!(text.contains(label), "the SVG lacks {label:?}");
+    }
+}

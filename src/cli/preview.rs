@@ -6,7 +6,7 @@ use clap::{Args, Subcommand};
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features;
 use gpu_style::motion::skeleton::read_mapping;
-use gpu_style::render::{preview, timeline};
+use gpu_style::render::{paths as preview_paths, preview, timeline};
 
 #[derive(Args)]
 pub struct PreviewArgs {
@@ -37,6 +37,9 @@ pub enum PlotKind {
     /// Per-foot contact timelines (the contact labels) of several clips, one above another, with
     /// a time axis and a legend, as PNG (-o) and SVG beside it.
     Contacts(ContactsArgs),
+    /// The hips' path on the floor, seen from above, of several clips (for instance content,
+    /// trajectory clip and output), as PNG (-o) and SVG beside it.
+    Trajectory(ContactsArgs),
 }
 
 #[derive(Args)]
@@ -90,6 +93,20 @@ pub fn plot(kind: PlotKind) -> Result<()> {
             timeline::write_svg(title, &timelines, &svg)?;
             let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
             println!("{} and {}: top to bottom: {}", args.out.display(), svg.display(), names.join(", "));
+            Ok(())
+        }
+        PlotKind::Trajectory(args) => {
+            use gpu_style::motion::skeleton::Role;
+            let clips = load(&args.clips, &[], args.map.as_deref())?;
+            let paths: Vec<preview_paths::FloorPath> = clips
+                .iter()
+                .map(|c| {
+                    let hips = c.clip.skeleton.role(Role::Hips);
+                    preview_paths::FloorPath { name: c.title.clone(), points: c.poses.iter().map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0)).collect() }
+                })
+                .collect();
+            let svg = preview_paths::write("Hips path on the floor, from above (dot: start)", &paths, &args.out)?;
+            println!("{} and {}", args.out.display(), svg.display());
             Ok(())
         }
     }

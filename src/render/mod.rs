@@ -2,6 +2,7 @@
 //! PNG contact sheet) and per-foot contact timelines. Encoding is the `image` crate's; this
 //! module only rasterises lines and dots.
 pub mod curve;
+pub mod paths;
 pub mod preview;
 pub mod text;
 pub mod timeline;
