@@ -559,7 +559,13 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
     let clips = vec![content, synth_clip(SynthStyle::Limping, 90, 31), synth_clip(SynthStyle::Proud, 80, 32)];
     let pairs = [(0, 1), (1, 2), (2, 0)];
     let no_contacts = |_: &[f32]| -> gpu_style::error::Result<Vec<[bool; 2]>> { unreachable!("the reference row neither locks nor reads f_δ") };
-    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None, 0.0).unwrap();
+    let mut calls = 0;
+    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None, 0.0, &mut |done, total| {
+        calls += 1;
+        assert!(done <= total);
+    })
+    .unwrap();
+    assert_eq!(calls, pairs.len(), "progress is reported once a transfer");
     let row = &table.rows[0];
     assert_eq!((row.factor, row.transfers), (Factor::ManifoldReconstruction, 3));
     // the reconstruction keeps each content's own hip signal, so its path is the content's

@@ -361,7 +361,9 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
-            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock, args.projection_weight)?;
+            let mut bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
+            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
+            bar.finish();
             measured.push((label.clone(), path.display().to_string(), meta.step, table));
         }
         println!("Style transfer at factor 1.0 on {} held-out clips of {}, {} transfers per model, {}, {:.0} s", clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
@@ -398,7 +400,9 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
     // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
     let rows: Vec<_> = transfer_table::TABLE5_ROWS.iter().copied().chain([transfer_table::MANIFOLD_REFERENCE_ROW]).collect();
-    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock, args.projection_weight)?;
+    let mut bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
+    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
+    bar.finish();
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | R ceiling | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");

@@ -87,9 +87,22 @@ pub const STYLE_TRANSFER_ROW: [(Factor, f32); 1] = [(Factor::Style, 1.0)];
 /// `styles[i]`: clip i's index among the classifier's styles, for FMD and SA with `probe`.
 /// With `foot_lock`, outputs are foot-locked through that source's contacts (as the transfer
 /// command writes them) before they are measured; `projection` is [`Weights::projection`] for
-/// every transfer (0: the paper's output).
+/// every transfer (0: the paper's output). `progress(done, total)` is called after each
+/// transfer.
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Factor, f32)], clips: &[PreparedClip], pairs: &[(usize, usize)], contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>, probe: Option<(StyleProbe, &[Option<usize>], usize)>, foot_lock: Option<LockSource>, projection: f32) -> Result<Table> {
+pub fn evaluate<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    rows_wanted: &[(Factor, f32)],
+    clips: &[PreparedClip],
+    pairs: &[(usize, usize)],
+    contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>,
+    probe: Option<(StyleProbe, &[Option<usize>], usize)>,
+    foot_lock: Option<LockSource>,
+    projection: f32,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Table> {
+    let (total, mut done) = (rows_wanted.len() * pairs.len(), 0);
     let mut dataset = Skating::default();
     // each clip's own contacts, and the height its planted toes rest at (where a lock grounds)
     let (own_contacts, resting_toes): (Vec<Vec<[bool; 2]>>, Vec<Option<f64>>) = clips
@@ -120,6 +133,8 @@ pub fn evaluate<B: Backend>(be: &B, m: &TransferModels<B>, rows_wanted: &[(Facto
         let mut predictions = Vec::new();
         let mut truths = Vec::new();
         for &(ci, si) in pairs {
+            done += 1;
+            progress(done, total);
             let (content, source) = (&clips[ci], &clips[si]);
             let n = content.features.frames;
             let f = match factor {
