@@ -1,4 +1,5 @@
-//! A small deterministic random number generator (SplitMix64 seeding xoshiro128**-style output).
+//! A small deterministic random number generator: SplitMix64, a 64-bit state advanced by a
+//! constant and mixed on output.
 //! Our own rather than a crate's so that golden files and seeded initialisation never change when
 //! a dependency changes its algorithm.
 

@@ -318,8 +318,13 @@ pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Opt
     Ok(ds)
 }
 
+/// Where the shared data lives: `$GPU_STYLE_SHARED_DIR`, else `shared/` beside the repository.
+pub fn shared_dir(repo_root: &Path) -> PathBuf {
+    std::env::var_os("GPU_STYLE_SHARED_DIR").map(PathBuf::from).unwrap_or_else(|| repo_root.join("../shared"))
+}
+
 /// The shared Bandai Namco data, unpacked once into `target/data` of the repository at
-/// `repo_root`. None when `../shared` does not have it.
+/// `repo_root`. None when the shared folder ([`shared_dir`]) does not have it.
 pub fn shared_bandai(repo_root: &Path) -> Result<Option<PathBuf>> {
     // Tests in one process run on several threads and may all ask at once: serialise them, so
     // one unpacks and the others find the result. Separate processes use separate temporary
@@ -330,7 +335,7 @@ pub fn shared_bandai(repo_root: &Path) -> Result<Option<PathBuf>> {
     if dir.is_dir() {
         return Ok(Some(dir));
     }
-    let archive = repo_root.join("../shared/data/bandai-namco-2-locomotion.tar.xz");
+    let archive = shared_dir(repo_root).join("data/bandai-namco-2-locomotion.tar.xz");
     if !archive.is_file() {
         return Ok(None);
     }
