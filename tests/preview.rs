@@ -101,3 +101,27 @@ fn trajectory_plot_draws_every_path_with_axes() {
         assert!(text.contains(label), "the SVG lacks {label:?}");
     }
 }
+
+#[test]
+fn mp4_previews_go_through_ffmpeg_and_leave_no_partial_file() {
+    let dir = std::env::temp_dir().join(format!("gpu-style-mp4-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("p.mp4");
+    let clip = PreviewClip::new("neutral", features::prepare(shipped("synth_neutral.bvh")).0);
+    let have_ffmpeg = std::process::Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    match gpu_style::render::preview::write_mp4(&[clip], &out) {
+        Ok(()) => {
+            assert!(have_ffmpeg);
+            let bytes = std::fs::read(&out).unwrap();
+            assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4 ({} bytes)", bytes.len());
+        }
+        Err(e) => {
+            assert!(!have_ffmpeg, "ffmpeg is here but the MP4 failed: {e}");
+            assert!(e.to_string().contains("needs ffmpeg"), "{e}");
+            eprintln!("NOTE: ffmpeg is not installed; the MP4 preview was checked for its error only");
+        }
+    }
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("partial")).collect();
+    assert!(left.is_empty(), "a partial file was left behind");
+    let _ = std::fs::remove_dir_all(&dir);
+}

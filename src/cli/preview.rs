@@ -18,6 +18,9 @@ pub struct PreviewArgs {
     /// A PNG contact sheet instead of an animated GIF.
     #[arg(long)]
     png: bool,
+    /// An H.264 MP4 at 30 fps instead (needs ffmpeg on the PATH).
+    #[arg(long, conflicts_with = "png")]
+    mp4: bool,
     /// Rows (frames) of the contact sheet.
     #[arg(long, default_value_t = 6, value_parser = crate::cli::at_least_one)]
     rows: usize,
@@ -74,6 +77,8 @@ pub fn run(args: PreviewArgs) -> Result<()> {
     let clips = load(&args.clips, &args.roles, args.map.as_deref())?;
     if args.png {
         preview::write_sheet(&clips, &args.out, args.rows)?;
+    } else if args.mp4 {
+        preview::write_mp4(&clips, &args.out)?;
     } else {
         preview::write_gif(&clips, &args.out, args.stride)?;
     }

@@ -225,6 +225,45 @@ pub fn write_gif(clips: &[PreviewClip], path: &Path, stride: usize) -> Result<()
     crate::fsio::write_atomic(path, &bytes)
 }
 
+/// An H.264 MP4 of all clips side by side at 30 fps, through `ffmpeg` (raw frames on its
+/// standard input, the file written to a temporary name and moved into place). Without ffmpeg
+/// on the PATH, an error that says so.
+pub fn write_mp4(clips: &[PreviewClip], path: &Path) -> Result<()> {
+    use std::io::Write;
+    if clips.is_empty() {
+        return Err(Error::Invalid("nothing to preview".into()));
+    }
+    crate::fsio::check_target(path)?;
+    let frames = clips.iter().map(|c| c.poses.len()).max().unwrap_or(0);
+    let (w, h) = (PANEL * clips.len() as u32, PANEL);
+    let tmp = path.with_extension(format!("partial-{}.mp4", std::process::id()));
+    let mut child = std::process::Command::new("ffmpeg")
+        .args(["-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", &format!("{w}x{h}"), "-r", "30", "-i", "-", "-c:v", "libx264", "-pix_fmt", "yuv420p"])
+        .arg(&tmp)
+        .stdin(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| Error::Invalid(format!("{}: --mp4 needs ffmpeg on the PATH ({e}); install it (apt-get install ffmpeg) or write a GIF", path.display())))?;
+    let mut written = Ok(());
+    if let Some(stdin) = child.stdin.as_mut() {
+        for f in 0..frames {
+            if let Err(e) = stdin.write_all(render_frame(clips, f).as_raw()) {
+                written = Err(e);
+                break;
+            }
+        }
+    }
+    drop(child.stdin.take());
+    let status = child.wait().map_err(|e| Error::io(path, e))?;
+    let result = match (written, status.success()) {
+        (Ok(()), true) => std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e)),
+        (w, _) => Err(Error::Invalid(format!("{}: ffmpeg failed ({status}{})", path.display(), w.err().map(|e| format!(", {e}")).unwrap_or_default()))),
+    };
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
 /// A PNG contact sheet: `rows` frames spread over the clip, one row each, clips side by side.
 pub fn write_sheet(clips: &[PreviewClip], path: &Path, rows: usize) -> Result<()> {
     if clips.is_empty() {
