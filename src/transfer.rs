@@ -434,12 +434,7 @@ fn keep_root_convention(mut out: Clip, content: &Clip) -> Clip {
     if !content.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition)) || content.frames() == 0 {
         return out;
     }
-    let mut above = Vec::new();
-    let mut a = s.parents[hips];
-    while let Some(j) = a {
-        above.push(j);
-        a = s.parents[j];
-    }
+    let above = s.above_hips();
     let poses = content.poses();
     let still = |j: usize| poses.iter().all(|p| (p.positions[j] - poses[0].positions[j]).length() < STILL_ROOT_CM && p.rotations[j].angle_between(poses[0].rotations[j]) < 1e-3);
     let held: Vec<usize> = above.into_iter().filter(|&j| still(j)).collect();

@@ -21,12 +21,13 @@ fn no_file_narrates_its_history() {
         eprintln!("NOTE: not a git checkout; the narration check did not run");
         return;
     };
-    let words = ["session", "earlier we", "work period"];
+    // spelled in pieces, so that this file does not match its own search
+    let words = [concat!("ses", "sion"), concat!("earlier", " we"), concat!("work", " period")];
     let mut found = Vec::new();
     for file in String::from_utf8_lossy(&listed.stdout).lines() {
         let is_text = [".md", ".rs", ".sh", ".wgsl", ".toml", ".py", ".json"].iter().any(|e| file.ends_with(e)) || file.starts_with(".ci/");
-        // the changelog is history by design, and this file names the words it looks for
-        if !is_text || file == "CHANGELOG.md" || file == "tests/docs.rs" || file.starts_with("golden/") {
+        // the changelog is history by design
+        if !is_text || file == "CHANGELOG.md" || file.starts_with("golden/") {
             continue;
         }
         let Ok(text) = std::fs::read_to_string(root.join(file)) else { continue };

@@ -9,20 +9,25 @@ fn shipped(name: &str) -> Clip {
     Clip::read(&p, None).unwrap()
 }
 
-#[test]
-fn golden_preview_frame_of_a_shipped_clip() {
-    let clip = PreviewClip::new("neutral", features::prepare(shipped("synth_neutral.bvh")).0);
-    let img = render_frame(&[clip], 20);
-    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/preview_synth_neutral_frame20.png");
+/// `img` against `golden/<name>` (written there with GOLDEN_BLESS=1), within a tolerance: a
+/// pixel counts as differing past 24 levels in a channel, and 0.2% of them may (text edges from
+/// another rasteriser build).
+fn check_golden_image(img: &image::RgbImage, name: &str) {
+    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden").join(name);
     if std::env::var_os("GOLDEN_BLESS").is_some() {
         img.save(&golden).unwrap();
     }
     let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
     assert_eq!(img.dimensions(), want.dimensions());
-    // within a tolerance: a pixel counts as differing past 24 levels in a channel, and 0.2% of
-    // them may (text edges from another rasteriser build)
     let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24)).count();
     assert!(differing * 500 <= (img.width() * img.height()) as usize, "{differing} pixels differ from {}", golden.display());
+}
+
+#[test]
+fn golden_preview_frame_of_a_shipped_clip() {
+    let clip = PreviewClip::new("neutral", features::prepare(shipped("synth_neutral.bvh")).0);
+    let img = render_frame(&[clip], 20);
+    check_golden_image(&img, "preview_synth_neutral_frame20.png");
     // and it is a drawing, not a blank panel
     let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
     assert!(inked > 500, "only {inked} pixels drawn");
@@ -64,14 +69,7 @@ fn golden_contact_plot_of_the_shipped_clips() {
         .map(|n| Timeline { name: n.to_string(), contacts: PreviewClip::new(n, features::prepare(shipped(n)).0).contacts })
         .collect();
     let img = render("Foot contacts", &timelines);
-    let golden = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden/plot_contacts_synth.png");
-    if std::env::var_os("GOLDEN_BLESS").is_some() {
-        img.save(&golden).unwrap();
-    }
-    let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
-    assert_eq!(img.dimensions(), want.dimensions());
-    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24)).count();
-    assert!(differing * 500 <= (img.width() * img.height()) as usize, "{differing} pixels differ from {}", golden.display());
+    check_golden_image(&img, "plot_contacts_synth.png");
     // the SVG carries the same marks: a title, a labelled row per clip and foot, the axis
     let text = svg("Foot contacts", &timelines);
     assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));

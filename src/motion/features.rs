@@ -61,10 +61,8 @@ pub fn prepare(mut clip: Clip) -> (Clip, Vec<Pose>, super::clip::UnitReport, f64
 /// The hips and their ancestors: their rotations are stored in the root frame, not locally.
 pub fn root_chain(s: &Skeleton) -> Vec<bool> {
     let mut chain = vec![false; s.len()];
-    let mut j = Some(s.role(Role::Hips));
-    while let Some(k) = j {
-        chain[k] = true;
-        j = s.parents[k];
+    for j in std::iter::once(s.role(Role::Hips)).chain(s.above_hips()) {
+        chain[j] = true;
     }
     chain
 }

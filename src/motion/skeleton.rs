@@ -212,6 +212,18 @@ impl Skeleton {
             .collect()
     }
 
+    /// The joints above the hips (their ancestors), nearest first: a root that a rig may hold
+    /// still at the origin while the hips carry the motion.
+    pub fn above_hips(&self) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut a = self.parents[self.role(Role::Hips)];
+        while let Some(j) = a {
+            out.push(j);
+            a = self.parents[j];
+        }
+        out
+    }
+
     /// The joints from the hips up to the neck, inclusive: the spine chain.
     pub fn spine_chain(&self) -> Vec<usize> {
         let (hips, mut j) = (self.role(Role::Hips), self.role(Role::Neck));

@@ -45,3 +45,18 @@ pub fn rect(img: &mut RgbImage, x0: u32, y0: u32, w: u32, h: u32, c: Rgb<u8>) {
         }
     }
 }
+
+/// The opening of an SVG picture of `w` × `h` pixels on white, in the previews' font.
+pub fn svg_open(w: u32, h: u32) -> String {
+    format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"#ffffff\"/>\n")
+}
+
+/// A colour as SVG writes it.
+pub fn svg_colour(c: Rgb<u8>) -> String {
+    format!("#{:02x}{:02x}{:02x}", c.0[0], c.0[1], c.0[2])
+}
+
+/// Text made safe inside an SVG element.
+pub fn svg_text(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}

@@ -115,13 +115,13 @@ pub fn render(title: &str, paths: &[FloorPath]) -> RgbImage {
 
 pub fn svg(title: &str, paths: &[FloorPath]) -> String {
     let (w, h, marks) = layout(title, paths);
-    let hex = |c: Rgb<u8>| format!("#{:02x}{:02x}{:02x}", c.0[0], c.0[1], c.0[2]);
-    let mut out = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"#ffffff\"/>\n");
+    let hex = super::svg_colour;
+    let mut out = super::svg_open(w, h);
     for m in marks {
         match m {
             Mark::Line { a, b, w, colour } => out.push_str(&format!("<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{}\" stroke-width=\"{w}\"/>\n", a.0, a.1, b.0, b.1, hex(colour))),
             Mark::Dot { at, r, colour } => out.push_str(&format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{r}\" fill=\"{}\"/>\n", at.0, at.1, hex(colour))),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y + px as f64 * 0.8, hex(colour), t.replace('&', "&amp;").replace('<', "&lt;"))),
+            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y + px as f64 * 0.8, hex(colour), super::svg_text(&t))),
         }
     }
     out.push_str("</svg>\n");

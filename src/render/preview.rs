@@ -48,10 +48,8 @@ impl PreviewClip {
         let contacts = foot_contacts(s, &poses);
         let hips = s.role(Role::Hips);
         let mut above_hips = vec![false; s.len()];
-        let mut a = s.parents[hips];
-        while let Some(j) = a {
+        for j in s.above_hips() {
             above_hips[j] = true;
-            a = s.parents[j];
         }
         let drawn: Vec<bool> = above_hips.iter().map(|a| !a).collect();
         let framing = Framing::fit(&poses, hips, &drawn);

@@ -103,19 +103,15 @@ pub fn render(title: &str, timelines: &[Timeline]) -> RgbImage {
     img
 }
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
-}
-
 /// The same plot as SVG text.
 pub fn svg(title: &str, timelines: &[Timeline]) -> String {
     let (w, h, marks) = layout(title, timelines);
-    let hex = |c: Rgb<u8>| format!("#{:02x}{:02x}{:02x}", c.0[0], c.0[1], c.0[2]);
-    let mut out = format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"#ffffff\"/>\n");
+    let hex = super::svg_colour;
+    let mut out = super::svg_open(w, h);
     for m in marks {
         match m {
             Mark::Box { x, y, w, h, colour } => out.push_str(&format!("<rect x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" fill=\"{}\"/>\n", hex(colour))),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y as f32 + px * 0.8, hex(colour), escape(&t))),
+            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y as f32 + px * 0.8, hex(colour), super::svg_text(&t))),
         }
     }
     out.push_str("</svg>\n");

@@ -34,10 +34,8 @@ impl ViewerClip {
         let poses = clip.poses();
         let hips = s.role(Role::Hips);
         let mut hidden = vec![false; s.len()];
-        let mut a = s.parents[hips];
-        while let Some(j) = a {
+        for j in s.above_hips() {
             hidden[j] = true;
-            a = s.parents[j];
         }
         ViewerClip {
             title: title.to_string(),
