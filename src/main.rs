@@ -56,6 +56,10 @@ enum Command {
     /// Analyses of the paper's claims.
     #[command(subcommand)]
     Analyze(cli::analyze::Analysis),
+    /// Print the folder of the shared Bandai Namco clips (CC BY-NC 4.0), unpacked once from
+    /// `$GPU_STYLE_SHARED_DIR` (default `../shared`) into `target/data/`; fails where there is
+    /// no archive. For scripts that run on the real data.
+    SharedData,
     /// Measure kernels, training and inference against the CPU reference and PyTorch.
     Bench(cli::bench::BenchArgs),
     /// Open the device and run f_δ, inference or training steps (used by `bench` to time process start).
@@ -86,6 +90,7 @@ fn main() {
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
         Command::View(args) => cli::preview::view(args),
+        Command::SharedData => cli::inspect::shared_data(),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),

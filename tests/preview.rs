@@ -49,16 +49,36 @@ fn every_joint_is_inside_the_panel_at_any_scale() {
 }
 
 #[test]
-fn loss_curve_draws_each_series_and_skips_bad_values() {
-    use gpu_style::render::curve::{render, COLOURS};
-    let points: Vec<(u64, Vec<f32>)> = (0..50).map(|i| (i * 10, vec![1.0 / (1.0 + i as f32), if i == 20 { f32::NAN } else { 0.01 }])).collect();
-    let img = render(&points, 320, 200);
+fn loss_plot_draws_each_series_names_it_and_skips_bad_values() {
+    use gpu_style::render::losses::{log_beside, render, svg, LossLog, COLOURS};
+    let mut log = LossLog::new(&["reconstruction", "KL"]);
+    for i in 0..50u64 {
+        log.push(i * 10, vec![1.0 / (1.0 + i as f32), if i == 20 { f32::NAN } else { 0.01 }]);
+    }
+    let img = render("Losses", &log);
     for (k, c) in COLOURS.iter().take(2).enumerate() {
         let n = img.pixels().filter(|p| *p == c).count();
         assert!(n > 100, "series {k} has {n} pixels");
     }
-    let p = gpu_style::render::curve::path_beside(std::path::Path::new("out/transfer.safetensors"));
-    assert_eq!(p, std::path::Path::new("out/transfer.loss.png"));
+    let text = svg("Losses", &log);
+    for label in ["Losses", "reconstruction", "KL", "training step", "1e-2", "1e0", "loss (log scale)"] {
+        assert!(text.contains(label), "the SVG lacks {label:?}");
+    }
+    // the CSV round-trips, the missing value included, and a resumed run keeps the earlier rows
+    let back = LossLog::parse(&log.to_csv()).unwrap();
+    assert_eq!(back.names, log.names);
+    assert_eq!(back.rows.len(), 50);
+    assert!(back.rows[20].1[1].is_nan() && back.rows[21].1[1] == 0.01);
+    let dir = std::env::temp_dir().join(format!("gpu_style_losses_{}", std::process::id()));
+    let csv = dir.join("m.losses.csv");
+    log.save(&csv, "Losses").unwrap();
+    assert!(csv.with_extension("png").exists() && csv.with_extension("svg").exists());
+    let resumed = LossLog::resume(&csv, &["reconstruction", "KL"], 200);
+    assert_eq!(resumed.rows.len(), 20);
+    assert!(LossLog::resume(&csv, &["other"], 200).rows.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(LossLog::parse("step\n1\n").is_err() && LossLog::parse("step,a\nx,1\n").is_err());
+    assert_eq!(log_beside(std::path::Path::new("out/transfer.safetensors")), std::path::Path::new("out/transfer.losses.csv"));
 }
 
 #[test]

@@ -243,7 +243,9 @@ fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::Con
     let files = dataset::bvh_paths(inputs)?;
     anyhow::ensure!(!files.is_empty(), "no .bvh files in {inputs:?}");
     let mut test = Vec::new();
+    let bar = super::progress::Progress::new(files.len() as u64, "clips read");
     for f in &files {
+        bar.inc(1);
         match Clip::read(f, mapping.as_ref()) {
             Ok(c) => {
                 let rig = format!("{} joints, root {}", c.skeleton.len(), c.skeleton.names[c.skeleton.root()]);
@@ -252,9 +254,10 @@ fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::Con
                 clip.rig = rig;
                 test.push(clip);
             }
-            Err(e) => eprintln!("skipped {}: {e}", f.display()),
+            Err(e) => bar.say(format!("skipped {}: {e}", f.display())),
         }
     }
+    bar.finish();
     anyhow::ensure!(!test.is_empty(), "no clip under {inputs:?} could be read");
     Ok(contact::ContactSet { source: format!("{} clips from {}", test.len(), inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")), credit: String::new(), train: Vec::new(), test })
 }
@@ -280,10 +283,17 @@ fn contact_breakdown<B: gpu_style::backend::Backend>(be: &B, net: &gpu_style::mo
     if rigs.len() > 1 || rigs.keys().any(|r| !r.is_empty()) {
         groups.extend(rigs.into_iter().map(|(r, v)| (format!("rig: {}", if r.is_empty() { "the dataset's" } else { &r }), v)));
     }
-    groups
+    let bar = super::progress::Progress::new(groups.len() as u64, "groups evaluated");
+    let out = groups
         .into_iter()
-        .map(|(group, v)| Ok(ContactGroup { group, plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?, debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)? }))
-        .collect()
+        .map(|(group, v)| {
+            let g = ContactGroup { group, plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?, debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)? };
+            bar.inc(1);
+            Ok(g)
+        })
+        .collect();
+    bar.finish();
+    out
 }
 
 fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<()> {
@@ -361,7 +371,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
-            let mut bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
+            let bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
             let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
             bar.finish();
             measured.push((label.clone(), path.display().to_string(), meta.step, table));
@@ -400,7 +410,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
     // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
     let rows: Vec<_> = transfer_table::TABLE5_ROWS.iter().copied().chain([transfer_table::MANIFOLD_REFERENCE_ROW]).collect();
-    let mut bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
+    let bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
     let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
     bar.finish();
     println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());

@@ -76,3 +76,14 @@ pub fn run(args: InspectArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// `gpu-style shared-data`: where the shared Bandai clips are, unpacked.
+pub fn shared_data() -> Result<()> {
+    match gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))? {
+        Some(dir) => {
+            println!("{}", dir.display());
+            Ok(())
+        }
+        None => anyhow::bail!("no shared data: {} has no data/bandai-namco-2-locomotion.tar.xz (set GPU_STYLE_SHARED_DIR to the folder that has it)", gpu_style::motion::dataset::shared_dir(std::path::Path::new(".")).display()),
+    }
+}

@@ -1,4 +1,4 @@
-//! `gpu-style preview` and `gpu-style plot contacts`.
+//! `gpu-style preview`, `gpu-style view` and `gpu-style plot` (contacts, trajectory, training).
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -43,6 +43,20 @@ pub enum PlotKind {
     /// The hips' path on the floor, seen from above, of several clips (for instance content,
     /// trajectory clip and output), as PNG (-o) and SVG beside it.
     Trajectory(ContactsArgs),
+    /// The loss curves of a training run, from the log that training writes beside its
+    /// checkpoint (`<name>.losses.csv`), as PNG (-o) and SVG beside it.
+    Training(TrainingArgs),
+}
+
+#[derive(Args)]
+pub struct TrainingArgs {
+    /// The run's loss log, `<checkpoint name>.losses.csv`.
+    log: PathBuf,
+    #[arg(short, long, default_value = "training.png")]
+    out: PathBuf,
+    /// The plot's title; the log's file name without it.
+    #[arg(long)]
+    title: Option<String>,
 }
 
 #[derive(Args)]
@@ -112,6 +126,15 @@ pub fn plot(kind: PlotKind) -> Result<()> {
                 .collect();
             let svg = preview_paths::write("Hips path on the floor, from above (dot: start)", &paths, &args.out)?;
             println!("{} and {}", args.out.display(), svg.display());
+            Ok(())
+        }
+        PlotKind::Training(args) => {
+            use gpu_style::render::losses;
+            let log = losses::LossLog::read(&args.log)?;
+            let title = args.title.unwrap_or_else(|| format!("Training losses: {}", args.log.display()));
+            let svg = losses::write(&title, &log, &args.out)?;
+            let last = log.rows.last().map_or(0, |r| r.0);
+            println!("{} and {}: {} ({} logged steps, up to step {last})", args.out.display(), svg.display(), log.names.join(", "), log.rows.len());
             Ok(())
         }
     }

@@ -1,5 +1,6 @@
 //! Progress for the commands that take long: a bar with the rate and the time left on a
 //! terminal, and a plain line every few seconds when the output goes to a file or a pipe.
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -11,7 +12,7 @@ pub struct Progress {
     bar: ProgressBar,
     what: String,
     started: Instant,
-    last_line: Instant,
+    last_line: Mutex<Instant>,
 }
 
 impl Progress {
@@ -20,7 +21,7 @@ impl Progress {
         let bar = ProgressBar::new(total);
         let template = format!("{{bar:30}} {{pos}}/{{len}} {unit} ({{per_sec}}, {{eta}} left) {{msg}}");
         bar.set_style(ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()));
-        Progress { bar, what: unit.to_string(), started: Instant::now(), last_line: Instant::now() }
+        Progress { bar, what: unit.to_string(), started: Instant::now(), last_line: Mutex::new(Instant::now()) }
     }
 
     /// Whether there is no terminal to draw on (plain lines instead).
@@ -36,11 +37,13 @@ impl Progress {
         self.bar.set_position(done);
     }
 
-    /// One more item done; without a terminal, a line now and then.
-    pub fn inc(&mut self, n: u64) {
+    /// `n` more items done; without a terminal, a line now and then. Safe to call from several
+    /// threads.
+    pub fn inc(&self, n: u64) {
         self.bar.inc(n);
-        if self.plain() && self.last_line.elapsed() >= PLAIN_EVERY {
-            self.last_line = Instant::now();
+        let Ok(mut last_line) = self.last_line.lock() else { return };
+        if self.plain() && last_line.elapsed() >= PLAIN_EVERY {
+            *last_line = Instant::now();
             let (done, total) = (self.bar.position(), self.bar.length().unwrap_or(0));
             let rate = done as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
             let left = if rate > 0.0 { (total.saturating_sub(done)) as f64 / rate } else { 0.0 };

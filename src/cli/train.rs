@@ -17,6 +17,7 @@ use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI
 use gpu_style::train::manifold::{self, ManifoldSet};
 use gpu_style::train::transfer::{self, LossWeights, TransferConfig, TransferSet};
 use gpu_style::models::generator::GeneratorConfig;
+use gpu_style::render::losses::LossLog;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -196,7 +197,9 @@ impl DataArgs {
             eprintln!("skipped {}: its name does not match the {} layout", p.display(), self.layout);
         }
         anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
-        let ds = dataset::load(&entries, mapping.as_ref(), Some(&self.cache), gpu_style::motion::contact::LabelRule::parse(&self.labels)?)?;
+        let bar = super::progress::Progress::new(entries.len() as u64, "clips read");
+        let ds = dataset::load_reporting(&entries, mapping.as_ref(), Some(&self.cache), gpu_style::motion::contact::LabelRule::parse(&self.labels)?, &|| bar.inc(1))?;
+        bar.finish();
         for s in &ds.skipped {
             eprintln!("skipped: {s}");
         }
@@ -371,8 +374,7 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
     let plain = bar.is_hidden();
     let say = |line: String| if plain { eprintln!("{line}") } else { bar.println(line) };
     let mut last_plain = std::time::Instant::now();
-    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
-    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
+    let mut log = RunLog::new(&opts.out, "f_δ training loss");
     let report = contact::train(be, set, opts, |p| match p {
         Progress::Start { steps_per_epoch, windows, first_step } => {
             bar.set_length((steps_per_epoch * opts.epochs) as u64);
@@ -380,7 +382,7 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
             say(format!("{windows} windows (with mirrored copies), {steps_per_epoch} steps per epoch"));
         }
         Progress::Step { step, epoch, loss, frames_per_s } => {
-            curve.push((step, vec![loss]));
+            log.push(step, &["contact cross-entropy"], vec![loss]);
             bar.set_position(step);
             bar.set_message(format!("epoch {} loss {loss:.4} {frames_per_s:.0} frames/s", epoch + 1));
             if plain && last_plain.elapsed().as_secs() >= 10 {
@@ -390,8 +392,7 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
         }
         Progress::Epoch { epoch, step, eval } => {
             let [p, r, sp, sr] = eval.table_row();
-            let _ = gpu_style::render::curve::write_png(&curve, &curve_path);
-            say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {} and its loss curve {}", opts.out.display(), curve_path.display()));
+            say(format!("epoch {epoch} (step {step}): test contact P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; saved {}{}", opts.out.display(), log.save()));
         }
         Progress::Calibrated { threshold, train, eval } => {
             let [p, r, sp, sr] = eval.table_row();
@@ -406,15 +407,14 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
     bar.finish_and_clear();
     let [p, r, sp, sr] = report.eval.table_row();
     let last_loss = if report.last_loss.is_finite() { format!("{:.4}", report.last_loss) } else { "not read".into() };
-    println!("done: {} steps, last loss {last_loss}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}", report.steps, opts.out.display());
+    println!("done: {} steps, last loss {last_loss}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}{}", report.steps, opts.out.display(), log.save());
     Ok(())
 }
 
 fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &manifold::TrainOptions) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let started = std::time::Instant::now();
-    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
-    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
+    let mut log = RunLog::new(&opts.out, "Manifold (CVAE) training losses");
     // the first step seen, so that a resumed run reports its own speed
     let mut first_step: Option<u64> = None;
     let bar = super::progress::Progress::new(0, "steps");
@@ -425,7 +425,7 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
             bar.say(format!("{windows} windows, {steps_per_epoch} steps per epoch"))
         }
         manifold::Progress::Step { step, reconstruction, kl, position, joint_velocity, foot_contact } => {
-            curve.push((step, vec![reconstruction, kl, position.unwrap_or(0.0), joint_velocity.unwrap_or(0.0), foot_contact.unwrap_or(0.0)]));
+            log.push(step, &["reconstruction", "KL", "joint position", "joint velocity", "foot contact"], vec![reconstruction, kl, position.unwrap_or(f32::NAN), joint_velocity.unwrap_or(f32::NAN), foot_contact.unwrap_or(f32::NAN)]);
             let mut position = match (position, joint_velocity) {
                 (Some(p), Some(v)) => format!(", joint position {p:.4}, joint velocity {v:.4}"),
                 _ => String::new(),
@@ -438,14 +438,13 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
             bar.say(format!("step {step}: reconstruction {reconstruction:.4}, KL {kl:.4}{position}, {:.2} s/step", started.elapsed().as_secs_f64() / since.max(1) as f64))
         }
         manifold::Progress::Epoch { epoch, step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {} ({})", curve_path.display(), gpu_style::render::curve::legend(&["reconstruction", "KL", "joint position", "joint velocity", "foot contact"]))).unwrap_or_default();
-            bar.say(format!("epoch {epoch} (step {step}); saved {}{drawn}", opts.out.display()))
+            bar.say(format!("epoch {epoch} (step {step}); saved {}{}", opts.out.display(), log.save()))
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     bar.finish();
     let e = manifold::evaluate(be, &model, &norms, set)?;
-    println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display());
+    println!("done: {steps} steps; test windows {}: error rotation {:.2} cm, position {:.2} cm, velocity {:.2} cm; model in {}{}", e.windows, e.rotation.position_error_cm, e.position.position_error_cm, e.velocity.position_error_cm, opts.out.display(), log.save());
     Ok(())
 }
 
@@ -487,9 +486,7 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         log_every: 10,
         save_every: args.save_every,
     };
-    let curve_path = gpu_style::render::curve::path_beside(&opts.out);
-    let mut curve: Vec<(u64, Vec<f32>)> = Vec::new();
-    let mut names: Vec<&'static str> = Vec::new();
+    let mut log = RunLog::new(&opts.out, "Generator training losses");
     let bar = super::progress::Progress::new(opts.steps as u64, "steps");
     let steps = transfer::train(be, set, &models, &tc, &opts, |p| match p {
         transfer::Progress::Start { windows, params } => bar.say(format!("{windows} windows, generator of {params} parameters")),
@@ -497,22 +494,53 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
             let shown: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.4}")).collect();
             bar.set_position(step);
             bar.say(format!("step {step}: {}, {seconds_per_step:.2} s/step", shown.join(", ")));
-            names = losses.iter().map(|(n, _)| *n).collect();
-            curve.push((step, losses.iter().map(|(_, v)| *v).collect()));
+            let names: Vec<&str> = losses.iter().map(|(n, _)| *n).collect();
+            log.push(step, &names, losses.iter().map(|(_, v)| *v).collect());
         }
         transfer::Progress::Saved { step } => {
-            let drawn = gpu_style::render::curve::write_png(&curve, &curve_path).map(|_| format!("; loss curve {}", curve_path.display())).unwrap_or_default();
-            bar.say(format!("step {step}: saved {}{drawn}", opts.out.display()))
+            bar.say(format!("step {step}: saved {}{}", opts.out.display(), log.save()))
         }
     })
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     bar.finish();
-    if curve.is_empty() {
+    if log.is_empty() {
         println!("done: {steps} steps (the checkpoint had reached --steps already; nothing trained); generator in {}", opts.out.display());
     } else {
-        println!("done: {steps} steps; generator in {}; loss curve {} ({})", opts.out.display(), curve_path.display(), gpu_style::render::curve::legend(&names));
+        println!("done: {steps} steps; generator in {}{}", opts.out.display(), log.save());
     }
     Ok(())
+}
+
+/// A run's loss log beside its checkpoint (`render::losses`), opened at the first logged step,
+/// so that a resumed run keeps the rows logged before it.
+struct RunLog {
+    path: PathBuf,
+    title: &'static str,
+    log: Option<LossLog>,
+}
+
+impl RunLog {
+    fn new(checkpoint: &std::path::Path, title: &'static str) -> RunLog {
+        RunLog { path: gpu_style::render::losses::log_beside(checkpoint), title, log: None }
+    }
+
+    fn push(&mut self, step: u64, names: &[&str], values: Vec<f32>) {
+        self.log.get_or_insert_with(|| LossLog::resume(&self.path, names, step)).push(step, values);
+    }
+
+    fn is_empty(&self) -> bool {
+        self.log.as_ref().is_none_or(|l| l.rows.is_empty())
+    }
+
+    /// Writes the log and its plot; says where, for the progress line ("" when nothing was logged
+    /// yet, or the log could not be written: training goes on either way).
+    fn save(&self) -> String {
+        let Some(log) = self.log.as_ref().filter(|l| !l.rows.is_empty()) else { return String::new() };
+        match log.save(&self.path, self.title) {
+            Ok(()) => format!("; losses in {} (plot: {})", self.path.display(), self.path.with_extension("png").display()),
+            Err(e) => format!("; the loss log was not written ({e})"),
+        }
+    }
 }
 
 #[derive(clap::Args)]

@@ -204,7 +204,7 @@ fn transfer_folder<B: Backend>(be: &B, job: &Job, dir: &Path, out_dir: &Path) ->
     let started = std::time::Instant::now();
     let mut failed = Vec::new();
     let mut credit = String::new();
-    let mut progress = super::progress::Progress::new(files.len() as u64, "clips");
+    let progress = super::progress::Progress::new(files.len() as u64, "clips");
     for file in &files {
         let out = out_dir.join(file.file_name().expect("a file from read_dir has a name"));
         match read(file, job.args.map.as_deref()).and_then(|content| transfer_one(be, job, &content, &out)) {

@@ -277,6 +277,11 @@ pub struct Dataset {
 
 /// Loads every clip (two threads), through the cache in `cache_dir` when given.
 pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>, rule: LabelRule) -> Result<Dataset> {
+    load_reporting(entries, mapping, cache_dir, rule, &|| {})
+}
+
+/// [`load`], calling `clip_done` after each clip (from the loading threads), for progress.
+pub fn load_reporting(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>, rule: LabelRule, clip_done: &(dyn Fn() + Sync)) -> Result<Dataset> {
     let start = Instant::now();
     if let Some(d) = cache_dir {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
@@ -292,12 +297,14 @@ pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Opt
                         .map(|e| {
                             let cached = cache_dir.zip(cache_key(e, mapping, rule)).map(|(d, k)| d.join(format!("{k}.gsf")));
                             if let Some(c) = cached.as_deref().and_then(read_cache) {
+                                clip_done();
                                 return (Ok(c), true);
                             }
                             let r = process(e, mapping, rule);
                             if let (Ok(c), Some(p)) = (&r, &cached) {
                                 let _ = write_cache(p, c);
                             }
+                            clip_done();
                             (r, false)
                         })
                         .collect::<Vec<_>>()

@@ -1,7 +1,7 @@
 //! Pictures for people who would rather look than read: skeleton previews (animated GIF or a
 //! PNG contact sheet) and per-foot contact timelines. Encoding is the `image` crate's; this
 //! module only rasterises lines and dots.
-pub mod curve;
+pub mod losses;
 pub mod paths;
 pub mod preview;
 pub mod text;
