@@ -2,6 +2,7 @@
 //! Style Transfer", SIGGRAPH Asia 2024) on any Vulkan GPU, with hand-written WGSL kernels and
 //! hand-written backward passes.
 pub mod backend;
+pub mod batch;
 pub mod contacts;
 pub mod bench;
 pub mod demo;

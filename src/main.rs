@@ -56,6 +56,9 @@ enum Command {
     /// Analyses of the paper's claims.
     #[command(subcommand)]
     Analyze(cli::analyze::Analysis),
+    /// Manifests of library runs (`transfer --shard`).
+    #[command(subcommand)]
+    Manifest(cli::library::ManifestCommand),
     /// Print the folder of the shared Bandai Namco clips (CC BY-NC 4.0), unpacked once from
     /// `$GPU_STYLE_SHARED_DIR` (default `../shared`) into `target/data/`; fails where there is
     /// no archive. For scripts that run on the real data.
@@ -90,6 +93,7 @@ fn main() {
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
         Command::View(args) => cli::preview::view(args),
+        Command::Manifest(cmd) => cli::library::manifest(cmd),
         Command::SharedData => cli::inspect::shared_data(),
         Command::Bench(args) => cli::bench::run(cli.device, args),
         Command::Inspect(args) => cli::inspect::run(args),

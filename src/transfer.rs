@@ -114,8 +114,26 @@ pub struct Sources<'a> {
     pub trajectory: Option<&'a PreparedClip>,
 }
 
-/// The stylised content as features on the content's skeleton (cm, 30 fps).
-pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<Features> {
+/// One clip's windows as the generator reads them (normalised), gathered before the forward
+/// pass so that the windows of several clips can share one pass ([`transfer_many`]).
+struct GeneratorInput {
+    /// windows
+    n: usize,
+    starts: Vec<usize>,
+    /// the content's frames, and the frames it was looped to (at least one window)
+    frames: usize,
+    looped_frames: usize,
+    own_motion: Vec<f32>,
+    own_hip: Vec<f32>,
+    contact_motion: Vec<f32>,
+    trajectory_hip: Vec<f32>,
+    /// the style code, once per window
+    style: Vec<f32>,
+    start: features::RootStart,
+}
+
+/// Checks the sources against the model and cuts them into the generator's windows.
+fn generator_input<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<GeneratorInput> {
     w.check()?;
     let cfg = &m.generator.config;
     let (t, f) = (cfg.frames, cfg.features());
@@ -159,42 +177,15 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
         }
         out
     };
-    let (mut own_motion, mut own_hip, mut contact_m, mut traj_h) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut own_motion, mut own_hip, mut contact_motion, mut trajectory_hip) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for &s in &starts {
         own_motion.extend(motion_window(&content, s));
         own_hip.extend(hip_window(&content, s));
-        contact_m.extend(motion_window(src.contact.map_or(&content, |c| &c.features), s));
-        traj_h.extend(hip_window(src.trajectory.map_or(&content, |c| &c.features), s));
+        contact_motion.extend(motion_window(src.contact.map_or(&content, |c| &c.features), s));
+        trajectory_hip.extend(hip_window(src.trajectory.map_or(&content, |c| &c.features), s));
     }
-    let own_motion = be.from_slice(&own_motion, &[n, t, f])?;
-    let own_hip = be.from_slice(&own_hip, &[n, t, 3])?;
-    let (contact_t, traj_t) = (be.from_slice(&contact_m, &[n, t, f])?, be.from_slice(&traj_h, &[n, t, 3])?);
     let style_code = clip_style_code(be, m, &src.style.features, &motion_window)?;
-    let style_t = be.from_slice(&(0..n).flat_map(|_| style_code.iter().copied()).collect::<Vec<f32>>(), &[n, style_code.len()])?;
-    let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
-    let (out, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
-    let path = match w.path {
-        // h = own + w·(trajectory − own), in the normalised space (an affine map of cm/frame)
-        PathSource::Source => be.add_scaled(&own_hip, &be.add_scaled(&traj_t, &own_hip, -1.0)?, w.trajectory)?,
-        PathSource::Generator => out.hip.clone(),
-    };
-    let motion = match &out.motion {
-        Some(direct) => direct.clone(),
-        None => project_latent(be, &m.manifold, &path, &out.z, w.projection)?,
-    };
-    let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
-
-    let (mut motion, mut hip) = (motion, hip);
-    for row in motion.chunks_mut(f) {
-        mnorm.denormalise(row);
-    }
-    for row in hip.chunks_mut(3) {
-        hnorm.denormalise(row);
-    }
-    let mut motion = blend_windows(&starts, content.frames, t, f, &motion);
-    let mut hip = blend_windows(&starts, content.frames, t, 3, &hip);
-    motion.truncate(frames * f);
-    hip.truncate(frames * 3);
+    let style = (0..n).flat_map(|_| style_code.iter().copied()).collect();
     // walking the sources' path, the output starts where that path does: the trajectory
     // clip's start, or the content's, blended by the trajectory weight
     let start = match (w.path, src.trajectory) {
@@ -206,7 +197,80 @@ pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources
         }
         _ => src.content.features.start,
     };
-    Ok(Features { frames, joints: f / FEATURES_PER_JOINT, motion, hip, start })
+    Ok(GeneratorInput { n, starts, frames, looped_frames: content.frames, own_motion, own_hip, contact_motion, trajectory_hip, style, start })
+}
+
+/// Windows of one forward pass at most: bounds the pass's buffers on any device (the largest,
+/// the attention scores, grow with windows × T²).
+pub const MAX_WINDOWS_PER_PASS: usize = 64;
+
+/// The generator over the windows of several clips, in passes of up to
+/// [`MAX_WINDOWS_PER_PASS`] windows (a clip's windows stay in one pass): per clip, its
+/// normalised (motion, hip) rows for each window. Windows do not interact in the generator, so a
+/// clip's result does not depend on which clips share its pass.
+fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput], w: Weights) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
+    let (t, f) = (m.generator.config.frames, m.generator.config.features());
+    let mut out = Vec::with_capacity(inputs.len());
+    let mut first = 0;
+    while first < inputs.len() {
+        let mut last = first + 1;
+        let mut n = inputs[first].n;
+        while last < inputs.len() && n + inputs[last].n <= MAX_WINDOWS_PER_PASS {
+            n += inputs[last].n;
+            last += 1;
+        }
+        let pass = &inputs[first..last];
+        let gather = |part: fn(&GeneratorInput) -> &Vec<f32>| -> Vec<f32> { pass.iter().flat_map(|i| part(i).iter().copied()).collect() };
+        let own_motion = be.from_slice(&gather(|i| &i.own_motion), &[n, t, f])?;
+        let own_hip = be.from_slice(&gather(|i| &i.own_hip), &[n, t, 3])?;
+        let contact_t = be.from_slice(&gather(|i| &i.contact_motion), &[n, t, f])?;
+        let traj_t = be.from_slice(&gather(|i| &i.trajectory_hip), &[n, t, 3])?;
+        let code = gather(|i| &i.style);
+        let style_t = be.from_slice(&code, &[n, code.len() / n])?;
+        let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
+        let (generated, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
+        let path = match w.path {
+            // h = own + w·(trajectory − own), in the normalised space (an affine map of cm/frame)
+            PathSource::Source => be.add_scaled(&own_hip, &be.add_scaled(&traj_t, &own_hip, -1.0)?, w.trajectory)?,
+            PathSource::Generator => generated.hip.clone(),
+        };
+        let motion = match &generated.motion {
+            Some(direct) => direct.clone(),
+            None => project_latent(be, &m.manifold, &path, &generated.z, w.projection)?,
+        };
+        let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
+        let (mut motion_at, mut hip_at) = (0, 0);
+        for i in pass {
+            out.push((motion[motion_at..motion_at + i.n * t * f].to_vec(), hip[hip_at..hip_at + i.n * t * 3].to_vec()));
+            motion_at += i.n * t * f;
+            hip_at += i.n * t * 3;
+        }
+        first = last;
+    }
+    Ok(out)
+}
+
+/// One clip's generated windows, denormalised and blended back into its frames.
+fn generated_features<B: Backend>(m: &TransferModels<B>, input: &GeneratorInput, (mut motion, mut hip): (Vec<f32>, Vec<f32>)) -> Features {
+    let (t, f) = (m.generator.config.frames, m.generator.config.features());
+    for row in motion.chunks_mut(f) {
+        m.norms.0.denormalise(row);
+    }
+    for row in hip.chunks_mut(3) {
+        m.norms.1.denormalise(row);
+    }
+    let mut motion = blend_windows(&input.starts, input.looped_frames, t, f, &motion);
+    let mut hip = blend_windows(&input.starts, input.looped_frames, t, 3, &hip);
+    motion.truncate(input.frames * f);
+    hip.truncate(input.frames * 3);
+    Features { frames: input.frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: input.start }
+}
+
+/// The stylised content as features on the content's skeleton (cm, 30 fps).
+pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<Features> {
+    let input = generator_input(be, m, src, w)?;
+    let generated = generate(be, m, &[&input], w)?.pop().expect("one result per input");
+    Ok(generated_features(m, &input, generated))
 }
 
 /// `c` looped to `frames` frames (as it is when it already has that many or more).
@@ -368,35 +432,52 @@ pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) 
     Ok(contacts)
 }
 
-/// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
-/// contacts of that source.
-pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
-    let (content, style) = (onto_model(m, src.content), onto_model(m, src.style));
-    let contact = src.contact.map(|c| onto_model(m, c));
-    // a trajectory source lends its path in cm; a retargeted content's output is scaled back by
-    // the legs' ratio on its way home, so the path is scaled into the model's body first, and
-    // the output walks the source's path in cm
-    let trajectory = match (&content, src.trajectory, &m.reference) {
-        (Cow::Owned(_), Some(t), Some(reference)) => {
-            let scale = (reference.skeleton.leg_length() / src.content.clip.skeleton.leg_length().max(1e-9)) as f32;
-            let mut scaled = t.clone();
-            for row in scaled.features.hip.chunks_mut(3) {
-                row[0] *= scale;
-                row[1] *= scale;
+/// The sources of one transfer on the model's skeleton: retargeted from its reference pose
+/// where they are on another, and the trajectory scaled to match.
+struct OnModel<'a> {
+    content: Cow<'a, PreparedClip>,
+    style: Cow<'a, PreparedClip>,
+    contact: Option<Cow<'a, PreparedClip>>,
+    trajectory: Option<Cow<'a, PreparedClip>>,
+}
+
+impl<'a> OnModel<'a> {
+    fn new<B: Backend>(m: &TransferModels<B>, src: &Sources<'a>) -> OnModel<'a> {
+        let (content, style) = (onto_model(m, src.content), onto_model(m, src.style));
+        let contact = src.contact.map(|c| onto_model(m, c));
+        // a trajectory source lends its path in cm; a retargeted content's output is scaled back
+        // by the legs' ratio on its way home, so the path is scaled into the model's body first,
+        // and the output walks the source's path in cm
+        let trajectory = match (&content, src.trajectory, &m.reference) {
+            (Cow::Owned(_), Some(t), Some(reference)) => {
+                let scale = (reference.skeleton.leg_length() / src.content.clip.skeleton.leg_length().max(1e-9)) as f32;
+                let mut scaled = t.clone();
+                for row in scaled.features.hip.chunks_mut(3) {
+                    row[0] *= scale;
+                    row[1] *= scale;
+                }
+                scaled.features.start.position[0] *= scale as f64;
+                scaled.features.start.position[2] *= scale as f64;
+                Some(Cow::Owned(scaled))
             }
-            scaled.features.start.position[0] *= scale as f64;
-            scaled.features.start.position[2] *= scale as f64;
-            Some(Cow::Owned(scaled))
-        }
-        (_, t, _) => t.map(Cow::Borrowed),
-    };
-    let on_model = Sources { content: &content, style: &style, contact: contact.as_deref(), trajectory: trajectory.as_deref() };
-    let f = stylise_features(be, m, &on_model, w)?;
+            (_, t, _) => t.map(Cow::Borrowed),
+        };
+        OnModel { content, style, contact, trajectory }
+    }
+
+    fn sources(&self) -> Sources<'_> {
+        Sources { content: &self.content, style: &self.style, contact: self.contact.as_deref(), trajectory: self.trajectory.as_deref() }
+    }
+}
+
+/// The stylised features turned into the output clip: decoded, its feet locked, and put back
+/// onto the content's skeleton and units.
+fn finish_clip<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, on: &OnModel, f: Features, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
-    let mut out = decode_cm(&content, &f, method);
-    let ground = resting_toe_height(&content.clip.skeleton, &content.clip.poses());
+    let mut out = decode_cm(&on.content, &f, method);
+    let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
     match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
         // contact control: the feet are pinned through the contact clip's own labels,
         // time-warped to the output's length
@@ -408,6 +489,39 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
         (None, _) => {}
     }
     Ok(back_onto_content(src.content, out))
+}
+
+/// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
+/// contacts of that source.
+pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
+    let on = OnModel::new(m, src);
+    let f = stylise_features(be, m, &on.sources(), w)?;
+    finish_clip(be, m, src, &on, f, w, method, foot_lock)
+}
+
+/// [`transfer`] of several source sets through one model, their windows sharing the
+/// generator's passes (a library's clips go through in far fewer, larger passes). Each result
+/// is the one `transfer` gives for that set alone; a set that fails fails alone.
+pub fn transfer_many<B: Backend>(be: &B, m: &TransferModels<B>, sets: &[Sources], w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Vec<Result<Clip>> {
+    let on: Vec<OnModel> = sets.iter().map(|s| OnModel::new(m, s)).collect();
+    let inputs: Vec<Result<GeneratorInput>> = on.iter().map(|o| generator_input(be, m, &o.sources(), w)).collect();
+    let ready: Vec<&GeneratorInput> = inputs.iter().filter_map(|i| i.as_ref().ok()).collect();
+    let mut generated = match generate(be, m, &ready, w) {
+        Ok(g) => g.into_iter().map(Ok).collect::<Vec<_>>(),
+        // a pass that failed as a whole (a device error): each set alone, so that the error
+        // lands on the set that causes it
+        Err(_) => ready.iter().map(|i| generate(be, m, &[*i], w).map(|mut g| g.pop().expect("one result per input"))).collect(),
+    }
+    .into_iter();
+    sets.iter()
+        .zip(&on)
+        .zip(inputs)
+        .map(|((src, on), input)| {
+            let input = input?;
+            let g = generated.next().expect("one result per ready input")?;
+            finish_clip(be, m, src, on, generated_features(m, &input, g), w, method, foot_lock)
+        })
+        .collect()
 }
 
 /// A decoded clip (cm, 30 fps, floor at 0) written as the content file was: retargeted back

@@ -40,8 +40,8 @@ fn the_main_job_runs_from_another_folder() {
 
 #[test]
 fn a_folder_of_content_clips_is_transferred_clip_by_clip() {
-    // every .bvh of the folder into the output folder under its own name; a bad clip is named
-    // and skipped, and the call fails at the end
+    // every .bvh of the folder into the output folder as <name>__<style>.bvh; a bad clip is
+    // named and skipped, and the call fails at the end
     let dir = scratch("folder");
     let clips = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips");
     std::fs::create_dir_all(dir.join("in")).unwrap();
@@ -53,21 +53,24 @@ fn a_folder_of_content_clips_is_transferred_clip_by_clip() {
     assert!(o.status.success(), "{}", stderr(&o));
     for name in ["synth_neutral.bvh", "synth_old.bvh"] {
         let input = Clip::read(&dir.join("in").join(name), None).unwrap();
-        let output = Clip::read(&dir.join("out").join(name), None).unwrap();
+        let output = Clip::read(&dir.join("out").join(name.replace(".bvh", "__synth_proud.bvh")), None).unwrap();
         assert_eq!((output.frames(), &output.skeleton.names), (input.frames(), &input.skeleton.names), "{name}");
     }
-    assert_eq!(std::fs::read_dir(dir.join("out")).unwrap().count(), 2, "only the .bvh files are transferred");
+    let written = std::fs::read_dir(dir.join("out")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "bvh")).count();
+    assert_eq!(written, 2, "only the .bvh files are transferred");
 
     let text = std::fs::read_to_string(clips.join("synth_limping.bvh")).unwrap();
     std::fs::write(dir.join("in/cut.bvh"), &text[..text.len() / 3]).unwrap();
     let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "in", "-o", "out2"]);
     let err = stderr(&o);
-    assert!(!o.status.success() && err.contains("1 of 3 clips failed") && err.contains("cut.bvh") && !err.contains("panicked"), "{err}");
-    assert!(dir.join("out2/synth_old.bvh").is_file(), "the good clips are still written");
+    assert!(!o.status.success() && err.contains("1 of 3 pairs failed") && err.contains("cut.bvh") && !err.contains("panicked"), "{err}");
+    assert!(dir.join("out2/synth_old__synth_proud.bvh").is_file(), "the good clips are still written");
 
     for (args, named) in [
-        (&["transfer", "--cpu", "--content", "in", "-o", "in"][..], "is the content folder"),
+        (&["transfer", "--cpu", "--content", "in", "-o", "in", "--name", "{content}"][..], "is the content folder"),
         (&["transfer", "--cpu", "--content", "in", "-o", "x.bvh"][..], "names the folder"),
+        (&["transfer", "--cpu", "--content", "in", "--style", "in", "--name", "{content}", "-o", "o3"][..], "needs {style}"),
+        (&["transfer", "--cpu", "--content", "in", "--shard", "2/2", "-o", "o4"][..], "0 ≤ i < n"),
     ] {
         let o = gpu_style(&dir, args);
         assert!(!o.status.success() && stderr(&o).contains(named), "{args:?}: {}", stderr(&o));
@@ -235,5 +238,141 @@ fn reconstruct_writes_on_the_input_rig() {
     let (a, b) = (walk.poses(), written.poses());
     let gap = a.iter().zip(&b).map(|(p, q)| (p.positions[hips] - q.positions[hips]).length()).sum::<f64>() / a.len() as f64;
     assert!(gap < 10.0, "the reconstruction's hips are {gap} cm from the input's on average");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The shipped example clips copied into `dir/name` under the given file names.
+fn library(dir: &Path, name: &str, files: &[(&str, &str)]) -> PathBuf {
+    let clips = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips");
+    let at = dir.join(name);
+    for (from, to) in files {
+        let target = at.join(to);
+        std::fs::create_dir_all(target.parent().unwrap()).unwrap();
+        std::fs::copy(clips.join(from), target).unwrap();
+    }
+    at
+}
+
+fn manifest_lines(path: &Path) -> Vec<gpu_style::batch::ManifestLine> {
+    gpu_style::batch::read_manifest(path).unwrap()
+}
+
+#[test]
+fn library_shards_are_disjoint_cover_every_pair_and_stay_put() {
+    use gpu_style::batch::{pairs, Input, Shard};
+    let input = |k: &str| Input { path: PathBuf::from(format!("{k}.bvh")), key: k.to_string() };
+    let contents: Vec<Input> = (0..6).map(|i| input(&format!("take {i} ü"))).collect();
+    let styles = vec![input("proud"), input("old")];
+    let out = Path::new("out");
+    let all: Vec<String> = pairs(&contents, &styles, "{content}__{style}", out, Shard::ALL).unwrap().iter().map(|p| p.output.display().to_string()).collect();
+    assert_eq!(all.len(), 12);
+    let mut seen = std::collections::HashSet::new();
+    for i in 0..2 {
+        for p in pairs(&contents, &styles, "{content}__{style}", out, Shard { index: i, count: 2 }).unwrap() {
+            assert!(seen.insert(p.output.display().to_string()), "{} is in two shards", p.output.display());
+        }
+    }
+    assert_eq!(seen.len(), 12, "the shards together cover every pair");
+    // a clip added to the library moves no existing pair to another shard
+    let mut more = contents.clone();
+    more.push(input("new take"));
+    for n in [2, 3, 5] {
+        let of = |cs: &[Input]| -> Vec<(String, u64)> {
+            (0..n).flat_map(|i| pairs(cs, &styles, "{content}__{style}", out, Shard { index: i, count: n }).unwrap().into_iter().map(move |p| (p.output.display().to_string(), i))).collect()
+        };
+        let (before, after) = (of(&contents), of(&more));
+        for b in &before {
+            assert!(after.contains(b), "{b:?} moved when a clip was added ({n} shards)");
+        }
+    }
+    assert!(Shard::parse("3/2").is_err() && Shard::parse("x").is_err() && Shard::parse("0/0").is_err());
+    assert_eq!(Shard::parse("1/4").unwrap(), Shard { index: 1, count: 4 });
+    assert!(pairs(&contents, &styles, "{content}", out, Shard::ALL).is_err(), "two styles onto one name");
+}
+
+#[test]
+fn a_library_run_in_shards_resumes_records_every_pair_and_survives_a_bad_clip() {
+    let dir = scratch("library");
+    library(&dir, "takes", &[("synth_neutral.bvh", "neutral walk.bvh"), ("synth_old.bvh", "sub/vieux pas é.bvh"), ("synth_bouncy.bvh", "bouncy.bvh")]);
+    library(&dir, "styles", &[("synth_proud.bvh", "proud.bvh"), ("synth_limping.bvh", "limping.bvh")]);
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_crouched.bvh")).unwrap();
+    std::fs::write(dir.join("takes/cut.bvh"), &text[..text.len() / 3]).unwrap();
+    let run = |shard: &str| gpu_style(&dir, &["transfer", "--cpu", "--no-foot-lock", "--content", "takes", "--recursive", "--style", "styles", "-o", "out", "--shard", shard]);
+    for shard in ["0/2", "1/2"] {
+        let o = run(shard);
+        let err = stderr(&o);
+        // the bad clip's pairs fail the shard that holds them, and nothing else
+        if !o.status.success() {
+            assert!(err.contains("cut") && err.contains("pairs failed") && !err.contains("panicked"), "{err}");
+        }
+    }
+    let merged = dir.join("merged.jsonl");
+    let o = gpu_style(&dir, &["manifest", "merge", "out/manifest.shard-0-of-2.jsonl", "out/manifest.shard-1-of-2.jsonl", "-o", "merged.jsonl"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = manifest_lines(&merged);
+    assert_eq!(lines.len(), 8, "4 contents × 2 styles, each once");
+    let failed: Vec<_> = lines.iter().filter(|l| !l.ok()).collect();
+    assert_eq!(failed.len(), 2, "the cut clip's two pairs");
+    assert!(failed.iter().all(|l| l.content.contains("cut.bvh") && l.error.as_deref().is_some_and(|e| e.contains("cut.bvh"))));
+    for l in lines.iter().filter(|l| l.ok()) {
+        let out = Clip::read(&dir.join(&l.output), None).unwrap();
+        assert_eq!(l.frames, Some(out.frames()), "{}", l.output);
+        let (o, c) = (l.output_figures.as_ref().unwrap(), l.content_figures.as_ref().unwrap());
+        assert!(o.fv_cm_per_frame.is_finite() && c.stance.iter().all(|s| (0.0..=1.0).contains(s)), "{l:?}");
+    }
+    assert!(dir.join("out/sub/vieux pas é__limping.bvh").is_file(), "sub-folders and unicode names are kept");
+    // a rerun, without the bad clip, does nothing; a deleted output is redone alone
+    std::fs::remove_file(dir.join("takes/cut.bvh")).unwrap();
+    for shard in ["0/2", "1/2"] {
+        let o = run(shard);
+        assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0 to transfer"), "{shard}: {}", String::from_utf8_lossy(&o.stdout));
+    }
+    std::fs::remove_file(dir.join("out/neutral walk__proud.bvh")).unwrap();
+    let before: usize = ["0", "1"].iter().map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len()).sum();
+    let outs: Vec<String> = ["0/2", "1/2"].iter().map(|s| String::from_utf8_lossy(&run(s).stdout).into_owned()).collect();
+    assert_eq!(outs.iter().filter(|o| o.contains("1 to transfer")).count(), 1, "{outs:?}");
+    let after: usize = ["0", "1"].iter().map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len()).sum();
+    assert_eq!(after, before + 1, "one new line, for the one pair redone");
+    assert!(dir.join("out/neutral walk__proud.bvh").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_killed_library_run_leaves_no_partial_output() {
+    let dir = scratch("library-kill");
+    let files: Vec<(String, String)> = (0..6).map(|i| (["synth_neutral.bvh", "synth_old.bvh", "synth_bouncy.bvh"][i % 3].to_string(), format!("take{i}.bvh"))).collect();
+    let refs: Vec<(&str, &str)> = files.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
+    library(&dir, "takes", &refs);
+    let args = ["transfer", "--cpu", "--content", "takes", "-o", "out"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gpu-style")).current_dir(&dir).args(args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    // kill it as soon as it has written something, mid-run
+    let started = std::time::Instant::now();
+    while started.elapsed().as_secs() < 120 {
+        let written = std::fs::read_dir(dir.join("out")).map(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "bvh"))).unwrap_or(false);
+        if written || child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    // every .bvh there is whole
+    for e in std::fs::read_dir(dir.join("out")).unwrap().flatten() {
+        if e.path().extension().is_some_and(|x| x == "bvh") {
+            let clip = Clip::read(&e.path(), None).unwrap_or_else(|err| panic!("{}: a partial output: {err}", e.path().display()));
+            assert_eq!(clip.frames(), 90, "{}", e.path().display());
+        }
+    }
+    // the rerun finishes the job, and no temporary file is left
+    let o = gpu_style(&dir, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let names: Vec<String> = std::fs::read_dir(dir.join("out")).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(names.iter().filter(|n| n.ends_with(".bvh")).count(), 6, "{names:?}");
+    assert!(!names.iter().any(|n| n.ends_with(".tmp")), "{names:?}");
+    let lines = manifest_lines(&dir.join("out/manifest.jsonl"));
+    let mut outputs: Vec<&str> = lines.iter().filter(|l| l.ok()).map(|l| l.output.as_str()).collect();
+    outputs.sort_unstable();
+    outputs.dedup();
+    assert_eq!(outputs.len(), 6, "every output recorded once: {lines:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

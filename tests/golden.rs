@@ -183,3 +183,32 @@ fn transfer_of_a_cmu_rig_clip_matches_golden() {
         (1e-3, 2e-2),
     );
 }
+
+/// `transfer_many` gives each clip what `transfer` gives it alone: windows of several clips (of
+/// different lengths, a looped short one among them) share the generator's passes without
+/// touching each other.
+#[test]
+fn transfer_of_several_clips_in_one_pass_matches_each_alone() {
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::transfer::{transfer, transfer_many, PreparedClip, Sources, Weights};
+    let be = gpu();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |n: &str| PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap());
+    let mut short = Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap();
+    short.rotations.truncate(20);
+    short.translations.truncate(20);
+    let clips = [read("synth_neutral.bvh"), read("synth_bouncy.bvh"), PreparedClip::new("short", short)];
+    let styles = [read("synth_proud.bvh"), read("synth_limping.bvh"), read("synth_crouched.bvh")];
+    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_synth.safetensors"), &clips[0].clip, None, None).unwrap();
+    let w = Weights::new(1.0, 1.0, 1.0);
+    let sets: Vec<Sources> = clips.iter().zip(&styles).map(|(c, s)| Sources { content: c, style: s, contact: None, trajectory: None }).collect();
+    let together = transfer_many(be, &models, &sets, w, Reconstruction::Rotation, None);
+    for (set, many) in sets.iter().zip(together) {
+        let alone = transfer(be, &models, set, w, Reconstruction::Rotation, None).unwrap();
+        let many = many.unwrap();
+        assert_eq!(many.frames(), alone.frames(), "{}", set.content.name);
+        let flat = |c: &Clip| c.poses().iter().flat_map(|p| p.positions.iter().flat_map(|v| [v.x as f32, v.y as f32, v.z as f32])).collect::<Vec<f32>>();
+        assert_close(&format!("{} in one pass with others", set.content.name), &flat(&many), &flat(&alone), 1e-4, 1e-3);
+    }
+}

@@ -6,6 +6,7 @@ pub mod demo;
 pub mod devices;
 pub mod eval;
 pub mod inspect;
+pub mod library;
 pub mod preview;
 pub mod retarget;
 pub mod synth;

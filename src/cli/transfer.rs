@@ -20,14 +20,36 @@ pub const EXAMPLE_STYLE: &str = "assets/clips/synth_proud.bvh";
 
 #[derive(Args)]
 pub struct TransferArgs {
-    /// The clip whose motion is stylised (default: the shipped neutral example), or a folder:
-    /// every .bvh in it is stylised with the same sources and weights, each into the output
-    /// folder under its own name.
+    /// The clip whose motion is stylised (default: the shipped neutral example). Repeat it, or
+    /// give a folder, a glob pattern ('takes/**/*.bvh', quoted) or a list file (@clips.txt), to
+    /// stylise a library: every content × style pair, each into the output folder as
+    /// <content>__<style>.bvh (see --name, --shard, docs/batch.md).
     #[arg(long)]
-    content: Option<PathBuf>,
-    /// The clip that gives the style (default: the shipped proud example).
+    content: Vec<PathBuf>,
+    /// The clip that gives the style (default: the shipped proud example); repeat it, or give a
+    /// folder, pattern or list, for several styles.
     #[arg(long)]
-    style: Option<PathBuf>,
+    style: Vec<PathBuf>,
+    /// Folders given as --content or --style include their sub-folders.
+    #[arg(long)]
+    recursive: bool,
+    /// A library run's output names: {content} and {style} are each clip's path relative to the
+    /// folder or pattern it came from, without .bvh.
+    #[arg(long, default_value = gpu_style::batch::DEFAULT_NAME)]
+    name: String,
+    /// Only this share of the pairs, i/n counted from 0 (for instance a Slurm array task's
+    /// $SLURM_ARRAY_TASK_ID/$N): a stable hash of the pair's names, so shards never overlap,
+    /// together cover every pair, and adding clips moves no pair to another shard.
+    #[arg(long)]
+    shard: Option<String>,
+    /// In a library run, redo pairs whose output exists (by default they are skipped: outputs
+    /// are written atomically, so an output that exists is complete).
+    #[arg(long)]
+    overwrite: bool,
+    /// A library run's manifest, one JSON line per pair, appended (default:
+    /// OUT/manifest.jsonl, or OUT/manifest.shard-i-of-n.jsonl for a shard).
+    #[arg(long)]
+    manifest: Option<PathBuf>,
     /// The clip that gives the contact timing (default: the content).
     #[arg(long)]
     contact: Option<PathBuf>,
@@ -53,8 +75,8 @@ pub struct TransferArgs {
     /// the trajectory CNN's reading of that blend, which may drift from it).
     #[arg(long, default_value = "source")]
     path: String,
-    /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); with a folder of
-    /// content clips, the folder the outputs go to (default: transfer_out; created if missing).
+    /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); in a library run,
+    /// the folder the outputs go to (default: transfer_out; created if missing).
     #[arg(short, long)]
     out: Option<PathBuf>,
     /// A generator checkpoint from `gpu-style train transfer` (default: the shipped one that
@@ -92,7 +114,7 @@ pub(crate) fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
 /// The generator checkpoint to use: the given one; else the shipped one whose skeleton is the
 /// content's, or the style clip's; else the shipped model trained on real motion capture
 /// (Bandai), which retargets the clips from its reference pose.
-fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedClip) -> Result<PathBuf> {
+pub(crate) fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedClip) -> Result<PathBuf> {
     if let Some(p) = given {
         return Ok(p.to_path_buf());
     }
@@ -129,11 +151,10 @@ fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedCl
     )
 }
 
-/// What every clip of one `transfer` call shares: the sources other than the content, the
-/// weights and the output's reconstruction.
+/// What every clip of one `transfer` call shares: the sources other than the content and the
+/// style, the weights and the output's reconstruction.
 struct Job<'a> {
     args: &'a TransferArgs,
-    style: PreparedClip,
     contact: Option<PreparedClip>,
     trajectory: Option<PreparedClip>,
     weights: Weights,
@@ -141,106 +162,98 @@ struct Job<'a> {
     lock: Option<transfer::LockSource>,
 }
 
+/// Whether the arguments ask for a library run (several clips, a folder, a pattern or a list,
+/// or a shard or manifest) rather than one clip into one file.
+fn is_library_run(args: &TransferArgs) -> bool {
+    let many = |v: &[PathBuf]| v.len() > 1 || v.iter().any(|p| p.is_dir() || p.to_string_lossy().starts_with('@') || (!p.exists() && p.to_string_lossy().contains(['*', '?', '['])));
+    many(&args.content) || many(&args.style) || args.shard.is_some() || args.manifest.is_some()
+}
+
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight, path: transfer::PathSource::parse(&args.path)? };
     weights.check()?;
-    let folder = args.content.as_deref().filter(|p| p.is_dir());
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if folder.is_some() { "transfer_out" } else { "transfer_out.bvh" }));
-    if let Some(dir) = folder {
-        check_batch_output(dir, &out)?;
+    let library = is_library_run(args);
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if library { "transfer_out" } else { "transfer_out.bvh" }));
+    if library {
+        check_library_output(args, &out)?;
     } else {
         gpu_style::motion::bvh::check_output_folder(&out)?;
         gpu_style::fsio::check_target(&out)?;
-        let inputs: Vec<&Path> = [&args.content, &args.style, &args.contact, &args.trajectory].into_iter().flatten().map(PathBuf::as_path).collect();
+        let inputs: Vec<&Path> = args.content.iter().chain(&args.style).chain(&args.contact).chain(&args.trajectory).map(PathBuf::as_path).collect();
         gpu_style::fsio::check_not_input(&out, &inputs)?;
     }
     let method = parse_reconstruction(&args.reconstruction)?;
     let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
     let map = args.map.as_deref();
-    let style = read(&args.style.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)), map)?;
     let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
     let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
-    let job = Job { args, style, contact, trajectory, weights, method, lock };
-    let Some(dir) = folder else {
-        let content = read(&args.content.clone().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
-        let credit = transfer_one(be, &job, &content, &out)?;
-        if !credit.is_empty() {
-            println!("model data credit: {credit}");
-        }
-        return Ok(());
-    };
-    transfer_folder(be, &job, dir, &out)
-}
-
-/// A folder of content clips needs an output folder that is not the content folder itself (the
-/// outputs keep the inputs' names) and not a .bvh file name.
-fn check_batch_output(content_dir: &Path, out: &Path) -> Result<()> {
-    if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) {
-        anyhow::bail!("--content {} is a folder, so -o names the folder the outputs go to, not a file ({})", content_dir.display(), out.display());
+    let job = Job { args, contact, trajectory, weights, method, lock };
+    if library {
+        return super::library::run(be, &job_view(&job), &out);
     }
-    if out.is_file() {
-        anyhow::bail!("-o {}: a file, not a folder for the outputs of --content {}", out.display(), content_dir.display());
-    }
-    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
-    if same(content_dir, out) {
-        anyhow::bail!("-o {} is the content folder: the outputs keep the inputs' names and would replace them", out.display());
+    let content = read(&args.content.first().cloned().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
+    let style = read(&args.style.first().cloned().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)), map)?;
+    let credit = transfer_one(be, &job, &content, &style, &out)?;
+    if !credit.is_empty() {
+        println!("model data credit: {credit}");
     }
     Ok(())
 }
 
-/// Every .bvh in `dir` (sorted by name) through the same job into `out_dir`. A clip that fails
-/// is reported and skipped; the call fails at the end, naming every clip that did.
-fn transfer_folder<B: Backend>(be: &B, job: &Job, dir: &Path, out_dir: &Path) -> Result<()> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading the folder {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        anyhow::bail!("--content {}: the folder holds no .bvh files", dir.display());
+/// What a library run needs from the job.
+fn job_view<'a>(job: &'a Job<'a>) -> super::library::LibraryJob<'a> {
+    let a = job.args;
+    super::library::LibraryJob {
+        contents: &a.content,
+        styles: &a.style,
+        recursive: a.recursive,
+        name: &a.name,
+        shard: a.shard.as_deref(),
+        overwrite: a.overwrite,
+        manifest: a.manifest.as_deref(),
+        map: a.map.as_deref(),
+        model: a.model.as_deref(),
+        manifold: a.manifold.as_deref(),
+        contact: job.contact.as_ref(),
+        trajectory: job.trajectory.as_ref(),
+        weights: job.weights,
+        method: job.method,
+        lock: job.lock,
     }
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating the output folder {}", out_dir.display()))?;
-    let started = std::time::Instant::now();
-    let mut failed = Vec::new();
-    let mut credit = String::new();
-    let progress = super::progress::Progress::new(files.len() as u64, "clips");
-    for file in &files {
-        let out = out_dir.join(file.file_name().expect("a file from read_dir has a name"));
-        match read(file, job.args.map.as_deref()).and_then(|content| transfer_one(be, job, &content, &out)) {
-            Ok(c) => credit = c,
-            Err(e) => {
-                progress.say(format!("error: {}: {e:#}", file.display()));
-                failed.push(file.display().to_string());
-            }
+}
+
+/// A library run writes into a folder: not a .bvh file name, not an existing file, and not a
+/// content folder itself when the names would be the inputs' own.
+fn check_library_output(args: &TransferArgs, out: &Path) -> Result<()> {
+    if out.extension().is_some_and(|e| e.eq_ignore_ascii_case("bvh")) {
+        anyhow::bail!("several clips are transferred, so -o names the folder the outputs go to, not a file ({})", out.display());
+    }
+    if out.is_file() {
+        anyhow::bail!("-o {}: a file, not a folder for the outputs", out.display());
+    }
+    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    if let Some(dir) = args.content.iter().find(|c| c.is_dir() && same(c, out)) {
+        if args.name == "{content}" {
+            anyhow::bail!("-o {} is the content folder {}: with --name {{content}} the outputs would replace the inputs", out.display(), dir.display());
         }
-        progress.inc(1);
-    }
-    progress.finish();
-    println!("{} of {} clips of {} transferred into {} in {:.1} s", files.len() - failed.len(), files.len(), dir.display(), out_dir.display(), started.elapsed().as_secs_f64());
-    if !credit.is_empty() {
-        println!("model data credit: {credit}");
-    }
-    if !failed.is_empty() {
-        anyhow::bail!("{} of {} clips failed (each error is above): {}", failed.len(), files.len(), failed.join(", "));
     }
     Ok(())
 }
 
 /// One content clip through the job into `out`; returns the model's data credit.
-fn transfer_one<B: Backend>(be: &B, job: &Job, content: &PreparedClip, out: &Path) -> Result<String> {
+fn transfer_one<B: Backend>(be: &B, job: &Job, content: &PreparedClip, style: &PreparedClip, out: &Path) -> Result<String> {
     let (args, weights) = (job.args, job.weights);
-    let model = choose_model(args.model.as_deref(), content, &job.style)?;
+    let model = choose_model(args.model.as_deref(), content, style)?;
     let started = std::time::Instant::now();
     let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
-    let src = Sources { content, style: &job.style, contact: job.contact.as_ref(), trajectory: job.trajectory.as_ref() };
+    let src = Sources { content, style, contact: job.contact.as_ref(), trajectory: job.trajectory.as_ref() };
     let clip = transfer::transfer(be, &models, &src, weights, job.method, job.lock)?;
     clip.to_bvh().write(out)?;
     println!(
         "{}: {} frames, style of {} ×{}, contact timing of {} ×{}, trajectory of {} ×{}{}; model {} (step {}); {:.2} s on {}",
         out.display(),
         clip.frames(),
-        job.style.name,
+        style.name,
         weights.style,
         job.contact.as_ref().unwrap_or(content).name,
         weights.contact,
