@@ -129,6 +129,8 @@ struct GeneratorInput {
     trajectory_hip: Vec<f32>,
     /// the style code, once per window
     style: Vec<f32>,
+    /// whether the contact windows are the content's own (no contact clip)
+    own_contact: bool,
     start: features::RootStart,
 }
 
@@ -197,7 +199,7 @@ fn generator_input<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: 
         }
         _ => src.content.features.start,
     };
-    Ok(GeneratorInput { n, starts, frames, looped_frames: content.frames, own_motion, own_hip, contact_motion, trajectory_hip, style, start })
+    Ok(GeneratorInput { n, starts, frames, looped_frames: content.frames, own_motion, own_hip, contact_motion, trajectory_hip, style, own_contact: src.contact.is_none(), start })
 }
 
 /// Windows of one forward pass at most: bounds the pass's buffers on any device (the largest,
@@ -227,7 +229,10 @@ fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput
         let traj_t = be.from_slice(&gather(|i| &i.trajectory_hip), &[n, t, 3])?;
         let code = gather(|i| &i.style);
         let style_t = be.from_slice(&code, &[n, code.len() / n])?;
-        let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, w.contact), trajectory: (&traj_t, w.trajectory) };
+        // with no contact clip, the contact "source" is the content itself, and any weight gives
+        // the content's own code: weight 1 lets the generator read it once instead of twice
+        let contact_weight = if pass.iter().all(|i| i.own_contact) { 1.0 } else { w.contact };
+        let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, contact_weight), trajectory: (&traj_t, w.trajectory) };
         let (generated, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
         let path = match w.path {
             // h = own + w·(trajectory − own), in the normalised space (an affine map of cm/frame)

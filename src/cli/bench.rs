@@ -36,6 +36,10 @@ pub struct BenchArgs {
     /// Only the model figures (training steps, inference), not kernels, start-up or data.
     #[arg(long)]
     models_only: bool,
+    /// Only the library figure: a folder of ten-second clips in one process against one process
+    /// per clip (50 clips; 8 with --quick).
+    #[arg(long, conflicts_with = "models_only")]
+    library_only: bool,
 }
 
 #[derive(Serialize)]
@@ -78,6 +82,22 @@ struct DataFigure {
     cold_over_cached: f64,
 }
 
+/// A library run against one process per clip, both whole processes on the same clips with the
+/// same (warm) caches: what batching (models loaded once, windows of several clips in one
+/// generator pass) buys over a scheduler starting `gpu-style transfer` for each clip.
+#[derive(Serialize)]
+struct LibraryFigure {
+    clips: usize,
+    seconds_per_clip: f64,
+    /// one `gpu-style transfer --content FOLDER` process
+    batched_s: f64,
+    batched_clips_per_s: f64,
+    /// one `gpu-style transfer --content CLIP` process per clip, one after another
+    one_process_per_clip_s: f64,
+    one_process_per_clip_clips_per_s: f64,
+    batched_over_one_process_per_clip: f64,
+}
+
 #[derive(Serialize)]
 struct Report {
     adapter: String,
@@ -86,6 +106,7 @@ struct Report {
     models: Vec<ModelFigure>,
     start: Option<Vec<StartFigure>>,
     data: Option<DataFigure>,
+    library: Option<LibraryFigure>,
     pytorch: Option<serde_json::Value>,
     pytorch_skipped: Option<String>,
     profile: Vec<KernelTime>,
@@ -239,6 +260,52 @@ fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
     Ok(figures)
 }
 
+/// Times `clips` synthetic 10-second walks through the shipped generator: one library process
+/// over their folder, then one process per clip.
+fn library_figure(device: Option<&str>, clips: usize) -> Result<LibraryFigure> {
+    use gpu_style::motion::synth::{generate, GaitParams, ALL_STYLES};
+    let exe = std::env::current_exe()?;
+    let scratch = std::env::temp_dir().join(format!("gpu-style-library-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    let input = scratch.join("clips");
+    std::fs::create_dir_all(&input)?;
+    let frames = 300;
+    for i in 0..clips {
+        let style = ALL_STYLES[i % ALL_STYLES.len()];
+        generate(style, GaitParams::for_style(style), frames, i as u64 + 1)?.bvh.write(&input.join(format!("walk{i:03}.bvh")))?;
+    }
+    let run = |args: &[&std::ffi::OsStr]| -> Result<f64> {
+        let mut cmd = Command::new(&exe);
+        cmd.arg("transfer").args(args);
+        if let Some(d) = device {
+            cmd.env("GPU_STYLE_DEVICE", d);
+        }
+        let t = Instant::now();
+        let out = cmd.output()?;
+        anyhow::ensure!(out.status.success(), "transfer {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+        Ok(t.elapsed().as_secs_f64())
+    };
+    // a first clip warms the pipeline cache for both
+    let first = input.join("walk000.bvh");
+    run(&["--content".as_ref(), first.as_os_str(), "-o".as_ref(), scratch.join("warm.bvh").as_os_str()])?;
+    let batched = run(&["--content".as_ref(), input.as_os_str(), "-o".as_ref(), scratch.join("batched").as_os_str()])?;
+    let mut single = 0.0;
+    for i in 0..clips {
+        let clip = input.join(format!("walk{i:03}.bvh"));
+        single += run(&["--content".as_ref(), clip.as_os_str(), "-o".as_ref(), scratch.join(format!("one{i:03}.bvh")).as_os_str()])?;
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
+    Ok(LibraryFigure {
+        clips,
+        seconds_per_clip: frames as f64 / 30.0,
+        batched_s: batched,
+        batched_clips_per_s: clips as f64 / batched,
+        one_process_per_clip_s: single,
+        one_process_per_clip_clips_per_s: clips as f64 / single,
+        batched_over_one_process_per_clip: single / batched,
+    })
+}
+
 /// The hidden `first-dispatch` command: open the device, run `work`, read it back.
 pub fn first_dispatch(device: Option<String>, work: FirstWork) -> Result<()> {
     let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
@@ -251,6 +318,18 @@ pub fn first_dispatch(device: Option<String>, work: FirstWork) -> Result<()> {
 }
 
 pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
+    if args.library_only {
+        let l = library_figure(device.as_deref(), if args.quick { 8 } else { 50 })?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "library": l }))?);
+        } else {
+            println!(
+                "library: {} clips of {:.0} s: one process {:.1} s ({:.2} clips/s), one process per clip {:.1} s ({:.2} clips/s): {:.2}× faster batched",
+                l.clips, l.seconds_per_clip, l.batched_s, l.batched_clips_per_s, l.one_process_per_clip_s, l.one_process_per_clip_clips_per_s, l.batched_over_one_process_per_clip
+            );
+        }
+        return Ok(());
+    }
     let gpu = GpuBackend::new(&GpuOptions { device: device.clone(), ..Default::default() })?;
     let cpu = CpuBackend::new();
     let budget = if args.quick { 0.3 } else { 1.0 };
@@ -383,13 +462,16 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         let c = bench::transfer_clip_ms(&cpu, cpu_budget)?;
         models.push(ModelFigure { model: "style transfer", what: "a 10 s clip (300 frames, 9 windows of 64): generator + frozen decoder, features in, blended features out".into(), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: 300.0 / (g / 1e3), gpu_over_pytorch_time: None });
     }
-    let (start, data) = if args.models_only {
-        (None, None)
+    let (start, data, library) = if args.models_only {
+        (None, None, None)
     } else {
         say("process start");
         let start = start_times(device.as_deref(), args.quick).context("measuring start-up")?;
         say("data pipeline");
-        (Some(start), data_figure().context("timing the data pipeline")?)
+        let data = data_figure().context("timing the data pipeline")?;
+        let clips = if args.quick { 8 } else { 50 };
+        say(&format!("a library of {clips} ten-second clips: one process, then one process per clip"));
+        (Some(start), data, Some(library_figure(device.as_deref(), clips).context("timing a library run")?))
     };
     let profile = gpu.profile_report();
     let report = Report {
@@ -399,6 +481,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         models,
         start,
         data,
+        library,
         pytorch_skipped: torch.as_ref().err().cloned(),
         pytorch: torch.ok(),
         profile,
@@ -434,6 +517,12 @@ fn print_table(r: &Report) {
     }
     if let Some(d) = &r.data {
         println!("data: {} clips, {} frames, {:.0} MB of BVH: parsed and featurised in {:.2} s, from the cache in {:.2} s", d.clips, d.frames, d.megabytes, d.cold_s, d.cached_s);
+    }
+    if let Some(l) = &r.library {
+        println!(
+            "library: {} clips of {:.0} s: one process {:.1} s ({:.2} clips/s), one process per clip {:.1} s ({:.2} clips/s): {:.2}× faster batched",
+            l.clips, l.seconds_per_clip, l.batched_s, l.batched_clips_per_s, l.one_process_per_clip_s, l.one_process_per_clip_clips_per_s, l.batched_over_one_process_per_clip
+        );
     }
     match (&r.pytorch, &r.pytorch_skipped) {
         (Some(p), _) => println!(

@@ -217,9 +217,11 @@ impl<B: Backend> TrajectoryBlock<B> {
 
 /// Everything the backward pass needs from one generator forward.
 pub struct GeneratorCache<B: Backend> {
-    style: GraphEncoderCache<B>,
-    style_mlp: (LinearCache<B>, ActivationCache<B>, LinearCache<B>),
-    contact: GraphEncoderCache<B>,
+    /// None where a blend took that factor whole from its source (inference only: there is no
+    /// backward through such a forward)
+    style: Option<GraphEncoderCache<B>>,
+    style_mlp: Option<(LinearCache<B>, ActivationCache<B>, LinearCache<B>)>,
+    contact: Option<GraphEncoderCache<B>>,
     /// (instance-norm input, mean, rstd), x̂ and γ of the AdaIN
     adain: (B::Tensor, B::Tensor, B::Tensor, B::Tensor, B::Tensor),
     trajectory: Vec<TrajectoryBlockCache<B>>,
@@ -237,7 +239,8 @@ pub struct GeneratorOutput<B: Backend> {
     pub hip: B::Tensor,
     pub z: B::Tensor,
     pub motion: Option<B::Tensor>,
-    /// the style encoder's time-averaged output [B, P·C] (the style code before the MLP)
+    /// the style encoder's time-averaged output [B, P·C] (the style code before the MLP); the
+    /// blend's style code where the blend took the style whole
     pub style_code: B::Tensor,
 }
 
@@ -323,22 +326,39 @@ impl<B: Backend> Generator<B> {
         let (b, t, d, nz, code) = (style.shape()[0], c.frames, c.d_model, c.query_tokens(), c.code_width());
         let lerp = |own: &B::Tensor, other: &B::Tensor, w: f32| -> Result<B::Tensor> { be.add_scaled(&be.scale(own, 1.0 - w)?, other, w) };
 
+        // A factor a blend takes whole (weight 1) does not depend on the content's own input, so
+        // that input's encoder is not run: a library transfer at full weights skips two of its
+        // three graph encoders.
+        let whole = |w: f32| w == 1.0;
+
         // style: encoder → time average → MLP → (γ, β)
-        let (style_code, style_cache) = self.style_code(be, style)?;
-        let (mut gamma_beta, style_mlp) = self.style_parameters(be, &style_code)?;
-        if let Some(bl) = blend {
-            let (other, _) = self.style_parameters(be, bl.style.0)?;
-            gamma_beta = lerp(&gamma_beta, &other, bl.style.1)?;
-        }
+        let (style_code, style_cache, style_mlp, gamma_beta) = match blend {
+            Some(bl) if whole(bl.style.1) => (bl.style.0.clone(), None, None, self.style_parameters(be, bl.style.0)?.0),
+            _ => {
+                let (style_code, style_cache) = self.style_code(be, style)?;
+                let (mut gamma_beta, style_mlp) = self.style_parameters(be, &style_code)?;
+                if let Some(bl) = blend {
+                    let (other, _) = self.style_parameters(be, bl.style.0)?;
+                    gamma_beta = lerp(&gamma_beta, &other, bl.style.1)?;
+                }
+                (style_code, Some(style_cache), Some(style_mlp), gamma_beta)
+            }
+        };
         let gamma = be.slice_last(&gamma_beta, 0, code)?;
         let beta = be.slice_last(&gamma_beta, code, code)?;
 
         // contact: encoder → instance norm → AdaIN
-        let (mut contact_code, contact_cache) = self.contact_encoder.forward(be, contact, c.joints)?;
-        if let Some(bl) = blend {
-            let (other, _) = self.contact_encoder.forward(be, bl.contact.0, c.joints)?;
-            contact_code = lerp(&contact_code, &other, bl.contact.1)?;
-        }
+        let (contact_code, contact_cache) = match blend {
+            Some(bl) if whole(bl.contact.1) => (self.contact_encoder.forward(be, bl.contact.0, c.joints)?.0, None),
+            _ => {
+                let (mut contact_code, contact_cache) = self.contact_encoder.forward(be, contact, c.joints)?;
+                if let Some(bl) = blend {
+                    let (other, _) = self.contact_encoder.forward(be, bl.contact.0, c.joints)?;
+                    contact_code = lerp(&contact_code, &other, bl.contact.1)?;
+                }
+                (contact_code, Some(contact_cache))
+            }
+        };
         let (xhat, mean, rstd) = be.instance_norm(&contact_code, 1e-5)?;
         let styled = be.adain(&xhat, &gamma, &beta)?;
 
@@ -475,16 +495,18 @@ impl<B: Backend> Generator<B> {
         let (x, mean, rstd, xhat, gamma) = &c.adain;
         let (d_xhat, d_gamma, d_beta) = be.adain_backward(xhat, gamma, &d_styled)?;
         let d_code = be.instance_norm_backward(x, mean, rstd, &d_xhat)?;
-        self.contact_encoder.backward(be, &c.contact, &d_code)?;
+        let (Some(style_cache), Some((l0, a0, l1)), Some(contact_cache)) = (&c.style, &c.style_mlp, &c.contact) else {
+            return Err(Error::Invalid("generator backward through a forward whose blend took a factor whole (an inference forward)".into()));
+        };
+        self.contact_encoder.backward(be, contact_cache, &d_code)?;
         // style MLP, then the style encoder
         let d_gb = be.concat_last(&d_gamma, &d_beta)?;
-        let (l0, a0, l1) = &c.style_mlp;
         let d_h = self.style_mlp.1.backward(be, l1, &d_gb)?;
         let mut d_sc = self.style_mlp.0.backward(be, l0, &LEAKY.backward(be, a0, &d_h)?)?;
         if let Some(extra) = d_style_code {
             d_sc = be.add(&d_sc, extra)?;
         }
-        self.style_code_backward(be, &c.style, &d_sc)?;
+        self.style_code_backward(be, style_cache, &d_sc)?;
         Ok(())
     }
 }
