@@ -59,7 +59,8 @@ def main():
     results = ray.get([shard.remote(i) for i in range(a.shards)])
     failed = 0
     for i, rc, seconds, stdout, stderr in sorted(results):
-        last = (stdout.strip().splitlines() or [""])[-1]
+        summary = [l for l in stdout.splitlines() if l.startswith("shard ")]
+        last = summary[-1] if summary else (stdout.strip().splitlines() or [""])[-1]
         print(f"shard {i}/{a.shards}: exit {rc} in {seconds:.1f} s: {last}")
         if rc != 0:
             failed += 1
