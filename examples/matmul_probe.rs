@@ -22,7 +22,12 @@ fn main() -> anyhow::Result<()> {
     };
     let probe = GpuBackend::new(&GpuOptions::default())?;
     // the named variant on every shape: no size threshold, no narrow products sent elsewhere
-    let kernels = KernelChoice { matmul, texture_min_work: 0, narrow_on_buffer_kernels: false, ..probe.kernels() };
+    let kernels = KernelChoice {
+        matmul,
+        texture_min_work: 0,
+        narrow_on_buffer_kernels: false,
+        ..probe.kernels()
+    };
     drop(probe);
     let be = GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..GpuOptions::default() })?;
     let batch = num(5, 1);

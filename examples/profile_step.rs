@@ -18,7 +18,13 @@ fn main() -> anyhow::Result<()> {
     let report = be.profile_report();
     let total: f64 = report.iter().map(|k| k.total_ms).sum();
     for k in report.iter().take(25) {
-        println!("{:5.1}%  {:8.1} ms {:6} dispatches  {}", 100.0 * k.total_ms / total, k.total_ms, k.dispatches, k.kernel);
+        println!(
+            "{:5.1}%  {:8.1} ms {:6} dispatches  {}",
+            100.0 * k.total_ms / total,
+            k.total_ms,
+            k.dispatches,
+            k.kernel
+        );
     }
     Ok(())
 }

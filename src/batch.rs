@@ -40,7 +40,11 @@ fn is_bvh(p: &Path) -> bool {
 
 fn key_of(relative: &Path) -> String {
     let no_ext = relative.with_extension("");
-    no_ext.components().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect::<Vec<_>>().join("/")
+    no_ext
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join("/")
 }
 
 fn folder_clips(dir: &Path, recursive: bool, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -81,11 +85,18 @@ pub fn expand(arg: &Path, recursive: bool) -> Result<Vec<Input>> {
     } else if arg.is_dir() {
         let mut files = Vec::new();
         folder_clips(arg, recursive, &mut files)?;
-        files.into_iter().map(|p| Input { key: key_of(p.strip_prefix(arg).unwrap_or(&p)), path: p }).collect()
+        files
+            .into_iter()
+            .map(|p| Input { key: key_of(p.strip_prefix(arg).unwrap_or(&p)), path: p })
+            .collect()
     } else if is_pattern(&text) && !arg.exists() {
         // keys relative to the pattern's folder part: the components before the first wildcard
-        let base: PathBuf = arg.components().take_while(|c| !is_pattern(&c.as_os_str().to_string_lossy())).collect();
-        let paths = glob::glob(&text).map_err(|e| Error::Invalid(format!("{text}: not a glob pattern ({e})")))?;
+        let base: PathBuf = arg
+            .components()
+            .take_while(|c| !is_pattern(&c.as_os_str().to_string_lossy()))
+            .collect();
+        let paths = glob::glob(&text)
+            .map_err(|e| Error::Invalid(format!("{text}: not a glob pattern ({e})")))?;
         let mut out = Vec::new();
         for p in paths {
             let p = p.map_err(|e| Error::Invalid(format!("{text}: {e}")))?;
@@ -95,7 +106,10 @@ pub fn expand(arg: &Path, recursive: bool) -> Result<Vec<Input>> {
         }
         out
     } else {
-        let stem = arg.file_name().map(Path::new).ok_or_else(|| Error::Invalid(format!("{}: not a clip", arg.display())))?;
+        let stem = arg
+            .file_name()
+            .map(Path::new)
+            .ok_or_else(|| Error::Invalid(format!("{}: not a clip", arg.display())))?;
         vec![Input { path: arg.to_path_buf(), key: key_of(stem) }]
     };
     found.sort_by(|a, b| a.key.cmp(&b.key));
@@ -109,7 +123,11 @@ pub fn expand_all(args: &[PathBuf], recursive: bool, what: &str) -> Result<Vec<I
     for a in args {
         let found = expand(a, recursive)?;
         if found.is_empty() {
-            let hint = if a.is_dir() && !recursive { " (add --recursive for its sub-folders)" } else { "" };
+            let hint = if a.is_dir() && !recursive {
+                " (add --recursive for its sub-folders)"
+            } else {
+                ""
+            };
             return Err(Error::Invalid(format!("--{what} {}: no .bvh clips{hint}", a.display())));
         }
         all.extend(found);
@@ -133,9 +151,13 @@ impl Shard {
     pub const ALL: Shard = Shard { index: 0, count: 1 };
 
     pub fn parse(s: &str) -> Result<Shard> {
-        let bad = || Error::Invalid(format!("--shard {s:?}: give i/n with 0 ≤ i < n, for instance 0/4"));
+        let bad =
+            || Error::Invalid(format!("--shard {s:?}: give i/n with 0 ≤ i < n, for instance 0/4"));
         let (i, n) = s.split_once('/').ok_or_else(bad)?;
-        let (index, count) = (i.trim().parse::<u64>().map_err(|_| bad())?, n.trim().parse::<u64>().map_err(|_| bad())?);
+        let (index, count) = (
+            i.trim().parse::<u64>().map_err(|_| bad())?,
+            n.trim().parse::<u64>().map_err(|_| bad())?,
+        );
         if count == 0 || index >= count {
             return Err(bad());
         }
@@ -156,7 +178,9 @@ impl std::fmt::Display for Shard {
 
 /// FNV-1a, 64 bits: stable across runs, machines and versions (unlike std's hasher).
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3))
+    bytes
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// One content × style pair and where its output goes.
@@ -179,7 +203,13 @@ pub fn output_name(template: &str, content_key: &str, style_key: &str) -> Result
 
 /// Every content × style pair of this shard, with its output under `out_dir`; fails where two
 /// pairs would write one file (a template without `{style}` and several styles).
-pub fn pairs(contents: &[Input], styles: &[Input], template: &str, out_dir: &Path, shard: Shard) -> Result<Vec<Pair>> {
+pub fn pairs(
+    contents: &[Input],
+    styles: &[Input],
+    template: &str,
+    out_dir: &Path,
+    shard: Shard,
+) -> Result<Vec<Pair>> {
     let mut out = Vec::new();
     let mut names = std::collections::HashSet::new();
     for c in contents {
@@ -189,7 +219,11 @@ pub fn pairs(contents: &[Input], styles: &[Input], template: &str, out_dir: &Pat
                 return Err(Error::Invalid(format!("two pairs would both write {name}: with several styles the --name template needs {{style}}")));
             }
             if shard.takes(&c.key, &s.key) {
-                out.push(Pair { content: c.clone(), style: s.clone(), output: out_dir.join(&name) });
+                out.push(Pair {
+                    content: c.clone(),
+                    style: s.clone(),
+                    output: out_dir.join(&name),
+                });
             }
         }
     }
@@ -256,7 +290,11 @@ impl Manifest {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
-        let mut file = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
         // a torn last line (a killed run) is ended, so that the next line stands on its own
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         if len > 0 {
@@ -271,7 +309,10 @@ impl Manifest {
     pub fn append(&mut self, line: &ManifestLine) -> Result<()> {
         let mut text = serde_json::to_string(line).map_err(|e| Error::Invalid(e.to_string()))?;
         text.push('\n');
-        self.file.write_all(text.as_bytes()).and_then(|_| self.file.sync_data()).map_err(|e| Error::io(&self.path, e))
+        self.file
+            .write_all(text.as_bytes())
+            .and_then(|_| self.file.sync_data())
+            .map_err(|e| Error::io(&self.path, e))
     }
 }
 
@@ -307,14 +348,18 @@ const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(120);
 /// Whether the temporary file `name` belongs to no running process, so that removing it
 /// cannot break a write in progress (shards side by side share one output folder).
 fn is_left_over(name: &str, age: Option<std::time::Duration>) -> bool {
-    let pid = name.strip_suffix(".tmp").and_then(|s| s.rsplit('.').nth(1)).and_then(|p| p.parse::<i32>().ok());
+    let pid = name
+        .strip_suffix(".tmp")
+        .and_then(|s| s.rsplit('.').nth(1))
+        .and_then(|p| p.parse::<i32>().ok());
     #[cfg(unix)]
     if let Some(pid) = pid.filter(|p| *p > 0) {
         if pid as u32 == std::process::id() {
             return false;
         }
         // signal 0 checks that the process exists without touching it
-        let alive = unsafe { libc::kill(pid, 0) } == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+        let alive = unsafe { libc::kill(pid, 0) } == 0
+            || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
         return !alive;
     }
     let _ = pid;
@@ -331,7 +376,15 @@ pub fn remove_stale_temporaries(dir: &Path) -> usize {
         let name = e.file_name().to_string_lossy().into_owned();
         if p.is_dir() {
             removed += remove_stale_temporaries(&p);
-        } else if name.starts_with('.') && name.ends_with(".tmp") && name.contains(".bvh.") && is_left_over(&name, e.metadata().ok().and_then(|m| m.modified().ok()).and_then(|t| t.elapsed().ok())) && std::fs::remove_file(&p).is_ok() {
+        } else if name.starts_with('.')
+            && name.ends_with(".tmp")
+            && name.contains(".bvh.")
+            && is_left_over(
+                &name,
+                e.metadata().ok().and_then(|m| m.modified().ok()).and_then(|t| t.elapsed().ok()),
+            )
+            && std::fs::remove_file(&p).is_ok()
+        {
             removed += 1;
         }
     }

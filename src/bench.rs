@@ -26,7 +26,12 @@ pub struct KernelFigure {
 
 /// Seconds per call of `f`: one warm-up call (pipeline compiles), then calls until `min_secs`
 /// have passed or `max_iters` are done; the backend is finished before the clock stops.
-pub fn seconds_per_call<B: Backend>(be: &B, min_secs: f64, max_iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+pub fn seconds_per_call<B: Backend>(
+    be: &B,
+    min_secs: f64,
+    max_iters: usize,
+    mut f: impl FnMut() -> Result<()>,
+) -> Result<f64> {
     f()?;
     be.finish()?;
     let start = Instant::now();
@@ -56,7 +61,8 @@ pub type MatmulCase = (&'static str, usize, usize, usize, Transpose, Transpose);
 
 pub fn matmul_cases(quick: bool) -> Vec<MatmulCase> {
     use Transpose::*;
-    let mut v: Vec<MatmulCase> = vec![("square", 256, 256, 256, No, No), ("square", 512, 512, 512, No, No)];
+    let mut v: Vec<MatmulCase> =
+        vec![("square", 256, 256, 256, No, No), ("square", 512, 512, 512, No, No)];
     if !quick {
         v.push(("square", 1024, 1024, 1024, No, No));
     }
@@ -74,8 +80,20 @@ pub fn matmul_gflops<B: Backend>(be: &B, c: &MatmulCase, budget: f64) -> Result<
 
 /// GFLOP/s of `batch` independent matmuls op(A)·op(B) in one call (2-D operands for batch 1).
 #[allow(clippy::too_many_arguments)]
-pub fn batched_matmul_gflops<B: Backend>(be: &B, batch: usize, m: usize, k: usize, n: usize, ta: Transpose, tb: Transpose, budget: f64) -> Result<f64> {
-    let (a_dims, b_dims) = (if ta == Transpose::No { [m, k] } else { [k, m] }, if tb == Transpose::No { [k, n] } else { [n, k] });
+pub fn batched_matmul_gflops<B: Backend>(
+    be: &B,
+    batch: usize,
+    m: usize,
+    k: usize,
+    n: usize,
+    ta: Transpose,
+    tb: Transpose,
+    budget: f64,
+) -> Result<f64> {
+    let (a_dims, b_dims) = (
+        if ta == Transpose::No { [m, k] } else { [k, m] },
+        if tb == Transpose::No { [k, n] } else { [n, k] },
+    );
     let with_batch = |d: [usize; 2]| if batch == 1 { d.to_vec() } else { vec![batch, d[0], d[1]] };
     let a = random_tensor(be, &with_batch(a_dims), 1)?;
     let b = random_tensor(be, &with_batch(b_dims), 2)?;
@@ -84,7 +102,16 @@ pub fn batched_matmul_gflops<B: Backend>(be: &B, batch: usize, m: usize, k: usiz
 }
 
 /// conv1d forward (and forward + backward) at the contact net's shapes.
-pub fn conv_gflops<B: Backend>(be: &B, batch: usize, cin: usize, cout: usize, time: usize, k: usize, backward: bool, budget: f64) -> Result<f64> {
+pub fn conv_gflops<B: Backend>(
+    be: &B,
+    batch: usize,
+    cin: usize,
+    cout: usize,
+    time: usize,
+    k: usize,
+    backward: bool,
+    budget: f64,
+) -> Result<f64> {
     let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
     let x = random_tensor(be, &[batch, cin, time], 3)?;
     let w = random_tensor(be, &[cout, cin, k], 4)?;
@@ -106,7 +133,14 @@ pub fn conv_gflops<B: Backend>(be: &B, batch: usize, cin: usize, cout: usize, ti
 /// Multi-head self-attention (`nn::attention`, projections included), forward and backward, on
 /// [batch, t, d]: GFLOP/s counting the four projections (4·2·B·T·d² forward), the scores and
 /// the weighted sum (2·2·B·T²·d forward), and twice each for the backward.
-pub fn attention_gflops<B: Backend>(be: &B, batch: usize, t: usize, d: usize, heads: usize, budget: f64) -> Result<f64> {
+pub fn attention_gflops<B: Backend>(
+    be: &B,
+    batch: usize,
+    t: usize,
+    d: usize,
+    heads: usize,
+    budget: f64,
+) -> Result<f64> {
     use crate::nn::attention::MultiHeadAttention;
     let mha = MultiHeadAttention::new(be, "bench", d, heads, &mut crate::rng::Rng::new(1))?;
     let x = random_tensor(be, &[batch, t, d], 20)?;
@@ -135,7 +169,13 @@ pub fn layer_norm_gbps<B: Backend>(be: &B, rows: usize, d: usize, budget: f64) -
 /// Skeleton-graph mixing (the node half of a graph conv) forward and backward with the edge
 /// importance gradient, on `rows` rows of the synthetic skeleton's joints: GFLOP/s of the dense
 /// count 2·R·K·N²·C per pass, three passes.
-pub fn graph_mix_gflops<B: Backend>(be: &B, rows: usize, slices: usize, channels: usize, budget: f64) -> Result<f64> {
+pub fn graph_mix_gflops<B: Backend>(
+    be: &B,
+    rows: usize,
+    slices: usize,
+    channels: usize,
+    budget: f64,
+) -> Result<f64> {
     let template = crate::train::manifold::synthetic_template()?;
     let graph = crate::nn::gcn::SkeletonGraph::new(&template.skeleton);
     let level = &graph.levels[0];
@@ -176,13 +216,24 @@ pub fn add_gbps<B: Backend>(be: &B, n: usize, budget: f64) -> Result<f64> {
 }
 
 /// Milliseconds per f_δ training step (forward, BCE, backward, AdamW; no readback).
-pub fn contact_train_step_ms<B: Backend>(be: &B, batch: usize, frames: usize, budget: f64) -> Result<f64> {
+pub fn contact_train_step_ms<B: Backend>(
+    be: &B,
+    batch: usize,
+    frames: usize,
+    budget: f64,
+) -> Result<f64> {
     let net = ContactNet::new(be, ContactNetConfig::paper(), 1)?;
     let mut opt = AdamW::new(be, &net, AdamWConfig::new(1e-4, 1e-2))?;
     let hip = random_tensor(be, &[batch, 3, frames], 9)?;
-    let labels: Vec<f32> = Rng::new(10).vec_uniform(batch * 2 * frames, 0.0, 1.0).iter().map(|v| (*v > 0.5) as u8 as f32).collect();
+    let labels: Vec<f32> = Rng::new(10)
+        .vec_uniform(batch * 2 * frames, 0.0, 1.0)
+        .iter()
+        .map(|v| (*v > 0.5) as u8 as f32)
+        .collect();
     let labels = be.from_slice(&labels, &[batch, 2, frames])?;
-    let s = seconds_per_call(be, budget, 200, || net.train_step(be, &mut opt, &hip, &labels).map(|_| ()))?;
+    let s = seconds_per_call(be, budget, 200, || {
+        net.train_step(be, &mut opt, &hip, &labels).map(|_| ())
+    })?;
     Ok(s * 1e3)
 }
 
@@ -213,7 +264,10 @@ impl<B: Backend> BenchManifold<B> {
         use crate::models::manifold::{Manifold, ManifoldConfig};
         let skeleton = crate::train::manifold::synthetic_template()?.skeleton;
         let cfg = ManifoldConfig::small(skeleton.len() * 12, BENCH_MANIFOLD_FRAMES);
-        let norm = crate::motion::windows::NormStats { mean: vec![0.0; cfg.features], std: vec![1.0; cfg.features] };
+        let norm = crate::motion::windows::NormStats {
+            mean: vec![0.0; cfg.features],
+            std: vec![1.0; cfg.features],
+        };
         Ok(BenchManifold { model: Manifold::new(be, cfg, 1)?, skeleton, norm })
     }
 }
@@ -235,7 +289,8 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     let mut seed = 0;
     let s = seconds_per_call(be, budget, 50, || {
         seed += 1;
-        m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position), contacts.as_ref()).map(|_| ())
+        m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position), contacts.as_ref())
+            .map(|_| ())
     })?;
     Ok(s * 1e3)
 }
@@ -246,9 +301,11 @@ pub fn manifold_decode_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
     let m = BenchManifold::new(be)?.model;
     let [zt, zd] = m.config.latent_shape();
     let t = BENCH_MANIFOLD_FRAMES;
-    let (hip, z) = (Rng::new(14).vec_uniform(t * 3, -1.0, 1.0), Rng::new(15).vec_uniform(zt * zd, -1.0, 1.0));
+    let (hip, z) =
+        (Rng::new(14).vec_uniform(t * 3, -1.0, 1.0), Rng::new(15).vec_uniform(zt * zd, -1.0, 1.0));
     let s = seconds_per_call(be, budget, 100, || {
-        let (y, _) = m.decode(be, &be.from_slice(&hip, &[1, t, 3])?, &be.from_slice(&z, &[1, zt, zd])?)?;
+        let (y, _) =
+            m.decode(be, &be.from_slice(&hip, &[1, t, 3])?, &be.from_slice(&z, &[1, zt, zd])?)?;
         be.to_vec(&y).map(|_| ())
     })?;
     Ok(s * 1e3)
@@ -282,7 +339,14 @@ pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> 
     let m = transfer_models(be)?;
     let f = m.generator.config.features();
     let mut rng = Rng::new(14);
-    let windows: Vec<TransferWindow> = (0..8).map(|i| TransferWindow { style: i % 3, motion: rng.vec_uniform(64 * f, -1.0, 1.0), hip: rng.vec_uniform(64 * 3, -1.0, 1.0), contact_hip: rng.vec_uniform(64 * 3, -1.0, 1.0) }).collect();
+    let windows: Vec<TransferWindow> = (0..8)
+        .map(|i| TransferWindow {
+            style: i % 3,
+            motion: rng.vec_uniform(64 * f, -1.0, 1.0),
+            hip: rng.vec_uniform(64 * 3, -1.0, 1.0),
+            contact_hip: rng.vec_uniform(64 * 3, -1.0, 1.0),
+        })
+        .collect();
     let mut opt = AdamW::new(be, &m.generator, AdamWConfig::new(1e-4, 1e-4))?;
     let s = seconds_per_call(be, budget, 50, || {
         let data = step_data(&windows, &draw_pairs(&windows, pairs, &mut rng), 64, f, m.hips);
@@ -300,10 +364,15 @@ pub fn transfer_clip_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
     let m = transfer_models(be)?;
     let clip = |style: SynthStyle, seed: u64| -> Result<PreparedClip> {
         let c = synth::generate(style, GaitParams::for_style(style), 300, seed)?;
-        Ok(PreparedClip::new(&style.name(), crate::motion::clip::Clip::from_bvh(&c.bvh, None, "synth")?))
+        Ok(PreparedClip::new(
+            &style.name(),
+            crate::motion::clip::Clip::from_bvh(&c.bvh, None, "synth")?,
+        ))
     };
     let (content, style) = (clip(SynthStyle::Neutral, 1)?, clip(SynthStyle::Proud, 2)?);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
-    let s = seconds_per_call(be, budget, 20, || stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).map(|_| ()))?;
+    let s = seconds_per_call(be, budget, 20, || {
+        stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).map(|_| ())
+    })?;
     Ok(s * 1e3)
 }

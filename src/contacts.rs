@@ -44,10 +44,19 @@ pub struct ClipContacts {
 
 /// f_δ and the labels for `clip` (as read from its file). `norm` is the net's stored input
 /// normalisation.
-pub fn clip_contacts<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, labels: &ContactThresholds, name: &str, clip: Clip) -> Result<ClipContacts> {
+pub fn clip_contacts<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    labels: &ContactThresholds,
+    name: &str,
+    clip: Clip,
+) -> Result<ClipContacts> {
     let (file_fps, file_frames) = (clip.fps, clip.frames());
     if file_frames < 2 {
-        return Err(Error::Invalid(format!("{name}: a clip of {file_frames} frame has no motion to read contacts from")));
+        return Err(Error::Invalid(format!(
+            "{name}: a clip of {file_frames} frame has no motion to read contacts from"
+        )));
     }
     let (clip, poses, units, _) = features::prepare(clip);
     let min = net.config.min_clip_frames();
@@ -56,13 +65,20 @@ pub fn clip_contacts<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, 
     }
     let encoded = features::encode(&clip, &poses);
     if let Some(i) = encoded.hip.iter().position(|v| !v.is_finite()) {
-        return Err(Error::NonFinite(format!("{name}: the hip signal is not finite at frame {} (at 30 fps)", i / 3)));
+        return Err(Error::NonFinite(format!(
+            "{name}: the hip signal is not finite at frame {} (at 30 fps)",
+            i / 3
+        )));
     }
     let leg = clip.skeleton.leg_length();
     let p = crate::train::contact::probabilities(be, net, norm, &encoded.hip, leg, 1.0)?;
     let eq2 = foot_contacts_by(&clip.skeleton, &poses, labels);
     let t = clip.frames();
-    let decided = crate::train::contact::decide(&p, net.config.decision_threshold, net.config.decision_min_phase_frames);
+    let decided = crate::train::contact::decide(
+        &p,
+        net.config.decision_threshold,
+        net.config.decision_min_phase_frames,
+    );
     let foot = |k: usize| {
         let prob: Vec<f32> = (0..file_frames)
             .map(|i| {
@@ -80,5 +96,14 @@ pub fn clip_contacts<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, 
         }
     };
     let agreement = contact_pr(&decided, &eq2);
-    Ok(ClipContacts { clip: name.to_string(), fps: file_fps, frames: file_frames, unit: units.unit, leg_length_cm: leg, left: foot(0), right: foot(1), agreement })
+    Ok(ClipContacts {
+        clip: name.to_string(),
+        fps: file_fps,
+        frames: file_frames,
+        unit: units.unit,
+        leg_length_cm: leg,
+        left: foot(0),
+        right: foot(1),
+        agreement,
+    })
 }

@@ -51,7 +51,11 @@ pub struct DemoReport {
 
 /// Trains and returns the loss at every logged step. Data are drawn from `seed`, so two backends
 /// given the same options see identical batches and identical initial weights.
-pub fn run<B: Backend>(be: &B, opts: &DemoOptions, mut on_log: impl FnMut(usize, f32)) -> Result<DemoReport> {
+pub fn run<B: Backend>(
+    be: &B,
+    opts: &DemoOptions,
+    mut on_log: impl FnMut(usize, f32),
+) -> Result<DemoReport> {
     let model = ContactNet::new(be, opts.config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &model, opts.optimiser)?;
     let mut data_rng = Rng::new(opts.seed ^ 0xDA7A);
@@ -78,9 +82,11 @@ pub fn run<B: Backend>(be: &B, opts: &DemoOptions, mut on_log: impl FnMut(usize,
     let elapsed = start.elapsed().as_secs_f64();
     let mut test_rng = Rng::new(opts.seed ^ 0x7E57);
     let test = gait_batch(&mut test_rng, 64, opts.frames);
-    let (pred, _) = model.forward(be, &be.from_slice(&test.hip, &[64, opts.config.in_channels, opts.frames])?)?;
+    let (pred, _) = model
+        .forward(be, &be.from_slice(&test.hip, &[64, opts.config.in_channels, opts.frames])?)?;
     let pred = be.to_vec(&pred)?;
-    let correct = pred.iter().zip(&test.contacts).filter(|(p, t)| ((**p > 0.5) as u8 as f32) == **t).count();
+    let correct =
+        pred.iter().zip(&test.contacts).filter(|(p, t)| ((**p > 0.5) as u8 as f32) == **t).count();
     Ok(DemoReport {
         device: be.device_name(),
         losses,

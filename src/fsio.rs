@@ -18,13 +18,22 @@ pub fn check_target(path: &Path) -> Result<()> {
     if let Ok(meta) = std::fs::symlink_metadata(path) {
         let kind = meta.file_type();
         if kind.is_symlink() {
-            return Err(Error::Invalid(format!("{}: is a symbolic link; give the real file's path, or remove the link first", path.display())));
+            return Err(Error::Invalid(format!(
+                "{}: is a symbolic link; give the real file's path, or remove the link first",
+                path.display()
+            )));
         }
         if kind.is_dir() {
-            return Err(Error::Invalid(format!("{}: is a folder, not a file name", path.display())));
+            return Err(Error::Invalid(format!(
+                "{}: is a folder, not a file name",
+                path.display()
+            )));
         }
         if !kind.is_file() {
-            return Err(Error::Invalid(format!("{}: is not a regular file (a device, socket or pipe); refusing to replace it", path.display())));
+            return Err(Error::Invalid(format!(
+                "{}: is not a regular file (a device, socket or pipe); refusing to replace it",
+                path.display()
+            )));
         }
     }
     Ok(())
@@ -36,14 +45,19 @@ pub fn check_not_input(out: &Path, inputs: &[&Path]) -> Result<()> {
     let Some(o) = canon(out) else { return Ok(()) };
     for i in inputs {
         if canon(i).as_deref() == Some(o.as_path()) {
-            return Err(Error::Invalid(format!("{}: the output would overwrite the input {}; choose another output name", out.display(), i.display())));
+            return Err(Error::Invalid(format!(
+                "{}: the output would overwrite the input {}; choose another output name",
+                out.display(),
+                i.display()
+            )));
         }
     }
     Ok(())
 }
 
 fn temporary_beside(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let name =
+        path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
     let n = NEXT.fetch_add(1, Ordering::Relaxed);
     path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
 }
@@ -73,6 +87,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// Encodes `img` as a PNG and writes it atomically.
 pub fn write_png(img: &image::RgbImage, path: &Path) -> Result<()> {
     let mut buf = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| Error::Invalid(format!("{}: encoding the PNG ({e})", path.display())))?;
+    img.write_to(&mut buf, image::ImageFormat::Png)
+        .map_err(|e| Error::Invalid(format!("{}: encoding the PNG ({e})", path.display())))?;
     write_atomic(path, buf.get_ref())
 }

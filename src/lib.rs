@@ -3,18 +3,18 @@
 //! hand-written backward passes.
 pub mod backend;
 pub mod batch;
-pub mod contacts;
 pub mod bench;
+pub mod contacts;
 pub mod demo;
 pub mod error;
 pub mod eval;
 pub mod fsio;
 pub mod models;
 pub mod motion;
-pub mod reconstruct;
-pub mod render;
 pub mod nn;
 pub mod optim;
+pub mod reconstruct;
+pub mod render;
 pub mod rng;
 pub mod shipped;
 pub mod train;

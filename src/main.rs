@@ -4,7 +4,11 @@ use clap::{Parser, Subcommand};
 mod cli;
 
 #[derive(Parser)]
-#[command(name = "gpu-style", version, about = "Fine-grained motion style transfer on any Vulkan GPU")]
+#[command(
+    name = "gpu-style",
+    version,
+    about = "Fine-grained motion style transfer on any Vulkan GPU"
+)]
 struct Cli {
     /// Adapter to use: an index or part of a name from `gpu-style devices`.
     #[arg(long, global = true, env = "GPU_STYLE_DEVICE")]

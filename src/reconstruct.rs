@@ -8,13 +8,26 @@ use crate::motion::features::{Features, FEATURES_PER_JOINT};
 use crate::motion::windows::{blend_windows, cover, NormStats};
 
 /// The clip's features after encoding and decoding; `norms` are the manifold's (motion, hip).
-pub fn reconstruct<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, NormStats), clip: &Features) -> Result<Features> {
+pub fn reconstruct<B: Backend>(
+    be: &B,
+    model: &Manifold<B>,
+    norms: &(NormStats, NormStats),
+    clip: &Features,
+) -> Result<Features> {
     let (t, f) = (model.config.frames, model.config.features);
     if clip.joints * FEATURES_PER_JOINT != f {
-        return Err(Error::Invalid(format!("the clip has {} joints, the manifold was trained on {}", clip.joints, f / FEATURES_PER_JOINT)));
+        return Err(Error::Invalid(format!(
+            "the clip has {} joints, the manifold was trained on {}",
+            clip.joints,
+            f / FEATURES_PER_JOINT
+        )));
     }
     if clip.frames < t {
-        return Err(Error::Invalid(format!("the clip has {} frames at 30 fps, fewer than the manifold's window of {t} ({:.1} s)", clip.frames, t as f64 / 30.0)));
+        return Err(Error::Invalid(format!(
+            "the clip has {} frames at 30 fps, fewer than the manifold's window of {t} ({:.1} s)",
+            clip.frames,
+            t as f64 / 30.0
+        )));
     }
     let starts = cover(clip.frames, t);
     let (mut motion, mut hip) = (Vec::new(), Vec::new());

@@ -17,7 +17,9 @@ pub fn search_roots() -> Vec<PathBuf> {
     if let Some(home) = std::env::var_os(HOME_VAR) {
         roots.push(PathBuf::from(home));
     }
-    if let Some(exe_dir) = std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf)) {
+    if let Some(exe_dir) =
+        std::env::current_exe().ok().and_then(|e| e.parent().map(Path::to_path_buf))
+    {
         roots.extend(exe_dir.ancestors().take(4).map(Path::to_path_buf));
     }
     roots.push(PathBuf::from(env!("CARGO_MANIFEST_DIR")));
@@ -32,7 +34,11 @@ pub fn locate(path: impl AsRef<Path>) -> PathBuf {
     if path.exists() || path.is_absolute() {
         return path.to_path_buf();
     }
-    search_roots().into_iter().map(|root| root.join(path)).find(|p| p.exists()).unwrap_or_else(|| path.to_path_buf())
+    search_roots()
+        .into_iter()
+        .map(|root| root.join(path))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| path.to_path_buf())
 }
 
 #[cfg(test)]

@@ -22,8 +22,10 @@ use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
+use crate::motion::contact::{
+    debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES,
+};
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::contact::{debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES};
 use crate::motion::foot_lock::{lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -50,7 +52,15 @@ impl PreparedClip {
         let (file_fps, file_frames) = (raw.fps, raw.frames());
         let (clip, poses, units, floor) = features::prepare(raw);
         let features = features::encode(&clip, &poses);
-        PreparedClip { name: name.to_string(), clip, features, units_to_cm: units.scale, floor, file_fps, file_frames }
+        PreparedClip {
+            name: name.to_string(),
+            clip,
+            features,
+            units_to_cm: units.scale,
+            floor,
+            file_fps,
+            file_frames,
+        }
     }
 }
 
@@ -84,7 +94,9 @@ impl PathSource {
         match name {
             "source" => Ok(PathSource::Source),
             "generator" => Ok(PathSource::Generator),
-            other => Err(Error::Invalid(format!("unknown path source '{other}': source or generator"))),
+            other => {
+                Err(Error::Invalid(format!("unknown path source '{other}': source or generator")))
+            }
         }
     }
 }
@@ -97,7 +109,12 @@ impl Weights {
     }
 
     pub fn check(&self) -> Result<()> {
-        for (name, w) in [("style", self.style), ("contact", self.contact), ("trajectory", self.trajectory), ("projection", self.projection)] {
+        for (name, w) in [
+            ("style", self.style),
+            ("contact", self.contact),
+            ("trajectory", self.trajectory),
+            ("projection", self.projection),
+        ] {
             if !(0.0..=1.0).contains(&w) || !w.is_finite() {
                 return Err(Error::Invalid(format!("--{name}-weight {w} is outside [0, 1]")));
             }
@@ -135,11 +152,21 @@ struct GeneratorInput {
 }
 
 /// Checks the sources against the model and cuts them into the generator's windows.
-fn generator_input<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<GeneratorInput> {
+fn generator_input<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    src: &Sources,
+    w: Weights,
+) -> Result<GeneratorInput> {
     w.check()?;
     let cfg = &m.generator.config;
     let (t, f) = (cfg.frames, cfg.features());
-    for (role, c) in [("content", Some(src.content)), ("style", Some(src.style)), ("contact", src.contact), ("trajectory", src.trajectory)] {
+    for (role, c) in [
+        ("content", Some(src.content)),
+        ("style", Some(src.style)),
+        ("contact", src.contact),
+        ("trajectory", src.trajectory),
+    ] {
         let Some(c) = c else { continue };
         if c.features.frames == 0 {
             return Err(Error::Invalid(format!("{role} clip {}: no frames", c.name)));
@@ -179,7 +206,8 @@ fn generator_input<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: 
         }
         out
     };
-    let (mut own_motion, mut own_hip, mut contact_motion, mut trajectory_hip) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut own_motion, mut own_hip, mut contact_motion, mut trajectory_hip) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for &s in &starts {
         own_motion.extend(motion_window(&content, s));
         own_hip.extend(hip_window(&content, s));
@@ -194,12 +222,31 @@ fn generator_input<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: 
         (PathSource::Source, Some(t)) => {
             let (a, b) = (src.content.features.start, t.features.start);
             let w = w.trajectory as f64;
-            let turn = (b.yaw - a.yaw + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-            features::RootStart { position: std::array::from_fn(|i| a.position[i] + w * (b.position[i] - a.position[i])), yaw: a.yaw + w * turn }
+            let turn = (b.yaw - a.yaw + std::f64::consts::PI)
+                .rem_euclid(2.0 * std::f64::consts::PI)
+                - std::f64::consts::PI;
+            features::RootStart {
+                position: std::array::from_fn(|i| {
+                    a.position[i] + w * (b.position[i] - a.position[i])
+                }),
+                yaw: a.yaw + w * turn,
+            }
         }
         _ => src.content.features.start,
     };
-    Ok(GeneratorInput { n, starts, frames, looped_frames: content.frames, own_motion, own_hip, contact_motion, trajectory_hip, style, own_contact: src.contact.is_none(), start })
+    Ok(GeneratorInput {
+        n,
+        starts,
+        frames,
+        looped_frames: content.frames,
+        own_motion,
+        own_hip,
+        contact_motion,
+        trajectory_hip,
+        style,
+        own_contact: src.contact.is_none(),
+        start,
+    })
 }
 
 /// Windows of one forward pass at most: bounds the pass's buffers on any device (the largest,
@@ -210,7 +257,12 @@ pub const MAX_WINDOWS_PER_PASS: usize = 64;
 /// [`MAX_WINDOWS_PER_PASS`] windows (a clip's windows stay in one pass): per clip, its
 /// normalised (motion, hip) rows for each window. Windows do not interact in the generator, so a
 /// clip's result does not depend on which clips share its pass.
-fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput], w: Weights) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
+fn generate<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    inputs: &[&GeneratorInput],
+    w: Weights,
+) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
     let (t, f) = (m.generator.config.frames, m.generator.config.features());
     let mut out = Vec::with_capacity(inputs.len());
     let mut first = 0;
@@ -222,7 +274,9 @@ fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput
             last += 1;
         }
         let pass = &inputs[first..last];
-        let gather = |part: fn(&GeneratorInput) -> &Vec<f32>| -> Vec<f32> { pass.iter().flat_map(|i| part(i).iter().copied()).collect() };
+        let gather = |part: fn(&GeneratorInput) -> &Vec<f32>| -> Vec<f32> {
+            pass.iter().flat_map(|i| part(i).iter().copied()).collect()
+        };
         let own_motion = be.from_slice(&gather(|i| &i.own_motion), &[n, t, f])?;
         let own_hip = be.from_slice(&gather(|i| &i.own_hip), &[n, t, 3])?;
         let contact_t = be.from_slice(&gather(|i| &i.contact_motion), &[n, t, f])?;
@@ -232,11 +286,18 @@ fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput
         // with no contact clip, the contact "source" is the content itself, and any weight gives
         // the content's own code: weight 1 lets the generator read it once instead of twice
         let contact_weight = if pass.iter().all(|i| i.own_contact) { 1.0 } else { w.contact };
-        let blend = Blend { style: (&style_t, w.style), contact: (&contact_t, contact_weight), trajectory: (&traj_t, w.trajectory) };
-        let (generated, _) = m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
+        let blend = Blend {
+            style: (&style_t, w.style),
+            contact: (&contact_t, contact_weight),
+            trajectory: (&traj_t, w.trajectory),
+        };
+        let (generated, _) =
+            m.generator.forward_blend(be, &own_motion, &own_motion, &own_hip, Some(&blend))?;
         let path = match w.path {
             // h = own + w·(trajectory − own), in the normalised space (an affine map of cm/frame)
-            PathSource::Source => be.add_scaled(&own_hip, &be.add_scaled(&traj_t, &own_hip, -1.0)?, w.trajectory)?,
+            PathSource::Source => {
+                be.add_scaled(&own_hip, &be.add_scaled(&traj_t, &own_hip, -1.0)?, w.trajectory)?
+            }
             PathSource::Generator => generated.hip.clone(),
         };
         let motion = match &generated.motion {
@@ -246,7 +307,10 @@ fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput
         let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
         let (mut motion_at, mut hip_at) = (0, 0);
         for i in pass {
-            out.push((motion[motion_at..motion_at + i.n * t * f].to_vec(), hip[hip_at..hip_at + i.n * t * 3].to_vec()));
+            out.push((
+                motion[motion_at..motion_at + i.n * t * f].to_vec(),
+                hip[hip_at..hip_at + i.n * t * 3].to_vec(),
+            ));
             motion_at += i.n * t * f;
             hip_at += i.n * t * 3;
         }
@@ -256,7 +320,11 @@ fn generate<B: Backend>(be: &B, m: &TransferModels<B>, inputs: &[&GeneratorInput
 }
 
 /// One clip's generated windows, denormalised and blended back into its frames.
-fn generated_features<B: Backend>(m: &TransferModels<B>, input: &GeneratorInput, (mut motion, mut hip): (Vec<f32>, Vec<f32>)) -> Features {
+fn generated_features<B: Backend>(
+    m: &TransferModels<B>,
+    input: &GeneratorInput,
+    (mut motion, mut hip): (Vec<f32>, Vec<f32>),
+) -> Features {
     let (t, f) = (m.generator.config.frames, m.generator.config.features());
     for row in motion.chunks_mut(f) {
         m.norms.0.denormalise(row);
@@ -268,11 +336,22 @@ fn generated_features<B: Backend>(m: &TransferModels<B>, input: &GeneratorInput,
     let mut hip = blend_windows(&input.starts, input.looped_frames, t, 3, &hip);
     motion.truncate(input.frames * f);
     hip.truncate(input.frames * 3);
-    Features { frames: input.frames, joints: f / FEATURES_PER_JOINT, motion, hip, start: input.start }
+    Features {
+        frames: input.frames,
+        joints: f / FEATURES_PER_JOINT,
+        motion,
+        hip,
+        start: input.start,
+    }
 }
 
 /// The stylised content as features on the content's skeleton (cm, 30 fps).
-pub fn stylise_features<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights) -> Result<Features> {
+pub fn stylise_features<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    src: &Sources,
+    w: Weights,
+) -> Result<Features> {
     let input = generator_input(be, m, src, w)?;
     let generated = generate(be, m, &[&input], w)?.pop().expect("one result per input");
     Ok(generated_features(m, &input, generated))
@@ -284,7 +363,13 @@ fn looped_features(c: &Features, frames: usize) -> Features {
         return c.clone();
     }
     let width = c.motion.len() / c.frames;
-    Features { frames, joints: c.joints, motion: looped_rows(&c.motion, width, 0, frames), hip: looped_rows(&c.hip, 3, 0, frames), start: c.start }
+    Features {
+        frames,
+        joints: c.joints,
+        motion: looped_rows(&c.motion, width, 0, frames),
+        hip: looped_rows(&c.hip, 3, 0, frames),
+        start: c.start,
+    }
 }
 
 /// The decoded motion (normalised) of (hip, z), with `share` of z replaced by the encoder's μ
@@ -297,7 +382,13 @@ fn looped_features(c: &Features, frames: usize) -> Features {
 /// only in part. Measured on the Bandai test split with the shipped generator (README):
 /// share 0.5 lowered style 1.0's Fv from 1.05 to 0.89 cm a frame and its SA from 0.881 to
 /// 0.844; share 1 gave the same Fv and SA 0.817.
-pub fn project_latent<B: Backend>(be: &B, manifold: &crate::models::manifold::Manifold<B>, hip: &B::Tensor, z: &B::Tensor, share: f32) -> Result<B::Tensor> {
+pub fn project_latent<B: Backend>(
+    be: &B,
+    manifold: &crate::models::manifold::Manifold<B>,
+    hip: &B::Tensor,
+    z: &B::Tensor,
+    share: f32,
+) -> Result<B::Tensor> {
     let (y, _) = manifold.decode(be, hip, z)?;
     if share == 0.0 {
         return Ok(y);
@@ -312,7 +403,12 @@ pub fn project_latent<B: Backend>(be: &B, manifold: &crate::models::manifold::Ma
 /// saw single windows in training, and any one window's code is a noisy reading of the clip's
 /// style). `window(clip, start)` is a normalised, hips-zeroed window, looped where the clip is
 /// shorter: a style clip shorter than one window is read as that one looped window.
-fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &Features, window: &dyn Fn(&Features, usize) -> Vec<f32>) -> Result<Vec<f32>> {
+fn clip_style_code<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    style: &Features,
+    window: &dyn Fn(&Features, usize) -> Vec<f32>,
+) -> Result<Vec<f32>> {
     let (t, f) = (m.generator.config.frames, m.generator.config.features());
     let starts = cover(style.frames.max(t), t);
     let mut sum = vec![0f32; m.generator.config.code_width()];
@@ -320,7 +416,8 @@ fn clip_style_code<B: Backend>(be: &B, m: &TransferModels<B>, style: &Features, 
     // buffer limits
     for chunk in starts.chunks(STYLE_WINDOWS_PER_PASS) {
         let windows: Vec<f32> = chunk.iter().flat_map(|&s| window(style, s)).collect();
-        let (code, _) = m.generator.style_code(be, &be.from_slice(&windows, &[chunk.len(), t, f])?)?;
+        let (code, _) =
+            m.generator.style_code(be, &be.from_slice(&windows, &[chunk.len(), t, f])?)?;
         for row in be.to_vec(&code)?.chunks(sum.len()) {
             sum.iter_mut().zip(row).for_each(|(a, b)| *a += b);
         }
@@ -346,10 +443,16 @@ fn in_content_units(content: &PreparedClip, mut clip: Clip) -> Clip {
 
 /// The clip on the model's skeleton: itself when it is on it (or when the model has no
 /// reference pose to retarget from, which `stylise_features` then reports), else retargeted.
-pub fn onto_model<'a, B: Backend>(m: &TransferModels<B>, clip: &'a PreparedClip) -> Cow<'a, PreparedClip> {
+pub fn onto_model<'a, B: Backend>(
+    m: &TransferModels<B>,
+    clip: &'a PreparedClip,
+) -> Cow<'a, PreparedClip> {
     match &m.reference {
         Some(reference) if reference.skeleton.names != clip.clip.skeleton.names => {
-            Cow::Owned(PreparedClip::new(&format!("{} (retargeted)", clip.name), retarget(&clip.clip, reference)))
+            Cow::Owned(PreparedClip::new(
+                &format!("{} (retargeted)", clip.name),
+                retarget(&clip.clip, reference),
+            ))
         }
         _ => Cow::Borrowed(clip),
     }
@@ -374,7 +477,16 @@ pub fn time_warp(c: &[[bool; 2]], frames: usize) -> Vec<[bool; 2]> {
     if c.is_empty() {
         return vec![[false; 2]; frames];
     }
-    (0..frames).map(|f| if frames < 2 { c[0] } else { c[((f as f64 * (c.len() - 1) as f64 / (frames - 1) as f64).round() as usize).min(c.len() - 1)] }).collect()
+    (0..frames)
+        .map(|f| {
+            if frames < 2 {
+                c[0]
+            } else {
+                c[((f as f64 * (c.len() - 1) as f64 / (frames - 1) as f64).round() as usize)
+                    .min(c.len() - 1)]
+            }
+        })
+        .collect()
 }
 
 /// Which frames foot locking pins each foot through.
@@ -399,25 +511,47 @@ impl LockSource {
             "contact-net" => Ok(LockSource::ContactNet),
             "decoded" => Ok(LockSource::Decoded),
             "either" => Ok(LockSource::Either),
-            other => Err(Error::Invalid(format!("unknown foot-lock source '{other}': contact-net, decoded or either"))),
+            other => Err(Error::Invalid(format!(
+                "unknown foot-lock source '{other}': contact-net, decoded or either"
+            ))),
         }
     }
 
     /// The contacts to lock `decoded` (cm, floor at 0) through, phases under 3 frames cleared;
     /// `of_hip` gives f_δ's contacts of the output hip signal when this source needs them.
-    pub fn contacts(self, decoded: &Clip, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<Vec<[bool; 2]>> {
-        let near = || foot_contacts_by(&decoded.skeleton, &decoded.poses(), &ContactThresholds { speed_cm_per_s: LOCK_SPEED_CM_PER_S, ..ContactThresholds::PHYSICAL });
+    pub fn contacts(
+        self,
+        decoded: &Clip,
+        of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
+    ) -> Result<Vec<[bool; 2]>> {
+        let near = || {
+            foot_contacts_by(
+                &decoded.skeleton,
+                &decoded.poses(),
+                &ContactThresholds {
+                    speed_cm_per_s: LOCK_SPEED_CM_PER_S,
+                    ..ContactThresholds::PHYSICAL
+                },
+            )
+        };
         let contacts = match self {
             LockSource::ContactNet => of_hip()?,
             LockSource::Decoded => near(),
-            LockSource::Either => of_hip()?.iter().zip(near()).map(|(a, b)| [a[0] || b[0], a[1] || b[1]]).collect(),
+            LockSource::Either => {
+                of_hip()?.iter().zip(near()).map(|(a, b)| [a[0] || b[0], a[1] || b[1]]).collect()
+            }
         };
         Ok(debounce(&contacts, 3))
     }
 
     /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded at
     /// `ground` (the content's [`resting_toe_height`] on the same skeleton).
-    pub fn lock(self, decoded: &mut Clip, ground: Option<f64>, of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>) -> Result<()> {
+    pub fn lock(
+        self,
+        decoded: &mut Clip,
+        ground: Option<f64>,
+        of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
+    ) -> Result<()> {
         let contacts = self.contacts(decoded, of_hip)?;
         lock_feet(decoded, &contacts, ground);
         Ok(())
@@ -426,13 +560,18 @@ impl LockSource {
 
 /// The output's contact timing as the frozen f_δ reads it from the output hip signal (the
 /// signal Eq. 3 trains).
-pub fn output_contacts<B: Backend>(be: &B, m: &TransferModels<B>, f: &Features) -> Result<Vec<[bool; 2]>> {
+pub fn output_contacts<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    f: &Features,
+) -> Result<Vec<[bool; 2]>> {
     // the generator's f_δ reads h in cm per frame (`TransferModels::assemble` checks), so it
     // needs no body measure: 0 stands for none. An output shorter than f_δ's widest kernel is
     // read looped, and cut back.
     let need = m.contact_net.config.min_clip_frames() + 1;
     let hip = if f.frames < need { looped_rows(&f.hip, 3, 0, need) } else { f.hip.clone() };
-    let mut contacts = crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &hip, 0.0, 1.0)?;
+    let mut contacts =
+        crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &hip, 0.0, 1.0)?;
     contacts.truncate(f.frames);
     Ok(contacts)
 }
@@ -455,7 +594,9 @@ impl<'a> OnModel<'a> {
         // and the output walks the source's path in cm
         let trajectory = match (&content, src.trajectory, &m.reference) {
             (Cow::Owned(_), Some(t), Some(reference)) => {
-                let scale = (reference.skeleton.leg_length() / src.content.clip.skeleton.leg_length().max(1e-9)) as f32;
+                let scale = (reference.skeleton.leg_length()
+                    / src.content.clip.skeleton.leg_length().max(1e-9))
+                    as f32;
                 let mut scaled = t.clone();
                 for row in scaled.features.hip.chunks_mut(3) {
                     row[0] *= scale;
@@ -471,13 +612,27 @@ impl<'a> OnModel<'a> {
     }
 
     fn sources(&self) -> Sources<'_> {
-        Sources { content: &self.content, style: &self.style, contact: self.contact.as_deref(), trajectory: self.trajectory.as_deref() }
+        Sources {
+            content: &self.content,
+            style: &self.style,
+            contact: self.contact.as_deref(),
+            trajectory: self.trajectory.as_deref(),
+        }
     }
 }
 
 /// The stylised features turned into the output clip: decoded, its feet locked, and put back
 /// onto the content's skeleton and units.
-fn finish_clip<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, on: &OnModel, f: Features, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
+fn finish_clip<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    src: &Sources,
+    on: &OnModel,
+    f: Features,
+    w: Weights,
+    method: Reconstruction,
+    foot_lock: Option<LockSource>,
+) -> Result<Clip> {
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
@@ -487,7 +642,10 @@ fn finish_clip<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, on: &On
         // contact control: the feet are pinned through the contact clip's own labels,
         // time-warped to the output's length
         (Some(_), Some(c)) => {
-            let theirs = time_warp(&debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES), out.frames());
+            let theirs = time_warp(
+                &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
+                out.frames(),
+            );
             lock_feet(&mut out, &theirs, ground);
         }
         (Some(source), None) => source.lock(&mut out, ground, || output_contacts(be, m, &f))?,
@@ -498,7 +656,14 @@ fn finish_clip<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, on: &On
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
 /// contacts of that source.
-pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Result<Clip> {
+pub fn transfer<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    src: &Sources,
+    w: Weights,
+    method: Reconstruction,
+    foot_lock: Option<LockSource>,
+) -> Result<Clip> {
     let on = OnModel::new(m, src);
     let f = stylise_features(be, m, &on.sources(), w)?;
     finish_clip(be, m, src, &on, f, w, method, foot_lock)
@@ -507,15 +672,26 @@ pub fn transfer<B: Backend>(be: &B, m: &TransferModels<B>, src: &Sources, w: Wei
 /// [`transfer`] of several source sets through one model, their windows sharing the
 /// generator's passes (a library's clips go through in far fewer, larger passes). Each result
 /// is the one `transfer` gives for that set alone; a set that fails fails alone.
-pub fn transfer_many<B: Backend>(be: &B, m: &TransferModels<B>, sets: &[Sources], w: Weights, method: Reconstruction, foot_lock: Option<LockSource>) -> Vec<Result<Clip>> {
+pub fn transfer_many<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    sets: &[Sources],
+    w: Weights,
+    method: Reconstruction,
+    foot_lock: Option<LockSource>,
+) -> Vec<Result<Clip>> {
     let on: Vec<OnModel> = sets.iter().map(|s| OnModel::new(m, s)).collect();
-    let inputs: Vec<Result<GeneratorInput>> = on.iter().map(|o| generator_input(be, m, &o.sources(), w)).collect();
+    let inputs: Vec<Result<GeneratorInput>> =
+        on.iter().map(|o| generator_input(be, m, &o.sources(), w)).collect();
     let ready: Vec<&GeneratorInput> = inputs.iter().filter_map(|i| i.as_ref().ok()).collect();
     let mut generated = match generate(be, m, &ready, w) {
         Ok(g) => g.into_iter().map(Ok).collect::<Vec<_>>(),
         // a pass that failed as a whole (a device error): each set alone, so that the error
         // lands on the set that causes it
-        Err(_) => ready.iter().map(|i| generate(be, m, &[*i], w).map(|mut g| g.pop().expect("one result per input"))).collect(),
+        Err(_) => ready
+            .iter()
+            .map(|i| generate(be, m, &[*i], w).map(|mut g| g.pop().expect("one result per input")))
+            .collect(),
     }
     .into_iter();
     sets.iter()
@@ -533,7 +709,11 @@ pub fn transfer_many<B: Backend>(be: &B, m: &TransferModels<B>, sets: &[Sources]
 /// onto the content's skeleton when it is on another (the content's own frames as the
 /// reference poses), then in the content file's floor, units, frame rate and frame count.
 pub fn back_onto_content(content: &PreparedClip, decoded: Clip) -> Clip {
-    let on_content = if decoded.skeleton.names == content.clip.skeleton.names { keep_root_convention(decoded, &content.clip) } else { retarget(&decoded, &content.clip) };
+    let on_content = if decoded.skeleton.names == content.clip.skeleton.names {
+        keep_root_convention(decoded, &content.clip)
+    } else {
+        retarget(&decoded, &content.clip)
+    };
     in_content_units(content, on_content)
 }
 
@@ -550,12 +730,19 @@ fn keep_root_convention(mut out: Clip, content: &Clip) -> Clip {
     use crate::motion::bvh::Channel;
     let s = &content.skeleton;
     let hips = s.role(crate::motion::skeleton::Role::Hips);
-    if !content.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition)) || content.frames() == 0 {
+    if !content.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition))
+        || content.frames() == 0
+    {
         return out;
     }
     let above = s.above_hips();
     let poses = content.poses();
-    let still = |j: usize| poses.iter().all(|p| (p.positions[j] - poses[0].positions[j]).length() < STILL_ROOT_CM && p.rotations[j].angle_between(poses[0].rotations[j]) < 1e-3);
+    let still = |j: usize| {
+        poses.iter().all(|p| {
+            (p.positions[j] - poses[0].positions[j]).length() < STILL_ROOT_CM
+                && p.rotations[j].angle_between(poses[0].rotations[j]) < 1e-3
+        })
+    };
     let held: Vec<usize> = above.into_iter().filter(|&j| still(j)).collect();
     if held.is_empty() {
         return out;

@@ -16,7 +16,8 @@ fn t<B: Backend>(be: &B, seed: u64, shape: &[usize]) -> B::Tensor {
 
 fn mask<B: Backend>(be: &B, batch: usize, keys: usize) -> B::Tensor {
     // item i keeps keys < keys - i (item 2 of 3 with keys = 2 keeps none: an all-masked row)
-    let m: Vec<f32> = (0..batch).flat_map(|i| (0..keys).map(move |k| (k + i < keys) as u8 as f32)).collect();
+    let m: Vec<f32> =
+        (0..batch).flat_map(|i| (0..keys).map(move |k| (k + i < keys) as u8 as f32)).collect();
     be.from_slice(&m, &[batch, keys]).unwrap()
 }
 
@@ -51,7 +52,10 @@ fn softmax_and_head_split_gpu_match_cpu() {
     }
     let big = cpu().from_slice(&[1000.0, 1001.0, -1000.0], &[1, 3]).unwrap();
     let y = cpu().to_vec(&cpu().softmax(&big, 1.0, None).unwrap()).unwrap();
-    assert!(y.iter().all(|v| v.is_finite()) && (y[1] - 0.7310586).abs() < 1e-5, "stable for large scores: {y:?}");
+    assert!(
+        y.iter().all(|v| v.is_finite()) && (y[1] - 0.7310586).abs() < 1e-5,
+        "stable for large scores: {y:?}"
+    );
 }
 
 fn c(be: &CpuBackend, data: &[f32], shape: &[usize]) -> <CpuBackend as TensorOps>::Tensor {
@@ -64,13 +68,24 @@ fn softmax_backward_matches_finite_differences() {
     let x0 = random(10, 2 * 5, -2.0, 2.0);
     let r = random(11, 2 * 5, -1.0, 1.0);
     let m = c(&be, &[1.0, 1.0, 0.0, 1.0, 1.0], &[1, 5]);
-    let f = |x: &[f32]| be.to_vec(&be.softmax(&c(&be, x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap()).unwrap();
-    let y = be.softmax(&c(&be, &x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap();
+    let f = |x: &[f32]| {
+        be.to_vec(
+            &be.softmax(&c(&be, x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 }))
+                .unwrap(),
+        )
+        .unwrap()
+    };
+    let y = be
+        .softmax(&c(&be, &x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 }))
+        .unwrap();
     let dx = be.softmax_backward(&y, &c(&be, &r, &[2, 5]), 0.8).unwrap();
     fd_check("softmax", 1e-2, &x0, &r, f, &be.to_vec(&dx).unwrap());
 }
 
-fn attention_case<B: Backend>(be: &B, cross: bool) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<(String, Vec<f32>)>) {
+fn attention_case<B: Backend>(
+    be: &B,
+    cross: bool,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<(String, Vec<f32>)>) {
     let (b, tq, tk, d, h) = (2, 5, if cross { 3 } else { 5 }, 8, 2);
     let mha = MultiHeadAttention::new(be, "att", d, h, &mut Rng::new(4)).unwrap();
     let xq = t(be, 20, &[b, tq, d]);
@@ -80,7 +95,8 @@ fn attention_case<B: Backend>(be: &B, cross: bool) -> (Vec<f32>, Vec<f32>, Vec<f
     let (y, cache) = mha.forward(be, &xq, &xkv, Some(&m)).unwrap();
     let dy = t(be, 22, &[b, tq, d]);
     let (dq, dkv) = mha.backward(be, &cache, &dy).unwrap();
-    let grads = mha.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    let grads =
+        mha.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
     (be.to_vec(&y).unwrap(), be.to_vec(&dq).unwrap(), be.to_vec(&dkv).unwrap(), grads)
 }
 
@@ -107,9 +123,18 @@ fn attention_layer_backward_matches_finite_differences() {
     let xkv0 = random(31, b * tk * d, -1.0, 1.0);
     let r = random(32, b * tq * d, -1.0, 1.0);
     let m = c(&be, &[1.0, 1.0, 1.0, 0.0], &[1, 4]);
-    let run = |q: &[f32], kv: &[f32]| be.to_vec(&mha.forward(&be, &c(&be, q, &[b, tq, d]), &c(&be, kv, &[b, tk, d]), Some(&m)).unwrap().0).unwrap();
+    let run = |q: &[f32], kv: &[f32]| {
+        be.to_vec(
+            &mha.forward(&be, &c(&be, q, &[b, tq, d]), &c(&be, kv, &[b, tk, d]), Some(&m))
+                .unwrap()
+                .0,
+        )
+        .unwrap()
+    };
     mha.zero_grads(&be).unwrap();
-    let (_, cache) = mha.forward(&be, &c(&be, &xq0, &[b, tq, d]), &c(&be, &xkv0, &[b, tk, d]), Some(&m)).unwrap();
+    let (_, cache) = mha
+        .forward(&be, &c(&be, &xq0, &[b, tq, d]), &c(&be, &xkv0, &[b, tk, d]), Some(&m))
+        .unwrap();
     let (dq, dkv) = mha.backward(&be, &cache, &c(&be, &r, &[b, tq, d])).unwrap();
     fd_check("attention dx_q", 1e-2, &xq0, &r, |q| run(q, &xkv0), &be.to_vec(&dq).unwrap());
     fd_check("attention dx_kv", 1e-2, &xkv0, &r, |kv| run(&xq0, kv), &be.to_vec(&dkv).unwrap());
@@ -172,7 +197,8 @@ fn block_case<B: Backend>(be: &B) -> BlockOut {
     block.zero_grads(be).unwrap();
     let (y, cache) = block.forward(be, &x, Some(&mem), Some(&m)).unwrap();
     let (dx, dmem) = block.backward(be, &cache, &t(be, 52, &[b, t_len, d])).unwrap();
-    let grads = block.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    let grads =
+        block.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
     (be.to_vec(&y).unwrap(), be.to_vec(&dx).unwrap(), be.to_vec(&dmem.unwrap()).unwrap(), grads)
 }
 
@@ -183,7 +209,11 @@ fn transformer_block_gpu_matches_cpu() {
     assert_close("block y", &yg, &yc, 1e-4, 1e-5);
     assert_close("block dx", &xg, &xc, 1e-3, 1e-4);
     assert_close("block dmemory", &mg, &mc, 1e-3, 1e-4);
-    assert_eq!(gg.len(), 2 * 8 + 2 * 2 + 4 + 2, "self and cross attention (4 linears each), 3 norms, 2 linears");
+    assert_eq!(
+        gg.len(),
+        2 * 8 + 2 * 2 + 4 + 2,
+        "self and cross attention (4 linears each), 3 norms, 2 linears"
+    );
     for ((n, g), (_, c)) in gg.iter().zip(&gc) {
         assert_close(n, g, c, 1e-3, 1e-4);
     }
@@ -198,9 +228,19 @@ fn transformer_block_backward_matches_finite_differences() {
     let x0 = random(60, b * t_len * d, -1.0, 1.0);
     let m0 = random(61, b * tm * d, -1.0, 1.0);
     let r = random(62, b * t_len * d, -1.0, 1.0);
-    let run = |x: &[f32], m: &[f32]| be.to_vec(&block.forward(&be, &c(&be, x, &[b, t_len, d]), Some(&c(&be, m, &[b, tm, d])), None).unwrap().0).unwrap();
+    let run = |x: &[f32], m: &[f32]| {
+        be.to_vec(
+            &block
+                .forward(&be, &c(&be, x, &[b, t_len, d]), Some(&c(&be, m, &[b, tm, d])), None)
+                .unwrap()
+                .0,
+        )
+        .unwrap()
+    };
     block.zero_grads(&be).unwrap();
-    let (_, cache) = block.forward(&be, &c(&be, &x0, &[b, t_len, d]), Some(&c(&be, &m0, &[b, tm, d])), None).unwrap();
+    let (_, cache) = block
+        .forward(&be, &c(&be, &x0, &[b, t_len, d]), Some(&c(&be, &m0, &[b, tm, d])), None)
+        .unwrap();
     let (dx, dm) = block.backward(&be, &cache, &c(&be, &r, &[b, t_len, d])).unwrap();
     fd_check("block dx", 1e-2, &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
     fd_check("block dmemory", 1e-2, &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());

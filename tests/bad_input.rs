@@ -2,8 +2,8 @@
 mod common;
 use common::gpu;
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
-use gpu_style::backend::{Conv1dSpec, Padding, TensorOps, Transpose};
 use gpu_style::backend::{Conv1dOps, ElementwiseOps, MatmulOps};
+use gpu_style::backend::{Conv1dSpec, Padding, TensorOps, Transpose};
 use gpu_style::Error;
 
 #[test]
@@ -23,12 +23,22 @@ fn conv1d_bad_shapes_are_errors() {
     let x = g.zeros(&[2, 3, 10]).unwrap();
     let w = g.zeros(&[4, 5, 3]).unwrap();
     let msg = g.conv1d(&x, &w, None, Conv1dSpec::default()).unwrap_err().to_string();
-    assert!(msg.contains("conv1d") && msg.contains("[2, 3, 10]") && msg.contains("[4, 5, 3]"), "{msg}");
+    assert!(
+        msg.contains("conv1d") && msg.contains("[2, 3, 10]") && msg.contains("[4, 5, 3]"),
+        "{msg}"
+    );
     let even = g.zeros(&[4, 3, 4]).unwrap();
-    assert!(g.conv1d(&x, &even, None, Conv1dSpec::default()).unwrap_err().to_string().contains("even"));
+    assert!(g
+        .conv1d(&x, &even, None, Conv1dSpec::default())
+        .unwrap_err()
+        .to_string()
+        .contains("even"));
     // reflect padding wider than the clip
     let wide = g.zeros(&[4, 3, 31]).unwrap();
-    let msg = g.conv1d(&x, &wide, None, Conv1dSpec { padding: Padding::Reflect, dilation: 1 }).unwrap_err().to_string();
+    let msg = g
+        .conv1d(&x, &wide, None, Conv1dSpec { padding: Padding::Reflect, dilation: 1 })
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("reflect"), "{msg}");
 }
 
@@ -44,10 +54,20 @@ fn elementwise_mismatch_is_an_error() {
 
 #[test]
 fn unknown_device_lists_the_adapters() {
-    let e = GpuBackend::new(&GpuOptions { device: Some("no-such-adapter-xyz".into()), ..Default::default() }).err().unwrap();
+    let e = GpuBackend::new(&GpuOptions {
+        device: Some("no-such-adapter-xyz".into()),
+        ..Default::default()
+    })
+    .err()
+    .unwrap();
     let msg = e.to_string();
-    assert!(msg.contains("no adapter matches 'no-such-adapter-xyz'") && msg.contains("0: "), "{msg}");
-    let e = GpuBackend::new(&GpuOptions { device: Some("99".into()), ..Default::default() }).err().unwrap();
+    assert!(
+        msg.contains("no adapter matches 'no-such-adapter-xyz'") && msg.contains("0: "),
+        "{msg}"
+    );
+    let e = GpuBackend::new(&GpuOptions { device: Some("99".into()), ..Default::default() })
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("out of range"), "{e}");
 }
 
@@ -105,7 +125,11 @@ fn a_diverged_model_is_never_saved_and_the_good_checkpoint_stays_byte_identical(
 #[test]
 fn hostile_headers_are_refused_before_they_allocate() {
     use gpu_style::motion::bvh::Bvh;
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/clips/synth_neutral.bvh")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/clips/synth_neutral.bvh"
+    ))
+    .unwrap();
     let with_time = |t: &str| {
         let mut lines: Vec<String> = text.lines().map(String::from).collect();
         let k = lines.iter().position(|l| l.starts_with("Frame Time")).unwrap();

@@ -9,7 +9,13 @@ use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::optim::AdamW;
 
 fn config() -> ClassifierConfig {
-    ClassifierConfig { features: 24, frames: 12, channels: 8, embedding: 4, styles: vec!["a".into(), "b".into(), "c".into()] }
+    ClassifierConfig {
+        features: 24,
+        frames: 12,
+        channels: 8,
+        embedding: 4,
+        styles: vec!["a".into(), "b".into(), "c".into()],
+    }
 }
 
 fn step<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
@@ -19,7 +25,10 @@ fn step<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
     let x = be.from_slice(&random(1, 2 * 12 * 24, -1.0, 1.0), &[2, 12, 24]).unwrap();
     let y = be.from_slice(&[1.0, 0.0, 0.0, 0.0, 0.0, 1.0], &[2, 3]).unwrap();
     let loss = net.train_step(be, &mut opt, &x, &y).unwrap();
-    (be.to_vec(&loss).unwrap()[0], net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect())
+    (
+        be.to_vec(&loss).unwrap()[0],
+        net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect(),
+    )
 }
 
 #[test]
@@ -37,10 +46,14 @@ fn classifier_step_gpu_matches_cpu() {
 fn classifier_separates_synthetic_styles() {
     use gpu_style::train::classifier::{train, TrainOptions};
     let clips = gpu_style::train::contact::synthetic_clips(3, 5).unwrap();
-    let (tr, te): (Vec<_>, Vec<_>) = clips.iter().cloned().partition(|c| c.name.ends_with("0.bvh") || c.name.ends_with("1.bvh"));
-    let out = std::env::temp_dir().join(format!("gpu-style-classifier-{}.safetensors", std::process::id()));
-    let opts = TrainOptions { frames: 32, steps: 60, batch: 16, lr: 1e-3, seed: 1, out: out.clone() };
-    let (train_acc, test_acc) = train(gpu(), &tr, &te, "synthetic", "synthetic", &opts, |_| {}).unwrap();
+    let (tr, te): (Vec<_>, Vec<_>) =
+        clips.iter().cloned().partition(|c| c.name.ends_with("0.bvh") || c.name.ends_with("1.bvh"));
+    let out = std::env::temp_dir()
+        .join(format!("gpu-style-classifier-{}.safetensors", std::process::id()));
+    let opts =
+        TrainOptions { frames: 32, steps: 60, batch: 16, lr: 1e-3, seed: 1, out: out.clone() };
+    let (train_acc, test_acc) =
+        train(gpu(), &tr, &te, "synthetic", "synthetic", &opts, |_| {}).unwrap();
     assert!(train_acc > 0.9 && test_acc > 0.8, "accuracy train {train_acc} test {test_acc}");
     let (net, _, meta) = gpu_style::train::classifier::load(gpu(), &out).unwrap();
     assert_eq!(net.config.styles.len(), 6);

@@ -16,7 +16,11 @@ fn scratch(name: &str) -> PathBuf {
 
 /// Runs the binary in `cwd` with `args`.
 fn gpu_style(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gpu-style")).current_dir(cwd).args(args).output().expect("the gpu-style binary runs")
+    Command::new(env!("CARGO_BIN_EXE_gpu-style"))
+        .current_dir(cwd)
+        .args(args)
+        .output()
+        .expect("the gpu-style binary runs")
 }
 
 fn stderr(o: &Output) -> String {
@@ -31,9 +35,16 @@ fn the_main_job_runs_from_another_folder() {
     let out = dir.join("out.bvh");
     let o = gpu_style(&dir, &["transfer", "--cpu", "-o", out.to_str().unwrap()]);
     assert!(o.status.success(), "the main job failed from {}: {}", dir.display(), stderr(&o));
-    let example = Clip::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh"), None).unwrap();
+    let example = Clip::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh"),
+        None,
+    )
+    .unwrap();
     let written = Clip::read(&out, None).unwrap();
-    assert_eq!(written.skeleton.names, example.skeleton.names, "the output is on the content's skeleton");
+    assert_eq!(
+        written.skeleton.names, example.skeleton.names,
+        "the output is on the content's skeleton"
+    );
     assert_eq!(written.frames(), example.frames());
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -53,23 +64,58 @@ fn a_folder_of_content_clips_is_transferred_clip_by_clip() {
     assert!(o.status.success(), "{}", stderr(&o));
     for name in ["synth_neutral.bvh", "synth_old.bvh"] {
         let input = Clip::read(&dir.join("in").join(name), None).unwrap();
-        let output = Clip::read(&dir.join("out").join(name.replace(".bvh", "__synth_proud.bvh")), None).unwrap();
-        assert_eq!((output.frames(), &output.skeleton.names), (input.frames(), &input.skeleton.names), "{name}");
+        let output =
+            Clip::read(&dir.join("out").join(name.replace(".bvh", "__synth_proud.bvh")), None)
+                .unwrap();
+        assert_eq!(
+            (output.frames(), &output.skeleton.names),
+            (input.frames(), &input.skeleton.names),
+            "{name}"
+        );
     }
-    let written = std::fs::read_dir(dir.join("out")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "bvh")).count();
+    let written = std::fs::read_dir(dir.join("out"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "bvh"))
+        .count();
     assert_eq!(written, 2, "only the .bvh files are transferred");
 
     let text = std::fs::read_to_string(clips.join("synth_limping.bvh")).unwrap();
     std::fs::write(dir.join("in/cut.bvh"), &text[..text.len() / 3]).unwrap();
     let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "in", "-o", "out2"]);
     let err = stderr(&o);
-    assert!(!o.status.success() && err.contains("1 of 3 pairs failed") && err.contains("cut.bvh") && !err.contains("panicked"), "{err}");
-    assert!(dir.join("out2/synth_old__synth_proud.bvh").is_file(), "the good clips are still written");
+    assert!(
+        !o.status.success()
+            && err.contains("1 of 3 pairs failed")
+            && err.contains("cut.bvh")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(
+        dir.join("out2/synth_old__synth_proud.bvh").is_file(),
+        "the good clips are still written"
+    );
 
     for (args, named) in [
-        (&["transfer", "--cpu", "--content", "in", "-o", "in", "--name", "{content}"][..], "is the content folder"),
+        (
+            &["transfer", "--cpu", "--content", "in", "-o", "in", "--name", "{content}"][..],
+            "is the content folder",
+        ),
         (&["transfer", "--cpu", "--content", "in", "-o", "x.bvh"][..], "names the folder"),
-        (&["transfer", "--cpu", "--content", "in", "--style", "in", "--name", "{content}", "-o", "o3"][..], "needs {style}"),
+        (
+            &[
+                "transfer",
+                "--cpu",
+                "--content",
+                "in",
+                "--style",
+                "in",
+                "--name",
+                "{content}",
+                "-o",
+                "o3",
+            ][..],
+            "needs {style}",
+        ),
         (&["transfer", "--cpu", "--content", "in", "--shard", "2/2", "-o", "o4"][..], "0 ≤ i < n"),
     ] {
         let o = gpu_style(&dir, args);
@@ -86,14 +132,27 @@ fn bad_input_ends_in_a_named_error() {
     // a clip cut to 10 frames, shorter than the generator's 64-frame window: it is looped
     let lines: Vec<&str> = text.lines().collect();
     let at = lines.iter().position(|l| l.starts_with("Frame Time")).unwrap();
-    let short: Vec<String> = lines[..at - 1].iter().map(|l| l.to_string()).chain(["Frames: 10".to_string(), lines[at].to_string()]).chain(lines[at + 1..at + 11].iter().map(|l| l.to_string())).collect();
+    let short: Vec<String> = lines[..at - 1]
+        .iter()
+        .map(|l| l.to_string())
+        .chain(["Frames: 10".to_string(), lines[at].to_string()])
+        .chain(lines[at + 1..at + 11].iter().map(|l| l.to_string()))
+        .collect();
     std::fs::write(dir.join("short.bvh"), short.join("\n") + "\n").unwrap();
     std::fs::write(dir.join("cut.bvh"), &text[..text.len() / 3]).unwrap();
-    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "short.bvh", "-o", "short_out.bvh"]);
+    let o =
+        gpu_style(&dir, &["transfer", "--cpu", "--content", "short.bvh", "-o", "short_out.bvh"]);
     assert!(o.status.success(), "a 10-frame content: {}", stderr(&o));
-    assert_eq!(Clip::read(&dir.join("short_out.bvh"), None).unwrap().frames(), 10, "the output keeps the content's 10 frames");
+    assert_eq!(
+        Clip::read(&dir.join("short_out.bvh"), None).unwrap().frames(),
+        10,
+        "the output keeps the content's 10 frames"
+    );
     let cases: [(&[&str], &str); 4] = [
-        (&["transfer", "--cpu", "-o", "no-such-folder/out.bvh"], "the folder no-such-folder does not exist"),
+        (
+            &["transfer", "--cpu", "-o", "no-such-folder/out.bvh"],
+            "the folder no-such-folder does not exist",
+        ),
         (&["transfer", "--cpu", "--content", "missing.bvh"], "missing.bvh"),
         (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),
         (&["transfer", "--cpu", "--style-weight", "1.5"], "[0, 1]"),
@@ -114,12 +173,23 @@ fn retarget_writes_the_input_frame_rate() {
     // the input's frame count
     let dir = scratch("retarget");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
+    let walk =
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
     let input = dir.join("walk60.bvh");
     walk.to_bvh().write(&input).unwrap();
     let out = dir.join("out.bvh");
     let onto = root.join("assets/clips/synth_proud.bvh");
-    let o = gpu_style(&dir, &["retarget", input.to_str().unwrap(), "--onto", onto.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    let o = gpu_style(
+        &dir,
+        &[
+            "retarget",
+            input.to_str().unwrap(),
+            "--onto",
+            onto.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+    );
     assert!(o.status.success(), "retarget failed: {}", stderr(&o));
     let written = Clip::read(&out, None).unwrap();
     assert!((written.fps - 60.0).abs() < 1e-6, "written at {} fps", written.fps);
@@ -132,17 +202,34 @@ fn the_first_run_with_a_driver_says_it_is_compiling_once() {
     // A first run compiles every kernel it uses (tens of seconds on lavapipe), so it says so,
     // and a marker in the cache folder keeps the next run quiet.
     let dir = scratch("first-run");
-    let run = || Command::new(env!("CARGO_BIN_EXE_gpu-style")).arg("first-dispatch").env("GPU_STYLE_CACHE_DIR", &dir).output().expect("the gpu-style binary runs");
+    let run = || {
+        Command::new(env!("CARGO_BIN_EXE_gpu-style"))
+            .arg("first-dispatch")
+            .env("GPU_STYLE_CACHE_DIR", &dir)
+            .output()
+            .expect("the gpu-style binary runs")
+    };
     let first = run();
     if !first.status.success() {
-        eprintln!("NOTE: no Vulkan adapter here ({}); skipped", stderr(&first).lines().last().unwrap_or(""));
+        eprintln!(
+            "NOTE: no Vulkan adapter here ({}); skipped",
+            stderr(&first).lines().last().unwrap_or("")
+        );
         return;
     }
     let notice = "first run of these kernels with this driver";
-    assert!(stderr(&first).contains(notice), "the first run does not say it compiles: {}", stderr(&first));
+    assert!(
+        stderr(&first).contains(notice),
+        "the first run does not say it compiles: {}",
+        stderr(&first)
+    );
     let second = run();
     assert!(second.status.success(), "{}", stderr(&second));
-    assert!(!stderr(&second).contains(notice), "the second run repeats the notice: {}", stderr(&second));
+    assert!(
+        !stderr(&second).contains(notice),
+        "the second run repeats the notice: {}",
+        stderr(&second)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -153,9 +240,18 @@ fn bad_training_settings_are_refused_before_any_work() {
         (vec!["train", "contact", "--cpu", "--lr", "nan"], "--lr NaN"),
         (vec!["train", "contact", "--cpu", "--lr", "0"], "--lr 0"),
         (vec!["train", "contact", "--cpu", "--lr=-1"], "--lr -1"),
-        (vec!["train", "contact", "--cpu", "--batch", "0"], "'0' for '--batch <BATCH>': must be at least 1"),
-        (vec!["train", "contact", "--cpu", "--epochs", "0"], "'0' for '--epochs <EPOCHS>': must be at least 1"),
-        (vec!["train", "manifold", "--cpu", "--batch", "0"], "'0' for '--batch <BATCH>': must be at least 1"),
+        (
+            vec!["train", "contact", "--cpu", "--batch", "0"],
+            "'0' for '--batch <BATCH>': must be at least 1",
+        ),
+        (
+            vec!["train", "contact", "--cpu", "--epochs", "0"],
+            "'0' for '--epochs <EPOCHS>': must be at least 1",
+        ),
+        (
+            vec!["train", "manifold", "--cpu", "--batch", "0"],
+            "'0' for '--batch <BATCH>': must be at least 1",
+        ),
         (vec!["synth", "--frames", "0", "-o", "x.bvh"], "must be at least 1"),
         (vec!["synth", "--turn", "nan", "-o", "x.bvh"], "--turn NaN"),
     ] {
@@ -175,31 +271,45 @@ fn outputs_never_replace_inputs_links_or_devices() {
     let copy = dir.join("content.bvh");
     std::fs::copy(&content, &copy).unwrap();
     let before = std::fs::read(&copy).unwrap();
-    let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "content.bvh"]);
+    let o =
+        gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "content.bvh"]);
     assert!(!o.status.success() && stderr(&o).contains("overwrite the input"), "{}", stderr(&o));
     assert_eq!(std::fs::read(&copy).unwrap(), before, "the input is untouched");
     #[cfg(unix)]
     {
         std::os::unix::fs::symlink(dir.join("elsewhere.bvh"), dir.join("link.bvh")).unwrap();
-        let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "link.bvh"]);
+        let o =
+            gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "link.bvh"]);
         assert!(!o.status.success() && stderr(&o).contains("symbolic link"), "{}", stderr(&o));
-        let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "/dev/null"]);
+        let o =
+            gpu_style(&dir, &["transfer", "--cpu", "--content", "content.bvh", "-o", "/dev/null"]);
         assert!(!o.status.success() && stderr(&o).contains("not a regular file"), "{}", stderr(&o));
     }
     // a write that fails leaves no temporary file behind
     let target = dir.join("a_folder");
     std::fs::create_dir(&target).unwrap();
     assert!(gpu_style::fsio::write_atomic(&target, b"x").is_err());
-    let names: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     assert!(names.iter().all(|n| !n.ends_with(".tmp")), "stray temporary files: {names:?}");
     // two writers of one path: every write completes whole, and one of them is what is left
     let shared = dir.join("shared.txt");
-    let writers: Vec<_> = (0..8u8).map(|k| { let p = shared.clone(); std::thread::spawn(move || gpu_style::fsio::write_atomic(&p, &vec![b'a' + k; 100_000])) }).collect();
+    let writers: Vec<_> = (0..8u8)
+        .map(|k| {
+            let p = shared.clone();
+            std::thread::spawn(move || gpu_style::fsio::write_atomic(&p, &vec![b'a' + k; 100_000]))
+        })
+        .collect();
     for w in writers {
         w.join().unwrap().unwrap();
     }
     let left = std::fs::read(&shared).unwrap();
-    assert!(left.len() == 100_000 && left.iter().all(|&b| b == left[0]), "the file is one writer's whole output");
+    assert!(
+        left.len() == 100_000 && left.iter().all(|&b| b == left[0]),
+        "the file is one writer's whole output"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -207,7 +317,8 @@ fn outputs_never_replace_inputs_links_or_devices() {
 fn transfer_writes_the_content_frame_rate_and_length() {
     let dir = scratch("transfer-fps");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
+    let walk =
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
     walk.to_bvh().write(&dir.join("walk60.bvh")).unwrap();
     let o = gpu_style(&dir, &["transfer", "--cpu", "--content", "walk60.bvh", "-o", "out.bvh"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -223,7 +334,8 @@ fn reconstruct_writes_on_the_input_rig() {
     // generator's reference pose and back) comes back on its own skeleton, rate and length
     let dir = scratch("reconstruct");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
+    let walk =
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap().resample(60.0);
     let input = dir.join("walk60.bvh");
     walk.to_bvh().write(&input).unwrap();
     let out = dir.join("out.bvh");
@@ -236,7 +348,12 @@ fn reconstruct_writes_on_the_input_rig() {
     // the reconstruction walks where the input does
     let hips = walk.skeleton.role(gpu_style::motion::skeleton::Role::Hips);
     let (a, b) = (walk.poses(), written.poses());
-    let gap = a.iter().zip(&b).map(|(p, q)| (p.positions[hips] - q.positions[hips]).length()).sum::<f64>() / a.len() as f64;
+    let gap = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p.positions[hips] - q.positions[hips]).length())
+        .sum::<f64>()
+        / a.len() as f64;
     assert!(gap < 10.0, "the reconstruction's hips are {gap} cm from the input's on average");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -264,12 +381,22 @@ fn library_shards_are_disjoint_cover_every_pair_and_stay_put() {
     let contents: Vec<Input> = (0..6).map(|i| input(&format!("take {i} ü"))).collect();
     let styles = vec![input("proud"), input("old")];
     let out = Path::new("out");
-    let all: Vec<String> = pairs(&contents, &styles, "{content}__{style}", out, Shard::ALL).unwrap().iter().map(|p| p.output.display().to_string()).collect();
+    let all: Vec<String> = pairs(&contents, &styles, "{content}__{style}", out, Shard::ALL)
+        .unwrap()
+        .iter()
+        .map(|p| p.output.display().to_string())
+        .collect();
     assert_eq!(all.len(), 12);
     let mut seen = std::collections::HashSet::new();
     for i in 0..2 {
-        for p in pairs(&contents, &styles, "{content}__{style}", out, Shard { index: i, count: 2 }).unwrap() {
-            assert!(seen.insert(p.output.display().to_string()), "{} is in two shards", p.output.display());
+        for p in pairs(&contents, &styles, "{content}__{style}", out, Shard { index: i, count: 2 })
+            .unwrap()
+        {
+            assert!(
+                seen.insert(p.output.display().to_string()),
+                "{} is in two shards",
+                p.output.display()
+            );
         }
     }
     assert_eq!(seen.len(), 12, "the shards together cover every pair");
@@ -278,60 +405,138 @@ fn library_shards_are_disjoint_cover_every_pair_and_stay_put() {
     more.push(input("new take"));
     for n in [2, 3, 5] {
         let of = |cs: &[Input]| -> Vec<(String, u64)> {
-            (0..n).flat_map(|i| pairs(cs, &styles, "{content}__{style}", out, Shard { index: i, count: n }).unwrap().into_iter().map(move |p| (p.output.display().to_string(), i))).collect()
+            (0..n)
+                .flat_map(|i| {
+                    pairs(cs, &styles, "{content}__{style}", out, Shard { index: i, count: n })
+                        .unwrap()
+                        .into_iter()
+                        .map(move |p| (p.output.display().to_string(), i))
+                })
+                .collect()
         };
         let (before, after) = (of(&contents), of(&more));
         for b in &before {
             assert!(after.contains(b), "{b:?} moved when a clip was added ({n} shards)");
         }
     }
-    assert!(Shard::parse("3/2").is_err() && Shard::parse("x").is_err() && Shard::parse("0/0").is_err());
+    assert!(
+        Shard::parse("3/2").is_err() && Shard::parse("x").is_err() && Shard::parse("0/0").is_err()
+    );
     assert_eq!(Shard::parse("1/4").unwrap(), Shard { index: 1, count: 4 });
-    assert!(pairs(&contents, &styles, "{content}", out, Shard::ALL).is_err(), "two styles onto one name");
+    assert!(
+        pairs(&contents, &styles, "{content}", out, Shard::ALL).is_err(),
+        "two styles onto one name"
+    );
 }
 
 #[test]
 fn a_library_run_in_shards_resumes_records_every_pair_and_survives_a_bad_clip() {
     let dir = scratch("library");
-    library(&dir, "takes", &[("synth_neutral.bvh", "neutral walk.bvh"), ("synth_old.bvh", "sub/vieux pas é.bvh"), ("synth_bouncy.bvh", "bouncy.bvh")]);
-    library(&dir, "styles", &[("synth_proud.bvh", "proud.bvh"), ("synth_limping.bvh", "limping.bvh")]);
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_crouched.bvh")).unwrap();
+    library(
+        &dir,
+        "takes",
+        &[
+            ("synth_neutral.bvh", "neutral walk.bvh"),
+            ("synth_old.bvh", "sub/vieux pas é.bvh"),
+            ("synth_bouncy.bvh", "bouncy.bvh"),
+        ],
+    );
+    library(
+        &dir,
+        "styles",
+        &[("synth_proud.bvh", "proud.bvh"), ("synth_limping.bvh", "limping.bvh")],
+    );
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_crouched.bvh"),
+    )
+    .unwrap();
     std::fs::write(dir.join("takes/cut.bvh"), &text[..text.len() / 3]).unwrap();
-    let run = |shard: &str| gpu_style(&dir, &["transfer", "--cpu", "--no-foot-lock", "--content", "takes", "--recursive", "--style", "styles", "-o", "out", "--shard", shard]);
+    let run = |shard: &str| {
+        gpu_style(
+            &dir,
+            &[
+                "transfer",
+                "--cpu",
+                "--no-foot-lock",
+                "--content",
+                "takes",
+                "--recursive",
+                "--style",
+                "styles",
+                "-o",
+                "out",
+                "--shard",
+                shard,
+            ],
+        )
+    };
     for shard in ["0/2", "1/2"] {
         let o = run(shard);
         let err = stderr(&o);
         // the bad clip's pairs fail the shard that holds them, and nothing else
         if !o.status.success() {
-            assert!(err.contains("cut") && err.contains("pairs failed") && !err.contains("panicked"), "{err}");
+            assert!(
+                err.contains("cut") && err.contains("pairs failed") && !err.contains("panicked"),
+                "{err}"
+            );
         }
     }
     let merged = dir.join("merged.jsonl");
-    let o = gpu_style(&dir, &["manifest", "merge", "out/manifest.shard-0-of-2.jsonl", "out/manifest.shard-1-of-2.jsonl", "-o", "merged.jsonl"]);
+    let o = gpu_style(
+        &dir,
+        &[
+            "manifest",
+            "merge",
+            "out/manifest.shard-0-of-2.jsonl",
+            "out/manifest.shard-1-of-2.jsonl",
+            "-o",
+            "merged.jsonl",
+        ],
+    );
     assert!(o.status.success(), "{}", stderr(&o));
     let lines = manifest_lines(&merged);
     assert_eq!(lines.len(), 8, "4 contents × 2 styles, each once");
     let failed: Vec<_> = lines.iter().filter(|l| !l.ok()).collect();
     assert_eq!(failed.len(), 2, "the cut clip's two pairs");
-    assert!(failed.iter().all(|l| l.content.contains("cut.bvh") && l.error.as_deref().is_some_and(|e| e.contains("cut.bvh"))));
+    assert!(failed.iter().all(|l| l.content.contains("cut.bvh")
+        && l.error.as_deref().is_some_and(|e| e.contains("cut.bvh"))));
     for l in lines.iter().filter(|l| l.ok()) {
         let out = Clip::read(&dir.join(&l.output), None).unwrap();
         assert_eq!(l.frames, Some(out.frames()), "{}", l.output);
         let (o, c) = (l.output_figures.as_ref().unwrap(), l.content_figures.as_ref().unwrap());
-        assert!(o.fv_cm_per_frame.is_finite() && c.stance.iter().all(|s| (0.0..=1.0).contains(s)), "{l:?}");
+        assert!(
+            o.fv_cm_per_frame.is_finite() && c.stance.iter().all(|s| (0.0..=1.0).contains(s)),
+            "{l:?}"
+        );
     }
-    assert!(dir.join("out/sub/vieux pas é__limping.bvh").is_file(), "sub-folders and unicode names are kept");
+    assert!(
+        dir.join("out/sub/vieux pas é__limping.bvh").is_file(),
+        "sub-folders and unicode names are kept"
+    );
     // a rerun, without the bad clip, does nothing; a deleted output is redone alone
     std::fs::remove_file(dir.join("takes/cut.bvh")).unwrap();
     for shard in ["0/2", "1/2"] {
         let o = run(shard);
-        assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0 to transfer"), "{shard}: {}", String::from_utf8_lossy(&o.stdout));
+        assert!(
+            o.status.success() && String::from_utf8_lossy(&o.stdout).contains("0 to transfer"),
+            "{shard}: {}",
+            String::from_utf8_lossy(&o.stdout)
+        );
     }
     std::fs::remove_file(dir.join("out/neutral walk__proud.bvh")).unwrap();
-    let before: usize = ["0", "1"].iter().map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len()).sum();
-    let outs: Vec<String> = ["0/2", "1/2"].iter().map(|s| String::from_utf8_lossy(&run(s).stdout).into_owned()).collect();
+    let before: usize = ["0", "1"]
+        .iter()
+        .map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len())
+        .sum();
+    let outs: Vec<String> = ["0/2", "1/2"]
+        .iter()
+        .map(|s| String::from_utf8_lossy(&run(s).stdout).into_owned())
+        .collect();
     assert_eq!(outs.iter().filter(|o| o.contains("1 to transfer")).count(), 1, "{outs:?}");
-    let after: usize = ["0", "1"].iter().map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len()).sum();
+    let after: usize = ["0", "1"]
+        .iter()
+        .map(|i| manifest_lines(&dir.join(format!("out/manifest.shard-{i}-of-2.jsonl"))).len())
+        .sum();
     assert_eq!(after, before + 1, "one new line, for the one pair redone");
     assert!(dir.join("out/neutral walk__proud.bvh").is_file());
     let _ = std::fs::remove_dir_all(&dir);
@@ -340,15 +545,30 @@ fn a_library_run_in_shards_resumes_records_every_pair_and_survives_a_bad_clip() 
 #[test]
 fn a_killed_library_run_leaves_no_partial_output() {
     let dir = scratch("library-kill");
-    let files: Vec<(String, String)> = (0..6).map(|i| (["synth_neutral.bvh", "synth_old.bvh", "synth_bouncy.bvh"][i % 3].to_string(), format!("take{i}.bvh"))).collect();
+    let files: Vec<(String, String)> = (0..6)
+        .map(|i| {
+            (
+                ["synth_neutral.bvh", "synth_old.bvh", "synth_bouncy.bvh"][i % 3].to_string(),
+                format!("take{i}.bvh"),
+            )
+        })
+        .collect();
     let refs: Vec<(&str, &str)> = files.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
     library(&dir, "takes", &refs);
     let args = ["transfer", "--cpu", "--content", "takes", "-o", "out"];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_gpu-style")).current_dir(&dir).args(args).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gpu-style"))
+        .current_dir(&dir)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     // kill it as soon as it has written something, mid-run
     let started = std::time::Instant::now();
     while started.elapsed().as_secs() < 120 {
-        let written = std::fs::read_dir(dir.join("out")).map(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "bvh"))).unwrap_or(false);
+        let written = std::fs::read_dir(dir.join("out"))
+            .map(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "bvh")))
+            .unwrap_or(false);
         if written || child.try_wait().unwrap().is_some() {
             break;
         }
@@ -359,18 +579,24 @@ fn a_killed_library_run_leaves_no_partial_output() {
     // every .bvh there is whole
     for e in std::fs::read_dir(dir.join("out")).unwrap().flatten() {
         if e.path().extension().is_some_and(|x| x == "bvh") {
-            let clip = Clip::read(&e.path(), None).unwrap_or_else(|err| panic!("{}: a partial output: {err}", e.path().display()));
+            let clip = Clip::read(&e.path(), None)
+                .unwrap_or_else(|err| panic!("{}: a partial output: {err}", e.path().display()));
             assert_eq!(clip.frames(), 90, "{}", e.path().display());
         }
     }
     // the rerun finishes the job, and no temporary file is left
     let o = gpu_style(&dir, &args);
     assert!(o.status.success(), "{}", stderr(&o));
-    let names: Vec<String> = std::fs::read_dir(dir.join("out")).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+    let names: Vec<String> = std::fs::read_dir(dir.join("out"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
     assert_eq!(names.iter().filter(|n| n.ends_with(".bvh")).count(), 6, "{names:?}");
     assert!(!names.iter().any(|n| n.ends_with(".tmp")), "{names:?}");
     let lines = manifest_lines(&dir.join("out/manifest.jsonl"));
-    let mut outputs: Vec<&str> = lines.iter().filter(|l| l.ok()).map(|l| l.output.as_str()).collect();
+    let mut outputs: Vec<&str> =
+        lines.iter().filter(|l| l.ok()).map(|l| l.output.as_str()).collect();
     outputs.sort_unstable();
     outputs.dedup();
     assert_eq!(outputs.len(), 6, "every output recorded once: {lines:?}");

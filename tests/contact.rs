@@ -44,7 +44,7 @@ fn smooth_predictor_ceiling_counts_what_flicker_holds() {
     // left: a stance with a one-frame gap in it (2 changes of flicker) and a one-frame blip
     // (2 more); right: clean. 9 true changes, 4 of them from phases shorter than 2 frames.
     let truth = seq("..xxx.xx....x..", "xxx....xxxx....");
-    let c = smooth_predictor_ceiling(&[truth.clone()], 2);
+    let c = smooth_predictor_ceiling(std::slice::from_ref(&truth), 2);
     assert_eq!((c.truth, c.predicted, c.matched), (9, 5, 5));
     assert_eq!(c.precision(), 1.0);
     assert!((c.recall() - 5.0 / 9.0).abs() < 1e-12);
@@ -59,13 +59,17 @@ fn paper_step<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
     let net = ContactNet::new(be, ContactNetConfig::paper(), 3).unwrap();
     let (b, t) = (3, 60);
     let hip = be.from_slice(&random(1, b * 3 * t, -2.0, 2.0), &[b, 3, t]).unwrap();
-    let labels: Vec<f32> = random(2, b * 2 * t, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
+    let labels: Vec<f32> =
+        random(2, b * 2 * t, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
     let labels = be.from_slice(&labels, &[b, 2, t]).unwrap();
     net.zero_grads(be).unwrap();
     let (pred, cache) = net.forward(be, &hip).unwrap();
     let loss = be.bce(&pred, &labels).unwrap();
     net.backward(be, &cache, &be.bce_backward(&pred, &labels, 1.0).unwrap()).unwrap();
-    (be.to_vec(&loss).unwrap()[0], net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect())
+    (
+        be.to_vec(&loss).unwrap()[0],
+        net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect(),
+    )
 }
 
 #[test]
@@ -79,7 +83,15 @@ fn paper_contact_net_step_matches_cpu() {
 }
 
 fn short_options(out: &std::path::Path) -> TrainOptions {
-    TrainOptions { epochs: 100, batch: 32, max_steps: Some(250), out: out.to_path_buf(), optimiser: AdamWConfig::new(3e-3, 1e-2), log_every: 25, ..Default::default() }
+    TrainOptions {
+        epochs: 100,
+        batch: 32,
+        max_steps: Some(250),
+        out: out.to_path_buf(),
+        optimiser: AdamWConfig::new(3e-3, 1e-2),
+        log_every: 25,
+        ..Default::default()
+    }
 }
 
 /// 250 steps of batch 32 on the built-in synthetic set (lr 3e-3) must reach contact precision
@@ -105,7 +117,10 @@ fn short_synthetic_training_learns_and_resumes() {
     let f1_on_train = |net: &ContactNet<_>| {
         let mut c = gpu_style::eval::contact_pr::PrCounts::default();
         for clip in &set.train {
-            c.add(contact_pr(&contact::predict(gpu(), net, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(), &clip.contacts));
+            c.add(contact_pr(
+                &contact::predict(gpu(), net, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(),
+                &clip.contacts,
+            ));
         }
         c.f1()
     };
@@ -133,7 +148,10 @@ fn short_synthetic_training_learns_and_resumes() {
     let (net_g, norm, _) = contact::load_model(gpu(), &out).unwrap();
     let (net_c, _, _) = contact::load_model(&cpu(), &out).unwrap();
     let clip = &set.test[0];
-    assert_eq!(contact::predict(gpu(), &net_g, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(), contact::predict(&cpu(), &net_c, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap());
+    assert_eq!(
+        contact::predict(gpu(), &net_g, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(),
+        contact::predict(&cpu(), &net_c, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

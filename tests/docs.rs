@@ -25,7 +25,10 @@ fn no_file_narrates_its_history() {
     let words = [concat!("ses", "sion"), concat!("earlier", " we"), concat!("work", " period")];
     let mut found = Vec::new();
     for file in String::from_utf8_lossy(&listed.stdout).lines() {
-        let is_text = [".md", ".rs", ".sh", ".wgsl", ".toml", ".py", ".json"].iter().any(|e| file.ends_with(e)) || file.starts_with(".ci/");
+        let is_text = [".md", ".rs", ".sh", ".wgsl", ".toml", ".py", ".json"]
+            .iter()
+            .any(|e| file.ends_with(e))
+            || file.starts_with(".ci/");
         // the changelog is history by design
         if !is_text || file == "CHANGELOG.md" || file.starts_with("golden/") {
             continue;

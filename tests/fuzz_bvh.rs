@@ -10,7 +10,22 @@ use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features;
 use gpu_style::rng::Rng;
 
-const ODD_TOKENS: [&str; 14] = ["nan", "inf", "-inf", "1e308", "-1e308", "0", "-0", "1e-320", "99999999999", "}", "{", "JOINT", "End", "CHANNELS"];
+const ODD_TOKENS: [&str; 14] = [
+    "nan",
+    "inf",
+    "-inf",
+    "1e308",
+    "-1e308",
+    "0",
+    "-0",
+    "1e-320",
+    "99999999999",
+    "}",
+    "{",
+    "JOINT",
+    "End",
+    "CHANNELS",
+];
 
 fn mutate(text: &str, rng: &mut Rng) -> String {
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
@@ -33,7 +48,8 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
                 lines[k].truncate(cut);
             }
             3 => {
-                let mut words: Vec<String> = lines[k].split_whitespace().map(String::from).collect();
+                let mut words: Vec<String> =
+                    lines[k].split_whitespace().map(String::from).collect();
                 if !words.is_empty() {
                     let w = rng.below(words.len());
                     words[w] = ODD_TOKENS[rng.below(ODD_TOKENS.len())].to_string();
@@ -43,7 +59,11 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
             4 => lines.truncate(k.max(1)),
             _ => {
                 // renames a joint, which the role mapping must survive or refuse
-                if let Some(l) = lines.iter_mut().filter(|l| l.trim_start().starts_with("JOINT")).nth(rng.below(8)) {
+                if let Some(l) = lines
+                    .iter_mut()
+                    .filter(|l| l.trim_start().starts_with("JOINT"))
+                    .nth(rng.below(8))
+                {
                     *l = format!("JOINT j{}", rng.below(1000));
                 }
             }
@@ -55,8 +75,12 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
 #[test]
 fn mutated_clips_never_panic() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/clips");
-    let seeds: Vec<String> = ["synth_neutral.bvh", "synth_limping.bvh"].iter().map(|f| std::fs::read_to_string(format!("{dir}/{f}")).unwrap()).collect();
-    let cases: usize = std::env::var("GPU_STYLE_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
+    let seeds: Vec<String> = ["synth_neutral.bvh", "synth_limping.bvh"]
+        .iter()
+        .map(|f| std::fs::read_to_string(format!("{dir}/{f}")).unwrap())
+        .collect();
+    let cases: usize =
+        std::env::var("GPU_STYLE_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(3000);
     let mut rng = Rng::new(20261219);
     let (mut read, mut refused) = (0, 0);
     for case in 0..cases {
@@ -72,7 +96,10 @@ fn mutated_clips_never_panic() {
         match outcome {
             Ok(Ok(())) => read += 1,
             Ok(Err(e)) => {
-                assert!(e.to_string().contains("fuzz.bvh"), "case {case}: the error names the file: {e}");
+                assert!(
+                    e.to_string().contains("fuzz.bvh"),
+                    "case {case}: the error names the file: {e}"
+                );
                 refused += 1;
             }
             Err(_) => panic!("case {case} panicked; its text:\n{}", &text[..text.len().min(4000)]),

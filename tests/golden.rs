@@ -22,20 +22,40 @@ fn path(name: &str) -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("golden").join(name)
 }
 
-fn check_or_bless(name: &str, description: &str, shape: &[usize], values: &[f32], others: &[(&str, Vec<f32>)]) {
+fn check_or_bless(
+    name: &str,
+    description: &str,
+    shape: &[usize],
+    values: &[f32],
+    others: &[(&str, Vec<f32>)],
+) {
     check_or_bless_within(name, description, shape, values, others, (1e-4, 1e-5))
 }
 
 /// As `check_or_bless`, blessing with the given (rtol, atol): deep nets on features in cm need
 /// more room than a small conv net.
-fn check_or_bless_within(name: &str, description: &str, shape: &[usize], values: &[f32], others: &[(&str, Vec<f32>)], tol: (f32, f32)) {
+fn check_or_bless_within(
+    name: &str,
+    description: &str,
+    shape: &[usize],
+    values: &[f32],
+    others: &[(&str, Vec<f32>)],
+    tol: (f32, f32),
+) {
     let p = path(name);
     if std::env::var_os("GOLDEN_BLESS").is_some() {
-        let g = Golden { description: description.into(), rtol: tol.0, atol: tol.1, shape: shape.to_vec(), values: values.to_vec() };
+        let g = Golden {
+            description: description.into(),
+            rtol: tol.0,
+            atol: tol.1,
+            shape: shape.to_vec(),
+            values: values.to_vec(),
+        };
         std::fs::write(&p, serde_json::to_string_pretty(&g).unwrap()).unwrap();
         eprintln!("blessed {}", p.display());
     }
-    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", p.display()));
+    let text = std::fs::read_to_string(&p)
+        .unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", p.display()));
     let g: Golden = serde_json::from_str(&text).unwrap();
     assert_eq!(g.shape, shape, "{name}: shape");
     assert_close(&format!("{name} (GPU)"), values, &g.values, g.rtol, g.atol);
@@ -75,9 +95,11 @@ fn shipped_contact_net_on_a_shipped_clip_matches_golden() {
     let clip = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap();
     let processed = process_clip(clip, "synth_neutral.bvh", None, None);
     let (net, norm, _) = contact::load_model(gpu(), &model).unwrap();
-    let g = contact::probabilities(gpu(), &net, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
+    let g =
+        contact::probabilities(gpu(), &net, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
     let (net_c, _, _) = contact::load_model(&cpu(), &model).unwrap();
-    let c = contact::probabilities(&cpu(), &net_c, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
+    let c = contact::probabilities(&cpu(), &net_c, &norm, &processed.hip, processed.leg_cm, 1.0)
+        .unwrap();
     check_or_bless(
         "contact_net_bandai_on_synth_neutral.json",
         "models/contact_net_bandai_paper.safetensors on assets/clips/synth_neutral.bvh: contact probabilities [2, frames], left foot then right",
@@ -91,8 +113,13 @@ fn decode_shipped_clip<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
     use gpu_style::motion::clip::Clip;
     use gpu_style::transfer::PreparedClip;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (model, norms, _) = gpu_style::train::manifold::load_model(be, &root.join("models/manifold_synth.safetensors")).unwrap();
-    let clip = PreparedClip::new("synth_neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
+    let (model, norms, _) =
+        gpu_style::train::manifold::load_model(be, &root.join("models/manifold_synth.safetensors"))
+            .unwrap();
+    let clip = PreparedClip::new(
+        "synth_neutral",
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap(),
+    );
     let f = gpu_style::reconstruct::reconstruct(be, &model, &norms, &clip.features).unwrap();
     (vec![f.frames, f.joints * 12], f.motion)
 }
@@ -115,10 +142,25 @@ fn transfer_shipped_clips<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
     use gpu_style::motion::clip::Clip;
     use gpu_style::transfer::{stylise_features, PreparedClip, Sources, Weights};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let read = |n: &str| PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap());
+    let read = |n: &str| {
+        PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap())
+    };
     let (content, style) = (read("synth_neutral.bvh"), read("synth_proud.bvh"));
-    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_synth.safetensors"), &content.clip, None, None).unwrap();
-    let f = stylise_features(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, Weights::new(1.0, 1.0, 1.0)).unwrap();
+    let (models, _, _) = gpu_style::train::transfer::load(
+        be,
+        &root.join("models/transfer_synth.safetensors"),
+        &content.clip,
+        None,
+        None,
+    )
+    .unwrap();
+    let f = stylise_features(
+        be,
+        &models,
+        &Sources { content: &content, style: &style, contact: None, trajectory: None },
+        Weights::new(1.0, 1.0, 1.0),
+    )
+    .unwrap();
     let mut v = f.motion;
     v.extend(f.hip);
     (vec![v.len()], v)
@@ -149,7 +191,10 @@ fn transfer_cmu_clip<B: Backend>(be: &B) -> Option<(Vec<usize>, Vec<f32>)> {
     use gpu_style::transfer::{transfer, PathSource, PreparedClip, Sources, Weights};
     let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
     if !cmu.exists() {
-        eprintln!("NOTE: {} is missing (install assimp-testmodels); the CMU-rig golden did not run", cmu.display());
+        eprintln!(
+            "NOTE: {} is missing (install assimp-testmodels); the CMU-rig golden did not run",
+            cmu.display()
+        );
         return None;
     }
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -158,15 +203,47 @@ fn transfer_cmu_clip<B: Backend>(be: &B) -> Option<(Vec<usize>, Vec<f32>)> {
     raw.rotations = raw.rotations[240..600].to_vec();
     raw.translations = raw.translations[240..600].to_vec();
     let content = PreparedClip::new("01_01", raw);
-    let style = PreparedClip::new("proud", Clip::read(&root.join("assets/clips/synth_proud.bvh"), None).unwrap());
-    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_bandai.safetensors"), &content.clip, None, None).unwrap();
+    let style = PreparedClip::new(
+        "proud",
+        Clip::read(&root.join("assets/clips/synth_proud.bvh"), None).unwrap(),
+    );
+    let (models, _, _) = gpu_style::train::transfer::load(
+        be,
+        &root.join("models/transfer_bandai.safetensors"),
+        &content.clip,
+        None,
+        None,
+    )
+    .unwrap();
     let w = Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) };
-    let out = transfer(be, &models, &Sources { content: &content, style: &style, contact: None, trajectory: None }, w, Reconstruction::Rotation, None).unwrap();
-    assert_eq!((out.frames(), out.skeleton.names.clone()), (360, content.clip.skeleton.names.clone()), "the output is on the content's rig, rate and length");
+    let out = transfer(
+        be,
+        &models,
+        &Sources { content: &content, style: &style, contact: None, trajectory: None },
+        w,
+        Reconstruction::Rotation,
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        (out.frames(), out.skeleton.names.clone()),
+        (360, content.clip.skeleton.names.clone()),
+        "the output is on the content's rig, rate and length"
+    );
     let mut cm = out;
     cm.scale(content.units_to_cm);
-    let joints = [Role::Hips, Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| cm.skeleton.role(r));
-    let v: Vec<f32> = cm.poses().iter().flat_map(|p| joints.iter().flat_map(|&j| p.positions[j].to_array().map(|x| x as f32)).collect::<Vec<_>>()).collect();
+    let joints = [Role::Hips, Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe]
+        .map(|r| cm.skeleton.role(r));
+    let v: Vec<f32> = cm
+        .poses()
+        .iter()
+        .flat_map(|p| {
+            joints
+                .iter()
+                .flat_map(|&j| p.positions[j].to_array().map(|x| x as f32))
+                .collect::<Vec<_>>()
+        })
+        .collect();
     Some((vec![360, 5, 3], v))
 }
 
@@ -194,21 +271,46 @@ fn transfer_of_several_clips_in_one_pass_matches_each_alone() {
     use gpu_style::transfer::{transfer, transfer_many, PreparedClip, Sources, Weights};
     let be = gpu();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let read = |n: &str| PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap());
+    let read = |n: &str| {
+        PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap())
+    };
     let mut short = Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap();
     short.rotations.truncate(20);
     short.translations.truncate(20);
-    let clips = [read("synth_neutral.bvh"), read("synth_bouncy.bvh"), PreparedClip::new("short", short)];
+    let clips =
+        [read("synth_neutral.bvh"), read("synth_bouncy.bvh"), PreparedClip::new("short", short)];
     let styles = [read("synth_proud.bvh"), read("synth_limping.bvh"), read("synth_crouched.bvh")];
-    let (models, _, _) = gpu_style::train::transfer::load(be, &root.join("models/transfer_synth.safetensors"), &clips[0].clip, None, None).unwrap();
+    let (models, _, _) = gpu_style::train::transfer::load(
+        be,
+        &root.join("models/transfer_synth.safetensors"),
+        &clips[0].clip,
+        None,
+        None,
+    )
+    .unwrap();
     let w = Weights::new(1.0, 1.0, 1.0);
-    let sets: Vec<Sources> = clips.iter().zip(&styles).map(|(c, s)| Sources { content: c, style: s, contact: None, trajectory: None }).collect();
+    let sets: Vec<Sources> = clips
+        .iter()
+        .zip(&styles)
+        .map(|(c, s)| Sources { content: c, style: s, contact: None, trajectory: None })
+        .collect();
     let together = transfer_many(be, &models, &sets, w, Reconstruction::Rotation, None);
     for (set, many) in sets.iter().zip(together) {
         let alone = transfer(be, &models, set, w, Reconstruction::Rotation, None).unwrap();
         let many = many.unwrap();
         assert_eq!(many.frames(), alone.frames(), "{}", set.content.name);
-        let flat = |c: &Clip| c.poses().iter().flat_map(|p| p.positions.iter().flat_map(|v| [v.x as f32, v.y as f32, v.z as f32])).collect::<Vec<f32>>();
-        assert_close(&format!("{} in one pass with others", set.content.name), &flat(&many), &flat(&alone), 1e-4, 1e-3);
+        let flat = |c: &Clip| {
+            c.poses()
+                .iter()
+                .flat_map(|p| p.positions.iter().flat_map(|v| [v.x as f32, v.y as f32, v.z as f32]))
+                .collect::<Vec<f32>>()
+        };
+        assert_close(
+            &format!("{} in one pass with others", set.content.name),
+            &flat(&many),
+            &flat(&alone),
+            1e-4,
+            1e-3,
+        );
     }
 }

@@ -18,7 +18,13 @@ const H_NET: f32 = 1e-3;
 
 /// Checks `analytic` = dL/dx for L(x) = Σ r·forward(x).
 #[track_caller]
-fn check(name: &str, x0: &[f32], r: &[f32], forward: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
+fn check(
+    name: &str,
+    x0: &[f32],
+    r: &[f32],
+    forward: impl Fn(&[f32]) -> Vec<f32>,
+    analytic: &[f32],
+) {
     fd_check(name, H, x0, r, forward, analytic)
 }
 
@@ -46,7 +52,15 @@ fn matmul_backward_via_linear() {
     let w0 = v(&lin.weight.value);
     let b0 = v(&lin.bias.value);
     let run = |x: &[f32], w: &[f32], bias: &[f32]| {
-        let y = b.matmul(&tensor(x, &[14, 5]), Transpose::No, &tensor(w, &[3, 5]), Transpose::Yes, Some(&tensor(bias, &[3]))).unwrap();
+        let y = b
+            .matmul(
+                &tensor(x, &[14, 5]),
+                Transpose::No,
+                &tensor(w, &[3, 5]),
+                Transpose::Yes,
+                Some(&tensor(bias, &[3])),
+            )
+            .unwrap();
         v(&y)
     };
     check("linear dx", &x0, &r, |x| run(x, &w0, &b0), &v(&dx));
@@ -62,7 +76,16 @@ fn matmul_transposed_operands() {
     let a0 = random(4, k * m, -1.0, 1.0); // stored [k, m]
     let b0 = random(5, n * k, -1.0, 1.0); // stored [n, k]
     let r = random(6, m * n, -1.0, 1.0);
-    let run = |a: &[f32], bb: &[f32]| v(&b.matmul(&tensor(a, &[k, m]), Transpose::Yes, &tensor(bb, &[n, k]), Transpose::Yes, None).unwrap());
+    let run = |a: &[f32], bb: &[f32]| {
+        v(&b.matmul(
+            &tensor(a, &[k, m]),
+            Transpose::Yes,
+            &tensor(bb, &[n, k]),
+            Transpose::Yes,
+            None,
+        )
+        .unwrap())
+    };
     let dc = tensor(&r, &[m, n]);
     // dA (stored [k, m]) = (dC·B)ᵀ = Bᵀ·dCᵀ → op(Bstored=[n,k])ᵀ·op(dC)ᵀ
     let da = b.zeros(&[k, m]).unwrap();
@@ -77,7 +100,12 @@ fn matmul_transposed_operands() {
 #[test]
 fn conv1d_backward() {
     let b = be();
-    for (padding, dilation, k, time) in [(Padding::Zero, 1, 3, 7), (Padding::Reflect, 1, 5, 7), (Padding::Reflect, 2, 3, 9), (Padding::Zero, 3, 5, 8)] {
+    for (padding, dilation, k, time) in [
+        (Padding::Zero, 1, 3, 7),
+        (Padding::Reflect, 1, 5, 7),
+        (Padding::Reflect, 2, 3, 9),
+        (Padding::Zero, 3, 5, 8),
+    ] {
         let spec = Conv1dSpec { padding, dilation };
         let (bs, cin, cout) = (2, 3, 2);
         let x0 = random(10, bs * cin * time, -1.0, 1.0);
@@ -85,11 +113,26 @@ fn conv1d_backward() {
         let b0 = random(12, cout, -1.0, 1.0);
         let r = random(13, bs * cout * time, -1.0, 1.0);
         let run = |x: &[f32], w: &[f32], bias: &[f32]| {
-            v(&b.conv1d(&tensor(x, &[bs, cin, time]), &tensor(w, &[cout, cin, k]), Some(&tensor(bias, &[cout])), spec).unwrap())
+            v(&b.conv1d(
+                &tensor(x, &[bs, cin, time]),
+                &tensor(w, &[cout, cin, k]),
+                Some(&tensor(bias, &[cout])),
+                spec,
+            )
+            .unwrap())
         };
         let dw = b.zeros(&[cout, cin, k]).unwrap();
         let db = b.zeros(&[cout]).unwrap();
-        let dx = b.conv1d_backward(&tensor(&x0, &[bs, cin, time]), &tensor(&w0, &[cout, cin, k]), &tensor(&r, &[bs, cout, time]), spec, &dw, Some(&db)).unwrap();
+        let dx = b
+            .conv1d_backward(
+                &tensor(&x0, &[bs, cin, time]),
+                &tensor(&w0, &[cout, cin, k]),
+                &tensor(&r, &[bs, cout, time]),
+                spec,
+                &dw,
+                Some(&db),
+            )
+            .unwrap();
         let name = format!("conv1d {spec:?} k{k}");
         check(&format!("{name} dx"), &x0, &r, |x| run(x, &w0, &b0), &v(&dx));
         check(&format!("{name} dw"), &w0, &r, |w| run(&x0, w, &b0), &v(&dw));
@@ -106,9 +149,17 @@ fn activation_backward() {
         .map(|x| if x.abs() < 0.1 || (x.abs() - 3.0).abs() < 0.1 { x + 0.25 } else { x })
         .collect();
     let r = random(21, 64, -1.0, 1.0);
-    for act in [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid] {
+    for act in
+        [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid]
+    {
         let dx = b.activation_backward(act, &tensor(&x0, &[64]), &tensor(&r, &[64])).unwrap();
-        check(&format!("{act:?}"), &x0, &r, |x| v(&b.activation(act, &tensor(x, &[64])).unwrap()), &v(&dx));
+        check(
+            &format!("{act:?}"),
+            &x0,
+            &r,
+            |x| v(&b.activation(act, &tensor(x, &[64])).unwrap()),
+            &v(&dx),
+        );
     }
 }
 
@@ -119,9 +170,22 @@ fn elementwise_backward() {
     let c0 = random(31, 9, -1.0, 1.0);
     let r = random(32, 9, -1.0, 1.0);
     let (da, dc) = b.add_scaled_backward(&tensor(&r, &[9]), 0.1).unwrap();
-    check("add_scaled da", &a0, &r, |a| v(&b.add_scaled(&tensor(a, &[9]), &tensor(&c0, &[9]), 0.1).unwrap()), &v(&da));
-    check("add_scaled db", &c0, &r, |c| v(&b.add_scaled(&tensor(&a0, &[9]), &tensor(c, &[9]), 0.1).unwrap()), &v(&dc));
-    let (ma, mc) = b.mul_backward(&tensor(&a0, &[9]), &tensor(&c0, &[9]), &tensor(&r, &[9])).unwrap();
+    check(
+        "add_scaled da",
+        &a0,
+        &r,
+        |a| v(&b.add_scaled(&tensor(a, &[9]), &tensor(&c0, &[9]), 0.1).unwrap()),
+        &v(&da),
+    );
+    check(
+        "add_scaled db",
+        &c0,
+        &r,
+        |c| v(&b.add_scaled(&tensor(&a0, &[9]), &tensor(c, &[9]), 0.1).unwrap()),
+        &v(&dc),
+    );
+    let (ma, mc) =
+        b.mul_backward(&tensor(&a0, &[9]), &tensor(&c0, &[9]), &tensor(&r, &[9])).unwrap();
     check("mul da", &a0, &r, |a| v(&b.mul(&tensor(a, &[9]), &tensor(&c0, &[9])).unwrap()), &v(&ma));
     check("mul db", &c0, &r, |c| v(&b.mul(&tensor(&a0, &[9]), &tensor(c, &[9])).unwrap()), &v(&mc));
     let ds = b.scale(&tensor(&r, &[9]), -2.5).unwrap();
@@ -144,12 +208,19 @@ fn loss_backward() {
     let b = be();
     let p0 = random(50, 13, 0.1, 0.9);
     let soft = random(51, 13, -1.0, 1.0);
-    let labels: Vec<f32> = random(52, 13, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
+    let labels: Vec<f32> =
+        random(52, 13, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
     let r = [1.3f32];
     let g = b.mse_backward(&tensor(&p0, &[13]), &tensor(&soft, &[13]), 1.3).unwrap();
     check("mse", &p0, &r, |p| v(&b.mse(&tensor(p, &[13]), &tensor(&soft, &[13])).unwrap()), &v(&g));
     let g = b.bce_backward(&tensor(&p0, &[13]), &tensor(&labels, &[13]), 1.3).unwrap();
-    check("bce", &p0, &r, |p| v(&b.bce(&tensor(p, &[13]), &tensor(&labels, &[13])).unwrap()), &v(&g));
+    check(
+        "bce",
+        &p0,
+        &r,
+        |p| v(&b.bce(&tensor(p, &[13]), &tensor(&labels, &[13])).unwrap()),
+        &v(&g),
+    );
 }
 
 #[test]
@@ -166,7 +237,14 @@ fn whole_contact_net_backward() {
     let (_, cache) = net.forward(&b, &tensor(&x0, &[bs, 3, time])).unwrap();
     net.zero_grads(&b).unwrap();
     let dx = net.backward(&b, &cache, &tensor(&r, &[bs, 2, time])).unwrap();
-    fd_check("contact net dx", H_NET, &x0, &r, |x| v(&net.forward(&b, &tensor(x, &[bs, 3, time])).unwrap().0), &v(&dx));
+    fd_check(
+        "contact net dx",
+        H_NET,
+        &x0,
+        &r,
+        |x| v(&net.forward(&b, &tensor(x, &[bs, 3, time])).unwrap().0),
+        &v(&dx),
+    );
     let first_w = net.params()[0];
     let w0 = v(&first_w.value);
     let grad = v(&first_w.grad);

@@ -3,8 +3,13 @@
 //! Tolerance: |gpu − cpu| ≤ 1e-5 + 1e-4·|value| unless a case states otherwise (sums over
 //! thousands of terms are reassociated differently, so reductions get an absolute 1e-4).
 mod common;
-use common::{assert_close, cpu, gpu, gpu_autotuned, gpu_simple_kernels, gpu_texture_kernels, gpu_tiled_kernels, random};
-use gpu_style::backend::{Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose};
+use common::{
+    assert_close, cpu, gpu, gpu_autotuned, gpu_simple_kernels, gpu_texture_kernels,
+    gpu_tiled_kernels, random,
+};
+use gpu_style::backend::{
+    Activation, AdamWHyper, Backend, Conv1dSpec, Padding, TensorMeta, Transpose,
+};
 
 const RTOL: f32 = 1e-4;
 const ATOL: f32 = 1e-5;
@@ -29,11 +34,21 @@ fn compare(name: &str, gpu_out: Vec<Vec<f32>>, cpu_out: Vec<Vec<f32>>, rtol: f32
 #[test]
 fn adapter_is_vulkan_and_printed() {
     let g = gpu();
-    println!("adapter that ran the tests: {}", gpu_style::backend::gpu::device::describe(g.adapter_info()));
+    println!(
+        "adapter that ran the tests: {}",
+        gpu_style::backend::gpu::device::describe(g.adapter_info())
+    );
     assert_eq!(g.adapter_info().backend, wgpu::Backend::Vulkan);
 }
 
-fn matmul_case<B: Backend>(be: &B, a_shape: &[usize], ta: Transpose, b_shape: &[usize], tb: Transpose, bias_n: Option<usize>) -> Vec<Vec<f32>> {
+fn matmul_case<B: Backend>(
+    be: &B,
+    a_shape: &[usize],
+    ta: Transpose,
+    b_shape: &[usize],
+    tb: Transpose,
+    bias_n: Option<usize>,
+) -> Vec<Vec<f32>> {
     let a = t(be, 1, a_shape);
     let b = t(be, 2, b_shape);
     let bias = bias_n.map(|n| t(be, 3, &[n]));
@@ -52,16 +67,42 @@ fn matmul_all_transposes_awkward_shapes() {
     // than packs an operand whose stored rows are a multiple of 64 floats where k % 32 = 0:
     // untransposed A and B (9×64×128, 33×32×64), transposed A (128×96×40: A_KMAJOR) and both
     // transposed (128×64×72: A_KMAJOR and B_NMAJOR, with N past a tile edge)
-    let shapes = [(1, 1, 1), (7, 33, 5), (33, 7, 257), (257, 33, 7), (65, 129, 33), (4, 4, 4), (1, 4, 8), (36, 20, 132), (68, 260, 36), (9, 64, 128), (33, 32, 64), (128, 96, 40), (128, 64, 72)];
-    for (label, be) in [("default", gpu()), ("simple", gpu_simple_kernels()), ("tiled", gpu_tiled_kernels()), ("texture", gpu_texture_kernels()), ("autotuned", gpu_autotuned())] {
-    for &(m, k, n) in &shapes {
-        for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
-            let a_shape = if ta == No { [m, k] } else { [k, m] };
-            let b_shape = if tb == No { [k, n] } else { [n, k] };
-            let name = format!("matmul ({label} kernels) m{m} k{k} n{n} {ta:?}{tb:?}");
-            compare(&name, matmul_case(be, &a_shape, ta, &b_shape, tb, Some(n)), matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
+    let shapes = [
+        (1, 1, 1),
+        (7, 33, 5),
+        (33, 7, 257),
+        (257, 33, 7),
+        (65, 129, 33),
+        (4, 4, 4),
+        (1, 4, 8),
+        (36, 20, 132),
+        (68, 260, 36),
+        (9, 64, 128),
+        (33, 32, 64),
+        (128, 96, 40),
+        (128, 64, 72),
+    ];
+    for (label, be) in [
+        ("default", gpu()),
+        ("simple", gpu_simple_kernels()),
+        ("tiled", gpu_tiled_kernels()),
+        ("texture", gpu_texture_kernels()),
+        ("autotuned", gpu_autotuned()),
+    ] {
+        for &(m, k, n) in &shapes {
+            for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+                let a_shape = if ta == No { [m, k] } else { [k, m] };
+                let b_shape = if tb == No { [k, n] } else { [n, k] };
+                let name = format!("matmul ({label} kernels) m{m} k{k} n{n} {ta:?}{tb:?}");
+                compare(
+                    &name,
+                    matmul_case(be, &a_shape, ta, &b_shape, tb, Some(n)),
+                    matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)),
+                    RTOL,
+                    ATOL,
+                );
+            }
         }
-    }
     }
 }
 
@@ -69,22 +110,81 @@ fn matmul_all_transposes_awkward_shapes() {
 fn matmul_batched_and_broadcast() {
     use Transpose::*;
     // batched B
-    compare("batched", matmul_case(gpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), matmul_case(&cpu(), &[3, 7, 33], No, &[3, 33, 5], No, None), RTOL, ATOL);
-    compare("batched vec4", matmul_case(gpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None), matmul_case(&cpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None), RTOL, ATOL);
+    compare(
+        "batched",
+        matmul_case(gpu(), &[3, 7, 33], No, &[3, 33, 5], No, None),
+        matmul_case(&cpu(), &[3, 7, 33], No, &[3, 33, 5], No, None),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "batched vec4",
+        matmul_case(gpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None),
+        matmul_case(&cpu(), &[3, 8, 36], Yes, &[3, 8, 20], No, None),
+        RTOL,
+        ATOL,
+    );
     // a 2-D A shared by a batched B
-    compare("shared A", matmul_case(gpu(), &[12, 8], No, &[3, 8, 20], No, None), matmul_case(&cpu(), &[12, 8], No, &[3, 8, 20], No, None), RTOL, ATOL);
-    compare("shared A scalar", matmul_case(gpu(), &[7, 5], No, &[3, 5, 9], No, None), matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None), RTOL, ATOL);
+    compare(
+        "shared A",
+        matmul_case(gpu(), &[12, 8], No, &[3, 8, 20], No, None),
+        matmul_case(&cpu(), &[12, 8], No, &[3, 8, 20], No, None),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "shared A scalar",
+        matmul_case(gpu(), &[7, 5], No, &[3, 5, 9], No, None),
+        matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None),
+        RTOL,
+        ATOL,
+    );
     // a 2-D weight shared by the batch, transposed
-    compare("broadcast", matmul_case(gpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
+    compare(
+        "broadcast",
+        matmul_case(gpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)),
+        matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)),
+        RTOL,
+        ATOL,
+    );
     // the texture kernel: batched, shared A, shared transposed weight, edges past every tile
     let tex = gpu_texture_kernels();
-    compare("batched texture", matmul_case(tex, &[3, 37, 70], Yes, &[3, 37, 45], No, None), matmul_case(&cpu(), &[3, 37, 70], Yes, &[3, 37, 45], No, None), RTOL, ATOL);
-    compare("shared A texture", matmul_case(tex, &[7, 5], No, &[3, 5, 9], No, None), matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None), RTOL, ATOL);
-    compare("batched texture, B copied", matmul_case(tex, &[3, 5, 32], No, &[3, 32, 64], No, Some(64)), matmul_case(&cpu(), &[3, 5, 32], No, &[3, 32, 64], No, Some(64)), RTOL, ATOL);
-    compare("broadcast texture", matmul_case(tex, &[5, 9, 33], No, &[7, 33], Yes, Some(7)), matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)), RTOL, ATOL);
+    compare(
+        "batched texture",
+        matmul_case(tex, &[3, 37, 70], Yes, &[3, 37, 45], No, None),
+        matmul_case(&cpu(), &[3, 37, 70], Yes, &[3, 37, 45], No, None),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "shared A texture",
+        matmul_case(tex, &[7, 5], No, &[3, 5, 9], No, None),
+        matmul_case(&cpu(), &[7, 5], No, &[3, 5, 9], No, None),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "batched texture, B copied",
+        matmul_case(tex, &[3, 5, 32], No, &[3, 32, 64], No, Some(64)),
+        matmul_case(&cpu(), &[3, 5, 32], No, &[3, 32, 64], No, Some(64)),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "broadcast texture",
+        matmul_case(tex, &[5, 9, 33], No, &[7, 33], Yes, Some(7)),
+        matmul_case(&cpu(), &[5, 9, 33], No, &[7, 33], Yes, Some(7)),
+        RTOL,
+        ATOL,
+    );
 }
 
-fn matmul_sum_batch_case<B: Backend>(be: &B, rows: usize, cols_in: usize, cols_out: usize) -> Vec<Vec<f32>> {
+fn matmul_sum_batch_case<B: Backend>(
+    be: &B,
+    rows: usize,
+    cols_in: usize,
+    cols_out: usize,
+) -> Vec<Vec<f32>> {
     // dW = Σ_b X_bᵀ·dY_b into a 2-D C
     let x = t(be, 5, &[4, rows, cols_in]);
     let dy = t(be, 6, &[4, rows, cols_out]);
@@ -99,16 +199,57 @@ fn autotune_records_a_choice_per_shape_bucket() {
     let _ = matmul_case(g, &[36, 20], Transpose::No, &[20, 132], Transpose::No, None);
     let picks = g.autotune_picks();
     let key = "matmul m64 n256 k32 NN batch1";
-    assert!(["scalar", "vec4", "tiled", "texture"].contains(&picks.get(key).map(String::as_str).unwrap_or("none")), "{picks:?}");
+    assert!(
+        ["scalar", "vec4", "tiled", "texture"]
+            .contains(&picks.get(key).map(String::as_str).unwrap_or("none")),
+        "{picks:?}"
+    );
 }
 
 #[test]
 fn matmul_accumulate_sums_over_batch() {
-    compare("sum over batch", matmul_sum_batch_case(gpu(), 33, 7, 5), matmul_sum_batch_case(&cpu(), 33, 7, 5), RTOL, ATOL);
-    compare("sum over batch vec4", matmul_sum_batch_case(gpu(), 12, 8, 20), matmul_sum_batch_case(&cpu(), 12, 8, 20), RTOL, ATOL);
-    compare("sum over batch texture", matmul_sum_batch_case(gpu_texture_kernels(), 70, 9, 66), matmul_sum_batch_case(&cpu(), 70, 9, 66), RTOL, ATOL);
-    compare("sum over batch tiled", matmul_sum_batch_case(gpu_tiled_kernels(), 70, 9, 66), matmul_sum_batch_case(&cpu(), 70, 9, 66), RTOL, ATOL);
-    compare("batched tiled", matmul_case(gpu_tiled_kernels(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), matmul_case(&cpu(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)), RTOL, ATOL);
+    compare(
+        "sum over batch",
+        matmul_sum_batch_case(gpu(), 33, 7, 5),
+        matmul_sum_batch_case(&cpu(), 33, 7, 5),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "sum over batch vec4",
+        matmul_sum_batch_case(gpu(), 12, 8, 20),
+        matmul_sum_batch_case(&cpu(), 12, 8, 20),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "sum over batch texture",
+        matmul_sum_batch_case(gpu_texture_kernels(), 70, 9, 66),
+        matmul_sum_batch_case(&cpu(), 70, 9, 66),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "sum over batch tiled",
+        matmul_sum_batch_case(gpu_tiled_kernels(), 70, 9, 66),
+        matmul_sum_batch_case(&cpu(), 70, 9, 66),
+        RTOL,
+        ATOL,
+    );
+    compare(
+        "batched tiled",
+        matmul_case(
+            gpu_tiled_kernels(),
+            &[3, 7, 33],
+            Transpose::Yes,
+            &[7, 65],
+            Transpose::No,
+            Some(65),
+        ),
+        matmul_case(&cpu(), &[3, 7, 33], Transpose::Yes, &[7, 65], Transpose::No, Some(65)),
+        RTOL,
+        ATOL,
+    );
 }
 
 fn elementwise_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
@@ -131,7 +272,13 @@ fn elementwise_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
 fn elementwise_forward_and_backward() {
     // 4_200_001 needs more than 65535 workgroups of 64, so it checks the 2-D grid wrap.
     for n in [1, 7, 33, 257, 70_001, 4_200_001] {
-        compare(&format!("elementwise n{n}"), elementwise_case(gpu(), n), elementwise_case(&cpu(), n), RTOL, ATOL);
+        compare(
+            &format!("elementwise n{n}"),
+            elementwise_case(gpu(), n),
+            elementwise_case(&cpu(), n),
+            RTOL,
+            ATOL,
+        );
     }
 }
 
@@ -148,12 +295,28 @@ fn activation_case<B: Backend>(be: &B, act: Activation) -> Vec<Vec<f32>> {
 
 #[test]
 fn activations_forward_and_backward() {
-    for act in [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid] {
-        compare(&format!("{act:?}"), activation_case(gpu(), act), activation_case(&cpu(), act), RTOL, ATOL);
+    for act in
+        [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid]
+    {
+        compare(
+            &format!("{act:?}"),
+            activation_case(gpu(), act),
+            activation_case(&cpu(), act),
+            RTOL,
+            ATOL,
+        );
     }
 }
 
-fn conv_case<B: Backend>(be: &B, b: usize, cin: usize, cout: usize, time: usize, k: usize, spec: Conv1dSpec) -> Vec<Vec<f32>> {
+fn conv_case<B: Backend>(
+    be: &B,
+    b: usize,
+    cin: usize,
+    cout: usize,
+    time: usize,
+    k: usize,
+    spec: Conv1dSpec,
+) -> Vec<Vec<f32>> {
     let x = t(be, 30, &[b, cin, time]);
     let w = t(be, 31, &[cout, cin, k]);
     let bias = t(be, 32, &[cout]);
@@ -182,10 +345,20 @@ fn conv1d_forward_and_backward() {
         (2, 4, 8, 30, 5, reflect(1)), // every lowered matmul aligned: the vec4 kernel throughout
         (2, 32, 32, 60, 5, reflect(1)), // f_δ's residual layers
     ];
-    for (label, be) in [("as matmul", gpu()), ("direct", gpu_simple_kernels()), ("as tiled matmul", gpu_tiled_kernels())] {
+    for (label, be) in [
+        ("as matmul", gpu()),
+        ("direct", gpu_simple_kernels()),
+        ("as tiled matmul", gpu_tiled_kernels()),
+    ] {
         for (b, cin, cout, time, k, spec) in cases {
             let name = format!("conv1d ({label}) b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
-            compare(&name, conv_case(be, b, cin, cout, time, k, spec), conv_case(&cpu(), b, cin, cout, time, k, spec), RTOL, 1e-4);
+            compare(
+                &name,
+                conv_case(be, b, cin, cout, time, k, spec),
+                conv_case(&cpu(), b, cin, cout, time, k, spec),
+                RTOL,
+                1e-4,
+            );
         }
     }
 }
@@ -215,13 +388,20 @@ fn reductions_and_their_backward() {
     // many rows of few columns (bias gradients) sum in row chunks first: 1280×64 in 16 chunks,
     // 1000×3 in 15 (the last one short)
     for (o, m, i) in [(1, 1, 1), (7, 33, 1), (3, 5, 257), (33, 1, 7), (1280, 64, 1), (1000, 3, 1)] {
-        compare(&format!("sum_outer_inner {o}x{m}x{i}"), reduce_axes_case(gpu(), o, m, i), reduce_axes_case(&cpu(), o, m, i), 1e-4, 1e-4);
+        compare(
+            &format!("sum_outer_inner {o}x{m}x{i}"),
+            reduce_axes_case(gpu(), o, m, i),
+            reduce_axes_case(&cpu(), o, m, i),
+            1e-4,
+            1e-4,
+        );
     }
 }
 
 fn loss_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
     let p = be.from_slice(&random(50, n, 0.02, 0.98), &[n]).unwrap();
-    let labels: Vec<f32> = random(51, n, 0.0, 1.0).iter().map(|v| (*v > 0.5) as u8 as f32).collect();
+    let labels: Vec<f32> =
+        random(51, n, 0.0, 1.0).iter().map(|v| (*v > 0.5) as u8 as f32).collect();
     let tgt = be.from_slice(&labels, &[n]).unwrap();
     let soft = t(be, 52, &[n]);
     let out = [
@@ -289,7 +469,10 @@ fn grad_clip_by_global_norm() {
         // the clipped norm is max_norm when clipping happened, else unchanged
         let total: f32 = g[1..].iter().flatten().map(|x| x * x).sum::<f32>().sqrt();
         let expected = g[0][0].min(max_norm);
-        assert!((total - expected).abs() < 1e-3 * expected.max(1.0), "norm after clip {total}, expected {expected}");
+        assert!(
+            (total - expected).abs() < 1e-3 * expected.max(1.0),
+            "norm after clip {total}, expected {expected}"
+        );
     }
 }
 
@@ -302,12 +485,21 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
     let be = GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).unwrap();
     let info = be.adapter_info();
     if !(info.subgroup_min_size == 8 && info.subgroup_max_size == 8) {
-        eprintln!("NOTE: {} has subgroups of {}..{} lanes; the texture matmul does not apply", info.name, info.subgroup_min_size, info.subgroup_max_size);
+        eprintln!(
+            "NOTE: {} has subgroups of {}..{} lanes; the texture matmul does not apply",
+            info.name, info.subgroup_min_size, info.subgroup_max_size
+        );
         return;
     }
     be.enable_profiling().unwrap();
     let out = matmul_case(&be, &[40, 12], Transpose::No, &[9, 12], Transpose::Yes, Some(9));
-    compare("profiled texture", out, matmul_case(&cpu(), &[40, 12], Transpose::No, &[9, 12], Transpose::Yes, Some(9)), RTOL, ATOL);
+    compare(
+        "profiled texture",
+        out,
+        matmul_case(&cpu(), &[40, 12], Transpose::No, &[9, 12], Transpose::Yes, Some(9)),
+        RTOL,
+        ATOL,
+    );
     let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
     assert!(kernels.iter().any(|k| k.contains("matmul_texture::matmul_texture")), "{kernels:?}");
     assert!(kernels.iter().any(|k| k.contains("matmul_texture::pack")), "{kernels:?}");
@@ -328,13 +520,26 @@ fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
     be.enable_profiling().unwrap();
     let kernels_of = |a: &[usize], ta: Transpose, b: &[usize], tb: Transpose| {
         let out = matmul_case(&be, a, ta, b, tb, None);
-        compare(&format!("default kernels {a:?}·{b:?}"), out, matmul_case(&cpu(), a, ta, b, tb, None), RTOL, ATOL);
+        compare(
+            &format!("default kernels {a:?}·{b:?}"),
+            out,
+            matmul_case(&cpu(), a, ta, b, tb, None),
+            RTOL,
+            ATOL,
+        );
         let names: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
         be.enable_profiling().unwrap(); // a fresh report for the next case
         names
     };
-    let scores_times_values = kernels_of(&[16, 80, 80], Transpose::No, &[16, 80, 16], Transpose::No);
-    assert!(scores_times_values.iter().all(|k| !k.contains("matmul_texture")) && scores_times_values.iter().any(|k| k.starts_with("matmul_vec4::") && k.ends_with("[tall]")), "{scores_times_values:?}");
+    let scores_times_values =
+        kernels_of(&[16, 80, 80], Transpose::No, &[16, 80, 16], Transpose::No);
+    assert!(
+        scores_times_values.iter().all(|k| !k.contains("matmul_texture"))
+            && scores_times_values
+                .iter()
+                .any(|k| k.starts_with("matmul_vec4::") && k.ends_with("[tall]")),
+        "{scores_times_values:?}"
+    );
     let eight_wide = kernels_of(&[80, 64, 16], Transpose::No, &[80, 8, 16], Transpose::Yes);
     assert!(eight_wide.iter().any(|k| k.starts_with("matmul::")), "{eight_wide:?}");
     let scores = kernels_of(&[16, 80, 16], Transpose::No, &[16, 80, 16], Transpose::Yes);
@@ -353,14 +558,24 @@ fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
         for seed in 0..4u64 {
             s.spawn(move || {
                 for round in 0..12u64 {
-                    let a = be.from_slice(&random(100 + seed * 31 + round, 40 * 24, -1.0, 1.0), &[40, 24]).unwrap();
-                    let b = be.from_slice(&random(200 + seed * 17 + round, 24 * 36, -1.0, 1.0), &[24, 36]).unwrap();
+                    let a = be
+                        .from_slice(&random(100 + seed * 31 + round, 40 * 24, -1.0, 1.0), &[40, 24])
+                        .unwrap();
+                    let b = be
+                        .from_slice(&random(200 + seed * 17 + round, 24 * 36, -1.0, 1.0), &[24, 36])
+                        .unwrap();
                     let c = be.matmul(&a, Transpose::No, &b, Transpose::No, None).unwrap();
                     let host = cpu();
                     let ca = host.from_slice(&read(be, &a), &[40, 24]).unwrap();
                     let cb = host.from_slice(&read(be, &b), &[24, 36]).unwrap();
                     let expect = host.matmul(&ca, Transpose::No, &cb, Transpose::No, None).unwrap();
-                    assert_close(&format!("thread {seed} round {round}"), &read(be, &c), &read(&host, &expect), RTOL, ATOL);
+                    assert_close(
+                        &format!("thread {seed} round {round}"),
+                        &read(be, &c),
+                        &read(&host, &expect),
+                        RTOL,
+                        ATOL,
+                    );
                 }
             });
         }
@@ -375,7 +590,11 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::{MatmulOps, TensorOps};
     use Transpose::*;
-    let be = GpuBackend::new(&GpuOptions { kernels: Some(gpu_texture_kernels().kernels()), ..Default::default() }).unwrap();
+    let be = GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap();
     for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
         let nan = be.from_slice(&vec![f32::NAN; 64 * 64], &[64, 64]).unwrap();
         be.matmul(&nan, ta, &nan, tb, None).unwrap();
@@ -385,8 +604,17 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
         let a_shape = if ta == No { [m, k] } else { [k, m] };
         let b_shape = if tb == No { [k, n] } else { [n, k] };
         let out = matmul_case(&be, &a_shape, ta, &b_shape, tb, Some(n));
-        assert!(out.iter().flatten().all(|v| v.is_finite()), "{ta:?}{tb:?}: stale padding reached C");
-        compare(&format!("after NaN {ta:?}{tb:?}"), out, matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)), RTOL, ATOL);
+        assert!(
+            out.iter().flatten().all(|v| v.is_finite()),
+            "{ta:?}{tb:?}: stale padding reached C"
+        );
+        compare(
+            &format!("after NaN {ta:?}{tb:?}"),
+            out,
+            matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)),
+            RTOL,
+            ATOL,
+        );
     }
 }
 
@@ -395,13 +623,30 @@ fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
     // Clips of many lengths must not each get their own packed-operand textures: sides round
     // up to powers of two, so lengths 70..=90 share one pair, and every result stays right.
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
-    let be = GpuBackend::new(&GpuOptions { kernels: Some(gpu_texture_kernels().kernels()), ..Default::default() }).unwrap();
+    let be = GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap();
     let mut after_first = None;
     for frames in 70..=90 {
         let out = matmul_case(&be, &[32, 96], Transpose::No, &[96, frames], Transpose::No, None);
-        compare(&format!("frames {frames}"), out, matmul_case(&cpu(), &[32, 96], Transpose::No, &[96, frames], Transpose::No, None), RTOL, ATOL);
+        compare(
+            &format!("frames {frames}"),
+            out,
+            matmul_case(&cpu(), &[32, 96], Transpose::No, &[96, frames], Transpose::No, None),
+            RTOL,
+            ATOL,
+        );
         let bytes = be.scratch_texture_bytes();
-        assert!(bytes > 0 || be.adapter_info().subgroup_min_size != 8, "the texture kernel did not run");
-        assert_eq!(*after_first.get_or_insert(bytes), bytes, "frames {frames}: scratch textures grew");
+        assert!(
+            bytes > 0 || be.adapter_info().subgroup_min_size != 8,
+            "the texture kernel did not run"
+        );
+        assert_eq!(
+            *after_first.get_or_insert(bytes),
+            bytes,
+            "frames {frames}: scratch textures grew"
+        );
     }
 }

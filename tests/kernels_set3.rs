@@ -16,10 +16,20 @@ fn v<B: Backend>(be: &B, x: &B::Tensor) -> Vec<f32> {
 
 /// A sparse adjacency: about a third of the edges are zero, as in a skeleton graph.
 fn adjacency(seed: u64, k: usize, n_out: usize, n_in: usize) -> Vec<f32> {
-    random(seed, k * n_out * n_in, -1.0, 1.0).into_iter().map(|a| if a < -0.3 { 0.0 } else { a.abs() }).collect()
+    random(seed, k * n_out * n_in, -1.0, 1.0)
+        .into_iter()
+        .map(|a| if a < -0.3 { 0.0 } else { a.abs() })
+        .collect()
 }
 
-fn graph_case<B: Backend>(be: &B, rows: usize, k: usize, n_out: usize, n_in: usize, c: usize) -> Vec<Vec<f32>> {
+fn graph_case<B: Backend>(
+    be: &B,
+    rows: usize,
+    k: usize,
+    n_out: usize,
+    n_in: usize,
+    c: usize,
+) -> Vec<Vec<f32>> {
     let x = t(be, 1, &[rows, n_in, k * c], -1.0, 1.0);
     let a = be.from_slice(&adjacency(2, k, n_out, n_in), &[k, n_out, n_in]).unwrap();
     let m = t(be, 3, &[k, n_out, n_in], 0.5, 1.5);
@@ -30,7 +40,13 @@ fn graph_case<B: Backend>(be: &B, rows: usize, k: usize, n_out: usize, n_in: usi
     [y, dx, dm].iter().map(|x| v(be, x)).collect()
 }
 
-fn temporal_case<B: Backend>(be: &B, outer: usize, frames: usize, inner: usize, factor: usize) -> Vec<Vec<f32>> {
+fn temporal_case<B: Backend>(
+    be: &B,
+    outer: usize,
+    frames: usize,
+    inner: usize,
+    factor: usize,
+) -> Vec<Vec<f32>> {
     let x = t(be, 10, &[outer, frames, inner], -1.0, 1.0);
     let p = be.avg_pool_time(&x, factor).unwrap();
     let dp = be.avg_pool_time_backward(&p, factor, frames).unwrap();
@@ -62,14 +78,40 @@ fn set3_gpu_matches_cpu() {
     // (rows, K, N_out, N_in, C): a 22-joint graph with 3 hop slices, pooling 22 → 5, one row;
     // C a multiple of 4 takes the four-channel kernels (a 19-joint graph, pooling 19 → 11 over
     // rows in three chunks of the importance gradient)
-    for (rows, k, n_out, n_in, c) in [(1, 1, 1, 1, 1), (7, 3, 22, 22, 5), (33, 1, 5, 22, 17), (2, 2, 10, 10, 64), (9, 3, 19, 19, 16), (37, 1, 11, 19, 12)] {
-        compare(&format!("graph_mix {rows} {k} {n_out}x{n_in} c{c}"), graph_case(gpu(), rows, k, n_out, n_in, c), graph_case(&cpu(), rows, k, n_out, n_in, c), 1e-4, 1e-4);
+    for (rows, k, n_out, n_in, c) in [
+        (1, 1, 1, 1, 1),
+        (7, 3, 22, 22, 5),
+        (33, 1, 5, 22, 17),
+        (2, 2, 10, 10, 64),
+        (9, 3, 19, 19, 16),
+        (37, 1, 11, 19, 12),
+    ] {
+        compare(
+            &format!("graph_mix {rows} {k} {n_out}x{n_in} c{c}"),
+            graph_case(gpu(), rows, k, n_out, n_in, c),
+            graph_case(&cpu(), rows, k, n_out, n_in, c),
+            1e-4,
+            1e-4,
+        );
     }
-    for (outer, frames, inner, factor) in [(1, 1, 1, 1), (3, 7, 5, 2), (2, 64, 33, 8), (5, 9, 1, 4)] {
-        compare(&format!("temporal {outer}x{frames}x{inner} /{factor}"), temporal_case(gpu(), outer, frames, inner, factor), temporal_case(&cpu(), outer, frames, inner, factor), 1e-5, 1e-6);
+    for (outer, frames, inner, factor) in [(1, 1, 1, 1), (3, 7, 5, 2), (2, 64, 33, 8), (5, 9, 1, 4)]
+    {
+        compare(
+            &format!("temporal {outer}x{frames}x{inner} /{factor}"),
+            temporal_case(gpu(), outer, frames, inner, factor),
+            temporal_case(&cpu(), outer, frames, inner, factor),
+            1e-5,
+            1e-6,
+        );
     }
     for (b, frames, c) in [(1, 2, 1), (3, 7, 33), (2, 64, 320)] {
-        compare(&format!("instance norm {b}x{frames}x{c}"), instance_case(gpu(), b, frames, c), instance_case(&cpu(), b, frames, c), 1e-4, 1e-4);
+        compare(
+            &format!("instance norm {b}x{frames}x{c}"),
+            instance_case(gpu(), b, frames, c),
+            instance_case(&cpu(), b, frames, c),
+            1e-4,
+            1e-4,
+        );
     }
 }
 
@@ -78,7 +120,8 @@ fn pooling_drops_the_tail_and_rejects_short_input() {
     let be = cpu();
     let x = be.from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0], &[1, 5, 1]).unwrap();
     assert_eq!(v(&be, &be.avg_pool_time(&x, 2).unwrap()), vec![1.5, 3.5]);
-    let d = be.avg_pool_time_backward(&be.from_slice(&[2.0, 4.0], &[1, 2, 1]).unwrap(), 2, 5).unwrap();
+    let d =
+        be.avg_pool_time_backward(&be.from_slice(&[2.0, 4.0], &[1, 2, 1]).unwrap(), 2, 5).unwrap();
     assert_eq!(v(&be, &d), vec![1.0, 1.0, 2.0, 2.0, 0.0]);
     assert!(be.avg_pool_time(&x, 6).is_err());
     let bad = be.graph_mix(&x, &be.zeros(&[1, 2, 3]).unwrap(), &be.zeros(&[1, 2, 3]).unwrap());
@@ -100,20 +143,45 @@ fn set3_backward_matches_finite_differences() {
     let m0 = random(32, k * n_out * n_in, 0.5, 1.5);
     let r = random(33, rows * n_out * ch, -1.0, 1.0);
     let (xs, es) = ([rows, n_in, k * ch], [k, n_out, n_in]);
-    let mix = |x: &[f32], m: &[f32]| v(&be, &be.graph_mix(&c(x, &xs), &c(&a0, &es), &c(m, &es)).unwrap());
+    let mix =
+        |x: &[f32], m: &[f32]| v(&be, &be.graph_mix(&c(x, &xs), &c(&a0, &es), &c(m, &es)).unwrap());
     let dm = be.zeros(&es).unwrap();
-    let dx = be.graph_mix_backward(&c(&x0, &xs), &c(&a0, &es), &c(&m0, &es), &c(&r, &[rows, n_out, ch]), Some(&dm)).unwrap();
+    let dx = be
+        .graph_mix_backward(
+            &c(&x0, &xs),
+            &c(&a0, &es),
+            &c(&m0, &es),
+            &c(&r, &[rows, n_out, ch]),
+            Some(&dm),
+        )
+        .unwrap();
     fd_check("graph_mix dx", 1e-2, &x0, &r, |x| mix(x, &m0), &v(&be, &dx));
     fd_check("graph_mix d_importance", 1e-2, &m0, &r, |m| mix(&x0, m), &v(&be, &dm));
 
     let (outer, frames, inner, factor) = (2, 7, 3, 3);
     let x0 = random(40, outer * frames * inner, -1.0, 1.0);
     let r = random(41, outer * (frames / factor) * inner, -1.0, 1.0);
-    let d = be.avg_pool_time_backward(&c(&r, &[outer, frames / factor, inner]), factor, frames).unwrap();
-    fd_check("avg_pool_time", 1e-2, &x0, &r, |x| v(&be, &be.avg_pool_time(&c(x, &[outer, frames, inner]), factor).unwrap()), &v(&be, &d));
+    let d = be
+        .avg_pool_time_backward(&c(&r, &[outer, frames / factor, inner]), factor, frames)
+        .unwrap();
+    fd_check(
+        "avg_pool_time",
+        1e-2,
+        &x0,
+        &r,
+        |x| v(&be, &be.avg_pool_time(&c(x, &[outer, frames, inner]), factor).unwrap()),
+        &v(&be, &d),
+    );
     let r = random(42, outer * frames * factor * inner, -1.0, 1.0);
     let d = be.upsample_time_backward(&c(&r, &[outer, frames * factor, inner]), factor).unwrap();
-    fd_check("upsample_time", 1e-2, &x0, &r, |x| v(&be, &be.upsample_time(&c(x, &[outer, frames, inner]), factor, 1.0).unwrap()), &v(&be, &d));
+    fd_check(
+        "upsample_time",
+        1e-2,
+        &x0,
+        &r,
+        |x| v(&be, &be.upsample_time(&c(x, &[outer, frames, inner]), factor, 1.0).unwrap()),
+        &v(&be, &d),
+    );
 
     let (b, frames, ch) = (2, 5, 3);
     let x0 = random(50, b * frames * ch, -2.0, 2.0);

@@ -14,8 +14,17 @@ fn rig(seed: u64, joints: usize) -> Vec<f32> {
     let r = random(seed, joints * 4, 0.0, 1.0);
     (0..joints)
         .flat_map(|j| {
-            let parent = if j == 0 || (j == 1 && joints >= 3) { -1.0 } else { ((r[4 * j] * j as f32) as usize).min(j - 1) as f32 };
-            [parent, r[4 * j + 1] * 10.0 - 5.0, r[4 * j + 2] * 10.0 - 5.0, r[4 * j + 3] * 10.0 - 5.0]
+            let parent = if j == 0 || (j == 1 && joints >= 3) {
+                -1.0
+            } else {
+                ((r[4 * j] * j as f32) as usize).min(j - 1) as f32
+            };
+            [
+                parent,
+                r[4 * j + 1] * 10.0 - 5.0,
+                r[4 * j + 2] * 10.0 - 5.0,
+                r[4 * j + 3] * 10.0 - 5.0,
+            ]
         })
         .collect()
 }
@@ -33,7 +42,8 @@ fn case<B: Backend>(be: &B, frames: usize, joints: usize) -> Vec<Vec<f32>> {
     let rg = be.from_slice(&rig(4, joints), &[joints, 4]).unwrap();
     let dn = be.from_slice(&denorm(5, joints), &[2, f]).unwrap();
     let (p, g) = be.fk_positions(&x, &rg, &dn).unwrap();
-    let dp = be.from_slice(&random(6, frames * joints * 3, -1.0, 1.0), &[frames, joints, 3]).unwrap();
+    let dp =
+        be.from_slice(&random(6, frames * joints * 3, -1.0, 1.0), &[frames, joints, 3]).unwrap();
     let dx = be.fk_positions_backward(&x, &rg, &dn, &g, &dp).unwrap();
     [p, g, dx].iter().map(|t| be.to_vec(t).unwrap()).collect()
 }
@@ -57,9 +67,20 @@ fn fk_backward_matches_finite_differences() {
     let rg = be.from_slice(&rig(11, joints), &[joints, 4]).unwrap();
     let dn = be.from_slice(&denorm(12, joints), &[2, f]).unwrap();
     let r = random(13, frames * joints * 3, -1.0, 1.0);
-    let fk = |x: &[f32]| be.to_vec(&be.fk_positions(&be.from_slice(x, &[frames, f]).unwrap(), &rg, &dn).unwrap().0).unwrap();
+    let fk = |x: &[f32]| {
+        be.to_vec(&be.fk_positions(&be.from_slice(x, &[frames, f]).unwrap(), &rg, &dn).unwrap().0)
+            .unwrap()
+    };
     let (_, g) = be.fk_positions(&be.from_slice(&x0, &[frames, f]).unwrap(), &rg, &dn).unwrap();
-    let dx = be.fk_positions_backward(&be.from_slice(&x0, &[frames, f]).unwrap(), &rg, &dn, &g, &be.from_slice(&r, &[frames, joints, 3]).unwrap()).unwrap();
+    let dx = be
+        .fk_positions_backward(
+            &be.from_slice(&x0, &[frames, f]).unwrap(),
+            &rg,
+            &dn,
+            &g,
+            &be.from_slice(&r, &[frames, joints, 3]).unwrap(),
+        )
+        .unwrap();
     fd_check("fk_positions", 1e-2, &x0, &r, fk, &be.to_vec(&dx).unwrap());
 }
 
@@ -82,7 +103,11 @@ fn fk_of_a_clip_reproduces_its_stored_positions() {
         let fk = ForwardKinematics::new(be, &clip.skeleton, Some(&norm)).unwrap();
         let (p, _) = fk.forward(be, &be.from_slice(&x, &[feats.frames, f]).unwrap()).unwrap();
         let p = be.to_vec(&p).unwrap();
-        let stored: Vec<f32> = feats.motion.chunks(f).flat_map(|row| (0..joints).flat_map(move |j| row[12 * j..12 * j + 3].to_vec())).collect();
+        let stored: Vec<f32> = feats
+            .motion
+            .chunks(f)
+            .flat_map(|row| (0..joints).flat_map(move |j| row[12 * j..12 * j + 3].to_vec()))
+            .collect();
         assert_close("fk of the clip against its stored positions (cm)", &p, &stored, 0.0, 2e-3);
     }
     // a skeleton whose joints are not parents-first is refused by name

@@ -4,7 +4,12 @@ use gpu_style::eval::motion_metrics::{foot_skating, trajectory_error};
 use gpu_style::motion::clip::Pose;
 use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
 
-fn poses_with_feet(skel: &gpu_style::motion::skeleton::Skeleton, frames: usize, height: f64, slide_per_frame: f64) -> Vec<Pose> {
+fn poses_with_feet(
+    skel: &gpu_style::motion::skeleton::Skeleton,
+    frames: usize,
+    height: f64,
+    slide_per_frame: f64,
+) -> Vec<Pose> {
     (0..frames)
         .map(|t| {
             let p = DVec3::new(slide_per_frame * t as f64, height, 0.0);
@@ -15,7 +20,8 @@ fn poses_with_feet(skel: &gpu_style::motion::skeleton::Skeleton, frames: usize, 
 
 #[test]
 fn foot_skating_counts_sliding_feet_on_the_floor_only() {
-    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 10, 1).unwrap();
+    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 10, 1)
+        .unwrap();
     let clip = gpu_style::motion::clip::Clip::from_bvh(&c.bvh, None, "synth").unwrap();
     let s = &clip.skeleton;
     // every foot joint slides 1 cm per frame on the floor: weight 1, Fv = 1
@@ -55,7 +61,14 @@ fn frechet_distance_of_known_gaussians() {
     assert!((frechet(&a, &b) - want).abs() < 1e-9, "{} vs {want}", frechet(&a, &b));
     // a rotated (non-diagonal) pair: the distance is rotation invariant
     let (c, s) = (0.6f64, 0.8f64);
-    let rot = |d: [f64; 2]| vec![c * c * d[0] + s * s * d[1], c * s * (d[0] - d[1]), c * s * (d[0] - d[1]), s * s * d[0] + c * c * d[1]];
+    let rot = |d: [f64; 2]| {
+        vec![
+            c * c * d[0] + s * s * d[1],
+            c * s * (d[0] - d[1]),
+            c * s * (d[0] - d[1]),
+            s * s * d[0] + c * c * d[1],
+        ]
+    };
     let ar = Gaussian { mean: vec![0.0, 0.0], cov: rot([4.0, 1.0]), dim: 2 };
     let br = Gaussian { mean: vec![0.0, 0.0], cov: rot([1.0, 9.0]), dim: 2 };
     assert!((frechet(&ar, &br) - (1.0 + 4.0)).abs() < 1e-9, "{}", frechet(&ar, &br));
@@ -64,10 +77,15 @@ fn frechet_distance_of_known_gaussians() {
 #[test]
 fn fmd_of_a_set_against_itself_is_zero_even_when_singular() {
     // rows on a line: a rank-1 covariance in 3 dimensions
-    let rows: Vec<Vec<f64>> = (0..50).map(|i| { let t = i as f64 / 7.0; vec![t, 2.0 * t, -t] }).collect();
+    let rows: Vec<Vec<f64>> = (0..50)
+        .map(|i| {
+            let t = i as f64 / 7.0;
+            vec![t, 2.0 * t, -t]
+        })
+        .collect();
     let g = Gaussian::fit(&rows);
     assert!(frechet(&g, &g).abs() < 1e-9, "{}", frechet(&g, &g));
-    assert!(fmd(&[rows.clone()], &[rows]).abs() < 1e-9);
+    assert!(fmd(std::slice::from_ref(&rows), std::slice::from_ref(&rows)).abs() < 1e-9);
 }
 
 #[test]

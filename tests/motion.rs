@@ -24,7 +24,11 @@ fn repo() -> &'static Path {
 }
 
 fn cmu_clips() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = ["01_01.bvh", "01_03.bvh"].iter().map(|n| Path::new(CMU_DIR).join(n)).filter(|p| p.exists()).collect();
+    let mut v: Vec<PathBuf> = ["01_01.bvh", "01_03.bvh"]
+        .iter()
+        .map(|n| Path::new(CMU_DIR).join(n))
+        .filter(|p| p.exists())
+        .collect();
     v.sort();
     if v.is_empty() {
         eprintln!("NOTE: {CMU_DIR} is missing (install assimp-testmodels); CMU checks did not run");
@@ -35,7 +39,12 @@ fn cmu_clips() -> Vec<PathBuf> {
 fn bandai(n: usize, filter: &str) -> Vec<PathBuf> {
     match dataset::shared_bandai(repo()).unwrap() {
         Some(dir) => {
-            let mut v: Vec<PathBuf> = dataset::list_clips(&dir, &Layout::BandaiNamco).unwrap().into_iter().map(|e| e.path).filter(|p| p.to_string_lossy().contains(filter)).collect();
+            let mut v: Vec<PathBuf> = dataset::list_clips(&dir, &Layout::BandaiNamco)
+                .unwrap()
+                .into_iter()
+                .map(|e| e.path)
+                .filter(|p| p.to_string_lossy().contains(filter))
+                .collect();
             v.truncate(n);
             v
         }
@@ -52,7 +61,10 @@ fn synth_clip(style: synth::SynthStyle, frames: usize) -> Clip {
 }
 
 fn max_distance(a: &[Vec<DVec3>], b: &[Pose]) -> f64 {
-    a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(&y.positions).map(|(p, q)| (*p - *q).length())).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| x.iter().zip(&y.positions).map(|(p, q)| (*p - *q).length()))
+        .fold(0.0, f64::max)
 }
 
 fn check_reconstructions(name: &str, clip: Clip) {
@@ -98,7 +110,8 @@ fn malformed_files_give_clear_errors() {
 #[test]
 fn whole_frames_beyond_the_header_count_are_read_and_a_partial_one_is_refused() {
     // CMU's Boxing_Toes.bvh (Debian's assimp-testmodels) says 3069 frames and holds 3070
-    let text = std::fs::read_to_string(repo().join("tests/data/bad/frame_count_mismatch.bvh")).unwrap();
+    let text =
+        std::fs::read_to_string(repo().join("tests/data/bad/frame_count_mismatch.bvh")).unwrap();
     let one_short = text.replace("Frames: 3", "Frames: 1");
     let bvh = Bvh::parse("one_short.bvh", &one_short).expect("an undercounting header is read");
     assert_eq!(bvh.values.len(), 2, "both whole frames are read");
@@ -117,7 +130,8 @@ fn euler_channels_compose_in_order_and_round_trip() {
     let (rots, _) = bvh.decode_frame(0);
     // joint 1 has channels Z X Y: R = Rz·Rx·Ry, which is glam's intrinsic ZXY
     let (z, x, y) = (row[6].to_radians(), row[7].to_radians(), row[8].to_radians());
-    let expected = DQuat::from_rotation_z(z) * DQuat::from_rotation_x(x) * DQuat::from_rotation_y(y);
+    let expected =
+        DQuat::from_rotation_z(z) * DQuat::from_rotation_x(x) * DQuat::from_rotation_y(y);
     assert!(rots[1].dot(expected).abs() > 1.0 - 1e-12);
     assert!(DQuat::from_euler(EulerRot::ZXY, z, x, y).dot(expected).abs() > 1.0 - 1e-12);
     let trans: Vec<DVec3> = vec![DVec3::new(row[0], row[1], row[2]); bvh.joints.len()];
@@ -131,7 +145,13 @@ fn euler_channels_compose_in_order_and_round_trip() {
 
 #[test]
 fn writer_round_trips_exactly() {
-    let c = synth::generate(synth::SynthStyle::Bouncy, GaitParams::for_style(synth::SynthStyle::Bouncy), 40, 2).unwrap();
+    let c = synth::generate(
+        synth::SynthStyle::Bouncy,
+        GaitParams::for_style(synth::SynthStyle::Bouncy),
+        40,
+        2,
+    )
+    .unwrap();
     let text = c.bvh.to_text();
     let back = Bvh::parse("t", &text).unwrap();
     assert_eq!(back, c.bvh, "values survive a write and a read bit for bit");
@@ -149,30 +169,95 @@ fn writer_round_trips_exactly() {
 
 fn skeleton_from(names: &[&str], mapping: Option<&RoleMapping>) -> gpu_style::Result<Skeleton> {
     let n = names.len();
-    Skeleton::new(names.iter().map(|s| s.to_string()).collect(), (0..n).map(|i| if i == 0 { None } else { Some(0) }).collect(), vec![DVec3::X; n], vec![None; n], mapping, "test")
+    Skeleton::new(
+        names.iter().map(|s| s.to_string()).collect(),
+        (0..n).map(|i| if i == 0 { None } else { Some(0) }).collect(),
+        vec![DVec3::X; n],
+        vec![None; n],
+        mapping,
+        "test",
+    )
 }
 
 #[test]
 fn roles_are_detected_for_common_conventions() {
     let mixamo = [
-        "mixamorig:Hips", "mixamorig:Spine", "mixamorig:Neck", "mixamorig:Head", "mixamorig:LeftUpLeg", "mixamorig:LeftLeg", "mixamorig:LeftFoot", "mixamorig:LeftToeBase",
-        "mixamorig:RightUpLeg", "mixamorig:RightLeg", "mixamorig:RightFoot", "mixamorig:RightToeBase", "mixamorig:LeftShoulder", "mixamorig:LeftArm", "mixamorig:LeftForeArm",
-        "mixamorig:LeftHand", "mixamorig:RightShoulder", "mixamorig:RightArm", "mixamorig:RightForeArm", "mixamorig:RightHand",
+        "mixamorig:Hips",
+        "mixamorig:Spine",
+        "mixamorig:Neck",
+        "mixamorig:Head",
+        "mixamorig:LeftUpLeg",
+        "mixamorig:LeftLeg",
+        "mixamorig:LeftFoot",
+        "mixamorig:LeftToeBase",
+        "mixamorig:RightUpLeg",
+        "mixamorig:RightLeg",
+        "mixamorig:RightFoot",
+        "mixamorig:RightToeBase",
+        "mixamorig:LeftShoulder",
+        "mixamorig:LeftArm",
+        "mixamorig:LeftForeArm",
+        "mixamorig:LeftHand",
+        "mixamorig:RightShoulder",
+        "mixamorig:RightArm",
+        "mixamorig:RightForeArm",
+        "mixamorig:RightHand",
     ];
     let s = skeleton_from(&mixamo, None).unwrap();
-    assert_eq!(s.names[s.role(Role::LeftShoulder)], "mixamorig:LeftArm", "Mixamo's LeftShoulder is the clavicle");
+    assert_eq!(
+        s.names[s.role(Role::LeftShoulder)],
+        "mixamorig:LeftArm",
+        "Mixamo's LeftShoulder is the clavicle"
+    );
     assert_eq!(s.names[s.role(Role::RightToe)], "mixamorig:RightToeBase");
     let style100 = [
-        "Hips", "Chest", "Neck", "Head", "LeftHip", "LeftKnee", "LeftAnkle", "LeftToe", "RightHip", "RightKnee", "RightAnkle", "RightToe", "LeftCollar", "LeftShoulder", "LeftElbow",
-        "LeftWrist", "RightCollar", "RightShoulder", "RightElbow", "RightWrist",
+        "Hips",
+        "Chest",
+        "Neck",
+        "Head",
+        "LeftHip",
+        "LeftKnee",
+        "LeftAnkle",
+        "LeftToe",
+        "RightHip",
+        "RightKnee",
+        "RightAnkle",
+        "RightToe",
+        "LeftCollar",
+        "LeftShoulder",
+        "LeftElbow",
+        "LeftWrist",
+        "RightCollar",
+        "RightShoulder",
+        "RightElbow",
+        "RightWrist",
     ];
     let s = skeleton_from(&style100, None).unwrap();
     assert_eq!(s.names[s.role(Role::LeftShoulder)], "LeftShoulder");
     assert_eq!(s.names[s.role(Role::LeftHip)], "LeftHip");
     assert_eq!(s.names[s.role(Role::RightAnkle)], "RightAnkle");
     let bandai = [
-        "Hips", "Spine", "Chest", "Neck", "Head", "Shoulder_L", "UpperArm_L", "LowerArm_L", "Hand_L", "Shoulder_R", "UpperArm_R", "LowerArm_R", "Hand_R", "UpperLeg_L", "LowerLeg_L", "Foot_L",
-        "Toes_L", "UpperLeg_R", "LowerLeg_R", "Foot_R", "Toes_R",
+        "Hips",
+        "Spine",
+        "Chest",
+        "Neck",
+        "Head",
+        "Shoulder_L",
+        "UpperArm_L",
+        "LowerArm_L",
+        "Hand_L",
+        "Shoulder_R",
+        "UpperArm_R",
+        "LowerArm_R",
+        "Hand_R",
+        "UpperLeg_L",
+        "LowerLeg_L",
+        "Foot_L",
+        "Toes_L",
+        "UpperLeg_R",
+        "LowerLeg_R",
+        "Foot_R",
+        "Toes_R",
     ];
     let s = skeleton_from(&bandai, None).unwrap();
     assert_eq!(s.names[s.role(Role::LeftShoulder)], "UpperArm_L");
@@ -189,11 +274,33 @@ fn roles_are_detected_for_common_conventions() {
 
 #[test]
 fn unmappable_skeleton_lists_missing_roles_and_a_mapping_fixes_it() {
-    let names = ["pelvis_bone", "Neck", "Head", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm", "paw_r"];
+    let names = [
+        "pelvis_bone",
+        "Neck",
+        "Head",
+        "LeftUpLeg",
+        "LeftLeg",
+        "LeftFoot",
+        "LeftToeBase",
+        "RightUpLeg",
+        "RightLeg",
+        "RightFoot",
+        "RightToeBase",
+        "LeftArm",
+        "LeftForeArm",
+        "LeftHand",
+        "RightArm",
+        "RightForeArm",
+        "paw_r",
+    ];
     let msg = skeleton_from(&names, None).unwrap_err().to_string();
-    assert!(msg.contains("hips") && msg.contains("right_wrist") && !msg.contains("left_wrist"), "{msg}");
+    assert!(
+        msg.contains("hips") && msg.contains("right_wrist") && !msg.contains("left_wrist"),
+        "{msg}"
+    );
     assert!(msg.contains("pelvis_bone"), "lists the joints: {msg}");
-    let mapping: RoleMapping = serde_json::from_str(r#"{"hips": "pelvis_bone", "right_wrist": "paw_r"}"#).unwrap();
+    let mapping: RoleMapping =
+        serde_json::from_str(r#"{"hips": "pelvis_bone", "right_wrist": "paw_r"}"#).unwrap();
     let s = skeleton_from(&names, Some(&mapping)).unwrap();
     assert_eq!(s.names[s.role(Role::Hips)], "pelvis_bone");
     let bad: RoleMapping = serde_json::from_str(r#"{"hips": "nope"}"#).unwrap();
@@ -224,7 +331,8 @@ fn units_floor_and_resampling() {
     let (_, poses, units, floor) = features::prepare(clip);
     assert_eq!(units.unit, "cm");
     assert!(floor.abs() < 0.5, "the synthetic feet stand on y = 0: floor {floor}");
-    let lowest = poses.iter().flat_map(|p| p.positions.iter().map(|x| x.y)).fold(f64::INFINITY, f64::min);
+    let lowest =
+        poses.iter().flat_map(|p| p.positions.iter().map(|x| x.y)).fold(f64::INFINITY, f64::min);
     assert!(lowest > -1.0, "nothing goes far below the floor: {lowest}");
     for path in cmu_clips() {
         let clip = Clip::read(&path, None).unwrap();
@@ -243,21 +351,39 @@ fn synthetic_styles_have_exact_contacts_and_differ() {
         let clip = Clip::from_bvh(&c.bvh, None, "synth").unwrap();
         let (clip, poses, _, _) = features::prepare(clip);
         let detected = foot_contacts(&clip.skeleton, &poses);
-        let agree = detected.iter().zip(&c.contacts).map(|(a, b)| (a[0] == b[0]) as usize + (a[1] == b[1]) as usize).sum::<usize>() as f64 / (2 * detected.len()) as f64;
-        assert!(agree > 0.95, "{}: Eq. 2 agrees with the exact contacts on {agree:.3} of frames", style.name());
+        let agree = detected
+            .iter()
+            .zip(&c.contacts)
+            .map(|(a, b)| (a[0] == b[0]) as usize + (a[1] == b[1]) as usize)
+            .sum::<usize>() as f64
+            / (2 * detected.len()) as f64;
+        assert!(
+            agree > 0.95,
+            "{}: Eq. 2 agrees with the exact contacts on {agree:.3} of frames",
+            style.name()
+        );
         for (k, (frac, steps)) in stance_stats(&c.contacts).iter().enumerate() {
             assert!((0.4..=0.75).contains(frac), "{} foot {k}: stance {frac}", style.name());
             assert!(*steps >= 3, "{} foot {k}: {steps} steps in 10 s", style.name());
         }
         let f = features::encode(&clip, &poses);
-        speeds.push((style.name(), (0..f.frames).map(|t| f.hip[t * 3 + 1] as f64).sum::<f64>() / f.frames as f64 * 30.0));
+        speeds.push((
+            style.name(),
+            (0..f.frames).map(|t| f.hip[t * 3 + 1] as f64).sum::<f64>() / f.frames as f64 * 30.0,
+        ));
     }
-    let (min, max) = speeds.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| (a.min(s.1), b.max(s.1)));
+    let (min, max) =
+        speeds.iter().fold((f64::INFINITY, 0.0f64), |(a, b), s| (a.min(s.1), b.max(s.1)));
     assert!(max > 2.0 * min, "styles walk at clearly different speeds: {speeds:?}");
 }
 
 fn onsets(contacts: &[[bool; 2]], k: usize) -> Vec<usize> {
-    contacts.windows(2).enumerate().filter(|(_, w)| !w[0][k] && w[1][k]).map(|(i, _)| i + 1).collect()
+    contacts
+        .windows(2)
+        .enumerate()
+        .filter(|(_, w)| !w[0][k] && w[1][k])
+        .map(|(i, _)| i + 1)
+        .collect()
 }
 
 /// Fraction of consecutive left onsets with a right onset between them.
@@ -291,7 +417,11 @@ fn real_walks_have_alternating_contacts() {
     if !alternations.is_empty() {
         alternations.sort_by(f64::total_cmp);
         let median = alternations[alternations.len() / 2];
-        eprintln!("alternation over {} Bandai walks: min {:.2}, median {median:.2}", alternations.len(), alternations[0]);
+        eprintln!(
+            "alternation over {} Bandai walks: min {:.2}, median {median:.2}",
+            alternations.len(),
+            alternations[0]
+        );
         assert!(median >= 0.9, "median alternation {median:.2}");
         let mean = stances.iter().sum::<f64>() / stances.len() as f64;
         assert!((0.45..=0.70).contains(&mean), "mean walking stance per foot {mean:.3}");
@@ -300,7 +430,8 @@ fn real_walks_have_alternating_contacts() {
 
 #[test]
 fn mirroring_twice_is_identity_and_swaps_contacts() {
-    let mut clips: Vec<(String, Clip)> = vec![("synth limping".into(), synth_clip(synth::SynthStyle::Limping, 120))];
+    let mut clips: Vec<(String, Clip)> =
+        vec![("synth limping".into(), synth_clip(synth::SynthStyle::Limping, 120))];
     for p in cmu_clips().into_iter().take(1).chain(bandai(2, "")) {
         clips.push((p.display().to_string(), Clip::read(&p, None).unwrap()));
     }
@@ -311,9 +442,15 @@ fn mirroring_twice_is_identity_and_swaps_contacts() {
         let partners = clip.skeleton.mirror_partners();
         for t in 0..clip.frames() {
             for j in 0..clip.skeleton.len() {
-                assert!((p2[t].positions[j] - p0[t].positions[j]).length() < 1e-6, "{name}: mirror twice moves joint {j}");
+                assert!(
+                    (p2[t].positions[j] - p0[t].positions[j]).length() < 1e-6,
+                    "{name}: mirror twice moves joint {j}"
+                );
                 let reflected = p0[t].positions[j] * DVec3::new(-1.0, 1.0, 1.0);
-                assert!((p1[t].positions[partners[j]] - reflected).length() < 1e-6, "{name}: mirrored joint {j} is not the reflection");
+                assert!(
+                    (p1[t].positions[partners[j]] - reflected).length() < 1e-6,
+                    "{name}: mirrored joint {j} is not the reflection"
+                );
             }
         }
         let (c, _, _, _) = features::prepare(clip);
@@ -321,7 +458,11 @@ fn mirroring_twice_is_identity_and_swaps_contacts() {
         let a = foot_contacts(&c.skeleton, &c.poses());
         let b = foot_contacts(&cm.skeleton, &cm.poses());
         let same = a.iter().zip(&b).filter(|(x, y)| x[0] == y[1] && x[1] == y[0]).count();
-        assert!(same as f64 >= 0.995 * a.len() as f64, "{name}: mirrored contacts are not swapped ({same}/{})", a.len());
+        assert!(
+            same as f64 >= 0.995 * a.len() as f64,
+            "{name}: mirrored contacts are not swapped ({same}/{})",
+            a.len()
+        );
     }
 }
 
@@ -330,7 +471,8 @@ fn windows_statistics_and_split() {
     assert_eq!(window_starts(100, 60, 20), vec![0, 20, 40]);
     assert_eq!(window_starts(59, 60, 20), Vec::<usize>::new());
     assert_eq!(window_starts(60, 60, 1), vec![0]);
-    let rows: Vec<Vec<f32>> = (0..50).map(|i| (0..6).map(|k| (i * (k + 1)) as f32 * 0.1).collect()).collect();
+    let rows: Vec<Vec<f32>> =
+        (0..50).map(|i| (0..6).map(|k| (i * (k + 1)) as f32 * 0.1).collect()).collect();
     let s = NormStats::compute(rows.iter().map(|r| r.as_slice()), 6, 3);
     let per_dim = NormStats::compute(rows.iter().map(|r| r.as_slice()), 6, 1);
     assert!(per_dim.std[0] < per_dim.std[2]);
@@ -347,7 +489,10 @@ fn windows_statistics_and_split() {
     let names: Vec<String> = (0..2000).map(|i| format!("clip_{i}.bvh")).collect();
     let test = names.iter().filter(|n| split_of(n) == Split::Test).count();
     assert!((150..=250).contains(&test), "about a tenth in test: {test}");
-    assert_eq!(split_of("dataset-2_walk_normal_001.bvh"), split_of("dataset-2_walk_normal_001.bvh"));
+    assert_eq!(
+        split_of("dataset-2_walk_normal_001.bvh"),
+        split_of("dataset-2_walk_normal_001.bvh")
+    );
 }
 
 #[test]
@@ -381,18 +526,28 @@ fn style100_and_regex_layouts_label_clips() {
     // Frame_Cuts.csv, whose cuts are honoured
     let root = std::env::temp_dir().join(format!("gpu-style-100style-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
-    for (style, synth_style) in [("Proud", synth::SynthStyle::Proud), ("Old", synth::SynthStyle::Old)] {
+    for (style, synth_style) in
+        [("Proud", synth::SynthStyle::Proud), ("Old", synth::SynthStyle::Old)]
+    {
         std::fs::create_dir_all(root.join(style)).unwrap();
         for content in ["FW", "BR"] {
-            let c = synth::generate(synth_style, GaitParams::for_style(synth_style), 120, 1).unwrap();
+            let c =
+                synth::generate(synth_style, GaitParams::for_style(synth_style), 120, 1).unwrap();
             c.bvh.write(&root.join(style).join(format!("{style}_{content}.bvh"))).unwrap();
         }
     }
-    std::fs::write(root.join("Frame_Cuts.csv"), "STYLE_NAME,BR_START,BR_STOP,FW_START,FW_STOP\nProud,10,70,N/A,N/A\nOld,0,120,20,100\n").unwrap();
+    std::fs::write(
+        root.join("Frame_Cuts.csv"),
+        "STYLE_NAME,BR_START,BR_STOP,FW_START,FW_STOP\nProud,10,70,N/A,N/A\nOld,0,120,20,100\n",
+    )
+    .unwrap();
     let entries = dataset::list_clips(&root, &Layout::Style100).unwrap();
     assert_eq!(entries.len(), 4);
     let proud_br = entries.iter().find(|e| e.name == "Proud_BR.bvh").unwrap();
-    assert_eq!((proud_br.style.as_deref(), proud_br.content.as_deref(), proud_br.cut), (Some("Proud"), Some("BR"), Some((10, 70))));
+    assert_eq!(
+        (proud_br.style.as_deref(), proud_br.content.as_deref(), proud_br.cut),
+        (Some("Proud"), Some("BR"), Some((10, 70)))
+    );
     assert_eq!(entries.iter().find(|e| e.name == "Proud_FW.bvh").unwrap().cut, None);
     let processed = dataset::process(proud_br, None, Default::default()).unwrap();
     assert_eq!(processed.frames, 60, "the cut keeps frames 10..70 (30 fps source)");
@@ -400,13 +555,19 @@ fn style100_and_regex_layouts_label_clips() {
     let fw = dataset::list_clips(&root, &re).unwrap();
     assert_eq!(fw.len(), 2);
     assert!(fw.iter().all(|e| e.content.as_deref() == Some("FW") && e.style.is_some()));
-    assert!(dataset::list_clips(&root, &Layout::Regex("(".into())).unwrap_err().to_string().contains("regex"));
+    assert!(dataset::list_clips(&root, &Layout::Regex("(".into()))
+        .unwrap_err()
+        .to_string()
+        .contains("regex"));
     let _ = std::fs::remove_dir_all(&root);
 }
 
 #[test]
 fn contact_phases_are_the_runs_of_each_foot() {
-    let c: Vec<[bool; 2]> = [(1, 0), (1, 0), (0, 0), (0, 1), (1, 1), (1, 1)].iter().map(|&(l, r)| [l == 1, r == 1]).collect();
+    let c: Vec<[bool; 2]> = [(1, 0), (1, 0), (0, 0), (0, 1), (1, 1), (1, 1)]
+        .iter()
+        .map(|&(l, r)| [l == 1, r == 1])
+        .collect();
     assert_eq!(phases(&c, 0), vec![0..2, 4..6]);
     assert_eq!(phases(&c, 1), vec![3..6]);
     assert!(phases(&[], 0).is_empty());

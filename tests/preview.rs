@@ -17,10 +17,20 @@ fn check_golden_image(img: &image::RgbImage, name: &str) {
     if std::env::var_os("GOLDEN_BLESS").is_some() {
         img.save(&golden).unwrap();
     }
-    let want = image::open(&golden).unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display())).to_rgb8();
+    let want = image::open(&golden)
+        .unwrap_or_else(|e| panic!("{}: {e}; bless it with GOLDEN_BLESS=1", golden.display()))
+        .to_rgb8();
     assert_eq!(img.dimensions(), want.dimensions());
-    let differing = img.pixels().zip(want.pixels()).filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24)).count();
-    assert!(differing * 500 <= (img.width() * img.height()) as usize, "{differing} pixels differ from {}", golden.display());
+    let differing = img
+        .pixels()
+        .zip(want.pixels())
+        .filter(|(a, b)| a.0.iter().zip(b.0).any(|(x, y)| x.abs_diff(y) > 24))
+        .count();
+    assert!(
+        differing * 500 <= (img.width() * img.height()) as usize,
+        "{differing} pixels differ from {}",
+        golden.display()
+    );
 }
 
 #[test]
@@ -42,7 +52,10 @@ fn every_joint_is_inside_the_panel_at_any_scale() {
         let c = PreviewClip::new("scaled", clip);
         for f in [0, c.poses.len() / 2, c.poses.len() - 1] {
             for (x, y) in joint_pixels(&c, f) {
-                assert!((0.0..PANEL as f64).contains(&x) && (0.0..PANEL as f64).contains(&y), "scale {scale} frame {f}: joint at ({x:.1}, {y:.1})");
+                assert!(
+                    (0.0..PANEL as f64).contains(&x) && (0.0..PANEL as f64).contains(&y),
+                    "scale {scale} frame {f}: joint at ({x:.1}, {y:.1})"
+                );
             }
         }
     }
@@ -61,7 +74,9 @@ fn loss_plot_draws_each_series_names_it_and_skips_bad_values() {
         assert!(n > 100, "series {k} has {n} pixels");
     }
     let text = svg("Losses", &log);
-    for label in ["Losses", "reconstruction", "KL", "training step", "1e-2", "1e0", "loss (log scale)"] {
+    for label in
+        ["Losses", "reconstruction", "KL", "training step", "1e-2", "1e0", "loss (log scale)"]
+    {
         assert!(text.contains(label), "the SVG lacks {label:?}");
     }
     // the CSV round-trips, the missing value included, and a resumed run keeps the earlier rows
@@ -78,7 +93,10 @@ fn loss_plot_draws_each_series_names_it_and_skips_bad_values() {
     assert!(LossLog::resume(&csv, &["other"], 200).rows.is_empty());
     std::fs::remove_dir_all(&dir).ok();
     assert!(LossLog::parse("step\n1\n").is_err() && LossLog::parse("step,a\nx,1\n").is_err());
-    assert_eq!(log_beside(std::path::Path::new("out/transfer.safetensors")), std::path::Path::new("out/transfer.losses.csv"));
+    assert_eq!(
+        log_beside(std::path::Path::new("out/transfer.safetensors")),
+        std::path::Path::new("out/transfer.losses.csv")
+    );
 }
 
 #[test]
@@ -86,14 +104,23 @@ fn golden_contact_plot_of_the_shipped_clips() {
     use gpu_style::render::timeline::{render, svg, Timeline};
     let timelines: Vec<Timeline> = ["synth_neutral.bvh", "synth_limping.bvh"]
         .iter()
-        .map(|n| Timeline { name: n.to_string(), contacts: PreviewClip::new(n, features::prepare(shipped(n)).0).contacts })
+        .map(|n| Timeline {
+            name: n.to_string(),
+            contacts: PreviewClip::new(n, features::prepare(shipped(n)).0).contacts,
+        })
         .collect();
     let img = render("Foot contacts", &timelines);
     check_golden_image(&img, "plot_contacts_synth.png");
     // the SVG carries the same marks: a title, a labelled row per clip and foot, the axis
     let text = svg("Foot contacts", &timelines);
     assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));
-    for label in ["Foot contacts", "synth_neutral.bvh · left", "synth_limping.bvh · right", "1 s", "left foot in contact"] {
+    for label in [
+        "Foot contacts",
+        "synth_neutral.bvh · left",
+        "synth_limping.bvh · right",
+        "1 s",
+        "left foot in contact",
+    ] {
         assert!(text.contains(label), "the SVG lacks {label:?}");
     }
 }
@@ -106,7 +133,14 @@ fn trajectory_plot_draws_every_path_with_axes() {
         .map(|n| {
             let c = PreviewClip::new(n, features::prepare(shipped(n)).0);
             let hips = c.clip.skeleton.role(gpu_style::motion::skeleton::Role::Hips);
-            FloorPath { name: n.to_string(), points: c.poses.iter().map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0)).collect() }
+            FloorPath {
+                name: n.to_string(),
+                points: c
+                    .poses
+                    .iter()
+                    .map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0))
+                    .collect(),
+            }
         })
         .collect();
     let img = render("paths", &paths);
@@ -126,20 +160,33 @@ fn mp4_previews_go_through_ffmpeg_and_leave_no_partial_file() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("p.mp4");
     let clip = PreviewClip::new("neutral", features::prepare(shipped("synth_neutral.bvh")).0);
-    let have_ffmpeg = std::process::Command::new("ffmpeg").arg("-version").output().is_ok_and(|o| o.status.success());
+    let have_ffmpeg = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
     match gpu_style::render::preview::write_mp4(&[clip], &out) {
         Ok(()) => {
             assert!(have_ffmpeg);
             let bytes = std::fs::read(&out).unwrap();
-            assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4 ({} bytes)", bytes.len());
+            assert!(
+                bytes.len() > 1000 && &bytes[4..8] == b"ftyp",
+                "not an MP4 ({} bytes)",
+                bytes.len()
+            );
         }
         Err(e) => {
             assert!(!have_ffmpeg, "ffmpeg is here but the MP4 failed: {e}");
             assert!(e.to_string().contains("needs ffmpeg"), "{e}");
-            eprintln!("NOTE: ffmpeg is not installed; the MP4 preview was checked for its error only");
+            eprintln!(
+                "NOTE: ffmpeg is not installed; the MP4 preview was checked for its error only"
+            );
         }
     }
-    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains("partial")).collect();
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains("partial"))
+        .collect();
     assert!(left.is_empty(), "a partial file was left behind");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -43,7 +43,12 @@ fn retargeted_bones_point_along_the_source() {
     let out = retarget(&source, &reference);
     assert_eq!(out.frames(), source.frames());
     assert_eq!(out.skeleton.names, reference.skeleton.names);
-    let map = BodyMap::between(&source.skeleton, &source.poses(), &reference.skeleton, &reference.poses());
+    let map = BodyMap::between(
+        &source.skeleton,
+        &source.poses(),
+        &reference.skeleton,
+        &reference.poses(),
+    );
     let (ps, pt) = (source.poses(), out.poses());
     // the foot bone is pitched from one rig's flat foot to the other's, so it is not compared
     let bones = [
@@ -61,21 +66,33 @@ fn retargeted_bones_point_along_the_source() {
             worst = worst.max(angle(ds, dt));
         }
         // the midpoint of the hip joints lands on the source's, mapped
-        let top = |p: &gpu_style::motion::clip::Pose, sk: &gpu_style::motion::skeleton::Skeleton| 0.5 * (p.positions[sk.role(Role::LeftHip)] + p.positions[sk.role(Role::RightHip)]);
-        worst_cm = worst_cm.max((map.position(top(s, &source.skeleton)) - top(t, &out.skeleton)).length());
+        let top = |p: &gpu_style::motion::clip::Pose,
+                   sk: &gpu_style::motion::skeleton::Skeleton| {
+            0.5 * (p.positions[sk.role(Role::LeftHip)] + p.positions[sk.role(Role::RightHip)])
+        };
+        worst_cm =
+            worst_cm.max((map.position(top(s, &source.skeleton)) - top(t, &out.skeleton)).length());
         // each ankle lies from its leg's top as the source's, scaled by that leg's ratio
         for (hip, ankle) in [(Role::LeftHip, Role::LeftAnkle), (Role::RightHip, Role::RightAnkle)] {
             let (ss, ts) = (&source.skeleton, &out.skeleton);
-            let ratio = ts.path_length(ts.role(hip), ts.role(ankle)) / ss.path_length(ss.role(hip), ss.role(ankle));
-            let wanted = t.positions[ts.role(hip)] + (s.positions[ss.role(ankle)] - s.positions[ss.role(hip)]) * ratio;
+            let ratio = ts.path_length(ts.role(hip), ts.role(ankle))
+                / ss.path_length(ss.role(hip), ss.role(ankle));
+            let wanted = t.positions[ts.role(hip)]
+                + (s.positions[ss.role(ankle)] - s.positions[ss.role(hip)]) * ratio;
             worst_cm = worst_cm.max((wanted - t.positions[ts.role(ankle)]).length());
         }
     }
     eprintln!("worst mapped-position difference: {worst_cm:.4} cm");
-    assert!(worst_cm < 1e-3, "an ankle or the hips' midpoint is {worst_cm} cm off the mapped source's");
+    assert!(
+        worst_cm < 1e-3,
+        "an ankle or the hips' midpoint is {worst_cm} cm off the mapped source's"
+    );
     // the feet stand as the reference's do (its one frame: both feet down)
     let (floor, own) = (out.floor_height(&pt), reference.floor_height(&reference.poses()));
-    assert!((floor - own).abs() < 1.0, "the retargeted clip's floor is at {floor} cm, the reference's at {own} cm");
+    assert!(
+        (floor - own).abs() < 1.0,
+        "the retargeted clip's floor is at {floor} cm, the reference's at {own} cm"
+    );
     eprintln!("worst bone-direction difference: {worst:.4}°");
     assert!(worst < 0.01, "a bone is {worst}° off the source's");
 }
@@ -88,7 +105,11 @@ fn retargeting_keeps_the_foot_contacts() {
     let cs = foot_contacts(&source.skeleton, &source.poses());
     let agreement = |c: &Clip| {
         let ct = foot_contacts(&c.skeleton, &c.poses());
-        cs.iter().zip(&ct).map(|(a, b)| (a[0] == b[0]) as usize + (a[1] == b[1]) as usize).sum::<usize>() as f64 / (2 * cs.len()) as f64
+        cs.iter()
+            .zip(&ct)
+            .map(|(a, b)| (a[0] == b[0]) as usize + (a[1] == b[1]) as usize)
+            .sum::<usize>() as f64
+            / (2 * cs.len()) as f64
     };
     let agree = agreement(&on_cmu);
     eprintln!("Eq. 2 contacts agree on {:.1}% of foot-frames", 100.0 * agree);

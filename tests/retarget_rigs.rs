@@ -19,9 +19,14 @@ fn root() -> &'static Path {
 
 /// The shipped Bandai generator's reference pose: the skeleton transfer retargets onto.
 fn model_reference() -> Clip {
-    let meta = gpu_style::train::checkpoint::read_meta(&root().join("models/transfer_bandai.safetensors")).unwrap();
-    let tc: gpu_style::train::transfer::TransferConfig = serde_json::from_value(meta.config).unwrap();
-    gpu_style::train::transfer::reference_pose(&tc, "reference").unwrap().expect("the shipped generator has a reference pose")
+    let meta =
+        gpu_style::train::checkpoint::read_meta(&root().join("models/transfer_bandai.safetensors"))
+            .unwrap();
+    let tc: gpu_style::train::transfer::TransferConfig =
+        serde_json::from_value(meta.config).unwrap();
+    gpu_style::train::transfer::reference_pose(&tc, "reference")
+        .unwrap()
+        .expect("the shipped generator has a reference pose")
 }
 
 fn synthetic_walk() -> Clip {
@@ -32,15 +37,33 @@ fn synthetic_walk() -> Clip {
 
 /// BVH text of a skeleton given as (name, parent, offset), one frame at rest.
 fn rest_bvh(joints: &[(&str, Option<usize>, [f64; 3])], unit: f64) -> String {
-    fn write(out: &mut String, joints: &[(&str, Option<usize>, [f64; 3])], j: usize, depth: usize, unit: f64) {
+    fn write(
+        out: &mut String,
+        joints: &[(&str, Option<usize>, [f64; 3])],
+        j: usize,
+        depth: usize,
+        unit: f64,
+    ) {
         let pad = "  ".repeat(depth);
         let (name, parent, o) = joints[j];
         let kind = if parent.is_none() { "ROOT" } else { "JOINT" };
-        let channels = if parent.is_none() { "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation" } else { "CHANNELS 3 Zrotation Xrotation Yrotation" };
-        out.push_str(&format!("{pad}{kind} {name}\n{pad}{{\n{pad}  OFFSET {} {} {}\n{pad}  {channels}\n", o[0] * unit, o[1] * unit, o[2] * unit));
+        let channels = if parent.is_none() {
+            "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+        } else {
+            "CHANNELS 3 Zrotation Xrotation Yrotation"
+        };
+        out.push_str(&format!(
+            "{pad}{kind} {name}\n{pad}{{\n{pad}  OFFSET {} {} {}\n{pad}  {channels}\n",
+            o[0] * unit,
+            o[1] * unit,
+            o[2] * unit
+        ));
         let children: Vec<usize> = (0..joints.len()).filter(|&c| joints[c].1 == Some(j)).collect();
         if children.is_empty() {
-            out.push_str(&format!("{pad}  End Site\n{pad}  {{\n{pad}    OFFSET 0 {} 0\n{pad}  }}\n", 3.0 * unit));
+            out.push_str(&format!(
+                "{pad}  End Site\n{pad}  {{\n{pad}    OFFSET 0 {} 0\n{pad}  }}\n",
+                3.0 * unit
+            ));
         }
         for c in children {
             write(out, joints, c, depth + 1, unit);
@@ -68,7 +91,9 @@ fn mixamo_rest() -> Clip {
         ("mixamorig:Head", Some(4), [0.0, 9.0, 1.5]),
     ];
     for (side, x) in [("Left", 1.0), ("Right", -1.0)] {
-        let n = |s: &str| -> &'static str { Box::leak(format!("mixamorig:{side}{s}").into_boxed_str()) };
+        let n = |s: &str| -> &'static str {
+            Box::leak(format!("mixamorig:{side}{s}").into_boxed_str())
+        };
         let hips = 0;
         let up = j.len();
         j.push((n("UpLeg"), Some(hips), [9.0 * x, -6.0, 0.0]));
@@ -85,9 +110,21 @@ fn mixamo_rest() -> Clip {
         let hand = sh + 4;
         for finger in ["Index", "Middle", "Ring", "Thumb"] {
             let f1 = j.len();
-            j.push((Box::leak(format!("mixamorig:{side}Hand{finger}1").into_boxed_str()), Some(hand), [9.0 * x, 0.0, if finger == "Thumb" { 3.0 } else { 0.0 }]));
-            j.push((Box::leak(format!("mixamorig:{side}Hand{finger}2").into_boxed_str()), Some(f1), [3.0 * x, 0.0, 0.0]));
-            j.push((Box::leak(format!("mixamorig:{side}Hand{finger}3").into_boxed_str()), Some(f1 + 1), [2.5 * x, 0.0, 0.0]));
+            j.push((
+                Box::leak(format!("mixamorig:{side}Hand{finger}1").into_boxed_str()),
+                Some(hand),
+                [9.0 * x, 0.0, if finger == "Thumb" { 3.0 } else { 0.0 }],
+            ));
+            j.push((
+                Box::leak(format!("mixamorig:{side}Hand{finger}2").into_boxed_str()),
+                Some(f1),
+                [3.0 * x, 0.0, 0.0],
+            ));
+            j.push((
+                Box::leak(format!("mixamorig:{side}Hand{finger}3").into_boxed_str()),
+                Some(f1 + 1),
+                [2.5 * x, 0.0, 0.0],
+            ));
         }
     }
     let text = rest_bvh(&j, 0.01);
@@ -102,7 +139,9 @@ fn mixamo_walk() -> Clip {
     // unmapped joints (twist, fingers) move on their own, so that keeping them is tested
     for (f, frame) in out.rotations.iter_mut().enumerate() {
         for (k, name) in rest.skeleton.names.iter().enumerate() {
-            if name.contains("Hand") && name.ends_with(|c: char| c.is_ascii_digit()) || name.contains("Twist") {
+            if name.contains("Hand") && name.ends_with(|c: char| c.is_ascii_digit())
+                || name.contains("Twist")
+            {
                 frame[k] = DQuat::from_rotation_z(0.3 * (f as f64 * 0.1 + k as f64).sin());
             }
         }
@@ -151,11 +190,20 @@ fn round_trip(clip: &Clip, model: &Clip) -> RoundTrip {
         }
         // clavicles are set by the retarget (the shoulder's place), not kept
         let clavicles = [Role::LeftShoulder, Role::RightShoulder].map(|r| s.parents[s.role(r)]);
-        for j in (0..s.len()).filter(|j| !mapped.contains(j) && !s.spine_chain().contains(j) && !clavicles.contains(&Some(*j))) {
-            unmapped = unmapped.max(clip.rotations[f][j].angle_between(back.rotations[f][j]).to_degrees());
+        for j in (0..s.len()).filter(|j| {
+            !mapped.contains(j) && !s.spine_chain().contains(j) && !clavicles.contains(&Some(*j))
+        }) {
+            unmapped =
+                unmapped.max(clip.rotations[f][j].angle_between(back.rotations[f][j]).to_degrees());
         }
     }
-    RoundTrip { worst_cm: worst, frames_over_1cm: frames_over, mean_cm: sum / (a.len() * mapped.len()) as f64, worst_pitch_deg: pitch, worst_unmapped_deg: unmapped }
+    RoundTrip {
+        worst_cm: worst,
+        frames_over_1cm: frames_over,
+        mean_cm: sum / (a.len() * mapped.len()) as f64,
+        worst_pitch_deg: pitch,
+        worst_unmapped_deg: unmapped,
+    }
 }
 
 fn check(name: &str, raw: Clip) {
@@ -165,13 +213,29 @@ fn check(name: &str, raw: Clip) {
 /// The round trip through `model` (a reference pose on the skeleton in between).
 fn check_through(name: &str, raw: Clip, model: &Clip) {
     let (clip, ..) = prepare(raw);
-    let (rm, rc) = (FootRest::of(&model.skeleton, &model.poses()), FootRest::of(&clip.skeleton, &clip.poses()));
+    let (rm, rc) = (
+        FootRest::of(&model.skeleton, &model.poses()),
+        FootRest::of(&clip.skeleton, &clip.poses()),
+    );
     eprintln!("{name}: model rig {rm:?}, this rig {rc:?}");
     let r = round_trip(&clip, model);
-    eprintln!("{name}: worst joint {:.3} cm, mean {:.3} cm, foot pitch {:.3}°, unmapped rotations {:.3}°", r.worst_cm, r.mean_cm, r.worst_pitch_deg, r.worst_unmapped_deg);
-    assert!(r.worst_cm <= 1.0, "{name}: a mapped joint came back {:.2} cm off ({} of {} frames over 1 cm)", r.worst_cm, r.frames_over_1cm, clip.frames());
+    eprintln!(
+        "{name}: worst joint {:.3} cm, mean {:.3} cm, foot pitch {:.3}°, unmapped rotations {:.3}°",
+        r.worst_cm, r.mean_cm, r.worst_pitch_deg, r.worst_unmapped_deg
+    );
+    assert!(
+        r.worst_cm <= 1.0,
+        "{name}: a mapped joint came back {:.2} cm off ({} of {} frames over 1 cm)",
+        r.worst_cm,
+        r.frames_over_1cm,
+        clip.frames()
+    );
     assert!(r.worst_pitch_deg <= 2.0, "{name}: foot pitch came back {:.2}° off", r.worst_pitch_deg);
-    assert!(r.worst_unmapped_deg <= 0.01, "{name}: an unmapped joint's rotation changed by {:.3}°", r.worst_unmapped_deg);
+    assert!(
+        r.worst_unmapped_deg <= 0.01,
+        "{name}: an unmapped joint's rotation changed by {:.3}°",
+        r.worst_unmapped_deg
+    );
 }
 
 #[test]
@@ -189,13 +253,15 @@ fn round_trip_on_the_cmu_rig() {
     for name in ["01_01.bvh", "01_03.bvh", "Boxing_Toes.bvh"] {
         let path = Path::new("/usr/share/assimp/models/BVH").join(name);
         if !path.exists() {
-            eprintln!("NOTE: {} is missing (install assimp-testmodels); the CMU round trip did not run", path.display());
+            eprintln!(
+                "NOTE: {} is missing (install assimp-testmodels); the CMU round trip did not run",
+                path.display()
+            );
             return;
         }
         check(name, Clip::read(&path, None).unwrap());
     }
 }
-
 
 /// Bandai's rig is the model's, so transfer does not retarget it: its round trip goes through
 /// the CMU skeleton instead, on a walk and a run of the shared data.
@@ -207,7 +273,10 @@ fn round_trip_on_the_bandai_rig() {
         return;
     };
     if !cmu.exists() {
-        eprintln!("NOTE: {} is missing (install assimp-testmodels); the Bandai round trip did not run", cmu.display());
+        eprintln!(
+            "NOTE: {} is missing (install assimp-testmodels); the Bandai round trip did not run",
+            cmu.display()
+        );
         return;
     }
     let (cmu, ..) = prepare(Clip::read(cmu, None).unwrap());

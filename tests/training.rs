@@ -11,14 +11,16 @@ fn loss_and_grads<B: Backend>(be: &B) -> (f32, Vec<(String, Vec<f32>)>) {
     let net = ContactNet::new(be, ContactNetConfig::tiny(), 5).unwrap();
     let (bs, time) = (4, 33);
     let hip = be.from_slice(&random(1, bs * 3 * time, -2.0, 2.0), &[bs, 3, time]).unwrap();
-    let labels: Vec<f32> = random(2, bs * 2 * time, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
+    let labels: Vec<f32> =
+        random(2, bs * 2 * time, 0.0, 1.0).iter().map(|x| (*x > 0.5) as u8 as f32).collect();
     let labels = be.from_slice(&labels, &[bs, 2, time]).unwrap();
     net.zero_grads(be).unwrap();
     let (pred, cache) = net.forward(be, &hip).unwrap();
     let loss = be.bce(&pred, &labels).unwrap();
     let d = be.bce_backward(&pred, &labels, 1.0).unwrap();
     net.backward(be, &cache, &d).unwrap();
-    let grads = net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    let grads =
+        net.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
     (be.to_vec(&loss).unwrap()[0], grads)
 }
 
@@ -37,7 +39,15 @@ fn one_step_loss_and_every_grad_match() {
 /// the difference grows through training; measured here it stays far below this.
 #[test]
 fn fifty_steps_loss_curves_match() {
-    let opts = DemoOptions { config: ContactNetConfig::tiny(), steps: 50, batch: 8, frames: 33, seed: 9, log_every: 1, ..DemoOptions::default() };
+    let opts = DemoOptions {
+        config: ContactNetConfig::tiny(),
+        steps: 50,
+        batch: 8,
+        frames: 33,
+        seed: 9,
+        log_every: 1,
+        ..DemoOptions::default()
+    };
     let g = demo::run(gpu(), &opts, |_, _| {}).unwrap();
     let c = demo::run(&cpu(), &opts, |_, _| {}).unwrap();
     assert_eq!(g.losses.len(), 50);

@@ -19,13 +19,42 @@ const FRAMES: usize = 16;
 
 fn tiny_generator(joints: usize, direct: bool, frame_level: bool) -> GeneratorConfig {
     let latent_dim = if frame_level { 3 } else { 8 };
-    GeneratorConfig { joints, frames: FRAMES, gcn_channels: [4, 6, 4], style_hidden: 8, trajectory_channels: [4, 4, 4], d_model: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, latent_dim, direct_output: direct, frame_level }
+    GeneratorConfig {
+        joints,
+        frames: FRAMES,
+        gcn_channels: [4, 6, 4],
+        style_hidden: 8,
+        trajectory_channels: [4, 4, 4],
+        d_model: 8,
+        layers: 1,
+        heads: 2,
+        ff: 8,
+        latent_tokens: 2,
+        latent_dim,
+        direct_output: direct,
+        frame_level,
+    }
 }
 
 fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels<B> {
     let template = gpu_style::train::manifold::synthetic_template().unwrap();
     let j = template.skeleton.len();
-    let mc = ManifoldConfig { features: 12 * j, frames: FRAMES, d: 8, layers: 1, heads: 2, ff: 8, latent_tokens: 2, kl_weight: 1e-4, position_weight: 0.0, joint_velocity_weight: 0.0, foot_contact_weight: 0.0, foot_contact_penalty: Default::default(), frame_level, frame_latent: 3 };
+    let mc = ManifoldConfig {
+        features: 12 * j,
+        frames: FRAMES,
+        d: 8,
+        layers: 1,
+        heads: 2,
+        ff: 8,
+        latent_tokens: 2,
+        kl_weight: 1e-4,
+        position_weight: 0.0,
+        joint_velocity_weight: 0.0,
+        foot_contact_weight: 0.0,
+        foot_contact_penalty: Default::default(),
+        frame_level,
+        frame_latent: 3,
+    };
     let norm = |d: usize, s: f32| NormStats { mean: vec![0.1; d], std: vec![s; d] };
     TransferModels::assemble(
         be,
@@ -41,10 +70,21 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
 
 fn windows(j: usize) -> Vec<TransferWindow> {
     let mut rng = Rng::new(11);
-    (0..4).map(|i| TransferWindow { style: i % 2, motion: rng.vec_uniform(FRAMES * 12 * j, -1.0, 1.0), hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0), contact_hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0) }).collect()
+    (0..4)
+        .map(|i| TransferWindow {
+            style: i % 2,
+            motion: rng.vec_uniform(FRAMES * 12 * j, -1.0, 1.0),
+            hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0),
+            contact_hip: rng.vec_uniform(FRAMES * 3, -1.0, 1.0),
+        })
+        .collect()
 }
 
-fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
+fn step<B: Backend>(
+    be: &B,
+    direct: bool,
+    frame_level: bool,
+) -> (Vec<f32>, Vec<(String, Vec<f32>)>) {
     let m = models(be, direct, frame_level);
     let j = m.generator.config.joints;
     let w = windows(j);
@@ -52,10 +92,20 @@ fn step<B: Backend>(be: &B, direct: bool, frame_level: bool) -> (Vec<f32>, Vec<(
     // every optional term on; random features put the decoded feet tens of cm apart from frame
     // to frame (a foot-planting loss in the thousands of cm²), so its weight is small enough to
     // keep its gradient at the other terms' scale, where f32 tolerances hold
-    let weights = LossWeights { style: Some(0.5), foot_planting: 1e-4, latent_cycle: 0.5, ..Default::default() };
+    let weights = LossWeights {
+        style: Some(0.5),
+        foot_planting: 1e-4,
+        latent_cycle: 0.5,
+        ..Default::default()
+    };
     let losses = m.forward_backward(be, &weights, &data).unwrap();
     let values = losses.named().iter().map(|(_, t)| be.to_vec(t).unwrap()[0]).collect();
-    let grads = m.generator.params().iter().map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap())).collect();
+    let grads = m
+        .generator
+        .params()
+        .iter()
+        .map(|p| (p.name.clone(), be.to_vec(&p.grad).unwrap()))
+        .collect();
     (values, grads)
 }
 
@@ -67,7 +117,11 @@ fn generator_step_gpu_matches_cpu() {
         let (lg, gg) = step(gpu(), direct, frame_level);
         let (lc, gc) = step(&cpu(), direct, frame_level);
         // the foot-planting term needs the decoder's f_δ path, which the ablation has not
-        assert_eq!(lg.len(), if direct { 5 } else { 7 }, "four losses, the style loss, foot planting and the latent cycle");
+        assert_eq!(
+            lg.len(),
+            if direct { 5 } else { 7 },
+            "four losses, the style loss, foot planting and the latent cycle"
+        );
         assert_close(&format!("losses (direct {direct})"), &lg, &lc, 1e-4, 1e-6);
         assert!(gg.len() > 60, "{} params", gg.len());
         let mut silent = Vec::new();
@@ -78,7 +132,8 @@ fn generator_step_gpu_matches_cpu() {
             }
         }
         // z_out has no gradient in the ablation (no decoder reads z); everything else must
-        let expected_silent: Vec<String> = if direct { vec!["z_out.weight".into(), "z_out.bias".into()] } else { vec![] };
+        let expected_silent: Vec<String> =
+            if direct { vec!["z_out.weight".into(), "z_out.bias".into()] } else { vec![] };
         assert_eq!(silent, expected_silent, "parameters without gradient (direct {direct})");
     }
 }
@@ -111,8 +166,12 @@ impl FeetFixture {
     fn new() -> Self {
         let be = cpu();
         let (n, t, f) = (2, 3, 12 * 5);
-        let norm = NormStats { mean: common::random(1, f, -0.2, 0.2), std: common::random(2, f, 0.3, 0.8) };
-        let feet = gpu_style::train::transfer::FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm).unwrap();
+        let norm = NormStats {
+            mean: common::random(1, f, -0.2, 0.2),
+            std: common::random(2, f, 0.3, 0.8),
+        };
+        let feet = gpu_style::train::transfer::FootVelocityContacts::new(&be, [1, 2, 3, 4], &norm)
+            .unwrap();
         FeetFixture { x0: common::random(3, n * t * f, -1.0, 1.0), be, n, t, f, norm, feet }
     }
 
@@ -134,11 +193,19 @@ fn foot_velocity_contacts_match_finite_differences() {
     let fx = FeetFixture::new();
     let (be, n, t, f, feet, x0) = (&fx.be, fx.n, fx.t, fx.f, &fx.feet, &fx.x0);
     let r = common::random(4, n * t * 4, -1.0, 1.0);
-    let run = |x: &[f32]| be.to_vec(&feet.forward(be, &be.from_slice(x, &[n, t, f]).unwrap()).unwrap().0).unwrap();
+    let run = |x: &[f32]| {
+        be.to_vec(&feet.forward(be, &be.from_slice(x, &[n, t, f]).unwrap()).unwrap().0).unwrap()
+    };
     let states = run(x0);
-    assert!(states.iter().all(|c| (0.0..=1.0).contains(c)) && states.iter().any(|c| *c > 0.0 && *c < 1.0), "{states:?}");
+    assert!(
+        states.iter().all(|c| (0.0..=1.0).contains(c))
+            && states.iter().any(|c| *c > 0.0 && *c < 1.0),
+        "{states:?}"
+    );
     let (_, cache) = feet.forward(be, &be.from_slice(x0, &[n, t, f]).unwrap()).unwrap();
-    let dx = be.to_vec(&feet.backward(be, &cache, &be.from_slice(&r, &[n * t, 4]).unwrap()).unwrap()).unwrap();
+    let dx = be
+        .to_vec(&feet.backward(be, &cache, &be.from_slice(&r, &[n * t, 4]).unwrap()).unwrap())
+        .unwrap();
     common::fd_check("foot velocity contact states", 1e-3, x0, &r, run, &dx);
     // a still foot is in contact, one at the threshold speed (along x) is not
     let states_of = |speed: f32| {
@@ -147,7 +214,13 @@ fn foot_velocity_contacts_match_finite_differences() {
     };
     assert_close("still feet", &states_of(0.0), &[1.0; 4], 0.0, 1e-5);
     let speed = gpu_style::train::transfer::FOOT_CONTACT_SPEED;
-    assert_close("ankles at the threshold speed", &states_of(speed), &[0.0, 1.0, 0.0, 1.0], 0.0, 1e-5);
+    assert_close(
+        "ankles at the threshold speed",
+        &states_of(speed),
+        &[0.0, 1.0, 0.0, 1.0],
+        0.0,
+        1e-5,
+    );
 }
 
 #[test]
@@ -167,12 +240,21 @@ fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
     let unit = NormStats { mean: vec![0.0; f], std: vec![1.0; f] };
     let feet = foot_joints(&clip.clip.skeleton);
     let slip = FootSlip::new(&be, &clip.clip.skeleton, &unit, feet).unwrap();
-    let (d, heights, _) = slip.slip(&be, &be.from_slice(&clip.features.motion, &[1, t, f]).unwrap(), &clip.features.hip).unwrap();
+    let (d, heights, _) = slip
+        .slip(&be, &be.from_slice(&clip.features.motion, &[1, t, f]).unwrap(), &clip.features.hip)
+        .unwrap();
     let d = be.to_vec(&d).unwrap();
-    let stored: Vec<f32> = (0..8).flat_map(|slot| (0..t - 1).map(move |fr| (slot, fr))).map(|(slot, fr)| clip.features.motion[fr * f + 12 * feet[slot / 2] + 3 + if slot % 2 == 0 { 0 } else { 2 }]).collect();
+    let stored: Vec<f32> = (0..8)
+        .flat_map(|slot| (0..t - 1).map(move |fr| (slot, fr)))
+        .map(|(slot, fr)| {
+            clip.features.motion
+                [fr * f + 12 * feet[slot / 2] + 3 + if slot % 2 == 0 { 0 } else { 2 }]
+        })
+        .collect();
     assert!(stored.iter().any(|v| v.abs() > 1.0), "the clip's feet move");
     assert_close("foot slip against the stored velocities (cm/frame)", &d, &stored, 0.0, 2e-3);
-    let stored_heights: Vec<f32> = (0..t).flat_map(|fr| feet.map(|k| clip.features.motion[fr * f + 12 * k + 1])).collect();
+    let stored_heights: Vec<f32> =
+        (0..t).flat_map(|fr| feet.map(|k| clip.features.motion[fr * f + 12 * k + 1])).collect();
     assert_close("foot heights (cm)", &heights, &stored_heights, 0.0, 2e-3);
 }
 
@@ -188,17 +270,38 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
     let clip = synth_clip(SynthStyle::Neutral, 40, 42);
     let (n, t, f) = (1, 3, 12 * template.skeleton.len());
     let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
-    let slip = FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
+    let slip =
+        FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
     let noise = common::random(3, n * t * f, -0.2, 0.2);
-    let x0: Vec<f32> = clip.features.motion[10 * f..(10 + t) * f].chunks(f).flat_map(|row| {
-        let mut r = row.to_vec();
-        norm.normalise(&mut r);
-        r
-    }).zip(&noise).map(|(x, e)| x + e).collect();
+    let x0: Vec<f32> = clip.features.motion[10 * f..(10 + t) * f]
+        .chunks(f)
+        .flat_map(|row| {
+            let mut r = row.to_vec();
+            norm.normalise(&mut r);
+            r
+        })
+        .zip(&noise)
+        .map(|(x, e)| x + e)
+        .collect();
     let hip = clip.features.hip[30..30 + 3 * t].to_vec();
     let w = common::random(5, n * 8 * (t - 1), 0.0, 1.0);
-    let run = |x: &[f32]| be.to_vec(&slip.planting_with(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &hip, &w, 1.0).unwrap().0).unwrap();
-    let dx = be.to_vec(&slip.planting_with(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &hip, &w, 1.0).unwrap().1).unwrap();
+    let run = |x: &[f32]| {
+        be.to_vec(
+            &slip
+                .planting_with(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &hip, &w, 1.0)
+                .unwrap()
+                .0,
+        )
+        .unwrap()
+    };
+    let dx = be
+        .to_vec(
+            &slip
+                .planting_with(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &hip, &w, 1.0)
+                .unwrap()
+                .1,
+        )
+        .unwrap();
     common::fd_check("foot planting", 1e-2, &x0, &[1.0], run, &dx);
     // the loss is the W-weighted mean of the squared slips
     let x = be.from_slice(&x0, &[n, t, f]).unwrap();
@@ -233,14 +336,34 @@ fn weight_zero_gives_the_content_reconstruction() {
     // window, where a style source lends its middle window)
     let reference = stylise_features(be, &m, &own, zero).unwrap();
     assert_eq!(reference.frames, 150, "a clip longer than the window comes back whole");
-    let others = Sources { content: &content, style: &style, contact: Some(&contact), trajectory: Some(&trajectory) };
+    let others = Sources {
+        content: &content,
+        style: &style,
+        contact: Some(&contact),
+        trajectory: Some(&trajectory),
+    };
     let at_zero = stylise_features(be, &m, &others, zero).unwrap();
-    assert_close("weights 0 with other sources vs the content alone", &at_zero.motion, &reference.motion, 1e-4, 1e-4);
+    assert_close(
+        "weights 0 with other sources vs the content alone",
+        &at_zero.motion,
+        &reference.motion,
+        1e-4,
+        1e-4,
+    );
     assert_close("hip at weights 0", &at_zero.hip, &reference.hip, 1e-4, 1e-4);
     // each factor alone changes the output
-    for w in [Weights { style: 1.0, ..zero }, Weights { contact: 1.0, ..zero }, Weights { trajectory: 1.0, ..zero }] {
+    for w in [
+        Weights { style: 1.0, ..zero },
+        Weights { contact: 1.0, ..zero },
+        Weights { trajectory: 1.0, ..zero },
+    ] {
         let out = stylise_features(be, &m, &others, w).unwrap();
-        let diff = out.motion.iter().zip(&reference.motion).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+        let diff = out
+            .motion
+            .iter()
+            .zip(&reference.motion)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0f32, f32::max);
         assert!(diff > 1e-3, "{w:?} left the output unchanged (max diff {diff})");
     }
 }
@@ -253,7 +376,8 @@ fn transfer_refuses_bad_input_with_clear_errors() {
     let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
     let e = stylise_features(be, &m, &src, Weights::new(1.5, 1.0, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--style-weight 1.5 is outside [0, 1]"), "{e}");
-    let e = stylise_features(be, &m, &src, Weights::new(1.0, f32::NAN, 1.0)).unwrap_err().to_string();
+    let e =
+        stylise_features(be, &m, &src, Weights::new(1.0, f32::NAN, 1.0)).unwrap_err().to_string();
     assert!(e.contains("--contact-weight"), "{e}");
 }
 
@@ -264,9 +388,17 @@ fn short_style_contact_and_content_clips_are_looped() {
     let content = synth_clip(SynthStyle::Neutral, 90, 1);
     for frames in [1, 10, 40] {
         let short = synth_clip(SynthStyle::Proud, frames, 2);
-        let src = Sources { content: &content, style: &short, contact: Some(&short), trajectory: Some(&short) };
+        let src = Sources {
+            content: &content,
+            style: &short,
+            contact: Some(&short),
+            trajectory: Some(&short),
+        };
         let f = stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).unwrap();
-        assert_eq!(f.frames, content.features.frames, "a {frames}-frame source: the output has the content's length");
+        assert_eq!(
+            f.frames, content.features.frames,
+            "a {frames}-frame source: the output has the content's length"
+        );
         assert!(f.motion.iter().all(|x| x.is_finite()), "a {frames}-frame source: finite output");
     }
     // a content shorter than the model's window comes back at its own length
@@ -279,7 +411,8 @@ fn short_style_contact_and_content_clips_are_looped() {
 #[test]
 fn a_frame_time_of_seven_digits_keeps_every_frame() {
     // 64 frames at 0.0333333 s last 2.1333 s: resampling to 30 fps must not round one away
-    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 64, 1).unwrap();
+    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 64, 1)
+        .unwrap();
     let mut bvh = c.bvh.clone();
     bvh.frame_time = 0.0333333;
     let clip = Clip::from_bvh(&bvh, None, "synth").unwrap();
@@ -293,18 +426,34 @@ fn content_features_come_back_on_the_content_skeleton_in_its_units() {
     use gpu_style::motion::features::Reconstruction;
     let c = synth_clip(SynthStyle::Bouncy, 120, 9);
     // a file in metres with the floor 5 cm up: the output must come back in metres, on that floor
-    let mut raw = Clip::from_bvh(&synth::generate(SynthStyle::Bouncy, GaitParams::for_style(SynthStyle::Bouncy), 120, 9).unwrap().bvh, None, "synth").unwrap();
+    let mut raw = Clip::from_bvh(
+        &synth::generate(SynthStyle::Bouncy, GaitParams::for_style(SynthStyle::Bouncy), 120, 9)
+            .unwrap()
+            .bvh,
+        None,
+        "synth",
+    )
+    .unwrap();
     let root = raw.skeleton.parents.iter().position(|p| p.is_none()).unwrap();
     for f in &mut raw.translations {
         f[root].y += 5.0;
     }
     raw.scale(0.01);
     let metres = PreparedClip::new("metres", raw.clone());
-    assert!((metres.units_to_cm - 100.0).abs() < 1e-9, "detected {} cm per unit", metres.units_to_cm);
-    let out = gpu_style::transfer::to_content_clip(&metres, &metres.features, Reconstruction::Rotation);
+    assert!(
+        (metres.units_to_cm - 100.0).abs() < 1e-9,
+        "detected {} cm per unit",
+        metres.units_to_cm
+    );
+    let out =
+        gpu_style::transfer::to_content_clip(&metres, &metres.features, Reconstruction::Rotation);
     assert_eq!(out.skeleton.names, raw.skeleton.names);
     let (a, b) = (raw.poses(), out.poses());
-    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length()))
+        .fold(0f64, f64::max);
     assert!(worst < 0.002, "round trip moved a joint by {worst} m");
     // and the Eq. 2 contacts of the round trip are the content's
     let back = gpu_style::transfer::to_content_clip(&c, &c.features, Reconstruction::Rotation);
@@ -325,7 +474,11 @@ fn content_features_come_back_on_the_content_skeleton_in_its_units() {
     let out = gpu_style::transfer::to_content_clip(&fast, &fast.features, Reconstruction::Rotation);
     assert_eq!((out.fps, out.frames()), (120.0, fast_raw.frames()));
     let (a, b) = (fast_raw.poses(), out.poses());
-    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length()))
+        .fold(0f64, f64::max);
     assert!(worst < 0.01, "the 120 fps round trip moved a joint by {worst} m");
 }
 
@@ -333,8 +486,18 @@ fn content_features_come_back_on_the_content_skeleton_in_its_units() {
 
 fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedClip) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let content = PreparedClip::new("neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
-    let (m, _, _) = gpu_style::train::transfer::load(gpu(), &root.join("models/transfer_synth.safetensors"), &content.clip, None, None).unwrap();
+    let content = PreparedClip::new(
+        "neutral",
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap(),
+    );
+    let (m, _, _) = gpu_style::train::transfer::load(
+        gpu(),
+        &root.join("models/transfer_synth.safetensors"),
+        &content.clip,
+        None,
+        None,
+    )
+    .unwrap();
     (m, content)
 }
 
@@ -347,22 +510,50 @@ fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
     std::fs::create_dir_all(&dir).unwrap();
     let generator = dir.join("transfer.safetensors");
     std::fs::copy(root.join("models/transfer_synth.safetensors"), &generator).unwrap();
-    let (manifold, contact) = (root.join("models/manifold_synth.safetensors"), root.join("models/contact_net_synth.safetensors"));
-    let content = PreparedClip::new("neutral", Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap());
-    let record = |f: &FrozenFingerprints| checkpoint::update_meta(&generator, |meta| Ok(meta.config["frozen_fingerprints"] = serde_json::to_value(f).unwrap())).unwrap();
-    let (m, _, _) = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).unwrap();
+    let (manifold, contact) = (
+        root.join("models/manifold_synth.safetensors"),
+        root.join("models/contact_net_synth.safetensors"),
+    );
+    let content = PreparedClip::new(
+        "neutral",
+        Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap(),
+    );
+    let record = |f: &FrozenFingerprints| {
+        checkpoint::update_meta(&generator, |meta| {
+            meta.config["frozen_fingerprints"] = serde_json::to_value(f).unwrap();
+            Ok(())
+        })
+        .unwrap()
+    };
+    let (m, _, _) =
+        load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).unwrap();
     let right = FrozenFingerprints::of(gpu(), &m).unwrap();
     assert_eq!(right.manifold.len(), 16);
     // the networks it records: loads
     record(&right);
-    load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).expect("the recorded manifold and f_δ");
+    load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact))
+        .expect("the recorded manifold and f_δ");
     // another manifold under the same path: refused, naming the file and what to do
     record(&FrozenFingerprints { manifold: "0123456789abcdef".into(), ..right.clone() });
-    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).err().expect("a different manifold").to_string();
-    assert!(e.contains("trained through a manifold with weights 0123456789abcdef") && e.contains("manifold_synth.safetensors") && e.contains("--resume"), "{e}");
+    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact))
+        .err()
+        .expect("a different manifold")
+        .to_string();
+    assert!(
+        e.contains("trained through a manifold with weights 0123456789abcdef")
+            && e.contains("manifold_synth.safetensors")
+            && e.contains("--resume"),
+        "{e}"
+    );
     record(&FrozenFingerprints { contact_net: "0123456789abcdef".into(), ..right });
-    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact)).err().expect("a different f_δ").to_string();
-    assert!(e.contains("through a contact function f_δ") && e.contains("contact_net_synth.safetensors"), "{e}");
+    let e = load(gpu(), &generator, &content.clip, Some(&manifold), Some(&contact))
+        .err()
+        .expect("a different f_δ")
+        .to_string();
+    assert!(
+        e.contains("through a contact function f_δ") && e.contains("contact_net_synth.safetensors"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -372,14 +563,20 @@ fn output_contact_timing_follows_the_contact_source() {
     use gpu_style::train::contact::predict;
     let (m, content) = shipped();
     let limp = synth_clip(SynthStyle::Limping, 90, 21);
-    let src = Sources { content: &content, style: &content, contact: Some(&limp), trajectory: None };
+    let src =
+        Sources { content: &content, style: &content, contact: Some(&limp), trajectory: None };
     let out = stylise_features(gpu(), &m, &src, Weights::new(0.0, 1.0, 0.0)).unwrap();
     // the output's contact timing as the frozen f_δ reads it from the output hip signal, the
     // signal the generator controls (Eq. 3), against each clip's own f_δ contacts
     let fd = |hip: &[f32]| predict(gpu(), &m.contact_net, &m.contact_norm, hip, 0.0, 1.0).unwrap();
     let timing = fd(&out.hip);
     let n = timing.len();
-    let looped: Vec<f32> = (0..n).flat_map(|i| limp.features.hip[(i % limp.features.frames) * 3..(i % limp.features.frames) * 3 + 3].to_vec()).collect();
+    let looped: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            limp.features.hip[(i % limp.features.frames) * 3..(i % limp.features.frames) * 3 + 3]
+                .to_vec()
+        })
+        .collect();
     let vs_source = contact_pr(&timing, &fd(&looped)).f1();
     let vs_content = contact_pr(&timing, &fd(&content.features.hip)).f1();
     eprintln!("contact-timing F1: against the contact source {vs_source:.3}, against the content {vs_content:.3}");
@@ -394,10 +591,17 @@ fn output_trajectory_follows_the_trajectory_source() {
     p.turn_rate = 20f64.to_radians();
     let c = synth::generate(SynthStyle::Neutral, p, 90, 22).unwrap();
     let turning = PreparedClip::new("turning", Clip::from_bvh(&c.bvh, None, "synth").unwrap());
-    let src = Sources { content: &content, style: &content, contact: None, trajectory: Some(&turning) };
+    let src =
+        Sources { content: &content, style: &content, contact: None, trajectory: Some(&turning) };
     let out = stylise_features(gpu(), &m, &src, Weights::new(0.0, 0.0, 1.0)).unwrap();
     let n = out.frames;
-    let looped: Vec<f32> = (0..n).flat_map(|i| turning.features.hip[(i % turning.features.frames) * 3..(i % turning.features.frames) * 3 + 3].to_vec()).collect();
+    let looped: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            turning.features.hip
+                [(i % turning.features.frames) * 3..(i % turning.features.frames) * 3 + 3]
+                .to_vec()
+        })
+        .collect();
     let (xz_s, ang_s) = trajectory_error(&out.hip, &looped);
     let (xz_c, ang_c) = trajectory_error(&out.hip, &content.features.hip);
     eprintln!("trajectory error: against the source {xz_s:.1} cm {ang_s:.3} rad, against the content {xz_c:.1} cm {ang_c:.3} rad");
@@ -412,17 +616,24 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
     let c = synth_clip(SynthStyle::Bouncy, 60, 3);
     let mut clip = c.clip.clone();
     let ankle = clip.skeleton.role(Role::LeftAnkle);
-    let before: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
+    let before: Vec<_> = (0..60)
+        .map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle])
+        .collect();
     // a made-up phase of 4 frames where the free left ankle swings, moving at least 5 cm
     let t0 = (0..50).find(|&t| (before[t + 3] - before[t]).length() > 5.0).expect("a swing phase");
     let phase = t0..t0 + 4;
     let contacts: Vec<[bool; 2]> = (0..60).map(|t| [phase.contains(&t), false]).collect();
     lock_feet(&mut clip, &contacts, None);
-    let after: Vec<_> = (0..60).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle]).collect();
+    let after: Vec<_> = (0..60)
+        .map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions[ankle])
+        .collect();
     let moved_after = phase.clone().map(|t| (after[t] - after[t0]).length()).fold(0f64, f64::max);
     assert!(moved_after < 0.5, "locked ankle drifted {moved_after} cm");
     let mid = t0 + 2;
-    assert!((after[t0] - before[mid]).length() < 1e-6, "the lock is where the free ankle is halfway through the phase");
+    assert!(
+        (after[t0] - before[mid]).length() < 1e-6,
+        "the lock is where the free ankle is halfway through the phase"
+    );
     // frames outside the phase and its blends are untouched; the right leg is never touched
     let right = clip.skeleton.role(Role::RightAnkle);
     for t in (0..t0.saturating_sub(3)).chain(t0 + 4 + 3..60) {
@@ -450,23 +661,38 @@ fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
     }
     // and the foot twists through the stance, so a pinned ankle alone leaves the toe sliding
     for (i, f) in phase.clone().enumerate() {
-        skating.rotations[f][ankle] = (skating.rotations[f][ankle] * glam::DQuat::from_rotation_y(0.03 * i as f64)).normalize();
+        skating.rotations[f][ankle] = (skating.rotations[f][ankle]
+            * glam::DQuat::from_rotation_y(0.03 * i as f64))
+        .normalize();
     }
     let contacts: Vec<[bool; 2]> = (0..90).map(|t| [phase.contains(&t), false]).collect();
-    let at = |clip: &gpu_style::motion::clip::Clip, j: usize| -> Vec<_> { (0..90).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t]).positions[j]).collect() };
+    let at = |clip: &gpu_style::motion::clip::Clip, j: usize| -> Vec<_> {
+        (0..90).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t]).positions[j]).collect()
+    };
     let toe_before = at(&skating, toe);
     let mut locked = skating.clone();
     lock_feet(&mut locked, &contacts, None);
     let (ankle_after, toe_after) = (at(&locked, ankle), at(&locked, toe));
     let end = phase.end - 1;
     for f in phase.clone() {
-        assert!((ankle_after[f] - ankle_after[phase.start]).length() < 0.05, "frame {f}: the ankle left its pin");
+        assert!(
+            (ankle_after[f] - ankle_after[phase.start]).length() < 0.05,
+            "frame {f}: the ankle left its pin"
+        );
     }
     // the toe is still from some frame on, which is in the phase's first half: a stance toe is
     // down early; before the lock it slid with the body
-    let down = (phase.start..=end).find(|&d| (d..=end).all(|f| (toe_after[f] - toe_after[d]).length() < 0.05)).unwrap();
-    assert!(down <= phase.start + phase.len() / 2, "the toe is pinned only from frame {down} of {phase:?}");
-    assert!((toe_before[end] - toe_before[down]).length() > 0.45 * (end - down) as f64, "the toe did not skate before locking");
+    let down = (phase.start..=end)
+        .find(|&d| (d..=end).all(|f| (toe_after[f] - toe_after[d]).length() < 0.05))
+        .unwrap();
+    assert!(
+        down <= phase.start + phase.len() / 2,
+        "the toe is pinned only from frame {down} of {phase:?}"
+    );
+    assert!(
+        (toe_before[end] - toe_before[down]).length() > 0.45 * (end - down) as f64,
+        "the toe did not skate before locking"
+    );
     // the toe's pin is at its lowest (the foot rolled onto it), within TOE_DOWN_CM
     let lowest = phase.clone().map(|f| toe_after[f].y).fold(f64::INFINITY, f64::min);
     assert!(toe_after[down].y <= lowest + TOE_DOWN_CM + 1e-6);
@@ -476,11 +702,18 @@ fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
     lock_feet(&mut grounded, &contacts, Some(ground));
     let toe_grounded = at(&grounded, toe);
     for f in down..=end {
-        assert!((toe_grounded[f].y - ground).abs() < 0.05, "frame {f}: the grounded toe is at {:.2} cm, not {ground:.2}", toe_grounded[f].y);
+        assert!(
+            (toe_grounded[f].y - ground).abs() < 0.05,
+            "frame {f}: the grounded toe is at {:.2} cm, not {ground:.2}",
+            toe_grounded[f].y
+        );
     }
     // the clip's own resting toe height is a planted toe's: on or just above the floor
     let rest = resting_toe_height(&s, &c.clip.poses()).expect("the synthetic walk plants its toes");
-    assert!((-1.0..gpu_style::motion::contact::EPS_H_CM).contains(&rest), "resting toe height {rest:.2} cm");
+    assert!(
+        (-1.0..gpu_style::motion::contact::EPS_H_CM).contains(&rest),
+        "resting toe height {rest:.2} cm"
+    );
 }
 
 #[test]
@@ -489,7 +722,10 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     // retargets it from its reference pose and the output back onto the CMU skeleton
     let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
     if !cmu.exists() {
-        eprintln!("NOTE: {} is missing (install assimp-testmodels); retargeted transfer did not run", cmu.display());
+        eprintln!(
+            "NOTE: {} is missing (install assimp-testmodels); retargeted transfer did not run",
+            cmu.display()
+        );
         return;
     }
     let (m, style) = shipped();
@@ -499,11 +735,23 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     // 8 s are plenty: 240 frames at the pipeline's 30 fps, 960 of the file's 120
     content.clip.rotations.truncate(240);
     content.clip.translations.truncate(240);
-    let content = PreparedClip { features: gpu_style::motion::features::encode(&content.clip, &content.clip.poses()), file_frames: 960, ..content };
+    let content = PreparedClip {
+        features: gpu_style::motion::features::encode(&content.clip, &content.clip.poses()),
+        file_frames: 960,
+        ..content
+    };
     let on_model = gpu_style::transfer::onto_model(&m, &content);
     assert_eq!(on_model.clip.skeleton.names, m.reference.as_ref().unwrap().skeleton.names);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
-    let out = gpu_style::transfer::transfer(gpu(), &m, &src, Weights::new(1.0, 1.0, 1.0), gpu_style::motion::features::Reconstruction::Rotation, Some(gpu_style::transfer::LockSource::ContactNet)).unwrap();
+    let out = gpu_style::transfer::transfer(
+        gpu(),
+        &m,
+        &src,
+        Weights::new(1.0, 1.0, 1.0),
+        gpu_style::motion::features::Reconstruction::Rotation,
+        Some(gpu_style::transfer::LockSource::ContactNet),
+    )
+    .unwrap();
     assert_eq!(out.skeleton.names, raw.skeleton.names);
     assert_eq!(out.layout.len(), raw.layout.len());
     // at the file's own frame rate and length
@@ -515,13 +763,17 @@ fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     // starts where the content starts and keeps its feet on the content's floor
     let (p_in, p_out) = (raw.pose(0), out.pose(0));
     let hips = raw.skeleton.role(Role::Hips);
-    let start_gap_cm = (p_in.positions[hips] - p_out.positions[hips]).length() * content.units_to_cm;
+    let start_gap_cm =
+        (p_in.positions[hips] - p_out.positions[hips]).length() * content.units_to_cm;
     assert!(start_gap_cm < 15.0, "the output starts {start_gap_cm:.1} cm from the content");
     // the floor as the pipeline estimates it (a low percentile of the lowest foot joint)
     let floor = |c: &Clip| c.floor_height(&c.poses()) * content.units_to_cm;
     let (floor_in, floor_out) = (floor(&raw), floor(&out));
     eprintln!("retargeted transfer: start {start_gap_cm:.1} cm off; floor {floor_out:.1} cm against the content's {floor_in:.1}");
-    assert!((floor_in - floor_out).abs() < 5.0, "the output's floor is at {floor_out:.1} cm, the content's at {floor_in:.1}");
+    assert!(
+        (floor_in - floor_out).abs() < 5.0,
+        "the output's floor is at {floor_out:.1} cm, the content's at {floor_in:.1}"
+    );
 }
 
 #[test]
@@ -532,20 +784,44 @@ fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
     let c = synth_clip(SynthStyle::Neutral, 90, 4);
     let eq2 = foot_contacts(&c.clip.skeleton, &c.clip.poses());
     let count = |x: &[[bool; 2]]| x.iter().map(|f| f[0] as usize + f[1] as usize).sum::<usize>();
-    let near = LockSource::Decoded.contacts(&c.clip, || panic!("the decoded source needs no f_δ")).unwrap();
+    let near = LockSource::Decoded
+        .contacts(&c.clip, || panic!("the decoded source needs no f_δ"))
+        .unwrap();
     // a looser speed than Eq. 2's: every (debounced) Eq. 2 contact and more
-    let covered = eq2.iter().zip(&near).map(|(a, b)| (a[0] && b[0]) as usize + (a[1] && b[1]) as usize).sum::<usize>();
-    assert!(count(&eq2) > 0 && covered as f64 >= 0.9 * count(&eq2) as f64 && count(&near) >= count(&eq2), "Eq. 2 {} contacts, {covered} of them near-contacts, of {}", count(&eq2), count(&near));
+    let covered = eq2
+        .iter()
+        .zip(&near)
+        .map(|(a, b)| (a[0] && b[0]) as usize + (a[1] && b[1]) as usize)
+        .sum::<usize>();
+    assert!(
+        count(&eq2) > 0
+            && covered as f64 >= 0.9 * count(&eq2) as f64
+            && count(&near) >= count(&eq2),
+        "Eq. 2 {} contacts, {covered} of them near-contacts, of {}",
+        count(&eq2),
+        count(&near)
+    );
     // either: the union with f_δ's
     let none = vec![[false; 2]; 90];
     assert_eq!(LockSource::Either.contacts(&c.clip, || Ok(none.clone())).unwrap(), near);
-    assert_eq!(LockSource::ContactNet.contacts(&c.clip, || Ok(vec![[true; 2]; 90])).unwrap(), vec![[true; 2]; 90]);
+    assert_eq!(
+        LockSource::ContactNet.contacts(&c.clip, || Ok(vec![[true; 2]; 90])).unwrap(),
+        vec![[true; 2]; 90]
+    );
     // locking through them leaves Eq. 2 at least as many contacts as the near-contacts
     let mut locked = c.clip.clone();
     lock_feet(&mut locked, &near, None);
     let after = foot_contacts(&locked.skeleton, &locked.poses());
-    assert!(count(&after) >= count(&eq2), "locked: {} Eq. 2 contacts, before {}", count(&after), count(&eq2));
-    assert!(LockSource::parse("hips").unwrap_err().to_string().contains("contact-net, decoded or either"));
+    assert!(
+        count(&after) >= count(&eq2),
+        "locked: {} Eq. 2 contacts, before {}",
+        count(&after),
+        count(&eq2)
+    );
+    assert!(LockSource::parse("hips")
+        .unwrap_err()
+        .to_string()
+        .contains("contact-net, decoded or either"));
 }
 
 #[test]
@@ -556,14 +832,31 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
     use gpu_style::motion::contact::foot_contacts;
     use gpu_style::motion::features::{decode, Reconstruction};
     let (m, content) = shipped();
-    let clips = vec![content, synth_clip(SynthStyle::Limping, 90, 31), synth_clip(SynthStyle::Proud, 80, 32)];
+    let clips = vec![
+        content,
+        synth_clip(SynthStyle::Limping, 90, 31),
+        synth_clip(SynthStyle::Proud, 80, 32),
+    ];
     let pairs = [(0, 1), (1, 2), (2, 0)];
-    let no_contacts = |_: &[f32]| -> gpu_style::error::Result<Vec<[bool; 2]>> { unreachable!("the reference row neither locks nor reads f_δ") };
+    let no_contacts = |_: &[f32]| -> gpu_style::error::Result<Vec<[bool; 2]>> {
+        unreachable!("the reference row neither locks nor reads f_δ")
+    };
     let mut calls = 0;
-    let table = evaluate(gpu(), &m, &[MANIFOLD_REFERENCE_ROW], &clips, &pairs, &no_contacts, None, None, 0.0, &mut |done, total| {
-        calls += 1;
-        assert!(done <= total);
-    })
+    let table = evaluate(
+        gpu(),
+        &m,
+        &[MANIFOLD_REFERENCE_ROW],
+        &clips,
+        &pairs,
+        &no_contacts,
+        None,
+        None,
+        0.0,
+        &mut |done, total| {
+            calls += 1;
+            assert!(done <= total);
+        },
+    )
     .unwrap();
     assert_eq!(calls, pairs.len(), "progress is reported once a transfer");
     let row = &table.rows[0];
@@ -573,14 +866,22 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
     // and its contacts and Fv are those of `reconstruct`'s output, against the content's own
     let (mut pr, mut fv) = (PrCounts::default(), Skating::default());
     for &(c, _) in &pairs {
-        let f = gpu_style::reconstruct::reconstruct(gpu(), &m.manifold, &m.norms, &clips[c].features).unwrap();
+        let f =
+            gpu_style::reconstruct::reconstruct(gpu(), &m.manifold, &m.norms, &clips[c].features)
+                .unwrap();
         let poses = decode(&f, &clips[c].clip, Reconstruction::Rotation).poses();
         fv.add(foot_skating(&clips[c].clip.skeleton, &poses));
-        pr.add(contact_pr(&foot_contacts(&clips[c].clip.skeleton, &poses), &foot_contacts(&clips[c].clip.skeleton, &clips[c].clip.poses())));
+        pr.add(contact_pr(
+            &foot_contacts(&clips[c].clip.skeleton, &poses),
+            &foot_contacts(&clips[c].clip.skeleton, &clips[c].clip.poses()),
+        ));
     }
     assert_eq!(row.contacts, pr);
     assert!((row.fv - fv.fv()).abs() < 1e-9 && row.fv > 0.0, "Fv {} against {}", row.fv, fv.fv());
-    assert!(pr.precision().is_finite() && pr != PrCounts::default(), "the contents have Eq. 2 contacts to measure against");
+    assert!(
+        pr.precision().is_finite() && pr != PrCounts::default(),
+        "the contents have Eq. 2 contacts to measure against"
+    );
 }
 
 #[test]
@@ -595,13 +896,16 @@ fn projection_pulls_an_off_manifold_latent_back_to_what_the_encoder_reads() {
     motion.chunks_mut(f).for_each(|r| m.norms.0.normalise(r));
     let mut hip = content.features.hip[..t * 3].to_vec();
     hip.chunks_mut(3).for_each(|r| m.norms.1.normalise(r));
-    let (motion, hip) = (be.from_slice(&motion, &[1, t, f]).unwrap(), be.from_slice(&hip, &[1, t, 3]).unwrap());
+    let (motion, hip) =
+        (be.from_slice(&motion, &[1, t, f]).unwrap(), be.from_slice(&hip, &[1, t, 3]).unwrap());
     let (mu, _, _) = m.manifold.encode(be, &motion).unwrap();
     // a latent off the encoder's readings: the content's, pushed far along a random direction
     let mu_v = be.to_vec(&mu).unwrap();
     let spread = (mu_v.iter().map(|x| x * x).sum::<f32>() / mu_v.len() as f32).sqrt();
     let noise = common::random(41, mu_v.len(), -2.0 * spread, 2.0 * spread);
-    let z = be.from_slice(&mu_v.iter().zip(&noise).map(|(a, b)| a + b).collect::<Vec<f32>>(), mu.shape()).unwrap();
+    let z = be
+        .from_slice(&mu_v.iter().zip(&noise).map(|(a, b)| a + b).collect::<Vec<f32>>(), mu.shape())
+        .unwrap();
     // how far a latent is from the encoder's reading of what it decodes to
     let gap = |z: &gpu_style::backend::gpu::GpuTensor| {
         let (y, _) = m.manifold.decode(be, &hip, z).unwrap();
@@ -611,15 +915,31 @@ fn projection_pulls_an_off_manifold_latent_back_to_what_the_encoder_reads() {
     };
     // share 0 is the plain decode, share 1 the decode of the encoder's reading
     let plain = be.to_vec(&m.manifold.decode(be, &hip, &z).unwrap().0).unwrap();
-    assert_close("projection 0 vs the plain decode", &be.to_vec(&project_latent(be, &m.manifold, &hip, &z, 0.0).unwrap()).unwrap(), &plain, 0.0, 0.0);
-    let (reading, _, _) = m.manifold.encode(be, &m.manifold.decode(be, &hip, &z).unwrap().0).unwrap();
+    assert_close(
+        "projection 0 vs the plain decode",
+        &be.to_vec(&project_latent(be, &m.manifold, &hip, &z, 0.0).unwrap()).unwrap(),
+        &plain,
+        0.0,
+        0.0,
+    );
+    let (reading, _, _) =
+        m.manifold.encode(be, &m.manifold.decode(be, &hip, &z).unwrap().0).unwrap();
     let full = be.to_vec(&project_latent(be, &m.manifold, &hip, &z, 1.0).unwrap()).unwrap();
-    assert_close("projection 1 vs decoding the encoder's reading", &full, &be.to_vec(&m.manifold.decode(be, &hip, &reading).unwrap().0).unwrap(), 1e-5, 1e-5);
+    assert_close(
+        "projection 1 vs decoding the encoder's reading",
+        &full,
+        &be.to_vec(&m.manifold.decode(be, &hip, &reading).unwrap().0).unwrap(),
+        1e-5,
+        1e-5,
+    );
     let (before, after) = (gap(&z), gap(&reading));
     assert!(after < 0.5 * before, "re-encoding left the latent {after} from the encoder's reading of its decode (the pushed latent: {before})");
     // out of [0, 1] is refused, naming the flag
     let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
-    let e = stylise_features(be, &m, &src, Weights { projection: 1.5, ..Weights::new(1.0, 1.0, 1.0) }).unwrap_err().to_string();
+    let e =
+        stylise_features(be, &m, &src, Weights { projection: 1.5, ..Weights::new(1.0, 1.0, 1.0) })
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("--projection-weight 1.5 is outside [0, 1]"), "{e}");
 }
 
@@ -633,30 +953,61 @@ fn the_source_path_is_walked_exactly_and_the_generators_is_not() {
     // a turning trajectory clip, longer than the content, so frame f of the output walks its
     // frame f
     let trajectory = synth_clip(SynthStyle::Bouncy, 150, 4);
-    let src = Sources { content: &content, style: &content, contact: None, trajectory: Some(&trajectory) };
+    let src = Sources {
+        content: &content,
+        style: &content,
+        contact: None,
+        trajectory: Some(&trajectory),
+    };
     let path_of = |w: Weights| {
         let f = stylise_features(be, &m, &src, w).unwrap();
         integrate_root(&f.hip, f.frames, f.start).0
     };
-    let (want, _) = integrate_root(&trajectory.features.hip, trajectory.features.frames, trajectory.features.start);
-    let error = |p: &[glam::DVec3]| p.iter().zip(&want).map(|(a, b)| (*a - *b).length()).sum::<f64>() / p.len() as f64;
-    let followed = error(&path_of(Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) }));
+    let (want, _) = integrate_root(
+        &trajectory.features.hip,
+        trajectory.features.frames,
+        trajectory.features.start,
+    );
+    let error = |p: &[glam::DVec3]| {
+        p.iter().zip(&want).map(|(a, b)| (*a - *b).length()).sum::<f64>() / p.len() as f64
+    };
+    let followed =
+        error(&path_of(Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) }));
     let generated = error(&path_of(Weights::new(1.0, 1.0, 1.0)));
     eprintln!("root path error against the trajectory clip: source {followed:.4} cm, generator {generated:.2} cm");
     assert!(followed < 0.01, "the source path is off by {followed} cm on average");
     assert!(generated > followed, "the (untrained) generator's path should drift");
     // and the written clip's hips walk it, on the content's skeleton
-    let out = transfer(be, &m, &src, Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) }, Reconstruction::Rotation, None).unwrap();
+    let out = transfer(
+        be,
+        &m,
+        &src,
+        Weights { path: PathSource::Source, ..Weights::new(1.0, 1.0, 1.0) },
+        Reconstruction::Rotation,
+        None,
+    )
+    .unwrap();
     let mut cm = out.clone();
     cm.scale(content.units_to_cm);
     let hips = cm.skeleton.role(Role::Hips);
     let (traj_poses, out_poses) = (trajectory.clip.poses(), cm.poses());
     let xz = |v: glam::DVec3| glam::DVec2::new(v.x, v.z);
-    let hips_error = out_poses.iter().zip(&traj_poses).map(|(a, b)| (xz(a.positions[hips]) - xz(b.positions[trajectory.clip.skeleton.role(Role::Hips)])).length()).sum::<f64>() / out_poses.len() as f64;
+    let hips_error = out_poses
+        .iter()
+        .zip(&traj_poses)
+        .map(|(a, b)| {
+            (xz(a.positions[hips]) - xz(b.positions[trajectory.clip.skeleton.role(Role::Hips)]))
+                .length()
+        })
+        .sum::<f64>()
+        / out_poses.len() as f64;
     eprintln!("written hips against the trajectory clip's: {hips_error:.3} cm");
     // the hips sit over the root as the decoded motion puts them (this untrained model's
     // offsets reach about a centimetre)
-    assert!(hips_error < 2.0, "the written hips are {hips_error} cm off the trajectory clip's on average");
+    assert!(
+        hips_error < 2.0,
+        "the written hips are {hips_error} cm off the trajectory clip's on average"
+    );
 }
 
 #[test]
@@ -671,12 +1022,18 @@ fn a_still_root_above_the_hips_stays_still_and_the_hips_carry_the_motion() {
     // decoded and written back, must keep that and every joint where it was
     let raw = Clip::read(&data.join("dataset-2_walk_normal_001.bvh"), None).unwrap();
     let content = PreparedClip::new("walk", raw.clone());
-    let out = gpu_style::transfer::to_content_clip(&content, &content.features, Reconstruction::Rotation);
+    let out =
+        gpu_style::transfer::to_content_clip(&content, &content.features, Reconstruction::Rotation);
     let (a, b) = (raw.poses(), out.poses());
     let top = raw.skeleton.root();
-    let moved = b.iter().map(|p| (p.positions[top] - b[0].positions[top]).length()).fold(0f64, f64::max);
+    let moved =
+        b.iter().map(|p| (p.positions[top] - b[0].positions[top]).length()).fold(0f64, f64::max);
     assert!(moved < 1e-6, "the output's root moved {moved} cm");
-    let worst = a.iter().zip(&b).flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length())).fold(0f64, f64::max);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .flat_map(|(p, q)| p.positions.iter().zip(&q.positions).map(|(x, y)| (*x - *y).length()))
+        .fold(0f64, f64::max);
     assert!(worst < 0.01, "a joint came back {worst} cm off");
 }
 
@@ -687,7 +1044,8 @@ fn the_contact_clips_timeline_is_followed() {
     use gpu_style::transfer::{time_warp, transfer, LockSource};
     let (m, content) = shipped();
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let stance = |c: &[[bool; 2]]| [0, 1].map(|k| c.iter().filter(|x| x[k]).count() as f64 / c.len() as f64);
+    let stance =
+        |c: &[[bool; 2]]| [0, 1].map(|k| c.iter().filter(|x| x[k]).count() as f64 / c.len() as f64);
     let labels = |clip: &Clip| {
         let mut cm = clip.clone();
         cm.scale(content.units_to_cm);
@@ -697,11 +1055,36 @@ fn the_contact_clips_timeline_is_followed() {
     let own = stance(&foot_contacts(&content.clip.skeleton, &content.clip.poses()));
     let (mut off_locked, mut off_free, mut n) = (0.0, 0.0, 0);
     for name in ["synth_old", "synth_bouncy", "synth_crouched", "synth_proud", "synth_limping"] {
-        let c = PreparedClip::new(name, Clip::read(&root.join("assets/clips").join(format!("{name}.bvh")), None).unwrap());
-        let src = Sources { content: &content, style: &content, contact: Some(&c), trajectory: None };
-        let locked = labels(&transfer(gpu(), &m, &src, Weights::new(0.0, 1.0, 0.0), Reconstruction::Rotation, Some(LockSource::ContactNet)).unwrap());
-        let free = labels(&transfer(gpu(), &m, &src, Weights::new(0.0, 0.4, 0.0), Reconstruction::Rotation, Some(LockSource::ContactNet)).unwrap());
-        let want = stance(&time_warp(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), locked.len()));
+        let c = PreparedClip::new(
+            name,
+            Clip::read(&root.join("assets/clips").join(format!("{name}.bvh")), None).unwrap(),
+        );
+        let src =
+            Sources { content: &content, style: &content, contact: Some(&c), trajectory: None };
+        let locked = labels(
+            &transfer(
+                gpu(),
+                &m,
+                &src,
+                Weights::new(0.0, 1.0, 0.0),
+                Reconstruction::Rotation,
+                Some(LockSource::ContactNet),
+            )
+            .unwrap(),
+        );
+        let free = labels(
+            &transfer(
+                gpu(),
+                &m,
+                &src,
+                Weights::new(0.0, 0.4, 0.0),
+                Reconstruction::Rotation,
+                Some(LockSource::ContactNet),
+            )
+            .unwrap(),
+        );
+        let want =
+            stance(&time_warp(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), locked.len()));
         let (g, f) = (stance(&locked), stance(&free));
         eprintln!("{name}: stance per foot {g:.3?} at contact weight 1, {f:.3?} at 0.4 (the contact code alone); the clip's {want:.3?}; the content's {own:.3?}");
         for k in 0..2 {
@@ -714,6 +1097,12 @@ fn the_contact_clips_timeline_is_followed() {
     eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} through the contact code alone");
     // a long stance at the content's speed can outrun the leg (the limping clip's good foot
     // is down for 74% of its cycle), so the bound is on the mean over clips and feet
-    assert!(off_locked <= 0.05, "the output's stance is {off_locked:.3} off the contact clips' on average");
-    assert!(off_locked < off_free, "following the contact clip's timeline should bring the stance nearer to it");
+    assert!(
+        off_locked <= 0.05,
+        "the output's stance is {off_locked:.3} off the contact clips' on average"
+    );
+    assert!(
+        off_locked < off_free,
+        "following the contact clip's timeline should bring the stance nearer to it"
+    );
 }

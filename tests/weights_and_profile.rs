@@ -27,7 +27,10 @@ fn safetensors_round_trip_between_backends() {
     other.hidden = 5;
     let wrong = ContactNet::new(&cpu(), other, 1).unwrap();
     let msg = weights::load(&cpu(), &wrong, &path).unwrap_err().to_string();
-    assert!(msg.contains("first.weight") && msg.contains("[8, 3, 5]") && msg.contains("[5, 3, 5]"), "{msg}");
+    assert!(
+        msg.contains("first.weight") && msg.contains("[8, 3, 5]") && msg.contains("[5, 3, 5]"),
+        "{msg}"
+    );
     let missing = dir.join("missing.safetensors");
     let msg = weights::load(&cpu(), &wrong, &missing).unwrap_err().to_string();
     assert!(msg.contains("missing.safetensors"), "{msg}");
@@ -71,7 +74,8 @@ fn checkpoints_of_one_model_average_weight_by_weight() {
         metrics: serde_json::Value::Null,
     };
     let config = serde_json::json!({"hidden": 8, "weights": {"style": null}});
-    let nets: Vec<_> = [1, 2, 3].map(|seed| ContactNet::new(&be, ContactNetConfig::tiny(), seed).unwrap()).into();
+    let nets: Vec<_> =
+        [1, 2, 3].map(|seed| ContactNet::new(&be, ContactNetConfig::tiny(), seed).unwrap()).into();
     let paths: Vec<_> = (0..3).map(|i| dir.join(format!("c{i}.safetensors"))).collect();
     for (i, (net, p)) in nets.iter().zip(&paths).enumerate() {
         // loss weights may differ between fine-tunes of one model
@@ -87,17 +91,39 @@ fn checkpoints_of_one_model_average_weight_by_weight() {
     checkpoint::load(&be, &avg, None, &out).unwrap();
     for (k, p) in avg.params().iter().enumerate() {
         let got = be.to_vec(&p.value).unwrap();
-        let want: Vec<f32> = (0..got.len()).map(|i| nets.iter().map(|n| be.to_vec(&n.params()[k].value).unwrap()[i]).sum::<f32>() / 3.0).collect();
+        let want: Vec<f32> = (0..got.len())
+            .map(|i| {
+                nets.iter().map(|n| be.to_vec(&n.params()[k].value).unwrap()[i]).sum::<f32>() / 3.0
+            })
+            .collect();
         common::assert_close(&p.name, &got, &want, 1e-6, 1e-7);
     }
     // another model (another config, or other tensors) is refused, naming both files
-    checkpoint::save(&be, &nets[0], None, &meta(5, serde_json::json!({"hidden": 9})), &dir.join("other.safetensors")).unwrap();
-    let e = checkpoint::average(&[paths[0].clone(), dir.join("other.safetensors")], &out).unwrap_err().to_string();
+    checkpoint::save(
+        &be,
+        &nets[0],
+        None,
+        &meta(5, serde_json::json!({"hidden": 9})),
+        &dir.join("other.safetensors"),
+    )
+    .unwrap();
+    let e = checkpoint::average(&[paths[0].clone(), dir.join("other.safetensors")], &out)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("different model configs") && e.contains("other.safetensors"), "{e}");
     let mut small = ContactNetConfig::tiny();
     small.hidden = 5;
-    checkpoint::save(&be, &ContactNet::new(&be, small, 1).unwrap(), None, &meta(5, config.clone()), &dir.join("small.safetensors")).unwrap();
-    let e = checkpoint::average(&[paths[0].clone(), dir.join("small.safetensors")], &out).unwrap_err().to_string();
+    checkpoint::save(
+        &be,
+        &ContactNet::new(&be, small, 1).unwrap(),
+        None,
+        &meta(5, config.clone()),
+        &dir.join("small.safetensors"),
+    )
+    .unwrap();
+    let e = checkpoint::average(&[paths[0].clone(), dir.join("small.safetensors")], &out)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("different tensors") && e.contains("small.safetensors"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

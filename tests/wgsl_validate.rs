@@ -6,10 +6,14 @@ use gpu_style::backend::gpu::pipelines::{shader_source, SHADERS};
 fn every_wgsl_file_validates_with_naga() {
     for (family, _) in SHADERS {
         let src = shader_source(family).unwrap();
-        let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("wgsl/{family}.wgsl: {}", e.emit_to_string(&src)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("wgsl/{family}.wgsl fails validation: {e:?}"));
+        let module = naga::front::wgsl::parse_str(&src)
+            .unwrap_or_else(|e| panic!("wgsl/{family}.wgsl: {}", e.emit_to_string(&src)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("wgsl/{family}.wgsl fails validation: {e:?}"));
         assert!(!module.entry_points.is_empty(), "wgsl/{family}.wgsl has no entry point");
     }
 }
@@ -23,6 +27,9 @@ fn every_wgsl_file_is_registered() {
         if family == "prelude" {
             continue;
         }
-        assert!(SHADERS.iter().any(|(f, _)| *f == family), "wgsl/{name} is not in pipelines::SHADERS");
+        assert!(
+            SHADERS.iter().any(|(f, _)| *f == family),
+            "wgsl/{name} is not in pipelines::SHADERS"
+        );
     }
 }

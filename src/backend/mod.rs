@@ -60,6 +60,8 @@ pub trait TensorOps {
 
     /// A human-readable name of the device, e.g. "llvmpipe (LLVM 19.1.7, 256 bits) [Vulkan, Cpu]".
     fn device_name(&self) -> String;
+    /// A tensor of `shape` holding `data` (on this backend's device, hence `&self`).
+    #[allow(clippy::wrong_self_convention)]
     fn from_slice(&self, data: &[f32], shape: &[usize]) -> Result<Self::Tensor>;
     fn zeros(&self, shape: &[usize]) -> Result<Self::Tensor>;
     /// Overwrites every element with `value`.
@@ -84,19 +86,50 @@ pub trait TensorOps {
 
 /// Everything a layer or a model may call.
 pub trait Backend:
-    TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps + KinematicsOps
+    TensorOps
+    + MatmulOps
+    + ElementwiseOps
+    + ActivationOps
+    + Conv1dOps
+    + ReduceOps
+    + LossOps
+    + OptimOps
+    + NormOps
+    + RandomOps
+    + LayoutOps
+    + AttentionOps
+    + GraphOps
+    + TemporalOps
+    + KinematicsOps
 {
 }
 
 impl<B> Backend for B where
-    B: TensorOps + MatmulOps + ElementwiseOps + ActivationOps + Conv1dOps + ReduceOps + LossOps + OptimOps + NormOps + RandomOps + LayoutOps + AttentionOps + GraphOps + TemporalOps + KinematicsOps
+    B: TensorOps
+        + MatmulOps
+        + ElementwiseOps
+        + ActivationOps
+        + Conv1dOps
+        + ReduceOps
+        + LossOps
+        + OptimOps
+        + NormOps
+        + RandomOps
+        + LayoutOps
+        + AttentionOps
+        + GraphOps
+        + TemporalOps
+        + KinematicsOps
 {
 }
 
 /// Checks that a tensor has exactly `expected` as shape.
 pub fn expect_shape(op: &'static str, what: &str, got: &[usize], expected: &[usize]) -> Result<()> {
     if got != expected {
-        return Err(crate::error::Error::shape(op, format!("{what} has shape {got:?}, expected {expected:?}")));
+        return Err(crate::error::Error::shape(
+            op,
+            format!("{what} has shape {got:?}, expected {expected:?}"),
+        ));
     }
     Ok(())
 }
@@ -105,7 +138,10 @@ pub fn expect_shape(op: &'static str, what: &str, got: &[usize], expected: &[usi
 pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<usize> {
     let (na, nb) = (a.iter().product::<usize>(), b.iter().product::<usize>());
     if na != nb || a != b {
-        return Err(crate::error::Error::shape(op, format!("operands have shapes {a:?} and {b:?}")));
+        return Err(crate::error::Error::shape(
+            op,
+            format!("operands have shapes {a:?} and {b:?}"),
+        ));
     }
     Ok(na)
 }
@@ -113,6 +149,8 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
 /// Every op trait, for `use gpu_style::backend::prelude::*`.
 pub mod prelude {
     pub use super::{
-        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, GraphOps, KinematicsOps, LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TemporalOps, TensorMeta, TensorOps,
+        ActivationOps, AttentionOps, Backend, Conv1dOps, ElementwiseOps, GraphOps, KinematicsOps,
+        LayoutOps, LossOps, MatmulOps, NormOps, OptimOps, RandomOps, ReduceOps, TemporalOps,
+        TensorMeta, TensorOps,
     };
 }

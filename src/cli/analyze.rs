@@ -95,7 +95,9 @@ pub fn run(a: Analysis) -> Result<()> {
 fn output(args: OutputArgs) -> Result<()> {
     use gpu_style::eval::output_report::{follow, motion_stats, Alignment, Measured};
     let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let read = |p: &std::path::Path| -> Result<Measured> { Ok(Measured::of(gpu_style::motion::clip::Clip::read(p, mapping.as_ref())?)) };
+    let read = |p: &std::path::Path| -> Result<Measured> {
+        Ok(Measured::of(gpu_style::motion::clip::Clip::read(p, mapping.as_ref())?))
+    };
     let out = read(&args.output)?;
     let content = read(&args.content)?;
     let trajectory = args.trajectory.as_deref().map(read).transpose()?;
@@ -114,9 +116,22 @@ fn output(args: OutputArgs) -> Result<()> {
         ("contact (time-warped)", contact.as_ref().map(|c| follow(&out, c, Alignment::TimeWarped))),
     ];
     if args.json {
-        let stats: serde_json::Map<String, serde_json::Value> = clips.iter().map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default())).collect();
-        let fol: serde_json::Map<String, serde_json::Value> = follows.iter().filter_map(|(n, f)| f.as_ref().map(|f| (n.to_string(), serde_json::to_value(f).unwrap_or_default()))).collect();
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "clips": stats, "output_against": fol }))?);
+        let stats: serde_json::Map<String, serde_json::Value> = clips
+            .iter()
+            .map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default()))
+            .collect();
+        let fol: serde_json::Map<String, serde_json::Value> = follows
+            .iter()
+            .filter_map(|(n, f)| {
+                f.as_ref().map(|f| (n.to_string(), serde_json::to_value(f).unwrap_or_default()))
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "clips": stats, "output_against": fol })
+            )?
+        );
         return Ok(());
     }
     let pitch = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}°"));
@@ -145,7 +160,13 @@ fn output(args: OutputArgs) -> Result<()> {
         if let Some(f) = f {
             println!(
                 "| {name} | {:.1} | {:.1}° | {:+.1} | {:+.3} / {:+.3} | {:.3} / {:.3} |",
-                f.hips_xz_error_cm, f.facing_error_deg, f.hips_height_difference_cm, f.stance_difference[0], f.stance_difference[1], f.contact_changes.precision(), f.contact_changes.recall()
+                f.hips_xz_error_cm,
+                f.facing_error_deg,
+                f.hips_height_difference_cm,
+                f.stance_difference[0],
+                f.stance_difference[1],
+                f.contact_changes.precision(),
+                f.contact_changes.recall()
             );
         }
     }
@@ -161,7 +182,10 @@ fn labels(args: LabelArgs) -> Result<()> {
     th.min_phase_frames = args.min_phase.unwrap_or(th.min_phase_frames).max(1);
     let mut inputs = args.clips.clone();
     if inputs.is_empty() {
-        inputs.push(gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?.ok_or_else(|| anyhow::anyhow!("no clips given and no shared Bandai data found"))?);
+        inputs.push(
+            gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?
+                .ok_or_else(|| anyhow::anyhow!("no clips given and no shared Bandai data found"))?,
+        );
     }
     let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
     let files = gpu_style::motion::dataset::bvh_paths(&inputs)?;
@@ -169,7 +193,10 @@ fn labels(args: LabelArgs) -> Result<()> {
     let mut clips = Vec::new();
     for f in &files {
         match gpu_style::motion::clip::Clip::read(f, mapping.as_ref()) {
-            Ok(c) => clips.push((ContentKind::of_name(&f.display().to_string()), gpu_style::motion::features::prepare(c).0)),
+            Ok(c) => clips.push((
+                ContentKind::of_name(&f.display().to_string()),
+                gpu_style::motion::features::prepare(c).0,
+            )),
             Err(e) => eprintln!("skipped {}: {e}", f.display()),
         }
     }
@@ -180,11 +207,28 @@ fn labels(args: LabelArgs) -> Result<()> {
         }
         by
     };
-    println!("{} clips; speed < {} cm/s, height < {} cm above {}, phases under {} frames removed", clips.len(), th.speed_cm_per_s, th.height_cm, if th.per_joint_ground { "each joint's ground level" } else { "the floor" }, th.min_phase_frames);
-    println!("| content | clips | stance per foot | phases of 1-2 frames | half-frame shift P | R |");
+    println!(
+        "{} clips; speed < {} cm/s, height < {} cm above {}, phases under {} frames removed",
+        clips.len(),
+        th.speed_cm_per_s,
+        th.height_cm,
+        if th.per_joint_ground { "each joint's ground level" } else { "the floor" },
+        th.min_phase_frames
+    );
+    println!(
+        "| content | clips | stance per foot | phases of 1-2 frames | half-frame shift P | R |"
+    );
     println!("|---|---|---|---|---|---|");
     for (kind, s) in table(&th) {
-        println!("| {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |", kind.name(), s.clips, s.mean_stance(), 100.0 * s.short_phase_share(), s.shift.precision(), s.shift.recall());
+        println!(
+            "| {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |",
+            kind.name(),
+            s.clips,
+            s.mean_stance(),
+            100.0 * s.short_phase_share(),
+            s.shift.precision(),
+            s.shift.recall()
+        );
     }
     if args.sweep {
         println!();
@@ -194,7 +238,15 @@ fn labels(args: LabelArgs) -> Result<()> {
             for height in [4.0, 6.0, 8.0, 10.0] {
                 let t = ContactThresholds { speed_cm_per_s: speed, height_cm: height, ..th };
                 for (kind, s) in table(&t) {
-                    println!("| {speed} | {height} | {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |", t.min_phase_frames, kind.name(), s.mean_stance(), 100.0 * s.short_phase_share(), s.shift.precision(), s.shift.recall());
+                    println!(
+                        "| {speed} | {height} | {} | {} | {:.3} | {:.2}% | {:.3} | {:.3} |",
+                        t.min_phase_frames,
+                        kind.name(),
+                        s.mean_stance(),
+                        100.0 * s.short_phase_share(),
+                        s.shift.precision(),
+                        s.shift.recall()
+                    );
                 }
             }
         }
@@ -209,7 +261,13 @@ fn clusters(args: ClusterArgs) -> Result<()> {
     }
     let set = data.contact_set(args.seed)?;
     // walking clips only (Bandai: walk, walk-turn-left, walk-turn-right; synthetic: all)
-    let walks: Vec<_> = set.train.iter().chain(&set.test).filter(|c| c.name.contains("walk") || c.name.starts_with("synth_")).cloned().collect();
+    let walks: Vec<_> = set
+        .train
+        .iter()
+        .chain(&set.test)
+        .filter(|c| c.name.contains("walk") || c.name.starts_with("synth_"))
+        .cloned()
+        .collect();
     anyhow::ensure!(!walks.is_empty(), "no walking clips in {}", set.source);
     let pieces = clusters::pieces(&walks);
     anyhow::ensure!(pieces.len() >= args.k, "only {} pieces of 20 frames", pieces.len());
@@ -220,7 +278,13 @@ fn clusters(args: ClusterArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&score)?);
     } else {
-        println!("{} pieces of 20 frames from {} walking clips of {}; cluster sizes {:?}", score.pieces, walks.len(), set.source, score.cluster_sizes);
+        println!(
+            "{} pieces of 20 frames from {} walking clips of {}; cluster sizes {:?}",
+            score.pieces,
+            walks.len(),
+            set.source,
+            score.cluster_sizes
+        );
         println!(
             "contact patterns differ by {:.2} of 40 cells within a cluster and {:.2} across clusters: ratio {:.2} (random clusters of the same sizes: {:.2})",
             score.mean_hamming_within, score.mean_hamming_across, score.ratio, score.random_ratio

@@ -112,8 +112,21 @@ struct Report {
     profile: Vec<KernelTime>,
 }
 
-fn figure(family: &str, shape: String, unit: &'static str, gpu: f64, cpu: Option<f64>) -> KernelFigure {
-    KernelFigure { family: family.into(), shape, unit, gpu, cpu_reference: cpu, gpu_over_cpu: cpu.map(|c| gpu / c) }
+fn figure(
+    family: &str,
+    shape: String,
+    unit: &'static str,
+    gpu: f64,
+    cpu: Option<f64>,
+) -> KernelFigure {
+    KernelFigure {
+        family: family.into(),
+        shape,
+        unit,
+        gpu,
+        cpu_reference: cpu,
+        gpu_over_cpu: cpu.map(|c| gpu / c),
+    }
 }
 
 /// Writes f_δ weights (seed 1), an input and our GPU output, for PyTorch to check and time.
@@ -125,7 +138,13 @@ fn export_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result<()> {
         HostTensor { name: "input.hip".into(), shape: vec![2, 3, 60], data: hip },
         HostTensor { name: "output.contacts".into(), shape: vec![2, 2, 60], data: gpu.to_vec(&y)? },
     ];
-    weights::save(gpu, &net, &extra, HashMap::from([("model".to_string(), "contact_net paper, seed 1".to_string())]), path)?;
+    weights::save(
+        gpu,
+        &net,
+        &extra,
+        HashMap::from([("model".to_string(), "contact_net paper, seed 1".to_string())]),
+        path,
+    )?;
     Ok(())
 }
 
@@ -146,13 +165,29 @@ fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result
     let (mu, logvar, _) = model.encode(gpu, &gpu.from_slice(&motion, &[b, t, f])?)?;
     let (y, _) = model.decode(gpu, &gpu.from_slice(&hip, &[b, t, 3])?, &mu)?;
     let (positions, _) = ForwardKinematics::new(gpu, &skeleton, Some(&norm))?.forward(gpu, &y)?;
-    let host = |name: &str, t: &<GpuBackend as TensorOps>::Tensor| -> Result<HostTensor> { Ok(HostTensor { name: name.into(), shape: t.shape().to_vec(), data: gpu.to_vec(t)? }) };
-    let sizes = [c.features, c.frames, c.d, c.layers, c.heads, c.ff, c.latent_tokens].map(|x| x as f32);
+    let host = |name: &str, t: &<GpuBackend as TensorOps>::Tensor| -> Result<HostTensor> {
+        Ok(HostTensor { name: name.into(), shape: t.shape().to_vec(), data: gpu.to_vec(t)? })
+    };
+    let sizes =
+        [c.features, c.frames, c.d, c.layers, c.heads, c.ff, c.latent_tokens].map(|x| x as f32);
     let feet = foot_joints(&skeleton).map(|j| j as f32);
     let extra = vec![
         HostTensor { name: "config.sizes".into(), shape: vec![sizes.len()], data: sizes.to_vec() },
-        HostTensor { name: "config.weights".into(), shape: vec![4], data: vec![c.kl_weight, c.position_weight, c.joint_velocity_weight, c.foot_contact_weight] },
-        HostTensor { name: "rig.table".into(), shape: vec![skeleton.len(), 4], data: rig_table(&skeleton) },
+        HostTensor {
+            name: "config.weights".into(),
+            shape: vec![4],
+            data: vec![
+                c.kl_weight,
+                c.position_weight,
+                c.joint_velocity_weight,
+                c.foot_contact_weight,
+            ],
+        },
+        HostTensor {
+            name: "rig.table".into(),
+            shape: vec![skeleton.len(), 4],
+            data: rig_table(&skeleton),
+        },
         HostTensor { name: "rig.feet".into(), shape: vec![feet.len()], data: feet.to_vec() },
         HostTensor { name: "norm.std".into(), shape: vec![f], data: norm.std.clone() },
         HostTensor { name: "norm.mean".into(), shape: vec![f], data: norm.mean.clone() },
@@ -163,15 +198,31 @@ fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result
         host("output.decoded", &y)?,
         host("output.positions", &positions)?,
     ];
-    weights::save(gpu, &model, &extra, HashMap::from([("model".to_string(), "manifold small, seed 1".to_string())]), path)?;
+    weights::save(
+        gpu,
+        &model,
+        &extra,
+        HashMap::from([("model".to_string(), "manifold small, seed 1".to_string())]),
+        path,
+    )?;
     Ok(())
 }
 
-fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) -> std::result::Result<serde_json::Value, String> {
-    let python = args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
+fn run_torch(
+    args: &BenchArgs,
+    gpu: &GpuBackend,
+    batch: usize,
+    frames: usize,
+) -> std::result::Result<serde_json::Value, String> {
+    let python =
+        args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
     let script = PathBuf::from("bench/torch_baseline.py");
     if !python.exists() || !script.exists() {
-        return Err(format!("no {} or {} (run bench/setup.sh from the repository root)", python.display(), script.display()));
+        return Err(format!(
+            "no {} or {} (run bench/setup.sh from the repository root)",
+            python.display(),
+            script.display()
+        ));
     }
     let dir = std::env::temp_dir().join(format!("gpu-style-bench-{}", std::process::id()));
     let file = dir.join("contact_net.safetensors");
@@ -181,15 +232,33 @@ fn run_torch(args: &BenchArgs, gpu: &GpuBackend, batch: usize, frames: usize) ->
     let budget = if args.quick { "0.5" } else { "1.5" };
     let out = Command::new(&python)
         .arg(&script)
-        .args(["--weights", file.to_str().unwrap_or_default(), "--batch", &batch.to_string(), "--frames", &frames.to_string(), "--budget", budget])
-        .args(["--manifold-weights", manifold_file.to_str().unwrap_or_default(), "--manifold-batch", &MANIFOLD_BATCH.to_string()])
+        .args([
+            "--weights",
+            file.to_str().unwrap_or_default(),
+            "--batch",
+            &batch.to_string(),
+            "--frames",
+            &frames.to_string(),
+            "--budget",
+            budget,
+        ])
+        .args([
+            "--manifold-weights",
+            manifold_file.to_str().unwrap_or_default(),
+            "--manifold-batch",
+            &MANIFOLD_BATCH.to_string(),
+        ])
         .output()
         .map_err(|e| format!("running {}: {e}", python.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
     if !out.status.success() {
-        return Err(format!("torch_baseline.py failed: {}", String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")));
+        return Err(format!(
+            "torch_baseline.py failed: {}",
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+        ));
     }
-    serde_json::from_slice(&out.stdout).map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+    serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
 }
 
 /// Loads the shared Bandai data (when `../shared` has it) with an empty cache, then from it.
@@ -197,7 +266,8 @@ fn data_figure() -> Result<Option<DataFigure>> {
     use gpu_style::motion::dataset::{self, Layout};
     let Some(dir) = dataset::shared_bandai(std::path::Path::new("."))? else { return Ok(None) };
     let entries = dataset::list_clips(&dir, &Layout::BandaiNamco)?;
-    let bytes: u64 = entries.iter().filter_map(|e| std::fs::metadata(&e.path).ok()).map(|m| m.len()).sum();
+    let bytes: u64 =
+        entries.iter().filter_map(|e| std::fs::metadata(&e.path).ok()).map(|m| m.len()).sum();
     let cache = std::env::temp_dir().join(format!("gpu-style-bench-cache-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&cache);
     let cold = dataset::load(&entries, None, Some(&cache), Default::default())?;
@@ -230,12 +300,21 @@ fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
     let exe = std::env::current_exe()?;
     let scratch = std::env::temp_dir().join(format!("gpu-style-start-{}", std::process::id()));
     let mut cases: Vec<(&'static str, Vec<String>)> = vec![
-        ("process start to the first f_δ result", vec!["first-dispatch".into(), "--work".into(), "contact-inference".into()]),
-        ("process start to the first f_δ training steps", vec!["first-dispatch".into(), "--work".into(), "contact-train-step".into()]),
+        (
+            "process start to the first f_δ result",
+            vec!["first-dispatch".into(), "--work".into(), "contact-inference".into()],
+        ),
+        (
+            "process start to the first f_δ training steps",
+            vec!["first-dispatch".into(), "--work".into(), "contact-train-step".into()],
+        ),
     ];
     if !quick {
         let out = scratch.join("main_job.bvh").to_string_lossy().into_owned();
-        cases.push(("the main job (`gpu-style transfer` with no arguments), whole process", vec!["transfer".into(), "-o".into(), out]));
+        cases.push((
+            "the main job (`gpu-style transfer` with no arguments), whole process",
+            vec!["transfer".into(), "-o".into(), out],
+        ));
     }
     let mut figures = Vec::new();
     for (i, (what, args)) in cases.into_iter().enumerate() {
@@ -243,18 +322,30 @@ fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
         let _ = std::fs::remove_dir_all(&cache);
         let run = || -> Result<f64> {
             let mut cmd = Command::new(&exe);
-            cmd.args(&args).env("GPU_STYLE_CACHE_DIR", cache.join("gpu-style")).env("MESA_SHADER_CACHE_DIR", cache.join("mesa")).env_remove("MESA_SHADER_CACHE_DISABLE");
+            cmd.args(&args)
+                .env("GPU_STYLE_CACHE_DIR", cache.join("gpu-style"))
+                .env("MESA_SHADER_CACHE_DIR", cache.join("mesa"))
+                .env_remove("MESA_SHADER_CACHE_DISABLE");
             if let Some(d) = device {
                 cmd.env("GPU_STYLE_DEVICE", d);
             }
             let t = Instant::now();
             let out = cmd.output()?;
-            anyhow::ensure!(out.status.success(), "{what} failed: {}", String::from_utf8_lossy(&out.stderr));
+            anyhow::ensure!(
+                out.status.success(),
+                "{what} failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
             Ok(t.elapsed().as_secs_f64() * 1e3)
         };
         let cold = run()?;
         let warm = run()?;
-        figures.push(StartFigure { what, cold_ms: cold, warm_ms: warm, cold_over_warm: cold / warm.max(1e-9) });
+        figures.push(StartFigure {
+            what,
+            cold_ms: cold,
+            warm_ms: warm,
+            cold_over_warm: cold / warm.max(1e-9),
+        });
     }
     let _ = std::fs::remove_dir_all(&scratch);
     Ok(figures)
@@ -272,7 +363,9 @@ fn library_figure(device: Option<&str>, clips: usize) -> Result<LibraryFigure> {
     let frames = 300;
     for i in 0..clips {
         let style = ALL_STYLES[i % ALL_STYLES.len()];
-        generate(style, GaitParams::for_style(style), frames, i as u64 + 1)?.bvh.write(&input.join(format!("walk{i:03}.bvh")))?;
+        generate(style, GaitParams::for_style(style), frames, i as u64 + 1)?
+            .bvh
+            .write(&input.join(format!("walk{i:03}.bvh")))?;
     }
     let run = |args: &[&std::ffi::OsStr]| -> Result<f64> {
         let mut cmd = Command::new(&exe);
@@ -282,17 +375,36 @@ fn library_figure(device: Option<&str>, clips: usize) -> Result<LibraryFigure> {
         }
         let t = Instant::now();
         let out = cmd.output()?;
-        anyhow::ensure!(out.status.success(), "transfer {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+        anyhow::ensure!(
+            out.status.success(),
+            "transfer {args:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         Ok(t.elapsed().as_secs_f64())
     };
     // a first clip warms the pipeline cache for both
     let first = input.join("walk000.bvh");
-    run(&["--content".as_ref(), first.as_os_str(), "-o".as_ref(), scratch.join("warm.bvh").as_os_str()])?;
-    let batched = run(&["--content".as_ref(), input.as_os_str(), "-o".as_ref(), scratch.join("batched").as_os_str()])?;
+    run(&[
+        "--content".as_ref(),
+        first.as_os_str(),
+        "-o".as_ref(),
+        scratch.join("warm.bvh").as_os_str(),
+    ])?;
+    let batched = run(&[
+        "--content".as_ref(),
+        input.as_os_str(),
+        "-o".as_ref(),
+        scratch.join("batched").as_os_str(),
+    ])?;
     let mut single = 0.0;
     for i in 0..clips {
         let clip = input.join(format!("walk{i:03}.bvh"));
-        single += run(&["--content".as_ref(), clip.as_os_str(), "-o".as_ref(), scratch.join(format!("one{i:03}.bvh")).as_os_str()])?;
+        single += run(&[
+            "--content".as_ref(),
+            clip.as_os_str(),
+            "-o".as_ref(),
+            scratch.join(format!("one{i:03}.bvh")).as_os_str(),
+        ])?;
     }
     let _ = std::fs::remove_dir_all(&scratch);
     Ok(LibraryFigure {
@@ -350,23 +462,53 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         let (label, m, k, n, ..) = c;
         say(&format!("matmul {label} {m}×{k}×{n}"));
         let g = bench::matmul_gflops(&gpu, &c, budget)?;
-        let cpu_fig = if m * n * k <= 512 * 512 * 512 || !args.quick { Some(bench::matmul_gflops(&cpu, &c, cpu_budget)?) } else { None };
+        let cpu_fig = if m * n * k <= 512 * 512 * 512 || !args.quick {
+            Some(bench::matmul_gflops(&cpu, &c, cpu_budget)?)
+        } else {
+            None
+        };
         kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
     }
     // every matmul variant at two shapes, each on its own backend, in this same run
-    for (choice, name) in [(MatmulChoice::Scalar, "scalar"), (MatmulChoice::Vec4, "vec4"), (MatmulChoice::Texture, "texture"), (MatmulChoice::Tiled, "tiled")].into_iter().filter(|_| !args.models_only) {
+    for (choice, name) in [
+        (MatmulChoice::Scalar, "scalar"),
+        (MatmulChoice::Vec4, "vec4"),
+        (MatmulChoice::Texture, "texture"),
+        (MatmulChoice::Tiled, "tiled"),
+    ]
+    .into_iter()
+    .filter(|_| !args.models_only)
+    {
         let kernels = KernelChoice { matmul: choice, ..gpu.kernels() };
-        let variant = GpuBackend::new(&GpuOptions { device: device.clone(), kernels: Some(kernels), ..Default::default() })?;
-        for c in bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed")) {
+        let variant = GpuBackend::new(&GpuOptions {
+            device: device.clone(),
+            kernels: Some(kernels),
+            ..Default::default()
+        })?;
+        for c in
+            bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed"))
+        {
             let (label, m, k, n, ..) = c;
             say(&format!("matmul variant {name}: {label}"));
             let g = bench::matmul_gflops(&variant, &c, budget)?;
-            kernels_out.push(figure(&format!("matmul/{name}"), format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, None));
+            kernels_out.push(figure(
+                &format!("matmul/{name}"),
+                format!("{label} {m}×{k}×{n}"),
+                "GFLOP/s",
+                g,
+                None,
+            ));
         }
     }
-    for &(cin, k, what) in [(32usize, 5usize, "residual layer"), (3, 11, "first layer")].iter().filter(|_| !args.models_only) {
+    for &(cin, k, what) in [(32usize, 5usize, "residual layer"), (3, 11, "first layer")]
+        .iter()
+        .filter(|_| !args.models_only)
+    {
         for backward in [false, true] {
-            let shape = format!("f_δ {what}: B64 {cin}→32 T60 K{k}, {}", if backward { "forward + backward" } else { "forward" });
+            let shape = format!(
+                "f_δ {what}: B64 {cin}→32 T60 K{k}, {}",
+                if backward { "forward + backward" } else { "forward" }
+            );
             say(&format!("conv1d {shape}"));
             let g = bench::conv_gflops(&gpu, 64, cin, 32, 60, k, backward, budget)?;
             let c = bench::conv_gflops(&cpu, 64, cin, 32, 60, k, backward, cpu_budget)?;
@@ -378,28 +520,68 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         let (b, t, d, heads) = (16, 64, 64, 4);
         let shape = format!("self-attention B{b} T{t} d{d} {heads} heads, forward + backward");
         say(&format!("attention {shape}"));
-        kernels.push(figure("attention", shape, "GFLOP/s", bench::attention_gflops(&gpu, b, t, d, heads, budget)?, Some(bench::attention_gflops(&cpu, b, t, d, heads, cpu_budget)?)));
+        kernels.push(figure(
+            "attention",
+            shape,
+            "GFLOP/s",
+            bench::attention_gflops(&gpu, b, t, d, heads, budget)?,
+            Some(bench::attention_gflops(&cpu, b, t, d, heads, cpu_budget)?),
+        ));
         let (rows, d) = (b * t, 64);
         let shape = format!("[{rows}, {d}], forward + backward");
         say(&format!("layer norm {shape}"));
-        kernels.push(figure("layer norm", shape, "GB/s", bench::layer_norm_gbps(&gpu, rows, d, budget)?, Some(bench::layer_norm_gbps(&cpu, rows, d, cpu_budget)?)));
+        kernels.push(figure(
+            "layer norm",
+            shape,
+            "GB/s",
+            bench::layer_norm_gbps(&gpu, rows, d, budget)?,
+            Some(bench::layer_norm_gbps(&cpu, rows, d, cpu_budget)?),
+        ));
         let (rows, slices, channels) = (8 * 64, 3, 16);
-        let shape = format!("{rows} rows × 19 joints, {slices} slices × {channels} channels, forward + backward");
+        let shape = format!(
+            "{rows} rows × 19 joints, {slices} slices × {channels} channels, forward + backward"
+        );
         say(&format!("graph mix {shape}"));
-        kernels.push(figure("graph mix", shape, "GFLOP/s", bench::graph_mix_gflops(&gpu, rows, slices, channels, budget)?, Some(bench::graph_mix_gflops(&cpu, rows, slices, channels, cpu_budget)?)));
+        kernels.push(figure(
+            "graph mix",
+            shape,
+            "GFLOP/s",
+            bench::graph_mix_gflops(&gpu, rows, slices, channels, budget)?,
+            Some(bench::graph_mix_gflops(&cpu, rows, slices, channels, cpu_budget)?),
+        ));
         let frames = 16 * 64;
         let shape = format!("{frames} frames × 19 joints, forward + backward");
         say(&format!("forward kinematics {shape}"));
-        kernels.push(figure("kinematics", shape, "Mframes/s", bench::fk_mframes_per_s(&gpu, frames, budget)?, Some(bench::fk_mframes_per_s(&cpu, frames, cpu_budget)?)));
+        kernels.push(figure(
+            "kinematics",
+            shape,
+            "Mframes/s",
+            bench::fk_mframes_per_s(&gpu, frames, budget)?,
+            Some(bench::fk_mframes_per_s(&cpu, frames, cpu_budget)?),
+        ));
     }
     kernels.extend(kernels_out);
     let n = 1 << 22;
     say("elementwise add");
-    if !args.models_only { kernels.push(figure("elementwise add", format!("{n} elements"), "GB/s", bench::add_gbps(&gpu, n, budget)?, Some(bench::add_gbps(&cpu, n, cpu_budget)?))); }
+    if !args.models_only {
+        kernels.push(figure(
+            "elementwise add",
+            format!("{n} elements"),
+            "GB/s",
+            bench::add_gbps(&gpu, n, budget)?,
+            Some(bench::add_gbps(&cpu, n, cpu_budget)?),
+        ));
+    }
 
     let (batch, frames) = (64, 60);
-    let torch = if args.no_torch { Err("--no-torch".to_string()) } else { say("PyTorch baseline"); run_torch(&args, &gpu, batch, frames) };
-    let torch_ms = |key: &str| torch.as_ref().ok().and_then(|v| v.get(key)).and_then(|v| v.as_f64());
+    let torch = if args.no_torch {
+        Err("--no-torch".to_string())
+    } else {
+        say("PyTorch baseline");
+        run_torch(&args, &gpu, batch, frames)
+    };
+    let torch_ms =
+        |key: &str| torch.as_ref().ok().and_then(|v| v.get(key)).and_then(|v| v.as_f64());
 
     let mut models = Vec::new();
     say("f_δ training step");
@@ -415,7 +597,10 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         gpu_frames_per_s: (batch * frames) as f64 / (g / 1e3),
         gpu_over_pytorch_time: t.map(|t| g / t),
     });
-    for (frames, key, label) in [(60, "contact_inference_ms_60", "one 60-frame window"), (300, "contact_inference_ms_300", "a 10 s clip (300 frames)")] {
+    for (frames, key, label) in [
+        (60, "contact_inference_ms_60", "one 60-frame window"),
+        (300, "contact_inference_ms_300", "a 10 s clip (300 frames)"),
+    ] {
         say(&format!("f_δ inference, {label}"));
         let g = bench::contact_inference_ms(&gpu, frames, budget)?;
         let c = bench::contact_inference_ms(&cpu, frames, cpu_budget)?;
@@ -436,9 +621,20 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         let g = bench::manifold_train_step_ms(&gpu, batch, budget * 2.0)?;
         let c = bench::manifold_train_step_ms(&cpu, batch, cpu_budget)?;
         say("manifold decode");
-        let (gd, cd) = (bench::manifold_decode_ms(&gpu, budget)?, bench::manifold_decode_ms(&cpu, cpu_budget)?);
+        let (gd, cd) = (
+            bench::manifold_decode_ms(&gpu, budget)?,
+            bench::manifold_decode_ms(&cpu, cpu_budget)?,
+        );
         let (td, t) = (torch_ms("manifold_decode_ms_64"), torch_ms("manifold_train_step_ms"));
-        models.push(ModelFigure { model: "manifold", what: "decode of one 64-frame window, upload to readback".into(), gpu_ms: gd, cpu_reference_ms: cd, pytorch_ms: td, gpu_frames_per_s: 64.0 / (gd / 1e3), gpu_over_pytorch_time: td.map(|t| gd / t) });
+        models.push(ModelFigure {
+            model: "manifold",
+            what: "decode of one 64-frame window, upload to readback".into(),
+            gpu_ms: gd,
+            cpu_reference_ms: cd,
+            pytorch_ms: td,
+            gpu_frames_per_s: 64.0 / (gd / 1e3),
+            gpu_over_pytorch_time: td.map(|t| gd / t),
+        });
         models.push(ModelFigure {
             model: "manifold",
             what: format!("training step, batch {batch} × 64 frames, 19 joints, FK and foot-contact terms, AdamW"),
@@ -470,8 +666,14 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         say("data pipeline");
         let data = data_figure().context("timing the data pipeline")?;
         let clips = if args.quick { 8 } else { 50 };
-        say(&format!("a library of {clips} ten-second clips: one process, then one process per clip"));
-        (Some(start), data, Some(library_figure(device.as_deref(), clips).context("timing a library run")?))
+        say(&format!(
+            "a library of {clips} ten-second clips: one process, then one process per clip"
+        ));
+        (
+            Some(start),
+            data,
+            Some(library_figure(device.as_deref(), clips).context("timing a library run")?),
+        )
     };
     let profile = gpu.profile_report();
     let report = Report {
@@ -501,18 +703,45 @@ fn print_table(r: &Report) {
     for k in &r.kernels {
         let cpu = k.cpu_reference.map_or("-".into(), |c| format!("{c:.2}"));
         let ratio = k.gpu_over_cpu.map_or("-".into(), |c| format!("{c:.1}×"));
-        println!("{:<16} {:<58} {:>6.2} {:<3} {:>10} {:>8}", k.family, k.shape, k.gpu, match k.unit { "GFLOP/s" => "GF/s", other => other }, cpu, ratio);
+        println!(
+            "{:<16} {:<58} {:>6.2} {:<3} {:>10} {:>8}",
+            k.family,
+            k.shape,
+            k.gpu,
+            match k.unit {
+                "GFLOP/s" => "GF/s",
+                other => other,
+            },
+            cpu,
+            ratio
+        );
     }
-    println!("\n{:<62} {:>10} {:>10} {:>10} {:>12}", "model", "GPU ms", "CPU ms", "torch ms", "ours/torch");
+    println!(
+        "\n{:<62} {:>10} {:>10} {:>10} {:>12}",
+        "model", "GPU ms", "CPU ms", "torch ms", "ours/torch"
+    );
     for m in &r.models {
         let t = m.pytorch_ms.map_or("-".into(), |t| format!("{t:.2}"));
         let ratio = m.gpu_over_pytorch_time.map_or("-".into(), |x| format!("{x:.2}× time"));
-        println!("{:<62} {:>10.2} {:>10.2} {:>10} {:>12}", format!("{}: {}", m.model, m.what), m.gpu_ms, m.cpu_reference_ms, t, ratio);
+        println!(
+            "{:<62} {:>10.2} {:>10.2} {:>10} {:>12}",
+            format!("{}: {}", m.model, m.what),
+            m.gpu_ms,
+            m.cpu_reference_ms,
+            t,
+            ratio
+        );
     }
     if let Some(start) = &r.start {
-        println!("\n{:<72} {:>10} {:>10} {:>10}", "start-up (cold: empty driver and pipeline caches)", "cold ms", "warm ms", "cold/warm");
+        println!(
+            "\n{:<72} {:>10} {:>10} {:>10}",
+            "start-up (cold: empty driver and pipeline caches)", "cold ms", "warm ms", "cold/warm"
+        );
         for s in start {
-            println!("{:<72} {:>10.0} {:>10.0} {:>9.1}×", s.what, s.cold_ms, s.warm_ms, s.cold_over_warm);
+            println!(
+                "{:<72} {:>10.0} {:>10.0} {:>9.1}×",
+                s.what, s.cold_ms, s.warm_ms, s.cold_over_warm
+            );
         }
     }
     if let Some(d) = &r.data {

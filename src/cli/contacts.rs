@@ -44,10 +44,13 @@ pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
     let mut failed = Vec::new();
     for f in &files {
         let name = f.display().to_string();
-        let result = Clip::read(f, mapping.as_ref()).and_then(|c| gpu_style::contacts::clip_contacts(&gpu, &net, &norm, &rule.thresholds(), &name, c));
+        let result = Clip::read(f, mapping.as_ref()).and_then(|c| {
+            gpu_style::contacts::clip_contacts(&gpu, &net, &norm, &rule.thresholds(), &name, c)
+        });
         match result {
             Ok(c) => {
-                let stance = |v: &[u8]| v.iter().filter(|&&x| x == 1).count() as f64 / v.len().max(1) as f64;
+                let stance =
+                    |v: &[u8]| v.iter().filter(|&&x| x == 1).count() as f64 / v.len().max(1) as f64;
                 println!(
                     "{name}: {} frames at {:.1} fps ({}); stance left {:.2} (f_δ {:.2}), right {:.2} (f_δ {:.2}); f_δ against the labels P {:.3} R {:.3}",
                     c.frames, c.fps, c.unit, stance(&c.left.label), stance(&c.left.contact), stance(&c.right.label), stance(&c.right.contact), c.agreement.precision(), c.agreement.recall()
@@ -74,6 +77,12 @@ pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
         gpu_style::fsio::write_atomic(path, serde_json::to_string_pretty(&j)?.as_bytes())?;
         println!("wrote {}", path.display());
     }
-    anyhow::ensure!(failed.is_empty(), "{} of {} clips failed: {}", failed.len(), files.len(), failed.join(", "));
+    anyhow::ensure!(
+        failed.is_empty(),
+        "{} of {} clips failed: {}",
+        failed.len(),
+        files.len(),
+        failed.join(", ")
+    );
     Ok(())
 }

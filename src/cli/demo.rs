@@ -38,7 +38,12 @@ fn train<B: Backend>(be: &B, opts: &DemoOptions, json: bool) -> Result<DemoRepor
 }
 
 pub fn run(device: Option<String>, args: DemoArgs) -> Result<()> {
-    let mut opts = DemoOptions { steps: args.steps, batch: args.batch, seed: args.seed, ..DemoOptions::default() };
+    let mut opts = DemoOptions {
+        steps: args.steps,
+        batch: args.batch,
+        seed: args.seed,
+        ..DemoOptions::default()
+    };
     if args.tiny {
         opts.config = ContactNetConfig::tiny();
     }

@@ -125,14 +125,33 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             }
             let set = data.manifold_set(1)?;
             let e = gpu_style::train::manifold::evaluate(&gpu, &net, &norms, &set)?;
-            println!("{} (trained on {}, step {}) on {} test windows of {}", args.model.display(), meta.dataset, meta.step, e.windows, set.source);
+            println!(
+                "{} (trained on {}, step {}) on {} test windows of {}",
+                args.model.display(),
+                meta.dataset,
+                meta.step,
+                e.windows,
+                set.source
+            );
             println!();
             // Table 3's form: the paper's rows (contact P, R, then the columns its text gives
             // without headers) beside ours
             println!("| reconstruction | joint position error (cm) | contact precision | contact recall | Fv (cm/frame) | paper P | paper R |");
             println!("|---|---|---|---|---|---|---|");
-            for (name, m, paper) in [("rotation-based", e.rotation, (0.8117, 0.8917)), ("position-based", e.position, (0.8156, 0.8875)), ("velocity-based", e.velocity, (0.8782, 0.8712))] {
-                println!("| {name} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {} |", m.position_error_cm, m.contacts.precision(), m.contacts.recall(), m.skating.fv(), paper.0, paper.1);
+            for (name, m, paper) in [
+                ("rotation-based", e.rotation, (0.8117, 0.8917)),
+                ("position-based", e.position, (0.8156, 0.8875)),
+                ("velocity-based", e.velocity, (0.8782, 0.8712)),
+            ] {
+                println!(
+                    "| {name} | {:.2} | {:.3} | {:.3} | {:.2} | {} | {} |",
+                    m.position_error_cm,
+                    m.contacts.precision(),
+                    m.contacts.recall(),
+                    m.skating.fv(),
+                    paper.0,
+                    paper.1
+                );
             }
             println!();
             println!("Fv of the source windows themselves: {:.2} cm/frame", e.dataset_skating.fv());
@@ -150,7 +169,8 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             let set = if args.clips.is_empty() {
                 let mut data = args.data.clone();
                 if data.data.is_none() {
-                    data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
+                    data.data =
+                        gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
                 }
                 data.contact_set(1)?
             } else {
@@ -158,11 +178,21 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
                 plain_contact_set(&args.clips, &args.data)?
             };
             if args.calibrate {
-                anyhow::ensure!(!set.train.is_empty(), "{}: no training clips to calibrate on", set.source);
-                let (at, min_phase, counts) = contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
-                let calibrated = gpu_style::models::ContactNetConfig { decision_threshold: at, decision_min_phase_frames: min_phase, ..net.config.clone() };
+                anyhow::ensure!(
+                    !set.train.is_empty(),
+                    "{}: no training clips to calibrate on",
+                    set.source
+                );
+                let (at, min_phase, counts) =
+                    contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
+                let calibrated = gpu_style::models::ContactNetConfig {
+                    decision_threshold: at,
+                    decision_min_phase_frames: min_phase,
+                    ..net.config.clone()
+                };
                 gpu_style::train::checkpoint::update_meta(&args.model, |m| {
-                    m.config = serde_json::to_value(&calibrated).map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
+                    m.config = serde_json::to_value(&calibrated)
+                        .map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
                     Ok(())
                 })?;
                 println!(
@@ -177,11 +207,19 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
                 net.config = calibrated;
             }
             if let Some(at) = args.threshold {
-                anyhow::ensure!(at.is_finite() && at > 0.0 && at < 1.0, "--threshold {at}: give a value between 0 and 1");
+                anyhow::ensure!(
+                    at.is_finite() && at > 0.0 && at < 1.0,
+                    "--threshold {at}: give a value between 0 and 1"
+                );
                 net.config.decision_threshold = at;
             }
-            let clips: Vec<_> = if args.all { set.train.iter().chain(&set.test).cloned().collect() } else { set.test.clone() };
-            let e = contact::evaluate_debounced(&gpu, &net, &norm, &clips, args.seed, args.debounce)?;
+            let clips: Vec<_> = if args.all {
+                set.train.iter().chain(&set.test).cloned().collect()
+            } else {
+                set.test.clone()
+            };
+            let e =
+                contact::evaluate_debounced(&gpu, &net, &norm, &clips, args.seed, args.debounce)?;
             let [p, r, sp, sr] = e.table_row();
             println!(
                 "Contact Precision-Recall of {} (trained on {}, code {}, decision threshold {}) on {} {} clips of {}",
@@ -203,8 +241,19 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             println!("| paper: STYLE100 | 0.8229 | 0.8754 | 0.7676 | 0.8455 |");
             println!("| paper: CMU | 0.7182 | 0.7083 | 0.6188 | 0.7005 |");
             // how much of the ground truth's changes sit in flicker no smooth output can follow
-            let truths: Vec<_> = clips.iter().map(|c| if args.debounce > 1 { debounce(&c.contacts, args.debounce) } else { c.contacts.clone() }).collect();
-            let ceilings: Vec<(usize, f64)> = (WITHOUT_SINGLE_FRAME_PHASES..=3).map(|k| (k, smooth_predictor_ceiling(&truths, k).recall())).collect();
+            let truths: Vec<_> = clips
+                .iter()
+                .map(|c| {
+                    if args.debounce > 1 {
+                        debounce(&c.contacts, args.debounce)
+                    } else {
+                        c.contacts.clone()
+                    }
+                })
+                .collect();
+            let ceilings: Vec<(usize, f64)> = (WITHOUT_SINGLE_FRAME_PHASES..=3)
+                .map(|k| (k, smooth_predictor_ceiling(&truths, k).recall()))
+                .collect();
             println!();
             for (k, r) in &ceilings {
                 println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");
@@ -216,7 +265,17 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             println!("| group | clips | P | R | scale P | scale R | debounced P | debounced R |");
             println!("|---|---|---|---|---|---|---|---|");
             for g in &breakdown {
-                println!("| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |", g.group, g.plain.clips, g.plain.plain.precision(), g.plain.plain.recall(), g.plain.scaled.precision(), g.plain.scaled.recall(), g.debounced.plain.precision(), g.debounced.plain.recall());
+                println!(
+                    "| {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                    g.group,
+                    g.plain.clips,
+                    g.plain.plain.precision(),
+                    g.plain.plain.recall(),
+                    g.plain.scaled.precision(),
+                    g.plain.scaled.recall(),
+                    g.debounced.plain.precision(),
+                    g.debounced.plain.recall()
+                );
             }
             if let Some(path) = args.json {
                 let j = serde_json::json!({
@@ -248,7 +307,11 @@ fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::Con
         bar.inc(1);
         match Clip::read(f, mapping.as_ref()) {
             Ok(c) => {
-                let rig = format!("{} joints, root {}", c.skeleton.len(), c.skeleton.names[c.skeleton.root()]);
+                let rig = format!(
+                    "{} joints, root {}",
+                    c.skeleton.len(),
+                    c.skeleton.names[c.skeleton.root()]
+                );
                 let p = dataset::process_clip_with(c, &f.display().to_string(), None, None, rule);
                 let mut clip = contact::ContactClip::from_processed(&p);
                 clip.rig = rig;
@@ -259,7 +322,16 @@ fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::Con
     }
     bar.finish();
     anyhow::ensure!(!test.is_empty(), "no clip under {inputs:?} could be read");
-    Ok(contact::ContactSet { source: format!("{} clips from {}", test.len(), inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")), credit: String::new(), train: Vec::new(), test })
+    Ok(contact::ContactSet {
+        source: format!(
+            "{} clips from {}",
+            test.len(),
+            inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        ),
+        credit: String::new(),
+        train: Vec::new(),
+        test,
+    })
 }
 
 #[derive(serde::Serialize)]
@@ -270,24 +342,38 @@ struct ContactGroup {
 }
 
 /// Contact P/R over all clips, then per content kind (from the file names) and per rig.
-fn contact_breakdown<B: gpu_style::backend::Backend>(be: &B, net: &gpu_style::models::ContactNet<B>, norm: &gpu_style::motion::windows::NormStats, clips: &[contact::ContactClip], seed: u64) -> Result<Vec<ContactGroup>> {
+fn contact_breakdown<B: gpu_style::backend::Backend>(
+    be: &B,
+    net: &gpu_style::models::ContactNet<B>,
+    norm: &gpu_style::motion::windows::NormStats,
+    clips: &[contact::ContactClip],
+    seed: u64,
+) -> Result<Vec<ContactGroup>> {
     use gpu_style::eval::contact_labels::ContentKind;
     let mut groups: Vec<(String, Vec<contact::ContactClip>)> = vec![("all".into(), clips.to_vec())];
-    let mut kinds: std::collections::BTreeMap<ContentKind, Vec<contact::ContactClip>> = Default::default();
-    let mut rigs: std::collections::BTreeMap<String, Vec<contact::ContactClip>> = Default::default();
+    let mut kinds: std::collections::BTreeMap<ContentKind, Vec<contact::ContactClip>> =
+        Default::default();
+    let mut rigs: std::collections::BTreeMap<String, Vec<contact::ContactClip>> =
+        Default::default();
     for c in clips {
         kinds.entry(ContentKind::of_name(&c.name)).or_default().push(c.clone());
         rigs.entry(c.rig.clone()).or_default().push(c.clone());
     }
     groups.extend(kinds.into_iter().map(|(k, v)| (format!("content: {}", k.name()), v)));
     if rigs.len() > 1 || rigs.keys().any(|r| !r.is_empty()) {
-        groups.extend(rigs.into_iter().map(|(r, v)| (format!("rig: {}", if r.is_empty() { "the dataset's" } else { &r }), v)));
+        groups.extend(rigs.into_iter().map(|(r, v)| {
+            (format!("rig: {}", if r.is_empty() { "the dataset's" } else { &r }), v)
+        }));
     }
     let bar = super::progress::Progress::new(groups.len() as u64, "groups evaluated");
     let out = groups
         .into_iter()
         .map(|(group, v)| {
-            let g = ContactGroup { group, plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?, debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)? };
+            let g = ContactGroup {
+                group,
+                plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?,
+                debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)?,
+            };
             bar.inc(1);
             Ok(g)
         })
@@ -307,9 +393,15 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     if data.data.is_none() {
         data.data = dataset::shared_bandai(std::path::Path::new("."))?;
     }
-    let dir = data.data.clone().ok_or_else(|| anyhow::anyhow!("no --data given and no shared Bandai data found"))?;
+    let dir = data
+        .data
+        .clone()
+        .ok_or_else(|| anyhow::anyhow!("no --data given and no shared Bandai data found"))?;
     let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?.into_iter().filter(|e| args.all || dataset::split_of(&e.name) == Split::Test).collect();
+    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?
+        .into_iter()
+        .filter(|e| args.all || dataset::split_of(&e.name) == Split::Test)
+        .collect();
     anyhow::ensure!(!entries.is_empty(), "{}: no held-out clips", dir.display());
     let started = std::time::Instant::now();
     let mut clips = Vec::new();
@@ -327,13 +419,29 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     let compared: Vec<(String, PathBuf)> = args
         .compare
         .iter()
-        .map(|c| c.split_once('=').map(|(l, p)| (l.to_string(), PathBuf::from(p))).ok_or_else(|| anyhow::anyhow!("--compare '{c}': expected LABEL=PATH")))
+        .map(|c| {
+            c.split_once('=')
+                .map(|(l, p)| (l.to_string(), PathBuf::from(p)))
+                .ok_or_else(|| anyhow::anyhow!("--compare '{c}': expected LABEL=PATH"))
+        })
         .collect::<Result<_>>()?;
-    anyhow::ensure!(compared.is_empty() || matches!(args.paper_table, 2 | 4), "--paper-table {}: 2 or 4", args.paper_table);
+    anyhow::ensure!(
+        compared.is_empty() || matches!(args.paper_table, 2 | 4),
+        "--paper-table {}: 2 or 4",
+        args.paper_table
+    );
     // f_δ for Table 5's contact rule: the one the (first) generator was trained with
     let first_model = compared.first().map(|c| &c.1).unwrap_or(&args.model);
     let first_meta = gpu_style::train::checkpoint::read_meta(first_model)?;
-    let (fnet, fnorm, _) = contact::load_model(&gpu, &gpu_style::shipped::locate(serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(first_meta.config)?.contact_net))?;
+    let (fnet, fnorm, _) = contact::load_model(
+        &gpu,
+        &gpu_style::shipped::locate(
+            serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(
+                first_meta.config,
+            )?
+            .contact_net,
+        ),
+    )?;
     let mut rng = gpu_style::rng::Rng::new(args.seed);
     let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
     let pairs: Vec<(usize, usize)> = (0..n)
@@ -350,29 +458,61 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         .collect();
     // the generator's own f_δ, which reads h in cm per frame: no body measure needed
     let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 0.0, 1.0);
-    let lock = if args.foot_lock { Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?) } else { None };
+    let lock = if args.foot_lock {
+        Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?)
+    } else {
+        None
+    };
     let lock_label = match lock {
         Some(_) => format!("outputs foot-locked through {} contacts", args.lock_source),
         None => "outputs without foot locking".to_string(),
     };
-    let lock_label = if args.projection_weight > 0.0 { format!("{lock_label}, latents re-encoded at projection weight {}", args.projection_weight) } else { lock_label };
-    let classifier_path = args.classifier.clone().or_else(|| Some(gpu_style::shipped::locate("models/classifier_bandai.safetensors")).filter(|p| p.exists()));
-    let classifier = classifier_path.as_deref().map(|p| gpu_style::train::classifier::load(&gpu, p)).transpose()?;
+    let lock_label = if args.projection_weight > 0.0 {
+        format!("{lock_label}, latents re-encoded at projection weight {}", args.projection_weight)
+    } else {
+        lock_label
+    };
+    let classifier_path = args.classifier.clone().or_else(|| {
+        Some(gpu_style::shipped::locate("models/classifier_bandai.safetensors"))
+            .filter(|p| p.exists())
+    });
+    let classifier = classifier_path
+        .as_deref()
+        .map(|p| gpu_style::train::classifier::load(&gpu, p))
+        .transpose()?;
     let probe_fn = |m: &[f32], frames: usize| match &classifier {
         Some((net, norm, _)) => gpu_style::train::classifier::probe(&gpu, net, norm, m, frames),
         None => unreachable!("the probe is only passed with a classifier"),
     };
     let clip_styles: Vec<Option<usize>> = match &classifier {
-        Some((net, _, _)) => styles.iter().map(|s| s.as_ref().and_then(|s| net.config.styles.iter().position(|x| x == s))).collect(),
+        Some((net, _, _)) => styles
+            .iter()
+            .map(|s| s.as_ref().and_then(|s| net.config.styles.iter().position(|x| x == s)))
+            .collect(),
         None => Vec::new(),
     };
-    let probe = classifier.as_ref().map(|(net, _, _)| (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len()));
+    let probe = classifier.as_ref().map(|(net, _, _)| {
+        (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len())
+    });
     if !compared.is_empty() {
         let mut measured = Vec::new();
         for (label, path) in &compared {
-            let (m, _, meta) = gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None).with_context(|| format!("loading {}", path.display()))?;
+            let (m, _, meta) =
+                gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None)
+                    .with_context(|| format!("loading {}", path.display()))?;
             let bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
-            let table = transfer_table::evaluate(&gpu, &m, &transfer_table::STYLE_TRANSFER_ROW, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
+            let table = transfer_table::evaluate(
+                &gpu,
+                &m,
+                &transfer_table::STYLE_TRANSFER_ROW,
+                &clips,
+                &pairs,
+                &f_delta,
+                probe,
+                lock,
+                args.projection_weight,
+                &mut |_, _| bar.inc(1),
+            )?;
             bar.finish();
             measured.push((label.clone(), path.display().to_string(), meta.step, table));
         }
@@ -384,9 +524,13 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
             let r = &t.rows[0];
             println!(
                 "| {label} | {step} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.2} |",
-                r.trajectory_xz_cm, r.trajectory_angle_rad,
-                r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
-                r.precision, r.recall, r.fv
+                r.trajectory_xz_cm,
+                r.trajectory_angle_rad,
+                r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()),
+                r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
+                r.precision,
+                r.recall,
+                r.fv
             );
         }
         println!();
@@ -398,37 +542,83 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         } else {
             println!("The paper's Table 4:\n\n| method | XZ | Angle | FMD | SA | contact P | contact R | Fv |\n|---|---|---|---|---|---|---|---|");
             for (name, v) in transfer_table::PAPER_TABLE4 {
-                println!("| {name} | {} |", v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" | "));
+                println!(
+                    "| {name} | {} |",
+                    v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(" | ")
+                );
             }
         }
         if let Some(path) = args.json {
             let rows: Vec<_> = measured.iter().map(|(label, path, step, t)| serde_json::json!({"label": label, "model": path, "step": step, "row": t.rows[0], "dataset_fv": t.dataset_fv})).collect();
-            gpu_style::fsio::write_atomic(&path, serde_json::to_string_pretty(&serde_json::json!({"paper_table": args.paper_table, "models": rows}))?.as_bytes())?;
+            gpu_style::fsio::write_atomic(
+                &path,
+                serde_json::to_string_pretty(
+                    &serde_json::json!({"paper_table": args.paper_table, "models": rows}),
+                )?
+                .as_bytes(),
+            )?;
         }
         return Ok(());
     }
-    let (models, _, meta) = gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
+    let (models, _, meta) =
+        gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
     // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
-    let rows: Vec<_> = transfer_table::TABLE5_ROWS.iter().copied().chain([transfer_table::MANIFOLD_REFERENCE_ROW]).collect();
+    let rows: Vec<_> = transfer_table::TABLE5_ROWS
+        .iter()
+        .copied()
+        .chain([transfer_table::MANIFOLD_REFERENCE_ROW])
+        .collect();
     let bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
-    let table = transfer_table::evaluate(&gpu, &models, &rows, &clips, &pairs, &f_delta, probe, lock, args.projection_weight, &mut |_, _| bar.inc(1))?;
+    let table = transfer_table::evaluate(
+        &gpu,
+        &models,
+        &rows,
+        &clips,
+        &pairs,
+        &f_delta,
+        probe,
+        lock,
+        args.projection_weight,
+        &mut |_, _| bar.inc(1),
+    )?;
     bar.finish();
-    println!("{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s", args.model.display(), meta.step, meta.dataset, clips.len(), dir.display(), n, lock_label, started.elapsed().as_secs_f64());
+    println!(
+        "{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s",
+        args.model.display(),
+        meta.step,
+        meta.dataset,
+        clips.len(),
+        dir.display(),
+        n,
+        lock_label,
+        started.elapsed().as_secs_f64()
+    );
     println!();
     println!("| factor | weight | XZ (cm) | Angle (rad) | FMD | SA | contact P | contact R | R ceiling | Fv (cm/frame) | paper XZ | paper Angle | paper FMD | paper SA | paper P | paper R | paper Fv |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let show = |x: f64| if x.is_nan() { "–".to_string() } else { format!("{x}") };
     for r in &table.rows {
-        let paper = PAPER_TABLE5.iter().find(|(f, w, _)| *f == r.factor && *w == r.weight).map(|p| p.2).unwrap_or([f64::NAN; 7]);
+        let paper = PAPER_TABLE5
+            .iter()
+            .find(|(f, w, _)| *f == r.factor && *w == r.weight)
+            .map(|p| p.2)
+            .unwrap_or([f64::NAN; 7]);
         println!(
             "| {} | {} | {:.2} | {:.3} | {} | {} | {:.3} | {:.3} | {:.3} | {:.2} | {} |",
             match r.factor {
-                transfer_table::Factor::ManifoldReconstruction => "manifold reconstruction (reference)".to_string(),
+                transfer_table::Factor::ManifoldReconstruction =>
+                    "manifold reconstruction (reference)".to_string(),
                 f => format!("{f:?}"),
             },
-            r.weight, r.trajectory_xz_cm, r.trajectory_angle_rad,
-            r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()), r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
-            r.precision, r.recall, r.recall_ceiling, r.fv,
+            r.weight,
+            r.trajectory_xz_cm,
+            r.trajectory_angle_rad,
+            r.fmd.map(|v| format!("{v:.1}")).unwrap_or("–".into()),
+            r.style_accuracy.map(|v| format!("{v:.3}")).unwrap_or("–".into()),
+            r.precision,
+            r.recall,
+            r.recall_ceiling,
+            r.fv,
             paper.iter().map(|&x| show(x)).collect::<Vec<_>>().join(" | ")
         );
     }
@@ -437,7 +627,10 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     println!("Manifold reconstruction: each content clip encoded and decoded by the frozen manifold with its own hip, against its own style and contacts: what the decoder the generator works through keeps at best.");
     println!("R ceiling: the recall of the row's ground truth itself without its 1-frame contact or gap phases (Eq. 2 flicker that a smooth output cannot place).");
     // which target styles SA misses at style weight 1, and what they are taken for
-    if let (Some((net, _, _)), Some(row)) = (&classifier, table.rows.iter().find(|r| r.factor == transfer_table::Factor::Style && r.weight == 1.0)) {
+    if let (Some((net, _, _)), Some(row)) = (
+        &classifier,
+        table.rows.iter().find(|r| r.factor == transfer_table::Factor::Style && r.weight == 1.0),
+    ) {
         if let Some(confusion) = &row.style_confusion {
             println!("SA at style weight 1 by target style (correct / transfers; most frequent wrong call):");
             for (i, (name, counts)) in net.config.styles.iter().zip(confusion).enumerate() {
@@ -445,8 +638,12 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
                 if total == 0 {
                     continue;
                 }
-                let wrong = (0..counts.len()).filter(|&p| p != i && counts[p] > 0).max_by_key(|&p| counts[p]);
-                let wrong = wrong.map(|p| format!("; {} as {}", counts[p], net.config.styles[p])).unwrap_or_default();
+                let wrong = (0..counts.len())
+                    .filter(|&p| p != i && counts[p] > 0)
+                    .max_by_key(|&p| counts[p]);
+                let wrong = wrong
+                    .map(|p| format!("; {} as {}", counts[p], net.config.styles[p]))
+                    .unwrap_or_default();
                 println!("  {name}: {} / {total}{wrong}", counts[i]);
             }
         }

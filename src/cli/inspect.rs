@@ -43,7 +43,10 @@ pub fn run(args: InspectArgs) -> Result<()> {
     let mapping = args.map.as_deref().map(read_mapping).transpose()?;
     let clip = Clip::read(&args.file, mapping.as_ref())?;
     let (frames, fps) = (clip.frames(), clip.fps);
-    let roles = ALL_ROLES.iter().map(|r| (r.name(), clip.skeleton.names[clip.skeleton.role(*r)].clone())).collect();
+    let roles = ALL_ROLES
+        .iter()
+        .map(|r| (r.name(), clip.skeleton.names[clip.skeleton.role(*r)].clone()))
+        .collect();
     let (clip, poses, units, floor) = features::prepare(clip);
     let c = contact::foot_contacts(&clip.skeleton, &poses);
     let [l, r] = contact::stance_stats(&c);
@@ -65,8 +68,14 @@ pub fn run(args: InspectArgs) -> Result<()> {
         return Ok(());
     }
     println!("{}", report.file);
-    println!("  frames {} at {:.2} fps ({} at 30 fps), {} joints", report.frames, report.fps, report.frames_at_30fps, report.joints);
-    println!("  units: {} (×{:.4} to cm), floor at {:.2} cm", report.unit, report.scale_to_cm, report.floor_cm);
+    println!(
+        "  frames {} at {:.2} fps ({} at 30 fps), {} joints",
+        report.frames, report.fps, report.frames_at_30fps, report.joints
+    );
+    println!(
+        "  units: {} (×{:.4} to cm), floor at {:.2} cm",
+        report.unit, report.scale_to_cm, report.floor_cm
+    );
     println!("  roles:");
     for (role, joint) in &report.roles {
         println!("    {role:<15} {joint}");

@@ -49,10 +49,18 @@ struct Models<B: Backend> {
 }
 
 impl<B: Backend> Models<B> {
-    fn get(&mut self, be: &B, path: &Path, content: &PreparedClip, manifold: Option<&Path>) -> Result<&(TransferModels<B>, String)> {
+    fn get(
+        &mut self,
+        be: &B,
+        path: &Path,
+        content: &PreparedClip,
+        manifold: Option<&Path>,
+    ) -> Result<&(TransferModels<B>, String)> {
         let key = (path.to_path_buf(), content.clip.skeleton.names.clone());
         if !self.loaded.contains_key(&key) {
-            let (m, _, meta) = gpu_style::train::transfer::load(be, path, &content.clip, manifold, None).map_err(|e| anyhow::anyhow!("loading {}: {e}", path.display()))?;
+            let (m, _, meta) =
+                gpu_style::train::transfer::load(be, path, &content.clip, manifold, None)
+                    .map_err(|e| anyhow::anyhow!("loading {}: {e}", path.display()))?;
             self.loaded.insert(key.clone(), (m, meta.data_credit));
         }
         Ok(&self.loaded[&key])
@@ -69,16 +77,41 @@ struct Ready {
 pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
     let started = Instant::now();
     let shard = job.shard.map(Shard::parse).transpose()?.unwrap_or(Shard::ALL);
-    let contents = if job.contents.is_empty() { vec![batch::Input { path: gpu_style::shipped::locate(super::transfer::EXAMPLE_CONTENT), key: "synth_neutral".into() }] } else { batch::expand_all(job.contents, job.recursive, "content")? };
-    let styles = if job.styles.is_empty() { vec![batch::Input { path: gpu_style::shipped::locate(super::transfer::EXAMPLE_STYLE), key: "synth_proud".into() }] } else { batch::expand_all(job.styles, job.recursive, "style")? };
+    let contents = if job.contents.is_empty() {
+        vec![batch::Input {
+            path: gpu_style::shipped::locate(super::transfer::EXAMPLE_CONTENT),
+            key: "synth_neutral".into(),
+        }]
+    } else {
+        batch::expand_all(job.contents, job.recursive, "content")?
+    };
+    let styles = if job.styles.is_empty() {
+        vec![batch::Input {
+            path: gpu_style::shipped::locate(super::transfer::EXAMPLE_STYLE),
+            key: "synth_proud".into(),
+        }]
+    } else {
+        batch::expand_all(job.styles, job.recursive, "style")?
+    };
     let pairs = batch::pairs(&contents, &styles, job.name, out_dir, shard)?;
-    std::fs::create_dir_all(out_dir).map_err(|e| anyhow::anyhow!("creating the output folder {}: {e}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| anyhow::anyhow!("creating the output folder {}: {e}", out_dir.display()))?;
     let stale = batch::remove_stale_temporaries(out_dir);
     if stale > 0 {
-        eprintln!("removed {stale} temporary files left by an interrupted run in {}", out_dir.display());
+        eprintln!(
+            "removed {stale} temporary files left by an interrupted run in {}",
+            out_dir.display()
+        );
     }
-    let manifest_path = job.manifest.map(Path::to_path_buf).unwrap_or_else(|| batch::default_manifest(out_dir, shard));
-    let recorded: std::collections::HashSet<String> = batch::read_manifest(&manifest_path)?.into_iter().filter(ManifestLine::ok).map(|l| l.output).collect();
+    let manifest_path = job
+        .manifest
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| batch::default_manifest(out_dir, shard));
+    let recorded: std::collections::HashSet<String> = batch::read_manifest(&manifest_path)?
+        .into_iter()
+        .filter(ManifestLine::ok)
+        .map(|l| l.output)
+        .collect();
     let mut manifest = Manifest::open(&manifest_path)?;
     let line = |p: &Pair| ManifestLine {
         content: p.content.path.display().to_string(),
@@ -171,7 +204,12 @@ pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
         let mut by_model: Vec<(PathBuf, Vec<usize>)> = Vec::new();
         for (i, r) in ready.iter().enumerate() {
             if let Ok(r) = r {
-                match by_model.iter_mut().find(|(m, idx)| *m == r.model && ready[idx[0]].as_ref().is_ok_and(|x| x.content.clip.skeleton.names == r.content.clip.skeleton.names)) {
+                match by_model.iter_mut().find(|(m, idx)| {
+                    *m == r.model
+                        && ready[idx[0]].as_ref().is_ok_and(|x| {
+                            x.content.clip.skeleton.names == r.content.clip.skeleton.names
+                        })
+                }) {
                     Some((_, idx)) => idx.push(i),
                     None => by_model.push((r.model.clone(), vec![i])),
                 }
@@ -186,10 +224,22 @@ pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
                         .iter()
                         .map(|&i| {
                             let r = ready[i].as_ref().expect("grouped pairs are ready");
-                            Sources { content: &r.content, style: &r.style, contact: job.contact, trajectory: job.trajectory }
+                            Sources {
+                                content: &r.content,
+                                style: &r.style,
+                                contact: job.contact,
+                                trajectory: job.trajectory,
+                            }
                         })
                         .collect();
-                    for (&i, clip) in idx.iter().zip(transfer::transfer_many(be, m, &sets, job.weights, job.method, job.lock)) {
+                    for (&i, clip) in idx.iter().zip(transfer::transfer_many(
+                        be,
+                        m,
+                        &sets,
+                        job.weights,
+                        job.method,
+                        job.lock,
+                    )) {
                         results[i] = Some(clip.map_err(anyhow::Error::from));
                     }
                 }
@@ -208,7 +258,8 @@ pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
                 (Err(e), _) => Err(anyhow::anyhow!("{e:#}")),
                 (Ok(_), Some(clip)) => clip.and_then(|clip| {
                     if let Some(dir) = p.output.parent() {
-                        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
+                        std::fs::create_dir_all(dir)
+                            .map_err(|e| anyhow::anyhow!("creating {}: {e}", dir.display()))?;
                     }
                     clip.to_bvh().write(&p.output)?;
                     Ok(clip)
@@ -221,12 +272,21 @@ pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
                     l.seconds = Some(clip.frames() as f64 / clip.fps);
                     l.output_figures = Some(figures(clip));
                     let content = r.as_ref().expect("a written pair was read");
-                    l.content_figures = Some(content_figures.entry(p.content.key.clone()).or_insert_with(|| figures(content.content.clip.clone())).clone());
+                    l.content_figures = Some(
+                        content_figures
+                            .entry(p.content.key.clone())
+                            .or_insert_with(|| figures(content.content.clip.clone()))
+                            .clone(),
+                    );
                 }
                 Err(e) => {
                     l.status = "failed".into();
                     l.error = Some(format!("{e:#}"));
-                    progress.say(format!("error: {} in the style of {}: {e:#}", p.content.path.display(), p.style.path.display()));
+                    progress.say(format!(
+                        "error: {} in the style of {}: {e:#}",
+                        p.content.path.display(),
+                        p.style.path.display()
+                    ));
                     failed.push(format!("{} × {}", p.content.key, p.style.key));
                 }
             }
@@ -249,7 +309,13 @@ pub fn run<B: Backend>(be: &B, job: &LibraryJob, out_dir: &Path) -> Result<()> {
         println!("model data credit: {credit}");
     }
     if !failed.is_empty() {
-        anyhow::bail!("{} of {} pairs failed (each error is above and in {}): {}", failed.len(), todo.len(), manifest_path.display(), failed.join(", "));
+        anyhow::bail!(
+            "{} of {} pairs failed (each error is above and in {}): {}",
+            failed.len(),
+            todo.len(),
+            manifest_path.display(),
+            failed.join(", ")
+        );
     }
     Ok(())
 }
@@ -280,9 +346,21 @@ pub fn manifest(cmd: ManifestCommand) -> Result<()> {
             }
             gpu_style::fsio::write_atomic(&args.out, text.as_bytes())?;
             let failed: Vec<&ManifestLine> = lines.iter().filter(|l| !l.ok()).collect();
-            println!("{}: {} pairs from {} manifests, {} ok, {} failed", args.out.display(), lines.len(), args.manifests.len(), lines.len() - failed.len(), failed.len());
+            println!(
+                "{}: {} pairs from {} manifests, {} ok, {} failed",
+                args.out.display(),
+                lines.len(),
+                args.manifests.len(),
+                lines.len() - failed.len(),
+                failed.len()
+            );
             for l in &failed {
-                println!("failed: {} × {}: {}", l.content, l.style, l.error.as_deref().unwrap_or(""));
+                println!(
+                    "failed: {} × {}: {}",
+                    l.content,
+                    l.style,
+                    l.error.as_deref().unwrap_or("")
+                );
             }
             Ok(())
         }

@@ -1,17 +1,17 @@
 //! One file per subcommand.
 pub mod analyze;
-pub mod contacts;
 pub mod bench;
+pub mod contacts;
 pub mod demo;
 pub mod devices;
 pub mod eval;
 pub mod inspect;
 pub mod library;
 pub mod preview;
+pub mod progress;
 pub mod retarget;
 pub mod synth;
 pub mod train;
-pub mod progress;
 pub mod transfer;
 
 /// clap's parser for counts that must be at least 1 (batch sizes, epochs, steps, frames, …).

@@ -69,15 +69,26 @@ pub struct ContactsArgs {
     map: Option<PathBuf>,
 }
 
-fn load(paths: &[PathBuf], roles: &[String], map: Option<&std::path::Path>) -> Result<Vec<preview::PreviewClip>> {
-    anyhow::ensure!(roles.is_empty() || roles.len() == paths.len(), "--roles names {} clips, {} are given", roles.len(), paths.len());
+fn load(
+    paths: &[PathBuf],
+    roles: &[String],
+    map: Option<&std::path::Path>,
+) -> Result<Vec<preview::PreviewClip>> {
+    anyhow::ensure!(
+        roles.is_empty() || roles.len() == paths.len(),
+        "--roles names {} clips, {} are given",
+        roles.len(),
+        paths.len()
+    );
     let mapping = map.map(read_mapping).transpose()?;
     paths
         .iter()
         .enumerate()
         .map(|(i, p)| {
             let clip = Clip::read(p, mapping.as_ref())?;
-            let file = p.file_name().map_or_else(|| p.display().to_string(), |f| f.to_string_lossy().into_owned());
+            let file = p
+                .file_name()
+                .map_or_else(|| p.display().to_string(), |f| f.to_string_lossy().into_owned());
             let title = match roles.get(i) {
                 Some(role) => format!("{role}: {file}"),
                 None => file,
@@ -97,7 +108,11 @@ pub fn run(args: PreviewArgs) -> Result<()> {
         preview::write_gif(&clips, &args.out, args.stride)?;
     }
     let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
-    println!("{}: panels left to right: {} (red: left side and left-foot contacts, blue: right)", args.out.display(), names.join(", "));
+    println!(
+        "{}: panels left to right: {} (red: left side and left-foot contacts, blue: right)",
+        args.out.display(),
+        names.join(", ")
+    );
     Ok(())
 }
 
@@ -105,13 +120,21 @@ pub fn plot(kind: PlotKind) -> Result<()> {
     match kind {
         PlotKind::Contacts(args) => {
             let clips = load(&args.clips, &[], args.map.as_deref())?;
-            let timelines: Vec<timeline::Timeline> = clips.iter().map(|c| timeline::Timeline { name: c.title.clone(), contacts: c.contacts.clone() }).collect();
+            let timelines: Vec<timeline::Timeline> = clips
+                .iter()
+                .map(|c| timeline::Timeline { name: c.title.clone(), contacts: c.contacts.clone() })
+                .collect();
             let title = "Foot contacts by the contact labels (30 cm/s, 6 cm above each foot's ground level)";
             let svg = args.out.with_extension("svg");
             timeline::write_png(title, &timelines, &args.out)?;
             timeline::write_svg(title, &timelines, &svg)?;
             let names: Vec<&str> = clips.iter().map(|c| c.title.as_str()).collect();
-            println!("{} and {}: top to bottom: {}", args.out.display(), svg.display(), names.join(", "));
+            println!(
+                "{} and {}: top to bottom: {}",
+                args.out.display(),
+                svg.display(),
+                names.join(", ")
+            );
             Ok(())
         }
         PlotKind::Trajectory(args) => {
@@ -121,20 +144,38 @@ pub fn plot(kind: PlotKind) -> Result<()> {
                 .iter()
                 .map(|c| {
                     let hips = c.clip.skeleton.role(Role::Hips);
-                    preview_paths::FloorPath { name: c.title.clone(), points: c.poses.iter().map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0)).collect() }
+                    preview_paths::FloorPath {
+                        name: c.title.clone(),
+                        points: c
+                            .poses
+                            .iter()
+                            .map(|p| p.positions[hips] * glam::DVec3::new(1.0, 0.0, 1.0))
+                            .collect(),
+                    }
                 })
                 .collect();
-            let svg = preview_paths::write("Hips path on the floor, from above (dot: start)", &paths, &args.out)?;
+            let svg = preview_paths::write(
+                "Hips path on the floor, from above (dot: start)",
+                &paths,
+                &args.out,
+            )?;
             println!("{} and {}", args.out.display(), svg.display());
             Ok(())
         }
         PlotKind::Training(args) => {
             use gpu_style::render::losses;
             let log = losses::LossLog::read(&args.log)?;
-            let title = args.title.unwrap_or_else(|| format!("Training losses: {}", args.log.display()));
+            let title =
+                args.title.unwrap_or_else(|| format!("Training losses: {}", args.log.display()));
             let svg = losses::write(&title, &log, &args.out)?;
             let last = log.rows.last().map_or(0, |r| r.0);
-            println!("{} and {}: {} ({} logged steps, up to step {last})", args.out.display(), svg.display(), log.names.join(", "), log.rows.len());
+            println!(
+                "{} and {}: {} ({} logged steps, up to step {last})",
+                args.out.display(),
+                svg.display(),
+                log.names.join(", "),
+                log.rows.len()
+            );
             Ok(())
         }
     }
@@ -157,8 +198,14 @@ pub struct ViewArgs {
 /// `gpu-style view`: one self-contained HTML page (`render::viewer`).
 pub fn view(args: ViewArgs) -> Result<()> {
     let clips = load(&args.clips, &args.roles, args.map.as_deref())?;
-    let shown: Vec<gpu_style::render::viewer::ViewerClip> = clips.iter().map(|c| gpu_style::render::viewer::ViewerClip::new(&c.title, &c.clip)).collect();
+    let shown: Vec<gpu_style::render::viewer::ViewerClip> = clips
+        .iter()
+        .map(|c| gpu_style::render::viewer::ViewerClip::new(&c.title, &c.clip))
+        .collect();
     gpu_style::fsio::write_atomic(&args.out, gpu_style::render::viewer::page(&shown).as_bytes())?;
-    println!("{}: open it in a browser (no network needed); drag a player to turn the camera", args.out.display());
+    println!(
+        "{}: open it in a browser (no network needed); drag a player to turn the camera",
+        args.out.display()
+    );
     Ok(())
 }

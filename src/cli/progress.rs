@@ -19,9 +19,18 @@ impl Progress {
     /// `total` items of `unit` (for instance "clips", "steps", "pairs").
     pub fn new(total: u64, unit: &str) -> Progress {
         let bar = ProgressBar::new(total);
-        let template = format!("{{bar:30}} {{pos}}/{{len}} {unit} ({{per_sec}}, {{eta}} left) {{msg}}");
-        bar.set_style(ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()));
-        Progress { bar, what: unit.to_string(), started: Instant::now(), last_line: Mutex::new(Instant::now()) }
+        let template =
+            format!("{{bar:30}} {{pos}}/{{len}} {unit} ({{per_sec}}, {{eta}} left) {{msg}}");
+        bar.set_style(
+            ProgressStyle::with_template(&template)
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Progress {
+            bar,
+            what: unit.to_string(),
+            started: Instant::now(),
+            last_line: Mutex::new(Instant::now()),
+        }
     }
 
     /// Whether there is no terminal to draw on (plain lines instead).

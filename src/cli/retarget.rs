@@ -37,20 +37,37 @@ pub struct RetargetArgs {
 pub fn retarget(args: RetargetArgs) -> Result<()> {
     let source = read(&args.input, args.map.as_deref())?;
     let onto = read(&args.onto, args.onto_map.as_deref())?;
-    let reference = onto.clip.single_frame(args.frame).ok_or_else(|| anyhow::anyhow!("{}: --frame {}, but the clip has {} frames at 30 fps", args.onto.display(), args.frame, onto.clip.frames()))?;
+    let reference = onto.clip.single_frame(args.frame).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: --frame {}, but the clip has {} frames at 30 fps",
+            args.onto.display(),
+            args.frame,
+            onto.clip.frames()
+        )
+    })?;
     let mut out = retarget::retarget(&source.clip, &reference);
     // back to --onto's floor and units, as it was read, at the input's frame rate and length
     out.to_file_units(onto.floor, onto.units_to_cm);
     let out = match args.fps {
         Some(fps) => {
-            anyhow::ensure!(fps.is_finite() && (1.0..=1000.0).contains(&fps), "--fps {fps}: give a frame rate from 1 to 1000");
+            anyhow::ensure!(
+                fps.is_finite() && (1.0..=1000.0).contains(&fps),
+                "--fps {fps}: give a frame rate from 1 to 1000"
+            );
             let frames = (source.file_frames as f64 * fps / source.file_fps).round() as usize;
             out.resample_to_file(fps, frames)
         }
         None => out.resample_to_file(source.file_fps, source.file_frames),
     };
     out.to_bvh().write(&args.out)?;
-    println!("{}: {} frames of {} on the skeleton of {} ({} joints)", args.out.display(), out.frames(), args.input.display(), args.onto.display(), out.skeleton.len());
+    println!(
+        "{}: {} frames of {} on the skeleton of {} ({} joints)",
+        args.out.display(),
+        out.frames(),
+        args.input.display(),
+        args.onto.display(),
+        out.skeleton.len()
+    );
     Ok(())
 }
 
@@ -67,15 +84,31 @@ pub struct SetReferenceArgs {
 pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
     let clip = read(&args.clip, None)?.clip;
     checkpoint::update_meta(&args.model, |meta| {
-        let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| gpu_style::error::Error::Invalid(format!("{}: not a generator checkpoint ({e})", args.model.display())))?;
+        let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| {
+            gpu_style::error::Error::Invalid(format!(
+                "{}: not a generator checkpoint ({e})",
+                args.model.display()
+            ))
+        })?;
         if tc.joint_names != clip.skeleton.names {
-            return Err(gpu_style::error::Error::Invalid(format!("{} is not on the model's skeleton ({} joints, the model {})", args.clip.display(), clip.skeleton.len(), tc.joint_names.len())));
+            return Err(gpu_style::error::Error::Invalid(format!(
+                "{} is not on the model's skeleton ({} joints, the model {})",
+                args.clip.display(),
+                clip.skeleton.len(),
+                tc.joint_names.len()
+            )));
         }
         tc.reference_pose = Some(reference_pose_text(&clip, args.frame)?);
-        meta.config = serde_json::to_value(&tc).map_err(|e| gpu_style::error::Error::Invalid(e.to_string()))?;
+        meta.config = serde_json::to_value(&tc)
+            .map_err(|e| gpu_style::error::Error::Invalid(e.to_string()))?;
         Ok(())
     })
     .with_context(|| format!("setting the reference pose of {}", args.model.display()))?;
-    println!("{}: reference pose set from frame {} of {}", args.model.display(), args.frame, args.clip.display());
+    println!(
+        "{}: reference pose set from frame {} of {}",
+        args.model.display(),
+        args.frame,
+        args.clip.display()
+    );
     Ok(())
 }

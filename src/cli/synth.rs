@@ -38,7 +38,11 @@ pub fn run(args: SynthArgs) -> Result<()> {
     } else {
         match SynthStyle::parse(&args.style) {
             Some(s) => vec![s],
-            None => bail!("unknown style '{}'; styles are {}", args.style, ALL_STYLES.map(|s| s.name()).join(", ")),
+            None => bail!(
+                "unknown style '{}'; styles are {}",
+                args.style,
+                ALL_STYLES.map(|s| s.name()).join(", ")
+            ),
         }
     };
     if args.frames == 0 || args.frames > 1_000_000 {
@@ -65,7 +69,10 @@ pub fn run(args: SynthArgs) -> Result<()> {
         clip.bvh.write(&path)?;
         if args.contacts {
             let c: Vec<[u8; 2]> = clip.contacts.iter().map(|c| [c[0] as u8, c[1] as u8]).collect();
-            gpu_style::fsio::write_atomic(&path.with_extension("contacts.json"), serde_json::to_string(&c)?.as_bytes())?;
+            gpu_style::fsio::write_atomic(
+                &path.with_extension("contacts.json"),
+                serde_json::to_string(&c)?.as_bytes(),
+            )?;
         }
         println!("wrote {} ({} frames, {})", path.display(), args.frames, style.name());
     }

@@ -6,18 +6,18 @@ use clap::{Args, Subcommand};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
-use gpu_style::motion::dataset::{self, Layout};
-use gpu_style::motion::skeleton::read_mapping;
+use gpu_style::models::generator::GeneratorConfig;
 use gpu_style::models::manifold::ManifoldConfig;
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::dataset::ProcessedClip;
+use gpu_style::motion::dataset::{self, Layout};
 use gpu_style::motion::features;
+use gpu_style::motion::skeleton::read_mapping;
 use gpu_style::optim::adamw::AdamWConfig;
+use gpu_style::render::losses::LossLog;
 use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI_CREDIT};
 use gpu_style::train::manifold::{self, ManifoldSet};
 use gpu_style::train::transfer::{self, LossWeights, TransferConfig, TransferSet};
-use gpu_style::models::generator::GeneratorConfig;
-use gpu_style::render::losses::LossLog;
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -180,7 +180,9 @@ impl DataArgs {
             "style100" => Layout::Style100,
             "cmu" => Layout::Cmu,
             r if r.starts_with("regex:") => Layout::Regex(r["regex:".len()..].to_string()),
-            other => anyhow::bail!("unknown --layout '{other}': use bandai, style100, cmu or regex:<pattern>"),
+            other => anyhow::bail!(
+                "unknown --layout '{other}': use bandai, style100, cmu or regex:<pattern>"
+            ),
         })
     }
 
@@ -189,25 +191,58 @@ impl DataArgs {
     pub fn load(&self, seed: u64) -> Result<(Vec<ProcessedClip>, Clip, String, String)> {
         let Some(dir) = &self.data else {
             let clips = contact::synthetic_clips(24, seed)?;
-            return Ok((clips, manifold::synthetic_template()?, format!("synthetic (24 clips per style, seed {seed})"), contact::SYNTH_CREDIT.into()));
+            return Ok((
+                clips,
+                manifold::synthetic_template()?,
+                format!("synthetic (24 clips per style, seed {seed})"),
+                contact::SYNTH_CREDIT.into(),
+            ));
         };
         let mapping = self.map.as_deref().map(read_mapping).transpose()?;
         let (entries, unmatched) = dataset::list_clips_and_unmatched(dir, &self.layout()?)?;
         for p in &unmatched {
-            eprintln!("skipped {}: its name does not match the {} layout", p.display(), self.layout);
+            eprintln!(
+                "skipped {}: its name does not match the {} layout",
+                p.display(),
+                self.layout
+            );
         }
-        anyhow::ensure!(!entries.is_empty(), "{}: no BVH clips match the {} layout", dir.display(), self.layout);
+        anyhow::ensure!(
+            !entries.is_empty(),
+            "{}: no BVH clips match the {} layout",
+            dir.display(),
+            self.layout
+        );
         let bar = super::progress::Progress::new(entries.len() as u64, "clips read");
-        let ds = dataset::load_reporting(&entries, mapping.as_ref(), Some(&self.cache), gpu_style::motion::contact::LabelRule::parse(&self.labels)?, &|| bar.inc(1))?;
+        let ds = dataset::load_reporting(
+            &entries,
+            mapping.as_ref(),
+            Some(&self.cache),
+            gpu_style::motion::contact::LabelRule::parse(&self.labels)?,
+            &|| bar.inc(1),
+        )?;
         bar.finish();
         for s in &ds.skipped {
             eprintln!("skipped: {s}");
         }
         anyhow::ensure!(!ds.clips.is_empty(), "{}: no clip could be read", dir.display());
-        eprintln!("{} clips ({} from the cache) in {:.1} s, {} skipped", ds.clips.len(), ds.cache_hits, ds.seconds, ds.skipped.len() + unmatched.len());
-        let first = entries.iter().find(|e| ds.clips.iter().any(|c| c.name == e.name)).expect("a loaded clip has an entry");
+        eprintln!(
+            "{} clips ({} from the cache) in {:.1} s, {} skipped",
+            ds.clips.len(),
+            ds.cache_hits,
+            ds.seconds,
+            ds.skipped.len() + unmatched.len()
+        );
+        let first = entries
+            .iter()
+            .find(|e| ds.clips.iter().any(|c| c.name == e.name))
+            .expect("a loaded clip has an entry");
         let template = features::prepare(Clip::read(&first.path, mapping.as_ref())?).0;
-        let credit = if self.layout == "bandai" { BANDAI_CREDIT.to_string() } else { format!("Trained on clips from {}", dir.display()) };
+        let credit = if self.layout == "bandai" {
+            BANDAI_CREDIT.to_string()
+        } else {
+            format!("Trained on clips from {}", dir.display())
+        };
         Ok((ds.clips, template, format!("{} ({})", dir.display(), self.layout), credit))
     }
 
@@ -267,7 +302,10 @@ pub struct ContactArgs {
 /// The learning-rate check every trainer makes before it reads any data (counts such as
 /// --batch and --epochs are checked by clap, [`crate::cli::at_least_one`]).
 pub fn check_learning_rate(lr: f32) -> Result<()> {
-    anyhow::ensure!(lr.is_finite() && lr > 0.0 && lr < 1.0, "--lr {lr}: the learning rate must be a finite number above 0 and below 1");
+    anyhow::ensure!(
+        lr.is_finite() && lr > 0.0 && lr < 1.0,
+        "--lr {lr}: the learning rate must be a finite number above 0 and below 1"
+    );
     Ok(())
 }
 
@@ -285,7 +323,12 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             if args.frame_level {
                 config = config.frame_level();
             }
-            anyhow::ensure!(args.position_weight >= 0.0 && args.joint_velocity_weight >= 0.0 && args.foot_contact_weight >= 0.0, "loss weights must not be negative");
+            anyhow::ensure!(
+                args.position_weight >= 0.0
+                    && args.joint_velocity_weight >= 0.0
+                    && args.foot_contact_weight >= 0.0,
+                "loss weights must not be negative"
+            );
             config.position_weight = args.position_weight;
             config.joint_velocity_weight = args.joint_velocity_weight;
             config.foot_contact_weight = args.foot_contact_weight;
@@ -302,39 +345,88 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 max_steps: args.max_steps,
                 log_every: 10,
             };
-            eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.joints);
+            eprintln!(
+                "data: {} ({} train clips, {} test clips, {} joints)",
+                set.source,
+                set.train.len(),
+                set.test.len(),
+                set.joints
+            );
             if args.cpu {
                 train_manifold(&CpuBackend::new(), &set, &config, &opts)
             } else {
-                train_manifold(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &config, &opts)
+                train_manifold(
+                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
+                    &set,
+                    &config,
+                    &opts,
+                )
             }
         }
         TrainModel::Transfer(args) => {
             check_learning_rate(args.lr)?;
             let (clips, template, source, credit) = args.data.load(args.seed)?;
             let set = TransferSet::new(clips, template, source, credit)?;
-            eprintln!("data: {} ({} train clips, {} test clips, {} joints)", set.source, set.train.len(), set.test.len(), set.template.skeleton.len());
+            eprintln!(
+                "data: {} ({} train clips, {} test clips, {} joints)",
+                set.source,
+                set.train.len(),
+                set.test.len(),
+                set.template.skeleton.len()
+            );
             if args.cpu {
                 train_transfer(&CpuBackend::new(), &set, &args)
             } else {
-                train_transfer(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &args)
+                train_transfer(
+                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
+                    &set,
+                    &args,
+                )
             }
         }
         TrainModel::Classifier(args) => {
             check_learning_rate(args.lr)?;
             let (clips, _, source, credit) = args.data.load(args.seed)?;
-            let (train, test): (Vec<_>, Vec<_>) = clips.into_iter().partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
+            let (train, test): (Vec<_>, Vec<_>) = clips
+                .into_iter()
+                .partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
             eprintln!("device: {}", gpu_style::backend::TensorOps::device_name(&gpu));
-            let opts = gpu_style::train::classifier::TrainOptions { frames: args.frames, steps: args.steps, batch: args.batch, lr: args.lr, seed: args.seed, out: args.out.clone() };
-            let (tr, te) = gpu_style::train::classifier::train(&gpu, &train, &test, &source, &credit, &opts, |l| eprintln!("{l}"))?;
-            println!("done: window accuracy train {tr:.3}, test {te:.3}; model in {}", args.out.display());
+            let opts = gpu_style::train::classifier::TrainOptions {
+                frames: args.frames,
+                steps: args.steps,
+                batch: args.batch,
+                lr: args.lr,
+                seed: args.seed,
+                out: args.out.clone(),
+            };
+            let (tr, te) = gpu_style::train::classifier::train(
+                &gpu,
+                &train,
+                &test,
+                &source,
+                &credit,
+                &opts,
+                |l| eprintln!("{l}"),
+            )?;
+            println!(
+                "done: window accuracy train {tr:.3}, test {te:.3}; model in {}",
+                args.out.display()
+            );
             Ok(())
         }
         TrainModel::Contact(args) => {
             check_learning_rate(args.lr)?;
             let set = args.data.contact_set(args.seed)?;
-            let mut opts = TrainOptions { epochs: args.epochs, batch: args.batch, seed: args.seed, out: args.out.clone(), resume: args.resume.clone(), max_steps: args.max_steps, ..Default::default() };
+            let mut opts = TrainOptions {
+                epochs: args.epochs,
+                batch: args.batch,
+                seed: args.seed,
+                out: args.out.clone(),
+                resume: args.resume.clone(),
+                max_steps: args.max_steps,
+                ..Default::default()
+            };
             for a in args.augment.split(',').map(str::trim).filter(|a| !a.is_empty()) {
                 match a {
                     "scale" => opts.scale_augment = true,
@@ -356,11 +448,20 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 other => anyhow::bail!("--hip-units '{other}': leg or cm"),
             };
             opts.optimiser.lr = args.lr;
-            eprintln!("data: {} ({} train clips, {} test clips)", set.source, set.train.len(), set.test.len());
+            eprintln!(
+                "data: {} ({} train clips, {} test clips)",
+                set.source,
+                set.train.len(),
+                set.test.len()
+            );
             if args.cpu {
                 train_contact(&CpuBackend::new(), &set, &opts)
             } else {
-                train_contact(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &set, &opts)
+                train_contact(
+                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
+                    &set,
+                    &opts,
+                )
             }
         }
     }
@@ -369,7 +470,10 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
 fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let bar = ProgressBar::new(0);
-    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps ({per_sec}, {eta} left) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} steps ({per_sec}, {eta} left) {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     // without a terminal the bar draws nothing, so log plain lines instead
     let plain = bar.is_hidden();
     let say = |line: String| if plain { eprintln!("{line}") } else { bar.println(line) };
@@ -406,12 +510,21 @@ fn train_contact<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions) -> R
     .with_context(|| format!("training stopped; the last checkpoint is {}", opts.out.display()))?;
     bar.finish_and_clear();
     let [p, r, sp, sr] = report.eval.table_row();
-    let last_loss = if report.last_loss.is_finite() { format!("{:.4}", report.last_loss) } else { "not read".into() };
+    let last_loss = if report.last_loss.is_finite() {
+        format!("{:.4}", report.last_loss)
+    } else {
+        "not read".into()
+    };
     println!("done: {} steps, last loss {last_loss}; test P {p:.3} R {r:.3}, scaled P {sp:.3} R {sr:.3}; model in {}{}", report.steps, opts.out.display(), log.save());
     Ok(())
 }
 
-fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &manifold::TrainOptions) -> Result<()> {
+fn train_manifold<B: Backend>(
+    be: &B,
+    set: &ManifoldSet,
+    config: &ManifoldConfig,
+    opts: &manifold::TrainOptions,
+) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let started = std::time::Instant::now();
     let mut log = RunLog::new(&opts.out, "Manifold (CVAE) training losses");
@@ -450,8 +563,10 @@ fn train_manifold<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig
 
 fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) -> Result<()> {
     eprintln!("device: {}", be.device_name());
-    let mmeta = gpu_style::train::checkpoint::read_meta(&args.manifold).with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
-    let mc: ManifoldConfig = serde_json::from_value(mmeta.config).with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;
+    let mmeta = gpu_style::train::checkpoint::read_meta(&args.manifold)
+        .with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
+    let mc: ManifoldConfig = serde_json::from_value(mmeta.config)
+        .with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;
     let joints = set.template.skeleton.len();
     anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", args.manifold.display(), mc.features);
     let [zt, zd] = mc.latent_shape();
@@ -462,9 +577,25 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
-    anyhow::ensure!(args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0 && args.latent_cycle_loss >= 0.0, "loss weights must not be negative");
-    let weights = LossWeights { style: args.style_loss, contact: args.contact_loss, foot_planting: args.foot_planting_loss, latent_cycle: args.latent_cycle_loss, ..Default::default() };
-    let models = transfer::build_models(be, &set.template, &config, &args.manifold, &args.contact_net, args.seed)?;
+    anyhow::ensure!(
+        args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0 && args.latent_cycle_loss >= 0.0,
+        "loss weights must not be negative"
+    );
+    let weights = LossWeights {
+        style: args.style_loss,
+        contact: args.contact_loss,
+        foot_planting: args.foot_planting_loss,
+        latent_cycle: args.latent_cycle_loss,
+        ..Default::default()
+    };
+    let models = transfer::build_models(
+        be,
+        &set.template,
+        &config,
+        &args.manifold,
+        &args.contact_net,
+        args.seed,
+    )?;
     let tc = TransferConfig {
         generator: config,
         weights,
@@ -489,7 +620,9 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     let mut log = RunLog::new(&opts.out, "Generator training losses");
     let bar = super::progress::Progress::new(opts.steps as u64, "steps");
     let steps = transfer::train(be, set, &models, &tc, &opts, |p| match p {
-        transfer::Progress::Start { windows, params } => bar.say(format!("{windows} windows, generator of {params} parameters")),
+        transfer::Progress::Start { windows, params } => {
+            bar.say(format!("{windows} windows, generator of {params} parameters"))
+        }
         transfer::Progress::Step { step, losses, seconds_per_step } => {
             let shown: Vec<String> = losses.iter().map(|(n, v)| format!("{n} {v:.4}")).collect();
             bar.set_position(step);
@@ -535,9 +668,15 @@ impl RunLog {
     /// Writes the log and its plot; says where, for the progress line ("" when nothing was logged
     /// yet, or the log could not be written: training goes on either way).
     fn save(&self) -> String {
-        let Some(log) = self.log.as_ref().filter(|l| !l.rows.is_empty()) else { return String::new() };
+        let Some(log) = self.log.as_ref().filter(|l| !l.rows.is_empty()) else {
+            return String::new();
+        };
         match log.save(&self.path, self.title) {
-            Ok(()) => format!("; losses in {} (plot: {})", self.path.display(), self.path.with_extension("png").display()),
+            Ok(()) => format!(
+                "; losses in {} (plot: {})",
+                self.path.display(),
+                self.path.with_extension("png").display()
+            ),
             Err(e) => format!("; the loss log was not written ({e})"),
         }
     }
@@ -554,6 +693,11 @@ pub struct AverageArgs {
 
 pub fn average(args: AverageArgs) -> Result<()> {
     let meta = gpu_style::train::checkpoint::average(&args.checkpoints, &args.out)?;
-    println!("{}: the average of {} checkpoints (metadata of step {})", args.out.display(), args.checkpoints.len(), meta.step);
+    println!(
+        "{}: the average of {} checkpoints (metadata of step {})",
+        args.out.display(),
+        args.checkpoints.len(),
+        meta.step
+    );
     Ok(())
 }

@@ -14,7 +14,8 @@ use gpu_style::train::transfer::{self as training, TransferConfig};
 use gpu_style::transfer::{self, PreparedClip, Sources, Weights};
 
 /// The shipped generators; without --model the one trained on the content's skeleton is used.
-pub const SHIPPED_MODELS: &[&str] = &["models/transfer_synth.safetensors", "models/transfer_bandai.safetensors"];
+pub const SHIPPED_MODELS: &[&str] =
+    &["models/transfer_synth.safetensors", "models/transfer_bandai.safetensors"];
 pub const EXAMPLE_CONTENT: &str = "assets/clips/synth_neutral.bvh";
 pub const EXAMPLE_STYLE: &str = "assets/clips/synth_proud.bvh";
 
@@ -114,7 +115,11 @@ pub(crate) fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
 /// The generator checkpoint to use: the given one; else the shipped one whose skeleton is the
 /// content's, or the style clip's; else the shipped model trained on real motion capture
 /// (Bandai), which retargets the clips from its reference pose.
-pub(crate) fn choose_model(given: Option<&Path>, content: &PreparedClip, style: &PreparedClip) -> Result<PathBuf> {
+pub(crate) fn choose_model(
+    given: Option<&Path>,
+    content: &PreparedClip,
+    style: &PreparedClip,
+) -> Result<PathBuf> {
     if let Some(p) = given {
         return Ok(p.to_path_buf());
     }
@@ -122,12 +127,16 @@ pub(crate) fn choose_model(given: Option<&Path>, content: &PreparedClip, style: 
         .iter()
         .map(gpu_style::shipped::locate)
         .filter_map(|m| {
-            let tc = serde_json::from_value::<TransferConfig>(checkpoint::read_meta(&m).ok()?.config).ok()?;
+            let tc =
+                serde_json::from_value::<TransferConfig>(checkpoint::read_meta(&m).ok()?.config)
+                    .ok()?;
             Some((m, tc))
         })
         .collect();
     for clip in [content, style] {
-        if let Some((m, _)) = shipped.iter().find(|(_, tc)| tc.joint_names == clip.clip.skeleton.names) {
+        if let Some((m, _)) =
+            shipped.iter().find(|(_, tc)| tc.joint_names == clip.clip.skeleton.names)
+        {
             return Ok(m.clone());
         }
     }
@@ -165,25 +174,51 @@ struct Job<'a> {
 /// Whether the arguments ask for a library run (several clips, a folder, a pattern or a list,
 /// or a shard or manifest) rather than one clip into one file.
 fn is_library_run(args: &TransferArgs) -> bool {
-    let many = |v: &[PathBuf]| v.len() > 1 || v.iter().any(|p| p.is_dir() || p.to_string_lossy().starts_with('@') || (!p.exists() && p.to_string_lossy().contains(['*', '?', '['])));
+    let many = |v: &[PathBuf]| {
+        v.len() > 1
+            || v.iter().any(|p| {
+                p.is_dir()
+                    || p.to_string_lossy().starts_with('@')
+                    || (!p.exists() && p.to_string_lossy().contains(['*', '?', '[']))
+            })
+    };
     many(&args.content) || many(&args.style) || args.shard.is_some() || args.manifest.is_some()
 }
 
 fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
-    let weights = Weights { style: args.style_weight, contact: args.contact_weight, trajectory: args.trajectory_weight, projection: args.projection_weight, path: transfer::PathSource::parse(&args.path)? };
+    let weights = Weights {
+        style: args.style_weight,
+        contact: args.contact_weight,
+        trajectory: args.trajectory_weight,
+        projection: args.projection_weight,
+        path: transfer::PathSource::parse(&args.path)?,
+    };
     weights.check()?;
     let library = is_library_run(args);
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(if library { "transfer_out" } else { "transfer_out.bvh" }));
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(if library { "transfer_out" } else { "transfer_out.bvh" })
+    });
     if library {
         check_library_output(args, &out)?;
     } else {
         gpu_style::motion::bvh::check_output_folder(&out)?;
         gpu_style::fsio::check_target(&out)?;
-        let inputs: Vec<&Path> = args.content.iter().chain(&args.style).chain(&args.contact).chain(&args.trajectory).map(PathBuf::as_path).collect();
+        let inputs: Vec<&Path> = args
+            .content
+            .iter()
+            .chain(&args.style)
+            .chain(&args.contact)
+            .chain(&args.trajectory)
+            .map(PathBuf::as_path)
+            .collect();
         gpu_style::fsio::check_not_input(&out, &inputs)?;
     }
     let method = parse_reconstruction(&args.reconstruction)?;
-    let lock = if args.no_foot_lock { None } else { Some(transfer::LockSource::parse(&args.lock_source)?) };
+    let lock = if args.no_foot_lock {
+        None
+    } else {
+        Some(transfer::LockSource::parse(&args.lock_source)?)
+    };
     let map = args.map.as_deref();
     let contact = args.contact.as_deref().map(|p| read(p, map)).transpose()?;
     let trajectory = args.trajectory.as_deref().map(|p| read(p, map)).transpose()?;
@@ -191,8 +226,18 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
     if library {
         return super::library::run(be, &job_view(&job), &out);
     }
-    let content = read(&args.content.first().cloned().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)), map)?;
-    let style = read(&args.style.first().cloned().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)), map)?;
+    let content = read(
+        &args
+            .content
+            .first()
+            .cloned()
+            .unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_CONTENT)),
+        map,
+    )?;
+    let style = read(
+        &args.style.first().cloned().unwrap_or_else(|| gpu_style::shipped::locate(EXAMPLE_STYLE)),
+        map,
+    )?;
     let credit = transfer_one(be, &job, &content, &style, &out)?;
     if !credit.is_empty() {
         println!("model data credit: {credit}");
@@ -231,7 +276,9 @@ fn check_library_output(args: &TransferArgs, out: &Path) -> Result<()> {
     if out.is_file() {
         anyhow::bail!("-o {}: a file, not a folder for the outputs", out.display());
     }
-    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    let same = |a: &Path, b: &Path| {
+        a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b)
+    };
     if let Some(dir) = args.content.iter().find(|c| c.is_dir() && same(c, out)) {
         if args.name == "{content}" {
             anyhow::bail!("-o {} is the content folder {}: with --name {{content}} the outputs would replace the inputs", out.display(), dir.display());
@@ -241,12 +288,25 @@ fn check_library_output(args: &TransferArgs, out: &Path) -> Result<()> {
 }
 
 /// One content clip through the job into `out`; returns the model's data credit.
-fn transfer_one<B: Backend>(be: &B, job: &Job, content: &PreparedClip, style: &PreparedClip, out: &Path) -> Result<String> {
+fn transfer_one<B: Backend>(
+    be: &B,
+    job: &Job,
+    content: &PreparedClip,
+    style: &PreparedClip,
+    out: &Path,
+) -> Result<String> {
     let (args, weights) = (job.args, job.weights);
     let model = choose_model(args.model.as_deref(), content, style)?;
     let started = std::time::Instant::now();
-    let (models, _, meta) = training::load(be, &model, &content.clip, args.manifold.as_deref(), None).with_context(|| format!("loading {}", model.display()))?;
-    let src = Sources { content, style, contact: job.contact.as_ref(), trajectory: job.trajectory.as_ref() };
+    let (models, _, meta) =
+        training::load(be, &model, &content.clip, args.manifold.as_deref(), None)
+            .with_context(|| format!("loading {}", model.display()))?;
+    let src = Sources {
+        content,
+        style,
+        contact: job.contact.as_ref(),
+        trajectory: job.trajectory.as_ref(),
+    };
     let clip = transfer::transfer(be, &models, &src, weights, job.method, job.lock)?;
     clip.to_bvh().write(out)?;
     println!(
@@ -300,14 +360,25 @@ pub struct ReconstructArgs {
 
 /// The pose a clip on another skeleton is retargeted onto a manifold's from: frame 0 of
 /// `given`, else the shipped Bandai generator's reference pose; it must have `joints` joints.
-fn manifold_reference(given: Option<&std::path::Path>, joints: usize) -> Result<gpu_style::motion::clip::Clip> {
+fn manifold_reference(
+    given: Option<&std::path::Path>,
+    joints: usize,
+) -> Result<gpu_style::motion::clip::Clip> {
     let reference = match given {
-        Some(p) => read(p, None)?.clip.single_frame(0).ok_or_else(|| anyhow::anyhow!("{}: no frames", p.display()))?,
+        Some(p) => read(p, None)?
+            .clip
+            .single_frame(0)
+            .ok_or_else(|| anyhow::anyhow!("{}: no frames", p.display()))?,
         None => {
-            let path = gpu_style::shipped::locate(std::path::Path::new("models/transfer_bandai.safetensors"));
+            let path = gpu_style::shipped::locate(std::path::Path::new(
+                "models/transfer_bandai.safetensors",
+            ));
             let meta = gpu_style::train::checkpoint::read_meta(&path)?;
-            let tc: gpu_style::train::transfer::TransferConfig = serde_json::from_value(meta.config).with_context(|| format!("{}: bad config", path.display()))?;
-            gpu_style::train::transfer::reference_pose(&tc, &path.display().to_string())?.ok_or_else(|| anyhow::anyhow!("{} has no reference pose", path.display()))?
+            let tc: gpu_style::train::transfer::TransferConfig =
+                serde_json::from_value(meta.config)
+                    .with_context(|| format!("{}: bad config", path.display()))?;
+            gpu_style::train::transfer::reference_pose(&tc, &path.display().to_string())?
+                .ok_or_else(|| anyhow::anyhow!("{} has no reference pose", path.display()))?
         }
     };
     anyhow::ensure!(
@@ -326,20 +397,32 @@ pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> 
     gpu_style::fsio::check_not_input(&args.output, &[&args.input])?;
     let clip = read(&args.input, args.map.as_deref())?;
     let model_path = gpu_style::shipped::locate(&args.model);
-    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path).with_context(|| format!("loading {}", model_path.display()))?;
+    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path)
+        .with_context(|| format!("loading {}", model_path.display()))?;
     // a clip on another skeleton goes through the manifold on its own, and comes back
     let joints = model.config.features / gpu_style::motion::features::FEATURES_PER_JOINT;
     let on_model = if clip.features.joints == joints {
         None
     } else {
         let reference = manifold_reference(args.reference.as_deref(), joints)?;
-        Some(transfer::PreparedClip::new(&format!("{} (retargeted)", clip.name), gpu_style::motion::retarget::retarget(&clip.clip, &reference)))
+        Some(transfer::PreparedClip::new(
+            &format!("{} (retargeted)", clip.name),
+            gpu_style::motion::retarget::retarget(&clip.clip, &reference),
+        ))
     };
     let through = on_model.as_ref().unwrap_or(&clip);
-    let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &through.features).with_context(|| format!("reconstructing {}", clip.name))?;
+    let f = gpu_style::reconstruct::reconstruct(&be, &model, &norms, &through.features)
+        .with_context(|| format!("reconstructing {}", clip.name))?;
     let out = transfer::back_onto_content(&clip, transfer::decode_cm(through, &f, method));
     out.to_bvh().write(&args.output)?;
-    println!("{}: {} frames through {} (step {}), {:?}-based reconstruction", args.output.display(), out.frames(), model_path.display(), meta.step, method);
+    println!(
+        "{}: {} frames through {} (step {}), {:?}-based reconstruction",
+        args.output.display(),
+        out.frames(),
+        model_path.display(),
+        meta.step,
+        method
+    );
     Ok(())
 }
 
@@ -348,6 +431,8 @@ fn parse_reconstruction(s: &str) -> Result<Reconstruction> {
         "rotation" => Reconstruction::Rotation,
         "position" => Reconstruction::Position,
         "velocity" => Reconstruction::Velocity,
-        other => anyhow::bail!("unknown --reconstruction '{other}': rotation, position or velocity"),
+        other => {
+            anyhow::bail!("unknown --reconstruction '{other}': rotation, position or velocity")
+        }
     })
 }

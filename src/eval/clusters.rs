@@ -26,12 +26,19 @@ pub fn pieces(clips: &[ContactClip]) -> Vec<Piece> {
             let mut hip = c.hip[s * 3..(s + PIECE_FRAMES) * 3].to_vec();
             for d in 0..3 {
                 let vals: Vec<f32> = (0..PIECE_FRAMES).map(|t| hip[t * 3 + d]).collect();
-                let (lo, hi) = vals.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                let (lo, hi) = vals
+                    .iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
                 for t in 0..PIECE_FRAMES {
                     hip[t * 3 + d] = if hi > lo { (hip[t * 3 + d] - lo) / (hi - lo) } else { 0.5 };
                 }
             }
-            out.push(Piece { clip: c.name.clone(), start: s, hip, contacts: c.contacts[s..s + PIECE_FRAMES].to_vec() });
+            out.push(Piece {
+                clip: c.name.clone(),
+                start: s,
+                hip,
+                contacts: c.contacts[s..s + PIECE_FRAMES].to_vec(),
+            });
         }
     }
     out
@@ -50,7 +57,10 @@ pub fn kmeans(points: &[&[f32]], k: usize, seed: u64, iterations: usize) -> Vec<
     }
     let mut centres: Vec<Vec<f32>> = vec![points[rng.below(n)].to_vec()];
     while centres.len() < k.min(n) {
-        let d: Vec<f32> = points.iter().map(|p| centres.iter().map(|c| dist2(p, c)).fold(f32::INFINITY, f32::min)).collect();
+        let d: Vec<f32> = points
+            .iter()
+            .map(|p| centres.iter().map(|c| dist2(p, c)).fold(f32::INFINITY, f32::min))
+            .collect();
         let total: f32 = d.iter().sum();
         let mut r = rng.uniform() * total;
         let mut pick = n - 1;
@@ -67,12 +77,15 @@ pub fn kmeans(points: &[&[f32]], k: usize, seed: u64, iterations: usize) -> Vec<
     for _ in 0..iterations {
         let mut changed = false;
         for (i, p) in points.iter().enumerate() {
-            let best = (0..centres.len()).min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b]))).unwrap_or(0);
+            let best = (0..centres.len())
+                .min_by(|&a, &b| dist2(p, &centres[a]).total_cmp(&dist2(p, &centres[b])))
+                .unwrap_or(0);
             changed |= best != assign[i];
             assign[i] = best;
         }
         for (c, centre) in centres.iter_mut().enumerate() {
-            let members: Vec<&&[f32]> = points.iter().zip(&assign).filter(|(_, &a)| a == c).map(|(p, _)| p).collect();
+            let members: Vec<&&[f32]> =
+                points.iter().zip(&assign).filter(|(_, &a)| a == c).map(|(p, _)| p).collect();
             if members.is_empty() {
                 continue;
             }
@@ -131,19 +144,38 @@ pub fn score(pieces: &[Piece], assign: &[usize], k: usize, seed: u64) -> Cluster
     for &a in assign {
         sizes[a] += 1;
     }
-    ClusterScore { pieces: pieces.len(), cluster_sizes: sizes, mean_hamming_within: within, mean_hamming_across: across, ratio, random_ratio }
+    ClusterScore {
+        pieces: pieces.len(),
+        cluster_sizes: sizes,
+        mean_hamming_within: within,
+        mean_hamming_across: across,
+        ratio,
+        random_ratio,
+    }
 }
 
 /// Fig. 1-style picture: one column per cluster, `per_cluster` member pieces per column; each
 /// piece is two rows of 20 cells, left foot above right, dark where the foot is down.
-pub fn render(pieces: &[Piece], assign: &[usize], k: usize, per_cluster: usize, path: &std::path::Path) -> crate::Result<()> {
+pub fn render(
+    pieces: &[Piece],
+    assign: &[usize],
+    k: usize,
+    per_cluster: usize,
+    path: &std::path::Path,
+) -> crate::Result<()> {
     let (cell, gap, pad) = (8u32, 6u32, 16u32);
     let piece_h = 2 * cell + gap;
     let col_w = PIECE_FRAMES as u32 * cell + pad;
     let (w, h) = (k as u32 * col_w + pad, per_cluster as u32 * piece_h + 2 * pad);
     let mut img = image::RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
     for c in 0..k {
-        let members: Vec<&Piece> = pieces.iter().zip(assign).filter(|(_, &a)| a == c).map(|(p, _)| p).take(per_cluster).collect();
+        let members: Vec<&Piece> = pieces
+            .iter()
+            .zip(assign)
+            .filter(|(_, &a)| a == c)
+            .map(|(p, _)| p)
+            .take(per_cluster)
+            .collect();
         for (m, piece) in members.iter().enumerate() {
             for (t, contact) in piece.contacts.iter().enumerate() {
                 for foot in 0..2 {

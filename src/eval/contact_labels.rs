@@ -30,7 +30,9 @@ impl ContentKind {
         let has = |words: &[&str]| words.iter().any(|w| n.contains(w));
         if has(&["back"]) {
             ContentKind::Backward
-        } else if has(&["side", "strafe", "sidestep"]) || (has(&["walk"]) && !has(&["turn"]) && has(&["-left", "-right", "_left", "_right"])) {
+        } else if has(&["side", "strafe", "sidestep"])
+            || (has(&["walk"]) && !has(&["turn"]) && has(&["-left", "-right", "_left", "_right"]))
+        {
             ContentKind::Sideways
         } else if has(&["turn"]) {
             ContentKind::Turn
@@ -89,7 +91,10 @@ impl LabelStats {
         let shifted = foot_contacts_by(&clip.skeleton, &shift_half_frame(clip).poses(), th);
         let n = labels.len();
         let mut s = LabelStats { clips: 1, ..Default::default() };
-        s.stance_sum = (0..2).map(|k| labels.iter().filter(|c| c[k]).count() as f64 / n.max(1) as f64).sum::<f64>() / 2.0;
+        s.stance_sum = (0..2)
+            .map(|k| labels.iter().filter(|c| c[k]).count() as f64 / n.max(1) as f64)
+            .sum::<f64>()
+            / 2.0;
         for k in 0..2 {
             // contact phases and the gaps between them
             let down = phases(&labels, k);
@@ -114,7 +119,25 @@ impl LabelStats {
 pub fn shift_half_frame(clip: &Clip) -> Clip {
     let n = clip.frames().saturating_sub(1).max(1);
     let at = |f: usize| (f.min(clip.frames() - 1), (f + 1).min(clip.frames() - 1));
-    let rotations = (0..n).map(|f| { let (a, b) = at(f); clip.rotations[a].iter().zip(&clip.rotations[b]).map(|(p, q)| p.slerp(*q, 0.5)).collect() }).collect();
-    let translations = (0..n).map(|f| { let (a, b) = at(f); clip.translations[a].iter().zip(&clip.translations[b]).map(|(p, q)| p.lerp(*q, 0.5)).collect() }).collect();
+    let rotations = (0..n)
+        .map(|f| {
+            let (a, b) = at(f);
+            clip.rotations[a]
+                .iter()
+                .zip(&clip.rotations[b])
+                .map(|(p, q)| p.slerp(*q, 0.5))
+                .collect()
+        })
+        .collect();
+    let translations = (0..n)
+        .map(|f| {
+            let (a, b) = at(f);
+            clip.translations[a]
+                .iter()
+                .zip(&clip.translations[b])
+                .map(|(p, q)| p.lerp(*q, 0.5))
+                .collect()
+        })
+        .collect();
     Clip { rotations, translations, ..clip.clone() }
 }

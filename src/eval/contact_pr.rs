@@ -16,15 +16,31 @@ pub struct PrCounts {
 
 impl PrCounts {
     pub fn precision(&self) -> f64 {
-        if self.predicted == 0 { if self.truth == 0 { 1.0 } else { 0.0 } } else { self.matched as f64 / self.predicted as f64 }
+        if self.predicted == 0 {
+            if self.truth == 0 {
+                1.0
+            } else {
+                0.0
+            }
+        } else {
+            self.matched as f64 / self.predicted as f64
+        }
     }
     pub fn recall(&self) -> f64 {
-        if self.truth == 0 { 1.0 } else { self.matched as f64 / self.truth as f64 }
+        if self.truth == 0 {
+            1.0
+        } else {
+            self.matched as f64 / self.truth as f64
+        }
     }
     /// The harmonic mean of precision and recall (0 when both are 0).
     pub fn f1(&self) -> f64 {
         let (p, r) = (self.precision(), self.recall());
-        if p + r > 0.0 { 2.0 * p * r / (p + r) } else { 0.0 }
+        if p + r > 0.0 {
+            2.0 * p * r / (p + r)
+        } else {
+            0.0
+        }
     }
     pub fn add(&mut self, o: PrCounts) {
         self.predicted += o.predicted;

@@ -46,7 +46,10 @@ pub fn symmetric_eigen(a: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
         v[i * n + i] = 1.0;
     }
     for _sweep in 0..100 {
-        let off: f64 = (0..n).flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j))).map(|(i, j)| a[i * n + j].powi(2)).sum();
+        let off: f64 = (0..n)
+            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+            .map(|(i, j)| a[i * n + j].powi(2))
+            .sum();
         if off < 1e-22 {
             break;
         }
@@ -134,7 +137,11 @@ pub fn fmd(outputs: &[Vec<Vec<f64>>], real: &[Vec<Vec<f64>>]) -> f64 {
         sum += o.len() as f64 * frechet(&Gaussian::fit(o), &Gaussian::fit(r));
         weight += o.len() as f64;
     }
-    if weight == 0.0 { f64::NAN } else { sum / weight }
+    if weight == 0.0 {
+        f64::NAN
+    } else {
+        sum / weight
+    }
 }
 
 /// Style accuracy: the fraction of (predicted, target) pairs that agree.

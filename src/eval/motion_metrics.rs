@@ -29,7 +29,11 @@ impl Skating {
         self.counted += o.counted;
     }
     pub fn fv(&self) -> f64 {
-        if self.counted == 0 { 0.0 } else { self.weighted_slide_cm / self.counted as f64 }
+        if self.counted == 0 {
+            0.0
+        } else {
+            self.weighted_slide_cm / self.counted as f64
+        }
     }
 }
 
@@ -41,7 +45,8 @@ pub fn skating_weight(height_cm: f64) -> f64 {
 
 /// Fv terms of one clip's global poses (cm, floor at 0).
 pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
-    let joints = [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
+    let joints =
+        [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
     let mut out = Skating::default();
     for t in 0..poses.len().saturating_sub(1) {
         for &j in &joints {
@@ -66,8 +71,15 @@ pub fn trajectory_error(hip: &[f32], reference: &[f32]) -> (f64, f64) {
     let start = RootStart { position: [0.0; 3], yaw: 0.0 };
     let (pa, ya) = integrate_root(hip, frames, start);
     let (pb, yb) = integrate_root(reference, frames, start);
-    let xz = pa.iter().zip(&pb).map(|(a, b)| ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt()).sum::<f64>() / frames as f64;
-    let wrap = |x: f64| (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let xz = pa
+        .iter()
+        .zip(&pb)
+        .map(|(a, b)| ((a.x - b.x).powi(2) + (a.z - b.z).powi(2)).sqrt())
+        .sum::<f64>()
+        / frames as f64;
+    let wrap = |x: f64| {
+        (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
+    };
     let angle = ya.iter().zip(&yb).map(|(a, b)| wrap(a - b).abs()).sum::<f64>() / frames as f64;
     (xz, angle)
 }

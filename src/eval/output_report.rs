@@ -63,7 +63,8 @@ pub fn motion_stats(m: &Measured) -> MotionStats {
     let s = &m.clip.skeleton;
     let stats = stance_stats(&m.contacts);
     let seconds = m.poses.len() as f64 / PIPELINE_FPS;
-    let pitch = [(Role::LeftAnkle, Role::LeftToe), (Role::RightAnkle, Role::RightToe)].map(|(a, t)| (s.role(a), s.role(t)));
+    let pitch = [(Role::LeftAnkle, Role::LeftToe), (Role::RightAnkle, Role::RightToe)]
+        .map(|(a, t)| (s.role(a), s.role(t)));
     let planted_foot_pitch_deg = [0, 1].map(|k| {
         let (a, t) = pitch[k];
         let v: Vec<f64> = m
@@ -80,7 +81,13 @@ pub fn motion_stats(m: &Measured) -> MotionStats {
     });
     let planted_toe_height_cm = [0, 1].map(|k| {
         let t = pitch[k].1;
-        let v: Vec<f64> = m.poses.iter().zip(&m.contacts).filter(|(_, c)| c[k]).map(|(p, _)| p.positions[t].y).collect();
+        let v: Vec<f64> = m
+            .poses
+            .iter()
+            .zip(&m.contacts)
+            .filter(|(_, c)| c[k])
+            .map(|(p, _)| p.positions[t].y)
+            .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     });
     let hips = m.hips();
@@ -109,7 +116,16 @@ pub struct Follow {
 
 /// Source frame for each output frame, the source stretched or squeezed to the output's length.
 fn warp(n_out: usize, n_src: usize) -> Vec<usize> {
-    (0..n_out).map(|f| if n_out < 2 { 0 } else { ((f as f64 * (n_src - 1) as f64 / (n_out - 1) as f64).round() as usize).min(n_src - 1) }).collect()
+    (0..n_out)
+        .map(|f| {
+            if n_out < 2 {
+                0
+            } else {
+                ((f as f64 * (n_src - 1) as f64 / (n_out - 1) as f64).round() as usize)
+                    .min(n_src - 1)
+            }
+        })
+        .collect()
 }
 
 /// How an output's frames line up with a source's.
@@ -127,16 +143,29 @@ pub fn follow(out: &Measured, source: &Measured, alignment: Alignment) -> Follow
         Alignment::FrameByFrame => (0..out.poses.len().min(source.poses.len())).collect(),
     };
     let (ho, hs) = (out.hips(), source.hips());
-    let (yo, ys) = (facing_yaw(&out.clip.skeleton, &out.poses), facing_yaw(&source.clip.skeleton, &source.poses));
+    let (yo, ys) = (
+        facing_yaw(&out.clip.skeleton, &out.poses),
+        facing_yaw(&source.clip.skeleton, &source.poses),
+    );
     let n = idx.len().max(1) as f64;
     let ho = &ho[..idx.len()];
-    let xz = idx.iter().enumerate().map(|(f, &g)| ((ho[f].x - hs[g].x).powi(2) + (ho[f].z - hs[g].z).powi(2)).sqrt()).sum::<f64>() / n;
-    let wrap = |x: f64| (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let xz = idx
+        .iter()
+        .enumerate()
+        .map(|(f, &g)| ((ho[f].x - hs[g].x).powi(2) + (ho[f].z - hs[g].z).powi(2)).sqrt())
+        .sum::<f64>()
+        / n;
+    let wrap = |x: f64| {
+        (x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
+    };
     let facing = idx.iter().enumerate().map(|(f, &g)| wrap(yo[f] - ys[g]).abs()).sum::<f64>() / n;
-    let height = ho.iter().map(|h| h.y).sum::<f64>() / n - idx.iter().map(|&g| hs[g].y).sum::<f64>() / n;
+    let height =
+        ho.iter().map(|h| h.y).sum::<f64>() / n - idx.iter().map(|&g| hs[g].y).sum::<f64>() / n;
     let warped: Vec<[bool; 2]> = idx.iter().map(|&g| source.contacts[g]).collect();
     let own = &out.contacts[..idx.len()];
-    let stance = |c: &[[bool; 2]], k: usize| c.iter().filter(|x| x[k]).count() as f64 / c.len().max(1) as f64;
+    let stance = |c: &[[bool; 2]], k: usize| {
+        c.iter().filter(|x| x[k]).count() as f64 / c.len().max(1) as f64
+    };
     Follow {
         hips_xz_error_cm: xz,
         facing_error_deg: facing.to_degrees(),

@@ -13,18 +13,22 @@
 //! content's otherwise.
 use serde::Serialize;
 
-use super::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES};
+use super::contact_pr::{
+    contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES,
+};
 use super::fmd::{fmd, style_accuracy, style_confusion};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
 use crate::error::Result;
 use crate::motion::contact::foot_contacts;
-use crate::motion::foot_lock::resting_toe_height;
 use crate::motion::features::Reconstruction;
+use crate::motion::foot_lock::resting_toe_height;
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::train::transfer::TransferModels;
-use crate::transfer::{decode_cm, stylise_features, LockSource, PathSource, PreparedClip, Sources, Weights};
+use crate::transfer::{
+    decode_cm, stylise_features, LockSource, PathSource, PreparedClip, Sources, Weights,
+};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Factor {
@@ -77,7 +81,14 @@ fn looped<T: Clone>(v: &[T], n: usize) -> Vec<T> {
 }
 
 /// Table 5's rows that are ours, in order.
-pub const TABLE5_ROWS: [(Factor, f32); 6] = [(Factor::Style, 0.5), (Factor::Style, 1.0), (Factor::Contact, 0.5), (Factor::Contact, 1.0), (Factor::Trajectory, 0.5), (Factor::Trajectory, 1.0)];
+pub const TABLE5_ROWS: [(Factor, f32); 6] = [
+    (Factor::Style, 0.5),
+    (Factor::Style, 1.0),
+    (Factor::Contact, 0.5),
+    (Factor::Contact, 1.0),
+    (Factor::Trajectory, 0.5),
+    (Factor::Trajectory, 1.0),
+];
 /// The manifold's own reconstruction, the reference row printed under Table 5's.
 pub const MANIFOLD_REFERENCE_ROW: (Factor, f32) = (Factor::ManifoldReconstruction, 0.0);
 /// The one row Tables 2 and 4 compare models on: style transfer at factor 1.0.
@@ -128,8 +139,10 @@ pub fn evaluate<B: Backend>(
     };
     let mut rows = Vec::new();
     for &(factor, weight) in rows_wanted {
-        let (mut xz, mut angle, mut pr, mut fv) = (0.0, 0.0, PrCounts::default(), Skating::default());
-        let mut out_features: Vec<Vec<Vec<f64>>> = vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
+        let (mut xz, mut angle, mut pr, mut fv) =
+            (0.0, 0.0, PrCounts::default(), Skating::default());
+        let mut out_features: Vec<Vec<Vec<f64>>> =
+            vec![Vec::new(); probe.as_ref().map(|p| p.2).unwrap_or(0)];
         let mut predictions = Vec::new();
         let mut truths = Vec::new();
         for &(ci, si) in pairs {
@@ -138,14 +151,39 @@ pub fn evaluate<B: Backend>(
             let (content, source) = (&clips[ci], &clips[si]);
             let n = content.features.frames;
             let f = match factor {
-                Factor::ManifoldReconstruction => reconstruct(be, &m.manifold, &m.norms, &content.features)?,
+                Factor::ManifoldReconstruction => {
+                    reconstruct(be, &m.manifold, &m.norms, &content.features)?
+                }
                 _ => {
                     let w = match factor {
-                        Factor::Style => Weights { style: weight, contact: 0.0, trajectory: 0.0, projection, path: PathSource::Generator },
-                        Factor::Contact => Weights { style: 0.0, contact: weight, trajectory: 0.0, projection, path: PathSource::Generator },
-                        _ => Weights { style: 0.0, contact: 0.0, trajectory: weight, projection, path: PathSource::Generator },
+                        Factor::Style => Weights {
+                            style: weight,
+                            contact: 0.0,
+                            trajectory: 0.0,
+                            projection,
+                            path: PathSource::Generator,
+                        },
+                        Factor::Contact => Weights {
+                            style: 0.0,
+                            contact: weight,
+                            trajectory: 0.0,
+                            projection,
+                            path: PathSource::Generator,
+                        },
+                        _ => Weights {
+                            style: 0.0,
+                            contact: 0.0,
+                            trajectory: weight,
+                            projection,
+                            path: PathSource::Generator,
+                        },
                     };
-                    let src = Sources { content, style: source, contact: Some(source), trajectory: Some(source) };
+                    let src = Sources {
+                        content,
+                        style: source,
+                        contact: Some(source),
+                        trajectory: Some(source),
+                    };
                     stylise_features(be, m, &src, w)?
                 }
             };
@@ -166,7 +204,13 @@ pub fn evaluate<B: Backend>(
             truths.push(truth);
             let source_hip = looped_rows(&source.features.hip, 3, 0, n);
             let reference: Vec<f32> = match factor {
-                Factor::Trajectory => content.features.hip.iter().zip(&source_hip).map(|(c, s)| c * (1.0 - weight) + s * weight).collect(),
+                Factor::Trajectory => content
+                    .features
+                    .hip
+                    .iter()
+                    .zip(&source_hip)
+                    .map(|(c, s)| c * (1.0 - weight) + s * weight)
+                    .collect(),
                 _ => content.features.hip.clone(),
             };
             let (e_xz, e_angle) = trajectory_error(&f.hip, &reference);
@@ -184,10 +228,28 @@ pub fn evaluate<B: Backend>(
         }
         let k = pairs.len().max(1) as f64;
         let (fmd_v, sa, confusion) = match &real {
-            Some(r) => (Some(fmd(&out_features, r)), Some(style_accuracy(&predictions)), Some(style_confusion(&predictions, r.len()))),
+            Some(r) => (
+                Some(fmd(&out_features, r)),
+                Some(style_accuracy(&predictions)),
+                Some(style_confusion(&predictions, r.len())),
+            ),
             None => (None, None, None),
         };
-        rows.push(Row { factor, weight, transfers: pairs.len(), trajectory_xz_cm: xz / k, trajectory_angle_rad: angle / k, contacts: pr, precision: pr.precision(), recall: pr.recall(), recall_ceiling: smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall(), fv: fv.fv(), fmd: fmd_v, style_accuracy: sa, style_confusion: confusion });
+        rows.push(Row {
+            factor,
+            weight,
+            transfers: pairs.len(),
+            trajectory_xz_cm: xz / k,
+            trajectory_angle_rad: angle / k,
+            contacts: pr,
+            precision: pr.precision(),
+            recall: pr.recall(),
+            recall_ceiling: smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall(),
+            fv: fv.fv(),
+            fmd: fmd_v,
+            style_accuracy: sa,
+            style_confusion: confusion,
+        });
     }
     Ok(Table { rows, dataset_fv: dataset.fv(), clips: clips.len() })
 }
@@ -203,7 +265,8 @@ pub const PAPER_TABLE5: &[(Factor, f32, [f64; 7])] = &[
     (Factor::Trajectory, 0.5, [f64::NAN, f64::NAN, 55.0, 0.963, 0.682, 0.702, 0.46]),
 ];
 /// The paper's Table 2 (FMD, SA): ours against constraining foot velocity.
-pub const PAPER_TABLE2: &[(&str, [f64; 2])] = &[("Constrain velocity", [1222.0, 0.185]), ("Ours", [72.0, 0.943])];
+pub const PAPER_TABLE2: &[(&str, [f64; 2])] =
+    &[("Constrain velocity", [1222.0, 0.185]), ("Ours", [72.0, 0.943])];
 /// The paper's Table 4 (XZ, Angle, FMD, SA, contact P, contact R, Fv): manifolds for the
 /// framework, without and with the style loss.
 pub const PAPER_TABLE4: &[(&str, [f64; 7])] = &[

@@ -45,17 +45,28 @@ impl<B: Backend> StyleClassifier<B> {
         let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
         let (f, c, e) = (config.features, config.channels, config.embedding);
         Ok(StyleClassifier {
-            convs: [Conv1d::new(be, "conv0", f, c, 5, spec, &mut rng)?, Conv1d::new(be, "conv1", c, c, 5, spec, &mut rng)?, Conv1d::new(be, "conv2", c, e, 3, spec, &mut rng)?],
+            convs: [
+                Conv1d::new(be, "conv0", f, c, 5, spec, &mut rng)?,
+                Conv1d::new(be, "conv1", c, c, 5, spec, &mut rng)?,
+                Conv1d::new(be, "conv2", c, e, 3, spec, &mut rng)?,
+            ],
             head: Linear::new(be, "head", e, config.styles.len(), &mut rng)?,
             config,
         })
     }
 
     /// motion [B, T, F] (normalised) → (per-frame features [B, E, T], style probabilities [B, S]).
-    pub fn forward(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, B::Tensor, ClassifierCache<B>)> {
+    pub fn forward(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+    ) -> Result<(B::Tensor, B::Tensor, ClassifierCache<B>)> {
         let s = motion.shape().to_vec();
         if s.len() != 3 || s[2] != self.config.features {
-            return Err(Error::shape("style classifier", format!("motion {s:?}, expected [B, T, {}]", self.config.features)));
+            return Err(Error::shape(
+                "style classifier",
+                format!("motion {s:?}, expected [B, T, {}]", self.config.features),
+            ));
         }
         let mut h = be.transpose_last2(motion)?;
         let mut convs = Vec::new();
@@ -71,14 +82,23 @@ impl<B: Backend> StyleClassifier<B> {
             }
         }
         let (b, e, t) = (s[0], self.config.embedding, s[1]);
-        let pooled = be.reshape(&be.pool_time(&be.reshape(&h, &[b * e, t, 1])?, t, 1.0 / t as f32)?, &[b, e])?;
+        let pooled = be.reshape(
+            &be.pool_time(&be.reshape(&h, &[b * e, t, 1])?, t, 1.0 / t as f32)?,
+            &[b, e],
+        )?;
         let (logits, head) = self.head.forward(be, &pooled)?;
         let probabilities = be.softmax(&logits, 1.0, None)?;
         Ok((h, probabilities.clone(), ClassifierCache { convs, head, probabilities, frames: t }))
     }
 
     /// Brier-score step on one-hot targets [B, S]; returns the loss tensor.
-    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, one_hot: &B::Tensor) -> Result<B::Tensor> {
+    pub fn train_step(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        motion: &B::Tensor,
+        one_hot: &B::Tensor,
+    ) -> Result<B::Tensor> {
         self.zero_grads(be)?;
         let (_, p, c) = self.forward(be, motion)?;
         let loss = be.mse(&p, one_hot)?;
@@ -86,7 +106,10 @@ impl<B: Backend> StyleClassifier<B> {
         let d_logits = be.softmax_backward(&c.probabilities, &d_p, 1.0)?;
         let d_pooled = self.head.backward(be, &c.head, &d_logits)?;
         let (b, e, t) = (d_pooled.shape()[0], self.config.embedding, c.frames);
-        let mut d = be.reshape(&be.upsample_time(&be.reshape(&d_pooled, &[b * e, 1, 1])?, t, 1.0 / t as f32)?, &[b, e, t])?;
+        let mut d = be.reshape(
+            &be.upsample_time(&be.reshape(&d_pooled, &[b * e, 1, 1])?, t, 1.0 / t as f32)?,
+            &[b, e, t],
+        )?;
         for (conv, (cc, ac)) in self.convs.iter().zip(&c.convs).rev() {
             if let Some(ac) = ac {
                 d = RELU.backward(be, ac, &d)?;

@@ -100,7 +100,11 @@ fn travel_frame(hip: &[f32]) -> Vec<f32> {
         yaw += hip[t * 3 + 2] as f64;
     }
     let radius = (3.0 * TRAVEL_SMOOTHING_FRAMES).ceil() as isize;
-    let weights: Vec<f64> = (-radius..=radius).map(|k| (-(k * k) as f64 / (2.0 * TRAVEL_SMOOTHING_FRAMES * TRAVEL_SMOOTHING_FRAMES)).exp()).collect();
+    let weights: Vec<f64> = (-radius..=radius)
+        .map(|k| {
+            (-(k * k) as f64 / (2.0 * TRAVEL_SMOOTHING_FRAMES * TRAVEL_SMOOTHING_FRAMES)).exp()
+        })
+        .collect();
     let smooth = |v: &[(f64, f64)], t: usize| {
         let mut acc = (0.0, 0.0);
         for (i, k) in (-radius..=radius).enumerate() {
@@ -115,7 +119,10 @@ fn travel_frame(hip: &[f32]) -> Vec<f32> {
     let mut face = Vec::with_capacity(n);
     for t in 0..n {
         let f = smooth(&facing, t);
-        let f = { let l = norm2(f).max(1e-9); (f.0 / l, f.1 / l) };
+        let f = {
+            let l = norm2(f).max(1e-9);
+            (f.0 / l, f.1 / l)
+        };
         let v = smooth(&world, t);
         // standing still has no direction of travel: lean on the facing as the speed fades
         let lean = 0.05;
@@ -134,7 +141,8 @@ fn travel_frame(hip: &[f32]) -> Vec<f32> {
         let prev = travel[t.saturating_sub(1)];
         let span = ((t + 1).min(n - 1) - t.saturating_sub(1)).max(1) as f64;
         // turn rate: the signed angle from the previous travel direction to the next, per frame
-        let turn = (prev.1 * next.0 - prev.0 * next.1).atan2(prev.0 * next.0 + prev.1 * next.1) / span;
+        let turn =
+            (prev.1 * next.0 - prev.0 * next.1).atan2(prev.0 * next.0 + prev.1 * next.1) / span;
         let (fx, fz) = face[t];
         let cos = fx * dx + fz * dz;
         let sin = fx * dz - fz * dx;
@@ -160,7 +168,9 @@ impl HipUnits {
     pub fn per_cm_per_frame(self, leg_cm: f64) -> f32 {
         match self {
             HipUnits::CmPerFrame => 1.0,
-            HipUnits::LegLengthsPerSecond => (crate::motion::features::PIPELINE_FPS / leg_cm.max(1.0)) as f32,
+            HipUnits::LegLengthsPerSecond => {
+                (crate::motion::features::PIPELINE_FPS / leg_cm.max(1.0)) as f32
+            }
         }
     }
 }
@@ -168,12 +178,27 @@ impl HipUnits {
 impl ContactNetConfig {
     /// The paper's f_δ.
     pub fn paper() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 32, out_channels: 2, kernels: vec![11, 5, 5, 5, 1], reflect_padding: true, decision_threshold: 0.5, decision_min_phase_frames: 1, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
+        ContactNetConfig {
+            in_channels: 3,
+            hidden: 32,
+            out_channels: 2,
+            kernels: vec![11, 5, 5, 5, 1],
+            reflect_padding: true,
+            decision_threshold: 0.5,
+            decision_min_phase_frames: 1,
+            hip_units: HipUnits::CmPerFrame,
+            input: ContactInput::Hip,
+        }
     }
     /// f_δ as shipped: the paper's net reading leg lengths per second.
     pub fn body_normalised() -> Self {
         let input = ContactInput::TravelFrame;
-        ContactNetConfig { hip_units: HipUnits::LegLengthsPerSecond, input, in_channels: input.channels(), ..Self::paper() }
+        ContactNetConfig {
+            hip_units: HipUnits::LegLengthsPerSecond,
+            input,
+            in_channels: input.channels(),
+            ..Self::paper()
+        }
     }
     /// The net's input rows (frames × channels, before normalisation) for a raw hip signal (cm
     /// per frame at 30 fps) of a body with leg length `leg_cm`, its XZ velocity scaled by
@@ -185,7 +210,17 @@ impl ContactNetConfig {
     }
     /// A small net of the same shape, for tests and the golden file.
     pub fn tiny() -> Self {
-        ContactNetConfig { in_channels: 3, hidden: 8, out_channels: 2, kernels: vec![5, 3, 3, 1], reflect_padding: true, decision_threshold: 0.5, decision_min_phase_frames: 1, hip_units: HipUnits::CmPerFrame, input: ContactInput::Hip }
+        ContactNetConfig {
+            in_channels: 3,
+            hidden: 8,
+            out_channels: 2,
+            kernels: vec![5, 3, 3, 1],
+            reflect_padding: true,
+            decision_threshold: 0.5,
+            decision_min_phase_frames: 1,
+            hip_units: HipUnits::CmPerFrame,
+            input: ContactInput::Hip,
+        }
     }
     /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
     /// shorter ones are refused or skipped by the callers in `train::contact`.
@@ -201,7 +236,11 @@ impl ContactNetConfig {
     /// Whether a checkpoint of `other` has this net's shape (the decision rule aside, which
     /// training recalibrates).
     pub fn same_architecture(&self, other: &ContactNetConfig) -> bool {
-        ContactNetConfig { decision_threshold: self.decision_threshold, decision_min_phase_frames: self.decision_min_phase_frames, ..other.clone() } == *self
+        ContactNetConfig {
+            decision_threshold: self.decision_threshold,
+            decision_min_phase_frames: self.decision_min_phase_frames,
+            ..other.clone()
+        } == *self
     }
     /// Whether the net reads the raw hip signal h itself (the paper's f_δ), as the generator's
     /// training feeds it on the device; nets in other units or channels are read on the host
@@ -210,7 +249,10 @@ impl ContactNetConfig {
         self.input == ContactInput::Hip && self.hip_units == HipUnits::CmPerFrame
     }
     fn spec(&self) -> Conv1dSpec {
-        Conv1dSpec { padding: if self.reflect_padding { Padding::Reflect } else { Padding::Zero }, dilation: 1 }
+        Conv1dSpec {
+            padding: if self.reflect_padding { Padding::Reflect } else { Padding::Zero },
+            dilation: 1,
+        }
     }
 }
 
@@ -236,18 +278,39 @@ const HARD_SIGMOID: ActivationLayer = ActivationLayer(Activation::HardSigmoid);
 impl<B: Backend> ContactNet<B> {
     pub fn new(be: &B, config: ContactNetConfig, seed: u64) -> Result<Self> {
         if config.kernels.len() < 2 {
-            return Err(Error::Invalid("a contact net needs at least a first and a last layer".into()));
+            return Err(Error::Invalid(
+                "a contact net needs at least a first and a last layer".into(),
+            ));
         }
         let mut rng = Rng::new(seed);
         let spec = config.spec();
         let k = &config.kernels;
-        let first = Conv1d::new(be, "first", config.in_channels, config.hidden, k[0], spec, &mut rng)?;
+        let first =
+            Conv1d::new(be, "first", config.in_channels, config.hidden, k[0], spec, &mut rng)?;
         let residual = k[1..k.len() - 1]
             .iter()
             .enumerate()
-            .map(|(i, &ks)| Conv1d::new(be, &format!("residual{i}"), config.hidden, config.hidden, ks, spec, &mut rng))
+            .map(|(i, &ks)| {
+                Conv1d::new(
+                    be,
+                    &format!("residual{i}"),
+                    config.hidden,
+                    config.hidden,
+                    ks,
+                    spec,
+                    &mut rng,
+                )
+            })
             .collect::<Result<_>>()?;
-        let last = Conv1d::new(be, "last", config.hidden, config.out_channels, k[k.len() - 1], spec, &mut rng)?;
+        let last = Conv1d::new(
+            be,
+            "last",
+            config.hidden,
+            config.out_channels,
+            k[k.len() - 1],
+            spec,
+            &mut rng,
+        )?;
         Ok(ContactNet { config, first, residual, last })
     }
 
@@ -267,7 +330,12 @@ impl<B: Backend> ContactNet<B> {
     }
 
     /// Adds every parameter's gradient; returns dL/dhip.
-    pub fn backward(&self, be: &B, cache: &ContactNetCache<B>, d_contacts: &B::Tensor) -> Result<B::Tensor> {
+    pub fn backward(
+        &self,
+        be: &B,
+        cache: &ContactNetCache<B>,
+        d_contacts: &B::Tensor,
+    ) -> Result<B::Tensor> {
         let d = HARD_SIGMOID.backward(be, &cache.output_sigmoid, d_contacts)?;
         let mut d = self.last.backward(be, &cache.last, &d)?;
         for (layer, (conv_cache, relu_cache)) in self.residual.iter().zip(&cache.residual).rev() {
@@ -281,7 +349,13 @@ impl<B: Backend> ContactNet<B> {
 
     /// One training step against contact labels with binary cross-entropy, recorded without any
     /// readback: zero grads, forward, loss, backward, AdamW. Returns the loss tensor.
-    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, hip: &B::Tensor, labels: &B::Tensor) -> Result<B::Tensor> {
+    pub fn train_step(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        hip: &B::Tensor,
+        labels: &B::Tensor,
+    ) -> Result<B::Tensor> {
         self.zero_grads(be)?;
         let (pred, cache) = self.forward(be, hip)?;
         let loss = be.bce(&pred, labels)?;

@@ -65,15 +65,47 @@ impl GeneratorConfig {
     /// The paper's sizes where it gives them (trajectory CNN 16/32/32, transformer d = 256 with
     /// 3 layers), Motion Puzzle's GCN widths otherwise.
     pub fn paper(joints: usize, frames: usize, latent_tokens: usize, latent_dim: usize) -> Self {
-        GeneratorConfig { joints, frames, gcn_channels: [64, 128, 256], style_hidden: 256, trajectory_channels: [16, 32, 32], d_model: 256, layers: 3, heads: 4, ff: 1024, latent_tokens, latent_dim, direct_output: false, frame_level: false }
+        GeneratorConfig {
+            joints,
+            frames,
+            gcn_channels: [64, 128, 256],
+            style_hidden: 256,
+            trajectory_channels: [16, 32, 32],
+            d_model: 256,
+            layers: 3,
+            heads: 4,
+            ff: 1024,
+            latent_tokens,
+            latent_dim,
+            direct_output: false,
+            frame_level: false,
+        }
     }
     /// Small enough to train on lavapipe.
     pub fn small(joints: usize, frames: usize, latent_tokens: usize, latent_dim: usize) -> Self {
-        GeneratorConfig { joints, frames, gcn_channels: [16, 32, 32], style_hidden: 64, trajectory_channels: [16, 32, 32], d_model: 64, layers: 3, heads: 4, ff: 128, latent_tokens, latent_dim, direct_output: false, frame_level: false }
+        GeneratorConfig {
+            joints,
+            frames,
+            gcn_channels: [16, 32, 32],
+            style_hidden: 64,
+            trajectory_channels: [16, 32, 32],
+            d_model: 64,
+            layers: 3,
+            heads: 4,
+            ff: 128,
+            latent_tokens,
+            latent_dim,
+            direct_output: false,
+            frame_level: false,
+        }
     }
     /// Latent query tokens of the transformer (none for a frame-level manifold).
     pub fn query_tokens(&self) -> usize {
-        if self.frame_level { 0 } else { self.latent_tokens }
+        if self.frame_level {
+            0
+        } else {
+            self.latent_tokens
+        }
     }
     pub fn features(&self) -> usize {
         self.joints * 12
@@ -83,7 +115,10 @@ impl GeneratorConfig {
     }
     fn check(&self) -> Result<()> {
         if self.frames < 8 || !self.frames.is_multiple_of(8) {
-            return Err(Error::Invalid(format!("the generator's window ({} frames) must be a positive multiple of 8", self.frames)));
+            return Err(Error::Invalid(format!(
+                "the generator's window ({} frames) must be a positive multiple of 8",
+                self.frames
+            )));
         }
         Ok(())
     }
@@ -107,14 +142,51 @@ pub struct GraphEncoderCache<B: Backend> {
 }
 
 impl<B: Backend> GraphEncoder<B> {
-    fn new(be: &B, name: &str, graph: &SkeletonGraph, c: &GeneratorConfig, instance_norm: bool, rng: &mut Rng) -> Result<Self> {
+    fn new(
+        be: &B,
+        name: &str,
+        graph: &SkeletonGraph,
+        c: &GeneratorConfig,
+        instance_norm: bool,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         let ch = c.gcn_channels;
         let [joint, mid, part] = &graph.levels;
         Ok(GraphEncoder {
             blocks: [
-                GcnBlock::new(be, &format!("{name}.joint"), joint, 3, 12, ch[0], 5, instance_norm, rng)?,
-                GcnBlock::new(be, &format!("{name}.mid"), mid, 2, ch[0], ch[1], 5, instance_norm, rng)?,
-                GcnBlock::new(be, &format!("{name}.part"), part, 2, ch[1], ch[2], 3, instance_norm, rng)?,
+                GcnBlock::new(
+                    be,
+                    &format!("{name}.joint"),
+                    joint,
+                    3,
+                    12,
+                    ch[0],
+                    5,
+                    instance_norm,
+                    rng,
+                )?,
+                GcnBlock::new(
+                    be,
+                    &format!("{name}.mid"),
+                    mid,
+                    2,
+                    ch[0],
+                    ch[1],
+                    5,
+                    instance_norm,
+                    rng,
+                )?,
+                GcnBlock::new(
+                    be,
+                    &format!("{name}.part"),
+                    part,
+                    2,
+                    ch[1],
+                    ch[2],
+                    3,
+                    instance_norm,
+                    rng,
+                )?,
             ],
             pool_mid: GraphPool::new(be, mid)?,
             pool_part: GraphPool::new(be, part)?,
@@ -122,7 +194,12 @@ impl<B: Backend> GraphEncoder<B> {
     }
 
     /// motion [B, T, 12·J] → code [B, T/2, P·C].
-    fn forward(&self, be: &B, motion: &B::Tensor, joints: usize) -> Result<(B::Tensor, GraphEncoderCache<B>)> {
+    fn forward(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        joints: usize,
+    ) -> Result<(B::Tensor, GraphEncoderCache<B>)> {
         let s = motion.shape().to_vec();
         let (b, t) = (s[0], s[1]);
         let (h, c0) = self.blocks[0].forward(be, &be.reshape(motion, &[b, t, joints, 12])?)?;
@@ -137,7 +214,10 @@ impl<B: Backend> GraphEncoder<B> {
         let h = self.pool_part.forward(be, &h)?;
         let (h, c2) = self.blocks[2].forward(be, &h)?;
         let hs = h.shape().to_vec();
-        Ok((be.reshape(&h, &[b, t / 2, hs[2] * hs[3]])?, GraphEncoderCache { blocks: vec![c0, c1, c2], pool_mid_in, time_pool_in, pool_part_in }))
+        Ok((
+            be.reshape(&h, &[b, t / 2, hs[2] * hs[3]])?,
+            GraphEncoderCache { blocks: vec![c0, c1, c2], pool_mid_in, time_pool_in, pool_part_in },
+        ))
     }
 
     /// Adds the encoder's gradients; returns dL/dmotion [B, T, 12·J].
@@ -148,7 +228,8 @@ impl<B: Backend> GraphEncoder<B> {
         let d = self.pool_part.backward(be, pp, &d)?;
         let d = self.blocks[1].backward(be, &c.blocks[1], &d)?;
         let tp = &c.time_pool_in;
-        let d = be.avg_pool_time_backward(&be.reshape(&d, &[tp[0], tp[1] / 2, tp[2]])?, 2, tp[1])?;
+        let d =
+            be.avg_pool_time_backward(&be.reshape(&d, &[tp[0], tp[1] / 2, tp[2]])?, 2, tp[1])?;
         let pm = &c.pool_mid_in;
         let mid_shape = [pm[0], pm[1], tp[2] / pm[3], pm[3]];
         let d = self.pool_mid.backward(be, pm, &be.reshape(&d, &mid_shape)?)?;
@@ -183,7 +264,12 @@ impl<B: Backend> TrajectoryBlock<B> {
         let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
         Ok(TrajectoryBlock {
             linear: Conv1d::new(be, &format!("{name}.linear"), c_in, c, 1, spec, rng)?,
-            residual: [0, 1, 2].map(|i| Conv1d::new(be, &format!("{name}.residual{i}"), c, c, 3, spec, rng)).into_iter().collect::<Result<Vec<_>>>()?.try_into().map_err(|_| Error::Invalid("three residual convs".into()))?,
+            residual: [0, 1, 2]
+                .map(|i| Conv1d::new(be, &format!("{name}.residual{i}"), c, c, 3, spec, rng))
+                .into_iter()
+                .collect::<Result<Vec<_>>>()?
+                .try_into()
+                .map_err(|_| Error::Invalid("three residual convs".into()))?,
         })
     }
     /// [B, C_in, T] → [B, C, T/2]
@@ -200,12 +286,18 @@ impl<B: Backend> TrajectoryBlock<B> {
         let s = h.shape().to_vec();
         let pool_in = vec![s[0] * s[1], s[2], 1];
         let y = be.avg_pool_time(&be.reshape(&h, &pool_in)?, 2)?;
-        Ok((be.reshape(&y, &[s[0], s[1], s[2] / 2])?, TrajectoryBlockCache { linear, linear_act, residual, pool_in }))
+        Ok((
+            be.reshape(&y, &[s[0], s[1], s[2] / 2])?,
+            TrajectoryBlockCache { linear, linear_act, residual, pool_in },
+        ))
     }
     fn backward(&self, be: &B, c: &TrajectoryBlockCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         let p = &c.pool_in;
         let ds = dy.shape().to_vec();
-        let mut d = be.reshape(&be.avg_pool_time_backward(&be.reshape(dy, &[p[0], p[1] / 2, 1])?, 2, p[1])?, &[ds[0], ds[1], p[1]])?;
+        let mut d = be.reshape(
+            &be.avg_pool_time_backward(&be.reshape(dy, &[p[0], p[1] / 2, 1])?, 2, p[1])?,
+            &[ds[0], ds[1], p[1]],
+        )?;
         for (conv, (cc, ac)) in self.residual.iter().zip(&c.residual).rev() {
             let dr = conv.backward(be, cc, &LEAKY.backward(be, ac, &d)?)?;
             d = be.add(&d, &dr)?;
@@ -273,7 +365,11 @@ impl<B: Backend> Generator<B> {
     pub fn new(be: &B, skeleton: &Skeleton, config: GeneratorConfig, seed: u64) -> Result<Self> {
         config.check()?;
         if skeleton.len() != config.joints {
-            return Err(Error::Invalid(format!("the generator is configured for {} joints, the skeleton has {}", config.joints, skeleton.len())));
+            return Err(Error::Invalid(format!(
+                "the generator is configured for {} joints, the skeleton has {}",
+                config.joints,
+                skeleton.len()
+            )));
         }
         let mut rng = Rng::new(seed);
         let graph = SkeletonGraph::new(skeleton);
@@ -282,7 +378,10 @@ impl<B: Backend> Generator<B> {
         let tc = c.trajectory_channels;
         Ok(Generator {
             style_encoder: GraphEncoder::new(be, "style", &graph, c, false, &mut rng)?,
-            style_mlp: (Linear::new(be, "style_mlp.0", code, c.style_hidden, &mut rng)?, Linear::new(be, "style_mlp.1", c.style_hidden, 2 * code, &mut rng)?),
+            style_mlp: (
+                Linear::new(be, "style_mlp.0", code, c.style_hidden, &mut rng)?,
+                Linear::new(be, "style_mlp.1", c.style_hidden, 2 * code, &mut rng)?,
+            ),
             contact_encoder: GraphEncoder::new(be, "contact", &graph, c, true, &mut rng)?,
             trajectory: vec![
                 TrajectoryBlock::new(be, "trajectory.0", 3, tc[0], &mut rng)?,
@@ -290,12 +389,40 @@ impl<B: Backend> Generator<B> {
                 TrajectoryBlock::new(be, "trajectory.2", tc[1], tc[2], &mut rng)?,
             ],
             mix: Linear::new(be, "mix", code + tc[2], d, &mut rng)?,
-            tokens: Param::from_vec(be, "tokens", &rng.vec_normal(c.query_tokens().max(1) * d, 0.02), &[c.query_tokens().max(1), d])?,
-            positional: PositionalEmbedding::learned(be, "positional", c.query_tokens() + c.frames, d, &mut rng)?,
-            blocks: (0..c.layers).map(|i| TransformerBlock::new(be, &format!("transformer.{i}"), d, c.heads, c.ff, true, false, &mut rng)).collect::<Result<_>>()?,
+            tokens: Param::from_vec(
+                be,
+                "tokens",
+                &rng.vec_normal(c.query_tokens().max(1) * d, 0.02),
+                &[c.query_tokens().max(1), d],
+            )?,
+            positional: PositionalEmbedding::learned(
+                be,
+                "positional",
+                c.query_tokens() + c.frames,
+                d,
+                &mut rng,
+            )?,
+            blocks: (0..c.layers)
+                .map(|i| {
+                    TransformerBlock::new(
+                        be,
+                        &format!("transformer.{i}"),
+                        d,
+                        c.heads,
+                        c.ff,
+                        true,
+                        false,
+                        &mut rng,
+                    )
+                })
+                .collect::<Result<_>>()?,
             z_out: Linear::new(be, "z_out", d, c.latent_dim, &mut rng)?,
             hip_out: Linear::new(be, "hip_out", d, 3, &mut rng)?,
-            motion_out: if c.direct_output { Some(Linear::new(be, "motion_out", d, c.features(), &mut rng)?) } else { None },
+            motion_out: if c.direct_output {
+                Some(Linear::new(be, "motion_out", d, c.features(), &mut rng)?)
+            } else {
+                None
+            },
             config,
         })
     }
@@ -303,13 +430,22 @@ impl<B: Backend> Generator<B> {
     fn check_input(&self, what: &str, x: &B::Tensor, width: usize) -> Result<()> {
         let s = x.shape();
         if s.len() != 3 || s[1] != self.config.frames || s[2] != width {
-            return Err(Error::shape("generator", format!("{what} {s:?}, expected [B, {}, {width}]", self.config.frames)));
+            return Err(Error::shape(
+                "generator",
+                format!("{what} {s:?}, expected [B, {}, {width}]", self.config.frames),
+            ));
         }
         Ok(())
     }
 
     /// Forward with every factor at full weight from its own source (training).
-    pub fn forward(&self, be: &B, style: &B::Tensor, contact: &B::Tensor, trajectory: &B::Tensor) -> Result<(GeneratorOutput<B>, GeneratorCache<B>)> {
+    pub fn forward(
+        &self,
+        be: &B,
+        style: &B::Tensor,
+        contact: &B::Tensor,
+        trajectory: &B::Tensor,
+    ) -> Result<(GeneratorOutput<B>, GeneratorCache<B>)> {
         self.forward_blend(be, style, contact, trajectory, None)
     }
 
@@ -317,14 +453,24 @@ impl<B: Backend> Generator<B> {
     /// style's (γ, β), the contact code and the trajectory input are each w·source + (1 − w)·
     /// content, the content's inputs being `style`, `contact` and `trajectory` here and the
     /// sources those in `blend`. Weights 0 give the content's reconstruction.
-    pub fn forward_blend(&self, be: &B, style: &B::Tensor, contact: &B::Tensor, trajectory: &B::Tensor, blend: Option<&Blend<B>>) -> Result<(GeneratorOutput<B>, GeneratorCache<B>)> {
+    pub fn forward_blend(
+        &self,
+        be: &B,
+        style: &B::Tensor,
+        contact: &B::Tensor,
+        trajectory: &B::Tensor,
+        blend: Option<&Blend<B>>,
+    ) -> Result<(GeneratorOutput<B>, GeneratorCache<B>)> {
         let c = &self.config;
         let f = c.features();
         self.check_input("style motion", style, f)?;
         self.check_input("contact motion", contact, f)?;
         self.check_input("trajectory hip", trajectory, 3)?;
-        let (b, t, d, nz, code) = (style.shape()[0], c.frames, c.d_model, c.query_tokens(), c.code_width());
-        let lerp = |own: &B::Tensor, other: &B::Tensor, w: f32| -> Result<B::Tensor> { be.add_scaled(&be.scale(own, 1.0 - w)?, other, w) };
+        let (b, t, d, nz, code) =
+            (style.shape()[0], c.frames, c.d_model, c.query_tokens(), c.code_width());
+        let lerp = |own: &B::Tensor, other: &B::Tensor, w: f32| -> Result<B::Tensor> {
+            be.add_scaled(&be.scale(own, 1.0 - w)?, other, w)
+        };
 
         // A factor a blend takes whole (weight 1) does not depend on the content's own input, so
         // that input's encoder is not run: a library transfer at full weights skips two of its
@@ -333,7 +479,9 @@ impl<B: Backend> Generator<B> {
 
         // style: encoder → time average → MLP → (γ, β)
         let (style_code, style_cache, style_mlp, gamma_beta) = match blend {
-            Some(bl) if whole(bl.style.1) => (bl.style.0.clone(), None, None, self.style_parameters(be, bl.style.0)?.0),
+            Some(bl) if whole(bl.style.1) => {
+                (bl.style.0.clone(), None, None, self.style_parameters(be, bl.style.0)?.0)
+            }
             _ => {
                 let (style_code, style_cache) = self.style_code(be, style)?;
                 let (mut gamma_beta, style_mlp) = self.style_parameters(be, &style_code)?;
@@ -349,9 +497,12 @@ impl<B: Backend> Generator<B> {
 
         // contact: encoder → instance norm → AdaIN
         let (contact_code, contact_cache) = match blend {
-            Some(bl) if whole(bl.contact.1) => (self.contact_encoder.forward(be, bl.contact.0, c.joints)?.0, None),
+            Some(bl) if whole(bl.contact.1) => {
+                (self.contact_encoder.forward(be, bl.contact.0, c.joints)?.0, None)
+            }
             _ => {
-                let (mut contact_code, contact_cache) = self.contact_encoder.forward(be, contact, c.joints)?;
+                let (mut contact_code, contact_cache) =
+                    self.contact_encoder.forward(be, contact, c.joints)?;
                 if let Some(bl) = blend {
                     let (other, _) = self.contact_encoder.forward(be, bl.contact.0, c.joints)?;
                     contact_code = lerp(&contact_code, &other, bl.contact.1)?;
@@ -375,7 +526,10 @@ impl<B: Backend> Generator<B> {
             trajectory_caches.push(cache);
         }
         let tc = c.trajectory_channels[2];
-        let h = be.reshape(&be.upsample_time(&be.reshape(&h, &[b * tc, t / 8, 1])?, 4, 1.0)?, &[b, tc, t / 2])?;
+        let h = be.reshape(
+            &be.upsample_time(&be.reshape(&h, &[b * tc, t / 8, 1])?, 4, 1.0)?,
+            &[b, tc, t / 2],
+        )?;
         let traj_features = be.transpose_last2(&h)?;
 
         // transformer over latent tokens and frames
@@ -384,7 +538,10 @@ impl<B: Backend> Generator<B> {
         let seq = if nz == 0 {
             x
         } else {
-            let tokens = be.add_broadcast(&be.zeros(&[b, nz * d])?, &be.reshape(&self.tokens.value, &[nz * d])?)?;
+            let tokens = be.add_broadcast(
+                &be.zeros(&[b, nz * d])?,
+                &be.reshape(&self.tokens.value, &[nz * d])?,
+            )?;
             be.reshape(&be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?, &[b, nz + t, d])?
         };
         let mut h = self.positional.forward(be, &seq)?;
@@ -394,12 +551,25 @@ impl<B: Backend> Generator<B> {
             h = y;
             blocks.push(cache);
         }
-        let frame_out = if nz == 0 { h.clone() } else { be.reshape(&be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, nz * d, t * d)?, &[b, t, d])? };
+        let frame_out = if nz == 0 {
+            h.clone()
+        } else {
+            be.reshape(
+                &be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, nz * d, t * d)?,
+                &[b, t, d],
+            )?
+        };
         // z from the latent tokens, or per frame for a frame-level manifold
         let (z, z_out) = if nz == 0 {
             self.z_out.forward(be, &frame_out)?
         } else {
-            self.z_out.forward(be, &be.reshape(&be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, 0, nz * d)?, &[b, nz, d])?)?
+            self.z_out.forward(
+                be,
+                &be.reshape(
+                    &be.slice_last(&be.reshape(&h, &[b, (nz + t) * d])?, 0, nz * d)?,
+                    &[b, nz, d],
+                )?,
+            )?
         };
         let (hip, hip_out) = self.hip_out.forward(be, &frame_out)?;
         let (motion, motion_out) = match &self.motion_out {
@@ -427,15 +597,29 @@ impl<B: Backend> Generator<B> {
 
     /// The style encoder alone: motion [B, T, F] → its time-averaged code [B, P·C] (the style
     /// loss compares the output's with the style source's).
-    pub fn style_code(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, GraphEncoderCache<B>)> {
+    pub fn style_code(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+    ) -> Result<(B::Tensor, GraphEncoderCache<B>)> {
         let (b, t) = (motion.shape()[0], self.config.frames);
         let (code, cache) = self.style_encoder.forward(be, motion, self.config.joints)?;
-        Ok((be.reshape(&be.pool_time(&code, t / 2, 2.0 / t as f32)?, &[b, self.config.code_width()])?, cache))
+        Ok((
+            be.reshape(
+                &be.pool_time(&code, t / 2, 2.0 / t as f32)?,
+                &[b, self.config.code_width()],
+            )?,
+            cache,
+        ))
     }
 
     /// The style MLP: style code [B, P·C] → (γ, β) concatenated, [B, 2·P·C].
     #[allow(clippy::type_complexity)]
-    fn style_parameters(&self, be: &B, style_code: &B::Tensor) -> Result<(B::Tensor, (LinearCache<B>, ActivationCache<B>, LinearCache<B>))> {
+    fn style_parameters(
+        &self,
+        be: &B,
+        style_code: &B::Tensor,
+    ) -> Result<(B::Tensor, (LinearCache<B>, ActivationCache<B>, LinearCache<B>))> {
         let (h, l0) = self.style_mlp.0.forward(be, style_code)?;
         let (h, a0) = LEAKY.forward(be, &h)?;
         let (gamma_beta, l1) = self.style_mlp.1.forward(be, &h)?;
@@ -443,7 +627,12 @@ impl<B: Backend> Generator<B> {
     }
 
     /// Backward of `style_code`: adds the style encoder's gradients, returns dL/dmotion.
-    pub fn style_code_backward(&self, be: &B, cache: &GraphEncoderCache<B>, d_code: &B::Tensor) -> Result<B::Tensor> {
+    pub fn style_code_backward(
+        &self,
+        be: &B,
+        cache: &GraphEncoderCache<B>,
+        d_code: &B::Tensor,
+    ) -> Result<B::Tensor> {
         let (b, t, code) = (d_code.shape()[0], self.config.frames, self.config.code_width());
         let d = be.upsample_time(&be.reshape(d_code, &[b, 1, code])?, t / 2, 2.0 / t as f32)?;
         self.style_encoder.backward(be, cache, &d)
@@ -451,9 +640,18 @@ impl<B: Backend> Generator<B> {
 
     /// Adds every generator gradient from dL/dh, dL/dz (and, for the ablation, dL/dmotion),
     /// and dL/d(style code) when a loss reads it. The trajectory input's gradient is dropped.
-    pub fn backward(&self, be: &B, c: &GeneratorCache<B>, d_hip: &B::Tensor, d_z: Option<&B::Tensor>, d_motion: Option<&B::Tensor>, d_style_code: Option<&B::Tensor>) -> Result<()> {
+    pub fn backward(
+        &self,
+        be: &B,
+        c: &GeneratorCache<B>,
+        d_hip: &B::Tensor,
+        d_z: Option<&B::Tensor>,
+        d_motion: Option<&B::Tensor>,
+        d_style_code: Option<&B::Tensor>,
+    ) -> Result<()> {
         let cfg = &self.config;
-        let (b, t, d, nz, code) = (c.batch, cfg.frames, cfg.d_model, cfg.query_tokens(), cfg.code_width());
+        let (b, t, d, nz, code) =
+            (c.batch, cfg.frames, cfg.d_model, cfg.query_tokens(), cfg.code_width());
         let full = (nz + t) * d;
         let mut d_frame = self.hip_out.backward(be, &c.hip_out, d_hip)?;
         if let (Some(l), Some(mc), Some(dm)) = (&self.motion_out, &c.motion_out, d_motion) {
@@ -465,10 +663,14 @@ impl<B: Backend> Generator<B> {
             }
             d_frame
         } else {
-            let mut d_flat = be.slice_last_backward(&be.reshape(&d_frame, &[b, t * d])?, full, nz * d)?;
+            let mut d_flat =
+                be.slice_last_backward(&be.reshape(&d_frame, &[b, t * d])?, full, nz * d)?;
             if let Some(dz) = d_z {
                 let d_tok = self.z_out.backward(be, &c.z_out, dz)?;
-                d_flat = be.add(&d_flat, &be.slice_last_backward(&be.reshape(&d_tok, &[b, nz * d])?, full, 0)?)?;
+                d_flat = be.add(
+                    &d_flat,
+                    &be.slice_last_backward(&be.reshape(&d_tok, &[b, nz * d])?, full, 0)?,
+                )?;
             }
             be.reshape(&d_flat, &[b, nz + t, d])?
         };
@@ -479,7 +681,14 @@ impl<B: Backend> Generator<B> {
         let d_x = if nz == 0 {
             be.reshape(&d_seq, &[b, t, d])?
         } else {
-            be.sum_outer_inner(&be.slice_last(&d_seq, 0, nz * d)?, b, nz * d, 1, &be.reshape(&self.tokens.grad, &[nz * d])?, true)?;
+            be.sum_outer_inner(
+                &be.slice_last(&d_seq, 0, nz * d)?,
+                b,
+                nz * d,
+                1,
+                &be.reshape(&self.tokens.grad, &[nz * d])?,
+                true,
+            )?;
             be.reshape(&be.slice_last(&d_seq, nz * d, t * d)?, &[b, t, d])?
         };
         let d_x = be.upsample_time_backward(&d_x, 2)?;
@@ -487,7 +696,10 @@ impl<B: Backend> Generator<B> {
         let tc = cfg.trajectory_channels[2];
         let d_styled = be.slice_last(&d_cat, 0, code)?;
         let d_traj = be.transpose_last2(&be.slice_last(&d_cat, code, tc)?)?;
-        let mut d = be.reshape(&be.upsample_time_backward(&be.reshape(&d_traj, &[b * tc, t / 2, 1])?, 4)?, &[b, tc, t / 8])?;
+        let mut d = be.reshape(
+            &be.upsample_time_backward(&be.reshape(&d_traj, &[b * tc, t / 2, 1])?, 4)?,
+            &[b, tc, t / 8],
+        )?;
         for (block, cache) in self.trajectory.iter().zip(&c.trajectory).rev() {
             d = block.backward(be, cache, &d)?;
         }
@@ -495,7 +707,9 @@ impl<B: Backend> Generator<B> {
         let (x, mean, rstd, xhat, gamma) = &c.adain;
         let (d_xhat, d_gamma, d_beta) = be.adain_backward(xhat, gamma, &d_styled)?;
         let d_code = be.instance_norm_backward(x, mean, rstd, &d_xhat)?;
-        let (Some(style_cache), Some((l0, a0, l1)), Some(contact_cache)) = (&c.style, &c.style_mlp, &c.contact) else {
+        let (Some(style_cache), Some((l0, a0, l1)), Some(contact_cache)) =
+            (&c.style, &c.style_mlp, &c.contact)
+        else {
             return Err(Error::Invalid("generator backward through a forward whose blend took a factor whole (an inference forward)".into()));
         };
         self.contact_encoder.backward(be, contact_cache, &d_code)?;

@@ -30,9 +30,9 @@
 //! frame's output gives μ^i and logσ²^i. Its decoder's query is Linear(concat(z^i, h^i) → d),
 //! and its keys and values are `latent_tokens` learned phase vectors of width d.
 use crate::backend::{expect_shape, Backend, TensorMeta};
+use crate::error::{Error, Result};
 use crate::motion::contact::{foot_joints, ContactThresholds};
 use crate::motion::features::FEATURES_PER_JOINT;
-use crate::error::{Error, Result};
 use crate::motion::skeleton::Skeleton;
 use crate::motion::windows::NormStats;
 use crate::nn::kinematics::ForwardKinematics;
@@ -109,7 +109,9 @@ impl std::str::FromStr for SlipPenalty {
         match s {
             "squared" => Ok(SlipPenalty::Squared),
             "absolute" => Ok(SlipPenalty::Absolute),
-            other => Err(Error::Invalid(format!("unknown foot-contact penalty '{other}': squared or absolute"))),
+            other => Err(Error::Invalid(format!(
+                "unknown foot-contact penalty '{other}': squared or absolute"
+            ))),
         }
     }
 }
@@ -126,11 +128,41 @@ fn default_frame_latent() -> usize {
 impl ManifoldConfig {
     /// The paper's: 9 layers, d = 256, z = 8×256, 4 heads, feed-forward 4d.
     pub fn paper(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 256, layers: 9, heads: 4, ff: 1024, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT, foot_contact_penalty: SlipPenalty::Squared }
+        ManifoldConfig {
+            features,
+            frames,
+            d: 256,
+            layers: 9,
+            heads: 4,
+            ff: 1024,
+            latent_tokens: 8,
+            kl_weight: 1e-4,
+            frame_level: false,
+            frame_latent: 8,
+            position_weight: 1.0,
+            joint_velocity_weight: 1.0,
+            foot_contact_weight: FOOT_CONTACT_WEIGHT,
+            foot_contact_penalty: SlipPenalty::Squared,
+        }
     }
     /// A manifold small enough to train on lavapipe.
     pub fn small(features: usize, frames: usize) -> Self {
-        ManifoldConfig { features, frames, d: 64, layers: 3, heads: 4, ff: 256, latent_tokens: 8, kl_weight: 1e-4, frame_level: false, frame_latent: 8, position_weight: 1.0, joint_velocity_weight: 1.0, foot_contact_weight: FOOT_CONTACT_WEIGHT, foot_contact_penalty: SlipPenalty::Squared }
+        ManifoldConfig {
+            features,
+            frames,
+            d: 64,
+            layers: 3,
+            heads: 4,
+            ff: 256,
+            latent_tokens: 8,
+            kl_weight: 1e-4,
+            frame_level: false,
+            frame_latent: 8,
+            position_weight: 1.0,
+            joint_velocity_weight: 1.0,
+            foot_contact_weight: FOOT_CONTACT_WEIGHT,
+            foot_contact_penalty: SlipPenalty::Squared,
+        }
     }
     /// The same sizes with per-frame latents z^i ∈ R⁸ and 8 phase keys.
     pub fn frame_level(mut self) -> Self {
@@ -139,7 +171,11 @@ impl ManifoldConfig {
     }
     /// The latent's shape per item: [n_z, d], or [T, frame_latent] for the frame-level variant.
     pub fn latent_shape(&self) -> [usize; 2] {
-        if self.frame_level { [self.frames, self.frame_latent] } else { [self.latent_tokens, self.d] }
+        if self.frame_level {
+            [self.frames, self.frame_latent]
+        } else {
+            [self.latent_tokens, self.d]
+        }
     }
 }
 
@@ -177,16 +213,36 @@ impl<B: Backend> Manifold<B> {
         let c = &config;
         let (d, nz) = (c.d, c.latent_tokens);
         // frame-level: no latent tokens in the encoder; the same parameter holds the phase keys
-        let (tokens, enc_len) = if c.frame_level { (nz, c.frames) } else { (2 * nz, 2 * nz + c.frames) };
+        let (tokens, enc_len) =
+            if c.frame_level { (nz, c.frames) } else { (2 * nz, 2 * nz + c.frames) };
         Ok(Manifold {
             enc_in: Linear::new(be, "enc_in", c.features, d, &mut rng)?,
-            enc_tokens: Param::from_vec(be, "enc_tokens", &rng.vec_normal(tokens * d, if c.frame_level { 1.0 } else { 0.02 }), &[tokens, d])?,
+            enc_tokens: Param::from_vec(
+                be,
+                "enc_tokens",
+                &rng.vec_normal(tokens * d, if c.frame_level { 1.0 } else { 0.02 }),
+                &[tokens, d],
+            )?,
             enc_pos: PositionalEmbedding::learned(be, "enc_pos", enc_len, d, &mut rng)?,
-            encoder: SkipTransformer::new(be, "encoder", c.layers, d, c.heads, c.ff, true, false, &mut rng)?,
-            enc_out: if c.frame_level { Some(Linear::new(be, "enc_out", d, 2 * c.frame_latent, &mut rng)?) } else { None },
-            dec_in: Linear::new(be, "dec_in", if c.frame_level { 3 + c.frame_latent } else { 3 }, d, &mut rng)?,
+            encoder: SkipTransformer::new(
+                be, "encoder", c.layers, d, c.heads, c.ff, true, false, &mut rng,
+            )?,
+            enc_out: if c.frame_level {
+                Some(Linear::new(be, "enc_out", d, 2 * c.frame_latent, &mut rng)?)
+            } else {
+                None
+            },
+            dec_in: Linear::new(
+                be,
+                "dec_in",
+                if c.frame_level { 3 + c.frame_latent } else { 3 },
+                d,
+                &mut rng,
+            )?,
             dec_pos: PositionalEmbedding::learned(be, "dec_pos", c.frames, d, &mut rng)?,
-            decoder: SkipTransformer::new(be, "decoder", c.layers, d, c.heads, c.ff, false, true, &mut rng)?,
+            decoder: SkipTransformer::new(
+                be, "decoder", c.layers, d, c.heads, c.ff, false, true, &mut rng,
+            )?,
             dec_out: Linear::new(be, "dec_out", d, c.features, &mut rng)?,
             config,
         })
@@ -197,23 +253,38 @@ impl<B: Backend> Manifold<B> {
     }
 
     /// motion [B, T, 12·J] → (μ, logσ²), each [B, n_z, d].
-    pub fn encode(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, B::Tensor, EncodeCache<B>)> {
+    pub fn encode(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+    ) -> Result<(B::Tensor, B::Tensor, EncodeCache<B>)> {
         let c = &self.config;
         let s = motion.shape();
         if s.len() != 3 || s[1] != c.frames || s[2] != c.features {
-            return Err(Error::shape("manifold encode", format!("motion {s:?}, expected [B, {}, {}]", c.frames, c.features)));
+            return Err(Error::shape(
+                "manifold encode",
+                format!("motion {s:?}, expected [B, {}, {}]", c.frames, c.features),
+            ));
         }
         let (b, t, d, nz) = (s[0], c.frames, c.d, c.latent_tokens);
         let (x, enc_in) = self.enc_in.forward(be, motion)?;
         if c.frame_level {
             let seq = self.enc_pos.forward(be, &x)?;
             let (h, encoder) = self.encoder.forward(be, &seq, None, None)?;
-            let (y, enc_out) = self.enc_out.as_ref().expect("frame-level encoder output").forward(be, &h)?;
+            let (y, enc_out) =
+                self.enc_out.as_ref().expect("frame-level encoder output").forward(be, &h)?;
             let mu = be.slice_last(&y, 0, c.frame_latent)?;
             let logvar = be.slice_last(&y, c.frame_latent, c.frame_latent)?;
-            return Ok((mu, logvar, EncodeCache { enc_in, encoder, enc_out: Some(enc_out), batch: b }));
+            return Ok((
+                mu,
+                logvar,
+                EncodeCache { enc_in, encoder, enc_out: Some(enc_out), batch: b },
+            ));
         }
-        let tokens = be.add_broadcast(&be.zeros(&[b, self.token_cols()])?, &be.reshape(&self.enc_tokens.value, &[self.token_cols()])?)?;
+        let tokens = be.add_broadcast(
+            &be.zeros(&[b, self.token_cols()])?,
+            &be.reshape(&self.enc_tokens.value, &[self.token_cols()])?,
+        )?;
         let seq = be.concat_last(&tokens, &be.reshape(&x, &[b, t * d])?)?;
         let seq = self.enc_pos.forward(be, &be.reshape(&seq, &[b, 2 * nz + t, d])?)?;
         let (h, encoder) = self.encoder.forward(be, &seq, None, None)?;
@@ -223,7 +294,13 @@ impl<B: Backend> Manifold<B> {
         Ok((mu, logvar, EncodeCache { enc_in, encoder, enc_out: None, batch: b }))
     }
 
-    pub fn encode_backward(&self, be: &B, c: &EncodeCache<B>, d_mu: &B::Tensor, d_logvar: &B::Tensor) -> Result<()> {
+    pub fn encode_backward(
+        &self,
+        be: &B,
+        c: &EncodeCache<B>,
+        d_mu: &B::Tensor,
+        d_logvar: &B::Tensor,
+    ) -> Result<()> {
         let (b, t, d, nz) = (c.batch, self.config.frames, self.config.d, self.config.latent_tokens);
         if let (Some(out), Some(oc)) = (&self.enc_out, &c.enc_out) {
             let d_y = be.concat_last(d_mu, d_logvar)?;
@@ -237,10 +314,18 @@ impl<B: Backend> Manifold<B> {
             &be.slice_last_backward(&be.reshape(d_mu, &[b, nz * d])?, full, 0)?,
             &be.slice_last_backward(&be.reshape(d_logvar, &[b, nz * d])?, full, nz * d)?,
         )?;
-        let (d_seq, _) = self.encoder.backward(be, &c.encoder, &be.reshape(&d_h, &[b, 2 * nz + t, d])?)?;
+        let (d_seq, _) =
+            self.encoder.backward(be, &c.encoder, &be.reshape(&d_h, &[b, 2 * nz + t, d])?)?;
         let d_seq = be.reshape(&self.enc_pos.backward(be, &d_seq)?, &[b, full])?;
         let d_tokens = be.slice_last(&d_seq, 0, self.token_cols())?;
-        be.sum_outer_inner(&d_tokens, b, self.token_cols(), 1, &be.reshape(&self.enc_tokens.grad, &[self.token_cols()])?, true)?;
+        be.sum_outer_inner(
+            &d_tokens,
+            b,
+            self.token_cols(),
+            1,
+            &be.reshape(&self.enc_tokens.grad, &[self.token_cols()])?,
+            true,
+        )?;
         let d_x = be.slice_last(&d_seq, self.token_cols(), t * d)?;
         self.enc_in.backward(be, &c.enc_in, &be.reshape(&d_x, &[b, t, d])?)?;
         Ok(())
@@ -248,18 +333,35 @@ impl<B: Backend> Manifold<B> {
 
     /// (hip [B, T, 3], z [B, n_z, d]) → motion [B, T, 12·J].
     /// Frame-level: z is [B, T, frame_latent] and the memory is the phase keys.
-    pub fn decode(&self, be: &B, hip: &B::Tensor, z: &B::Tensor) -> Result<(B::Tensor, DecodeCache<B>)> {
+    pub fn decode(
+        &self,
+        be: &B,
+        hip: &B::Tensor,
+        z: &B::Tensor,
+    ) -> Result<(B::Tensor, DecodeCache<B>)> {
         let c = &self.config;
         let [zt, zd] = c.latent_shape();
         let (zs, hs) = (z.shape(), hip.shape());
-        if zs.len() != 3 || zs[1..] != [zt, zd] || hs.len() != 3 || hs[0] != zs[0] || hs[1..] != [c.frames, 3] {
-            return Err(Error::shape("manifold decode", format!("hip {hs:?} and z {zs:?}, expected [B, {}, 3] and [B, {zt}, {zd}]", c.frames)));
+        if zs.len() != 3
+            || zs[1..] != [zt, zd]
+            || hs.len() != 3
+            || hs[0] != zs[0]
+            || hs[1..] != [c.frames, 3]
+        {
+            return Err(Error::shape(
+                "manifold decode",
+                format!(
+                    "hip {hs:?} and z {zs:?}, expected [B, {}, 3] and [B, {zt}, {zd}]",
+                    c.frames
+                ),
+            ));
         }
         let (q, dec_in, memory) = if c.frame_level {
             let (q, dec_in) = self.dec_in.forward(be, &be.concat_last(z, hip)?)?;
             let b = zs[0];
             let n = c.latent_tokens * c.d;
-            let keys = be.add_broadcast(&be.zeros(&[b, n])?, &be.reshape(&self.enc_tokens.value, &[n])?)?;
+            let keys =
+                be.add_broadcast(&be.zeros(&[b, n])?, &be.reshape(&self.enc_tokens.value, &[n])?)?;
             (q, dec_in, be.reshape(&keys, &[b, c.latent_tokens, c.d])?)
         } else {
             let (q, dec_in) = self.dec_in.forward(be, hip)?;
@@ -273,19 +375,35 @@ impl<B: Backend> Manifold<B> {
 
     /// Adds the decoder's gradients; returns (dL/dhip, dL/dz). The style-transfer generator
     /// trains through the frozen decoder with both.
-    pub fn decode_backward(&self, be: &B, c: &DecodeCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
+    pub fn decode_backward(
+        &self,
+        be: &B,
+        c: &DecodeCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         let d_h = self.dec_out.backward(be, &c.dec_out, dy)?;
         let (d_q, d_z) = self.decoder.backward(be, &c.decoder, &d_h)?;
         let d_q = self.dec_pos.backward(be, &d_q)?;
         let d_in = self.dec_in.backward(be, &c.dec_in, &d_q)?;
-        let d_memory = d_z.ok_or_else(|| Error::Invalid("the decoder returned no memory gradient".into()))?;
+        let d_memory =
+            d_z.ok_or_else(|| Error::Invalid("the decoder returned no memory gradient".into()))?;
         let cfg = &self.config;
         if cfg.frame_level {
             // the memory is the phase keys: their gradient sums over the batch
             let b = d_memory.shape()[0];
             let n = cfg.latent_tokens * cfg.d;
-            be.sum_outer_inner(&be.reshape(&d_memory, &[b, n])?, b, n, 1, &be.reshape(&self.enc_tokens.grad, &[n])?, true)?;
-            return Ok((be.slice_last(&d_in, cfg.frame_latent, 3)?, be.slice_last(&d_in, 0, cfg.frame_latent)?));
+            be.sum_outer_inner(
+                &be.reshape(&d_memory, &[b, n])?,
+                b,
+                n,
+                1,
+                &be.reshape(&self.enc_tokens.grad, &[n])?,
+                true,
+            )?;
+            return Ok((
+                be.slice_last(&d_in, cfg.frame_latent, 3)?,
+                be.slice_last(&d_in, 0, cfg.frame_latent)?,
+            ));
         }
         Ok((d_in, d_memory))
     }
@@ -293,7 +411,15 @@ impl<B: Backend> Manifold<B> {
     /// Forward and backward of one batch (grads zeroed first); returns the losses, still on the
     /// device. `position` adds the joint-position terms, and `contacts` (the batch's
     /// [`PositionTerm::foot_contacts`]) the foot-contact term.
-    pub fn forward_backward(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>, contacts: Option<&FootContacts<B>>) -> Result<ManifoldLosses<B>> {
+    pub fn forward_backward(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip: &B::Tensor,
+        seed: u32,
+        position: Option<&PositionTerm<B>>,
+        contacts: Option<&FootContacts<B>>,
+    ) -> Result<ManifoldLosses<B>> {
         self.zero_grads(be)?;
         let (mu, logvar, ec) = self.encode(be, motion)?;
         let z = be.reparameterize(&mu, &logvar, seed)?;
@@ -318,7 +444,16 @@ impl<B: Backend> Manifold<B> {
 
     /// One AdamW step on a batch; the reparameterisation noise comes from `seed`.
     #[allow(clippy::too_many_arguments)]
-    pub fn train_step(&self, be: &B, opt: &mut AdamW<B>, motion: &B::Tensor, hip: &B::Tensor, seed: u32, position: Option<&PositionTerm<B>>, contacts: Option<&FootContacts<B>>) -> Result<ManifoldLosses<B>> {
+    pub fn train_step(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        motion: &B::Tensor,
+        hip: &B::Tensor,
+        seed: u32,
+        position: Option<&PositionTerm<B>>,
+        contacts: Option<&FootContacts<B>>,
+    ) -> Result<ManifoldLosses<B>> {
         let losses = self.forward_backward(be, motion, hip, seed, position, contacts)?;
         opt.step(be, self)?;
         Ok(losses)
@@ -371,23 +506,43 @@ pub struct PositionLosses<B: Backend> {
 
 /// RMS over joints of the stds of one 3-channel group of the features (0: p, 3: v).
 fn rms_std(norm: &NormStats, joints: usize, first: usize) -> f64 {
-    let stds: Vec<f64> = (0..joints).flat_map(|j| norm.std[12 * j + first..12 * j + first + 3].iter().map(|&s| s as f64)).collect();
+    let stds: Vec<f64> = (0..joints)
+        .flat_map(|j| norm.std[12 * j + first..12 * j + first + 3].iter().map(|&s| s as f64))
+        .collect();
     (stds.iter().map(|s| s * s).sum::<f64>() / stds.len().max(1) as f64).sqrt()
 }
 
 impl<B: Backend> PositionTerm<B> {
     /// For features of `skeleton` normalised by `norm`, with the config's three weights.
-    pub fn new(be: &B, skeleton: &Skeleton, norm: &NormStats, config: &ManifoldConfig) -> Result<Self> {
-        Self::with_kinematics(ForwardKinematics::new(be, skeleton, Some(norm))?, norm, config, &foot_joints(skeleton))
+    pub fn new(
+        be: &B,
+        skeleton: &Skeleton,
+        norm: &NormStats,
+        config: &ManifoldConfig,
+    ) -> Result<Self> {
+        Self::with_kinematics(
+            ForwardKinematics::new(be, skeleton, Some(norm))?,
+            norm,
+            config,
+            &foot_joints(skeleton),
+        )
     }
 
-    pub fn with_kinematics(fk: ForwardKinematics<B>, norm: &NormStats, config: &ManifoldConfig, feet: &[usize]) -> Result<Self> {
+    pub fn with_kinematics(
+        fk: ForwardKinematics<B>,
+        norm: &NormStats,
+        config: &ManifoldConfig,
+        feet: &[usize],
+    ) -> Result<Self> {
         let (s, s_v) = (rms_std(norm, fk.joints, 0), rms_std(norm, fk.joints, 3));
         if !(s > 0.0 && s_v > 0.0) {
             return Err(Error::Invalid("the position or velocity features have no spread: the joint-position terms need a scale".into()));
         }
         if let Some(&j) = feet.iter().find(|&&j| j >= fk.joints) {
-            return Err(Error::Invalid(format!("foot joint {j} is not one of the skeleton's {} joints", fk.joints)));
+            return Err(Error::Invalid(format!(
+                "foot joint {j} is not one of the skeleton's {} joints",
+                fk.joints
+            )));
         }
         Ok(PositionTerm {
             inv_scale: (1.0 / s) as f32,
@@ -408,13 +563,20 @@ impl<B: Backend> PositionTerm<B> {
     /// displacement to the next frame) and its height above its ground level in the window;
     /// None when the term is off or no foot is in contact. The shipped manifolds were trained
     /// with the literal Eq. 2 test (0.02 cm²/frame², 10 cm above the floor).
-    pub fn foot_contacts(&self, be: &B, motion: &[f32], b: usize, t: usize) -> Result<Option<FootContacts<B>>> {
+    pub fn foot_contacts(
+        &self,
+        be: &B,
+        motion: &[f32],
+        b: usize,
+        t: usize,
+    ) -> Result<Option<FootContacts<B>>> {
         let (j3, f) = (3 * self.fk.joints, FEATURES_PER_JOINT * self.fk.joints);
         if self.foot_contact_weight == 0.0 || t < 2 {
             return Ok(None);
         }
         expect_shape("foot contacts", "motion", &[motion.len()], &[b * t * f])?;
-        let cm = |i: usize, k: usize| (motion[i * f + k] * self.norm.std[k] + self.norm.mean[k]) as f64;
+        let cm =
+            |i: usize, k: usize| (motion[i * f + k] * self.norm.std[k] + self.norm.mean[k]) as f64;
         let mut mask = vec![0f32; b * j3 * (t - 1)];
         let mut count = 0;
         let th = ContactThresholds::PHYSICAL;
@@ -450,24 +612,40 @@ impl<B: Backend> PositionTerm<B> {
     /// the target per-frame displacement: the
     /// root frame's own motion is the same in both (the decoder's input), so this is the
     /// decoded foot's slip where the target's foot is planted.
-    pub fn forward_backward(&self, be: &B, y: &B::Tensor, target: &B::Tensor, contacts: Option<&FootContacts<B>>) -> Result<PositionLosses<B>> {
+    pub fn forward_backward(
+        &self,
+        be: &B,
+        y: &B::Tensor,
+        target: &B::Tensor,
+        contacts: Option<&FootContacts<B>>,
+    ) -> Result<PositionLosses<B>> {
         let (b, t) = (y.shape()[0], y.shape()[1]);
         let (predicted, cache) = self.fk.forward(be, y)?;
         let (wanted, _) = self.fk.forward(be, target)?;
         // positions, in units of s
-        let (p_hat, p) = (be.scale(&predicted, self.inv_scale)?, be.scale(&wanted, self.inv_scale)?);
+        let (p_hat, p) =
+            (be.scale(&predicted, self.inv_scale)?, be.scale(&wanted, self.inv_scale)?);
         let position = be.smooth_l1(&p_hat, &p)?;
-        let mut d_predicted = be.scale(&be.smooth_l1_backward(&p_hat, &p, self.weight)?, self.inv_scale)?;
+        let mut d_predicted =
+            be.scale(&be.smooth_l1_backward(&p_hat, &p, self.weight)?, self.inv_scale)?;
         // velocities: consecutive-frame differences along time, in units of s_v
         let j3 = 3 * self.fk.joints;
-        let by_time = |x: &B::Tensor| -> Result<B::Tensor> { be.transpose_last2(&be.reshape(x, &[b, t, j3])?) };
+        let by_time = |x: &B::Tensor| -> Result<B::Tensor> {
+            be.transpose_last2(&be.reshape(x, &[b, t, j3])?)
+        };
         let difference = |x: &B::Tensor| -> Result<B::Tensor> {
             let x = by_time(x)?;
-            be.scale(&be.add_scaled(&be.slice_last(&x, 1, t - 1)?, &be.slice_last(&x, 0, t - 1)?, -1.0)?, self.inv_velocity_scale)
+            be.scale(
+                &be.add_scaled(&be.slice_last(&x, 1, t - 1)?, &be.slice_last(&x, 0, t - 1)?, -1.0)?,
+                self.inv_velocity_scale,
+            )
         };
         let (v_hat, v) = (difference(&predicted)?, difference(&wanted)?);
         let velocity = be.smooth_l1(&v_hat, &v)?;
-        let mut d_v = be.scale(&be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?, self.inv_velocity_scale)?;
+        let mut d_v = be.scale(
+            &be.smooth_l1_backward(&v_hat, &v, self.velocity_weight)?,
+            self.inv_velocity_scale,
+        )?;
         let foot_contact = match contacts {
             Some(c) => {
                 expect_shape("foot-contact term", "contact mask", c.mask.shape(), v.shape())?;
@@ -481,22 +659,38 @@ impl<B: Backend> PositionTerm<B> {
                 let (loss, d_masked) = match self.foot_contact_penalty {
                     SlipPenalty::Squared => {
                         let to_mean_cm2 = per_contact * s_v * s_v;
-                        (be.scale(&be.mse(&m_hat, &m)?, to_mean_cm2)?, be.mse_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm2)?)
+                        (
+                            be.scale(&be.mse(&m_hat, &m)?, to_mean_cm2)?,
+                            be.mse_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm2)?,
+                        )
                     }
                     SlipPenalty::Absolute => {
                         let to_mean_cm = per_contact * s_v;
-                        (be.scale(&be.l1(&m_hat, &m)?, to_mean_cm)?, be.l1_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm)?)
+                        (
+                            be.scale(&be.l1(&m_hat, &m)?, to_mean_cm)?,
+                            be.l1_backward(&m_hat, &m, self.foot_contact_weight * to_mean_cm)?,
+                        )
                     }
                 };
-                d_v = be.add(&d_v, &be.scale(&be.mul(&c.mask, &d_masked)?, self.inv_velocity_scale)?)?;
+                d_v = be
+                    .add(&d_v, &be.scale(&be.mul(&c.mask, &d_masked)?, self.inv_velocity_scale)?)?;
                 Some(loss)
             }
             None => None,
         };
-        let d_by_time = be.add_scaled(&be.slice_last_backward(&d_v, t, 1)?, &be.slice_last_backward(&d_v, t, 0)?, -1.0)?;
+        let d_by_time = be.add_scaled(
+            &be.slice_last_backward(&d_v, t, 1)?,
+            &be.slice_last_backward(&d_v, t, 0)?,
+            -1.0,
+        )?;
         let d_from_velocity = be.reshape(&be.transpose_last2(&d_by_time)?, predicted.shape())?;
         d_predicted = be.add(&d_predicted, &d_from_velocity)?;
-        Ok(PositionLosses { position, velocity, foot_contact, d_y: self.fk.backward(be, &cache, &d_predicted)? })
+        Ok(PositionLosses {
+            position,
+            velocity,
+            foot_contact,
+            d_y: self.fk.backward(be, &cache, &d_predicted)?,
+        })
     }
 }
 

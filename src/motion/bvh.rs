@@ -128,7 +128,10 @@ impl<'a> Lexer<'a> {
         s
     }
     fn next(&mut self, what: &str) -> Result<&'a str> {
-        let t = self.tokens.get(self.pos).ok_or_else(|| self.err(format!("file ends where {what} was expected (truncated?)")))?;
+        let t = self
+            .tokens
+            .get(self.pos)
+            .ok_or_else(|| self.err(format!("file ends where {what} was expected (truncated?)")))?;
         self.pos += 1;
         Ok(t.1)
     }
@@ -148,7 +151,9 @@ impl<'a> Lexer<'a> {
         })?;
         if !v.is_finite() {
             self.pos -= 1;
-            return Err(self.err(format!("{what} is {}; BVH values must be finite", Self::shown(t))));
+            return Err(
+                self.err(format!("{what} is {}; BVH values must be finite", Self::shown(t)))
+            );
         }
         Ok(v)
     }
@@ -178,7 +183,11 @@ impl Bvh {
         let first = lx.next("ROOT")?;
         if !first.eq_ignore_ascii_case("ROOT") {
             lx.pos -= 1;
-            return Err(lx.err(if first.eq_ignore_ascii_case("MOTION") { "empty hierarchy: no ROOT joint".to_string() } else { format!("expected 'ROOT', found '{}'", Lexer::shown(first)) }));
+            return Err(lx.err(if first.eq_ignore_ascii_case("MOTION") {
+                "empty hierarchy: no ROOT joint".to_string()
+            } else {
+                format!("expected 'ROOT', found '{}'", Lexer::shown(first))
+            }));
         }
         parse_joint(&mut lx, &mut joints, None)?;
         // after the one root's hierarchy, the motion section must follow
@@ -223,8 +232,13 @@ impl Bvh {
         // assimp-testmodels ships it, says 3069 and holds 3070): whole frames beyond the
         // header's count are motion, so they are read, with a warning. Fewer values than the
         // header says, or a partial frame, is a damaged file.
-        let (whole_frames, partial_values) = (available / per_frame.max(1), available % per_frame.max(1));
-        let frames = if per_frame > 0 && partial_values == 0 && whole_frames > frames && whole_frames <= MAX_FRAMES {
+        let (whole_frames, partial_values) =
+            (available / per_frame.max(1), available % per_frame.max(1));
+        let frames = if per_frame > 0
+            && partial_values == 0
+            && whole_frames > frames
+            && whole_frames <= MAX_FRAMES
+        {
             eprintln!("warning: {path}: the header says {frames} frames, the file holds {whole_frames}; reading all of them");
             whole_frames
         } else {
@@ -254,7 +268,8 @@ impl Bvh {
     pub fn to_text(&self) -> String {
         let mut s = String::from("HIERARCHY\n");
         self.write_joint(&mut s, 0, 0);
-        let _ = writeln!(s, "MOTION\nFrames: {}\nFrame Time: {}", self.values.len(), self.frame_time);
+        let _ =
+            writeln!(s, "MOTION\nFrames: {}\nFrame Time: {}", self.values.len(), self.frame_time);
         for row in &self.values {
             let line: Vec<String> = row.iter().map(|v| format!("{v}")).collect();
             s += &line.join(" ");
@@ -268,7 +283,8 @@ impl Bvh {
         let joint = &self.joints[j];
         let kw = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
         let o = joint.offset;
-        let _ = writeln!(s, "{ind}{kw} {}\n{ind}{{\n{ind}\tOFFSET {} {} {}", joint.name, o.x, o.y, o.z);
+        let _ =
+            writeln!(s, "{ind}{kw} {}\n{ind}{{\n{ind}\tOFFSET {} {} {}", joint.name, o.x, o.y, o.z);
         let ch: Vec<&str> = joint.channels.iter().map(|c| c.name()).collect();
         let _ = writeln!(s, "{ind}\tCHANNELS {} {}", ch.len(), ch.join(" "));
         for (c, child) in self.joints.iter().enumerate() {
@@ -277,7 +293,11 @@ impl Bvh {
             }
         }
         if let Some(e) = joint.end_site {
-            let _ = writeln!(s, "{ind}\tEnd Site\n{ind}\t{{\n{ind}\t\tOFFSET {} {} {}\n{ind}\t}}", e.x, e.y, e.z);
+            let _ = writeln!(
+                s,
+                "{ind}\tEnd Site\n{ind}\t{{\n{ind}\t\tOFFSET {} {} {}\n{ind}\t}}",
+                e.x, e.y, e.z
+            );
         }
         let _ = writeln!(s, "{ind}}}");
     }
@@ -359,19 +379,29 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
     lx.expect("CHANNELS")?;
     let n = lx.number("channel count")?;
     if n != 3.0 && n != 6.0 && n != 0.0 {
-        return Err(lx.err(format!("joint '{}' has {n} channels; BVH joints have 0, 3 or 6", joints[index].name)));
+        return Err(lx.err(format!(
+            "joint '{}' has {n} channels; BVH joints have 0, 3 or 6",
+            joints[index].name
+        )));
     }
     for _ in 0..n as usize {
         let t = lx.next("a channel name")?;
         let c = Channel::parse(t).ok_or_else(|| {
             lx.pos -= 1;
-            lx.err(format!("'{}' is not a channel name (joint '{}' declares {n} channels)", Lexer::shown(t), joints[index].name))
+            lx.err(format!(
+                "'{}' is not a channel name (joint '{}' declares {n} channels)",
+                Lexer::shown(t),
+                joints[index].name
+            ))
         })?;
         joints[index].channels.push(c);
     }
     let rot = joints[index].channels.iter().filter(|c| c.is_rotation()).count();
     if rot != 0 && joints[index].euler_order().is_none() {
-        return Err(lx.err(format!("joint '{}' needs three distinct rotation channels", joints[index].name)));
+        return Err(lx.err(format!(
+            "joint '{}' needs three distinct rotation channels",
+            joints[index].name
+        )));
     }
     loop {
         let t = lx.next("'JOINT', 'End Site' or '}'")?;
@@ -387,7 +417,10 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
             "}" => return Ok(()),
             _ => {
                 lx.pos -= 1;
-                return Err(lx.err(format!("expected 'JOINT', 'End Site' or '}}', found '{}'", Lexer::shown(t))));
+                return Err(lx.err(format!(
+                    "expected 'JOINT', 'End Site' or '}}', found '{}'",
+                    Lexer::shown(t)
+                )));
             }
         }
     }
@@ -397,7 +430,11 @@ fn parse_joint(lx: &mut Lexer, joints: &mut Vec<BvhJoint>, parent: Option<usize>
 /// whose result goes there, as well as at the write.
 pub fn check_output_folder(path: &Path) -> Result<()> {
     match path.parent().filter(|d| !d.as_os_str().is_empty() && !d.is_dir()) {
-        Some(dir) => Err(Error::Invalid(format!("cannot write {}: the folder {} does not exist", path.display(), dir.display()))),
+        Some(dir) => Err(Error::Invalid(format!(
+            "cannot write {}: the folder {} does not exist",
+            path.display(),
+            dir.display()
+        ))),
         None => Ok(()),
     }
 }

@@ -58,9 +58,17 @@ impl Clip {
         for f in 0..bvh.values.len() {
             let (r, t) = bvh.decode_frame(f);
             rotations.push(r);
-            translations.push(t.iter().zip(&skeleton.offsets).map(|(t, o)| t.unwrap_or(*o)).collect());
+            translations
+                .push(t.iter().zip(&skeleton.offsets).map(|(t, o)| t.unwrap_or(*o)).collect());
         }
-        Ok(Clip { skeleton, fps: 1.0 / bvh.frame_time, rotations, translations, layout: bvh.joints.clone(), units_to_cm: 1.0 })
+        Ok(Clip {
+            skeleton,
+            fps: 1.0 / bvh.frame_time,
+            rotations,
+            translations,
+            layout: bvh.joints.clone(),
+            units_to_cm: 1.0,
+        })
     }
 
     pub fn read(path: &Path, mapping: Option<&RoleMapping>) -> Result<Clip> {
@@ -88,7 +96,9 @@ impl Clip {
             joint.offset = self.skeleton.offsets[j];
             joint.end_site = self.skeleton.end_sites[j];
         }
-        let values = (0..self.frames()).map(|f| Bvh::encode_frame(&joints, &self.rotations[f], &self.translations[f])).collect();
+        let values = (0..self.frames())
+            .map(|f| Bvh::encode_frame(&joints, &self.rotations[f], &self.translations[f]))
+            .collect();
         Bvh { joints, frame_time: 1.0 / self.fps, values }
     }
 
@@ -96,20 +106,38 @@ impl Clip {
     /// length of the bone path from a toe up through the hips to the head, which does not depend
     /// on the rest pose (Bandai's rest pose lies along X, CMU's stands in a T).
     pub fn convert_to_cm(&mut self) -> UnitReport {
-        let height = self.skeleton.path_length(self.skeleton.role(Role::LeftToe), self.skeleton.role(Role::Head));
+        let height = self
+            .skeleton
+            .path_length(self.skeleton.role(Role::LeftToe), self.skeleton.role(Role::Head));
         // a human's toe-to-head bone path is 130-260 cm, whatever rig it is on
-        let (unit, scale) = [("cm", 1.0), ("m", 100.0), ("mm", 0.1), ("inch", 2.54), ("CMU ASF unit (1/0.45 inch)", 2.54 / 0.45), ("dm", 10.0)]
-            .into_iter()
-            .find(|(_, k)| (130.0..=260.0).contains(&(height * k)))
-            .map(|(u, k)| (u.to_string(), k))
-            .unwrap_or_else(|| ("unknown (scaled to 180 cm)".to_string(), if height > 0.0 { 180.0 / height } else { 1.0 }));
+        let (unit, scale) = [
+            ("cm", 1.0),
+            ("m", 100.0),
+            ("mm", 0.1),
+            ("inch", 2.54),
+            ("CMU ASF unit (1/0.45 inch)", 2.54 / 0.45),
+            ("dm", 10.0),
+        ]
+        .into_iter()
+        .find(|(_, k)| (130.0..=260.0).contains(&(height * k)))
+        .map(|(u, k)| (u.to_string(), k))
+        .unwrap_or_else(|| {
+            (
+                "unknown (scaled to 180 cm)".to_string(),
+                if height > 0.0 { 180.0 / height } else { 1.0 },
+            )
+        });
         self.scale(scale);
         UnitReport { unit, scale, height_in_file_units: height }
     }
 
     /// Frame `frame` alone, as a one-frame clip (a reference pose), or None past the end.
     pub fn single_frame(&self, frame: usize) -> Option<Clip> {
-        Some(Clip { rotations: vec![self.rotations.get(frame)?.clone()], translations: vec![self.translations.get(frame)?.clone()], ..self.clone() })
+        Some(Clip {
+            rotations: vec![self.rotations.get(frame)?.clone()],
+            translations: vec![self.translations.get(frame)?.clone()],
+            ..self.clone()
+        })
     }
 
     /// A clip in cm with the floor at 0 put back at a file's floor (cm) and units, the inverse
@@ -141,8 +169,12 @@ impl Clip {
     /// frames of noise (after Motion Puzzle's soft minimum over foot heights).
     pub fn floor_height(&self, poses: &[Pose]) -> f64 {
         let s = &self.skeleton;
-        let feet = [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
-        let mut lows: Vec<f64> = poses.iter().map(|p| feet.iter().map(|&j| p.positions[j].y).fold(f64::INFINITY, f64::min)).collect();
+        let feet =
+            [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
+        let mut lows: Vec<f64> = poses
+            .iter()
+            .map(|p| feet.iter().map(|&j| p.positions[j].y).fold(f64::INFINITY, f64::min))
+            .collect();
         lows.sort_by(f64::total_cmp);
         lows[(lows.len() as f64 * 0.05) as usize]
     }
@@ -154,7 +186,10 @@ impl Clip {
         let mut clip = self.resample(fps);
         let short = frames.saturating_sub(clip.frames());
         if clip.frames() > 0 && short > 0 && short <= (fps / self.fps).ceil() as usize {
-            let (r, t) = (clip.rotations[clip.frames() - 1].clone(), clip.translations[clip.frames() - 1].clone());
+            let (r, t) = (
+                clip.rotations[clip.frames() - 1].clone(),
+                clip.translations[clip.frames() - 1].clone(),
+            );
             clip.rotations.extend(std::iter::repeat_n(r, short));
             clip.translations.extend(std::iter::repeat_n(t, short));
         }
@@ -176,8 +211,20 @@ impl Clip {
             let f0 = (x.floor() as usize).min(self.frames() - 1);
             let f1 = (f0 + 1).min(self.frames() - 1);
             let a = x - f0 as f64;
-            rotations.push(self.rotations[f0].iter().zip(&self.rotations[f1]).map(|(q0, q1)| q0.slerp(*q1, a)).collect());
-            translations.push(self.translations[f0].iter().zip(&self.translations[f1]).map(|(t0, t1)| t0.lerp(*t1, a)).collect());
+            rotations.push(
+                self.rotations[f0]
+                    .iter()
+                    .zip(&self.rotations[f1])
+                    .map(|(q0, q1)| q0.slerp(*q1, a))
+                    .collect(),
+            );
+            translations.push(
+                self.translations[f0]
+                    .iter()
+                    .zip(&self.translations[f1])
+                    .map(|(t0, t1)| t0.lerp(*t1, a))
+                    .collect(),
+            );
         }
         Clip { rotations, translations, fps, ..self.clone() }
     }

@@ -39,7 +39,9 @@ impl LabelRule {
         match name {
             "physical" => Ok(LabelRule::Physical),
             "literal" => Ok(LabelRule::Literal),
-            other => Err(crate::error::Error::Invalid(format!("unknown contact label rule '{other}': physical or literal"))),
+            other => Err(crate::error::Error::Invalid(format!(
+                "unknown contact label rule '{other}': physical or literal"
+            ))),
         }
     }
     pub fn thresholds(self) -> ContactThresholds {
@@ -66,7 +68,12 @@ pub struct ContactThresholds {
 }
 
 impl ContactThresholds {
-    pub const PHYSICAL: ContactThresholds = ContactThresholds { speed_cm_per_s: 30.0, height_cm: 6.0, per_joint_ground: true, min_phase_frames: 3 };
+    pub const PHYSICAL: ContactThresholds = ContactThresholds {
+        speed_cm_per_s: 30.0,
+        height_cm: 6.0,
+        per_joint_ground: true,
+        min_phase_frames: 3,
+    };
     pub const LITERAL: ContactThresholds = ContactThresholds {
         // sqrt(0.02) cm per frame at 30 fps
         speed_cm_per_s: 4.242_640_687_119_285,
@@ -78,7 +85,12 @@ impl ContactThresholds {
 
 /// The joints whose motion Eq. 2 reads: left ankle, left toe, right ankle, right toe.
 pub fn foot_joints(s: &Skeleton) -> [usize; 4] {
-    [s.role(Role::LeftAnkle), s.role(Role::LeftToe), s.role(Role::RightAnkle), s.role(Role::RightToe)]
+    [
+        s.role(Role::LeftAnkle),
+        s.role(Role::LeftToe),
+        s.role(Role::RightAnkle),
+        s.role(Role::RightToe),
+    ]
 }
 
 /// A joint's ground level in a clip: the 5th percentile of its height over the frames, so that
@@ -101,7 +113,8 @@ pub fn foot_contacts(s: &Skeleton, poses: &[Pose]) -> Vec<[bool; 2]> {
 /// Per frame, (left, right) contact under `th`. Poses in cm at 30 fps, floor at 0.
 pub fn foot_contacts_by(s: &Skeleton, poses: &[Pose], th: &ContactThresholds) -> Vec<[bool; 2]> {
     let joints = foot_joints(s);
-    let ground = joints.map(|j| if th.per_joint_ground { ground_level(poses, j).max(0.0) } else { 0.0 });
+    let ground =
+        joints.map(|j| if th.per_joint_ground { ground_level(poses, j).max(0.0) } else { 0.0 });
     let n = poses.len();
     let raw: Vec<[bool; 2]> = (0..n)
         .map(|i| {
@@ -115,7 +128,11 @@ pub fn foot_contacts_by(s: &Skeleton, poses: &[Pose], th: &ContactThresholds) ->
             [planted(0) || planted(1), planted(2) || planted(3)]
         })
         .collect();
-    if th.min_phase_frames > 1 { debounce(&raw, th.min_phase_frames) } else { raw }
+    if th.min_phase_frames > 1 {
+        debounce(&raw, th.min_phase_frames)
+    } else {
+        raw
+    }
 }
 
 impl ContactThresholds {
@@ -123,7 +140,8 @@ impl ContactThresholds {
     /// fps) and its height above its ground level (cm). Per-joint tests without a whole clip
     /// around them (the manifold's contact term) use it; [`foot_contacts_by`] is the same test.
     pub fn planted(&self, displacement_sq: f64, height_above_ground: f64) -> bool {
-        displacement_sq < (self.speed_cm_per_s / LABEL_FPS).powi(2) && height_above_ground < self.height_cm
+        displacement_sq < (self.speed_cm_per_s / LABEL_FPS).powi(2)
+            && height_above_ground < self.height_cm
     }
 }
 

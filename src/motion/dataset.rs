@@ -46,13 +46,19 @@ pub enum Split {
 
 /// FNV-1a, our own so that the split never changes with a dependency.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    bytes
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
 }
 
 /// The deterministic 9:1 split: a clip is in the test set when the hash of its file name is 0
 /// mod 10. Mirrored copies follow their source clip.
 pub fn split_of(name: &str) -> Split {
-    if fnv1a(name.as_bytes()).is_multiple_of(10) { Split::Test } else { Split::Train }
+    if fnv1a(name.as_bytes()).is_multiple_of(10) {
+        Split::Test
+    } else {
+        Split::Train
+    }
 }
 
 fn bvh_files(dir: &Path) -> Result<Vec<PathBuf>> {
@@ -100,11 +106,21 @@ fn frame_cuts(dir: &Path) -> Result<std::collections::HashMap<(String, String), 
         for (k, h) in header.iter().enumerate() {
             if let Some(code) = h.strip_suffix("_START") {
                 let stop_col = header.iter().position(|x| *x == format!("{code}_STOP"));
-                let (Some(a), Some(b)) = (cells.get(k), stop_col.and_then(|c| cells.get(c))) else { continue };
+                let (Some(a), Some(b)) = (cells.get(k), stop_col.and_then(|c| cells.get(c))) else {
+                    continue;
+                };
                 if a.eq_ignore_ascii_case("n/a") || a.is_empty() {
                     continue;
                 }
-                let parse = |s: &str| s.parse::<usize>().map_err(|_| Error::Invalid(format!("{}:{}: '{s}' is not a frame number", path.display(), ln + 2)));
+                let parse = |s: &str| {
+                    s.parse::<usize>().map_err(|_| {
+                        Error::Invalid(format!(
+                            "{}:{}: '{s}' is not a frame number",
+                            path.display(),
+                            ln + 2
+                        ))
+                    })
+                };
                 cuts.insert((style.to_string(), code.to_string()), (parse(a)?, parse(b)?));
             }
         }
@@ -118,12 +134,16 @@ pub fn list_clips(dir: &Path, layout: &Layout) -> Result<Vec<ClipEntry>> {
 }
 
 /// [`list_clips`], and the BVH files whose names the layout does not match (left out).
-pub fn list_clips_and_unmatched(dir: &Path, layout: &Layout) -> Result<(Vec<ClipEntry>, Vec<PathBuf>)> {
+pub fn list_clips_and_unmatched(
+    dir: &Path,
+    layout: &Layout,
+) -> Result<(Vec<ClipEntry>, Vec<PathBuf>)> {
     if !dir.is_dir() {
         return Err(Error::Invalid(format!("{}: not a folder of BVH files", dir.display())));
     }
     let files = bvh_files(dir)?;
-    let name_of = |p: &Path| p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let name_of =
+        |p: &Path| p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
     let pattern = match layout {
         Layout::BandaiNamco => Some(Regex::new(r"^(?:.*/)?dataset-\d+_(?P<content>[A-Za-z-]+)_(?P<style>[A-Za-z-]+)_(?P<id>\d+)\.bvh$").unwrap()),
         Layout::Style100 => Some(Regex::new(r"^(?:.*/)?(?P<style>[A-Za-z0-9]+)_(?P<content>[A-Za-z0-9]+)\.bvh$").unwrap()),
@@ -138,7 +158,10 @@ pub fn list_clips_and_unmatched(dir: &Path, layout: &Layout) -> Result<(Vec<Clip
         let (style, content) = match &pattern {
             None => (None, None),
             Some(re) => match re.captures(&rel) {
-                Some(c) => (c.name("style").map(|m| m.as_str().to_string()), c.name("content").map(|m| m.as_str().to_string())),
+                Some(c) => (
+                    c.name("style").map(|m| m.as_str().to_string()),
+                    c.name("content").map(|m| m.as_str().to_string()),
+                ),
                 None => {
                     unmatched.push(path);
                     continue;
@@ -180,16 +203,29 @@ pub struct ProcessedClip {
 
 impl ProcessedClip {
     pub fn features(&self) -> Features {
-        Features { frames: self.frames, joints: self.joints, motion: self.motion.clone(), hip: self.hip.clone(), start: self.start }
+        Features {
+            frames: self.frames,
+            joints: self.joints,
+            motion: self.motion.clone(),
+            hip: self.hip.clone(),
+            start: self.start,
+        }
     }
 }
 
-pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>, rule: LabelRule) -> Result<ProcessedClip> {
+pub fn process(
+    entry: &ClipEntry,
+    mapping: Option<&RoleMapping>,
+    rule: LabelRule,
+) -> Result<ProcessedClip> {
     let mut clip = Clip::read(&entry.path, mapping)?;
     if let Some((a, b)) = entry.cut {
         let b = b.min(clip.frames());
         if a >= b {
-            return Err(Error::Invalid(format!("{}: frame cut {a}..{b} is empty", entry.path.display())));
+            return Err(Error::Invalid(format!(
+                "{}: frame cut {a}..{b} is empty",
+                entry.path.display()
+            )));
         }
         clip.rotations = clip.rotations[a..b].to_vec();
         clip.translations = clip.translations[a..b].to_vec();
@@ -198,16 +234,31 @@ pub fn process(entry: &ClipEntry, mapping: Option<&RoleMapping>, rule: LabelRule
 }
 
 /// A clip already in memory through the same pipeline, with the default contact labels.
-pub fn process_clip(clip: Clip, name: &str, style: Option<String>, content: Option<String>) -> ProcessedClip {
+pub fn process_clip(
+    clip: Clip,
+    name: &str,
+    style: Option<String>,
+    content: Option<String>,
+) -> ProcessedClip {
     process_clip_with(clip, name, style, content, LabelRule::default())
 }
 
 /// [`process_clip`] with contact labels by `rule`.
-pub fn process_clip_with(clip: Clip, name: &str, style: Option<String>, content: Option<String>, rule: LabelRule) -> ProcessedClip {
-    let entry = ClipEntry { path: PathBuf::new(), name: name.to_string(), style, content, cut: None };
+pub fn process_clip_with(
+    clip: Clip,
+    name: &str,
+    style: Option<String>,
+    content: Option<String>,
+    rule: LabelRule,
+) -> ProcessedClip {
+    let entry =
+        ClipEntry { path: PathBuf::new(), name: name.to_string(), style, content, cut: None };
     let (clip, poses, units, floor) = features::prepare(clip);
     let f = features::encode(&clip, &poses);
-    let contacts = foot_contacts_by(&clip.skeleton, &poses, &rule.thresholds()).iter().flat_map(|c| [c[0] as u8 as f32, c[1] as u8 as f32]).collect();
+    let contacts = foot_contacts_by(&clip.skeleton, &poses, &rule.thresholds())
+        .iter()
+        .flat_map(|c| [c[0] as u8 as f32, c[1] as u8 as f32])
+        .collect();
     ProcessedClip {
         name: entry.name.clone(),
         style: entry.style.clone(),
@@ -229,8 +280,21 @@ fn cache_key(entry: &ClipEntry, mapping: Option<&RoleMapping>, rule: LabelRule) 
     let meta = std::fs::metadata(&entry.path).ok()?;
     let mtime = meta.modified().ok()?.duration_since(std::time::UNIX_EPOCH).ok()?.as_nanos();
     let path = std::fs::canonicalize(&entry.path).ok()?;
-    let map = mapping.map(|m| format!("{:?}", { let mut v: Vec<_> = m.iter().collect(); v.sort(); v })).unwrap_or_default();
-    let key = format!("{}|{}|{mtime}|{FEATURE_VERSION}|{:?}|{map}|{rule:?}", path.display(), meta.len(), entry.cut);
+    let map = mapping
+        .map(|m| {
+            format!("{:?}", {
+                let mut v: Vec<_> = m.iter().collect();
+                v.sort();
+                v
+            })
+        })
+        .unwrap_or_default();
+    let key = format!(
+        "{}|{}|{mtime}|{FEATURE_VERSION}|{:?}|{map}|{rule:?}",
+        path.display(),
+        meta.len(),
+        entry.cut
+    );
     Some(format!("{:016x}", fnv1a(key.as_bytes())))
 }
 
@@ -238,7 +302,9 @@ const CACHE_MAGIC: &[u8; 4] = b"GSF1";
 
 fn write_cache(path: &Path, c: &ProcessedClip) -> Result<()> {
     let header = serde_json::to_vec(c).map_err(|e| Error::Invalid(e.to_string()))?;
-    let mut buf = Vec::with_capacity(16 + header.len() + 4 * (c.motion.len() + c.hip.len() + c.contacts.len()));
+    let mut buf = Vec::with_capacity(
+        16 + header.len() + 4 * (c.motion.len() + c.hip.len() + c.contacts.len()),
+    );
     buf.extend_from_slice(CACHE_MAGIC);
     buf.extend_from_slice(&(header.len() as u64).to_le_bytes());
     buf.extend_from_slice(&header);
@@ -256,11 +322,16 @@ fn read_cache(path: &Path) -> Option<ProcessedClip> {
     let hlen = u64::from_le_bytes(buf[4..12].try_into().ok()?) as usize;
     let mut c: ProcessedClip = serde_json::from_slice(buf.get(12..12 + hlen)?).ok()?;
     let floats: &[u8] = buf.get(12 + hlen..)?;
-    let (nm, nh, nc) = (c.frames * c.joints * features::FEATURES_PER_JOINT, c.frames * features::HIP_DIM, c.frames * 2);
+    let (nm, nh, nc) = (
+        c.frames * c.joints * features::FEATURES_PER_JOINT,
+        c.frames * features::HIP_DIM,
+        c.frames * 2,
+    );
     if floats.len() != 4 * (nm + nh + nc) {
         return None;
     }
-    let all: Vec<f32> = floats.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    let all: Vec<f32> =
+        floats.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
     c.motion = all[..nm].to_vec();
     c.hip = all[nm..nm + nh].to_vec();
     c.contacts = all[nm + nh..].to_vec();
@@ -276,12 +347,23 @@ pub struct Dataset {
 }
 
 /// Loads every clip (two threads), through the cache in `cache_dir` when given.
-pub fn load(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>, rule: LabelRule) -> Result<Dataset> {
+pub fn load(
+    entries: &[ClipEntry],
+    mapping: Option<&RoleMapping>,
+    cache_dir: Option<&Path>,
+    rule: LabelRule,
+) -> Result<Dataset> {
     load_reporting(entries, mapping, cache_dir, rule, &|| {})
 }
 
 /// [`load`], calling `clip_done` after each clip (from the loading threads), for progress.
-pub fn load_reporting(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cache_dir: Option<&Path>, rule: LabelRule, clip_done: &(dyn Fn() + Sync)) -> Result<Dataset> {
+pub fn load_reporting(
+    entries: &[ClipEntry],
+    mapping: Option<&RoleMapping>,
+    cache_dir: Option<&Path>,
+    rule: LabelRule,
+    clip_done: &(dyn Fn() + Sync),
+) -> Result<Dataset> {
     let start = Instant::now();
     if let Some(d) = cache_dir {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
@@ -295,7 +377,9 @@ pub fn load_reporting(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cach
                 scope.spawn(move || {
                     part.iter()
                         .map(|e| {
-                            let cached = cache_dir.zip(cache_key(e, mapping, rule)).map(|(d, k)| d.join(format!("{k}.gsf")));
+                            let cached = cache_dir
+                                .zip(cache_key(e, mapping, rule))
+                                .map(|(d, k)| d.join(format!("{k}.gsf")));
                             if let Some(c) = cached.as_deref().and_then(read_cache) {
                                 clip_done();
                                 return (Ok(c), true);
@@ -327,7 +411,9 @@ pub fn load_reporting(entries: &[ClipEntry], mapping: Option<&RoleMapping>, cach
 
 /// Where the shared data lives: `$GPU_STYLE_SHARED_DIR`, else `shared/` beside the repository.
 pub fn shared_dir(repo_root: &Path) -> PathBuf {
-    std::env::var_os("GPU_STYLE_SHARED_DIR").map(PathBuf::from).unwrap_or_else(|| repo_root.join("../shared"))
+    std::env::var_os("GPU_STYLE_SHARED_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root.join("../shared"))
 }
 
 /// The shared Bandai Namco data, unpacked once into `target/data` of the repository at
@@ -349,15 +435,27 @@ pub fn shared_bandai(repo_root: &Path) -> Result<Option<PathBuf>> {
     let out = repo_root.join("target/data");
     std::fs::create_dir_all(&out).map_err(|e| Error::io(&out, e))?;
     // unpack into a temporary folder, then rename, so an interrupted unpack is never used
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
     let tmp = out.join(format!("unpack-{}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    let status = std::process::Command::new("tar").arg("-xJf").arg(&archive).arg("-C").arg(&tmp).status().map_err(|e| Error::io(&archive, e))?;
+    let status = std::process::Command::new("tar")
+        .arg("-xJf")
+        .arg(&archive)
+        .arg("-C")
+        .arg(&tmp)
+        .status()
+        .map_err(|e| Error::io(&archive, e))?;
     if !status.success() {
         let _ = std::fs::remove_dir_all(&tmp);
         return Err(Error::Invalid(format!("{}: tar -xJf failed ({status})", archive.display())));
     }
-    let _ = std::fs::rename(tmp.join("bandai-namco-2-locomotion"), out.join("bandai-namco-2-locomotion"));
+    let _ = std::fs::rename(
+        tmp.join("bandai-namco-2-locomotion"),
+        out.join("bandai-namco-2-locomotion"),
+    );
     let _ = std::fs::remove_dir_all(&tmp);
     Ok(dir.is_dir().then_some(dir))
 }

@@ -92,7 +92,12 @@ pub fn from_6d(r: &[f32]) -> DQuat {
 /// Facing yaw per frame: forward = across × up with across = (left − right) of hips and
 /// shoulders, smoothed by a Gaussian over time.
 pub fn facing_yaw(s: &Skeleton, poses: &[Pose]) -> Vec<f64> {
-    let (lh, rh, ls, rs) = (s.role(Role::LeftHip), s.role(Role::RightHip), s.role(Role::LeftShoulder), s.role(Role::RightShoulder));
+    let (lh, rh, ls, rs) = (
+        s.role(Role::LeftHip),
+        s.role(Role::RightHip),
+        s.role(Role::LeftShoulder),
+        s.role(Role::RightShoulder),
+    );
     let forward: Vec<DVec3> = poses
         .iter()
         .map(|p| {
@@ -108,7 +113,9 @@ pub fn facing_yaw(s: &Skeleton, poses: &[Pose]) -> Vec<f64> {
             let mut acc = DVec3::ZERO;
             for k in -radius..=radius {
                 let i = (t + k).clamp(0, n - 1) as usize;
-                let w = (-(k * k) as f64 / (2.0 * FACING_SMOOTHING_FRAMES * FACING_SMOOTHING_FRAMES)).exp();
+                let w = (-(k * k) as f64
+                    / (2.0 * FACING_SMOOTHING_FRAMES * FACING_SMOOTHING_FRAMES))
+                    .exp();
                 acc += forward[i] * w;
             }
             acc.x.atan2(acc.z)
@@ -123,7 +130,8 @@ pub fn encode(clip: &Clip, poses: &[Pose]) -> Features {
     let hips = s.role(Role::Hips);
     let chain = root_chain(s);
     let yaw = facing_yaw(s, poses);
-    let root_pos: Vec<DVec3> = poses.iter().map(|p| DVec3::new(p.positions[hips].x, 0.0, p.positions[hips].z)).collect();
+    let root_pos: Vec<DVec3> =
+        poses.iter().map(|p| DVec3::new(p.positions[hips].x, 0.0, p.positions[hips].z)).collect();
     let mut motion = vec![0f32; t_len * j_len * FEATURES_PER_JOINT];
     let mut hip = vec![0f32; t_len * HIP_DIM];
     for t in 0..t_len {
@@ -135,7 +143,8 @@ pub fn encode(clip: &Clip, poses: &[Pose]) -> Features {
             let p = q_inv * (poses[t].positions[j] - root_pos[t]);
             // the last frame has no successor: repeat the previous velocity
             let (a, b) = if t + 1 < t_len { (t, next) } else { (prev_for_last, t) };
-            let v = yaw_rotation(yaw[a]).inverse() * (poses[b].positions[j] - poses[a].positions[j]);
+            let v =
+                yaw_rotation(yaw[a]).inverse() * (poses[b].positions[j] - poses[a].positions[j]);
             let r = if chain[j] { q_inv * poses[t].rotations[j] } else { clip.rotations[t][j] };
             let r6 = to_6d(r);
             let vals = [p.x, p.y, p.z, v.x, v.y, v.z, r6[0], r6[1], r6[2], r6[3], r6[4], r6[5]];
@@ -195,15 +204,25 @@ pub fn decode(f: &Features, template: &Clip, method: Reconstruction) -> Clip {
         Reconstruction::Rotation => None,
         Reconstruction::Position => Some(
             (0..f.frames)
-                .map(|t| (0..f.joints).map(|j| root_pos[t] + yaw_rotation(yaw[t]) * v3(&feature(f, t, j)[0..3])).collect())
+                .map(|t| {
+                    (0..f.joints)
+                        .map(|j| root_pos[t] + yaw_rotation(yaw[t]) * v3(&feature(f, t, j)[0..3]))
+                        .collect()
+                })
                 .collect(),
         ),
         Reconstruction::Velocity => {
             let mut p: Vec<Vec<DVec3>> = Vec::with_capacity(f.frames);
-            p.push((0..f.joints).map(|j| root_pos[0] + yaw_rotation(yaw[0]) * v3(&feature(f, 0, j)[0..3])).collect());
+            p.push(
+                (0..f.joints)
+                    .map(|j| root_pos[0] + yaw_rotation(yaw[0]) * v3(&feature(f, 0, j)[0..3]))
+                    .collect(),
+            );
             for t in 1..f.frames {
                 let q = yaw_rotation(yaw[t - 1]);
-                let row = (0..f.joints).map(|j| p[t - 1][j] + q * v3(&feature(f, t - 1, j)[3..6])).collect();
+                let row = (0..f.joints)
+                    .map(|j| p[t - 1][j] + q * v3(&feature(f, t - 1, j)[3..6]))
+                    .collect();
                 p.push(row);
             }
             Some(p)
@@ -254,7 +273,15 @@ pub fn decode(f: &Features, template: &Clip, method: Reconstruction) -> Clip {
 /// Eq. 1 from root to leaves (p_i ← b_i·(p_i − p_j)/‖p_i − p_j‖ + p_j, on the corrected parent),
 /// then each joint's rotation turned by the smallest rotation that points its bone to its first
 /// child at the corrected child position. The predicted rotation supplies the twist.
-fn aim_at_positions(s: &Skeleton, chain: &[bool], targets: &[DVec3], l_rot: &mut [DQuat], g_rot: &mut [DQuat], g_pos: &mut [DVec3], l_trans: &[DVec3]) {
+fn aim_at_positions(
+    s: &Skeleton,
+    chain: &[bool],
+    targets: &[DVec3],
+    l_rot: &mut [DQuat],
+    g_rot: &mut [DQuat],
+    g_pos: &mut [DVec3],
+    l_trans: &[DVec3],
+) {
     let n = s.len();
     let mut corrected = targets.to_vec();
     for j in 0..n {
@@ -264,7 +291,8 @@ fn aim_at_positions(s: &Skeleton, chain: &[bool], targets: &[DVec3], l_rot: &mut
             corrected[j] = corrected[p] + d.normalize_or(DVec3::Y) * b;
         }
     }
-    let first_child: Vec<Option<usize>> = (0..n).map(|j| s.children(j).find(|&c| l_trans[c].length() > 1e-6)).collect();
+    let first_child: Vec<Option<usize>> =
+        (0..n).map(|j| s.children(j).find(|&c| l_trans[c].length() > 1e-6)).collect();
     for j in 0..n {
         if !chain[j] {
             let p = s.parents[j].expect("non-chain joints have parents");
@@ -289,5 +317,7 @@ fn aim_at_positions(s: &Skeleton, chain: &[bool], targets: &[DVec3], l_rot: &mut
 
 /// Global positions of a reconstruction, for comparison with the source poses.
 pub fn positions(clip: &Clip) -> Vec<Vec<DVec3>> {
-    (0..clip.frames()).map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions).collect()
+    (0..clip.frames())
+        .map(|t| fk(&clip.skeleton, &clip.rotations[t], &clip.translations[t]).positions)
+        .collect()
 }

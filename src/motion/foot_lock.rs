@@ -32,7 +32,16 @@ pub const MAX_GROUNDING_CM: f64 = 20.0;
 pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     let [_, left_toe, _, right_toe] = foot_joints(s);
     let contacts = foot_contacts(s, poses);
-    let mut heights: Vec<f64> = poses.iter().zip(&contacts).flat_map(|(p, c)| [(c[0], left_toe), (c[1], right_toe)].into_iter().filter(|(down, _)| *down).map(|(_, j)| p.positions[j].y)).collect();
+    let mut heights: Vec<f64> = poses
+        .iter()
+        .zip(&contacts)
+        .flat_map(|(p, c)| {
+            [(c[0], left_toe), (c[1], right_toe)]
+                .into_iter()
+                .filter(|(down, _)| *down)
+                .map(|(_, j)| p.positions[j].y)
+        })
+        .collect();
     if heights.is_empty() {
         return None;
     }
@@ -45,7 +54,11 @@ pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
 /// (see [`resting_toe_height`]), None to leave heights as they are.
 pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
     let s = clip.skeleton.clone();
-    let legs = [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe]].map(|l| l.map(|r| s.role(r)));
+    let legs = [
+        [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
+        [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
+    ]
+    .map(|l| l.map(|r| s.role(r)));
     let frames = clip.frames().min(contacts.len());
     // the free poses, once: locking one leg leaves the other's joints where they were
     let poses = clip.poses();
@@ -64,8 +77,11 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
             // where the toe is with the ankle pinned and the foot's own free rotation
             let rolled_toe = |f: usize| free_ankle[anchor] + (free_toe[f] - free_ankle[f]);
             let lowest = phase.clone().map(|f| rolled_toe(f).y).fold(f64::INFINITY, f64::min);
-            let down = phase.clone().find(|&f| rolled_toe(f).y <= lowest + TOE_DOWN_CM).unwrap_or(start);
-            let lift = ground.map_or(0.0, |g| (g - rolled_toe(down).y).clamp(-MAX_GROUNDING_CM, MAX_GROUNDING_CM));
+            let down =
+                phase.clone().find(|&f| rolled_toe(f).y <= lowest + TOE_DOWN_CM).unwrap_or(start);
+            let lift = ground.map_or(0.0, |g| {
+                (g - rolled_toe(down).y).clamp(-MAX_GROUNDING_CM, MAX_GROUNDING_CM)
+            });
             let shift = DVec3::Y * lift;
             let ankle_pin = free_ankle[anchor] + shift;
             let toe_pin = rolled_toe(down) + shift;
@@ -99,7 +115,15 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
         }
         for f in 0..frames {
             if let Some(goal) = ankle_goal[f] {
-                reach(&s, &poses[f], &mut clip.rotations[f], [hip, knee, ankle, toe], goal, toe_goal[f], None);
+                reach(
+                    &s,
+                    &poses[f],
+                    &mut clip.rotations[f],
+                    [hip, knee, ankle, toe],
+                    goal,
+                    toe_goal[f],
+                    None,
+                );
             }
         }
     }
@@ -110,7 +134,15 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
 /// leg reaches), keeping the knee in the leg's current bending plane, or with `bend` on that
 /// side of the hip-to-goal line. The foot keeps its global rotation, or with `toe_goal` is
 /// turned about the ankle (the shortest turn) so the toe points at it.
-pub fn reach(s: &Skeleton, pose: &Pose, l_rot: &mut [DQuat], [hip, knee, ankle, toe]: [usize; 4], goal: DVec3, toe_goal: Option<DVec3>, bend: Option<DVec3>) {
+pub fn reach(
+    s: &Skeleton,
+    pose: &Pose,
+    l_rot: &mut [DQuat],
+    [hip, knee, ankle, toe]: [usize; 4],
+    goal: DVec3,
+    toe_goal: Option<DVec3>,
+    bend: Option<DVec3>,
+) {
     let (a, b, c) = (pose.positions[hip], pose.positions[knee], pose.positions[ankle]);
     let (l1, l2) = ((b - a).length(), (c - b).length());
     if l1 < 1e-6 || l2 < 1e-6 {
@@ -121,33 +153,49 @@ pub fn reach(s: &Skeleton, pose: &Pose, l_rot: &mut [DQuat], [hip, knee, ankle, 
     let u = to_goal.normalize_or(DVec3::NEG_Y);
     // bend direction: the current knee's offset across the hip-to-goal line
     let across_of = |v: DVec3| v - u * v.dot(u);
-    let across = bend.map(across_of).filter(|v| v.length() > 1e-6).unwrap_or_else(|| across_of(b - a));
+    let across =
+        bend.map(across_of).filter(|v| v.length() > 1e-6).unwrap_or_else(|| across_of(b - a));
     let w = across.normalize_or((c - a).cross(DVec3::Y).cross(u).normalize_or(DVec3::Z));
     let cos = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
     let new_knee = a + l1 * (cos * u + (1.0 - cos * cos).sqrt() * w);
     let new_ankle = a + u * d;
     let g = |j: usize| pose.rotations[j];
     let parent_rot = |j: usize| s.parents[j].map_or(DQuat::IDENTITY, |p| pose.rotations[p]);
-    let thigh = (DQuat::from_rotation_arc((b - a).normalize(), (new_knee - a).normalize()) * g(hip)).normalize();
+    let thigh = (DQuat::from_rotation_arc((b - a).normalize(), (new_knee - a).normalize())
+        * g(hip))
+    .normalize();
     // the shin after the thigh's turn, then turned onto the new ankle
     let turned_ankle = a + (thigh * g(hip).inverse()) * (c - a);
     let shin_now = (thigh * g(hip).inverse() * g(knee)).normalize();
-    let shin = (DQuat::from_rotation_arc((turned_ankle - new_knee).normalize(), (new_ankle - new_knee).normalize()) * shin_now).normalize();
+    let shin = (DQuat::from_rotation_arc(
+        (turned_ankle - new_knee).normalize(),
+        (new_ankle - new_knee).normalize(),
+    ) * shin_now)
+        .normalize();
     // the foot: its own global rotation, or turned so the toe (which rides along rigidly)
     // points at its goal
     let foot_offset = pose.positions[toe] - c;
     let foot = match toe_goal {
         Some(target) if foot_offset.length() > 1e-6 && (target - new_ankle).length() > 1e-6 => {
-            (DQuat::from_rotation_arc(foot_offset.normalize(), (target - new_ankle).normalize()) * g(ankle)).normalize()
+            (DQuat::from_rotation_arc(foot_offset.normalize(), (target - new_ankle).normalize())
+                * g(ankle))
+            .normalize()
         }
         _ => g(ankle),
     };
     // local rotations: the knee's parent chain may hold joints between hip and knee (twist
     // bones); they are kept, so the knee's local rotation is taken against its actual parent
-    let knee_parent_new = if s.parents[knee] == Some(hip) { thigh } else { (thigh * g(hip).inverse() * parent_rot(knee)).normalize() };
-    let ankle_parent_new = if s.parents[ankle] == Some(knee) { shin } else { (shin * g(knee).inverse() * parent_rot(ankle)).normalize() };
+    let knee_parent_new = if s.parents[knee] == Some(hip) {
+        thigh
+    } else {
+        (thigh * g(hip).inverse() * parent_rot(knee)).normalize()
+    };
+    let ankle_parent_new = if s.parents[ankle] == Some(knee) {
+        shin
+    } else {
+        (shin * g(knee).inverse() * parent_rot(ankle)).normalize()
+    };
     l_rot[hip] = (parent_rot(hip).inverse() * thigh).normalize();
     l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }
-

@@ -25,7 +25,9 @@ pub fn local_reflection(clip: &Clip) -> Result<DMat3> {
     let mut best = (f64::INFINITY, 0);
     for axis in 0..3 {
         let r = reflect(axis);
-        let err = (0..s.len()).map(|j| (r * s.offsets[j] - s.offsets[partners[j]]).length()).fold(0.0, f64::max);
+        let err = (0..s.len())
+            .map(|j| (r * s.offsets[j] - s.offsets[partners[j]]).length())
+            .fold(0.0, f64::max);
         if err < best.0 {
             best = (err, axis);
         }
@@ -45,7 +47,8 @@ pub fn mirror(clip: &Clip) -> Result<Clip> {
     let s_mat = local_reflection(clip)?;
     let m_mat = reflect(0);
     let partners = clip.skeleton.mirror_partners();
-    let conj = |a: DMat3, q: DQuat, b: DMat3| DQuat::from_mat3(&(a * DMat3::from_quat(q) * b)).normalize();
+    let conj =
+        |a: DMat3, q: DQuat, b: DMat3| DQuat::from_mat3(&(a * DMat3::from_quat(q) * b)).normalize();
     let mut out = clip.clone();
     for f in 0..clip.frames() {
         for j in 0..clip.skeleton.len() {

@@ -84,7 +84,12 @@ fn pitch(d: DVec3) -> f64 {
 fn map_elevation(e: f64, from_flat: f64, to_flat: f64) -> f64 {
     use std::f64::consts::FRAC_PI_2;
     let band = FOOT_BAND_RAD.min(0.9 * (FRAC_PI_2 - from_flat.abs().max(to_flat.abs())));
-    let knots = [(-FRAC_PI_2, -FRAC_PI_2), (from_flat - band, to_flat - band), (from_flat + band, to_flat + band), (FRAC_PI_2, FRAC_PI_2)];
+    let knots = [
+        (-FRAC_PI_2, -FRAC_PI_2),
+        (from_flat - band, to_flat - band),
+        (from_flat + band, to_flat + band),
+        (FRAC_PI_2, FRAC_PI_2),
+    ];
     let e = e.clamp(-FRAC_PI_2, FRAC_PI_2);
     for w in knots.windows(2) {
         let ((x0, y0), (x1, y1)) = (w[0], w[1]);
@@ -107,17 +112,29 @@ fn pitched(d: DVec3, from_flat: f64, to_flat: f64) -> Option<DVec3> {
 
 impl FootRest {
     pub fn of(s: &Skeleton, poses: &[Pose]) -> FootRest {
-        let feet = [(s.role(Role::LeftAnkle), s.role(Role::LeftToe)), (s.role(Role::RightAnkle), s.role(Role::RightToe))];
+        let feet = [
+            (s.role(Role::LeftAnkle), s.role(Role::LeftToe)),
+            (s.role(Role::RightAnkle), s.role(Role::RightToe)),
+        ];
         let levels = feet.map(|(a, _)| ground_level(poses, a));
         let lowest = levels[0].min(levels[1]);
-        let standing: Vec<usize> = (0..2).filter(|&k| levels[k] <= lowest + STANDING_BAND_CM).collect();
+        let standing: Vec<usize> =
+            (0..2).filter(|&k| levels[k] <= lowest + STANDING_BAND_CM).collect();
         let ground = standing.iter().map(|&k| levels[k]).sum::<f64>() / standing.len() as f64;
         let mut flat: Vec<f64> = poses
             .iter()
-            .flat_map(|p| standing.iter().filter(|&&k| p.positions[feet[k].0].y <= levels[k] + FLAT_BAND_CM).map(|&k| pitch(p.positions[feet[k].1] - p.positions[feet[k].0])))
+            .flat_map(|p| {
+                standing
+                    .iter()
+                    .filter(|&&k| p.positions[feet[k].0].y <= levels[k] + FLAT_BAND_CM)
+                    .map(|&k| pitch(p.positions[feet[k].1] - p.positions[feet[k].0]))
+            })
             .collect();
         flat.sort_by(f64::total_cmp);
-        FootRest { ankle_ground_cm: if ground.is_finite() { ground } else { 0.0 }, flat_pitch_rad: flat.get(flat.len() / 2).copied().unwrap_or(0.0) }
+        FootRest {
+            ankle_ground_cm: if ground.is_finite() { ground } else { 0.0 },
+            flat_pitch_rad: flat.get(flat.len() / 2).copied().unwrap_or(0.0),
+        }
     }
 }
 
@@ -131,12 +148,25 @@ pub struct BodyMap {
 }
 
 impl BodyMap {
-    pub fn between(source: &Skeleton, source_poses: &[Pose], target: &Skeleton, target_poses: &[Pose]) -> BodyMap {
-        BodyMap { scale: target.leg_length() / source.leg_length().max(1e-9), from: FootRest::of(source, source_poses), to: FootRest::of(target, target_poses) }
+    pub fn between(
+        source: &Skeleton,
+        source_poses: &[Pose],
+        target: &Skeleton,
+        target_poses: &[Pose],
+    ) -> BodyMap {
+        BodyMap {
+            scale: target.leg_length() / source.leg_length().max(1e-9),
+            from: FootRest::of(source, source_poses),
+            to: FootRest::of(target, target_poses),
+        }
     }
 
     pub fn position(&self, p: DVec3) -> DVec3 {
-        DVec3::new(p.x * self.scale, (p.y - self.from.ankle_ground_cm) * self.scale + self.to.ankle_ground_cm, p.z * self.scale)
+        DVec3::new(
+            p.x * self.scale,
+            (p.y - self.from.ankle_ground_cm) * self.scale + self.to.ankle_ground_cm,
+            p.z * self.scale,
+        )
     }
 
     /// The foot bone's direction on the target for the source's `d`.
@@ -172,18 +202,27 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
     let (spine, source_spine) = (ts.spine_chain(), ss.spine_chain());
     // the joint that carries the hips' translation: the hips if they have position channels
     let hips = ts.role(Role::Hips);
-    let hips_move = reference.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition)) || ts.parents[hips].is_none();
+    let hips_move =
+        reference.layout.get(hips).is_some_and(|j| j.channels.contains(&Channel::Xposition))
+            || ts.parents[hips].is_none();
     let mut rotations = Vec::with_capacity(source.frames());
     let mut translations = Vec::with_capacity(source.frames());
     let at = |p: &Pose, s: &Skeleton, r: Role| p.positions[s.role(r)];
     for (f, src) in source_poses.iter().enumerate() {
         let rf = f.min(reference.frames() - 1);
-        let (mut l_rot, mut l_trans) = (reference.rotations[rf].clone(), reference.translations[rf].clone());
+        let (mut l_rot, mut l_trans) =
+            (reference.rotations[rf].clone(), reference.translations[rf].clone());
 
         // the hips: orientation from (up the spine, across the hips), position scaled
         let pose = fk(ts, &l_rot, &l_trans);
-        let reference_frame = frame(at(&pose, ts, Role::Neck) - at(&pose, ts, Role::Hips), at(&pose, ts, Role::LeftHip) - at(&pose, ts, Role::RightHip));
-        let source_frame = frame(at(src, ss, Role::Neck) - at(src, ss, Role::Hips), at(src, ss, Role::LeftHip) - at(src, ss, Role::RightHip));
+        let reference_frame = frame(
+            at(&pose, ts, Role::Neck) - at(&pose, ts, Role::Hips),
+            at(&pose, ts, Role::LeftHip) - at(&pose, ts, Role::RightHip),
+        );
+        let source_frame = frame(
+            at(src, ss, Role::Neck) - at(src, ss, Role::Hips),
+            at(src, ss, Role::LeftHip) - at(src, ss, Role::RightHip),
+        );
         if let (Some(u), Some(v)) = (reference_frame, source_frame) {
             let turn = DQuat::from_mat3(&(v * u.transpose()));
             swing(ts, &pose, &mut l_rot, hips, turn);
@@ -191,8 +230,15 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
         let pose = fk(ts, &l_rot, &l_trans);
         // placed by the midpoint of the hip joints, the legs' tops, so that a leg the source
         // holds straight is just long enough on the target
-        let legs_top = |p: &Pose, s: &Skeleton| 0.5 * (at(p, s, Role::LeftHip) + at(p, s, Role::RightHip));
-        move_hips(ts, &pose, &mut l_trans, hips_move, map.position(legs_top(src, ss)) - legs_top(&pose, ts));
+        let legs_top =
+            |p: &Pose, s: &Skeleton| 0.5 * (at(p, s, Role::LeftHip) + at(p, s, Role::RightHip));
+        move_hips(
+            ts,
+            &pose,
+            &mut l_trans,
+            hips_move,
+            map.position(legs_top(src, ss)) - legs_top(&pose, ts),
+        );
 
         // the spine: equal shares of the swing that points hips → neck the source's way
         let neck = ts.role(Role::Neck);
@@ -202,9 +248,18 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
                 let pose = fk(ts, &l_rot, &l_trans);
                 let (h, n) = (pose.positions[hips], pose.positions[neck]);
                 let wanted = h + d * (n - h).length();
-                if let (Some(from), Some(to)) = ((n - pose.positions[j]).try_normalize(), (wanted - pose.positions[j]).try_normalize()) {
+                if let (Some(from), Some(to)) = (
+                    (n - pose.positions[j]).try_normalize(),
+                    (wanted - pose.positions[j]).try_normalize(),
+                ) {
                     let share = 1.0 / (between.len() - i) as f64;
-                    swing(ts, &pose, &mut l_rot, j, DQuat::IDENTITY.slerp(DQuat::from_rotation_arc(from, to), share));
+                    swing(
+                        ts,
+                        &pose,
+                        &mut l_rot,
+                        j,
+                        DQuat::IDENTITY.slerp(DQuat::from_rotation_arc(from, to), share),
+                    );
                 }
             }
         }
@@ -214,9 +269,17 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
         // shrug and not the reference's
         for shoulder in [Role::LeftShoulder, Role::RightShoulder] {
             let (sh_t, sh_s) = (ts.role(shoulder), ss.role(shoulder));
-            let (Some(ct), Some(cs)) = (ts.parents[sh_t].filter(|c| !spine.contains(c)), ss.parents[sh_s].filter(|c| !source_spine.contains(c))) else { continue };
+            let (Some(ct), Some(cs)) = (
+                ts.parents[sh_t].filter(|c| !spine.contains(c)),
+                ss.parents[sh_s].filter(|c| !source_spine.contains(c)),
+            ) else {
+                continue;
+            };
             let pose = fk(ts, &l_rot, &l_trans);
-            if let (Some(from), Some(to)) = ((pose.positions[sh_t] - pose.positions[ct]).try_normalize(), (src.positions[sh_s] - src.positions[cs]).try_normalize()) {
+            if let (Some(from), Some(to)) = (
+                (pose.positions[sh_t] - pose.positions[ct]).try_normalize(),
+                (src.positions[sh_s] - src.positions[cs]).try_normalize(),
+            ) {
                 swing(ts, &pose, &mut l_rot, ct, DQuat::from_rotation_arc(from, to));
             }
         }
@@ -225,26 +288,36 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
         for (a, b) in LIMB_BONES {
             let pose = fk(ts, &l_rot, &l_trans);
             let (ja, jb) = (ts.role(a), ts.role(b));
-            if let (Some(from), Some(to)) = ((pose.positions[jb] - pose.positions[ja]).try_normalize(), (at(src, ss, b) - at(src, ss, a)).try_normalize()) {
+            if let (Some(from), Some(to)) = (
+                (pose.positions[jb] - pose.positions[ja]).try_normalize(),
+                (at(src, ss, b) - at(src, ss, a)).try_normalize(),
+            ) {
                 swing(ts, &pose, &mut l_rot, ja, DQuat::from_rotation_arc(from, to));
             }
         }
 
         // the legs: each ankle onto the source's, mapped; the foot bone the source's way,
         // pitched from one rig's flat foot to the other's
-        for leg in [[Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe]] {
+        for leg in [
+            [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
+            [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
+        ] {
             let pose = fk(ts, &l_rot, &l_trans);
             let joints = leg.map(|r| ts.role(r));
-            let (hip, knee, ankle) = (at(src, ss, leg[0]), at(src, ss, leg[1]), at(src, ss, leg[2]));
+            let (hip, knee, ankle) =
+                (at(src, ss, leg[0]), at(src, ss, leg[1]), at(src, ss, leg[2]));
             // the ankle: the source's, from its leg's top, scaled by this leg's ratio of
             // lengths, so that it is always within reach (CMU's legs differ by 2% between the
             // sides, Bandai's not at all) and the way back is exact; a source ankle at rest
             // stays at rest but for the ratio's difference from the body's, a creep of a few
             // mm over a stance
             let (top, top_s) = (pose.positions[joints[0]], hip);
-            let ratio = ts.path_length(joints[0], joints[2]) / ss.path_length(ss.role(leg[0]), ss.role(leg[2])).max(1e-9);
+            let ratio = ts.path_length(joints[0], joints[2])
+                / ss.path_length(ss.role(leg[0]), ss.role(leg[2])).max(1e-9);
             let goal = top + (ankle - top_s) * ratio;
-            let toe_goal = map.foot_direction(at(src, ss, leg[3]) - ankle).map(|d| goal + d * (pose.positions[joints[3]] - pose.positions[joints[2]]).length());
+            let toe_goal = map.foot_direction(at(src, ss, leg[3]) - ankle).map(|d| {
+                goal + d * (pose.positions[joints[3]] - pose.positions[joints[2]]).length()
+            });
             // the knee bends the way the source's does, across its own hip-to-ankle line
             let line = (ankle - hip).normalize_or(DVec3::NEG_Y);
             let bend = (knee - hip) - line * (knee - hip).dot(line);
@@ -253,7 +326,14 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
         rotations.push(l_rot);
         translations.push(l_trans);
     }
-    Clip { skeleton: ts.clone(), fps: source.fps, rotations, translations, layout: reference.layout.clone(), units_to_cm: 1.0 }
+    Clip {
+        skeleton: ts.clone(),
+        fps: source.fps,
+        rotations,
+        translations,
+        layout: reference.layout.clone(),
+        units_to_cm: 1.0,
+    }
 }
 
 /// Moves the hips by `delta` (global): through their own translation where they have position

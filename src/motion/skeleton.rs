@@ -53,7 +53,10 @@ pub const ALL_ROLES: [Role; 17] = [
 
 impl Role {
     pub fn name(self) -> String {
-        serde_json::to_value(self).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default()
     }
 
     /// Base names in order of preference (normalised: lower case, no separators). Order matters:
@@ -67,13 +70,28 @@ impl Role {
             Hips => (&["hips", "pelvis", "hip"], None),
             Neck => (&["neck", "neck1"], None),
             Head => (&["head"], None),
-            LeftHip | RightHip => (&["upleg", "upperleg", "thigh", "hip"], if self == LeftHip { left } else { right }),
-            LeftKnee | RightKnee => (&["leg", "lowerleg", "shin", "calf", "knee"], if self == LeftKnee { left } else { right }),
-            LeftAnkle | RightAnkle => (&["foot", "ankle"], if self == LeftAnkle { left } else { right }),
-            LeftToe | RightToe => (&["toebase", "toes", "toe", "ball"], if self == LeftToe { left } else { right }),
-            LeftShoulder | RightShoulder => (&["arm", "upperarm", "shoulder"], if self == LeftShoulder { left } else { right }),
-            LeftElbow | RightElbow => (&["forearm", "lowerarm", "elbow"], if self == LeftElbow { left } else { right }),
-            LeftWrist | RightWrist => (&["hand", "wrist"], if self == LeftWrist { left } else { right }),
+            LeftHip | RightHip => {
+                (&["upleg", "upperleg", "thigh", "hip"], if self == LeftHip { left } else { right })
+            }
+            LeftKnee | RightKnee => (
+                &["leg", "lowerleg", "shin", "calf", "knee"],
+                if self == LeftKnee { left } else { right },
+            ),
+            LeftAnkle | RightAnkle => {
+                (&["foot", "ankle"], if self == LeftAnkle { left } else { right })
+            }
+            LeftToe | RightToe => {
+                (&["toebase", "toes", "toe", "ball"], if self == LeftToe { left } else { right })
+            }
+            LeftShoulder | RightShoulder => {
+                (&["arm", "upperarm", "shoulder"], if self == LeftShoulder { left } else { right })
+            }
+            LeftElbow | RightElbow => {
+                (&["forearm", "lowerarm", "elbow"], if self == LeftElbow { left } else { right })
+            }
+            LeftWrist | RightWrist => {
+                (&["hand", "wrist"], if self == LeftWrist { left } else { right })
+            }
         }
     }
 
@@ -107,7 +125,12 @@ fn normalise(name: &str) -> String {
 
 fn candidates(base: &str, left: bool) -> [String; 4] {
     let (long, short) = if left { ("left", "l") } else { ("right", "r") };
-    [format!("{long}{base}"), format!("{short}{base}"), format!("{base}{short}"), format!("{base}{long}")]
+    [
+        format!("{long}{base}"),
+        format!("{short}{base}"),
+        format!("{base}{short}"),
+        format!("{base}{long}"),
+    ]
 }
 
 /// The skeleton's topology and rest offsets, with its role map.
@@ -128,13 +151,24 @@ pub fn read_mapping(path: &Path) -> Result<RoleMapping> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| {
         let roles: Vec<String> = ALL_ROLES.iter().map(|r| r.name()).collect();
-        Error::Invalid(format!("{}: not a role mapping ({e}); expected {{\"role\": \"joint name\"}} with roles {}", path.display(), roles.join(", ")))
+        Error::Invalid(format!(
+            "{}: not a role mapping ({e}); expected {{\"role\": \"joint name\"}} with roles {}",
+            path.display(),
+            roles.join(", ")
+        ))
     })
 }
 
 impl Skeleton {
     /// Builds the skeleton and detects roles; `mapping` entries override detection.
-    pub fn new(names: Vec<String>, parents: Vec<Option<usize>>, offsets: Vec<DVec3>, end_sites: Vec<Option<DVec3>>, mapping: Option<&RoleMapping>, source: &str) -> Result<Skeleton> {
+    pub fn new(
+        names: Vec<String>,
+        parents: Vec<Option<usize>>,
+        offsets: Vec<DVec3>,
+        end_sites: Vec<Option<DVec3>>,
+        mapping: Option<&RoleMapping>,
+        source: &str,
+    ) -> Result<Skeleton> {
         let norm: Vec<String> = names.iter().map(|n| normalise(n)).collect();
         let mut roles = HashMap::new();
         for role in ALL_ROLES {
@@ -148,13 +182,16 @@ impl Skeleton {
             let (bases, side) = role.bases();
             let found = bases.iter().find_map(|b| match side {
                 None => norm.iter().position(|n| n == b),
-                Some(left) => candidates(b, left).iter().find_map(|c| norm.iter().position(|n| n == c)),
+                Some(left) => {
+                    candidates(b, left).iter().find_map(|c| norm.iter().position(|n| n == c))
+                }
             });
             if let Some(j) = found {
                 roles.insert(role, j);
             }
         }
-        let missing: Vec<String> = ALL_ROLES.iter().filter(|r| !roles.contains_key(r)).map(|r| r.name()).collect();
+        let missing: Vec<String> =
+            ALL_ROLES.iter().filter(|r| !roles.contains_key(r)).map(|r| r.name()).collect();
         if !missing.is_empty() {
             return Err(Error::Invalid(format!(
                 "{source}: cannot map the skeleton: no joint found for {}. Joints are: {}. Give a mapping file (--map) with {{\"role\": \"joint name\"}} entries",
@@ -183,12 +220,19 @@ impl Skeleton {
     /// back, neck, head and anything unassigned), 3 left arm, 4 right arm. A joint belongs to
     /// the limb whose hip or shoulder role it is, or descends from.
     pub fn body_parts(&self) -> Vec<usize> {
-        let limbs = [(Role::LeftHip, 0), (Role::RightHip, 1), (Role::LeftShoulder, 3), (Role::RightShoulder, 4)];
+        let limbs = [
+            (Role::LeftHip, 0),
+            (Role::RightHip, 1),
+            (Role::LeftShoulder, 3),
+            (Role::RightShoulder, 4),
+        ];
         (0..self.len())
             .map(|j| {
                 let mut a = Some(j);
                 while let Some(k) = a {
-                    if let Some(&(_, part)) = limbs.iter().find(|(r, _)| self.roles.get(r) == Some(&k)) {
+                    if let Some(&(_, part)) =
+                        limbs.iter().find(|(r, _)| self.roles.get(r) == Some(&k))
+                    {
                         return part;
                     }
                     a = self.parents[k];
@@ -248,7 +292,8 @@ impl Skeleton {
         for (&role, &j) in &self.roles {
             partner[j] = self.roles[&role.mirror()];
         }
-        let by_name: HashMap<&str, usize> = self.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
+        let by_name: HashMap<&str, usize> =
+            self.names.iter().enumerate().map(|(i, n)| (n.as_str(), i)).collect();
         for (j, name) in self.names.iter().enumerate() {
             if partner[j] != j || self.roles.values().any(|&r| r == j) {
                 continue;
@@ -280,7 +325,12 @@ impl Skeleton {
         };
         let (pa, pb) = (ancestors(a), ancestors(b));
         let common = pa.iter().find(|j| pb.contains(j)).copied().unwrap_or(0);
-        let up = |path: &[usize]| path.iter().take_while(|&&j| j != common).map(|&j| self.offsets[j].length()).sum::<f64>();
+        let up = |path: &[usize]| {
+            path.iter()
+                .take_while(|&&j| j != common)
+                .map(|&j| self.offsets[j].length())
+                .sum::<f64>()
+        };
         up(&pa) + up(&pb)
     }
 
@@ -293,12 +343,21 @@ impl Skeleton {
 /// Candidate names of a joint's mirror partner.
 fn swap_side(name: &str) -> Vec<String> {
     let mut out = Vec::new();
-    for (a, b) in [("Left", "Right"), ("Right", "Left"), ("left", "right"), ("right", "left"), ("LEFT", "RIGHT"), ("RIGHT", "LEFT")] {
+    for (a, b) in [
+        ("Left", "Right"),
+        ("Right", "Left"),
+        ("left", "right"),
+        ("right", "left"),
+        ("LEFT", "RIGHT"),
+        ("RIGHT", "LEFT"),
+    ] {
         if name.contains(a) {
             out.push(name.replacen(a, b, 1));
         }
     }
-    for (a, b) in [("_L", "_R"), ("_R", "_L"), ("_l", "_r"), ("_r", "_l"), (".L", ".R"), (".R", ".L")] {
+    for (a, b) in
+        [("_L", "_R"), ("_R", "_L"), ("_l", "_r"), ("_r", "_l"), (".L", ".R"), (".R", ".L")]
+    {
         if let Some(stem) = name.strip_suffix(a) {
             out.push(format!("{stem}{b}"));
         }

@@ -150,11 +150,21 @@ pub enum SynthStyle {
     Limping,
 }
 
-pub const ALL_STYLES: [SynthStyle; 6] = [SynthStyle::Neutral, SynthStyle::Proud, SynthStyle::Crouched, SynthStyle::Old, SynthStyle::Bouncy, SynthStyle::Limping];
+pub const ALL_STYLES: [SynthStyle; 6] = [
+    SynthStyle::Neutral,
+    SynthStyle::Proud,
+    SynthStyle::Crouched,
+    SynthStyle::Old,
+    SynthStyle::Bouncy,
+    SynthStyle::Limping,
+];
 
 impl SynthStyle {
     pub fn name(self) -> String {
-        serde_json::to_value(self).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_default()
     }
     pub fn parse(s: &str) -> Option<SynthStyle> {
         ALL_STYLES.into_iter().find(|st| st.name() == s.to_lowercase())
@@ -182,14 +192,72 @@ pub struct GaitParams {
 
 impl GaitParams {
     pub fn for_style(style: SynthStyle) -> Self {
-        let base = GaitParams { speed: 130.0, cadence: 0.9, duty: [0.6, 0.6], foot_lift: 8.0, crouch: 0.0, bob: 2.0, lean: 0.05, arm_swing: 0.35, turn_rate: 0.0, limp_drop: 0.0 };
+        let base = GaitParams {
+            speed: 130.0,
+            cadence: 0.9,
+            duty: [0.6, 0.6],
+            foot_lift: 8.0,
+            crouch: 0.0,
+            bob: 2.0,
+            lean: 0.05,
+            arm_swing: 0.35,
+            turn_rate: 0.0,
+            limp_drop: 0.0,
+        };
         match style {
             SynthStyle::Neutral => base,
-            SynthStyle::Proud => GaitParams { speed: 125.0, cadence: 0.85, foot_lift: 10.0, crouch: -1.5, lean: -0.18, arm_swing: 0.5, ..base },
-            SynthStyle::Crouched => GaitParams { speed: 90.0, duty: [0.65, 0.65], foot_lift: 7.0, crouch: 18.0, bob: 1.5, lean: 0.45, arm_swing: 0.2, ..base },
-            SynthStyle::Old => GaitParams { speed: 55.0, cadence: 0.8, duty: [0.72, 0.72], foot_lift: 2.5, crouch: 6.0, bob: 0.8, lean: 0.3, arm_swing: 0.1, ..base },
-            SynthStyle::Bouncy => GaitParams { speed: 120.0, cadence: 1.1, duty: [0.52, 0.52], foot_lift: 14.0, bob: 6.0, lean: 0.0, arm_swing: 0.6, ..base },
-            SynthStyle::Limping => GaitParams { speed: 70.0, cadence: 0.75, duty: [0.72, 0.52], foot_lift: 6.0, crouch: 3.0, bob: 1.0, lean: 0.12, arm_swing: 0.25, limp_drop: 4.0, ..base },
+            SynthStyle::Proud => GaitParams {
+                speed: 125.0,
+                cadence: 0.85,
+                foot_lift: 10.0,
+                crouch: -1.5,
+                lean: -0.18,
+                arm_swing: 0.5,
+                ..base
+            },
+            SynthStyle::Crouched => GaitParams {
+                speed: 90.0,
+                duty: [0.65, 0.65],
+                foot_lift: 7.0,
+                crouch: 18.0,
+                bob: 1.5,
+                lean: 0.45,
+                arm_swing: 0.2,
+                ..base
+            },
+            SynthStyle::Old => GaitParams {
+                speed: 55.0,
+                cadence: 0.8,
+                duty: [0.72, 0.72],
+                foot_lift: 2.5,
+                crouch: 6.0,
+                bob: 0.8,
+                lean: 0.3,
+                arm_swing: 0.1,
+                ..base
+            },
+            SynthStyle::Bouncy => GaitParams {
+                speed: 120.0,
+                cadence: 1.1,
+                duty: [0.52, 0.52],
+                foot_lift: 14.0,
+                bob: 6.0,
+                lean: 0.0,
+                arm_swing: 0.6,
+                ..base
+            },
+            SynthStyle::Limping => GaitParams {
+                speed: 70.0,
+                cadence: 0.75,
+                duty: [0.72, 0.52],
+                foot_lift: 6.0,
+                crouch: 3.0,
+                bob: 1.0,
+                lean: 0.12,
+                arm_swing: 0.25,
+                limp_drop: 4.0,
+                ..base
+            },
         }
     }
 }
@@ -246,7 +314,8 @@ impl Trajectory {
     }
     /// Where foot `foot` is planted during stance number n.
     fn plant(&self, n: f64, foot: usize) -> (DVec3, f64) {
-        let t_mid = (n - self.phase0 - 1.0 + PHASE[foot] + self.p.duty[foot] / 2.0) / self.p.cadence;
+        let t_mid =
+            (n - self.phase0 - 1.0 + PHASE[foot] + self.p.duty[foot] / 2.0) / self.p.cadence;
         let yaw = self.heading(t_mid);
         (self.root(t_mid) + DQuat::from_rotation_y(yaw) * DVec3::new(LATERAL[foot], 0.0, 0.0), yaw)
     }
@@ -264,19 +333,33 @@ impl Trajectory {
         let (a, ya) = self.plant(n, foot);
         let (b, yb) = self.plant(n + 1.0, foot);
         let k = smoothstep(s);
-        let pos = a.lerp(b, k) + DVec3::Y * (ANKLE_HEIGHT + self.p.foot_lift * (std::f64::consts::PI * s).sin());
+        let pos = a.lerp(b, k)
+            + DVec3::Y * (ANKLE_HEIGHT + self.p.foot_lift * (std::f64::consts::PI * s).sin());
         (pos, ya + (yb - ya) * k, s, false)
     }
 }
 
 /// Generates `frames` frames at 30 fps of `style` with `params`, starting at a random phase.
-pub fn generate(style: SynthStyle, params: GaitParams, frames: usize, seed: u64) -> Result<SynthClip> {
+pub fn generate(
+    style: SynthStyle,
+    params: GaitParams,
+    frames: usize,
+    seed: u64,
+) -> Result<SynthClip> {
     let template = Bvh::parse("<built-in skeleton>", SKELETON_BVH)?;
     let joints = &template.joints;
-    let idx = |name: &str| joints.iter().position(|j| j.name == name).expect("joint of the built-in skeleton");
-    let legs = [["LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase"], ["RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"]].map(|l| l.map(idx));
-    let arms = [["LeftArm", "LeftForeArm", "LeftHand"], ["RightArm", "RightForeArm", "RightHand"]].map(|a| a.map(idx));
-    let (hips, spine, chest, neck, head) = (idx("Hips"), idx("Spine"), idx("Chest"), idx("Neck"), idx("Head"));
+    let idx = |name: &str| {
+        joints.iter().position(|j| j.name == name).expect("joint of the built-in skeleton")
+    };
+    let legs = [
+        ["LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase"],
+        ["RightUpLeg", "RightLeg", "RightFoot", "RightToeBase"],
+    ]
+    .map(|l| l.map(idx));
+    let arms = [["LeftArm", "LeftForeArm", "LeftHand"], ["RightArm", "RightForeArm", "RightHand"]]
+        .map(|a| a.map(idx));
+    let (hips, spine, chest, neck, head) =
+        (idx("Hips"), idx("Spine"), idx("Chest"), idx("Neck"), idx("Head"));
     let mut rng = Rng::new(seed);
     let traj = Trajectory { p: params, phase0: rng.uniform() as f64 };
     // Long strides lower the pelvis, as in people: the hips sit low enough that a planted ankle
@@ -300,7 +383,8 @@ pub fn generate(style: SynthStyle, params: GaitParams, frames: usize, seed: u64)
         let limp = if feet[1].3 && !feet[0].3 { -params.limp_drop } else { 0.0 };
         let sway = 1.5 * (2.0 * std::f64::consts::PI * u).sin();
         let root = traj.root(t);
-        let hips_pos = root + heading * DVec3::new(sway, 0.0, 0.0) + DVec3::Y * (hips_height + bob + limp);
+        let hips_pos =
+            root + heading * DVec3::new(sway, 0.0, 0.0) + DVec3::Y * (hips_height + bob + limp);
         let pelvis_twist = 0.08 * (2.0 * std::f64::consts::PI * u).sin();
         let g_hips = heading * DQuat::from_rotation_y(pelvis_twist);
         let mut g = vec![DQuat::IDENTITY; joints.len()];
@@ -313,14 +397,16 @@ pub fn generate(style: SynthStyle, params: GaitParams, frames: usize, seed: u64)
             let to = ankle - hip_pos;
             let d = to.length().clamp(1.0, (THIGH + SHIN) * 0.9995);
             let dir = to.normalize();
-            let cos_a = ((THIGH * THIGH + d * d - SHIN * SHIN) / (2.0 * THIGH * d)).clamp(-1.0, 1.0);
+            let cos_a =
+                ((THIGH * THIGH + d * d - SHIN * SHIN) / (2.0 * THIGH * d)).clamp(-1.0, 1.0);
             let perp = (fwd - dir * fwd.dot(dir)).normalize_or(fwd);
             let knee = hip_pos + (dir * cos_a + perp * (1.0 - cos_a * cos_a).sqrt()) * THIGH;
             let ankle_pos = hip_pos + dir * d;
             g[leg[0]] = bone_frame_down(knee - hip_pos, fwd);
             g[leg[1]] = bone_frame_down(ankle_pos - knee, fwd);
             // the foot lies flat while planted and points its toes down through the swing
-            g[leg[2]] = DQuat::from_rotation_y(foot_yaw) * DQuat::from_rotation_x(toe_pitch * (std::f64::consts::PI * swing).sin());
+            g[leg[2]] = DQuat::from_rotation_y(foot_yaw)
+                * DQuat::from_rotation_x(toe_pitch * (std::f64::consts::PI * swing).sin());
             g[leg[3]] = g[leg[2]];
             local[leg[0]] = g_hips.inverse() * g[leg[0]];
             local[leg[1]] = g[leg[0]].inverse() * g[leg[1]];
@@ -343,7 +429,12 @@ pub fn generate(style: SynthStyle, params: GaitParams, frames: usize, seed: u64)
         values.push(Bvh::encode_frame(joints, &local, &trans));
         contacts.push([feet[0].3, feet[1].3]);
     }
-    Ok(SynthClip { bvh: Bvh { joints: template.joints.clone(), frame_time: 1.0 / FPS as f64, values }, contacts, style, params })
+    Ok(SynthClip {
+        bvh: Bvh { joints: template.joints.clone(), frame_time: 1.0 / FPS as f64, values },
+        contacts,
+        style,
+        params,
+    })
 }
 
 /// A batch in the network's layout: hip [B, 3, T] and contacts [B, 2, T], channel-major.
@@ -372,11 +463,13 @@ pub fn gait_batch(rng: &mut Rng, batch: usize, frames: usize) -> GaitBatch {
             let phase = phase0 + std::f32::consts::TAU * cadence * t as f32 / FPS;
             let base = b * 3 * frames;
             hip[base + t] = 0.3 * speed * phase.sin() + 0.02 * rng.normal();
-            hip[base + frames + t] = speed * (1.0 + 0.2 * (2.0 * phase).cos()) + 0.02 * rng.normal();
+            hip[base + frames + t] =
+                speed * (1.0 + 0.2 * (2.0 * phase).cos()) + 0.02 * rng.normal();
             hip[base + 2 * frames + t] = turn + 0.01 * rng.normal();
             let cbase = b * 2 * frames;
             contacts[cbase + t] = (phase.sin() > -duty) as u8 as f32;
-            contacts[cbase + frames + t] = ((phase + std::f32::consts::PI).sin() > -duty) as u8 as f32;
+            contacts[cbase + frames + t] =
+                ((phase + std::f32::consts::PI).sin() > -duty) as u8 as f32;
         }
     }
     GaitBatch { batch, frames, hip, contacts }

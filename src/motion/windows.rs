@@ -24,13 +24,21 @@ pub fn cover(frames: usize, len: usize) -> Vec<usize> {
 /// shorter than the clip it is read beside is looped.
 pub fn looped_rows(data: &[f32], width: usize, start: usize, n: usize) -> Vec<f32> {
     let frames = data.len() / width;
-    (start..start + n).flat_map(|i| data[(i % frames) * width..(i % frames + 1) * width].iter().copied()).collect()
+    (start..start + n)
+        .flat_map(|i| data[(i % frames) * width..(i % frames + 1) * width].iter().copied())
+        .collect()
 }
 
 /// Blends per-window outputs `values` ([windows, len, width], window i starting at
 /// `starts[i]`) into one sequence [frames, width], each frame a weighted mean of the windows
 /// that hold it, with triangular weights (highest mid-window) so seams do not show.
-pub fn blend_windows(starts: &[usize], frames: usize, len: usize, width: usize, values: &[f32]) -> Vec<f32> {
+pub fn blend_windows(
+    starts: &[usize],
+    frames: usize,
+    len: usize,
+    width: usize,
+    values: &[f32],
+) -> Vec<f32> {
     let (mut acc, mut weight) = (vec![0f64; frames * width], vec![0f64; frames]);
     for (i, &s) in starts.iter().enumerate() {
         for k in 0..len {
@@ -60,7 +68,11 @@ pub const MIN_STD: f64 = 1e-4;
 
 impl NormStats {
     /// From rows of `dim` values (f64 accumulation).
-    pub fn compute<'a>(rows: impl IntoIterator<Item = &'a [f32]>, dim: usize, group: usize) -> NormStats {
+    pub fn compute<'a>(
+        rows: impl IntoIterator<Item = &'a [f32]>,
+        dim: usize,
+        group: usize,
+    ) -> NormStats {
         let mut sum = vec![0f64; dim];
         let mut sq = vec![0f64; dim];
         let mut n = 0f64;

@@ -10,10 +10,19 @@ pub struct ActivationCache<B: Backend> {
 }
 
 impl ActivationLayer {
-    pub fn forward<B: Backend>(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, ActivationCache<B>)> {
+    pub fn forward<B: Backend>(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+    ) -> Result<(B::Tensor, ActivationCache<B>)> {
         Ok((be.activation(self.0, x)?, ActivationCache { x: x.clone() }))
     }
-    pub fn backward<B: Backend>(&self, be: &B, cache: &ActivationCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+    pub fn backward<B: Backend>(
+        &self,
+        be: &B,
+        cache: &ActivationCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<B::Tensor> {
         be.activation_backward(self.0, &cache.x, dy)
     }
 }

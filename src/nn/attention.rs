@@ -33,7 +33,9 @@ pub struct AttentionCache<B: Backend> {
 impl<B: Backend> MultiHeadAttention<B> {
     pub fn new(be: &B, name: &str, d: usize, heads: usize, rng: &mut Rng) -> Result<Self> {
         if heads == 0 || !d.is_multiple_of(heads) {
-            return Err(Error::Invalid(format!("{name}: model width {d} is not a multiple of {heads} heads")));
+            return Err(Error::Invalid(format!(
+                "{name}: model width {d} is not a multiple of {heads} heads"
+            )));
         }
         Ok(MultiHeadAttention {
             q: Linear::new(be, &format!("{name}.q"), d, d, rng)?,
@@ -68,16 +70,34 @@ impl<B: Backend> MultiHeadAttention<B> {
 
     /// x_q [B, Tq, D] attends to x_kv [B, Tk, D] (pass the same tensor for self-attention);
     /// `key_mask` is [B, Tk] with 1 for real keys.
-    pub fn forward(&self, be: &B, x_q: &B::Tensor, x_kv: &B::Tensor, key_mask: Option<&B::Tensor>) -> Result<(B::Tensor, AttentionCache<B>)> {
+    pub fn forward(
+        &self,
+        be: &B,
+        x_q: &B::Tensor,
+        x_kv: &B::Tensor,
+        key_mask: Option<&B::Tensor>,
+    ) -> Result<(B::Tensor, AttentionCache<B>)> {
         let (sq, skv) = (x_q.shape().to_vec(), x_kv.shape().to_vec());
-        if sq.len() != 3 || skv.len() != 3 || sq[0] != skv[0] || sq[2] != self.width() || skv[2] != self.width() {
-            return Err(Error::shape("attention", format!("queries {sq:?} and keys {skv:?} must be [B, T, {}] with one B", self.width())));
+        if sq.len() != 3
+            || skv.len() != 3
+            || sq[0] != skv[0]
+            || sq[2] != self.width()
+            || skv[2] != self.width()
+        {
+            return Err(Error::shape(
+                "attention",
+                format!(
+                    "queries {sq:?} and keys {skv:?} must be [B, T, {}] with one B",
+                    self.width()
+                ),
+            ));
         }
         let (b, tq, tk) = (sq[0], sq[1], skv[1]);
         let (q, q_in) = self.q.forward(be, x_q)?;
         let (k, k_in) = self.k.forward(be, x_kv)?;
         let (v, v_in) = self.v.forward(be, x_kv)?;
-        let (q, k, v) = (self.split(be, &q, b, tq)?, self.split(be, &k, b, tk)?, self.split(be, &v, b, tk)?);
+        let (q, k, v) =
+            (self.split(be, &q, b, tq)?, self.split(be, &k, b, tk)?, self.split(be, &v, b, tk)?);
         let scores = be.matmul(&q, Transpose::No, &k, Transpose::Yes, None)?;
         let mask = key_mask.map(|m| KeyMask { mask: m, rows_per_item: self.heads * tq });
         let probs = be.softmax(&scores, self.scale(), mask)?;
@@ -87,7 +107,12 @@ impl<B: Backend> MultiHeadAttention<B> {
     }
 
     /// Adds every parameter's gradient; returns (dL/dx_q, dL/dx_kv). For self-attention add them.
-    pub fn backward(&self, be: &B, c: &AttentionCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, B::Tensor)> {
+    pub fn backward(
+        &self,
+        be: &B,
+        c: &AttentionCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         let (b, tq, tk) = c.dims;
         let d_merged = self.out.backward(be, &c.out_in, dy)?;
         let d_o = self.split(be, &d_merged, b, tq)?;

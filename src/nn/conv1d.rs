@@ -15,10 +15,24 @@ pub struct Conv1dCache<B: Backend> {
 }
 
 impl<B: Backend> Conv1d<B> {
-    pub fn new(be: &B, name: &str, c_in: usize, c_out: usize, kernel: usize, spec: Conv1dSpec, rng: &mut Rng) -> Result<Self> {
+    pub fn new(
+        be: &B,
+        name: &str,
+        c_in: usize,
+        c_out: usize,
+        kernel: usize,
+        spec: Conv1dSpec,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         let fan_in = c_in * kernel;
         Ok(Conv1d {
-            weight: Param::uniform_fan_in(be, format!("{name}.weight"), &[c_out, c_in, kernel], fan_in, rng)?,
+            weight: Param::uniform_fan_in(
+                be,
+                format!("{name}.weight"),
+                &[c_out, c_in, kernel],
+                fan_in,
+                rng,
+            )?,
             bias: Param::uniform_fan_in(be, format!("{name}.bias"), &[c_out], fan_in, rng)?,
             spec,
         })
@@ -30,7 +44,14 @@ impl<B: Backend> Conv1d<B> {
     }
 
     pub fn backward(&self, be: &B, cache: &Conv1dCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
-        be.conv1d_backward(&cache.x, &self.weight.value, dy, self.spec, &self.weight.grad, Some(&self.bias.grad))
+        be.conv1d_backward(
+            &cache.x,
+            &self.weight.value,
+            dy,
+            self.spec,
+            &self.weight.grad,
+            Some(&self.bias.grad),
+        )
     }
 }
 

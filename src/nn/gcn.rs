@@ -90,7 +90,8 @@ pub struct SkeletonGraph {
 impl SkeletonGraph {
     pub fn new(s: &Skeleton) -> Self {
         let n = s.len();
-        let joint_edges: Vec<(usize, usize)> = (0..n).filter_map(|j| s.parents[j].map(|p| (p, j))).collect();
+        let joint_edges: Vec<(usize, usize)> =
+            (0..n).filter_map(|j| s.parents[j].map(|p| (p, j))).collect();
         let parts = s.body_parts();
         let depth = s.depths();
         // mid nodes: each part's joints in order of depth, in consecutive pairs
@@ -107,7 +108,12 @@ impl SkeletonGraph {
             }
         }
         let lift = |edges: &[(usize, usize)], map: &[usize]| {
-            let mut e: Vec<(usize, usize)> = edges.iter().map(|&(a, b)| (map[a], map[b])).filter(|(a, b)| a != b).map(|(a, b)| (a.min(b), a.max(b))).collect();
+            let mut e: Vec<(usize, usize)> = edges
+                .iter()
+                .map(|&(a, b)| (map[a], map[b]))
+                .filter(|(a, b)| a != b)
+                .map(|(a, b)| (a.min(b), a.max(b)))
+                .collect();
             e.sort();
             e.dedup();
             e
@@ -140,11 +146,24 @@ pub struct GraphConvCache<B: Backend> {
 }
 
 impl<B: Backend> GraphConv<B> {
-    pub fn new(be: &B, name: &str, level: &GraphLevel, slices: usize, c_in: usize, c_out: usize, rng: &mut Rng) -> Result<Self> {
+    pub fn new(
+        be: &B,
+        name: &str,
+        level: &GraphLevel,
+        slices: usize,
+        c_in: usize,
+        c_out: usize,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         let n = level.nodes;
         Ok(GraphConv {
             linear: Linear::new(be, &format!("{name}.linear"), c_in, slices * c_out, rng)?,
-            importance: Param::from_vec(be, format!("{name}.importance"), &vec![1.0; slices * n * n], &[slices, n, n])?,
+            importance: Param::from_vec(
+                be,
+                format!("{name}.importance"),
+                &vec![1.0; slices * n * n],
+                &[slices, n, n],
+            )?,
             adjacency: be.from_slice(&level.hop_adjacency(slices), &[slices, n, n])?,
             nodes: n,
             c_out,
@@ -155,7 +174,10 @@ impl<B: Backend> GraphConv<B> {
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, GraphConvCache<B>)> {
         let s = x.shape();
         if s.len() != 4 || s[2] != self.nodes {
-            return Err(Error::shape("graph conv", format!("input {s:?}, expected [B, T, {}, C]", self.nodes)));
+            return Err(Error::shape(
+                "graph conv",
+                format!("input {s:?}, expected [B, T, {}, C]", self.nodes),
+            ));
         }
         let (h, linear) = self.linear.forward(be, x)?;
         let mixed_input = be.reshape(&h, &[s[0] * s[1], self.nodes, h.shape()[3]])?;
@@ -167,7 +189,13 @@ impl<B: Backend> GraphConv<B> {
     pub fn backward(&self, be: &B, c: &GraphConvCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         let [b, t, n, co] = c.shape;
         let dy = be.reshape(dy, &[b * t, n, co])?;
-        let d_mixed = be.graph_mix_backward(&c.mixed_input, &self.adjacency, &self.importance.value, &dy, Some(&self.importance.grad))?;
+        let d_mixed = be.graph_mix_backward(
+            &c.mixed_input,
+            &self.adjacency,
+            &self.importance.value,
+            &dy,
+            Some(&self.importance.grad),
+        )?;
         let d_h = be.reshape(&d_mixed, &[b, t, n, c.mixed_input.shape()[2]])?;
         self.linear.backward(be, &c.linear, &d_h)
     }
@@ -201,13 +229,23 @@ impl<B: Backend> GraphPool<B> {
     /// [B, T, N_in, C] → [B, T, N_out, C].
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<B::Tensor> {
         let s = x.shape().to_vec();
-        let y = be.graph_mix(&be.reshape(x, &[s[0] * s[1], self.nodes_in, s[3]])?, &self.matrix, &self.ones)?;
+        let y = be.graph_mix(
+            &be.reshape(x, &[s[0] * s[1], self.nodes_in, s[3]])?,
+            &self.matrix,
+            &self.ones,
+        )?;
         be.reshape(&y, &[s[0], s[1], self.nodes_out, s[3]])
     }
     pub fn backward(&self, be: &B, input_shape: &[usize], dy: &B::Tensor) -> Result<B::Tensor> {
         let s = input_shape;
         let x_like = be.zeros(&[s[0] * s[1], self.nodes_in, s[3]])?;
-        let dx = be.graph_mix_backward(&x_like, &self.matrix, &self.ones, &be.reshape(dy, &[s[0] * s[1], self.nodes_out, s[3]])?, None)?;
+        let dx = be.graph_mix_backward(
+            &x_like,
+            &self.matrix,
+            &self.ones,
+            &be.reshape(dy, &[s[0] * s[1], self.nodes_out, s[3]])?,
+            None,
+        )?;
         be.reshape(&dx, s)
     }
 }
@@ -223,23 +261,47 @@ pub struct NodeTemporalConvCache<B: Backend> {
 }
 
 impl<B: Backend> NodeTemporalConv<B> {
-    pub fn new(be: &B, name: &str, c_in: usize, c_out: usize, kernel: usize, rng: &mut Rng) -> Result<Self> {
-        Ok(NodeTemporalConv { conv: Conv1d::new(be, name, c_in, c_out, kernel, Conv1dSpec { padding: Padding::Reflect, dilation: 1 }, rng)? })
+    pub fn new(
+        be: &B,
+        name: &str,
+        c_in: usize,
+        c_out: usize,
+        kernel: usize,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        Ok(NodeTemporalConv {
+            conv: Conv1d::new(
+                be,
+                name,
+                c_in,
+                c_out,
+                kernel,
+                Conv1dSpec { padding: Padding::Reflect, dilation: 1 },
+                rng,
+            )?,
+        })
     }
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, NodeTemporalConvCache<B>)> {
         let s = x.shape().to_vec();
         let (b, t, n, c) = (s[0], s[1], s[2], s[3]);
         // [B, T, N·C] → [B, N·C, T] is [B·N, C, T]: channels-first per node, as conv1d wants
-        let xt = be.reshape(&be.transpose_last2(&be.reshape(x, &[b, t, n * c])?)?, &[b * n, c, t])?;
+        let xt =
+            be.reshape(&be.transpose_last2(&be.reshape(x, &[b, t, n * c])?)?, &[b * n, c, t])?;
         let (y, conv) = self.conv.forward(be, &xt)?;
         let co = y.shape()[1];
         let y = be.transpose_last2(&be.reshape(&y, &[b, n * co, t])?)?;
         Ok((be.reshape(&y, &[b, t, n, co])?, NodeTemporalConvCache { conv, shape: [b, t, n, c] }))
     }
-    pub fn backward(&self, be: &B, cache: &NodeTemporalConvCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+    pub fn backward(
+        &self,
+        be: &B,
+        cache: &NodeTemporalConvCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<B::Tensor> {
         let [b, t, n, c] = cache.shape;
         let co = dy.shape()[3];
-        let dyt = be.reshape(&be.transpose_last2(&be.reshape(dy, &[b, t, n * co])?)?, &[b * n, co, t])?;
+        let dyt =
+            be.reshape(&be.transpose_last2(&be.reshape(dy, &[b, t, n * co])?)?, &[b * n, co, t])?;
         let dx = self.conv.backward(be, &cache.conv, &dyt)?;
         let dx = be.transpose_last2(&be.reshape(&dx, &[b, n * c, t])?)?;
         be.reshape(&dx, &[b, t, n, c])
@@ -271,10 +333,27 @@ pub struct GcnBlockCache<B: Backend> {
 
 impl<B: Backend> GcnBlock<B> {
     #[allow(clippy::too_many_arguments)]
-    pub fn new(be: &B, name: &str, level: &GraphLevel, slices: usize, c_in: usize, c_out: usize, kernel: usize, instance_norm: bool, rng: &mut Rng) -> Result<Self> {
+    pub fn new(
+        be: &B,
+        name: &str,
+        level: &GraphLevel,
+        slices: usize,
+        c_in: usize,
+        c_out: usize,
+        kernel: usize,
+        instance_norm: bool,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         Ok(GcnBlock {
             graph: GraphConv::new(be, &format!("{name}.graph"), level, slices, c_in, c_out, rng)?,
-            temporal: NodeTemporalConv::new(be, &format!("{name}.temporal"), c_out, c_out, kernel, rng)?,
+            temporal: NodeTemporalConv::new(
+                be,
+                &format!("{name}.temporal"),
+                c_out,
+                c_out,
+                kernel,
+                rng,
+            )?,
             instance_norm,
         })
     }
@@ -296,7 +375,10 @@ impl<B: Backend> GcnBlock<B> {
         let mut d = LEAKY.backward(be, &c.leaky, dy)?;
         if let Some((x, mean, rstd)) = &c.norm {
             let s = d.shape().to_vec();
-            d = be.reshape(&be.instance_norm_backward(x, mean, rstd, &be.reshape(&d, x.shape())?)?, &s)?;
+            d = be.reshape(
+                &be.instance_norm_backward(x, mean, rstd, &be.reshape(&d, x.shape())?)?,
+                &s,
+            )?;
         }
         let d = self.temporal.backward(be, &c.temporal, &d)?;
         self.graph.backward(be, &c.graph, &d)

@@ -46,7 +46,10 @@ impl<B: Backend> ForwardKinematics<B> {
         let joints = rig.len() / 4;
         let f = joints * FEATURES_PER_JOINT;
         if let Some(j) = (0..joints).find(|&j| rig[4 * j] >= j as f32) {
-            return Err(Error::Invalid(format!("joint {j} comes before its parent {}: forward kinematics needs parents first", rig[4 * j])));
+            return Err(Error::Invalid(format!(
+                "joint {j} comes before its parent {}: forward kinematics needs parents first",
+                rig[4 * j]
+            )));
         }
         let mut denorm = vec![1f32; f];
         denorm.extend(std::iter::repeat_n(0f32, f));
@@ -57,7 +60,11 @@ impl<B: Backend> ForwardKinematics<B> {
             denorm[..f].copy_from_slice(&n.std);
             denorm[f..].copy_from_slice(&n.mean);
         }
-        Ok(ForwardKinematics { rig: be.from_slice(rig, &[joints, 4])?, denorm: be.from_slice(&denorm, &[2, f])?, joints })
+        Ok(ForwardKinematics {
+            rig: be.from_slice(rig, &[joints, 4])?,
+            denorm: be.from_slice(&denorm, &[2, f])?,
+            joints,
+        })
     }
 
     /// features [..., 12·J] → positions [N, J, 3] with N the product of the leading dims.
@@ -71,8 +78,19 @@ impl<B: Backend> ForwardKinematics<B> {
     }
 
     /// dL/dfeatures, in the input's shape.
-    pub fn backward(&self, be: &B, cache: &FkCache<B>, d_positions: &B::Tensor) -> Result<B::Tensor> {
-        let d = be.fk_positions_backward(&cache.features, &self.rig, &self.denorm, &cache.global_rot, d_positions)?;
+    pub fn backward(
+        &self,
+        be: &B,
+        cache: &FkCache<B>,
+        d_positions: &B::Tensor,
+    ) -> Result<B::Tensor> {
+        let d = be.fk_positions_backward(
+            &cache.features,
+            &self.rig,
+            &self.denorm,
+            &cache.global_rot,
+            d_positions,
+        )?;
         be.reshape(&d, &cache.input_shape)
     }
 }

@@ -35,7 +35,13 @@ impl<B: Backend> Linear<B> {
         }
         let rows = x.numel() / d_in;
         let x2 = be.reshape(x, &[rows, d_in])?;
-        let y = be.matmul(&x2, Transpose::No, &self.weight.value, Transpose::Yes, Some(&self.bias.value))?;
+        let y = be.matmul(
+            &x2,
+            Transpose::No,
+            &self.weight.value,
+            Transpose::Yes,
+            Some(&self.bias.value),
+        )?;
         let mut out_shape = shape.clone();
         *out_shape.last_mut().unwrap() = d_out;
         Ok((be.reshape(&y, &out_shape)?, LinearCache { x: x2, input_shape: shape }))

@@ -17,14 +17,26 @@ pub struct LayerNormCache<B: Backend> {
 
 impl<B: Backend> LayerNorm<B> {
     pub fn new(be: &B, name: &str, d: usize) -> Result<Self> {
-        Ok(LayerNorm { gamma: Param::from_vec(be, format!("{name}.weight"), &vec![1.0; d], &[d])?, beta: Param::from_vec(be, format!("{name}.bias"), &vec![0.0; d], &[d])?, eps: 1e-5 })
+        Ok(LayerNorm {
+            gamma: Param::from_vec(be, format!("{name}.weight"), &vec![1.0; d], &[d])?,
+            beta: Param::from_vec(be, format!("{name}.bias"), &vec![0.0; d], &[d])?,
+            eps: 1e-5,
+        })
     }
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, LayerNormCache<B>)> {
         let (y, mean, rstd) = be.layer_norm(x, &self.gamma.value, &self.beta.value, self.eps)?;
         Ok((y, LayerNormCache { x: x.clone(), mean, rstd }))
     }
     pub fn backward(&self, be: &B, c: &LayerNormCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
-        be.layer_norm_backward(&c.x, &self.gamma.value, &c.mean, &c.rstd, dy, &self.gamma.grad, &self.beta.grad)
+        be.layer_norm_backward(
+            &c.x,
+            &self.gamma.value,
+            &c.mean,
+            &c.rstd,
+            dy,
+            &self.gamma.grad,
+            &self.beta.grad,
+        )
     }
 }
 

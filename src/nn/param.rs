@@ -11,12 +11,23 @@ pub struct Param<B: Backend> {
 }
 
 impl<B: Backend> Param<B> {
-    pub fn from_vec(be: &B, name: impl Into<String>, data: &[f32], shape: &[usize]) -> Result<Self> {
+    pub fn from_vec(
+        be: &B,
+        name: impl Into<String>,
+        data: &[f32],
+        shape: &[usize],
+    ) -> Result<Self> {
         Ok(Param { name: name.into(), value: be.from_slice(data, shape)?, grad: be.zeros(shape)? })
     }
 
     /// PyTorch's default init for conv and linear layers: U(−1/√fan_in, 1/√fan_in).
-    pub fn uniform_fan_in(be: &B, name: impl Into<String>, shape: &[usize], fan_in: usize, rng: &mut Rng) -> Result<Self> {
+    pub fn uniform_fan_in(
+        be: &B,
+        name: impl Into<String>,
+        shape: &[usize],
+        fan_in: usize,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
         let data = rng.vec_uniform(shape.iter().product(), -bound, bound);
         Self::from_vec(be, name, &data, shape)

@@ -27,7 +27,12 @@ pub fn sinusoidal_table(t: usize, d: usize) -> Vec<f32> {
 impl<B: Backend> PositionalEmbedding<B> {
     /// Learned, initialised N(0, 0.02²) as in BERT/MLD-style transformers.
     pub fn learned(be: &B, name: &str, t: usize, d: usize, rng: &mut Rng) -> Result<Self> {
-        Ok(PositionalEmbedding::Learned(Param::from_vec(be, format!("{name}.table"), &rng.vec_normal(t * d, 0.02), &[t, d])?))
+        Ok(PositionalEmbedding::Learned(Param::from_vec(
+            be,
+            format!("{name}.table"),
+            &rng.vec_normal(t * d, 0.02),
+            &[t, d],
+        )?))
     }
 
     pub fn sinusoidal(be: &B, t: usize, d: usize) -> Result<Self> {
@@ -45,7 +50,10 @@ impl<B: Backend> PositionalEmbedding<B> {
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<B::Tensor> {
         let (s, ts) = (x.shape(), self.table().shape());
         if s.len() != 3 || s[1..] != ts[..] {
-            return Err(Error::shape("positional embedding", format!("input {s:?} does not match the table {ts:?}")));
+            return Err(Error::shape(
+                "positional embedding",
+                format!("input {s:?} does not match the table {ts:?}"),
+            ));
         }
         let flat = be.reshape(x, &[s[0], s[1] * s[2]])?;
         let table = be.reshape(self.table(), &[s[1] * s[2]])?;

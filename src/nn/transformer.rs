@@ -32,8 +32,22 @@ pub struct BlockCache<B: Backend> {
 const GELU: ActivationLayer = ActivationLayer(Activation::Gelu);
 
 impl<B: Backend> TransformerBlock<B> {
-    pub fn new(be: &B, name: &str, d: usize, heads: usize, ff: usize, self_attention: bool, cross_attention: bool, rng: &mut Rng) -> Result<Self> {
-        let sub = |kind: &str, rng: &mut Rng| -> Result<_> { Ok((MultiHeadAttention::new(be, &format!("{name}.{kind}"), d, heads, rng)?, LayerNorm::new(be, &format!("{name}.{kind}_norm"), d)?)) };
+    pub fn new(
+        be: &B,
+        name: &str,
+        d: usize,
+        heads: usize,
+        ff: usize,
+        self_attention: bool,
+        cross_attention: bool,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        let sub = |kind: &str, rng: &mut Rng| -> Result<_> {
+            Ok((
+                MultiHeadAttention::new(be, &format!("{name}.{kind}"), d, heads, rng)?,
+                LayerNorm::new(be, &format!("{name}.{kind}_norm"), d)?,
+            ))
+        };
         Ok(TransformerBlock {
             self_attn: if self_attention { Some(sub("self_attn", rng)?) } else { None },
             cross_attn: if cross_attention { Some(sub("cross_attn", rng)?) } else { None },
@@ -45,7 +59,13 @@ impl<B: Backend> TransformerBlock<B> {
 
     /// x [B, T, D]; `memory` [B, Tm, D] for cross-attention; `key_mask` masks the keys of the
     /// self-attention ([B, T]).
-    pub fn forward(&self, be: &B, x: &B::Tensor, memory: Option<&B::Tensor>, key_mask: Option<&B::Tensor>) -> Result<(B::Tensor, BlockCache<B>)> {
+    pub fn forward(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+        memory: Option<&B::Tensor>,
+        key_mask: Option<&B::Tensor>,
+    ) -> Result<(B::Tensor, BlockCache<B>)> {
         let mut h = x.clone();
         let self_attn = match &self.self_attn {
             Some((att, norm)) => {
@@ -58,7 +78,9 @@ impl<B: Backend> TransformerBlock<B> {
         };
         let cross_attn = match &self.cross_attn {
             Some((att, norm)) => {
-                let mem = memory.ok_or_else(|| Error::Invalid("a cross-attention block needs a memory".into()))?;
+                let mem = memory.ok_or_else(|| {
+                    Error::Invalid("a cross-attention block needs a memory".into())
+                })?;
                 let (a, ac) = att.forward(be, &h, mem, None)?;
                 let (y, nc) = norm.forward(be, &be.add(&h, &a)?)?;
                 h = y;
@@ -74,7 +96,12 @@ impl<B: Backend> TransformerBlock<B> {
     }
 
     /// Returns dL/dx and, with cross-attention, dL/dmemory.
-    pub fn backward(&self, be: &B, c: &BlockCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, Option<B::Tensor>)> {
+    pub fn backward(
+        &self,
+        be: &B,
+        c: &BlockCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<(B::Tensor, Option<B::Tensor>)> {
         // y = LN(h + FF(h)): the residual carries d_sum straight back, FF adds its own part
         let d_sum = self.ff_norm.backward(be, &c.ff_norm, dy)?;
         let d_f = self.ff_out.backward(be, &c.ff_out, &d_sum)?;
@@ -130,19 +157,60 @@ pub struct SkipCache<B: Backend> {
 impl<B: Backend> SkipTransformer<B> {
     /// `layers` = 2n + 1 blocks (MLD uses 9); self- and/or cross-attention in every block.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(be: &B, name: &str, layers: usize, d: usize, heads: usize, ff: usize, self_attention: bool, cross_attention: bool, rng: &mut Rng) -> Result<Self> {
+    pub fn new(
+        be: &B,
+        name: &str,
+        layers: usize,
+        d: usize,
+        heads: usize,
+        ff: usize,
+        self_attention: bool,
+        cross_attention: bool,
+        rng: &mut Rng,
+    ) -> Result<Self> {
         if layers.is_multiple_of(2) {
-            return Err(Error::Invalid(format!("{name}: a skip transformer has an odd number of layers, not {layers}")));
+            return Err(Error::Invalid(format!(
+                "{name}: a skip transformer has an odd number of layers, not {layers}"
+            )));
         }
         let n = layers / 2;
-        let block = |tag: String, rng: &mut Rng| TransformerBlock::new(be, &format!("{name}.{tag}"), d, heads, ff, self_attention, cross_attention, rng);
+        let block = |tag: String, rng: &mut Rng| {
+            TransformerBlock::new(
+                be,
+                &format!("{name}.{tag}"),
+                d,
+                heads,
+                ff,
+                self_attention,
+                cross_attention,
+                rng,
+            )
+        };
         let input = (0..n).map(|i| block(format!("in{i}"), rng)).collect::<Result<_>>()?;
         let middle = block("mid".into(), rng)?;
-        let output = (0..n).map(|i| Ok((Linear::new(be, &format!("{name}.skip{i}"), 2 * d, d, rng)?, block(format!("out{i}"), rng)?))).collect::<Result<_>>()?;
-        Ok(SkipTransformer { input, middle, output, final_norm: LayerNorm::new(be, &format!("{name}.final_norm"), d)? })
+        let output = (0..n)
+            .map(|i| {
+                Ok((
+                    Linear::new(be, &format!("{name}.skip{i}"), 2 * d, d, rng)?,
+                    block(format!("out{i}"), rng)?,
+                ))
+            })
+            .collect::<Result<_>>()?;
+        Ok(SkipTransformer {
+            input,
+            middle,
+            output,
+            final_norm: LayerNorm::new(be, &format!("{name}.final_norm"), d)?,
+        })
     }
 
-    pub fn forward(&self, be: &B, x: &B::Tensor, memory: Option<&B::Tensor>, key_mask: Option<&B::Tensor>) -> Result<(B::Tensor, SkipCache<B>)> {
+    pub fn forward(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+        memory: Option<&B::Tensor>,
+        key_mask: Option<&B::Tensor>,
+    ) -> Result<(B::Tensor, SkipCache<B>)> {
         let width = self.final_norm.gamma.value.shape()[0];
         let mut h = x.clone();
         let mut skips = Vec::new();
@@ -168,7 +236,12 @@ impl<B: Backend> SkipTransformer<B> {
     }
 
     /// Returns dL/dx and, with cross-attention, dL/dmemory summed over the blocks.
-    pub fn backward(&self, be: &B, c: &SkipCache<B>, dy: &B::Tensor) -> Result<(B::Tensor, Option<B::Tensor>)> {
+    pub fn backward(
+        &self,
+        be: &B,
+        c: &SkipCache<B>,
+        dy: &B::Tensor,
+    ) -> Result<(B::Tensor, Option<B::Tensor>)> {
         let mut d_memory: Option<B::Tensor> = None;
         let mut add_memory = |dm: Option<B::Tensor>| -> Result<()> {
             if let Some(dm) = dm {

@@ -45,7 +45,11 @@ impl<B: Backend> AdamW<B> {
     pub fn step(&mut self, be: &B, model: &impl ParamSet<B>) -> Result<Option<B::Tensor>> {
         let params = model.params();
         if params.len() != self.moments.len() {
-            return Err(Error::Invalid(format!("optimiser has {} moment pairs, model has {} params", self.moments.len(), params.len())));
+            return Err(Error::Invalid(format!(
+                "optimiser has {} moment pairs, model has {} params",
+                self.moments.len(),
+                params.len()
+            )));
         }
         let clip = match self.config.clip_norm {
             Some(max) => {
@@ -71,11 +75,17 @@ impl<B: Backend> AdamW<B> {
     /// Restores moments read from a checkpoint (same order and shapes as the params).
     pub fn load_moments(&mut self, be: &B, data: &[(Vec<f32>, Vec<f32>)], step: u64) -> Result<()> {
         if data.len() != self.moments.len() {
-            return Err(Error::Invalid(format!("checkpoint has {} moment pairs, model has {}", data.len(), self.moments.len())));
+            return Err(Error::Invalid(format!(
+                "checkpoint has {} moment pairs, model has {}",
+                data.len(),
+                self.moments.len()
+            )));
         }
         for ((m, v), (md, vd)) in self.moments.iter().zip(data) {
             if md.len() != m.numel() || vd.len() != v.numel() {
-                return Err(Error::Invalid("checkpoint moment sizes do not match the model".into()));
+                return Err(Error::Invalid(
+                    "checkpoint moment sizes do not match the model".into(),
+                ));
             }
             be.write(m, md)?;
             be.write(v, vd)?;

@@ -31,7 +31,12 @@ pub fn disc(img: &mut RgbImage, p: (f64, f64), r: f64, c: Rgb<u8>) {
     let r2 = r.max(0.5).powi(2);
     for y in (p.1 - r).floor() as i64..=(p.1 + r).ceil() as i64 {
         for x in (p.0 - r).floor() as i64..=(p.0 + r).ceil() as i64 {
-            if x >= 0 && y >= 0 && x < w && y < h && ((x as f64 - p.0).powi(2) + (y as f64 - p.1).powi(2)) <= r2 {
+            if x >= 0
+                && y >= 0
+                && x < w
+                && y < h
+                && ((x as f64 - p.0).powi(2) + (y as f64 - p.1).powi(2)) <= r2
+            {
                 img.put_pixel(x as u32, y as u32, c);
             }
         }

@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::DVec3;
 use image::{Rgb, RgbImage};
 
-use super::{line, rect, text, disc, INK, WHITE};
+use super::{disc, line, rect, text, INK, WHITE};
 use crate::error::{Error, Result};
 
 const SIZE: u32 = 560;
@@ -14,7 +14,13 @@ const MARGIN: u32 = 60;
 const LEGEND: u32 = 24;
 
 /// Path colours, in the order the clips are given.
-const COLOURS: [Rgb<u8>; 5] = [Rgb([40, 40, 48]), Rgb([40, 150, 90]), Rgb([200, 60, 40]), Rgb([40, 90, 200]), Rgb([170, 110, 20])];
+const COLOURS: [Rgb<u8>; 5] = [
+    Rgb([40, 40, 48]),
+    Rgb([40, 150, 90]),
+    Rgb([200, 60, 40]),
+    Rgb([40, 90, 200]),
+    Rgb([170, 110, 20]),
+];
 
 /// One clip's path: its name and the hips' floor position per frame (cm).
 pub struct FloorPath {
@@ -41,14 +47,18 @@ fn fit(paths: &[FloorPath]) -> Frame {
     // grid lines every 1, 2 or 5 × 10^k cm, about 5 across
     let raw = span / 5.0;
     let p10 = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * p10).find(|s| *s >= raw).unwrap_or(p10 * 10.0);
+    let step =
+        [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * p10).find(|s| *s >= raw).unwrap_or(p10 * 10.0);
     Frame { scale, x0: cx - span / 2.0, z0: cz - span / 2.0, step }
 }
 
 impl Frame {
     /// x to the right, z up the picture (seen from above)
     fn px(&self, p: DVec3) -> (f64, f64) {
-        (MARGIN as f64 + (p.x - self.x0) * self.scale, (SIZE - MARGIN) as f64 - (p.z - self.z0) * self.scale)
+        (
+            MARGIN as f64 + (p.x - self.x0) * self.scale,
+            (SIZE - MARGIN) as f64 - (p.z - self.z0) * self.scale,
+        )
     }
 }
 
@@ -63,25 +73,60 @@ const GRID: Rgb<u8> = Rgb([225, 225, 230]);
 fn layout(title: &str, paths: &[FloorPath]) -> (u32, u32, Vec<Mark>) {
     let f = fit(paths);
     let h = SIZE + LEGEND * paths.len() as u32;
-    let mut marks = vec![Mark::Text { x: 12.0, y: 10.0, px: 16.0, text: title.to_string(), colour: INK }];
+    let mut marks =
+        vec![Mark::Text { x: 12.0, y: 10.0, px: 16.0, text: title.to_string(), colour: INK }];
     let span = (SIZE - 2 * MARGIN) as f64 / f.scale;
     let first = |o: f64| (o / f.step).ceil() * f.step;
     let mut v = first(f.x0);
     while v <= f.x0 + span {
         let (x, _) = f.px(DVec3::new(v, 0.0, f.z0));
-        marks.push(Mark::Line { a: (x, MARGIN as f64), b: (x, (SIZE - MARGIN) as f64), w: 1.0, colour: GRID });
-        marks.push(Mark::Text { x: x - 14.0, y: (SIZE - MARGIN) as f64 + 6.0, px: 11.0, text: format!("{v:.0}"), colour: INK });
+        marks.push(Mark::Line {
+            a: (x, MARGIN as f64),
+            b: (x, (SIZE - MARGIN) as f64),
+            w: 1.0,
+            colour: GRID,
+        });
+        marks.push(Mark::Text {
+            x: x - 14.0,
+            y: (SIZE - MARGIN) as f64 + 6.0,
+            px: 11.0,
+            text: format!("{v:.0}"),
+            colour: INK,
+        });
         v += f.step;
     }
     let mut v = first(f.z0);
     while v <= f.z0 + span {
         let (_, y) = f.px(DVec3::new(f.x0, 0.0, v));
-        marks.push(Mark::Line { a: (MARGIN as f64, y), b: ((SIZE - MARGIN) as f64, y), w: 1.0, colour: GRID });
-        marks.push(Mark::Text { x: 6.0, y: y - 6.0, px: 11.0, text: format!("{v:.0}"), colour: INK });
+        marks.push(Mark::Line {
+            a: (MARGIN as f64, y),
+            b: ((SIZE - MARGIN) as f64, y),
+            w: 1.0,
+            colour: GRID,
+        });
+        marks.push(Mark::Text {
+            x: 6.0,
+            y: y - 6.0,
+            px: 11.0,
+            text: format!("{v:.0}"),
+            colour: INK,
+        });
         v += f.step;
     }
-    marks.push(Mark::Text { x: (SIZE / 2 - 40) as f64, y: (SIZE - MARGIN) as f64 + 24.0, px: 12.0, text: "x (cm)".into(), colour: INK });
-    marks.push(Mark::Text { x: 6.0, y: (MARGIN - 22) as f64, px: 12.0, text: "z (cm)".into(), colour: INK });
+    marks.push(Mark::Text {
+        x: (SIZE / 2 - 40) as f64,
+        y: (SIZE - MARGIN) as f64 + 24.0,
+        px: 12.0,
+        text: "x (cm)".into(),
+        colour: INK,
+    });
+    marks.push(Mark::Text {
+        x: 6.0,
+        y: (MARGIN - 22) as f64,
+        px: 12.0,
+        text: "z (cm)".into(),
+        colour: INK,
+    });
     for (i, p) in paths.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         for w in p.points.windows(2) {

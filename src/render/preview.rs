@@ -62,7 +62,15 @@ impl PreviewClip {
                 _ => INK,
             })
             .collect();
-        PreviewClip { title: title.to_string(), clip, poses, contacts, framing, bone_colours, above_hips }
+        PreviewClip {
+            title: title.to_string(),
+            clip,
+            poses,
+            contacts,
+            framing,
+            bone_colours,
+            above_hips,
+        }
     }
 }
 
@@ -118,7 +126,10 @@ impl Framing {
             hi = hi.max(y);
         }
         let margin = 0.04 * PANEL as f64;
-        let (w, h) = (PANEL as f64 - 2.0 * margin, (PANEL - TITLE_BAND - COUNTER_BAND) as f64 - 2.0 * margin);
+        let (w, h) = (
+            PANEL as f64 - 2.0 * margin,
+            (PANEL - TITLE_BAND - COUNTER_BAND) as f64 - 2.0 * margin,
+        );
         let scale = (w / (2.0 * reach).max(1e-9)).min(h / (hi - lo).max(1e-9));
         let y0 = TITLE_BAND as f64 + margin + (h - (hi - lo) * scale) / 2.0 + hi * scale;
         Framing { scale, centre, y0 }
@@ -150,17 +161,37 @@ fn draw_panel(img: &mut RgbImage, c: &PreviewClip, frame: usize) {
     let _ = h;
     for i in -cells as i64..=cells as i64 {
         let x = (cx + i as f64) * step;
-        line(img, framing.px(DVec3::new(x, 0.0, (cz - cells) * step), f), framing.px(DVec3::new(x, 0.0, (cz + cells) * step), f), 1.0, FLOOR);
+        line(
+            img,
+            framing.px(DVec3::new(x, 0.0, (cz - cells) * step), f),
+            framing.px(DVec3::new(x, 0.0, (cz + cells) * step), f),
+            1.0,
+            FLOOR,
+        );
         let z = (cz + i as f64) * step;
-        line(img, framing.px(DVec3::new((cx - cells) * step, 0.0, z), f), framing.px(DVec3::new((cx + cells) * step, 0.0, z), f), 1.0, FLOOR);
+        line(
+            img,
+            framing.px(DVec3::new((cx - cells) * step, 0.0, z), f),
+            framing.px(DVec3::new((cx + cells) * step, 0.0, z), f),
+            1.0,
+            FLOOR,
+        );
     }
     let width = (framing.scale * 3.0 * unit).clamp(2.0, 6.0);
     for (j, parent) in s.parents.iter().enumerate() {
         if let Some(p) = parent.filter(|&p| !c.above_hips[p]) {
-            line(img, framing.px(pose.positions[p], f), framing.px(pose.positions[j], f), width, c.bone_colours[j]);
+            line(
+                img,
+                framing.px(pose.positions[p], f),
+                framing.px(pose.positions[j], f),
+                width,
+                c.bone_colours[j],
+            );
         }
     }
-    for (k, (role, colour)) in [(Role::LeftToe, LEFT), (Role::RightToe, RIGHT)].into_iter().enumerate() {
+    for (k, (role, colour)) in
+        [(Role::LeftToe, LEFT), (Role::RightToe, RIGHT)].into_iter().enumerate()
+    {
         if c.contacts[f][k] {
             let mut at = pose.positions[s.role(role)];
             at.y = 0.0;
@@ -173,7 +204,14 @@ fn draw_panel(img: &mut RgbImage, c: &PreviewClip, frame: usize) {
     let y = (PANEL - COUNTER_BAND) as i64;
     let done = ((f + 1) as f64 / c.poses.len() as f64 * (PANEL - 20) as f64) as u32;
     rect(img, 10, y as u32, done, 3, FLOOR);
-    text::draw(img, 10, y + 7, 14.0, &format!("frame {:>4} / {}   {:6.2} s", f + 1, c.poses.len(), f as f64 / PREVIEW_FPS), INK);
+    text::draw(
+        img,
+        10,
+        y + 7,
+        14.0,
+        &format!("frame {:>4} / {}   {:6.2} s", f + 1, c.poses.len(), f as f64 / PREVIEW_FPS),
+        INK,
+    );
     let legend_x = PANEL as i64 - 10 - text::width("● left  ● right contact", 14.0);
     let after_left = legend_x + text::draw(img, legend_x, y + 7, 14.0, "● left  ", LEFT);
     text::draw(img, after_left, y + 7, 14.0, "● right contact", RIGHT);
@@ -191,7 +229,10 @@ fn fit(title: &str, px: f32, room: i64) -> String {
         return title.to_string();
     }
     let chars: Vec<char> = title.chars().collect();
-    (1..chars.len()).map(|i| format!("…{}", chars[i..].iter().collect::<String>())).find(|t| text::width(t, px) <= room).unwrap_or_default()
+    (1..chars.len())
+        .map(|i| format!("…{}", chars[i..].iter().collect::<String>()))
+        .find(|t| text::width(t, px) <= room)
+        .unwrap_or_default()
 }
 
 /// One frame of all panels side by side.
@@ -213,11 +254,13 @@ pub fn write_gif(clips: &[PreviewClip], path: &Path, stride: usize) -> Result<()
     let frames = clips.iter().map(|c| c.poses.len()).max().unwrap_or(0);
     let mut bytes = Vec::new();
     let mut enc = image::codecs::gif::GifEncoder::new_with_speed(&mut bytes, 10);
-    enc.set_repeat(image::codecs::gif::Repeat::Infinite).map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
+    enc.set_repeat(image::codecs::gif::Repeat::Infinite)
+        .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
     let delay = image::Delay::from_numer_denom_ms(1000 * stride as u32, 30);
     for f in (0..frames).step_by(stride.max(1)) {
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(render_frame(clips, f)).to_rgba8();
-        enc.encode_frame(Frame::from_parts(rgba, 0, 0, delay)).map_err(|e| Error::Invalid(format!("{}: writing the GIF ({e})", path.display())))?;
+        enc.encode_frame(Frame::from_parts(rgba, 0, 0, delay))
+            .map_err(|e| Error::Invalid(format!("{}: writing the GIF ({e})", path.display())))?;
     }
     drop(enc);
     crate::fsio::write_atomic(path, &bytes)
@@ -254,7 +297,11 @@ pub fn write_mp4(clips: &[PreviewClip], path: &Path) -> Result<()> {
     let status = child.wait().map_err(|e| Error::io(path, e))?;
     let result = match (written, status.success()) {
         (Ok(()), true) => std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e)),
-        (w, _) => Err(Error::Invalid(format!("{}: ffmpeg failed ({status}{})", path.display(), w.err().map(|e| format!(", {e}")).unwrap_or_default()))),
+        (w, _) => Err(Error::Invalid(format!(
+            "{}: ffmpeg failed ({status}{})",
+            path.display(),
+            w.err().map(|e| format!(", {e}")).unwrap_or_default()
+        ))),
     };
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);

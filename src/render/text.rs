@@ -8,7 +8,14 @@ use image::{Rgb, RgbImage};
 static FONT: OnceLock<Option<fontdue::Font>> = OnceLock::new();
 
 fn font() -> Option<&'static fontdue::Font> {
-    FONT.get_or_init(|| fontdue::Font::from_bytes(include_bytes!("../../assets/fonts/DejaVuSansMono.ttf") as &[u8], fontdue::FontSettings::default()).ok()).as_ref()
+    FONT.get_or_init(|| {
+        fontdue::Font::from_bytes(
+            include_bytes!("../../assets/fonts/DejaVuSansMono.ttf") as &[u8],
+            fontdue::FontSettings::default(),
+        )
+        .ok()
+    })
+    .as_ref()
 }
 
 /// Draws `text` with its top-left corner at (x, y), `px` pixels high, in `colour`; returns the
@@ -25,11 +32,18 @@ pub fn draw(img: &mut RgbImage, x: i64, y: i64, px: f32, text: &str, colour: Rgb
             for col in 0..m.width {
                 let a = bitmap[row * m.width + col] as u32;
                 let (px_x, px_y) = (left + col as i64, top + row as i64);
-                if a == 0 || px_x < 0 || px_y < 0 || px_x >= img.width() as i64 || px_y >= img.height() as i64 {
+                if a == 0
+                    || px_x < 0
+                    || px_y < 0
+                    || px_x >= img.width() as i64
+                    || px_y >= img.height() as i64
+                {
                     continue;
                 }
                 let under = img.get_pixel(px_x as u32, px_y as u32).0;
-                let blended = std::array::from_fn(|i| ((colour.0[i] as u32 * a + under[i] as u32 * (255 - a)) / 255) as u8);
+                let blended = std::array::from_fn(|i| {
+                    ((colour.0[i] as u32 * a + under[i] as u32 * (255 - a)) / 255) as u8
+                });
                 img.put_pixel(px_x as u32, px_y as u32, Rgb(blended));
             }
         }

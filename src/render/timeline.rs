@@ -34,18 +34,47 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
     let frames = timelines.iter().map(|t| t.contacts.len()).max().unwrap_or(0) as u32;
     let plot_w = (frames * PX_PER_FRAME).max(300);
     let legend_w: i64 = LEGEND.iter().map(|(l, _)| 28 + text::width(l, 13.0)).sum();
-    let width = (LABEL_WIDTH + plot_w + 2 * GAP).max(text::width(title, 18.0) as u32 + 2 * GAP).max(LABEL_WIDTH + GAP + legend_w as u32 + GAP);
+    let width = (LABEL_WIDTH + plot_w + 2 * GAP)
+        .max(text::width(title, 18.0) as u32 + 2 * GAP)
+        .max(LABEL_WIDTH + GAP + legend_w as u32 + GAP);
     let rows_h = timelines.len() as u32 * (2 * ROW + GAP);
     let height = TITLE_HEIGHT + rows_h + AXIS_HEIGHT + LEGEND_HEIGHT;
-    let mut marks = vec![Mark::Text { x: GAP, y: 8, px: 18.0, text: title.to_string(), colour: INK }];
+    let mut marks =
+        vec![Mark::Text { x: GAP, y: 8, px: 18.0, text: title.to_string(), colour: INK }];
     let x0 = LABEL_WIDTH + GAP;
     for (i, t) in timelines.iter().enumerate() {
         let y0 = TITLE_HEIGHT + i as u32 * (2 * ROW + GAP);
         for (k, (side, colour)) in [("left", LEFT), ("right", RIGHT)].into_iter().enumerate() {
             let y = y0 + k as u32 * ROW;
-            let name = if t.name.chars().count() > 30 { format!("…{}", t.name.chars().rev().take(29).collect::<Vec<_>>().into_iter().rev().collect::<String>()) } else { t.name.clone() };
-            marks.push(Mark::Text { x: GAP, y: y + 1, px: 13.0, text: format!("{name} · {side}"), colour: INK });
-            marks.push(Mark::Box { x: x0, y, w: t.contacts.len() as u32 * PX_PER_FRAME, h: ROW - 3, colour: FLOOR });
+            let name = if t.name.chars().count() > 30 {
+                format!(
+                    "…{}",
+                    t.name
+                        .chars()
+                        .rev()
+                        .take(29)
+                        .collect::<Vec<_>>()
+                        .into_iter()
+                        .rev()
+                        .collect::<String>()
+                )
+            } else {
+                t.name.clone()
+            };
+            marks.push(Mark::Text {
+                x: GAP,
+                y: y + 1,
+                px: 13.0,
+                text: format!("{name} · {side}"),
+                colour: INK,
+            });
+            marks.push(Mark::Box {
+                x: x0,
+                y,
+                w: t.contacts.len() as u32 * PX_PER_FRAME,
+                h: ROW - 3,
+                colour: FLOOR,
+            });
             // runs of contact as single boxes
             let mut f = 0;
             while f < t.contacts.len() {
@@ -54,7 +83,13 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
                     while f < t.contacts.len() && t.contacts[f][k] {
                         f += 1;
                     }
-                    marks.push(Mark::Box { x: x0 + start as u32 * PX_PER_FRAME, y, w: (f - start) as u32 * PX_PER_FRAME, h: ROW - 3, colour });
+                    marks.push(Mark::Box {
+                        x: x0 + start as u32 * PX_PER_FRAME,
+                        y,
+                        w: (f - start) as u32 * PX_PER_FRAME,
+                        h: ROW - 3,
+                        colour,
+                    });
                 } else {
                     f += 1;
                 }
@@ -69,11 +104,29 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
     while s * FPS <= frames as f64 {
         let x = x0 + (s * FPS) as u32 * PX_PER_FRAME;
         marks.push(Mark::Box { x, y: axis_y, w: 1, h: 6, colour: INK });
-        marks.push(Mark::Text { x: x.saturating_sub(8), y: axis_y + 8, px: 12.0, text: format!("{s} s"), colour: INK });
-        marks.push(Mark::Text { x: x.saturating_sub(8), y: axis_y + 22, px: 10.0, text: format!("{}", (s * FPS) as u32), colour: FLOOR_TEXT });
+        marks.push(Mark::Text {
+            x: x.saturating_sub(8),
+            y: axis_y + 8,
+            px: 12.0,
+            text: format!("{s} s"),
+            colour: INK,
+        });
+        marks.push(Mark::Text {
+            x: x.saturating_sub(8),
+            y: axis_y + 22,
+            px: 10.0,
+            text: format!("{}", (s * FPS) as u32),
+            colour: FLOOR_TEXT,
+        });
         s += step;
     }
-    marks.push(Mark::Text { x: GAP, y: axis_y + 8, px: 12.0, text: "time (s), frame at 30 fps".into(), colour: INK });
+    marks.push(Mark::Text {
+        x: GAP,
+        y: axis_y + 8,
+        px: 12.0,
+        text: "time (s), frame at 30 fps".into(),
+        colour: INK,
+    });
     // the legend
     let ly = axis_y + AXIS_HEIGHT;
     let mut x = x0;
@@ -87,7 +140,8 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
 
 const FLOOR_TEXT: Rgb<u8> = Rgb([120, 120, 130]);
 
-const LEGEND: [(&str, Rgb<u8>); 3] = [("left foot in contact", LEFT), ("right foot in contact", RIGHT), ("not in contact", FLOOR)];
+const LEGEND: [(&str, Rgb<u8>); 3] =
+    [("left foot in contact", LEFT), ("right foot in contact", RIGHT), ("not in contact", FLOOR)];
 
 pub fn render(title: &str, timelines: &[Timeline]) -> RgbImage {
     let (w, h, marks) = layout(title, timelines);
@@ -110,8 +164,16 @@ pub fn svg(title: &str, timelines: &[Timeline]) -> String {
     let mut out = super::svg_open(w, h);
     for m in marks {
         match m {
-            Mark::Box { x, y, w, h, colour } => out.push_str(&format!("<rect x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" fill=\"{}\"/>\n", hex(colour))),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y as f32 + px * 0.8, hex(colour), super::svg_text(&t))),
+            Mark::Box { x, y, w, h, colour } => out.push_str(&format!(
+                "<rect x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" fill=\"{}\"/>\n",
+                hex(colour)
+            )),
+            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!(
+                "<text x=\"{x}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n",
+                y as f32 + px * 0.8,
+                hex(colour),
+                super::svg_text(&t)
+            )),
         }
     }
     out.push_str("</svg>\n");

@@ -41,14 +41,26 @@ impl ViewerClip {
             title: title.to_string(),
             parents: s.parents.iter().map(|p| p.map_or(-1, |p| p as i64)).collect(),
             hips,
-            positions: poses.iter().map(|p| p.positions.iter().flat_map(|q| [q.x, q.y, q.z].map(|v| (v * 10.0).round() as f32 / 10.0)).collect()).collect(),
+            positions: poses
+                .iter()
+                .map(|p| {
+                    p.positions
+                        .iter()
+                        .flat_map(|q| [q.x, q.y, q.z].map(|v| (v * 10.0).round() as f32 / 10.0))
+                        .collect()
+                })
+                .collect(),
             contacts: foot_contacts(s, &poses).iter().map(|c| [c[0] as u8, c[1] as u8]).collect(),
             hidden,
-            sides: s.body_parts().into_iter().map(|p| match p {
-                0 | 3 => 0,
-                1 | 4 => 1,
-                _ => 2,
-            }).collect(),
+            sides: s
+                .body_parts()
+                .into_iter()
+                .map(|p| match p {
+                    0 | 3 => 0,
+                    1 | 4 => 1,
+                    _ => 2,
+                })
+                .collect(),
             toes: [s.role(Role::LeftToe), s.role(Role::RightToe)],
         }
     }

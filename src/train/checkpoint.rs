@@ -38,25 +38,49 @@ pub struct CheckpointMeta {
     pub metrics: serde_json::Value,
 }
 
-pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&AdamW<B>>, meta: &CheckpointMeta, path: &Path) -> Result<()> {
+pub fn save<B: Backend>(
+    be: &B,
+    model: &impl ParamSet<B>,
+    opt: Option<&AdamW<B>>,
+    meta: &CheckpointMeta,
+    path: &Path,
+) -> Result<()> {
     // a model with a non-finite weight is never written: the file at `path` (the last good
     // checkpoint, when there is one) stays as it was
     for p in model.params() {
         let w = be.to_vec(&p.value)?;
         if let Some(i) = w.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite(format!("not saving {}: weight {}[{i}] is {} (training diverged; lower --lr)", path.display(), p.name, w[i])));
+            return Err(Error::NonFinite(format!(
+                "not saving {}: weight {}[{i}] is {} (training diverged; lower --lr)",
+                path.display(),
+                p.name,
+                w[i]
+            )));
         }
     }
     let mut extra = Vec::new();
     if let Some(opt) = opt {
         for (p, (m, v)) in model.params().iter().zip(opt.moments()) {
-            extra.push(HostTensor { name: format!("adamw.m.{}", p.name), shape: m.shape().to_vec(), data: be.to_vec(m)? });
-            extra.push(HostTensor { name: format!("adamw.v.{}", p.name), shape: v.shape().to_vec(), data: be.to_vec(v)? });
+            extra.push(HostTensor {
+                name: format!("adamw.m.{}", p.name),
+                shape: m.shape().to_vec(),
+                data: be.to_vec(m)?,
+            });
+            extra.push(HostTensor {
+                name: format!("adamw.v.{}", p.name),
+                shape: v.shape().to_vec(),
+                data: be.to_vec(v)?,
+            });
         }
     }
     for t in &extra {
         if let Some(i) = t.data.iter().position(|x| !x.is_finite()) {
-            return Err(Error::NonFinite(format!("not saving {}: AdamW moment {}[{i}] is {} (training diverged; lower --lr)", path.display(), t.name, t.data[i])));
+            return Err(Error::NonFinite(format!(
+                "not saving {}: AdamW moment {}[{i}] is {} (training diverged; lower --lr)",
+                path.display(),
+                t.name,
+                t.data[i]
+            )));
         }
     }
     let json = serde_json::to_string(meta).map_err(|e| Error::Invalid(e.to_string()))?;
@@ -64,7 +88,10 @@ pub fn save<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&AdamW<B>>
 }
 
 /// Changes a checkpoint's metadata in place (atomically), keeping its tensors.
-pub fn update_meta(path: &Path, change: impl FnOnce(&mut CheckpointMeta) -> Result<()>) -> Result<()> {
+pub fn update_meta(
+    path: &Path,
+    change: impl FnOnce(&mut CheckpointMeta) -> Result<()>,
+) -> Result<()> {
     let mut meta = read_meta(path)?;
     change(&mut meta)?;
     let json = serde_json::to_string(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
@@ -77,17 +104,25 @@ pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
 
 /// The metadata of a checkpoint's bytes, read from `path`.
 fn meta_of(buf: &[u8], path: &Path) -> Result<CheckpointMeta> {
-    let (_, st) = safetensors::SafeTensors::read_metadata(buf).map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
-    let json = st
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get(META_KEY))
-        .ok_or_else(|| Error::Invalid(format!("{}: not a gpu-style checkpoint (no '{META_KEY}' metadata)", path.display())))?;
-    serde_json::from_str(json).map_err(|e| Error::Invalid(format!("{}: bad checkpoint metadata ({e})", path.display())))
+    let (_, st) = safetensors::SafeTensors::read_metadata(buf)
+        .map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    let json = st.metadata().as_ref().and_then(|m| m.get(META_KEY)).ok_or_else(|| {
+        Error::Invalid(format!(
+            "{}: not a gpu-style checkpoint (no '{META_KEY}' metadata)",
+            path.display()
+        ))
+    })?;
+    serde_json::from_str(json)
+        .map_err(|e| Error::Invalid(format!("{}: bad checkpoint metadata ({e})", path.display())))
 }
 
 /// Loads weights and, when `opt` is given, the AdamW moments and step.
-pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&mut AdamW<B>>, path: &Path) -> Result<CheckpointMeta> {
+pub fn load<B: Backend>(
+    be: &B,
+    model: &impl ParamSet<B>,
+    opt: Option<&mut AdamW<B>>,
+    path: &Path,
+) -> Result<CheckpointMeta> {
     let meta = read_meta(path)?;
     weights::load(be, model, path)?;
     if let Some(opt) = opt {
@@ -112,8 +147,12 @@ pub fn load<B: Backend>(be: &B, model: &impl ParamSet<B>, opt: Option<&mut AdamW
 pub fn average(paths: &[std::path::PathBuf], out: &Path) -> Result<CheckpointMeta> {
     let first = paths.first().ok_or_else(|| Error::Invalid("no checkpoints to average".into()))?;
     // each file read once: its metadata and its tensors come from the same bytes
-    let files = paths.iter().map(|p| std::fs::read(p).map_err(|e| Error::io(p, e))).collect::<Result<Vec<_>>>()?;
-    let metas = paths.iter().zip(&files).map(|(p, buf)| meta_of(buf, p)).collect::<Result<Vec<_>>>()?;
+    let files = paths
+        .iter()
+        .map(|p| std::fs::read(p).map_err(|e| Error::io(p, e)))
+        .collect::<Result<Vec<_>>>()?;
+    let metas =
+        paths.iter().zip(&files).map(|(p, buf)| meta_of(buf, p)).collect::<Result<Vec<_>>>()?;
     // what the model is, not how it was trained: loss weights may differ between fine-tunes
     let model_config = |m: &CheckpointMeta| {
         let mut c = m.config.clone();
@@ -128,9 +167,15 @@ pub fn average(paths: &[std::path::PathBuf], out: &Path) -> Result<CheckpointMet
             return Err(Error::Invalid(format!("{} and {}: different model configs (or frozen networks); only checkpoints of one model average", first.display(), p.display())));
         }
         let tensors = weights::read_all(buf, p)?;
-        let names = |ts: &[HostTensor]| ts.iter().map(|t| (t.name.clone(), t.shape.clone())).collect::<Vec<_>>();
+        let names = |ts: &[HostTensor]| {
+            ts.iter().map(|t| (t.name.clone(), t.shape.clone())).collect::<Vec<_>>()
+        };
         if names(&tensors) != names(&sum) {
-            return Err(Error::Invalid(format!("{} and {}: different tensors (names or shapes)", first.display(), p.display())));
+            return Err(Error::Invalid(format!(
+                "{} and {}: different tensors (names or shapes)",
+                first.display(),
+                p.display()
+            )));
         }
         for (a, b) in sum.iter_mut().zip(&tensors) {
             a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x += y);

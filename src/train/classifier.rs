@@ -13,10 +13,18 @@ use crate::optim::AdamW;
 use crate::rng::Rng;
 
 /// Labelled windows [T, F] (normalised) with their style index.
-pub fn windows(clips: &[ProcessedClip], styles: &[String], frames: usize, stride: usize, norm: &NormStats) -> Vec<(usize, Vec<f32>)> {
+pub fn windows(
+    clips: &[ProcessedClip],
+    styles: &[String],
+    frames: usize,
+    stride: usize,
+    norm: &NormStats,
+) -> Vec<(usize, Vec<f32>)> {
     let mut out = Vec::new();
     for c in clips {
-        let Some(style) = c.style.as_ref().and_then(|s| styles.iter().position(|x| x == s)) else { continue };
+        let Some(style) = c.style.as_ref().and_then(|s| styles.iter().position(|x| x == s)) else {
+            continue;
+        };
         let f = c.joints * FEATURES_PER_JOINT;
         for s in window_starts(c.frames, frames, stride) {
             let mut m = c.motion[s * f..(s + frames) * f].to_vec();
@@ -30,7 +38,11 @@ pub fn windows(clips: &[ProcessedClip], styles: &[String], frames: usize, stride
 }
 
 /// Fraction of windows whose most probable style is their own.
-pub fn accuracy<B: Backend>(be: &B, net: &StyleClassifier<B>, windows: &[(usize, Vec<f32>)]) -> Result<f64> {
+pub fn accuracy<B: Backend>(
+    be: &B,
+    net: &StyleClassifier<B>,
+    windows: &[(usize, Vec<f32>)],
+) -> Result<f64> {
     let (t, f) = (net.config.frames, net.config.features);
     let mut right = 0;
     for chunk in windows.chunks(64) {
@@ -58,24 +70,50 @@ pub struct TrainOptions {
 
 /// Trains on the training clips, reports test accuracy, saves the checkpoint; returns
 /// (train accuracy, test accuracy).
-pub fn train<B: Backend>(be: &B, train: &[ProcessedClip], test: &[ProcessedClip], source: &str, credit: &str, opts: &TrainOptions, mut log: impl FnMut(String)) -> Result<(f64, f64)> {
+pub fn train<B: Backend>(
+    be: &B,
+    train: &[ProcessedClip],
+    test: &[ProcessedClip],
+    source: &str,
+    credit: &str,
+    opts: &TrainOptions,
+    mut log: impl FnMut(String),
+) -> Result<(f64, f64)> {
     let mut styles: Vec<String> = train.iter().filter_map(|c| c.style.clone()).collect();
     styles.sort();
     styles.dedup();
     if styles.len() < 2 {
-        return Err(Error::Invalid(format!("{} styles in the training clips: a style classifier needs at least 2 labelled styles", styles.len())));
+        return Err(Error::Invalid(format!(
+            "{} styles in the training clips: a style classifier needs at least 2 labelled styles",
+            styles.len()
+        )));
     }
     let f = train[0].joints * FEATURES_PER_JOINT;
     let norm = NormStats::compute(train.iter().flat_map(|c| c.motion.chunks(f)), f, 3);
-    let config = ClassifierConfig { features: f, frames: opts.frames, channels: 64, embedding: 32, styles: styles.clone() };
+    let config = ClassifierConfig {
+        features: f,
+        frames: opts.frames,
+        channels: 64,
+        embedding: 32,
+        styles: styles.clone(),
+    };
     let net = StyleClassifier::new(be, config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &net, AdamWConfig::new(opts.lr, 1e-2))?;
     let train_w = windows(train, &styles, opts.frames, opts.frames / 4, &norm);
     let test_w = windows(test, &styles, opts.frames, opts.frames / 2, &norm);
     if train_w.len() < opts.batch {
-        return Err(Error::Invalid(format!("{} training windows, fewer than a batch", train_w.len())));
+        return Err(Error::Invalid(format!(
+            "{} training windows, fewer than a batch",
+            train_w.len()
+        )));
     }
-    log(format!("{} styles ({}), {} training windows, {} test windows", styles.len(), styles.join(", "), train_w.len(), test_w.len()));
+    log(format!(
+        "{} styles ({}), {} training windows, {} test windows",
+        styles.len(),
+        styles.join(", "),
+        train_w.len(),
+        test_w.len()
+    ));
     let mut rng = Rng::new(opts.seed);
     let s = styles.len();
     while opt.step < opts.steps {
@@ -85,15 +123,28 @@ pub fn train<B: Backend>(be: &B, train: &[ProcessedClip], test: &[ProcessedClip]
         for (k, &i) in idx.iter().enumerate() {
             onehot[k * s + train_w[i].0] = 1.0;
         }
-        let loss = net.train_step(be, &mut opt, &be.from_slice(&data, &[opts.batch, opts.frames, f])?, &be.from_slice(&onehot, &[opts.batch, s])?)?;
+        let loss = net.train_step(
+            be,
+            &mut opt,
+            &be.from_slice(&data, &[opts.batch, opts.frames, f])?,
+            &be.from_slice(&onehot, &[opts.batch, s])?,
+        )?;
         if opt.step % 50 == 0 {
-            let v = super::read_losses_or_stop(be, &net, "classifier", &[("Brier", &loss)], opt.step, &opts.out)?;
+            let v = super::read_losses_or_stop(
+                be,
+                &net,
+                "classifier",
+                &[("Brier", &loss)],
+                opt.step,
+                &opts.out,
+            )?;
             log(format!("step {}: Brier {:.4}", opt.step, v[0]));
         } else {
             be.flush()?;
         }
     }
-    let sample: Vec<(usize, Vec<f32>)> = (0..test_w.len().min(2000)).map(|_| train_w[rng.below(train_w.len())].clone()).collect();
+    let sample: Vec<(usize, Vec<f32>)> =
+        (0..test_w.len().min(2000)).map(|_| train_w[rng.below(train_w.len())].clone()).collect();
     let (train_acc, test_acc) = (accuracy(be, &net, &sample)?, accuracy(be, &net, &test_w)?);
     let meta = CheckpointMeta {
         model: "classifier".into(),
@@ -112,12 +163,20 @@ pub fn train<B: Backend>(be: &B, train: &[ProcessedClip], test: &[ProcessedClip]
     Ok((train_acc, test_acc))
 }
 
-pub fn load<B: Backend>(be: &B, path: &Path) -> Result<(StyleClassifier<B>, NormStats, CheckpointMeta)> {
+pub fn load<B: Backend>(
+    be: &B,
+    path: &Path,
+) -> Result<(StyleClassifier<B>, NormStats, CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)?;
     if meta.model != "classifier" {
-        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a style classifier", path.display(), meta.model)));
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a style classifier",
+            path.display(),
+            meta.model
+        )));
     }
-    let config: ClassifierConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let config: ClassifierConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
     let net = StyleClassifier::new(be, config, 0)?;
     checkpoint::load(be, &net, None, path)?;
     Ok((net, meta.input_norm.clone(), meta))
@@ -126,10 +185,19 @@ pub fn load<B: Backend>(be: &B, path: &Path) -> Result<(StyleClassifier<B>, Norm
 /// The classifier over a whole clip ([frames, F] raw features, at least one window): style
 /// probabilities averaged over windows covering it, and per-frame features (every 4th frame of
 /// each window, so overlapping windows do not dominate).
-pub fn probe<B: Backend>(be: &B, net: &StyleClassifier<B>, norm: &NormStats, motion: &[f32], frames: usize) -> Result<(Vec<f32>, Vec<Vec<f64>>)> {
+pub fn probe<B: Backend>(
+    be: &B,
+    net: &StyleClassifier<B>,
+    norm: &NormStats,
+    motion: &[f32],
+    frames: usize,
+) -> Result<(Vec<f32>, Vec<Vec<f64>>)> {
     let (t, f, e) = (net.config.frames, net.config.features, net.config.embedding);
     if frames < t || motion.len() != frames * f {
-        return Err(Error::Invalid(format!("the classifier needs at least {t} frames of {f} features, got {frames} frames of {}", motion.len() / frames.max(1))));
+        return Err(Error::Invalid(format!(
+            "the classifier needs at least {t} frames of {f} features, got {frames} frames of {}",
+            motion.len() / frames.max(1)
+        )));
     }
     let starts = crate::motion::windows::cover(frames, t);
     let mut data = Vec::with_capacity(starts.len() * t * f);

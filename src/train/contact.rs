@@ -45,7 +45,13 @@ pub struct ContactClip {
 
 impl ContactClip {
     pub fn from_processed(c: &ProcessedClip) -> Self {
-        ContactClip { name: c.name.clone(), hip: c.hip.clone(), contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect(), leg_cm: c.leg_cm, rig: String::new() }
+        ContactClip {
+            name: c.name.clone(),
+            hip: c.hip.clone(),
+            contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect(),
+            leg_cm: c.leg_cm,
+            rig: String::new(),
+        }
     }
     pub fn frames(&self) -> usize {
         self.contacts.len()
@@ -58,7 +64,12 @@ impl ContactClip {
         let src = |t: usize| n.saturating_sub(2).saturating_sub(t).min(n.saturating_sub(1));
         ContactClip {
             name: format!("{} (reversed)", self.name),
-            hip: (0..m).flat_map(|t| { let i = src(t); [-self.hip[i * 3], -self.hip[i * 3 + 1], -self.hip[i * 3 + 2]] }).collect(),
+            hip: (0..m)
+                .flat_map(|t| {
+                    let i = src(t);
+                    [-self.hip[i * 3], -self.hip[i * 3 + 1], -self.hip[i * 3 + 2]]
+                })
+                .collect(),
             contacts: (0..m).map(|t| self.contacts[src(t)]).collect(),
             leg_cm: self.leg_cm,
             rig: self.rig.clone(),
@@ -74,18 +85,25 @@ pub struct ContactSet {
 }
 
 pub const BANDAI_CREDIT: &str = "Trained on the Bandai Namco Research Motion Dataset 2 (https://github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset), licensed CC BY-NC 4.0: non-commercial use only, with attribution.";
-pub const SYNTH_CREDIT: &str = "Trained on gpu-style's own synthetic locomotion (gpu-style synth); no third-party data.";
+pub const SYNTH_CREDIT: &str =
+    "Trained on gpu-style's own synthetic locomotion (gpu-style synth); no third-party data.";
 
 impl ContactSet {
     pub fn from_processed(clips: &[ProcessedClip], source: String, credit: String) -> Self {
-        let pick = |s: Split| clips.iter().filter(|c| c.split == s).map(ContactClip::from_processed).collect();
+        let pick = |s: Split| {
+            clips.iter().filter(|c| c.split == s).map(ContactClip::from_processed).collect()
+        };
         ContactSet { source, credit, train: pick(Split::Train), test: pick(Split::Test) }
     }
 
     /// The built-in set: `per_style` clips of each synthetic style (see [`synthetic_clips`]).
     pub fn synthetic(per_style: usize, seed: u64) -> Result<Self> {
         let clips = synthetic_clips(per_style, seed)?;
-        Ok(Self::from_processed(&clips, format!("synthetic ({per_style} clips per style, seed {seed})"), SYNTH_CREDIT.into()))
+        Ok(Self::from_processed(
+            &clips,
+            format!("synthetic ({per_style} clips per style, seed {seed})"),
+            SYNTH_CREDIT.into(),
+        ))
     }
 
     /// Per-channel statistics of the net's input on the training clips, with their mirrored
@@ -132,7 +150,14 @@ pub struct Windows {
     pub labels: Vec<f32>,
 }
 
-pub fn windows(clips: &[ContactClip], config: &ContactNetConfig, norm: &NormStats, frames: usize, stride: usize, mirror: bool) -> Windows {
+pub fn windows(
+    clips: &[ContactClip],
+    config: &ContactNetConfig,
+    norm: &NormStats,
+    frames: usize,
+    stride: usize,
+    mirror: bool,
+) -> Windows {
     let mut w = Windows { n: 0, frames, hip: Vec::new(), labels: Vec::new() };
     let (ch, signs) = (config.in_channels, config.input.mirror_signs());
     for c in clips {
@@ -142,7 +167,10 @@ pub fn windows(clips: &[ContactClip], config: &ContactNetConfig, norm: &NormStat
                 let feet = if mirrored { [1, 0] } else { [0, 1] };
                 for d in 0..ch {
                     let flip = if mirrored { signs[d] } else { 1.0 };
-                    w.hip.extend((s..s + frames).map(|t| (flip * x[t * ch + d] - norm.mean[d]) / norm.std[d]));
+                    w.hip.extend(
+                        (s..s + frames)
+                            .map(|t| (flip * x[t * ch + d] - norm.mean[d]) / norm.std[d]),
+                    );
                 }
                 for &foot in &feet {
                     w.labels.extend((s..s + frames).map(|t| c.contacts[t][foot] as u8 as f32));
@@ -157,8 +185,19 @@ pub fn windows(clips: &[ContactClip], config: &ContactNetConfig, norm: &NormStat
 /// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
 /// above the net's decision threshold. `hip` is raw (cm per frame at 30 fps) and `leg_cm` the
 /// body's leg length; `norm` is the net's stored input normalisation.
-pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Result<Vec<[bool; 2]>> {
-    Ok(decide(&probabilities(be, net, norm, hip, leg_cm, velocity_scale)?, net.config.decision_threshold, net.config.decision_min_phase_frames))
+pub fn predict<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    hip: &[f32],
+    leg_cm: f64,
+    velocity_scale: f32,
+) -> Result<Vec<[bool; 2]>> {
+    Ok(decide(
+        &probabilities(be, net, norm, hip, leg_cm, velocity_scale)?,
+        net.config.decision_threshold,
+        net.config.decision_min_phase_frames,
+    ))
 }
 
 /// Per frame (left, right) contact from the net's output [2, T]: above `at`, then phases
@@ -166,7 +205,11 @@ pub fn predict<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &
 pub fn decide(p: &[f32], at: f32, min_phase: usize) -> Vec<[bool; 2]> {
     let t = p.len() / 2;
     let raw: Vec<[bool; 2]> = (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect();
-    if min_phase > 1 { crate::motion::contact::debounce(&raw, min_phase) } else { raw }
+    if min_phase > 1 {
+        crate::motion::contact::debounce(&raw, min_phase)
+    } else {
+        raw
+    }
 }
 
 /// The shortest kept phases [`calibrate_threshold`] tries with each threshold.
@@ -180,10 +223,18 @@ pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.5
 /// metric counts state changes: where a foot's stance is short or its labels flicker the net's
 /// output peaks below 0.5 and the whole step goes unpredicted. On Bandai's training split 0.4
 /// beats 0.5 in both precision and recall. Choose it on training clips, not the test split.
-pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip]) -> Result<(f32, usize, PrCounts)> {
+pub fn calibrate_threshold<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    clips: &[ContactClip],
+) -> Result<(f32, usize, PrCounts)> {
     let min = net.config.min_clip_frames();
     let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
-    let outputs = usable.iter().map(|c| probabilities(be, net, norm, &c.hip, c.leg_cm, 1.0)).collect::<Result<Vec<_>>>()?;
+    let outputs = usable
+        .iter()
+        .map(|c| probabilities(be, net, norm, &c.hip, c.leg_cm, 1.0))
+        .collect::<Result<Vec<_>>>()?;
     let mut best: Option<(f32, usize, PrCounts)> = None;
     for at in THRESHOLD_GRID {
         for min_phase in MIN_PHASE_GRID {
@@ -196,16 +247,29 @@ pub fn calibrate_threshold<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormS
             }
         }
     }
-    best.ok_or_else(|| Error::Invalid(format!("no clip longer than {min} frames to calibrate the contact net's threshold on")))
+    best.ok_or_else(|| {
+        Error::Invalid(format!(
+            "no clip longer than {min} frames to calibrate the contact net's threshold on"
+        ))
+    })
 }
 
 /// The net's output for a whole clip, [2, T] (left foot, then right), from the raw hip signal
 /// of a body with leg length `leg_cm`, its XZ velocity scaled by `velocity_scale` (1 for none).
-pub fn probabilities<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, hip: &[f32], leg_cm: f64, velocity_scale: f32) -> Result<Vec<f32>> {
+pub fn probabilities<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    hip: &[f32],
+    leg_cm: f64,
+    velocity_scale: f32,
+) -> Result<Vec<f32>> {
     let t = hip.len() / 3;
     let min = net.config.min_clip_frames();
     if t <= min {
-        return Err(Error::Invalid(format!("a clip of {t} frames is too short for the contact net (needs more than {min})")));
+        return Err(Error::Invalid(format!(
+            "a clip of {t} frames is too short for the contact net (needs more than {min})"
+        )));
     }
     let c = net.config.in_channels;
     let rows = net.config.input_rows(hip, leg_cm, velocity_scale);
@@ -234,13 +298,26 @@ impl ContactEval {
 }
 
 /// Contact Precision-Recall over clips, plain and under the scale test (seeded factors).
-pub fn evaluate<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip], seed: u64) -> Result<ContactEval> {
+pub fn evaluate<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    clips: &[ContactClip],
+    seed: u64,
+) -> Result<ContactEval> {
     evaluate_debounced(be, net, norm, clips, seed, 0)
 }
 
 /// As [`evaluate`], with prediction and ground truth first cleared of contact phases shorter
 /// than `min_frames` ([`debounce`]; 0 leaves them as they are, the paper's definition).
-pub fn evaluate_debounced<B: Backend>(be: &B, net: &ContactNet<B>, norm: &NormStats, clips: &[ContactClip], seed: u64, min_frames: usize) -> Result<ContactEval> {
+pub fn evaluate_debounced<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    clips: &[ContactClip],
+    seed: u64,
+    min_frames: usize,
+) -> Result<ContactEval> {
     let clean = |c: Vec<[bool; 2]>| if min_frames > 1 { debounce(&c, min_frames) } else { c };
     let mut rng = Rng::new(seed);
     let mut e = ContactEval::default();
@@ -302,12 +379,29 @@ impl Default for TrainOptions {
 
 /// What the loop tells its caller as it goes.
 pub enum Progress {
-    Start { steps_per_epoch: usize, windows: usize, first_step: u64 },
-    Step { step: u64, epoch: usize, loss: f32, frames_per_s: f64 },
-    Epoch { epoch: usize, step: u64, eval: ContactEval },
+    Start {
+        steps_per_epoch: usize,
+        windows: usize,
+        first_step: u64,
+    },
+    Step {
+        step: u64,
+        epoch: usize,
+        loss: f32,
+        frames_per_s: f64,
+    },
+    Epoch {
+        epoch: usize,
+        step: u64,
+        eval: ContactEval,
+    },
     /// The decision threshold chosen on the training clips (with their counts there), and the
     /// test split's figures under it.
-    Calibrated { threshold: f32, train: PrCounts, eval: ContactEval },
+    Calibrated {
+        threshold: f32,
+        train: PrCounts,
+        eval: ContactEval,
+    },
 }
 
 #[derive(Debug)]
@@ -317,23 +411,44 @@ pub struct TrainReport {
     pub eval: ContactEval,
 }
 
-pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<TrainReport> {
+pub fn train<B: Backend>(
+    be: &B,
+    set: &ContactSet,
+    opts: &TrainOptions,
+    mut progress: impl FnMut(Progress),
+) -> Result<TrainReport> {
     // NaN inputs must be refused here: on the GPU, ReLU's max(NaN, 0) returns 0, so they would
     // not even show in the loss
     for c in set.train.iter().chain(&set.test) {
         if let Some(i) = c.hip.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite(format!("clip {}: hip signal value {} at frame {} is not finite", c.name, c.hip[i], i / 3)));
+            return Err(Error::NonFinite(format!(
+                "clip {}: hip signal value {} at frame {} is not finite",
+                c.name,
+                c.hip[i],
+                i / 3
+            )));
         }
     }
     let mut net = ContactNet::new(be, opts.config.clone(), opts.seed)?;
     let mut opt = AdamW::new(be, &net, opts.optimiser)?;
-    let reversed: Vec<ContactClip> = if opts.reverse_augment { set.train.iter().map(ContactClip::reversed).collect() } else { Vec::new() };
+    let reversed: Vec<ContactClip> = if opts.reverse_augment {
+        set.train.iter().map(ContactClip::reversed).collect()
+    } else {
+        Vec::new()
+    };
     let (mut norm, mut first_epoch) = (set.input_norm(&opts.config, &reversed), 0);
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &net, Some(&mut opt), path)?;
         let saved: Option<ContactNetConfig> = serde_json::from_value(meta.config.clone()).ok();
-        if meta.model != "contact_net" || !saved.as_ref().is_some_and(|c| c.same_architecture(&opts.config)) {
-            return Err(Error::Invalid(format!("{}: a {} checkpoint with config {}, not this contact net", path.display(), meta.model, meta.config)));
+        if meta.model != "contact_net"
+            || !saved.as_ref().is_some_and(|c| c.same_architecture(&opts.config))
+        {
+            return Err(Error::Invalid(format!(
+                "{}: a {} checkpoint with config {}, not this contact net",
+                path.display(),
+                meta.model,
+                meta.config
+            )));
         }
         norm = meta.input_norm;
         first_epoch = meta.epoch;
@@ -341,7 +456,10 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
     let train_clips: Vec<ContactClip> = set.train.iter().cloned().chain(reversed).collect();
     let data = windows(&train_clips, &opts.config, &norm, opts.frames, opts.stride, true);
     if data.n < opts.batch {
-        return Err(Error::Invalid(format!("{} training windows of {} frames, fewer than one batch of {}", data.n, opts.frames, opts.batch)));
+        return Err(Error::Invalid(format!(
+            "{} training windows of {} frames, fewer than one batch of {}",
+            data.n, opts.frames, opts.batch
+        )));
     }
     let steps_per_epoch = data.n / opts.batch;
     progress(Progress::Start { steps_per_epoch, windows: data.n, first_step: opt.step });
@@ -370,7 +488,8 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                     let s = rng.range(0.5, 1.5);
                     for d in 0..2 {
                         for x in &mut hip[start + d * t..start + (d + 1) * t] {
-                            *x = (s * (*x * norm.std[d] + norm.mean[d]) - norm.mean[d]) / norm.std[d];
+                            *x = (s * (*x * norm.std[d] + norm.mean[d]) - norm.mean[d])
+                                / norm.std[d];
                         }
                     }
                 }
@@ -381,12 +500,25 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
                 }
                 labels.extend_from_slice(&data.labels[i * 2 * t..(i + 1) * 2 * t]);
             }
-            let loss = net.train_step(be, &mut opt, &be.from_slice(&hip, &[b, ch, t])?, &be.from_slice(&labels, &[b, 2, t])?)?;
+            let loss = net.train_step(
+                be,
+                &mut opt,
+                &be.from_slice(&hip, &[b, ch, t])?,
+                &be.from_slice(&labels, &[b, 2, t])?,
+            )?;
             let step = opt.step;
             if step % opts.log_every == 0 {
-                let l = super::read_losses_or_stop(be, &net, "the contact net's", &[("loss", &loss)], step, &opts.out)?[0];
+                let l = super::read_losses_or_stop(
+                    be,
+                    &net,
+                    "the contact net's",
+                    &[("loss", &loss)],
+                    step,
+                    &opts.out,
+                )?[0];
                 last_loss = l;
-                let fps = ((step - start_step) as usize * b * t) as f64 / started.elapsed().as_secs_f64();
+                let fps =
+                    ((step - start_step) as usize * b * t) as f64 / started.elapsed().as_secs_f64();
                 progress(Progress::Step { step, epoch, loss: l, frames_per_s: fps });
             } else {
                 be.flush()?;
@@ -408,7 +540,16 @@ pub fn train<B: Backend>(be: &B, set: &ContactSet, opts: &TrainOptions, mut prog
 }
 
 #[allow(clippy::too_many_arguments)]
-fn save<B: Backend>(be: &B, net: &ContactNet<B>, opt: &AdamW<B>, norm: &NormStats, set: &ContactSet, opts: &TrainOptions, epoch: usize, eval: &ContactEval) -> Result<()> {
+fn save<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    opt: &AdamW<B>,
+    norm: &NormStats,
+    set: &ContactSet,
+    opts: &TrainOptions,
+    epoch: usize,
+    eval: &ContactEval,
+) -> Result<()> {
     let meta = CheckpointMeta {
         model: "contact_net".into(),
         config: serde_json::to_value(&net.config).map_err(|e| Error::Invalid(e.to_string()))?,
@@ -426,12 +567,20 @@ fn save<B: Backend>(be: &B, net: &ContactNet<B>, opt: &AdamW<B>, norm: &NormStat
 }
 
 /// Loads a trained contact net and its input normalisation.
-pub fn load_model<B: Backend>(be: &B, path: &std::path::Path) -> Result<(ContactNet<B>, NormStats, CheckpointMeta)> {
+pub fn load_model<B: Backend>(
+    be: &B,
+    path: &std::path::Path,
+) -> Result<(ContactNet<B>, NormStats, CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)?;
     if meta.model != "contact_net" {
-        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a contact net", path.display(), meta.model)));
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a contact net",
+            path.display(),
+            meta.model
+        )));
     }
-    let config: ContactNetConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let config: ContactNetConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
     let net = ContactNet::new(be, config, 0)?;
     checkpoint::load(be, &net, None, path)?;
     Ok((net, meta.input_norm.clone(), meta))

@@ -15,7 +15,9 @@ use serde::Serialize;
 use super::checkpoint::{self, CheckpointMeta};
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES};
+use crate::eval::contact_pr::{
+    contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES,
+};
 use crate::eval::motion_metrics::{foot_skating, Skating};
 use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
 use crate::motion::clip::{Clip, Pose};
@@ -47,10 +49,18 @@ pub fn synthetic_template() -> Result<Clip> {
 
 impl ManifoldSet {
     /// All clips must share one skeleton (the manifold's width is 12·J).
-    pub fn new(clips: Vec<ProcessedClip>, template: Clip, source: String, credit: String) -> Result<Self> {
+    pub fn new(
+        clips: Vec<ProcessedClip>,
+        template: Clip,
+        source: String,
+        credit: String,
+    ) -> Result<Self> {
         let joints = template.skeleton.len();
         if let Some(c) = clips.iter().find(|c| c.joints != joints) {
-            return Err(Error::Invalid(format!("clip {} has {} joints, the set's skeleton {joints}: a manifold needs one skeleton", c.name, c.joints)));
+            return Err(Error::Invalid(format!(
+                "clip {} has {} joints, the set's skeleton {joints}: a manifold needs one skeleton",
+                c.name, c.joints
+            )));
         }
         let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
         Ok(ManifoldSet { source, credit, joints, train, test, template })
@@ -80,7 +90,13 @@ impl ManifoldSet {
 }
 
 /// Windows [N, T, F] and [N, T, 3], normalised.
-fn windows(clips: &[ProcessedClip], f: usize, t: usize, stride: usize, norms: &(NormStats, NormStats)) -> (usize, Vec<f32>, Vec<f32>) {
+fn windows(
+    clips: &[ProcessedClip],
+    f: usize,
+    t: usize,
+    stride: usize,
+    norms: &(NormStats, NormStats),
+) -> (usize, Vec<f32>, Vec<f32>) {
     let (mut n, mut motion, mut hip) = (0, Vec::new(), Vec::new());
     for c in clips {
         for s in window_starts(c.frames, t, stride) {
@@ -112,15 +128,34 @@ pub struct TrainOptions {
 }
 
 pub enum Progress {
-    Start { steps_per_epoch: usize, windows: usize },
+    Start {
+        steps_per_epoch: usize,
+        windows: usize,
+    },
     /// `position`, `joint_velocity`: the FK terms, when they are on
     /// `foot_contact`: that term (cm²/frame²), when it is on and the batch had contacts
-    Step { step: u64, reconstruction: f32, kl: f32, position: Option<f32>, joint_velocity: Option<f32>, foot_contact: Option<f32> },
-    Epoch { epoch: usize, step: u64 },
+    Step {
+        step: u64,
+        reconstruction: f32,
+        kl: f32,
+        position: Option<f32>,
+        joint_velocity: Option<f32>,
+        foot_contact: Option<f32>,
+    },
+    Epoch {
+        epoch: usize,
+        step: u64,
+    },
 }
 
 /// Returns the model, its step count and the (motion, hip) normalisation it was trained with.
-pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<(Manifold<B>, u64, (NormStats, NormStats))> {
+pub fn train<B: Backend>(
+    be: &B,
+    set: &ManifoldSet,
+    config: &ManifoldConfig,
+    opts: &TrainOptions,
+    mut progress: impl FnMut(Progress),
+) -> Result<(Manifold<B>, u64, (NormStats, NormStats))> {
     set.check_width(config.features, "trained")?;
     let f = config.features;
     let model = Manifold::new(be, config.clone(), opts.seed)?;
@@ -129,14 +164,26 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
     let mut first_epoch = 0;
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &model, Some(&mut opt), path)?;
-        norms = (meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?, meta.input_norm);
+        norms = (
+            meta.output_norm.clone().ok_or_else(|| {
+                Error::Invalid(format!("{}: no motion normalisation", path.display()))
+            })?,
+            meta.input_norm,
+        );
         first_epoch = meta.epoch;
     }
-    let position = if config.position_weight > 0.0 { Some(PositionTerm::new(be, &set.template.skeleton, &norms.0, config)?) } else { None };
+    let position = if config.position_weight > 0.0 {
+        Some(PositionTerm::new(be, &set.template.skeleton, &norms.0, config)?)
+    } else {
+        None
+    };
     let t = config.frames;
     let (n, motion, hip) = windows(&set.train, f, t, opts.stride, &norms);
     if n < opts.batch {
-        return Err(Error::Invalid(format!("{n} training windows of {t} frames, fewer than one batch of {}", opts.batch)));
+        return Err(Error::Invalid(format!(
+            "{n} training windows of {t} frames, fewer than one batch of {}",
+            opts.batch
+        )));
     }
     progress(Progress::Start { steps_per_epoch: n / opts.batch, windows: n });
     let b = opts.batch;
@@ -160,10 +207,19 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                 Some(term) => term.foot_contacts(be, &mb, b, t)?,
                 None => None,
             };
-            let losses = model.train_step(be, &mut opt, &be.from_slice(&mb, &[b, t, f])?, &be.from_slice(&hb, &[b, t, 3])?, seed, position.as_ref(), contacts.as_ref())?;
+            let losses = model.train_step(
+                be,
+                &mut opt,
+                &be.from_slice(&mb, &[b, t, f])?,
+                &be.from_slice(&hb, &[b, t, 3])?,
+                seed,
+                position.as_ref(),
+                contacts.as_ref(),
+            )?;
             let step = opt.step;
             if step % opts.log_every == 0 {
-                let mut named = vec![("reconstruction", &losses.reconstruction), ("KL", &losses.kl)];
+                let mut named =
+                    vec![("reconstruction", &losses.reconstruction), ("KL", &losses.kl)];
                 if let (Some(p), Some(v)) = (&losses.position, &losses.joint_velocity) {
                     named.push(("joint position", p));
                     named.push(("joint velocity", v));
@@ -171,9 +227,17 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
                 if let Some(c) = &losses.foot_contact {
                     named.push(("foot contact", c));
                 }
-                let v = super::read_losses_or_stop(be, &model, "manifold", &named, step, &opts.out)?;
+                let v =
+                    super::read_losses_or_stop(be, &model, "manifold", &named, step, &opts.out)?;
                 let foot_contact = losses.foot_contact.as_ref().map(|_| v[v.len() - 1]);
-                progress(Progress::Step { step, reconstruction: v[0], kl: v[1], position: v.get(2).copied(), joint_velocity: v.get(3).copied(), foot_contact });
+                progress(Progress::Step {
+                    step,
+                    reconstruction: v[0],
+                    kl: v[1],
+                    position: v.get(2).copied(),
+                    joint_velocity: v.get(3).copied(),
+                    foot_contact,
+                });
             } else {
                 be.flush()?;
             }
@@ -185,7 +249,16 @@ pub fn train<B: Backend>(be: &B, set: &ManifoldSet, config: &ManifoldConfig, opt
 }
 
 #[allow(clippy::too_many_arguments)]
-fn save<B: Backend>(be: &B, model: &Manifold<B>, opt: &AdamW<B>, norms: &(NormStats, NormStats), set: &ManifoldSet, config: &ManifoldConfig, epoch: usize, out: &std::path::Path) -> Result<()> {
+fn save<B: Backend>(
+    be: &B,
+    model: &Manifold<B>,
+    opt: &AdamW<B>,
+    norms: &(NormStats, NormStats),
+    set: &ManifoldSet,
+    config: &ManifoldConfig,
+    epoch: usize,
+    out: &std::path::Path,
+) -> Result<()> {
     let meta = CheckpointMeta {
         model: "manifold".into(),
         config: serde_json::to_value(config).map_err(|e| Error::Invalid(e.to_string()))?,
@@ -203,15 +276,26 @@ fn save<B: Backend>(be: &B, model: &Manifold<B>, opt: &AdamW<B>, norms: &(NormSt
 }
 
 /// Loads a trained manifold with its (motion, hip) normalisation.
-pub fn load_model<B: Backend>(be: &B, path: &std::path::Path) -> Result<(Manifold<B>, (NormStats, NormStats), CheckpointMeta)> {
+pub fn load_model<B: Backend>(
+    be: &B,
+    path: &std::path::Path,
+) -> Result<(Manifold<B>, (NormStats, NormStats), CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)?;
     if meta.model != "manifold" {
-        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a manifold", path.display(), meta.model)));
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a manifold",
+            path.display(),
+            meta.model
+        )));
     }
-    let config: ManifoldConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let config: ManifoldConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
     let model = Manifold::new(be, config, 0)?;
     checkpoint::load(be, &model, None, path)?;
-    let motion = meta.output_norm.clone().ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?;
+    let motion = meta
+        .output_norm
+        .clone()
+        .ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?;
     Ok((model, (motion, meta.input_norm.clone()), meta))
 }
 
@@ -240,11 +324,19 @@ pub struct ManifoldEval {
 }
 
 fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
-    positions.into_iter().map(|p| Pose { rotations: vec![DQuat::IDENTITY; p.len()], positions: p }).collect()
+    positions
+        .into_iter()
+        .map(|p| Pose { rotations: vec![DQuat::IDENTITY; p.len()], positions: p })
+        .collect()
 }
 
 /// Reconstruction error and contact precision-recall over non-overlapping test windows.
-pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, NormStats), set: &ManifoldSet) -> Result<ManifoldEval> {
+pub fn evaluate<B: Backend>(
+    be: &B,
+    model: &Manifold<B>,
+    norms: &(NormStats, NormStats),
+    set: &ManifoldSet,
+) -> Result<ManifoldEval> {
     set.check_width(model.config.features, "evaluated")?;
     let (t, f) = (model.config.frames, model.config.features);
     let start = RootStart { position: [0.0; 3], yaw: 0.0 };
@@ -255,7 +347,8 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
     for c in &set.test {
         let (_, all_motion, all_hip) = windows(std::slice::from_ref(c), f, t, t, norms);
         for (w, s) in window_starts(c.frames, t, t).into_iter().enumerate() {
-            let (motion, hip) = (&all_motion[w * t * f..(w + 1) * t * f], &all_hip[w * t * 3..(w + 1) * t * 3]);
+            let (motion, hip) =
+                (&all_motion[w * t * f..(w + 1) * t * f], &all_hip[w * t * 3..(w + 1) * t * 3]);
             let (mu, _, _) = model.encode(be, &be.from_slice(motion, &[1, t, f])?)?;
             let (y, _) = model.decode(be, &be.from_slice(hip, &[1, t, 3])?, &mu)?;
             let mut pred = be.to_vec(&y)?;
@@ -263,13 +356,32 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
                 norms.0.denormalise(row);
             }
             let raw_hip = c.hip[s * 3..(s + t) * 3].to_vec();
-            let source = Features { frames: t, joints: set.joints, motion: c.motion[s * f..(s + t) * f].to_vec(), hip: raw_hip.clone(), start };
-            let predicted = Features { frames: t, joints: set.joints, motion: pred, hip: raw_hip, start };
-            let truth_contacts: Vec<[bool; 2]> = c.contacts[s * 2..(s + t) * 2].chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect();
-            for (k, method) in [Reconstruction::Rotation, Reconstruction::Position, Reconstruction::Velocity].into_iter().enumerate() {
+            let source = Features {
+                frames: t,
+                joints: set.joints,
+                motion: c.motion[s * f..(s + t) * f].to_vec(),
+                hip: raw_hip.clone(),
+                start,
+            };
+            let predicted =
+                Features { frames: t, joints: set.joints, motion: pred, hip: raw_hip, start };
+            let truth_contacts: Vec<[bool; 2]> = c.contacts[s * 2..(s + t) * 2]
+                .chunks(2)
+                .map(|x| [x[0] > 0.5, x[1] > 0.5])
+                .collect();
+            for (k, method) in
+                [Reconstruction::Rotation, Reconstruction::Position, Reconstruction::Velocity]
+                    .into_iter()
+                    .enumerate()
+            {
                 let a = features::positions(&features::decode(&source, &set.template, method));
                 let b = features::positions(&features::decode(&predicted, &set.template, method));
-                let dist: f64 = a.iter().zip(&b).flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p - *q).length())).sum::<f64>() / (t * set.joints) as f64;
+                let dist: f64 = a
+                    .iter()
+                    .zip(&b)
+                    .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p - *q).length()))
+                    .sum::<f64>()
+                    / (t * set.joints) as f64;
                 sums[k] += dist;
                 let skel = &set.template.skeleton;
                 if k == 0 {
@@ -289,7 +401,8 @@ pub fn evaluate<B: Backend>(be: &B, model: &Manifold<B>, norms: &(NormStats, Nor
             counts += 1.0;
         }
     }
-    e.contact_recall_ceiling = smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall();
+    e.contact_recall_ceiling =
+        smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall();
     e.windows = counts as usize;
     let n = counts.max(1.0);
     e.rotation.position_error_cm = sums[0] / n;

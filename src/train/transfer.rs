@@ -37,17 +37,17 @@ use std::path::{Path, PathBuf};
 
 use super::checkpoint::{self, CheckpointMeta};
 use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
-use crate::nn::kinematics::{FkCache, ForwardKinematics};
 use crate::error::{Error, Result};
 use crate::models::generator::{Generator, GeneratorConfig};
 use crate::models::manifold::Manifold;
 use crate::models::ContactNet;
-use crate::nn::weights;
 use crate::motion::clip::Clip;
 use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::skeleton::Role;
 use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::kinematics::{FkCache, ForwardKinematics};
+use crate::nn::weights;
 use crate::nn::ParamSet;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
@@ -82,7 +82,15 @@ pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
 
 impl Default for LossWeights {
     fn default() -> Self {
-        LossWeights { reconstruction: 1.0, hip_reconstruction: 1.0, trajectory: 1.0, contact: 1.0, style: None, foot_planting: FOOT_PLANTING_WEIGHT, latent_cycle: 0.0 }
+        LossWeights {
+            reconstruction: 1.0,
+            hip_reconstruction: 1.0,
+            trajectory: 1.0,
+            contact: 1.0,
+            style: None,
+            foot_planting: FOOT_PLANTING_WEIGHT,
+            latent_cycle: 0.0,
+        }
     }
 }
 
@@ -172,15 +180,28 @@ impl<B: Backend> FootVelocityContacts<B> {
     pub fn forward(&self, be: &B, motion: &B::Tensor) -> Result<(B::Tensor, FootContactCache<B>)> {
         let shape = motion.shape().to_vec();
         let velocity = self.velocity(be, motion)?;
-        let pre_activation = be.matmul(&be.mul(&velocity, &velocity)?, Transpose::No, &self.sum_squares, Transpose::No, Some(&self.offset))?;
+        let pre_activation = be.matmul(
+            &be.mul(&velocity, &velocity)?,
+            Transpose::No,
+            &self.sum_squares,
+            Transpose::No,
+            Some(&self.offset),
+        )?;
         let contacts = be.activation(Activation::HardSigmoid, &pre_activation)?;
         Ok((contacts, FootContactCache { velocity, pre_activation, input_shape: shape }))
     }
 
     /// dL/dmotion in the input's shape.
-    pub fn backward(&self, be: &B, cache: &FootContactCache<B>, d_contacts: &B::Tensor) -> Result<B::Tensor> {
-        let d_pre = be.activation_backward(Activation::HardSigmoid, &cache.pre_activation, d_contacts)?;
-        let d_squares = be.matmul(&d_pre, Transpose::No, &self.sum_squares, Transpose::Yes, None)?;
+    pub fn backward(
+        &self,
+        be: &B,
+        cache: &FootContactCache<B>,
+        d_contacts: &B::Tensor,
+    ) -> Result<B::Tensor> {
+        let d_pre =
+            be.activation_backward(Activation::HardSigmoid, &cache.pre_activation, d_contacts)?;
+        let d_squares =
+            be.matmul(&d_pre, Transpose::No, &self.sum_squares, Transpose::Yes, None)?;
         let d_velocity = be.mul(&be.scale(&cache.velocity, 2.0)?, &d_squares)?;
         let d_flat = be.matmul(&d_velocity, Transpose::No, &self.select, Transpose::Yes, None)?;
         be.reshape(&d_flat, &cache.input_shape)
@@ -222,7 +243,12 @@ pub struct FootSlipCache<B: Backend> {
 impl<B: Backend> FootSlip<B> {
     /// For features of `skeleton` in the normalisation `norm`; `feet` as
     /// `motion::contact::foot_joints` gives them.
-    pub fn new(be: &B, skeleton: &crate::motion::skeleton::Skeleton, norm: &NormStats, feet: [usize; 4]) -> Result<Self> {
+    pub fn new(
+        be: &B,
+        skeleton: &crate::motion::skeleton::Skeleton,
+        norm: &NormStats,
+        feet: [usize; 4],
+    ) -> Result<Self> {
         let fk = ForwardKinematics::new(be, skeleton, Some(norm))?;
         let j3 = 3 * fk.joints;
         let (mut pick, mut turn) = (vec![0f32; j3 * 8], vec![0f32; j3 * 8]);
@@ -233,13 +259,23 @@ impl<B: Backend> FootSlip<B> {
             turn[z * 8 + 2 * k] = 1.0;
             turn[x * 8 + 2 * k + 1] = -1.0;
         }
-        Ok(FootSlip { pick: be.from_slice(&pick, &[j3, 8])?, turn: be.from_slice(&turn, &[j3, 8])?, feet, fk })
+        Ok(FootSlip {
+            pick: be.from_slice(&pick, &[j3, 8])?,
+            turn: be.from_slice(&turn, &[j3, 8])?,
+            feet,
+            fk,
+        })
     }
 
     /// motion [N, T, F] (normalised) and its hip signal in cm/frame and rad/frame ([N, T, 3],
     /// on the host) → the slip d [N, 8, T − 1] in cm/frame, slots (x, z) of the left ankle, left
     /// toe, right ankle, right toe; and the foot joints' FK heights [N, T, 4] in cm.
-    pub fn slip(&self, be: &B, motion: &B::Tensor, hip_cm: &[f32]) -> Result<(B::Tensor, Vec<f32>, FootSlipCache<B>)> {
+    pub fn slip(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip_cm: &[f32],
+    ) -> Result<(B::Tensor, Vec<f32>, FootSlipCache<B>)> {
         let (n, t) = (motion.shape()[0], motion.shape()[1]);
         expect_shape("foot slip", "hip", &[hip_cm.len()], &[n * t * 3])?;
         if t < 2 {
@@ -252,27 +288,47 @@ impl<B: Backend> FootSlip<B> {
             (0..n * t).flat_map(|r| self.feet.map(|f| p[(r * j + f) * 3 + 1])).collect()
         };
         let flat = be.reshape(&positions, &[n * t, 3 * self.fk.joints])?;
-        let by_time = |x: &B::Tensor| -> Result<B::Tensor> { be.transpose_last2(&be.reshape(x, &[n, t, 8])?) };
+        let by_time = |x: &B::Tensor| -> Result<B::Tensor> {
+            be.transpose_last2(&be.reshape(x, &[n, t, 8])?)
+        };
         let picked = by_time(&be.matmul(&flat, Transpose::No, &self.pick, Transpose::No, None)?)?;
         let turned = by_time(&be.matmul(&flat, Transpose::No, &self.turn, Transpose::No, None)?)?;
         // per-frame constants from the hip, in the slip's layout [N, 8, T − 1]
-        let per_slot = |value: &dyn Fn(&[f32], usize) -> f32| -> Vec<f32> { slip_slots(n, t).map(|(i, slot, f)| value(&hip_cm[(i * t + f) * 3..(i * t + f) * 3 + 3], slot)).collect() };
+        let per_slot = |value: &dyn Fn(&[f32], usize) -> f32| -> Vec<f32> {
+            slip_slots(n, t)
+                .map(|(i, slot, f)| value(&hip_cm[(i * t + f) * 3..(i * t + f) * 3 + 3], slot))
+                .collect()
+        };
         let shape = [n, 8, t - 1];
         let cos = be.from_slice(&per_slot(&|h, _| h[2].cos()), &shape)?;
         let sin = be.from_slice(&per_slot(&|h, _| h[2].sin()), &shape)?;
         let root = be.from_slice(&per_slot(&|h, slot| h[slot % 2]), &shape)?;
-        let next = be.add(&be.mul(&cos, &be.slice_last(&picked, 1, t - 1)?)?, &be.mul(&sin, &be.slice_last(&turned, 1, t - 1)?)?)?;
+        let next = be.add(
+            &be.mul(&cos, &be.slice_last(&picked, 1, t - 1)?)?,
+            &be.mul(&sin, &be.slice_last(&turned, 1, t - 1)?)?,
+        )?;
         let d = be.add(&be.add_scaled(&next, &be.slice_last(&picked, 0, t - 1)?, -1.0)?, &root)?;
         Ok((d, heights, FootSlipCache { fk, cos, sin, frames: t }))
     }
 
     /// dL/dmotion from dL/dd.
-    pub fn slip_backward(&self, be: &B, c: &FootSlipCache<B>, d_slip: &B::Tensor) -> Result<B::Tensor> {
+    pub fn slip_backward(
+        &self,
+        be: &B,
+        c: &FootSlipCache<B>,
+        d_slip: &B::Tensor,
+    ) -> Result<B::Tensor> {
         let t = c.frames;
         let n = d_slip.shape()[0];
-        let d_picked = be.add_scaled(&be.slice_last_backward(&be.mul(&c.cos, d_slip)?, t, 1)?, &be.slice_last_backward(d_slip, t, 0)?, -1.0)?;
+        let d_picked = be.add_scaled(
+            &be.slice_last_backward(&be.mul(&c.cos, d_slip)?, t, 1)?,
+            &be.slice_last_backward(d_slip, t, 0)?,
+            -1.0,
+        )?;
         let d_turned = be.slice_last_backward(&be.mul(&c.sin, d_slip)?, t, 1)?;
-        let flat = |x: &B::Tensor| -> Result<B::Tensor> { be.reshape(&be.transpose_last2(x)?, &[n * t, 8]) };
+        let flat = |x: &B::Tensor| -> Result<B::Tensor> {
+            be.reshape(&be.transpose_last2(x)?, &[n * t, 8])
+        };
         let d_positions = be.add(
             &be.matmul(&flat(&d_picked)?, Transpose::No, &self.pick, Transpose::Yes, None)?,
             &be.matmul(&flat(&d_turned)?, Transpose::No, &self.turn, Transpose::Yes, None)?,
@@ -282,18 +338,33 @@ impl<B: Backend> FootSlip<B> {
 
     /// The foot-planting term with given per-slot weights W [N, 8, T − 1] (held fixed):
     /// Σ W·d² / Σ W in cm²/frame². Returns (loss, weight·dL/dmotion).
-    pub fn planting_with(&self, be: &B, motion: &B::Tensor, hip_cm: &[f32], w: &[f32], weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+    pub fn planting_with(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip_cm: &[f32],
+        w: &[f32],
+        weight: f32,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         let (d, _, cache) = self.slip(be, motion, hip_cm)?;
         self.planting_of(be, &d, &cache, w, weight)
     }
 
-    fn planting_of(&self, be: &B, d: &B::Tensor, cache: &FootSlipCache<B>, w: &[f32], weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+    fn planting_of(
+        &self,
+        be: &B,
+        d: &B::Tensor,
+        cache: &FootSlipCache<B>,
+        w: &[f32],
+        weight: f32,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         expect_shape("foot planting", "weights", &[w.len()], &[d.numel()])?;
         let total: f32 = w.iter().sum::<f32>().max(1e-6);
         let w_t = be.from_slice(w, d.shape())?;
         let weighted = be.mul(&w_t, d)?;
         let loss = be.scale(&be.mean(&be.mul(&weighted, d)?)?, d.numel() as f32 / total)?;
-        let d_motion = self.slip_backward(be, cache, &be.scale(&weighted, 2.0 * weight / total)?)?;
+        let d_motion =
+            self.slip_backward(be, cache, &be.scale(&weighted, 2.0 * weight / total)?)?;
         Ok((loss, d_motion))
     }
 
@@ -302,7 +373,15 @@ impl<B: Backend> FootSlip<B> {
     /// hip (`contact` [N, 2, T]) and Fv's height weight clamp(2 − 2^{y/H}, 0, 1) of the joint at
     /// frame t. Both are held fixed, so the term cannot be lowered by moving the contacts;
     /// `hip` is the output hip [N, T, 3] in `hip_norm`.
-    pub fn planting(&self, be: &B, motion: &B::Tensor, hip: &B::Tensor, hip_norm: &NormStats, contact: &B::Tensor, weight: f32) -> Result<(B::Tensor, B::Tensor)> {
+    pub fn planting(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip: &B::Tensor,
+        hip_norm: &NormStats,
+        contact: &B::Tensor,
+        weight: f32,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         let (n, t) = (motion.shape()[0], motion.shape()[1]);
         let mut hip_cm = be.to_vec(hip)?;
         for row in hip_cm.chunks_mut(3) {
@@ -314,7 +393,8 @@ impl<B: Backend> FootSlip<B> {
             .map(|(i, slot, f)| {
                 let (joint, foot) = (slot / 2, slot / 4);
                 let height = heights[(i * t + f) * 4 + joint];
-                p[(i * 2 + foot) * t + f].max(crate::eval::motion_metrics::skating_weight(height as f64) as f32)
+                p[(i * 2 + foot) * t + f]
+                    .max(crate::eval::motion_metrics::skating_weight(height as f64) as f32)
             })
             .collect();
         self.planting_of(be, &d, &cache, &w, weight)
@@ -352,7 +432,12 @@ pub struct StepLosses<B: Backend> {
 
 impl<B: Backend> StepLosses<B> {
     pub fn named(&self) -> Vec<(&'static str, &B::Tensor)> {
-        let mut v = vec![("reconstruction", &self.reconstruction), ("hip", &self.hip_reconstruction), ("trajectory", &self.trajectory), ("contact", &self.contact)];
+        let mut v = vec![
+            ("reconstruction", &self.reconstruction),
+            ("hip", &self.hip_reconstruction),
+            ("trajectory", &self.trajectory),
+            ("contact", &self.contact),
+        ];
         if let Some(s) = &self.style {
             v.push(("style", s));
         }
@@ -370,7 +455,15 @@ impl<B: Backend> TransferModels<B> {
     /// The networks with what the losses derive from the skeleton (the hips joint, the feet's
     /// velocity channels, FK for the feet's slip). `norms`: the manifold's (motion, hip) and
     /// f_δ's input normalisation.
-    pub fn assemble(be: &B, skeleton: &crate::motion::skeleton::Skeleton, generator: Generator<B>, manifold: Manifold<B>, contact_net: ContactNet<B>, norms: ((NormStats, NormStats), NormStats), reference: Option<Clip>) -> Result<Self> {
+    pub fn assemble(
+        be: &B,
+        skeleton: &crate::motion::skeleton::Skeleton,
+        generator: Generator<B>,
+        manifold: Manifold<B>,
+        contact_net: ContactNet<B>,
+        norms: ((NormStats, NormStats), NormStats),
+        reference: Option<Clip>,
+    ) -> Result<Self> {
         let ((norms, contact_norm), feet) = (norms, crate::motion::contact::foot_joints(skeleton));
         if !contact_net.config.reads_raw_hip() {
             return Err(Error::Invalid(format!(
@@ -380,7 +473,17 @@ impl<B: Backend> TransferModels<B> {
         }
         let foot_velocity = FootVelocityContacts::new(be, feet, &norms.0)?;
         let foot_slip = FootSlip::new(be, skeleton, &norms.0, feet)?;
-        Ok(TransferModels { generator, manifold, contact_net, norms, contact_norm, hips: skeleton.role(Role::Hips), foot_velocity, foot_slip, reference })
+        Ok(TransferModels {
+            generator,
+            manifold,
+            contact_net,
+            norms,
+            contact_norm,
+            hips: skeleton.role(Role::Hips),
+            foot_velocity,
+            foot_slip,
+            reference,
+        })
     }
 
     /// hip in the manifold's normalisation [N, T, 3] → f_δ's, as x·scale + shift per dimension.
@@ -423,11 +526,15 @@ impl<B: Backend> TransferModels<B> {
         let target = be.from_slice(&d.target_motion, &[1, b * t * f])?;
         let reconstruction = be.l1(&case0, &target)?;
         let d_case0 = be.l1_backward(&case0, &target, w.reconstruction)?;
-        let mut d_motion = be.reshape(&be.slice_last_backward(&d_case0, n * t * f, 0)?, &[n, t, f])?;
+        let mut d_motion =
+            be.reshape(&be.slice_last_backward(&d_case0, n * t * f, 0)?, &[n, t, f])?;
 
         let hip_flat = be.reshape(&out.hip, &[1, n * t * 3])?;
         let hip0 = be.slice_last(&hip_flat, 0, b * t * 3)?;
-        let target_hip = be.reshape(&be.slice_last(&be.reshape(&trajectory, &[1, n * t * 3])?, 0, b * t * 3)?, &[1, b * t * 3])?;
+        let target_hip = be.reshape(
+            &be.slice_last(&be.reshape(&trajectory, &[1, n * t * 3])?, 0, b * t * 3)?,
+            &[1, b * t * 3],
+        )?;
         let hip_reconstruction = be.l1(&hip0, &target_hip)?;
         let d_hip0 = be.l1_backward(&hip0, &target_hip, w.hip_reconstruction)?;
         let mut d_hip = be.reshape(&be.slice_last_backward(&d_hip0, n * t * 3, 0)?, &[n, t, 3])?;
@@ -445,14 +552,22 @@ impl<B: Backend> TransferModels<B> {
             let (scale, shift) = self.hip_conversion(be, n, t)?;
             let hip_f = be.transpose_last2(&be.add(&be.mul(&out.hip, &scale)?, &shift)?)?;
             let (pred, fc) = self.contact_net.forward(be, &hip_f)?;
-            let (target_contacts, _) = self.contact_net.forward(be, &be.from_slice(&d.contact_hip, &[n, 3, t])?)?;
+            let (target_contacts, _) =
+                self.contact_net.forward(be, &be.from_slice(&d.contact_hip, &[n, 3, t])?)?;
             let loss = be.mse(&pred, &target_contacts)?;
             let d_pred = be.mse_backward(&pred, &target_contacts, w.contact)?;
             let d_hip_f = self.contact_net.backward(be, &fc, &d_pred)?;
             d_hip = be.add(&d_hip, &be.mul(&be.transpose_last2(&d_hip_f)?, &scale)?)?;
             if w.foot_planting > 0.0 {
                 // the decoded feet held still where the output's own hip says they are down
-                let (l, d_m) = self.foot_slip.planting(be, &motion, &out.hip, &self.norms.1, &pred, w.foot_planting)?;
+                let (l, d_m) = self.foot_slip.planting(
+                    be,
+                    &motion,
+                    &out.hip,
+                    &self.norms.1,
+                    &pred,
+                    w.foot_planting,
+                )?;
                 d_motion = be.add(&d_motion, &d_m)?;
                 foot_planting = Some(l);
             }
@@ -506,7 +621,15 @@ impl<B: Backend> TransferModels<B> {
         };
         let direct = if decoded.is_none() { Some(&d_motion) } else { None };
         self.generator.backward(be, &cache, &d_hip, d_z.as_ref(), direct, None)?;
-        Ok(StepLosses { reconstruction, hip_reconstruction, trajectory: traj, contact: contact_loss, style: style_loss, foot_planting, latent_cycle })
+        Ok(StepLosses {
+            reconstruction,
+            hip_reconstruction,
+            trajectory: traj,
+            contact: contact_loss,
+            style: style_loss,
+            foot_planting,
+            latent_cycle,
+        })
     }
 }
 
@@ -523,7 +646,13 @@ pub struct TransferWindow {
 
 /// Cuts clips into windows and labels each with its style's index (clips without a style label
 /// get their own index, so that pairs still differ).
-pub fn windows(clips: &[ProcessedClip], frames: usize, stride: usize, norms: &(NormStats, NormStats), contact_norm: &NormStats) -> Vec<TransferWindow> {
+pub fn windows(
+    clips: &[ProcessedClip],
+    frames: usize,
+    stride: usize,
+    norms: &(NormStats, NormStats),
+    contact_norm: &NormStats,
+) -> Vec<TransferWindow> {
     let mut styles: Vec<String> = Vec::new();
     let mut out = Vec::new();
     for c in clips {
@@ -555,7 +684,13 @@ pub fn windows(clips: &[ProcessedClip], frames: usize, stride: usize, norms: &(N
 }
 
 /// Stacks pairs (A, B) into one step's three cases.
-pub fn step_data(windows: &[TransferWindow], pairs: &[(usize, usize)], frames: usize, features: usize, hips: usize) -> StepData {
+pub fn step_data(
+    windows: &[TransferWindow],
+    pairs: &[(usize, usize)],
+    frames: usize,
+    features: usize,
+    hips: usize,
+) -> StepData {
     let zero_hips = |m: &[f32]| {
         let mut m = m.to_vec();
         for row in m.chunks_mut(features) {
@@ -563,7 +698,8 @@ pub fn step_data(windows: &[TransferWindow], pairs: &[(usize, usize)], frames: u
         }
         m
     };
-    let (mut style, mut contact, mut trajectory, mut target_motion, mut contact_hip) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut style, mut contact, mut trajectory, mut target_motion, mut contact_hip) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     // case order: all case-0 items, then case 1, then case 2
     for case in 0..3 {
         for &(a, b) in pairs {
@@ -571,13 +707,26 @@ pub fn step_data(windows: &[TransferWindow], pairs: &[(usize, usize)], frames: u
             style.extend(zero_hips(if case == 0 { &wa.motion } else { &wb.motion }));
             contact.extend(zero_hips(if case == 2 { &wb.motion } else { &wa.motion }));
             trajectory.extend_from_slice(&wa.hip);
-            contact_hip.extend_from_slice(if case == 2 { &wb.contact_hip } else { &wa.contact_hip });
+            contact_hip.extend_from_slice(if case == 2 {
+                &wb.contact_hip
+            } else {
+                &wa.contact_hip
+            });
             if case == 0 {
                 target_motion.extend_from_slice(&wa.motion);
             }
         }
     }
-    StepData { b: pairs.len(), frames, features, style, contact, trajectory, target_motion, contact_hip }
+    StepData {
+        b: pairs.len(),
+        frames,
+        features,
+        style,
+        contact,
+        trajectory,
+        target_motion,
+        contact_hip,
+    }
 }
 
 /// Random pairs of windows of different styles.
@@ -648,13 +797,18 @@ pub struct FrozenFingerprints {
 
 impl FrozenFingerprints {
     pub fn of<B: Backend>(be: &B, models: &TransferModels<B>) -> Result<Self> {
-        Ok(FrozenFingerprints { manifold: weights::fingerprint(be, &models.manifold)?, contact_net: weights::fingerprint(be, &models.contact_net)? })
+        Ok(FrozenFingerprints {
+            manifold: weights::fingerprint(be, &models.manifold)?,
+            contact_net: weights::fingerprint(be, &models.contact_net)?,
+        })
     }
 }
 
 /// Frame `frame` of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
 pub fn reference_pose_text(clip: &Clip, frame: usize) -> Result<String> {
-    let one = clip.single_frame(frame).ok_or_else(|| Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames())))?;
+    let one = clip.single_frame(frame).ok_or_else(|| {
+        Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames()))
+    })?;
     Ok(one.to_bvh().to_text())
 }
 
@@ -664,7 +818,9 @@ pub fn reference_pose(tc: &TransferConfig, source: &str) -> Result<Option<Clip>>
     let bvh = crate::motion::bvh::Bvh::parse(source, text)?;
     let clip = Clip::from_bvh(&bvh, None, source)?;
     if clip.skeleton.names != tc.joint_names {
-        return Err(Error::Invalid(format!("{source}: the reference pose is on another skeleton than the model's")));
+        return Err(Error::Invalid(format!(
+            "{source}: the reference pose is on another skeleton than the model's"
+        )));
     }
     Ok(Some(clip))
 }
@@ -679,10 +835,18 @@ pub struct TransferSet {
 }
 
 impl TransferSet {
-    pub fn new(clips: Vec<ProcessedClip>, template: Clip, source: String, credit: String) -> Result<Self> {
+    pub fn new(
+        clips: Vec<ProcessedClip>,
+        template: Clip,
+        source: String,
+        credit: String,
+    ) -> Result<Self> {
         let joints = template.skeleton.len();
         if let Some(c) = clips.iter().find(|c| c.joints != joints) {
-            return Err(Error::Invalid(format!("clip {} has {} joints, the set's skeleton {joints}", c.name, c.joints)));
+            return Err(Error::Invalid(format!(
+                "clip {} has {} joints, the set's skeleton {joints}",
+                c.name, c.joints
+            )));
         }
         let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
         Ok(TransferSet { source, credit, template, train, test })
@@ -690,13 +854,28 @@ impl TransferSet {
 }
 
 /// Loads the frozen networks and builds (or resumes) the generator.
-pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfig, manifold_path: &Path, contact_path: &Path, seed: u64) -> Result<TransferModels<B>> {
+pub fn build_models<B: Backend>(
+    be: &B,
+    template: &Clip,
+    config: &GeneratorConfig,
+    manifold_path: &Path,
+    contact_path: &Path,
+    seed: u64,
+) -> Result<TransferModels<B>> {
     let (manifold, norms, _) = super::manifold::load_model(be, manifold_path)?;
     let (contact_net, contact_norm, _) = super::contact::load_model(be, contact_path)?;
     let mc = &manifold.config;
     let [zt, zd] = mc.latent_shape();
-    let generator_z = if config.frame_level { [config.frames, config.latent_dim] } else { [config.latent_tokens, config.latent_dim] };
-    if mc.features != config.features() || mc.frames != config.frames || [zt, zd] != generator_z || mc.frame_level != config.frame_level {
+    let generator_z = if config.frame_level {
+        [config.frames, config.latent_dim]
+    } else {
+        [config.latent_tokens, config.latent_dim]
+    };
+    if mc.features != config.features()
+        || mc.frames != config.frames
+        || [zt, zd] != generator_z
+        || mc.frame_level != config.frame_level
+    {
         return Err(Error::Invalid(format!(
             "{}: the manifold ({} features, {} frames, z {zt}×{zd}) does not fit the generator ({} features, {} frames, z {}×{})",
             manifold_path.display(),
@@ -709,27 +888,52 @@ pub fn build_models<B: Backend>(be: &B, template: &Clip, config: &GeneratorConfi
         )));
     }
     let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    TransferModels::assemble(be, &template.skeleton, generator, manifold, contact_net, (norms, contact_norm), template.single_frame(0))
+    TransferModels::assemble(
+        be,
+        &template.skeleton,
+        generator,
+        manifold,
+        contact_net,
+        (norms, contact_norm),
+        template.single_frame(0),
+    )
 }
 
-pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, tc: &TransferConfig, opts: &TrainOptions, mut progress: impl FnMut(Progress)) -> Result<u64> {
+pub fn train<B: Backend>(
+    be: &B,
+    set: &TransferSet,
+    models: &TransferModels<B>,
+    tc: &TransferConfig,
+    opts: &TrainOptions,
+    mut progress: impl FnMut(Progress),
+) -> Result<u64> {
     let c = &models.generator.config;
     let (t, f) = (c.frames, c.features());
     let mut opt = AdamW::new(be, &models.generator, opts.optimiser)?;
     if let Some(path) = &opts.resume {
         let meta = checkpoint::load(be, &models.generator, Some(&mut opt), path)?;
-        let saved: TransferConfig = serde_json::from_value(meta.config).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+        let saved: TransferConfig = serde_json::from_value(meta.config)
+            .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
         if saved.generator != *c {
-            return Err(Error::Invalid(format!("{}: trained with another generator config; resume with the same preset", path.display())));
+            return Err(Error::Invalid(format!(
+                "{}: trained with another generator config; resume with the same preset",
+                path.display()
+            )));
         }
     }
     let windows = windows(&set.train, t, opts.stride, &models.norms, &models.contact_norm);
     if windows.len() < 2 {
-        return Err(Error::Invalid(format!("{} training windows of {t} frames: too few to pair", windows.len())));
+        return Err(Error::Invalid(format!(
+            "{} training windows of {t} frames: too few to pair",
+            windows.len()
+        )));
     }
     progress(Progress::Start { windows: windows.len(), params: models.generator.num_params() });
     // the frozen networks do not change: fingerprint them once for every save
-    let tc = &TransferConfig { frozen_fingerprints: Some(FrozenFingerprints::of(be, models)?), ..tc.clone() };
+    let tc = &TransferConfig {
+        frozen_fingerprints: Some(FrozenFingerprints::of(be, models)?),
+        ..tc.clone()
+    };
     let mut rng = Rng::new(opts.seed ^ opt.step.wrapping_mul(0x9E37_79B9));
     let mut last = std::time::Instant::now();
     while opt.step < opts.steps {
@@ -740,10 +944,21 @@ pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, 
         let step = opt.step;
         if step % opts.log_every == 0 || step == opts.steps {
             let named = losses.named();
-            let v = super::read_losses_or_stop(be, &models.generator, "transfer", &named, step, &opts.out)?;
+            let v = super::read_losses_or_stop(
+                be,
+                &models.generator,
+                "transfer",
+                &named,
+                step,
+                &opts.out,
+            )?;
             let dt = last.elapsed().as_secs_f64() / opts.log_every as f64;
             last = std::time::Instant::now();
-            progress(Progress::Step { step, losses: named.iter().map(|(n, _)| *n).zip(v).collect(), seconds_per_step: dt });
+            progress(Progress::Step {
+                step,
+                losses: named.iter().map(|(n, _)| *n).zip(v).collect(),
+                seconds_per_step: dt,
+            });
         } else {
             be.flush()?;
         }
@@ -755,7 +970,14 @@ pub fn train<B: Backend>(be: &B, set: &TransferSet, models: &TransferModels<B>, 
     Ok(opt.step)
 }
 
-fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &TransferSet, tc: &TransferConfig, out: &Path) -> Result<()> {
+fn save<B: Backend>(
+    be: &B,
+    models: &TransferModels<B>,
+    opt: &AdamW<B>,
+    set: &TransferSet,
+    tc: &TransferConfig,
+    out: &Path,
+) -> Result<()> {
     let meta = CheckpointMeta {
         model: "transfer".into(),
         config: serde_json::to_value(tc).map_err(|e| Error::Invalid(e.to_string()))?,
@@ -775,12 +997,23 @@ fn save<B: Backend>(be: &B, models: &TransferModels<B>, opt: &AdamW<B>, set: &Tr
 /// Loads a trained generator with its frozen networks (paths from its metadata, unless given).
 /// `clip` is a clip to be stylised: on the model's skeleton, or on any skeleton when the
 /// checkpoint has a reference pose to retarget it from (the caller retargets: `transfer`).
-pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path>, contact_net: Option<&Path>) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
+pub fn load<B: Backend>(
+    be: &B,
+    path: &Path,
+    clip: &Clip,
+    manifold: Option<&Path>,
+    contact_net: Option<&Path>,
+) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
     let meta = checkpoint::read_meta(path)?;
     if meta.model != "transfer" {
-        return Err(Error::Invalid(format!("{}: a {} checkpoint, not a style-transfer generator", path.display(), meta.model)));
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a style-transfer generator",
+            path.display(),
+            meta.model
+        )));
     }
-    let tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let tc: TransferConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
     let reference = reference_pose(&tc, &format!("{} (reference pose)", path.display()))?;
     let template = if tc.joint_names == clip.skeleton.names {
         clip
@@ -810,7 +1043,10 @@ pub fn load<B: Backend>(be: &B, path: &Path, clip: &Clip, manifold: Option<&Path
     let mut models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
     if let Some(recorded) = &tc.frozen_fingerprints {
         let now = FrozenFingerprints::of(be, &models)?;
-        for (what, file, was, is) in [("manifold", &manifold, &recorded.manifold, &now.manifold), ("contact function f_δ", &contact, &recorded.contact_net, &now.contact_net)] {
+        for (what, file, was, is) in [
+            ("manifold", &manifold, &recorded.manifold, &now.manifold),
+            ("contact function f_δ", &contact, &recorded.contact_net, &now.contact_net),
+        ] {
             if was != is {
                 return Err(Error::Invalid(format!(
                     "{}: the generator was trained through a {what} with weights {was}, but {} holds other weights ({is}): it was retrained or replaced since. Pass the {what} the generator was trained through, or fine-tune the generator through this one (`gpu-style train transfer --resume`)",

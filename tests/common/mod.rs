@@ -27,8 +27,15 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
         // a cap of 3 workgroups makes every elementwise kernel loop many times
-        let kernels = KernelChoice { matmul: MatmulChoice::Scalar, conv_as_matmul: false, elementwise_max_workgroups: 3, texture_min_work: 0, narrow_on_buffer_kernels: false };
-        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+        let kernels = KernelChoice {
+            matmul: MatmulChoice::Scalar,
+            conv_as_matmul: false,
+            elementwise_max_workgroups: 3,
+            texture_min_work: 0,
+            narrow_on_buffer_kernels: false,
+        };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
+            .expect("GPU tests need a Vulkan adapter")
     })
 }
 
@@ -37,8 +44,15 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
 pub fn gpu_tiled_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Tiled, conv_as_matmul: true, elementwise_max_workgroups: u32::MAX, texture_min_work: 0, narrow_on_buffer_kernels: false };
-        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+        let kernels = KernelChoice {
+            matmul: MatmulChoice::Tiled,
+            conv_as_matmul: true,
+            elementwise_max_workgroups: u32::MAX,
+            texture_min_work: 0,
+            narrow_on_buffer_kernels: false,
+        };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
+            .expect("GPU tests need a Vulkan adapter")
     })
 }
 
@@ -47,8 +61,15 @@ pub fn gpu_tiled_kernels() -> &'static GpuBackend {
 pub fn gpu_texture_kernels() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Texture, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0, narrow_on_buffer_kernels: false };
-        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+        let kernels = KernelChoice {
+            matmul: MatmulChoice::Texture,
+            conv_as_matmul: true,
+            elementwise_max_workgroups: 1024,
+            texture_min_work: 0,
+            narrow_on_buffer_kernels: false,
+        };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
+            .expect("GPU tests need a Vulkan adapter")
     })
 }
 
@@ -56,8 +77,15 @@ pub fn gpu_texture_kernels() -> &'static GpuBackend {
 pub fn gpu_autotuned() -> &'static GpuBackend {
     static GPU: OnceLock<GpuBackend> = OnceLock::new();
     GPU.get_or_init(|| {
-        let kernels = KernelChoice { matmul: MatmulChoice::Autotune, conv_as_matmul: true, elementwise_max_workgroups: 1024, texture_min_work: 0, narrow_on_buffer_kernels: false };
-        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() }).expect("GPU tests need a Vulkan adapter")
+        let kernels = KernelChoice {
+            matmul: MatmulChoice::Autotune,
+            conv_as_matmul: true,
+            elementwise_max_workgroups: 1024,
+            texture_min_work: 0,
+            narrow_on_buffer_kernels: false,
+        };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
+            .expect("GPU tests need a Vulkan adapter")
     })
 }
 
@@ -90,7 +118,14 @@ pub fn assert_close(what: &str, a: &[f32], b: &[f32], rtol: f32, atol: f32) {
 /// Central finite differences of L(x) = Σ r·f(x) (f32 forward, f64 accumulation) against an
 /// analytic gradient, with step h; tolerance |fd − g| ≤ 2e-3 + 1e-2·|g|.
 #[track_caller]
-pub fn fd_check(name: &str, h: f32, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
+pub fn fd_check(
+    name: &str,
+    h: f32,
+    x0: &[f32],
+    r: &[f32],
+    f: impl Fn(&[f32]) -> Vec<f32>,
+    analytic: &[f32],
+) {
     assert_eq!(x0.len(), analytic.len(), "{name}: gradient length");
     let project = |y: Vec<f32>| y.iter().zip(r).map(|(a, b)| *a as f64 * *b as f64).sum::<f64>();
     for j in 0..x0.len() {
@@ -101,6 +136,9 @@ pub fn fd_check(name: &str, h: f32, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) ->
         let lm = project(f(&x));
         let fd = ((lp - lm) / (2.0 * h as f64)) as f32;
         let a = analytic[j];
-        assert!((fd - a).abs() <= 2e-3 + 1e-2 * a.abs(), "{name}: d/dx[{j}] finite difference {fd} vs backward {a}");
+        assert!(
+            (fd - a).abs() <= 2e-3 + 1e-2 * a.abs(),
+            "{name}: d/dx[{j}] finite difference {fd} vs backward {a}"
+        );
     }
 }

@@ -4,7 +4,12 @@ use crate::backend::{expect_same_numel, TensorMeta};
 use crate::error::Result;
 
 impl AttentionOps for CpuBackend {
-    fn softmax(&self, x: &CpuTensor, scale: f32, mask: Option<KeyMask<'_, CpuTensor>>) -> Result<CpuTensor> {
+    fn softmax(
+        &self,
+        x: &CpuTensor,
+        scale: f32,
+        mask: Option<KeyMask<'_, CpuTensor>>,
+    ) -> Result<CpuTensor> {
         let (rows, l) = softmax_dims(x.shape(), mask.as_ref())?;
         let xv = x.read();
         let mv = mask.as_ref().map(|m| (m.mask.read().clone(), m.rows_per_item));
@@ -12,7 +17,10 @@ impl AttentionOps for CpuBackend {
         for r in 0..rows {
             let keep = |k: usize| mv.as_ref().is_none_or(|(m, per)| m[(r / per) * l + k] > 0.5);
             let row = &xv[r * l..(r + 1) * l];
-            let max = (0..l).filter(|&k| keep(k)).map(|k| scale * row[k]).fold(f32::NEG_INFINITY, f32::max);
+            let max = (0..l)
+                .filter(|&k| keep(k))
+                .map(|k| scale * row[k])
+                .fold(f32::NEG_INFINITY, f32::max);
             if max == f32::NEG_INFINITY {
                 continue; // every key masked
             }

@@ -4,7 +4,13 @@ use crate::backend::{expect_shape, Conv1dOps, Conv1dSpec, TensorMeta};
 use crate::error::Result;
 
 impl Conv1dOps for CpuBackend {
-    fn conv1d(&self, x: &CpuTensor, w: &CpuTensor, bias: Option<&CpuTensor>, spec: Conv1dSpec) -> Result<CpuTensor> {
+    fn conv1d(
+        &self,
+        x: &CpuTensor,
+        w: &CpuTensor,
+        bias: Option<&CpuTensor>,
+        spec: Conv1dSpec,
+    ) -> Result<CpuTensor> {
         let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
         if let Some(b) = bias {
             expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
@@ -21,7 +27,8 @@ impl Conv1dOps for CpuBackend {
                         for k in 0..d.kernel {
                             let i = t as isize + (k as isize - half) * spec.dilation as isize;
                             if let Some(s) = source_index(i, d.time, spec.padding) {
-                                acc += wv[(o * d.c_in + c) * d.kernel + k] * xv[(b * d.c_in + c) * d.time + s];
+                                acc += wv[(o * d.c_in + c) * d.kernel + k]
+                                    * xv[(b * d.c_in + c) * d.time + s];
                             }
                         }
                     }
@@ -32,7 +39,15 @@ impl Conv1dOps for CpuBackend {
         Ok(self.tensor(y, &[d.batch, d.c_out, d.time]))
     }
 
-    fn conv1d_backward(&self, x: &CpuTensor, w: &CpuTensor, dy: &CpuTensor, spec: Conv1dSpec, dw: &CpuTensor, dbias: Option<&CpuTensor>) -> Result<CpuTensor> {
+    fn conv1d_backward(
+        &self,
+        x: &CpuTensor,
+        w: &CpuTensor,
+        dy: &CpuTensor,
+        spec: Conv1dSpec,
+        dw: &CpuTensor,
+        dbias: Option<&CpuTensor>,
+    ) -> Result<CpuTensor> {
         let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
         expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
         expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
@@ -66,7 +81,9 @@ impl Conv1dOps for CpuBackend {
             let mut dbv = db.write_guard();
             for b in 0..d.batch {
                 for o in 0..d.c_out {
-                    dbv[o] += gv[(b * d.c_out + o) * d.time..(b * d.c_out + o + 1) * d.time].iter().sum::<f32>();
+                    dbv[o] += gv[(b * d.c_out + o) * d.time..(b * d.c_out + o + 1) * d.time]
+                        .iter()
+                        .sum::<f32>();
                 }
             }
         }

@@ -2,7 +2,13 @@ use super::{CpuBackend, CpuTensor};
 use crate::backend::{expect_same_numel, ElementwiseOps, TensorMeta};
 use crate::error::Result;
 
-fn zip(op: &'static str, be: &CpuBackend, a: &CpuTensor, b: &CpuTensor, f: impl Fn(f32, f32) -> f32) -> Result<CpuTensor> {
+fn zip(
+    op: &'static str,
+    be: &CpuBackend,
+    a: &CpuTensor,
+    b: &CpuTensor,
+    f: impl Fn(f32, f32) -> f32,
+) -> Result<CpuTensor> {
     expect_same_numel(op, a.shape(), b.shape())?;
     let y = a.read().iter().zip(b.read().iter()).map(|(&x, &z)| f(x, z)).collect();
     Ok(be.tensor(y, a.shape()))
@@ -22,9 +28,17 @@ impl ElementwiseOps for CpuBackend {
     fn mul(&self, a: &CpuTensor, b: &CpuTensor) -> Result<CpuTensor> {
         zip("mul", self, a, b, |x, y| x * y)
     }
-    fn mul_backward(&self, a: &CpuTensor, b: &CpuTensor, dy: &CpuTensor) -> Result<(CpuTensor, CpuTensor)> {
+    fn mul_backward(
+        &self,
+        a: &CpuTensor,
+        b: &CpuTensor,
+        dy: &CpuTensor,
+    ) -> Result<(CpuTensor, CpuTensor)> {
         expect_same_numel("mul_backward", a.shape(), dy.shape())?;
-        Ok((zip("mul_backward", self, dy, b, |g, y| g * y)?, zip("mul_backward", self, dy, a, |g, x| g * x)?))
+        Ok((
+            zip("mul_backward", self, dy, b, |g, y| g * y)?,
+            zip("mul_backward", self, dy, a, |g, x| g * x)?,
+        ))
     }
     fn scale(&self, a: &CpuTensor, s: f32) -> Result<CpuTensor> {
         Ok(map(self, a, |x| s * x))

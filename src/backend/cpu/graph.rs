@@ -4,7 +4,12 @@ use crate::backend::{expect_shape, GraphOps, TensorMeta};
 use crate::error::Result;
 
 impl GraphOps for CpuBackend {
-    fn graph_mix(&self, x: &CpuTensor, adjacency: &CpuTensor, importance: &CpuTensor) -> Result<CpuTensor> {
+    fn graph_mix(
+        &self,
+        x: &CpuTensor,
+        adjacency: &CpuTensor,
+        importance: &CpuTensor,
+    ) -> Result<CpuTensor> {
         let g = graph_dims("graph_mix", x.shape(), adjacency.shape(), importance.shape())?;
         let (xv, a, m) = (x.read(), adjacency.read(), importance.read());
         let (kc, c) = (g.slices * g.channels, g.channels);
@@ -13,12 +18,14 @@ impl GraphOps for CpuBackend {
             for i in 0..g.nodes_out {
                 for k in 0..g.slices {
                     for j in 0..g.nodes_in {
-                        let w = a[(k * g.nodes_out + i) * g.nodes_in + j] * m[(k * g.nodes_out + i) * g.nodes_in + j];
+                        let w = a[(k * g.nodes_out + i) * g.nodes_in + j]
+                            * m[(k * g.nodes_out + i) * g.nodes_in + j];
                         if w == 0.0 {
                             continue;
                         }
                         for ch in 0..c {
-                            y[(r * g.nodes_out + i) * c + ch] += w * xv[(r * g.nodes_in + j) * kc + k * c + ch];
+                            y[(r * g.nodes_out + i) * c + ch] +=
+                                w * xv[(r * g.nodes_in + j) * kc + k * c + ch];
                         }
                     }
                 }
@@ -27,10 +34,22 @@ impl GraphOps for CpuBackend {
         Ok(self.tensor(y, &[g.rows, g.nodes_out, c]))
     }
 
-    fn graph_mix_backward(&self, x: &CpuTensor, adjacency: &CpuTensor, importance: &CpuTensor, dy: &CpuTensor, d_importance: Option<&CpuTensor>) -> Result<CpuTensor> {
+    fn graph_mix_backward(
+        &self,
+        x: &CpuTensor,
+        adjacency: &CpuTensor,
+        importance: &CpuTensor,
+        dy: &CpuTensor,
+        d_importance: Option<&CpuTensor>,
+    ) -> Result<CpuTensor> {
         let g = graph_dims("graph_mix_backward", x.shape(), adjacency.shape(), importance.shape())?;
         expect_shape("graph_mix_backward", "dy", dy.shape(), &[g.rows, g.nodes_out, g.channels])?;
-        let (xv, a, m, gy) = (x.read().clone(), adjacency.read().clone(), importance.read().clone(), dy.read().clone());
+        let (xv, a, m, gy) = (
+            x.read().clone(),
+            adjacency.read().clone(),
+            importance.read().clone(),
+            dy.read().clone(),
+        );
         let (kc, c) = (g.slices * g.channels, g.channels);
         let mut dx = vec![0f32; xv.len()];
         let mut dm = vec![0f32; a.len()];
@@ -44,7 +63,10 @@ impl GraphOps for CpuBackend {
                     let mut acc = 0f32;
                     for r in 0..g.rows {
                         for ch in 0..c {
-                            let (yi, xi) = ((r * g.nodes_out + i) * c + ch, (r * g.nodes_in + j) * kc + k * c + ch);
+                            let (yi, xi) = (
+                                (r * g.nodes_out + i) * c + ch,
+                                (r * g.nodes_in + j) * kc + k * c + ch,
+                            );
                             dx[xi] += a[e] * m[e] * gy[yi];
                             acc += gy[yi] * xv[xi];
                         }

@@ -34,11 +34,20 @@ fn denormalised(x: &[f32], denorm: &[f32], f: usize, k: usize) -> f32 {
 }
 
 fn vec3_at(x: &[f32], denorm: &[f32], f: usize, k: usize) -> Vec3 {
-    Vec3::new(denormalised(x, denorm, f, k), denormalised(x, denorm, f, k + 1), denormalised(x, denorm, f, k + 2))
+    Vec3::new(
+        denormalised(x, denorm, f, k),
+        denormalised(x, denorm, f, k + 1),
+        denormalised(x, denorm, f, k + 2),
+    )
 }
 
 impl KinematicsOps for CpuBackend {
-    fn fk_positions(&self, features: &CpuTensor, rig: &CpuTensor, denorm: &CpuTensor) -> Result<(CpuTensor, CpuTensor)> {
+    fn fk_positions(
+        &self,
+        features: &CpuTensor,
+        rig: &CpuTensor,
+        denorm: &CpuTensor,
+    ) -> Result<(CpuTensor, CpuTensor)> {
         let (n, joints) = fk_dims("fk_positions", features.shape(), rig.shape(), denorm.shape())?;
         let (x, rig, dn) = (features.read(), rig.read(), denorm.read());
         let f = 12 * joints;
@@ -49,7 +58,8 @@ impl KinematicsOps for CpuBackend {
             let mut g = vec![Mat3::IDENTITY; joints];
             let mut p = vec![Vec3::ZERO; joints];
             for j in 0..joints {
-                let local = rotation_6d(vec3_at(row, &dn, f, 12 * j + 6), vec3_at(row, &dn, f, 12 * j + 9));
+                let local =
+                    rotation_6d(vec3_at(row, &dn, f, 12 * j + 6), vec3_at(row, &dn, f, 12 * j + 9));
                 let parent = rig[4 * j];
                 if parent < 0.0 {
                     g[j] = local;
@@ -60,25 +70,40 @@ impl KinematicsOps for CpuBackend {
                     p[j] = p[q] + g[q] * offset;
                     g[j] = g[q] * local;
                 }
-                pos[(r * joints + j) * 3..(r * joints + j) * 3 + 3].copy_from_slice(&p[j].to_array());
-                rot[(r * joints + j) * 9..(r * joints + j) * 9 + 9].copy_from_slice(&g[j].to_cols_array());
+                pos[(r * joints + j) * 3..(r * joints + j) * 3 + 3]
+                    .copy_from_slice(&p[j].to_array());
+                rot[(r * joints + j) * 9..(r * joints + j) * 9 + 9]
+                    .copy_from_slice(&g[j].to_cols_array());
             }
         }
         Ok((self.tensor(pos, &[n, joints, 3]), self.tensor(rot, &[n, joints, 9])))
     }
 
-    fn fk_positions_backward(&self, features: &CpuTensor, rig: &CpuTensor, denorm: &CpuTensor, global_rot: &CpuTensor, d_positions: &CpuTensor) -> Result<CpuTensor> {
-        let (n, joints) = fk_dims("fk_positions_backward", features.shape(), rig.shape(), denorm.shape())?;
+    fn fk_positions_backward(
+        &self,
+        features: &CpuTensor,
+        rig: &CpuTensor,
+        denorm: &CpuTensor,
+        global_rot: &CpuTensor,
+        d_positions: &CpuTensor,
+    ) -> Result<CpuTensor> {
+        let (n, joints) =
+            fk_dims("fk_positions_backward", features.shape(), rig.shape(), denorm.shape())?;
         expect_shape("fk_positions_backward", "global_rot", global_rot.shape(), &[n, joints, 9])?;
         expect_shape("fk_positions_backward", "d_positions", d_positions.shape(), &[n, joints, 3])?;
-        let (x, rig, dn, gr, dp) = (features.read(), rig.read(), denorm.read(), global_rot.read(), d_positions.read());
+        let (x, rig, dn, gr, dp) =
+            (features.read(), rig.read(), denorm.read(), global_rot.read(), d_positions.read());
         let f = 12 * joints;
         let mut dx = vec![0f32; n * f];
         for r in 0..n {
             let row = &x[r * f..(r + 1) * f];
-            let g = |j: usize| Mat3::from_cols_slice(&gr[(r * joints + j) * 9..(r * joints + j) * 9 + 9]);
+            let g = |j: usize| {
+                Mat3::from_cols_slice(&gr[(r * joints + j) * 9..(r * joints + j) * 9 + 9])
+            };
             let mut d_g = vec![Mat3::ZERO; joints];
-            let mut d_p: Vec<Vec3> = (0..joints).map(|j| Vec3::from_slice(&dp[(r * joints + j) * 3..(r * joints + j) * 3 + 3])).collect();
+            let mut d_p: Vec<Vec3> = (0..joints)
+                .map(|j| Vec3::from_slice(&dp[(r * joints + j) * 3..(r * joints + j) * 3 + 3]))
+                .collect();
             for j in (0..joints).rev() {
                 let (a1, a2) = (vec3_at(row, &dn, f, 12 * j + 6), vec3_at(row, &dn, f, 12 * j + 9));
                 let parent = rig[4 * j];
@@ -94,7 +119,8 @@ impl KinematicsOps for CpuBackend {
                     let (dpj, dgj) = (d_p[j], d_g[j]);
                     d_p[q] += dpj;
                     // dG_q += dP_j ⊗ o_j + dG_j · R_jᵀ
-                    d_g[q] += Mat3::from_cols(dpj * offset.x, dpj * offset.y, dpj * offset.z) + dgj * local.transpose();
+                    d_g[q] += Mat3::from_cols(dpj * offset.x, dpj * offset.y, dpj * offset.z)
+                        + dgj * local.transpose();
                     g(q).transpose() * dgj
                 };
                 let (da1, da2) = rotation_6d_backward(a1, a2, d_local);

@@ -27,14 +27,21 @@ impl LayoutOps for CpuBackend {
         let gv = dy.read();
         let mut dx = vec![0f32; rows * full];
         for r in 0..rows {
-            dx[r * full + start..r * full + start + len].copy_from_slice(&gv[r * len..(r + 1) * len]);
+            dx[r * full + start..r * full + start + len]
+                .copy_from_slice(&gv[r * len..(r + 1) * len]);
         }
         Ok(self.tensor(dx, &with_last(dy.shape(), full)))
     }
     fn add_broadcast(&self, x: &CpuTensor, p: &CpuTensor) -> Result<CpuTensor> {
         let item = p.numel();
-        if item == 0 || !x.numel().is_multiple_of(item) || x.shape().first().map(|b| b * item) != Some(x.numel()) {
-            return Err(Error::shape("add_broadcast", format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape())));
+        if item == 0
+            || !x.numel().is_multiple_of(item)
+            || x.shape().first().map(|b| b * item) != Some(x.numel())
+        {
+            return Err(Error::shape(
+                "add_broadcast",
+                format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape()),
+            ));
         }
         let pv = p.read();
         let y = x.read().iter().enumerate().map(|(i, &v)| v + pv[i % item]).collect();

@@ -1,5 +1,7 @@
 use super::{CpuBackend, CpuTensor};
-use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
+use crate::backend::ops::matmul::{
+    check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose,
+};
 use crate::backend::{expect_shape, TensorMeta};
 use crate::error::Result;
 
@@ -13,7 +15,17 @@ fn at(x: &[f32], off: usize, cols: usize, t: Transpose, i: usize, j: usize) -> f
 }
 
 /// C[b] (+)= op(A[b])·op(B[b]) with f32 accumulation, as the GPU does.
-fn matmul_into(a: &[f32], a_shape: &[usize], ta: Transpose, b: &[f32], b_shape: &[usize], tb: Transpose, d: &MatmulDims, c: &mut [f32], sum_batch: bool) {
+fn matmul_into(
+    a: &[f32],
+    a_shape: &[usize],
+    ta: Transpose,
+    b: &[f32],
+    b_shape: &[usize],
+    tb: Transpose,
+    d: &MatmulDims,
+    c: &mut [f32],
+    sum_batch: bool,
+) {
     let a_cols = a_shape[a_shape.len() - 1];
     let b_cols = b_shape[b_shape.len() - 1];
     for bi in 0..d.batch {
@@ -33,7 +45,14 @@ fn matmul_into(a: &[f32], a_shape: &[usize], ta: Transpose, b: &[f32], b_shape: 
 }
 
 impl MatmulOps for CpuBackend {
-    fn matmul(&self, a: &CpuTensor, ta: Transpose, b: &CpuTensor, tb: Transpose, bias: Option<&CpuTensor>) -> Result<CpuTensor> {
+    fn matmul(
+        &self,
+        a: &CpuTensor,
+        ta: Transpose,
+        b: &CpuTensor,
+        tb: Transpose,
+        bias: Option<&CpuTensor>,
+    ) -> Result<CpuTensor> {
         let d = matmul_dims("matmul", a.shape(), ta, b.shape(), tb)?;
         let mut c = vec![0.0; d.batch * d.m * d.n];
         if let Some(bias) = bias {
@@ -47,7 +66,14 @@ impl MatmulOps for CpuBackend {
         Ok(self.tensor(c, &matmul_out_shape(a.shape(), b.shape(), &d)))
     }
 
-    fn matmul_accumulate(&self, a: &CpuTensor, ta: Transpose, b: &CpuTensor, tb: Transpose, c: &CpuTensor) -> Result<()> {
+    fn matmul_accumulate(
+        &self,
+        a: &CpuTensor,
+        ta: Transpose,
+        b: &CpuTensor,
+        tb: Transpose,
+        c: &CpuTensor,
+    ) -> Result<()> {
         let d = matmul_dims("matmul_accumulate", a.shape(), ta, b.shape(), tb)?;
         let sum_batch = check_accumulate_target("matmul_accumulate", &d, c.shape())?;
         let (av, bv) = (a.read().clone(), b.read().clone());

@@ -69,7 +69,10 @@ impl TensorOps for CpuBackend {
     fn from_slice(&self, data: &[f32], shape: &[usize]) -> Result<CpuTensor> {
         let n: usize = shape.iter().product();
         if n != data.len() {
-            return Err(Error::shape("from_slice", format!("{} values for shape {shape:?}", data.len())));
+            return Err(Error::shape(
+                "from_slice",
+                format!("{} values for shape {shape:?}", data.len()),
+            ));
         }
         Ok(CpuTensor::new(data.to_vec(), shape))
     }
@@ -85,7 +88,10 @@ impl TensorOps for CpuBackend {
 
     fn write(&self, t: &CpuTensor, data: &[f32]) -> Result<()> {
         if data.len() != t.numel() {
-            return Err(Error::shape("write", format!("{} values for shape {:?}", data.len(), t.shape)));
+            return Err(Error::shape(
+                "write",
+                format!("{} values for shape {:?}", data.len(), t.shape),
+            ));
         }
         t.write_guard().copy_from_slice(data);
         Ok(())

@@ -3,7 +3,14 @@ use crate::backend::{expect_same_numel, AdamWHyper, OptimOps, TensorMeta};
 use crate::error::Result;
 
 impl OptimOps for CpuBackend {
-    fn adamw_step(&self, p: &CpuTensor, g: &CpuTensor, m: &CpuTensor, v: &CpuTensor, h: &AdamWHyper) -> Result<()> {
+    fn adamw_step(
+        &self,
+        p: &CpuTensor,
+        g: &CpuTensor,
+        m: &CpuTensor,
+        v: &CpuTensor,
+        h: &AdamWHyper,
+    ) -> Result<()> {
         for t in [g, m, v] {
             expect_same_numel("adamw_step", p.shape(), t.shape())?;
         }

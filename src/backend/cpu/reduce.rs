@@ -15,9 +15,20 @@ impl ReduceOps for CpuBackend {
         let v = s * dy.read()[0];
         Ok(self.tensor(vec![v; shape.iter().product()], shape))
     }
-    fn sum_outer_inner(&self, x: &CpuTensor, outer: usize, mid: usize, inner: usize, out: &CpuTensor, accumulate: bool) -> Result<()> {
+    fn sum_outer_inner(
+        &self,
+        x: &CpuTensor,
+        outer: usize,
+        mid: usize,
+        inner: usize,
+        out: &CpuTensor,
+        accumulate: bool,
+    ) -> Result<()> {
         if outer * mid * inner != x.numel() {
-            return Err(Error::shape("sum_outer_inner", format!("x {:?} viewed as [{outer}, {mid}, {inner}]", x.shape())));
+            return Err(Error::shape(
+                "sum_outer_inner",
+                format!("x {:?} viewed as [{outer}, {mid}, {inner}]", x.shape()),
+            ));
         }
         expect_shape("sum_outer_inner", "out", out.shape(), &[mid])?;
         let xv = x.read();

@@ -12,7 +12,8 @@ impl TemporalOps for CpuBackend {
         for o in 0..outer {
             for f in 0..to {
                 for i in 0..inner {
-                    let s: f32 = (0..factor).map(|q| xv[(o * t + f * factor + q) * inner + i]).sum();
+                    let s: f32 =
+                        (0..factor).map(|q| xv[(o * t + f * factor + q) * inner + i]).sum();
                     y[(o * to + f) * inner + i] = s * scale;
                 }
             }
@@ -27,7 +28,8 @@ impl TemporalOps for CpuBackend {
         for o in 0..outer {
             for f in 0..t * factor {
                 for i in 0..inner {
-                    y[(o * t * factor + f) * inner + i] = xv[(o * t + f / factor) * inner + i] * scale;
+                    y[(o * t * factor + f) * inner + i] =
+                        xv[(o * t + f / factor) * inner + i] * scale;
                 }
             }
         }

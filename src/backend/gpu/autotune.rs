@@ -17,9 +17,16 @@ pub fn bucket(x: usize) -> usize {
 
 impl Autotune {
     pub fn new(info: &wgpu::AdapterInfo) -> Self {
-        let key = format!("{}-{}-{}", info.name, info.driver, info.driver_info).chars().map(|c| if c.is_alphanumeric() { c } else { '_' }).collect::<String>();
+        let key = format!("{}-{}-{}", info.name, info.driver, info.driver_info)
+            .chars()
+            .map(|c| if c.is_alphanumeric() { c } else { '_' })
+            .collect::<String>();
         let path = super::pipelines::cache_dir().map(|d| d.join(format!("autotune-{key}.json")));
-        let picks = path.as_ref().and_then(|p| std::fs::read_to_string(p).ok()).and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+        let picks = path
+            .as_ref()
+            .and_then(|p| std::fs::read_to_string(p).ok())
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default();
         Autotune { picks: Mutex::new(picks), path }
     }
 

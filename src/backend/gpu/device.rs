@@ -40,24 +40,38 @@ pub fn select(instance: &wgpu::Instance, selector: Option<&str>) -> Result<wgpu:
         return Err(Error::NoAdapter(NO_DRIVER_HELP.into()));
     }
     let Some(sel) = selector.map(str::trim).filter(|s| !s.is_empty()) else {
-        return Ok(adapters.into_iter().min_by_key(|a| type_rank(a.get_info().device_type)).unwrap());
+        return Ok(adapters
+            .into_iter()
+            .min_by_key(|a| type_rank(a.get_info().device_type))
+            .unwrap());
     };
-    let names: Vec<String> = adapters.iter().enumerate().map(|(i, a)| format!("{i}: {}", a.get_info().name)).collect();
+    let names: Vec<String> =
+        adapters.iter().enumerate().map(|(i, a)| format!("{i}: {}", a.get_info().name)).collect();
     if let Ok(i) = sel.parse::<usize>() {
         return adapters.into_iter().nth(i).ok_or_else(|| {
-            Error::NoAdapter(format!("device index {i} is out of range; adapters are: {}", names.join(", ")))
+            Error::NoAdapter(format!(
+                "device index {i} is out of range; adapters are: {}",
+                names.join(", ")
+            ))
         });
     }
     let needle = sel.to_lowercase();
-    adapters
-        .into_iter()
-        .find(|a| a.get_info().name.to_lowercase().contains(&needle))
-        .ok_or_else(|| Error::NoAdapter(format!("no adapter matches '{sel}'; adapters are: {}", names.join(", "))))
+    adapters.into_iter().find(|a| a.get_info().name.to_lowercase().contains(&needle)).ok_or_else(
+        || {
+            Error::NoAdapter(format!(
+                "no adapter matches '{sel}'; adapters are: {}",
+                names.join(", ")
+            ))
+        },
+    )
 }
 
 /// One line describing an adapter: name, type, driver.
 pub fn describe(info: &wgpu::AdapterInfo) -> String {
-    format!("{} [{:?}, {:?}, driver {} {}]", info.name, info.backend, info.device_type, info.driver, info.driver_info)
+    format!(
+        "{} [{:?}, {:?}, driver {} {}]",
+        info.name, info.backend, info.device_type, info.driver, info.driver_info
+    )
 }
 
 /// Features we use when the adapter has them: timestamps for `--profile`, the Vulkan pipeline

@@ -43,12 +43,29 @@ impl TensorMeta for GpuTensor {
 /// One recorded command. Consecutive dispatches share a compute pass; wgpu inserts the barriers
 /// that their buffer usage needs.
 enum Command {
-    Dispatch { pipeline: Arc<wgpu::ComputePipeline>, bind_group: wgpu::BindGroup, groups: [u32; 3], kernel: String },
-    Copy { src: wgpu::Buffer, dst: wgpu::Buffer, size: u64 },
-    Clear { dst: wgpu::Buffer, size: u64 },
+    Dispatch {
+        pipeline: Arc<wgpu::ComputePipeline>,
+        bind_group: wgpu::BindGroup,
+        groups: [u32; 3],
+        kernel: String,
+    },
+    Copy {
+        src: wgpu::Buffer,
+        dst: wgpu::Buffer,
+        size: u64,
+    },
+    Clear {
+        dst: wgpu::Buffer,
+        size: u64,
+    },
     /// A row-major buffer into a texture: `extent` texels of 16 bytes, `bytes_per_row` a
     /// multiple of 256.
-    CopyToTexture { src: wgpu::Buffer, dst: wgpu::Texture, bytes_per_row: u32, extent: [u32; 3] },
+    CopyToTexture {
+        src: wgpu::Buffer,
+        dst: wgpu::Texture,
+        bytes_per_row: u32,
+        extent: [u32; 3],
+    },
 }
 
 /// Options for opening a device.
@@ -215,11 +232,23 @@ pub(crate) struct ScratchTextures {
 impl ScratchTextures {
     /// A scratch rgba32f 2-D array texture (storage-writable and sampleable) for `slot`, at
     /// least `width` × `height` × `layers`.
-    pub(crate) fn get(&mut self, be: &GpuBackend, slot: u8, width: u32, height: u32, layers: u32) -> Result<ScratchTexture> {
+    pub(crate) fn get(
+        &mut self,
+        be: &GpuBackend,
+        slot: u8,
+        width: u32,
+        height: u32,
+        layers: u32,
+    ) -> Result<ScratchTexture> {
         let limits = &be.ctx.limits;
-        let round = |v: u32, max: u32| if v.next_power_of_two() <= max { v.next_power_of_two() } else { v };
+        let round =
+            |v: u32, max: u32| if v.next_power_of_two() <= max { v.next_power_of_two() } else { v };
         let side = limits.max_texture_dimension_2d;
-        let (width, height, layers) = (round(width, side), round(height, side), round(layers, limits.max_texture_array_layers));
+        let (width, height, layers) = (
+            round(width, side),
+            round(height, side),
+            round(layers, limits.max_texture_array_layers),
+        );
         let key = (slot, width, height, layers);
         if let Some(t) = self.by_size.get(&key) {
             return Ok(t.clone());
@@ -237,13 +266,22 @@ impl ScratchTextures {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            usage: wgpu::TextureUsages::STORAGE_BINDING
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::OutOfMemory { context: format!("allocating a {width}×{height}×{layers} matmul operand texture"), bytes }.with_detail(e));
+            return Err(Error::OutOfMemory {
+                context: format!("allocating a {width}×{height}×{layers} matmul operand texture"),
+                bytes,
+            }
+            .with_detail(e));
         }
-        let view = texture.create_view(&wgpu::TextureViewDescriptor { dimension: Some(wgpu::TextureViewDimension::D2Array), ..Default::default() });
+        let view = texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
         let t = ScratchTexture { texture, view };
         self.by_size.insert(key, t.clone());
         self.bytes += bytes;
@@ -303,7 +341,8 @@ impl GpuBackend {
                 uniforms: Mutex::default(),
                 placeholder,
                 sync_each_op,
-                first_dispatch_log: std::env::var_os("GPU_STYLE_LOG_FIRST_DISPATCH").map(|_| Mutex::default()),
+                first_dispatch_log: std::env::var_os("GPU_STYLE_LOG_FIRST_DISPATCH")
+                    .map(|_| Mutex::default()),
                 kernels,
                 profile: Mutex::new(None),
                 autotune: autotune::Autotune::new(&info_for_tune),
@@ -324,7 +363,10 @@ impl GpuBackend {
     pub fn enable_profiling(&self) -> Result<()> {
         let need = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
         if !self.ctx.device.features().contains(need) {
-            return Err(Error::Invalid(format!("{} has no timestamp queries inside passes; --profile is unavailable", self.ctx.info.name)));
+            return Err(Error::Invalid(format!(
+                "{} has no timestamp queries inside passes; --profile is unavailable",
+                self.ctx.info.name
+            )));
         }
         *self.ctx.profile.lock().unwrap() = Some(HashMap::new());
         Ok(())
@@ -332,7 +374,14 @@ impl GpuBackend {
 
     /// Per-kernel GPU time so far, slowest first.
     pub fn profile_report(&self) -> Vec<KernelTime> {
-        let mut v: Vec<KernelTime> = self.ctx.profile.lock().unwrap().as_ref().map(|m| m.values().cloned().collect()).unwrap_or_default();
+        let mut v: Vec<KernelTime> = self
+            .ctx
+            .profile
+            .lock()
+            .unwrap()
+            .as_ref()
+            .map(|m| m.values().cloned().collect())
+            .unwrap_or_default();
         v.sort_by(|a, b| b.total_ms.total_cmp(&a.total_ms));
         v
     }
@@ -375,7 +424,9 @@ impl GpuBackend {
     /// Whether every subgroup has exactly `lanes` lanes (kernels that shuffle across a fixed
     /// number of lanes need it).
     pub(crate) fn subgroup_is(&self, lanes: u32) -> bool {
-        self.ctx.device.features().contains(wgpu::Features::SUBGROUP) && self.ctx.info.subgroup_min_size == lanes && self.ctx.info.subgroup_max_size == lanes
+        self.ctx.device.features().contains(wgpu::Features::SUBGROUP)
+            && self.ctx.info.subgroup_min_size == lanes
+            && self.ctx.info.subgroup_max_size == lanes
     }
 
     /// The scratch textures, exclusively while the guard lives (see [`ScratchTextures`]).
@@ -389,8 +440,19 @@ impl GpuBackend {
     }
 
     /// Records a copy of a row-major tensor into a texture (see [`Command::CopyToTexture`]).
-    pub(crate) fn copy_to_texture(&self, src: &GpuTensor, dst: &wgpu::Texture, bytes_per_row: u32, extent: [u32; 3]) -> Result<()> {
-        self.record(Command::CopyToTexture { src: src.buffer().clone(), dst: dst.clone(), bytes_per_row, extent })
+    pub(crate) fn copy_to_texture(
+        &self,
+        src: &GpuTensor,
+        dst: &wgpu::Texture,
+        bytes_per_row: u32,
+        extent: [u32; 3],
+    ) -> Result<()> {
+        self.record(Command::CopyToTexture {
+            src: src.buffer().clone(),
+            dst: dst.clone(),
+            bytes_per_row,
+            extent,
+        })
     }
 
     pub(crate) fn placeholder(&self) -> &wgpu::Buffer {
@@ -420,32 +482,62 @@ impl GpuBackend {
             usage: wgpu::BufferUsages::UNIFORM,
             mapped_at_creation: true,
         });
-        buf.slice(..).get_mapped_range_mut().expect("mapped at creation").copy_from_slice(bytemuck::cast_slice(&padded));
+        buf.slice(..)
+            .get_mapped_range_mut()
+            .expect("mapped at creation")
+            .copy_from_slice(bytemuck::cast_slice(&padded));
         buf.unmap();
         cache.insert(padded, buf.clone());
         buf
     }
 
     /// Records one dispatch of `id` with the given uniform words and storage bindings.
-    pub(crate) fn launch(&self, id: &KernelId, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
+    pub(crate) fn launch(
+        &self,
+        id: &KernelId,
+        params: &[u32],
+        bindings: Bindings,
+        groups: [u32; 3],
+    ) -> Result<()> {
         self.dispatch(id, id.to_string(), params, &buffer_resources(bindings), groups)
     }
 
     /// Records one dispatch of `id` under the label `id[variant]` in profiles, for a kernel
     /// that runs two ways from one pipeline (a flag in its uniform).
-    pub(crate) fn launch_variant(&self, id: &KernelId, variant: &str, params: &[u32], bindings: Bindings, groups: [u32; 3]) -> Result<()> {
+    pub(crate) fn launch_variant(
+        &self,
+        id: &KernelId,
+        variant: &str,
+        params: &[u32],
+        bindings: Bindings,
+        groups: [u32; 3],
+    ) -> Result<()> {
         self.dispatch(id, format!("{id}[{variant}]"), params, &buffer_resources(bindings), groups)
     }
 
     /// Records one dispatch whose bindings may include textures.
-    pub(crate) fn launch_resources(&self, id: &KernelId, params: &[u32], bindings: &[(u32, Resource)], groups: [u32; 3]) -> Result<()> {
+    pub(crate) fn launch_resources(
+        &self,
+        id: &KernelId,
+        params: &[u32],
+        bindings: &[(u32, Resource)],
+        groups: [u32; 3],
+    ) -> Result<()> {
         self.dispatch(id, id.to_string(), params, bindings, groups)
     }
 
-    fn dispatch(&self, id: &KernelId, label: String, params: &[u32], bindings: &[(u32, Resource)], groups: [u32; 3]) -> Result<()> {
+    fn dispatch(
+        &self,
+        id: &KernelId,
+        label: String,
+        params: &[u32],
+        bindings: &[(u32, Resource)],
+        groups: [u32; 3],
+    ) -> Result<()> {
         let pipeline = self.ctx.pipelines.get(id)?;
         let uniform = self.uniform(params);
-        let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
+        let mut entries =
+            vec![wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }];
         entries.extend(bindings.iter().map(|(i, r)| wgpu::BindGroupEntry {
             binding: *i,
             resource: match r {
@@ -460,20 +552,27 @@ impl GpuBackend {
             entries: &entries,
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu { context: format!("binding buffers for kernel {id}"), detail: e.to_string() });
+            return Err(Error::Gpu {
+                context: format!("binding buffers for kernel {id}"),
+                detail: e.to_string(),
+            });
         }
         self.record(Command::Dispatch { pipeline, bind_group, groups, kernel: label })
     }
 
     fn record(&self, cmd: Command) -> Result<()> {
-        if let (Some(seen), Command::Dispatch { kernel, .. }) = (&self.ctx.first_dispatch_log, &cmd) {
+        if let (Some(seen), Command::Dispatch { kernel, .. }) = (&self.ctx.first_dispatch_log, &cmd)
+        {
             if seen.lock().unwrap().insert(kernel.clone()) {
                 let kernel = kernel.clone();
                 self.wait_idle()?;
                 self.ctx.pending.lock().unwrap().push(cmd);
                 let started = std::time::Instant::now();
                 self.wait_idle()?;
-                eprintln!("first dispatch of {kernel}: {:.0} ms", started.elapsed().as_secs_f64() * 1e3);
+                eprintln!(
+                    "first dispatch of {kernel}: {:.0} ms",
+                    started.elapsed().as_secs_f64() * 1e3
+                );
                 return Ok(());
             }
         }
@@ -504,19 +603,31 @@ impl GpuBackend {
         let dev = &self.ctx.device;
         let validation = dev.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = dev.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gpu-style step") });
+        let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("gpu-style step"),
+        });
         let profiling = self.ctx.profile.lock().unwrap().is_some();
-        let n_dispatch = cmds.iter().filter(|c| matches!(c, Command::Dispatch { .. })).count() as u32;
+        let n_dispatch =
+            cmds.iter().filter(|c| matches!(c, Command::Dispatch { .. })).count() as u32;
         let queries = (profiling && n_dispatch > 0).then(|| {
-            dev.create_query_set(&wgpu::QuerySetDescriptor { label: Some("profile"), ty: wgpu::QueryType::Timestamp, count: 2 * n_dispatch })
+            dev.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("profile"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2 * n_dispatch,
+            })
         });
         let mut q = 0u32;
         let mut i = 0;
         while i < cmds.len() {
             match &cmds[i] {
                 Command::Dispatch { .. } => {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes: None });
-                    while let Some(Command::Dispatch { pipeline, bind_group, groups, .. }) = cmds.get(i) {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: None,
+                        timestamp_writes: None,
+                    });
+                    while let Some(Command::Dispatch { pipeline, bind_group, groups, .. }) =
+                        cmds.get(i)
+                    {
                         pass.set_pipeline(pipeline);
                         pass.set_bind_group(0, bind_group, &[]);
                         if let Some(qs) = &queries {
@@ -542,10 +653,23 @@ impl GpuBackend {
                     enc.copy_buffer_to_texture(
                         wgpu::TexelCopyBufferInfo {
                             buffer: src,
-                            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(*bytes_per_row), rows_per_image: Some(extent[1]) },
+                            layout: wgpu::TexelCopyBufferLayout {
+                                offset: 0,
+                                bytes_per_row: Some(*bytes_per_row),
+                                rows_per_image: Some(extent[1]),
+                            },
                         },
-                        wgpu::TexelCopyTextureInfo { texture: dst, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-                        wgpu::Extent3d { width: extent[0], height: extent[1], depth_or_array_layers: extent[2] },
+                        wgpu::TexelCopyTextureInfo {
+                            texture: dst,
+                            mip_level: 0,
+                            origin: wgpu::Origin3d::ZERO,
+                            aspect: wgpu::TextureAspect::All,
+                        },
+                        wgpu::Extent3d {
+                            width: extent[0],
+                            height: extent[1],
+                            depth_or_array_layers: extent[2],
+                        },
                     );
                     i += 1;
                 }
@@ -577,10 +701,17 @@ impl GpuBackend {
         let oom_err = pollster::block_on(oom.pop());
         let val_err = pollster::block_on(validation.pop());
         if let Some(e) = oom_err {
-            return Err(Error::OutOfMemory { context: format!("running {}", kernel_summary(&cmds)), bytes: 0 }.with_detail(e));
+            return Err(Error::OutOfMemory {
+                context: format!("running {}", kernel_summary(&cmds)),
+                bytes: 0,
+            }
+            .with_detail(e));
         }
         if let Some(e) = val_err {
-            return Err(Error::Gpu { context: format!("submission of {}", kernel_summary(&cmds)), detail: e.to_string() });
+            return Err(Error::Gpu {
+                context: format!("submission of {}", kernel_summary(&cmds)),
+                detail: e.to_string(),
+            });
         }
         Ok(())
     }
@@ -588,18 +719,29 @@ impl GpuBackend {
     fn record_profile(&self, cmds: &[Command], read: &wgpu::Buffer) -> Result<()> {
         let slice = read.slice(..);
         slice.map_async(wgpu::MapMode::Read, |_| {});
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu { context: "waiting for timestamps".into(), detail: e.to_string() })?;
-        let view = slice.get_mapped_range().map_err(|e| Error::Gpu { context: "reading timestamps".into(), detail: e.to_string() })?;
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu {
+            context: "waiting for timestamps".into(),
+            detail: e.to_string(),
+        })?;
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu {
+            context: "reading timestamps".into(),
+            detail: e.to_string(),
+        })?;
         let ticks: &[u64] = bytemuck::cast_slice(&view);
         let period_ns = self.ctx.queue.get_timestamp_period() as f64;
         let mut guard = self.ctx.profile.lock().unwrap();
         let map = guard.get_or_insert_with(HashMap::new);
-        let kernels = cmds.iter().filter_map(|c| if let Command::Dispatch { kernel, .. } = c { Some(kernel) } else { None });
+        let kernels = cmds.iter().filter_map(|c| {
+            if let Command::Dispatch { kernel, .. } = c {
+                Some(kernel)
+            } else {
+                None
+            }
+        });
         for (k, pair) in kernels.zip(ticks.chunks(2)) {
-            let e = map.entry(k.clone()).or_insert_with(|| KernelTime { kernel: k.clone(), ..Default::default() });
+            let e = map
+                .entry(k.clone())
+                .or_insert_with(|| KernelTime { kernel: k.clone(), ..Default::default() });
             e.dispatches += 1;
             e.total_ms += pair[1].saturating_sub(pair[0]) as f64 * period_ns * 1e-6;
         }
@@ -611,10 +753,10 @@ impl GpuBackend {
     /// Blocks until the device has finished all submitted work.
     pub fn wait_idle(&self) -> Result<()> {
         self.submit_pending()?;
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu { context: "waiting for the device".into(), detail: e.to_string() })?;
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu {
+            context: "waiting for the device".into(),
+            detail: e.to_string(),
+        })?;
         Ok(())
     }
 
@@ -665,16 +807,20 @@ impl GpuBackend {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu { context: "waiting for a readback".into(), detail: e.to_string() })?;
+        self.ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu {
+            context: "waiting for a readback".into(),
+            detail: e.to_string(),
+        })?;
         rx.recv()
             .map_err(|e| Error::Gpu { context: "readback".into(), detail: e.to_string() })?
-            .map_err(|e| Error::Gpu { context: "mapping a readback buffer".into(), detail: e.to_string() })?;
-        let view = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Gpu { context: "reading a mapped buffer".into(), detail: e.to_string() })?;
+            .map_err(|e| Error::Gpu {
+                context: "mapping a readback buffer".into(),
+                detail: e.to_string(),
+            })?;
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu {
+            context: "reading a mapped buffer".into(),
+            detail: e.to_string(),
+        })?;
         let out = bytemuck::cast_slice::<u8, f32>(&view).to_vec();
         drop(view);
         readback.unmap();
@@ -685,7 +831,9 @@ impl GpuBackend {
 impl Error {
     fn with_detail(self, e: wgpu::Error) -> Self {
         match self {
-            Error::OutOfMemory { context, bytes } => Error::OutOfMemory { context: format!("{context}: {e}"), bytes },
+            Error::OutOfMemory { context, bytes } => {
+                Error::OutOfMemory { context: format!("{context}: {e}"), bytes }
+            }
             other => other,
         }
     }
@@ -694,7 +842,13 @@ impl Error {
 fn kernel_summary(cmds: &[Command]) -> String {
     let mut names: Vec<&str> = cmds
         .iter()
-        .filter_map(|c| if let Command::Dispatch { kernel, .. } = c { Some(kernel.as_str()) } else { None })
+        .filter_map(|c| {
+            if let Command::Dispatch { kernel, .. } = c {
+                Some(kernel.as_str())
+            } else {
+                None
+            }
+        })
         .collect();
     names.dedup();
     names.truncate(12);
@@ -711,7 +865,10 @@ impl TensorOps for GpuBackend {
     fn from_slice(&self, data: &[f32], shape: &[usize]) -> Result<GpuTensor> {
         let n: usize = shape.iter().product();
         if n != data.len() {
-            return Err(Error::shape("from_slice", format!("{} values for shape {shape:?}", data.len())));
+            return Err(Error::shape(
+                "from_slice",
+                format!("{} values for shape {shape:?}", data.len()),
+            ));
         }
         let t = self.empty(shape, "uploaded tensor")?;
         self.upload(t.buffer(), data)?;
@@ -733,14 +890,21 @@ impl TensorOps for GpuBackend {
 
     fn write(&self, t: &GpuTensor, data: &[f32]) -> Result<()> {
         if data.len() != t.numel() {
-            return Err(Error::shape("write", format!("{} values for shape {:?}", data.len(), t.shape)));
+            return Err(Error::shape(
+                "write",
+                format!("{} values for shape {:?}", data.len(), t.shape),
+            ));
         }
         self.upload(t.buffer(), data)
     }
 
     fn copy(&self, src: &GpuTensor, dst: &GpuTensor) -> Result<()> {
         expect_same_numel("copy", &[src.numel()], &[dst.numel()])?;
-        self.record(Command::Copy { src: src.buffer().clone(), dst: dst.buffer().clone(), size: (src.numel() * 4) as u64 })
+        self.record(Command::Copy {
+            src: src.buffer().clone(),
+            dst: dst.buffer().clone(),
+            size: (src.numel() * 4) as u64,
+        })
     }
 
     fn to_vec(&self, t: &GpuTensor) -> Result<Vec<f32>> {

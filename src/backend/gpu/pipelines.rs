@@ -169,16 +169,27 @@ impl PipelineCache {
         })
         .flatten();
         let first_run = FirstRun::new(info);
-        PipelineCache { device: device.clone(), modules: Mutex::default(), pipelines: Mutex::default(), disk, compiled: Mutex::new(0), first_run }
+        PipelineCache {
+            device: device.clone(),
+            modules: Mutex::default(),
+            pipelines: Mutex::default(),
+            disk,
+            compiled: Mutex::new(0),
+            first_run,
+        }
     }
 
     fn module(&self, family: &'static str) -> Result<Arc<wgpu::ShaderModule>> {
         if let Some(m) = self.modules.lock().unwrap().get(family) {
             return Ok(m.clone());
         }
-        let src = shader_source(family).ok_or_else(|| Error::Invalid(format!("unknown kernel family '{family}'")))?;
+        let src = shader_source(family)
+            .ok_or_else(|| Error::Invalid(format!("unknown kernel family '{family}'")))?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let desc = wgpu::ShaderModuleDescriptor { label: Some(family), source: wgpu::ShaderSource::Wgsl(src.into()) };
+        let desc = wgpu::ShaderModuleDescriptor {
+            label: Some(family),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        };
         // Our kernels guard or clamp every index themselves, and launchers check shapes before
         // recording, so naga's own bounds checks are off by default: they cost about 30% of
         // matmul throughput on lavapipe. GPU_STYLE_BOUNDS_CHECKS=1 turns them back on.
@@ -186,10 +197,16 @@ impl PipelineCache {
             self.device.create_shader_module(desc)
         } else {
             // SAFETY: see above; every kernel is tested against the CPU reference on awkward shapes.
-            unsafe { self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
+            unsafe {
+                self.device
+                    .create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
+            }
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu { context: format!("compiling wgsl/{family}.wgsl"), detail: e.to_string() });
+            return Err(Error::Gpu {
+                context: format!("compiling wgsl/{family}.wgsl"),
+                detail: e.to_string(),
+            });
         }
         let module = Arc::new(module);
         self.modules.lock().unwrap().insert(family, module.clone());
@@ -219,7 +236,10 @@ impl PipelineCache {
             cache: self.disk.as_ref().map(|d| &d.cache),
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu { context: format!("creating pipeline {key}"), detail: e.to_string() });
+            return Err(Error::Gpu {
+                context: format!("creating pipeline {key}"),
+                detail: e.to_string(),
+            });
         }
         let pipeline = Arc::new(pipeline);
         self.pipelines.lock().unwrap().insert(key, pipeline.clone());

@@ -71,7 +71,10 @@ impl BufferPool {
         let size = bytes.max(4).div_ceil(GRANULE) * GRANULE;
         if size > self.max_binding {
             return Err(Error::OutOfMemory {
-                context: format!("allocating {what}: larger than this adapter's storage binding limit of {} MiB", self.max_binding >> 20),
+                context: format!(
+                    "allocating {what}: larger than this adapter's storage binding limit of {} MiB",
+                    self.max_binding >> 20
+                ),
                 bytes: size,
             });
         }
@@ -98,13 +101,18 @@ impl BufferPool {
         let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(what),
             size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
             // Free cached buffers and report; the caller decides whether to retry smaller.
             self.trim();
-            return Err(Error::OutOfMemory { context: format!("allocating {what} ({e})"), bytes: size });
+            return Err(Error::OutOfMemory {
+                context: format!("allocating {what} ({e})"),
+                bytes: size,
+            });
         }
         self.inner.lock().unwrap().allocations += 1;
         Ok(buffer)
@@ -119,6 +127,11 @@ impl BufferPool {
 
     pub fn stats(&self) -> PoolStats {
         let b = self.inner.lock().unwrap();
-        PoolStats { bytes_live: b.bytes_live, bytes_free: b.bytes_free, allocations: b.allocations, reuses: b.reuses }
+        PoolStats {
+            bytes_live: b.bytes_live,
+            bytes_free: b.bytes_free,
+            allocations: b.allocations,
+            reuses: b.reuses,
+        }
     }
 }

@@ -25,12 +25,21 @@ impl Activation {
         }
     }
     pub fn slope(self) -> f32 {
-        if let Activation::LeakyRelu(s) = self { s } else { 0.0 }
+        if let Activation::LeakyRelu(s) = self {
+            s
+        } else {
+            0.0
+        }
     }
 }
 
 pub trait ActivationOps: TensorOps {
     fn activation(&self, act: Activation, x: &Self::Tensor) -> Result<Self::Tensor>;
     /// dL/dx from the forward input x and dL/dy.
-    fn activation_backward(&self, act: Activation, x: &Self::Tensor, dy: &Self::Tensor) -> Result<Self::Tensor>;
+    fn activation_backward(
+        &self,
+        act: Activation,
+        x: &Self::Tensor,
+        dy: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
 }

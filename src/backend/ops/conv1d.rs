@@ -42,7 +42,13 @@ pub struct Conv1dDims {
 
 pub trait Conv1dOps: TensorOps {
     /// x [B, Cin, T], w [Cout, Cin, K] (K odd), bias [Cout] → y [B, Cout, T].
-    fn conv1d(&self, x: &Self::Tensor, w: &Self::Tensor, bias: Option<&Self::Tensor>, spec: Conv1dSpec) -> Result<Self::Tensor>;
+    fn conv1d(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        spec: Conv1dSpec,
+    ) -> Result<Self::Tensor>;
     /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`.
     fn conv1d_backward(
         &self,
@@ -56,7 +62,12 @@ pub trait Conv1dOps: TensorOps {
 }
 
 /// Shape check shared by both backends.
-pub fn conv1d_dims(op: &'static str, x: &[usize], w: &[usize], spec: Conv1dSpec) -> Result<Conv1dDims> {
+pub fn conv1d_dims(
+    op: &'static str,
+    x: &[usize],
+    w: &[usize],
+    spec: Conv1dSpec,
+) -> Result<Conv1dDims> {
     let bad = |why: String| Error::shape(op, format!("x {x:?}, w {w:?}: {why}"));
     if x.len() != 3 || w.len() != 3 {
         return Err(bad("x must be [B, Cin, T] and w [Cout, Cin, K]".into()));
@@ -72,7 +83,10 @@ pub fn conv1d_dims(op: &'static str, x: &[usize], w: &[usize], spec: Conv1dSpec)
     }
     let pad = (w[2] / 2) * spec.dilation;
     if spec.padding == Padding::Reflect && pad >= x[2].max(1) {
-        return Err(bad(format!("reflect padding {pad} needs more than {pad} frames, got {}", x[2])));
+        return Err(bad(format!(
+            "reflect padding {pad} needs more than {pad} frames, got {}",
+            x[2]
+        )));
     }
     if x.iter().chain(w.iter()).any(|&d| d == 0) {
         return Err(bad("empty tensor".into()));

@@ -11,9 +11,21 @@ use super::super::TensorOps;
 use crate::error::{Error, Result};
 
 pub trait GraphOps: TensorOps {
-    fn graph_mix(&self, x: &Self::Tensor, adjacency: &Self::Tensor, importance: &Self::Tensor) -> Result<Self::Tensor>;
+    fn graph_mix(
+        &self,
+        x: &Self::Tensor,
+        adjacency: &Self::Tensor,
+        importance: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
     /// Returns dL/dx; with `d_importance`, adds dL/dM into it.
-    fn graph_mix_backward(&self, x: &Self::Tensor, adjacency: &Self::Tensor, importance: &Self::Tensor, dy: &Self::Tensor, d_importance: Option<&Self::Tensor>) -> Result<Self::Tensor>;
+    fn graph_mix_backward(
+        &self,
+        x: &Self::Tensor,
+        adjacency: &Self::Tensor,
+        importance: &Self::Tensor,
+        dy: &Self::Tensor,
+        d_importance: Option<&Self::Tensor>,
+    ) -> Result<Self::Tensor>;
 }
 
 /// Sizes of one graph_mix call.
@@ -26,7 +38,12 @@ pub struct GraphDims {
     pub channels: usize,
 }
 
-pub fn graph_dims(op: &'static str, x: &[usize], adjacency: &[usize], importance: &[usize]) -> Result<GraphDims> {
+pub fn graph_dims(
+    op: &'static str,
+    x: &[usize],
+    adjacency: &[usize],
+    importance: &[usize],
+) -> Result<GraphDims> {
     if adjacency.len() != 3 || importance != adjacency {
         return Err(Error::shape(op, format!("adjacency {adjacency:?} and importance {importance:?} must both be [K, N_out, N_in]")));
     }

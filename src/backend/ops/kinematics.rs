@@ -24,19 +24,42 @@ pub const FK_MAX_JOINTS: usize = 128;
 
 pub trait KinematicsOps: TensorOps {
     /// Returns (positions [N, J, 3], global rotations [N, J, 9]).
-    fn fk_positions(&self, features: &Self::Tensor, rig: &Self::Tensor, denorm: &Self::Tensor) -> Result<(Self::Tensor, Self::Tensor)>;
+    fn fk_positions(
+        &self,
+        features: &Self::Tensor,
+        rig: &Self::Tensor,
+        denorm: &Self::Tensor,
+    ) -> Result<(Self::Tensor, Self::Tensor)>;
     /// dL/dfeatures [N, 12·J] from dL/dpositions [N, J, 3].
-    fn fk_positions_backward(&self, features: &Self::Tensor, rig: &Self::Tensor, denorm: &Self::Tensor, global_rot: &Self::Tensor, d_positions: &Self::Tensor) -> Result<Self::Tensor>;
+    fn fk_positions_backward(
+        &self,
+        features: &Self::Tensor,
+        rig: &Self::Tensor,
+        denorm: &Self::Tensor,
+        global_rot: &Self::Tensor,
+        d_positions: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
 }
 
 /// (frames N, joints J), checked.
-pub fn fk_dims(op: &'static str, features: &[usize], rig: &[usize], denorm: &[usize]) -> Result<(usize, usize)> {
+pub fn fk_dims(
+    op: &'static str,
+    features: &[usize],
+    rig: &[usize],
+    denorm: &[usize],
+) -> Result<(usize, usize)> {
     if rig.len() != 2 || rig[1] != 4 || rig[0] == 0 || rig[0] > FK_MAX_JOINTS {
-        return Err(Error::shape(op, format!("rig {rig:?} must be [J, 4] with 1 ≤ J ≤ {FK_MAX_JOINTS}")));
+        return Err(Error::shape(
+            op,
+            format!("rig {rig:?} must be [J, 4] with 1 ≤ J ≤ {FK_MAX_JOINTS}"),
+        ));
     }
     let j = rig[0];
     if features.len() != 2 || features[1] != 12 * j {
-        return Err(Error::shape(op, format!("features {features:?} must be [N, {}] for {j} joints", 12 * j)));
+        return Err(Error::shape(
+            op,
+            format!("features {features:?} must be [N, {}] for {j} joints", 12 * j),
+        ));
     }
     if denorm != [2, 12 * j] {
         return Err(Error::shape(op, format!("denorm {denorm:?} must be [2, {}]", 12 * j)));

@@ -8,7 +8,12 @@ pub trait LayoutOps: TensorOps {
     /// Columns start .. start + len of the last dimension.
     fn slice_last(&self, x: &Self::Tensor, start: usize, len: usize) -> Result<Self::Tensor>;
     /// Backward of `slice_last`: dy placed at columns start .. start + len of zeros of width `full`.
-    fn slice_last_backward(&self, dy: &Self::Tensor, full: usize, start: usize) -> Result<Self::Tensor>;
+    fn slice_last_backward(
+        &self,
+        dy: &Self::Tensor,
+        full: usize,
+        start: usize,
+    ) -> Result<Self::Tensor>;
     /// y = x + p broadcast over the leading dimension: x is [B, …] and p has the numel of one
     /// item (positional embeddings). Backward: dx = dy, dp = Σ_b dy[b].
     fn add_broadcast(&self, x: &Self::Tensor, p: &Self::Tensor) -> Result<Self::Tensor>;
@@ -20,7 +25,10 @@ pub trait LayoutOps: TensorOps {
     fn transpose_last2(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
         let s = x.shape().to_vec();
         if s.len() != 3 {
-            return Err(Error::shape("transpose_last2", format!("expected a 3-D tensor, got {s:?}")));
+            return Err(Error::shape(
+                "transpose_last2",
+                format!("expected a 3-D tensor, got {s:?}"),
+            ));
         }
         let y = self.swap_axes12(&self.reshape(x, &[s[0], s[1], s[2], 1])?)?;
         self.reshape(&y, &[s[0], s[2], s[1]])
@@ -29,7 +37,9 @@ pub trait LayoutOps: TensorOps {
 
 /// (rows, Da, Db) for a concat.
 pub fn concat_dims(a: &[usize], b: &[usize]) -> Result<(usize, usize, usize)> {
-    let bad = || Error::shape("concat_last", format!("{a:?} and {b:?} differ outside the last dimension"));
+    let bad = || {
+        Error::shape("concat_last", format!("{a:?} and {b:?} differ outside the last dimension"))
+    };
     if a.len() != b.len() || a.is_empty() || a[..a.len() - 1] != b[..b.len() - 1] {
         return Err(bad());
     }
@@ -41,7 +51,10 @@ pub fn concat_dims(a: &[usize], b: &[usize]) -> Result<(usize, usize, usize)> {
 pub fn slice_dims(x: &[usize], start: usize, len: usize) -> Result<(usize, usize)> {
     let d = *x.last().ok_or_else(|| Error::shape("slice_last", "x is a scalar"))?;
     if len == 0 || start + len > d {
-        return Err(Error::shape("slice_last", format!("columns {start}..{} of {x:?}", start + len)));
+        return Err(Error::shape(
+            "slice_last",
+            format!("columns {start}..{} of {x:?}", start + len),
+        ));
     }
     Ok((x.iter().product::<usize>() / d, d))
 }

@@ -55,8 +55,19 @@ pub trait MatmulOps: TensorOps {
 }
 
 /// Shape check shared by every backend. Returns the sizes, or an error naming both shapes.
-pub fn matmul_dims(op: &'static str, a: &[usize], ta: Transpose, b: &[usize], tb: Transpose) -> Result<MatmulDims> {
-    let bad = |why: &str| Error::shape(op, format!("A {a:?} (transpose {ta:?}) and B {b:?} (transpose {tb:?}): {why}"));
+pub fn matmul_dims(
+    op: &'static str,
+    a: &[usize],
+    ta: Transpose,
+    b: &[usize],
+    tb: Transpose,
+) -> Result<MatmulDims> {
+    let bad = |why: &str| {
+        Error::shape(
+            op,
+            format!("A {a:?} (transpose {ta:?}) and B {b:?} (transpose {tb:?}): {why}"),
+        )
+    };
     let (batch_a, ar, ac) = match a.len() {
         2 => (1, a[0], a[1]),
         3 => (a[0], a[1], a[2]),
@@ -86,7 +97,11 @@ pub fn matmul_dims(op: &'static str, a: &[usize], ta: Transpose, b: &[usize], tb
 
 /// Shape of the output of [`MatmulOps::matmul`].
 pub fn matmul_out_shape(a: &[usize], b: &[usize], d: &MatmulDims) -> Vec<usize> {
-    if a.len() == 3 || b.len() == 3 { vec![d.batch, d.m, d.n] } else { vec![d.m, d.n] }
+    if a.len() == 3 || b.len() == 3 {
+        vec![d.batch, d.m, d.n]
+    } else {
+        vec![d.m, d.n]
+    }
 }
 
 /// Checks C for [`MatmulOps::matmul_accumulate`]; returns whether C sums over the batch.
@@ -96,6 +111,12 @@ pub fn check_accumulate_target(op: &'static str, d: &MatmulDims, c: &[usize]) ->
     } else if c == [d.batch, d.m, d.n] {
         Ok(false)
     } else {
-        Err(Error::shape(op, format!("C has shape {c:?}, expected [{}, {}] or [{}, {}, {}]", d.m, d.n, d.batch, d.m, d.n)))
+        Err(Error::shape(
+            op,
+            format!(
+                "C has shape {c:?}, expected [{}, {}] or [{}, {}, {}]",
+                d.m, d.n, d.batch, d.m, d.n
+            ),
+        ))
     }
 }

@@ -9,38 +9,88 @@ use crate::error::{Error, Result};
 
 pub trait NormOps: TensorOps {
     /// x viewed as [rows, D]; returns (y, mean [rows], rstd [rows]).
-    fn layer_norm(&self, x: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor, eps: f32) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+    fn layer_norm(
+        &self,
+        x: &Self::Tensor,
+        gamma: &Self::Tensor,
+        beta: &Self::Tensor,
+        eps: f32,
+    ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
     /// Returns dL/dx and adds dL/dγ, dL/dβ into `dgamma`, `dbeta`.
     #[allow(clippy::too_many_arguments)]
-    fn layer_norm_backward(&self, x: &Self::Tensor, gamma: &Self::Tensor, mean: &Self::Tensor, rstd: &Self::Tensor, dy: &Self::Tensor, dgamma: &Self::Tensor, dbeta: &Self::Tensor) -> Result<Self::Tensor>;
+    fn layer_norm_backward(
+        &self,
+        x: &Self::Tensor,
+        gamma: &Self::Tensor,
+        mean: &Self::Tensor,
+        rstd: &Self::Tensor,
+        dy: &Self::Tensor,
+        dgamma: &Self::Tensor,
+        dbeta: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
 
     /// x [B, T, C]; returns (x̂, mean [B, C], rstd [B, C]).
-    fn instance_norm(&self, x: &Self::Tensor, eps: f32) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
-    fn instance_norm_backward(&self, x: &Self::Tensor, mean: &Self::Tensor, rstd: &Self::Tensor, dy: &Self::Tensor) -> Result<Self::Tensor>;
+    fn instance_norm(
+        &self,
+        x: &Self::Tensor,
+        eps: f32,
+    ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+    fn instance_norm_backward(
+        &self,
+        x: &Self::Tensor,
+        mean: &Self::Tensor,
+        rstd: &Self::Tensor,
+        dy: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
     /// x̂ [B, T, C], γ and β [B, C] → x̂·(1 + γ) + β.
-    fn adain(&self, xhat: &Self::Tensor, gamma: &Self::Tensor, beta: &Self::Tensor) -> Result<Self::Tensor>;
+    fn adain(
+        &self,
+        xhat: &Self::Tensor,
+        gamma: &Self::Tensor,
+        beta: &Self::Tensor,
+    ) -> Result<Self::Tensor>;
     /// Returns (dL/dx̂, dL/dγ, dL/dβ).
-    fn adain_backward(&self, xhat: &Self::Tensor, gamma: &Self::Tensor, dy: &Self::Tensor) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+    fn adain_backward(
+        &self,
+        xhat: &Self::Tensor,
+        gamma: &Self::Tensor,
+        dy: &Self::Tensor,
+    ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
 }
 
 /// (B, T, C) of an instance norm or AdaIN call; `per_item` shapes must be [B, C].
-pub fn instance_dims(op: &'static str, x: &[usize], per_item: &[&[usize]]) -> Result<(usize, usize, usize)> {
+pub fn instance_dims(
+    op: &'static str,
+    x: &[usize],
+    per_item: &[&[usize]],
+) -> Result<(usize, usize, usize)> {
     if x.len() != 3 {
         return Err(Error::shape(op, format!("x {x:?} must be [B, T, C]")));
     }
     for s in per_item {
         if *s != [x[0], x[2]] {
-            return Err(Error::shape(op, format!("x {x:?} needs per-item tensors of [{}, {}], got {s:?}", x[0], x[2])));
+            return Err(Error::shape(
+                op,
+                format!("x {x:?} needs per-item tensors of [{}, {}], got {s:?}", x[0], x[2]),
+            ));
         }
     }
     Ok((x[0], x[1], x[2]))
 }
 
 /// (rows, D) of a layer norm call, checking γ and β.
-pub fn layer_norm_dims(op: &'static str, x: &[usize], gamma: &[usize], beta: &[usize]) -> Result<(usize, usize)> {
+pub fn layer_norm_dims(
+    op: &'static str,
+    x: &[usize],
+    gamma: &[usize],
+    beta: &[usize],
+) -> Result<(usize, usize)> {
     let d = *x.last().ok_or_else(|| Error::shape(op, "x is a scalar"))?;
     if gamma != [d] || beta != [d] {
-        return Err(Error::shape(op, format!("x {x:?} needs γ and β of [{d}], got {gamma:?} and {beta:?}")));
+        return Err(Error::shape(
+            op,
+            format!("x {x:?} needs γ and β of [{d}], got {gamma:?} and {beta:?}"),
+        ));
     }
     Ok((x.iter().product::<usize>() / d.max(1), d))
 }

@@ -28,7 +28,17 @@ pub trait RandomOps: TensorOps {
     /// y = x·m/(1 − p) with m = [uniform(seed, i) ≥ p]. Its backward is the same call on dy.
     fn dropout(&self, x: &Self::Tensor, p: f32, seed: u32) -> Result<Self::Tensor>;
     /// z = μ + exp(½·logσ²)·ε, ε = normal(seed, i).
-    fn reparameterize(&self, mu: &Self::Tensor, logvar: &Self::Tensor, seed: u32) -> Result<Self::Tensor>;
+    fn reparameterize(
+        &self,
+        mu: &Self::Tensor,
+        logvar: &Self::Tensor,
+        seed: u32,
+    ) -> Result<Self::Tensor>;
     /// (dL/dμ, dL/dlogσ²) = (dz, dz·ε·½·exp(½·logσ²)), regenerating ε from the seed.
-    fn reparameterize_backward(&self, logvar: &Self::Tensor, dz: &Self::Tensor, seed: u32) -> Result<(Self::Tensor, Self::Tensor)>;
+    fn reparameterize_backward(
+        &self,
+        logvar: &Self::Tensor,
+        dz: &Self::Tensor,
+        seed: u32,
+    ) -> Result<(Self::Tensor, Self::Tensor)>;
 }

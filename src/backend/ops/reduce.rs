@@ -13,5 +13,13 @@ pub trait ReduceOps: TensorOps {
     fn broadcast_scalar(&self, dy: &Self::Tensor, shape: &[usize], s: f32) -> Result<Self::Tensor>;
     /// `out[m] (+)= Σ_{o,i} x[o, m, i]` for x viewed as [outer, mid, inner]; `out` has mid
     /// elements. With `accumulate` the sum is added to out (gradient accumulation).
-    fn sum_outer_inner(&self, x: &Self::Tensor, outer: usize, mid: usize, inner: usize, out: &Self::Tensor, accumulate: bool) -> Result<()>;
+    fn sum_outer_inner(
+        &self,
+        x: &Self::Tensor,
+        outer: usize,
+        mid: usize,
+        inner: usize,
+        out: &Self::Tensor,
+        accumulate: bool,
+    ) -> Result<()>;
 }

@@ -18,7 +18,12 @@ pub trait TemporalOps: TensorOps + LayoutOps {
         self.pool_time(x, factor, 1.0 / factor as f32)
     }
     /// Backward of `avg_pool_time` for an input of `frames` frames.
-    fn avg_pool_time_backward(&self, dy: &Self::Tensor, factor: usize, frames: usize) -> Result<Self::Tensor> {
+    fn avg_pool_time_backward(
+        &self,
+        dy: &Self::Tensor,
+        factor: usize,
+        frames: usize,
+    ) -> Result<Self::Tensor> {
         let s = dy.shape().to_vec();
         let up = self.upsample_time(dy, factor, 1.0 / factor as f32)?;
         if s[1] * factor == frames {
@@ -26,7 +31,10 @@ pub trait TemporalOps: TensorOps + LayoutOps {
         }
         // dropped tail frames get no gradient: pad with zeros along time
         let (outer, inner) = (s[0], s[2]);
-        let padded = self.concat_last(&self.reshape(&up, &[outer, s[1] * factor * inner])?, &self.zeros(&[outer, (frames - s[1] * factor) * inner])?)?;
+        let padded = self.concat_last(
+            &self.reshape(&up, &[outer, s[1] * factor * inner])?,
+            &self.zeros(&[outer, (frames - s[1] * factor) * inner])?,
+        )?;
         self.reshape(&padded, &[outer, frames, inner])
     }
     fn upsample_time_backward(&self, dy: &Self::Tensor, factor: usize) -> Result<Self::Tensor> {
@@ -36,7 +44,10 @@ pub trait TemporalOps: TensorOps + LayoutOps {
 
 pub fn time_dims(op: &'static str, x: &[usize], factor: usize) -> Result<(usize, usize, usize)> {
     if x.len() != 3 || factor == 0 {
-        return Err(Error::shape(op, format!("x {x:?} must be [outer, T, inner] and the factor ({factor}) positive")));
+        return Err(Error::shape(
+            op,
+            format!("x {x:?} must be [outer, T, inner] and the factor ({factor}) positive"),
+        ));
     }
     if op == "pool_time" && x[1] < factor {
         return Err(Error::shape(op, format!("{} frames cannot be pooled by {factor}", x[1])));

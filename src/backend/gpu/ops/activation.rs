@@ -16,16 +16,31 @@ impl ActivationOps for GpuBackend {
         let y = self.empty(x.shape(), "activation output")?;
         let (name, count) = vec4_entry("activation_forward", "activation_forward4", n);
         let p = [count as u32, act.slope().to_bits(), 0, 0];
-        self.launch(&kernel(name, act), &p, &[(1, x.buffer()), (3, y.buffer())], self.grid_elementwise(count))?;
+        self.launch(
+            &kernel(name, act),
+            &p,
+            &[(1, x.buffer()), (3, y.buffer())],
+            self.grid_elementwise(count),
+        )?;
         Ok(y)
     }
 
-    fn activation_backward(&self, act: Activation, x: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
+    fn activation_backward(
+        &self,
+        act: Activation,
+        x: &GpuTensor,
+        dy: &GpuTensor,
+    ) -> Result<GpuTensor> {
         let n = expect_same_numel("activation_backward", x.shape(), dy.shape())?;
         let dx = self.empty(x.shape(), "activation dx")?;
         let (name, count) = vec4_entry("activation_backward", "activation_backward4", n);
         let p = [count as u32, act.slope().to_bits(), 0, 0];
-        self.launch(&kernel(name, act), &p, &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())], self.grid_elementwise(count))?;
+        self.launch(
+            &kernel(name, act),
+            &p,
+            &[(1, x.buffer()), (2, dy.buffer()), (3, dx.buffer())],
+            self.grid_elementwise(count),
+        )?;
         Ok(dx)
     }
 }

@@ -7,13 +7,21 @@ use crate::backend::{expect_same_numel, TensorMeta};
 use crate::error::Result;
 
 impl AttentionOps for GpuBackend {
-    fn softmax(&self, x: &GpuTensor, scale: f32, mask: Option<KeyMask<'_, GpuTensor>>) -> Result<GpuTensor> {
+    fn softmax(
+        &self,
+        x: &GpuTensor,
+        scale: f32,
+        mask: Option<KeyMask<'_, GpuTensor>>,
+    ) -> Result<GpuTensor> {
         let (rows, l) = softmax_dims(x.shape(), mask.as_ref())?;
         let y = self.empty(x.shape(), "softmax output")?;
         let per = mask.as_ref().map_or(0, |m| m.rows_per_item);
         let mask_buf = mask.as_ref().map_or(self.placeholder(), |m| m.mask.buffer());
         self.launch(
-            &KernelId::new("attention", vec4_rows_entry("softmax_forward", "softmax_forward4", l).0),
+            &KernelId::new(
+                "attention",
+                vec4_rows_entry("softmax_forward", "softmax_forward4", l).0,
+            ),
             &[rows as u32, l as u32, scale.to_bits(), per as u32],
             &[(1, x.buffer()), (2, mask_buf), (4, y.buffer())],
             grid_1d(rows, 64),
@@ -26,7 +34,10 @@ impl AttentionOps for GpuBackend {
         let (rows, l) = softmax_dims::<GpuTensor>(y.shape(), None)?;
         let dx = self.empty(y.shape(), "softmax dx")?;
         self.launch(
-            &KernelId::new("attention", vec4_rows_entry("softmax_backward", "softmax_backward4", l).0),
+            &KernelId::new(
+                "attention",
+                vec4_rows_entry("softmax_backward", "softmax_backward4", l).0,
+            ),
             &[rows as u32, l as u32, scale.to_bits(), 0],
             &[(1, y.buffer()), (3, dy.buffer()), (4, dx.buffer())],
             grid_1d(rows, 64),

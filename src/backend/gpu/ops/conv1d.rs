@@ -4,30 +4,58 @@
 //! The direct kernels remain for inputs too large to lower. The bias gradient is a reduction over
 //! batch and time.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
-use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims};
 use super::layout::swap01;
 use super::matmul::matmul_row_bias;
-use crate::backend::{expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose};
+use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims};
+use crate::backend::{
+    expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
+};
 use crate::error::Result;
 
 fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> [u32; 8] {
-    [d.batch as u32, d.c_in as u32, d.c_out as u32, d.time as u32, d.kernel as u32, spec.dilation as u32, spec.padding.kernel_id(), has_bias as u32]
+    [
+        d.batch as u32,
+        d.c_in as u32,
+        d.c_out as u32,
+        d.time as u32,
+        d.kernel as u32,
+        spec.dilation as u32,
+        spec.padding.kernel_id(),
+        has_bias as u32,
+    ]
 }
 
 /// The column buffer [Cin·K, B·T] when it fits one binding, else None (use the direct kernels).
-fn im2col(be: &GpuBackend, x: &GpuTensor, d: &Conv1dDims, spec: Conv1dSpec) -> Result<Option<GpuTensor>> {
+fn im2col(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    d: &Conv1dDims,
+    spec: Conv1dSpec,
+) -> Result<Option<GpuTensor>> {
     let n = d.batch * d.time * d.c_in * d.kernel;
-    if (n * 4) as u64 > be.limits().max_storage_buffer_binding_size as u64 || !be.kernels().conv_as_matmul {
+    if (n * 4) as u64 > be.limits().max_storage_buffer_binding_size || !be.kernels().conv_as_matmul
+    {
         return Ok(None);
     }
     let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
-    be.launch(&KernelId::new("conv1d", "im2col"), &params(d, spec, false), &[(1, x.buffer()), (5, cols.buffer())], grid_1d(d.batch * d.c_in * d.kernel, 64))?;
+    be.launch(
+        &KernelId::new("conv1d", "im2col"),
+        &params(d, spec, false),
+        &[(1, x.buffer()), (5, cols.buffer())],
+        grid_1d(d.batch * d.c_in * d.kernel, 64),
+    )?;
     Ok(Some(cols))
 }
 
 impl Conv1dOps for GpuBackend {
-    fn conv1d(&self, x: &GpuTensor, w: &GpuTensor, bias: Option<&GpuTensor>, spec: Conv1dSpec) -> Result<GpuTensor> {
+    fn conv1d(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        spec: Conv1dSpec,
+    ) -> Result<GpuTensor> {
         let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
         if let Some(b) = bias {
             expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
@@ -48,7 +76,15 @@ impl Conv1dOps for GpuBackend {
         Ok(y)
     }
 
-    fn conv1d_backward(&self, x: &GpuTensor, w: &GpuTensor, dy: &GpuTensor, spec: Conv1dSpec, dw: &GpuTensor, dbias: Option<&GpuTensor>) -> Result<GpuTensor> {
+    fn conv1d_backward(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        dy: &GpuTensor,
+        spec: Conv1dSpec,
+        dw: &GpuTensor,
+        dbias: Option<&GpuTensor>,
+    ) -> Result<GpuTensor> {
         let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
         expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
         expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
@@ -65,7 +101,12 @@ impl Conv1dOps for GpuBackend {
             self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             let dx = self.empty(x.shape(), "conv1d dx")?;
-            self.launch(&KernelId::new("conv1d", "col2im"), &p, &[(4, dcols.buffer()), (5, dx.buffer())], grid_1d(d.batch * d.c_in, 64))?;
+            self.launch(
+                &KernelId::new("conv1d", "col2im"),
+                &p,
+                &[(4, dcols.buffer()), (5, dx.buffer())],
+                grid_1d(d.batch * d.c_in, 64),
+            )?;
             return Ok(dx);
         }
         let dx = self.empty(x.shape(), "conv1d dx")?;

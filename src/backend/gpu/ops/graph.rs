@@ -14,10 +14,16 @@ fn params(g: &GraphDims) -> [u32; 8] {
 }
 
 impl GraphOps for GpuBackend {
-    fn graph_mix(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor) -> Result<GpuTensor> {
+    fn graph_mix(
+        &self,
+        x: &GpuTensor,
+        adjacency: &GpuTensor,
+        importance: &GpuTensor,
+    ) -> Result<GpuTensor> {
         let g = graph_dims("graph_mix", x.shape(), adjacency.shape(), importance.shape())?;
         let y = self.empty(&[g.rows, g.nodes_out, g.channels], "graph_mix output")?;
-        let (entry, per_invocation) = vec4_rows_entry("graph_mix_forward", "graph_mix_forward4", g.channels);
+        let (entry, per_invocation) =
+            vec4_rows_entry("graph_mix_forward", "graph_mix_forward4", g.channels);
         self.launch(
             &KernelId::new("graph", entry),
             &params(&g),
@@ -27,26 +33,52 @@ impl GraphOps for GpuBackend {
         Ok(y)
     }
 
-    fn graph_mix_backward(&self, x: &GpuTensor, adjacency: &GpuTensor, importance: &GpuTensor, dy: &GpuTensor, d_importance: Option<&GpuTensor>) -> Result<GpuTensor> {
+    fn graph_mix_backward(
+        &self,
+        x: &GpuTensor,
+        adjacency: &GpuTensor,
+        importance: &GpuTensor,
+        dy: &GpuTensor,
+        d_importance: Option<&GpuTensor>,
+    ) -> Result<GpuTensor> {
         let g = graph_dims("graph_mix_backward", x.shape(), adjacency.shape(), importance.shape())?;
         expect_shape("graph_mix_backward", "dy", dy.shape(), &[g.rows, g.nodes_out, g.channels])?;
         let dx = self.empty(x.shape(), "graph_mix dx")?;
-        let (entry, per_invocation) = vec4_rows_entry("graph_mix_backward_input", "graph_mix_backward_input4", g.channels);
+        let (entry, per_invocation) =
+            vec4_rows_entry("graph_mix_backward_input", "graph_mix_backward_input4", g.channels);
         self.launch(
             &KernelId::new("graph", entry),
             &params(&g),
-            &[(2, adjacency.buffer()), (3, importance.buffer()), (4, dy.buffer()), (5, dx.buffer())],
+            &[
+                (2, adjacency.buffer()),
+                (3, importance.buffer()),
+                (4, dy.buffer()),
+                (5, dx.buffer()),
+            ],
             self.grid_elementwise(dx.numel() / per_invocation),
         )?;
         if let Some(dm) = d_importance {
             expect_shape("graph_mix_backward", "d_importance", dm.shape(), adjacency.shape())?;
             // partial sums over chunks of ROW_CHUNK rows (wgsl/graph.wgsl), then their sum
             let chunks = g.rows.div_ceil(ROW_CHUNK);
-            let partial = self.empty(&[adjacency.numel(), chunks], "graph_mix importance partial sums")?;
+            let partial =
+                self.empty(&[adjacency.numel(), chunks], "graph_mix importance partial sums")?;
             self.launch(
-                &KernelId::new("graph", if g.channels % 4 == 0 { "graph_mix_backward_importance_partial4" } else { "graph_mix_backward_importance_partial" }),
+                &KernelId::new(
+                    "graph",
+                    if g.channels % 4 == 0 {
+                        "graph_mix_backward_importance_partial4"
+                    } else {
+                        "graph_mix_backward_importance_partial"
+                    },
+                ),
                 &params(&g),
-                &[(1, x.buffer()), (2, adjacency.buffer()), (4, dy.buffer()), (5, partial.buffer())],
+                &[
+                    (1, x.buffer()),
+                    (2, adjacency.buffer()),
+                    (4, dy.buffer()),
+                    (5, partial.buffer()),
+                ],
                 grid_1d(partial.numel(), 64),
             )?;
             self.launch(

@@ -10,10 +10,15 @@ fn params(b: usize, t: usize, c: usize, eps: f32) -> [u32; 4] {
     [b as u32, t as u32, c as u32, eps.to_bits()]
 }
 
-pub(crate) fn instance_norm(be: &GpuBackend, x: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+pub(crate) fn instance_norm(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    eps: f32,
+) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
     let (b, t, c) = instance_dims("instance_norm", x.shape(), &[])?;
     let y = be.empty(x.shape(), "instance_norm output")?;
-    let (mean, rstd) = (be.empty(&[b, c], "instance_norm mean")?, be.empty(&[b, c], "instance_norm rstd")?);
+    let (mean, rstd) =
+        (be.empty(&[b, c], "instance_norm mean")?, be.empty(&[b, c], "instance_norm rstd")?);
     be.launch(
         &KernelId::new("instance_norm", "instance_norm_forward"),
         &params(b, t, c, eps),
@@ -23,20 +28,38 @@ pub(crate) fn instance_norm(be: &GpuBackend, x: &GpuTensor, eps: f32) -> Result<
     Ok((y, mean, rstd))
 }
 
-pub(crate) fn instance_norm_backward(be: &GpuBackend, x: &GpuTensor, mean: &GpuTensor, rstd: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
-    let (b, t, c) = instance_dims("instance_norm_backward", x.shape(), &[mean.shape(), rstd.shape()])?;
+pub(crate) fn instance_norm_backward(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    mean: &GpuTensor,
+    rstd: &GpuTensor,
+    dy: &GpuTensor,
+) -> Result<GpuTensor> {
+    let (b, t, c) =
+        instance_dims("instance_norm_backward", x.shape(), &[mean.shape(), rstd.shape()])?;
     expect_shape("instance_norm_backward", "dy", dy.shape(), x.shape())?;
     let dx = be.empty(x.shape(), "instance_norm dx")?;
     be.launch(
         &KernelId::new("instance_norm", "instance_norm_backward"),
         &params(b, t, c, 0.0),
-        &[(1, x.buffer()), (2, dy.buffer()), (4, dx.buffer()), (5, mean.buffer()), (6, rstd.buffer())],
+        &[
+            (1, x.buffer()),
+            (2, dy.buffer()),
+            (4, dx.buffer()),
+            (5, mean.buffer()),
+            (6, rstd.buffer()),
+        ],
         grid_1d(b * c, 64),
     )?;
     Ok(dx)
 }
 
-pub(crate) fn adain(be: &GpuBackend, xhat: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor) -> Result<GpuTensor> {
+pub(crate) fn adain(
+    be: &GpuBackend,
+    xhat: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+) -> Result<GpuTensor> {
     let (b, t, c) = instance_dims("adain", xhat.shape(), &[gamma.shape(), beta.shape()])?;
     let y = be.empty(xhat.shape(), "adain output")?;
     be.launch(
@@ -48,7 +71,12 @@ pub(crate) fn adain(be: &GpuBackend, xhat: &GpuTensor, gamma: &GpuTensor, beta: 
     Ok(y)
 }
 
-pub(crate) fn adain_backward(be: &GpuBackend, xhat: &GpuTensor, gamma: &GpuTensor, dy: &GpuTensor) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+pub(crate) fn adain_backward(
+    be: &GpuBackend,
+    xhat: &GpuTensor,
+    gamma: &GpuTensor,
+    dy: &GpuTensor,
+) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
     let (b, t, c) = instance_dims("adain_backward", xhat.shape(), &[gamma.shape()])?;
     expect_shape("adain_backward", "dy", dy.shape(), xhat.shape())?;
     let dx = be.empty(xhat.shape(), "adain dx")?;
@@ -56,7 +84,14 @@ pub(crate) fn adain_backward(be: &GpuBackend, xhat: &GpuTensor, gamma: &GpuTenso
     be.launch(
         &KernelId::new("instance_norm", "adain_backward"),
         &params(b, t, c, 0.0),
-        &[(1, xhat.buffer()), (2, gamma.buffer()), (3, dy.buffer()), (4, dx.buffer()), (5, dg.buffer()), (6, db.buffer())],
+        &[
+            (1, xhat.buffer()),
+            (2, gamma.buffer()),
+            (3, dy.buffer()),
+            (4, dx.buffer()),
+            (5, dg.buffer()),
+            (6, db.buffer()),
+        ],
         grid_1d(b * c, 64),
     )?;
     Ok((dx, dg, db))

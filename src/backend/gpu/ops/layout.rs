@@ -12,14 +12,34 @@ pub(crate) fn swap01(be: &GpuBackend, x: &GpuTensor) -> Result<GpuTensor> {
         return Err(Error::shape("swap01", format!("expected a 3-D tensor, got {s:?}")));
     }
     let y = be.empty(&[s[1], s[0], s[2]], "swap01 output")?;
-    be.launch(&KernelId::new("layout", "swap01"), &[s[0] as u32, s[1] as u32, s[2] as u32, 0, 0, 0, 0, 0], &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1], 64))?;
+    be.launch(
+        &KernelId::new("layout", "swap01"),
+        &[s[0] as u32, s[1] as u32, s[2] as u32, 0, 0, 0, 0, 0],
+        &[(1, x.buffer()), (2, y.buffer())],
+        grid_1d(s[0] * s[1], 64),
+    )?;
     Ok(y)
 }
 
 /// y[r, dst_off + k] = x[r, src_off + k] for k < len.
-fn copy_columns(be: &GpuBackend, x: &GpuTensor, y: &GpuTensor, rows: usize, src_width: usize, dst_width: usize, len: usize, src_off: usize, dst_off: usize) -> Result<()> {
+fn copy_columns(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    y: &GpuTensor,
+    rows: usize,
+    src_width: usize,
+    dst_width: usize,
+    len: usize,
+    src_off: usize,
+    dst_off: usize,
+) -> Result<()> {
     let p = [rows, src_width, dst_width, len, src_off, dst_off, 0, 0].map(|v| v as u32);
-    be.launch(&KernelId::new("layout", "copy_columns"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(rows, 64))
+    be.launch(
+        &KernelId::new("layout", "copy_columns"),
+        &p,
+        &[(1, x.buffer()), (2, y.buffer())],
+        grid_1d(rows, 64),
+    )
 }
 
 impl LayoutOps for GpuBackend {
@@ -47,11 +67,19 @@ impl LayoutOps for GpuBackend {
     fn add_broadcast(&self, x: &GpuTensor, p: &GpuTensor) -> Result<GpuTensor> {
         let item = p.numel();
         if item == 0 || x.shape().first().map(|b| b * item) != Some(x.numel()) {
-            return Err(Error::shape("add_broadcast", format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape())));
+            return Err(Error::shape(
+                "add_broadcast",
+                format!("x {:?} is not a batch of p {:?}", x.shape(), p.shape()),
+            ));
         }
         let y = self.empty(x.shape(), "add_broadcast output")?;
         let n = x.numel();
-        self.launch(&KernelId::new("elementwise", "add_broadcast"), &[n as u32, 1f32.to_bits(), item as u32, 0], &[(1, x.buffer()), (2, p.buffer()), (4, y.buffer())], self.grid_elementwise(n))?;
+        self.launch(
+            &KernelId::new("elementwise", "add_broadcast"),
+            &[n as u32, 1f32.to_bits(), item as u32, 0],
+            &[(1, x.buffer()), (2, p.buffer()), (4, y.buffer())],
+            self.grid_elementwise(n),
+        )?;
         Ok(y)
     }
     fn swap_axes12(&self, x: &GpuTensor) -> Result<GpuTensor> {
@@ -63,10 +91,20 @@ impl LayoutOps for GpuBackend {
         let p = [s[0], s[1], s[2], s[3], 0, 0, 0, 0].map(|v| v as u32);
         if s[3] == 1 && s[1].is_multiple_of(4) && s[2].is_multiple_of(4) {
             // a batch of plain transposes, in 4×4 blocks
-            self.launch(&KernelId::new("layout", "swap_axes12_blocks4"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1] * s[2] / 16, 64))?;
+            self.launch(
+                &KernelId::new("layout", "swap_axes12_blocks4"),
+                &p,
+                &[(1, x.buffer()), (2, y.buffer())],
+                grid_1d(s[0] * s[1] * s[2] / 16, 64),
+            )?;
             return Ok(y);
         }
-        self.launch(&KernelId::new("layout", "swap_axes12"), &p, &[(1, x.buffer()), (2, y.buffer())], grid_1d(s[0] * s[1] * s[2], 64))?;
+        self.launch(
+            &KernelId::new("layout", "swap_axes12"),
+            &p,
+            &[(1, x.buffer()), (2, y.buffer())],
+            grid_1d(s[0] * s[1] * s[2], 64),
+        )?;
         Ok(y)
     }
 }

@@ -5,20 +5,43 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, LossOps};
 use crate::error::Result;
 
-fn terms_mean(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t: &GpuTensor) -> Result<GpuTensor> {
+fn terms_mean(
+    be: &GpuBackend,
+    op: &'static str,
+    entry: &'static str,
+    p: &GpuTensor,
+    t: &GpuTensor,
+) -> Result<GpuTensor> {
     let n = expect_same_numel(op, &p.shape, &t.shape)?;
     let terms = be.empty(&p.shape, "loss terms")?;
-    be.launch(&KernelId::new("loss", entry), &[n as u32, 0, 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())], be.grid_elementwise(n))?;
+    be.launch(
+        &KernelId::new("loss", entry),
+        &[n as u32, 0, 0, 0],
+        &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())],
+        be.grid_elementwise(n),
+    )?;
     let out = be.empty(&[1], "loss")?;
     sum_all_into(be, &terms, &out, 1.0 / n as f32, 0)?;
     Ok(out)
 }
 
-fn grad(be: &GpuBackend, op: &'static str, entry: &'static str, p: &GpuTensor, t: &GpuTensor, s_per_n: f32) -> Result<GpuTensor> {
+fn grad(
+    be: &GpuBackend,
+    op: &'static str,
+    entry: &'static str,
+    p: &GpuTensor,
+    t: &GpuTensor,
+    s_per_n: f32,
+) -> Result<GpuTensor> {
     let n = expect_same_numel(op, &p.shape, &t.shape)?;
     let g = be.empty(&p.shape, "loss gradient")?;
     let s = s_per_n / n as f32;
-    be.launch(&KernelId::new("loss", entry), &[n as u32, s.to_bits(), 0, 0], &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())], be.grid_elementwise(n))?;
+    be.launch(
+        &KernelId::new("loss", entry),
+        &[n as u32, s.to_bits(), 0, 0],
+        &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())],
+        be.grid_elementwise(n),
+    )?;
     Ok(g)
 }
 
@@ -50,7 +73,12 @@ impl LossOps for GpuBackend {
     fn kl_normal(&self, mu: &GpuTensor, logvar: &GpuTensor) -> Result<GpuTensor> {
         terms_mean(self, "kl_normal", "kl_normal_terms", mu, logvar)
     }
-    fn kl_normal_backward(&self, mu: &GpuTensor, logvar: &GpuTensor, weight: f32) -> Result<(GpuTensor, GpuTensor)> {
+    fn kl_normal_backward(
+        &self,
+        mu: &GpuTensor,
+        logvar: &GpuTensor,
+        weight: f32,
+    ) -> Result<(GpuTensor, GpuTensor)> {
         let n = expect_same_numel("kl_normal_backward", &mu.shape, &logvar.shape)?;
         let (dmu, dlv) = (self.empty(&mu.shape, "kl dmu")?, self.empty(&mu.shape, "kl dlogvar")?);
         let s = weight / n as f32;

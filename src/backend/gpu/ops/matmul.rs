@@ -8,7 +8,9 @@ use super::super::autotune::bucket;
 use super::super::MatmulChoice;
 use super::super::{GpuBackend, GpuTensor, Resource, ScratchTexture, ScratchTextures};
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::ops::matmul::{check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose};
+use crate::backend::ops::matmul::{
+    check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose,
+};
 use crate::backend::{expect_shape, TensorMeta};
 use crate::error::{Error, Result};
 
@@ -28,7 +30,17 @@ fn vec4_ok(d: &MatmulDims, ta: Transpose) -> bool {
     d.k.is_multiple_of(4) && d.n.is_multiple_of(4) && (ta == Transpose::No || d.m.is_multiple_of(4))
 }
 
-fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+fn record_vec4(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    flags: u32,
+) -> Result<()> {
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let a_batch = if d.a_broadcast { 0 } else { m * k / 4 };
     let b_batch = if d.b_broadcast { 0 } else { k * n / 4 };
@@ -43,7 +55,13 @@ fn record_vec4(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a:
         .with("TA", (ta == Transpose::Yes) as u8 as f64)
         .with("TB", (tb == Transpose::Yes) as u8 as f64);
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
-    be.launch_variant(&id, if tall { "tall" } else { "wide" }, &params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
+    be.launch_variant(
+        &id,
+        if tall { "tall" } else { "wide" },
+        &params,
+        &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())],
+        groups,
+    )
 }
 
 /// The texture kernel's subgroup width, output tile side and K padding (wgsl/matmul_texture.wgsl).
@@ -73,7 +91,10 @@ fn texture_extents(be: &GpuBackend, d: &MatmulDims) -> Option<TextureDims> {
     };
     let lim = be.limits();
     let side = lim.max_texture_dimension_2d;
-    let fits = t.kp <= side && t.mp <= side && t.np / 4 <= side && t.a_layers.max(t.b_layers) <= lim.max_texture_array_layers;
+    let fits = t.kp <= side
+        && t.mp <= side
+        && t.np / 4 <= side
+        && t.a_layers.max(t.b_layers) <= lim.max_texture_array_layers;
     fits.then_some(t)
 }
 
@@ -86,18 +107,41 @@ fn texture_ok(be: &GpuBackend, d: &MatmulDims) -> bool {
 /// into `dst`, zero-padded to its extent. Layouts contiguous along rows or columns, with sizes
 /// and strides that allow it, take the vec4 entry point.
 #[allow(clippy::too_many_arguments)]
-fn pack(be: &GpuBackend, x: &GpuTensor, rows: u32, cols: u32, row_stride: u32, col_stride: u32, batch_stride: u32, extent: [u32; 3], dst: &wgpu::TextureView) -> Result<()> {
+fn pack(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    rows: u32,
+    cols: u32,
+    row_stride: u32,
+    col_stride: u32,
+    batch_stride: u32,
+    extent: [u32; 3],
+    dst: &wgpu::TextureView,
+) -> Result<()> {
     let [width, height, layers] = extent;
     let params = [rows, cols, row_stride, col_stride, batch_stride, width, height, layers];
     let bindings = [(1, Resource::Buffer(x.buffer())), (2, Resource::Texture(dst))];
     let aligned = |v: u32| v.is_multiple_of(4);
-    let along_cols = col_stride == 1 && aligned(cols) && aligned(row_stride) && aligned(batch_stride);
-    let along_rows = row_stride == 1 && aligned(rows) && aligned(col_stride) && aligned(batch_stride);
+    let along_cols =
+        col_stride == 1 && aligned(cols) && aligned(row_stride) && aligned(batch_stride);
+    let along_rows =
+        row_stride == 1 && aligned(rows) && aligned(col_stride) && aligned(batch_stride);
     if along_cols || along_rows {
-        let id = KernelId::new("matmul_texture", "pack_vec4").with("ROWS_CONTIGUOUS", along_rows as u8 as f64);
-        return be.launch_resources(&id, &params, &bindings, [width.div_ceil(8), height.div_ceil(32), layers]);
+        let id = KernelId::new("matmul_texture", "pack_vec4")
+            .with("ROWS_CONTIGUOUS", along_rows as u8 as f64);
+        return be.launch_resources(
+            &id,
+            &params,
+            &bindings,
+            [width.div_ceil(8), height.div_ceil(32), layers],
+        );
     }
-    be.launch_resources(&KernelId::new("matmul_texture", "pack"), &params, &bindings, [width.div_ceil(8), height.div_ceil(8), layers])
+    be.launch_resources(
+        &KernelId::new("matmul_texture", "pack"),
+        &params,
+        &bindings,
+        [width.div_ceil(8), height.div_ceil(8), layers],
+    )
 }
 
 /// Whether a row-major tensor with rows of `row_floats` can be copied straight into a texture:
@@ -115,11 +159,22 @@ enum Fill {
 }
 
 /// Scratch texture `slot`, at least `extent` = [width, height, layers], filled from `x`.
-fn fill_texture(be: &GpuBackend, textures: &mut ScratchTextures, slot: u8, x: &GpuTensor, extent: [u32; 3], fill: Fill) -> Result<ScratchTexture> {
+fn fill_texture(
+    be: &GpuBackend,
+    textures: &mut ScratchTextures,
+    slot: u8,
+    x: &GpuTensor,
+    extent: [u32; 3],
+    fill: Fill,
+) -> Result<ScratchTexture> {
     let tex = textures.get(be, slot, extent[0], extent[1], extent[2])?;
     match fill {
-        Fill::Copy { texels, rows } => be.copy_to_texture(x, &tex.texture, texels * 16, [texels, rows, extent[2]])?,
-        Fill::Pack { rows, cols, row_stride, col_stride } => pack(be, x, rows, cols, row_stride, col_stride, rows * cols, extent, &tex.view)?,
+        Fill::Copy { texels, rows } => {
+            be.copy_to_texture(x, &tex.texture, texels * 16, [texels, rows, extent[2]])?
+        }
+        Fill::Pack { rows, cols, row_stride, col_stride } => {
+            pack(be, x, rows, cols, row_stride, col_stride, rows * cols, extent, &tex.view)?
+        }
     }
     Ok(tex)
 }
@@ -137,40 +192,114 @@ fn fill_texture(be: &GpuBackend, textures: &mut ScratchTextures, slot: u8, x: &G
 /// matmuls (dX = dY·Wᵀ, dW = Xᵀ·dY) are the transposed cases, so at the models' sizes no
 /// operand is packed.
 #[allow(clippy::too_many_arguments)]
-fn record_texture(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+fn record_texture(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    flags: u32,
+) -> Result<()> {
     let Some(t) = texture_extents(be, d) else {
-        return Err(Error::shape("matmul", format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch)));
+        return Err(Error::shape(
+            "matmul",
+            format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch),
+        ));
     };
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let side = be.limits().max_texture_dimension_2d;
     let k_unpadded = k == t.kp;
     let a_copy = k_unpadded && copyable(if ta == Transpose::No { k } else { m });
-    let b_copy = k_unpadded && copyable(if tb == Transpose::No { n } else { k }) && (tb == Transpose::No || t.np <= side);
+    let b_copy = k_unpadded
+        && copyable(if tb == Transpose::No { n } else { k })
+        && (tb == Transpose::No || t.np <= side);
     let a_kmajor = a_copy && ta == Transpose::Yes;
     let b_nmajor = b_copy && tb == Transpose::Yes;
     let mut textures = be.scratch_textures(); // held until the dispatch is recorded
-    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
+                                              // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
     let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
     let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
     let a_tex = match (a_kmajor, a_copy) {
-        (true, _) => fill_texture(be, &mut textures, 0, a, [t.mp / 4, t.kp, t.a_layers], Fill::Copy { texels: m / 4, rows: k })?,
-        (false, true) => fill_texture(be, &mut textures, 0, a, [t.kp / 4, t.mp, t.a_layers], Fill::Copy { texels: k / 4, rows: m })?,
-        (false, false) => fill_texture(be, &mut textures, 0, a, [t.kp / 4, t.mp, t.a_layers], Fill::Pack { rows: m, cols: k, row_stride: a_row, col_stride: a_col })?,
+        (true, _) => fill_texture(
+            be,
+            &mut textures,
+            0,
+            a,
+            [t.mp / 4, t.kp, t.a_layers],
+            Fill::Copy { texels: m / 4, rows: k },
+        )?,
+        (false, true) => fill_texture(
+            be,
+            &mut textures,
+            0,
+            a,
+            [t.kp / 4, t.mp, t.a_layers],
+            Fill::Copy { texels: k / 4, rows: m },
+        )?,
+        (false, false) => fill_texture(
+            be,
+            &mut textures,
+            0,
+            a,
+            [t.kp / 4, t.mp, t.a_layers],
+            Fill::Pack { rows: m, cols: k, row_stride: a_row, col_stride: a_col },
+        )?,
     };
     let b_tex = match (b_nmajor, b_copy) {
-        (true, _) => fill_texture(be, &mut textures, 1, b, [t.kp / 4, t.np, t.b_layers], Fill::Copy { texels: k / 4, rows: n })?,
-        (false, true) => fill_texture(be, &mut textures, 1, b, [t.np / 4, t.kp, t.b_layers], Fill::Copy { texels: n / 4, rows: k })?,
-        (false, false) => fill_texture(be, &mut textures, 1, b, [t.np / 4, t.kp, t.b_layers], Fill::Pack { rows: k, cols: n, row_stride: b_row, col_stride: b_col })?,
+        (true, _) => fill_texture(
+            be,
+            &mut textures,
+            1,
+            b,
+            [t.kp / 4, t.np, t.b_layers],
+            Fill::Copy { texels: k / 4, rows: n },
+        )?,
+        (false, true) => fill_texture(
+            be,
+            &mut textures,
+            1,
+            b,
+            [t.np / 4, t.kp, t.b_layers],
+            Fill::Copy { texels: n / 4, rows: k },
+        )?,
+        (false, false) => fill_texture(
+            be,
+            &mut textures,
+            1,
+            b,
+            [t.np / 4, t.kp, t.b_layers],
+            Fill::Pack { rows: k, cols: n, row_stride: b_row, col_stride: b_col },
+        )?,
     };
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
-    let params = [m, n, t.kp / 4, flags, d.batch as u32, (!d.a_broadcast) as u32, (!d.b_broadcast) as u32, m * n];
-    let groups = [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
+    let params = [
+        m,
+        n,
+        t.kp / 4,
+        flags,
+        d.batch as u32,
+        (!d.a_broadcast) as u32,
+        (!d.b_broadcast) as u32,
+        m * n,
+    ];
+    let groups =
+        [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
-    let id = KernelId::new("matmul_texture", "matmul_texture").with("A_KMAJOR", a_kmajor as u8 as f64).with("B_NMAJOR", b_nmajor as u8 as f64);
+    let id = KernelId::new("matmul_texture", "matmul_texture")
+        .with("A_KMAJOR", a_kmajor as u8 as f64)
+        .with("B_NMAJOR", b_nmajor as u8 as f64);
     be.launch_resources(
         &id,
         &params,
-        &[(1, Resource::Texture(&a_tex.view)), (2, Resource::Texture(&b_tex.view)), (3, Resource::Buffer(bias_buf)), (4, Resource::Buffer(c.buffer()))],
+        &[
+            (1, Resource::Texture(&a_tex.view)),
+            (2, Resource::Texture(&b_tex.view)),
+            (3, Resource::Buffer(bias_buf)),
+            (4, Resource::Buffer(c.buffer())),
+        ],
         groups,
     )
 }
@@ -193,11 +322,23 @@ impl Variant {
         }
     }
     fn parse(s: &str) -> Option<Variant> {
-        [Variant::Scalar, Variant::Vec4, Variant::Tiled, Variant::Texture].into_iter().find(|v| v.name() == s)
+        [Variant::Scalar, Variant::Vec4, Variant::Tiled, Variant::Texture]
+            .into_iter()
+            .find(|v| v.name() == s)
     }
 }
 
-pub(crate) fn record(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+pub(crate) fn record(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    flags: u32,
+) -> Result<()> {
     if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
         return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
     }
@@ -250,7 +391,11 @@ fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Vari
         return None;
     }
     if d.n <= 16 {
-        return Some(if d.n > 8 && d.m > 8 && vec4_ok(d, ta) { Variant::Vec4 } else { Variant::Scalar });
+        return Some(if d.n > 8 && d.m > 8 && vec4_ok(d, ta) {
+            Variant::Vec4
+        } else {
+            Variant::Scalar
+        });
     }
     let batched = d.batch > 1 && !d.a_broadcast && !d.b_broadcast;
     ((d.m <= 16 || (batched && d.k <= 32)) && vec4_ok(d, ta)).then_some(Variant::Vec4)
@@ -258,7 +403,15 @@ fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Vari
 
 /// The autotune's pick for this shape bucket, measuring the candidates on first sight: each runs
 /// once to warm up and three times timed, on the real inputs into a scratch output.
-fn tuned_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, flags: u32) -> Result<Variant> {
+fn tuned_variant(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    flags: u32,
+) -> Result<Variant> {
     let key = format!(
         "matmul m{} n{} k{} {}{} batch{}{}",
         bucket(d.m),
@@ -279,7 +432,8 @@ fn tuned_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, 
     if texture_ok(be, d) {
         candidates.push(Variant::Texture);
     }
-    let scratch_shape = if flags & FLAG_SUM_BATCH != 0 { vec![d.m, d.n] } else { vec![d.batch, d.m, d.n] };
+    let scratch_shape =
+        if flags & FLAG_SUM_BATCH != 0 { vec![d.m, d.n] } else { vec![d.batch, d.m, d.n] };
     let scratch = be.empty(&scratch_shape, "autotune scratch")?;
     let timed_flags = flags & FLAG_SUM_BATCH;
     let mut best = (f64::INFINITY, Variant::Scalar);
@@ -300,15 +454,40 @@ fn tuned_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose, tb: Transpose, 
     Ok(best.1)
 }
 
-fn record_tiled(be: &GpuBackend, d: &MatmulDims, params: &[u32; 12], a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+fn record_tiled(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    params: &[u32; 12],
+    a: &GpuTensor,
+    b: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    flags: u32,
+) -> Result<()> {
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
     let groups = [(d.n as u32).div_ceil(64), (d.m as u32).div_ceil(64), z];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
-    be.launch(&KernelId::new("matmul_tiled", "matmul_tiled"), params, &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())], groups)
+    be.launch(
+        &KernelId::new("matmul_tiled", "matmul_tiled"),
+        params,
+        &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())],
+        groups,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
-fn record_variant(be: &GpuBackend, variant: Variant, d: &MatmulDims, ta: Transpose, tb: Transpose, a: &GpuTensor, b: &GpuTensor, bias: Option<&GpuTensor>, c: &GpuTensor, flags: u32) -> Result<()> {
+fn record_variant(
+    be: &GpuBackend,
+    variant: Variant,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    flags: u32,
+) -> Result<()> {
     match variant {
         Variant::Vec4 => return record_vec4(be, d, ta, tb, a, b, bias, c, flags),
         Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags),
@@ -320,7 +499,8 @@ fn record_variant(be: &GpuBackend, variant: Variant, d: &MatmulDims, ta: Transpo
     let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
     let a_batch = if d.a_broadcast { 0 } else { m * k };
     let b_batch = if d.b_broadcast { 0 } else { k * n };
-    let params = [m, n, k, flags, a_row, a_col, b_row, b_col, a_batch, b_batch, m * n, d.batch as u32];
+    let params =
+        [m, n, k, flags, a_row, a_col, b_row, b_col, a_batch, b_batch, m * n, d.batch as u32];
     if variant == Variant::Tiled {
         return record_tiled(be, d, &params, a, b, bias, c, flags);
     }
@@ -337,7 +517,14 @@ fn record_variant(be: &GpuBackend, variant: Variant, d: &MatmulDims, ta: Transpo
 }
 
 impl MatmulOps for GpuBackend {
-    fn matmul(&self, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, bias: Option<&GpuTensor>) -> Result<GpuTensor> {
+    fn matmul(
+        &self,
+        a: &GpuTensor,
+        ta: Transpose,
+        b: &GpuTensor,
+        tb: Transpose,
+        bias: Option<&GpuTensor>,
+    ) -> Result<GpuTensor> {
         let d = matmul_dims("matmul", a.shape(), ta, b.shape(), tb)?;
         if let Some(bias) = bias {
             expect_shape("matmul", "bias", bias.shape(), &[d.n])?;
@@ -348,7 +535,14 @@ impl MatmulOps for GpuBackend {
         Ok(c)
     }
 
-    fn matmul_accumulate(&self, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, c: &GpuTensor) -> Result<()> {
+    fn matmul_accumulate(
+        &self,
+        a: &GpuTensor,
+        ta: Transpose,
+        b: &GpuTensor,
+        tb: Transpose,
+        c: &GpuTensor,
+    ) -> Result<()> {
         let d = matmul_dims("matmul_accumulate", a.shape(), ta, b.shape(), tb)?;
         let sum_batch = check_accumulate_target("matmul_accumulate", &d, c.shape())?;
         let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
@@ -358,7 +552,14 @@ impl MatmulOps for GpuBackend {
 
 /// `C = op(A)·op(B) + bias[row]` for the convolution lowering: bias indexed by the row of C
 /// (an output channel) rather than by its column.
-pub(crate) fn matmul_row_bias(be: &GpuBackend, a: &GpuTensor, ta: Transpose, b: &GpuTensor, tb: Transpose, bias: Option<&GpuTensor>) -> Result<GpuTensor> {
+pub(crate) fn matmul_row_bias(
+    be: &GpuBackend,
+    a: &GpuTensor,
+    ta: Transpose,
+    b: &GpuTensor,
+    tb: Transpose,
+    bias: Option<&GpuTensor>,
+) -> Result<GpuTensor> {
     let d = matmul_dims("conv1d (as matmul)", a.shape(), ta, b.shape(), tb)?;
     if let Some(bias) = bias {
         expect_shape("conv1d (as matmul)", "bias", bias.shape(), &[d.m])?;

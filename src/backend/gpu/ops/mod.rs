@@ -19,7 +19,11 @@ pub mod temporal;
 /// (entry point, the count it iterates over) for an elementwise kernel with a vec4 twin: four
 /// floats per step where n is a multiple of 4 (lavapipe loads per lane, so a vec4 costs about
 /// what a float does), else the scalar entry.
-pub(crate) fn vec4_entry(scalar: &'static str, vec4: &'static str, n: usize) -> (&'static str, usize) {
+pub(crate) fn vec4_entry(
+    scalar: &'static str,
+    vec4: &'static str,
+    n: usize,
+) -> (&'static str, usize) {
     if n.is_multiple_of(4) {
         (vec4, n / 4)
     } else {
@@ -31,7 +35,11 @@ pub(crate) fn vec4_entry(scalar: &'static str, vec4: &'static str, n: usize) -> 
 /// elements and has a vec4 twin: the twin where the width is a multiple of 4 (so every row
 /// starts on a vec4), else the scalar entry. Used by graph mixing (channels), softmax (keys)
 /// and layer norm (features).
-pub(crate) fn vec4_rows_entry(scalar: &'static str, vec4: &'static str, width: usize) -> (&'static str, usize) {
+pub(crate) fn vec4_rows_entry(
+    scalar: &'static str,
+    vec4: &'static str,
+    width: usize,
+) -> (&'static str, usize) {
     if width.is_multiple_of(4) {
         (vec4, 4)
     } else {

@@ -7,41 +7,107 @@ use crate::backend::{expect_shape, NormOps, TensorMeta};
 use crate::error::Result;
 
 impl NormOps for GpuBackend {
-    fn layer_norm(&self, x: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+    fn layer_norm(
+        &self,
+        x: &GpuTensor,
+        gamma: &GpuTensor,
+        beta: &GpuTensor,
+        eps: f32,
+    ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
         let (rows, d) = layer_norm_dims("layer_norm", x.shape(), gamma.shape(), beta.shape())?;
         let y = self.empty(x.shape(), "layer_norm output")?;
-        let (mean, rstd) = (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
+        let (mean, rstd) =
+            (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
         let p = [rows as u32, d as u32, eps.to_bits(), 0];
         let (entry, _) = vec4_rows_entry("layer_norm_forward", "layer_norm_forward4", d);
-        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, beta.buffer()), (4, y.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid_1d(rows, 64))?;
+        self.launch(
+            &KernelId::new("norm", entry),
+            &p,
+            &[
+                (1, x.buffer()),
+                (2, gamma.buffer()),
+                (3, beta.buffer()),
+                (4, y.buffer()),
+                (5, mean.buffer()),
+                (6, rstd.buffer()),
+            ],
+            grid_1d(rows, 64),
+        )?;
         Ok((y, mean, rstd))
     }
 
-    fn layer_norm_backward(&self, x: &GpuTensor, gamma: &GpuTensor, mean: &GpuTensor, rstd: &GpuTensor, dy: &GpuTensor, dgamma: &GpuTensor, dbeta: &GpuTensor) -> Result<GpuTensor> {
-        let (rows, d) = layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), dgamma.shape())?;
+    fn layer_norm_backward(
+        &self,
+        x: &GpuTensor,
+        gamma: &GpuTensor,
+        mean: &GpuTensor,
+        rstd: &GpuTensor,
+        dy: &GpuTensor,
+        dgamma: &GpuTensor,
+        dbeta: &GpuTensor,
+    ) -> Result<GpuTensor> {
+        let (rows, d) =
+            layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), dgamma.shape())?;
         expect_shape("layer_norm_backward", "dy", dy.shape(), x.shape())?;
         expect_shape("layer_norm_backward", "mean", mean.shape(), &[rows])?;
         expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
         let p = [rows as u32, d as u32, 0, 0];
         let dx = self.empty(x.shape(), "layer_norm dx")?;
-        let (entry, _) = vec4_rows_entry("layer_norm_backward_input", "layer_norm_backward_input4", d);
-        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (2, gamma.buffer()), (3, dy.buffer()), (4, dx.buffer()), (5, mean.buffer()), (6, rstd.buffer())], grid_1d(rows, 64))?;
+        let (entry, _) =
+            vec4_rows_entry("layer_norm_backward_input", "layer_norm_backward_input4", d);
+        self.launch(
+            &KernelId::new("norm", entry),
+            &p,
+            &[
+                (1, x.buffer()),
+                (2, gamma.buffer()),
+                (3, dy.buffer()),
+                (4, dx.buffer()),
+                (5, mean.buffer()),
+                (6, rstd.buffer()),
+            ],
+            grid_1d(rows, 64),
+        )?;
         // one invocation per column, or per four
-        let (entry, per_invocation) = vec4_rows_entry("layer_norm_backward_params", "layer_norm_backward_params4", d);
-        self.launch(&KernelId::new("norm", entry), &p, &[(1, x.buffer()), (3, dy.buffer()), (5, mean.buffer()), (6, rstd.buffer()), (7, dgamma.buffer()), (8, dbeta.buffer())], grid_1d(d / per_invocation, 64))?;
+        let (entry, per_invocation) =
+            vec4_rows_entry("layer_norm_backward_params", "layer_norm_backward_params4", d);
+        self.launch(
+            &KernelId::new("norm", entry),
+            &p,
+            &[
+                (1, x.buffer()),
+                (3, dy.buffer()),
+                (5, mean.buffer()),
+                (6, rstd.buffer()),
+                (7, dgamma.buffer()),
+                (8, dbeta.buffer()),
+            ],
+            grid_1d(d / per_invocation, 64),
+        )?;
         Ok(dx)
     }
 
     fn instance_norm(&self, x: &GpuTensor, eps: f32) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
         super::instance_norm::instance_norm(self, x, eps)
     }
-    fn instance_norm_backward(&self, x: &GpuTensor, mean: &GpuTensor, rstd: &GpuTensor, dy: &GpuTensor) -> Result<GpuTensor> {
+    fn instance_norm_backward(
+        &self,
+        x: &GpuTensor,
+        mean: &GpuTensor,
+        rstd: &GpuTensor,
+        dy: &GpuTensor,
+    ) -> Result<GpuTensor> {
         super::instance_norm::instance_norm_backward(self, x, mean, rstd, dy)
     }
     fn adain(&self, xhat: &GpuTensor, gamma: &GpuTensor, beta: &GpuTensor) -> Result<GpuTensor> {
         super::instance_norm::adain(self, xhat, gamma, beta)
     }
-    fn adain_backward(&self, xhat: &GpuTensor, gamma: &GpuTensor, dy: &GpuTensor) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+    fn adain_backward(
+        &self,
+        xhat: &GpuTensor,
+        gamma: &GpuTensor,
+        dy: &GpuTensor,
+    ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
         super::instance_norm::adain_backward(self, xhat, gamma, dy)
     }
 }

@@ -6,7 +6,14 @@ use crate::backend::{expect_same_numel, AdamWHyper, OptimOps, TensorMeta, Tensor
 use crate::error::Result;
 
 impl OptimOps for GpuBackend {
-    fn adamw_step(&self, p: &GpuTensor, g: &GpuTensor, m: &GpuTensor, v: &GpuTensor, h: &AdamWHyper) -> Result<()> {
+    fn adamw_step(
+        &self,
+        p: &GpuTensor,
+        g: &GpuTensor,
+        m: &GpuTensor,
+        v: &GpuTensor,
+        h: &AdamWHyper,
+    ) -> Result<()> {
         let n = p.numel();
         for t in [g, m, v] {
             expect_same_numel("adamw_step", p.shape(), t.shape())?;
@@ -36,11 +43,21 @@ impl OptimOps for GpuBackend {
         }
         let norm_coef = self.empty(&[2], "clip coefficient")?;
         let p = [0, 0, 0, 0, 0, 0, max_norm.to_bits(), 0];
-        self.launch(&KernelId::new("reduce", "clip_coefficient"), &p, &[(1, total.buffer()), (2, norm_coef.buffer())], [1, 1, 1])?;
+        self.launch(
+            &KernelId::new("reduce", "clip_coefficient"),
+            &p,
+            &[(1, total.buffer()), (2, norm_coef.buffer())],
+            [1, 1, 1],
+        )?;
         for g in grads {
             let n = g.numel();
             let p = [0, 0, 0, 0, n as u32, 0, 0, 0];
-            self.launch(&KernelId::new("reduce", "scale_by_coefficient"), &p, &[(1, norm_coef.buffer()), (2, g.buffer())], self.grid_elementwise(n))?;
+            self.launch(
+                &KernelId::new("reduce", "scale_by_coefficient"),
+                &p,
+                &[(1, norm_coef.buffer()), (2, g.buffer())],
+                self.grid_elementwise(n),
+            )?;
         }
         Ok(norm_coef)
     }

@@ -11,16 +11,31 @@ impl RandomOps for GpuBackend {
         }
         let n = x.numel();
         let y = self.empty(x.shape(), "dropout output")?;
-        self.launch(&KernelId::new("random", "dropout"), &[n as u32, seed, p.to_bits(), 0], &[(1, x.buffer()), (3, y.buffer())], self.grid_elementwise(n))?;
+        self.launch(
+            &KernelId::new("random", "dropout"),
+            &[n as u32, seed, p.to_bits(), 0],
+            &[(1, x.buffer()), (3, y.buffer())],
+            self.grid_elementwise(n),
+        )?;
         Ok(y)
     }
     fn reparameterize(&self, mu: &GpuTensor, logvar: &GpuTensor, seed: u32) -> Result<GpuTensor> {
         let n = expect_same_numel("reparameterize", mu.shape(), logvar.shape())?;
         let z = self.empty(mu.shape(), "reparameterize output")?;
-        self.launch(&KernelId::new("random", "reparameterize"), &[n as u32, seed, 0, 0], &[(1, mu.buffer()), (2, logvar.buffer()), (3, z.buffer())], self.grid_elementwise(n))?;
+        self.launch(
+            &KernelId::new("random", "reparameterize"),
+            &[n as u32, seed, 0, 0],
+            &[(1, mu.buffer()), (2, logvar.buffer()), (3, z.buffer())],
+            self.grid_elementwise(n),
+        )?;
         Ok(z)
     }
-    fn reparameterize_backward(&self, logvar: &GpuTensor, dz: &GpuTensor, seed: u32) -> Result<(GpuTensor, GpuTensor)> {
+    fn reparameterize_backward(
+        &self,
+        logvar: &GpuTensor,
+        dz: &GpuTensor,
+        seed: u32,
+    ) -> Result<(GpuTensor, GpuTensor)> {
         let n = expect_same_numel("reparameterize_backward", logvar.shape(), dz.shape())?;
         let (dmu, dlv) = (self.empty(dz.shape(), "dmu")?, self.empty(dz.shape(), "dlogvar")?);
         self.launch(

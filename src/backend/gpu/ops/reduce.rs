@@ -18,15 +18,31 @@ fn kernel(entry: &'static str) -> KernelId {
 }
 
 /// `out[0] (+)= s · Σ term(x)` in two deterministic passes (chunks, then the chunk sums).
-pub(crate) fn sum_all_into(be: &GpuBackend, x: &GpuTensor, out: &GpuTensor, s: f32, flags: u32) -> Result<()> {
+pub(crate) fn sum_all_into(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    out: &GpuTensor,
+    s: f32,
+    flags: u32,
+) -> Result<()> {
     let n = x.numel();
     let groups = n.clamp(1, PARTIALS);
     let chunk = n.div_ceil(groups);
     let partials = be.empty(&[groups], "reduction partials")?;
     let p1 = [groups as u32, 1, 1, flags & FLAG_SQUARE, n as u32, chunk as u32, 1f32.to_bits(), 0];
-    be.launch(&kernel("sum_partials"), &p1, &[(1, x.buffer()), (2, partials.buffer())], grid_1d(groups, 64))?;
+    be.launch(
+        &kernel("sum_partials"),
+        &p1,
+        &[(1, x.buffer()), (2, partials.buffer())],
+        grid_1d(groups, 64),
+    )?;
     let p2 = [1, 1, groups as u32, flags & FLAG_ACCUMULATE, 0, 0, s.to_bits(), 0];
-    be.launch(&kernel("sum_outer_inner"), &p2, &[(1, partials.buffer()), (2, out.buffer())], [1, 1, 1])
+    be.launch(
+        &kernel("sum_outer_inner"),
+        &p2,
+        &[(1, partials.buffer()), (2, out.buffer())],
+        [1, 1, 1],
+    )
 }
 
 impl ReduceOps for GpuBackend {
@@ -47,13 +63,29 @@ impl ReduceOps for GpuBackend {
         let y = self.empty(shape, "broadcast")?;
         let n = y.numel();
         let p = [0, 0, 0, 0, n as u32, 0, s.to_bits(), 0];
-        self.launch(&kernel("broadcast_scalar"), &p, &[(1, dy.buffer()), (2, y.buffer())], self.grid_elementwise(n))?;
+        self.launch(
+            &kernel("broadcast_scalar"),
+            &p,
+            &[(1, dy.buffer()), (2, y.buffer())],
+            self.grid_elementwise(n),
+        )?;
         Ok(y)
     }
 
-    fn sum_outer_inner(&self, x: &GpuTensor, outer: usize, mid: usize, inner: usize, out: &GpuTensor, accumulate: bool) -> Result<()> {
+    fn sum_outer_inner(
+        &self,
+        x: &GpuTensor,
+        outer: usize,
+        mid: usize,
+        inner: usize,
+        out: &GpuTensor,
+        accumulate: bool,
+    ) -> Result<()> {
         if outer * mid * inner != x.numel() {
-            return Err(Error::shape("sum_outer_inner", format!("x {:?} viewed as [{outer}, {mid}, {inner}]", x.shape())));
+            return Err(Error::shape(
+                "sum_outer_inner",
+                format!("x {:?} viewed as [{outer}, {mid}, {inner}]", x.shape()),
+            ));
         }
         expect_shape("sum_outer_inner", "out", out.shape(), &[mid])?;
         if mid == 1 {
@@ -67,12 +99,28 @@ impl ReduceOps for GpuBackend {
             let chunk = outer.div_ceil(chunks);
             let chunks = outer.div_ceil(chunk);
             let partials = self.empty(&[chunks, mid], "column-sum partials")?;
-            let p1 = [outer as u32, mid as u32, 1, 0, chunks as u32, chunk as u32, 1f32.to_bits(), 0];
-            self.launch(&kernel("sum_rows_partials"), &p1, &[(1, x.buffer()), (2, partials.buffer())], grid_1d(chunks * mid, 64))?;
+            let p1 =
+                [outer as u32, mid as u32, 1, 0, chunks as u32, chunk as u32, 1f32.to_bits(), 0];
+            self.launch(
+                &kernel("sum_rows_partials"),
+                &p1,
+                &[(1, x.buffer()), (2, partials.buffer())],
+                grid_1d(chunks * mid, 64),
+            )?;
             let p2 = [chunks as u32, mid as u32, 1, flags, 0, 0, 1f32.to_bits(), 0];
-            return self.launch(&kernel("sum_outer_inner"), &p2, &[(1, partials.buffer()), (2, out.buffer())], grid_1d(mid, 64));
+            return self.launch(
+                &kernel("sum_outer_inner"),
+                &p2,
+                &[(1, partials.buffer()), (2, out.buffer())],
+                grid_1d(mid, 64),
+            );
         }
         let p = [outer as u32, mid as u32, inner as u32, flags, 0, 0, 1f32.to_bits(), 0];
-        self.launch(&kernel("sum_outer_inner"), &p, &[(1, x.buffer()), (2, out.buffer())], grid_1d(mid, 64))
+        self.launch(
+            &kernel("sum_outer_inner"),
+            &p,
+            &[(1, x.buffer()), (2, out.buffer())],
+            grid_1d(mid, 64),
+        )
     }
 }

@@ -6,11 +6,23 @@ use crate::backend::{TemporalOps, TensorMeta};
 use crate::error::Result;
 
 impl GpuBackend {
-    fn resample_time(&self, entry: &'static str, x: &GpuTensor, factor: usize, scale: f32, frames_out: usize) -> Result<GpuTensor> {
+    fn resample_time(
+        &self,
+        entry: &'static str,
+        x: &GpuTensor,
+        factor: usize,
+        scale: f32,
+        frames_out: usize,
+    ) -> Result<GpuTensor> {
         let (outer, t, inner) = time_dims(entry, x.shape(), factor)?;
         let y = self.empty(&[outer, frames_out, inner], entry)?;
         let p = [outer as u32, t as u32, inner as u32, factor as u32, scale.to_bits(), 0, 0, 0];
-        self.launch(&KernelId::new("temporal", entry), &p, &[(1, x.buffer()), (2, y.buffer())], self.grid_elementwise(y.numel()))?;
+        self.launch(
+            &KernelId::new("temporal", entry),
+            &p,
+            &[(1, x.buffer()), (2, y.buffer())],
+            self.grid_elementwise(y.numel()),
+        )?;
         Ok(y)
     }
 }
