@@ -176,7 +176,7 @@ pub fn graph_mix_gflops<B: Backend>(
     channels: usize,
     budget: f64,
 ) -> Result<f64> {
-    let template = crate::train::manifold::synthetic_template()?;
+    let template = crate::motion::synth::template_clip()?;
     let graph = crate::nn::gcn::SkeletonGraph::new(&template.skeleton);
     let level = &graph.levels[0];
     let n = template.skeleton.len();
@@ -195,7 +195,7 @@ pub fn graph_mix_gflops<B: Backend>(
 /// Forward kinematics of the features (`nn::kinematics`) forward and backward, on `frames`
 /// frames of the synthetic skeleton: million frames per second.
 pub fn fk_mframes_per_s<B: Backend>(be: &B, frames: usize, budget: f64) -> Result<f64> {
-    let template = crate::train::manifold::synthetic_template()?;
+    let template = crate::motion::synth::template_clip()?;
     let fk = crate::nn::kinematics::ForwardKinematics::new(be, &template.skeleton, None)?;
     let j = template.skeleton.len();
     let x = random_tensor(be, &[frames, 12 * j], 26)?;
@@ -262,7 +262,7 @@ pub const BENCH_MANIFOLD_FRAMES: usize = 64;
 impl<B: Backend> BenchManifold<B> {
     pub fn new(be: &B) -> Result<Self> {
         use crate::models::manifold::{Manifold, ManifoldConfig};
-        let skeleton = crate::train::manifold::synthetic_template()?.skeleton;
+        let skeleton = crate::motion::synth::template_clip()?.skeleton;
         let cfg = ManifoldConfig::small(skeleton.len() * 12, BENCH_MANIFOLD_FRAMES);
         let norm = crate::motion::windows::NormStats {
             mean: vec![0.0; cfg.features],
@@ -316,7 +316,7 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
     use crate::models::generator::{Generator, GeneratorConfig};
     use crate::models::manifold::{Manifold, ManifoldConfig};
     use crate::motion::windows::NormStats;
-    let template = crate::train::manifold::synthetic_template()?;
+    let template = crate::motion::synth::template_clip()?;
     let j = template.skeleton.len();
     let mc = ManifoldConfig::small(12 * j, 64);
     let gc = GeneratorConfig::small(j, 64, mc.latent_tokens, mc.d);

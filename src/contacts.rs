@@ -71,10 +71,10 @@ pub fn clip_contacts<B: Backend>(
         )));
     }
     let leg = clip.skeleton.leg_length();
-    let p = crate::train::contact::probabilities(be, net, norm, &encoded.hip, leg, 1.0)?;
+    let p = crate::models::contact_net::probabilities(be, net, norm, &encoded.hip, leg, 1.0)?;
     let eq2 = foot_contacts_by(&clip.skeleton, &poses, labels);
     let t = clip.frames();
-    let decided = crate::train::contact::decide(
+    let decided = crate::models::contact_net::decide(
         &p,
         net.config.decision_threshold,
         net.config.decision_min_phase_frames,

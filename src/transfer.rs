@@ -571,7 +571,7 @@ pub fn output_contacts<B: Backend>(
     let need = m.contact_net.config.min_clip_frames() + 1;
     let hip = if f.frames < need { looped_rows(&f.hip, 3, 0, need) } else { f.hip.clone() };
     let mut contacts =
-        crate::train::contact::predict(be, &m.contact_net, &m.contact_norm, &hip, 0.0, 1.0)?;
+        crate::models::contact_net::predict(be, &m.contact_net, &m.contact_norm, &hip, 0.0, 1.0)?;
     contacts.truncate(f.frames);
     Ok(contacts)
 }

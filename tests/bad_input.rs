@@ -84,8 +84,9 @@ fn oversized_tensor_is_out_of_memory_error() {
 fn a_diverged_model_is_never_saved_and_the_good_checkpoint_stays_byte_identical() {
     use gpu_style::backend::cpu::CpuBackend;
     use gpu_style::models::{ContactNet, ContactNetConfig};
+    use gpu_style::nn::checkpoint::CheckpointMeta;
     use gpu_style::nn::ParamSet;
-    use gpu_style::train::checkpoint::{self, CheckpointMeta};
+    use gpu_style::train::checkpoint;
     let be = CpuBackend::new();
     let net = ContactNet::new(&be, ContactNetConfig::tiny(), 1).unwrap();
     let dir = std::env::temp_dir().join(format!("gpu-style-nan-save-{}", std::process::id()));

@@ -8,7 +8,6 @@ use gpu_style::eval::contact_pr::{contact_pr, smooth_predictor_ceiling};
 use gpu_style::models::{ContactNet, ContactNetConfig};
 use gpu_style::nn::ParamSet;
 use gpu_style::optim::adamw::AdamWConfig;
-use gpu_style::train::checkpoint;
 use gpu_style::train::contact::{self, ContactSet, TrainOptions};
 use gpu_style::Error;
 
@@ -107,18 +106,26 @@ fn short_synthetic_training_learns_and_resumes() {
     eprintln!("synthetic 250 steps: P {p:.3} R {r:.3} over {} test clips", report.eval.clips);
     assert!(report.eval.clips > 0);
     assert!(p >= 0.6 && r >= 0.6, "P {p:.3} R {r:.3}");
-    let meta = checkpoint::read_meta(&out).unwrap();
+    let meta = gpu_style::nn::checkpoint::read_meta(&out).unwrap();
     assert_eq!(meta.step, 250);
     // the decision threshold was chosen on the training clips: it does at least as well there
     // as 0.5, and the saved config carries it
-    let (mut net, norm, _) = contact::load_model(gpu(), &out).unwrap();
+    let (mut net, norm, _) = gpu_style::models::contact_net::load(gpu(), &out).unwrap();
     let chosen = net.config.decision_threshold;
     assert!(contact::THRESHOLD_GRID.contains(&chosen), "{chosen}");
     let f1_on_train = |net: &ContactNet<_>| {
         let mut c = gpu_style::eval::contact_pr::PrCounts::default();
         for clip in &set.train {
             c.add(contact_pr(
-                &contact::predict(gpu(), net, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(),
+                &gpu_style::models::contact_net::predict(
+                    gpu(),
+                    net,
+                    &norm,
+                    &clip.hip,
+                    clip.leg_cm,
+                    1.0,
+                )
+                .unwrap(),
                 &clip.contacts,
             ));
         }
@@ -145,12 +152,14 @@ fn short_synthetic_training_learns_and_resumes() {
     let none = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
     assert_eq!(none.steps, 250, "a run resumed at its 250-step limit went on");
     // the saved model predicts the same on both backends
-    let (net_g, norm, _) = contact::load_model(gpu(), &out).unwrap();
-    let (net_c, _, _) = contact::load_model(&cpu(), &out).unwrap();
+    let (net_g, norm, _) = gpu_style::models::contact_net::load(gpu(), &out).unwrap();
+    let (net_c, _, _) = gpu_style::models::contact_net::load(&cpu(), &out).unwrap();
     let clip = &set.test[0];
     assert_eq!(
-        contact::predict(gpu(), &net_g, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap(),
-        contact::predict(&cpu(), &net_c, &norm, &clip.hip, clip.leg_cm, 1.0).unwrap()
+        gpu_style::models::contact_net::predict(gpu(), &net_g, &norm, &clip.hip, clip.leg_cm, 1.0)
+            .unwrap(),
+        gpu_style::models::contact_net::predict(&cpu(), &net_c, &norm, &clip.hip, clip.leg_cm, 1.0)
+            .unwrap()
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -196,6 +205,6 @@ fn scale_augmented_training_runs_and_checkpoints() {
     let r = contact::train(gpu(), &set, &opts, |_| {}).unwrap();
     assert_eq!(r.steps, 10);
     assert!(r.last_loss.is_finite());
-    assert_eq!(checkpoint::read_meta(&out).unwrap().step, 10);
+    assert_eq!(gpu_style::nn::checkpoint::read_meta(&out).unwrap().step, 10);
     let _ = std::fs::remove_dir_all(&dir);
 }

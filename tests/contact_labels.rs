@@ -76,12 +76,12 @@ fn other_units_and_frame_rates_give_the_same_labels_and_contacts() {
     .unwrap();
     let base = Clip::from_bvh(&g.bvh, None, "synth").unwrap();
     let model = repo().join("models/contact_net_bandai.safetensors");
-    let (net, norm, _) = gpu_style::train::contact::load_model(gpu(), &model).unwrap();
+    let (net, norm, _) = gpu_style::models::contact_net::load(gpu(), &model).unwrap();
     let read = |c: &Clip| {
         let (clip, poses, _, _) = features::prepare(c.clone());
         let f = features::encode(&clip, &poses);
         let labels = foot_contacts(&clip.skeleton, &poses);
-        let predicted = gpu_style::train::contact::predict(
+        let predicted = gpu_style::models::contact_net::predict(
             gpu(),
             &net,
             &norm,
@@ -138,11 +138,11 @@ fn a_bigger_body_walking_alike_reads_alike() {
     big.scale(1.3);
     big.units_to_cm = 1.0;
     let model = repo().join("models/contact_net_bandai.safetensors");
-    let (net, norm, _) = gpu_style::train::contact::load_model(gpu(), &model).unwrap();
+    let (net, norm, _) = gpu_style::models::contact_net::load(gpu(), &model).unwrap();
     let read = |c: &Clip| {
         let (clip, poses, _, _) = features::prepare(c.clone());
         let f = features::encode(&clip, &poses);
-        gpu_style::train::contact::probabilities(
+        gpu_style::models::contact_net::probabilities(
             gpu(),
             &net,
             &norm,

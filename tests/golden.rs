@@ -89,17 +89,30 @@ fn contact_net_tiny_forward_matches_golden() {
 fn shipped_contact_net_on_a_shipped_clip_matches_golden() {
     use gpu_style::motion::clip::Clip;
     use gpu_style::motion::dataset::process_clip;
-    use gpu_style::train::contact;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let model = root.join("models/contact_net_bandai_paper.safetensors");
     let clip = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap();
     let processed = process_clip(clip, "synth_neutral.bvh", None, None);
-    let (net, norm, _) = contact::load_model(gpu(), &model).unwrap();
-    let g =
-        contact::probabilities(gpu(), &net, &norm, &processed.hip, processed.leg_cm, 1.0).unwrap();
-    let (net_c, _, _) = contact::load_model(&cpu(), &model).unwrap();
-    let c = contact::probabilities(&cpu(), &net_c, &norm, &processed.hip, processed.leg_cm, 1.0)
-        .unwrap();
+    let (net, norm, _) = gpu_style::models::contact_net::load(gpu(), &model).unwrap();
+    let g = gpu_style::models::contact_net::probabilities(
+        gpu(),
+        &net,
+        &norm,
+        &processed.hip,
+        processed.leg_cm,
+        1.0,
+    )
+    .unwrap();
+    let (net_c, _, _) = gpu_style::models::contact_net::load(&cpu(), &model).unwrap();
+    let c = gpu_style::models::contact_net::probabilities(
+        &cpu(),
+        &net_c,
+        &norm,
+        &processed.hip,
+        processed.leg_cm,
+        1.0,
+    )
+    .unwrap();
     check_or_bless(
         "contact_net_bandai_on_synth_neutral.json",
         "models/contact_net_bandai_paper.safetensors on assets/clips/synth_neutral.bvh: contact probabilities [2, frames], left foot then right",
@@ -114,7 +127,7 @@ fn decode_shipped_clip<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
     use gpu_style::transfer::PreparedClip;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let (model, norms, _) =
-        gpu_style::train::manifold::load_model(be, &root.join("models/manifold_synth.safetensors"))
+        gpu_style::models::manifold::load(be, &root.join("models/manifold_synth.safetensors"))
             .unwrap();
     let clip = PreparedClip::new(
         "synth_neutral",

@@ -88,7 +88,7 @@ fn fk_backward_matches_finite_differences() {
 fn fk_of_a_clip_reproduces_its_stored_positions() {
     // features of a synthetic walk, normalised by their own statistics: FK from the stored
     // rotations and the skeleton's offsets must land on the stored root-frame positions
-    let clip = gpu_style::train::manifold::synthetic_template().unwrap();
+    let clip = gpu_style::motion::synth::template_clip().unwrap();
     let poses = clip.poses();
     let feats = features::encode(&clip, &poses);
     let joints = feats.joints;

@@ -150,8 +150,9 @@ fn manifold_fits_a_fixed_batch() {
 
 #[test]
 fn short_manifold_training_lowers_the_reconstruction_error() {
+    use gpu_style::motion::synth::template_clip as synthetic_template;
     use gpu_style::train::contact::synthetic_clips;
-    use gpu_style::train::manifold::{self, synthetic_template, ManifoldSet, TrainOptions};
+    use gpu_style::train::manifold::{self, ManifoldSet, TrainOptions};
     let set = ManifoldSet::new(
         synthetic_clips(4, 3).unwrap(),
         synthetic_template().unwrap(),
@@ -195,7 +196,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     let before = manifold::evaluate(g, &untrained, &set.norms(), &set).unwrap();
     let (_, steps, _) = manifold::train(g, &set, &cfg, &opts, |_| {}).unwrap();
     assert_eq!(steps, 150);
-    let (model, norms, meta) = manifold::load_model(g, &out).unwrap();
+    let (model, norms, meta) = gpu_style::models::manifold::load(g, &out).unwrap();
     assert_eq!(meta.model, "manifold");
     // resumed at its step limit, a run takes no step and leaves the weights as they were
     let at_limit = dir.join("at_limit.safetensors");
@@ -203,7 +204,8 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     let (_, steps_again, _) = manifold::train(g, &set, &cfg, &again, |_| {}).unwrap();
     assert_eq!(steps_again, 150, "a run resumed at its 150-step limit went on");
     let fingerprint = |p: &std::path::Path| {
-        gpu_style::nn::weights::fingerprint(g, &manifold::load_model(g, p).unwrap().0).unwrap()
+        gpu_style::nn::weights::fingerprint(g, &gpu_style::models::manifold::load(g, p).unwrap().0)
+            .unwrap()
     };
     assert_eq!(fingerprint(&at_limit), fingerprint(&out));
     let after = manifold::evaluate(g, &model, &norms, &set).unwrap();

@@ -20,7 +20,7 @@ fn root() -> &'static Path {
 /// The shipped Bandai generator's reference pose: the skeleton transfer retargets onto.
 fn model_reference() -> Clip {
     let meta =
-        gpu_style::train::checkpoint::read_meta(&root().join("models/transfer_bandai.safetensors"))
+        gpu_style::nn::checkpoint::read_meta(&root().join("models/transfer_bandai.safetensors"))
             .unwrap();
     let tc: gpu_style::train::transfer::TransferConfig =
         serde_json::from_value(meta.config).unwrap();

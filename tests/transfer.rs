@@ -37,7 +37,7 @@ fn tiny_generator(joints: usize, direct: bool, frame_level: bool) -> GeneratorCo
 }
 
 fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels<B> {
-    let template = gpu_style::train::manifold::synthetic_template().unwrap();
+    let template = gpu_style::motion::synth::template_clip().unwrap();
     let j = template.skeleton.len();
     let mc = ManifoldConfig {
         features: 12 * j,
@@ -266,7 +266,7 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
     // poses are plausible (random 6D features give ill-conditioned rotations and feet metres
     // apart) while the feet still slide
     let be = cpu();
-    let template = gpu_style::train::manifold::synthetic_template().unwrap();
+    let template = gpu_style::motion::synth::template_clip().unwrap();
     let clip = synth_clip(SynthStyle::Neutral, 40, 42);
     let (n, t, f) = (1, 3, 12 * template.skeleton.len());
     let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
@@ -503,7 +503,6 @@ fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedCl
 
 #[test]
 fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
-    use gpu_style::train::checkpoint;
     use gpu_style::train::transfer::{load, FrozenFingerprints};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("gpu-style-fingerprints-{}", std::process::id()));
@@ -519,7 +518,7 @@ fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
         Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap(),
     );
     let record = |f: &FrozenFingerprints| {
-        checkpoint::update_meta(&generator, |meta| {
+        gpu_style::nn::checkpoint::update_meta(&generator, |meta| {
             meta.config["frozen_fingerprints"] = serde_json::to_value(f).unwrap();
             Ok(())
         })
@@ -560,7 +559,7 @@ fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
 #[test]
 fn output_contact_timing_follows_the_contact_source() {
     use gpu_style::eval::contact_pr::contact_pr;
-    use gpu_style::train::contact::predict;
+    use gpu_style::models::contact_net::predict;
     let (m, content) = shipped();
     let limp = synth_clip(SynthStyle::Limping, 90, 21);
     let src =

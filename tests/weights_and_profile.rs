@@ -57,7 +57,8 @@ fn profiler_reports_each_kernel() {
 #[test]
 fn checkpoints_of_one_model_average_weight_by_weight() {
     use gpu_style::motion::windows::NormStats;
-    use gpu_style::train::checkpoint::{self, CheckpointMeta};
+    use gpu_style::nn::checkpoint::CheckpointMeta;
+    use gpu_style::train::checkpoint;
     let be = cpu();
     let dir = std::env::temp_dir().join(format!("gpu-style-average-{}", std::process::id()));
     let meta = |step: u64, config: serde_json::Value| CheckpointMeta {

@@ -39,7 +39,7 @@ pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
     }
     let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
     let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
-    let (net, norm, meta) = gpu_style::train::contact::load_model(&gpu, &model)?;
+    let (net, norm, meta) = gpu_style::models::contact_net::load(&gpu, &model)?;
     let mut out = Vec::new();
     let mut failed = Vec::new();
     for f in &files {

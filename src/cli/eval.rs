@@ -116,7 +116,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
         EvalModel::Manifold(mut args) => {
             args.model = gpu_style::shipped::locate(&args.model);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
-            let (net, norms, meta) = gpu_style::train::manifold::load_model(&gpu, &args.model)?;
+            let (net, norms, meta) = gpu_style::models::manifold::load(&gpu, &args.model)?;
             // without --data: the shared Bandai data for a model trained on data, the built-in
             // synthetic set for one trained on it
             let mut data = args.data.clone();
@@ -165,7 +165,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
         EvalModel::Contact(mut args) => {
             args.model = gpu_style::shipped::locate(&args.model);
             let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
-            let (mut net, norm, meta) = contact::load_model(&gpu, &args.model)?;
+            let (mut net, norm, meta) = gpu_style::models::contact_net::load(&gpu, &args.model)?;
             let set = if args.clips.is_empty() {
                 let mut data = args.data.clone();
                 if data.data.is_none() {
@@ -190,7 +190,7 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
                     decision_min_phase_frames: min_phase,
                     ..net.config.clone()
                 };
-                gpu_style::train::checkpoint::update_meta(&args.model, |m| {
+                gpu_style::nn::checkpoint::update_meta(&args.model, |m| {
                     m.config = serde_json::to_value(&calibrated)
                         .map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
                     Ok(())
@@ -432,8 +432,8 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     );
     // f_δ for Table 5's contact rule: the one the (first) generator was trained with
     let first_model = compared.first().map(|c| &c.1).unwrap_or(&args.model);
-    let first_meta = gpu_style::train::checkpoint::read_meta(first_model)?;
-    let (fnet, fnorm, _) = contact::load_model(
+    let first_meta = gpu_style::nn::checkpoint::read_meta(first_model)?;
+    let (fnet, fnorm, _) = gpu_style::models::contact_net::load(
         &gpu,
         &gpu_style::shipped::locate(
             serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(
@@ -457,7 +457,8 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         })
         .collect();
     // the generator's own f_δ, which reads h in cm per frame: no body measure needed
-    let f_delta = |hip: &[f32]| contact::predict(&gpu, &fnet, &fnorm, hip, 0.0, 1.0);
+    let f_delta =
+        |hip: &[f32]| gpu_style::models::contact_net::predict(&gpu, &fnet, &fnorm, hip, 0.0, 1.0);
     let lock = if args.foot_lock {
         Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?)
     } else {

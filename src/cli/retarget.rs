@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 use gpu_style::motion::retarget;
-use gpu_style::train::checkpoint;
 use gpu_style::train::transfer::{reference_pose_text, TransferConfig};
 
 use super::transfer::read;
@@ -83,7 +82,7 @@ pub struct SetReferenceArgs {
 
 pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
     let clip = read(&args.clip, None)?.clip;
-    checkpoint::update_meta(&args.model, |meta| {
+    gpu_style::nn::checkpoint::update_meta(&args.model, |meta| {
         let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| {
             gpu_style::error::Error::Invalid(format!(
                 "{}: not a generator checkpoint ({e})",

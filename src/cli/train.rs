@@ -193,7 +193,7 @@ impl DataArgs {
             let clips = contact::synthetic_clips(24, seed)?;
             return Ok((
                 clips,
-                manifold::synthetic_template()?,
+                gpu_style::motion::synth::template_clip()?,
                 format!("synthetic (24 clips per style, seed {seed})"),
                 contact::SYNTH_CREDIT.into(),
             ));
@@ -563,7 +563,7 @@ fn train_manifold<B: Backend>(
 
 fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) -> Result<()> {
     eprintln!("device: {}", be.device_name());
-    let mmeta = gpu_style::train::checkpoint::read_meta(&args.manifold)
+    let mmeta = gpu_style::nn::checkpoint::read_meta(&args.manifold)
         .with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
     let mc: ManifoldConfig = serde_json::from_value(mmeta.config)
         .with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;

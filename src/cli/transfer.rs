@@ -9,7 +9,6 @@ use gpu_style::backend::Backend;
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features::Reconstruction;
 use gpu_style::motion::skeleton::read_mapping;
-use gpu_style::train::checkpoint;
 use gpu_style::train::transfer::{self as training, TransferConfig};
 use gpu_style::transfer::{self, PreparedClip, Sources, Weights};
 
@@ -127,9 +126,10 @@ pub(crate) fn choose_model(
         .iter()
         .map(gpu_style::shipped::locate)
         .filter_map(|m| {
-            let tc =
-                serde_json::from_value::<TransferConfig>(checkpoint::read_meta(&m).ok()?.config)
-                    .ok()?;
+            let tc = serde_json::from_value::<TransferConfig>(
+                gpu_style::nn::checkpoint::read_meta(&m).ok()?.config,
+            )
+            .ok()?;
             Some((m, tc))
         })
         .collect();
@@ -373,7 +373,7 @@ fn manifold_reference(
             let path = gpu_style::shipped::locate(std::path::Path::new(
                 "models/transfer_bandai.safetensors",
             ));
-            let meta = gpu_style::train::checkpoint::read_meta(&path)?;
+            let meta = gpu_style::nn::checkpoint::read_meta(&path)?;
             let tc: gpu_style::train::transfer::TransferConfig =
                 serde_json::from_value(meta.config)
                     .with_context(|| format!("{}: bad config", path.display()))?;
@@ -397,7 +397,7 @@ pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> 
     gpu_style::fsio::check_not_input(&args.output, &[&args.input])?;
     let clip = read(&args.input, args.map.as_deref())?;
     let model_path = gpu_style::shipped::locate(&args.model);
-    let (model, norms, meta) = gpu_style::train::manifold::load_model(&be, &model_path)
+    let (model, norms, meta) = gpu_style::models::manifold::load(&be, &model_path)
         .with_context(|| format!("loading {}", model_path.display()))?;
     // a clip on another skeleton goes through the manifold on its own, and comes back
     let joints = model.config.features / gpu_style::motion::features::FEATURES_PER_JOINT;

@@ -4,7 +4,9 @@
 //! layers, HardSigmoid at the output. Smaller configs of the same shape serve as the test net.
 use crate::backend::{Activation, Backend, Conv1dSpec, Padding};
 use crate::error::{Error, Result};
+use crate::motion::windows::NormStats;
 use crate::nn::activation::ActivationCache;
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::conv1d::Conv1dCache;
 use crate::nn::{ActivationLayer, Conv1d, Param, ParamSet};
 use crate::optim::AdamW;
@@ -374,4 +376,86 @@ impl<B: Backend> ParamSet<B> for ContactNet<B> {
         }
         self.last.visit_params(f);
     }
+}
+
+// Inference: a whole clip's contacts from its hip signal, and loading a checkpoint.
+
+/// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
+/// above the net's decision threshold. `hip` is raw (cm per frame at 30 fps) and `leg_cm` the
+/// body's leg length; `norm` is the net's stored input normalisation.
+pub fn predict<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    hip: &[f32],
+    leg_cm: f64,
+    velocity_scale: f32,
+) -> Result<Vec<[bool; 2]>> {
+    Ok(decide(
+        &probabilities(be, net, norm, hip, leg_cm, velocity_scale)?,
+        net.config.decision_threshold,
+        net.config.decision_min_phase_frames,
+    ))
+}
+
+/// Per frame (left, right) contact from the net's output [2, T]: above `at`, then phases
+/// shorter than `min_phase` frames cleared (the net's decision rule).
+pub fn decide(p: &[f32], at: f32, min_phase: usize) -> Vec<[bool; 2]> {
+    let t = p.len() / 2;
+    let raw: Vec<[bool; 2]> = (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect();
+    if min_phase > 1 {
+        crate::motion::contact::debounce(&raw, min_phase)
+    } else {
+        raw
+    }
+}
+
+/// The net's output for a whole clip, [2, T] (left foot, then right), from the raw hip signal
+/// of a body with leg length `leg_cm`, its XZ velocity scaled by `velocity_scale` (1 for none).
+pub fn probabilities<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    hip: &[f32],
+    leg_cm: f64,
+    velocity_scale: f32,
+) -> Result<Vec<f32>> {
+    let t = hip.len() / 3;
+    let min = net.config.min_clip_frames();
+    if t <= min {
+        return Err(Error::Invalid(format!(
+            "a clip of {t} frames is too short for the contact net (needs more than {min})"
+        )));
+    }
+    let c = net.config.in_channels;
+    let rows = net.config.input_rows(hip, leg_cm, velocity_scale);
+    let mut x = vec![0f32; c * t];
+    for f in 0..t {
+        for d in 0..c {
+            x[d * t + f] = (rows[f * c + d] - norm.mean[d]) / norm.std[d];
+        }
+    }
+    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
+    be.to_vec(&y)
+}
+
+/// Loads a trained contact net and its input normalisation.
+/// A contact net checkpoint: the net, its input normalisation and its metadata.
+pub fn load<B: Backend>(
+    be: &B,
+    path: &std::path::Path,
+) -> Result<(ContactNet<B>, NormStats, CheckpointMeta)> {
+    let meta = crate::nn::checkpoint::read_meta(path)?;
+    if meta.model != "contact_net" {
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a contact net",
+            path.display(),
+            meta.model
+        )));
+    }
+    let config: ContactNetConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let net = ContactNet::new(be, config, 0)?;
+    crate::nn::checkpoint::load_weights(be, &net, path)?;
+    Ok((net, meta.input_norm.clone(), meta))
 }

@@ -35,6 +35,7 @@ use crate::motion::contact::{foot_joints, ContactThresholds};
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::skeleton::Skeleton;
 use crate::motion::windows::NormStats;
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::kinematics::ForwardKinematics;
 use crate::nn::linear::LinearCache;
 use crate::nn::positional::PositionalEmbedding;
@@ -708,4 +709,29 @@ impl<B: Backend> ParamSet<B> for Manifold<B> {
         self.decoder.visit_params(f);
         self.dec_out.visit_params(f);
     }
+}
+
+/// Loads a trained manifold with its (motion, hip) normalisation.
+/// A manifold checkpoint: the model, its (motion, hip) normalisation and its metadata.
+pub fn load<B: Backend>(
+    be: &B,
+    path: &std::path::Path,
+) -> Result<(Manifold<B>, (NormStats, NormStats), CheckpointMeta)> {
+    let meta = crate::nn::checkpoint::read_meta(path)?;
+    if meta.model != "manifold" {
+        return Err(Error::Invalid(format!(
+            "{}: a {} checkpoint, not a manifold",
+            path.display(),
+            meta.model
+        )));
+    }
+    let config: ManifoldConfig = serde_json::from_value(meta.config.clone())
+        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
+    let model = Manifold::new(be, config, 0)?;
+    crate::nn::checkpoint::load_weights(be, &model, path)?;
+    let motion = meta
+        .output_norm
+        .clone()
+        .ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?;
+    Ok((model, (motion, meta.input_norm.clone()), meta))
 }

@@ -474,3 +474,14 @@ pub fn gait_batch(rng: &mut Rng, batch: usize, frames: usize) -> GaitBatch {
     }
     GaitBatch { batch, frames, hip, contacts }
 }
+
+/// Two frames of a neutral walk of the built-in skeleton, prepared (cm, 30 fps, floor at 0): the skeleton
+/// every synthetic-data model is built on.
+pub fn template_clip() -> crate::error::Result<crate::motion::clip::Clip> {
+    let style = SynthStyle::Neutral;
+    let c = generate(style, GaitParams::for_style(style), 2, 0)?;
+    Ok(crate::motion::features::prepare(crate::motion::clip::Clip::from_bvh(
+        &c.bvh, None, "synth",
+    )?)
+    .0)
+}

@@ -3,6 +3,7 @@
 //! into the parameters' grads and returns dL/dinput.
 pub mod activation;
 pub mod attention;
+pub mod checkpoint;
 pub mod conv1d;
 pub mod gcn;
 pub mod kinematics;

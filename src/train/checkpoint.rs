@@ -1,42 +1,15 @@
-//! Checkpoints: one safetensors file with the weights (named as the layers name them), the AdamW
-//! moments ("adamw.m.<param>", "adamw.v.<param>"), and JSON metadata: what model and config,
-//! normalisation statistics, dataset and split, step, code revision and data credit. Written
-//! atomically, so an interrupted write never replaces the last good checkpoint.
+//! Checkpoints as training writes them: the weights and metadata of `nn::checkpoint`, plus the
+//! AdamW moments ("adamw.m.<param>", "adamw.v.<param>") so that a run resumes where it stopped.
+//! Written atomically, so an interrupted write never replaces the last good checkpoint.
 use std::collections::HashMap;
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
-
 use crate::backend::{Backend, TensorMeta};
 use crate::error::{Error, Result};
-use crate::motion::windows::NormStats;
+use crate::nn::checkpoint::{meta_of, CheckpointMeta, META_KEY};
 use crate::nn::weights::{self, HostTensor};
 use crate::nn::ParamSet;
 use crate::optim::AdamW;
-
-pub const CODE_REVISION: &str = env!("GPU_STYLE_GIT_REV");
-const META_KEY: &str = "gpu_style";
-
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct CheckpointMeta {
-    /// e.g. "contact_net"
-    pub model: String,
-    pub config: serde_json::Value,
-    /// Normalisation of the model's input.
-    pub input_norm: NormStats,
-    /// Normalisation of the model's output, where it differs (the manifold's motion features).
-    #[serde(default)]
-    pub output_norm: Option<NormStats>,
-    pub step: u64,
-    pub epoch: usize,
-    pub dataset: String,
-    pub split: String,
-    pub code_revision: String,
-    /// Credit and licence of the training data.
-    pub data_credit: String,
-    /// The last evaluation, if any.
-    pub metrics: serde_json::Value,
-}
 
 pub fn save<B: Backend>(
     be: &B,
@@ -87,35 +60,6 @@ pub fn save<B: Backend>(
     weights::save(be, model, &extra, HashMap::from([(META_KEY.to_string(), json)]), path)
 }
 
-/// Changes a checkpoint's metadata in place (atomically), keeping its tensors.
-pub fn update_meta(
-    path: &Path,
-    change: impl FnOnce(&mut CheckpointMeta) -> Result<()>,
-) -> Result<()> {
-    let mut meta = read_meta(path)?;
-    change(&mut meta)?;
-    let json = serde_json::to_string(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
-    weights::rewrite_metadata(path, HashMap::from([(META_KEY.to_string(), json)]))
-}
-
-pub fn read_meta(path: &Path) -> Result<CheckpointMeta> {
-    meta_of(&std::fs::read(path).map_err(|e| Error::io(path, e))?, path)
-}
-
-/// The metadata of a checkpoint's bytes, read from `path`.
-fn meta_of(buf: &[u8], path: &Path) -> Result<CheckpointMeta> {
-    let (_, st) = safetensors::SafeTensors::read_metadata(buf)
-        .map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
-    let json = st.metadata().as_ref().and_then(|m| m.get(META_KEY)).ok_or_else(|| {
-        Error::Invalid(format!(
-            "{}: not a gpu-style checkpoint (no '{META_KEY}' metadata)",
-            path.display()
-        ))
-    })?;
-    serde_json::from_str(json)
-        .map_err(|e| Error::Invalid(format!("{}: bad checkpoint metadata ({e})", path.display())))
-}
-
 /// Loads weights and, when `opt` is given, the AdamW moments and step.
 pub fn load<B: Backend>(
     be: &B,
@@ -123,8 +67,7 @@ pub fn load<B: Backend>(
     opt: Option<&mut AdamW<B>>,
     path: &Path,
 ) -> Result<CheckpointMeta> {
-    let meta = read_meta(path)?;
-    weights::load(be, model, path)?;
+    let meta = crate::nn::checkpoint::load_weights(be, model, path)?;
     if let Some(opt) = opt {
         let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let mut moments = Vec::new();

@@ -1,13 +1,14 @@
 //! Training the style classifier (see `models::classifier`) and measuring its accuracy.
 use std::path::{Path, PathBuf};
 
-use super::checkpoint::{self, CheckpointMeta};
+use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::models::classifier::{ClassifierConfig, StyleClassifier};
 use crate::motion::dataset::ProcessedClip;
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
@@ -155,7 +156,7 @@ pub fn train<B: Backend>(
         epoch: 0,
         dataset: source.into(),
         split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
-        code_revision: checkpoint::CODE_REVISION.into(),
+        code_revision: crate::nn::checkpoint::CODE_REVISION.into(),
         data_credit: credit.into(),
         metrics: serde_json::json!({"train_window_accuracy": train_acc, "test_window_accuracy": test_acc, "test_windows": test_w.len()}),
     };
@@ -167,7 +168,7 @@ pub fn load<B: Backend>(
     be: &B,
     path: &Path,
 ) -> Result<(StyleClassifier<B>, NormStats, CheckpointMeta)> {
-    let meta = checkpoint::read_meta(path)?;
+    let meta = crate::nn::checkpoint::read_meta(path)?;
     if meta.model != "classifier" {
         return Err(Error::Invalid(format!(
             "{}: a {} checkpoint, not a style classifier",

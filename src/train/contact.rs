@@ -16,16 +16,18 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::checkpoint::{self, CheckpointMeta};
+use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::models::contact_net::{decide, predict, probabilities};
 use crate::models::{ContactNet, ContactNetConfig};
 use crate::motion::clip::Clip;
 use crate::motion::contact::debounce;
 use crate::motion::dataset::{self, ProcessedClip, Split};
 use crate::motion::synth::{self, GaitParams, ALL_STYLES};
 use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
@@ -182,36 +184,6 @@ pub fn windows(
     w
 }
 
-/// Contacts predicted for a whole clip (any length of at least 11 frames): probabilities
-/// above the net's decision threshold. `hip` is raw (cm per frame at 30 fps) and `leg_cm` the
-/// body's leg length; `norm` is the net's stored input normalisation.
-pub fn predict<B: Backend>(
-    be: &B,
-    net: &ContactNet<B>,
-    norm: &NormStats,
-    hip: &[f32],
-    leg_cm: f64,
-    velocity_scale: f32,
-) -> Result<Vec<[bool; 2]>> {
-    Ok(decide(
-        &probabilities(be, net, norm, hip, leg_cm, velocity_scale)?,
-        net.config.decision_threshold,
-        net.config.decision_min_phase_frames,
-    ))
-}
-
-/// Per frame (left, right) contact from the net's output [2, T]: above `at`, then phases
-/// shorter than `min_phase` frames cleared (the net's decision rule).
-pub fn decide(p: &[f32], at: f32, min_phase: usize) -> Vec<[bool; 2]> {
-    let t = p.len() / 2;
-    let raw: Vec<[bool; 2]> = (0..t).map(|f| [p[f] > at, p[t + f] > at]).collect();
-    if min_phase > 1 {
-        crate::motion::contact::debounce(&raw, min_phase)
-    } else {
-        raw
-    }
-}
-
 /// The shortest kept phases [`calibrate_threshold`] tries with each threshold.
 pub const MIN_PHASE_GRID: [usize; 3] = [1, 2, 3];
 
@@ -252,35 +224,6 @@ pub fn calibrate_threshold<B: Backend>(
             "no clip longer than {min} frames to calibrate the contact net's threshold on"
         ))
     })
-}
-
-/// The net's output for a whole clip, [2, T] (left foot, then right), from the raw hip signal
-/// of a body with leg length `leg_cm`, its XZ velocity scaled by `velocity_scale` (1 for none).
-pub fn probabilities<B: Backend>(
-    be: &B,
-    net: &ContactNet<B>,
-    norm: &NormStats,
-    hip: &[f32],
-    leg_cm: f64,
-    velocity_scale: f32,
-) -> Result<Vec<f32>> {
-    let t = hip.len() / 3;
-    let min = net.config.min_clip_frames();
-    if t <= min {
-        return Err(Error::Invalid(format!(
-            "a clip of {t} frames is too short for the contact net (needs more than {min})"
-        )));
-    }
-    let c = net.config.in_channels;
-    let rows = net.config.input_rows(hip, leg_cm, velocity_scale);
-    let mut x = vec![0f32; c * t];
-    for f in 0..t {
-        for d in 0..c {
-            x[d * t + f] = (rows[f * c + d] - norm.mean[d]) / norm.std[d];
-        }
-    }
-    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
-    be.to_vec(&y)
 }
 
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -559,29 +502,9 @@ fn save<B: Backend>(
         epoch,
         dataset: set.source.clone(),
         split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
-        code_revision: checkpoint::CODE_REVISION.into(),
+        code_revision: crate::nn::checkpoint::CODE_REVISION.into(),
         data_credit: set.credit.clone(),
         metrics: serde_json::to_value(eval).unwrap_or_default(),
     };
     checkpoint::save(be, net, Some(opt), &meta, &opts.out)
-}
-
-/// Loads a trained contact net and its input normalisation.
-pub fn load_model<B: Backend>(
-    be: &B,
-    path: &std::path::Path,
-) -> Result<(ContactNet<B>, NormStats, CheckpointMeta)> {
-    let meta = checkpoint::read_meta(path)?;
-    if meta.model != "contact_net" {
-        return Err(Error::Invalid(format!(
-            "{}: a {} checkpoint, not a contact net",
-            path.display(),
-            meta.model
-        )));
-    }
-    let config: ContactNetConfig = serde_json::from_value(meta.config.clone())
-        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
-    let net = ContactNet::new(be, config, 0)?;
-    checkpoint::load(be, &net, None, path)?;
-    Ok((net, meta.input_norm.clone(), meta))
 }

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use glam::{DQuat, DVec3};
 use serde::Serialize;
 
-use super::checkpoint::{self, CheckpointMeta};
+use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::eval::contact_pr::{
@@ -25,6 +25,7 @@ use crate::motion::contact::foot_contacts;
 use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::{self, Features, Reconstruction, RootStart, FEATURES_PER_JOINT};
 use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
@@ -37,14 +38,6 @@ pub struct ManifoldSet {
     pub test: Vec<ProcessedClip>,
     /// A clip on the set's skeleton (cm, 30 fps), for turning features back into rotations.
     pub template: Clip,
-}
-
-/// A template clip on the built-in synthetic skeleton.
-pub fn synthetic_template() -> Result<Clip> {
-    use crate::motion::synth;
-    let style = synth::SynthStyle::Neutral;
-    let c = synth::generate(style, synth::GaitParams::for_style(style), 2, 0)?;
-    Ok(features::prepare(Clip::from_bvh(&c.bvh, None, "synth")?).0)
 }
 
 impl ManifoldSet {
@@ -268,35 +261,11 @@ fn save<B: Backend>(
         epoch,
         dataset: set.source.clone(),
         split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
-        code_revision: checkpoint::CODE_REVISION.into(),
+        code_revision: crate::nn::checkpoint::CODE_REVISION.into(),
         data_credit: set.credit.clone(),
         metrics: serde_json::Value::Null,
     };
     checkpoint::save(be, model, Some(opt), &meta, out)
-}
-
-/// Loads a trained manifold with its (motion, hip) normalisation.
-pub fn load_model<B: Backend>(
-    be: &B,
-    path: &std::path::Path,
-) -> Result<(Manifold<B>, (NormStats, NormStats), CheckpointMeta)> {
-    let meta = checkpoint::read_meta(path)?;
-    if meta.model != "manifold" {
-        return Err(Error::Invalid(format!(
-            "{}: a {} checkpoint, not a manifold",
-            path.display(),
-            meta.model
-        )));
-    }
-    let config: ManifoldConfig = serde_json::from_value(meta.config.clone())
-        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
-    let model = Manifold::new(be, config, 0)?;
-    checkpoint::load(be, &model, None, path)?;
-    let motion = meta
-        .output_norm
-        .clone()
-        .ok_or_else(|| Error::Invalid(format!("{}: no motion normalisation", path.display())))?;
-    Ok((model, (motion, meta.input_norm.clone()), meta))
 }
 
 /// One reconstruction method's figures.

@@ -35,7 +35,7 @@
 //! No smoothness term: the frozen decoder already produces smooth motion from the manifold.
 use std::path::{Path, PathBuf};
 
-use super::checkpoint::{self, CheckpointMeta};
+use super::checkpoint;
 use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
 use crate::models::generator::{Generator, GeneratorConfig};
@@ -46,6 +46,7 @@ use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::skeleton::Role;
 use crate::motion::windows::{window_starts, NormStats};
+use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::kinematics::{FkCache, ForwardKinematics};
 use crate::nn::weights;
 use crate::nn::ParamSet;
@@ -862,8 +863,8 @@ pub fn build_models<B: Backend>(
     contact_path: &Path,
     seed: u64,
 ) -> Result<TransferModels<B>> {
-    let (manifold, norms, _) = super::manifold::load_model(be, manifold_path)?;
-    let (contact_net, contact_norm, _) = super::contact::load_model(be, contact_path)?;
+    let (manifold, norms, _) = crate::models::manifold::load(be, manifold_path)?;
+    let (contact_net, contact_norm, _) = crate::models::contact_net::load(be, contact_path)?;
     let mc = &manifold.config;
     let [zt, zd] = mc.latent_shape();
     let generator_z = if config.frame_level {
@@ -987,7 +988,7 @@ fn save<B: Backend>(
         epoch: 0,
         dataset: set.source.clone(),
         split: "9:1 by clip: test when FNV-1a(file name) % 10 == 0".into(),
-        code_revision: checkpoint::CODE_REVISION.into(),
+        code_revision: crate::nn::checkpoint::CODE_REVISION.into(),
         data_credit: set.credit.clone(),
         metrics: serde_json::Value::Null,
     };
@@ -1004,7 +1005,7 @@ pub fn load<B: Backend>(
     manifold: Option<&Path>,
     contact_net: Option<&Path>,
 ) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
-    let meta = checkpoint::read_meta(path)?;
+    let meta = crate::nn::checkpoint::read_meta(path)?;
     if meta.model != "transfer" {
         return Err(Error::Invalid(format!(
             "{}: a {} checkpoint, not a style-transfer generator",
