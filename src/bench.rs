@@ -312,7 +312,7 @@ pub fn manifold_decode_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
 }
 
 /// Random-initialised transfer models (small presets) on the synthetic skeleton, 64 frames.
-pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::TransferModels<B>> {
+pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::models::bundle::TransferModels<B>> {
     use crate::models::generator::{Generator, GeneratorConfig};
     use crate::models::manifold::{Manifold, ManifoldConfig};
     use crate::motion::windows::NormStats;
@@ -321,8 +321,7 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
     let mc = ManifoldConfig::small(12 * j, 64);
     let gc = GeneratorConfig::small(j, 64, mc.latent_tokens, mc.d);
     let unit = |d: usize| NormStats { mean: vec![0.0; d], std: vec![1.0; d] };
-    crate::train::transfer::TransferModels::assemble(
-        be,
+    crate::models::bundle::TransferModels::assemble(
         &template.skeleton,
         Generator::new(be, &template.skeleton, gc, 1)?,
         Manifold::new(be, mc, 2)?,
@@ -335,8 +334,11 @@ pub fn transfer_models<B: Backend>(be: &B) -> Result<crate::train::transfer::Tra
 /// Milliseconds per generator training step: `pairs` pairs, so 3 × pairs windows of 64 frames
 /// through the generator, the frozen decoder and f_δ, with backward and AdamW.
 pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> Result<f64> {
-    use crate::train::transfer::{draw_pairs, step_data, LossWeights, TransferWindow};
-    let m = transfer_models(be)?;
+    use crate::train::transfer::{
+        draw_pairs, step_data, LossWeights, TrainingModels, TransferWindow,
+    };
+    let skeleton = crate::motion::synth::template_clip()?.skeleton;
+    let m = TrainingModels::new(be, transfer_models(be)?, &skeleton)?;
     let f = m.generator.config.features();
     let mut rng = Rng::new(14);
     let windows: Vec<TransferWindow> = (0..8)

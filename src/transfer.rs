@@ -20,6 +20,7 @@ use std::borrow::Cow;
 
 use crate::backend::Backend;
 use crate::error::{Error, Result};
+use crate::models::bundle::TransferModels;
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::contact::{
@@ -29,7 +30,6 @@ use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT
 use crate::motion::foot_lock::{lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
-use crate::train::transfer::TransferModels;
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
 /// it takes to put a result back where the input was.

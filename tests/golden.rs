@@ -159,7 +159,7 @@ fn transfer_shipped_clips<B: Backend>(be: &B) -> (Vec<usize>, Vec<f32>) {
         PreparedClip::new(n, Clip::read(&root.join("assets/clips").join(n), None).unwrap())
     };
     let (content, style) = (read("synth_neutral.bvh"), read("synth_proud.bvh"));
-    let (models, _, _) = gpu_style::train::transfer::load(
+    let (models, _, _) = gpu_style::models::bundle::load(
         be,
         &root.join("models/transfer_synth.safetensors"),
         &content.clip,
@@ -220,7 +220,7 @@ fn transfer_cmu_clip<B: Backend>(be: &B) -> Option<(Vec<usize>, Vec<f32>)> {
         "proud",
         Clip::read(&root.join("assets/clips/synth_proud.bvh"), None).unwrap(),
     );
-    let (models, _, _) = gpu_style::train::transfer::load(
+    let (models, _, _) = gpu_style::models::bundle::load(
         be,
         &root.join("models/transfer_bandai.safetensors"),
         &content.clip,
@@ -293,7 +293,7 @@ fn transfer_of_several_clips_in_one_pass_matches_each_alone() {
     let clips =
         [read("synth_neutral.bvh"), read("synth_bouncy.bvh"), PreparedClip::new("short", short)];
     let styles = [read("synth_proud.bvh"), read("synth_limping.bvh"), read("synth_crouched.bvh")];
-    let (models, _, _) = gpu_style::train::transfer::load(
+    let (models, _, _) = gpu_style::models::bundle::load(
         be,
         &root.join("models/transfer_synth.safetensors"),
         &clips[0].clip,

@@ -22,9 +22,9 @@ fn model_reference() -> Clip {
     let meta =
         gpu_style::nn::checkpoint::read_meta(&root().join("models/transfer_bandai.safetensors"))
             .unwrap();
-    let tc: gpu_style::train::transfer::TransferConfig =
+    let tc: gpu_style::models::bundle::TransferConfig =
         serde_json::from_value(meta.config).unwrap();
-    gpu_style::train::transfer::reference_pose(&tc, "reference")
+    gpu_style::models::bundle::reference_pose(&tc, "reference")
         .unwrap()
         .expect("the shipped generator has a reference pose")
 }

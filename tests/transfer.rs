@@ -6,6 +6,7 @@
 mod common;
 use common::{assert_close, cpu, gpu};
 use gpu_style::backend::prelude::*;
+use gpu_style::models::bundle::TransferModels;
 use gpu_style::models::generator::{Generator, GeneratorConfig};
 use gpu_style::models::manifold::{Manifold, ManifoldConfig};
 use gpu_style::models::{ContactNet, ContactNetConfig};
@@ -13,7 +14,7 @@ use gpu_style::motion::skeleton::Role;
 use gpu_style::motion::windows::NormStats;
 use gpu_style::nn::ParamSet;
 use gpu_style::rng::Rng;
-use gpu_style::train::transfer::{step_data, LossWeights, TransferModels, TransferWindow};
+use gpu_style::train::transfer::{step_data, LossWeights, TrainingModels, TransferWindow};
 
 const FRAMES: usize = 16;
 
@@ -36,7 +37,7 @@ fn tiny_generator(joints: usize, direct: bool, frame_level: bool) -> GeneratorCo
     }
 }
 
-fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels<B> {
+fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TrainingModels<B> {
     let template = gpu_style::motion::synth::template_clip().unwrap();
     let j = template.skeleton.len();
     let mc = ManifoldConfig {
@@ -56,8 +57,7 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
         frame_latent: 3,
     };
     let norm = |d: usize, s: f32| NormStats { mean: vec![0.1; d], std: vec![s; d] };
-    TransferModels::assemble(
-        be,
+    let bundle = TransferModels::assemble(
         &template.skeleton,
         Generator::new(be, &template.skeleton, tiny_generator(j, direct, frame_level), 5).unwrap(),
         Manifold::new(be, mc, 6).unwrap(),
@@ -65,7 +65,8 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TransferModels
         ((norm(12 * j, 1.0), norm(3, 2.0)), norm(3, 0.5)),
         None,
     )
-    .unwrap()
+    .unwrap();
+    TrainingModels::new(be, bundle, &template.skeleton).unwrap()
 }
 
 fn windows(j: usize) -> Vec<TransferWindow> {
@@ -490,7 +491,7 @@ fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedCl
         "neutral",
         Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap(),
     );
-    let (m, _, _) = gpu_style::train::transfer::load(
+    let (m, _, _) = gpu_style::models::bundle::load(
         gpu(),
         &root.join("models/transfer_synth.safetensors"),
         &content.clip,
@@ -503,7 +504,7 @@ fn shipped() -> (TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedCl
 
 #[test]
 fn a_generator_refuses_a_manifold_it_was_not_trained_through() {
-    use gpu_style::train::transfer::{load, FrozenFingerprints};
+    use gpu_style::models::bundle::{load, FrozenFingerprints};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let dir = std::env::temp_dir().join(format!("gpu-style-fingerprints-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -313,7 +313,7 @@ fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::Con
                     c.skeleton.names[c.skeleton.root()]
                 );
                 let p = dataset::process_clip_with(c, &f.display().to_string(), None, None, rule);
-                let mut clip = contact::ContactClip::from_processed(&p);
+                let mut clip = gpu_style::eval::contact_pr::ContactClip::from_processed(&p);
                 clip.rig = rig;
                 test.push(clip);
             }
@@ -346,15 +346,20 @@ fn contact_breakdown<B: gpu_style::backend::Backend>(
     be: &B,
     net: &gpu_style::models::ContactNet<B>,
     norm: &gpu_style::motion::windows::NormStats,
-    clips: &[contact::ContactClip],
+    clips: &[gpu_style::eval::contact_pr::ContactClip],
     seed: u64,
 ) -> Result<Vec<ContactGroup>> {
     use gpu_style::eval::contact_labels::ContentKind;
-    let mut groups: Vec<(String, Vec<contact::ContactClip>)> = vec![("all".into(), clips.to_vec())];
-    let mut kinds: std::collections::BTreeMap<ContentKind, Vec<contact::ContactClip>> =
-        Default::default();
-    let mut rigs: std::collections::BTreeMap<String, Vec<contact::ContactClip>> =
-        Default::default();
+    let mut groups: Vec<(String, Vec<gpu_style::eval::contact_pr::ContactClip>)> =
+        vec![("all".into(), clips.to_vec())];
+    let mut kinds: std::collections::BTreeMap<
+        ContentKind,
+        Vec<gpu_style::eval::contact_pr::ContactClip>,
+    > = Default::default();
+    let mut rigs: std::collections::BTreeMap<
+        String,
+        Vec<gpu_style::eval::contact_pr::ContactClip>,
+    > = Default::default();
     for c in clips {
         kinds.entry(ContentKind::of_name(&c.name)).or_default().push(c.clone());
         rigs.entry(c.rig.clone()).or_default().push(c.clone());
@@ -436,10 +441,8 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     let (fnet, fnorm, _) = gpu_style::models::contact_net::load(
         &gpu,
         &gpu_style::shipped::locate(
-            serde_json::from_value::<gpu_style::train::transfer::TransferConfig>(
-                first_meta.config,
-            )?
-            .contact_net,
+            serde_json::from_value::<gpu_style::models::bundle::TransferConfig>(first_meta.config)?
+                .contact_net,
         ),
     )?;
     let mut rng = gpu_style::rng::Rng::new(args.seed);
@@ -498,9 +501,8 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
     if !compared.is_empty() {
         let mut measured = Vec::new();
         for (label, path) in &compared {
-            let (m, _, meta) =
-                gpu_style::train::transfer::load(&gpu, path, &first.clip, None, None)
-                    .with_context(|| format!("loading {}", path.display()))?;
+            let (m, _, meta) = gpu_style::models::bundle::load(&gpu, path, &first.clip, None, None)
+                .with_context(|| format!("loading {}", path.display()))?;
             let bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
             let table = transfer_table::evaluate(
                 &gpu,
@@ -562,7 +564,7 @@ fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<(
         return Ok(());
     }
     let (models, _, meta) =
-        gpu_style::train::transfer::load(&gpu, &args.model, &first.clip, None, None)?;
+        gpu_style::models::bundle::load(&gpu, &args.model, &first.clip, None, None)?;
     // Table 5's rows, then the manifold's own reconstruction of the contents as a reference
     let rows: Vec<_> = transfer_table::TABLE5_ROWS
         .iter()

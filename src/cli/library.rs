@@ -11,9 +11,9 @@ use clap::{Args, Subcommand};
 use gpu_style::backend::Backend;
 use gpu_style::batch::{self, ClipFigures, Manifest, ManifestLine, Pair, Shard};
 use gpu_style::eval::output_report::{motion_stats, Measured};
+use gpu_style::models::bundle::TransferModels;
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features::Reconstruction;
-use gpu_style::train::transfer::TransferModels;
 use gpu_style::transfer::{self, PreparedClip, Sources, Weights};
 
 /// Pairs whose windows go through the generator together: enough to fill its passes
@@ -59,7 +59,7 @@ impl<B: Backend> Models<B> {
         let key = (path.to_path_buf(), content.clip.skeleton.names.clone());
         if !self.loaded.contains_key(&key) {
             let (m, _, meta) =
-                gpu_style::train::transfer::load(be, path, &content.clip, manifold, None)
+                gpu_style::models::bundle::load(be, path, &content.clip, manifold, None)
                     .map_err(|e| anyhow::anyhow!("loading {}: {e}", path.display()))?;
             self.loaded.insert(key.clone(), (m, meta.data_credit));
         }

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use gpu_style::models::bundle::{reference_pose_text, TransferConfig};
 use gpu_style::motion::retarget;
-use gpu_style::train::transfer::{reference_pose_text, TransferConfig};
 
 use super::transfer::read;
 

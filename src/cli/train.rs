@@ -6,6 +6,7 @@ use clap::{Args, Subcommand};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
+use gpu_style::models::bundle::{TransferConfig, TransferModels};
 use gpu_style::models::generator::GeneratorConfig;
 use gpu_style::models::manifold::ManifoldConfig;
 use gpu_style::motion::clip::Clip;
@@ -17,7 +18,7 @@ use gpu_style::optim::adamw::AdamWConfig;
 use gpu_style::render::losses::LossLog;
 use gpu_style::train::contact::{self, ContactSet, Progress, TrainOptions, BANDAI_CREDIT};
 use gpu_style::train::manifold::{self, ManifoldSet};
-use gpu_style::train::transfer::{self, LossWeights, TransferConfig, TransferSet};
+use gpu_style::train::transfer::{self, LossWeights, TrainingModels, TransferSet};
 use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Subcommand)]
@@ -588,7 +589,7 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         latent_cycle: args.latent_cycle_loss,
         ..Default::default()
     };
-    let models = transfer::build_models(
+    let models = TransferModels::build(
         be,
         &set.template,
         &config,
@@ -596,14 +597,15 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
         &args.contact_net,
         args.seed,
     )?;
+    let models = TrainingModels::new(be, models, &set.template.skeleton)?;
     let tc = TransferConfig {
         generator: config,
-        weights,
         joint_names: set.template.skeleton.names.clone(),
         manifold: args.manifold.display().to_string(),
         contact_net: args.contact_net.display().to_string(),
-        reference_pose: Some(transfer::reference_pose_text(&set.template, 0)?),
+        reference_pose: Some(gpu_style::models::bundle::reference_pose_text(&set.template, 0)?),
         frozen_fingerprints: None,
+        training: transfer::training_record(&weights),
     };
     let opts = transfer::TrainOptions {
         steps: args.steps,

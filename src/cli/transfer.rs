@@ -6,10 +6,10 @@ use clap::Args;
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
+use gpu_style::models::bundle::{self, TransferConfig};
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::features::Reconstruction;
 use gpu_style::motion::skeleton::read_mapping;
-use gpu_style::train::transfer::{self as training, TransferConfig};
 use gpu_style::transfer::{self, PreparedClip, Sources, Weights};
 
 /// The shipped generators; without --model the one trained on the content's skeleton is used.
@@ -298,9 +298,8 @@ fn transfer_one<B: Backend>(
     let (args, weights) = (job.args, job.weights);
     let model = choose_model(args.model.as_deref(), content, style)?;
     let started = std::time::Instant::now();
-    let (models, _, meta) =
-        training::load(be, &model, &content.clip, args.manifold.as_deref(), None)
-            .with_context(|| format!("loading {}", model.display()))?;
+    let (models, _, meta) = bundle::load(be, &model, &content.clip, args.manifold.as_deref(), None)
+        .with_context(|| format!("loading {}", model.display()))?;
     let src = Sources {
         content,
         style,
@@ -374,10 +373,9 @@ fn manifold_reference(
                 "models/transfer_bandai.safetensors",
             ));
             let meta = gpu_style::nn::checkpoint::read_meta(&path)?;
-            let tc: gpu_style::train::transfer::TransferConfig =
-                serde_json::from_value(meta.config)
-                    .with_context(|| format!("{}: bad config", path.display()))?;
-            gpu_style::train::transfer::reference_pose(&tc, &path.display().to_string())?
+            let tc: gpu_style::models::bundle::TransferConfig = serde_json::from_value(meta.config)
+                .with_context(|| format!("{}: bad config", path.display()))?;
+            gpu_style::models::bundle::reference_pose(&tc, &path.display().to_string())?
                 .ok_or_else(|| anyhow::anyhow!("{} has no reference pose", path.display()))?
         }
     };

@@ -6,8 +6,8 @@
 //! within), beside the same ratio for a random assignment of the same cluster sizes.
 use serde::Serialize;
 
+use crate::eval::contact_pr::ContactClip;
 use crate::rng::Rng;
-use crate::train::contact::ContactClip;
 
 pub const PIECE_FRAMES: usize = 20;
 

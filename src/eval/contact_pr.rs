@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use crate::motion::contact::debounce;
+use crate::motion::dataset::ProcessedClip;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct PrCounts {
@@ -103,4 +104,52 @@ pub fn smooth_predictor_ceiling(truths: &[Vec<[bool; 2]>], min_frames: usize) ->
         out.add(contact_pr(&debounce(t, min_frames), t));
     }
     out
+}
+
+/// One clip's hip signal (frames × 3, raw) and contacts.
+#[derive(Clone, Debug)]
+pub struct ContactClip {
+    pub name: String,
+    /// cm per frame at 30 fps, and rad per frame
+    pub hip: Vec<f32>,
+    pub contacts: Vec<[bool; 2]>,
+    /// The actor's leg length (cm), for nets that read the hip in leg lengths.
+    pub leg_cm: f64,
+    /// The skeleton it came on, for breakdowns by rig (empty: the dataset's one).
+    pub rig: String,
+}
+
+impl ContactClip {
+    pub fn from_processed(c: &ProcessedClip) -> Self {
+        ContactClip {
+            name: c.name.clone(),
+            hip: c.hip.clone(),
+            contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect(),
+            leg_cm: c.leg_cm,
+            rig: String::new(),
+        }
+    }
+    pub fn frames(&self) -> usize {
+        self.contacts.len()
+    }
+    /// The same motion played backwards, one frame shorter: a backward walk with the same
+    /// stances: h(t) → −h(T−2−t), c(t) → c(T−2−t), as the velocity at a frame is the step to the
+    /// next one.
+    pub fn reversed(&self) -> ContactClip {
+        let n = self.frames();
+        let m = n.saturating_sub(1);
+        let src = |t: usize| n.saturating_sub(2).saturating_sub(t).min(n.saturating_sub(1));
+        ContactClip {
+            name: format!("{} (reversed)", self.name),
+            hip: (0..m)
+                .flat_map(|t| {
+                    let i = src(t);
+                    [-self.hip[i * 3], -self.hip[i * 3 + 1], -self.hip[i * 3 + 2]]
+                })
+                .collect(),
+            contacts: (0..m).map(|t| self.contacts[src(t)]).collect(),
+            leg_cm: self.leg_cm,
+            rig: self.rig.clone(),
+        }
+    }
 }

@@ -20,12 +20,12 @@ use super::fmd::{fmd, style_accuracy, style_confusion};
 use super::motion_metrics::{foot_skating, trajectory_error, Skating};
 use crate::backend::Backend;
 use crate::error::Result;
+use crate::models::bundle::TransferModels;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
 use crate::motion::foot_lock::resting_toe_height;
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
-use crate::train::transfer::TransferModels;
 use crate::transfer::{
     decode_cm, stylise_features, LockSource, PathSource, PreparedClip, Sources, Weights,
 };

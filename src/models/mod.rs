@@ -1,4 +1,5 @@
-//! The paper's networks, each written once over any backend.
+//! The paper's networks, each written once over any backend, and the bundle inference loads.
+pub mod bundle;
 pub mod classifier;
 pub mod contact_net;
 pub mod generator;

@@ -19,7 +19,7 @@ use serde::Serialize;
 use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{contact_pr, PrCounts};
+use crate::eval::contact_pr::{contact_pr, ContactClip, PrCounts};
 use crate::models::contact_net::{decide, predict, probabilities};
 use crate::models::{ContactNet, ContactNetConfig};
 use crate::motion::clip::Clip;
@@ -31,53 +31,6 @@ use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
-
-/// One clip's hip signal (frames × 3, raw) and contacts.
-#[derive(Clone, Debug)]
-pub struct ContactClip {
-    pub name: String,
-    /// cm per frame at 30 fps, and rad per frame
-    pub hip: Vec<f32>,
-    pub contacts: Vec<[bool; 2]>,
-    /// The actor's leg length (cm), for nets that read the hip in leg lengths.
-    pub leg_cm: f64,
-    /// The skeleton it came on, for breakdowns by rig (empty: the dataset's one).
-    pub rig: String,
-}
-
-impl ContactClip {
-    pub fn from_processed(c: &ProcessedClip) -> Self {
-        ContactClip {
-            name: c.name.clone(),
-            hip: c.hip.clone(),
-            contacts: c.contacts.chunks(2).map(|x| [x[0] > 0.5, x[1] > 0.5]).collect(),
-            leg_cm: c.leg_cm,
-            rig: String::new(),
-        }
-    }
-    pub fn frames(&self) -> usize {
-        self.contacts.len()
-    }
-    /// The same motion played backwards, one frame shorter: a backward walk with the same
-    /// stances (see the module's docs).
-    pub fn reversed(&self) -> ContactClip {
-        let n = self.frames();
-        let m = n.saturating_sub(1);
-        let src = |t: usize| n.saturating_sub(2).saturating_sub(t).min(n.saturating_sub(1));
-        ContactClip {
-            name: format!("{} (reversed)", self.name),
-            hip: (0..m)
-                .flat_map(|t| {
-                    let i = src(t);
-                    [-self.hip[i * 3], -self.hip[i * 3 + 1], -self.hip[i * 3 + 2]]
-                })
-                .collect(),
-            contacts: (0..m).map(|t| self.contacts[src(t)]).collect(),
-            leg_cm: self.leg_cm,
-            rig: self.rig.clone(),
-        }
-    }
-}
 
 pub struct ContactSet {
     pub source: String,

@@ -38,21 +38,28 @@ use std::path::{Path, PathBuf};
 use super::checkpoint;
 use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
-use crate::models::generator::{Generator, GeneratorConfig};
-use crate::models::manifold::Manifold;
-use crate::models::ContactNet;
+use crate::models::bundle::{FrozenFingerprints, TransferConfig, TransferModels};
 use crate::motion::clip::Clip;
 use crate::motion::dataset::{ProcessedClip, Split};
 use crate::motion::features::FEATURES_PER_JOINT;
-use crate::motion::skeleton::Role;
 use crate::motion::windows::{window_starts, NormStats};
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::kinematics::{FkCache, ForwardKinematics};
-use crate::nn::weights;
 use crate::nn::ParamSet;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
+
+/// What a generator checkpoint's config records of its training, beside the model
+/// (`TransferConfig::training`): the loss weights.
+pub fn training_record(weights: &LossWeights) -> serde_json::Map<String, serde_json::Value> {
+    let mut record = serde_json::Map::new();
+    record.insert(
+        "weights".into(),
+        serde_json::to_value(weights).expect("loss weights are plain numbers"),
+    );
+    record
+}
 
 /// Frames averaged together by the trajectory loss.
 pub const TRAJECTORY_BLOCK: usize = 8;
@@ -93,27 +100,6 @@ impl Default for LossWeights {
             latent_cycle: 0.0,
         }
     }
-}
-
-/// The trained generator with the frozen networks it trains and runs through.
-pub struct TransferModels<B: Backend> {
-    pub generator: Generator<B>,
-    pub manifold: Manifold<B>,
-    pub contact_net: ContactNet<B>,
-    /// (motion, hip) normalisation of the manifold, which the generator's inputs and outputs use
-    pub norms: (NormStats, NormStats),
-    /// f_δ's input normalisation
-    pub contact_norm: NormStats,
-    /// index of the hips joint, whose features are zeroed in the encoders' inputs
-    pub hips: usize,
-    /// the ablation's contact states from the velocity features of Eq. 2's foot joints, built
-    /// once for the manifold's normalisation
-    pub foot_velocity: FootVelocityContacts<B>,
-    /// the foot-planting term's slip of the decoded feet, through FK on the model's skeleton
-    pub foot_slip: FootSlip<B>,
-    /// a pose on the model's skeleton (cm, floor at 0) that clips on other skeletons are
-    /// retargeted from; None for checkpoints without one
-    pub reference: Option<Clip>,
 }
 
 /// Speed (cm/frame) at which the ablation's soft contact state reaches 0. Eq. 2's own threshold
@@ -452,39 +438,36 @@ impl<B: Backend> StepLosses<B> {
     }
 }
 
-impl<B: Backend> TransferModels<B> {
-    /// The networks with what the losses derive from the skeleton (the hips joint, the feet's
-    /// velocity channels, FK for the feet's slip). `norms`: the manifold's (motion, hip) and
-    /// f_δ's input normalisation.
-    pub fn assemble(
+/// A generator bundle with what its training losses derive from the skeleton: the ablation's
+/// foot-velocity contact states and the foot-planting term's FK. It reads as the bundle it
+/// wraps (`Deref`), so the training loop names the networks as inference does.
+pub struct TrainingModels<B: Backend> {
+    pub models: TransferModels<B>,
+    /// the ablation's contact states from the velocity features of Eq. 2's foot joints, built
+    /// once for the manifold's normalisation
+    pub foot_velocity: FootVelocityContacts<B>,
+    /// the foot-planting term's slip of the decoded feet, through FK on the model's skeleton
+    pub foot_slip: FootSlip<B>,
+}
+
+impl<B: Backend> std::ops::Deref for TrainingModels<B> {
+    type Target = TransferModels<B>;
+    fn deref(&self) -> &TransferModels<B> {
+        &self.models
+    }
+}
+
+impl<B: Backend> TrainingModels<B> {
+    /// `models` on `skeleton` (the one it was built on) with the losses' extras.
+    pub fn new(
         be: &B,
+        models: TransferModels<B>,
         skeleton: &crate::motion::skeleton::Skeleton,
-        generator: Generator<B>,
-        manifold: Manifold<B>,
-        contact_net: ContactNet<B>,
-        norms: ((NormStats, NormStats), NormStats),
-        reference: Option<Clip>,
     ) -> Result<Self> {
-        let ((norms, contact_norm), feet) = (norms, crate::motion::contact::foot_joints(skeleton));
-        if !contact_net.config.reads_raw_hip() {
-            return Err(Error::Invalid(format!(
-                "the generator feeds f_δ the hip signal on the device, in cm per frame; this contact net reads {:?} in {:?} (train one for the generator with --input hip --hip-units cm)",
-                contact_net.config.input, contact_net.config.hip_units
-            )));
-        }
-        let foot_velocity = FootVelocityContacts::new(be, feet, &norms.0)?;
-        let foot_slip = FootSlip::new(be, skeleton, &norms.0, feet)?;
-        Ok(TransferModels {
-            generator,
-            manifold,
-            contact_net,
-            norms,
-            contact_norm,
-            hips: skeleton.role(Role::Hips),
-            foot_velocity,
-            foot_slip,
-            reference,
-        })
+        let feet = crate::motion::contact::foot_joints(skeleton);
+        let foot_velocity = FootVelocityContacts::new(be, feet, &models.norms.0)?;
+        let foot_slip = FootSlip::new(be, skeleton, &models.norms.0, feet)?;
+        Ok(TrainingModels { models, foot_velocity, foot_slip })
     }
 
     /// hip in the manifold's normalisation [N, T, 3] → f_δ's, as x·scale + shift per dimension.
@@ -767,65 +750,6 @@ pub enum Progress {
     Saved { step: u64 },
 }
 
-/// What the generator's checkpoint records beside its config, so that inference can refuse
-/// weights meant for another skeleton or feature layout.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TransferConfig {
-    pub generator: GeneratorConfig,
-    pub weights: LossWeights,
-    /// the joint names of the skeleton the generator was trained on, in order
-    pub joint_names: Vec<String>,
-    /// the manifold checkpoint it decodes through
-    pub manifold: String,
-    /// the f_δ checkpoint of its contact loss
-    pub contact_net: String,
-    /// One frame on the model's skeleton (cm, floor at 0) as BVH text: the reference pose that
-    /// clips on other skeletons are retargeted from (`motion::retarget`). Checkpoints from
-    /// before retargeting have none; `gpu-style set-reference` adds one.
-    #[serde(default)]
-    pub reference_pose: Option<String>,
-    /// [`weights::fingerprint`]s of the manifold and f_δ it was trained through, written at
-    /// every save; checkpoints from before them have none and are not checked.
-    #[serde(default)]
-    pub frozen_fingerprints: Option<FrozenFingerprints>,
-}
-
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct FrozenFingerprints {
-    pub manifold: String,
-    pub contact_net: String,
-}
-
-impl FrozenFingerprints {
-    pub fn of<B: Backend>(be: &B, models: &TransferModels<B>) -> Result<Self> {
-        Ok(FrozenFingerprints {
-            manifold: weights::fingerprint(be, &models.manifold)?,
-            contact_net: weights::fingerprint(be, &models.contact_net)?,
-        })
-    }
-}
-
-/// Frame `frame` of a clip as one-frame BVH text, for [`TransferConfig::reference_pose`].
-pub fn reference_pose_text(clip: &Clip, frame: usize) -> Result<String> {
-    let one = clip.single_frame(frame).ok_or_else(|| {
-        Error::Invalid(format!("frame {frame} of a {}-frame clip", clip.frames()))
-    })?;
-    Ok(one.to_bvh().to_text())
-}
-
-/// The reference pose of a config, parsed.
-pub fn reference_pose(tc: &TransferConfig, source: &str) -> Result<Option<Clip>> {
-    let Some(text) = &tc.reference_pose else { return Ok(None) };
-    let bvh = crate::motion::bvh::Bvh::parse(source, text)?;
-    let clip = Clip::from_bvh(&bvh, None, source)?;
-    if clip.skeleton.names != tc.joint_names {
-        return Err(Error::Invalid(format!(
-            "{source}: the reference pose is on another skeleton than the model's"
-        )));
-    }
-    Ok(Some(clip))
-}
-
 /// The training clips with a template clip for their skeleton.
 pub struct TransferSet {
     pub source: String,
@@ -854,56 +778,10 @@ impl TransferSet {
     }
 }
 
-/// Loads the frozen networks and builds (or resumes) the generator.
-pub fn build_models<B: Backend>(
-    be: &B,
-    template: &Clip,
-    config: &GeneratorConfig,
-    manifold_path: &Path,
-    contact_path: &Path,
-    seed: u64,
-) -> Result<TransferModels<B>> {
-    let (manifold, norms, _) = crate::models::manifold::load(be, manifold_path)?;
-    let (contact_net, contact_norm, _) = crate::models::contact_net::load(be, contact_path)?;
-    let mc = &manifold.config;
-    let [zt, zd] = mc.latent_shape();
-    let generator_z = if config.frame_level {
-        [config.frames, config.latent_dim]
-    } else {
-        [config.latent_tokens, config.latent_dim]
-    };
-    if mc.features != config.features()
-        || mc.frames != config.frames
-        || [zt, zd] != generator_z
-        || mc.frame_level != config.frame_level
-    {
-        return Err(Error::Invalid(format!(
-            "{}: the manifold ({} features, {} frames, z {zt}×{zd}) does not fit the generator ({} features, {} frames, z {}×{})",
-            manifold_path.display(),
-            mc.features,
-            mc.frames,
-            config.features(),
-            config.frames,
-            generator_z[0],
-            generator_z[1]
-        )));
-    }
-    let generator = Generator::new(be, &template.skeleton, config.clone(), seed)?;
-    TransferModels::assemble(
-        be,
-        &template.skeleton,
-        generator,
-        manifold,
-        contact_net,
-        (norms, contact_norm),
-        template.single_frame(0),
-    )
-}
-
 pub fn train<B: Backend>(
     be: &B,
     set: &TransferSet,
-    models: &TransferModels<B>,
+    models: &TrainingModels<B>,
     tc: &TransferConfig,
     opts: &TrainOptions,
     mut progress: impl FnMut(Progress),
@@ -973,7 +851,7 @@ pub fn train<B: Backend>(
 
 fn save<B: Backend>(
     be: &B,
-    models: &TransferModels<B>,
+    models: &TrainingModels<B>,
     opt: &AdamW<B>,
     set: &TransferSet,
     tc: &TransferConfig,
@@ -993,71 +871,4 @@ fn save<B: Backend>(
         metrics: serde_json::Value::Null,
     };
     checkpoint::save(be, &models.generator, Some(opt), &meta, out)
-}
-
-/// Loads a trained generator with its frozen networks (paths from its metadata, unless given).
-/// `clip` is a clip to be stylised: on the model's skeleton, or on any skeleton when the
-/// checkpoint has a reference pose to retarget it from (the caller retargets: `transfer`).
-pub fn load<B: Backend>(
-    be: &B,
-    path: &Path,
-    clip: &Clip,
-    manifold: Option<&Path>,
-    contact_net: Option<&Path>,
-) -> Result<(TransferModels<B>, TransferConfig, CheckpointMeta)> {
-    let meta = crate::nn::checkpoint::read_meta(path)?;
-    if meta.model != "transfer" {
-        return Err(Error::Invalid(format!(
-            "{}: a {} checkpoint, not a style-transfer generator",
-            path.display(),
-            meta.model
-        )));
-    }
-    let tc: TransferConfig = serde_json::from_value(meta.config.clone())
-        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
-    let reference = reference_pose(&tc, &format!("{} (reference pose)", path.display()))?;
-    let template = if tc.joint_names == clip.skeleton.names {
-        clip
-    } else if let Some(r) = &reference {
-        r
-    } else {
-        return Err(Error::Invalid(format!(
-            "{}: trained for a {}-joint skeleton ({}…), the clip's skeleton has {} joints ({}…): weights for another skeleton, and the checkpoint has no reference pose to retarget from (add one with `gpu-style set-reference`)",
-            path.display(),
-            tc.joint_names.len(),
-            tc.joint_names.iter().take(3).cloned().collect::<Vec<_>>().join(", "),
-            clip.skeleton.len(),
-            clip.skeleton.names.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
-        )));
-    };
-    // the frozen networks as recorded, or, when moved, beside the generator under the same name,
-    // or under the project root (run from another folder)
-    let resolve = |recorded: &str| {
-        let p = PathBuf::from(recorded);
-        match (p.exists(), p.file_name(), path.parent()) {
-            (false, Some(name), Some(dir)) if dir.join(name).exists() => dir.join(name),
-            _ => crate::shipped::locate(&p),
-        }
-    };
-    let manifold = manifold.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.manifold));
-    let contact = contact_net.map(Path::to_path_buf).unwrap_or_else(|| resolve(&tc.contact_net));
-    let mut models = build_models(be, template, &tc.generator, &manifold, &contact, 0)?;
-    if let Some(recorded) = &tc.frozen_fingerprints {
-        let now = FrozenFingerprints::of(be, &models)?;
-        for (what, file, was, is) in [
-            ("manifold", &manifold, &recorded.manifold, &now.manifold),
-            ("contact function f_δ", &contact, &recorded.contact_net, &now.contact_net),
-        ] {
-            if was != is {
-                return Err(Error::Invalid(format!(
-                    "{}: the generator was trained through a {what} with weights {was}, but {} holds other weights ({is}): it was retrained or replaced since. Pass the {what} the generator was trained through, or fine-tune the generator through this one (`gpu-style train transfer --resume`)",
-                    path.display(),
-                    file.display()
-                )));
-            }
-        }
-    }
-    models.reference = reference;
-    checkpoint::load(be, &models.generator, None, path)?;
-    Ok((models, tc, meta))
 }
