@@ -10,9 +10,17 @@ mod cli;
     about = "Fine-grained motion style transfer on any Vulkan GPU"
 )]
 struct Cli {
-    /// Adapter to use: an index or part of a name from `gpu-style devices`.
-    #[arg(long, global = true, env = "GPU_STYLE_DEVICE")]
+    /// Adapter to use: an index or part of a name from `gpu-style devices` (default:
+    /// $GPU_STYLE_DEVICE, else the fastest adapter).
+    #[arg(long, global = true)]
     device: Option<String>,
+    /// gpu (any Vulkan adapter) or cpu (the plain-Rust reference, for training, transfer and the
+    /// demo).
+    #[arg(long, global = true, value_enum, default_value_t)]
+    backend: cli::BackendKind,
+    /// Shorthand for --backend cpu.
+    #[arg(long, global = true, hide = true)]
+    cpu: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -85,12 +93,16 @@ fn main() {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
     let cli = Cli::parse();
+    let target = cli::Target {
+        backend: if cli.cpu { cli::BackendKind::Cpu } else { cli.backend },
+        device: cli.device.clone(),
+    };
     let result: Result<()> = match cli.command {
         Command::Devices => cli::devices::run(),
-        Command::Demo(args) => cli::demo::run(cli.device, args),
-        Command::Transfer(args) => cli::transfer::run(cli.device, args),
-        Command::Contacts(args) => cli::contacts::run(cli.device, args),
-        Command::Reconstruct(args) => cli::transfer::reconstruct(cli.device, args),
+        Command::Demo(args) => cli::demo::run(&target, args),
+        Command::Transfer(args) => cli::transfer::run(&target, args),
+        Command::Contacts(args) => cli::contacts::run(&target, args),
+        Command::Reconstruct(args) => cli::transfer::reconstruct(&target, args),
         Command::Retarget(args) => cli::retarget::retarget(args),
         Command::SetReference(args) => cli::retarget::set_reference(args),
         Command::Average(args) => cli::train::average(args),
@@ -99,13 +111,13 @@ fn main() {
         Command::View(args) => cli::preview::view(args),
         Command::Manifest(cmd) => cli::library::manifest(cmd),
         Command::SharedData => cli::inspect::shared_data(),
-        Command::Bench(args) => cli::bench::run(cli.device, args),
+        Command::Bench(args) => cli::bench::run(&target, args),
         Command::Inspect(args) => cli::inspect::run(args),
         Command::Synth(args) => cli::synth::run(args),
-        Command::Train(model) => cli::train::run(cli.device, model),
-        Command::Eval(model) => cli::eval::run(cli.device, model),
+        Command::Train(model) => cli::train::run(&target, model),
+        Command::Eval(model) => cli::eval::run(&target, model),
         Command::Analyze(a) => cli::analyze::run(a),
-        Command::FirstDispatch { work } => cli::bench::first_dispatch(cli.device, work),
+        Command::FirstDispatch { work } => cli::bench::first_dispatch(&target, work),
     };
     if let Err(e) = result {
         eprintln!("gpu-style: {e:#}");

@@ -43,3 +43,36 @@ fn no_file_narrates_its_history() {
     }
     assert!(found.is_empty(), "lines narrating the project's history:\n{}", found.join("\n"));
 }
+
+/// The GPU backend's variables are read in one place (`GpuOptions::from_env`), and the README
+/// lists every one of them.
+#[test]
+fn gpu_variables_are_read_once_and_listed() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    for (name, _) in gpu_style::backend::gpu::options::VARIABLES {
+        assert!(readme.contains(name), "README.md does not list {name}");
+    }
+    let mut readers = Vec::new();
+    let mut stack = vec![root.join("src")];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == "rs")
+                && !p.ends_with("backend/gpu/options.rs")
+            {
+                let text = std::fs::read_to_string(&p).unwrap();
+                for (name, _) in gpu_style::backend::gpu::options::VARIABLES {
+                    if text.contains(&format!("var_os(\"{name}\")"))
+                        || text.contains(&format!("var(\"{name}\")"))
+                    {
+                        readers.push(format!("{} reads {name}", p.display()));
+                    }
+                }
+            }
+        }
+    }
+    assert!(readers.is_empty(), "GPU options read outside GpuOptions::from_env: {readers:?}");
+}

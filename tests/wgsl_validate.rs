@@ -5,7 +5,7 @@ use gpu_style::backend::gpu::pipelines::{shader_source, SHADERS};
 #[test]
 fn every_wgsl_file_validates_with_naga() {
     for (family, _) in SHADERS {
-        let src = shader_source(family).unwrap();
+        let src = shader_source(family, None).unwrap();
         let module = naga::front::wgsl::parse_str(&src)
             .unwrap_or_else(|e| panic!("wgsl/{family}.wgsl: {}", e.emit_to_string(&src)));
         naga::valid::Validator::new(

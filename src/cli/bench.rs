@@ -419,8 +419,8 @@ fn library_figure(device: Option<&str>, clips: usize) -> Result<LibraryFigure> {
 }
 
 /// The hidden `first-dispatch` command: open the device, run `work`, read it back.
-pub fn first_dispatch(device: Option<String>, work: FirstWork) -> Result<()> {
-    let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+pub fn first_dispatch(target: &super::Target, work: FirstWork) -> Result<()> {
+    let gpu = target.gpu()?;
     match work {
         FirstWork::ContactInference => bench::contact_inference_ms(&gpu, 60, 0.0)?,
         FirstWork::ContactTrainStep => bench::contact_train_step_ms(&gpu, 64, 60, 0.0)?,
@@ -429,7 +429,8 @@ pub fn first_dispatch(device: Option<String>, work: FirstWork) -> Result<()> {
     Ok(())
 }
 
-pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
+pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
+    let device = target.device.clone();
     if args.library_only {
         let l = library_figure(device.as_deref(), if args.quick { 8 } else { 50 })?;
         if args.json {
@@ -442,7 +443,7 @@ pub fn run(device: Option<String>, args: BenchArgs) -> Result<()> {
         }
         return Ok(());
     }
-    let gpu = GpuBackend::new(&GpuOptions { device: device.clone(), ..Default::default() })?;
+    let gpu = target.gpu()?;
     let cpu = CpuBackend::new();
     let budget = if args.quick { 0.3 } else { 1.0 };
     let cpu_budget = if args.quick { 0.2 } else { 0.5 };

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::contact::LabelRule;
 
@@ -27,7 +26,7 @@ pub struct ContactsArgs {
     json: Option<PathBuf>,
 }
 
-pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
+pub fn run(target: &super::Target, args: ContactsArgs) -> Result<()> {
     let rule = LabelRule::parse(&args.labels)?;
     let model = gpu_style::shipped::locate(&args.model);
     let files = gpu_style::motion::dataset::bvh_paths(&args.clips)?;
@@ -38,7 +37,7 @@ pub fn run(device: Option<String>, args: ContactsArgs) -> Result<()> {
         gpu_style::fsio::check_target(out)?;
     }
     let mapping = args.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+    let gpu = target.gpu_only("contacts")?;
     let (net, norm, meta) = gpu_style::models::contact_net::load(&gpu, &model)?;
     let mut out = Vec::new();
     let mut failed = Vec::new();

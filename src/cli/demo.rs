@@ -1,7 +1,6 @@
 use anyhow::Result;
 use clap::Args;
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
 use gpu_style::demo::{self, DemoOptions, DemoReport};
 use gpu_style::models::ContactNetConfig;
@@ -17,9 +16,6 @@ pub struct DemoArgs {
     /// Use the small test network instead of the paper's f_δ.
     #[arg(long)]
     tiny: bool,
-    /// Run on the CPU reference instead of the GPU.
-    #[arg(long)]
-    cpu: bool,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -37,7 +33,7 @@ fn train<B: Backend>(be: &B, opts: &DemoOptions, json: bool) -> Result<DemoRepor
     })?)
 }
 
-pub fn run(device: Option<String>, args: DemoArgs) -> Result<()> {
+pub fn run(target: &super::Target, args: DemoArgs) -> Result<()> {
     let mut opts = DemoOptions {
         steps: args.steps,
         batch: args.batch,
@@ -47,10 +43,10 @@ pub fn run(device: Option<String>, args: DemoArgs) -> Result<()> {
     if args.tiny {
         opts.config = ContactNetConfig::tiny();
     }
-    let report = if args.cpu {
+    let report = if target.cpu() {
         train(&CpuBackend::new(), &opts, args.json)?
     } else {
-        train(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &opts, args.json)?
+        train(&target.gpu()?, &opts, args.json)?
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -3,7 +3,6 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::eval::contact_pr::{smooth_predictor_ceiling, WITHOUT_SINGLE_FRAME_PHASES};
 use gpu_style::motion::contact::debounce;
 use gpu_style::train::contact;
@@ -111,11 +110,11 @@ pub struct ContactEvalArgs {
     json: Option<PathBuf>,
 }
 
-pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
+pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
     match model {
         EvalModel::Manifold(mut args) => {
             args.model = gpu_style::shipped::locate(&args.model);
-            let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+            let gpu = target.gpu_only("eval")?;
             let (net, norms, meta) = gpu_style::models::manifold::load(&gpu, &args.model)?;
             // without --data: the shared Bandai data for a model trained on data, the built-in
             // synthetic set for one trained on it
@@ -161,10 +160,10 @@ pub fn run(device: Option<String>, model: EvalModel) -> Result<()> {
             }
             Ok(())
         }
-        EvalModel::Transfer(args) => eval_transfer(device, args),
+        EvalModel::Transfer(args) => eval_transfer(target, args),
         EvalModel::Contact(mut args) => {
             args.model = gpu_style::shipped::locate(&args.model);
-            let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+            let gpu = target.gpu_only("eval")?;
             let (mut net, norm, meta) = gpu_style::models::contact_net::load(&gpu, &args.model)?;
             let set = if args.clips.is_empty() {
                 let mut data = args.data.clone();
@@ -387,13 +386,13 @@ fn contact_breakdown<B: gpu_style::backend::Backend>(
     out
 }
 
-fn eval_transfer(device: Option<String>, mut args: TransferEvalArgs) -> Result<()> {
+fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<()> {
     use gpu_style::eval::transfer_table::{self, PAPER_DATASET_FV, PAPER_TABLE5};
     use gpu_style::motion::clip::Clip;
     use gpu_style::motion::dataset::{self, Split};
     args.model = gpu_style::shipped::locate(&args.model);
     use gpu_style::transfer::PreparedClip;
-    let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+    let gpu = target.gpu_only("eval")?;
     let mut data = args.data.clone();
     if data.data.is_none() {
         data.data = dataset::shared_bandai(std::path::Path::new("."))?;

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
 use gpu_style::models::bundle::{TransferConfig, TransferModels};
 use gpu_style::models::generator::GeneratorConfig;
@@ -28,7 +27,7 @@ pub enum TrainModel {
     /// The CVAE motion manifold: (hip, z) → motion.
     Manifold(ManifoldArgs),
     /// The style-transfer generator, through the frozen manifold decoder and f_δ.
-    Transfer(TransferArgs),
+    Transfer(GeneratorTrainArgs),
     /// The style classifier behind FMD and SA.
     Classifier(ClassifierArgs),
 }
@@ -52,7 +51,7 @@ pub struct ClassifierArgs {
 }
 
 #[derive(Args)]
-pub struct TransferArgs {
+pub struct GeneratorTrainArgs {
     #[command(flatten)]
     data: DataArgs,
     /// The trained manifold whose frozen decoder the generator drives (its window length is the
@@ -63,8 +62,8 @@ pub struct TransferArgs {
     #[arg(long, default_value = "models/contact_net_bandai_paper.safetensors")]
     contact_net: PathBuf,
     /// small (trainable on lavapipe) or paper (transformer d = 256, 3 layers).
-    #[arg(long, default_value = "small")]
-    preset: String,
+    #[arg(long, value_enum, default_value_t)]
+    preset: Preset,
     #[arg(long, default_value_t = 2000, value_parser = crate::cli::at_least_one_u64)]
     steps: u64,
     /// Pairs per step; each step runs 3 × batch windows (the three cases of Eq. 3).
@@ -104,8 +103,14 @@ pub struct TransferArgs {
     resume: Option<PathBuf>,
     #[arg(long, default_value_t = 100)]
     save_every: u64,
-    #[arg(long)]
-    cpu: bool,
+}
+
+/// A model size: the small one that trains on lavapipe, or the paper's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    #[default]
+    Small,
+    Paper,
 }
 
 #[derive(Args)]
@@ -113,8 +118,8 @@ pub struct ManifoldArgs {
     #[command(flatten)]
     data: DataArgs,
     /// small (trainable on lavapipe) or paper (9 layers, d = 256).
-    #[arg(long, default_value = "small")]
-    preset: String,
+    #[arg(long, value_enum, default_value_t)]
+    preset: Preset,
     #[arg(long, default_value_t = 60, value_parser = crate::cli::at_least_one)]
     frames: usize,
     #[arg(long, default_value_t = 20, value_parser = crate::cli::at_least_one)]
@@ -149,8 +154,6 @@ pub struct ManifoldArgs {
     out: PathBuf,
     #[arg(long)]
     resume: Option<PathBuf>,
-    #[arg(long)]
-    cpu: bool,
 }
 
 /// Where training data comes from.
@@ -280,9 +283,6 @@ pub struct ContactArgs {
     /// Continue from a checkpoint (weights, AdamW moments, step, epoch, normalisation).
     #[arg(long)]
     resume: Option<PathBuf>,
-    /// Train on the CPU reference instead of the GPU.
-    #[arg(long)]
-    cpu: bool,
     /// Augmentations, comma-separated: scale (each window's hip XZ velocity times U[0.5, 1.5],
     /// the scale test's range), reverse (every clip also played backwards: backward walks),
     /// noise (Gaussian noise of 0.05 standard deviations on the input); none for the paper's
@@ -310,16 +310,15 @@ pub fn check_learning_rate(lr: f32) -> Result<()> {
     Ok(())
 }
 
-pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
+pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
     match model {
         TrainModel::Manifold(args) => {
             check_learning_rate(args.lr)?;
             let set = args.data.manifold_set(args.seed)?;
             let f = set.joints * 12;
-            let mut config = match args.preset.as_str() {
-                "small" => ManifoldConfig::small(f, args.frames),
-                "paper" => ManifoldConfig::paper(f, args.frames),
-                other => anyhow::bail!("unknown --preset '{other}': small or paper"),
+            let mut config = match args.preset {
+                Preset::Small => ManifoldConfig::small(f, args.frames),
+                Preset::Paper => ManifoldConfig::paper(f, args.frames),
             };
             if args.frame_level {
                 config = config.frame_level();
@@ -353,15 +352,10 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 set.test.len(),
                 set.joints
             );
-            if args.cpu {
+            if target.cpu() {
                 train_manifold(&CpuBackend::new(), &set, &config, &opts)
             } else {
-                train_manifold(
-                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
-                    &set,
-                    &config,
-                    &opts,
-                )
+                train_manifold(&target.gpu()?, &set, &config, &opts)
             }
         }
         TrainModel::Transfer(args) => {
@@ -375,14 +369,10 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 set.test.len(),
                 set.template.skeleton.len()
             );
-            if args.cpu {
+            if target.cpu() {
                 train_transfer(&CpuBackend::new(), &set, &args)
             } else {
-                train_transfer(
-                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
-                    &set,
-                    &args,
-                )
+                train_transfer(&target.gpu()?, &set, &args)
             }
         }
         TrainModel::Classifier(args) => {
@@ -391,7 +381,7 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
             let (train, test): (Vec<_>, Vec<_>) = clips
                 .into_iter()
                 .partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
-            let gpu = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+            let gpu = target.gpu_only("train classifier")?;
             eprintln!("device: {}", gpu_style::backend::TensorOps::device_name(&gpu));
             let opts = gpu_style::train::classifier::TrainOptions {
                 frames: args.frames,
@@ -455,14 +445,10 @@ pub fn run(device: Option<String>, model: TrainModel) -> Result<()> {
                 set.train.len(),
                 set.test.len()
             );
-            if args.cpu {
+            if target.cpu() {
                 train_contact(&CpuBackend::new(), &set, &opts)
             } else {
-                train_contact(
-                    &GpuBackend::new(&GpuOptions { device, ..Default::default() })?,
-                    &set,
-                    &opts,
-                )
+                train_contact(&target.gpu()?, &set, &opts)
             }
         }
     }
@@ -562,7 +548,7 @@ fn train_manifold<B: Backend>(
     Ok(())
 }
 
-fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) -> Result<()> {
+fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &GeneratorTrainArgs) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let mmeta = gpu_style::nn::checkpoint::read_meta(&args.manifold)
         .with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
@@ -571,10 +557,9 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &TransferArgs) ->
     let joints = set.template.skeleton.len();
     anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", args.manifold.display(), mc.features);
     let [zt, zd] = mc.latent_shape();
-    let mut config = match args.preset.as_str() {
-        "small" => GeneratorConfig::small(joints, mc.frames, zt, zd),
-        "paper" => GeneratorConfig::paper(joints, mc.frames, zt, zd),
-        other => anyhow::bail!("unknown --preset '{other}': small or paper"),
+    let mut config = match args.preset {
+        Preset::Small => GeneratorConfig::small(joints, mc.frames, zt, zd),
+        Preset::Paper => GeneratorConfig::paper(joints, mc.frames, zt, zd),
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;

@@ -4,7 +4,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 use gpu_style::backend::cpu::CpuBackend;
-use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 use gpu_style::backend::Backend;
 use gpu_style::models::bundle::{self, TransferConfig};
 use gpu_style::motion::clip::Clip;
@@ -100,8 +99,6 @@ pub struct TransferArgs {
     /// decoded (the decoded feet's own near-contacts) or either.
     #[arg(long, default_value = "contact-net")]
     lock_source: String,
-    #[arg(long)]
-    cpu: bool,
 }
 
 /// A clip as the pipeline reads it (cm, 30 fps, floor at 0), with its file's units, floor and rate.
@@ -327,11 +324,11 @@ fn transfer_one<B: Backend>(
     Ok(meta.data_credit)
 }
 
-pub fn run(device: Option<String>, args: TransferArgs) -> Result<()> {
-    if args.cpu {
+pub fn run(target: &super::Target, args: TransferArgs) -> Result<()> {
+    if target.cpu() {
         go(&CpuBackend::new(), &args)
     } else {
-        go(&GpuBackend::new(&GpuOptions { device, ..Default::default() })?, &args)
+        go(&target.gpu()?, &args)
     }
 }
 
@@ -388,8 +385,8 @@ fn manifold_reference(
     Ok(reference)
 }
 
-pub fn reconstruct(device: Option<String>, args: ReconstructArgs) -> Result<()> {
-    let be = GpuBackend::new(&GpuOptions { device, ..Default::default() })?;
+pub fn reconstruct(target: &super::Target, args: ReconstructArgs) -> Result<()> {
+    let be = target.gpu_only("reconstruct")?;
     let method = parse_reconstruction(&args.reconstruction)?;
     gpu_style::fsio::check_target(&args.output)?;
     gpu_style::fsio::check_not_input(&args.output, &[&args.input])?;

@@ -16,12 +16,12 @@ pub fn bucket(x: usize) -> usize {
 }
 
 impl Autotune {
-    pub fn new(info: &wgpu::AdapterInfo) -> Self {
+    pub fn new(info: &wgpu::AdapterInfo, cache_dir: Option<&std::path::Path>) -> Self {
         let key = format!("{}-{}-{}", info.name, info.driver, info.driver_info)
             .chars()
             .map(|c| if c.is_alphanumeric() { c } else { '_' })
             .collect::<String>();
-        let path = super::pipelines::cache_dir().map(|d| d.join(format!("autotune-{key}.json")));
+        let path = cache_dir.map(|d| d.join(format!("autotune-{key}.json")));
         let picks = path
             .as_ref()
             .and_then(|p| std::fs::read_to_string(p).ok())

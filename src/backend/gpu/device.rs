@@ -6,9 +6,6 @@ use crate::error::{Error, Result};
 pub const NO_DRIVER_HELP: &str = "no Vulkan adapter found: install a Vulkan driver, e.g. run \
 `scripts/install-deps.sh` (installs Mesa's lavapipe) or `sudo apt-get install mesa-vulkan-drivers libvulkan1`";
 
-/// Environment variable naming the adapter, as `--device` does.
-pub const DEVICE_ENV: &str = "GPU_STYLE_DEVICE";
-
 pub fn instance() -> wgpu::Instance {
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = wgpu::Backends::VULKAN;

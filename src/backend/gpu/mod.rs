@@ -4,8 +4,11 @@
 pub mod autotune;
 pub mod device;
 mod ops;
+pub mod options;
 pub mod pipelines;
 pub mod pool;
+
+pub use options::GpuOptions;
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -68,17 +71,6 @@ enum Command {
     },
 }
 
-/// Options for opening a device.
-#[derive(Clone, Debug, Default)]
-pub struct GpuOptions {
-    /// Adapter index or name part; None uses `GPU_STYLE_DEVICE`, then the fastest adapter.
-    pub device: Option<String>,
-    /// Skip the on-disk Vulkan pipeline cache (for measuring cold starts).
-    pub no_disk_cache: bool,
-    /// Kernel variants; None picks them for the adapter (see [`KernelChoice::for_adapter`]).
-    pub kernels: Option<KernelChoice>,
-}
-
 /// How matmuls pick their kernel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub enum MatmulChoice {
@@ -117,24 +109,16 @@ impl KernelChoice {
     /// The variants for this kind of adapter. On lavapipe (CPU type) the vec4 matmul measured
     /// about 2× the scalar one and 1.5-2× the tiled one (barriers and workgroup memory cost more
     /// than they save there); GPUs get the workgroup-memory tiles. Conv-as-matmul measured about
-    /// 3.4× the direct conv at f_δ's shapes on lavapipe. GPU_STYLE_MATMUL=scalar|vec4|tiled|autotune
-    /// and GPU_STYLE_DIRECT_CONV=1 override. On CPU-type adapters each
+    /// 3.4× the direct conv at f_δ's shapes on lavapipe ([`GpuOptions`]' `matmul` and
+    /// `direct_conv`, from GPU_STYLE_MATMUL and GPU_STYLE_DIRECT_CONV, override). On CPU-type adapters each
     /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run at most 1024
     /// workgroups that loop (about 2× on a 4M-element add); GPUs get one invocation per element.
     pub fn for_adapter(info: &wgpu::AdapterInfo) -> Self {
         let cpu_type = info.device_type == wgpu::DeviceType::Cpu;
-        let matmul = match std::env::var("GPU_STYLE_MATMUL").as_deref() {
-            Ok("scalar") => MatmulChoice::Scalar,
-            Ok("vec4") => MatmulChoice::Vec4,
-            Ok("tiled") => MatmulChoice::Tiled,
-            Ok("texture") => MatmulChoice::Texture,
-            Ok("autotune") => MatmulChoice::Autotune,
-            _ if cpu_type => MatmulChoice::Texture,
-            _ => MatmulChoice::Tiled,
-        };
+        let matmul = if cpu_type { MatmulChoice::Texture } else { MatmulChoice::Tiled };
         KernelChoice {
             matmul,
-            conv_as_matmul: std::env::var_os("GPU_STYLE_DIRECT_CONV").is_none(),
+            conv_as_matmul: true,
             elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
             texture_min_work: TEXTURE_MIN_WORK,
             narrow_on_buffer_kernels: true,
@@ -300,9 +284,7 @@ pub(crate) struct ScratchTexture {
 impl GpuBackend {
     pub fn new(opts: &GpuOptions) -> Result<Self> {
         let instance = device::instance();
-        let env = std::env::var(device::DEVICE_ENV).ok();
-        let selector = opts.device.as_deref().or(env.as_deref());
-        let adapter = device::select(&instance, selector)?;
+        let adapter = device::select(&instance, opts.device.as_deref())?;
         let info = adapter.get_info();
         let limits = adapter.limits();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -319,15 +301,20 @@ impl GpuBackend {
         // Errors outside our scopes must not panic the process (wgpu's default handler does).
         device.on_uncaptured_error(Arc::new(|e| eprintln!("gpu-style: uncaptured GPU error: {e}")));
         let pool = BufferPool::new(device.clone(), limits.max_storage_buffer_binding_size as u64);
-        let pipelines = PipelineCache::new(&device, &info, !opts.no_disk_cache);
+        let pipelines = PipelineCache::new(&device, &info, opts);
         let placeholder = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("placeholder"),
             size: 256,
             usage: wgpu::BufferUsages::STORAGE,
             mapped_at_creation: false,
         });
-        let sync_each_op = std::env::var_os("GPU_STYLE_SYNC").is_some();
-        let kernels = opts.kernels.unwrap_or_else(|| KernelChoice::for_adapter(&info));
+        let sync_each_op = opts.sync_each_op;
+        let kernels = opts.kernels.unwrap_or_else(|| {
+            let mut k = KernelChoice::for_adapter(&info);
+            k.matmul = opts.matmul.unwrap_or(k.matmul);
+            k.conv_as_matmul &= !opts.direct_conv;
+            k
+        });
         let info_for_tune = info.clone();
         Ok(GpuBackend {
             ctx: Arc::new(Context {
@@ -341,11 +328,10 @@ impl GpuBackend {
                 uniforms: Mutex::default(),
                 placeholder,
                 sync_each_op,
-                first_dispatch_log: std::env::var_os("GPU_STYLE_LOG_FIRST_DISPATCH")
-                    .map(|_| Mutex::default()),
+                first_dispatch_log: opts.log_first_dispatch.then(Mutex::default),
                 kernels,
                 profile: Mutex::new(None),
-                autotune: autotune::Autotune::new(&info_for_tune),
+                autotune: autotune::Autotune::new(&info_for_tune, opts.cache_dir.as_deref()),
                 textures: Mutex::default(),
             }),
         })

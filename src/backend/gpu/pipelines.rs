@@ -4,7 +4,7 @@
 //! skips the driver compile. lavapipe leaves that cache empty and compiles at a pipeline's first
 //! dispatch instead, keeping the code in Mesa's own shader cache, which serves the same end.
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -16,7 +16,6 @@ pub const PRELUDE: &str = include_str!("../../../wgsl/prelude.wgsl");
 /// Every kernel file, by family name. `wgsl/<name>.wgsl` is launched by `gpu/ops/<name>.rs`.
 pub const SHADERS: &[(&str, &str)] = &[
     ("activation", include_str!("../../../wgsl/activation.wgsl")),
-    ("adamw", include_str!("../../../wgsl/adamw.wgsl")),
     ("attention", include_str!("../../../wgsl/attention.wgsl")),
     ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
@@ -30,18 +29,18 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("matmul_tiled", include_str!("../../../wgsl/matmul_tiled.wgsl")),
     ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
     ("norm", include_str!("../../../wgsl/norm.wgsl")),
+    ("optim", include_str!("../../../wgsl/optim.wgsl")),
     ("random", include_str!("../../../wgsl/random.wgsl")),
     ("reduce", include_str!("../../../wgsl/reduce.wgsl")),
     ("temporal", include_str!("../../../wgsl/temporal.wgsl")),
 ];
 
 /// The full source of a family: prelude plus file. Used by the runtime and by the naga test.
-/// `GPU_STYLE_WGSL_DIR=wgsl` reads the files from that folder at run time instead, so a kernel
-/// can be edited and measured without rebuilding (kernel development only).
-pub fn shader_source(family: &str) -> Option<String> {
+/// With `wgsl_dir` (`GPU_STYLE_WGSL_DIR=wgsl`), the files are read from that folder at run time
+/// instead, so a kernel can be edited and measured without rebuilding (kernel development only).
+pub fn shader_source(family: &str, wgsl_dir: Option<&Path>) -> Option<String> {
     let embedded = SHADERS.iter().find(|(n, _)| *n == family).map(|(_, src)| *src)?;
-    if let Some(dir) = std::env::var_os("GPU_STYLE_WGSL_DIR") {
-        let dir = PathBuf::from(dir);
+    if let Some(dir) = wgsl_dir {
         let read = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.wgsl"))).ok();
         if let (Some(prelude), Some(src)) = (read("prelude"), read(family)) {
             return Some(format!("{prelude}\n{src}"));
@@ -88,6 +87,8 @@ pub struct PipelineCache {
     disk: Option<DiskCache>,
     compiled: Mutex<u32>,
     first_run: Option<FirstRun>,
+    bounds_checks: bool,
+    wgsl_dir: Option<PathBuf>,
 }
 
 /// The first run of these kernels with this driver compiles every pipeline it uses, which on
@@ -102,12 +103,12 @@ struct FirstRun {
 }
 
 impl FirstRun {
-    fn new(info: &wgpu::AdapterInfo) -> Option<Self> {
+    fn new(info: &wgpu::AdapterInfo, cache_dir: Option<&Path>) -> Option<Self> {
         use std::hash::{Hash, Hasher};
         // a cache marker only: a hash that changes with the Rust version merely announces again
         let mut h = std::collections::hash_map::DefaultHasher::new();
         (&info.name, &info.driver, &info.driver_info, PRELUDE, SHADERS).hash(&mut h);
-        let marker = cache_dir()?.join(format!("compiled-{:016x}", h.finish()));
+        let marker = cache_dir?.join(format!("compiled-{:016x}", h.finish()));
         (!marker.exists()).then(|| FirstRun { marker, compiled: AtomicBool::new(false) })
     }
 
@@ -134,27 +135,14 @@ struct DiskCache {
     path: PathBuf,
 }
 
-/// Where the Vulkan pipeline cache lives: `$GPU_STYLE_CACHE_DIR`, else `$XDG_CACHE_HOME/gpu-style`,
-/// else `~/.cache/gpu-style`.
-pub fn cache_dir() -> Option<PathBuf> {
-    if let Some(d) = std::env::var_os("GPU_STYLE_CACHE_DIR") {
-        return Some(PathBuf::from(d));
-    }
-    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
-        return Some(PathBuf::from(d).join("gpu-style"));
-    }
-    std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache").join("gpu-style"))
-}
-
 impl PipelineCache {
-    /// `use_disk` false skips the persisted Vulkan cache (GPU_STYLE_NO_PIPELINE_CACHE=1 does too).
-    pub fn new(device: &wgpu::Device, info: &wgpu::AdapterInfo, use_disk: bool) -> Self {
-        let disk = (use_disk
-            && std::env::var_os("GPU_STYLE_NO_PIPELINE_CACHE").is_none()
+    /// The persisted Vulkan cache lives in `opts.cache_dir`, unless `opts.no_disk_cache`.
+    pub fn new(device: &wgpu::Device, info: &wgpu::AdapterInfo, opts: &super::GpuOptions) -> Self {
+        let disk = (!opts.no_disk_cache
             && device.features().contains(wgpu::Features::PIPELINE_CACHE))
         .then(|| {
             let key = wgpu::util::pipeline_cache_key(info)?;
-            let path = cache_dir()?.join(format!("pipelines-{key}.bin"));
+            let path = opts.cache_dir.as_ref()?.join(format!("pipelines-{key}.bin"));
             let data = std::fs::read(&path).ok();
             // SAFETY: the data was written by `get_data` of a cache with the same key; wgpu
             // validates the header and `fallback` discards data it cannot use.
@@ -168,7 +156,7 @@ impl PipelineCache {
             Some(DiskCache { cache, path })
         })
         .flatten();
-        let first_run = FirstRun::new(info);
+        let first_run = FirstRun::new(info, opts.cache_dir.as_deref());
         PipelineCache {
             device: device.clone(),
             modules: Mutex::default(),
@@ -176,6 +164,8 @@ impl PipelineCache {
             disk,
             compiled: Mutex::new(0),
             first_run,
+            bounds_checks: opts.bounds_checks,
+            wgsl_dir: opts.wgsl_dir.clone(),
         }
     }
 
@@ -183,7 +173,7 @@ impl PipelineCache {
         if let Some(m) = self.modules.lock().unwrap().get(family) {
             return Ok(m.clone());
         }
-        let src = shader_source(family)
+        let src = shader_source(family, self.wgsl_dir.as_deref())
             .ok_or_else(|| Error::Invalid(format!("unknown kernel family '{family}'")))?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
@@ -193,7 +183,7 @@ impl PipelineCache {
         // Our kernels guard or clamp every index themselves, and launchers check shapes before
         // recording, so naga's own bounds checks are off by default: they cost about 30% of
         // matmul throughput on lavapipe. GPU_STYLE_BOUNDS_CHECKS=1 turns them back on.
-        let module = if std::env::var_os("GPU_STYLE_BOUNDS_CHECKS").is_some() {
+        let module = if self.bounds_checks {
             self.device.create_shader_module(desc)
         } else {
             // SAFETY: see above; every kernel is tested against the CPU reference on awkward shapes.

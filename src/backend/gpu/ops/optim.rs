@@ -1,4 +1,4 @@
-//! Launchers for wgsl/adamw.wgsl and the clipping kernels of wgsl/reduce.wgsl.
+//! Launchers for wgsl/optim.wgsl (AdamW) and the clipping kernels of wgsl/reduce.wgsl.
 use super::super::{GpuBackend, GpuTensor};
 use super::reduce::{sum_all_into, FLAG_ACCUMULATE, FLAG_SQUARE};
 use crate::backend::gpu::pipelines::KernelId;
@@ -29,7 +29,7 @@ impl OptimOps for GpuBackend {
             h.bias_correction2.to_bits(),
         ];
         self.launch(
-            &KernelId::new("adamw", "adamw_step"),
+            &KernelId::new("optim", "adamw_step"),
             &params,
             &[(1, g.buffer()), (2, p.buffer()), (3, m.buffer()), (4, v.buffer())],
             self.grid_elementwise(n),
