@@ -1,0 +1,62 @@
+//! The dispatch policy: which kernel variant runs each op family on this kind of adapter.
+//! Every variant is tested against the CPU reference; `GpuOptions` may force one.
+/// How matmuls pick their kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum MatmulChoice {
+    /// wgsl/matmul.wgsl: scalar loads, 4×4 outputs per invocation.
+    Scalar,
+    /// wgsl/matmul_vec4.wgsl where sizes are multiples of 4 (else Scalar): for CPU-type adapters.
+    Vec4,
+    /// wgsl/matmul_tiled.wgsl: workgroup-memory tiles, for GPUs.
+    Tiled,
+    /// wgsl/matmul_texture.wgsl (operands packed into textures, shared through subgroup
+    /// shuffles) where the adapter has 8-lane subgroups and the work is at least
+    /// [`KernelChoice::texture_min_work`]; else Vec4 (or Scalar). For CPU-type adapters.
+    Texture,
+    /// Measure the candidates once per shape bucket and keep the fastest (see `autotune.rs`).
+    Autotune,
+}
+
+/// Which kernel variant runs each op family. Every variant is tested against the CPU reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct KernelChoice {
+    pub matmul: MatmulChoice,
+    /// Lower conv1d to im2col + matmul (else the direct kernels of wgsl/conv1d.wgsl).
+    pub conv_as_matmul: bool,
+    /// Most workgroups an elementwise kernel is launched with; past it, invocations loop.
+    pub elementwise_max_workgroups: u32,
+    /// Under [`MatmulChoice::Texture`], the smallest batch·m·n·k that takes the texture kernel:
+    /// below it, packing the operands costs more than the faster loop saves.
+    pub texture_min_work: u64,
+    /// Under [`MatmulChoice::Texture`], send narrow products (N ≤ 16, M ≤ 16, or batched with
+    /// K ≤ 32) to the buffer kernels, which beat the padded texture kernel there (measurements
+    /// at `narrow_variant` in ops/matmul.rs). Tests of the texture kernel turn it off.
+    pub narrow_on_buffer_kernels: bool,
+}
+
+impl KernelChoice {
+    /// The variants for this kind of adapter. On lavapipe (CPU type) the vec4 matmul measured
+    /// about 2× the scalar one and 1.5-2× the tiled one (barriers and workgroup memory cost more
+    /// than they save there); GPUs get the workgroup-memory tiles. Conv-as-matmul measured about
+    /// 3.4× the direct conv at f_δ's shapes on lavapipe ([`GpuOptions`]' `matmul` and
+    /// `direct_conv`, from GPU_STYLE_MATMUL and GPU_STYLE_DIRECT_CONV, override). On CPU-type adapters each
+    /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run at most 1024
+    /// workgroups that loop (about 2× on a 4M-element add); GPUs get one invocation per element.
+    pub fn for_adapter(info: &wgpu::AdapterInfo) -> Self {
+        let cpu_type = info.device_type == wgpu::DeviceType::Cpu;
+        let matmul = if cpu_type { MatmulChoice::Texture } else { MatmulChoice::Tiled };
+        KernelChoice {
+            matmul,
+            conv_as_matmul: true,
+            elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
+            texture_min_work: TEXTURE_MIN_WORK,
+            narrow_on_buffer_kernels: true,
+        }
+    }
+}
+
+/// Smallest batch·m·n·k for the texture matmul on CPU-type adapters. Measured on lavapipe
+/// (2 cores, examples/matmul_probe.rs): at 64³ the vec4 kernel is still 15% faster (packing
+/// both operands costs more than the faster loop saves); from 64×128×128 on the texture kernel
+/// wins (5.1 against 4.6 GFLOP/s, 15 against 5 at 1920×256×256, 19.5 against 5.5 at 1024³).
+pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
