@@ -15,6 +15,7 @@ mod recorder;
 
 use recorder::Command;
 
+pub use ops::{uniform_layouts, UniformLayout};
 pub use options::GpuOptions;
 pub use policy::{KernelChoice, MatmulChoice, TEXTURE_MIN_WORK};
 pub use profile::KernelTime;

@@ -2,6 +2,7 @@
 //! submission sends them all when a tensor is read back, so a whole training step is one
 //! submission. With `GpuOptions::sync_each_op` every op is submitted and waited for, so that an
 //! error names its kernel.
+use super::ops::Uniform;
 use super::*;
 
 /// One recorded command. Consecutive dispatches share a compute pass; wgpu inserts the barriers
@@ -58,15 +59,15 @@ impl GpuBackend {
         buf
     }
 
-    /// Records one dispatch of `id` with the given uniform words and storage bindings.
+    /// Records one dispatch of `id` with its uniform and storage bindings.
     pub(crate) fn launch(
         &self,
         id: &KernelId,
-        params: &[u32],
+        params: &impl Uniform,
         bindings: Bindings,
         groups: [u32; 3],
     ) -> Result<()> {
-        self.dispatch(id, id.to_string(), params, &buffer_resources(bindings), groups)
+        self.dispatch(id, id.to_string(), params.words(), &buffer_resources(bindings), groups)
     }
 
     /// Records one dispatch of `id` under the label `id[variant]` in profiles, for a kernel
@@ -75,22 +76,28 @@ impl GpuBackend {
         &self,
         id: &KernelId,
         variant: &str,
-        params: &[u32],
+        params: &impl Uniform,
         bindings: Bindings,
         groups: [u32; 3],
     ) -> Result<()> {
-        self.dispatch(id, format!("{id}[{variant}]"), params, &buffer_resources(bindings), groups)
+        self.dispatch(
+            id,
+            format!("{id}[{variant}]"),
+            params.words(),
+            &buffer_resources(bindings),
+            groups,
+        )
     }
 
     /// Records one dispatch whose bindings may include textures.
     pub(crate) fn launch_resources(
         &self,
         id: &KernelId,
-        params: &[u32],
+        params: &impl Uniform,
         bindings: &[(u32, Resource)],
         groups: [u32; 3],
     ) -> Result<()> {
-        self.dispatch(id, id.to_string(), params, bindings, groups)
+        self.dispatch(id, id.to_string(), params.words(), bindings, groups)
     }
 
     pub(super) fn dispatch(

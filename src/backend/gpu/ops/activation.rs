@@ -6,6 +6,8 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, Activation, ActivationOps, TensorMeta};
 use crate::error::Result;
 
+super::uniform!(ActivationParams mirrors "activation"::"Params" { n: u32, slope: f32, _pad0: u32, _pad1: u32 });
+
 fn kernel(entry: &'static str, act: Activation) -> KernelId {
     KernelId::new("activation", entry).with("ACT", act.kernel_id() as f64)
 }
@@ -15,7 +17,7 @@ impl ActivationOps for GpuBackend {
         let n = x.numel();
         let y = self.empty(x.shape(), "activation output")?;
         let (name, count) = vec4_entry("activation_forward", "activation_forward4", n);
-        let p = [count as u32, act.slope().to_bits(), 0, 0];
+        let p = ActivationParams { n: count as u32, slope: act.slope(), ..Default::default() };
         self.launch(
             &kernel(name, act),
             &p,
@@ -34,7 +36,7 @@ impl ActivationOps for GpuBackend {
         let n = expect_same_numel("activation_backward", x.shape(), dy.shape())?;
         let dx = self.empty(x.shape(), "activation dx")?;
         let (name, count) = vec4_entry("activation_backward", "activation_backward4", n);
-        let p = [count as u32, act.slope().to_bits(), 0, 0];
+        let p = ActivationParams { n: count as u32, slope: act.slope(), ..Default::default() };
         self.launch(
             &kernel(name, act),
             &p,

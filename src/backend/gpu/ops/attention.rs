@@ -6,6 +6,8 @@ use crate::backend::ops::attention::{softmax_dims, AttentionOps, KeyMask};
 use crate::backend::{expect_same_numel, TensorMeta};
 use crate::error::Result;
 
+super::uniform!(AttentionParams mirrors "attention"::"Params" { rows: u32, len: u32, scale: f32, rows_per_item: u32 });
+
 impl AttentionOps for GpuBackend {
     fn softmax(
         &self,
@@ -22,7 +24,7 @@ impl AttentionOps for GpuBackend {
                 "attention",
                 vec4_rows_entry("softmax_forward", "softmax_forward4", l).0,
             ),
-            &[rows as u32, l as u32, scale.to_bits(), per as u32],
+            &AttentionParams { rows: rows as u32, len: l as u32, scale, rows_per_item: per as u32 },
             &[(1, x.buffer()), (2, mask_buf), (4, y.buffer())],
             grid_1d(rows, 64),
         )?;
@@ -38,7 +40,7 @@ impl AttentionOps for GpuBackend {
                 "attention",
                 vec4_rows_entry("softmax_backward", "softmax_backward4", l).0,
             ),
-            &[rows as u32, l as u32, scale.to_bits(), 0],
+            &AttentionParams { rows: rows as u32, len: l as u32, scale, rows_per_item: 0 },
             &[(1, y.buffer()), (3, dy.buffer()), (4, dx.buffer())],
             grid_1d(rows, 64),
         )?;

@@ -13,17 +13,25 @@ use crate::backend::{
 };
 use crate::error::Result;
 
-fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> [u32; 8] {
-    [
-        d.batch as u32,
-        d.c_in as u32,
-        d.c_out as u32,
-        d.time as u32,
-        d.kernel as u32,
-        spec.dilation as u32,
-        spec.padding.kernel_id(),
-        has_bias as u32,
-    ]
+super::uniform!(Conv1dParams mirrors "conv1d"::"Params" {
+    batch: u32, c_in: u32, c_out: u32, time: u32, kernel: u32, dilation: u32,
+    /// 0 zero, 1 reflect
+    padding: u32,
+    /// 1: has bias
+    flags: u32,
+});
+
+fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> Conv1dParams {
+    Conv1dParams {
+        batch: d.batch as u32,
+        c_in: d.c_in as u32,
+        c_out: d.c_out as u32,
+        time: d.time as u32,
+        kernel: d.kernel as u32,
+        dilation: spec.dilation as u32,
+        padding: spec.padding.kernel_id(),
+        flags: has_bias as u32,
+    }
 }
 
 /// The column buffer [Cin·K, B·T] when it fits one binding, else None (use the direct kernels).

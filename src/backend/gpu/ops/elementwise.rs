@@ -11,8 +11,16 @@ const C: u32 = 3;
 const Y: u32 = 4;
 const Y2: u32 = 5;
 
-fn params(n: usize, s: f32) -> [u32; 4] {
-    [n as u32, s.to_bits(), 0, 0]
+super::uniform!(ElementwiseParams mirrors "elementwise"::"Params" {
+    n: u32,
+    s: f32,
+    /// add_broadcast: the numel of b
+    period: u32,
+    _pad1: u32,
+});
+
+fn params(n: usize, s: f32) -> ElementwiseParams {
+    ElementwiseParams { n: n as u32, s, ..Default::default() }
 }
 
 fn kernel(entry: &'static str) -> KernelId {

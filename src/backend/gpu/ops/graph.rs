@@ -9,8 +9,19 @@ use crate::error::Result;
 /// Rows per partial sum of the importance gradient (ROW_CHUNK in wgsl/graph.wgsl).
 const ROW_CHUNK: usize = 16;
 
-fn params(g: &GraphDims) -> [u32; 8] {
-    [g.rows, g.slices, g.nodes_out, g.nodes_in, g.channels, 0, 0, 0].map(|v| v as u32)
+super::uniform!(GraphParams mirrors "graph"::"Params" {
+    rows: u32, slices: u32, nodes_out: u32, nodes_in: u32, channels: u32, _pad0: u32, _pad1: u32, _pad2: u32,
+});
+
+fn params(g: &GraphDims) -> GraphParams {
+    GraphParams {
+        rows: g.rows as u32,
+        slices: g.slices as u32,
+        nodes_out: g.nodes_out as u32,
+        nodes_in: g.nodes_in as u32,
+        channels: g.channels as u32,
+        ..Default::default()
+    }
 }
 
 impl GraphOps for GpuBackend {

@@ -6,8 +6,10 @@ use crate::backend::ops::norm::instance_dims;
 use crate::backend::{expect_shape, TensorMeta};
 use crate::error::Result;
 
-fn params(b: usize, t: usize, c: usize, eps: f32) -> [u32; 4] {
-    [b as u32, t as u32, c as u32, eps.to_bits()]
+super::uniform!(InstanceNormParams mirrors "instance_norm"::"InstanceParams" { batch: u32, frames: u32, channels: u32, eps: f32 });
+
+fn params(b: usize, t: usize, c: usize, eps: f32) -> InstanceNormParams {
+    InstanceNormParams { batch: b as u32, frames: t as u32, channels: c as u32, eps }
 }
 
 pub(crate) fn instance_norm(

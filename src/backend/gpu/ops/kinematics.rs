@@ -5,6 +5,8 @@ use crate::backend::ops::kinematics::fk_dims;
 use crate::backend::{expect_shape, KinematicsOps, TensorMeta};
 use crate::error::Result;
 
+super::uniform!(KinematicsParams mirrors "kinematics"::"Params" { frames: u32, joints: u32, _pad0: u32, _pad1: u32 });
+
 impl KinematicsOps for GpuBackend {
     fn fk_positions(
         &self,
@@ -17,7 +19,7 @@ impl KinematicsOps for GpuBackend {
         let rot = self.empty(&[n, joints, 9], "fk global rotations")?;
         self.launch(
             &KernelId::new("kinematics", "fk_forward"),
-            &[n as u32, joints as u32, 0, 0],
+            &KinematicsParams { frames: n as u32, joints: joints as u32, ..Default::default() },
             &[
                 (1, features.buffer()),
                 (2, rig.buffer()),
@@ -45,7 +47,7 @@ impl KinematicsOps for GpuBackend {
         let dx = self.empty(features.shape(), "fk dx")?;
         self.launch(
             &KernelId::new("kinematics", "fk_backward"),
-            &[n as u32, joints as u32, 0, 0],
+            &KinematicsParams { frames: n as u32, joints: joints as u32, ..Default::default() },
             &[
                 (1, features.buffer()),
                 (2, rig.buffer()),

@@ -1,9 +1,29 @@
 //! Launcher for wgsl/layout.wgsl.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::elementwise::ElementwiseParams;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::layout::{concat_dims, slice_dims, with_last};
 use crate::backend::{LayoutOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
+
+super::uniform!(
+    /// The layout kernels' six sizes, named by position (each entry point says what they are).
+    LayoutParams mirrors "layout"::"Params" { a: u32, b: u32, c: u32, d: u32, e: u32, f: u32, _pad0: u32, _pad1: u32 }
+);
+
+/// Up to six sizes in order, the rest 0.
+fn sizes(v: &[usize]) -> LayoutParams {
+    let at = |i: usize| v.get(i).copied().unwrap_or(0) as u32;
+    LayoutParams {
+        a: at(0),
+        b: at(1),
+        c: at(2),
+        d: at(3),
+        e: at(4),
+        f: at(5),
+        ..Default::default()
+    }
+}
 
 /// [a, b, c] → [b, a, c]. Its backward is the same call on the gradient.
 pub(crate) fn swap01(be: &GpuBackend, x: &GpuTensor) -> Result<GpuTensor> {
@@ -14,7 +34,7 @@ pub(crate) fn swap01(be: &GpuBackend, x: &GpuTensor) -> Result<GpuTensor> {
     let y = be.empty(&[s[1], s[0], s[2]], "swap01 output")?;
     be.launch(
         &KernelId::new("layout", "swap01"),
-        &[s[0] as u32, s[1] as u32, s[2] as u32, 0, 0, 0, 0, 0],
+        &sizes(&s[..3]),
         &[(1, x.buffer()), (2, y.buffer())],
         grid_1d(s[0] * s[1], 64),
     )?;
@@ -33,7 +53,7 @@ fn copy_columns(
     src_off: usize,
     dst_off: usize,
 ) -> Result<()> {
-    let p = [rows, src_width, dst_width, len, src_off, dst_off, 0, 0].map(|v| v as u32);
+    let p = sizes(&[rows, src_width, dst_width, len, src_off, dst_off]);
     be.launch(
         &KernelId::new("layout", "copy_columns"),
         &p,
@@ -76,7 +96,7 @@ impl LayoutOps for GpuBackend {
         let n = x.numel();
         self.launch(
             &KernelId::new("elementwise", "add_broadcast"),
-            &[n as u32, 1f32.to_bits(), item as u32, 0],
+            &ElementwiseParams { n: n as u32, s: 1.0, period: item as u32, _pad1: 0 },
             &[(1, x.buffer()), (2, p.buffer()), (4, y.buffer())],
             self.grid_elementwise(n),
         )?;
@@ -88,7 +108,7 @@ impl LayoutOps for GpuBackend {
             return Err(Error::shape("swap_axes12", format!("expected a 4-D tensor, got {s:?}")));
         }
         let y = self.empty(&[s[0], s[2], s[1], s[3]], "swap_axes12 output")?;
-        let p = [s[0], s[1], s[2], s[3], 0, 0, 0, 0].map(|v| v as u32);
+        let p = sizes(&s[..4]);
         if s[3] == 1 && s[1].is_multiple_of(4) && s[2].is_multiple_of(4) {
             // a batch of plain transposes, in 4×4 blocks
             self.launch(

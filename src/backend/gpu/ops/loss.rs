@@ -5,6 +5,8 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, LossOps};
 use crate::error::Result;
 
+super::uniform!(LossParams mirrors "loss"::"Params" { n: u32, s: f32, _pad0: u32, _pad1: u32 });
+
 fn terms_mean(
     be: &GpuBackend,
     op: &'static str,
@@ -16,7 +18,7 @@ fn terms_mean(
     let terms = be.empty(&p.shape, "loss terms")?;
     be.launch(
         &KernelId::new("loss", entry),
-        &[n as u32, 0, 0, 0],
+        &LossParams { n: n as u32, ..Default::default() },
         &[(1, p.buffer()), (2, t.buffer()), (3, terms.buffer())],
         be.grid_elementwise(n),
     )?;
@@ -38,7 +40,7 @@ fn grad(
     let s = s_per_n / n as f32;
     be.launch(
         &KernelId::new("loss", entry),
-        &[n as u32, s.to_bits(), 0, 0],
+        &LossParams { n: n as u32, s, ..Default::default() },
         &[(1, p.buffer()), (2, t.buffer()), (3, g.buffer())],
         be.grid_elementwise(n),
     )?;
@@ -84,7 +86,7 @@ impl LossOps for GpuBackend {
         let s = weight / n as f32;
         self.launch(
             &KernelId::new("loss", "kl_normal_backward"),
-            &[n as u32, s.to_bits(), 0, 0],
+            &LossParams { n: n as u32, s, ..Default::default() },
             &[(1, mu.buffer()), (2, logvar.buffer()), (3, dmu.buffer()), (4, dlv.buffer())],
             self.grid_elementwise(n),
         )?;

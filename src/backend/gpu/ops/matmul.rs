@@ -14,6 +14,49 @@ use crate::backend::ops::matmul::{
 use crate::backend::{expect_shape, TensorMeta};
 use crate::error::{Error, Result};
 
+super::uniform!(
+    /// wgsl/matmul.wgsl's uniform, and wgsl/matmul_tiled.wgsl's (the same fields).
+    MatmulParams mirrors "matmul"::"Params" {
+        m: u32, n: u32, k: u32,
+        /// 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row
+        flags: u32,
+        a_row_stride: u32, a_col_stride: u32, b_row_stride: u32, b_col_stride: u32,
+        a_batch_stride: u32, b_batch_stride: u32, c_batch_stride: u32, batch: u32,
+    }
+);
+
+super::uniform!(MatmulVec4Params mirrors "matmul_vec4"::"Params" {
+    m: u32, n: u32, k: u32,
+    /// as MatmulParams', and 16: tall blocks
+    flags: u32,
+    /// in vec4s
+    a_batch_stride4: u32,
+    b_batch_stride4: u32,
+    c_batch_stride4: u32,
+    batch: u32,
+});
+
+super::uniform!(MatmulTextureParams mirrors "matmul_texture"::"Params" {
+    m: u32, n: u32,
+    /// padded K / 4, a multiple of the subgroup width
+    k_texels: u32,
+    flags: u32,
+    batch: u32,
+    /// 0 when one A serves every batch item
+    a_layer_step: u32,
+    b_layer_step: u32,
+    c_batch_stride: u32,
+});
+
+super::uniform!(
+    /// op(X)(i, p) = x[layer · batch_stride + i · row_stride + p · col_stride], packed into a
+    /// texture of width × height texels and `layers` layers.
+    PackParams mirrors "matmul_texture"::"PackParams" {
+        rows: u32, cols: u32, row_stride: u32, col_stride: u32, batch_stride: u32,
+        width: u32, height: u32, layers: u32,
+    }
+);
+
 /// Outputs per invocation (TM×TN in the kernel) and invocations per workgroup side.
 const TILE: u32 = 4;
 const WG_SIDE: u32 = 8;
@@ -50,7 +93,16 @@ fn record_vec4(
     let tall = n <= 16;
     let groups = if tall { [1, m.div_ceil(256), z] } else { [n.div_ceil(128), m.div_ceil(32), z] };
     let flags = if tall { flags | FLAG_VEC4_TALL } else { flags };
-    let params = [m, n, k, flags, a_batch, b_batch, m * n / 4, d.batch as u32];
+    let params = MatmulVec4Params {
+        m,
+        n,
+        k,
+        flags,
+        a_batch_stride4: a_batch,
+        b_batch_stride4: b_batch,
+        c_batch_stride4: m * n / 4,
+        batch: d.batch as u32,
+    };
     let id = KernelId::new("matmul_vec4", "matmul_vec4")
         .with("TA", (ta == Transpose::Yes) as u8 as f64)
         .with("TB", (tb == Transpose::Yes) as u8 as f64);
@@ -119,7 +171,8 @@ fn pack(
     dst: &wgpu::TextureView,
 ) -> Result<()> {
     let [width, height, layers] = extent;
-    let params = [rows, cols, row_stride, col_stride, batch_stride, width, height, layers];
+    let params =
+        PackParams { rows, cols, row_stride, col_stride, batch_stride, width, height, layers };
     let bindings = [(1, Resource::Buffer(x.buffer())), (2, Resource::Texture(dst))];
     let aligned = |v: u32| v.is_multiple_of(4);
     let along_cols =
@@ -275,16 +328,16 @@ fn record_texture(
         )?,
     };
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
-    let params = [
+    let params = MatmulTextureParams {
         m,
         n,
-        t.kp / 4,
+        k_texels: t.kp / 4,
         flags,
-        d.batch as u32,
-        (!d.a_broadcast) as u32,
-        (!d.b_broadcast) as u32,
-        m * n,
-    ];
+        batch: d.batch as u32,
+        a_layer_step: (!d.a_broadcast) as u32,
+        b_layer_step: (!d.b_broadcast) as u32,
+        c_batch_stride: m * n,
+    };
     let groups =
         [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
@@ -457,7 +510,7 @@ fn tuned_variant(
 fn record_tiled(
     be: &GpuBackend,
     d: &MatmulDims,
-    params: &[u32; 12],
+    params: &MatmulParams,
     a: &GpuTensor,
     b: &GpuTensor,
     bias: Option<&GpuTensor>,
@@ -499,8 +552,20 @@ fn record_variant(
     let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
     let a_batch = if d.a_broadcast { 0 } else { m * k };
     let b_batch = if d.b_broadcast { 0 } else { k * n };
-    let params =
-        [m, n, k, flags, a_row, a_col, b_row, b_col, a_batch, b_batch, m * n, d.batch as u32];
+    let params = MatmulParams {
+        m,
+        n,
+        k,
+        flags,
+        a_row_stride: a_row,
+        a_col_stride: a_col,
+        b_row_stride: b_row,
+        b_col_stride: b_col,
+        a_batch_stride: a_batch,
+        b_batch_stride: b_batch,
+        c_batch_stride: m * n,
+        batch: d.batch as u32,
+    };
     if variant == Variant::Tiled {
         return record_tiled(be, d, &params, a, b, bias, c, flags);
     }

@@ -6,6 +6,8 @@ use crate::backend::ops::norm::layer_norm_dims;
 use crate::backend::{expect_shape, NormOps, TensorMeta};
 use crate::error::Result;
 
+super::uniform!(NormParams mirrors "norm"::"Params" { rows: u32, d: u32, eps: f32, _pad: u32 });
+
 impl NormOps for GpuBackend {
     fn layer_norm(
         &self,
@@ -18,7 +20,7 @@ impl NormOps for GpuBackend {
         let y = self.empty(x.shape(), "layer_norm output")?;
         let (mean, rstd) =
             (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
-        let p = [rows as u32, d as u32, eps.to_bits(), 0];
+        let p = NormParams { rows: rows as u32, d: d as u32, eps, _pad: 0 };
         let (entry, _) = vec4_rows_entry("layer_norm_forward", "layer_norm_forward4", d);
         self.launch(
             &KernelId::new("norm", entry),
@@ -51,7 +53,7 @@ impl NormOps for GpuBackend {
         expect_shape("layer_norm_backward", "dy", dy.shape(), x.shape())?;
         expect_shape("layer_norm_backward", "mean", mean.shape(), &[rows])?;
         expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
-        let p = [rows as u32, d as u32, 0, 0];
+        let p = NormParams { rows: rows as u32, d: d as u32, ..Default::default() };
         let dx = self.empty(x.shape(), "layer_norm dx")?;
         let (entry, _) =
             vec4_rows_entry("layer_norm_backward_input", "layer_norm_backward_input4", d);

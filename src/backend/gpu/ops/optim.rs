@@ -5,6 +5,16 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, AdamWHyper, OptimOps, TensorMeta, TensorOps};
 use crate::error::Result;
 
+use super::reduce::ReduceParams;
+
+super::uniform!(OptimParams mirrors "optim"::"Params" {
+    n: u32, lr: f32, beta1: f32, beta2: f32, eps: f32, weight_decay: f32,
+    /// 1 − β1^t
+    bias_correction1: f32,
+    /// 1 − β2^t
+    bias_correction2: f32,
+});
+
 impl OptimOps for GpuBackend {
     fn adamw_step(
         &self,
@@ -18,16 +28,16 @@ impl OptimOps for GpuBackend {
         for t in [g, m, v] {
             expect_same_numel("adamw_step", p.shape(), t.shape())?;
         }
-        let params = [
-            n as u32,
-            h.lr.to_bits(),
-            h.beta1.to_bits(),
-            h.beta2.to_bits(),
-            h.eps.to_bits(),
-            h.weight_decay.to_bits(),
-            h.bias_correction1.to_bits(),
-            h.bias_correction2.to_bits(),
-        ];
+        let params = OptimParams {
+            n: n as u32,
+            lr: h.lr,
+            beta1: h.beta1,
+            beta2: h.beta2,
+            eps: h.eps,
+            weight_decay: h.weight_decay,
+            bias_correction1: h.bias_correction1,
+            bias_correction2: h.bias_correction2,
+        };
         self.launch(
             &KernelId::new("optim", "adamw_step"),
             &params,
@@ -42,7 +52,7 @@ impl OptimOps for GpuBackend {
             sum_all_into(self, g, &total, 1.0, FLAG_SQUARE | FLAG_ACCUMULATE)?;
         }
         let norm_coef = self.empty(&[2], "clip coefficient")?;
-        let p = [0, 0, 0, 0, 0, 0, max_norm.to_bits(), 0];
+        let p = ReduceParams { s: max_norm, ..Default::default() };
         self.launch(
             &KernelId::new("reduce", "clip_coefficient"),
             &p,
@@ -51,7 +61,7 @@ impl OptimOps for GpuBackend {
         )?;
         for g in grads {
             let n = g.numel();
-            let p = [0, 0, 0, 0, n as u32, 0, 0, 0];
+            let p = ReduceParams { n: n as u32, ..Default::default() };
             self.launch(
                 &KernelId::new("reduce", "scale_by_coefficient"),
                 &p,

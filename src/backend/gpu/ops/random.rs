@@ -4,6 +4,8 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_same_numel, RandomOps, TensorMeta};
 use crate::error::{Error, Result};
 
+super::uniform!(RandomParams mirrors "random"::"Params" { n: u32, seed: u32, p: f32, _pad: u32 });
+
 impl RandomOps for GpuBackend {
     fn dropout(&self, x: &GpuTensor, p: f32, seed: u32) -> Result<GpuTensor> {
         if !(0.0..1.0).contains(&p) {
@@ -13,7 +15,7 @@ impl RandomOps for GpuBackend {
         let y = self.empty(x.shape(), "dropout output")?;
         self.launch(
             &KernelId::new("random", "dropout"),
-            &[n as u32, seed, p.to_bits(), 0],
+            &RandomParams { n: n as u32, seed, p, _pad: 0 },
             &[(1, x.buffer()), (3, y.buffer())],
             self.grid_elementwise(n),
         )?;
@@ -24,7 +26,7 @@ impl RandomOps for GpuBackend {
         let z = self.empty(mu.shape(), "reparameterize output")?;
         self.launch(
             &KernelId::new("random", "reparameterize"),
-            &[n as u32, seed, 0, 0],
+            &RandomParams { n: n as u32, seed, ..Default::default() },
             &[(1, mu.buffer()), (2, logvar.buffer()), (3, z.buffer())],
             self.grid_elementwise(n),
         )?;
@@ -40,7 +42,7 @@ impl RandomOps for GpuBackend {
         let (dmu, dlv) = (self.empty(dz.shape(), "dmu")?, self.empty(dz.shape(), "dlogvar")?);
         self.launch(
             &KernelId::new("random", "reparameterize_backward"),
-            &[n as u32, seed, 0, 0],
+            &RandomParams { n: n as u32, seed, ..Default::default() },
             &[(1, dz.buffer()), (2, logvar.buffer()), (3, dmu.buffer()), (4, dlv.buffer())],
             self.grid_elementwise(n),
         )?;

@@ -4,6 +4,13 @@ use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::{expect_shape, ReduceOps, TensorMeta};
 use crate::error::{Error, Result};
 
+super::uniform!(ReduceParams mirrors "reduce"::"Params" {
+    outer: u32, mid: u32, inner: u32,
+    /// 1: add into y, 2: square each element first
+    flags: u32,
+    n: u32, chunk: u32, s: f32, _pad: u32,
+});
+
 pub(crate) const FLAG_ACCUMULATE: u32 = 1;
 pub(crate) const FLAG_SQUARE: u32 = 2;
 /// A full sum runs as this many fixed chunks, then one sum of the partials.
@@ -29,14 +36,30 @@ pub(crate) fn sum_all_into(
     let groups = n.clamp(1, PARTIALS);
     let chunk = n.div_ceil(groups);
     let partials = be.empty(&[groups], "reduction partials")?;
-    let p1 = [groups as u32, 1, 1, flags & FLAG_SQUARE, n as u32, chunk as u32, 1f32.to_bits(), 0];
+    let p1 = ReduceParams {
+        outer: groups as u32,
+        mid: 1,
+        inner: 1,
+        flags: flags & FLAG_SQUARE,
+        n: n as u32,
+        chunk: chunk as u32,
+        s: 1.0,
+        _pad: 0,
+    };
     be.launch(
         &kernel("sum_partials"),
         &p1,
         &[(1, x.buffer()), (2, partials.buffer())],
         grid_1d(groups, 64),
     )?;
-    let p2 = [1, 1, groups as u32, flags & FLAG_ACCUMULATE, 0, 0, s.to_bits(), 0];
+    let p2 = ReduceParams {
+        outer: 1,
+        mid: 1,
+        inner: groups as u32,
+        flags: flags & FLAG_ACCUMULATE,
+        s,
+        ..Default::default()
+    };
     be.launch(
         &kernel("sum_outer_inner"),
         &p2,
@@ -62,7 +85,7 @@ impl ReduceOps for GpuBackend {
         expect_shape("broadcast_scalar", "dy", dy.shape(), &[1])?;
         let y = self.empty(shape, "broadcast")?;
         let n = y.numel();
-        let p = [0, 0, 0, 0, n as u32, 0, s.to_bits(), 0];
+        let p = ReduceParams { n: n as u32, s, ..Default::default() };
         self.launch(
             &kernel("broadcast_scalar"),
             &p,
@@ -99,15 +122,30 @@ impl ReduceOps for GpuBackend {
             let chunk = outer.div_ceil(chunks);
             let chunks = outer.div_ceil(chunk);
             let partials = self.empty(&[chunks, mid], "column-sum partials")?;
-            let p1 =
-                [outer as u32, mid as u32, 1, 0, chunks as u32, chunk as u32, 1f32.to_bits(), 0];
+            let p1 = ReduceParams {
+                outer: outer as u32,
+                mid: mid as u32,
+                inner: 1,
+                flags: 0,
+                n: chunks as u32,
+                chunk: chunk as u32,
+                s: 1.0,
+                _pad: 0,
+            };
             self.launch(
                 &kernel("sum_rows_partials"),
                 &p1,
                 &[(1, x.buffer()), (2, partials.buffer())],
                 grid_1d(chunks * mid, 64),
             )?;
-            let p2 = [chunks as u32, mid as u32, 1, flags, 0, 0, 1f32.to_bits(), 0];
+            let p2 = ReduceParams {
+                outer: chunks as u32,
+                mid: mid as u32,
+                inner: 1,
+                flags,
+                s: 1.0,
+                ..Default::default()
+            };
             return self.launch(
                 &kernel("sum_outer_inner"),
                 &p2,
@@ -115,7 +153,14 @@ impl ReduceOps for GpuBackend {
                 grid_1d(mid, 64),
             );
         }
-        let p = [outer as u32, mid as u32, inner as u32, flags, 0, 0, 1f32.to_bits(), 0];
+        let p = ReduceParams {
+            outer: outer as u32,
+            mid: mid as u32,
+            inner: inner as u32,
+            flags,
+            s: 1.0,
+            ..Default::default()
+        };
         self.launch(
             &kernel("sum_outer_inner"),
             &p,

@@ -5,6 +5,8 @@ use crate::backend::ops::temporal::time_dims;
 use crate::backend::{TemporalOps, TensorMeta};
 use crate::error::Result;
 
+super::uniform!(TemporalParams mirrors "temporal"::"Params" { outer: u32, frames_in: u32, inner: u32, factor: u32, scale: f32, _pad0: u32, _pad1: u32, _pad2: u32 });
+
 impl GpuBackend {
     fn resample_time(
         &self,
@@ -16,7 +18,14 @@ impl GpuBackend {
     ) -> Result<GpuTensor> {
         let (outer, t, inner) = time_dims(entry, x.shape(), factor)?;
         let y = self.empty(&[outer, frames_out, inner], entry)?;
-        let p = [outer as u32, t as u32, inner as u32, factor as u32, scale.to_bits(), 0, 0, 0];
+        let p = TemporalParams {
+            outer: outer as u32,
+            frames_in: t as u32,
+            inner: inner as u32,
+            factor: factor as u32,
+            scale,
+            ..Default::default()
+        };
         self.launch(
             &KernelId::new("temporal", entry),
             &p,
