@@ -18,6 +18,6 @@ cargo test --release --locked "$@"
 echo "== kernel tests again with the shader compiler's bounds checks on"
 # out-of-range reads and writes are clamped or dropped with checks on: a kernel whose result
 # depends on one gives a different answer here than against the CPU reference
-GPU_STYLE_BOUNDS_CHECKS=1 cargo test --release --locked -q --test kernels --test kernels_set2 --test kernels_set3 --test attention
+GPU_STYLE_BOUNDS_CHECKS=1 cargo test --release --locked -q --test ops
 echo "== adapter that ran the GPU tests"
-cargo test --release --locked -q --test kernels adapter_is_vulkan_and_printed -- --nocapture 2>&1 | grep -E 'adapter that ran|GPU tests run on'
+cargo test --release --locked -q --test ops adapter_is_vulkan_and_printed -- --nocapture 2>&1 | grep -E 'adapter that ran|GPU tests run on'

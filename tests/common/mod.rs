@@ -142,3 +142,49 @@ pub fn fd_check(
         );
     }
 }
+
+/// Tolerances of the kernel tests unless a case states otherwise: |gpu − cpu| ≤ 1e-5 +
+/// 1e-4·|value| (sums over thousands of terms are reassociated differently, so reductions get
+/// an absolute 1e-4).
+pub const RTOL: f32 = 1e-4;
+pub const ATOL: f32 = 1e-5;
+
+/// A tensor of `shape` with values uniform in [-1, 1].
+pub fn t<B: gpu_style::backend::Backend>(be: &B, seed: u64, shape: &[usize]) -> B::Tensor {
+    tr(be, seed, shape, -1.0, 1.0)
+}
+
+/// A tensor of `shape` with values uniform in [lo, hi].
+pub fn tr<B: gpu_style::backend::Backend>(
+    be: &B,
+    seed: u64,
+    shape: &[usize],
+    lo: f32,
+    hi: f32,
+) -> B::Tensor {
+    be.from_slice(&random(seed, shape.iter().product(), lo, hi), shape).unwrap()
+}
+
+pub fn read<B: gpu_style::backend::Backend>(be: &B, x: &B::Tensor) -> Vec<f32> {
+    be.to_vec(x).unwrap()
+}
+
+/// A tensor on the CPU reference.
+pub fn c(data: &[f32], shape: &[usize]) -> <CpuBackend as gpu_style::backend::TensorOps>::Tensor {
+    gpu_style::backend::TensorOps::from_slice(&cpu(), data, shape).unwrap()
+}
+
+/// The outputs of one case run on both backends, compared one by one.
+#[track_caller]
+pub fn compare(name: &str, gpu_out: Vec<Vec<f32>>, cpu_out: Vec<Vec<f32>>, rtol: f32, atol: f32) {
+    assert_eq!(gpu_out.len(), cpu_out.len());
+    for (i, (g, c)) in gpu_out.iter().zip(&cpu_out).enumerate() {
+        assert_close(&format!("{name} output {i}"), g, c, rtol, atol);
+    }
+}
+
+/// [`fd_check`] with the kernel tests' step, h = 1e-2.
+#[track_caller]
+pub fn check(name: &str, x0: &[f32], r: &[f32], f: impl Fn(&[f32]) -> Vec<f32>, analytic: &[f32]) {
+    fd_check(name, 1e-2, x0, r, f, analytic)
+}

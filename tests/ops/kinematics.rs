@@ -1,8 +1,7 @@
 //! Forward kinematics of the motion features (`wgsl/kinematics.wgsl`): GPU against the CPU
 //! reference, the CPU backward against central finite differences, and the FK of a real clip's
 //! features against the positions the same features store.
-mod common;
-use common::{assert_close, cpu, fd_check, gpu, random};
+use crate::common::*;
 use gpu_style::backend::prelude::*;
 use gpu_style::motion::features::{self, FEATURES_PER_JOINT};
 use gpu_style::motion::windows::NormStats;

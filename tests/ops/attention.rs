@@ -1,18 +1,12 @@
 //! Attention: the masked softmax and head split kernels GPU against CPU, their backward against
 //! finite differences, and a whole multi-head attention layer (self and cross, with a key
 //! mask) GPU against CPU on output and every gradient, and against finite differences.
-mod common;
-use common::{assert_close, cpu, fd_check, gpu, random};
-use gpu_style::backend::cpu::CpuBackend;
+use crate::common::*;
 use gpu_style::backend::prelude::*;
 use gpu_style::backend::KeyMask;
 use gpu_style::nn::attention::MultiHeadAttention;
 use gpu_style::nn::ParamSet;
 use gpu_style::rng::Rng;
-
-fn t<B: Backend>(be: &B, seed: u64, shape: &[usize]) -> B::Tensor {
-    be.from_slice(&random(seed, shape.iter().product(), -1.0, 1.0), shape).unwrap()
-}
 
 fn mask<B: Backend>(be: &B, batch: usize, keys: usize) -> B::Tensor {
     // item i keeps keys < keys - i (item 2 of 3 with keys = 2 keeps none: an all-masked row)
@@ -58,27 +52,21 @@ fn softmax_and_head_split_gpu_match_cpu() {
     );
 }
 
-fn c(be: &CpuBackend, data: &[f32], shape: &[usize]) -> <CpuBackend as TensorOps>::Tensor {
-    be.from_slice(data, shape).unwrap()
-}
-
 #[test]
 fn softmax_backward_matches_finite_differences() {
     let be = cpu();
     let x0 = random(10, 2 * 5, -2.0, 2.0);
     let r = random(11, 2 * 5, -1.0, 1.0);
-    let m = c(&be, &[1.0, 1.0, 0.0, 1.0, 1.0], &[1, 5]);
+    let m = c(&[1.0, 1.0, 0.0, 1.0, 1.0], &[1, 5]);
     let f = |x: &[f32]| {
         be.to_vec(
-            &be.softmax(&c(&be, x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 }))
-                .unwrap(),
+            &be.softmax(&c(x, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap(),
         )
         .unwrap()
     };
-    let y = be
-        .softmax(&c(&be, &x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 }))
-        .unwrap();
-    let dx = be.softmax_backward(&y, &c(&be, &r, &[2, 5]), 0.8).unwrap();
+    let y =
+        be.softmax(&c(&x0, &[2, 5]), 0.8, Some(KeyMask { mask: &m, rows_per_item: 2 })).unwrap();
+    let dx = be.softmax_backward(&y, &c(&r, &[2, 5]), 0.8).unwrap();
     fd_check("softmax", 1e-2, &x0, &r, f, &be.to_vec(&dx).unwrap());
 }
 
@@ -122,20 +110,15 @@ fn attention_layer_backward_matches_finite_differences() {
     let xq0 = random(30, b * tq * d, -1.0, 1.0);
     let xkv0 = random(31, b * tk * d, -1.0, 1.0);
     let r = random(32, b * tq * d, -1.0, 1.0);
-    let m = c(&be, &[1.0, 1.0, 1.0, 0.0], &[1, 4]);
+    let m = c(&[1.0, 1.0, 1.0, 0.0], &[1, 4]);
     let run = |q: &[f32], kv: &[f32]| {
-        be.to_vec(
-            &mha.forward(&be, &c(&be, q, &[b, tq, d]), &c(&be, kv, &[b, tk, d]), Some(&m))
-                .unwrap()
-                .0,
-        )
-        .unwrap()
+        be.to_vec(&mha.forward(&be, &c(q, &[b, tq, d]), &c(kv, &[b, tk, d]), Some(&m)).unwrap().0)
+            .unwrap()
     };
     mha.zero_grads(&be).unwrap();
-    let (_, cache) = mha
-        .forward(&be, &c(&be, &xq0, &[b, tq, d]), &c(&be, &xkv0, &[b, tk, d]), Some(&m))
-        .unwrap();
-    let (dq, dkv) = mha.backward(&be, &cache, &c(&be, &r, &[b, tq, d])).unwrap();
+    let (_, cache) =
+        mha.forward(&be, &c(&xq0, &[b, tq, d]), &c(&xkv0, &[b, tk, d]), Some(&m)).unwrap();
+    let (dq, dkv) = mha.backward(&be, &cache, &c(&r, &[b, tq, d])).unwrap();
     fd_check("attention dx_q", 1e-2, &xq0, &r, |q| run(q, &xkv0), &be.to_vec(&dq).unwrap());
     fd_check("attention dx_kv", 1e-2, &xkv0, &r, |kv| run(&xq0, kv), &be.to_vec(&dkv).unwrap());
     let wq = mha.params()[0];
@@ -230,18 +213,14 @@ fn transformer_block_backward_matches_finite_differences() {
     let r = random(62, b * t_len * d, -1.0, 1.0);
     let run = |x: &[f32], m: &[f32]| {
         be.to_vec(
-            &block
-                .forward(&be, &c(&be, x, &[b, t_len, d]), Some(&c(&be, m, &[b, tm, d])), None)
-                .unwrap()
-                .0,
+            &block.forward(&be, &c(x, &[b, t_len, d]), Some(&c(m, &[b, tm, d])), None).unwrap().0,
         )
         .unwrap()
     };
     block.zero_grads(&be).unwrap();
-    let (_, cache) = block
-        .forward(&be, &c(&be, &x0, &[b, t_len, d]), Some(&c(&be, &m0, &[b, tm, d])), None)
-        .unwrap();
-    let (dx, dm) = block.backward(&be, &cache, &c(&be, &r, &[b, t_len, d])).unwrap();
+    let (_, cache) =
+        block.forward(&be, &c(&x0, &[b, t_len, d]), Some(&c(&m0, &[b, tm, d])), None).unwrap();
+    let (dx, dm) = block.backward(&be, &cache, &c(&r, &[b, t_len, d])).unwrap();
     fd_check("block dx", 1e-2, &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
     fd_check("block dmemory", 1e-2, &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
 }

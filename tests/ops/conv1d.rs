@@ -1,0 +1,58 @@
+//! conv1d (direct and im2col), forward and backward, GPU against CPU.
+use crate::common::*;
+use gpu_style::backend::{Backend, Conv1dSpec, Padding};
+
+fn conv_case<B: Backend>(
+    be: &B,
+    b: usize,
+    cin: usize,
+    cout: usize,
+    time: usize,
+    k: usize,
+    spec: Conv1dSpec,
+) -> Vec<Vec<f32>> {
+    let x = t(be, 30, &[b, cin, time]);
+    let w = t(be, 31, &[cout, cin, k]);
+    let bias = t(be, 32, &[cout]);
+    let y = be.conv1d(&x, &w, Some(&bias), spec).unwrap();
+    let y_nobias = be.conv1d(&x, &w, None, spec).unwrap();
+    let dy = t(be, 33, &[b, cout, time]);
+    let dw = t(be, 34, &[cout, cin, k]); // non-zero: backward must add into it
+    let db = t(be, 35, &[cout]);
+    let dx = be.conv1d_backward(&x, &w, &dy, spec, &dw, Some(&db)).unwrap();
+    vec![read(be, &y), read(be, &y_nobias), read(be, &dx), read(be, &dw), read(be, &db)]
+}
+
+#[test]
+fn conv1d_forward_and_backward() {
+    let zero = |d| Conv1dSpec { padding: Padding::Zero, dilation: d };
+    let reflect = |d| Conv1dSpec { padding: Padding::Reflect, dilation: d };
+    let cases = [
+        (1, 1, 1, 1, 1, zero(1)),
+        (1, 1, 1, 1, 3, zero(1)),
+        (2, 3, 5, 7, 3, reflect(1)),
+        (3, 7, 4, 33, 5, zero(2)),
+        (2, 5, 3, 33, 11, reflect(1)),
+        (1, 2, 3, 257, 5, reflect(3)),
+        (2, 3, 32, 60, 11, reflect(1)),
+        (1, 4, 2, 12, 7, reflect(1)),
+        (2, 4, 8, 30, 5, reflect(1)), // every lowered matmul aligned: the vec4 kernel throughout
+        (2, 32, 32, 60, 5, reflect(1)), // f_δ's residual layers
+    ];
+    for (label, be) in [
+        ("as matmul", gpu()),
+        ("direct", gpu_simple_kernels()),
+        ("as tiled matmul", gpu_tiled_kernels()),
+    ] {
+        for (b, cin, cout, time, k, spec) in cases {
+            let name = format!("conv1d ({label}) b{b} cin{cin} cout{cout} t{time} k{k} {spec:?}");
+            compare(
+                &name,
+                conv_case(be, b, cin, cout, time, k, spec),
+                conv_case(&cpu(), b, cin, cout, time, k, spec),
+                RTOL,
+                1e-4,
+            );
+        }
+    }
+}
