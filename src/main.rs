@@ -43,6 +43,8 @@ enum Command {
     /// Average checkpoints of one model weight by weight (several checkpoints of a run, or
     /// fine-tunes from one base).
     Average(cli::train::AverageArgs),
+    /// An inference copy of a checkpoint: weights in f16 (or f32), without the optimiser state.
+    Export(cli::train::ExportArgs),
     /// Draw clips side by side as an animated GIF (or a PNG contact sheet with --png).
     Preview(cli::preview::PreviewArgs),
     /// Plots of clips.
@@ -106,6 +108,7 @@ fn main() {
         Command::Retarget(args) => cli::retarget::retarget(args),
         Command::SetReference(args) => cli::retarget::set_reference(args),
         Command::Average(args) => cli::train::average(args),
+        Command::Export(args) => cli::train::export(args),
         Command::Preview(args) => cli::preview::run(args),
         Command::Plot(kind) => cli::preview::plot(kind),
         Command::View(args) => cli::preview::view(args),

@@ -327,3 +327,134 @@ fn transfer_of_several_clips_in_one_pass_matches_each_alone() {
         );
     }
 }
+
+/// Every shipped model exported to f16 (`gpu-style export`), against itself in f32 on the
+/// shipped example walk: f_δ's contact probabilities, the manifold's reconstruction of the
+/// walk's features (normalised units), and the generator's whole transfer (joint positions, cm,
+/// frozen networks in f32). The figures are printed for the model cards; each must stay inside
+/// the bound it states, which is what shipping an f16 copy would promise.
+#[test]
+fn f16_exports_of_the_shipped_models_stay_close_to_f32() {
+    use gpu_style::motion::clip::Clip;
+    use gpu_style::motion::dataset::process_clip;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::nn::weights::{export, StoredDtype};
+    use gpu_style::transfer::{transfer, PreparedClip, Sources, Weights};
+    let be = gpu();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("gpu-style-f16-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let half = |name: &str| {
+        let out = dir.join(name);
+        export(&root.join("models").join(name), &out, StoredDtype::F16).unwrap();
+        out
+    };
+    let max_diff =
+        |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let walk = || Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap();
+    let style = PreparedClip::new(
+        "proud",
+        Clip::read(&root.join("assets/clips/synth_proud.bvh"), None).unwrap(),
+    );
+    let mut report = Vec::new();
+    for name in [
+        "contact_net_synth.safetensors",
+        "contact_net_bandai.safetensors",
+        "contact_net_bandai_paper.safetensors",
+    ] {
+        let processed = process_clip(walk(), "synth_neutral.bvh", None, None);
+        let probabilities = |path: &std::path::Path| {
+            let (net, norm, _) = gpu_style::models::contact_net::load(be, path).unwrap();
+            gpu_style::models::contact_net::probabilities(
+                be,
+                &net,
+                &norm,
+                &processed.hip,
+                processed.leg_cm,
+                1.0,
+            )
+            .unwrap()
+        };
+        let d =
+            max_diff(&probabilities(&root.join("models").join(name)), &probabilities(&half(name)));
+        report.push(format!("{name}: contact probability {d:.2e}"));
+        assert!(d < 1e-3, "{name}: f16 moves a contact probability by {d}");
+    }
+    let bandai_reference = {
+        let meta =
+            gpu_style::nn::checkpoint::read_meta(&root.join("models/transfer_bandai.safetensors"))
+                .unwrap();
+        let tc: gpu_style::models::bundle::TransferConfig =
+            serde_json::from_value(meta.config).unwrap();
+        gpu_style::models::bundle::reference_pose(&tc, "transfer_bandai").unwrap().unwrap()
+    };
+    for (name, bandai) in [
+        ("manifold_synth.safetensors", false),
+        ("manifold_bandai.safetensors", true),
+        ("manifold_bandai_frame.safetensors", true),
+    ] {
+        let clip = if bandai {
+            gpu_style::motion::retarget::retarget(
+                &PreparedClip::new("walk", walk()).clip,
+                &bandai_reference,
+            )
+        } else {
+            walk()
+        };
+        let clip = PreparedClip::new("walk", clip);
+        let decode = |path: &std::path::Path| {
+            let (model, norms, _) = gpu_style::models::manifold::load(be, path).unwrap();
+            gpu_style::reconstruct::reconstruct(be, &model, &norms, &clip.features).unwrap().motion
+        };
+        let (full, halved) = (decode(&root.join("models").join(name)), decode(&half(name)));
+        let d = max_diff(&full, &halved);
+        let scale = full.iter().fold(0f32, |m, x| m.max(x.abs()));
+        report.push(format!("{name}: reconstructed feature {d:.2e} (largest feature {scale:.1})"));
+        assert!(d < 1e-3 * scale, "{name}: f16 moves a reconstructed feature by {d} of {scale}");
+    }
+    for (name, manifold, contact) in [
+        (
+            "transfer_synth.safetensors",
+            "manifold_synth.safetensors",
+            "contact_net_synth.safetensors",
+        ),
+        (
+            "transfer_bandai.safetensors",
+            "manifold_bandai.safetensors",
+            "contact_net_bandai_paper.safetensors",
+        ),
+    ] {
+        let content = PreparedClip::new("walk", walk());
+        let run = |path: &std::path::Path| {
+            let (models, _, _) = gpu_style::models::bundle::load(
+                be,
+                path,
+                &content.clip,
+                Some(&root.join("models").join(manifold)),
+                Some(&root.join("models").join(contact)),
+            )
+            .unwrap();
+            let out = transfer(
+                be,
+                &models,
+                &Sources { content: &content, style: &style, contact: None, trajectory: None },
+                Weights::new(1.0, 1.0, 1.0),
+                Reconstruction::Rotation,
+                None,
+            )
+            .unwrap();
+            out.poses()
+                .iter()
+                .flat_map(|p| p.positions.iter().flat_map(|v| [v.x as f32, v.y as f32, v.z as f32]))
+                .collect::<Vec<f32>>()
+        };
+        let d = max_diff(&run(&root.join("models").join(name)), &run(&half(name)));
+        report.push(format!("{name}: joint position {d:.3} cm"));
+        assert!(d < 0.5, "{name}: f16 moves a joint by {d} cm");
+    }
+    eprintln!(
+        "f16 against f32, largest difference on synth_neutral.bvh:\n  {}",
+        report.join("\n  ")
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

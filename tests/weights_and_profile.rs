@@ -128,3 +128,30 @@ fn checkpoints_of_one_model_average_weight_by_weight() {
     assert!(e.contains("different tensors") && e.contains("small.safetensors"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// f16 files: written rounded to half precision and read back as f32; a value past f16's range
+/// is refused by name rather than stored as infinity.
+#[test]
+fn f16_weights_round_trip_and_refuse_what_does_not_fit() {
+    use gpu_style::nn::weights::{read_all, save_host_as, HostTensor, StoredDtype};
+    let dir = std::env::temp_dir().join(format!("gpu-style-f16w-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("w.safetensors");
+    let data = vec![0.1f32, -2.5, 1e-3, 60000.0];
+    let t = HostTensor { name: "w".into(), shape: vec![4], data: data.clone() };
+    save_host_as([&t], Default::default(), &path, StoredDtype::F16).unwrap();
+    let back = read_all(&std::fs::read(&path).unwrap(), &path).unwrap();
+    for (a, b) in back[0].data.iter().zip(&data) {
+        assert_eq!(*a, half::f16::from_f32(*b).to_f32());
+        assert!((a - b).abs() <= 1e-3 * b.abs().max(1.0), "{a} vs {b}");
+    }
+    assert_eq!(std::fs::metadata(&path).unwrap().len() < 200, true, "two bytes a value");
+    let big = HostTensor { name: "big".into(), shape: vec![1], data: vec![1e6] };
+    let err =
+        save_host_as([&big], Default::default(), &dir.join("big.safetensors"), StoredDtype::F16)
+            .unwrap_err()
+            .to_string();
+    assert!(err.contains("big") && err.contains("65504"), "{err}");
+    assert!(!dir.join("big.safetensors").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -688,3 +688,43 @@ pub fn average(args: AverageArgs) -> Result<()> {
     );
     Ok(())
 }
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportDtype {
+    F16,
+    F32,
+}
+
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// A checkpoint of any model.
+    input: PathBuf,
+    #[arg(short, long)]
+    out: PathBuf,
+    /// How the weights are stored: f16 (half the bytes) or f32. Every loader reads both.
+    #[arg(long, value_enum, default_value = "f16")]
+    dtype: ExportDtype,
+}
+
+/// `gpu-style export`: an inference copy of a checkpoint (no optimiser moments), in f16 or f32.
+pub fn export(args: ExportArgs) -> Result<()> {
+    gpu_style::fsio::check_not_input(&args.out, &[&args.input])?;
+    let dtype = match args.dtype {
+        ExportDtype::F16 => gpu_style::nn::weights::StoredDtype::F16,
+        ExportDtype::F32 => gpu_style::nn::weights::StoredDtype::F32,
+    };
+    let before = std::fs::metadata(&args.input)
+        .with_context(|| format!("reading {}", args.input.display()))?
+        .len();
+    let after = gpu_style::nn::weights::export(&args.input, &args.out, dtype)?;
+    println!(
+        "{}: {:?} weights, no optimiser state: {} bytes ({:.0}% of {}'s {} bytes); load it anywhere a checkpoint goes, except --resume",
+        args.out.display(),
+        args.dtype,
+        after,
+        100.0 * after as f64 / before.max(1) as f64,
+        args.input.display(),
+        before
+    );
+    Ok(())
+}

@@ -51,21 +51,59 @@ pub fn save<B: Backend>(
     save_host(host.iter().chain(extra), metadata, path)
 }
 
-/// Writes host tensors with string metadata.
+/// How tensors are stored on disk. Loading reads either, always into f32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StoredDtype {
+    F32,
+    /// IEEE half precision: half the bytes, about 3 significant digits; values must stay within
+    /// ±65504.
+    F16,
+}
+
+/// Writes host tensors with string metadata, as f32.
 pub fn save_host<'a>(
     tensors: impl IntoIterator<Item = &'a HostTensor>,
     metadata: HashMap<String, String>,
     path: &Path,
 ) -> Result<()> {
-    let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = tensors
-        .into_iter()
-        .map(|t| {
-            (t.name.clone(), bytemuck::cast_slice::<f32, u8>(&t.data).to_vec(), t.shape.clone())
-        })
-        .collect();
+    save_host_as(tensors, metadata, path, StoredDtype::F32)
+}
+
+/// Writes host tensors with string metadata in `dtype`; refuses an f16 file where a value does
+/// not fit (it would be stored as infinity).
+pub fn save_host_as<'a>(
+    tensors: impl IntoIterator<Item = &'a HostTensor>,
+    metadata: HashMap<String, String>,
+    path: &Path,
+    dtype: StoredDtype,
+) -> Result<()> {
+    let mut bytes: Vec<(String, Vec<u8>, Vec<usize>)> = Vec::new();
+    for t in tensors {
+        let raw = match dtype {
+            StoredDtype::F32 => bytemuck::cast_slice::<f32, u8>(&t.data).to_vec(),
+            StoredDtype::F16 => {
+                if let Some(i) =
+                    t.data.iter().position(|x| x.is_finite() && x.abs() > half::f16::MAX.to_f32())
+                {
+                    return Err(Error::Invalid(format!(
+                        "{}: tensor '{}' holds {} at index {i}, beyond f16's ±65504; keep this model in f32",
+                        path.display(),
+                        t.name,
+                        t.data[i]
+                    )));
+                }
+                t.data.iter().flat_map(|x| half::f16::from_f32(*x).to_le_bytes()).collect()
+            }
+        };
+        bytes.push((t.name.clone(), raw, t.shape.clone()));
+    }
+    let st_dtype = match dtype {
+        StoredDtype::F32 => Dtype::F32,
+        StoredDtype::F16 => Dtype::F16,
+    };
     let views = bytes
         .iter()
-        .map(|(n, b, s)| TensorView::new(Dtype::F32, s.clone(), b).map(|v| (n.clone(), v)))
+        .map(|(n, b, s)| TensorView::new(st_dtype, s.clone(), b).map(|v| (n.clone(), v)))
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| Error::Invalid(format!("building {}: {e}", path.display())))?;
     let buf = safetensors::serialize(views, &Some(metadata))
@@ -85,7 +123,7 @@ pub fn rewrite_metadata(path: &Path, metadata: HashMap<String, String>) -> Resul
 
 use crate::fsio::write_atomic;
 
-/// Every tensor of a safetensors file's bytes (read from `path`), which must all be f32, by name.
+/// Every tensor of a safetensors file's bytes (read from `path`), f32, f16 or bf16, by name.
 pub fn read_all(buf: &[u8], path: &Path) -> Result<Vec<HostTensor>> {
     let st = SafeTensors::deserialize(buf)
         .map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
@@ -94,28 +132,58 @@ pub fn read_all(buf: &[u8], path: &Path) -> Result<Vec<HostTensor>> {
     names.iter().map(|n| tensor_of(&st, n, path)).collect()
 }
 
-/// Reads one f32 tensor by name from safetensors bytes.
+/// Reads one tensor by name from safetensors bytes (f32, f16 or bf16), as f32.
 pub fn read_tensor(buf: &[u8], name: &str, path: &Path) -> Result<HostTensor> {
     let st = SafeTensors::deserialize(buf)
         .map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
     tensor_of(&st, name, path)
 }
 
-/// One f32 tensor by name from a parsed file.
+/// One tensor by name from a parsed file, widened to f32.
 fn tensor_of(st: &SafeTensors, name: &str, path: &Path) -> Result<HostTensor> {
     let v = st
         .tensor(name)
         .map_err(|_| Error::Invalid(format!("{}: no tensor named '{name}'", path.display())))?;
-    if v.dtype() != Dtype::F32 {
-        return Err(Error::Invalid(format!(
-            "{}: tensor '{name}' is {:?}, expected F32",
-            path.display(),
-            v.dtype()
-        )));
-    }
-    let data =
-        v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let data: Vec<f32> = match v.dtype() {
+        Dtype::F32 => {
+            v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+        }
+        Dtype::F16 => v
+            .data()
+            .chunks_exact(2)
+            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+            .collect(),
+        Dtype::BF16 => v
+            .data()
+            .chunks_exact(2)
+            .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
+            .collect(),
+        other => {
+            return Err(Error::Invalid(format!(
+                "{}: tensor '{name}' is {other:?}; gpu-style reads F32, F16 and BF16",
+                path.display()
+            )))
+        }
+    };
     Ok(HostTensor { name: name.into(), shape: v.shape().to_vec(), data })
+}
+
+/// The string metadata of a safetensors file's bytes.
+pub fn read_metadata(buf: &[u8], path: &Path) -> Result<HashMap<String, String>> {
+    let (_, st) = SafeTensors::read_metadata(buf)
+        .map_err(|e| Error::Invalid(format!("{}: not a safetensors file ({e})", path.display())))?;
+    Ok(st.metadata().clone().unwrap_or_default())
+}
+
+/// A copy of a checkpoint for inference, its weights stored in `dtype`, without the optimiser
+/// moments (`adamw.*`), which only a resumed training run reads. Returns the bytes written.
+pub fn export(input: &Path, output: &Path, dtype: StoredDtype) -> Result<u64> {
+    let buf = std::fs::read(input).map_err(|e| Error::io(input, e))?;
+    let metadata = read_metadata(&buf, input)?;
+    let tensors: Vec<HostTensor> =
+        read_all(&buf, input)?.into_iter().filter(|t| !t.name.starts_with("adamw.")).collect();
+    save_host_as(&tensors, metadata, output, dtype)?;
+    std::fs::metadata(output).map(|m| m.len()).map_err(|e| Error::io(output, e))
 }
 
 /// Loads every param of `model` from `path`, checking names and shapes.
