@@ -145,7 +145,7 @@ fn f16_weights_round_trip_and_refuse_what_does_not_fit() {
         assert_eq!(*a, half::f16::from_f32(*b).to_f32());
         assert!((a - b).abs() <= 1e-3 * b.abs().max(1.0), "{a} vs {b}");
     }
-    assert_eq!(std::fs::metadata(&path).unwrap().len() < 200, true, "two bytes a value");
+    assert!(std::fs::metadata(&path).unwrap().len() < 200, "two bytes a value");
     let big = HostTensor { name: "big".into(), shape: vec![1], data: vec![1e6] };
     let err =
         save_host_as([&big], Default::default(), &dir.join("big.safetensors"), StoredDtype::F16)
