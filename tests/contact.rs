@@ -112,7 +112,7 @@ fn short_synthetic_training_learns_and_resumes() {
     // as 0.5, and the saved config carries it
     let (mut net, norm, _) = gpu_style::models::contact_net::load(gpu(), &out).unwrap();
     let chosen = net.config.decision_threshold;
-    assert!(contact::THRESHOLD_GRID.contains(&chosen), "{chosen}");
+    assert!(gpu_style::eval::contact_eval::THRESHOLD_GRID.contains(&chosen), "{chosen}");
     let f1_on_train = |net: &ContactNet<_>| {
         let mut c = gpu_style::eval::contact_pr::PrCounts::default();
         for clip in &set.train {

@@ -3,6 +3,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
+use gpu_style::eval::contact_eval;
 use gpu_style::eval::contact_pr::{smooth_predictor_ceiling, WITHOUT_SINGLE_FRAME_PHASES};
 use gpu_style::motion::contact::debounce;
 use gpu_style::train::contact;
@@ -174,7 +175,41 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                 data.contact_set(1)?
             } else {
                 args.all = true;
-                plain_contact_set(&args.clips, &args.data)?
+                let rule = gpu_style::motion::contact::LabelRule::parse(&args.data.labels)?;
+                let mapping = args
+                    .data
+                    .map
+                    .as_deref()
+                    .map(gpu_style::motion::skeleton::read_mapping)
+                    .transpose()?;
+                let bar = super::progress::Progress::new(
+                    gpu_style::motion::dataset::bvh_paths(&args.clips)?.len() as u64,
+                    "clips read",
+                );
+                let test = contact_eval::clips_from_files(
+                    &args.clips,
+                    mapping.as_ref(),
+                    rule,
+                    |skipped| {
+                        if let Some(why) = skipped {
+                            bar.say(why);
+                        }
+                        bar.inc(1);
+                    },
+                )?;
+                bar.finish();
+                let listed = args
+                    .clips
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                contact::ContactSet {
+                    source: format!("{} clips from {listed}", test.len()),
+                    credit: String::new(),
+                    train: Vec::new(),
+                    test,
+                }
             };
             if args.calibrate {
                 anyhow::ensure!(
@@ -183,7 +218,7 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                     set.source
                 );
                 let (at, min_phase, counts) =
-                    contact::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
+                    contact_eval::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
                 let calibrated = gpu_style::models::ContactNetConfig {
                     decision_threshold: at,
                     decision_min_phase_frames: min_phase,
@@ -217,8 +252,14 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
             } else {
                 set.test.clone()
             };
-            let e =
-                contact::evaluate_debounced(&gpu, &net, &norm, &clips, args.seed, args.debounce)?;
+            let e = contact_eval::evaluate_debounced(
+                &gpu,
+                &net,
+                &norm,
+                &clips,
+                args.seed,
+                args.debounce,
+            )?;
             let [p, r, sp, sr] = e.table_row();
             println!(
                 "Contact Precision-Recall of {} (trained on {}, code {}, decision threshold {}) on {} {} clips of {}",
@@ -257,7 +298,13 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
             for (k, r) in &ceilings {
                 println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");
             }
-            let breakdown = contact_breakdown(&gpu, &net, &norm, &clips, args.seed)?;
+            let bar = super::progress::Progress::new(
+                contact_eval::groups(&clips).len() as u64,
+                "groups evaluated",
+            );
+            let breakdown =
+                contact_eval::breakdown(&gpu, &net, &norm, &clips, args.seed, || bar.inc(1))?;
+            bar.finish();
             println!();
             println!("By content and rig (every change counted; then with phases under 3 frames cleared):");
             println!();
@@ -290,100 +337,6 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
             Ok(())
         }
     }
-}
-
-/// Every BVH clip under `inputs` as an evaluation set (all of it in `test`), labelled by the
-/// data arguments' rule.
-fn plain_contact_set(inputs: &[PathBuf], data: &DataArgs) -> Result<contact::ContactSet> {
-    use gpu_style::motion::{clip::Clip, contact::LabelRule, dataset};
-    let rule = LabelRule::parse(&data.labels)?;
-    let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let files = dataset::bvh_paths(inputs)?;
-    anyhow::ensure!(!files.is_empty(), "no .bvh files in {inputs:?}");
-    let mut test = Vec::new();
-    let bar = super::progress::Progress::new(files.len() as u64, "clips read");
-    for f in &files {
-        bar.inc(1);
-        match Clip::read(f, mapping.as_ref()) {
-            Ok(c) => {
-                let rig = format!(
-                    "{} joints, root {}",
-                    c.skeleton.len(),
-                    c.skeleton.names[c.skeleton.root()]
-                );
-                let p = dataset::process_clip_with(c, &f.display().to_string(), None, None, rule);
-                let mut clip = gpu_style::eval::contact_pr::ContactClip::from_processed(&p);
-                clip.rig = rig;
-                test.push(clip);
-            }
-            Err(e) => bar.say(format!("skipped {}: {e}", f.display())),
-        }
-    }
-    bar.finish();
-    anyhow::ensure!(!test.is_empty(), "no clip under {inputs:?} could be read");
-    Ok(contact::ContactSet {
-        source: format!(
-            "{} clips from {}",
-            test.len(),
-            inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
-        ),
-        credit: String::new(),
-        train: Vec::new(),
-        test,
-    })
-}
-
-#[derive(serde::Serialize)]
-struct ContactGroup {
-    group: String,
-    plain: contact::ContactEval,
-    debounced: contact::ContactEval,
-}
-
-/// Contact P/R over all clips, then per content kind (from the file names) and per rig.
-fn contact_breakdown<B: gpu_style::backend::Backend>(
-    be: &B,
-    net: &gpu_style::models::ContactNet<B>,
-    norm: &gpu_style::motion::windows::NormStats,
-    clips: &[gpu_style::eval::contact_pr::ContactClip],
-    seed: u64,
-) -> Result<Vec<ContactGroup>> {
-    use gpu_style::eval::contact_labels::ContentKind;
-    let mut groups: Vec<(String, Vec<gpu_style::eval::contact_pr::ContactClip>)> =
-        vec![("all".into(), clips.to_vec())];
-    let mut kinds: std::collections::BTreeMap<
-        ContentKind,
-        Vec<gpu_style::eval::contact_pr::ContactClip>,
-    > = Default::default();
-    let mut rigs: std::collections::BTreeMap<
-        String,
-        Vec<gpu_style::eval::contact_pr::ContactClip>,
-    > = Default::default();
-    for c in clips {
-        kinds.entry(ContentKind::of_name(&c.name)).or_default().push(c.clone());
-        rigs.entry(c.rig.clone()).or_default().push(c.clone());
-    }
-    groups.extend(kinds.into_iter().map(|(k, v)| (format!("content: {}", k.name()), v)));
-    if rigs.len() > 1 || rigs.keys().any(|r| !r.is_empty()) {
-        groups.extend(rigs.into_iter().map(|(r, v)| {
-            (format!("rig: {}", if r.is_empty() { "the dataset's" } else { &r }), v)
-        }));
-    }
-    let bar = super::progress::Progress::new(groups.len() as u64, "groups evaluated");
-    let out = groups
-        .into_iter()
-        .map(|(group, v)| {
-            let g = ContactGroup {
-                group,
-                plain: contact::evaluate_debounced(be, net, norm, &v, seed, 0)?,
-                debounced: contact::evaluate_debounced(be, net, norm, &v, seed, 3)?,
-            };
-            bar.inc(1);
-            Ok(g)
-        })
-        .collect();
-    bar.finish();
-    out
 }
 
 fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<()> {

@@ -1,5 +1,6 @@
 //! The paper's metrics.
 pub mod clusters;
+pub mod contact_eval;
 pub mod contact_labels;
 pub mod contact_pr;
 pub mod fmd;

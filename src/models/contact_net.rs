@@ -22,7 +22,7 @@ pub struct ContactNetConfig {
     pub reflect_padding: bool,
     /// A foot is in contact where the output exceeds this. Training sets it at the end to the
     /// value that maximises Contact Precision-Recall's F1 on the training split
-    /// (`train::contact::calibrate_threshold`); checkpoints from before it have 0.5.
+    /// (`eval::contact_eval::calibrate_threshold`); checkpoints from before it have 0.5.
     #[serde(default = "ContactNetConfig::default_threshold")]
     pub decision_threshold: f32,
     /// After thresholding, contact and gap phases shorter than this many frames (at 30 fps)

@@ -14,16 +14,13 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use serde::Serialize;
-
 use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{contact_pr, ContactClip, PrCounts};
-use crate::models::contact_net::{decide, predict, probabilities};
+use crate::eval::contact_eval::{calibrate_threshold, evaluate, ContactEval};
+use crate::eval::contact_pr::{ContactClip, PrCounts};
 use crate::models::{ContactNet, ContactNetConfig};
 use crate::motion::clip::Clip;
-use crate::motion::contact::debounce;
 use crate::motion::dataset::{self, ProcessedClip, Split};
 use crate::motion::synth::{self, GaitParams, ALL_STYLES};
 use crate::motion::windows::{window_starts, NormStats};
@@ -135,97 +132,6 @@ pub fn windows(
         }
     }
     w
-}
-
-/// The shortest kept phases [`calibrate_threshold`] tries with each threshold.
-pub const MIN_PHASE_GRID: [usize; 3] = [1, 2, 3];
-
-/// The thresholds [`calibrate_threshold`] tries.
-pub const THRESHOLD_GRID: [f32; 11] = [0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7];
-
-/// The decision threshold and shortest kept phase that maximise the F1 of Contact
-/// Precision-Recall (plain, no scale test) over `clips`, with the counts they give. BCE fits probabilities per frame, but the
-/// metric counts state changes: where a foot's stance is short or its labels flicker the net's
-/// output peaks below 0.5 and the whole step goes unpredicted. On Bandai's training split 0.4
-/// beats 0.5 in both precision and recall. Choose it on training clips, not the test split.
-pub fn calibrate_threshold<B: Backend>(
-    be: &B,
-    net: &ContactNet<B>,
-    norm: &NormStats,
-    clips: &[ContactClip],
-) -> Result<(f32, usize, PrCounts)> {
-    let min = net.config.min_clip_frames();
-    let usable: Vec<&ContactClip> = clips.iter().filter(|c| c.frames() > min).collect();
-    let outputs = usable
-        .iter()
-        .map(|c| probabilities(be, net, norm, &c.hip, c.leg_cm, 1.0))
-        .collect::<Result<Vec<_>>>()?;
-    let mut best: Option<(f32, usize, PrCounts)> = None;
-    for at in THRESHOLD_GRID {
-        for min_phase in MIN_PHASE_GRID {
-            let mut counts = PrCounts::default();
-            for (c, p) in usable.iter().zip(&outputs) {
-                counts.add(contact_pr(&decide(p, at, min_phase), &c.contacts));
-            }
-            if best.as_ref().is_none_or(|(_, _, b)| counts.f1() > b.f1()) {
-                best = Some((at, min_phase, counts));
-            }
-        }
-    }
-    best.ok_or_else(|| {
-        Error::Invalid(format!(
-            "no clip longer than {min} frames to calibrate the contact net's threshold on"
-        ))
-    })
-}
-
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct ContactEval {
-    pub plain: PrCounts,
-    /// With the hip XZ velocity of each clip scaled by a factor drawn from U[0.5, 1.5].
-    pub scaled: PrCounts,
-    pub clips: usize,
-}
-
-impl ContactEval {
-    pub fn table_row(&self) -> [f64; 4] {
-        [self.plain.precision(), self.plain.recall(), self.scaled.precision(), self.scaled.recall()]
-    }
-}
-
-/// Contact Precision-Recall over clips, plain and under the scale test (seeded factors).
-pub fn evaluate<B: Backend>(
-    be: &B,
-    net: &ContactNet<B>,
-    norm: &NormStats,
-    clips: &[ContactClip],
-    seed: u64,
-) -> Result<ContactEval> {
-    evaluate_debounced(be, net, norm, clips, seed, 0)
-}
-
-/// As [`evaluate`], with prediction and ground truth first cleared of contact phases shorter
-/// than `min_frames` ([`debounce`]; 0 leaves them as they are, the paper's definition).
-pub fn evaluate_debounced<B: Backend>(
-    be: &B,
-    net: &ContactNet<B>,
-    norm: &NormStats,
-    clips: &[ContactClip],
-    seed: u64,
-    min_frames: usize,
-) -> Result<ContactEval> {
-    let clean = |c: Vec<[bool; 2]>| if min_frames > 1 { debounce(&c, min_frames) } else { c };
-    let mut rng = Rng::new(seed);
-    let mut e = ContactEval::default();
-    let min = net.config.min_clip_frames();
-    for c in clips.iter().filter(|c| c.frames() > min) {
-        let truth = clean(c.contacts.clone());
-        e.plain.add(contact_pr(&clean(predict(be, net, norm, &c.hip, c.leg_cm, 1.0)?), &truth));
-        let s = rng.range(0.5, 1.5);
-        e.scaled.add(contact_pr(&clean(predict(be, net, norm, &c.hip, c.leg_cm, s)?), &truth));
-        e.clips += 1;
-    }
-    Ok(e)
 }
 
 #[derive(Clone, Debug)]
