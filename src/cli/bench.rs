@@ -294,6 +294,21 @@ pub enum FirstWork {
     ContactTrainStep,
 }
 
+/// Seconds `cmd` takes as a whole process, on `device` where one is named; fails with its stderr.
+fn timed(mut cmd: Command, device: Option<&str>, what: &str) -> Result<f64> {
+    if let Some(d) = device {
+        cmd.env("GPU_STYLE_DEVICE", d);
+    }
+    let t = Instant::now();
+    let out = cmd.output()?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{what} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Ok(t.elapsed().as_secs_f64())
+}
+
 /// Times each start-up case twice in a fresh cache directory: cold, then warm. `quick` leaves
 /// out the main job, whose cold run compiles every kernel of a transfer.
 fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
@@ -326,17 +341,7 @@ fn start_times(device: Option<&str>, quick: bool) -> Result<Vec<StartFigure>> {
                 .env("GPU_STYLE_CACHE_DIR", cache.join("gpu-style"))
                 .env("MESA_SHADER_CACHE_DIR", cache.join("mesa"))
                 .env_remove("MESA_SHADER_CACHE_DISABLE");
-            if let Some(d) = device {
-                cmd.env("GPU_STYLE_DEVICE", d);
-            }
-            let t = Instant::now();
-            let out = cmd.output()?;
-            anyhow::ensure!(
-                out.status.success(),
-                "{what} failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            Ok(t.elapsed().as_secs_f64() * 1e3)
+            Ok(timed(cmd, device, what)? * 1e3)
         };
         let cold = run()?;
         let warm = run()?;
@@ -370,17 +375,7 @@ fn library_figure(device: Option<&str>, clips: usize) -> Result<LibraryFigure> {
     let run = |args: &[&std::ffi::OsStr]| -> Result<f64> {
         let mut cmd = Command::new(&exe);
         cmd.arg("transfer").args(args);
-        if let Some(d) = device {
-            cmd.env("GPU_STYLE_DEVICE", d);
-        }
-        let t = Instant::now();
-        let out = cmd.output()?;
-        anyhow::ensure!(
-            out.status.success(),
-            "transfer {args:?} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        Ok(t.elapsed().as_secs_f64())
+        timed(cmd, device, &format!("transfer {args:?}"))
     };
     // a first clip warms the pipeline cache for both
     let first = input.join("walk000.bvh");

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use image::{Rgb, RgbImage};
 
-use super::{disc, line, text, INK, WHITE};
+use super::{Mark, INK};
 use crate::error::{Error, Result};
 
 /// Series colours, in the order the log's columns come.
@@ -132,12 +132,6 @@ const AXIS_H: u32 = 52;
 const LEGEND_ROW: u32 = 22;
 const GRID: Rgb<u8> = Rgb([225, 225, 230]);
 
-enum Mark {
-    Line { a: (f64, f64), b: (f64, f64), w: f64, colour: Rgb<u8> },
-    Dot { at: (f64, f64), r: f64, colour: Rgb<u8> },
-    Text { x: f64, y: f64, px: f32, text: String, colour: Rgb<u8> },
-}
-
 /// A step count as the axis writes it: 1500 → "1.5k".
 fn steps_label(s: f64) -> String {
     if s >= 1000.0 {
@@ -251,32 +245,12 @@ fn layout(title: &str, log: &LossLog) -> (u32, u32, Vec<Mark>) {
 
 pub fn render(title: &str, log: &LossLog) -> RgbImage {
     let (w, h, marks) = layout(title, log);
-    let mut img = RgbImage::from_pixel(w, h, WHITE);
-    for m in marks {
-        match m {
-            Mark::Line { a, b, w, colour } => line(&mut img, a, b, w, colour),
-            Mark::Dot { at, r, colour } => disc(&mut img, at, r, colour),
-            Mark::Text { x, y, px, text: t, colour } => {
-                text::draw(&mut img, x as i64, y as i64, px, &t, colour);
-            }
-        }
-    }
-    img
+    super::rasterise(w, h, &marks)
 }
 
 pub fn svg(title: &str, log: &LossLog) -> String {
     let (w, h, marks) = layout(title, log);
-    let hex = super::svg_colour;
-    let mut out = super::svg_open(w, h);
-    for m in marks {
-        match m {
-            Mark::Line { a, b, w, colour } => out.push_str(&format!("<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{}\" stroke-width=\"{w}\"/>\n", a.0, a.1, b.0, b.1, hex(colour))),
-            Mark::Dot { at, r, colour } => out.push_str(&format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{r}\" fill=\"{}\"/>\n", at.0, at.1, hex(colour))),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y + px as f64 * 0.8, hex(colour), super::svg_text(&t))),
-        }
-    }
-    out.push_str("</svg>\n");
-    out
+    super::svg_of(w, h, &marks)
 }
 
 /// Writes the plot as PNG to `png` and as SVG beside it; returns the SVG's path.

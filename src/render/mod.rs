@@ -51,6 +51,69 @@ pub fn rect(img: &mut RgbImage, x0: u32, y0: u32, w: u32, h: u32, c: Rgb<u8>) {
     }
 }
 
+/// What a plot draws, in pixels: every plot lays itself out once as marks, and [`rasterise`]
+/// and [`svg_of`] turn the same marks into PNG pixels and SVG text.
+pub enum Mark {
+    /// A filled, pixel-aligned box.
+    Box {
+        x: u32,
+        y: u32,
+        w: u32,
+        h: u32,
+        colour: Rgb<u8>,
+    },
+    Line {
+        a: (f64, f64),
+        b: (f64, f64),
+        w: f64,
+        colour: Rgb<u8>,
+    },
+    Dot {
+        at: (f64, f64),
+        r: f64,
+        colour: Rgb<u8>,
+    },
+    /// Text with its top-left corner at (x, y), `px` pixels high.
+    Text {
+        x: f64,
+        y: f64,
+        px: f32,
+        text: String,
+        colour: Rgb<u8>,
+    },
+}
+
+/// The marks on a white picture of `w` × `h` pixels.
+pub fn rasterise(w: u32, h: u32, marks: &[Mark]) -> RgbImage {
+    let mut img = RgbImage::from_pixel(w, h, WHITE);
+    for m in marks {
+        match m {
+            Mark::Box { x, y, w, h, colour } => rect(&mut img, *x, *y, *w, *h, *colour),
+            Mark::Line { a, b, w, colour } => line(&mut img, *a, *b, *w, *colour),
+            Mark::Dot { at, r, colour } => disc(&mut img, *at, *r, *colour),
+            Mark::Text { x, y, px, text: t, colour } => {
+                text::draw(&mut img, *x as i64, *y as i64, *px, t, *colour);
+            }
+        }
+    }
+    img
+}
+
+/// The marks as an SVG picture of `w` × `h` pixels.
+pub fn svg_of(w: u32, h: u32, marks: &[Mark]) -> String {
+    let mut out = svg_open(w, h);
+    for m in marks {
+        out.push_str(&match m {
+            Mark::Box { x, y, w, h, colour } => format!("<rect x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" fill=\"{}\"/>\n", svg_colour(*colour)),
+            Mark::Line { a, b, w, colour } => format!("<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{}\" stroke-width=\"{w}\"/>\n", a.0, a.1, b.0, b.1, svg_colour(*colour)),
+            Mark::Dot { at, r, colour } => format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{r}\" fill=\"{}\"/>\n", at.0, at.1, svg_colour(*colour)),
+            Mark::Text { x, y, px, text: t, colour } => format!("<text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y + *px as f64 * 0.8, svg_colour(*colour), svg_text(t)),
+        });
+    }
+    out.push_str("</svg>\n");
+    out
+}
+
 /// The opening of an SVG picture of `w` × `h` pixels on white, in the previews' font.
 pub fn svg_open(w: u32, h: u32) -> String {
     format!("<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" font-family=\"DejaVu Sans Mono, monospace\">\n<rect width=\"{w}\" height=\"{h}\" fill=\"#ffffff\"/>\n")

@@ -6,7 +6,7 @@ use std::path::Path;
 use glam::DVec3;
 use image::{Rgb, RgbImage};
 
-use super::{disc, line, rect, text, INK, WHITE};
+use super::{Mark, INK};
 use crate::error::{Error, Result};
 
 const SIZE: u32 = 560;
@@ -62,12 +62,6 @@ impl Frame {
     }
 }
 
-enum Mark {
-    Line { a: (f64, f64), b: (f64, f64), w: f64, colour: Rgb<u8> },
-    Dot { at: (f64, f64), r: f64, colour: Rgb<u8> },
-    Text { x: f64, y: f64, px: f32, text: String, colour: Rgb<u8> },
-}
-
 const GRID: Rgb<u8> = Rgb([225, 225, 230]);
 
 fn layout(title: &str, paths: &[FloorPath]) -> (u32, u32, Vec<Mark>) {
@@ -75,6 +69,7 @@ fn layout(title: &str, paths: &[FloorPath]) -> (u32, u32, Vec<Mark>) {
     let h = SIZE + LEGEND * paths.len() as u32;
     let mut marks =
         vec![Mark::Text { x: 12.0, y: 10.0, px: 16.0, text: title.to_string(), colour: INK }];
+    marks.push(Mark::Box { x: MARGIN, y: MARGIN, w: SIZE - 2 * MARGIN, h: 1, colour: GRID });
     let span = (SIZE - 2 * MARGIN) as f64 / f.scale;
     let first = |o: f64| (o / f.step).ceil() * f.step;
     let mut v = first(f.x0);
@@ -144,33 +139,12 @@ fn layout(title: &str, paths: &[FloorPath]) -> (u32, u32, Vec<Mark>) {
 
 pub fn render(title: &str, paths: &[FloorPath]) -> RgbImage {
     let (w, h, marks) = layout(title, paths);
-    let mut img = RgbImage::from_pixel(w, h, WHITE);
-    rect(&mut img, MARGIN, MARGIN, SIZE - 2 * MARGIN, 1, GRID);
-    for m in marks {
-        match m {
-            Mark::Line { a, b, w, colour } => line(&mut img, a, b, w, colour),
-            Mark::Dot { at, r, colour } => disc(&mut img, at, r, colour),
-            Mark::Text { x, y, px, text: t, colour } => {
-                text::draw(&mut img, x as i64, y as i64, px, &t, colour);
-            }
-        }
-    }
-    img
+    super::rasterise(w, h, &marks)
 }
 
 pub fn svg(title: &str, paths: &[FloorPath]) -> String {
     let (w, h, marks) = layout(title, paths);
-    let hex = super::svg_colour;
-    let mut out = super::svg_open(w, h);
-    for m in marks {
-        match m {
-            Mark::Line { a, b, w, colour } => out.push_str(&format!("<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{}\" stroke-width=\"{w}\"/>\n", a.0, a.1, b.0, b.1, hex(colour))),
-            Mark::Dot { at, r, colour } => out.push_str(&format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{r}\" fill=\"{}\"/>\n", at.0, at.1, hex(colour))),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!("<text x=\"{x:.1}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n", y + px as f64 * 0.8, hex(colour), super::svg_text(&t))),
-        }
-    }
-    out.push_str("</svg>\n");
-    out
+    super::svg_of(w, h, &marks)
 }
 
 pub fn write(title: &str, paths: &[FloorPath], png: &Path) -> Result<std::path::PathBuf> {

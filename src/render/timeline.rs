@@ -6,7 +6,7 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
-use super::{rect, text, FLOOR, INK, LEFT, RIGHT, WHITE};
+use super::{text, Mark, FLOOR, INK, LEFT, RIGHT};
 use crate::error::{Error, Result};
 
 pub const ROW: u32 = 16;
@@ -24,12 +24,6 @@ pub struct Timeline {
     pub contacts: Vec<[bool; 2]>,
 }
 
-/// What is drawn, in pixels: filled boxes and text, for both writers.
-enum Mark {
-    Box { x: u32, y: u32, w: u32, h: u32, colour: Rgb<u8> },
-    Text { x: u32, y: u32, px: f32, text: String, colour: Rgb<u8> },
-}
-
 fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
     let frames = timelines.iter().map(|t| t.contacts.len()).max().unwrap_or(0) as u32;
     let plot_w = (frames * PX_PER_FRAME).max(300);
@@ -39,8 +33,13 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
         .max(LABEL_WIDTH + GAP + legend_w as u32 + GAP);
     let rows_h = timelines.len() as u32 * (2 * ROW + GAP);
     let height = TITLE_HEIGHT + rows_h + AXIS_HEIGHT + LEGEND_HEIGHT;
-    let mut marks =
-        vec![Mark::Text { x: GAP, y: 8, px: 18.0, text: title.to_string(), colour: INK }];
+    let mut marks = vec![Mark::Text {
+        x: (GAP) as f64,
+        y: (8) as f64,
+        px: 18.0,
+        text: title.to_string(),
+        colour: INK,
+    }];
     let x0 = LABEL_WIDTH + GAP;
     for (i, t) in timelines.iter().enumerate() {
         let y0 = TITLE_HEIGHT + i as u32 * (2 * ROW + GAP);
@@ -62,8 +61,8 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
                 t.name.clone()
             };
             marks.push(Mark::Text {
-                x: GAP,
-                y: y + 1,
+                x: (GAP) as f64,
+                y: (y + 1) as f64,
                 px: 13.0,
                 text: format!("{name} · {side}"),
                 colour: INK,
@@ -105,15 +104,15 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
         let x = x0 + (s * FPS) as u32 * PX_PER_FRAME;
         marks.push(Mark::Box { x, y: axis_y, w: 1, h: 6, colour: INK });
         marks.push(Mark::Text {
-            x: x.saturating_sub(8),
-            y: axis_y + 8,
+            x: (x.saturating_sub(8)) as f64,
+            y: (axis_y + 8) as f64,
             px: 12.0,
             text: format!("{s} s"),
             colour: INK,
         });
         marks.push(Mark::Text {
-            x: x.saturating_sub(8),
-            y: axis_y + 22,
+            x: (x.saturating_sub(8)) as f64,
+            y: (axis_y + 22) as f64,
             px: 10.0,
             text: format!("{}", (s * FPS) as u32),
             colour: FLOOR_TEXT,
@@ -121,8 +120,8 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
         s += step;
     }
     marks.push(Mark::Text {
-        x: GAP,
-        y: axis_y + 8,
+        x: (GAP) as f64,
+        y: (axis_y + 8) as f64,
         px: 12.0,
         text: "time (s), frame at 30 fps".into(),
         colour: INK,
@@ -132,7 +131,13 @@ fn layout(title: &str, timelines: &[Timeline]) -> (u32, u32, Vec<Mark>) {
     let mut x = x0;
     for (label, colour) in LEGEND {
         marks.push(Mark::Box { x, y: ly + 3, w: 14, h: 12, colour });
-        marks.push(Mark::Text { x: x + 20, y: ly + 1, px: 13.0, text: label.into(), colour: INK });
+        marks.push(Mark::Text {
+            x: (x + 20) as f64,
+            y: (ly + 1) as f64,
+            px: 13.0,
+            text: label.into(),
+            colour: INK,
+        });
         x += 28 + text::width(label, 13.0) as u32;
     }
     (width, height, marks)
@@ -145,39 +150,13 @@ const LEGEND: [(&str, Rgb<u8>); 3] =
 
 pub fn render(title: &str, timelines: &[Timeline]) -> RgbImage {
     let (w, h, marks) = layout(title, timelines);
-    let mut img = RgbImage::from_pixel(w, h, WHITE);
-    for m in marks {
-        match m {
-            Mark::Box { x, y, w, h, colour } => rect(&mut img, x, y, w, h, colour),
-            Mark::Text { x, y, px, text: t, colour } => {
-                text::draw(&mut img, x as i64, y as i64, px, &t, colour);
-            }
-        }
-    }
-    img
+    super::rasterise(w, h, &marks)
 }
 
 /// The same plot as SVG text.
 pub fn svg(title: &str, timelines: &[Timeline]) -> String {
     let (w, h, marks) = layout(title, timelines);
-    let hex = super::svg_colour;
-    let mut out = super::svg_open(w, h);
-    for m in marks {
-        match m {
-            Mark::Box { x, y, w, h, colour } => out.push_str(&format!(
-                "<rect x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" fill=\"{}\"/>\n",
-                hex(colour)
-            )),
-            Mark::Text { x, y, px, text: t, colour } => out.push_str(&format!(
-                "<text x=\"{x}\" y=\"{:.1}\" font-size=\"{px}\" fill=\"{}\">{}</text>\n",
-                y as f32 + px * 0.8,
-                hex(colour),
-                super::svg_text(&t)
-            )),
-        }
-    }
-    out.push_str("</svg>\n");
-    out
+    super::svg_of(w, h, &marks)
 }
 
 fn check(timelines: &[Timeline]) -> Result<()> {
