@@ -637,18 +637,22 @@ fn finish_clip<B: Backend>(
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
     let mut out = decode_cm(&on.content, &f, method);
-    let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
     match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
         // contact control: the feet are pinned through the contact clip's own labels,
-        // time-warped to the output's length
+        // time-warped to the output's length, and put down on the content's floor (the
+        // decoded foot may still be in the air where the contact clip's foot is down)
         (Some(_), Some(c)) => {
             let theirs = time_warp(
                 &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
                 out.frames(),
             );
+            let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
             lock_feet(&mut out, &theirs, ground);
         }
-        (Some(source), None) => source.lock(&mut out, ground, || output_contacts(be, m, &f))?,
+        // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
+        // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
+        // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
+        (Some(source), None) => source.lock(&mut out, None, || output_contacts(be, m, &f))?,
         (None, _) => {}
     }
     Ok(back_onto_content(src.content, out))
