@@ -271,8 +271,9 @@ fn record_texture(
         && (tb == Transpose::No || t.np <= side);
     let a_kmajor = a_copy && ta == Transpose::Yes;
     let b_nmajor = b_copy && tb == Transpose::Yes;
-    let mut textures = be.scratch_textures(); // held until the dispatch is recorded
-                                              // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
+    // held until the dispatch is recorded
+    let mut textures = be.scratch_textures();
+    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
     let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
     let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
     let a_tex = match (a_kmajor, a_copy) {
