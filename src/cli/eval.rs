@@ -182,21 +182,16 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                     .as_deref()
                     .map(gpu_style::motion::skeleton::read_mapping)
                     .transpose()?;
-                let bar = super::progress::Progress::new(
-                    gpu_style::motion::dataset::bvh_paths(&args.clips)?.len() as u64,
-                    "clips read",
-                );
-                let test = contact_eval::clips_from_files(
-                    &args.clips,
-                    mapping.as_ref(),
-                    rule,
-                    |skipped| {
+                let files = gpu_style::motion::dataset::bvh_paths(&args.clips)?;
+                anyhow::ensure!(!files.is_empty(), "no .bvh files in {:?}", args.clips);
+                let bar = super::progress::Progress::new(files.len() as u64, "clips read");
+                let test =
+                    contact_eval::clips_from_files(&files, mapping.as_ref(), rule, |skipped| {
                         if let Some(why) = skipped {
                             bar.say(why);
                         }
                         bar.inc(1);
-                    },
-                )?;
+                    })?;
                 bar.finish();
                 let listed = args
                     .clips
@@ -298,12 +293,10 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
             for (k, r) in &ceilings {
                 println!("ceiling: the ground truth itself without its phases under {k} frames reaches recall {r:.4} (precision 1)");
             }
-            let bar = super::progress::Progress::new(
-                contact_eval::groups(&clips).len() as u64,
-                "groups evaluated",
-            );
+            let groups = contact_eval::groups(&clips);
+            let bar = super::progress::Progress::new(groups.len() as u64, "groups evaluated");
             let breakdown =
-                contact_eval::breakdown(&gpu, &net, &norm, &clips, args.seed, || bar.inc(1))?;
+                contact_eval::breakdown(&gpu, &net, &norm, groups, args.seed, || bar.inc(1))?;
             bar.finish();
             println!();
             println!("By content and rig (every change counted; then with phases under 3 frames cleared):");

@@ -111,21 +111,20 @@ pub fn evaluate_debounced<B: Backend>(
     Ok(e)
 }
 
-/// Every BVH clip under `inputs` (files or folders), labelled by `rule` and tagged with its rig,
+/// The BVH `files` (from `dataset::bvh_paths`), labelled by `rule` and tagged with their rig,
 /// for evaluating f_δ on plain files with no dataset layout; `progress` is told each file read
 /// (and why one was skipped). Fails where no clip could be read.
 pub fn clips_from_files(
-    inputs: &[PathBuf],
+    files: &[PathBuf],
     mapping: Option<&RoleMapping>,
     rule: LabelRule,
     mut progress: impl FnMut(Option<String>),
 ) -> Result<Vec<ContactClip>> {
-    let files = dataset::bvh_paths(inputs)?;
     if files.is_empty() {
-        return Err(Error::Invalid(format!("no .bvh files in {inputs:?}")));
+        return Err(Error::Invalid("no .bvh files to evaluate".into()));
     }
     let mut clips = Vec::new();
-    for f in &files {
+    for f in files {
         match Clip::read(f, mapping) {
             Ok(c) => {
                 let rig = format!(
@@ -143,7 +142,10 @@ pub fn clips_from_files(
         }
     }
     if clips.is_empty() {
-        return Err(Error::Invalid(format!("no clip under {inputs:?} could be read")));
+        return Err(Error::Invalid(format!(
+            "none of the {} .bvh files could be read",
+            files.len()
+        )));
     }
     Ok(clips)
 }
@@ -176,16 +178,16 @@ pub fn groups(clips: &[ContactClip]) -> Vec<(String, Vec<ContactClip>)> {
     groups
 }
 
-/// Contact P/R for each of [`groups`]; `progress` is told each group done.
+/// Contact P/R for each group (from [`groups`]); `progress` is told each group done.
 pub fn breakdown<B: Backend>(
     be: &B,
     net: &ContactNet<B>,
     norm: &NormStats,
-    clips: &[ContactClip],
+    groups: Vec<(String, Vec<ContactClip>)>,
     seed: u64,
     mut progress: impl FnMut(),
 ) -> Result<Vec<ContactGroup>> {
-    groups(clips)
+    groups
         .into_iter()
         .map(|(group, v)| {
             let g = ContactGroup {
