@@ -45,7 +45,7 @@ fn classifier_step_gpu_matches_cpu() {
 #[test]
 fn classifier_separates_synthetic_styles() {
     use gpu_style::train::classifier::{train, TrainOptions};
-    let clips = gpu_style::train::contact::synthetic_clips(3, 5).unwrap();
+    let clips = gpu_style::eval::sets::synthetic_clips(3, 5).unwrap();
     let (tr, te): (Vec<_>, Vec<_>) =
         clips.iter().cloned().partition(|c| c.name.ends_with("0.bvh") || c.name.ends_with("1.bvh"));
     let out = std::env::temp_dir()
@@ -55,7 +55,7 @@ fn classifier_separates_synthetic_styles() {
     let (train_acc, test_acc) =
         train(gpu(), &tr, &te, "synthetic", "synthetic", &opts, |_| {}).unwrap();
     assert!(train_acc > 0.9 && test_acc > 0.8, "accuracy train {train_acc} test {test_acc}");
-    let (net, _, meta) = gpu_style::train::classifier::load(gpu(), &out).unwrap();
+    let (net, _, meta) = gpu_style::models::classifier::load(gpu(), &out).unwrap();
     assert_eq!(net.config.styles.len(), 6);
     assert!(meta.metrics["test_window_accuracy"].as_f64().unwrap() > 0.8);
     let _ = std::fs::remove_file(out);

@@ -5,10 +5,11 @@ mod common;
 use common::{assert_close, cpu, gpu, random};
 use gpu_style::backend::Backend;
 use gpu_style::eval::contact_pr::{contact_pr, smooth_predictor_ceiling};
+use gpu_style::eval::sets::ContactSet;
 use gpu_style::models::{ContactNet, ContactNetConfig};
 use gpu_style::nn::ParamSet;
 use gpu_style::optim::adamw::AdamWConfig;
-use gpu_style::train::contact::{self, ContactSet, TrainOptions};
+use gpu_style::train::contact::{self, TrainOptions};
 use gpu_style::Error;
 
 fn seq(l: &str, r: &str) -> Vec<[bool; 2]> {

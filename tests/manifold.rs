@@ -150,9 +150,9 @@ fn manifold_fits_a_fixed_batch() {
 
 #[test]
 fn short_manifold_training_lowers_the_reconstruction_error() {
+    use gpu_style::eval::sets::{synthetic_clips, ManifoldSet};
     use gpu_style::motion::synth::template_clip as synthetic_template;
-    use gpu_style::train::contact::synthetic_clips;
-    use gpu_style::train::manifold::{self, ManifoldSet, TrainOptions};
+    use gpu_style::train::manifold::{self, TrainOptions};
     let set = ManifoldSet::new(
         synthetic_clips(4, 3).unwrap(),
         synthetic_template().unwrap(),
@@ -193,7 +193,8 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     };
     let g = gpu();
     let untrained = Manifold::new(g, cfg.clone(), 1).unwrap();
-    let before = manifold::evaluate(g, &untrained, &set.norms(), &set).unwrap();
+    let before =
+        gpu_style::eval::manifold_eval::evaluate(g, &untrained, &set.norms(), &set).unwrap();
     let (_, steps, _) = manifold::train(g, &set, &cfg, &opts, |_| {}).unwrap();
     assert_eq!(steps, 150);
     let (model, norms, meta) = gpu_style::models::manifold::load(g, &out).unwrap();
@@ -208,7 +209,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
             .unwrap()
     };
     assert_eq!(fingerprint(&at_limit), fingerprint(&out));
-    let after = manifold::evaluate(g, &model, &norms, &set).unwrap();
+    let after = gpu_style::eval::manifold_eval::evaluate(g, &model, &norms, &set).unwrap();
     eprintln!(
         "manifold on {} synthetic test windows: rotation-based error {:.2} → {:.2} cm, position-based {:.2} → {:.2}, velocity-based {:.2} → {:.2}",
         after.windows, before.rotation.position_error_cm, after.rotation.position_error_cm, before.position.position_error_cm, after.position.position_error_cm,
@@ -231,7 +232,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
     let other =
         Manifold::new(g, ManifoldConfig { features: (set.joints + 3) * 12, ..cfg.clone() }, 1)
             .unwrap();
-    let err = manifold::evaluate(g, &other, &set.norms(), &set)
+    let err = gpu_style::eval::manifold_eval::evaluate(g, &other, &set.norms(), &set)
         .expect_err("a 3-joint-wider manifold was evaluated")
         .to_string();
     assert!(

@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use gpu_style::eval::clusters;
 
-use super::train::DataArgs;
+use super::data::DataArgs;
 
 #[derive(Subcommand)]
 pub enum Analysis {

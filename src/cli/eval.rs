@@ -6,9 +6,8 @@ use clap::{Args, Subcommand};
 use gpu_style::eval::contact_eval;
 use gpu_style::eval::contact_pr::{smooth_predictor_ceiling, WITHOUT_SINGLE_FRAME_PHASES};
 use gpu_style::motion::contact::debounce;
-use gpu_style::train::contact;
 
-use super::train::DataArgs;
+use super::data::DataArgs;
 
 /// The shipped contact net, used when --model is not given.
 pub const SHIPPED_CONTACT_NET: &str = "models/contact_net_bandai.safetensors";
@@ -124,7 +123,7 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                 data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
             }
             let set = data.manifold_set(1)?;
-            let e = gpu_style::train::manifold::evaluate(&gpu, &net, &norms, &set)?;
+            let e = gpu_style::eval::manifold_eval::evaluate(&gpu, &net, &norms, &set)?;
             println!(
                 "{} (trained on {}, step {}) on {} test windows of {}",
                 args.model.display(),
@@ -193,18 +192,7 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                         bar.inc(1);
                     })?;
                 bar.finish();
-                let listed = args
-                    .clips
-                    .iter()
-                    .map(|p| p.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ");
-                contact::ContactSet {
-                    source: format!("{} clips from {listed}", test.len()),
-                    credit: String::new(),
-                    train: Vec::new(),
-                    test,
-                }
+                gpu_style::eval::sets::ContactSet::test_only(test, &args.clips)
             };
             if args.calibrate {
                 anyhow::ensure!(
@@ -212,18 +200,10 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
                     "{}: no training clips to calibrate on",
                     set.source
                 );
-                let (at, min_phase, counts) =
-                    contact_eval::calibrate_threshold(&gpu, &net, &norm, &set.train)?;
-                let calibrated = gpu_style::models::ContactNetConfig {
-                    decision_threshold: at,
-                    decision_min_phase_frames: min_phase,
-                    ..net.config.clone()
-                };
-                gpu_style::nn::checkpoint::update_meta(&args.model, |m| {
-                    m.config = serde_json::to_value(&calibrated)
-                        .map_err(|e| gpu_style::Error::Invalid(e.to_string()))?;
-                    Ok(())
-                })?;
+                let (calibrated, counts) =
+                    contact_eval::calibrate_into(&gpu, &net, &norm, &set.train, &args.model)?;
+                let (at, min_phase) =
+                    (calibrated.decision_threshold, calibrated.decision_min_phase_frames);
                 println!(
                     "decision threshold {at} (was {}) and shortest kept phase {min_phase} frames (was {}), chosen on {} training clips: P {:.4} R {:.4}; written into {}",
                     net.config.decision_threshold,
@@ -333,38 +313,22 @@ pub fn run(target: &super::Target, model: EvalModel) -> Result<()> {
 }
 
 fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<()> {
+    use gpu_style::eval::transfer_eval::{self, HeldOut, Judges};
     use gpu_style::eval::transfer_table::{self, PAPER_DATASET_FV, PAPER_TABLE5};
-    use gpu_style::motion::clip::Clip;
-    use gpu_style::motion::dataset::{self, Split};
     args.model = gpu_style::shipped::locate(&args.model);
-    use gpu_style::transfer::PreparedClip;
     let gpu = target.gpu_only("eval")?;
     let mut data = args.data.clone();
     if data.data.is_none() {
-        data.data = dataset::shared_bandai(std::path::Path::new("."))?;
+        data.data = gpu_style::motion::dataset::shared_bandai(std::path::Path::new("."))?;
     }
     let dir = data
         .data
         .clone()
         .ok_or_else(|| anyhow::anyhow!("no --data given and no shared Bandai data found"))?;
     let mapping = data.map.as_deref().map(gpu_style::motion::skeleton::read_mapping).transpose()?;
-    let entries: Vec<_> = dataset::list_clips(&dir, &data.layout()?)?
-        .into_iter()
-        .filter(|e| args.all || dataset::split_of(&e.name) == Split::Test)
-        .collect();
-    anyhow::ensure!(!entries.is_empty(), "{}: no held-out clips", dir.display());
     let started = std::time::Instant::now();
-    let mut clips = Vec::new();
-    let mut styles = Vec::new();
-    for e in &entries {
-        let clip = Clip::read(&e.path, mapping.as_ref())?;
-        let p = PreparedClip::new(&e.name, clip);
-        if p.features.frames >= 64 {
-            clips.push(p);
-            styles.push(e.style.clone());
-        }
-    }
-    let first = clips.first().ok_or_else(|| anyhow::anyhow!("no held-out clip is long enough"))?;
+    let held = HeldOut::read(&dir, &data.layout()?, mapping.as_ref(), args.all)?;
+    let first = &held.clips[0];
     // the generators to measure: --model for Table 5, or each --compare for Tables 2 and 4
     let compared: Vec<(String, PathBuf)> = args
         .compare
@@ -382,31 +346,9 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
     );
     // f_δ for Table 5's contact rule: the one the (first) generator was trained with
     let first_model = compared.first().map(|c| &c.1).unwrap_or(&args.model);
-    let first_meta = gpu_style::nn::checkpoint::read_meta(first_model)?;
-    let (fnet, fnorm, _) = gpu_style::models::contact_net::load(
-        &gpu,
-        &gpu_style::shipped::locate(
-            serde_json::from_value::<gpu_style::models::bundle::TransferConfig>(first_meta.config)?
-                .contact_net,
-        ),
-    )?;
-    let mut rng = gpu_style::rng::Rng::new(args.seed);
-    let n = args.pairs.unwrap_or(clips.len()).min(clips.len());
-    let pairs: Vec<(usize, usize)> = (0..n)
-        .map(|c| {
-            let mut s = rng.below(clips.len());
-            for _ in 0..64 {
-                if styles[s] != styles[c] {
-                    break;
-                }
-                s = rng.below(clips.len());
-            }
-            (c, s)
-        })
-        .collect();
-    // the generator's own f_δ, which reads h in cm per frame: no body measure needed
-    let f_delta =
-        |hip: &[f32]| gpu_style::models::contact_net::predict(&gpu, &fnet, &fnorm, hip, 0.0, 1.0);
+    let judges = Judges::load(&gpu, first_model, args.classifier.as_deref())?;
+    let n = args.pairs.unwrap_or(held.clips.len()).min(held.clips.len());
+    let pairs = held.pairs(n, args.seed);
     let lock = if args.foot_lock {
         Some(gpu_style::transfer::LockSource::parse(&args.lock_source)?)
     } else {
@@ -421,42 +363,19 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
     } else {
         lock_label
     };
-    let classifier_path = args.classifier.clone().or_else(|| {
-        Some(gpu_style::shipped::locate("models/classifier_bandai.safetensors"))
-            .filter(|p| p.exists())
-    });
-    let classifier = classifier_path
-        .as_deref()
-        .map(|p| gpu_style::train::classifier::load(&gpu, p))
-        .transpose()?;
-    let probe_fn = |m: &[f32], frames: usize| match &classifier {
-        Some((net, norm, _)) => gpu_style::train::classifier::probe(&gpu, net, norm, m, frames),
-        None => unreachable!("the probe is only passed with a classifier"),
-    };
-    let clip_styles: Vec<Option<usize>> = match &classifier {
-        Some((net, _, _)) => styles
-            .iter()
-            .map(|s| s.as_ref().and_then(|s| net.config.styles.iter().position(|x| x == s)))
-            .collect(),
-        None => Vec::new(),
-    };
-    let probe = classifier.as_ref().map(|(net, _, _)| {
-        (&probe_fn as transfer_table::StyleProbe, clip_styles.as_slice(), net.config.styles.len())
-    });
+    let clips = &held.clips;
     if !compared.is_empty() {
         let mut measured = Vec::new();
         for (label, path) in &compared {
             let (m, _, meta) = gpu_style::models::bundle::load(&gpu, path, &first.clip, None, None)
                 .with_context(|| format!("loading {}", path.display()))?;
             let bar = super::progress::Progress::new(pairs.len() as u64, "transfers");
-            let table = transfer_table::evaluate(
+            let table = judges.measure(
                 &gpu,
                 &m,
                 &transfer_table::STYLE_TRANSFER_ROW,
-                &clips,
+                &held,
                 &pairs,
-                &f_delta,
-                probe,
                 lock,
                 args.projection_weight,
                 &mut |_, _| bar.inc(1),
@@ -517,14 +436,12 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
         .chain([transfer_table::MANIFOLD_REFERENCE_ROW])
         .collect();
     let bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
-    let table = transfer_table::evaluate(
+    let table = judges.measure(
         &gpu,
         &models,
         &rows,
-        &clips,
+        &held,
         &pairs,
-        &f_delta,
-        probe,
         lock,
         args.projection_weight,
         &mut |_, _| bar.inc(1),
@@ -575,29 +492,18 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
     println!("Manifold reconstruction: each content clip encoded and decoded by the frozen manifold with its own hip, against its own style and contacts: what the decoder the generator works through keeps at best.");
     println!("R ceiling: the recall of the row's ground truth itself without its 1-frame contact or gap phases (Eq. 2 flicker that a smooth output cannot place).");
     // which target styles SA misses at style weight 1, and what they are taken for
-    if let (Some((net, _, _)), Some(row)) = (
-        &classifier,
-        table.rows.iter().find(|r| r.factor == transfer_table::Factor::Style && r.weight == 1.0),
-    ) {
-        if let Some(confusion) = &row.style_confusion {
+    if let Some(names) = judges.style_names() {
+        let misses = transfer_eval::style_misses(&table, names);
+        if !misses.is_empty() {
             println!("SA at style weight 1 by target style (correct / transfers; most frequent wrong call):");
-            for (i, (name, counts)) in net.config.styles.iter().zip(confusion).enumerate() {
-                let total = counts.iter().sum::<usize>();
-                if total == 0 {
-                    continue;
-                }
-                let wrong = (0..counts.len())
-                    .filter(|&p| p != i && counts[p] > 0)
-                    .max_by_key(|&p| counts[p]);
-                let wrong = wrong
-                    .map(|p| format!("; {} as {}", counts[p], net.config.styles[p]))
-                    .unwrap_or_default();
-                println!("  {name}: {} / {total}{wrong}", counts[i]);
-            }
+        }
+        for (name, right, total, wrong) in misses {
+            let wrong = wrong.map(|(w, k)| format!("; {k} as {w}")).unwrap_or_default();
+            println!("  {name}: {right} / {total}{wrong}");
         }
     }
-    match &classifier {
-        Some((_, _, meta)) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", classifier_path.as_ref().unwrap().display(), meta.metrics["test_window_accuracy"].as_f64().map_or("unknown".to_string(), |a| format!("{a:.3}"))),
+    match &judges.classifier {
+        Some(c) => println!("FMD and SA by {} (test window accuracy {}); contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule).", c.path.display(), c.meta.metrics["test_window_accuracy"].as_f64().map_or("unknown".to_string(), |a| format!("{a:.3}"))),
         None => println!("No style classifier (--classifier): FMD and SA not measured. Contact P/R at contact weight 0.5 use f_δ on the output's hip (Table 5's rule)."),
     }
     if let Some(path) = args.json {

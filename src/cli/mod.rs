@@ -2,6 +2,7 @@
 pub mod analyze;
 pub mod bench;
 pub mod contacts;
+pub mod data;
 pub mod demo;
 pub mod devices;
 pub mod eval;

@@ -62,6 +62,28 @@ pub fn calibrate_threshold<B: Backend>(
     })
 }
 
+/// [`calibrate_threshold`] on `clips`, written into the config of the model file at `path`:
+/// the calibrated config, and the training counts it reaches.
+pub fn calibrate_into<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    clips: &[ContactClip],
+    path: &std::path::Path,
+) -> Result<(crate::models::ContactNetConfig, PrCounts)> {
+    let (at, min_phase, counts) = calibrate_threshold(be, net, norm, clips)?;
+    let calibrated = crate::models::ContactNetConfig {
+        decision_threshold: at,
+        decision_min_phase_frames: min_phase,
+        ..net.config.clone()
+    };
+    crate::nn::checkpoint::update_meta(path, |m| {
+        m.config = serde_json::to_value(&calibrated).map_err(|e| Error::Invalid(e.to_string()))?;
+        Ok(())
+    })?;
+    Ok((calibrated, counts))
+}
+
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct ContactEval {
     pub plain: PrCounts,

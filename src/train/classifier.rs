@@ -1,5 +1,5 @@
 //! Training the style classifier (see `models::classifier`) and measuring its accuracy.
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::checkpoint;
 use crate::backend::Backend;
@@ -162,67 +162,4 @@ pub fn train<B: Backend>(
     };
     checkpoint::save(be, &net, Some(&opt), &meta, &opts.out)?;
     Ok((train_acc, test_acc))
-}
-
-pub fn load<B: Backend>(
-    be: &B,
-    path: &Path,
-) -> Result<(StyleClassifier<B>, NormStats, CheckpointMeta)> {
-    let meta = crate::nn::checkpoint::read_meta(path)?;
-    if meta.model != "classifier" {
-        return Err(Error::Invalid(format!(
-            "{}: a {} checkpoint, not a style classifier",
-            path.display(),
-            meta.model
-        )));
-    }
-    let config: ClassifierConfig = serde_json::from_value(meta.config.clone())
-        .map_err(|e| Error::Invalid(format!("{}: bad config ({e})", path.display())))?;
-    let net = StyleClassifier::new(be, config, 0)?;
-    checkpoint::load(be, &net, None, path)?;
-    Ok((net, meta.input_norm.clone(), meta))
-}
-
-/// The classifier over a whole clip ([frames, F] raw features, at least one window): style
-/// probabilities averaged over windows covering it, and per-frame features (every 4th frame of
-/// each window, so overlapping windows do not dominate).
-pub fn probe<B: Backend>(
-    be: &B,
-    net: &StyleClassifier<B>,
-    norm: &NormStats,
-    motion: &[f32],
-    frames: usize,
-) -> Result<(Vec<f32>, Vec<Vec<f64>>)> {
-    let (t, f, e) = (net.config.frames, net.config.features, net.config.embedding);
-    if frames < t || motion.len() != frames * f {
-        return Err(Error::Invalid(format!(
-            "the classifier needs at least {t} frames of {f} features, got {frames} frames of {}",
-            motion.len() / frames.max(1)
-        )));
-    }
-    let starts = crate::motion::windows::cover(frames, t);
-    let mut data = Vec::with_capacity(starts.len() * t * f);
-    for &s in &starts {
-        for fr in s..s + t {
-            let mut row = motion[fr * f..(fr + 1) * f].to_vec();
-            norm.normalise(&mut row);
-            data.extend(row);
-        }
-    }
-    let (feats, p, _) = net.forward(be, &be.from_slice(&data, &[starts.len(), t, f])?)?;
-    let (feats, p) = (be.to_vec(&feats)?, be.to_vec(&p)?);
-    let s = net.config.styles.len();
-    let mut mean = vec![0f32; s];
-    for w in 0..starts.len() {
-        for k in 0..s {
-            mean[k] += p[w * s + k] / starts.len() as f32;
-        }
-    }
-    let mut rows = Vec::new();
-    for w in 0..starts.len() {
-        for fr in (0..t).step_by(4) {
-            rows.push((0..e).map(|c| feats[(w * e + c) * t + fr] as f64).collect());
-        }
-    }
-    Ok((mean, rows))
 }

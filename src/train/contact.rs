@@ -19,80 +19,13 @@ use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::eval::contact_eval::{calibrate_threshold, evaluate, ContactEval};
 use crate::eval::contact_pr::{ContactClip, PrCounts};
+use crate::eval::sets::ContactSet;
 use crate::models::{ContactNet, ContactNetConfig};
-use crate::motion::clip::Clip;
-use crate::motion::dataset::{self, ProcessedClip, Split};
-use crate::motion::synth::{self, GaitParams, ALL_STYLES};
 use crate::motion::windows::{window_starts, NormStats};
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
-
-pub struct ContactSet {
-    pub source: String,
-    pub credit: String,
-    pub train: Vec<ContactClip>,
-    pub test: Vec<ContactClip>,
-}
-
-pub const BANDAI_CREDIT: &str = "Trained on the Bandai Namco Research Motion Dataset 2 (https://github.com/BandaiNamcoResearchInc/Bandai-Namco-Research-Motiondataset), licensed CC BY-NC 4.0: non-commercial use only, with attribution.";
-pub const SYNTH_CREDIT: &str =
-    "Trained on gpu-style's own synthetic locomotion (gpu-style synth); no third-party data.";
-
-impl ContactSet {
-    pub fn from_processed(clips: &[ProcessedClip], source: String, credit: String) -> Self {
-        let pick = |s: Split| {
-            clips.iter().filter(|c| c.split == s).map(ContactClip::from_processed).collect()
-        };
-        ContactSet { source, credit, train: pick(Split::Train), test: pick(Split::Test) }
-    }
-
-    /// The built-in set: `per_style` clips of each synthetic style (see [`synthetic_clips`]).
-    pub fn synthetic(per_style: usize, seed: u64) -> Result<Self> {
-        let clips = synthetic_clips(per_style, seed)?;
-        Ok(Self::from_processed(
-            &clips,
-            format!("synthetic ({per_style} clips per style, seed {seed})"),
-            SYNTH_CREDIT.into(),
-        ))
-    }
-
-    /// Per-channel statistics of the net's input on the training clips, with their mirrored
-    /// copies and, where training uses them, the reversed ones (a backward walk's facing
-    /// channel is −1, far outside the forward clips' spread).
-    pub fn input_norm(&self, config: &ContactNetConfig, reversed: &[ContactClip]) -> NormStats {
-        let (c, signs) = (config.in_channels, config.input.mirror_signs());
-        let mut rows: Vec<Vec<f32>> = Vec::new();
-        for clip in self.train.iter().chain(reversed) {
-            for r in config.input_rows(&clip.hip, clip.leg_cm, 1.0).chunks(c) {
-                rows.push(r.iter().zip(signs).map(|(x, s)| x * s).collect());
-                rows.push(r.to_vec());
-            }
-        }
-        NormStats::compute(rows.iter().map(|r| r.as_slice()), c, 1)
-    }
-}
-
-/// `per_style` clips of each synthetic style with varied speed, cadence and turning, 300 frames
-/// each, through the same pipeline as real data: the built-in training set of every model.
-pub fn synthetic_clips(per_style: usize, seed: u64) -> Result<Vec<ProcessedClip>> {
-    let mut rng = Rng::new(seed);
-    let mut clips = Vec::new();
-    for style in ALL_STYLES {
-        for k in 0..per_style {
-            let mut p = GaitParams::for_style(style);
-            p.speed *= rng.range(0.7, 1.3) as f64;
-            p.cadence *= rng.range(0.85, 1.15) as f64;
-            p.turn_rate = (rng.range(-25.0, 25.0) as f64).to_radians();
-            let c = synth::generate(style, p, 300, rng.next_u64())?;
-            let clip = Clip::from_bvh(&c.bvh, None, "synth")?;
-            let name = format!("synth_{}_{k:03}.bvh", style.name());
-            clips.push(dataset::process_clip(clip, &name, Some(style.name()), Some("walk".into())));
-        }
-    }
-    Ok(clips)
-}
 
 /// Training windows in the network's layout: input [N, C, T] (normalised) and labels [N, 2, T].
 pub struct Windows {

@@ -9,103 +9,16 @@
 //! contact precision-recall of the reconstructed feet against the source's Eq. 2 contacts.
 use std::path::PathBuf;
 
-use glam::{DQuat, DVec3};
-use serde::Serialize;
-
 use super::checkpoint;
 use crate::backend::Backend;
 use crate::error::{Error, Result};
-use crate::eval::contact_pr::{
-    contact_pr, smooth_predictor_ceiling, PrCounts, WITHOUT_SINGLE_FRAME_PHASES,
-};
-use crate::eval::motion_metrics::{foot_skating, Skating};
+use crate::eval::sets::{manifold_windows, ManifoldSet};
 use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
-use crate::motion::clip::{Clip, Pose};
-use crate::motion::contact::foot_contacts;
-use crate::motion::dataset::{ProcessedClip, Split};
-use crate::motion::features::{self, Features, Reconstruction, RootStart, FEATURES_PER_JOINT};
-use crate::motion::windows::{window_starts, NormStats};
+use crate::motion::windows::NormStats;
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
 use crate::optim::AdamW;
 use crate::rng::Rng;
-
-pub struct ManifoldSet {
-    pub source: String,
-    pub credit: String,
-    pub joints: usize,
-    pub train: Vec<ProcessedClip>,
-    pub test: Vec<ProcessedClip>,
-    /// A clip on the set's skeleton (cm, 30 fps), for turning features back into rotations.
-    pub template: Clip,
-}
-
-impl ManifoldSet {
-    /// All clips must share one skeleton (the manifold's width is 12·J).
-    pub fn new(
-        clips: Vec<ProcessedClip>,
-        template: Clip,
-        source: String,
-        credit: String,
-    ) -> Result<Self> {
-        let joints = template.skeleton.len();
-        if let Some(c) = clips.iter().find(|c| c.joints != joints) {
-            return Err(Error::Invalid(format!(
-                "clip {} has {} joints, the set's skeleton {joints}: a manifold needs one skeleton",
-                c.name, c.joints
-            )));
-        }
-        let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
-        Ok(ManifoldSet { source, credit, joints, train, test, template })
-    }
-
-    /// A manifold of `features` per frame fits this set's skeleton (12 per joint), or the error
-    /// naming both joint counts; `what`: "trained" or "evaluated", for the message.
-    pub fn check_width(&self, features: usize, what: &str) -> Result<()> {
-        let f = self.joints * FEATURES_PER_JOINT;
-        if features == f {
-            return Ok(());
-        }
-        Err(Error::Invalid(format!(
-            "the manifold reads {features} features ({} joints) and {} has {} joints ({f} features): a manifold is {what} on clips of one skeleton, its own",
-            features / FEATURES_PER_JOINT,
-            self.source,
-            self.joints
-        )))
-    }
-
-    pub fn norms(&self) -> (NormStats, NormStats) {
-        let f = self.joints * FEATURES_PER_JOINT;
-        let motion = NormStats::compute(self.train.iter().flat_map(|c| c.motion.chunks(f)), f, 3);
-        let hip = NormStats::compute(self.train.iter().flat_map(|c| c.hip.chunks(3)), 3, 1);
-        (motion, hip)
-    }
-}
-
-/// Windows [N, T, F] and [N, T, 3], normalised.
-fn windows(
-    clips: &[ProcessedClip],
-    f: usize,
-    t: usize,
-    stride: usize,
-    norms: &(NormStats, NormStats),
-) -> (usize, Vec<f32>, Vec<f32>) {
-    let (mut n, mut motion, mut hip) = (0, Vec::new(), Vec::new());
-    for c in clips {
-        for s in window_starts(c.frames, t, stride) {
-            for fr in s..s + t {
-                let mut m = c.motion[fr * f..(fr + 1) * f].to_vec();
-                norms.0.normalise(&mut m);
-                motion.extend(m);
-                let mut h = c.hip[fr * 3..fr * 3 + 3].to_vec();
-                norms.1.normalise(&mut h);
-                hip.extend(h);
-            }
-            n += 1;
-        }
-    }
-    (n, motion, hip)
-}
 
 #[derive(Clone, Debug)]
 pub struct TrainOptions {
@@ -171,7 +84,7 @@ pub fn train<B: Backend>(
         None
     };
     let t = config.frames;
-    let (n, motion, hip) = windows(&set.train, f, t, opts.stride, &norms);
+    let (n, motion, hip) = manifold_windows(&set.train, f, t, opts.stride, &norms);
     if n < opts.batch {
         return Err(Error::Invalid(format!(
             "{n} training windows of {t} frames, fewer than one batch of {}",
@@ -266,116 +179,4 @@ fn save<B: Backend>(
         metrics: serde_json::Value::Null,
     };
     checkpoint::save(be, model, Some(opt), &meta, out)
-}
-
-/// One reconstruction method's figures.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct MethodEval {
-    /// mean distance of global joint positions from the source window's, cm
-    pub position_error_cm: f64,
-    pub contacts: PrCounts,
-    /// foot skating of the reconstruction (see `eval::motion_metrics`)
-    pub skating: Skating,
-}
-
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct ManifoldEval {
-    pub windows: usize,
-    pub rotation: MethodEval,
-    pub position: MethodEval,
-    pub velocity: MethodEval,
-    /// foot skating of the source windows themselves
-    pub dataset_skating: Skating,
-    /// The recall a reconstruction smooth at one frame could reach at best: the source
-    /// windows' own contacts without their 1-frame phases
-    /// ([`crate::eval::contact_pr::smooth_predictor_ceiling`]).
-    pub contact_recall_ceiling: f64,
-}
-
-fn poses(positions: Vec<Vec<DVec3>>) -> Vec<Pose> {
-    positions
-        .into_iter()
-        .map(|p| Pose { rotations: vec![DQuat::IDENTITY; p.len()], positions: p })
-        .collect()
-}
-
-/// Reconstruction error and contact precision-recall over non-overlapping test windows.
-pub fn evaluate<B: Backend>(
-    be: &B,
-    model: &Manifold<B>,
-    norms: &(NormStats, NormStats),
-    set: &ManifoldSet,
-) -> Result<ManifoldEval> {
-    set.check_width(model.config.features, "evaluated")?;
-    let (t, f) = (model.config.frames, model.config.features);
-    let start = RootStart { position: [0.0; 3], yaw: 0.0 };
-    let mut e = ManifoldEval::default();
-    let mut sums = [0f64; 3];
-    let mut counts = 0f64;
-    let mut truths = Vec::new();
-    for c in &set.test {
-        let (_, all_motion, all_hip) = windows(std::slice::from_ref(c), f, t, t, norms);
-        for (w, s) in window_starts(c.frames, t, t).into_iter().enumerate() {
-            let (motion, hip) =
-                (&all_motion[w * t * f..(w + 1) * t * f], &all_hip[w * t * 3..(w + 1) * t * 3]);
-            let (mu, _, _) = model.encode(be, &be.from_slice(motion, &[1, t, f])?)?;
-            let (y, _) = model.decode(be, &be.from_slice(hip, &[1, t, 3])?, &mu)?;
-            let mut pred = be.to_vec(&y)?;
-            for row in pred.chunks_mut(f) {
-                norms.0.denormalise(row);
-            }
-            let raw_hip = c.hip[s * 3..(s + t) * 3].to_vec();
-            let source = Features {
-                frames: t,
-                joints: set.joints,
-                motion: c.motion[s * f..(s + t) * f].to_vec(),
-                hip: raw_hip.clone(),
-                start,
-            };
-            let predicted =
-                Features { frames: t, joints: set.joints, motion: pred, hip: raw_hip, start };
-            let truth_contacts: Vec<[bool; 2]> = c.contacts[s * 2..(s + t) * 2]
-                .chunks(2)
-                .map(|x| [x[0] > 0.5, x[1] > 0.5])
-                .collect();
-            for (k, method) in
-                [Reconstruction::Rotation, Reconstruction::Position, Reconstruction::Velocity]
-                    .into_iter()
-                    .enumerate()
-            {
-                let a = features::positions(&features::decode(&source, &set.template, method));
-                let b = features::positions(&features::decode(&predicted, &set.template, method));
-                let dist: f64 = a
-                    .iter()
-                    .zip(&b)
-                    .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p - *q).length()))
-                    .sum::<f64>()
-                    / (t * set.joints) as f64;
-                sums[k] += dist;
-                let skel = &set.template.skeleton;
-                if k == 0 {
-                    e.dataset_skating.add(foot_skating(skel, &poses(a)));
-                }
-                let b = poses(b);
-                let pr = contact_pr(&foot_contacts(skel, &b), &truth_contacts);
-                let m = match k {
-                    0 => &mut e.rotation,
-                    1 => &mut e.position,
-                    _ => &mut e.velocity,
-                };
-                m.contacts.add(pr);
-                m.skating.add(foot_skating(skel, &b));
-            }
-            truths.push(truth_contacts);
-            counts += 1.0;
-        }
-    }
-    e.contact_recall_ceiling =
-        smooth_predictor_ceiling(&truths, WITHOUT_SINGLE_FRAME_PHASES).recall();
-    e.windows = counts as usize;
-    let n = counts.max(1.0);
-    e.rotation.position_error_cm = sums[0] / n;
-    e.position.position_error_cm = sums[1] / n;
-    e.velocity.position_error_cm = sums[2] / n;
-    Ok(e)
 }
