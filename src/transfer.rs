@@ -27,7 +27,7 @@ use crate::motion::contact::{
     debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES,
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::foot_lock::{lock_feet, resting_toe_height};
+use crate::motion::foot_lock::{clear_swing, lock_feet, resting_toe_height};
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
 
@@ -545,16 +545,21 @@ impl LockSource {
     }
 
     /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded at
-    /// `ground` (the content's [`resting_toe_height`] on the same skeleton).
+    /// `ground`; with `toe_rest` (the content's [`resting_toe_height`] on the same skeleton),
+    /// the swinging feet first clear the floor ([`clear_swing`]).
     pub fn lock(
         self,
         decoded: &mut Clip,
         ground: Option<f64>,
+        toe_rest: Option<f64>,
         of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
-    ) -> Result<()> {
+    ) -> Result<Vec<[bool; 2]>> {
         let contacts = self.contacts(decoded, of_hip)?;
+        if let Some(rest) = toe_rest {
+            clear_swing(decoded, &contacts, rest);
+        }
         lock_feet(decoded, &contacts, ground);
-        Ok(())
+        Ok(contacts)
     }
 }
 
@@ -637,25 +642,37 @@ fn finish_clip<B: Backend>(
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
     let mut out = decode_cm(&on.content, &f, method);
-    match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
-        // contact control: the feet are pinned through the contact clip's own labels,
-        // time-warped to the output's length, and put down on the content's floor (the
-        // decoded foot may still be in the air where the contact clip's foot is down)
-        (Some(_), Some(c)) => {
-            let theirs = time_warp(
-                &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
-                out.frames(),
-            );
-            let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
-            lock_feet(&mut out, &theirs, ground);
-        }
-        // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
-        // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
-        // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
-        (Some(source), None) => source.lock(&mut out, None, || output_contacts(be, m, &f))?,
-        (None, _) => {}
-    }
-    Ok(back_onto_content(src.content, out))
+    // the timeline the feet were locked through, to clear the swings again on the content's
+    // own rig (its foot may be shaped otherwise than the model's)
+    let locked: Option<Vec<[bool; 2]>> =
+        match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
+            // contact control: the feet are pinned through the contact clip's own labels,
+            // time-warped to the output's length, and put down on the content's floor (the
+            // decoded foot may still be in the air where the contact clip's foot is down)
+            (Some(_), Some(c)) => {
+                let theirs = time_warp(
+                    &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
+                    out.frames(),
+                );
+                let ground =
+                    resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
+                if let Some(rest) = ground {
+                    clear_swing(&mut out, &theirs, rest);
+                }
+                lock_feet(&mut out, &theirs, ground);
+                Some(theirs)
+            }
+            // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
+            // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
+            // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
+            (Some(source), None) => {
+                let toe_rest =
+                    resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
+                Some(source.lock(&mut out, None, toe_rest, || output_contacts(be, m, &f))?)
+            }
+            (None, _) => None,
+        };
+    Ok(back_onto_content_clearing(src.content, out, locked.as_deref()))
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
@@ -713,10 +730,29 @@ pub fn transfer_many<B: Backend>(
 /// onto the content's skeleton when it is on another (the content's own frames as the
 /// reference poses), then in the content file's floor, units, frame rate and frame count.
 pub fn back_onto_content(content: &PreparedClip, decoded: Clip) -> Clip {
+    back_onto_content_clearing(content, decoded, None)
+}
+
+/// [`back_onto_content`]; with `locked` (the contact timeline the feet were locked through),
+/// a clip retargeted onto another rig has its swings cleared again on that rig
+/// ([`clear_swing`], at the content's own resting toe height): a foot of another shape (the
+/// CMU rig's toe sits lower and further from the ankle than the model's) can skim the floor
+/// where the model's foot cleared it.
+fn back_onto_content_clearing(
+    content: &PreparedClip,
+    decoded: Clip,
+    locked: Option<&[[bool; 2]]>,
+) -> Clip {
     let on_content = if decoded.skeleton.names == content.clip.skeleton.names {
         keep_root_convention(decoded, &content.clip)
     } else {
-        retarget(&decoded, &content.clip)
+        let mut on = retarget(&decoded, &content.clip);
+        if let (Some(contacts), Some(rest)) =
+            (locked, resting_toe_height(&content.clip.skeleton, &content.clip.poses()))
+        {
+            clear_swing(&mut on, contacts, rest);
+        }
+        on
     };
     in_content_units(content, on_content)
 }

@@ -717,6 +717,115 @@ fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
 }
 
 #[test]
+fn swing_clearance_lifts_a_toe_that_skims_the_floor_and_leaves_contacts_alone() {
+    use gpu_style::motion::clip::fk;
+    use gpu_style::motion::contact::{debounce, foot_contacts};
+    use gpu_style::motion::foot_lock::{
+        clear_swing, SWING_CLEARANCE_CM, SWING_FULL_SPEED_CM_PER_S, SWING_LIFT_RATE_CM_PER_S,
+    };
+    use gpu_style::motion::skeleton::Role;
+    let c = synth_clip(SynthStyle::Neutral, 90, 5);
+    let s = c.clip.skeleton.clone();
+    let toe = s.role(Role::LeftToe);
+    let at = |clip: &Clip| -> Vec<glam::DVec3> {
+        (0..90).map(|t| fk(&s, &clip.rotations[t], &clip.translations[t]).positions[toe]).collect()
+    };
+    let before = at(&c.clip);
+    // the left foot's own timeline; the right foot is held down throughout, so it is untouched
+    let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
+    let contacts: Vec<[bool; 2]> = eq2.iter().map(|c| [c[0], true]).collect();
+    let speed = |f: usize| {
+        let (a, b) = (f.saturating_sub(1), (f + 1).min(89));
+        let d = before[b] - before[a];
+        (d.x * d.x + d.z * d.z).sqrt() * c.clip.fps / (b - a) as f64
+    };
+    // a resting height above every fast swing frame's toe: the whole swing skims the floor
+    let fast: Vec<usize> =
+        (0..90).filter(|&f| !contacts[f][0] && speed(f) >= SWING_FULL_SPEED_CM_PER_S).collect();
+    assert!(fast.len() >= 5, "only {} fast swing frames", fast.len());
+    let rest = fast.iter().map(|&f| before[f].y).fold(f64::NEG_INFINITY, f64::max);
+    let mut cleared = c.clip.clone();
+    clear_swing(&mut cleared, &contacts, rest);
+    let after = at(&cleared);
+    let per_frame = SWING_LIFT_RATE_CM_PER_S / c.clip.fps;
+    let mut checked = 0;
+    for &f in &fast {
+        let to_contact = (0..90).filter(|&g| contacts[g][0]).map(|g| g.abs_diff(f)).min().unwrap();
+        let want = rest + SWING_CLEARANCE_CM;
+        if (want - before[f].y) <= per_frame * to_contact as f64 {
+            assert!(
+                after[f].y >= want - 0.05,
+                "frame {f}: the toe is at {:.2} cm, not cleared to {want:.2}",
+                after[f].y
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 3, "only {checked} fast frames far enough from a contact to check");
+    for f in 0..90 {
+        let lift = after[f].y - before[f].y;
+        assert!(lift >= -1e-6, "frame {f}: the toe was lowered by {:.3} cm", -lift);
+        if contacts[f][0] {
+            assert!(cleared.rotations[f] == c.clip.rotations[f], "contact frame {f} changed");
+        }
+        if f > 0 {
+            let step = (lift - (after[f - 1].y - before[f - 1].y)).abs();
+            assert!(step <= per_frame + 1e-6, "frame {f}: the lift jumps {step:.2} cm");
+        }
+    }
+    let right = s.role(Role::RightAnkle);
+    assert!((0..90).all(|t| cleared.rotations[t][right] == c.clip.rotations[t][right]));
+}
+
+#[test]
+fn foot_lock_lifts_the_heel_about_a_pinned_toe_for_push_off() {
+    use gpu_style::motion::clip::fk;
+    use gpu_style::motion::contact::{debounce, foot_contacts, phases};
+    use gpu_style::motion::foot_lock::lock_feet;
+    use gpu_style::motion::skeleton::Role;
+    let c = synth_clip(SynthStyle::Neutral, 90, 5);
+    let s = c.clip.skeleton.clone();
+    let (ankle, toe) = (s.role(Role::LeftAnkle), s.role(Role::LeftToe));
+    let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
+    let phase = phases(&eq2, 0).into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
+    assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
+    // through the phase's second half the free foot pitches toe-down a little more each frame
+    // (in all less than TOE_DOWN_CM at the toe, so the toe is down before the push-off)
+    let mut pushing = c.clip.clone();
+    let half = phase.start + phase.len() / 2;
+    let side = {
+        let p = c.clip.poses();
+        let along = p[half].positions[toe] - p[half].positions[ankle];
+        along.cross(glam::DVec3::Y).normalize()
+    };
+    for (i, f) in (half..phase.end).enumerate() {
+        let parent = s.parents[ankle].unwrap();
+        let global_parent = pushing.poses()[f].rotations[parent];
+        // a turn about the foot's sideways axis, taken into the ankle's local frame
+        let turn = glam::DQuat::from_axis_angle(side, -0.005 * (i + 1) as f64);
+        let global = turn * global_parent * pushing.rotations[f][ankle];
+        pushing.rotations[f][ankle] = (global_parent.inverse() * global).normalize();
+    }
+    let contacts: Vec<[bool; 2]> = (0..90).map(|t| [phase.contains(&t), false]).collect();
+    let mut locked = pushing.clone();
+    lock_feet(&mut locked, &contacts, None);
+    let at = |clip: &Clip, j: usize, f: usize| {
+        fk(&s, &clip.rotations[f], &clip.translations[f]).positions[j]
+    };
+    let last = phase.end - 1;
+    let (toe_pin, ankle_pin) = (at(&locked, toe, last), at(&locked, ankle, half));
+    // the toe holds its place; the ankle rises with the foot's pitch
+    for f in half..phase.end {
+        let d = at(&locked, toe, f) - toe_pin;
+        // within the leg's reach the IK is exact; a stretched leg leaves a millimetre or two
+        assert!(d.length() < 0.3, "frame {f}: the toe moved {:.2} cm off its pin", d.length());
+        assert!(d.y > -0.05, "frame {f}: the toe went {:.2} cm into the floor", -d.y);
+    }
+    let rise = at(&locked, ankle, last).y - ankle_pin.y;
+    assert!(rise > 0.1, "the heel rose only {rise:.2} cm for push-off");
+}
+
+#[test]
 fn content_on_another_skeleton_is_retargeted_and_written_back_on_its_own() {
     // a CMU clip (31 joints, ASF units) through the shipped 19-joint synthetic generator, which
     // retargets it from its reference pose and the output back onto the CMU skeleton

@@ -190,7 +190,7 @@ pub fn evaluate<B: Backend>(
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
             if let Some(source) = foot_lock {
-                source.lock(&mut cm, resting_toes[ci], || contact_of_hip(&f.hip))?;
+                source.lock(&mut cm, None, resting_toes[ci], || contact_of_hip(&f.hip))?;
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

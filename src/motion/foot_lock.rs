@@ -4,11 +4,14 @@
 //! In a phase, the ankle is pinned where the free ankle is halfway through it; the toe follows
 //! the foot's free roll until it comes down (the first frame within [`TOE_DOWN_CM`] of its lowest height in the
 //! phase) and is pinned there, the foot turned about the ankle to reach it. So a heel strike
-//! still rolls onto the sole, and from then on neither joint slides. With a ground height, each
+//! still rolls onto the sole, and from then on neither joint slides. Where the free foot then
+//! pitches toe-down for push-off, the toe stays pinned and the ankle rises with that pitch (a
+//! heel-off about the toe, not a toe turning into the floor). With a ground height, each
 //! phase's pins are moved up or down (at most [`MAX_GROUNDING_CM`]) so the toe rests at that
 //! height: a decoded foot that hovers or sinks while in contact stands on the floor. Two-bone IK
 //! bends the leg to the ankle pin, keeping the knee in the leg's current bending plane. The
-//! blends into and out of each phase take [`BLEND_FRAMES`], so nothing pops.
+//! blends into and out of each phase take [`BLEND_FRAMES`], so nothing pops. Before the lock,
+//! [`clear_swing`] lifts swinging toes that skim the floor.
 use glam::{DQuat, DVec3};
 
 use super::clip::{Clip, Pose};
@@ -47,6 +50,110 @@ pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     }
     heights.sort_by(f64::total_cmp);
     Some(heights[heights.len() / 2])
+}
+
+/// The least height (cm) above its resting height that a swinging toe moving at
+/// [`SWING_FULL_SPEED_CM_PER_S`] or faster keeps.
+pub const SWING_CLEARANCE_CM: f64 = 2.5;
+
+/// Below this horizontal speed a toe out of contact needs no clearance (the physical contact
+/// labels' speed threshold: a foot this slow may be rolling on or off the floor).
+pub const SWING_FREE_SPEED_CM_PER_S: f64 = 30.0;
+
+/// From this horizontal speed on, a toe out of contact keeps the whole [`SWING_CLEARANCE_CM`].
+pub const SWING_FULL_SPEED_CM_PER_S: f64 = 90.0;
+
+/// How fast a swing's lift may grow with the time from the nearest contact frame (cm per
+/// second): a foot leaving or reaching the floor is raised gradually, not popped up.
+pub const SWING_LIFT_RATE_CM_PER_S: f64 = 45.0;
+
+/// Swing clearance: out of its contact phases, a toe that moves fast along the floor is lifted
+/// (the whole foot, through the leg's IK) to at least `toe_rest` (the height a planted toe rests
+/// at, cm, floor at 0) plus a clearance that grows with its horizontal speed, from 0 at
+/// [`SWING_FREE_SPEED_CM_PER_S`] to [`SWING_CLEARANCE_CM`] at [`SWING_FULL_SPEED_CM_PER_S`].
+///
+/// Why: a decoded swing often skims the floor with its toe at a few mm for up to a third of
+/// the frames, where mocap lifts it within a frame or two. That is a drag a viewer sees and the
+/// main source of Fv in locked outputs (docs/results.md): the locked contact phases themselves
+/// hardly slide. The lift is spread over the neighbouring swing frames so that it starts and
+/// ends smoothly, grows at most at [`SWING_LIFT_RATE_CM_PER_S`] from the nearest contact frame,
+/// and never enters a contact phase.
+pub fn clear_swing(clip: &mut Clip, contacts: &[[bool; 2]], toe_rest: f64) {
+    let s = clip.skeleton.clone();
+    let legs = [
+        [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
+        [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
+    ]
+    .map(|l| l.map(|r| s.role(r)));
+    let frames = clip.frames().min(contacts.len());
+    if frames < 3 {
+        return;
+    }
+    let fps = clip.fps;
+    let poses = clip.poses();
+    let mut lifts = [vec![0f64; frames], vec![0f64; frames]];
+    for (k, leg) in legs.iter().enumerate() {
+        let toe: Vec<DVec3> = poses.iter().take(frames).map(|p| p.positions[leg[3]]).collect();
+        let speed = |f: usize| {
+            let (a, b) = (f.saturating_sub(1), (f + 1).min(frames - 1));
+            let d = toe[b] - toe[a];
+            (d.x * d.x + d.z * d.z).sqrt() * fps / (b - a) as f64
+        };
+        let need: Vec<f64> = (0..frames)
+            .map(|f| {
+                if contacts[f][k] {
+                    return 0.0;
+                }
+                let ramp = ((speed(f) - SWING_FREE_SPEED_CM_PER_S)
+                    / (SWING_FULL_SPEED_CM_PER_S - SWING_FREE_SPEED_CM_PER_S))
+                    .clamp(0.0, 1.0);
+                // smoothstep, so the clearance sets in without a kink
+                let ramp = ramp * ramp * (3.0 - 2.0 * ramp);
+                (toe_rest + SWING_CLEARANCE_CM * ramp - toe[f].y).max(0.0)
+            })
+            .collect();
+        // spread each frame's need over its swing neighbours (a 5-frame triangle), so the
+        // foot rises and sets down over a few frames
+        let in_swing = |f: usize| !contacts[f][k];
+        // frames to the nearest contact frame, by a pass each way
+        let mut to_contact = vec![frames; frames];
+        for f in 0..frames {
+            if !in_swing(f) {
+                to_contact[f] = 0;
+            } else if f > 0 {
+                to_contact[f] = to_contact[f - 1].saturating_add(1).min(frames);
+            }
+        }
+        for f in (0..frames.saturating_sub(1)).rev() {
+            to_contact[f] = to_contact[f].min(to_contact[f + 1] + 1);
+        }
+        for f in 0..frames {
+            if !in_swing(f) {
+                continue;
+            }
+            let (mut sum, mut weight) = (0.0, 0.0);
+            for (d, w) in [(-2i64, 1.0), (-1, 2.0), (0, 3.0), (1, 2.0), (2, 1.0)] {
+                let g = f as i64 + d;
+                if g >= 0 && (g as usize) < frames {
+                    sum += w * need[g as usize];
+                    weight += w;
+                }
+            }
+            // never below the frame's own need (the spread only adds), but no more than the
+            // lift rate allows this close to a contact frame
+            let most = SWING_LIFT_RATE_CM_PER_S / fps * to_contact[f] as f64;
+            lifts[k][f] = (sum / weight).max(need[f]).min(most);
+        }
+    }
+    for (k, leg) in legs.into_iter().enumerate() {
+        for f in 0..frames {
+            let lift = lifts[k][f];
+            if lift > 1e-3 {
+                let goal = poses[f].positions[leg[2]] + DVec3::Y * lift;
+                reach(&s, &poses[f], &mut clip.rotations[f], leg, goal, None, None);
+            }
+        }
+    }
 }
 
 /// `contacts[t][k]`: foot k (left, right) is down at frame t. The clip is in cm with the floor
@@ -94,13 +201,22 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
                 }
             }
             for f in phase {
-                ankle_goal[f] = Some(ankle_pin);
-                // before the toe is down the foot rolls freely about the pinned ankle
+                // before the toe is down the foot rolls freely about the pinned ankle; once it
+                // is, both stay; where the free foot then pitches toe-down (the heel lifting
+                // for push-off) the toe stays pinned and the ankle rises with the foot's free
+                // pitch, instead of the toe turning into the floor about a pinned ankle
+                let heel_off = f > down && rolled_toe(f).y < toe_pin.y;
+                ankle_goal[f] = Some(if heel_off {
+                    toe_pin - (free_toe[f] - free_ankle[f])
+                } else {
+                    ankle_pin
+                });
                 toe_goal[f] = (f >= down).then_some(toe_pin);
             }
+            let exit_ankle = ankle_goal[end - 1].unwrap_or(ankle_pin);
             for (i, f) in (end..(end + BLEND_FRAMES).min(frames)).enumerate() {
                 let a = (i + 1) as f64 / (BLEND_FRAMES + 1) as f64;
-                ankle_goal[f] = Some(ankle_pin.lerp(free_ankle[f], a));
+                ankle_goal[f] = Some(exit_ankle.lerp(free_ankle[f], a));
                 toe_goal[f] = Some(toe_pin.lerp(free_toe[f], a));
             }
         }
