@@ -132,8 +132,9 @@ def fk_positions(features, rig, std, mean):
     b2 = u2 / u2.norm(dim=-1, keepdim=True)
     local = torch.stack([b1, b2, torch.cross(b1, b2, dim=-1)], dim=-1)  # columns b1, b2, b3
     g, p = [None] * j, [None] * j
+    parents = rig[:, 0].long().tolist()  # one device read per call, not one per joint
     for i in range(j):
-        q = int(rig[i, 0])
+        q = parents[i]
         if q < 0:
             g[i], p[i] = local[:, i], x[:, i, 0:3]
         else:
@@ -153,12 +154,13 @@ def manifold_names(name):
     return name
 
 
-def manifold_figures(path, batch, budget):
-    t = load_file(path)
+def manifold_figures(path, batch, budget, device="cpu"):
+    t = {k: v.to(device) for k, v in load_file(path).items()}
     meta = t["config.sizes"].long().tolist()  # features, frames, d, layers, heads, ff, latent_tokens
     features, frames = meta[0], meta[1]
     net = Manifold(*meta)
     load_named(net, t, manifold_names)
+    net = net.to(device)
     rig, std, mean = t["rig.table"], t["norm.std"], t["norm.mean"]
     feet = t["rig.feet"].long().tolist()
     weights = t["config.weights"].tolist()  # kl, position, joint velocity, foot contact
@@ -171,11 +173,11 @@ def manifold_figures(path, batch, budget):
     j = rig.shape[0]
     rms = lambda first: std.view(j, 12)[:, first : first + 3].pow(2).mean().sqrt().item()
     s, s_v = rms(0), rms(3)
-    x = torch.rand(batch, frames, features) * 2 - 1
-    hip = torch.rand(batch, frames, 3) * 2 - 1
+    x = torch.rand(batch, frames, features, device=device) * 2 - 1
+    hip = torch.rand(batch, frames, 3, device=device) * 2 - 1
     # Eq. 2 on each foot joint's stored velocity and height, as PositionTerm::foot_contacts
     cm = x * std + mean
-    mask = torch.zeros(batch, frames - 1, j, 3)
+    mask = torch.zeros(batch, frames - 1, j, 3, device=device)
     for f in feet:
         v, height = cm[:, :-1, 12 * f + 3 : 12 * f + 6], cm[:, :-1, 12 * f + 1]
         mask[:, :, f, :] = ((v.pow(2).sum(-1) < 0.02) & (height < 10.0)).float().unsqueeze(-1)
@@ -196,13 +198,17 @@ def manifold_figures(path, batch, budget):
         loss.backward()
         opt.step()
 
-    train_ms = seconds_per_call(step, budget) * 1e3
+    cuda = str(device).startswith("cuda")
+    if cuda:
+        torch.cuda.reset_peak_memory_stats()
+    train_ms = seconds_per_call(step, budget, sync=cuda) * 1e3
+    peak = torch.cuda.max_memory_allocated() / 2**20 if cuda else None
 
     def decode():
         with torch.no_grad():
-            net.decode(t["input.hip"][:1], mu[:1]).numpy()
+            net.decode(t["input.hip"][:1], mu[:1]).cpu().numpy()
 
-    return {"manifold_forward_max_abs_diff": diffs, "manifold_train_step_ms": train_ms, "manifold_decode_ms_64": seconds_per_call(decode, budget / 2) * 1e3}
+    return {"manifold_forward_max_abs_diff": diffs, "manifold_train_step_ms": train_ms, "manifold_decode_ms_64": seconds_per_call(decode, budget / 2, sync=cuda) * 1e3, "manifold_peak_mib": peak, "device": str(device)}
 
 
 def load_ours(net, tensors):
@@ -213,8 +219,11 @@ def load_ours(net, tensors):
     net.load_state_dict(state)
 
 
-def seconds_per_call(fn, min_secs=1.0, max_iters=200):
+def seconds_per_call(fn, min_secs=1.0, max_iters=200, sync=False):
+    # on CUDA, calls are queued: wait for the device before reading the clock
+    wait = torch.cuda.synchronize if sync else (lambda: None)
     fn()
+    wait()
     start = time.perf_counter()
     n = 0
     while n < max_iters:
@@ -222,18 +231,30 @@ def seconds_per_call(fn, min_secs=1.0, max_iters=200):
         n += 1
         if time.perf_counter() - start >= min_secs:
             break
+    wait()
     return (time.perf_counter() - start) / n
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--weights", required=True)
+    ap.add_argument("--weights")
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--budget", type=float, default=1.0)
     ap.add_argument("--manifold-weights")
     ap.add_argument("--manifold-batch", type=int, default=16)
+    ap.add_argument("--manifold-only", action="store_true", help="only the manifold figures")
+    ap.add_argument("--device", default="cpu", help="where the manifold figures run: cpu or cuda")
     args = ap.parse_args()
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit(f"--device {args.device}: this torch has no CUDA device")
+    if args.manifold_only:
+        if not args.manifold_weights:
+            raise SystemExit("--manifold-only needs --manifold-weights")
+        print(json.dumps({**manifold_figures(args.manifold_weights, args.manifold_batch, args.budget, args.device), "torch": torch.__version__, "threads": torch.get_num_threads()}))
+        return
+    if not args.weights:
+        raise SystemExit("--weights is needed (or --manifold-only)")
 
     tensors = load_file(args.weights)
     net = ContactNet([11, 5, 5, 5, 1])

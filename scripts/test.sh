@@ -19,5 +19,7 @@ echo "== kernel tests again with the shader compiler's bounds checks on"
 # out-of-range reads and writes are clamped or dropped with checks on: a kernel whose result
 # depends on one gives a different answer here than against the CPU reference
 GPU_STYLE_BOUNDS_CHECKS=1 cargo test --release --locked -q --test ops
+echo "== the prepared real-GPU check, at its CI size (scripts/gpu-check.sh --quick)"
+OUT=target/gpu-check ./scripts/gpu-check.sh --quick --no-build --no-torch
 echo "== adapter that ran the GPU tests"
 cargo test --release --locked -q --test ops adapter_is_vulkan_and_printed -- --nocapture 2>&1 | grep -E 'adapter that ran|GPU tests run on'

@@ -249,8 +249,8 @@ pub fn contact_inference_ms<B: Backend>(be: &B, frames: usize, budget: f64) -> R
     Ok(s * 1e3)
 }
 
-/// The manifold the benchmarks time and the PyTorch baseline mirrors: the small preset on the
-/// synthetic skeleton, 64 frames, seed 1, with unit feature normalisation.
+/// The manifold the benchmarks time and the PyTorch baseline mirrors: the small preset (or the
+/// paper's) on the synthetic skeleton, 64 frames, seed 1, with unit feature normalisation.
 pub struct BenchManifold<B: Backend> {
     pub model: crate::models::manifold::Manifold<B>,
     pub skeleton: crate::motion::skeleton::Skeleton,
@@ -261,9 +261,15 @@ pub const BENCH_MANIFOLD_FRAMES: usize = 64;
 
 impl<B: Backend> BenchManifold<B> {
     pub fn new(be: &B) -> Result<Self> {
+        Self::of_preset(be, false)
+    }
+
+    /// The small preset, or with `paper` the paper's (d = 256, 9 layers).
+    pub fn of_preset(be: &B, paper: bool) -> Result<Self> {
         use crate::models::manifold::{Manifold, ManifoldConfig};
         let skeleton = crate::motion::synth::template_clip()?.skeleton;
-        let cfg = ManifoldConfig::small(skeleton.len() * 12, BENCH_MANIFOLD_FRAMES);
+        let (f, t) = (skeleton.len() * 12, BENCH_MANIFOLD_FRAMES);
+        let cfg = if paper { ManifoldConfig::paper(f, t) } else { ManifoldConfig::small(f, t) };
         let norm = crate::motion::windows::NormStats {
             mean: vec![0.0; cfg.features],
             std: vec![1.0; cfg.features],
@@ -276,8 +282,20 @@ impl<B: Backend> BenchManifold<B> {
 /// reparameterise, decode, SmoothL1 + KL + the joint-position, joint-velocity and foot-contact
 /// terms through FK, backward, AdamW).
 pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> Result<f64> {
+    let mut step = manifold_trainer(be, batch, false)?;
+    let s = seconds_per_call(be, budget, 50, &mut step)?;
+    Ok(s * 1e3)
+}
+
+/// One training step of [`BenchManifold`] (small or paper preset) on fixed random windows of
+/// `batch` × 64 frames, as a closure that runs one more step each call.
+pub fn manifold_trainer<B: Backend>(
+    be: &B,
+    batch: usize,
+    paper: bool,
+) -> Result<impl FnMut() -> Result<()> + '_> {
     use crate::models::manifold::PositionTerm;
-    let BenchManifold { model: m, skeleton, norm } = BenchManifold::new(be)?;
+    let BenchManifold { model: m, skeleton, norm } = BenchManifold::of_preset(be, paper)?;
     let (t, f) = (BENCH_MANIFOLD_FRAMES, m.config.features);
     let position = PositionTerm::new(be, &skeleton, &norm, &m.config)?;
     let mut opt = AdamW::new(be, &m, AdamWConfig::new(1e-4, 1e-2))?;
@@ -287,12 +305,59 @@ pub fn manifold_train_step_ms<B: Backend>(be: &B, batch: usize, budget: f64) -> 
     // unit-normalised random features: some feet fall under Eq. 2's thresholds
     let contacts = position.foot_contacts(be, &motion_host, batch, t)?;
     let mut seed = 0;
-    let s = seconds_per_call(be, budget, 50, || {
+    Ok(move || {
         seed += 1;
         m.train_step(be, &mut opt, &motion, &hip, seed, Some(&position), contacts.as_ref())
             .map(|_| ())
-    })?;
-    Ok(s * 1e3)
+    })
+}
+
+/// The paper manifold preset trained for a number of steps: what `scripts/gpu-check.sh`
+/// reports for a real GPU.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PaperManifoldFigure {
+    pub steps: usize,
+    pub batch: usize,
+    pub frames: usize,
+    /// the first step alone: pipeline compilation and first allocations
+    pub first_step_ms: f64,
+    /// mean over the steps after the first, each finished on the device
+    pub ms_per_step: f64,
+    pub windows_per_s: f64,
+    /// the most device memory the buffer pool held during the steps (tensors, weights, AdamW
+    /// moments; pipelines and staging buffers come on top)
+    pub peak_device_mib: f64,
+}
+
+/// [`PaperManifoldFigure`] on the GPU backend: `steps` (≥ 2) steps of `batch` windows.
+pub fn paper_manifold_training(
+    be: &crate::backend::gpu::GpuBackend,
+    batch: usize,
+    steps: usize,
+) -> Result<PaperManifoldFigure> {
+    let steps = steps.max(2);
+    be.reset_pool_peak();
+    let mut step = manifold_trainer(be, batch, true)?;
+    let first = std::time::Instant::now();
+    step()?;
+    be.finish()?;
+    let first_step_ms = first.elapsed().as_secs_f64() * 1e3;
+    let rest = std::time::Instant::now();
+    for _ in 1..steps {
+        step()?;
+    }
+    be.finish()?;
+    let ms_per_step = rest.elapsed().as_secs_f64() * 1e3 / (steps - 1) as f64;
+    drop(step);
+    Ok(PaperManifoldFigure {
+        steps,
+        batch,
+        frames: BENCH_MANIFOLD_FRAMES,
+        first_step_ms,
+        ms_per_step,
+        windows_per_s: batch as f64 / (ms_per_step / 1e3),
+        peak_device_mib: be.pool_stats().bytes_peak as f64 / (1 << 20) as f64,
+    })
 }
 
 /// Milliseconds for one manifold decode of a 64-frame window ([`BenchManifold`]): hip signal and

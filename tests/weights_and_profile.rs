@@ -155,3 +155,29 @@ fn f16_weights_round_trip_and_refuse_what_does_not_fit() {
     assert!(!dir.join("big.safetensors").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_buffer_pool_reports_its_peak_device_memory() {
+    // a backend of its own: the shared one's pool is used by the other tests at the same time
+    let be = GpuBackend::new(&GpuOptions::default()).unwrap();
+    be.reset_pool_peak();
+    let base = be.pool_stats().bytes_peak;
+    let mib = 1 << 20;
+    {
+        let a = be.from_slice(&vec![1.0f32; mib / 4], &[mib / 4]).unwrap();
+        let b = be.from_slice(&vec![2.0f32; mib / 2], &[mib / 2]).unwrap();
+        let held = be.pool_stats();
+        assert!(held.bytes_live >= 3 * mib as u64, "live {} bytes", held.bytes_live);
+        drop((a, b));
+    }
+    let after = be.pool_stats();
+    assert_eq!(after.bytes_live, 0, "every tensor went back to the pool");
+    assert!(
+        after.bytes_peak >= base + 3 * mib as u64,
+        "peak {} bytes for 3 MiB of tensors",
+        after.bytes_peak
+    );
+    // a new peak starts from what the pool holds once its idle buffers are freed
+    be.reset_pool_peak();
+    assert_eq!(be.pool_stats().bytes_peak, 0);
+}

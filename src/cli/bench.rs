@@ -40,6 +40,14 @@ pub struct BenchArgs {
     /// per clip (50 clips; 8 with --quick).
     #[arg(long, conflicts_with = "models_only")]
     library_only: bool,
+    /// Only the paper manifold preset (d = 256, 9 layers) trained for this many steps of 16
+    /// windows (2 with --quick): ms per step and the peak device memory of the buffer pool, with PyTorch's on
+    /// --torch-device beside it when the baseline is there (what scripts/gpu-check.sh reports).
+    #[arg(long, value_name = "STEPS", conflicts_with_all = ["models_only", "library_only"])]
+    paper_manifold: Option<usize>,
+    /// Where PyTorch runs the paper manifold: cpu, or cuda (with its peak memory).
+    #[arg(long, default_value = "cpu")]
+    torch_device: String,
 }
 
 #[derive(Serialize)]
@@ -154,10 +162,11 @@ const MANIFOLD_BATCH: usize = 16;
 /// Writes the [`bench::BenchManifold`]'s weights, its sizes, rig and normalisation, an input
 /// batch of 2 and our GPU outputs (μ, logσ², the decode of μ, its FK positions), for PyTorch to
 /// check and time.
-fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result<()> {
+fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path, paper: bool) -> Result<()> {
     use gpu_style::motion::contact::foot_joints;
     use gpu_style::nn::kinematics::{rig_table, ForwardKinematics};
-    let bench::BenchManifold { model, skeleton, norm } = bench::BenchManifold::new(gpu)?;
+    let bench::BenchManifold { model, skeleton, norm } =
+        bench::BenchManifold::of_preset(gpu, paper)?;
     let c = &model.config;
     let (b, t, f) = (2, bench::BENCH_MANIFOLD_FRAMES, c.features);
     let motion = Rng::new(21).vec_uniform(b * t * f, -1.0, 1.0);
@@ -202,7 +211,10 @@ fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path) -> Result
         gpu,
         &model,
         &extra,
-        HashMap::from([("model".to_string(), "manifold small, seed 1".to_string())]),
+        HashMap::from([(
+            "model".to_string(),
+            format!("manifold {}, seed 1", if paper { "paper" } else { "small" }),
+        )]),
         path,
     )?;
     Ok(())
@@ -228,7 +240,7 @@ fn run_torch(
     let file = dir.join("contact_net.safetensors");
     export_for_torch(gpu, &file).map_err(|e| e.to_string())?;
     let manifold_file = dir.join("manifold.safetensors");
-    export_manifold_for_torch(gpu, &manifold_file).map_err(|e| e.to_string())?;
+    export_manifold_for_torch(gpu, &manifold_file, false).map_err(|e| e.to_string())?;
     let budget = if args.quick { "0.5" } else { "1.5" };
     let out = Command::new(&python)
         .arg(&script)
@@ -248,6 +260,88 @@ fn run_torch(
             "--manifold-batch",
             &MANIFOLD_BATCH.to_string(),
         ])
+        .output()
+        .map_err(|e| format!("running {}: {e}", python.display()))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    if !out.status.success() {
+        return Err(format!(
+            "torch_baseline.py failed: {}",
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+        ));
+    }
+    serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+}
+
+/// The paper manifold preset trained for `steps` steps on our GPU backend, and on PyTorch
+/// (`--torch-device`) where the baseline is installed.
+fn paper_manifold(target: &super::Target, args: &BenchArgs, steps: usize) -> Result<()> {
+    anyhow::ensure!(steps >= 2, "--paper-manifold {steps}: give at least 2 steps");
+    let gpu = target.gpu()?;
+    if !args.json {
+        eprintln!("adapter: {}", gpu.device_name());
+    }
+    // --quick (the CI run of scripts/gpu-check.sh on lavapipe) keeps the code path, not the size
+    let batch = if args.quick { 2 } else { MANIFOLD_BATCH };
+    let ours = bench::paper_manifold_training(&gpu, batch, steps)?;
+    let torch = if args.no_torch {
+        Err("--no-torch".to_string())
+    } else {
+        run_torch_paper_manifold(args, &gpu, batch)
+    };
+    let ratio = torch
+        .as_ref()
+        .ok()
+        .and_then(|t| t["manifold_train_step_ms"].as_f64())
+        .map(|t| ours.ms_per_step / t);
+    let report = serde_json::json!({
+        "adapter": gpu.device_name(),
+        "paper_manifold": ours,
+        "pytorch": torch.as_ref().ok(),
+        "pytorch_skipped": torch.as_ref().err(),
+        "gpu_over_pytorch_time": ratio,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "paper manifold on {}: first step {:.0} ms, then {:.1} ms a step ({:.1} windows/s), peak device memory {:.1} MiB",
+            gpu.device_name(), ours.first_step_ms, ours.ms_per_step, ours.windows_per_s, ours.peak_device_mib
+        );
+        match &torch {
+            Ok(t) => println!(
+                "PyTorch ({}): {} ms a step, peak memory {} MiB",
+                args.torch_device, t["manifold_train_step_ms"], t["manifold_peak_mib"]
+            ),
+            Err(e) => println!("PyTorch skipped: {e}"),
+        }
+    }
+    Ok(())
+}
+
+fn run_torch_paper_manifold(
+    args: &BenchArgs,
+    gpu: &GpuBackend,
+    batch: usize,
+) -> std::result::Result<serde_json::Value, String> {
+    let python =
+        args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
+    let script = PathBuf::from("bench/torch_baseline.py");
+    if !python.exists() || !script.exists() {
+        return Err(format!(
+            "no {} or {} (run bench/setup.sh from the repository root)",
+            python.display(),
+            script.display()
+        ));
+    }
+    let dir = std::env::temp_dir().join(format!("gpu-style-bench-paper-{}", std::process::id()));
+    let file = dir.join("manifold_paper.safetensors");
+    export_manifold_for_torch(gpu, &file, true).map_err(|e| e.to_string())?;
+    let out = Command::new(&python)
+        .arg(&script)
+        .args(["--manifold-only", "--manifold-weights", file.to_str().unwrap_or_default()])
+        .args(["--manifold-batch", &batch.to_string()])
+        .args(["--device", &args.torch_device, "--budget", if args.quick { "0.5" } else { "2" }])
         .output()
         .map_err(|e| format!("running {}: {e}", python.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
@@ -426,6 +520,9 @@ pub fn first_dispatch(target: &super::Target, work: FirstWork) -> Result<()> {
 
 pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
     let device = target.device.clone();
+    if let Some(steps) = args.paper_manifold {
+        return paper_manifold(target, &args, steps);
+    }
     if args.library_only {
         let l = library_figure(device.as_deref(), if args.quick { 8 } else { 50 })?;
         if args.json {

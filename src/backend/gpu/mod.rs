@@ -274,6 +274,11 @@ impl GpuBackend {
     pub fn pool_stats(&self) -> pool::PoolStats {
         self.ctx.pool.stats()
     }
+    /// Frees the pool's idle buffers and starts a new peak (see [`pool::PoolStats::bytes_peak`]).
+    pub fn reset_pool_peak(&self) {
+        self.ctx.pool.trim();
+        self.ctx.pool.reset_peak();
+    }
     pub fn pipeline_count(&self) -> usize {
         self.ctx.pipelines.len()
     }

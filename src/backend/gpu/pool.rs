@@ -15,6 +15,9 @@ struct Buckets {
     free: HashMap<u64, Vec<wgpu::Buffer>>,
     bytes_live: u64,
     bytes_free: u64,
+    /// the most the pool has held at once (live and free buffers), since creation or
+    /// [`BufferPool::reset_peak`]
+    bytes_peak: u64,
     allocations: u64,
     reuses: u64,
 }
@@ -56,6 +59,9 @@ impl Drop for PooledBuffer {
 pub struct PoolStats {
     pub bytes_live: u64,
     pub bytes_free: u64,
+    /// the most device memory the pool has held at once: the peak a run needs from the device
+    /// for tensors (pipelines, uniforms and staging buffers come on top)
+    pub bytes_peak: u64,
     pub allocations: u64,
     pub reuses: u64,
 }
@@ -93,6 +99,7 @@ impl BufferPool {
         };
         let mut b = self.inner.lock().unwrap();
         b.bytes_live += size;
+        b.bytes_peak = b.bytes_peak.max(b.bytes_live + b.bytes_free);
         Ok(PooledBuffer { buffer: Some(buffer), size, pool: self.inner.clone() })
     }
 
@@ -125,11 +132,18 @@ impl BufferPool {
         b.bytes_free = 0;
     }
 
+    /// Starts a new peak from what the pool holds now.
+    pub fn reset_peak(&self) {
+        let mut b = self.inner.lock().unwrap();
+        b.bytes_peak = b.bytes_live + b.bytes_free;
+    }
+
     pub fn stats(&self) -> PoolStats {
         let b = self.inner.lock().unwrap();
         PoolStats {
             bytes_live: b.bytes_live,
             bytes_free: b.bytes_free,
+            bytes_peak: b.bytes_peak,
             allocations: b.allocations,
             reuses: b.reuses,
         }
