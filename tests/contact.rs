@@ -209,3 +209,42 @@ fn scale_augmented_training_runs_and_checkpoints() {
     assert_eq!(gpu_style::nn::checkpoint::read_meta(&out).unwrap().step, 10);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn mirror_averaged_contacts_are_exactly_mirror_symmetric() {
+    use gpu_style::models::contact_net::probabilities;
+    use gpu_style::motion::windows::NormStats;
+    // an untrained net is left-right biased; the average over the clip and its mirror is not
+    for config in [ContactNetConfig::paper(), ContactNetConfig::body_normalised()] {
+        let mut net = ContactNet::new(gpu(), config, 3).unwrap();
+        let c = net.config.in_channels;
+        let norm = NormStats { mean: vec![0.0; c], std: vec![1.0; c] };
+        let t = 80;
+        // a walk that weaves and turns, in cm per frame
+        let hip: Vec<f32> = (0..t)
+            .flat_map(|f| {
+                let f = f as f32;
+                [0.8 * (f * 0.21).sin(), 4.0 + 0.6 * (f * 0.42).cos(), 0.02 * (f * 0.05).sin()]
+            })
+            .collect();
+        let mirrored: Vec<f32> = hip.chunks(3).flat_map(|h| [-h[0], h[1], -h[2]]).collect();
+        let swap = |p: &[f32]| -> Vec<f32> { p[t..].iter().chain(&p[..t]).copied().collect() };
+        net.config.mirror_average = false;
+        let (a, b) = (
+            probabilities(gpu(), &net, &norm, &hip, 85.0, 1.0).unwrap(),
+            probabilities(gpu(), &net, &norm, &mirrored, 85.0, 1.0).unwrap(),
+        );
+        let bias = a.iter().zip(swap(&b)).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+        assert!(
+            bias > 1e-3,
+            "{:?}: the untrained net is already symmetric ({bias})",
+            net.config.input
+        );
+        net.config.mirror_average = true;
+        let (a, b) = (
+            probabilities(gpu(), &net, &norm, &hip, 85.0, 1.0).unwrap(),
+            probabilities(gpu(), &net, &norm, &mirrored, 85.0, 1.0).unwrap(),
+        );
+        assert_close("the mirrored clip's contacts, feet swapped", &a, &swap(&b), 1e-4, 1e-5);
+    }
+}

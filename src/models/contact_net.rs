@@ -37,6 +37,13 @@ pub struct ContactNetConfig {
     /// Which channels the net reads, made from h; checkpoints from before it read h itself.
     #[serde(default)]
     pub input: ContactInput,
+    /// Read each clip twice, as it is and mirrored in x (the feet swapped back), and average
+    /// the two: the mirror is an exact symmetry of the labels that training already uses
+    /// (every window is also trained mirrored), so the average only removes the net's own
+    /// left-right bias. It is part of the decision rule, chosen with the threshold; off for
+    /// checkpoints from before it.
+    #[serde(default)]
+    pub mirror_average: bool,
 }
 
 /// The channels f_δ reads, computed from the hip signal h = (v_x, v_z, ω) on the host.
@@ -190,15 +197,18 @@ impl ContactNetConfig {
             decision_min_phase_frames: 1,
             hip_units: HipUnits::CmPerFrame,
             input: ContactInput::Hip,
+            mirror_average: false,
         }
     }
-    /// f_δ as shipped: the paper's net reading leg lengths per second.
+    /// f_δ as shipped: the paper's net reading leg lengths per second, each clip read also
+    /// mirrored.
     pub fn body_normalised() -> Self {
         let input = ContactInput::TravelFrame;
         ContactNetConfig {
             hip_units: HipUnits::LegLengthsPerSecond,
             input,
             in_channels: input.channels(),
+            mirror_average: true,
             ..Self::paper()
         }
     }
@@ -222,6 +232,7 @@ impl ContactNetConfig {
             decision_min_phase_frames: 1,
             hip_units: HipUnits::CmPerFrame,
             input: ContactInput::Hip,
+            mirror_average: false,
         }
     }
     /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
@@ -241,6 +252,7 @@ impl ContactNetConfig {
         ContactNetConfig {
             decision_threshold: self.decision_threshold,
             decision_min_phase_frames: self.decision_min_phase_frames,
+            mirror_average: self.mirror_average,
             ..other.clone()
         } == *self
     }
@@ -435,8 +447,30 @@ pub fn probabilities<B: Backend>(
             x[d * t + f] = (rows[f * c + d] - norm.mean[d]) / norm.std[d];
         }
     }
-    let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
-    be.to_vec(&y)
+    if !net.config.mirror_average {
+        let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
+        return be.to_vec(&y);
+    }
+    // the clip and its mirror image in one batch: mirroring the world in x maps the input by
+    // the config's signs (the normalisation's mean is 0 on those channels) and swaps the feet
+    let signs = net.config.input.mirror_signs();
+    let mut both = x.clone();
+    for d in 0..c {
+        let m = norm.mean[d];
+        for f in 0..t {
+            let raw = rows[f * c + d] * signs[d];
+            both.push((raw - m) / norm.std[d]);
+        }
+    }
+    let (y, _) = net.forward(be, &be.from_slice(&both, &[2, c, t])?)?;
+    let y = be.to_vec(&y)?;
+    let (own, mirrored) = y.split_at(2 * t);
+    Ok((0..2 * t)
+        .map(|i| {
+            let (foot, f) = (i / t, i % t);
+            0.5 * (own[i] + mirrored[(1 - foot) * t + f])
+        })
+        .collect())
 }
 
 /// Loads a trained contact net and its input normalisation.
