@@ -248,3 +248,44 @@ fn mirror_averaged_contacts_are_exactly_mirror_symmetric() {
         assert_close("the mirrored clip's contacts, feet swapped", &a, &swap(&b), 1e-4, 1e-5);
     }
 }
+
+#[test]
+fn reverse_averaged_contacts_read_a_clip_and_its_reversal_alike() {
+    use gpu_style::models::contact_net::probabilities;
+    use gpu_style::motion::windows::NormStats;
+    let mut net = ContactNet::new(gpu(), ContactNetConfig::body_normalised(), 5).unwrap();
+    let c = net.config.in_channels;
+    let norm = NormStats { mean: vec![0.0; c], std: vec![1.0; c] };
+    let t = 120;
+    let hip: Vec<f32> = (0..t)
+        .flat_map(|f| {
+            let f = f as f32;
+            [0.5 * (f * 0.3).sin(), 3.0 + 1.2 * (f * 0.35).cos(), 0.03 * (f * 0.07).cos()]
+        })
+        .collect();
+    // played backwards: h(t) → −h(T−2−t), T − 1 frames; frame f is its frame T−2−f
+    let reversed: Vec<f32> =
+        (0..t - 1).flat_map(|f| hip[(t - 2 - f) * 3..(t - 1 - f) * 3].iter().map(|v| -v)).collect();
+    let m = t - 1;
+    // away from the ends, which the reflect padding reads differently at other lengths
+    let interior = 30..t - 30;
+    let gap = |a: &[f32], b: &[f32]| {
+        interior
+            .clone()
+            .flat_map(|f| (0..2).map(move |k| (k, f)))
+            .map(|(k, f)| (a[k * t + f] - b[k * m + (m - 1 - f)]).abs())
+            .fold(0f32, f32::max)
+    };
+    net.config.reverse_average = false;
+    let once = gap(
+        &probabilities(gpu(), &net, &norm, &hip, 85.0, 1.0).unwrap(),
+        &probabilities(gpu(), &net, &norm, &reversed, 85.0, 1.0).unwrap(),
+    );
+    net.config.reverse_average = true;
+    let averaged = gap(
+        &probabilities(gpu(), &net, &norm, &hip, 85.0, 1.0).unwrap(),
+        &probabilities(gpu(), &net, &norm, &reversed, 85.0, 1.0).unwrap(),
+    );
+    assert!(once > 1e-3, "the untrained net already reads a reversal alike ({once})");
+    assert!(averaged < 1e-4, "a clip and its reversal differ by {averaged} with the average");
+}

@@ -330,6 +330,12 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
                 "cm" => gpu_style::models::HipUnits::CmPerFrame,
                 other => anyhow::bail!("--hip-units '{other}': leg or cm"),
             };
+            // a net read on the host averages its readings over the symmetries it was trained
+            // with (every window is trained mirrored; backwards with `reverse`); the paper's
+            // f_δ, which the generator reads once on the device, keeps one reading
+            let host_read = !opts.config.reads_raw_hip();
+            opts.config.mirror_average = host_read;
+            opts.config.reverse_average = host_read && opts.reverse_augment;
             opts.optimiser.lr = args.lr;
             eprintln!(
                 "data: {} ({} train clips, {} test clips)",

@@ -44,6 +44,11 @@ pub struct ContactNetConfig {
     /// checkpoints from before it.
     #[serde(default)]
     pub mirror_average: bool,
+    /// Also read each clip played backwards (a backward walk with the same stances, which
+    /// training sees with `reverse` augmentation) and average, frame by frame. Part of the
+    /// decision rule; off for checkpoints from before it.
+    #[serde(default)]
+    pub reverse_average: bool,
 }
 
 /// The channels f_δ reads, computed from the hip signal h = (v_x, v_z, ω) on the host.
@@ -198,10 +203,11 @@ impl ContactNetConfig {
             hip_units: HipUnits::CmPerFrame,
             input: ContactInput::Hip,
             mirror_average: false,
+            reverse_average: false,
         }
     }
     /// f_δ as shipped: the paper's net reading leg lengths per second, each clip read also
-    /// mirrored.
+    /// mirrored and backwards.
     pub fn body_normalised() -> Self {
         let input = ContactInput::TravelFrame;
         ContactNetConfig {
@@ -209,6 +215,7 @@ impl ContactNetConfig {
             input,
             in_channels: input.channels(),
             mirror_average: true,
+            reverse_average: true,
             ..Self::paper()
         }
     }
@@ -233,6 +240,7 @@ impl ContactNetConfig {
             hip_units: HipUnits::CmPerFrame,
             input: ContactInput::Hip,
             mirror_average: false,
+            reverse_average: false,
         }
     }
     /// A clip must be longer than this many frames (the widest kernel) for the net to read it;
@@ -253,6 +261,7 @@ impl ContactNetConfig {
             decision_threshold: self.decision_threshold,
             decision_min_phase_frames: self.decision_min_phase_frames,
             mirror_average: self.mirror_average,
+            reverse_average: self.reverse_average,
             ..other.clone()
         } == *self
     }
@@ -424,6 +433,8 @@ pub fn decide(p: &[f32], at: f32, min_phase: usize) -> Vec<[bool; 2]> {
 
 /// The net's output for a whole clip, [2, T] (left foot, then right), from the raw hip signal
 /// of a body with leg length `leg_cm`, its XZ velocity scaled by `velocity_scale` (1 for none).
+/// With the config's `mirror_average` (and `reverse_average`), the average of the readings of
+/// the clip's mirror image (and of the clip played backwards), mapped back onto its frames.
 pub fn probabilities<B: Backend>(
     be: &B,
     net: &ContactNet<B>,
@@ -439,30 +450,61 @@ pub fn probabilities<B: Backend>(
             "a clip of {t} frames is too short for the contact net (needs more than {min})"
         )));
     }
+    let forward = read(be, net, norm, hip, leg_cm, velocity_scale)?;
+    if !net.config.reverse_average || t - 1 <= min {
+        return Ok(forward);
+    }
+    // played backwards, h(t) → −h(T−2−t) and contacts c(t) → c(T−2−t) (the velocity at a
+    // frame is the step to the next one): the same stances, so frame f of the clip is frame
+    // T−2−f of the reversed reading; the last frame has no counterpart there
+    let reversed: Vec<f32> =
+        (0..t - 1).flat_map(|f| hip[(t - 2 - f) * 3..(t - 1 - f) * 3].iter().map(|v| -v)).collect();
+    let backward = read(be, net, norm, &reversed, leg_cm, velocity_scale)?;
+    let m = t - 1;
+    Ok((0..2 * t)
+        .map(|i| {
+            let (foot, f) = (i / t, i % t);
+            if f < m {
+                0.5 * (forward[i] + backward[foot * m + (m - 1 - f)])
+            } else {
+                forward[i]
+            }
+        })
+        .collect())
+}
+
+/// One reading of a clip ([`probabilities`] without the time reversal): the net's output, or
+/// with `mirror_average` its average with the reading of the mirror image, feet swapped back.
+fn read<B: Backend>(
+    be: &B,
+    net: &ContactNet<B>,
+    norm: &NormStats,
+    hip: &[f32],
+    leg_cm: f64,
+    velocity_scale: f32,
+) -> Result<Vec<f32>> {
+    let t = hip.len() / 3;
     let c = net.config.in_channels;
     let rows = net.config.input_rows(hip, leg_cm, velocity_scale);
-    let mut x = vec![0f32; c * t];
-    for f in 0..t {
-        for d in 0..c {
-            x[d * t + f] = (rows[f * c + d] - norm.mean[d]) / norm.std[d];
+    let normalised = |sign: &dyn Fn(usize) -> f32| {
+        let mut x = vec![0f32; c * t];
+        for f in 0..t {
+            for d in 0..c {
+                x[d * t + f] = (rows[f * c + d] * sign(d) - norm.mean[d]) / norm.std[d];
+            }
         }
-    }
+        x
+    };
+    let mut x = normalised(&|_| 1.0);
     if !net.config.mirror_average {
         let (y, _) = net.forward(be, &be.from_slice(&x, &[1, c, t])?)?;
         return be.to_vec(&y);
     }
-    // the clip and its mirror image in one batch: mirroring the world in x maps the input by
-    // the config's signs (the normalisation's mean is 0 on those channels) and swaps the feet
+    // the clip and its mirror image in one batch: mirroring the world in x flips the signs of
+    // the config's mirrored channels and swaps the feet
     let signs = net.config.input.mirror_signs();
-    let mut both = x.clone();
-    for d in 0..c {
-        let m = norm.mean[d];
-        for f in 0..t {
-            let raw = rows[f * c + d] * signs[d];
-            both.push((raw - m) / norm.std[d]);
-        }
-    }
-    let (y, _) = net.forward(be, &be.from_slice(&both, &[2, c, t])?)?;
+    x.extend(normalised(&|d| signs[d]));
+    let (y, _) = net.forward(be, &be.from_slice(&x, &[2, c, t])?)?;
     let y = be.to_vec(&y)?;
     let (own, mirrored) = y.split_at(2 * t);
     Ok((0..2 * t)
