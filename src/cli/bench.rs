@@ -220,12 +220,8 @@ fn export_manifold_for_torch(gpu: &GpuBackend, path: &std::path::Path, paper: bo
     Ok(())
 }
 
-fn run_torch(
-    args: &BenchArgs,
-    gpu: &GpuBackend,
-    batch: usize,
-    frames: usize,
-) -> std::result::Result<serde_json::Value, String> {
+/// The Python with torch and the baseline script, or why the baseline is skipped.
+fn torch_baseline(args: &BenchArgs) -> std::result::Result<(PathBuf, PathBuf), String> {
     let python =
         args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
     let script = PathBuf::from("bench/torch_baseline.py");
@@ -236,6 +232,28 @@ fn run_torch(
             script.display()
         ));
     }
+    Ok((python, script))
+}
+
+/// The baseline's JSON, or its last line of error.
+fn torch_json(out: &std::process::Output) -> std::result::Result<serde_json::Value, String> {
+    if !out.status.success() {
+        return Err(format!(
+            "torch_baseline.py failed: {}",
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+        ));
+    }
+    serde_json::from_slice(&out.stdout)
+        .map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+}
+
+fn run_torch(
+    args: &BenchArgs,
+    gpu: &GpuBackend,
+    batch: usize,
+    frames: usize,
+) -> std::result::Result<serde_json::Value, String> {
+    let (python, script) = torch_baseline(args)?;
     let dir = std::env::temp_dir().join(format!("gpu-style-bench-{}", std::process::id()));
     let file = dir.join("contact_net.safetensors");
     export_for_torch(gpu, &file).map_err(|e| e.to_string())?;
@@ -263,14 +281,7 @@ fn run_torch(
         .output()
         .map_err(|e| format!("running {}: {e}", python.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
-    if !out.status.success() {
-        return Err(format!(
-            "torch_baseline.py failed: {}",
-            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
-        ));
-    }
-    serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+    torch_json(&out)
 }
 
 /// The paper manifold preset trained for `steps` steps on our GPU backend, and on PyTorch
@@ -324,16 +335,7 @@ fn run_torch_paper_manifold(
     gpu: &GpuBackend,
     batch: usize,
 ) -> std::result::Result<serde_json::Value, String> {
-    let python =
-        args.torch_python.clone().unwrap_or_else(|| PathBuf::from("bench/.venv/bin/python"));
-    let script = PathBuf::from("bench/torch_baseline.py");
-    if !python.exists() || !script.exists() {
-        return Err(format!(
-            "no {} or {} (run bench/setup.sh from the repository root)",
-            python.display(),
-            script.display()
-        ));
-    }
+    let (python, script) = torch_baseline(args)?;
     let dir = std::env::temp_dir().join(format!("gpu-style-bench-paper-{}", std::process::id()));
     let file = dir.join("manifold_paper.safetensors");
     export_manifold_for_torch(gpu, &file, true).map_err(|e| e.to_string())?;
@@ -345,14 +347,7 @@ fn run_torch_paper_manifold(
         .output()
         .map_err(|e| format!("running {}: {e}", python.display()))?;
     let _ = std::fs::remove_dir_all(&dir);
-    if !out.status.success() {
-        return Err(format!(
-            "torch_baseline.py failed: {}",
-            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
-        ));
-    }
-    serde_json::from_slice(&out.stdout)
-        .map_err(|e| format!("torch_baseline.py printed no JSON: {e}"))
+    torch_json(&out)
 }
 
 /// Loads the shared Bandai data (when `../shared` has it) with an empty cache, then from it.

@@ -100,6 +100,22 @@ pub struct ManifoldSet {
     pub template: Clip,
 }
 
+/// The clips split into train and test, all on a skeleton of `joints` joints, or the error
+/// naming the first that is not (`what` needs one skeleton: "a manifold", "the generator").
+pub fn split_on_one_skeleton(
+    clips: Vec<ProcessedClip>,
+    joints: usize,
+    what: &str,
+) -> Result<(Vec<ProcessedClip>, Vec<ProcessedClip>)> {
+    if let Some(c) = clips.iter().find(|c| c.joints != joints) {
+        return Err(Error::Invalid(format!(
+            "clip {} has {} joints, the set's skeleton {joints}: {what} needs one skeleton",
+            c.name, c.joints
+        )));
+    }
+    Ok(clips.into_iter().partition(|c| c.split == Split::Train))
+}
+
 impl ManifoldSet {
     /// All clips must share one skeleton (the manifold's width is 12·J).
     pub fn new(
@@ -109,13 +125,7 @@ impl ManifoldSet {
         credit: String,
     ) -> Result<Self> {
         let joints = template.skeleton.len();
-        if let Some(c) = clips.iter().find(|c| c.joints != joints) {
-            return Err(Error::Invalid(format!(
-                "clip {} has {} joints, the set's skeleton {joints}: a manifold needs one skeleton",
-                c.name, c.joints
-            )));
-        }
-        let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
+        let (train, test) = split_on_one_skeleton(clips, joints, "a manifold")?;
         Ok(ManifoldSet { source, credit, joints, train, test, template })
     }
 

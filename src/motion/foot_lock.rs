@@ -52,6 +52,15 @@ pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     Some(heights[heights.len() / 2])
 }
 
+/// Hip, knee, ankle and toe joints of the left leg, then the right.
+fn leg_joints(s: &Skeleton) -> [[usize; 4]; 2] {
+    [
+        [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
+        [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
+    ]
+    .map(|l| l.map(|r| s.role(r)))
+}
+
 /// The least height (cm) above its resting height that a swinging toe moving at
 /// [`SWING_FULL_SPEED_CM_PER_S`] or faster keeps.
 pub const SWING_CLEARANCE_CM: f64 = 2.5;
@@ -80,11 +89,7 @@ pub const SWING_LIFT_RATE_CM_PER_S: f64 = 45.0;
 /// and never enters a contact phase.
 pub fn clear_swing(clip: &mut Clip, contacts: &[[bool; 2]], toe_rest: f64) {
     let s = clip.skeleton.clone();
-    let legs = [
-        [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
-        [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
-    ]
-    .map(|l| l.map(|r| s.role(r)));
+    let legs = leg_joints(&s);
     let frames = clip.frames().min(contacts.len());
     if frames < 3 {
         return;
@@ -161,11 +166,7 @@ pub fn clear_swing(clip: &mut Clip, contacts: &[[bool; 2]], toe_rest: f64) {
 /// (see [`resting_toe_height`]), None to leave heights as they are.
 pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
     let s = clip.skeleton.clone();
-    let legs = [
-        [Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe],
-        [Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe],
-    ]
-    .map(|l| l.map(|r| s.role(r)));
+    let legs = leg_joints(&s);
     let frames = clip.frames().min(contacts.len());
     // the free poses, once: locking one leg leaves the other's joints where they were
     let poses = clip.poses();

@@ -40,7 +40,7 @@ use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
 use crate::models::bundle::{FrozenFingerprints, TransferConfig, TransferModels};
 use crate::motion::clip::Clip;
-use crate::motion::dataset::{ProcessedClip, Split};
+use crate::motion::dataset::ProcessedClip;
 use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::windows::{window_starts, NormStats};
 use crate::nn::checkpoint::CheckpointMeta;
@@ -766,14 +766,11 @@ impl TransferSet {
         source: String,
         credit: String,
     ) -> Result<Self> {
-        let joints = template.skeleton.len();
-        if let Some(c) = clips.iter().find(|c| c.joints != joints) {
-            return Err(Error::Invalid(format!(
-                "clip {} has {} joints, the set's skeleton {joints}",
-                c.name, c.joints
-            )));
-        }
-        let (train, test) = clips.into_iter().partition(|c| c.split == Split::Train);
+        let (train, test) = crate::eval::sets::split_on_one_skeleton(
+            clips,
+            template.skeleton.len(),
+            "the generator",
+        )?;
         Ok(TransferSet { source, credit, template, train, test })
     }
 }
