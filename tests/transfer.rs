@@ -642,19 +642,26 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
     assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
 }
 
+/// The left foot's longest stance phase of a clip's labels (debounced at 3 frames), at least
+/// 8 frames long.
+fn longest_left_stance(c: &PreparedClip) -> std::ops::Range<usize> {
+    use gpu_style::motion::contact::{debounce, foot_contacts, phases};
+    let eq2 = debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), 3);
+    let phase = phases(&eq2, 0).into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
+    assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
+    phase
+}
+
 #[test]
 fn foot_lock_pins_the_toe_once_down_and_grounds_the_foot() {
     use gpu_style::motion::clip::fk;
-    use gpu_style::motion::contact::{debounce, foot_contacts, phases};
     use gpu_style::motion::foot_lock::{lock_feet, resting_toe_height, TOE_DOWN_CM};
     use gpu_style::motion::skeleton::Role;
     let c = synth_clip(SynthStyle::Neutral, 90, 5);
     let s = c.clip.skeleton.clone();
     let (ankle, toe) = (s.role(Role::LeftAnkle), s.role(Role::LeftToe));
     // the left foot's longest stance phase, made to skate: the whole body drifts 0.5 cm a frame,
-    let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
-    let phase = phases(&eq2, 0).into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
-    assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
+    let phase = longest_left_stance(&c);
     let mut skating = c.clip.clone();
     for (i, f) in (phase.start..90).enumerate() {
         skating.translations[f][s.root()].x += 0.5 * (i + 1) as f64;
@@ -780,15 +787,12 @@ fn swing_clearance_lifts_a_toe_that_skims_the_floor_and_leaves_contacts_alone() 
 #[test]
 fn foot_lock_lifts_the_heel_about_a_pinned_toe_for_push_off() {
     use gpu_style::motion::clip::fk;
-    use gpu_style::motion::contact::{debounce, foot_contacts, phases};
     use gpu_style::motion::foot_lock::lock_feet;
     use gpu_style::motion::skeleton::Role;
     let c = synth_clip(SynthStyle::Neutral, 90, 5);
     let s = c.clip.skeleton.clone();
     let (ankle, toe) = (s.role(Role::LeftAnkle), s.role(Role::LeftToe));
-    let eq2 = debounce(&foot_contacts(&s, &c.clip.poses()), 3);
-    let phase = phases(&eq2, 0).into_iter().max_by_key(|p| p.len()).expect("a left stance phase");
-    assert!(phase.len() >= 8, "the longest stance lasts {} frames", phase.len());
+    let phase = longest_left_stance(&c);
     // through the phase's second half the free foot pitches toe-down a little more each frame
     // (in all less than TOE_DOWN_CM at the toe, so the toe is down before the push-off)
     let mut pushing = c.clip.clone();
