@@ -27,7 +27,9 @@ use crate::motion::contact::{
     debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES,
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
-use crate::motion::foot_lock::{clear_swing, lock_feet, resting_toe_height};
+use crate::motion::foot_lock::{
+    clear_swing, drive_feet, lock_feet, resting_toe_height, StanceGeometry,
+};
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
 
@@ -654,6 +656,18 @@ fn finish_clip<B: Backend>(
                     &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
                     out.frames(),
                 );
+                // each foot stands and swings by the timeline itself, on the content's own rig
+                // (so that the feet the user gets change contact where the timeline does, not
+                // where a retargeting moves them) and by its own stance and swing
+                let content_poses = src.content.clip.poses();
+                if let Some(geometry) =
+                    StanceGeometry::of(&src.content.clip.skeleton, &content_poses)
+                {
+                    let mut on_content = onto_content_rig(src.content, out, None);
+                    drive_feet(&mut on_content, &theirs, &geometry);
+                    return Ok(in_content_units(src.content, on_content));
+                }
+                // a content with a foot never down has no stance to copy: the lock
                 let ground =
                     resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
                 if let Some(rest) = ground {
@@ -743,7 +757,13 @@ fn back_onto_content_clearing(
     decoded: Clip,
     locked: Option<&[[bool; 2]]>,
 ) -> Clip {
-    let on_content = if decoded.skeleton.names == content.clip.skeleton.names {
+    in_content_units(content, onto_content_rig(content, decoded, locked))
+}
+
+/// The first half of [`back_onto_content_clearing`]: the decoded clip on the content's
+/// skeleton, still in cm at 30 fps with the floor at 0.
+fn onto_content_rig(content: &PreparedClip, decoded: Clip, locked: Option<&[[bool; 2]]>) -> Clip {
+    if decoded.skeleton.names == content.clip.skeleton.names {
         keep_root_convention(decoded, &content.clip)
     } else {
         let mut on = retarget(&decoded, &content.clip);
@@ -753,8 +773,7 @@ fn back_onto_content_clearing(
             clear_swing(&mut on, contacts, rest);
         }
         on
-    };
-    in_content_units(content, on_content)
+    }
 }
 
 /// A joint above the hips moving less than this over a whole clip (cm) holds still there.

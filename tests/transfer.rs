@@ -1167,6 +1167,7 @@ fn the_contact_clips_timeline_is_followed() {
     };
     let own = stance(&foot_contacts(&content.clip.skeleton, &content.clip.poses()));
     let (mut off_locked, mut off_free, mut n) = (0.0, 0.0, 0);
+    let mut changes = gpu_style::eval::contact_pr::PrCounts::default();
     for name in ["synth_old", "synth_bouncy", "synth_crouched", "synth_proud", "synth_limping"] {
         let c = PreparedClip::new(
             name,
@@ -1196,8 +1197,9 @@ fn the_contact_clips_timeline_is_followed() {
             )
             .unwrap(),
         );
-        let want =
-            stance(&time_warp(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), locked.len()));
+        let timeline = time_warp(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), locked.len());
+        let want = stance(&timeline);
+        changes.add(gpu_style::eval::contact_pr::contact_pr(&locked, &timeline));
         let (g, f) = (stance(&locked), stance(&free));
         eprintln!("{name}: stance per foot {g:.3?} at contact weight 1, {f:.3?} at 0.4 (the contact code alone); the clip's {want:.3?}; the content's {own:.3?}");
         for k in 0..2 {
@@ -1207,13 +1209,15 @@ fn the_contact_clips_timeline_is_followed() {
         }
     }
     let (off_locked, off_free) = (off_locked / n as f64, off_free / n as f64);
-    eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} through the contact code alone");
-    // a long stance at the content's speed can outrun the leg (the limping clip's good foot
-    // is down for 74% of its cycle), so the bound is on the mean over clips and feet
+    let (p, r) = (changes.precision(), changes.recall());
+    eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} through the contact code alone; contact changes P {p:.3} R {r:.3}");
+    // the feet are driven by the timeline itself (`foot_lock::drive_feet`): the issue's
+    // targets are a stance within 0.05 and changes matched with P/R ≥ 0.8
     assert!(
         off_locked <= 0.05,
         "the output's stance is {off_locked:.3} off the contact clips' on average"
     );
+    assert!(p >= 0.8 && r >= 0.8, "contact changes matched the clips' with P {p:.3} R {r:.3}");
     assert!(
         off_locked < off_free,
         "following the contact clip's timeline should bring the stance nearer to it"

@@ -316,3 +316,218 @@ pub fn reach(
     l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }
+
+/// Where a clip's feet stand relative to its body at mid-stance, and how high they swing:
+/// what [`drive_feet`] places and lifts a foot by. Measured on a clip by its contact labels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StanceGeometry {
+    /// Per foot (left, right), the ankle's and the toe's mean place at the middle of the
+    /// clip's contact phases: x across the body (towards the left hip), y the height above
+    /// the floor, z along the body's heading; x and z from the hips.
+    pub mid_stance: [[DVec3; 2]; 2],
+    /// Per foot, the ankle's and the toe's rise in a swing above their mid-stance heights
+    /// (cm): the median over the clip's swings of each joint's highest.
+    pub swing_lift_cm: [[f64; 2]; 2],
+}
+
+/// The body's horizontal frame at a pose: across (from the right hip to the left) and ahead.
+fn body_frame(s: &Skeleton, pose: &Pose) -> (DVec3, DVec3) {
+    let across = pose.positions[s.role(Role::LeftHip)] - pose.positions[s.role(Role::RightHip)];
+    let across = DVec3::new(across.x, 0.0, across.z).normalize_or(DVec3::X);
+    (across, across.cross(DVec3::Y))
+}
+
+impl StanceGeometry {
+    /// The geometry of `poses` (cm, 30 fps, floor at 0); None where a foot has no contact
+    /// phase to measure.
+    pub fn of(s: &Skeleton, poses: &[Pose]) -> Option<StanceGeometry> {
+        let contacts = foot_contacts(s, poses);
+        let hips = s.role(Role::Hips);
+        let legs = leg_joints(s);
+        let mut mid_stance = [[DVec3::ZERO; 2]; 2];
+        let mut swing_lift_cm = [[0.0; 2]; 2];
+        for (k, leg) in legs.iter().enumerate() {
+            let ph = phases(&contacts, k);
+            if ph.is_empty() {
+                return None;
+            }
+            for (slot, joint) in [(0, leg[2]), (1, leg[3])] {
+                let mut sum = DVec3::ZERO;
+                for p in &ph {
+                    let pose = &poses[(p.start + p.end - 1) / 2];
+                    let (across, ahead) = body_frame(s, pose);
+                    let d = pose.positions[joint] - pose.positions[hips];
+                    sum += DVec3::new(d.dot(across), pose.positions[joint].y, d.dot(ahead));
+                }
+                mid_stance[k][slot] = sum / ph.len() as f64;
+            }
+            // the swings between two phases: each joint's highest rise above its stance height
+            let leg_cm = s.leg_length();
+            for (slot, joint) in [(0, leg[2]), (1, leg[3])] {
+                let mut lifts: Vec<f64> = ph
+                    .windows(2)
+                    .map(|w| {
+                        let top = (w[0].end..w[1].start)
+                            .map(|f| poses[f].positions[joint].y)
+                            .fold(0.0, f64::max);
+                        top - mid_stance[k][slot].y
+                    })
+                    .collect();
+                lifts.sort_by(f64::total_cmp);
+                swing_lift_cm[k][slot] = lifts
+                    .get(lifts.len() / 2)
+                    .copied()
+                    .unwrap_or(DEFAULT_SWING_LIFT * leg_cm)
+                    .clamp(MIN_SWING_LIFT_CM, 0.3 * leg_cm);
+            }
+        }
+        Some(StanceGeometry { mid_stance, swing_lift_cm })
+    }
+
+    /// Foot k's ankle and toe at mid-stance under the body at `pose`.
+    fn pins(&self, s: &Skeleton, pose: &Pose, k: usize) -> [DVec3; 2] {
+        let (across, ahead) = body_frame(s, pose);
+        let hips = pose.positions[s.role(Role::Hips)];
+        self.mid_stance[k]
+            .map(|o| DVec3::new(hips.x, 0.0, hips.z) + across * o.x + ahead * o.z + DVec3::Y * o.y)
+    }
+}
+
+/// A swing's rise where a clip has no swing to measure it by, in leg lengths.
+pub const DEFAULT_SWING_LIFT: f64 = 0.12;
+
+/// The least rise of an ankle or toe in a driven swing (cm): enough that the contact labels see the foot
+/// leave the floor.
+pub const MIN_SWING_LIFT_CM: f64 = 3.0;
+
+/// Contact control's feet: each foot stands exactly through the contact phases of `contacts`
+/// and swings between them, whatever the decoded foot was doing. In a phase the ankle and toe
+/// stand where `geometry` puts a foot at mid-stance under the body at the phase's middle
+/// frame (or later, where the leg could not reach that stand as the phase begins), the heel
+/// lifting about the toe where the body walks on out of the leg's reach; between two phases they travel from one stand to the next (a smoothstep, so they
+/// leave and land at rest) and rise by the geometry's swing heights on a half sine. Before the
+/// first phase and after the last, the foot travels from and to its decoded place. Two-bone IK
+/// bends each leg to its foot.
+///
+/// Why not [`lock_feet`] through the contact clip's timeline: a lock holds the decoded foot
+/// where the timeline says it is down, but where the decoded foot is planted through the
+/// timeline's swing it stays planted, and where it swings through the timeline's stance it is
+/// dragged to the pin: the output's contact changes missed the timeline's (P/R 0.42 / 0.60 on
+/// six held-out Bandai pairs). A foot moved by the timeline itself changes contact exactly
+/// where the timeline does.
+pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeometry) {
+    let s = clip.skeleton.clone();
+    let frames = clip.frames().min(contacts.len());
+    if frames == 0 {
+        return;
+    }
+    let poses = clip.poses();
+    let smooth = |u: f64| {
+        let u = u.clamp(0.0, 1.0);
+        u * u * (3.0 - 2.0 * u)
+    };
+    for (k, leg) in leg_joints(&s).into_iter().enumerate() {
+        let ph = phases(&contacts[..frames], k);
+        if ph.is_empty() {
+            continue;
+        }
+        // each phase's stand: under the body at its middle frame, or at the first later frame
+        // whose stand the leg reaches at the phase's first frame (a long stance on a fast
+        // body would otherwise land out of reach; its end lifts the heel, `heel_off`)
+        let length = |f: usize| {
+            (poses[f].positions[leg[1]] - poses[f].positions[leg[0]]).length()
+                + (poses[f].positions[leg[2]] - poses[f].positions[leg[1]]).length()
+        };
+        let pins: Vec<[DVec3; 2]> = ph
+            .iter()
+            .map(|p| {
+                let at = |m: usize| geometry.pins(&s, &poses[m], k);
+                let reached = |m: usize| {
+                    (at(m)[0] - poses[p.start].positions[leg[0]]).length()
+                        <= 0.999 * length(p.start)
+                };
+                let middle = (p.start + p.end - 1) / 2;
+                at((middle..p.end).find(|&m| reached(m)).unwrap_or(middle))
+            })
+            .collect();
+        let free = |f: usize| [poses[f].positions[leg[2]], poses[f].positions[leg[3]]];
+        let lift = geometry.swing_lift_cm[k];
+        // from `a` (at frame `from`) to `b` (at frame `to`): frame `from` is still at `a`, so
+        // the foot's first moving frame is the one after a phase's last
+        let travel = |a: [DVec3; 2], b: [DVec3; 2], from: usize, to: usize, f: usize| {
+            let u = (f - from) as f64 / (to - from).max(1) as f64;
+            let arc = (std::f64::consts::PI * u.clamp(0.0, 1.0)).sin();
+            [0, 1].map(|j| a[j].lerp(b[j], smooth(u)) + DVec3::Y * lift[j] * arc)
+        };
+        // the standing frames first (the heel lifted where the leg cannot reach the stand),
+        // so that a swing leaves from the pose the foot really has at the phase's last frame
+        let mut goals: Vec<Option<[DVec3; 2]>> = vec![None; frames];
+        for (p, pin) in ph.iter().zip(&pins) {
+            for f in p.clone() {
+                goals[f] = Some([heel_off(&poses[f], leg, pin[0], pin[1]), pin[1]]);
+            }
+        }
+        let stand = |g: &[Option<[DVec3; 2]>], f: usize| g[f].expect("a standing frame");
+        for f in 0..frames {
+            if goals[f].is_some() {
+                continue;
+            }
+            let next = ph.iter().position(|p| f < p.end).unwrap_or(ph.len());
+            goals[f] = Some(if next == 0 {
+                travel(free(0), stand(&goals, ph[0].start), 0, ph[0].start, f)
+            } else if next == ph.len() {
+                let last = ph[ph.len() - 1].end;
+                travel(stand(&goals, last - 1), free(frames - 1), last, frames - 1, f)
+            } else {
+                let (from, to) = (ph[next - 1].end, ph[next].start);
+                travel(stand(&goals, from - 1), stand(&goals, to), from, to, f)
+            });
+        }
+        for (f, goal) in goals.into_iter().enumerate() {
+            let [ankle, toe] = goal.expect("every frame has a goal");
+            reach(&s, &poses[f], &mut clip.rotations[f], leg, ankle, Some(toe), None);
+        }
+    }
+}
+
+/// The greatest heel lift [`heel_off`] turns a foot by (radians; 70°).
+pub const MAX_HEEL_OFF: f64 = 70.0 * std::f64::consts::PI / 180.0;
+
+/// A standing foot's ankle goal that the leg can reach: `ankle` where the hip reaches it,
+/// otherwise the ankle turned up about the planted `toe` (the heel lifting, as a push-off
+/// does) by the least angle, in 2° steps up to [`MAX_HEEL_OFF`], that brings it within the
+/// leg's length, or the nearest the turn gets it. A body that has walked on past its planted
+/// foot so keeps the toe down instead of dragging the whole foot.
+fn heel_off(
+    pose: &Pose,
+    [hip, knee, ankle_joint, _]: [usize; 4],
+    ankle: DVec3,
+    toe: DVec3,
+) -> DVec3 {
+    let at = pose.positions[hip];
+    let length = (pose.positions[knee] - at).length()
+        + (pose.positions[ankle_joint] - pose.positions[knee]).length();
+    let reach_of = |a: DVec3| (a - at).length();
+    if reach_of(ankle) <= length * 0.999 {
+        return ankle;
+    }
+    let heel = ankle - toe;
+    let axis = DVec3::new(heel.x, 0.0, heel.z).cross(DVec3::Y).normalize_or_zero();
+    if axis == DVec3::ZERO {
+        return ankle;
+    }
+    let (mut best, mut best_reach) = (ankle, reach_of(ankle));
+    let steps = (MAX_HEEL_OFF / 2f64.to_radians()).round() as usize;
+    for i in 1..=steps {
+        let turned =
+            toe + DQuat::from_axis_angle(axis, i as f64 * MAX_HEEL_OFF / steps as f64) * heel;
+        let r = reach_of(turned);
+        if r < best_reach {
+            (best, best_reach) = (turned, r);
+        }
+        if r <= length * 0.999 {
+            break;
+        }
+    }
+    best
+}
