@@ -317,17 +317,52 @@ pub fn reach(
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }
 
-/// Where a clip's feet stand relative to its body at mid-stance, and how high they swing:
-/// what [`drive_feet`] places and lifts a foot by. Measured on a clip by its contact labels.
+/// Samples of a swing profile over its normalised time, both ends included.
+pub const SWING_SAMPLES: usize = 17;
+
+/// How one joint (an ankle or a toe) moves through a swing, over the swing's normalised time
+/// u ∈ [0, 1] from the last frame of one contact phase to the first of the next, at
+/// [`SWING_SAMPLES`] even steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SwingProfile {
+    /// The share of the way (along the horizontal line from the swing's start to its end)
+    /// the joint has come: 0 at the start, 1 at the end.
+    pub progress: [f64; SWING_SAMPLES],
+    /// Its height above the straight line between its heights at the two ends (cm).
+    pub rise_cm: [f64; SWING_SAMPLES],
+}
+
+impl SwingProfile {
+    /// A swing with no clip to measure: a smoothstep along the way and a half-sine rise.
+    fn plain(rise_cm: f64) -> SwingProfile {
+        let u = |i: usize| i as f64 / (SWING_SAMPLES - 1) as f64;
+        SwingProfile {
+            progress: std::array::from_fn(|i| u(i) * u(i) * (3.0 - 2.0 * u(i))),
+            rise_cm: std::array::from_fn(|i| rise_cm * (std::f64::consts::PI * u(i)).sin()),
+        }
+    }
+
+    /// (progress, rise) at normalised time `u`, between the samples linearly.
+    fn at(&self, u: f64) -> (f64, f64) {
+        let x = u.clamp(0.0, 1.0) * (SWING_SAMPLES - 1) as f64;
+        let i = (x as usize).min(SWING_SAMPLES - 2);
+        let t = x - i as f64;
+        let lerp = |a: &[f64; SWING_SAMPLES]| a[i] + (a[i + 1] - a[i]) * t;
+        (lerp(&self.progress), lerp(&self.rise_cm))
+    }
+}
+
+/// Where a clip's feet stand relative to its body at mid-stance, and how they swing: what
+/// [`drive_feet`] places and moves a foot by. Measured on a clip by its contact labels.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StanceGeometry {
     /// Per foot (left, right), the ankle's and the toe's mean place at the middle of the
     /// clip's contact phases: x across the body (towards the left hip), y the height above
     /// the floor, z along the body's heading; x and z from the hips.
     pub mid_stance: [[DVec3; 2]; 2],
-    /// Per foot, the ankle's and the toe's rise in a swing above their mid-stance heights
-    /// (cm): the median over the clip's swings of each joint's highest.
-    pub swing_lift_cm: [[f64; 2]; 2],
+    /// Per foot, the ankle's and the toe's mean swing profile over the clip's swings (the
+    /// heel rising first and the toe last, as the clip's own gait does).
+    pub swing: [[SwingProfile; 2]; 2],
 }
 
 /// The body's horizontal frame at a pose: across (from the right hip to the left) and ahead.
@@ -345,7 +380,8 @@ impl StanceGeometry {
         let hips = s.role(Role::Hips);
         let legs = leg_joints(s);
         let mut mid_stance = [[DVec3::ZERO; 2]; 2];
-        let mut swing_lift_cm = [[0.0; 2]; 2];
+        let plain = SwingProfile::plain(DEFAULT_SWING_LIFT * s.leg_length());
+        let mut swing = [[plain; 2]; 2];
         for (k, leg) in legs.iter().enumerate() {
             let ph = phases(&contacts, k);
             if ph.is_empty() {
@@ -360,28 +396,51 @@ impl StanceGeometry {
                     sum += DVec3::new(d.dot(across), pose.positions[joint].y, d.dot(ahead));
                 }
                 mid_stance[k][slot] = sum / ph.len() as f64;
-            }
-            // the swings between two phases: each joint's highest rise above its stance height
-            let leg_cm = s.leg_length();
-            for (slot, joint) in [(0, leg[2]), (1, leg[3])] {
-                let mut lifts: Vec<f64> = ph
+                // the swings between two phases that travel (a step, not a shuffle in place),
+                // each resampled to the profile's samples, then averaged
+                let profiles: Vec<SwingProfile> = ph
                     .windows(2)
-                    .map(|w| {
-                        let top = (w[0].end..w[1].start)
-                            .map(|f| poses[f].positions[joint].y)
-                            .fold(0.0, f64::max);
-                        top - mid_stance[k][slot].y
+                    .filter_map(|w| {
+                        let (from, to) = (w[0].end - 1, w[1].start);
+                        let (a, b) = (poses[from].positions[joint], poses[to].positions[joint]);
+                        let way = DVec3::new(b.x - a.x, 0.0, b.z - a.z);
+                        if way.length() < MIN_STEP_CM {
+                            return None;
+                        }
+                        let at = |u: f64| {
+                            let x = from as f64 + u * (to - from) as f64;
+                            let (i, t) = (x.floor() as usize, x - x.floor());
+                            let j = (i + 1).min(to);
+                            poses[i].positions[joint].lerp(poses[j].positions[joint], t)
+                        };
+                        let mut profile = SwingProfile {
+                            progress: [0.0; SWING_SAMPLES],
+                            rise_cm: [0.0; SWING_SAMPLES],
+                        };
+                        for i in 0..SWING_SAMPLES {
+                            let u = i as f64 / (SWING_SAMPLES - 1) as f64;
+                            let p = at(u);
+                            let progress = (p - a).dot(way) / way.length_squared();
+                            profile.progress[i] = progress;
+                            profile.rise_cm[i] = p.y - (a.y + (b.y - a.y) * u);
+                        }
+                        Some(profile)
                     })
                     .collect();
-                lifts.sort_by(f64::total_cmp);
-                swing_lift_cm[k][slot] = lifts
-                    .get(lifts.len() / 2)
-                    .copied()
-                    .unwrap_or(DEFAULT_SWING_LIFT * leg_cm)
-                    .clamp(MIN_SWING_LIFT_CM, 0.3 * leg_cm);
+                if !profiles.is_empty() {
+                    let n = profiles.len() as f64;
+                    swing[k][slot] = SwingProfile {
+                        progress: std::array::from_fn(|i| {
+                            profiles.iter().map(|p| p.progress[i]).sum::<f64>() / n
+                        }),
+                        rise_cm: std::array::from_fn(|i| {
+                            profiles.iter().map(|p| p.rise_cm[i]).sum::<f64>() / n
+                        }),
+                    };
+                }
             }
         }
-        Some(StanceGeometry { mid_stance, swing_lift_cm })
+        Some(StanceGeometry { mid_stance, swing })
     }
 
     /// Foot k's ankle and toe at mid-stance under the body at `pose`.
@@ -396,9 +455,18 @@ impl StanceGeometry {
 /// A swing's rise where a clip has no swing to measure it by, in leg lengths.
 pub const DEFAULT_SWING_LIFT: f64 = 0.12;
 
-/// The least rise of an ankle or toe in a driven swing (cm): enough that the contact labels see the foot
-/// leave the floor.
+/// A clip's swing that moves its foot less than this (cm) is a shuffle in place, and does
+/// not set the swing profile.
+pub const MIN_STEP_CM: f64 = 10.0;
+
+/// The least rise of a driven swing's ankle or toe away from its ends (cm): enough that the
+/// contact labels (6 cm, 30 cm/s) see the foot leave the floor however short the step.
 pub const MIN_SWING_LIFT_CM: f64 = 3.0;
+
+/// How fast a driven swing's ankle and toe at least rise from the floor and come down to it
+/// (cm/s): half again the contact labels' 30 cm/s, so that the frames next to a phase read as
+/// moving.
+pub const SWING_LEAVE_CM_PER_S: f64 = 45.0;
 
 /// Contact control's feet: each foot stands exactly through the contact phases of `contacts`
 /// and swings between them, whatever the decoded foot was doing. In a phase the ankle and toe
@@ -422,10 +490,6 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
         return;
     }
     let poses = clip.poses();
-    let smooth = |u: f64| {
-        let u = u.clamp(0.0, 1.0);
-        u * u * (3.0 - 2.0 * u)
-    };
     for (k, leg) in leg_joints(&s).into_iter().enumerate() {
         let ph = phases(&contacts[..frames], k);
         if ph.is_empty() {
@@ -451,13 +515,22 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             })
             .collect();
         let free = |f: usize| [poses[f].positions[leg[2]], poses[f].positions[leg[3]]];
-        let lift = geometry.swing_lift_cm[k];
-        // from `a` (at frame `from`) to `b` (at frame `to`): frame `from` is still at `a`, so
-        // the foot's first moving frame is the one after a phase's last
+        let swing = &geometry.swing[k];
+        // from `a` (at frame `from`) to `b` (at frame `to`), by the geometry's profile: frame
+        // `from` is still at `a`, so the foot's first moving frame is the one after a phase's
+        // last. The rise is at least a ramp from either end at SWING_LEAVE_CM_PER_S up to
+        // MIN_SWING_LIFT_CM, so that the foot visibly leaves the floor in the swing's first
+        // frame and reaches it only in the next phase's, however slowly the profile starts
+        let ramp = SWING_LEAVE_CM_PER_S / clip.fps;
         let travel = |a: [DVec3; 2], b: [DVec3; 2], from: usize, to: usize, f: usize| {
-            let u = (f - from) as f64 / (to - from).max(1) as f64;
-            let arc = (std::f64::consts::PI * u.clamp(0.0, 1.0)).sin();
-            [0, 1].map(|j| a[j].lerp(b[j], smooth(u)) + DVec3::Y * lift[j] * arc)
+            let u = ((f - from) as f64 / (to - from).max(1) as f64).clamp(0.0, 1.0);
+            let floor_rise =
+                (ramp * (f - from).min(to.saturating_sub(f)) as f64).min(MIN_SWING_LIFT_CM);
+            [0, 1].map(|j| {
+                let (progress, rise) = swing[j].at(u);
+                let flat = a[j].lerp(b[j], progress);
+                DVec3::new(flat.x, a[j].y + (b[j].y - a[j].y) * u + rise.max(floor_rise), flat.z)
+            })
         };
         // the standing frames first (the heel lifted where the leg cannot reach the stand),
         // so that a swing leaves from the pose the foot really has at the phase's last frame
@@ -484,7 +557,17 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             });
         }
         for (f, goal) in goals.into_iter().enumerate() {
-            let [ankle, toe] = goal.expect("every frame has a goal");
+            let [ankle, mut toe] = goal.expect("every frame has a goal");
+            if !ph.iter().any(|p| p.contains(&f)) {
+                // a swinging foot keeps the toe at its height: the foot turned so that the toe,
+                // a foot's length from the ankle, is at that height, towards the toe's place
+                let length = (poses[f].positions[leg[3]] - poses[f].positions[leg[2]]).length();
+                let rise = (toe.y - ankle.y).clamp(-length, length);
+                let ahead = DVec3::new(toe.x - ankle.x, 0.0, toe.z - ankle.z);
+                if let Some(ahead) = ahead.try_normalize() {
+                    toe = ankle + ahead * (length * length - rise * rise).sqrt() + DVec3::Y * rise;
+                }
+            }
             reach(&s, &poses[f], &mut clip.rotations[f], leg, ankle, Some(toe), None);
         }
     }
