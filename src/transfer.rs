@@ -466,13 +466,99 @@ pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -
     features::decode(f, &content.clip, method)
 }
 
-/// From this contact weight up, foot locking follows the contact clip's timeline instead of the
-/// lock source's. The generator's contact code alone does not carry a contact clip's timing
-/// over (an output stance of 0.43 against the clips' 0.52 on held-out Bandai walks, and its
-/// contact changes matched with P/R 0.08 / 0.12); pinned through the clip's labels, time-warped
-/// to the output's length, the stance comes within 0.05 of the clip's. Below it, the lock
-/// source's contacts are used, and the weight acts through the contact code only.
-pub const CONTACT_LOCK_FROM_WEIGHT: f32 = 0.5;
+/// Contact control, for any contact weight above 0: the feet are driven
+/// ([`drive_feet`]) through [`blend_timelines`] of the content's contact labels and the contact
+/// clip's (time-warped to the output's length), at the weight. The generator's contact code
+/// alone does not carry a contact clip's timing over (an output stance of 0.43 against the
+/// clips' 0.52 on held-out Bandai walks, and its contact changes matched with P/R 0.08 / 0.12).
+/// At weight 0 the feet are locked through the lock source's contacts, as without a contact
+/// clip.
+pub fn contact_timeline(
+    content: &Clip,
+    contact: &Clip,
+    frames: usize,
+    weight: f32,
+) -> Vec<[bool; 2]> {
+    let labels = |c: &Clip| {
+        time_warp(&debounce(&foot_contacts(&c.skeleton, &c.poses()), MIN_PHASE_FRAMES), frames)
+    };
+    blend_timelines(&labels(content), &labels(contact), weight as f64)
+}
+
+/// Two contact timelines of one length blended at `w` (0: `a`, 1: `b`), per foot, through the
+/// gait phase: each timeline's phase counts its foot's touchdowns (1 a cycle, linear between
+/// them, the mean cycle beyond the first and last), and within a cycle the foot is down for
+/// its cycle's share of stance. The blend's phase and stance share are the weighted means of
+/// the two, so a weight halfway between a 4-step and a 6-step timeline steps 5 times, with a
+/// stance share halfway between. A foot with fewer than two touchdowns in either timeline has
+/// no phase to blend: it takes the nearer timeline's. Phases shorter than
+/// [`MIN_PHASE_FRAMES`] are cleared.
+pub fn blend_timelines(a: &[[bool; 2]], b: &[[bool; 2]], w: f64) -> Vec<[bool; 2]> {
+    let n = a.len().min(b.len());
+    let w = w.clamp(0.0, 1.0);
+    let mut out = vec![[false; 2]; n];
+    for k in 0..2 {
+        let (pa, pb) = (GaitPhase::of(&a[..n], k), GaitPhase::of(&b[..n], k));
+        for t in 0..n {
+            out[t][k] = match (&pa, &pb) {
+                (Some(pa), Some(pb)) if w > 0.0 && w < 1.0 => {
+                    let (fa, da) = pa.at(t as f64);
+                    let (fb, db) = pb.at(t as f64);
+                    let phase = (1.0 - w) * fa + w * fb;
+                    phase - phase.floor() < (1.0 - w) * da + w * db
+                }
+                _ => {
+                    if w < 0.5 {
+                        a[t][k]
+                    } else {
+                        b[t][k]
+                    }
+                }
+            };
+        }
+    }
+    debounce(&out, MIN_PHASE_FRAMES)
+}
+
+/// One foot's gait phase through a contact timeline: its touchdowns, and each cycle's share of
+/// stance (from a touchdown to the lift-off before the next).
+struct GaitPhase {
+    touchdowns: Vec<f64>,
+    stance_share: Vec<f64>,
+}
+
+impl GaitPhase {
+    fn of(c: &[[bool; 2]], k: usize) -> Option<GaitPhase> {
+        let touchdowns: Vec<usize> = (1..c.len()).filter(|&t| c[t][k] && !c[t - 1][k]).collect();
+        if touchdowns.len() < 2 {
+            return None;
+        }
+        let stance_share = touchdowns
+            .windows(2)
+            .map(|w| {
+                let down = (w[0]..w[1]).take_while(|&t| c[t][k]).count();
+                down as f64 / (w[1] - w[0]) as f64
+            })
+            .collect();
+        Some(GaitPhase { touchdowns: touchdowns.iter().map(|&t| t as f64).collect(), stance_share })
+    }
+
+    /// (phase, the stance share of its cycle) at frame `t`.
+    fn at(&self, t: f64) -> (f64, f64) {
+        let (td, share) = (&self.touchdowns, &self.stance_share);
+        let last = td.len() - 1;
+        let mean_share = share.iter().sum::<f64>() / share.len() as f64;
+        let period = (td[last] - td[0]) / last as f64;
+        if t < td[0] {
+            return ((t - td[0]) / period, mean_share);
+        }
+        if t >= td[last] {
+            return (last as f64 + (t - td[last]) / period, mean_share);
+        }
+        let i = td.windows(2).position(|w| t < w[1]).unwrap_or(last - 1);
+        (i as f64 + (t - td[i]) / (td[i + 1] - td[i]), share[i])
+    }
+}
 
 /// `c` stretched or squeezed to `frames` frames (nearest frame).
 pub fn time_warp(c: &[[bool; 2]], frames: usize) -> Vec<[bool; 2]> {
@@ -646,46 +732,38 @@ fn finish_clip<B: Backend>(
     let mut out = decode_cm(&on.content, &f, method);
     // the timeline the feet were locked through, to clear the swings again on the content's
     // own rig (its foot may be shaped otherwise than the model's)
-    let locked: Option<Vec<[bool; 2]>> =
-        match (foot_lock, src.contact.filter(|_| w.contact >= CONTACT_LOCK_FROM_WEIGHT)) {
-            // contact control: the feet are pinned through the contact clip's own labels,
-            // time-warped to the output's length, and put down on the content's floor (the
-            // decoded foot may still be in the air where the contact clip's foot is down)
-            (Some(_), Some(c)) => {
-                let theirs = time_warp(
-                    &debounce(&foot_contacts(&c.clip.skeleton, &c.clip.poses()), MIN_PHASE_FRAMES),
-                    out.frames(),
-                );
-                // each foot stands and swings by the timeline itself, on the content's own rig
-                // (so that the feet the user gets change contact where the timeline does, not
-                // where a retargeting moves them) and by its own stance and swing
-                let content_poses = src.content.clip.poses();
-                if let Some(geometry) =
-                    StanceGeometry::of(&src.content.clip.skeleton, &content_poses)
-                {
-                    let mut on_content = onto_content_rig(src.content, out, None);
-                    drive_feet(&mut on_content, &theirs, &geometry);
-                    return Ok(in_content_units(src.content, on_content));
-                }
-                // a content with a foot never down has no stance to copy: the lock
-                let ground =
-                    resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
-                if let Some(rest) = ground {
-                    clear_swing(&mut out, &theirs, rest);
-                }
-                lock_feet(&mut out, &theirs, ground);
-                Some(theirs)
+    let locked: Option<Vec<[bool; 2]>> = match (foot_lock, src.contact.filter(|_| w.contact > 0.0))
+    {
+        // contact control: the feet follow the content's and the contact clip's timelines,
+        // blended at the weight
+        (Some(_), Some(c)) => {
+            let theirs = contact_timeline(&src.content.clip, &c.clip, out.frames(), w.contact);
+            // each foot stands and swings by the timeline itself, on the content's own rig
+            // (so that the feet the user gets change contact where the timeline does, not
+            // where a retargeting moves them) and by its own stance and swing
+            let content_poses = src.content.clip.poses();
+            if let Some(geometry) = StanceGeometry::of(&src.content.clip.skeleton, &content_poses) {
+                let mut on_content = onto_content_rig(src.content, out, None);
+                drive_feet(&mut on_content, &theirs, &geometry);
+                return Ok(in_content_units(src.content, on_content));
             }
-            // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
-            // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
-            // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
-            (Some(source), None) => {
-                let toe_rest =
-                    resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
-                Some(source.lock(&mut out, None, toe_rest, || output_contacts(be, m, &f))?)
+            // a content with a foot never down has no stance to copy: the lock
+            let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
+            if let Some(rest) = ground {
+                clear_swing(&mut out, &theirs, rest);
             }
-            (None, _) => None,
-        };
+            lock_feet(&mut out, &theirs, ground);
+            Some(theirs)
+        }
+        // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
+        // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
+        // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
+        (Some(source), None) => {
+            let toe_rest = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
+            Some(source.lock(&mut out, None, toe_rest, || output_contacts(be, m, &f))?)
+        }
+        (None, _) => None,
+    };
     Ok(back_onto_content_clearing(src.content, out, locked.as_deref()))
 }
 

@@ -1186,12 +1186,13 @@ fn the_contact_clips_timeline_is_followed() {
             )
             .unwrap(),
         );
+        // contact weight 0: the content's own timing, locked through f_δ
         let free = labels(
             &transfer(
                 gpu(),
                 &m,
                 &src,
-                Weights::new(0.0, 0.4, 0.0),
+                Weights::new(0.0, 0.0, 0.0),
                 Reconstruction::Rotation,
                 Some(LockSource::ContactNet),
             )
@@ -1201,7 +1202,7 @@ fn the_contact_clips_timeline_is_followed() {
         let want = stance(&timeline);
         changes.add(gpu_style::eval::contact_pr::contact_pr(&locked, &timeline));
         let (g, f) = (stance(&locked), stance(&free));
-        eprintln!("{name}: stance per foot {g:.3?} at contact weight 1, {f:.3?} at 0.4 (the contact code alone); the clip's {want:.3?}; the content's {own:.3?}");
+        eprintln!("{name}: stance per foot {g:.3?} at contact weight 1, {f:.3?} at weight 0 (the content's timing); the clip's {want:.3?}; the content's {own:.3?}");
         for k in 0..2 {
             off_locked += (g[k] - want[k]).abs();
             off_free += (f[k] - want[k]).abs();
@@ -1210,7 +1211,7 @@ fn the_contact_clips_timeline_is_followed() {
     }
     let (off_locked, off_free) = (off_locked / n as f64, off_free / n as f64);
     let (p, r) = (changes.precision(), changes.recall());
-    eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} through the contact code alone; contact changes P {p:.3} R {r:.3}");
+    eprintln!("mean |stance − the contact clip's|: {off_locked:.3} following its timeline, {off_free:.3} at weight 0; contact changes P {p:.3} R {r:.3}");
     // the feet are driven by the timeline itself (`foot_lock::drive_feet`): the issue's
     // targets are a stance within 0.05 and changes matched with P/R ≥ 0.8
     assert!(
@@ -1221,5 +1222,40 @@ fn the_contact_clips_timeline_is_followed() {
     assert!(
         off_locked < off_free,
         "following the contact clip's timeline should bring the stance nearer to it"
+    );
+}
+
+#[test]
+fn contact_timelines_blend_through_the_gait_phase() {
+    use gpu_style::motion::contact::stance_stats;
+    use gpu_style::transfer::blend_timelines;
+    // foot 0 steps every `period` frames, down for `down` of them; foot 1 half a cycle later
+    let gait = |period: usize, down: usize, n: usize| -> Vec<[bool; 2]> {
+        (0..n)
+            .map(|t| {
+                [(t + period - 3) % period < down, (t + period / 2 + period - 3) % period < down]
+            })
+            .collect()
+    };
+    let n = 240;
+    let (a, b) = (gait(40, 24, n), gait(24, 10, n));
+    assert_eq!(blend_timelines(&a, &b, 0.0), a, "weight 0 keeps the first timeline");
+    assert_eq!(blend_timelines(&a, &b, 1.0), b, "weight 1 takes the second");
+    let steps = |c: &[[bool; 2]]| stance_stats(c)[0].1;
+    let share = |c: &[[bool; 2]]| c.iter().filter(|x| x[0]).count() as f64 / c.len() as f64;
+    let half = blend_timelines(&a, &b, 0.5);
+    let (sa, sb, sh) = (steps(&a), steps(&b), steps(&half));
+    eprintln!(
+        "steps {sa} / {sh} / {sb}; stance {:.3} / {:.3} / {:.3}",
+        share(&a),
+        share(&half),
+        share(&b)
+    );
+    assert!(sa < sh && sh < sb, "halfway steps {sh} times, between {sa} and {sb}");
+    let mid = 0.5 * (share(&a) + share(&b));
+    assert!(
+        (share(&half) - mid).abs() < 0.05,
+        "halfway stance {:.3}, not near {mid:.3}",
+        share(&half)
     );
 }
