@@ -77,6 +77,28 @@ pub struct Weights {
     pub projection: f32,
     /// Which hip signal the output is decoded along and walks.
     pub path: PathSource,
+    /// How a contact clip's timeline is laid over the content's length.
+    pub contact_timing: ContactTiming,
+}
+
+/// How a contact clip's timeline is laid over the content's length (contact control).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ContactTiming {
+    /// Stretched or squeezed to the content's length: the clip's whole pattern of steps, at
+    /// its cadence times the ratio of the lengths.
+    Warp,
+    /// At the clip's own frame rate, looped or cut to the content's length: its cadence.
+    Own,
+}
+
+impl ContactTiming {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "warp" => Ok(ContactTiming::Warp),
+            "own" => Ok(ContactTiming::Own),
+            other => Err(Error::Invalid(format!("unknown contact timing '{other}': warp or own"))),
+        }
+    }
 }
 
 /// The hip signal (root velocity and turn rate) an output is decoded along.
@@ -107,7 +129,14 @@ impl Weights {
     /// Each factor at its source's weight, the generator's latent and path as they are (the
     /// paper's).
     pub const fn new(style: f32, contact: f32, trajectory: f32) -> Self {
-        Weights { style, contact, trajectory, projection: 0.0, path: PathSource::Generator }
+        Weights {
+            style,
+            contact,
+            trajectory,
+            projection: 0.0,
+            path: PathSource::Generator,
+            contact_timing: ContactTiming::Warp,
+        }
     }
 
     pub fn check(&self) -> Result<()> {
@@ -468,7 +497,8 @@ pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -
 
 /// Contact control, for any contact weight above 0: the feet are driven
 /// ([`drive_feet`]) through [`blend_timelines`] of the content's contact labels and the contact
-/// clip's (time-warped to the output's length), at the weight. The generator's contact code
+/// clip's (time-warped to the output's length, or at its own rate: [`ContactTiming`]), at the
+/// weight. The generator's contact code
 /// alone does not carry a contact clip's timing over (an output stance of 0.43 against the
 /// clips' 0.52 on held-out Bandai walks, and its contact changes matched with P/R 0.08 / 0.12).
 /// At weight 0 the feet are locked through the lock source's contacts, as without a contact
@@ -478,11 +508,19 @@ pub fn contact_timeline(
     contact: &Clip,
     frames: usize,
     weight: f32,
+    timing: ContactTiming,
 ) -> Vec<[bool; 2]> {
-    let labels = |c: &Clip| {
-        time_warp(&debounce(&foot_contacts(&c.skeleton, &c.poses()), MIN_PHASE_FRAMES), frames)
+    let labels = |c: &Clip| debounce(&foot_contacts(&c.skeleton, &c.poses()), MIN_PHASE_FRAMES);
+    let theirs = labels(contact);
+    let theirs = match timing {
+        ContactTiming::Warp => time_warp(&theirs, frames),
+        ContactTiming::Own if !theirs.is_empty() => {
+            let looped: Vec<[bool; 2]> = (0..frames).map(|t| theirs[t % theirs.len()]).collect();
+            debounce(&looped, MIN_PHASE_FRAMES)
+        }
+        ContactTiming::Own => vec![[false; 2]; frames],
     };
-    blend_timelines(&labels(content), &labels(contact), weight as f64)
+    blend_timelines(&time_warp(&labels(content), frames), &theirs, weight as f64)
 }
 
 /// Two contact timelines of one length blended at `w` (0: `a`, 1: `b`), per foot, through the
@@ -737,7 +775,13 @@ fn finish_clip<B: Backend>(
         // contact control: the feet follow the content's and the contact clip's timelines,
         // blended at the weight
         (Some(_), Some(c)) => {
-            let theirs = contact_timeline(&src.content.clip, &c.clip, out.frames(), w.contact);
+            let theirs = contact_timeline(
+                &src.content.clip,
+                &c.clip,
+                out.frames(),
+                w.contact,
+                w.contact_timing,
+            );
             // each foot stands and swings by the timeline itself, on the content's own rig
             // (so that the feet the user gets change contact where the timeline does, not
             // where a retargeting moves them) and by its own stance and swing

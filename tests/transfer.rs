@@ -1259,3 +1259,30 @@ fn contact_timelines_blend_through_the_gait_phase() {
         share(&half)
     );
 }
+
+#[test]
+fn a_contact_clip_at_its_own_rate_keeps_its_cadence() {
+    use gpu_style::motion::contact::{debounce, foot_contacts, MIN_PHASE_FRAMES};
+    use gpu_style::transfer::{contact_timeline, ContactTiming};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |name: &str| {
+        PreparedClip::new(
+            name,
+            Clip::read(&root.join("assets/clips").join(format!("{name}.bvh")), None).unwrap(),
+        )
+    };
+    let (content, contact) = (read("synth_neutral"), read("synth_limping"));
+    let theirs =
+        debounce(&foot_contacts(&contact.clip.skeleton, &contact.clip.poses()), MIN_PHASE_FRAMES);
+    // twice the clip's length: the clip's own timeline, then again from its start
+    let frames = 2 * theirs.len();
+    let own = contact_timeline(&content.clip, &contact.clip, frames, 1.0, ContactTiming::Own);
+    assert_eq!(own.len(), frames);
+    let inside = |t: usize| t > MIN_PHASE_FRAMES && t + MIN_PHASE_FRAMES < theirs.len();
+    let differ = (0..theirs.len()).filter(|&t| inside(t) && own[t] != theirs[t]).count();
+    assert_eq!(differ, 0, "at its own rate the timeline is the clip's, frame for frame");
+    let warped = contact_timeline(&content.clip, &contact.clip, frames, 1.0, ContactTiming::Warp);
+    let onsets = |c: &[[bool; 2]]| (1..c.len()).filter(|&t| c[t][0] && !c[t - 1][0]).count();
+    let (o, w) = (onsets(&own), onsets(&warped));
+    assert!(o >= 2 * w - 1, "looped twice it steps {o} times, stretched {w}: the cadence is kept");
+}

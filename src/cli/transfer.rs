@@ -74,6 +74,11 @@ pub struct TransferArgs {
     /// the trajectory CNN's reading of that blend, which may drift from it).
     #[arg(long, default_value = "source")]
     path: String,
+    /// How the contact clip's timeline is laid over the content: warp (stretched or squeezed
+    /// to the content's length, the default) or own (at the clip's own rate, looped: its
+    /// cadence; pass the style clip as --contact with this to walk at the style's cadence).
+    #[arg(long, default_value = "warp")]
+    contact_timing: String,
     /// Output BVH, on the content clip's skeleton (default: transfer_out.bvh); in a library run,
     /// the folder the outputs go to (default: transfer_out; created if missing).
     #[arg(short, long)]
@@ -189,6 +194,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
         trajectory: args.trajectory_weight,
         projection: args.projection_weight,
         path: transfer::PathSource::parse(&args.path)?,
+        contact_timing: transfer::ContactTiming::parse(&args.contact_timing)?,
     };
     weights.check()?;
     let library = is_library_run(args);

@@ -162,6 +162,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: 0.0,
                             projection,
                             path: PathSource::Generator,
+                            contact_timing: crate::transfer::ContactTiming::Warp,
                         },
                         Factor::Contact => Weights {
                             style: 0.0,
@@ -169,6 +170,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: 0.0,
                             projection,
                             path: PathSource::Generator,
+                            contact_timing: crate::transfer::ContactTiming::Warp,
                         },
                         _ => Weights {
                             style: 0.0,
@@ -176,6 +178,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: weight,
                             projection,
                             path: PathSource::Generator,
+                            contact_timing: crate::transfer::ContactTiming::Warp,
                         },
                     };
                     let src = Sources {
