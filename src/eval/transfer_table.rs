@@ -23,11 +23,12 @@ use crate::error::Result;
 use crate::models::bundle::TransferModels;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
-use crate::motion::foot_lock::resting_toe_height;
+use crate::motion::foot_lock::{drive_feet, resting_toe_height, StanceGeometry};
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
-    decode_cm, stylise_features, LockSource, PathSource, PreparedClip, Sources, Weights,
+    contact_timeline, decode_cm, stylise_features, ContactTiming, LockSource, PathSource,
+    PreparedClip, Sources, Weights,
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -162,7 +163,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: 0.0,
                             projection,
                             path: PathSource::Generator,
-                            contact_timing: crate::transfer::ContactTiming::Warp,
+                            contact_timing: ContactTiming::Own,
                         },
                         Factor::Contact => Weights {
                             style: 0.0,
@@ -170,7 +171,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: 0.0,
                             projection,
                             path: PathSource::Generator,
-                            contact_timing: crate::transfer::ContactTiming::Warp,
+                            contact_timing: ContactTiming::Own,
                         },
                         _ => Weights {
                             style: 0.0,
@@ -178,7 +179,7 @@ pub fn evaluate<B: Backend>(
                             trajectory: weight,
                             projection,
                             path: PathSource::Generator,
-                            contact_timing: crate::transfer::ContactTiming::Warp,
+                            contact_timing: ContactTiming::Own,
                         },
                     };
                     let src = Sources {
@@ -192,8 +193,25 @@ pub fn evaluate<B: Backend>(
             };
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
-            if let Some(source) = foot_lock {
-                source.lock(&mut cm, None, resting_toes[ci], || contact_of_hip(&f.hip))?;
+            // locked as `gpu-style transfer` writes them: a contact source's rows by contact
+            // control (the feet driven by the blended timeline, at the source's own rate as
+            // the paper's truth takes it), the others through f_δ of the output hip
+            let geometry = || StanceGeometry::of(&content.clip.skeleton, &content.clip.poses());
+            match (foot_lock, factor) {
+                (Some(_), Factor::Contact) if weight > 0.0 && geometry().is_some() => {
+                    let timeline = contact_timeline(
+                        &content.clip,
+                        &source.clip,
+                        cm.frames(),
+                        weight,
+                        ContactTiming::Own,
+                    );
+                    drive_feet(&mut cm, &timeline, &geometry().expect("checked"));
+                }
+                (Some(source), _) => {
+                    source.lock(&mut cm, None, resting_toes[ci], || contact_of_hip(&f.hip))?;
+                }
+                (None, _) => {}
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

@@ -207,10 +207,14 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
                 // for push-off) the toe stays pinned and the ankle rises with the foot's free
                 // pitch, instead of the toe turning into the floor about a pinned ankle
                 let heel_off = f > down && rolled_toe(f).y < toe_pin.y;
-                ankle_goal[f] = Some(if heel_off {
-                    toe_pin - (free_toe[f] - free_ankle[f])
+                let goal =
+                    if heel_off { toe_pin - (free_toe[f] - free_ankle[f]) } else { ankle_pin };
+                // once the toe is down, a body that walks on out of the leg's reach lifts the
+                // heel about the pinned toe rather than dragging the foot
+                ankle_goal[f] = Some(if f >= down {
+                    self::heel_off(&poses[f], [hip, knee, ankle, toe], goal, toe_pin)
                 } else {
-                    ankle_pin
+                    goal
                 });
                 toe_goal[f] = (f >= down).then_some(toe_pin);
             }
