@@ -557,22 +557,28 @@ pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
         };
         kernels.push(figure("matmul", format!("{label} {m}×{k}×{n}"), "GFLOP/s", g, cpu_fig));
     }
-    // every matmul variant at two shapes, each on its own backend, in this same run
-    for (choice, name) in [
-        (MatmulChoice::Scalar, "scalar"),
-        (MatmulChoice::Vec4, "vec4"),
-        (MatmulChoice::Texture, "texture"),
-        (MatmulChoice::Tiled, "tiled"),
+    // every matmul variant at two shapes, each on its own backend, in this same run; f16
+    // (f16 operands, f32 sums) where the adapter has SHADER_F16
+    let with = |choice| KernelChoice { matmul: choice, f16_matmul: false, ..gpu.kernels() };
+    for (kernels, name) in [
+        (with(MatmulChoice::Scalar), "scalar"),
+        (with(MatmulChoice::Vec4), "vec4"),
+        (with(MatmulChoice::Texture), "texture"),
+        (with(MatmulChoice::Tiled), "tiled"),
+        (KernelChoice { f16_matmul: true, ..gpu.kernels() }, "f16"),
     ]
     .into_iter()
     .filter(|_| !args.models_only)
     {
-        let kernels = KernelChoice { matmul: choice, ..gpu.kernels() };
         let variant = GpuBackend::new(&GpuOptions {
             device: device.clone(),
             kernels: Some(kernels),
             ..Default::default()
         })?;
+        if kernels.f16_matmul && !variant.kernels().f16_matmul {
+            say("matmul variant f16: the adapter has no SHADER_F16; skipped");
+            continue;
+        }
         for c in
             bench::matmul_cases(true).into_iter().filter(|c| c.1 == 512 || c.0.starts_with("feed"))
         {

@@ -33,6 +33,7 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
             elementwise_max_workgroups: 3,
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
+            f16_matmul: false,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -50,6 +51,7 @@ pub fn gpu_tiled_kernels() -> &'static GpuBackend {
             elementwise_max_workgroups: u32::MAX,
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
+            f16_matmul: false,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -67,6 +69,7 @@ pub fn gpu_texture_kernels() -> &'static GpuBackend {
             elementwise_max_workgroups: 1024,
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
+            f16_matmul: false,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -83,7 +86,19 @@ pub fn gpu_autotuned() -> &'static GpuBackend {
             elementwise_max_workgroups: 1024,
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
+            f16_matmul: false,
         };
+        GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
+            .expect("GPU tests need a Vulkan adapter")
+    })
+}
+
+/// The default kernels with matmuls in f16 storage and f32 sums, where the adapter has
+/// SHADER_F16 (the backend turns it off where not: see `kernels().f16_matmul`).
+pub fn gpu_f16_matmul() -> &'static GpuBackend {
+    static GPU: OnceLock<GpuBackend> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let kernels = KernelChoice { f16_matmul: true, ..gpu().kernels() };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
     })

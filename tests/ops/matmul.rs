@@ -1,4 +1,4 @@
-//! matmul, every kernel variant (scalar, vec4, tiled, texture, autotuned), GPU against CPU.
+//! matmul, every kernel variant (scalar, vec4, tiled, texture, autotuned, f16), GPU against CPU.
 use crate::common::*;
 use gpu_style::backend::{Backend, TensorMeta, Transpose};
 
@@ -386,4 +386,46 @@ fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
             "frames {frames}: scratch textures grew"
         );
     }
+}
+
+#[test]
+fn f16_matmul_is_within_its_rounding_bound() {
+    // Operands rounded to f16 (11 significant bits: a relative error of at most 2^-11 each),
+    // products summed in f32: with |a|, |b| ≤ 1 every output is off by at most 2·2^-11 per
+    // term, K·2^-10 in all (the f32 sums' own error is far below it). Every transpose, with
+    // bias and the accumulate path, and a batched product.
+    use Transpose::*;
+    let be = gpu_f16_matmul();
+    if !be.kernels().f16_matmul {
+        eprintln!(
+            "NOTE: {} has no SHADER_F16; the f16 matmul does not apply",
+            be.adapter_info().name
+        );
+        return;
+    }
+    be.enable_profiling().unwrap();
+    let mut worst_share = 0f32;
+    for &(m, k, n) in &[(1, 1, 1), (7, 33, 5), (33, 7, 257), (65, 129, 33), (64, 256, 64)] {
+        for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+            let a_shape = if ta == No { [m, k] } else { [k, m] };
+            let b_shape = if tb == No { [k, n] } else { [n, k] };
+            let got = matmul_case(be, &a_shape, ta, &b_shape, tb, Some(n));
+            let want = matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n));
+            let bound = k as f32 * 2f32.powi(-10);
+            for (g, w) in got.iter().flatten().zip(want.iter().flatten()) {
+                let off = (g - w).abs();
+                assert!(off <= bound, "m{m} k{k} n{n} {ta:?}{tb:?}: off by {off}, bound {bound}");
+                worst_share = worst_share.max(off / bound);
+            }
+        }
+    }
+    let got = matmul_case(be, &[3, 7, 33], Yes, &[7, 65], No, Some(65));
+    let want = matmul_case(&cpu(), &[3, 7, 33], Yes, &[7, 65], No, Some(65));
+    for (g, w) in got.iter().flatten().zip(want.iter().flatten()) {
+        assert!((g - w).abs() <= 7.0 * 2f32.powi(-10), "batched: {g} against {w}");
+    }
+    let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+    assert!(kernels.iter().any(|k| k.contains("matmul_f16::matmul_f16")), "{kernels:?}");
+    assert!(kernels.iter().any(|k| k.contains("matmul_f16::to_f16")), "{kernels:?}");
+    eprintln!("f16 matmul: the largest error is {worst_share:.3} of its bound");
 }

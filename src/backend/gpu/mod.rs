@@ -226,8 +226,15 @@ impl GpuBackend {
             let mut k = KernelChoice::for_adapter(&info);
             k.matmul = opts.matmul.unwrap_or(k.matmul);
             k.conv_as_matmul &= !opts.direct_conv;
+            k.f16_matmul = opts.f16_matmul;
             k
         });
+        // f16 kernels only where the device was opened with the feature
+        let kernels = KernelChoice {
+            f16_matmul: kernels.f16_matmul
+                && device.features().contains(wgpu::Features::SHADER_F16),
+            ..kernels
+        };
         let info_for_tune = info.clone();
         Ok(GpuBackend {
             ctx: Arc::new(Context {

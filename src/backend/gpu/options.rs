@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use super::{KernelChoice, MatmulChoice};
 
 /// The environment variables read here, with what each does (printed by the README).
-pub const VARIABLES: [(&str, &str); 9] = [
+pub const VARIABLES: [(&str, &str); 10] = [
     ("GPU_STYLE_DEVICE", "adapter to use: an index or part of a name from `gpu-style devices`"),
     ("GPU_STYLE_MATMUL", "matmul kernel: scalar, vec4, tiled, texture or autotune (default: by adapter type)"),
     ("GPU_STYLE_DIRECT_CONV", "1: direct conv1d kernels instead of im2col + matmul"),
+    ("GPU_STYLE_F16", "matmul: matmuls (and conv1d, attention through them) in f16 storage, f32 sums, where the adapter has SHADER_F16"),
     ("GPU_STYLE_SYNC", "1: wait for the device after every op (to find a failing kernel)"),
     ("GPU_STYLE_BOUNDS_CHECKS", "1: compile kernels with the shader compiler's bounds checks"),
     ("GPU_STYLE_LOG_FIRST_DISPATCH", "1: print each pipeline's first-dispatch (compile) time"),
@@ -31,6 +32,8 @@ pub struct GpuOptions {
     pub matmul: Option<MatmulChoice>,
     /// Direct conv1d kernels instead of im2col + matmul.
     pub direct_conv: bool,
+    /// Matmuls in f16 storage with f32 sums, where the adapter has SHADER_F16.
+    pub f16_matmul: bool,
     /// Wait for the device after every op, so that an error names its kernel.
     pub sync_each_op: bool,
     /// Compile kernels with naga's bounds checks (off by default: see `pipelines.rs`).
@@ -80,6 +83,13 @@ impl GpuOptions {
             kernels: None,
             matmul,
             direct_conv: set("GPU_STYLE_DIRECT_CONV"),
+            f16_matmul: std::env::var("GPU_STYLE_F16").is_ok_and(|v| {
+                let on = v.split(',').any(|op| op.trim() == "matmul");
+                if !on && !v.is_empty() && v != "0" {
+                    eprintln!("gpu-style: GPU_STYLE_F16={v:?} names no op with an f16 kernel (matmul); ignored");
+                }
+                on
+            }),
             sync_each_op: set("GPU_STYLE_SYNC"),
             bounds_checks: set("GPU_STYLE_BOUNDS_CHECKS"),
             log_first_dispatch: set("GPU_STYLE_LOG_FIRST_DISPATCH"),

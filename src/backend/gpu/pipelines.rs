@@ -25,6 +25,7 @@ pub const SHADERS: &[(&str, &str)] = &[
     ("layout", include_str!("../../../wgsl/layout.wgsl")),
     ("loss", include_str!("../../../wgsl/loss.wgsl")),
     ("matmul", include_str!("../../../wgsl/matmul.wgsl")),
+    ("matmul_f16", include_str!("../../../wgsl/matmul_f16.wgsl")),
     ("matmul_texture", include_str!("../../../wgsl/matmul_texture.wgsl")),
     ("matmul_tiled", include_str!("../../../wgsl/matmul_tiled.wgsl")),
     ("matmul_vec4", include_str!("../../../wgsl/matmul_vec4.wgsl")),
@@ -43,10 +44,18 @@ pub fn shader_source(family: &str, wgsl_dir: Option<&Path>) -> Option<String> {
     if let Some(dir) = wgsl_dir {
         let read = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.wgsl"))).ok();
         if let (Some(prelude), Some(src)) = (read("prelude"), read(family)) {
-            return Some(format!("{prelude}\n{src}"));
+            return Some(with_prelude(&prelude, &src));
         }
     }
-    Some(format!("{PRELUDE}\n{embedded}"))
+    Some(with_prelude(PRELUDE, embedded))
+}
+
+/// The prelude put under a file's `enable` directives (WGSL wants them before any
+/// declaration; `matmul_f16.wgsl` enables f16).
+fn with_prelude(prelude: &str, src: &str) -> String {
+    let (enables, rest): (Vec<&str>, Vec<&str>) =
+        src.lines().partition(|l| l.trim_start().starts_with("enable "));
+    format!("{}\n{prelude}\n{}", enables.join("\n"), rest.join("\n"))
 }
 
 /// Identifies one pipeline: which file, which entry point, which override constants.

@@ -32,6 +32,11 @@ pub struct KernelChoice {
     /// K ≤ 32) to the buffer kernels, which beat the padded texture kernel there (measurements
     /// at `narrow_variant` in ops/matmul.rs). Tests of the texture kernel turn it off.
     pub narrow_on_buffer_kernels: bool,
+    /// Matmuls (and the convolutions and attention products lowered to them) store their
+    /// operands in f16 and sum in f32 (wgsl/matmul_f16.wgsl). Off by default on every adapter,
+    /// f32 being the reference: GPU_STYLE_F16=matmul turns it on where the adapter has
+    /// SHADER_F16 ([`GpuOptions`](super::GpuOptions)' `f16_matmul`).
+    pub f16_matmul: bool,
 }
 
 impl KernelChoice {
@@ -51,6 +56,7 @@ impl KernelChoice {
             elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
             texture_min_work: TEXTURE_MIN_WORK,
             narrow_on_buffer_kernels: true,
+            f16_matmul: false,
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Launcher for the matmul kernels: wgsl/matmul.wgsl (scalar), wgsl/matmul_vec4.wgsl (vec4
-//! loads), wgsl/matmul_texture.wgsl (operands packed into textures, for CPU-type adapters) and
-//! wgsl/matmul_tiled.wgsl (workgroup-memory tiles, for GPUs). Transposes become strides of op(A)
+//! loads), wgsl/matmul_texture.wgsl (operands packed into textures, for CPU-type adapters),
+//! wgsl/matmul_tiled.wgsl (workgroup-memory tiles, for GPUs) and wgsl/matmul_f16.wgsl (f16
+//! operands, f32 sums, where `KernelChoice::f16_matmul` asks). Transposes become strides of op(A)
 //! and op(B) (TA/TB constants in the vec4 kernel; the packing in the texture kernel).
 use std::time::Instant;
 
@@ -15,7 +16,8 @@ use crate::backend::{expect_shape, TensorMeta};
 use crate::error::{Error, Result};
 
 super::uniform!(
-    /// wgsl/matmul.wgsl's uniform, and wgsl/matmul_tiled.wgsl's (the same fields).
+    /// wgsl/matmul.wgsl's uniform, and wgsl/matmul_tiled.wgsl's and wgsl/matmul_f16.wgsl's
+    /// (the same fields; matmul_f16's `to_f16` reads its count from `m`).
     MatmulParams mirrors "matmul"::"Params" {
         m: u32, n: u32, k: u32,
         /// 1: add bias, 2: add into C, 4: sum all batch items into one C, 8: bias by row
@@ -364,6 +366,9 @@ enum Variant {
     Vec4,
     Tiled,
     Texture,
+    /// f16 operands, f32 sums (wgsl/matmul_f16.wgsl): only where [`KernelChoice::f16_matmul`]
+    /// asks for it, never chosen by the autotuner (it changes the numbers, not only the time).
+    F16,
 }
 
 impl Variant {
@@ -373,6 +378,7 @@ impl Variant {
             Variant::Vec4 => "vec4",
             Variant::Tiled => "tiled",
             Variant::Texture => "texture",
+            Variant::F16 => "f16",
         }
     }
     fn parse(s: &str) -> Option<Variant> {
@@ -397,6 +403,7 @@ pub(crate) fn record(
         return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
     }
     let variant = match be.kernels().matmul {
+        _ if be.kernels().f16_matmul => Variant::F16,
         MatmulChoice::Scalar => Variant::Scalar,
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
@@ -570,16 +577,39 @@ fn record_variant(
     if variant == Variant::Tiled {
         return record_tiled(be, d, &params, a, b, bias, c, flags);
     }
+    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
     let per_group = TILE * WG_SIDE;
     let z = if flags & FLAG_SUM_BATCH != 0 { 1 } else { d.batch as u32 };
     let groups = [n.div_ceil(per_group), m.div_ceil(per_group), z];
-    let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    if variant == Variant::F16 {
+        let (a16, b16) = (to_f16(be, a)?, to_f16(be, b)?);
+        return be.launch(
+            &KernelId::new("matmul_f16", "matmul_f16"),
+            &params,
+            &[(1, a16.buffer()), (2, b16.buffer()), (3, bias_buf), (4, c.buffer())],
+            groups,
+        );
+    }
     be.launch(
         &KernelId::new("matmul", "matmul"),
         &params,
         &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())],
         groups,
     )
+}
+
+/// An f16 copy of `x` (two values to a 32-bit word), for the f16 matmul.
+fn to_f16(be: &GpuBackend, x: &GpuTensor) -> Result<GpuTensor> {
+    let n = x.numel();
+    let packed = be.empty(&[n.div_ceil(2)], "f16 matmul operand")?;
+    let params = MatmulParams { m: n as u32, ..Default::default() };
+    be.launch(
+        &KernelId::new("matmul_f16", "to_f16"),
+        &params,
+        &[(5, x.buffer()), (6, packed.buffer())],
+        be.grid_elementwise(n),
+    )?;
+    Ok(packed)
 }
 
 impl MatmulOps for GpuBackend {

@@ -90,6 +90,7 @@ pub fn uniform_layouts() -> Vec<UniformLayout> {
         layout_of::<loss::LossParams>(),
         layout_of::<matmul::MatmulParams>(),
         layout_as::<matmul::MatmulParams>("matmul_tiled", "Params"),
+        layout_as::<matmul::MatmulParams>("matmul_f16", "Params"),
         layout_of::<matmul::MatmulVec4Params>(),
         layout_of::<matmul::MatmulTextureParams>(),
         layout_of::<matmul::PackParams>(),
