@@ -70,7 +70,7 @@ pub const SWING_CLEARANCE_CM: f64 = 2.5;
 pub const SWING_FREE_SPEED_CM_PER_S: f64 = 30.0;
 
 /// From this horizontal speed on, a toe out of contact keeps the whole [`SWING_CLEARANCE_CM`].
-pub const SWING_FULL_SPEED_CM_PER_S: f64 = 90.0;
+pub const SWING_FULL_SPEED_CM_PER_S: f64 = 60.0;
 
 /// How fast a swing's lift may grow with the time from the nearest contact frame (cm per
 /// second): a foot leaving or reaching the floor is raised gradually, not popped up.
