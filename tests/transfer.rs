@@ -1286,3 +1286,73 @@ fn a_contact_clip_at_its_own_rate_keeps_its_cadence() {
     let (o, w) = (onsets(&own), onsets(&warped));
     assert!(o >= 2 * w - 1, "looped twice it steps {o} times, stretched {w}: the cadence is kept");
 }
+
+#[test]
+fn contact_control_follows_the_timeline_on_a_content_of_another_rig() {
+    // The synthetic neutral walk retargeted onto the CMU skeleton of assimp-testmodels at 120
+    // fps, in that file's units, as content; the bouncy example's timing. The feet are driven
+    // on the content's own rig, so the file written keeps the timeline's changes there.
+    use gpu_style::eval::contact_pr::contact_pr;
+    use gpu_style::motion::contact::{debounce, foot_contacts, MIN_PHASE_FRAMES};
+    use gpu_style::motion::features::{prepare, Reconstruction};
+    use gpu_style::transfer::{time_warp, transfer, LockSource};
+    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
+    if !cmu.exists() {
+        eprintln!("NOTE: {} is missing (install assimp-testmodels); not run", cmu.display());
+        return;
+    }
+    let (m, neutral) = shipped();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let onto = PreparedClip::new("cmu", Clip::read(cmu, None).unwrap());
+    let mut on_cmu =
+        gpu_style::motion::retarget::retarget(&neutral.clip, &onto.clip.single_frame(0).unwrap());
+    on_cmu.to_file_units(onto.floor, onto.units_to_cm);
+    let frames = neutral.file_frames * 4;
+    let content = PreparedClip::new("neutral on cmu", on_cmu.resample_to_file(120.0, frames));
+    let timing = PreparedClip::new(
+        "bouncy",
+        Clip::read(&root.join("assets/clips/synth_bouncy.bvh"), None).unwrap(),
+    );
+    let src =
+        Sources { content: &content, style: &content, contact: Some(&timing), trajectory: None };
+    let out = transfer(
+        gpu(),
+        &m,
+        &src,
+        Weights::new(0.0, 1.0, 0.0),
+        Reconstruction::Rotation,
+        Some(LockSource::ContactNet),
+    )
+    .unwrap();
+    assert_eq!(
+        (out.fps, out.frames()),
+        (120.0, frames),
+        "written at the content's rate and length"
+    );
+    // the output's labels, read as any clip's are (cm, 30 fps, floor at 0)
+    let mut cm = out.clone();
+    cm.scale(content.units_to_cm);
+    let (p, poses, ..) = prepare(cm);
+    let got = foot_contacts(&p.skeleton, &poses);
+    let want = time_warp(
+        &debounce(&foot_contacts(&timing.clip.skeleton, &timing.clip.poses()), MIN_PHASE_FRAMES),
+        got.len(),
+    );
+    let pr = contact_pr(&got, &want);
+    let stance = |c: &[[bool; 2]]| {
+        c.iter().map(|x| (x[0] as u8 + x[1] as u8) as f64).sum::<f64>() / (2 * c.len()) as f64
+    };
+    let (sg, sw) = (stance(&got), stance(&want));
+    eprintln!(
+        "on the CMU rig: stance {sg:.3} against the timeline's {sw:.3}; changes P {:.3} R {:.3}",
+        pr.precision(),
+        pr.recall()
+    );
+    assert!((sg - sw).abs() <= 0.05, "stance {sg:.3} against the timeline's {sw:.3}");
+    assert!(
+        pr.precision() >= 0.8 && pr.recall() >= 0.8,
+        "changes P {:.3} R {:.3}",
+        pr.precision(),
+        pr.recall()
+    );
+}
