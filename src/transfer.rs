@@ -497,30 +497,29 @@ pub fn decode_cm(content: &PreparedClip, f: &Features, method: Reconstruction) -
 
 /// Contact control, for any contact weight above 0: the feet are driven
 /// ([`drive_feet`]) through [`blend_timelines`] of the content's contact labels and the contact
-/// clip's (time-warped to the output's length, or at its own rate: [`ContactTiming`]), at the
-/// weight. The generator's contact code
+/// clip's (each `motion::contact::foot_contacts`, phases under [`MIN_PHASE_FRAMES`] already
+/// cleared; the clip's time-warped to the output's length, or at its own rate:
+/// [`ContactTiming`]), at the weight. The generator's contact code
 /// alone does not carry a contact clip's timing over (an output stance of 0.43 against the
 /// clips' 0.52 on held-out Bandai walks, and its contact changes matched with P/R 0.08 / 0.12).
 /// At weight 0 the feet are locked through the lock source's contacts, as without a contact
 /// clip.
 pub fn contact_timeline(
-    content: &Clip,
-    contact: &Clip,
+    content: &[[bool; 2]],
+    contact: &[[bool; 2]],
     frames: usize,
     weight: f32,
     timing: ContactTiming,
 ) -> Vec<[bool; 2]> {
-    let labels = |c: &Clip| debounce(&foot_contacts(&c.skeleton, &c.poses()), MIN_PHASE_FRAMES);
-    let theirs = labels(contact);
     let theirs = match timing {
-        ContactTiming::Warp => time_warp(&theirs, frames),
-        ContactTiming::Own if !theirs.is_empty() => {
-            let looped: Vec<[bool; 2]> = (0..frames).map(|t| theirs[t % theirs.len()]).collect();
+        ContactTiming::Warp => time_warp(contact, frames),
+        ContactTiming::Own if !contact.is_empty() => {
+            let looped: Vec<[bool; 2]> = (0..frames).map(|t| contact[t % contact.len()]).collect();
             debounce(&looped, MIN_PHASE_FRAMES)
         }
         ContactTiming::Own => vec![[false; 2]; frames],
     };
-    blend_timelines(&time_warp(&labels(content), frames), &theirs, weight as f64)
+    blend_timelines(&time_warp(content, frames), &theirs, weight as f64)
 }
 
 /// Two contact timelines of one length blended at `w` (0: `a`, 1: `b`), per foot, through the
@@ -563,6 +562,10 @@ pub fn blend_timelines(a: &[[bool; 2]], b: &[[bool; 2]], w: f64) -> Vec<[bool; 2
 struct GaitPhase {
     touchdowns: Vec<f64>,
     stance_share: Vec<f64>,
+    /// the mean cycle and stance share, for the frames before the first touchdown and after
+    /// the last
+    period: f64,
+    mean_share: f64,
 }
 
 impl GaitPhase {
@@ -571,22 +574,26 @@ impl GaitPhase {
         if touchdowns.len() < 2 {
             return None;
         }
-        let stance_share = touchdowns
+        let stance_share: Vec<f64> = touchdowns
             .windows(2)
             .map(|w| {
                 let down = (w[0]..w[1]).take_while(|&t| c[t][k]).count();
                 down as f64 / (w[1] - w[0]) as f64
             })
             .collect();
-        Some(GaitPhase { touchdowns: touchdowns.iter().map(|&t| t as f64).collect(), stance_share })
+        let last = touchdowns.len() - 1;
+        Some(GaitPhase {
+            period: (touchdowns[last] - touchdowns[0]) as f64 / last as f64,
+            mean_share: stance_share.iter().sum::<f64>() / stance_share.len() as f64,
+            touchdowns: touchdowns.iter().map(|&t| t as f64).collect(),
+            stance_share,
+        })
     }
 
     /// (phase, the stance share of its cycle) at frame `t`.
     fn at(&self, t: f64) -> (f64, f64) {
         let (td, share) = (&self.touchdowns, &self.stance_share);
-        let last = td.len() - 1;
-        let mean_share = share.iter().sum::<f64>() / share.len() as f64;
-        let period = (td[last] - td[0]) / last as f64;
+        let (last, period, mean_share) = (td.len() - 1, self.period, self.mean_share);
         if t < td[0] {
             return ((t - td[0]) / period, mean_share);
         }
@@ -775,9 +782,10 @@ fn finish_clip<B: Backend>(
         // contact control: the feet follow the content's and the contact clip's timelines,
         // blended at the weight
         (Some(_), Some(c)) => {
+            let content_poses = src.content.clip.poses();
             let theirs = contact_timeline(
-                &src.content.clip,
-                &c.clip,
+                &foot_contacts(&src.content.clip.skeleton, &content_poses),
+                &foot_contacts(&c.clip.skeleton, &c.clip.poses()),
                 out.frames(),
                 w.contact,
                 w.contact_timing,
@@ -785,7 +793,6 @@ fn finish_clip<B: Backend>(
             // each foot stands and swings by the timeline itself, on the content's own rig
             // (so that the feet the user gets change contact where the timeline does, not
             // where a retargeting moves them) and by its own stance and swing
-            let content_poses = src.content.clip.poses();
             if let Some(geometry) = StanceGeometry::of(&src.content.clip.skeleton, &content_poses) {
                 let mut on_content = onto_content_rig(src.content, out, None);
                 drive_feet(&mut on_content, &theirs, &geometry);

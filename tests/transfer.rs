@@ -1276,12 +1276,14 @@ fn a_contact_clip_at_its_own_rate_keeps_its_cadence() {
         debounce(&foot_contacts(&contact.clip.skeleton, &contact.clip.poses()), MIN_PHASE_FRAMES);
     // twice the clip's length: the clip's own timeline, then again from its start
     let frames = 2 * theirs.len();
-    let own = contact_timeline(&content.clip, &contact.clip, frames, 1.0, ContactTiming::Own);
+    let labels = |c: &PreparedClip| foot_contacts(&c.clip.skeleton, &c.clip.poses());
+    let (ours, theirs_raw) = (labels(&content), labels(&contact));
+    let own = contact_timeline(&ours, &theirs_raw, frames, 1.0, ContactTiming::Own);
     assert_eq!(own.len(), frames);
     let inside = |t: usize| t > MIN_PHASE_FRAMES && t + MIN_PHASE_FRAMES < theirs.len();
     let differ = (0..theirs.len()).filter(|&t| inside(t) && own[t] != theirs[t]).count();
     assert_eq!(differ, 0, "at its own rate the timeline is the clip's, frame for frame");
-    let warped = contact_timeline(&content.clip, &contact.clip, frames, 1.0, ContactTiming::Warp);
+    let warped = contact_timeline(&ours, &theirs_raw, frames, 1.0, ContactTiming::Warp);
     let onsets = |c: &[[bool; 2]]| (1..c.len()).filter(|&t| c[t][0] && !c[t - 1][0]).count();
     let (o, w) = (onsets(&own), onsets(&warped));
     assert!(o >= 2 * w - 1, "looped twice it steps {o} times, stretched {w}: the cadence is kept");

@@ -116,15 +116,18 @@ pub fn evaluate<B: Backend>(
 ) -> Result<Table> {
     let (total, mut done) = (rows_wanted.len() * pairs.len(), 0);
     let mut dataset = Skating::default();
-    // each clip's own contacts, and the height its planted toes rest at (where a lock grounds)
-    let (own_contacts, resting_toes): (Vec<Vec<[bool; 2]>>, Vec<Option<f64>>) = clips
-        .iter()
-        .map(|c| {
-            let poses = c.clip.poses();
-            dataset.add(foot_skating(&c.clip.skeleton, &poses));
-            (foot_contacts(&c.clip.skeleton, &poses), resting_toe_height(&c.clip.skeleton, &poses))
-        })
-        .unzip();
+    // each clip's own contacts, the height its planted toes rest at (where a lock grounds),
+    // and where it stands and how it swings (contact control's feet)
+    let mut own_contacts = Vec::with_capacity(clips.len());
+    let mut resting_toes = Vec::with_capacity(clips.len());
+    let mut geometries = Vec::with_capacity(clips.len());
+    for c in clips {
+        let poses = c.clip.poses();
+        dataset.add(foot_skating(&c.clip.skeleton, &poses));
+        own_contacts.push(foot_contacts(&c.clip.skeleton, &poses));
+        resting_toes.push(resting_toe_height(&c.clip.skeleton, &poses));
+        geometries.push(StanceGeometry::of(&c.clip.skeleton, &poses));
+    }
     // the classifier's features of the real clips, by style
     let real: Option<Vec<Vec<Vec<f64>>>> = match &probe {
         Some((f, styles, n)) => {
@@ -196,22 +199,21 @@ pub fn evaluate<B: Backend>(
             // locked as `gpu-style transfer` writes them: a contact source's rows by contact
             // control (the feet driven by the blended timeline, at the source's own rate as
             // the paper's truth takes it), the others through f_δ of the output hip
-            let geometry = || StanceGeometry::of(&content.clip.skeleton, &content.clip.poses());
-            match (foot_lock, factor) {
-                (Some(_), Factor::Contact) if weight > 0.0 && geometry().is_some() => {
+            match (foot_lock, factor, &geometries[ci]) {
+                (Some(_), Factor::Contact, Some(geometry)) if weight > 0.0 => {
                     let timeline = contact_timeline(
-                        &content.clip,
-                        &source.clip,
+                        &own_contacts[ci],
+                        &own_contacts[si],
                         cm.frames(),
                         weight,
                         ContactTiming::Own,
                     );
-                    drive_feet(&mut cm, &timeline, &geometry().expect("checked"));
+                    drive_feet(&mut cm, &timeline, geometry);
                 }
-                (Some(source), _) => {
+                (Some(source), ..) => {
                     source.lock(&mut cm, None, resting_toes[ci], || contact_of_hip(&f.hip))?;
                 }
-                (None, _) => {}
+                (None, ..) => {}
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

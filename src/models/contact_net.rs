@@ -461,16 +461,19 @@ pub fn probabilities<B: Backend>(
         (0..t - 1).flat_map(|f| hip[(t - 2 - f) * 3..(t - 1 - f) * 3].iter().map(|v| -v)).collect();
     let backward = read(be, net, norm, &reversed, leg_cm, velocity_scale)?;
     let m = t - 1;
-    Ok((0..2 * t)
-        .map(|i| {
-            let (foot, f) = (i / t, i % t);
-            if f < m {
-                0.5 * (forward[i] + backward[foot * m + (m - 1 - f)])
-            } else {
-                forward[i]
-            }
-        })
-        .collect())
+    Ok(per_foot(t, |foot, f| {
+        let own = forward[foot * t + f];
+        if f < m {
+            0.5 * (own + backward[foot * m + (m - 1 - f)])
+        } else {
+            own
+        }
+    }))
+}
+
+/// A [2, T] reading (the left foot's frames, then the right's) from its value at (foot, frame).
+fn per_foot(t: usize, at: impl Fn(usize, usize) -> f32) -> Vec<f32> {
+    (0..2 * t).map(|i| at(i / t, i % t)).collect()
 }
 
 /// One reading of a clip ([`probabilities`] without the time reversal): the net's output, or
@@ -507,12 +510,7 @@ fn read<B: Backend>(
     let (y, _) = net.forward(be, &be.from_slice(&x, &[2, c, t])?)?;
     let y = be.to_vec(&y)?;
     let (own, mirrored) = y.split_at(2 * t);
-    Ok((0..2 * t)
-        .map(|i| {
-            let (foot, f) = (i / t, i % t);
-            0.5 * (own[i] + mirrored[(1 - foot) * t + f])
-        })
-        .collect())
+    Ok(per_foot(t, |foot, f| 0.5 * (own[foot * t + f] + mirrored[(1 - foot) * t + f])))
 }
 
 /// Loads a trained contact net and its input normalisation.

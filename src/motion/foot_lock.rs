@@ -545,12 +545,23 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             }
         }
         let stand = |g: &[Option<[DVec3; 2]>], f: usize| g[f].expect("a standing frame");
+        // a swinging foot keeps the toe at its height: the foot turned so that the toe, a
+        // foot's length from the ankle, is at that height, towards the toe's place
+        let toe_at_height = |f: usize, [ankle, toe]: [DVec3; 2]| {
+            let length = (poses[f].positions[leg[3]] - poses[f].positions[leg[2]]).length();
+            let rise = (toe.y - ankle.y).clamp(-length, length);
+            let ahead = DVec3::new(toe.x - ankle.x, 0.0, toe.z - ankle.z);
+            let toe = ahead.try_normalize().map_or(toe, |ahead| {
+                ankle + ahead * (length * length - rise * rise).sqrt() + DVec3::Y * rise
+            });
+            [ankle, toe]
+        };
         for f in 0..frames {
             if goals[f].is_some() {
                 continue;
             }
             let next = ph.iter().position(|p| f < p.end).unwrap_or(ph.len());
-            goals[f] = Some(if next == 0 {
+            let swing = if next == 0 {
                 travel(free(0), stand(&goals, ph[0].start), 0, ph[0].start, f)
             } else if next == ph.len() {
                 let last = ph[ph.len() - 1].end;
@@ -558,20 +569,11 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             } else {
                 let (from, to) = (ph[next - 1].end, ph[next].start);
                 travel(stand(&goals, from - 1), stand(&goals, to), from, to, f)
-            });
+            };
+            goals[f] = Some(toe_at_height(f, swing));
         }
         for (f, goal) in goals.into_iter().enumerate() {
-            let [ankle, mut toe] = goal.expect("every frame has a goal");
-            if !ph.iter().any(|p| p.contains(&f)) {
-                // a swinging foot keeps the toe at its height: the foot turned so that the toe,
-                // a foot's length from the ankle, is at that height, towards the toe's place
-                let length = (poses[f].positions[leg[3]] - poses[f].positions[leg[2]]).length();
-                let rise = (toe.y - ankle.y).clamp(-length, length);
-                let ahead = DVec3::new(toe.x - ankle.x, 0.0, toe.z - ankle.z);
-                if let Some(ahead) = ahead.try_normalize() {
-                    toe = ankle + ahead * (length * length - rise * rise).sqrt() + DVec3::Y * rise;
-                }
-            }
+            let [ankle, toe] = goal.expect("every frame has a goal");
             reach(&s, &poses[f], &mut clip.rotations[f], leg, ankle, Some(toe), None);
         }
     }
