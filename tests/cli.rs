@@ -602,3 +602,26 @@ fn a_killed_library_run_leaves_no_partial_output() {
     assert_eq!(outputs.len(), 6, "every output recorded once: {lines:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn training_refuses_f16_matmuls() {
+    // f16 matmuls are for inference: a training run with them would round its gradients to
+    // f16 without master weights or loss scaling, so it stops before any step and writes
+    // nothing. Adapters without SHADER_F16 never take the f16 kernel, and then train.
+    let dir = scratch("f16-training");
+    let o = Command::new(env!("CARGO_BIN_EXE_gpu-style"))
+        .current_dir(&dir)
+        .args(["train", "contact", "--epochs", "1", "--max-steps", "1", "--out", "f.safetensors"])
+        .env("GPU_STYLE_F16", "matmul")
+        .output()
+        .expect("the gpu-style binary runs");
+    if o.status.success() {
+        eprintln!("NOTE: this adapter has no SHADER_F16, so the f16 matmul does not apply");
+    } else {
+        let err = stderr(&o);
+        assert!(err.contains("GPU_STYLE_F16=matmul is for inference"), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!dir.join("f.safetensors").exists(), "a checkpoint was written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

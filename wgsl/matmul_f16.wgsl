@@ -5,6 +5,11 @@ enable f16;
 // SHADER_F16, and only run where GpuOptions asks for f16 matmuls (GPU_STYLE_F16=matmul); f32
 // (wgsl/matmul.wgsl) stays the reference. The same Params, strides and flags as matmul.wgsl,
 // whose 4×4 register blocks this mirrors; `to_f16` writes the f16 copies.
+// No backward entry point, as for matmul.wgsl: a matmul's gradients are matmuls (dA = dC·op(B)ᵀ,
+// dB = op(A)ᵀ·dC, summed into the gradient with the accumulate flag), which the launcher records
+// through this same kernel with transposed strides (tests/ops/matmul.rs covers every transpose
+// and the accumulate path). Training refuses it (`gpu-style train`): f16 gradients want f32
+// master weights and loss scaling, which are not built.
 // Launcher: src/backend/gpu/ops/matmul.rs. Reference: src/backend/cpu/matmul.rs.
 
 struct Params {

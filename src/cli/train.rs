@@ -202,6 +202,19 @@ pub fn check_learning_rate(lr: f32) -> Result<()> {
     Ok(())
 }
 
+/// The GPU backend a training run opened, refused with f16 matmuls (GPU_STYLE_F16): their
+/// gradients would be rounded to f16 without the f32 master weights and loss scaling that
+/// training in f16 needs.
+fn training_gpu(
+    gpu: gpu_style::backend::gpu::GpuBackend,
+) -> Result<gpu_style::backend::gpu::GpuBackend> {
+    anyhow::ensure!(
+        !gpu.kernels().f16_matmul,
+        "GPU_STYLE_F16=matmul is for inference: training keeps f32 (unset GPU_STYLE_F16)"
+    );
+    Ok(gpu)
+}
+
 pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
     match model {
         TrainModel::Manifold(args) => {
@@ -247,7 +260,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             if target.cpu() {
                 train_manifold(&CpuBackend::new(), &set, &config, &opts)
             } else {
-                train_manifold(&target.gpu()?, &set, &config, &opts)
+                train_manifold(&training_gpu(target.gpu()?)?, &set, &config, &opts)
             }
         }
         TrainModel::Transfer(args) => {
@@ -264,7 +277,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             if target.cpu() {
                 train_transfer(&CpuBackend::new(), &set, &args)
             } else {
-                train_transfer(&target.gpu()?, &set, &args)
+                train_transfer(&training_gpu(target.gpu()?)?, &set, &args)
             }
         }
         TrainModel::Classifier(args) => {
@@ -273,7 +286,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             let (train, test): (Vec<_>, Vec<_>) = clips
                 .into_iter()
                 .partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
-            let gpu = target.gpu_only("train classifier")?;
+            let gpu = training_gpu(target.gpu_only("train classifier")?)?;
             eprintln!("device: {}", gpu_style::backend::TensorOps::device_name(&gpu));
             let opts = gpu_style::train::classifier::TrainOptions {
                 frames: args.frames,
@@ -346,7 +359,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             if target.cpu() {
                 train_contact(&CpuBackend::new(), &set, &opts)
             } else {
-                train_contact(&target.gpu()?, &set, &opts)
+                train_contact(&training_gpu(target.gpu()?)?, &set, &opts)
             }
         }
     }
