@@ -622,9 +622,14 @@ pub fn time_warp(c: &[[bool; 2]], frames: usize) -> Vec<[bool; 2]> {
         .collect()
 }
 
-/// Which frames foot locking pins each foot through.
+/// Which contact timeline foot locking puts each foot through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LockSource {
+    /// The contact source's own contact labels: the content's, or with a contact clip and a
+    /// contact weight above 0 its timeline blended with the content's ([`contact_timeline`]).
+    /// The timing Eq. 3 trains the output towards, read from the clip that sets it instead of
+    /// from the output (the default).
+    ContactSource,
     /// The contacts the frozen f_δ reads from the output's hip signal: the timing Eq. 3 trains.
     ContactNet,
     /// The decoded feet's own near-contacts: the contact labels with a looser speed,
@@ -641,20 +646,23 @@ pub const LOCK_SPEED_CM_PER_S: f64 = 1.5 * ContactThresholds::PHYSICAL.speed_cm_
 impl LockSource {
     pub fn parse(name: &str) -> Result<Self> {
         match name {
+            "contact-source" => Ok(LockSource::ContactSource),
             "contact-net" => Ok(LockSource::ContactNet),
             "decoded" => Ok(LockSource::Decoded),
             "either" => Ok(LockSource::Either),
             other => Err(Error::Invalid(format!(
-                "unknown foot-lock source '{other}': contact-net, decoded or either"
+                "unknown foot-lock source '{other}': contact-source, contact-net, decoded or either"
             ))),
         }
     }
 
     /// The contacts to lock `decoded` (cm, floor at 0) through, phases under 3 frames cleared;
-    /// `of_hip` gives f_δ's contacts of the output hip signal when this source needs them.
+    /// `content`: the content's contact labels; `of_hip` gives f_δ's contacts of the output hip
+    /// signal when this source needs them.
     pub fn contacts(
         self,
         decoded: &Clip,
+        content: &[[bool; 2]],
         of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
     ) -> Result<Vec<[bool; 2]>> {
         let near = || {
@@ -668,6 +676,7 @@ impl LockSource {
             )
         };
         let contacts = match self {
+            LockSource::ContactSource => time_warp(content, decoded.frames()),
             LockSource::ContactNet => of_hip()?,
             LockSource::Decoded => near(),
             LockSource::Either => {
@@ -677,22 +686,52 @@ impl LockSource {
         Ok(debounce(&contacts, 3))
     }
 
-    /// Pins the feet of `decoded` (cm, floor at 0) through [`Self::contacts`], grounded at
-    /// `ground`; with `toe_rest` (the content's [`resting_toe_height`] on the same skeleton),
-    /// the swinging feet first clear the floor ([`clear_swing`]).
-    pub fn lock(
+    /// The timeline the feet of `decoded` (cm, floor at 0) are put through: with a contact
+    /// clip's labels (`contact`) at a contact weight above 0, contact control's
+    /// [`contact_timeline`]; otherwise [`Self::contacts`].
+    pub fn timeline(
         self,
-        decoded: &mut Clip,
-        ground: Option<f64>,
-        toe_rest: Option<f64>,
+        decoded: &Clip,
+        content: &[[bool; 2]],
+        contact: Option<&[[bool; 2]]>,
+        w: Weights,
         of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
     ) -> Result<Vec<[bool; 2]>> {
-        let contacts = self.contacts(decoded, of_hip)?;
-        if let Some(rest) = toe_rest {
-            clear_swing(decoded, &contacts, rest);
+        match contact.filter(|_| w.contact > 0.0) {
+            Some(c) => {
+                Ok(contact_timeline(content, c, decoded.frames(), w.contact, w.contact_timing))
+            }
+            None => self.contacts(decoded, content, of_hip),
         }
-        lock_feet(decoded, &contacts, ground);
-        Ok(contacts)
+    }
+}
+
+/// Foot locking's last step, on the content's own skeleton (so that the feet the user gets
+/// change contact where the timeline does, not where a retargeting moves them): each foot
+/// stands through `timeline`'s phases and swings between them by the content's own stance and
+/// swing (`geometry`, [`drive_feet`]). A content with a foot never down has no stance to copy;
+/// its feet are pinned where decoded ([`lock_feet`]), the swings first cleared at the
+/// content's `toe_rest` ([`clear_swing`]).
+///
+/// Why driven, not pinned where the decoded feet are: a pin holds a foot where the network put
+/// it, so a phase that falls where the decoded foot still moves drags it, and a decoded foot
+/// that barely touches down is pinned in the air. Pinned through f_δ of the output hip, 15
+/// held-out pairs' worst Fv was 1.53× the content's (Bandai) and 1.33× (CMU rig), and the
+/// feet stood for 0.42 and 0.37 of the frames against the content's 0.48 and 0.47.
+pub fn put_feet(
+    clip: &mut Clip,
+    timeline: &[[bool; 2]],
+    geometry: Option<&StanceGeometry>,
+    toe_rest: Option<f64>,
+) {
+    match geometry {
+        Some(g) => drive_feet(clip, timeline, g),
+        None => {
+            if let Some(rest) = toe_rest {
+                clear_swing(clip, timeline, rest);
+            }
+            lock_feet(clip, timeline, None);
+        }
     }
 }
 
@@ -774,48 +813,20 @@ fn finish_clip<B: Backend>(
     if f.motion.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("the generator produced non-finite motion features".into()));
     }
-    let mut out = decode_cm(&on.content, &f, method);
-    // the timeline the feet were locked through, to clear the swings again on the content's
-    // own rig (its foot may be shaped otherwise than the model's)
-    let locked: Option<Vec<[bool; 2]>> = match (foot_lock, src.contact.filter(|_| w.contact > 0.0))
-    {
-        // contact control: the feet follow the content's and the contact clip's timelines,
-        // blended at the weight
-        (Some(_), Some(c)) => {
-            let content_poses = src.content.clip.poses();
-            let theirs = contact_timeline(
-                &foot_contacts(&src.content.clip.skeleton, &content_poses),
-                &foot_contacts(&c.clip.skeleton, &c.clip.poses()),
-                out.frames(),
-                w.contact,
-                w.contact_timing,
-            );
-            // each foot stands and swings by the timeline itself, on the content's own rig
-            // (so that the feet the user gets change contact where the timeline does, not
-            // where a retargeting moves them) and by its own stance and swing
-            if let Some(geometry) = StanceGeometry::of(&src.content.clip.skeleton, &content_poses) {
-                let mut on_content = onto_content_rig(src.content, out, None);
-                drive_feet(&mut on_content, &theirs, &geometry);
-                return Ok(in_content_units(src.content, on_content));
-            }
-            // a content with a foot never down has no stance to copy: the lock
-            let ground = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
-            if let Some(rest) = ground {
-                clear_swing(&mut out, &theirs, rest);
-            }
-            lock_feet(&mut out, &theirs, ground);
-            Some(theirs)
-        }
-        // the output's own contacts: pinned where the decoded feet are, not moved to the floor.
-        // Grounding these phases raised Fv on 15 held-out pairs (Bandai median 1.73 → 2.21× the
-        // content's, CMU 2.55 → 3.59×) for no better planted toe height (docs/results.md)
-        (Some(source), None) => {
-            let toe_rest = resting_toe_height(&on.content.clip.skeleton, &on.content.clip.poses());
-            Some(source.lock(&mut out, None, toe_rest, || output_contacts(be, m, &f))?)
-        }
-        (None, _) => None,
+    let out = decode_cm(&on.content, &f, method);
+    let Some(source) = foot_lock else {
+        return Ok(back_onto_content(src.content, out));
     };
-    Ok(back_onto_content_clearing(src.content, out, locked.as_deref()))
+    let (skeleton, poses) = (&src.content.clip.skeleton, src.content.clip.poses());
+    let contact = src.contact.map(|c| foot_contacts(&c.clip.skeleton, &c.clip.poses()));
+    let timeline =
+        source.timeline(&out, &foot_contacts(skeleton, &poses), contact.as_deref(), w, || {
+            output_contacts(be, m, &f)
+        })?;
+    let mut on_content = onto_content_rig(src.content, out);
+    let geometry = StanceGeometry::of(skeleton, &poses);
+    put_feet(&mut on_content, &timeline, geometry.as_ref(), resting_toe_height(skeleton, &poses));
+    Ok(in_content_units(src.content, on_content))
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the
@@ -873,35 +884,16 @@ pub fn transfer_many<B: Backend>(
 /// onto the content's skeleton when it is on another (the content's own frames as the
 /// reference poses), then in the content file's floor, units, frame rate and frame count.
 pub fn back_onto_content(content: &PreparedClip, decoded: Clip) -> Clip {
-    back_onto_content_clearing(content, decoded, None)
+    in_content_units(content, onto_content_rig(content, decoded))
 }
 
-/// [`back_onto_content`]; with `locked` (the contact timeline the feet were locked through),
-/// a clip retargeted onto another rig has its swings cleared again on that rig
-/// ([`clear_swing`], at the content's own resting toe height): a foot of another shape (the
-/// CMU rig's toe sits lower and further from the ankle than the model's) can skim the floor
-/// where the model's foot cleared it.
-fn back_onto_content_clearing(
-    content: &PreparedClip,
-    decoded: Clip,
-    locked: Option<&[[bool; 2]]>,
-) -> Clip {
-    in_content_units(content, onto_content_rig(content, decoded, locked))
-}
-
-/// The first half of [`back_onto_content_clearing`]: the decoded clip on the content's
-/// skeleton, still in cm at 30 fps with the floor at 0.
-fn onto_content_rig(content: &PreparedClip, decoded: Clip, locked: Option<&[[bool; 2]]>) -> Clip {
+/// The first half of [`back_onto_content`]: the decoded clip on the content's skeleton, still
+/// in cm at 30 fps with the floor at 0.
+fn onto_content_rig(content: &PreparedClip, decoded: Clip) -> Clip {
     if decoded.skeleton.names == content.clip.skeleton.names {
         keep_root_convention(decoded, &content.clip)
     } else {
-        let mut on = retarget(&decoded, &content.clip);
-        if let (Some(contacts), Some(rest)) =
-            (locked, resting_toe_height(&content.clip.skeleton, &content.clip.poses()))
-        {
-            clear_swing(&mut on, contacts, rest);
-        }
-        on
+        retarget(&decoded, &content.clip)
     }
 }
 

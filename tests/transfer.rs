@@ -898,7 +898,7 @@ fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
     let eq2 = foot_contacts(&c.clip.skeleton, &c.clip.poses());
     let count = |x: &[[bool; 2]]| x.iter().map(|f| f[0] as usize + f[1] as usize).sum::<usize>();
     let near = LockSource::Decoded
-        .contacts(&c.clip, || panic!("the decoded source needs no f_δ"))
+        .contacts(&c.clip, &eq2, || panic!("the decoded source needs no f_δ"))
         .unwrap();
     // a looser speed than Eq. 2's: every (debounced) Eq. 2 contact and more
     let covered = eq2
@@ -916,10 +916,17 @@ fn decoded_lock_source_pins_what_the_feet_nearly_planted() {
     );
     // either: the union with f_δ's
     let none = vec![[false; 2]; 90];
-    assert_eq!(LockSource::Either.contacts(&c.clip, || Ok(none.clone())).unwrap(), near);
+    assert_eq!(LockSource::Either.contacts(&c.clip, &eq2, || Ok(none.clone())).unwrap(), near);
     assert_eq!(
-        LockSource::ContactNet.contacts(&c.clip, || Ok(vec![[true; 2]; 90])).unwrap(),
+        LockSource::ContactNet.contacts(&c.clip, &eq2, || Ok(vec![[true; 2]; 90])).unwrap(),
         vec![[true; 2]; 90]
+    );
+    // the contact source's: the content's labels, frame for frame
+    assert_eq!(
+        LockSource::ContactSource
+            .contacts(&c.clip, &eq2, || panic!("the contact source needs no f_δ"))
+            .unwrap(),
+        eq2
     );
     // locking through them leaves Eq. 2 at least as many contacts as the near-contacts
     let mut locked = c.clip.clone();
@@ -1357,4 +1364,77 @@ fn contact_control_follows_the_timeline_on_a_content_of_another_rig() {
         pr.precision(),
         pr.recall()
     );
+}
+
+#[test]
+fn the_default_lock_stands_the_feet_through_the_contents_phases_on_another_rig() {
+    // The synthetic neutral walk on the CMU skeleton at 120 fps, in that file's units, in the
+    // old style, no contact clip: the default lock drives the feet through the content's own
+    // contact labels (the contact source), on the content's rig, and the body stands over its
+    // feet as the content's does.
+    use gpu_style::eval::contact_pr::contact_pr;
+    use gpu_style::eval::motion_metrics::foot_skating;
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::{prepare, Reconstruction};
+    use gpu_style::transfer::{transfer, LockSource};
+    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
+    if !cmu.exists() {
+        eprintln!("NOTE: {} is missing (install assimp-testmodels); not run", cmu.display());
+        return;
+    }
+    let (m, neutral) = shipped();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let onto = PreparedClip::new("cmu", Clip::read(cmu, None).unwrap());
+    let mut on_cmu =
+        gpu_style::motion::retarget::retarget(&neutral.clip, &onto.clip.single_frame(0).unwrap());
+    on_cmu.to_file_units(onto.floor, onto.units_to_cm);
+    let frames = neutral.file_frames * 4;
+    let content = PreparedClip::new("neutral on cmu", on_cmu.resample_to_file(120.0, frames));
+    let style = PreparedClip::new(
+        "old",
+        Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap(),
+    );
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let out = transfer(
+        gpu(),
+        &m,
+        &src,
+        Weights::new(1.0, 1.0, 1.0),
+        Reconstruction::Rotation,
+        Some(LockSource::ContactSource),
+    )
+    .unwrap();
+    assert_eq!((out.fps, out.frames()), (120.0, frames));
+    // both read as any clip is (cm, 30 fps, floor at 0)
+    let measure = |c: &Clip| {
+        let poses = c.poses();
+        let hips = c.skeleton.role(Role::Hips);
+        let height = poses.iter().map(|q| q.positions[hips].y).sum::<f64>() / poses.len() as f64;
+        (foot_contacts(&c.skeleton, &poses), foot_skating(&c.skeleton, &poses).fv(), height)
+    };
+    let mut cm = out.clone();
+    cm.scale(content.units_to_cm);
+    let (got, fv_out, hips_out) = measure(&prepare(cm).0);
+    let (want, fv_in, hips_in) = measure(&content.clip);
+    let pr = contact_pr(&got, &want);
+    let stance = |c: &[[bool; 2]]| {
+        c.iter().map(|x| (x[0] as u8 + x[1] as u8) as f64).sum::<f64>() / (2 * c.len()) as f64
+    };
+    let (sg, sw) = (stance(&got), stance(&want));
+    eprintln!(
+        "default lock on the CMU rig: stance {sg:.3} against the content's {sw:.3}; changes P \
+         {:.3} R {:.3}; Fv {fv_out:.3} against {fv_in:.3}; hips {hips_out:.1} cm against \
+         {hips_in:.1}",
+        pr.precision(),
+        pr.recall()
+    );
+    assert!((sg - sw).abs() <= 0.03, "stance {sg:.3} against the content's {sw:.3}");
+    assert!(
+        pr.precision() >= 0.9 && pr.recall() >= 0.9,
+        "P {:.3} R {:.3}",
+        pr.precision(),
+        pr.recall()
+    );
+    assert!(fv_out <= fv_in, "Fv {fv_out:.3} against the content's {fv_in:.3}");
+    assert!((hips_out - hips_in).abs() <= 3.0, "hips {hips_out:.1} cm against {hips_in:.1}");
 }

@@ -43,9 +43,9 @@ pub struct TransferEvalArgs {
     /// it, the network's own output as the paper measures it.
     #[arg(long)]
     foot_lock: bool,
-    /// Which contacts --foot-lock pins the feet through: contact-net (f_δ of the output hip),
-    /// decoded (the decoded feet's own near-contacts) or either.
-    #[arg(long, default_value = "contact-net")]
+    /// Which contact timeline --foot-lock puts the feet through (as `transfer --lock-source`):
+    /// contact-source, contact-net, decoded or either.
+    #[arg(long, default_value = "contact-source")]
     lock_source: String,
     /// Measure with this share of the generator's latent re-encoded through the manifold
     /// (`gpu-style transfer --projection-weight`; 0, the paper's output, by default).

@@ -96,13 +96,13 @@ pub struct TransferArgs {
     /// How features become joint rotations: rotation, position or velocity.
     #[arg(long, default_value = "rotation")]
     reconstruction: String,
-    /// Leave the feet as the network made them (no foot locking during the contacts f_δ reads
-    /// from the output's hip signal).
+    /// Leave the feet as the network made them (no foot locking).
     #[arg(long)]
     no_foot_lock: bool,
-    /// Which contacts foot locking pins the feet through: contact-net (f_δ of the output hip),
-    /// decoded (the decoded feet's own near-contacts) or either.
-    #[arg(long, default_value = "contact-net")]
+    /// Which contact timeline foot locking puts the feet through: contact-source (the
+    /// contact source's labels: the content's, or --contact's at its weight), contact-net
+    /// (f_δ of the output hip), decoded (the decoded feet's own near-contacts) or either.
+    #[arg(long, default_value = "contact-source")]
     lock_source: String,
 }
 

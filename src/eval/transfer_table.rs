@@ -23,12 +23,12 @@ use crate::error::Result;
 use crate::models::bundle::TransferModels;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
-use crate::motion::foot_lock::{drive_feet, resting_toe_height, StanceGeometry};
+use crate::motion::foot_lock::{resting_toe_height, StanceGeometry};
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
-    contact_timeline, decode_cm, stylise_features, ContactTiming, LockSource, PathSource,
-    PreparedClip, Sources, Weights,
+    decode_cm, put_feet, stylise_features, ContactTiming, LockSource, PathSource, PreparedClip,
+    Sources, Weights,
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -154,37 +154,26 @@ pub fn evaluate<B: Backend>(
             progress(done, total);
             let (content, source) = (&clips[ci], &clips[si]);
             let n = content.features.frames;
+            let (style, contact, trajectory) = match factor {
+                Factor::Style => (weight, 0.0, 0.0),
+                Factor::Contact => (0.0, weight, 0.0),
+                Factor::Trajectory => (0.0, 0.0, weight),
+                Factor::ManifoldReconstruction => (0.0, 0.0, 0.0),
+            };
+            // the contact source's rows at the source's own rate, as the paper's truth takes it
+            let w = Weights {
+                style,
+                contact,
+                trajectory,
+                projection,
+                path: PathSource::Generator,
+                contact_timing: ContactTiming::Own,
+            };
             let f = match factor {
                 Factor::ManifoldReconstruction => {
                     reconstruct(be, &m.manifold, &m.norms, &content.features)?
                 }
                 _ => {
-                    let w = match factor {
-                        Factor::Style => Weights {
-                            style: weight,
-                            contact: 0.0,
-                            trajectory: 0.0,
-                            projection,
-                            path: PathSource::Generator,
-                            contact_timing: ContactTiming::Own,
-                        },
-                        Factor::Contact => Weights {
-                            style: 0.0,
-                            contact: weight,
-                            trajectory: 0.0,
-                            projection,
-                            path: PathSource::Generator,
-                            contact_timing: ContactTiming::Own,
-                        },
-                        _ => Weights {
-                            style: 0.0,
-                            contact: 0.0,
-                            trajectory: weight,
-                            projection,
-                            path: PathSource::Generator,
-                            contact_timing: ContactTiming::Own,
-                        },
-                    };
                     let src = Sources {
                         content,
                         style: source,
@@ -196,24 +185,14 @@ pub fn evaluate<B: Backend>(
             };
             // measured as the features were made: cm, floor at 0
             let mut cm = decode_cm(content, &f, Reconstruction::Rotation);
-            // locked as `gpu-style transfer` writes them: a contact source's rows by contact
-            // control (the feet driven by the blended timeline, at the source's own rate as
-            // the paper's truth takes it), the others through f_δ of the output hip
-            match (foot_lock, factor, &geometries[ci]) {
-                (Some(_), Factor::Contact, Some(geometry)) if weight > 0.0 => {
-                    let timeline = contact_timeline(
-                        &own_contacts[ci],
-                        &own_contacts[si],
-                        cm.frames(),
-                        weight,
-                        ContactTiming::Own,
-                    );
-                    drive_feet(&mut cm, &timeline, geometry);
-                }
-                (Some(source), ..) => {
-                    source.lock(&mut cm, None, resting_toes[ci], || contact_of_hip(&f.hip))?;
-                }
-                (None, ..) => {}
+            // locked as `gpu-style transfer` writes them (a contact source's rows by contact
+            // control)
+            if let Some(source) = foot_lock {
+                let timeline =
+                    source.timeline(&cm, &own_contacts[ci], Some(&own_contacts[si]), w, || {
+                        contact_of_hip(&f.hip)
+                    })?;
+                put_feet(&mut cm, &timeline, geometries[ci].as_ref(), resting_toes[ci]);
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

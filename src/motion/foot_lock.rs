@@ -52,6 +52,49 @@ pub fn resting_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     Some(heights[heights.len() / 2])
 }
 
+/// The height (cm, floor at 0) a clip's body stands on: the median over its frames of the
+/// lower toe's height. A walk or a run always has a foot at or near the floor, so this reads
+/// the floor under the feet without contact labels; None for a clip with no frames.
+pub fn standing_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
+    let [_, left_toe, _, right_toe] = foot_joints(s);
+    let mut lower: Vec<f64> =
+        poses.iter().map(|p| p.positions[left_toe].y.min(p.positions[right_toe].y)).collect();
+    if lower.is_empty() {
+        return None;
+    }
+    lower.sort_by(f64::total_cmp);
+    Some(lower[lower.len() / 2])
+}
+
+/// The furthest [`raise_body`] is asked to move a body (cm): a larger gap between a decoded
+/// body's feet and the floor is what the motion does (a jump), not a placement error.
+pub const MAX_BODY_RAISE_CM: f64 = 10.0;
+
+/// Moves the whole body of `clip` up by `dy` cm (down where negative), through the lowest joint
+/// from the hips up that has a Y position channel (the one whose translation the file keeps);
+/// a clip with no such joint is left as it is.
+pub fn raise_body(clip: &mut Clip, dy: f64) {
+    use super::bvh::Channel;
+    let s = &clip.skeleton;
+    let mut carrier = Some(s.role(Role::Hips));
+    while let Some(j) = carrier {
+        if clip.layout.get(j).is_some_and(|l| l.channels.contains(&Channel::Yposition)) {
+            break;
+        }
+        carrier = s.parents[j];
+    }
+    let Some(j) = carrier else { return };
+    let parent = s.parents[j];
+    let poses = parent.map(|_| clip.poses());
+    for f in 0..clip.frames() {
+        let up = match (parent, &poses) {
+            (Some(p), Some(poses)) => poses[f].rotations[p].inverse() * DVec3::Y * dy,
+            _ => DVec3::Y * dy,
+        };
+        clip.translations[f][j] += up;
+    }
+}
+
 /// Hip, knee, ankle and toe joints of the left leg, then the right.
 fn leg_joints(s: &Skeleton) -> [[usize; 4]; 2] {
     [
@@ -367,6 +410,8 @@ pub struct StanceGeometry {
     /// Per foot, the ankle's and the toe's mean swing profile over the clip's swings (the
     /// heel rising first and the toe last, as the clip's own gait does).
     pub swing: [[SwingProfile; 2]; 2],
+    /// The clip's [`standing_toe_height`] (cm): how high its body stands over its feet.
+    pub standing_toe_cm: f64,
 }
 
 /// The body's horizontal frame at a pose: across (from the right hip to the left) and ahead.
@@ -444,7 +489,8 @@ impl StanceGeometry {
                 }
             }
         }
-        Some(StanceGeometry { mid_stance, swing })
+        let standing_toe_cm = standing_toe_height(s, poses)?;
+        Some(StanceGeometry { mid_stance, swing, standing_toe_cm })
     }
 
     /// Foot k's ankle and toe at mid-stance under the body at `pose`.
@@ -479,7 +525,11 @@ pub const SWING_LEAVE_CM_PER_S: f64 = 45.0;
 /// lifting about the toe where the body walks on out of the leg's reach; between two phases they travel from one stand to the next (a smoothstep, so they
 /// leave and land at rest) and rise by the geometry's swing heights on a half sine. Before the
 /// first phase and after the last, the foot travels from and to its decoded place. Two-bone IK
-/// bends each leg to its foot.
+/// bends each leg to its foot. First the whole body is raised or lowered (at most
+/// [`MAX_BODY_RAISE_CM`]) so that it stands over its feet as the clip the geometry was measured
+/// on does ([`standing_toe_height`]): a decoded body whose feet sink into the floor (by about
+/// 2 cm on the CMU rig after the retarget back) would otherwise have its feet lifted onto the
+/// floor by bending its knees, and stand lower than the network made it.
 ///
 /// Why not [`lock_feet`] through the contact clip's timeline: a lock holds the decoded foot
 /// where the timeline says it is down, but where the decoded foot is planted through the
@@ -492,6 +542,12 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
     let frames = clip.frames().min(contacts.len());
     if frames == 0 {
         return;
+    }
+    if let Some(own) = standing_toe_height(&s, &clip.poses()) {
+        raise_body(
+            clip,
+            (geometry.standing_toe_cm - own).clamp(-MAX_BODY_RAISE_CM, MAX_BODY_RAISE_CM),
+        );
     }
     let poses = clip.poses();
     for (k, leg) in leg_joints(&s).into_iter().enumerate() {
