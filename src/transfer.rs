@@ -28,7 +28,7 @@ use crate::motion::contact::{
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::foot_lock::{
-    clear_swing, drive_feet, lock_feet, resting_toe_height, StanceGeometry,
+    clear_swing, drive_feet, lock_feet, resting_toe_height, StanceGeometry, Stands,
 };
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -696,20 +696,42 @@ impl LockSource {
         contact: Option<&[[bool; 2]]>,
         w: Weights,
         of_hip: impl FnOnce() -> Result<Vec<[bool; 2]>>,
-    ) -> Result<Vec<[bool; 2]>> {
-        match contact.filter(|_| w.contact > 0.0) {
-            Some(c) => {
-                Ok(contact_timeline(content, c, decoded.frames(), w.contact, w.contact_timing))
-            }
-            None => self.contacts(decoded, content, of_hip),
-        }
+    ) -> Result<LockTimeline> {
+        Ok(match contact.filter(|_| w.contact > 0.0) {
+            Some(c) => LockTimeline {
+                contacts: contact_timeline(
+                    content,
+                    c,
+                    decoded.frames(),
+                    w.contact,
+                    w.contact_timing,
+                ),
+                is_contents: false,
+            },
+            None => LockTimeline {
+                contacts: self.contacts(decoded, content, of_hip)?,
+                is_contents: self == LockSource::ContactSource,
+            },
+        })
     }
+}
+
+/// The contact timeline foot locking puts the feet through ([`LockSource::timeline`]).
+pub struct LockTimeline {
+    pub contacts: Vec<[bool; 2]>,
+    /// the content's own labels, phase for phase: each phase stands the foot where the
+    /// content's stands ([`Stands::Of`]), not at the content's mean stance
+    pub is_contents: bool,
 }
 
 /// Foot locking's last step, on the content's own skeleton (so that the feet the user gets
 /// change contact where the timeline does, not where a retargeting moves them): each foot
 /// stands through `timeline`'s phases and swings between them by the content's own stance and
-/// swing (`geometry`, [`drive_feet`]). A content with a foot never down has no stance to copy;
+/// swing (`geometry`, [`drive_feet`]), the body's mean hips height kept near
+/// `hips_height_cm` ([`path_hips_height`]): where the timeline is the content's own, each phase
+/// stands where the content's foot stands in it relative to the body (`content_poses`, frame
+/// for frame: a wide stance stays wide, a boxer's shuffle stays where it was); otherwise at the
+/// content's mean mid-stance place. A content with a foot never down has no stance to copy;
 /// its feet are pinned where decoded ([`lock_feet`]), the swings first cleared at the
 /// content's `toe_rest` ([`clear_swing`]).
 ///
@@ -717,21 +739,52 @@ impl LockSource {
 /// it, so a phase that falls where the decoded foot still moves drags it, and a decoded foot
 /// that barely touches down is pinned in the air. Pinned through f_δ of the output hip, 15
 /// held-out pairs' worst Fv was 1.53× the content's (Bandai) and 1.33× (CMU rig), and the
-/// feet stood for 0.42 and 0.37 of the frames against the content's 0.48 and 0.47.
+/// feet stood for 0.42 and 0.37 of the frames against the content's 0.48 and 0.47. Driven at
+/// the content's mean stance: median 0.32× and 0.22× (worst 0.72× and 0.36×); at each phase's
+/// own: 0.32× and 0.17× (worst 0.59× and 0.25×), with stance the content's.
 pub fn put_feet(
     clip: &mut Clip,
-    timeline: &[[bool; 2]],
+    content_poses: &[crate::motion::clip::Pose],
+    timeline: &LockTimeline,
     geometry: Option<&StanceGeometry>,
     toe_rest: Option<f64>,
+    hips_height_cm: Option<f64>,
 ) {
+    let contacts = &timeline.contacts;
     match geometry {
-        Some(g) => drive_feet(clip, timeline, g),
+        Some(g) if timeline.is_contents => {
+            drive_feet(clip, contacts, g, Stands::Of(content_poses), hips_height_cm)
+        }
+        Some(g) => drive_feet(clip, contacts, g, Stands::Mean, hips_height_cm),
         None => {
             if let Some(rest) = toe_rest {
-                clear_swing(clip, timeline, rest);
+                clear_swing(clip, contacts, rest);
             }
-            lock_feet(clip, timeline, None);
+            lock_feet(clip, contacts, None);
         }
+    }
+}
+
+/// The mean hips height (cm above the floor) the output keeps on the content's rig: the
+/// content's, moved at the trajectory weight towards the trajectory clip's, scaled to the
+/// content's legs ("a crouch stays a crouch", with the path).
+pub fn path_hips_height(
+    content: &PreparedClip,
+    trajectory: Option<&PreparedClip>,
+    w: Weights,
+) -> f64 {
+    let mean = |c: &Clip| {
+        let hips = c.skeleton.role(crate::motion::skeleton::Role::Hips);
+        let poses = c.poses();
+        poses.iter().map(|p| p.positions[hips].y).sum::<f64>() / poses.len().max(1) as f64
+    };
+    let own = mean(&content.clip);
+    match trajectory {
+        Some(t) if w.trajectory > 0.0 => {
+            let scale = content.clip.skeleton.leg_length() / t.clip.skeleton.leg_length().max(1e-9);
+            own + (mean(&t.clip) * scale - own) * w.trajectory as f64
+        }
+        _ => own,
     }
 }
 
@@ -825,7 +878,14 @@ fn finish_clip<B: Backend>(
         })?;
     let mut on_content = onto_content_rig(src.content, out);
     let geometry = StanceGeometry::of(skeleton, &poses);
-    put_feet(&mut on_content, &timeline, geometry.as_ref(), resting_toe_height(skeleton, &poses));
+    put_feet(
+        &mut on_content,
+        &poses,
+        &timeline,
+        geometry.as_ref(),
+        resting_toe_height(skeleton, &poses),
+        Some(path_hips_height(src.content, src.trajectory, w)),
+    );
     Ok(in_content_units(src.content, on_content))
 }
 

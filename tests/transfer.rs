@@ -642,6 +642,53 @@ fn foot_lock_pins_the_ankle_through_a_contact_phase() {
     assert!((0..60).all(|t| clip.rotations[t][right] == c.clip.rotations[t][right]));
 }
 
+#[test]
+fn driven_feet_stand_where_the_contents_stand_and_a_crouch_is_kept() {
+    // A clip driven through its own labels, with its own poses as the stands, and a path source
+    // whose hips are 5 cm lower: the body comes down to within the band above that height, and
+    // each foot still stands, in the middle of each phase, where the clip's own foot stood.
+    use gpu_style::motion::contact::{foot_contacts, phases};
+    use gpu_style::motion::foot_lock::{drive_feet, StanceGeometry, Stands, HIPS_HEIGHT_BAND_CM};
+    use gpu_style::motion::skeleton::Role;
+    let c = synth_clip(SynthStyle::Neutral, 120, 6);
+    let poses = c.clip.poses();
+    let s = &c.clip.skeleton;
+    let hips = s.role(Role::Hips);
+    let mean_hips = |p: &[gpu_style::motion::clip::Pose]| {
+        p.iter().map(|q| q.positions[hips].y).sum::<f64>() / p.len() as f64
+    };
+    let labels = foot_contacts(s, &poses);
+    let geometry = StanceGeometry::of(s, &poses).expect("both feet stand");
+    let target = mean_hips(&poses) - 5.0;
+    let mut driven = c.clip.clone();
+    drive_feet(&mut driven, &labels, &geometry, Stands::Of(&poses), Some(target));
+    let after = driven.poses();
+    let lowered = mean_hips(&after);
+    assert!(
+        (lowered - (target + HIPS_HEIGHT_BAND_CM)).abs() < 0.05,
+        "mean hips {lowered:.2} cm, path source {target:.2} cm"
+    );
+    let mut checked = 0;
+    for (k, ankle) in [(0, s.role(Role::LeftAnkle)), (1, s.role(Role::RightAnkle))] {
+        for p in phases(&labels, k) {
+            let mid = (p.start + p.end - 1) / 2;
+            let gap = (after[mid].positions[ankle] - poses[mid].positions[ankle]).length();
+            // the stand is the clip's own foot at that frame, relative to its hips, put under
+            // a body that only moved down: the same place
+            assert!(
+                gap < 1.0,
+                "foot {k}, phase {p:?}: the ankle stands {gap:.2} cm off the clip's"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 4, "{checked} phases checked");
+    // a body that stands lower than its path source is not raised into the band
+    let mut low = c.clip.clone();
+    drive_feet(&mut low, &labels, &geometry, Stands::Of(&poses), Some(mean_hips(&poses) + 5.0));
+    assert!((mean_hips(&low.poses()) - mean_hips(&poses)).abs() < 0.05);
+}
+
 /// The left foot's longest stance phase of a clip's labels (debounced at 3 frames), at least
 /// 8 frames long.
 fn longest_left_stance(c: &PreparedClip) -> std::ops::Range<usize> {

@@ -27,8 +27,8 @@ use crate::motion::foot_lock::{resting_toe_height, StanceGeometry};
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
-    decode_cm, put_feet, stylise_features, ContactTiming, LockSource, PathSource, PreparedClip,
-    Sources, Weights,
+    decode_cm, path_hips_height, put_feet, stylise_features, ContactTiming, LockSource, PathSource,
+    PreparedClip, Sources, Weights,
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -192,7 +192,15 @@ pub fn evaluate<B: Backend>(
                     source.timeline(&cm, &own_contacts[ci], Some(&own_contacts[si]), w, || {
                         contact_of_hip(&f.hip)
                     })?;
-                put_feet(&mut cm, &timeline, geometries[ci].as_ref(), resting_toes[ci]);
+                let content_poses = content.clip.poses();
+                put_feet(
+                    &mut cm,
+                    &content_poses,
+                    &timeline,
+                    geometries[ci].as_ref(),
+                    resting_toes[ci],
+                    Some(path_hips_height(content, Some(&clips[si]), w)),
+                );
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

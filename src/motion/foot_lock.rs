@@ -70,6 +70,12 @@ pub fn standing_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
 /// body's feet and the floor is what the motion does (a jump), not a placement error.
 pub const MAX_BODY_RAISE_CM: f64 = 10.0;
 
+/// How far (cm) [`drive_feet`] lets the mean hips height of a driven body rise above its path
+/// source's: the style's own share of the body's height (the generator lowered or raised the
+/// hips of 15 held-out walks by up to 2.1 cm), while a body the generator stood 10 cm taller
+/// than a crouching content (a boxer on the CMU rig, in a walk's style) still crouches.
+pub const HIPS_HEIGHT_BAND_CM: f64 = 2.0;
+
 /// Moves the whole body of `clip` up by `dy` cm (down where negative), through the lowest joint
 /// from the hips up that has a Y position channel (the one whose translation the file keeps);
 /// a clip with no such joint is left as it is.
@@ -495,11 +501,38 @@ impl StanceGeometry {
 
     /// Foot k's ankle and toe at mid-stance under the body at `pose`.
     fn pins(&self, s: &Skeleton, pose: &Pose, k: usize) -> [DVec3; 2] {
-        let (across, ahead) = body_frame(s, pose);
-        let hips = pose.positions[s.role(Role::Hips)];
-        self.mid_stance[k]
-            .map(|o| DVec3::new(hips.x, 0.0, hips.z) + across * o.x + ahead * o.z + DVec3::Y * o.y)
+        place_under(s, pose, self.mid_stance[k])
     }
+}
+
+/// Ankle and toe places given relative to the body (x across, y height, z ahead; x and z from
+/// the hips) put under the body at `pose`.
+fn place_under(s: &Skeleton, pose: &Pose, relative: [DVec3; 2]) -> [DVec3; 2] {
+    let (across, ahead) = body_frame(s, pose);
+    let hips = pose.positions[s.role(Role::Hips)];
+    relative.map(|o| DVec3::new(hips.x, 0.0, hips.z) + across * o.x + ahead * o.z + DVec3::Y * o.y)
+}
+
+/// Foot k's ankle and toe at `pose` relative to its body, as [`place_under`] reads them.
+fn relative_to_body(s: &Skeleton, pose: &Pose, leg: [usize; 4]) -> [DVec3; 2] {
+    let (across, ahead) = body_frame(s, pose);
+    let hips = pose.positions[s.role(Role::Hips)];
+    [leg[2], leg[3]].map(|j| {
+        let d = pose.positions[j] - hips;
+        DVec3::new(d.dot(across), pose.positions[j].y, d.dot(ahead))
+    })
+}
+
+/// Where [`drive_feet`] stands a foot in a contact phase.
+#[derive(Clone, Copy)]
+pub enum Stands<'a> {
+    /// The geometry's mean mid-stance place, under the body: for a timeline from another clip,
+    /// whose phases do not line up with any of the content's.
+    Mean,
+    /// Where the foot of these poses (the same skeleton, frame for frame with the clip driven)
+    /// stands relative to its body at the same frame: for the clip's own timeline, so that a
+    /// wide stance stays wide and a narrow one narrow.
+    Of(&'a [Pose]),
 }
 
 /// A swing's rise where a clip has no swing to measure it by, in leg lengths.
@@ -529,7 +562,11 @@ pub const SWING_LEAVE_CM_PER_S: f64 = 45.0;
 /// [`MAX_BODY_RAISE_CM`]) so that it stands over its feet as the clip the geometry was measured
 /// on does ([`standing_toe_height`]): a decoded body whose feet sink into the floor (by about
 /// 2 cm on the CMU rig after the retarget back) would otherwise have its feet lifted onto the
-/// floor by bending its knees, and stand lower than the network made it.
+/// floor by bending its knees, and stand lower than the network made it. With
+/// `hips_height_cm` (the path source's mean hips height), a body whose mean hips stand higher
+/// than [`HIPS_HEIGHT_BAND_CM`] above it is lowered to that, the knees bending to keep the
+/// stands: a crouching path source gives a crouch whatever the style. A body lower than its
+/// path source is not raised beyond its stand: its legs could not reach the floor.
 ///
 /// Why not [`lock_feet`] through the contact clip's timeline: a lock holds the decoded foot
 /// where the timeline says it is down, but where the decoded foot is planted through the
@@ -537,17 +574,30 @@ pub const SWING_LEAVE_CM_PER_S: f64 = 45.0;
 /// dragged to the pin: the output's contact changes missed the timeline's (P/R 0.42 / 0.60 on
 /// six held-out Bandai pairs). A foot moved by the timeline itself changes contact exactly
 /// where the timeline does.
-pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeometry) {
+pub fn drive_feet(
+    clip: &mut Clip,
+    contacts: &[[bool; 2]],
+    geometry: &StanceGeometry,
+    stands: Stands,
+    hips_height_cm: Option<f64>,
+) {
     let s = clip.skeleton.clone();
     let frames = clip.frames().min(contacts.len());
     if frames == 0 {
         return;
     }
-    if let Some(own) = standing_toe_height(&s, &clip.poses()) {
-        raise_body(
-            clip,
-            (geometry.standing_toe_cm - own).clamp(-MAX_BODY_RAISE_CM, MAX_BODY_RAISE_CM),
-        );
+    let before = clip.poses();
+    if let Some(own) = standing_toe_height(&s, &before) {
+        let stand = (geometry.standing_toe_cm - own).clamp(-MAX_BODY_RAISE_CM, MAX_BODY_RAISE_CM);
+        let hips = s.role(Role::Hips);
+        let mean = before.iter().map(|p| p.positions[hips].y).sum::<f64>() / before.len() as f64;
+        // lowered into the band, never raised into it: a lower body still reaches its stands
+        // by bending the knees, a higher one would stand on tiptoe or hang its feet
+        let raised = match hips_height_cm {
+            Some(h) => (mean + stand).min(h + HIPS_HEIGHT_BAND_CM),
+            None => mean + stand,
+        };
+        raise_body(clip, raised - mean);
     }
     let poses = clip.poses();
     for (k, leg) in leg_joints(&s).into_iter().enumerate() {
@@ -565,7 +615,12 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
         let pins: Vec<[DVec3; 2]> = ph
             .iter()
             .map(|p| {
-                let at = |m: usize| geometry.pins(&s, &poses[m], k);
+                let at = |m: usize| match stands {
+                    Stands::Of(reference) if m < reference.len() => {
+                        place_under(&s, &poses[m], relative_to_body(&s, &reference[m], leg))
+                    }
+                    _ => geometry.pins(&s, &poses[m], k),
+                };
                 let reached = |m: usize| {
                     (at(m)[0] - poses[p.start].positions[leg[0]]).length()
                         <= 0.999 * length(p.start)
@@ -575,6 +630,10 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             })
             .collect();
         let free = |f: usize| [poses[f].positions[leg[2]], poses[f].positions[leg[3]]];
+        // a decoded foot that the raise put below the floor rises to the stand's height
+        let not_below = |free: [DVec3; 2], stand: [DVec3; 2]| {
+            [0, 1].map(|j| DVec3 { y: free[j].y.max(stand[j].y), ..free[j] })
+        };
         let swing = &geometry.swing[k];
         // from `a` (at frame `from`) to `b` (at frame `to`), by the geometry's profile: frame
         // `from` is still at `a`, so the foot's first moving frame is the one after a phase's
@@ -618,10 +677,12 @@ pub fn drive_feet(clip: &mut Clip, contacts: &[[bool; 2]], geometry: &StanceGeom
             }
             let next = ph.iter().position(|p| f < p.end).unwrap_or(ph.len());
             let swing = if next == 0 {
-                travel(free(0), stand(&goals, ph[0].start), 0, ph[0].start, f)
+                let to = stand(&goals, ph[0].start);
+                travel(not_below(free(0), to), to, 0, ph[0].start, f)
             } else if next == ph.len() {
                 let last = ph[ph.len() - 1].end;
-                travel(stand(&goals, last - 1), free(frames - 1), last, frames - 1, f)
+                let from = stand(&goals, last - 1);
+                travel(from, not_below(free(frames - 1), from), last, frames - 1, f)
             } else {
                 let (from, to) = (ph[next - 1].end, ph[next].start);
                 travel(stand(&goals, from - 1), stand(&goals, to), from, to, f)
