@@ -604,24 +604,35 @@ fn a_killed_library_run_leaves_no_partial_output() {
 }
 
 #[test]
-fn training_refuses_f16_matmuls() {
-    // f16 matmuls are for inference: a training run with them would round its gradients to
-    // f16 without master weights or loss scaling, so it stops before any step and writes
-    // nothing. Adapters without SHADER_F16 never take the f16 kernel, and then train.
+fn f16_training_scales_the_loss_for_f_delta_and_refuses_the_generator() {
+    // f_δ and the manifold train with f16 matmuls under dynamic loss scaling (f32 weights and
+    // moments); the generator has no loss scaling, so its training stops before any step and
+    // writes nothing. Adapters without SHADER_F16 never take the f16 kernel, and train in f32.
     let dir = scratch("f16-training");
-    let o = Command::new(env!("CARGO_BIN_EXE_gpu-style"))
-        .current_dir(&dir)
-        .args(["train", "contact", "--epochs", "1", "--max-steps", "1", "--out", "f.safetensors"])
-        .env("GPU_STYLE_F16", "matmul")
-        .output()
-        .expect("the gpu-style binary runs");
-    if o.status.success() {
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_gpu-style"))
+            .current_dir(&dir)
+            .args(args)
+            .env("GPU_STYLE_F16", "matmul")
+            .output()
+            .expect("the gpu-style binary runs")
+    };
+    let o =
+        run(&["train", "contact", "--epochs", "1", "--max-steps", "2", "--out", "f.safetensors"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(dir.join("f.safetensors").exists(), "no checkpoint");
+    let f16 = err.contains("dynamic loss scaling");
+    if !f16 {
         eprintln!("NOTE: this adapter has no SHADER_F16, so the f16 matmul does not apply");
-    } else {
+    }
+    let o = run(&["train", "transfer", "--steps", "1", "--out", "g.safetensors"]);
+    if f16 {
         let err = stderr(&o);
-        assert!(err.contains("GPU_STYLE_F16=matmul is for inference"), "{err}");
+        assert!(!o.status.success());
+        assert!(err.contains("the generator and the classifier train in f32"), "{err}");
         assert!(!err.contains("panicked"), "{err}");
-        assert!(!dir.join("f.safetensors").exists(), "a checkpoint was written");
+        assert!(!dir.join("g.safetensors").exists(), "a checkpoint was written");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

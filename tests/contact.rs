@@ -289,3 +289,48 @@ fn reverse_averaged_contacts_read_a_clip_and_its_reversal_alike() {
     assert!(once > 1e-3, "the untrained net already reads a reversal alike ({once})");
     assert!(averaged < 1e-4, "a clip and its reversal differ by {averaged} with the average");
 }
+
+/// f_δ trained with f16 matmuls (both operands rounded to f16, f32 sums) and dynamic loss
+/// scaling, f32 weights and moments, learns as the same run in f32 does: 250 steps at lr 1e-3
+/// on the built-in synthetic set at the size `train contact` uses, the mean training loss of
+/// the last 50 steps within 15% of the f32 run's and held-out P/R within 0.1 (measured: loss
+/// 0.313 against 0.300, P/R 0.770 / 0.760 against 0.786 / 0.774; without the loss scaling
+/// 0.349 and 0.524 / 0.520).
+#[test]
+fn f16_training_with_loss_scaling_learns_as_f32_does() {
+    use gpu_style::optim::LossScale;
+    let f16 = common::gpu_f16_matmul();
+    if !f16.kernels().f16_matmul {
+        eprintln!("NOTE: the adapter has no SHADER_F16; f16 training did not run");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("gpu-style-contact-f16-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let set = ContactSet::synthetic(24, 4).unwrap();
+    let run = |be: &gpu_style::backend::gpu::GpuBackend, loss_scale, name: &str| {
+        let opts = TrainOptions {
+            loss_scale,
+            log_every: 1,
+            optimiser: AdamWConfig::new(1e-3, 1e-2),
+            ..short_options(&dir.join(name))
+        };
+        let mut losses = Vec::new();
+        let report = contact::train(be, &set, &opts, |p| {
+            if let contact::Progress::Step { loss, .. } = p {
+                losses.push(loss)
+            }
+        })
+        .unwrap();
+        assert_eq!(report.steps, 250, "{name}: skipped steps are taken again, to the step limit");
+        let last = &losses[losses.len() - 50..];
+        (report.eval.table_row(), last.iter().sum::<f32>() / last.len() as f32)
+    };
+    let ([p32, r32, _, _], loss32) = run(gpu(), LossScale::off(), "f32.safetensors");
+    let ([p16, r16, _, _], loss16) = run(f16, LossScale::dynamic(), "f16.safetensors");
+    eprintln!(
+        "250 steps: f32 loss {loss32:.3} P {p32:.3} R {r32:.3}; f16 with loss scaling loss \
+         {loss16:.3} P {p16:.3} R {r16:.3}"
+    );
+    assert!(loss16 <= 1.15 * loss32, "f16 loss {loss16:.3} against f32's {loss32:.3}");
+    assert!((p16 - p32).abs() <= 0.1 && (r16 - r32).abs() <= 0.1);
+}

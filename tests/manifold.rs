@@ -190,6 +190,7 @@ fn short_manifold_training_lowers_the_reconstruction_error() {
         resume: None,
         max_steps: Some(150),
         log_every: 50,
+        loss_scale: gpu_style::optim::LossScale::off(),
     };
     let g = gpu();
     let untrained = Manifold::new(g, cfg.clone(), 1).unwrap();

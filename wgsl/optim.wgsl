@@ -10,6 +10,7 @@ struct Params {
     weight_decay: f32,
     bias_correction1: f32, // 1 − β1^t
     bias_correction2: f32, // 1 − β2^t
+    grad_scale: f32,       // 1, or 1/S for the gradients of a loss scaled by S
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -23,7 +24,7 @@ const WG: u32 = 64u;
 @compute @workgroup_size(64)
 fn adamw_step(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
-        let g = grad[i];
+        let g = grad[i] * P.grad_scale;
         var p = param[i] * (1.0 - P.lr * P.weight_decay);
         let mi = P.beta1 * m[i] + (1.0 - P.beta1) * g;
         let vi = P.beta2 * v[i] + (1.0 - P.beta2) * g * g;

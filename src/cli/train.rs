@@ -10,6 +10,7 @@ use gpu_style::models::bundle::{TransferConfig, TransferModels};
 use gpu_style::models::generator::GeneratorConfig;
 use gpu_style::models::manifold::ManifoldConfig;
 use gpu_style::optim::adamw::AdamWConfig;
+use gpu_style::optim::LossScale;
 use gpu_style::render::losses::LossLog;
 
 use super::data::DataArgs;
@@ -202,17 +203,33 @@ pub fn check_learning_rate(lr: f32) -> Result<()> {
     Ok(())
 }
 
-/// The GPU backend a training run opened, refused with f16 matmuls (GPU_STYLE_F16): their
-/// gradients would be rounded to f16 without the f32 master weights and loss scaling that
-/// training in f16 needs.
+/// The GPU backend a training run opened, refused with f16 matmuls (GPU_STYLE_F16) for the
+/// models whose training has no loss scaling (the generator and the classifier): their
+/// gradients would be rounded to f16 and underflow.
 fn training_gpu(
     gpu: gpu_style::backend::gpu::GpuBackend,
 ) -> Result<gpu_style::backend::gpu::GpuBackend> {
     anyhow::ensure!(
         !gpu.kernels().f16_matmul,
-        "GPU_STYLE_F16=matmul is for inference: training keeps f32 (unset GPU_STYLE_F16)"
+        "GPU_STYLE_F16=matmul trains f_δ and the manifold only (with loss scaling); the generator \
+         and the classifier train in f32 (unset GPU_STYLE_F16)"
     );
     Ok(gpu)
+}
+
+/// The loss scaling a run on `gpu` needs: dynamic with f16 matmuls (their backward rounds the
+/// gradients to f16; the weights, moments and sums stay f32), off otherwise.
+fn loss_scale_for(gpu: &gpu_style::backend::gpu::GpuBackend) -> LossScale {
+    if gpu.kernels().f16_matmul {
+        eprintln!(
+            "f16 matmuls (GPU_STYLE_F16=matmul): f32 weights and moments, dynamic loss scaling \
+             from {}",
+            LossScale::INITIAL
+        );
+        LossScale::dynamic()
+    } else {
+        LossScale::off()
+    }
 }
 
 pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
@@ -249,6 +266,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
                 resume: args.resume.clone(),
                 max_steps: args.max_steps,
                 log_every: 10,
+                loss_scale: LossScale::off(),
             };
             eprintln!(
                 "data: {} ({} train clips, {} test clips, {} joints)",
@@ -260,7 +278,9 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             if target.cpu() {
                 train_manifold(&CpuBackend::new(), &set, &config, &opts)
             } else {
-                train_manifold(&training_gpu(target.gpu()?)?, &set, &config, &opts)
+                let gpu = target.gpu()?;
+                let opts = manifold::TrainOptions { loss_scale: loss_scale_for(&gpu), ..opts };
+                train_manifold(&gpu, &set, &config, &opts)
             }
         }
         TrainModel::Transfer(args) => {
@@ -359,7 +379,9 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             if target.cpu() {
                 train_contact(&CpuBackend::new(), &set, &opts)
             } else {
-                train_contact(&training_gpu(target.gpu()?)?, &set, &opts)
+                let gpu = target.gpu()?;
+                let opts = TrainOptions { loss_scale: loss_scale_for(&gpu), ..opts };
+                train_contact(&gpu, &set, &opts)
             }
         }
     }

@@ -9,7 +9,7 @@ use crate::nn::activation::ActivationCache;
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::conv1d::Conv1dCache;
 use crate::nn::{ActivationLayer, Conv1d, Param, ParamSet};
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -379,13 +379,26 @@ impl<B: Backend> ContactNet<B> {
         hip: &B::Tensor,
         labels: &B::Tensor,
     ) -> Result<B::Tensor> {
+        Ok(self.train_step_scaled(be, opt, hip, labels, &mut LossScale::off())?.0)
+    }
+
+    /// [`Self::train_step`] on the loss scaled by `loss_scale` ([`AdamW::step_scaled`]);
+    /// also returns whether the step was applied (false: skipped for an overflow).
+    pub fn train_step_scaled(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        hip: &B::Tensor,
+        labels: &B::Tensor,
+        loss_scale: &mut LossScale,
+    ) -> Result<(B::Tensor, bool)> {
         self.zero_grads(be)?;
         let (pred, cache) = self.forward(be, hip)?;
         let loss = be.bce(&pred, labels)?;
-        let d_pred = be.bce_backward(&pred, labels, 1.0)?;
+        let d_pred = be.bce_backward(&pred, labels, loss_scale.scale)?;
         self.backward(be, &cache, &d_pred)?;
-        opt.step(be, self)?;
-        Ok(loss)
+        let applied = opt.step_scaled(be, self, loss_scale)?;
+        Ok((loss, applied))
     }
 }
 

@@ -41,7 +41,7 @@ use crate::nn::linear::LinearCache;
 use crate::nn::positional::PositionalEmbedding;
 use crate::nn::transformer::{SkipCache, SkipTransformer};
 use crate::nn::{Linear, Param, ParamSet};
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -421,6 +421,22 @@ impl<B: Backend> Manifold<B> {
         position: Option<&PositionTerm<B>>,
         contacts: Option<&FootContacts<B>>,
     ) -> Result<ManifoldLosses<B>> {
+        self.forward_backward_scaled(be, motion, hip, seed, position, contacts, 1.0)
+    }
+
+    /// [`Self::forward_backward`] with every gradient multiplied by `loss_scale` (the
+    /// gradients of the loss times S; the losses returned are unscaled).
+    #[allow(clippy::too_many_arguments)]
+    pub fn forward_backward_scaled(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip: &B::Tensor,
+        seed: u32,
+        position: Option<&PositionTerm<B>>,
+        contacts: Option<&FootContacts<B>>,
+        loss_scale: f32,
+    ) -> Result<ManifoldLosses<B>> {
         self.zero_grads(be)?;
         let (mu, logvar, ec) = self.encode(be, motion)?;
         let z = be.reparameterize(&mu, &logvar, seed)?;
@@ -436,9 +452,13 @@ impl<B: Backend> Manifold<B> {
             }
             None => (None, None, None),
         };
+        if loss_scale != 1.0 {
+            d_y = be.scale(&d_y, loss_scale)?;
+        }
         let (_, d_z) = self.decode_backward(be, &dc, &d_y)?;
         let (d_mu, d_lv) = be.reparameterize_backward(&logvar, &d_z, seed)?;
-        let (k_mu, k_lv) = be.kl_normal_backward(&mu, &logvar, self.config.kl_weight)?;
+        let (k_mu, k_lv) =
+            be.kl_normal_backward(&mu, &logvar, self.config.kl_weight * loss_scale)?;
         self.encode_backward(be, &ec, &be.add(&d_mu, &k_mu)?, &be.add(&d_lv, &k_lv)?)?;
         Ok(ManifoldLosses { reconstruction, kl, position, joint_velocity, foot_contact })
     }
@@ -458,6 +478,33 @@ impl<B: Backend> Manifold<B> {
         let losses = self.forward_backward(be, motion, hip, seed, position, contacts)?;
         opt.step(be, self)?;
         Ok(losses)
+    }
+
+    /// [`Self::train_step`] on the loss scaled by `loss_scale` ([`AdamW::step_scaled`]);
+    /// also returns whether the step was applied (false: skipped for an overflow).
+    #[allow(clippy::too_many_arguments)]
+    pub fn train_step_scaled(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        motion: &B::Tensor,
+        hip: &B::Tensor,
+        seed: u32,
+        position: Option<&PositionTerm<B>>,
+        contacts: Option<&FootContacts<B>>,
+        loss_scale: &mut LossScale,
+    ) -> Result<(ManifoldLosses<B>, bool)> {
+        let losses = self.forward_backward_scaled(
+            be,
+            motion,
+            hip,
+            seed,
+            position,
+            contacts,
+            loss_scale.scale,
+        )?;
+        let applied = opt.step_scaled(be, self, loss_scale)?;
+        Ok((losses, applied))
     }
 }
 

@@ -2,7 +2,8 @@
 //! on the device.
 use crate::backend::{AdamWHyper, Backend, TensorMeta};
 use crate::error::{Error, Result};
-use crate::nn::ParamSet;
+use crate::nn::{Param, ParamSet};
+use crate::optim::LossScale;
 
 #[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct AdamWConfig {
@@ -43,6 +44,52 @@ impl<B: Backend> AdamW<B> {
     /// Clips (if configured) and applies one step. Returns the (norm, coefficient) tensor of the
     /// clip when clipping is on; it stays on the device until read.
     pub fn step(&mut self, be: &B, model: &impl ParamSet<B>) -> Result<Option<B::Tensor>> {
+        let params = self.checked_params(model)?;
+        let clip = match self.config.clip_norm {
+            Some(max) => {
+                let grads: Vec<&B::Tensor> = params.iter().map(|p| &p.grad).collect();
+                Some(be.clip_grad_norm(&grads, max)?)
+            }
+            None => None,
+        };
+        self.apply(be, &params, 1.0)?;
+        Ok(clip)
+    }
+
+    /// One step on the gradients of a loss scaled by `loss_scale.scale`: their global norm is
+    /// read back (one readback a step), a non-finite one skips the step (false) and lowers the
+    /// scale, a finite one is clipped (if configured, at the scaled threshold) and applied with
+    /// the gradients read at 1/S. With [`LossScale::off`] this is [`Self::step`].
+    pub fn step_scaled(
+        &mut self,
+        be: &B,
+        model: &impl ParamSet<B>,
+        loss_scale: &mut LossScale,
+    ) -> Result<bool> {
+        if !loss_scale.is_dynamic() {
+            self.step(be, model)?;
+            return Ok(true);
+        }
+        let params = self.checked_params(model)?;
+        let s = loss_scale.scale;
+        let grads: Vec<&B::Tensor> = params.iter().map(|p| &p.grad).collect();
+        let max = self.config.clip_norm.map_or(f32::MAX, |m| m * s);
+        let norm = be.to_vec(&be.clip_grad_norm(&grads, max)?)?[0];
+        match loss_scale.update(norm) {
+            Some(true) => {
+                self.apply(be, &params, 1.0 / s)?;
+                Ok(true)
+            }
+            Some(false) => Ok(false),
+            None => Err(Error::NonFinite(format!(
+                "the gradients are not finite even with the loss unscaled (step {}): the run \
+                 diverged",
+                self.step + 1
+            ))),
+        }
+    }
+
+    fn checked_params<'a>(&self, model: &'a impl ParamSet<B>) -> Result<Vec<&'a Param<B>>> {
         let params = model.params();
         if params.len() != self.moments.len() {
             return Err(Error::Invalid(format!(
@@ -51,20 +98,20 @@ impl<B: Backend> AdamW<B> {
                 params.len()
             )));
         }
-        let clip = match self.config.clip_norm {
-            Some(max) => {
-                let grads: Vec<&B::Tensor> = params.iter().map(|p| &p.grad).collect();
-                Some(be.clip_grad_norm(&grads, max)?)
-            }
-            None => None,
-        };
+        Ok(params)
+    }
+
+    fn apply(&mut self, be: &B, params: &[&Param<B>], grad_scale: f32) -> Result<()> {
         self.step += 1;
         let c = &self.config;
-        let h = AdamWHyper::at_step(c.lr, c.weight_decay, c.beta1, c.beta2, c.eps, self.step);
+        let h = AdamWHyper {
+            grad_scale,
+            ..AdamWHyper::at_step(c.lr, c.weight_decay, c.beta1, c.beta2, c.eps, self.step)
+        };
         for (p, (m, v)) in params.iter().zip(&self.moments) {
             be.adamw_step(&p.value, &p.grad, m, v, &h)?;
         }
-        Ok(clip)
+        Ok(())
     }
 
     /// The moments, for checkpoints.

@@ -24,7 +24,7 @@ use crate::models::{ContactNet, ContactNetConfig};
 use crate::motion::windows::{window_starts, NormStats};
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 /// Training windows in the network's layout: input [N, C, T] (normalised) and labels [N, 2, T].
@@ -89,6 +89,8 @@ pub struct TrainOptions {
     pub reverse_augment: bool,
     /// Standard deviation of Gaussian noise added to the normalised input (0: none).
     pub input_noise: f32,
+    /// Loss scaling: off for f32 matmuls, dynamic for f16 ones (`GPU_STYLE_F16=matmul`).
+    pub loss_scale: LossScale,
 }
 
 impl Default for TrainOptions {
@@ -108,6 +110,7 @@ impl Default for TrainOptions {
             scale_augment: false,
             reverse_augment: false,
             input_noise: 0.0,
+            loss_scale: LossScale::off(),
         }
     }
 }
@@ -203,6 +206,7 @@ pub fn train<B: Backend>(
     let started = Instant::now();
     let start_step = opt.step;
     let mut last_epoch = first_epoch;
+    let mut loss_scale = opts.loss_scale;
     'epochs: for epoch in first_epoch..opts.epochs {
         let mut order: Vec<usize> = (0..data.n).collect();
         let mut rng = Rng::new(opts.seed.wrapping_mul(1_000_003).wrapping_add(epoch as u64));
@@ -235,12 +239,16 @@ pub fn train<B: Backend>(
                 }
                 labels.extend_from_slice(&data.labels[i * 2 * t..(i + 1) * 2 * t]);
             }
-            let loss = net.train_step(
+            let (loss, applied) = net.train_step_scaled(
                 be,
                 &mut opt,
                 &be.from_slice(&hip, &[b, ch, t])?,
                 &be.from_slice(&labels, &[b, 2, t])?,
+                &mut loss_scale,
             )?;
+            if !applied {
+                continue; // an overflow of the scaled loss: the scale was lowered
+            }
             let step = opt.step;
             if step % opts.log_every == 0 {
                 let l = super::read_losses_or_stop(

@@ -17,7 +17,7 @@ use crate::models::manifold::{Manifold, ManifoldConfig, PositionTerm};
 use crate::motion::windows::NormStats;
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug)]
@@ -31,6 +31,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     pub max_steps: Option<u64>,
     pub log_every: u64,
+    /// Loss scaling: off for f32 matmuls, dynamic for f16 ones (`GPU_STYLE_F16=matmul`).
+    pub loss_scale: LossScale,
 }
 
 pub enum Progress {
@@ -93,6 +95,7 @@ pub fn train<B: Backend>(
     }
     progress(Progress::Start { steps_per_epoch: n / opts.batch, windows: n });
     let b = opts.batch;
+    let mut loss_scale = opts.loss_scale;
     'epochs: for epoch in first_epoch..opts.epochs {
         let mut order: Vec<usize> = (0..n).collect();
         Rng::new(opts.seed ^ (epoch as u64).wrapping_mul(0x9E37)).shuffle(&mut order);
@@ -113,7 +116,7 @@ pub fn train<B: Backend>(
                 Some(term) => term.foot_contacts(be, &mb, b, t)?,
                 None => None,
             };
-            let losses = model.train_step(
+            let (losses, applied) = model.train_step_scaled(
                 be,
                 &mut opt,
                 &be.from_slice(&mb, &[b, t, f])?,
@@ -121,7 +124,11 @@ pub fn train<B: Backend>(
                 seed,
                 position.as_ref(),
                 contacts.as_ref(),
+                &mut loss_scale,
             )?;
+            if !applied {
+                continue; // an overflow of the scaled loss: the scale was lowered
+            }
             let step = opt.step;
             if step % opts.log_every == 0 {
                 let mut named =

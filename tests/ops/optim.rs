@@ -1,14 +1,16 @@
 //! AdamW and gradient clipping by global norm, GPU against CPU.
 use crate::common::*;
-use gpu_style::backend::{AdamWHyper, Backend};
+use gpu_style::backend::{AdamWHyper, Backend, ElementwiseOps, TensorOps};
 
-fn adamw_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
+/// Three steps on gradients multiplied by `loss_scale`, read back at `grad_scale`.
+fn adamw_case<B: Backend>(be: &B, n: usize, loss_scale: f32, grad_scale: f32) -> Vec<Vec<f32>> {
     let p = t(be, 60, &[n]);
     let m = be.zeros(&[n]).unwrap();
     let v = be.zeros(&[n]).unwrap();
     for step in 1..=3 {
-        let g = t(be, 60 + step, &[n]);
-        let h = AdamWHyper::at_step(1e-2, 1e-2, 0.9, 0.999, 1e-8, step);
+        let g = be.scale(&t(be, 60 + step, &[n]), loss_scale).unwrap();
+        let h =
+            AdamWHyper { grad_scale, ..AdamWHyper::at_step(1e-2, 1e-2, 0.9, 0.999, 1e-8, step) };
         be.adamw_step(&p, &g, &m, &v, &h).unwrap();
     }
     vec![read(be, &p), read(be, &m), read(be, &v)]
@@ -17,7 +19,30 @@ fn adamw_case<B: Backend>(be: &B, n: usize) -> Vec<Vec<f32>> {
 #[test]
 fn adamw_three_steps() {
     for n in [1, 33, 257] {
-        compare(&format!("adamw n{n}"), adamw_case(gpu(), n), adamw_case(&cpu(), n), 1e-4, 1e-6);
+        compare(
+            &format!("adamw n{n}"),
+            adamw_case(gpu(), n, 1.0, 1.0),
+            adamw_case(&cpu(), n, 1.0, 1.0),
+            1e-4,
+            1e-6,
+        );
+    }
+}
+
+#[test]
+fn adamw_unscales_the_gradients_of_a_scaled_loss() {
+    // gradients of a loss scaled by 2^16, read at 2^-16: the unscaled steps, on both backends
+    let s = 65536.0;
+    for n in [1, 257] {
+        let plain = adamw_case(&cpu(), n, 1.0, 1.0);
+        compare(
+            &format!("unscaled cpu n{n}"),
+            adamw_case(&cpu(), n, s, 1.0 / s),
+            plain.clone(),
+            1e-5,
+            1e-7,
+        );
+        compare(&format!("unscaled gpu n{n}"), adamw_case(gpu(), n, s, 1.0 / s), plain, 1e-4, 1e-6);
     }
 }
 
@@ -42,4 +67,47 @@ fn grad_clip_by_global_norm() {
             "norm after clip {total}, expected {expected}"
         );
     }
+}
+
+#[test]
+fn a_scaled_step_with_overflowed_gradients_is_skipped_and_the_scale_lowered() {
+    use gpu_style::nn::{Param, ParamSet};
+    use gpu_style::optim::{adamw::AdamWConfig, AdamW, LossScale};
+    struct One<B: Backend>(Param<B>);
+    impl<B: Backend> ParamSet<B> for One<B> {
+        fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+            f(&self.0)
+        }
+    }
+    let be = gpu();
+    let value = random(80, 33, -1.0, 1.0);
+    // a weight whose gradient is `g`, and its optimiser
+    let with_grad = |g: &[f32]| {
+        let p = One(Param::from_vec(be, "w", &value, &[33]).unwrap());
+        be.accumulate(&p.0.grad, &be.from_slice(g, &[33]).unwrap(), 1.0).unwrap();
+        let opt = AdamW::new(be, &p, AdamWConfig::new(1e-2, 0.0)).unwrap();
+        (p, opt)
+    };
+    let mut scale = LossScale::dynamic();
+    let s = scale.scale;
+    // an overflow: no step, the weights as they were, the scale halved
+    let mut g = random(81, 33, -1.0, 1.0);
+    g[7] = f32::INFINITY;
+    let (p, mut opt) = with_grad(&g);
+    assert!(!opt.step_scaled(be, &p, &mut scale).unwrap());
+    assert_eq!((opt.step, scale.scale, scale.skipped), (0, s / 2.0, 1));
+    assert_eq!(read(be, &p.0.value), value);
+    // finite gradients of the loss times S: the step of the unscaled gradients
+    let g = random(82, 33, -1.0, 1.0);
+    let (scaled, mut opt) = with_grad(&g.iter().map(|x| x * scale.scale).collect::<Vec<_>>());
+    assert!(opt.step_scaled(be, &scaled, &mut scale).unwrap());
+    let (plain, mut opt) = with_grad(&g);
+    opt.step(be, &plain).unwrap();
+    assert_close("scaled step", &read(be, &scaled.0.value), &read(be, &plain.0.value), 1e-5, 1e-7);
+    // a scale at its floor that still overflows: the run has diverged
+    let mut floor = LossScale::dynamic();
+    while floor.scale > LossScale::MIN {
+        floor.update(f32::NAN).unwrap();
+    }
+    assert_eq!(floor.update(f32::NAN), None);
 }

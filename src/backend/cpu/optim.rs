@@ -14,7 +14,7 @@ impl OptimOps for CpuBackend {
         for t in [g, m, v] {
             expect_same_numel("adamw_step", p.shape(), t.shape())?;
         }
-        let gv = g.read().clone();
+        let gv: Vec<f32> = g.read().iter().map(|x| x * h.grad_scale).collect();
         let (mut pv, mut mv, mut vv) = (p.write_guard(), m.write_guard(), v.write_guard());
         let step = h.lr / h.bias_correction1;
         let sqrt_bc2 = h.bias_correction2.sqrt();

@@ -15,6 +15,9 @@ pub struct AdamWHyper {
     pub bias_correction1: f32,
     /// 1 − β2^t
     pub bias_correction2: f32,
+    /// What each gradient is multiplied by as it is read: 1, or 1/S for gradients of a loss
+    /// scaled by S ([`crate::optim::LossScale`]).
+    pub grad_scale: f32,
 }
 
 impl AdamWHyper {
@@ -29,13 +32,14 @@ impl AdamWHyper {
             weight_decay,
             bias_correction1: bc(beta1),
             bias_correction2: bc(beta2),
+            grad_scale: 1.0,
         }
     }
 }
 
 pub trait OptimOps: TensorOps {
-    /// One decoupled-weight-decay Adam step on a parameter, in place:
-    /// p ← p·(1 − lr·wd); m ← β1·m + (1−β1)·g; v ← β2·v + (1−β2)·g²;
+    /// One decoupled-weight-decay Adam step on a parameter, in place, with g the gradient times
+    /// `grad_scale`: p ← p·(1 − lr·wd); m ← β1·m + (1−β1)·g; v ← β2·v + (1−β2)·g²;
     /// p ← p − (lr / bc1) · m / (√v / √bc2 + eps).
     fn adamw_step(
         &self,

@@ -13,6 +13,7 @@ super::uniform!(OptimParams mirrors "optim"::"Params" {
     bias_correction1: f32,
     /// 1 − β2^t
     bias_correction2: f32,
+    grad_scale: f32,
 });
 
 impl OptimOps for GpuBackend {
@@ -37,6 +38,7 @@ impl OptimOps for GpuBackend {
             weight_decay: h.weight_decay,
             bias_correction1: h.bias_correction1,
             bias_correction2: h.bias_correction2,
+            grad_scale: h.grad_scale,
         };
         self.launch(
             &KernelId::new("optim", "adamw_step"),
