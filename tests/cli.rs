@@ -604,10 +604,11 @@ fn a_killed_library_run_leaves_no_partial_output() {
 }
 
 #[test]
-fn f16_training_scales_the_loss_for_f_delta_and_refuses_the_generator() {
-    // f_δ and the manifold train with f16 matmuls under dynamic loss scaling (f32 weights and
-    // moments); the generator has no loss scaling, so its training stops before any step and
-    // writes nothing. Adapters without SHADER_F16 never take the f16 kernel, and train in f32.
+fn f16_training_scales_the_loss_and_refuses_the_classifier() {
+    // f_δ, the manifold and the generator train with f16 matmuls under dynamic loss scaling
+    // (f32 weights and moments); the classifier has no loss scaling, so its training stops
+    // before any step and writes nothing. Adapters without SHADER_F16 never take the f16
+    // kernel, and train in f32.
     let dir = scratch("f16-training");
     let run = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_gpu-style"))
@@ -626,13 +627,34 @@ fn f16_training_scales_the_loss_for_f_delta_and_refuses_the_generator() {
     if !f16 {
         eprintln!("NOTE: this adapter has no SHADER_F16, so the f16 matmul does not apply");
     }
-    let o = run(&["train", "transfer", "--steps", "1", "--out", "g.safetensors"]);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (manifold, contact_net) = (
+        root.join("models/manifold_synth.safetensors"),
+        root.join("models/contact_net_synth.safetensors"),
+    );
+    let o = run(&[
+        "train",
+        "transfer",
+        "--manifold",
+        manifold.to_str().unwrap(),
+        "--contact-net",
+        contact_net.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--out",
+        "g.safetensors",
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(dir.join("g.safetensors").exists(), "no generator checkpoint");
+    assert_eq!(err.contains("dynamic loss scaling"), f16, "{err}");
+    let o = run(&["train", "classifier", "--steps", "1", "--out", "c.safetensors"]);
     if f16 {
         let err = stderr(&o);
         assert!(!o.status.success());
-        assert!(err.contains("the generator and the classifier train in f32"), "{err}");
+        assert!(err.contains("the classifier trains in f32"), "{err}");
         assert!(!err.contains("panicked"), "{err}");
-        assert!(!dir.join("g.safetensors").exists(), "a checkpoint was written");
+        assert!(!dir.join("c.safetensors").exists(), "a checkpoint was written");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -204,15 +204,15 @@ pub fn check_learning_rate(lr: f32) -> Result<()> {
 }
 
 /// The GPU backend a training run opened, refused with f16 matmuls (GPU_STYLE_F16) for the
-/// models whose training has no loss scaling (the generator and the classifier): their
-/// gradients would be rounded to f16 and underflow.
+/// one model whose training has no loss scaling (the classifier): its gradients would be
+/// rounded to f16 and underflow.
 fn training_gpu(
     gpu: gpu_style::backend::gpu::GpuBackend,
 ) -> Result<gpu_style::backend::gpu::GpuBackend> {
     anyhow::ensure!(
         !gpu.kernels().f16_matmul,
-        "GPU_STYLE_F16=matmul trains f_δ and the manifold only (with loss scaling); the generator \
-         and the classifier train in f32 (unset GPU_STYLE_F16)"
+        "GPU_STYLE_F16=matmul trains f_δ, the manifold and the generator (with loss scaling); \
+         the classifier trains in f32 (unset GPU_STYLE_F16)"
     );
     Ok(gpu)
 }
@@ -295,9 +295,11 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
                 set.template.skeleton.len()
             );
             if target.cpu() {
-                train_transfer(&CpuBackend::new(), &set, &args)
+                train_transfer(&CpuBackend::new(), &set, &args, LossScale::off())
             } else {
-                train_transfer(&training_gpu(target.gpu()?)?, &set, &args)
+                let gpu = target.gpu()?;
+                let loss_scale = loss_scale_for(&gpu);
+                train_transfer(&gpu, &set, &args, loss_scale)
             }
         }
         TrainModel::Classifier(args) => {
@@ -481,7 +483,12 @@ fn train_manifold<B: Backend>(
     Ok(())
 }
 
-fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &GeneratorTrainArgs) -> Result<()> {
+fn train_transfer<B: Backend>(
+    be: &B,
+    set: &TransferSet,
+    args: &GeneratorTrainArgs,
+    loss_scale: LossScale,
+) -> Result<()> {
     eprintln!("device: {}", be.device_name());
     let mmeta = gpu_style::nn::checkpoint::read_meta(&args.manifold)
         .with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
@@ -536,6 +543,7 @@ fn train_transfer<B: Backend>(be: &B, set: &TransferSet, args: &GeneratorTrainAr
         resume: args.resume.clone(),
         log_every: 10,
         save_every: args.save_every,
+        loss_scale,
     };
     let mut log = RunLog::new(&opts.out, "Generator training losses");
     let bar = super::progress::Progress::new(opts.steps as u64, "steps");

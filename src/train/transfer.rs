@@ -47,7 +47,7 @@ use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::kinematics::{FkCache, ForwardKinematics};
 use crate::nn::ParamSet;
 use crate::optim::adamw::AdamWConfig;
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 /// What a generator checkpoint's config records of its training, beside the model
@@ -87,6 +87,21 @@ pub struct LossWeights {
 /// 7 cm²/frame²) and raised the outputs' Fv (README): the generator cannot make the frozen
 /// decoder plant the feet.
 pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
+
+impl LossWeights {
+    /// Every weight times `s` (the losses' gradients times `s`, for loss scaling).
+    pub fn scaled(&self, s: f32) -> LossWeights {
+        LossWeights {
+            reconstruction: self.reconstruction * s,
+            hip_reconstruction: self.hip_reconstruction * s,
+            trajectory: self.trajectory * s,
+            contact: self.contact * s,
+            style: self.style.map(|w| w * s),
+            foot_planting: self.foot_planting * s,
+            latent_cycle: self.latent_cycle * s,
+        }
+    }
+}
 
 impl Default for LossWeights {
     fn default() -> Self {
@@ -742,6 +757,8 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
     pub log_every: u64,
     pub save_every: u64,
+    /// Loss scaling: off for f32 matmuls, dynamic for f16 ones (`GPU_STYLE_F16=matmul`).
+    pub loss_scale: LossScale,
 }
 
 pub enum Progress {
@@ -812,11 +829,16 @@ pub fn train<B: Backend>(
     };
     let mut rng = Rng::new(opts.seed ^ opt.step.wrapping_mul(0x9E37_79B9));
     let mut last = std::time::Instant::now();
+    let mut loss_scale = opts.loss_scale;
     while opt.step < opts.steps {
         let pairs = draw_pairs(&windows, opts.batch, &mut rng);
         let data = step_data(&windows, &pairs, t, f, models.hips);
-        let losses = models.forward_backward(be, &opts.weights, &data)?;
-        opt.step(be, &models.generator)?;
+        // every gradient's seed is a loss weight, so the weights times S scale the loss
+        let weights = opts.weights.scaled(loss_scale.scale);
+        let losses = models.forward_backward(be, &weights, &data)?;
+        if !opt.step_scaled(be, &models.generator, &mut loss_scale)? {
+            continue; // an overflow of the scaled loss: the scale was lowered
+        }
         let step = opt.step;
         if step % opts.log_every == 0 || step == opts.steps {
             let named = losses.named();
