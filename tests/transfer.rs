@@ -1343,6 +1343,26 @@ fn a_contact_clip_at_its_own_rate_keeps_its_cadence() {
     assert!(o >= 2 * w - 1, "looped twice it steps {o} times, stretched {w}: the cadence is kept");
 }
 
+/// The shipped models and the synthetic neutral walk retargeted onto the CMU skeleton of
+/// assimp-testmodels, at 120 fps in that file's units (with its frame count there); None, with
+/// a note, where assimp-testmodels is not installed.
+fn neutral_walk_on_the_cmu_rig(
+) -> Option<(TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedClip, usize)> {
+    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
+    if !cmu.exists() {
+        eprintln!("NOTE: {} is missing (install assimp-testmodels); not run", cmu.display());
+        return None;
+    }
+    let (m, neutral) = shipped();
+    let onto = PreparedClip::new("cmu", Clip::read(cmu, None).unwrap());
+    let mut on_cmu =
+        gpu_style::motion::retarget::retarget(&neutral.clip, &onto.clip.single_frame(0).unwrap());
+    on_cmu.to_file_units(onto.floor, onto.units_to_cm);
+    let frames = neutral.file_frames * 4;
+    let content = PreparedClip::new("neutral on cmu", on_cmu.resample_to_file(120.0, frames));
+    Some((m, content, frames))
+}
+
 #[test]
 fn contact_control_follows_the_timeline_on_a_content_of_another_rig() {
     // The synthetic neutral walk retargeted onto the CMU skeleton of assimp-testmodels at 120
@@ -1352,19 +1372,8 @@ fn contact_control_follows_the_timeline_on_a_content_of_another_rig() {
     use gpu_style::motion::contact::{debounce, foot_contacts, MIN_PHASE_FRAMES};
     use gpu_style::motion::features::{prepare, Reconstruction};
     use gpu_style::transfer::{time_warp, transfer, LockSource};
-    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
-    if !cmu.exists() {
-        eprintln!("NOTE: {} is missing (install assimp-testmodels); not run", cmu.display());
-        return;
-    }
-    let (m, neutral) = shipped();
+    let Some((m, content, frames)) = neutral_walk_on_the_cmu_rig() else { return };
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let onto = PreparedClip::new("cmu", Clip::read(cmu, None).unwrap());
-    let mut on_cmu =
-        gpu_style::motion::retarget::retarget(&neutral.clip, &onto.clip.single_frame(0).unwrap());
-    on_cmu.to_file_units(onto.floor, onto.units_to_cm);
-    let frames = neutral.file_frames * 4;
-    let content = PreparedClip::new("neutral on cmu", on_cmu.resample_to_file(120.0, frames));
     let timing = PreparedClip::new(
         "bouncy",
         Clip::read(&root.join("assets/clips/synth_bouncy.bvh"), None).unwrap(),
@@ -1424,19 +1433,8 @@ fn the_default_lock_stands_the_feet_through_the_contents_phases_on_another_rig()
     use gpu_style::motion::contact::foot_contacts;
     use gpu_style::motion::features::{prepare, Reconstruction};
     use gpu_style::transfer::{transfer, LockSource};
-    let cmu = std::path::Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
-    if !cmu.exists() {
-        eprintln!("NOTE: {} is missing (install assimp-testmodels); not run", cmu.display());
-        return;
-    }
-    let (m, neutral) = shipped();
+    let Some((m, content, frames)) = neutral_walk_on_the_cmu_rig() else { return };
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let onto = PreparedClip::new("cmu", Clip::read(cmu, None).unwrap());
-    let mut on_cmu =
-        gpu_style::motion::retarget::retarget(&neutral.clip, &onto.clip.single_frame(0).unwrap());
-    on_cmu.to_file_units(onto.floor, onto.units_to_cm);
-    let frames = neutral.file_frames * 4;
-    let content = PreparedClip::new("neutral on cmu", on_cmu.resample_to_file(120.0, frames));
     let style = PreparedClip::new(
         "old",
         Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap(),

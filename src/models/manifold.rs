@@ -475,8 +475,16 @@ impl<B: Backend> Manifold<B> {
         position: Option<&PositionTerm<B>>,
         contacts: Option<&FootContacts<B>>,
     ) -> Result<ManifoldLosses<B>> {
-        let losses = self.forward_backward(be, motion, hip, seed, position, contacts)?;
-        opt.step(be, self)?;
+        let (losses, _) = self.train_step_scaled(
+            be,
+            opt,
+            motion,
+            hip,
+            seed,
+            position,
+            contacts,
+            &mut LossScale::off(),
+        )?;
         Ok(losses)
     }
 
