@@ -50,8 +50,15 @@ fn classifier_separates_synthetic_styles() {
         clips.iter().cloned().partition(|c| c.name.ends_with("0.bvh") || c.name.ends_with("1.bvh"));
     let out = std::env::temp_dir()
         .join(format!("gpu-style-classifier-{}.safetensors", std::process::id()));
-    let opts =
-        TrainOptions { frames: 32, steps: 60, batch: 16, lr: 1e-3, seed: 1, out: out.clone() };
+    let opts = TrainOptions {
+        frames: 32,
+        steps: 60,
+        batch: 16,
+        lr: 1e-3,
+        seed: 1,
+        out: out.clone(),
+        loss_scale: gpu_style::optim::LossScale::off(),
+    };
     let (train_acc, test_acc) =
         train(gpu(), &tr, &te, "synthetic", "synthetic", &opts, |_| {}).unwrap();
     assert!(train_acc > 0.9 && test_acc > 0.8, "accuracy train {train_acc} test {test_acc}");

@@ -604,11 +604,10 @@ fn a_killed_library_run_leaves_no_partial_output() {
 }
 
 #[test]
-fn f16_training_scales_the_loss_and_refuses_the_classifier() {
-    // f_δ, the manifold and the generator train with f16 matmuls under dynamic loss scaling
-    // (f32 weights and moments); the classifier has no loss scaling, so its training stops
-    // before any step and writes nothing. Adapters without SHADER_F16 never take the f16
-    // kernel, and train in f32.
+fn f16_training_scales_the_loss_of_every_network() {
+    // f_δ, the generator and the classifier (and the manifold, as f_δ) train with f16 matmuls
+    // under dynamic loss scaling (f32 weights and moments). Adapters without SHADER_F16 never
+    // take the f16 kernel, and train in f32.
     let dir = scratch("f16-training");
     let run = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_gpu-style"))
@@ -648,13 +647,10 @@ fn f16_training_scales_the_loss_and_refuses_the_classifier() {
     assert!(o.status.success(), "{err}");
     assert!(dir.join("g.safetensors").exists(), "no generator checkpoint");
     assert_eq!(err.contains("dynamic loss scaling"), f16, "{err}");
-    let o = run(&["train", "classifier", "--steps", "1", "--out", "c.safetensors"]);
-    if f16 {
-        let err = stderr(&o);
-        assert!(!o.status.success());
-        assert!(err.contains("the classifier trains in f32"), "{err}");
-        assert!(!err.contains("panicked"), "{err}");
-        assert!(!dir.join("c.safetensors").exists(), "a checkpoint was written");
-    }
+    let o = run(&["train", "classifier", "--steps", "2", "--out", "c.safetensors"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(dir.join("c.safetensors").exists(), "no classifier checkpoint");
+    assert_eq!(err.contains("dynamic loss scaling"), f16, "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -203,20 +203,6 @@ pub fn check_learning_rate(lr: f32) -> Result<()> {
     Ok(())
 }
 
-/// The GPU backend a training run opened, refused with f16 matmuls (GPU_STYLE_F16) for the
-/// one model whose training has no loss scaling (the classifier): its gradients would be
-/// rounded to f16 and underflow.
-fn training_gpu(
-    gpu: gpu_style::backend::gpu::GpuBackend,
-) -> Result<gpu_style::backend::gpu::GpuBackend> {
-    anyhow::ensure!(
-        !gpu.kernels().f16_matmul,
-        "GPU_STYLE_F16=matmul trains f_δ, the manifold and the generator (with loss scaling); \
-         the classifier trains in f32 (unset GPU_STYLE_F16)"
-    );
-    Ok(gpu)
-}
-
 /// The loss scaling a run on `gpu` needs: dynamic with f16 matmuls (their backward rounds the
 /// gradients to f16; the weights, moments and sums stay f32), off otherwise.
 fn loss_scale_for(gpu: &gpu_style::backend::gpu::GpuBackend) -> LossScale {
@@ -308,7 +294,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
             let (train, test): (Vec<_>, Vec<_>) = clips
                 .into_iter()
                 .partition(|c| c.split == gpu_style::motion::dataset::Split::Train);
-            let gpu = training_gpu(target.gpu_only("train classifier")?)?;
+            let gpu = target.gpu_only("train classifier")?;
             eprintln!("device: {}", gpu_style::backend::TensorOps::device_name(&gpu));
             let opts = gpu_style::train::classifier::TrainOptions {
                 frames: args.frames,
@@ -317,6 +303,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
                 lr: args.lr,
                 seed: args.seed,
                 out: args.out.clone(),
+                loss_scale: loss_scale_for(&gpu),
             };
             let (tr, te) = gpu_style::train::classifier::train(
                 &gpu,

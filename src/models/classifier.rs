@@ -15,7 +15,7 @@ use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::conv1d::Conv1dCache;
 use crate::nn::linear::LinearCache;
 use crate::nn::{ActivationLayer, Conv1d, Linear, Param, ParamSet};
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -103,10 +103,23 @@ impl<B: Backend> StyleClassifier<B> {
         motion: &B::Tensor,
         one_hot: &B::Tensor,
     ) -> Result<B::Tensor> {
+        Ok(self.train_step_scaled(be, opt, motion, one_hot, &mut LossScale::off())?.0)
+    }
+
+    /// [`Self::train_step`] on the loss scaled by `loss_scale` ([`AdamW::step_scaled`]);
+    /// also returns whether the step was applied (false: skipped for an overflow).
+    pub fn train_step_scaled(
+        &self,
+        be: &B,
+        opt: &mut AdamW<B>,
+        motion: &B::Tensor,
+        one_hot: &B::Tensor,
+        loss_scale: &mut LossScale,
+    ) -> Result<(B::Tensor, bool)> {
         self.zero_grads(be)?;
         let (_, p, c) = self.forward(be, motion)?;
         let loss = be.mse(&p, one_hot)?;
-        let d_p = be.mse_backward(&p, one_hot, 1.0)?;
+        let d_p = be.mse_backward(&p, one_hot, loss_scale.scale)?;
         let d_logits = be.softmax_backward(&c.probabilities, &d_p, 1.0)?;
         let d_pooled = self.head.backward(be, &c.head, &d_logits)?;
         let (b, e, t) = (d_pooled.shape()[0], self.config.embedding, c.frames);
@@ -120,8 +133,8 @@ impl<B: Backend> StyleClassifier<B> {
             }
             d = conv.backward(be, cc, &d)?;
         }
-        opt.step(be, self)?;
-        Ok(loss)
+        let applied = opt.step_scaled(be, self, loss_scale)?;
+        Ok((loss, applied))
     }
 }
 

@@ -10,7 +10,7 @@ use crate::motion::features::FEATURES_PER_JOINT;
 use crate::motion::windows::{window_starts, NormStats};
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::optim::adamw::AdamWConfig;
-use crate::optim::AdamW;
+use crate::optim::{AdamW, LossScale};
 use crate::rng::Rng;
 
 /// Labelled windows [T, F] (normalised) with their style index.
@@ -67,6 +67,8 @@ pub struct TrainOptions {
     pub lr: f32,
     pub seed: u64,
     pub out: PathBuf,
+    /// Loss scaling: off for f32 matmuls, dynamic for f16 ones (`GPU_STYLE_F16=matmul`).
+    pub loss_scale: LossScale,
 }
 
 /// Trains on the training clips, reports test accuracy, saves the checkpoint; returns
@@ -117,6 +119,7 @@ pub fn train<B: Backend>(
     ));
     let mut rng = Rng::new(opts.seed);
     let s = styles.len();
+    let mut loss_scale = opts.loss_scale;
     while opt.step < opts.steps {
         let idx: Vec<usize> = (0..opts.batch).map(|_| rng.below(train_w.len())).collect();
         let data: Vec<f32> = idx.iter().flat_map(|&i| train_w[i].1.clone()).collect();
@@ -124,12 +127,16 @@ pub fn train<B: Backend>(
         for (k, &i) in idx.iter().enumerate() {
             onehot[k * s + train_w[i].0] = 1.0;
         }
-        let loss = net.train_step(
+        let (loss, applied) = net.train_step_scaled(
             be,
             &mut opt,
             &be.from_slice(&data, &[opts.batch, opts.frames, f])?,
             &be.from_slice(&onehot, &[opts.batch, s])?,
+            &mut loss_scale,
         )?;
+        if !applied {
+            continue; // an overflow of the scaled loss: the scale was lowered
+        }
         if opt.step % 50 == 0 {
             let v = super::read_losses_or_stop(
                 be,
