@@ -626,23 +626,9 @@ fn f16_training_scales_the_loss_of_every_network() {
     if !f16 {
         eprintln!("NOTE: this adapter has no SHADER_F16, so the f16 matmul does not apply");
     }
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (manifold, contact_net) = (
-        root.join("models/manifold_synth.safetensors"),
-        root.join("models/contact_net_synth.safetensors"),
-    );
-    let o = run(&[
-        "train",
-        "transfer",
-        "--manifold",
-        manifold.to_str().unwrap(),
-        "--contact-net",
-        contact_net.to_str().unwrap(),
-        "--steps",
-        "2",
-        "--out",
-        "g.safetensors",
-    ]);
+    // from a folder of its own, on the built-in synthetic set: the shipped synthetic manifold
+    // and f_δ are found without being named
+    let o = run(&["train", "transfer", "--steps", "2", "--out", "g.safetensors"]);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(dir.join("g.safetensors").exists(), "no generator checkpoint");

@@ -54,12 +54,15 @@ pub struct GeneratorTrainArgs {
     #[command(flatten)]
     data: DataArgs,
     /// The trained manifold whose frozen decoder the generator drives (its window length is the
-    /// generator's).
-    #[arg(long, default_value = "models/manifold_bandai.safetensors")]
-    manifold: PathBuf,
-    /// The trained f_δ of the contact loss (Eq. 3).
-    #[arg(long, default_value = "models/contact_net_bandai_paper.safetensors")]
-    contact_net: PathBuf,
+    /// generator's). Default: the shipped `models/manifold_bandai.safetensors` with --data, the
+    /// shipped `models/manifold_synth.safetensors` for the built-in synthetic set.
+    #[arg(long)]
+    manifold: Option<PathBuf>,
+    /// The trained f_δ of the contact loss (Eq. 3). Default: the shipped
+    /// `models/contact_net_bandai_paper.safetensors` with --data,
+    /// `models/contact_net_synth.safetensors` for the built-in synthetic set.
+    #[arg(long)]
+    contact_net: Option<PathBuf>,
     /// small (trainable on lavapipe) or paper (transformer d = 256, 3 layers).
     #[arg(long, value_enum, default_value_t)]
     preset: Preset,
@@ -477,12 +480,33 @@ fn train_transfer<B: Backend>(
     loss_scale: LossScale,
 ) -> Result<()> {
     eprintln!("device: {}", be.device_name());
-    let mmeta = gpu_style::nn::checkpoint::read_meta(&args.manifold)
-        .with_context(|| format!("reading the manifold {}", args.manifold.display()))?;
+    // the frozen networks: as given, or the shipped pair for the data (synthetic or not), found
+    // from any working folder; the checkpoint records the names as given
+    let synthetic = args.data.data.is_none();
+    let (manifold_name, contact_net_name) = (
+        args.manifold.clone().unwrap_or_else(|| {
+            PathBuf::from(if synthetic {
+                "models/manifold_synth.safetensors"
+            } else {
+                "models/manifold_bandai.safetensors"
+            })
+        }),
+        args.contact_net.clone().unwrap_or_else(|| {
+            PathBuf::from(if synthetic {
+                "models/contact_net_synth.safetensors"
+            } else {
+                "models/contact_net_bandai_paper.safetensors"
+            })
+        }),
+    );
+    let (manifold, contact_net) =
+        (gpu_style::shipped::locate(&manifold_name), gpu_style::shipped::locate(&contact_net_name));
+    let mmeta = gpu_style::nn::checkpoint::read_meta(&manifold)
+        .with_context(|| format!("reading the manifold {}", manifold.display()))?;
     let mc: ManifoldConfig = serde_json::from_value(mmeta.config)
-        .with_context(|| format!("{}: bad manifold config", args.manifold.display()))?;
+        .with_context(|| format!("{}: bad manifold config", manifold.display()))?;
     let joints = set.template.skeleton.len();
-    anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", args.manifold.display(), mc.features);
+    anyhow::ensure!(mc.features == joints * 12, "{}: the manifold has {} features, the data's skeleton {joints} joints (12 each): train a manifold on this data first", manifold.display(), mc.features);
     let [zt, zd] = mc.latent_shape();
     let mut config = match args.preset {
         Preset::Small => GeneratorConfig::small(joints, mc.frames, zt, zd),
@@ -501,20 +525,14 @@ fn train_transfer<B: Backend>(
         latent_cycle: args.latent_cycle_loss,
         ..Default::default()
     };
-    let models = TransferModels::build(
-        be,
-        &set.template,
-        &config,
-        &args.manifold,
-        &args.contact_net,
-        args.seed,
-    )?;
+    let models =
+        TransferModels::build(be, &set.template, &config, &manifold, &contact_net, args.seed)?;
     let models = TrainingModels::new(be, models, &set.template.skeleton)?;
     let tc = TransferConfig {
         generator: config,
         joint_names: set.template.skeleton.names.clone(),
-        manifold: args.manifold.display().to_string(),
-        contact_net: args.contact_net.display().to_string(),
+        manifold: manifold_name.display().to_string(),
+        contact_net: contact_net_name.display().to_string(),
         reference_pose: Some(gpu_style::models::bundle::reference_pose_text(&set.template, 0)?),
         frozen_fingerprints: None,
         training: transfer::training_record(&weights),
