@@ -28,7 +28,8 @@ use crate::motion::contact::{
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::foot_lock::{
-    clear_swing, drive_feet, lock_feet, resting_toe_height, StanceGeometry, Stands,
+    clear_swing, drive_feet, lock_feet, mean_hips_height, resting_toe_height, StanceGeometry,
+    Stands,
 };
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -766,25 +767,21 @@ pub fn put_feet(
 }
 
 /// The mean hips height (cm above the floor) the output keeps on the content's rig: the
-/// content's, moved at the trajectory weight towards the trajectory clip's, scaled to the
-/// content's legs ("a crouch stays a crouch", with the path).
+/// content's (`content_hips`, its [`mean_hips_height`]), moved at the trajectory weight
+/// towards the trajectory clip's (with its mean hips height), scaled to the content's legs ("a
+/// crouch stays a crouch", with the path).
 pub fn path_hips_height(
     content: &PreparedClip,
-    trajectory: Option<&PreparedClip>,
+    content_hips: f64,
+    trajectory: Option<(&PreparedClip, f64)>,
     w: Weights,
 ) -> f64 {
-    let mean = |c: &Clip| {
-        let hips = c.skeleton.role(crate::motion::skeleton::Role::Hips);
-        let poses = c.poses();
-        poses.iter().map(|p| p.positions[hips].y).sum::<f64>() / poses.len().max(1) as f64
-    };
-    let own = mean(&content.clip);
     match trajectory {
-        Some(t) if w.trajectory > 0.0 => {
+        Some((t, hips)) if w.trajectory > 0.0 => {
             let scale = content.clip.skeleton.leg_length() / t.clip.skeleton.leg_length().max(1e-9);
-            own + (mean(&t.clip) * scale - own) * w.trajectory as f64
+            content_hips + (hips * scale - content_hips) * w.trajectory as f64
         }
-        _ => own,
+        _ => content_hips,
     }
 }
 
@@ -871,7 +868,16 @@ fn finish_clip<B: Backend>(
         return Ok(back_onto_content(src.content, out));
     };
     let (skeleton, poses) = (&src.content.clip.skeleton, src.content.clip.poses());
-    let contact = src.contact.map(|c| foot_contacts(&c.clip.skeleton, &c.clip.poses()));
+    let contact = src
+        .contact
+        .filter(|_| w.contact > 0.0)
+        .map(|c| foot_contacts(&c.clip.skeleton, &c.clip.poses()));
+    let trajectory = src.trajectory.filter(|_| w.trajectory > 0.0).map(|t| {
+        let hips = mean_hips_height(&t.clip.skeleton, &t.clip.poses());
+        (t, hips)
+    });
+    let hips_height =
+        path_hips_height(src.content, mean_hips_height(skeleton, &poses), trajectory, w);
     let timeline =
         source.timeline(&out, &foot_contacts(skeleton, &poses), contact.as_deref(), w, || {
             output_contacts(be, m, &f)
@@ -884,7 +890,7 @@ fn finish_clip<B: Backend>(
         &timeline,
         geometry.as_ref(),
         resting_toe_height(skeleton, &poses),
-        Some(path_hips_height(src.content, src.trajectory, w)),
+        Some(hips_height),
     );
     Ok(in_content_units(src.content, on_content))
 }

@@ -648,15 +648,14 @@ fn driven_feet_stand_where_the_contents_stand_and_a_crouch_is_kept() {
     // whose hips are 5 cm lower: the body comes down to within the band above that height, and
     // each foot still stands, in the middle of each phase, where the clip's own foot stood.
     use gpu_style::motion::contact::{foot_contacts, phases};
-    use gpu_style::motion::foot_lock::{drive_feet, StanceGeometry, Stands, HIPS_HEIGHT_BAND_CM};
+    use gpu_style::motion::foot_lock::{
+        drive_feet, mean_hips_height, StanceGeometry, Stands, HIPS_HEIGHT_BAND_CM,
+    };
     use gpu_style::motion::skeleton::Role;
     let c = synth_clip(SynthStyle::Neutral, 120, 6);
     let poses = c.clip.poses();
     let s = &c.clip.skeleton;
-    let hips = s.role(Role::Hips);
-    let mean_hips = |p: &[gpu_style::motion::clip::Pose]| {
-        p.iter().map(|q| q.positions[hips].y).sum::<f64>() / p.len() as f64
-    };
+    let mean_hips = |p: &[gpu_style::motion::clip::Pose]| mean_hips_height(s, p);
     let labels = foot_contacts(s, &poses);
     let geometry = StanceGeometry::of(s, &poses).expect("both feet stand");
     let target = mean_hips(&poses) - 5.0;

@@ -23,7 +23,7 @@ use crate::error::Result;
 use crate::models::bundle::TransferModels;
 use crate::motion::contact::foot_contacts;
 use crate::motion::features::Reconstruction;
-use crate::motion::foot_lock::{resting_toe_height, StanceGeometry};
+use crate::motion::foot_lock::{mean_hips_height, resting_toe_height, StanceGeometry};
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
@@ -121,12 +121,17 @@ pub fn evaluate<B: Backend>(
     let mut own_contacts = Vec::with_capacity(clips.len());
     let mut resting_toes = Vec::with_capacity(clips.len());
     let mut geometries = Vec::with_capacity(clips.len());
+    let mut hips_heights = Vec::with_capacity(clips.len());
+    let mut own_poses = Vec::with_capacity(clips.len());
     for c in clips {
         let poses = c.clip.poses();
         dataset.add(foot_skating(&c.clip.skeleton, &poses));
         own_contacts.push(foot_contacts(&c.clip.skeleton, &poses));
         resting_toes.push(resting_toe_height(&c.clip.skeleton, &poses));
         geometries.push(StanceGeometry::of(&c.clip.skeleton, &poses));
+        hips_heights.push(mean_hips_height(&c.clip.skeleton, &poses));
+        // kept only where the lock stands each phase where the content's foot stands
+        own_poses.push(if foot_lock.is_some() { poses } else { Vec::new() });
     }
     // the classifier's features of the real clips, by style
     let real: Option<Vec<Vec<Vec<f64>>>> = match &probe {
@@ -192,14 +197,19 @@ pub fn evaluate<B: Backend>(
                     source.timeline(&cm, &own_contacts[ci], Some(&own_contacts[si]), w, || {
                         contact_of_hip(&f.hip)
                     })?;
-                let content_poses = content.clip.poses();
+                let hips = path_hips_height(
+                    content,
+                    hips_heights[ci],
+                    Some((&clips[si], hips_heights[si])),
+                    w,
+                );
                 put_feet(
                     &mut cm,
-                    &content_poses,
+                    &own_poses[ci],
                     &timeline,
                     geometries[ci].as_ref(),
                     resting_toes[ci],
-                    Some(path_hips_height(content, Some(&clips[si]), w)),
+                    Some(hips),
                 );
             }
             let poses = cm.poses();

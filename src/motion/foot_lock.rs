@@ -66,6 +66,12 @@ pub fn standing_toe_height(s: &Skeleton, poses: &[Pose]) -> Option<f64> {
     Some(lower[lower.len() / 2])
 }
 
+/// The mean height (cm, floor at 0) of a clip's hips over its frames; 0 for none.
+pub fn mean_hips_height(s: &Skeleton, poses: &[Pose]) -> f64 {
+    let hips = s.role(Role::Hips);
+    poses.iter().map(|p| p.positions[hips].y).sum::<f64>() / poses.len().max(1) as f64
+}
+
 /// The furthest [`raise_body`] is asked to move a body (cm): a larger gap between a decoded
 /// body's feet and the floor is what the motion does (a jump), not a placement error.
 pub const MAX_BODY_RAISE_CM: f64 = 10.0;
@@ -76,10 +82,11 @@ pub const MAX_BODY_RAISE_CM: f64 = 10.0;
 /// than a crouching content (a boxer on the CMU rig, in a walk's style) still crouches.
 pub const HIPS_HEIGHT_BAND_CM: f64 = 2.0;
 
-/// Moves the whole body of `clip` up by `dy` cm (down where negative), through the lowest joint
-/// from the hips up that has a Y position channel (the one whose translation the file keeps);
-/// a clip with no such joint is left as it is.
-pub fn raise_body(clip: &mut Clip, dy: f64) {
+/// Moves the whole body of `clip` (whose global poses are `poses`) up by `dy` cm (down where
+/// negative), through the lowest joint from the hips up that has a Y position channel (the one
+/// whose translation the file keeps), and `poses` with it; a clip with no such joint is left
+/// as it is.
+pub fn raise_body(clip: &mut Clip, poses: &mut [Pose], dy: f64) {
     use super::bvh::Channel;
     let s = &clip.skeleton;
     let mut carrier = Some(s.role(Role::Hips));
@@ -91,13 +98,27 @@ pub fn raise_body(clip: &mut Clip, dy: f64) {
     }
     let Some(j) = carrier else { return };
     let parent = s.parents[j];
-    let poses = parent.map(|_| clip.poses());
-    for f in 0..clip.frames() {
-        let up = match (parent, &poses) {
-            (Some(p), Some(poses)) => poses[f].rotations[p].inverse() * DVec3::Y * dy,
-            _ => DVec3::Y * dy,
+    // the carrier and every joint below it move by the same world offset; rotations stay
+    let below: Vec<bool> = (0..s.len())
+        .map(|mut k| loop {
+            if k == j {
+                break true;
+            }
+            match s.parents[k] {
+                Some(p) => k = p,
+                None => break false,
+            }
+        })
+        .collect();
+    for (f, pose) in poses.iter_mut().enumerate().take(clip.frames()) {
+        let up = match parent {
+            Some(p) => pose.rotations[p].inverse() * DVec3::Y * dy,
+            None => DVec3::Y * dy,
         };
         clip.translations[f][j] += up;
+        for (x, _) in pose.positions.iter_mut().zip(&below).filter(|(_, b)| **b) {
+            x.y += dy;
+        }
     }
 }
 
@@ -586,20 +607,19 @@ pub fn drive_feet(
     if frames == 0 {
         return;
     }
-    let before = clip.poses();
-    if let Some(own) = standing_toe_height(&s, &before) {
+    let mut poses = clip.poses();
+    if let Some(own) = standing_toe_height(&s, &poses) {
         let stand = (geometry.standing_toe_cm - own).clamp(-MAX_BODY_RAISE_CM, MAX_BODY_RAISE_CM);
-        let hips = s.role(Role::Hips);
-        let mean = before.iter().map(|p| p.positions[hips].y).sum::<f64>() / before.len() as f64;
+        let mean = mean_hips_height(&s, &poses);
         // lowered into the band, never raised into it: a lower body still reaches its stands
         // by bending the knees, a higher one would stand on tiptoe or hang its feet
         let raised = match hips_height_cm {
             Some(h) => (mean + stand).min(h + HIPS_HEIGHT_BAND_CM),
             None => mean + stand,
         };
-        raise_body(clip, raised - mean);
+        raise_body(clip, &mut poses, raised - mean);
     }
-    let poses = clip.poses();
+    let poses = poses;
     for (k, leg) in leg_joints(&s).into_iter().enumerate() {
         let ph = phases(&contacts[..frames], k);
         if ph.is_empty() {
