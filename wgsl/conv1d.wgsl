@@ -20,6 +20,10 @@ struct Params {
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read> dy: array<f32>;
 @group(0) @binding(5) var<storage, read_write> out: array<f32>;
+// vec4 views of the same bindings, for im2col4 and col2im4
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> dy4: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> out4: array<vec4<f32>>;
 
 const WG: u32 = 64u;
 
@@ -169,4 +173,121 @@ fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
         if (s >= 0) { v = x[x_row + u32(s)]; }
         out[out_row + t] = v;
     }
+}
+
+// The same two lowerings four frames at a time, for T a multiple of 4 (rows then start on vec4
+// boundaries). lavapipe loads a vec4 per lane for about the cost of one float, so a frame group
+// away from the edges reads two aligned vec4s and shifts them, where im2col and col2im load
+// every frame by itself. Groups that touch the padding take the per-frame path in loops of
+// their own: lavapipe runs both sides of a branch whenever it cannot prove the branch uniform,
+// so one loop with an edge test in it paid for the per-frame path in every group.
+
+// Frames t0 + shift .. t0 + shift + 3 of a row whose frame t0 is vec4 a0 (t0 a multiple of 4),
+// from the vec4s v0 = a0 + ⌊shift/4⌋ and v1 = v0 + 1, r = shift mod 4 (selects, not a switch:
+// no branch for lavapipe to run every side of).
+fn shift4(v0: vec4<f32>, v1: vec4<f32>, r: u32) -> vec4<f32> {
+    let s1 = vec4(v0.y, v0.z, v0.w, v1.x);
+    let s2 = vec4(v0.z, v0.w, v1.x, v1.y);
+    let s3 = vec4(v0.w, v1.x, v1.y, v1.z);
+    return select(select(select(v0, s1, r == 1u), s2, r == 2u), s3, r == 3u);
+}
+
+// One float through the vec4 views (an entry point may use only one view of a binding)
+fn x_at(i: u32) -> f32 { return x4[i / 4u][i % 4u]; }
+fn dy_at(i: u32) -> f32 { return dy4[i / 4u][i % 4u]; }
+
+// ⌊i/4⌋ and i mod 4 (in 0..3) of a signed offset
+fn floor_div4(i: i32) -> i32 { return (i - (((i % 4) + 4) % 4)) / 4; }
+fn mod4(i: i32) -> u32 { return u32(((i % 4) + 4) % 4); }
+
+// Frame group g (frames 4g .. 4g+3) of im2col's row for tap offset off, frame by frame.
+fn im2col_group_by_frame(x_row: u32, g: u32, off: i32) -> vec4<f32> {
+    var v = vec4<f32>(0.0);
+    for (var i = 0u; i < 4u; i++) {
+        let s = source_frame(i32(4u * g + i) + off);
+        if (s >= 0) { v[i] = x_at(x_row + u32(s)); }
+    }
+    return v;
+}
+
+@compute @workgroup_size(64)
+fn im2col4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in * P.kernel) { return; }
+    let bi = idx % P.batch;
+    let ck = idx / P.batch;
+    let c = ck / P.kernel;
+    let off = tap_offset(ck % P.kernel);
+    let x_row = (bi * P.c_in + c) * P.time;
+    let out_row = ck * P.batch * P.time + bi * P.time;
+    let groups = i32(P.time / 4u);
+    // groups whose frames 4g + off .. 4g + off + 3 all lie inside the clip: g_lo <= g < g_hi
+    let g_lo = u32(clamp(-floor_div4(off), 0, groups));
+    let g_hi = u32(clamp(floor_div4(i32(P.time) - 4 - off) + 1, i32(g_lo), groups));
+    let q = floor_div4(off);
+    let r = mod4(off);
+    for (var g = 0u; g < g_lo; g++) { out4[out_row / 4u + g] = im2col_group_by_frame(x_row, g, off); }
+    for (var g = g_lo; g < g_hi; g++) {
+        let a = u32(i32(x_row / 4u + g) + q);
+        out4[out_row / 4u + g] = shift4(x4[a], x4[a + select(0u, 1u, r != 0u)], r);
+    }
+    for (var g = g_hi; g < u32(groups); g++) { out4[out_row / 4u + g] = im2col_group_by_frame(x_row, g, off); }
+}
+
+// Frame s of col2im's output for channel c of batch item bi, by the per-frame gather.
+fn col2im_frame(c: u32, bi: u32, s: i32) -> f32 {
+    let t_len = i32(P.time);
+    let bt_len = P.batch * P.time;
+    var sum = 0.0;
+    for (var k = 0u; k < P.kernel; k++) {
+        let off = tap_offset(k);
+        let row = (c * P.kernel + k) * bt_len + bi * P.time;
+        var t = s - off;
+        if (t >= 0 && t < t_len) { sum += dy_at(row + u32(t)); }
+        if (P.padding == 1u) {
+            if (s > 0) {
+                t = -s - off;
+                if (t >= 0 && t < t_len) { sum += dy_at(row + u32(t)); }
+            }
+            if (s < t_len - 1) {
+                t = 2 * (t_len - 1) - s - off;
+                if (t >= 0 && t < t_len) { sum += dy_at(row + u32(t)); }
+            }
+        }
+    }
+    return sum;
+}
+
+fn col2im_group_by_frame(c: u32, bi: u32, g: u32) -> vec4<f32> {
+    let s0 = i32(4u * g);
+    return vec4(col2im_frame(c, bi, s0), col2im_frame(c, bi, s0 + 1), col2im_frame(c, bi, s0 + 2), col2im_frame(c, bi, s0 + 3));
+}
+
+@compute @workgroup_size(64)
+fn col2im4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in) { return; }
+    let bi = idx % P.batch;
+    let c = idx / P.batch;
+    let bt_len = P.batch * P.time;
+    let out4_row = (bi * P.c_in + c) * P.time / 4u;
+    let groups = i32(P.time / 4u);
+    // groups of frames s0 .. s0+3 with s0 > reach and s0 + 3 < T - 1 - reach (reach: the widest
+    // tap offset) read only t = s - off inside the clip and no reflected position
+    let reach = i32(P.kernel / 2u) * i32(P.dilation);
+    let g_lo = u32(clamp(floor_div4(reach) + 1, 0, groups));
+    let g_hi = u32(clamp(floor_div4(i32(P.time) - 5 - reach) + 1, i32(g_lo), groups));
+    for (var g = 0u; g < g_lo; g++) { out4[out4_row + g] = col2im_group_by_frame(c, bi, g); }
+    for (var g = g_lo; g < g_hi; g++) {
+        var acc = vec4<f32>(0.0);
+        for (var k = 0u; k < P.kernel; k++) {
+            let off = tap_offset(k);
+            let row4 = ((c * P.kernel + k) * bt_len + bi * P.time) / 4u;
+            let a = u32(i32(row4 + g) + floor_div4(-off));
+            let r = mod4(-off);
+            acc += shift4(dy4[a], dy4[a + select(0u, 1u, r != 0u)], r);
+        }
+        out4[out4_row + g] = acc;
+    }
+    for (var g = g_hi; g < u32(groups); g++) { out4[out4_row + g] = col2im_group_by_frame(c, bi, g); }
 }

@@ -6,7 +6,8 @@
 // a subgroup's lanes one lane at a time, with a branch and a bounds check each, so the vec4
 // kernel spends most of its time loading. A texel fetch goes through the texture unit's code,
 // which fetches 8 lanes' texels at once. Measured at 1024³: about 19 GFLOP/s against 5.5 for
-// wgsl/matmul_vec4.wgsl.
+// wgsl/matmul_vec4.wgsl with sampled textures, 29.5 with the storage-texture reads and
+// multiply-add chains below (docs/benchmarks.md, "What lavapipe makes of the texture matmul").
 //
 // Two entry points:
 // - `pack` (and `pack_vec4`) writes op(X) of one operand, any transpose and any size, into a 2-D array texture of
@@ -114,19 +115,22 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
-@group(0) @binding(1) var a_tex: texture_2d_array<f32>;
-@group(0) @binding(2) var b_tex: texture_2d_array<f32>;
+// Read as storage textures: lavapipe's image load is a lean call (eight 16-byte loads and a
+// transpose), where a sampled texel fetch also reloads the texture's descriptor fields per lane.
+// Measured at 1024³ (best of four alternating runs): 20.0 → 22.7 GFLOP/s.
+@group(0) @binding(1) var a_tex: texture_storage_2d_array<rgba32float, read>;
+@group(0) @binding(2) var b_tex: texture_storage_2d_array<rgba32float, read>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 @group(0) @binding(4) var<storage, read_write> c: array<f32>;
 
 // Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is
 // op(A)(y + i, 4x .. 4x+3); for B, column q is op(B)(y + q, 4x .. 4x+3).
-fn four_rows(t: texture_2d_array<f32>, x: u32, y: u32, layer: u32) -> mat4x4<f32> {
+fn four_rows(t: texture_storage_2d_array<rgba32float, read>, x: u32, y: u32, layer: u32) -> mat4x4<f32> {
     return mat4x4<f32>(
-        textureLoad(t, vec2<u32>(x, y), layer, 0),
-        textureLoad(t, vec2<u32>(x, y + 1u), layer, 0),
-        textureLoad(t, vec2<u32>(x, y + 2u), layer, 0),
-        textureLoad(t, vec2<u32>(x, y + 3u), layer, 0));
+        textureLoad(t, vec2<u32>(x, y), layer),
+        textureLoad(t, vec2<u32>(x, y + 1u), layer),
+        textureLoad(t, vec2<u32>(x, y + 2u), layer),
+        textureLoad(t, vec2<u32>(x, y + 3u), layer));
 }
 
 // Operand layouts (override constants, chosen by the launcher): by default A's texel (x, y) holds
@@ -149,6 +153,19 @@ fn a_block(kt: u32, row: u32, layer: u32) -> mat4x4<f32> {
 fn b_block(kt: u32, ct: u32, layer: u32) -> mat4x4<f32> {
     if (B_NMAJOR) { return transpose(four_rows(b_tex, kt, 4u * ct, layer)); }
     return four_rows(b_tex, ct, 4u * kt, layer);
+}
+
+// acc + b · a, column by column as chains of multiply-adds into the accumulator (column i:
+// Σ_q b[q] · a[i][q]). Written this way rather than `acc += b * a`, lavapipe spills fewer
+// values: the kernel's code had 910 register moves against 1,453, and 1024³ ran at 25.2 against
+// 22.7 GFLOP/s (best of four alternating runs). Mesa lowers fma to a multiply and an add either way.
+fn multiply_add(acc: mat4x4<f32>, b: mat4x4<f32>, a: mat4x4<f32>) -> mat4x4<f32> {
+    // unrolled by hand: lavapipe keeps loops rolled and blends every value a loop carries
+    return mat4x4<f32>(
+        fma(b[3], vec4(a[0].w), fma(b[2], vec4(a[0].z), fma(b[1], vec4(a[0].y), fma(b[0], vec4(a[0].x), acc[0])))),
+        fma(b[3], vec4(a[1].w), fma(b[2], vec4(a[1].z), fma(b[1], vec4(a[1].y), fma(b[0], vec4(a[1].x), acc[1])))),
+        fma(b[3], vec4(a[2].w), fma(b[2], vec4(a[2].z), fma(b[1], vec4(a[2].y), fma(b[0], vec4(a[2].x), acc[2])))),
+        fma(b[3], vec4(a[3].w), fma(b[2], vec4(a[3].z), fma(b[1], vec4(a[3].y), fma(b[0], vec4(a[3].x), acc[3])))));
 }
 
 // Lane j's copy of m, in every lane.
@@ -199,15 +216,15 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             let a7 = a_block(p + lane, row0 + 28u, la);
             for (var j = 0u; j < LANES; j++) {
                 let b = b_block(p + j, col_texel, lb);
-                // (b · A4)[i] = Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
-                acc0 += b * from_lane(a0, j);
-                acc1 += b * from_lane(a1, j);
-                acc2 += b * from_lane(a2, j);
-                acc3 += b * from_lane(a3, j);
-                acc4 += b * from_lane(a4, j);
-                acc5 += b * from_lane(a5, j);
-                acc6 += b * from_lane(a6, j);
-                acc7 += b * from_lane(a7, j);
+                // column i of the product: Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
+                acc0 = multiply_add(acc0, b, from_lane(a0, j));
+                acc1 = multiply_add(acc1, b, from_lane(a1, j));
+                acc2 = multiply_add(acc2, b, from_lane(a2, j));
+                acc3 = multiply_add(acc3, b, from_lane(a3, j));
+                acc4 = multiply_add(acc4, b, from_lane(a4, j));
+                acc5 = multiply_add(acc5, b, from_lane(a5, j));
+                acc6 = multiply_add(acc6, b, from_lane(a6, j));
+                acc7 = multiply_add(acc7, b, from_lane(a7, j));
             }
         }
     }

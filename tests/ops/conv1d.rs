@@ -38,6 +38,13 @@ fn conv1d_forward_and_backward() {
         (1, 4, 2, 12, 7, reflect(1)),
         (2, 4, 8, 30, 5, reflect(1)), // every lowered matmul aligned: the vec4 kernel throughout
         (2, 32, 32, 60, 5, reflect(1)), // f_δ's residual layers
+        // T a multiple of 4 (the four-frame im2col and col2im): zero padding, dilation, a
+        // kernel wider than the clip's interior, a clip of one frame group
+        (3, 7, 4, 32, 5, zero(2)),
+        (1, 2, 3, 64, 5, reflect(3)),
+        (2, 3, 2, 16, 11, zero(1)),
+        (1, 2, 2, 4, 7, reflect(1)),
+        (2, 3, 4, 40, 3, reflect(5)),
     ];
     for (label, be) in [
         ("as matmul", gpu()),
