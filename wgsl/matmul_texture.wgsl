@@ -121,7 +121,8 @@ struct Params {
 @group(0) @binding(1) var a_tex: texture_storage_2d_array<rgba32float, read>;
 @group(0) @binding(2) var b_tex: texture_storage_2d_array<rgba32float, read>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
-@group(0) @binding(4) var<storage, read_write> c: array<f32>;
+// C as vec4s: its whole length, padded to a vec4 by the launcher where N is not a multiple of 4
+@group(0) @binding(4) var<storage, read_write> c4: array<vec4<f32>>;
 
 // Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is
 // op(A)(y + i, 4x .. 4x+3); for B, column q is op(B)(y + q, 4x .. 4x+3).
@@ -174,7 +175,29 @@ fn from_lane(m: mat4x4<f32>, j: u32) -> mat4x4<f32> {
 }
 
 // Rows row .. row+3 of C at columns col .. col+3, from acc (column i = row + i).
+// Where N is a multiple of 4 a lane's four columns are all inside C or all past it, and each row
+// is one vec4 store (and one vec4 load when accumulating): lavapipe stores lane by lane, about
+// as fast for a vec4 as for a float, and in products with small K (f_δ's convolutions: M = 32,
+// K = 160) the stores of C are most of a workgroup's time.
 fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
+    let by_row = (P.flags & 8u) != 0u;
+    if (P.n % 4u == 0u) {
+        if (col >= P.n) { return; }
+        var bias_cols = vec4<f32>(0.0);
+        if ((P.flags & 1u) != 0u && !by_row) {
+            bias_cols = vec4(bias[col], bias[col + 1u], bias[col + 2u], bias[col + 3u]);
+        }
+        for (var i = 0u; i < 4u; i++) {
+            let r = row + i;
+            if (r >= P.m) { return; }
+            let at = (c_base + r * P.n + col) / 4u;
+            var v = acc[i] + bias_cols;
+            if ((P.flags & 1u) != 0u && by_row) { v += vec4(bias[r]); }
+            if ((P.flags & 2u) != 0u) { v += c4[at]; }
+            c4[at] = v;
+        }
+        return;
+    }
     for (var i = 0u; i < 4u; i++) {
         let r = row + i;
         if (r >= P.m) { return; }
@@ -183,9 +206,9 @@ fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
             if (j >= P.n) { break; }
             let idx = c_base + r * P.n + j;
             var v = acc[i][q];
-            if ((P.flags & 1u) != 0u) { v += bias[select(j, r, (P.flags & 8u) != 0u)]; }
-            if ((P.flags & 2u) != 0u) { v += c[idx]; }
-            c[idx] = v;
+            if ((P.flags & 1u) != 0u) { v += bias[select(j, r, by_row)]; }
+            if ((P.flags & 2u) != 0u) { v += c4[idx / 4u][idx % 4u]; }
+            c4[idx / 4u][idx % 4u] = v;
         }
     }
 }
