@@ -244,10 +244,9 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
 
 #[test]
 fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
-    // With the default kernels of a CPU-type adapter, attention's per-head products (here
-    // 80 tokens × head width 16) go to the buffer kernels and a wide linear stays on textures.
-    // The 16-column product takes the vec4 kernel's tall blocks, an 8-column one the
-    // scalar kernel.
+    // With the default kernels of a CPU-type adapter, products with 8 columns or fewer go to the
+    // scalar kernel and those with 16 rows or fewer to the vec4 kernel; attention's per-head
+    // products (80 tokens × head width 16) and a wide linear stay on textures.
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions, MatmulChoice};
     let be = GpuBackend::new(&GpuOptions::default()).unwrap();
     if be.kernels().matmul != MatmulChoice::Texture || !be.kernels().narrow_on_buffer_kernels {
@@ -268,19 +267,23 @@ fn narrow_products_leave_the_texture_kernel_on_lavapipe() {
         be.enable_profiling().unwrap(); // a fresh report for the next case
         names
     };
+    let on_textures =
+        |names: &[String]| names.iter().any(|k| k.starts_with("matmul_texture::matmul_texture"));
     let scores_times_values =
         kernels_of(&[16, 80, 80], Transpose::No, &[16, 80, 16], Transpose::No);
-    assert!(
-        scores_times_values.iter().all(|k| !k.contains("matmul_texture"))
-            && scores_times_values
-                .iter()
-                .any(|k| k.starts_with("matmul_vec4::") && k.ends_with("[tall]")),
-        "{scores_times_values:?}"
-    );
-    let eight_wide = kernels_of(&[80, 64, 16], Transpose::No, &[80, 8, 16], Transpose::Yes);
-    assert!(eight_wide.iter().any(|k| k.starts_with("matmul::")), "{eight_wide:?}");
+    assert!(on_textures(&scores_times_values), "{scores_times_values:?}");
     let scores = kernels_of(&[16, 80, 16], Transpose::No, &[16, 80, 16], Transpose::Yes);
-    assert!(scores.iter().any(|k| k.starts_with("matmul_vec4::")), "{scores:?}");
+    assert!(on_textures(&scores), "{scores:?}");
+    let eight_wide = kernels_of(&[80, 64, 16], Transpose::No, &[80, 8, 16], Transpose::Yes);
+    assert!(
+        eight_wide.iter().any(|k| k.starts_with("matmul::")) && !on_textures(&eight_wide),
+        "{eight_wide:?}"
+    );
+    let sixteen_rows = kernels_of(&[16, 80], Transpose::No, &[80, 256], Transpose::No);
+    assert!(
+        sixteen_rows.iter().any(|k| k.starts_with("matmul_vec4::")) && !on_textures(&sixteen_rows),
+        "{sixteen_rows:?}"
+    );
     let linear = kernels_of(&[256, 64], Transpose::No, &[64, 128], Transpose::No);
     assert!(linear.iter().any(|k| k.starts_with("matmul_texture::matmul_texture")), "{linear:?}");
 }

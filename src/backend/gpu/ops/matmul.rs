@@ -436,30 +436,24 @@ fn texture_choice(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Variant {
 /// The buffer kernel that beats the texture kernel on a narrow product, if any, for CPU-type
 /// adapters. The texture kernel pads M, N and K to 32, so where one of them is small most of its
 /// work is padding and its packs cost as much as the product. Measured on lavapipe (2 cores,
-/// GFLOP/s; batch × m×k×n; "–": over the texture limits):
-/// - N ≤ 16, texture / vec4 (tall blocks for N ≤ 16) / scalar: 64 × 80×80×16 (attention,
-///   head width 16) 3.4 / 5.8 / 4.0; 64 × 64×64×16 5.2 / 6.5 / 4.1; 64 × 80×80×16 TN – / 5.0 /
-///   3.6; 29184×48×12 (a per-joint linear) – / 5.0 / 3.8; but 64 × 64×16×8 0.81 / 1.6 / 1.7 and
-///   64 × 8×64×16 0.85 / 2.3 / 2.5: vec4, and scalar where M or N is 8 or less.
-/// - M ≤ 16, texture / vec4 / scalar: 16×80×29184 (a graph conv's temporal conv as im2col) 1.8 /
-///   5.5 / 3.4: vec4.
-/// - batched with K ≤ 32: 64 × 80×16×80 4.0 / 7.6 / 5.6; 64 × 64×16×64 4.1 / 6.6 / 5.8; 32 ×
-///   80×32×80 6.6 / 8.4 / 6.4: vec4.
-///
-/// Wider products stay on the texture kernel: 1024×64×228 19.0 / 9.9 / 7.4.
+/// 2026-12-23, two rounds, GFLOP/s; batch × m×k×n), texture / vec4 / scalar:
+/// - M ≤ 16: 16×80×29184 (a graph conv's temporal conv as im2col) 2.9–3.6 / 3.3–5.0 / 3.4–6.4;
+///   16×29184×80 NT (its weight gradient) 1.5–2.2 / 1.7: a buffer kernel.
+/// - N or M ≤ 8: 64 × 64×16×8 0.73–0.77 / 0.92–1.12 / 0.75–0.98; 64 × 8×64×16 0.95–1.02 /
+///   1.1–1.3 / 1.9–2.1: the scalar kernel.
+/// - N in 9..=16 with M > 8 now stays on textures: 64 × 64×64×16 5.9–6.1 / 2.7–3.2; 64 ×
+///   80×80×16 (attention's P·V at head width 16) 2.5–2.6 / 2.6–2.7; 29184×48×12 2.1–4.0 /
+///   2.1–3.4. So do batched products with small K: 64 × 80×16×80 (attention's scores) 3.4–4.6 /
+///   1.8–1.9; 32 × 80×32×80 5.4–6.9 / 2.3–2.4. (Before the texture kernel read storage
+///   textures and stored vec4s, vec4 won all of these: 64 × 80×16×80 4.0 against 7.6.)
 fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Variant> {
     if !be.kernels().narrow_on_buffer_kernels {
         return None;
     }
-    if d.n <= 16 {
-        return Some(if d.n > 8 && d.m > 8 && vec4_ok(d, ta) {
-            Variant::Vec4
-        } else {
-            Variant::Scalar
-        });
+    if d.n <= 8 || (d.n <= 16 && d.m <= 8) {
+        return Some(Variant::Scalar);
     }
-    let batched = d.batch > 1 && !d.a_broadcast && !d.b_broadcast;
-    ((d.m <= 16 || (batched && d.k <= 32)) && vec4_ok(d, ta)).then_some(Variant::Vec4)
+    (d.m <= 16 && vec4_ok(d, ta)).then_some(Variant::Vec4)
 }
 
 /// The autotune's pick for this shape bucket, measuring the candidates on first sight: each runs
