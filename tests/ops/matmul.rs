@@ -432,3 +432,38 @@ fn f16_matmul_is_within_its_rounding_bound() {
     assert!(kernels.iter().any(|k| k.contains("matmul_f16::to_f16")), "{kernels:?}");
     eprintln!("f16 matmul: the largest error is {worst_share:.3} of its bound");
 }
+
+#[test]
+fn texture_matmul_runs_products_too_tall_or_deep_for_one_texture_in_chunks() {
+    // A product whose rows (or K) exceed the adapter's texture side runs on the texture kernel
+    // as a batch of chunks: rows split into layers against one B (with bias and the += path),
+    // or K split into layers that the kernel sums (A transposed, as in a weight gradient).
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    let be = GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap();
+    let info = be.adapter_info();
+    if !(info.subgroup_min_size == 8 && info.subgroup_max_size == 8) {
+        eprintln!("NOTE: {} has no 8-lane subgroups; the texture matmul does not apply", info.name);
+        return;
+    }
+    let side = be.limits().max_texture_dimension_2d as usize;
+    let long = 3 * side; // needs at least three chunks
+    for (a_shape, ta, b_shape, tb, bias) in [
+        (vec![long, 20], Transpose::No, vec![20, 12], Transpose::No, Some(12)),
+        (vec![long, 12], Transpose::No, vec![24, 12], Transpose::Yes, None),
+        (vec![long, 24], Transpose::Yes, vec![long, 12], Transpose::No, None),
+    ] {
+        be.enable_profiling().unwrap();
+        let name = format!("chunked texture {a_shape:?} {ta:?} · {b_shape:?} {tb:?}");
+        let out = matmul_case(&be, &a_shape, ta, &b_shape, tb, bias);
+        compare(&name, out, matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, bias), RTOL, 1e-3);
+        let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+        assert!(
+            kernels.iter().any(|k| k.contains("matmul_texture::matmul_texture")),
+            "{name}: {kernels:?}"
+        );
+    }
+}

@@ -48,7 +48,7 @@ fn im2col(
     }
     let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
     be.launch(
-        &KernelId::new("conv1d", if d.time % 4 == 0 { "im2col4" } else { "im2col" }),
+        &KernelId::new("conv1d", if d.time.is_multiple_of(4) { "im2col4" } else { "im2col" }),
         &params(d, spec, false),
         &[(1, x.buffer()), (5, cols.buffer())],
         grid_1d(d.batch * d.c_in * d.kernel, 64),
@@ -110,7 +110,10 @@ impl Conv1dOps for GpuBackend {
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             let dx = self.empty(x.shape(), "conv1d dx")?;
             self.launch(
-                &KernelId::new("conv1d", if d.time % 4 == 0 { "col2im4" } else { "col2im" }),
+                &KernelId::new(
+                    "conv1d",
+                    if d.time.is_multiple_of(4) { "col2im4" } else { "col2im" },
+                ),
                 &p,
                 &[(4, dcols.buffer()), (5, dx.buffer())],
                 grid_1d(d.batch * d.c_in, 64),

@@ -157,6 +157,57 @@ fn texture_ok(be: &GpuBackend, d: &MatmulDims) -> bool {
     be.subgroup_is(TEXTURE_LANES) && texture_extents(be, d).is_some()
 }
 
+/// An unbatched product too tall or too deep for one texture, as a batch of chunks that fit:
+/// op(A)'s rows split into layers against one B (A untransposed, so that each chunk of rows is
+/// contiguous, and C's rows with them), or K split into layers whose products the kernel sums
+/// (FLAG_SUM_BATCH; A transposed or not, B untransposed: each chunk of k is then a contiguous
+/// block of both). Returns the chunked dims and the flags to run them with. The models'
+/// per-joint linears (B·T·J = 29184 rows) need it: on the vec4 kernel, where they went before,
+/// they ran at 2–3 GFLOP/s.
+fn texture_chunks(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    flags: u32,
+) -> Option<(MatmulDims, u32)> {
+    if d.batch != 1 || flags & (FLAG_SUM_BATCH | FLAG_ROW_BIAS) != 0 {
+        return None;
+    }
+    let layers = be.limits().max_texture_array_layers as usize;
+    let fits = |c: &MatmulDims| texture_extents(be, c).is_some();
+    let divisors = |len: usize| (2..=layers.min(len)).filter(move |c| len.is_multiple_of(*c));
+    if ta == Transpose::No {
+        let rows = divisors(d.m)
+            .map(|c| MatmulDims {
+                batch: c,
+                m: d.m / c,
+                a_broadcast: false,
+                b_broadcast: true,
+                ..*d
+            })
+            .find(fits);
+        if let Some(rows) = rows {
+            return Some((rows, flags));
+        }
+    }
+    if tb == Transpose::No {
+        let depth = divisors(d.k)
+            .map(|c| MatmulDims {
+                batch: c,
+                k: d.k / c,
+                a_broadcast: false,
+                b_broadcast: false,
+                ..*d
+            })
+            .find(fits);
+        if let Some(depth) = depth {
+            return Some((depth, flags | FLAG_SUM_BATCH));
+        }
+    }
+    None
+}
+
 /// Writes op(X) (rows × cols, element (i, p) at x[b·batch_stride + i·row_stride + p·col_stride])
 /// into `dst`, zero-padded to its extent. Layouts contiguous along rows or columns, with sizes
 /// and strides that allow it, take the vec4 entry point.
@@ -258,12 +309,26 @@ fn record_texture(
     c: &GpuTensor,
     flags: u32,
 ) -> Result<()> {
-    let Some(t) = texture_extents(be, d) else {
-        return Err(Error::shape(
-            "matmul",
-            format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch),
-        ));
+    let chunked;
+    let (d, flags) = match texture_extents(be, d) {
+        Some(_) => (d, flags),
+        None => match texture_chunks(be, d, ta, tb, flags) {
+            Some((dims, chunk_flags)) => {
+                chunked = dims;
+                (&chunked, chunk_flags)
+            }
+            None => {
+                return Err(Error::shape(
+                    "matmul",
+                    format!(
+                        "{}×{}×{} (batch {}) exceeds the texture limits",
+                        d.m, d.k, d.n, d.batch
+                    ),
+                ))
+            }
+        },
     };
+    let t = texture_extents(be, d).expect("checked above");
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let side = be.limits().max_texture_dimension_2d;
     let k_unpadded = k == t.kp;
@@ -408,21 +473,30 @@ pub(crate) fn record(
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
         MatmulChoice::Vec4 => Variant::Scalar,
         MatmulChoice::Tiled => Variant::Tiled,
-        MatmulChoice::Texture => texture_choice(be, d, ta),
+        MatmulChoice::Texture => texture_choice(be, d, ta, tb, flags),
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
     };
     record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
 }
 
 /// The kernel under [`MatmulChoice::Texture`]: for enough work, a narrow product's buffer kernel
-/// or else the texture kernel where its textures fit; otherwise vec4 where sizes allow, else
+/// or else the texture kernel where its textures fit (in chunks if need be: [`texture_chunks`]);
+/// otherwise vec4 where sizes allow, else
 /// scalar.
-fn texture_choice(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Variant {
+fn texture_choice(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    flags: u32,
+) -> Variant {
     if d.work() >= be.kernels().texture_min_work {
         if let Some(v) = narrow_variant(be, d, ta) {
             return v;
         }
-        if texture_ok(be, d) {
+        if be.subgroup_is(TEXTURE_LANES)
+            && (texture_extents(be, d).is_some() || texture_chunks(be, d, ta, tb, flags).is_some())
+        {
             return Variant::Texture;
         }
     }
