@@ -515,6 +515,8 @@ fn texture_choice(
 ///   16×29184×80 NT (its weight gradient) 1.5–2.2 / 1.7: a buffer kernel.
 /// - N or M ≤ 8: 64 × 64×16×8 0.73–0.77 / 0.92–1.12 / 0.75–0.98; 64 × 8×64×16 0.95–1.02 /
 ///   1.1–1.3 / 1.9–2.1: the scalar kernel.
+/// - K ≤ 8, texture / vec4 / scalar: 64 × 64×8×16 (the manifold's attention) 0.81–0.94 /
+///   1.4–1.5 / 1.0–1.1: vec4.
 /// - N in 9..=16 with M > 8 now stays on textures: 64 × 64×64×16 5.9–6.1 / 2.7–3.2; 64 ×
 ///   80×80×16 (attention's P·V at head width 16) 2.5–2.6 / 2.6–2.7; 29184×48×12 2.1–4.0 /
 ///   2.1–3.4. So do batched products with small K: 64 × 80×16×80 (attention's scores) 3.4–4.6 /
@@ -526,6 +528,9 @@ fn narrow_variant(be: &GpuBackend, d: &MatmulDims, ta: Transpose) -> Option<Vari
     }
     if d.n <= 8 || (d.n <= 16 && d.m <= 8) {
         return Some(Variant::Scalar);
+    }
+    if d.k <= 8 {
+        return Some(if vec4_ok(d, ta) { Variant::Vec4 } else { Variant::Scalar });
     }
     (d.m <= 16 && vec4_ok(d, ta)).then_some(Variant::Vec4)
 }
