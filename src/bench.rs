@@ -120,9 +120,9 @@ pub fn conv_gflops<B: Backend>(
     let dw = be.zeros(&[cout, cin, k])?;
     let db = be.zeros(&[cout])?;
     let s = seconds_per_call(be, budget, 50, || {
-        be.conv1d(&x, &w, Some(&bias), spec)?;
+        let (_, saved) = be.conv1d_saving(&x, &w, Some(&bias), spec)?;
         if backward {
-            be.conv1d_backward(&x, &w, &dy, spec, &dw, Some(&db))?;
+            be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, &dw, Some(&db))?;
         }
         Ok(())
     })?;

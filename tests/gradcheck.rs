@@ -126,6 +126,7 @@ fn conv1d_backward() {
         let dx = b
             .conv1d_backward(
                 &tensor(&x0, &[bs, cin, time]),
+                None,
                 &tensor(&w0, &[cout, cin, k]),
                 &tensor(&r, &[bs, cout, time]),
                 spec,

@@ -12,6 +12,8 @@ pub struct Conv1d<B: Backend> {
 
 pub struct Conv1dCache<B: Backend> {
     x: B::Tensor,
+    /// what the backend kept of the forward for the backward (`Conv1dOps::conv1d_saving`)
+    saved: Option<B::Tensor>,
 }
 
 impl<B: Backend> Conv1d<B> {
@@ -39,13 +41,15 @@ impl<B: Backend> Conv1d<B> {
     }
 
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, Conv1dCache<B>)> {
-        let y = be.conv1d(x, &self.weight.value, Some(&self.bias.value), self.spec)?;
-        Ok((y, Conv1dCache { x: x.clone() }))
+        let (y, saved) =
+            be.conv1d_saving(x, &self.weight.value, Some(&self.bias.value), self.spec)?;
+        Ok((y, Conv1dCache { x: x.clone(), saved }))
     }
 
     pub fn backward(&self, be: &B, cache: &Conv1dCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         be.conv1d_backward(
             &cache.x,
+            cache.saved.as_ref(),
             &self.weight.value,
             dy,
             self.spec,

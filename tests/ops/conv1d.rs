@@ -1,6 +1,6 @@
 //! conv1d (direct and im2col), forward and backward, GPU against CPU.
 use crate::common::*;
-use gpu_style::backend::{Backend, Conv1dSpec, Padding};
+use gpu_style::backend::{Backend, Conv1dOps, Conv1dSpec, Padding};
 
 fn conv_case<B: Backend>(
     be: &B,
@@ -16,11 +16,25 @@ fn conv_case<B: Backend>(
     let bias = t(be, 32, &[cout]);
     let y = be.conv1d(&x, &w, Some(&bias), spec).unwrap();
     let y_nobias = be.conv1d(&x, &w, None, spec).unwrap();
+    // the training forward, and the backward both from what it saved and from x alone
+    let (y_saving, saved) = be.conv1d_saving(&x, &w, Some(&bias), spec).unwrap();
     let dy = t(be, 33, &[b, cout, time]);
     let dw = t(be, 34, &[cout, cin, k]); // non-zero: backward must add into it
     let db = t(be, 35, &[cout]);
-    let dx = be.conv1d_backward(&x, &w, &dy, spec, &dw, Some(&db)).unwrap();
-    vec![read(be, &y), read(be, &y_nobias), read(be, &dx), read(be, &dw), read(be, &db)]
+    let dx = be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, &dw, Some(&db)).unwrap();
+    let (dw_again, db_again) = (t(be, 34, &[cout, cin, k]), t(be, 35, &[cout]));
+    let dx_again = be.conv1d_backward(&x, None, &w, &dy, spec, &dw_again, Some(&db_again)).unwrap();
+    vec![
+        read(be, &y),
+        read(be, &y_nobias),
+        read(be, &y_saving),
+        read(be, &dx),
+        read(be, &dw),
+        read(be, &db),
+        read(be, &dx_again),
+        read(be, &dw_again),
+        read(be, &db_again),
+    ]
 }
 
 #[test]
@@ -46,6 +60,14 @@ fn conv1d_forward_and_backward() {
         (1, 2, 2, 4, 7, reflect(1)),
         (2, 3, 4, 40, 3, reflect(5)),
     ];
+    // the lowered convolution keeps its columns for the backward (compared above against the
+    // backward that lowers x again); the direct kernels have none to keep
+    let spec = reflect(1);
+    let (x, w) = (t(gpu(), 30, &[2, 32, 60]), t(gpu(), 31, &[32, 32, 5]));
+    assert!(gpu().conv1d_saving(&x, &w, None, spec).unwrap().1.is_some());
+    let (x, w) =
+        (t(gpu_simple_kernels(), 30, &[2, 32, 60]), t(gpu_simple_kernels(), 31, &[32, 32, 5]));
+    assert!(gpu_simple_kernels().conv1d_saving(&x, &w, None, spec).unwrap().1.is_none());
     for (label, be) in [
         ("as matmul", gpu()),
         ("direct", gpu_simple_kernels()),

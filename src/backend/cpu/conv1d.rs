@@ -42,6 +42,7 @@ impl Conv1dOps for CpuBackend {
     fn conv1d_backward(
         &self,
         x: &CpuTensor,
+        _saved: Option<&CpuTensor>, // the reference convolves directly and saves nothing
         w: &CpuTensor,
         dy: &CpuTensor,
         spec: Conv1dSpec,

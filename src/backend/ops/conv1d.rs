@@ -49,10 +49,25 @@ pub trait Conv1dOps: TensorOps {
         bias: Option<&Self::Tensor>,
         spec: Conv1dSpec,
     ) -> Result<Self::Tensor>;
-    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`.
+    /// conv1d for a forward whose backward follows: also returns what `conv1d_backward` can
+    /// reuse instead of recomputing (the GPU backend keeps its im2col columns, where they take
+    /// at most [`SAVED_COLUMNS_MAX_BYTES`]). The default keeps nothing.
+    fn conv1d_saving(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        spec: Conv1dSpec,
+    ) -> Result<(Self::Tensor, Option<Self::Tensor>)> {
+        Ok((self.conv1d(x, w, bias, spec)?, None))
+    }
+    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`. `saved` is what
+    /// `conv1d_saving` returned for this x and spec, if anything.
+    #[allow(clippy::too_many_arguments)]
     fn conv1d_backward(
         &self,
         x: &Self::Tensor,
+        saved: Option<&Self::Tensor>,
         w: &Self::Tensor,
         dy: &Self::Tensor,
         spec: Conv1dSpec,
@@ -60,6 +75,12 @@ pub trait Conv1dOps: TensorOps {
         dbias: Option<&Self::Tensor>,
     ) -> Result<Self::Tensor>;
 }
+
+/// The largest im2col column buffer a training forward keeps for its backward (16 MiB). Keeping
+/// it saves lowering x again (f_δ's step: 5 of its 10 im2col dispatches) at the cost of K
+/// times the input's memory until the backward; larger ones are recomputed, so that the memory
+/// peak of big models does not grow.
+pub const SAVED_COLUMNS_MAX_BYTES: usize = 16 << 20;
 
 /// Shape check shared by both backends.
 pub fn conv1d_dims(

@@ -7,7 +7,7 @@ use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::layout::swap01;
 use super::matmul::matmul_row_bias;
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims};
+use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, SAVED_COLUMNS_MAX_BYTES};
 use crate::backend::{
     expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
 };
@@ -56,6 +56,34 @@ fn im2col(
     Ok(Some(cols))
 }
 
+/// The forward, and the im2col columns where it lowered x to them.
+fn conv1d_forward(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    spec: Conv1dSpec,
+) -> Result<(GpuTensor, Option<GpuTensor>)> {
+    let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
+    if let Some(b) = bias {
+        expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
+    }
+    if let Some(cols) = im2col(be, x, &d, spec)? {
+        let w2 = be.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
+        let y = matmul_row_bias(be, &w2, Transpose::No, &cols, Transpose::No, bias)?;
+        return Ok((swap01(be, &be.reshape(&y, &[d.c_out, d.batch, d.time])?)?, Some(cols)));
+    }
+    let y = be.empty(&[d.batch, d.c_out, d.time], "conv1d output")?;
+    let bias_buf = bias.map_or(be.placeholder(), |b| b.buffer());
+    be.launch(
+        &KernelId::new("conv1d", "conv1d_forward"),
+        &params(&d, spec, bias.is_some()),
+        &[(1, x.buffer()), (2, w.buffer()), (3, bias_buf), (5, y.buffer())],
+        grid_1d(d.batch * d.c_out * d.time, 64),
+    )?;
+    Ok((y, None))
+}
+
 impl Conv1dOps for GpuBackend {
     fn conv1d(
         &self,
@@ -64,29 +92,26 @@ impl Conv1dOps for GpuBackend {
         bias: Option<&GpuTensor>,
         spec: Conv1dSpec,
     ) -> Result<GpuTensor> {
-        let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
-        if let Some(b) = bias {
-            expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
-        }
-        if let Some(cols) = im2col(self, x, &d, spec)? {
-            let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
-            let y = matmul_row_bias(self, &w2, Transpose::No, &cols, Transpose::No, bias)?;
-            return swap01(self, &self.reshape(&y, &[d.c_out, d.batch, d.time])?);
-        }
-        let y = self.empty(&[d.batch, d.c_out, d.time], "conv1d output")?;
-        let bias_buf = bias.map_or(self.placeholder(), |b| b.buffer());
-        self.launch(
-            &KernelId::new("conv1d", "conv1d_forward"),
-            &params(&d, spec, bias.is_some()),
-            &[(1, x.buffer()), (2, w.buffer()), (3, bias_buf), (5, y.buffer())],
-            grid_1d(d.batch * d.c_out * d.time, 64),
-        )?;
-        Ok(y)
+        Ok(conv1d_forward(self, x, w, bias, spec)?.0)
+    }
+
+    fn conv1d_saving(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        spec: Conv1dSpec,
+    ) -> Result<(GpuTensor, Option<GpuTensor>)> {
+        let (y, cols) = conv1d_forward(self, x, w, bias, spec)?;
+        let saved =
+            cols.filter(|c| c.shape().iter().product::<usize>() * 4 <= SAVED_COLUMNS_MAX_BYTES);
+        Ok((y, saved))
     }
 
     fn conv1d_backward(
         &self,
         x: &GpuTensor,
+        saved: Option<&GpuTensor>,
         w: &GpuTensor,
         dy: &GpuTensor,
         spec: Conv1dSpec,
@@ -101,7 +126,19 @@ impl Conv1dOps for GpuBackend {
             expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
             self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
         }
-        if let Some(cols) = im2col(self, x, &d, spec)? {
+        let cols = match saved {
+            Some(cols) => {
+                expect_shape(
+                    "conv1d_backward",
+                    "saved columns",
+                    cols.shape(),
+                    &[d.c_in * d.kernel, d.batch * d.time],
+                )?;
+                Some(cols.clone())
+            }
+            None => im2col(self, x, &d, spec)?,
+        };
+        if let Some(cols) = cols {
             let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
             let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
             let dy2 = swap01(self, dy)?;
