@@ -129,30 +129,19 @@ fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
     if (idx >= P.batch * P.c_in) { return; }
     let bi = idx % P.batch;
     let c = idx / P.batch;
-    let t_len = i32(P.time);
-    let bt_len = P.batch * P.time;
     let out_row = (bi * P.c_in + c) * P.time;
-    for (var su = 0u; su < P.time; su++) {
-        let s = i32(su);
-        var acc = 0.0;
-        for (var k = 0u; k < P.kernel; k++) {
-            let off = tap_offset(k);
-            let row = (c * P.kernel + k) * bt_len + bi * P.time;
-            var t = s - off;
-            if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
-            if (P.padding == 1u) {
-                if (s > 0) {
-                    t = -s - off;
-                    if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
-                }
-                if (s < t_len - 1) {
-                    t = 2 * (t_len - 1) - s - off;
-                    if (t >= 0 && t < t_len) { acc += dy[row + u32(t)]; }
-                }
-            }
-        }
-        out[out_row + su] = acc;
-    }
+    for (var su = 0u; su < P.time; su++) { out[out_row + su] = col2im_frame(c, bi, i32(su)); }
+}
+
+// Invocation idx of im2col: row c·K + k of the columns for batch item b (idx = (c·K + k)·B + b),
+// its tap offset, and where its input row and output row start.
+struct Im2colRow { off: i32, x_row: u32, out_row: u32 }
+
+fn im2col_row(idx: u32) -> Im2colRow {
+    let bi = idx % P.batch;
+    let ck = idx / P.batch;
+    let c = ck / P.kernel;
+    return Im2colRow(tap_offset(ck % P.kernel), (bi * P.c_in + c) * P.time, ck * P.batch * P.time + bi * P.time);
 }
 
 // One invocation per (row c·K + k, batch item), looping over time: on CPU-type adapters integer
@@ -161,17 +150,12 @@ fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
 fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let idx = linear_index(wg, nwg, lid, WG);
     if (idx >= P.batch * P.c_in * P.kernel) { return; }
-    let bi = idx % P.batch;
-    let ck = idx / P.batch;
-    let c = ck / P.kernel;
-    let off = tap_offset(ck % P.kernel);
-    let x_row = (bi * P.c_in + c) * P.time;
-    let out_row = ck * P.batch * P.time + bi * P.time;
+    let row = im2col_row(idx);
     for (var t = 0u; t < P.time; t++) {
-        let s = source_frame(i32(t) + off);
+        let s = source_frame(i32(t) + row.off);
         var v = 0.0;
-        if (s >= 0) { v = x[x_row + u32(s)]; }
-        out[out_row + t] = v;
+        if (s >= 0) { v = x[row.x_row + u32(s)]; }
+        out[row.out_row + t] = v;
     }
 }
 
@@ -214,12 +198,10 @@ fn im2col_group_by_frame(x_row: u32, g: u32, off: i32) -> vec4<f32> {
 fn im2col4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let idx = linear_index(wg, nwg, lid, WG);
     if (idx >= P.batch * P.c_in * P.kernel) { return; }
-    let bi = idx % P.batch;
-    let ck = idx / P.batch;
-    let c = ck / P.kernel;
-    let off = tap_offset(ck % P.kernel);
-    let x_row = (bi * P.c_in + c) * P.time;
-    let out_row = ck * P.batch * P.time + bi * P.time;
+    let row = im2col_row(idx);
+    let off = row.off;
+    let x_row = row.x_row;
+    let out_row = row.out_row;
     let groups = i32(P.time / 4u);
     // groups whose frames 4g + off .. 4g + off + 3 all lie inside the clip: g_lo <= g < g_hi
     let g_lo = u32(clamp(-floor_div4(off), 0, groups));
