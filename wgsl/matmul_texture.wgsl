@@ -121,7 +121,8 @@ struct Params {
 @group(0) @binding(1) var a_tex: texture_storage_2d_array<rgba32float, read>;
 @group(0) @binding(2) var b_tex: texture_storage_2d_array<rgba32float, read>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
-// C as vec4s: its whole length, padded to a vec4 by the launcher where N is not a multiple of 4
+// C as vec4s: storage buffers come in 256-byte granules (the buffer pool), so a C whose length is
+// no multiple of 4 still ends inside its buffer's last vec4
 @group(0) @binding(4) var<storage, read_write> c4: array<vec4<f32>>;
 
 // Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is

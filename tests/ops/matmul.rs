@@ -466,4 +466,14 @@ fn texture_matmul_runs_products_too_tall_or_deep_for_one_texture_in_chunks() {
             "{name}: {kernels:?}"
         );
     }
+    // K too deep with A untransposed: its chunks of k are not contiguous, so this product must
+    // not be chunked that way; whichever kernel runs it, it matches the reference
+    let (a_shape, b_shape) = ([24, long], [long, 12]);
+    compare(
+        "deep K, A untransposed",
+        matmul_case(&be, &a_shape, Transpose::No, &b_shape, Transpose::No, None),
+        matmul_case(&cpu(), &a_shape, Transpose::No, &b_shape, Transpose::No, None),
+        RTOL,
+        1e-3,
+    );
 }

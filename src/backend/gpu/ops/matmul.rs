@@ -157,55 +157,62 @@ fn texture_ok(be: &GpuBackend, d: &MatmulDims) -> bool {
     be.subgroup_is(TEXTURE_LANES) && texture_extents(be, d).is_some()
 }
 
-/// An unbatched product too tall or too deep for one texture, as a batch of chunks that fit:
-/// op(A)'s rows split into layers against one B (A untransposed, so that each chunk of rows is
-/// contiguous, and C's rows with them), or K split into layers whose products the kernel sums
-/// (FLAG_SUM_BATCH; A transposed or not, B untransposed: each chunk of k is then a contiguous
-/// block of both). Returns the chunked dims and the flags to run them with. The models'
-/// per-joint linears (B·T·J = 29184 rows) need it: on the vec4 kernel, where they went before,
-/// they ran at 2–3 GFLOP/s.
-fn texture_chunks(
+/// The dims and flags the texture kernel runs a product with: as given where its textures fit
+/// the adapter, else an unbatched product too tall or too deep for one texture as a batch of
+/// chunks that fit. Rows split into layers against one B need A untransposed (each chunk of rows
+/// is then contiguous, and C's rows with them); K split into layers that the kernel sums
+/// (FLAG_SUM_BATCH) needs A transposed and B untransposed (each chunk of k is then a contiguous
+/// block of both). The models' per-joint linears (B·T·J = 29184 rows) need it: on the vec4
+/// kernel, where they went before, they ran at 2–3 GFLOP/s. None where neither fits.
+fn texture_plan(
     be: &GpuBackend,
     d: &MatmulDims,
     ta: Transpose,
     tb: Transpose,
     flags: u32,
 ) -> Option<(MatmulDims, u32)> {
+    if !be.subgroup_is(TEXTURE_LANES) {
+        return None;
+    }
+    let fits = |c: &MatmulDims| texture_extents(be, c).is_some();
+    if fits(d) {
+        return Some((*d, flags));
+    }
     if d.batch != 1 || flags & (FLAG_SUM_BATCH | FLAG_ROW_BIAS) != 0 {
         return None;
     }
     let layers = be.limits().max_texture_array_layers as usize;
-    let fits = |c: &MatmulDims| texture_extents(be, c).is_some();
-    let divisors = |len: usize| (2..=layers.min(len)).filter(move |c| len.is_multiple_of(*c));
-    if ta == Transpose::No {
-        let rows = divisors(d.m)
-            .map(|c| MatmulDims {
-                batch: c,
-                m: d.m / c,
-                a_broadcast: false,
-                b_broadcast: true,
-                ..*d
+    let chunks = |len: usize| (2..=layers.min(len)).filter(move |c| len.is_multiple_of(*c));
+    let by_rows = (ta == Transpose::No)
+        .then(|| {
+            chunks(d.m)
+                .map(|c| MatmulDims {
+                    batch: c,
+                    m: d.m / c,
+                    a_broadcast: false,
+                    b_broadcast: true,
+                    ..*d
+                })
+                .find(fits)
+        })
+        .flatten()
+        .map(|rows| (rows, flags));
+    by_rows.or_else(|| {
+        (ta == Transpose::Yes && tb == Transpose::No)
+            .then(|| {
+                chunks(d.k)
+                    .map(|c| MatmulDims {
+                        batch: c,
+                        k: d.k / c,
+                        a_broadcast: false,
+                        b_broadcast: false,
+                        ..*d
+                    })
+                    .find(fits)
             })
-            .find(fits);
-        if let Some(rows) = rows {
-            return Some((rows, flags));
-        }
-    }
-    if tb == Transpose::No {
-        let depth = divisors(d.k)
-            .map(|c| MatmulDims {
-                batch: c,
-                k: d.k / c,
-                a_broadcast: false,
-                b_broadcast: false,
-                ..*d
-            })
-            .find(fits);
-        if let Some(depth) = depth {
-            return Some((depth, flags | FLAG_SUM_BATCH));
-        }
-    }
-    None
+            .flatten()
+            .map(|depth| (depth, flags | FLAG_SUM_BATCH))
+    })
 }
 
 /// Writes op(X) (rows × cols, element (i, p) at x[b·batch_stride + i·row_stride + p·col_stride])
@@ -309,26 +316,14 @@ fn record_texture(
     c: &GpuTensor,
     flags: u32,
 ) -> Result<()> {
-    let chunked;
-    let (d, flags) = match texture_extents(be, d) {
-        Some(_) => (d, flags),
-        None => match texture_chunks(be, d, ta, tb, flags) {
-            Some((dims, chunk_flags)) => {
-                chunked = dims;
-                (&chunked, chunk_flags)
-            }
-            None => {
-                return Err(Error::shape(
-                    "matmul",
-                    format!(
-                        "{}×{}×{} (batch {}) exceeds the texture limits",
-                        d.m, d.k, d.n, d.batch
-                    ),
-                ))
-            }
-        },
+    let Some((d, flags)) = texture_plan(be, d, ta, tb, flags) else {
+        return Err(Error::shape(
+            "matmul",
+            format!("{}×{}×{} (batch {}) exceeds the texture limits", d.m, d.k, d.n, d.batch),
+        ));
     };
-    let t = texture_extents(be, d).expect("checked above");
+    let d = &d;
+    let t = texture_extents(be, d).expect("texture_plan returns dims that fit");
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let side = be.limits().max_texture_dimension_2d;
     let k_unpadded = k == t.kp;
@@ -480,7 +475,7 @@ pub(crate) fn record(
 }
 
 /// The kernel under [`MatmulChoice::Texture`]: for enough work, a narrow product's buffer kernel
-/// or else the texture kernel where its textures fit (in chunks if need be: [`texture_chunks`]);
+/// or else the texture kernel where its textures fit (in chunks if need be: [`texture_plan`]);
 /// otherwise vec4 where sizes allow, else
 /// scalar.
 fn texture_choice(
@@ -494,9 +489,7 @@ fn texture_choice(
         if let Some(v) = narrow_variant(be, d, ta) {
             return v;
         }
-        if be.subgroup_is(TEXTURE_LANES)
-            && (texture_extents(be, d).is_some() || texture_chunks(be, d, ta, tb, flags).is_some())
-        {
+        if texture_plan(be, d, ta, tb, flags).is_some() {
             return Variant::Texture;
         }
     }
