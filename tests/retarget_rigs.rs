@@ -285,3 +285,135 @@ fn round_trip_on_the_bandai_rig() {
         check_through(name, Clip::read(&data.join(name), None).unwrap(), &reference);
     }
 }
+
+/// Knees and elbows are hinges on the model's rig (Bandai's knees bend about one axis to within
+/// 0.2° over the whole data set), and a retargeted clip keeps them so: each one's rotation
+/// differs from the reference's only by a turn about the reference's hinge, the normal of its
+/// two bones, however the source rig twists (a knee aimed by shortest arcs left that axis by
+/// 3–5°, and the manifold decoded such clips with gliding feet).
+#[test]
+fn retargeted_knees_and_elbows_bend_about_the_reference_hinge() {
+    let model = model_reference();
+    let s = &model.skeleton;
+    let mut clips = vec![("synthetic", synthetic_walk()), ("mixamo-style", mixamo_walk())];
+    for name in ["01_01.bvh", "Boxing_Toes.bvh"] {
+        let path = Path::new("/usr/share/assimp/models/BVH").join(name);
+        if path.exists() {
+            clips.push((name, Clip::read(&path, None).unwrap()));
+        } else {
+            eprintln!("NOTE: {} is missing (install assimp-testmodels)", path.display());
+        }
+    }
+    let hinges = [
+        (Role::LeftKnee, Role::LeftAnkle),
+        (Role::RightKnee, Role::RightAnkle),
+        (Role::LeftElbow, Role::LeftWrist),
+        (Role::RightElbow, Role::RightWrist),
+    ];
+    for (name, raw) in clips {
+        let (clip, ..) = prepare(raw);
+        let out = retarget(&clip, &model);
+        for (joint, child) in hinges {
+            let (j, c) = (s.role(joint), s.role(child));
+            assert_eq!(
+                s.parents[c],
+                Some(j),
+                "the model rig's {joint:?} is its {child:?}'s parent"
+            );
+            // the hinge in the joint's parent frame: the normal of its bone and the next one
+            let (bone, next) =
+                (model.translations[0][j], model.rotations[0][j] * model.translations[0][c]);
+            let axis = bone.cross(next);
+            assert!(
+                axis.length() > 0.05 * bone.length() * next.length(),
+                "the reference pose's {joint:?} is too straight to show its hinge"
+            );
+            let axis = axis.normalize();
+            let off_hinge = (0..out.frames())
+                .map(|f| {
+                    let (turn_axis, angle) =
+                        (out.rotations[f][j] * model.rotations[0][j].inverse()).to_axis_angle();
+                    let v = turn_axis * angle;
+                    (v - axis * v.dot(axis)).length().to_degrees()
+                })
+                .fold(0.0, f64::max);
+            eprintln!("{name}: {joint:?} off its hinge by at most {off_hinge:.4}°");
+            assert!(
+                off_hinge < 0.1,
+                "{name}: the retargeted {joint:?} left its hinge by {off_hinge:.2}°"
+            );
+        }
+    }
+}
+
+/// The reference pose a generator is trained with (`neutral_pose`): a frame that stands on
+/// both feet with the body at the data's usual height, on the synthetic set and, where it is
+/// shared, on Bandai's (whose first training frame, a run's lean, stood 14 cm low).
+#[test]
+fn the_neutral_reference_pose_stands_on_both_feet_at_the_data_height() {
+    use gpu_style::motion::foot_lock::mean_hips_height;
+    use gpu_style::motion::retarget::neutral_pose;
+    let mut sets = vec![(
+        "synthetic".to_string(),
+        gpu_style::eval::sets::synthetic_clips(4, 1).unwrap(),
+        gpu_style::motion::synth::template_clip().unwrap(),
+    )];
+    if let Some(data) = gpu_style::motion::dataset::shared_bandai(root()).unwrap() {
+        let names = [
+            "dataset-2_walk_normal_002.bvh",
+            "dataset-2_walk_elderly_002.bvh",
+            "dataset-2_run_active_001.bvh",
+        ];
+        let entries: Vec<_> = gpu_style::motion::dataset::list_clips_and_unmatched(
+            &data,
+            &gpu_style::motion::dataset::Layout::BandaiNamco,
+        )
+        .unwrap()
+        .0
+        .into_iter()
+        .filter(|e| names.iter().any(|n| e.path.ends_with(n)))
+        .collect();
+        let ds = gpu_style::motion::dataset::load_reporting(
+            &entries,
+            None,
+            None,
+            gpu_style::motion::contact::LabelRule::parse("physical").unwrap(),
+            &|| {},
+        )
+        .unwrap();
+        let template = prepare(Clip::read(&entries[0].path, None).unwrap()).0;
+        sets.push(("bandai".into(), ds.clips, template));
+    } else {
+        eprintln!("NOTE: the shared Bandai data is missing; only the synthetic set was checked");
+    }
+    for (name, clips, template) in sets {
+        let pose = neutral_pose(&clips, &template).expect("the set has frames");
+        assert_eq!(pose.frames(), 1);
+        let p = pose.poses();
+        let s = &pose.skeleton;
+        let ankles = [Role::LeftAnkle, Role::RightAnkle].map(|r| p[0].positions[s.role(r)].y);
+        let hips = mean_hips_height(s, &p);
+        let mut heights: Vec<f64> = clips
+            .iter()
+            .map(|c| {
+                let clip = gpu_style::motion::features::decode(
+                    &c.features(),
+                    &template,
+                    gpu_style::motion::features::Reconstruction::Rotation,
+                );
+                mean_hips_height(s, &clip.poses())
+            })
+            .collect();
+        heights.sort_by(f64::total_cmp);
+        let median = heights[heights.len() / 2];
+        eprintln!("{name}: ankles at {ankles:?} cm, hips {hips:.1} cm (clips' median {median:.1})");
+        assert!(
+            (ankles[0] - ankles[1]).abs() < 2.0,
+            "{name}: one foot is off the floor: {ankles:?}"
+        );
+        assert!(
+            (hips - median).abs() < 0.05 * median,
+            "{name}: hips at {hips:.1} cm, the clips' median {median:.1}"
+        );
+    }
+}

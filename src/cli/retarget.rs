@@ -74,14 +74,38 @@ pub fn retarget(args: RetargetArgs) -> Result<()> {
 pub struct SetReferenceArgs {
     /// A generator checkpoint from `gpu-style train transfer`.
     model: PathBuf,
-    /// A clip on the model's skeleton; its frame --frame becomes the reference pose.
-    clip: PathBuf,
+    /// A clip on the model's skeleton; its frame --frame becomes the reference pose. Without
+    /// it, --data gives the pose that `train transfer` picks: the training frame standing on
+    /// both feet whose joint rotations lie nearest the set's mean.
+    clip: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     frame: usize,
+    #[command(flatten)]
+    data: super::data::DataArgs,
 }
 
 pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
-    let clip = read(&args.clip, None)?.clip;
+    let (clip, frame, from) = match &args.clip {
+        Some(path) => (
+            read(path, None)?.clip,
+            args.frame,
+            format!("frame {} of {}", args.frame, path.display()),
+        ),
+        None => {
+            anyhow::ensure!(
+                args.data.data.is_some(),
+                "give a clip on the model's skeleton, or --data: the training folder to pick a standing frame from"
+            );
+            let (clips, template, source, _) = args.data.load(0)?;
+            let train: Vec<_> = clips
+                .into_iter()
+                .filter(|c| c.split == gpu_style::motion::dataset::Split::Train)
+                .collect();
+            let pose = gpu_style::motion::retarget::neutral_pose(&train, &template)
+                .ok_or_else(|| anyhow::anyhow!("{source}: no training frames"))?;
+            (pose, 0, format!("the most typical standing frame of {source}'s training split"))
+        }
+    };
     gpu_style::nn::checkpoint::update_meta(&args.model, |meta| {
         let mut tc: TransferConfig = serde_json::from_value(meta.config.clone()).map_err(|e| {
             gpu_style::error::Error::Invalid(format!(
@@ -91,23 +115,17 @@ pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
         })?;
         if tc.joint_names != clip.skeleton.names {
             return Err(gpu_style::error::Error::Invalid(format!(
-                "{} is not on the model's skeleton ({} joints, the model {})",
-                args.clip.display(),
+                "{from} is not on the model's skeleton ({} joints, the model {})",
                 clip.skeleton.len(),
                 tc.joint_names.len()
             )));
         }
-        tc.reference_pose = Some(reference_pose_text(&clip, args.frame)?);
+        tc.reference_pose = Some(reference_pose_text(&clip, frame)?);
         meta.config = serde_json::to_value(&tc)
             .map_err(|e| gpu_style::error::Error::Invalid(e.to_string()))?;
         Ok(())
     })
     .with_context(|| format!("setting the reference pose of {}", args.model.display()))?;
-    println!(
-        "{}: reference pose set from frame {} of {}",
-        args.model.display(),
-        args.frame,
-        args.clip.display()
-    );
+    println!("{}: reference pose set from {from}", args.model.display());
     Ok(())
 }

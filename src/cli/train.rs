@@ -533,7 +533,11 @@ fn train_transfer<B: Backend>(
         joint_names: set.template.skeleton.names.clone(),
         manifold: manifold_name.display().to_string(),
         contact_net: contact_net_name.display().to_string(),
-        reference_pose: Some(gpu_style::models::bundle::reference_pose_text(&set.template, 0)?),
+        reference_pose: Some(gpu_style::models::bundle::reference_pose_text(
+            &gpu_style::motion::retarget::neutral_pose(&set.train, &set.template)
+                .unwrap_or_else(|| set.template.clone()),
+            0,
+        )?),
         frozen_fingerprints: None,
         training: transfer::training_record(&weights),
     };

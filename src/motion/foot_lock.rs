@@ -12,7 +12,7 @@
 //! bends the leg to the ankle pin, keeping the knee in the leg's current bending plane. The
 //! blends into and out of each phase take [`BLEND_FRAMES`], so nothing pops. Before the lock,
 //! [`clear_swing`] lifts swinging toes that skim the floor.
-use glam::{DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec3};
 
 use super::clip::{Clip, Pose};
 use super::contact::{foot_contacts, foot_joints, phases};
@@ -325,6 +325,13 @@ pub fn lock_feet(clip: &mut Clip, contacts: &[[bool; 2]], ground: Option<f64>) {
 /// leg reaches), keeping the knee in the leg's current bending plane, or with `bend` on that
 /// side of the hip-to-goal line. The foot keeps its global rotation, or with `toe_goal` is
 /// turned about the ankle (the shortest turn) so the toe points at it.
+///
+/// The knee only turns about its own hinge axis, the normal of the plane of thigh and shin as
+/// they stand, and everything else (aiming the leg, turning its plane towards `bend`) is the
+/// hip's turn. A knee turned by shortest arcs picks up twist and sideways bend that no mocap
+/// knee has: retargeted onto the Bandai skeleton, whose knees are hinges to 0.2°, such knees
+/// were 3–5° off the hinge, tens of the data's standard deviations, and the manifold decoded
+/// those clips with gliding feet (Fv 1.9 cm a frame against 0.27 for the clip itself).
 pub fn reach(
     s: &Skeleton,
     pose: &Pose,
@@ -335,7 +342,8 @@ pub fn reach(
     bend: Option<DVec3>,
 ) {
     let (a, b, c) = (pose.positions[hip], pose.positions[knee], pose.positions[ankle]);
-    let (l1, l2) = ((b - a).length(), (c - b).length());
+    let (thigh_bone, shin_bone) = (b - a, c - b);
+    let (l1, l2) = (thigh_bone.length(), shin_bone.length());
     if l1 < 1e-6 || l2 < 1e-6 {
         return;
     }
@@ -347,22 +355,34 @@ pub fn reach(
     let across =
         bend.map(across_of).filter(|v| v.length() > 1e-6).unwrap_or_else(|| across_of(b - a));
     let w = across.normalize_or((c - a).cross(DVec3::Y).cross(u).normalize_or(DVec3::Z));
+    // the knee: about its hinge, to the angle between thigh and shin that spans d; a straight
+    // knee's hinge is taken across the bend direction, so that it bends towards w
+    let hinge = thigh_bone
+        .cross(shin_bone)
+        .try_normalize()
+        .filter(|_| thigh_bone.cross(shin_bone).length() > 1e-4 * l1 * l2)
+        .or_else(|| w.cross(shin_bone).try_normalize())
+        .unwrap_or(DVec3::X);
+    let bend_now = thigh_bone.angle_between(shin_bone);
+    let bend_wanted = ((d * d - l1 * l1 - l2 * l2) / (2.0 * l1 * l2)).clamp(-1.0, 1.0).acos();
+    let knee_turn = DQuat::from_axis_angle(hinge, bend_wanted - bend_now);
+    let bent_ankle = b + knee_turn * shin_bone;
+    // the hip: the bent leg's (ankle, knee) pair onto the goal's, the knee on the w side
     let cos = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
     let new_knee = a + l1 * (cos * u + (1.0 - cos * cos).sqrt() * w);
     let new_ankle = a + u * d;
+    let leg_turn = match (frame(bent_ankle - a, b - a), frame(new_ankle - a, new_knee - a)) {
+        (Some(from), Some(to)) => DQuat::from_mat3(&(to * from.transpose())),
+        _ => DQuat::from_rotation_arc(
+            (bent_ankle - a).normalize_or(u),
+            (new_ankle - a).normalize_or(u),
+        ),
+    }
+    .normalize();
     let g = |j: usize| pose.rotations[j];
     let parent_rot = |j: usize| s.parents[j].map_or(DQuat::IDENTITY, |p| pose.rotations[p]);
-    let thigh = (DQuat::from_rotation_arc((b - a).normalize(), (new_knee - a).normalize())
-        * g(hip))
-    .normalize();
-    // the shin after the thigh's turn, then turned onto the new ankle
-    let turned_ankle = a + (thigh * g(hip).inverse()) * (c - a);
-    let shin_now = (thigh * g(hip).inverse() * g(knee)).normalize();
-    let shin = (DQuat::from_rotation_arc(
-        (turned_ankle - new_knee).normalize(),
-        (new_ankle - new_knee).normalize(),
-    ) * shin_now)
-        .normalize();
+    let thigh = (leg_turn * g(hip)).normalize();
+    let shin = (leg_turn * knee_turn * g(knee)).normalize();
     // the foot: its own global rotation, or turned so the toe (which rides along rigidly)
     // points at its goal
     let foot_offset = pose.positions[toe] - c;
@@ -389,6 +409,13 @@ pub fn reach(
     l_rot[hip] = (parent_rot(hip).inverse() * thigh).normalize();
     l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
+}
+
+/// An orthonormal frame whose first axis is `a` and whose second lies in the plane of `a`, `b`.
+pub fn frame(a: DVec3, b: DVec3) -> Option<DMat3> {
+    let e1 = a.try_normalize()?;
+    let e2 = (b - e1 * e1.dot(b)).try_normalize()?;
+    Some(DMat3::from_cols(e1, e2, e1.cross(e2)))
 }
 
 /// Samples of a swing profile over its normalised time, both ends included.

@@ -12,14 +12,21 @@
 //!   the legs;
 //! - the spine: the joints strictly between the hips and the neck share the swing that points
 //!   hips → neck the source's way, in equal parts;
-//! - each limb bone from a role joint to the next one down (hip → knee → ankle → toe,
-//!   shoulder → elbow → wrist, neck → head) points along the source's;
+//! - each limb bone from a role joint to the next one down (hip → knee, ankle → toe,
+//!   shoulder → elbow, neck → head) points along the source's (the shins by the leg IK below,
+//!   the forearms by the elbow's hinge);
 //! - the legs: two-bone IK puts each ankle where the source's is from its hip joint, scaled by
 //!   that leg's ratio of lengths, so a planted source foot stays planted (to a few mm over a
 //!   stance where the two sides' ratios differ) and a straight leg stays straight; the foot bone
 //!   (ankle → toe) points the source's way, its pitch moved from the source rig's flat-foot
 //!   pitch to the target's ([`FootRest`]; Bandai's foot bone slopes 41° down when the sole is
 //!   flat, CMU's 15°), so a flat foot stays flat rather than on tiptoe;
+//! - the forearms point along the source's ([`aim_hinged`]);
+//! - knees and elbows only bend about the reference's hinge (the normal of its two bones), and
+//!   the hip or shoulder joint turns the limb's plane onto the source's, so the thigh's and
+//!   upper arm's twist follows the source's bend rather than the reference's (a knee turned by
+//!   shortest arcs left the hinge by 3–5°, far outside any mocap knee, and the manifold
+//!   decoded such clips with gliding feet);
 //! - a clavicle (the shoulder's parent, when off the spine on both skeletons) points along the
 //!   source's;
 //! - every other joint (hands, toes' ends, fingers, extra spine or twist joints) keeps
@@ -30,27 +37,30 @@
 //! (`tests/retarget_rigs.rs`). Both clips must be in cm with the floor at 0
 //! (`features::prepare`); the result has the source's frames and frame rate, on the target
 //! skeleton and the reference's channel layout.
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DQuat, DVec3};
 
 use super::bvh::Channel;
 use super::clip::{fk, Clip, Pose};
 use super::contact::ground_level;
-use super::foot_lock::reach;
+use super::foot_lock::{frame, reach};
 use super::skeleton::{Role, Skeleton};
 
-/// Limb bones aimed along the source's, parents first.
-const LIMB_BONES: [(Role, Role); 11] = [
+/// Limb bones aimed along the source's, parents first. The shins and forearms are not: knees
+/// and elbows keep the reference's hinge, and the limb IK below bends them about it.
+const LIMB_BONES: [(Role, Role); 7] = [
     (Role::LeftHip, Role::LeftKnee),
-    (Role::LeftKnee, Role::LeftAnkle),
     (Role::LeftAnkle, Role::LeftToe),
     (Role::RightHip, Role::RightKnee),
-    (Role::RightKnee, Role::RightAnkle),
     (Role::RightAnkle, Role::RightToe),
     (Role::LeftShoulder, Role::LeftElbow),
-    (Role::LeftElbow, Role::LeftWrist),
     (Role::RightShoulder, Role::RightElbow),
-    (Role::RightElbow, Role::RightWrist),
     (Role::Neck, Role::Head),
+];
+
+/// Arms as (shoulder, elbow, wrist), their forearms aimed by [`aim_hinged`].
+const ARMS: [[Role; 3]; 2] = [
+    [Role::LeftShoulder, Role::LeftElbow, Role::LeftWrist],
+    [Role::RightShoulder, Role::RightElbow, Role::RightWrist],
 ];
 
 /// How far above the floor a rig's ankles sit when the foot is down, and how the foot bone
@@ -173,13 +183,6 @@ impl BodyMap {
     pub fn foot_direction(&self, d: DVec3) -> Option<DVec3> {
         pitched(d, self.from.flat_pitch_rad, self.to.flat_pitch_rad)
     }
-}
-
-/// An orthonormal frame whose first axis is `a` and whose second lies in the plane of `a`, `b`.
-fn frame(a: DVec3, b: DVec3) -> Option<DMat3> {
-    let e1 = a.try_normalize()?;
-    let e2 = (b - e1 * e1.dot(b)).try_normalize()?;
-    Some(DMat3::from_cols(e1, e2, e1.cross(e2)))
 }
 
 /// Sets joint j's global rotation to `global` by changing its local rotation.
@@ -323,6 +326,15 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
             let bend = (knee - hip) - line * (knee - hip).dot(line);
             reach(ts, &pose, &mut l_rot, joints, goal, toe_goal, Some(bend));
         }
+
+        // the forearms: along the source's, the elbow bent only about the reference's hinge
+        // and the upper arm twisted about itself to carry the hinge's plane onto the source's
+        for [shoulder, elbow, wrist] in ARMS {
+            if let Some(d) = (at(src, ss, wrist) - at(src, ss, elbow)).try_normalize() {
+                let joints = [shoulder, elbow, wrist].map(|r| ts.role(r));
+                aim_hinged(ts, &mut l_rot, &l_trans, joints, d);
+            }
+        }
         rotations.push(l_rot);
         translations.push(l_trans);
     }
@@ -336,6 +348,37 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
     }
 }
 
+/// Points the bone below a hinge joint (elbow → wrist) along `wanted`, without moving the bone
+/// above it (shoulder → elbow) or bending the hinge off its axis: the upper joint turns about
+/// its own bone until the hinge's plane (the normal of the two bones as they stand) holds
+/// `wanted`, then the hinge bends within it. A hinge standing straight shows no axis, and the
+/// lower bone is then aimed by the shortest arc.
+fn aim_hinged(
+    s: &Skeleton,
+    l_rot: &mut [DQuat],
+    l_trans: &[DVec3],
+    [upper, hinge, end]: [usize; 3],
+    wanted: DVec3,
+) {
+    let pose = fk(s, l_rot, l_trans);
+    let (a, b, c) = (pose.positions[upper], pose.positions[hinge], pose.positions[end]);
+    let (Some(u), Some(lower)) = ((b - a).try_normalize(), (c - b).try_normalize()) else {
+        return;
+    };
+    let normal = |v: DVec3| u.cross(v).try_normalize().filter(|_| u.cross(v).length() > 1e-3);
+    let (Some(axis_now), Some(axis_wanted)) = (normal(lower), normal(wanted)) else {
+        swing(s, &pose, l_rot, hinge, DQuat::from_rotation_arc(lower, wanted));
+        return;
+    };
+    // the twist about the upper bone that takes the hinge's axis onto the wanted plane's normal
+    let angle = u.dot(axis_now.cross(axis_wanted)).atan2(axis_now.dot(axis_wanted));
+    let twist = DQuat::from_axis_angle(u, angle);
+    swing(s, &pose, l_rot, upper, twist);
+    let pose = fk(s, l_rot, l_trans);
+    let bend = u.angle_between(wanted) - u.angle_between(twist * lower);
+    swing(s, &pose, l_rot, hinge, DQuat::from_axis_angle(axis_wanted, bend));
+}
+
 /// Moves the hips by `delta` (global): through their own translation where they have position
 /// channels, else through the root's.
 fn move_hips(s: &Skeleton, pose: &Pose, l_trans: &mut [DVec3], hips_move: bool, delta: DVec3) {
@@ -346,4 +389,46 @@ fn move_hips(s: &Skeleton, pose: &Pose, l_trans: &mut [DVec3], hips_move: bool, 
     } else {
         l_trans[s.root()] += delta;
     }
+}
+
+/// The reference pose for a model trained on `clips` (on `template`'s skeleton): the training
+/// frame standing on both feet whose joint rotations lie nearest the clips' mean, each rotation
+/// channel counted in its standard deviations over the clips (the units the manifold reads
+/// them in). A retargeted clip keeps its reference's twists, hands, head, toes and spine curve,
+/// so an unusual reference puts every retargeted clip outside the data: the first frame of
+/// the first clip, a run's forward lean with the hips 14 cm below a stand, did. `None` when no
+/// clip has frames.
+pub fn neutral_pose(clips: &[super::dataset::ProcessedClip], template: &Clip) -> Option<Clip> {
+    use super::features::{decode, Features, Reconstruction, FEATURES_PER_JOINT};
+    let f = template.skeleton.len() * FEATURES_PER_JOINT;
+    let clips: Vec<_> = clips.iter().filter(|c| c.joints * FEATURES_PER_JOINT == f).collect();
+    let norm =
+        super::windows::NormStats::compute(clips.iter().flat_map(|c| c.motion.chunks(f)), f, 3);
+    let rotation_channels: Vec<usize> = (0..f).filter(|k| k % FEATURES_PER_JOINT >= 6).collect();
+    let distance = |row: &[f32]| -> f64 {
+        rotation_channels
+            .iter()
+            .map(|&k| ((row[k] - norm.mean[k]) / norm.std[k]) as f64)
+            .map(|z| z * z)
+            .sum()
+    };
+    let standing = |c: &super::dataset::ProcessedClip, t: usize| {
+        c.contacts.get(2 * t..2 * t + 2).is_some_and(|s| s[0] > 0.5 && s[1] > 0.5)
+    };
+    let frames = || clips.iter().flat_map(|c| (0..c.frames).map(move |t| (*c, t)));
+    let best = |only_standing: bool| {
+        frames()
+            .filter(|&(c, t)| !only_standing || standing(c, t))
+            .map(|(c, t)| (distance(&c.motion[t * f..(t + 1) * f]), c, t))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    };
+    let (_, clip, t) = best(true).or_else(|| best(false))?;
+    let one = Features {
+        frames: 1,
+        joints: clip.joints,
+        motion: clip.motion[t * f..(t + 1) * f].to_vec(),
+        hip: vec![0.0; 3],
+        start: clip.start,
+    };
+    Some(decode(&one, template, Reconstruction::Rotation))
 }

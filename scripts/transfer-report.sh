@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# The README's transfer figures: held-out Bandai test walks as content, on the Bandai rig and
+# retargeted onto the CMU skeleton of Debian's assimp-testmodels at 120 fps, each with three
+# held-out style clips of other styles; every output raw (--no-foot-lock) and as shipped (the
+# default lock), measured by `gpu-style analyze output` from the BVH files alone.
+#   scripts/transfer-report.sh BANDAI_DATA_DIR OUT_DIR [extra transfer options...]
+# Prints one table of medians and worst values per rig and writes OUT_DIR/report.json.
+set -euo pipefail
+data=${1:?usage: transfer-report.sh BANDAI_DATA_DIR OUT_DIR [transfer options]}
+out=${2:?usage: transfer-report.sh BANDAI_DATA_DIR OUT_DIR [transfer options]}
+shift 2
+bin=${GPU_STYLE:-./target/release/gpu-style}
+onto=/usr/share/assimp/models/BVH/01_01.bvh
+[ -f "$onto" ] || { echo "transfer-report: $onto is missing (apt-get install assimp-testmodels)" >&2; exit 1; }
+mkdir -p "$out"
+# every clip here is in the test split (FNV-1a of the file name % 10 == 0): no model saw it
+bandai_content="walk_normal_003 walk_feminine_009 walk_youthful_011"
+cmu_content="walk_feminine_003 walk_masculine_025"
+styles="walk_elderly_005 walk_exhausted_010 walk_active_020"
+pairs=()
+for c in $bandai_content; do pairs+=("bandai $data/dataset-2_$c.bvh $c"); done
+for c in $cmu_content; do
+  "$bin" retarget "$data/dataset-2_$c.bvh" --onto "$onto" --fps 120 -o "$out/cmu_$c.bvh" >/dev/null
+  pairs+=("cmu $out/cmu_$c.bvh $c")
+done
+for p in "${pairs[@]}"; do
+  read -r rig content name <<<"$p"
+  for s in $styles; do
+    style="$data/dataset-2_$s.bvh"
+    for mode in raw locked; do
+      o="$out/${rig}_${name}__${s}_$mode.bvh"
+      flag=(); [ "$mode" = raw ] && flag=(--no-foot-lock)
+      "$bin" transfer --content "$content" --style "$style" "${flag[@]}" "$@" -o "$o" >/dev/null
+      "$bin" analyze output "$o" --content "$content" --style "$style" --json >"${o%.bvh}.json"
+    done
+  done
+done
+python3 - "$out" <<'PY'
+import glob, json, os, statistics, sys
+out = sys.argv[1]
+rows = {}
+for f in sorted(glob.glob(os.path.join(out, "*_raw.json")) + glob.glob(os.path.join(out, "*_locked.json"))):
+    base = os.path.basename(f)[:-5]
+    rig, mode = base.split("_")[0], base.rsplit("_", 1)[1]
+    d = json.load(open(f))
+    o, c, a = d["clips"]["output"], d["clips"]["content"], d["output_against"]["trajectory"]
+    rows.setdefault((rig, mode), []).append({
+        "fv_ratio": o["fv"] / max(c["fv"], 1e-9),
+        "xz_cm": a["hips_xz_error_cm"],
+        "facing_deg": a["facing_error_deg"],
+        "hips_height_cm": a["hips_height_difference_cm"],
+        "pitch_deg": statistics.mean(o["planted_foot_pitch_deg"]) - statistics.mean(c["planted_foot_pitch_deg"]),
+        "toe_height_cm": statistics.mean(o["planted_toe_height_cm"]) - statistics.mean(c["planted_toe_height_cm"]),
+        "stance": statistics.mean(o["stance"]),
+        "content_stance": statistics.mean(c["stance"]),
+        "steps_per_s": o["steps_per_s"],
+        "content_steps_per_s": c["steps_per_s"],
+        "style_steps_per_s": d["clips"]["style"]["steps_per_s"],
+    })
+report = {}
+for (rig, mode), rs in sorted(rows.items()):
+    keys = rs[0].keys()
+    report[f"{rig} {mode}"] = {
+        k: {"median": statistics.median(r[k] for r in rs),
+            "mean": statistics.mean(r[k] for r in rs),
+            "worst": max((r[k] for r in rs), key=abs)} for k in keys} | {"pairs": len(rs)}
+json.dump(report, open(os.path.join(out, "report.json"), "w"), indent=1)
+print("| rig, output | pairs | Fv / content: median (worst) | hips XZ cm | facing ° | hips height cm | foot pitch ° | toe height cm | stance (content) | steps/s: output / content / style |")
+print("|---|---|---|---|---|---|---|---|---|---|")
+for name, r in report.items():
+    m = lambda k: r[k]["mean"]
+    print(f"| {name} | {r['pairs']} | {r['fv_ratio']['median']:.2f}× ({r['fv_ratio']['worst']:.2f}) | "
+          f"{m('xz_cm'):.2f} ({r['xz_cm']['worst']:.2f}) | {m('facing_deg'):.2f} | {m('hips_height_cm'):+.2f} | "
+          f"{m('pitch_deg'):+.1f} | {m('toe_height_cm'):+.2f} | {m('stance'):.2f} ({m('content_stance'):.2f}) | "
+          f"{m('steps_per_s'):.2f} / {m('content_steps_per_s'):.2f} / {m('style_steps_per_s'):.2f} |")
+PY
