@@ -4,7 +4,9 @@
 # held-out style clips of other styles; every output raw (--no-foot-lock) and as shipped (the
 # default lock), measured by `gpu-style analyze output` from the BVH files alone.
 #   scripts/transfer-report.sh BANDAI_DATA_DIR OUT_DIR [extra transfer options...]
-# Prints one table of medians and worst values per rig and writes OUT_DIR/report.json.
+# Then contact control: each content as its own style, with each style clip as --contact.
+# Prints the tables (medians and worst values per rig) and writes OUT_DIR/report.json; what
+# transfer says on stderr goes to OUT_DIR/log.txt.
 set -euo pipefail
 data=${1:?usage: transfer-report.sh BANDAI_DATA_DIR OUT_DIR [transfer options]}
 out=${2:?usage: transfer-report.sh BANDAI_DATA_DIR OUT_DIR [transfer options]}
@@ -13,6 +15,7 @@ bin=${GPU_STYLE:-./target/release/gpu-style}
 onto=/usr/share/assimp/models/BVH/01_01.bvh
 [ -f "$onto" ] || { echo "transfer-report: $onto is missing (apt-get install assimp-testmodels)" >&2; exit 1; }
 mkdir -p "$out"
+trap 'echo "transfer-report: a step failed; what transfer said is in $out/log.txt" >&2' ERR
 # every clip here is in the test split (FNV-1a of the file name % 10 == 0): no model saw it
 bandai_content="walk_normal_003 walk_feminine_009 walk_youthful_011"
 cmu_content="walk_feminine_003 walk_masculine_025"
@@ -30,16 +33,27 @@ for p in "${pairs[@]}"; do
     for mode in raw locked; do
       o="$out/${rig}_${name}__${s}_$mode.bvh"
       flag=(); [ "$mode" = raw ] && flag=(--no-foot-lock)
-      "$bin" transfer --content "$content" --style "$style" "${flag[@]}" "$@" -o "$o" >/dev/null
+      "$bin" transfer --content "$content" --style "$style" "${flag[@]}" "$@" -o "$o" >/dev/null 2>>"$out/log.txt"
       "$bin" analyze output "$o" --content "$content" --style "$style" --json >"${o%.bvh}.json"
     done
+  done
+done
+# contact control: content and style from one clip, the contact timing from a walk of
+# another style (time-warped to the content's length)
+for p in "${pairs[@]}"; do
+  read -r rig content name <<<"$p"
+  for s in $styles; do
+    contact="$data/dataset-2_$s.bvh"
+    o="$out/contact_${rig}_${name}__$s.bvh"
+    "$bin" transfer --content "$content" --style "$content" --contact "$contact" "$@" -o "$o" >/dev/null 2>>"$out/log.txt"
+    "$bin" analyze output "$o" --content "$content" --contact "$contact" --json >"${o%.bvh}.json"
   done
 done
 python3 - "$out" <<'PY'
 import glob, json, os, statistics, sys
 out = sys.argv[1]
 rows = {}
-for f in sorted(glob.glob(os.path.join(out, "*_raw.json")) + glob.glob(os.path.join(out, "*_locked.json"))):
+for f in sorted(glob.glob(os.path.join(out, "[bc][am]*_raw.json")) + glob.glob(os.path.join(out, "[bc][am]*_locked.json"))):
     base = os.path.basename(f)[:-5]
     rig, mode = base.split("_")[0], base.rsplit("_", 1)[1]
     d = json.load(open(f))
@@ -73,4 +87,21 @@ for name, r in report.items():
           f"{m('xz_cm'):.2f} ({r['xz_cm']['worst']:.2f}) | {m('facing_deg'):.2f} | {m('hips_height_cm'):+.2f} | "
           f"{m('pitch_deg'):+.1f} | {m('toe_height_cm'):+.2f} | {m('stance'):.2f} ({m('content_stance'):.2f}) | "
           f"{m('steps_per_s'):.2f} / {m('content_steps_per_s'):.2f} / {m('style_steps_per_s'):.2f} |")
+contact = {}
+for f in sorted(glob.glob(os.path.join(out, "contact_*.json"))):
+    rig = os.path.basename(f).split("_")[1]
+    d = json.load(open(f))
+    a = d["output_against"]["contact (time-warped)"]
+    ch = a["contact_changes"]
+    contact.setdefault(rig, []).append((max(abs(x) for x in a["stance_difference"]),
+                                        ch["matched"] / max(ch["predicted"], 1), ch["matched"] / max(ch["truth"], 1)))
+print()
+print("| contact control, rig | pairs | stance − contact source's, worst | contact changes P / R against it, mean (worst) |")
+print("|---|---|---|---|")
+for rig, rs in sorted(contact.items()):
+    print(f"| {rig} | {len(rs)} | {max(r[0] for r in rs):.3f} | {statistics.mean(r[1] for r in rs):.2f} / "
+          f"{statistics.mean(r[2] for r in rs):.2f} ({min(r[1] for r in rs):.2f} / {min(r[2] for r in rs):.2f}) |")
+report["contact control"] = {rig: [dict(zip(("stance_difference", "precision", "recall"), r)) for r in rs]
+                             for rig, rs in contact.items()}
+json.dump(report, open(os.path.join(out, "report.json"), "w"), indent=1)
 PY
