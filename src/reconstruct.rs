@@ -1,11 +1,12 @@
 //! `gpu-style reconstruct`: a clip through the manifold (encode each window to μ, decode it
 //! with the window's own hip signal), so a person can see what the manifold keeps. Windows
-//! cover the clip as in the transfer (`windows::cover`) and are blended the same way.
+//! cover the clip as in the transfer (`windows::cover`) and are blended the same way; a clip
+//! shorter than one window is looped to fill it.
 use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::models::manifold::Manifold;
 use crate::motion::features::{Features, FEATURES_PER_JOINT};
-use crate::motion::windows::{blend_windows, cover, NormStats};
+use crate::motion::windows::{blend_windows, cover, looped_rows, NormStats};
 
 /// The clip's features after encoding and decoding; `norms` are the manifold's (motion, hip).
 pub fn reconstruct<B: Backend>(
@@ -22,21 +23,22 @@ pub fn reconstruct<B: Backend>(
             f / FEATURES_PER_JOINT
         )));
     }
-    if clip.frames < t {
-        return Err(Error::Invalid(format!(
-            "the clip has {} frames at 30 fps, fewer than the manifold's window of {t} ({:.1} s)",
-            clip.frames,
-            t as f64 / 30.0
-        )));
+    if clip.frames == 0 {
+        return Err(Error::Invalid("the clip has no frames".into()));
     }
-    let starts = cover(clip.frames, t);
+    // a clip shorter than the manifold's window is looped to fill one, as transfer loops its
+    // content, and the reconstruction cut back to the clip's length
+    let frames = clip.frames.max(t);
+    let (clip_motion, clip_hip) =
+        (looped_rows(&clip.motion, f, 0, frames), looped_rows(&clip.hip, 3, 0, frames));
+    let starts = cover(frames, t);
     let (mut motion, mut hip) = (Vec::new(), Vec::new());
     for &s in &starts {
         for fr in s..s + t {
-            let mut m = clip.motion[fr * f..(fr + 1) * f].to_vec();
+            let mut m = clip_motion[fr * f..(fr + 1) * f].to_vec();
             norms.0.normalise(&mut m);
             motion.extend(m);
-            let mut h = clip.hip[fr * 3..fr * 3 + 3].to_vec();
+            let mut h = clip_hip[fr * 3..fr * 3 + 3].to_vec();
             norms.1.normalise(&mut h);
             hip.extend(h);
         }
@@ -48,5 +50,7 @@ pub fn reconstruct<B: Backend>(
     for row in out.chunks_mut(f) {
         norms.0.denormalise(row);
     }
-    Ok(Features { motion: blend_windows(&starts, clip.frames, t, f, &out), ..clip.clone() })
+    let mut motion = blend_windows(&starts, frames, t, f, &out);
+    motion.truncate(clip.frames * f);
+    Ok(Features { motion, ..clip.clone() })
 }

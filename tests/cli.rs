@@ -358,6 +358,40 @@ fn reconstruct_writes_on_the_input_rig() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn reconstruct_takes_clips_shorter_than_the_manifold_window() {
+    // 10 frames and 1 frame, against the synthetic manifold's 64-frame window: looped to fill
+    // one, the reconstruction cut back to the clip's length
+    let dir = scratch("reconstruct_short");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let walk = Clip::read(&root.join("assets/clips/synth_neutral.bvh"), None).unwrap();
+    for frames in [10, 1] {
+        let mut short = walk.clone();
+        short.rotations.truncate(frames);
+        short.translations.truncate(frames);
+        let input = dir.join(format!("short{frames}.bvh"));
+        short.to_bvh().write(&input).unwrap();
+        let out = dir.join(format!("out{frames}.bvh"));
+        let o = gpu_style(
+            &dir,
+            &[
+                "reconstruct",
+                input.to_str().unwrap(),
+                out.to_str().unwrap(),
+                "--model",
+                root.join("models/manifold_synth.safetensors").to_str().unwrap(),
+            ],
+        );
+        assert!(o.status.success(), "reconstruct of {frames} frames failed: {}", stderr(&o));
+        let written = Clip::read(&out, None).unwrap();
+        assert_eq!(written.frames(), frames);
+        let hips = walk.skeleton.role(gpu_style::motion::skeleton::Role::Hips);
+        let gap = (short.poses()[0].positions[hips] - written.poses()[0].positions[hips]).length();
+        assert!(gap < 10.0, "{frames} frames: the first frame's hips are {gap} cm off the input's");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The shipped example clips copied into `dir/name` under the given file names.
 fn library(dir: &Path, name: &str, files: &[(&str, &str)]) -> PathBuf {
     let clips = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips");
