@@ -355,12 +355,13 @@ pub fn reach(
     let across =
         bend.map(across_of).filter(|v| v.length() > 1e-6).unwrap_or_else(|| across_of(b - a));
     let w = across.normalize_or((c - a).cross(DVec3::Y).cross(u).normalize_or(DVec3::Z));
-    // the knee: about its hinge, to the angle between thigh and shin that spans d; a straight
-    // knee's hinge is taken across the bend direction, so that it bends towards w
+    // the knee: about its hinge, to the angle between thigh and shin that spans d; a knee
+    // within HINGE_SHOWN_RAD of straight shows no reliable axis, and is bent across the bend
+    // direction, towards w
     let hinge = thigh_bone
         .cross(shin_bone)
         .try_normalize()
-        .filter(|_| thigh_bone.cross(shin_bone).length() > 1e-4 * l1 * l2)
+        .filter(|_| thigh_bone.cross(shin_bone).length() > HINGE_SHOWN_RAD.sin() * l1 * l2)
         .or_else(|| w.cross(shin_bone).try_normalize())
         .unwrap_or(DVec3::X);
     let bend_now = thigh_bone.angle_between(shin_bone);
@@ -410,6 +411,10 @@ pub fn reach(
     l_rot[knee] = (knee_parent_new.inverse() * shin).normalize();
     l_rot[ankle] = (ankle_parent_new.inverse() * foot).normalize();
 }
+
+/// The bend (radians) from which a knee or elbow shows its hinge axis (the normal of its two
+/// bones): below it, a little noise in a straight limb would turn the axis anywhere.
+pub const HINGE_SHOWN_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 
 /// An orthonormal frame whose first axis is `a` and whose second lies in the plane of `a`, `b`.
 pub fn frame(a: DVec3, b: DVec3) -> Option<DMat3> {

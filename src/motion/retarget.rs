@@ -42,7 +42,7 @@ use glam::{DQuat, DVec3};
 use super::bvh::Channel;
 use super::clip::{fk, Clip, Pose};
 use super::contact::ground_level;
-use super::foot_lock::{frame, reach};
+use super::foot_lock::{frame, reach, HINGE_SHOWN_RAD};
 use super::skeleton::{Role, Skeleton};
 
 /// Limb bones aimed along the source's, parents first. The shins and forearms are not: knees
@@ -351,8 +351,8 @@ pub fn retarget(source: &Clip, reference: &Clip) -> Clip {
 /// Points the bone below a hinge joint (elbow → wrist) along `wanted`, without moving the bone
 /// above it (shoulder → elbow) or bending the hinge off its axis: the upper joint turns about
 /// its own bone until the hinge's plane (the normal of the two bones as they stand) holds
-/// `wanted`, then the hinge bends within it. A hinge standing straight shows no axis, and the
-/// lower bone is then aimed by the shortest arc.
+/// `wanted`, then the hinge bends within it. A hinge within [`HINGE_SHOWN_RAD`] of straight
+/// shows no axis, and the lower bone is then aimed by the shortest arc.
 fn aim_hinged(
     s: &Skeleton,
     l_rot: &mut [DQuat],
@@ -365,7 +365,9 @@ fn aim_hinged(
     let (Some(u), Some(lower)) = ((b - a).try_normalize(), (c - b).try_normalize()) else {
         return;
     };
-    let normal = |v: DVec3| u.cross(v).try_normalize().filter(|_| u.cross(v).length() > 1e-3);
+    let normal = |v: DVec3| {
+        u.cross(v).try_normalize().filter(|_| u.cross(v).length() > HINGE_SHOWN_RAD.sin())
+    };
     let (Some(axis_now), Some(axis_wanted)) = (normal(lower), normal(wanted)) else {
         swing(s, &pose, l_rot, hinge, DQuat::from_rotation_arc(lower, wanted));
         return;
