@@ -260,7 +260,7 @@ fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
 }
 
 #[test]
-fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
+fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     use gpu_style::motion::contact::foot_joints;
     use gpu_style::train::transfer::FootSlip;
     // three frames of a synthetic walk, normalised by its own statistics and jittered, so the
@@ -285,7 +285,7 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
         .map(|(x, e)| x + e)
         .collect();
     let hip = clip.features.hip[30..30 + 3 * t].to_vec();
-    let w = common::random(5, n * 8 * (t - 1), 0.0, 1.0);
+    let w = common::random(5, n * 4 * (t - 1), 0.0, 1.0);
     let run = |x: &[f32]| {
         be.to_vec(
             &slip
@@ -303,17 +303,28 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_slots() {
                 .1,
         )
         .unwrap();
-    common::fd_check("foot planting", 1e-2, &x0, &[1.0], run, &dx);
-    // the loss is the W-weighted mean of the squared slips
+    // a small step: a slip's length has a kink at zero, which a wide difference straddles
+    common::fd_check("foot planting", 1e-3, &x0, &[1.0], run, &dx);
+    // the loss is the W-weighted mean of the joints' slip lengths: slots 2j, 2j + 1 of the slip
+    // [N, 8, T − 1] are joint j's (x, z)
     let x = be.from_slice(&x0, &[n, t, f]).unwrap();
     let d = be.to_vec(&slip.slip(&be, &x, &hip).unwrap().0).unwrap();
-    let want = d.iter().zip(&w).map(|(d, w)| w * d * d).sum::<f32>() / w.iter().sum::<f32>();
+    let t1 = t - 1;
+    let length = |j: usize, fr: usize| {
+        let (a, b) = (d[2 * j * t1 + fr], d[(2 * j + 1) * t1 + fr]);
+        (a * a + b * b).sqrt()
+    };
+    let want = (0..4)
+        .flat_map(|j| (0..t1).map(move |fr| (j, fr)))
+        .map(|(j, fr)| w[j * t1 + fr] * length(j, fr))
+        .sum::<f32>()
+        / w.iter().sum::<f32>();
     assert_close("weighted mean", &run(&x0), &[want], 1e-5, 1e-5);
-    // one slot weighted: the loss is that slot's squared slip alone
+    // one joint-frame weighted: the loss is that joint's slip alone
     let mut one = vec![0f32; w.len()];
-    one[3] = 0.5;
+    one[3] = 0.5; // joint 1, frame 1
     let only = be.to_vec(&slip.planting_with(&be, &x, &hip, &one, 1.0).unwrap().0).unwrap()[0];
-    assert_close("one slot", &[only], &[d[3] * d[3]], 1e-5, 1e-5);
+    assert_close("one joint", &[only], &[length(1, 1)], 1e-5, 1e-5);
 }
 
 #[test]

@@ -21,8 +21,8 @@
 //!   style (off; `style_weight` turns it on, Table 4's "+ Style loss"): L1 between the style
 //!     encoder's code of the decoded output and that of its style source;
 //!   foot planting (off by default, `FOOT_PLANTING_WEIGHT`; not in the paper): for every case,
-//!     the squared horizontal slip of each foot's ankle and toe over the floor from frame to
-//!     frame (cm²/frame², [`FootSlip`]: FK of the decoded rotations placed by the output hip,
+//!     the horizontal slip of each foot's ankle and toe over the floor from frame to frame
+//!     (cm/frame, not squared: [`FootSlip::planting_with`]; FK of the decoded rotations placed by the output hip,
 //!     as the rotation-based reconstruction that Fv and Eq. 2 measure places them), weighted by
 //!     the larger of f_δ's contact probability of that foot from the case's own output hip and
 //!     Fv's height weight of the joint, both held fixed (so the term cannot be lowered by moving
@@ -82,10 +82,8 @@ pub struct LossWeights {
     pub latent_cycle: f32,
 }
 
-/// The default weight of the foot-planting term: off. Fine-tuning the shipped Bandai generator
-/// with it at 0.05 (100 steps) and 0.005 (200 steps) left the term itself where it was (about
-/// 7 cm²/frame²) and raised the outputs' Fv (README): the generator cannot make the frozen
-/// decoder plant the feet.
+/// The default weight of the foot-planting term: off, as in the paper. The shipped Bandai
+/// generator's last 1,200 steps ran with it at 0.05 (models/README.md).
 pub const FOOT_PLANTING_WEIGHT: f32 = 0.0;
 
 impl LossWeights {
@@ -229,6 +227,10 @@ pub struct FootSlip<B: Backend> {
     feet: [usize; 4],
 }
 
+/// Below this slip (cm/frame) the foot-planting term's gradient d/|d| is taken as d/floor, so
+/// a foot standing still does not get an unbounded pull.
+pub const SLIP_GRADIENT_FLOOR_CM: f32 = 1e-3;
+
 /// (item, slot, frame) of every element of a slip [N, 8, T − 1], in memory order.
 fn slip_slots(n: usize, t: usize) -> impl Iterator<Item = (usize, usize, usize)> {
     (0..n).flat_map(move |i| (0..8).flat_map(move |slot| (0..t - 1).map(move |f| (i, slot, f))))
@@ -338,8 +340,15 @@ impl<B: Backend> FootSlip<B> {
         self.fk.backward(be, &c.fk, &be.reshape(&d_positions, &[n * t, self.fk.joints, 3])?)
     }
 
-    /// The foot-planting term with given per-slot weights W [N, 8, T − 1] (held fixed):
-    /// Σ W·d² / Σ W in cm²/frame². Returns (loss, weight·dL/dmotion).
+    /// The foot-planting term with given weights W [N, 4, T − 1] per foot joint and frame (held
+    /// fixed): Σ W·|d| / Σ W, |d| the joint's horizontal slip in cm/frame (the weighted mean
+    /// slip that Fv itself averages). Returns (loss, weight·dL/dmotion).
+    ///
+    /// Why the slip and not its square: a squared slip is lowered most by slowing the few fast
+    /// low feet of toe-off and heel strike, and a generator fine-tuned on it (0.02, 600 steps)
+    /// slowed them by letting every planted foot creep instead: Fv of its outputs doubled. The
+    /// slip itself pulls a planted foot's small creep as hard as a large one (0.05, 600 steps:
+    /// Fv −16%, docs/results.md).
     pub fn planting_with(
         &self,
         be: &B,
@@ -360,14 +369,33 @@ impl<B: Backend> FootSlip<B> {
         w: &[f32],
         weight: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
-        expect_shape("foot planting", "weights", &[w.len()], &[d.numel()])?;
-        let total: f32 = w.iter().sum::<f32>().max(1e-6);
-        let w_t = be.from_slice(w, d.shape())?;
-        let weighted = be.mul(&w_t, d)?;
-        let loss = be.scale(&be.mean(&be.mul(&weighted, d)?)?, d.numel() as f32 / total)?;
-        let d_motion =
-            self.slip_backward(be, cache, &be.scale(&weighted, 2.0 * weight / total)?)?;
-        Ok((loss, d_motion))
+        let (n, t1) = (d.shape()[0], d.shape()[2]);
+        expect_shape("foot planting", "weights", &[w.len()], &[n * 4 * t1])?;
+        // slots 2j and 2j + 1 of d hold joint j's (x, z): per joint and frame, on the host
+        let slip = be.to_vec(d)?;
+        let mut grad = vec![0f32; slip.len()];
+        let (mut loss, mut total) = (0f64, 0f64);
+        for i in 0..n {
+            for j in 0..4 {
+                for f in 0..t1 {
+                    let wj = w[(i * 4 + j) * t1 + f];
+                    let (x, z) = ((i * 8 + 2 * j) * t1 + f, (i * 8 + 2 * j + 1) * t1 + f);
+                    let length = (slip[x] * slip[x] + slip[z] * slip[z]).sqrt();
+                    loss += (wj * length) as f64;
+                    total += wj as f64;
+                    // d|d|/dd = d/|d|, bounded where the foot stands still
+                    let g = wj / length.max(SLIP_GRADIENT_FLOOR_CM);
+                    grad[x] = g * slip[x];
+                    grad[z] = g * slip[z];
+                }
+            }
+        }
+        let total = total.max(1e-6);
+        for g in &mut grad {
+            *g *= weight / total as f32;
+        }
+        let d_motion = self.slip_backward(be, cache, &be.from_slice(&grad, d.shape())?)?;
+        Ok((be.from_slice(&[(loss / total) as f32], &[1])?, d_motion))
     }
 
     /// The foot-planting term of a step: [`planting_with`](Self::planting_with) where a foot
@@ -391,11 +419,11 @@ impl<B: Backend> FootSlip<B> {
         }
         let p = be.to_vec(contact)?;
         let (d, heights, cache) = self.slip(be, motion, &hip_cm)?;
-        let w: Vec<f32> = slip_slots(n, t)
-            .map(|(i, slot, f)| {
-                let (joint, foot) = (slot / 2, slot / 4);
+        let w: Vec<f32> = (0..n)
+            .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
+            .map(|(i, joint, f)| {
                 let height = heights[(i * t + f) * 4 + joint];
-                p[(i * 2 + foot) * t + f]
+                p[(i * 2 + joint / 2) * t + f]
                     .max(crate::eval::motion_metrics::skating_weight(height as f64) as f32)
             })
             .collect();
