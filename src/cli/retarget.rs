@@ -96,12 +96,9 @@ pub fn set_reference(args: SetReferenceArgs) -> Result<()> {
                 args.data.data.is_some(),
                 "give a clip on the model's skeleton, or --data: the training folder to pick a standing frame from"
             );
-            let (clips, template, source, _) = args.data.load(0)?;
-            let train: Vec<_> = clips
-                .into_iter()
-                .filter(|c| c.split == gpu_style::motion::dataset::Split::Train)
-                .collect();
-            let pose = gpu_style::motion::retarget::neutral_pose(&train, &template)
+            let set = args.data.manifold_set(0)?;
+            let source = set.source;
+            let pose = gpu_style::motion::retarget::neutral_pose(&set.train, &set.template)
                 .ok_or_else(|| anyhow::anyhow!("{source}: no training frames"))?;
             (pose, 0, format!("the most typical standing frame of {source}'s training split"))
         }

@@ -182,33 +182,33 @@ fn texture_plan(
         return None;
     }
     let layers = be.limits().max_texture_array_layers as usize;
-    let chunks = |len: usize| (2..=layers.min(len)).filter(move |c| len.is_multiple_of(*c));
+    // the fewest equal chunks (2 or more, one per texture layer) of a length `len` whose
+    // product, as `split` makes it from the chunk count, fits one texture
+    let first_fit = |len: usize, split: &dyn Fn(usize) -> MatmulDims| {
+        (2..=layers.min(len)).filter(|c| len.is_multiple_of(*c)).map(split).find(fits)
+    };
     let by_rows = (ta == Transpose::No)
         .then(|| {
-            chunks(d.m)
-                .map(|c| MatmulDims {
-                    batch: c,
-                    m: d.m / c,
-                    a_broadcast: false,
-                    b_broadcast: true,
-                    ..*d
-                })
-                .find(fits)
+            first_fit(d.m, &|c| MatmulDims {
+                batch: c,
+                m: d.m / c,
+                a_broadcast: false,
+                b_broadcast: true,
+                ..*d
+            })
         })
         .flatten()
         .map(|rows| (rows, flags));
     by_rows.or_else(|| {
         (ta == Transpose::Yes && tb == Transpose::No)
             .then(|| {
-                chunks(d.k)
-                    .map(|c| MatmulDims {
-                        batch: c,
-                        k: d.k / c,
-                        a_broadcast: false,
-                        b_broadcast: false,
-                        ..*d
-                    })
-                    .find(fits)
+                first_fit(d.k, &|c| MatmulDims {
+                    batch: c,
+                    k: d.k / c,
+                    a_broadcast: false,
+                    b_broadcast: false,
+                    ..*d
+                })
             })
             .flatten()
             .map(|depth| (depth, flags | FLAG_SUM_BATCH))
