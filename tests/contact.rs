@@ -327,6 +327,7 @@ fn f16_training_with_loss_scaling_learns_as_f32_does() {
     };
     let ([p32, r32, _, _], loss32) = run(gpu(), LossScale::off(), "f32.safetensors");
     let ([p16, r16, _, _], loss16) = run(f16, LossScale::dynamic(), "f16.safetensors");
+    std::fs::remove_dir_all(&dir).ok();
     eprintln!(
         "250 steps: f32 loss {loss32:.3} P {p32:.3} R {r32:.3}; f16 with loss scaling loss \
          {loss16:.3} P {p16:.3} R {r16:.3}"

@@ -96,6 +96,7 @@ fn step<B: Backend>(
     let weights = LossWeights {
         style: Some(0.5),
         foot_planting: 1e-4,
+        foot_lift: 1e-4,
         latent_cycle: 0.5,
         ..Default::default()
     };
@@ -325,6 +326,72 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     one[3] = 0.5; // joint 1, frame 1
     let only = be.to_vec(&slip.planting_with(&be, &x, &hip, &one, 1.0).unwrap().0).unwrap()[0];
     assert_close("one joint", &[only], &[length(1, 1)], 1e-5, 1e-5);
+}
+
+#[test]
+fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
+    use gpu_style::eval::motion_metrics::skating_weight;
+    use gpu_style::motion::contact::foot_joints;
+    use gpu_style::train::transfer::FootSlip;
+    let be = cpu();
+    let template = gpu_style::motion::synth::template_clip().unwrap();
+    let clip = synth_clip(SynthStyle::Neutral, 40, 42);
+    let (n, t, f) = (1, 3, 12 * template.skeleton.len());
+    let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
+    let slip =
+        FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
+    let noise = common::random(4, n * t * f, -0.05, 0.05);
+    let hip_of = |start: usize| clip.features.hip[3 * start..3 * (start + t)].to_vec();
+    let window = |start: usize| -> Vec<f32> {
+        clip.features.motion[start * f..(start + t) * f]
+            .chunks(f)
+            .flat_map(|row| {
+                let mut r = row.to_vec();
+                norm.normalise(&mut r);
+                r
+            })
+            .zip(&noise)
+            .map(|(x, e)| x + e)
+            .collect()
+    };
+    let heights_of = |x: &[f32], hip: &[f32]| {
+        slip.slip(&be, &be.from_slice(x, &[n, t, f]).unwrap(), hip).unwrap().1
+    };
+    // a window where some foot joint skims the floor band (0 < y < H) in the frames weighed
+    let in_band = |h: &[f32]| h[..4 * (t - 1)].iter().filter(|&&y| y > 0.2 && y < 2.3).count();
+    let start = (0..clip.features.hip.len() / 3 - t)
+        .max_by_key(|&s| in_band(&heights_of(&window(s), &hip_of(s))))
+        .unwrap();
+    let (x0, hip) = (window(start), hip_of(start));
+    assert!(in_band(&heights_of(&x0, &hip)) >= 2, "the test window has feet in the floor band");
+    // f_δ says every foot is in the air: every weight is the height weight
+    let p = vec![0f32; n * 2 * t];
+    let total = |x: &[f32]| -> f64 {
+        heights_of(x, &hip)[..4 * (t - 1)].iter().map(|&y| skating_weight(y as f64)).sum()
+    };
+    let (total0, m0) = (total(&x0), be.from_slice(&x0, &[n, t, f]).unwrap());
+    // the term holds Σ W fixed: as a function of x its loss is Σ W(x)·|d(x)| / Σ W(x0)
+    let run = |x: &[f32]| {
+        let m = be.from_slice(x, &[n, t, f]).unwrap();
+        let l = slip.planting_by_contact(&be, &m, &hip, &p, 1.0, 1.0).unwrap().0;
+        vec![(be.to_vec(&l).unwrap()[0] as f64 * total(x) / total0) as f32]
+    };
+    let grad = |lift| {
+        be.to_vec(&slip.planting_by_contact(&be, &m0, &hip, &p, 1.0, lift).unwrap().1).unwrap()
+    };
+    let (lifted, held) = (grad(1.0), grad(0.0));
+    // the FK runs in f32, so its loss carries ~1e-5 of noise: a step of 1e-3 would read it as
+    // a gradient of 5e-3
+    common::fd_check("foot lift", 5e-3, &x0, &[1.0], run, &lifted);
+    // the lift adds a gradient, and it raises the feet: moving down it, the weighted feet rise
+    let step: Vec<f32> =
+        x0.iter().zip(lifted.iter().zip(&held)).map(|(x, (a, b))| x - 0.05 * (a - b)).collect();
+    let (before, after) = (heights_of(&x0, &hip), heights_of(&step, &hip));
+    let rise: f32 = (0..4 * (t - 1))
+        .filter(|&k| before[k] > 0.0 && before[k] < 2.5)
+        .map(|k| after[k] - before[k])
+        .sum();
+    assert!(rise > 0.0, "a step against the lift's gradient raises the skimming feet ({rise} cm)");
 }
 
 #[test]

@@ -82,12 +82,17 @@ pub struct GeneratorTrainArgs {
     /// Weight of the contact loss of Eq. 3.
     #[arg(long, default_value_t = 1.0)]
     contact_loss: f32,
-    /// Weight of the foot-planting term (not in the paper; off by default, as it made the feet
-    /// slide more in every fine-tuning run measured): the squared slip over the floor of the
-    /// decoded feet (cm²/frame², FK of the decoded rotations placed by the output hip), where
-    /// f_δ of the output's own hip or Fv's height weight says the foot is down.
+    /// Weight of the foot-planting term (not in the paper; off by default): the decoded feet's
+    /// mean slip over the floor (cm/frame, FK of the decoded rotations placed by the output
+    /// hip), each foot joint weighted by f_δ's contact probability from the output's own hip or
+    /// Fv's height weight, whichever is larger, both held fixed.
     #[arg(long, default_value_t = gpu_style::train::transfer::FOOT_PLANTING_WEIGHT)]
     foot_planting_loss: f32,
+    /// With --foot-planting-loss: the weight of its gradient through Fv's height weight where
+    /// that weight is the larger (a foot in the air that skims the floor is lifted as well as
+    /// slowed; 0, the default, holds the weights fixed).
+    #[arg(long, default_value_t = 0.0)]
+    foot_lift_loss: f32,
     /// Weight of the latent-cycle term (not in the paper; off by default): L1 between the
     /// generator's z and the manifold encoder's reading of the motion z decodes to, so the
     /// generator learns latents whose decoded legs follow the hip (what `transfer
@@ -515,13 +520,17 @@ fn train_transfer<B: Backend>(
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
     anyhow::ensure!(
-        args.foot_planting_loss >= 0.0 && args.contact_loss >= 0.0 && args.latent_cycle_loss >= 0.0,
+        args.foot_planting_loss >= 0.0
+            && args.foot_lift_loss >= 0.0
+            && args.contact_loss >= 0.0
+            && args.latent_cycle_loss >= 0.0,
         "loss weights must not be negative"
     );
     let weights = LossWeights {
         style: args.style_loss,
         contact: args.contact_loss,
         foot_planting: args.foot_planting_loss,
+        foot_lift: args.foot_lift_loss,
         latent_cycle: args.latent_cycle_loss,
         ..Default::default()
     };

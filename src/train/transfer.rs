@@ -75,6 +75,10 @@ pub struct LossWeights {
     /// the foot-planting term (0: off, as in checkpoints from before it)
     #[serde(default)]
     pub foot_planting: f32,
+    /// the foot-planting term's gradient through Fv's height weight, where that weight is the
+    /// larger ([`FootSlip::planting_by_contact`]; 0: off, as in checkpoints from before it)
+    #[serde(default)]
+    pub foot_lift: f32,
     /// the latent-cycle term (not in the paper; 0: off, as in checkpoints from before it): L1
     /// between the generator's z and the manifold encoder's reading μ of the motion z decodes
     /// to, the reading held fixed. It is `transfer::project_latent` learned instead of applied.
@@ -96,6 +100,7 @@ impl LossWeights {
             contact: self.contact * s,
             style: self.style.map(|w| w * s),
             foot_planting: self.foot_planting * s,
+            foot_lift: self.foot_lift * s,
             latent_cycle: self.latent_cycle * s,
         }
     }
@@ -110,6 +115,7 @@ impl Default for LossWeights {
             contact: 1.0,
             style: None,
             foot_planting: FOOT_PLANTING_WEIGHT,
+            foot_lift: 0.0,
             latent_cycle: 0.0,
         }
     }
@@ -322,6 +328,18 @@ impl<B: Backend> FootSlip<B> {
         c: &FootSlipCache<B>,
         d_slip: &B::Tensor,
     ) -> Result<B::Tensor> {
+        self.slip_and_heights_backward(be, c, d_slip, None)
+    }
+
+    /// dL/dmotion from dL/dd and, where given, dL/d(the foot joints' heights) [N, T, 4] on the
+    /// host (the second output of [`slip`](Self::slip)).
+    fn slip_and_heights_backward(
+        &self,
+        be: &B,
+        c: &FootSlipCache<B>,
+        d_slip: &B::Tensor,
+        d_heights: Option<&[f32]>,
+    ) -> Result<B::Tensor> {
         let t = c.frames;
         let n = d_slip.shape()[0];
         let d_picked = be.add_scaled(
@@ -333,10 +351,20 @@ impl<B: Backend> FootSlip<B> {
         let flat = |x: &B::Tensor| -> Result<B::Tensor> {
             be.reshape(&be.transpose_last2(x)?, &[n * t, 8])
         };
-        let d_positions = be.add(
+        let mut d_positions = be.add(
             &be.matmul(&flat(&d_picked)?, Transpose::No, &self.pick, Transpose::Yes, None)?,
             &be.matmul(&flat(&d_turned)?, Transpose::No, &self.turn, Transpose::Yes, None)?,
         )?;
+        if let Some(dh) = d_heights {
+            let j3 = 3 * self.fk.joints;
+            let mut dy = vec![0f32; n * t * j3];
+            for (r, row) in dh.chunks(4).enumerate() {
+                for (k, &foot) in self.feet.iter().enumerate() {
+                    dy[r * j3 + 3 * foot + 1] = row[k];
+                }
+            }
+            d_positions = be.add(&d_positions, &be.from_slice(&dy, &[n * t, j3])?)?;
+        }
         self.fk.backward(be, &c.fk, &be.reshape(&d_positions, &[n * t, self.fk.joints, 3])?)
     }
 
@@ -358,15 +386,19 @@ impl<B: Backend> FootSlip<B> {
         weight: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
         let (d, _, cache) = self.slip(be, motion, hip_cm)?;
-        self.planting_of(be, &d, &cache, w, weight)
+        self.planting_of(be, &d, &cache, w, None, weight)
     }
 
+    /// `lift`: where given, (dw/dy [N, 4, T − 1] of each weight against its joint's height at
+    /// frame t, the weight of that gradient), so that a weight that depends on the height is
+    /// lowered by lifting the foot; Σ W stays fixed.
     fn planting_of(
         &self,
         be: &B,
         d: &B::Tensor,
         cache: &FootSlipCache<B>,
         w: &[f32],
+        lift: Option<(&[f32], f32)>,
         weight: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
         let (n, t1) = (d.shape()[0], d.shape()[2]);
@@ -374,6 +406,8 @@ impl<B: Backend> FootSlip<B> {
         // slots 2j and 2j + 1 of d hold joint j's (x, z): per joint and frame, on the host
         let slip = be.to_vec(d)?;
         let mut grad = vec![0f32; slip.len()];
+        let t = t1 + 1;
+        let mut d_heights = lift.map(|_| vec![0f32; n * t * 4]);
         let (mut loss, mut total) = (0f64, 0f64);
         for i in 0..n {
             for j in 0..4 {
@@ -387,6 +421,9 @@ impl<B: Backend> FootSlip<B> {
                     let g = wj / length.max(SLIP_GRADIENT_FLOOR_CM);
                     grad[x] = g * slip[x];
                     grad[z] = g * slip[z];
+                    if let (Some(dh), Some((dw_dy, _))) = (d_heights.as_mut(), lift) {
+                        dh[(i * t + f) * 4 + j] = length * dw_dy[(i * 4 + j) * t1 + f];
+                    }
                 }
             }
         }
@@ -394,7 +431,17 @@ impl<B: Backend> FootSlip<B> {
         for g in &mut grad {
             *g *= weight / total as f32;
         }
-        let d_motion = self.slip_backward(be, cache, &be.from_slice(&grad, d.shape())?)?;
+        if let (Some(dh), Some((_, lift_weight))) = (d_heights.as_mut(), lift) {
+            for g in dh.iter_mut() {
+                *g *= lift_weight / total as f32;
+            }
+        }
+        let d_motion = self.slip_and_heights_backward(
+            be,
+            cache,
+            &be.from_slice(&grad, d.shape())?,
+            d_heights.as_deref(),
+        )?;
         Ok((be.from_slice(&[(loss / total) as f32], &[1])?, d_motion))
     }
 
@@ -402,7 +449,9 @@ impl<B: Backend> FootSlip<B> {
     /// joint counts by the larger of f_δ's contact probability of its foot from the case's own
     /// hip (`contact` [N, 2, T]) and Fv's height weight clamp(2 − 2^{y/H}, 0, 1) of the joint at
     /// frame t. Both are held fixed, so the term cannot be lowered by moving the contacts;
-    /// `hip` is the output hip [N, T, 3] in `hip_norm`.
+    /// `hip` is the output hip [N, T, 3] in `hip_norm`. `lift` weighs the gradient through the
+    /// height weight where it is the larger (see [`planting_by_contact`](Self::planting_by_contact)).
+    #[allow(clippy::too_many_arguments)]
     pub fn planting(
         &self,
         be: &B,
@@ -411,23 +460,58 @@ impl<B: Backend> FootSlip<B> {
         hip_norm: &NormStats,
         contact: &B::Tensor,
         weight: f32,
+        lift: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
-        let (n, t) = (motion.shape()[0], motion.shape()[1]);
         let mut hip_cm = be.to_vec(hip)?;
         for row in hip_cm.chunks_mut(3) {
             hip_norm.denormalise(row);
         }
-        let p = be.to_vec(contact)?;
-        let (d, heights, cache) = self.slip(be, motion, &hip_cm)?;
-        let w: Vec<f32> = (0..n)
+        self.planting_by_contact(be, motion, &hip_cm, &be.to_vec(contact)?, weight, lift)
+    }
+
+    /// [`planting`](Self::planting) with the hip in cm/frame and f_δ's contact probabilities
+    /// `p` [N, 2, T] on the host. Each foot joint weighs max(p, h(y)), h Fv's height weight
+    /// clamp(2 − 2^{y/H}, 0, 1). With `lift` 0 both are held fixed. With `lift` > 0, where h(y)
+    /// is the larger (a foot that f_δ has in the air, skimming the floor), the gradient also
+    /// runs through h(y), times `lift`: such a foot is lifted as well as slowed, as Fv counts
+    /// it. Fv of the slow styles is mostly such feet (docs/results.md). p stays fixed, so a
+    /// planted foot cannot escape the term by rising, and Σ W is held fixed, so no foot is
+    /// pushed down to count more.
+    pub fn planting_by_contact(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip_cm: &[f32],
+        p: &[f32],
+        weight: f32,
+        lift: f32,
+    ) -> Result<(B::Tensor, B::Tensor)> {
+        let (n, t) = (motion.shape()[0], motion.shape()[1]);
+        expect_shape("foot planting", "contact", &[p.len()], &[n * 2 * t])?;
+        let (d, heights, cache) = self.slip(be, motion, hip_cm)?;
+        let (mut w, mut dw_dy) = (Vec::new(), Vec::new());
+        for (i, joint, f) in (0..n)
             .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
-            .map(|(i, joint, f)| {
-                let height = heights[(i * t + f) * 4 + joint];
-                p[(i * 2 + joint / 2) * t + f]
-                    .max(crate::eval::motion_metrics::skating_weight(height as f64) as f32)
-            })
-            .collect();
-        self.planting_of(be, &d, &cache, &w, weight)
+        {
+            let y = heights[(i * t + f) * 4 + joint] as f64;
+            let h = crate::eval::motion_metrics::skating_weight(y);
+            let contact = p[(i * 2 + joint / 2) * t + f] as f64;
+            w.push(contact.max(h) as f32);
+            dw_dy.push(if h > contact { skating_weight_slope(y) as f32 } else { 0.0 });
+        }
+        let lift = (lift > 0.0).then_some((dw_dy.as_slice(), lift));
+        self.planting_of(be, &d, &cache, &w, lift, weight)
+    }
+}
+
+/// d/dy of Fv's height weight clamp(2 − 2^{y/H}, 0, 1): −ln 2 / H · 2^{y/H} on the floor band
+/// 0 < y < H, 0 outside it (the clamp).
+fn skating_weight_slope(height_cm: f64) -> f64 {
+    use crate::eval::motion_metrics::SKATING_HEIGHT_CM as H;
+    if height_cm > 0.0 && height_cm < H {
+        -std::f64::consts::LN_2 / H * 2f64.powf(height_cm / H)
+    } else {
+        0.0
     }
 }
 
@@ -594,6 +678,7 @@ impl<B: Backend> TrainingModels<B> {
                     &self.norms.1,
                     &pred,
                     w.foot_planting,
+                    w.foot_lift,
                 )?;
                 d_motion = be.add(&d_motion, &d_m)?;
                 foot_planting = Some(l);
