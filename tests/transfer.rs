@@ -5,6 +5,7 @@
 //! lower the losses.
 mod common;
 use common::{assert_close, cpu, gpu};
+use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::prelude::*;
 use gpu_style::models::bundle::TransferModels;
 use gpu_style::models::generator::{Generator, GeneratorConfig};
@@ -260,37 +261,72 @@ fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
     assert_close("foot heights (cm)", &heights, &stored_heights, 0.0, 2e-3);
 }
 
+/// Three-frame windows of a synthetic walk for the foot-slip terms' checks, normalised by the
+/// walk's own statistics and jittered, so the poses are plausible (random 6D features give
+/// ill-conditioned rotations and feet metres apart) while the feet still move.
+struct SlipCase {
+    be: CpuBackend,
+    slip: gpu_style::train::transfer::FootSlip<CpuBackend>,
+    clip: PreparedClip,
+    norm: NormStats,
+    /// features per frame
+    f: usize,
+}
+
+/// frames per window
+const SLIP_FRAMES: usize = 3;
+
+impl SlipCase {
+    fn new() -> SlipCase {
+        use gpu_style::motion::contact::foot_joints;
+        let be = cpu();
+        let template = gpu_style::motion::synth::template_clip().unwrap();
+        let clip = synth_clip(SynthStyle::Neutral, 40, 42);
+        let f = 12 * template.skeleton.len();
+        let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
+        let slip = gpu_style::train::transfer::FootSlip::new(
+            &be,
+            &template.skeleton,
+            &norm,
+            foot_joints(&template.skeleton),
+        )
+        .unwrap();
+        SlipCase { be, slip, clip, norm, f }
+    }
+
+    /// frames start.. of the walk's features, normalised, plus `noise`
+    fn window(&self, start: usize, noise: &[f32]) -> Vec<f32> {
+        let f = self.f;
+        self.clip.features.motion[start * f..(start + SLIP_FRAMES) * f]
+            .chunks(f)
+            .flat_map(|row| {
+                let mut r = row.to_vec();
+                self.norm.normalise(&mut r);
+                r
+            })
+            .zip(noise)
+            .map(|(x, e)| x + e)
+            .collect()
+    }
+
+    /// the hip signal (cm/frame) of frames start..
+    fn hip(&self, start: usize) -> Vec<f32> {
+        self.clip.features.hip[3 * start..3 * (start + SLIP_FRAMES)].to_vec()
+    }
+}
+
 #[test]
 fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
-    use gpu_style::motion::contact::foot_joints;
-    use gpu_style::train::transfer::FootSlip;
-    // three frames of a synthetic walk, normalised by its own statistics and jittered, so the
-    // poses are plausible (random 6D features give ill-conditioned rotations and feet metres
-    // apart) while the feet still slide
-    let be = cpu();
-    let template = gpu_style::motion::synth::template_clip().unwrap();
-    let clip = synth_clip(SynthStyle::Neutral, 40, 42);
-    let (n, t, f) = (1, 3, 12 * template.skeleton.len());
-    let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
-    let slip =
-        FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
-    let noise = common::random(3, n * t * f, -0.2, 0.2);
-    let x0: Vec<f32> = clip.features.motion[10 * f..(10 + t) * f]
-        .chunks(f)
-        .flat_map(|row| {
-            let mut r = row.to_vec();
-            norm.normalise(&mut r);
-            r
-        })
-        .zip(&noise)
-        .map(|(x, e)| x + e)
-        .collect();
-    let hip = clip.features.hip[30..30 + 3 * t].to_vec();
+    let case = SlipCase::new();
+    let (be, slip) = (&case.be, &case.slip);
+    let (n, t, f) = (1, SLIP_FRAMES, case.f);
+    let x0 = case.window(10, &common::random(3, n * t * f, -0.2, 0.2));
+    let hip = case.hip(10);
     let w = common::random(5, n * 4 * (t - 1), 0.0, 1.0);
     let run = |x: &[f32]| {
         be.to_vec(
             &slip
-                .planting_with(&be, &be.from_slice(x, &[n, t, f]).unwrap(), &hip, &w, 1.0)
+                .planting_with(be, &be.from_slice(x, &[n, t, f]).unwrap(), &hip, &w, 1.0)
                 .unwrap()
                 .0,
         )
@@ -299,7 +335,7 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     let dx = be
         .to_vec(
             &slip
-                .planting_with(&be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &hip, &w, 1.0)
+                .planting_with(be, &be.from_slice(&x0, &[n, t, f]).unwrap(), &hip, &w, 1.0)
                 .unwrap()
                 .1,
         )
@@ -309,7 +345,7 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     // the loss is the W-weighted mean of the joints' slip lengths: slots 2j, 2j + 1 of the slip
     // [N, 8, T − 1] are joint j's (x, z)
     let x = be.from_slice(&x0, &[n, t, f]).unwrap();
-    let d = be.to_vec(&slip.slip(&be, &x, &hip).unwrap().0).unwrap();
+    let d = be.to_vec(&slip.slip(be, &x, &hip).unwrap().0).unwrap();
     let t1 = t - 1;
     let length = |j: usize, fr: usize| {
         let (a, b) = (d[2 * j * t1 + fr], d[(2 * j + 1) * t1 + fr]);
@@ -324,42 +360,24 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     // one joint-frame weighted: the loss is that joint's slip alone
     let mut one = vec![0f32; w.len()];
     one[3] = 0.5; // joint 1, frame 1
-    let only = be.to_vec(&slip.planting_with(&be, &x, &hip, &one, 1.0).unwrap().0).unwrap()[0];
+    let only = be.to_vec(&slip.planting_with(be, &x, &hip, &one, 1.0).unwrap().0).unwrap()[0];
     assert_close("one joint", &[only], &[length(1, 1)], 1e-5, 1e-5);
 }
 
 #[test]
 fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
     use gpu_style::eval::motion_metrics::skating_weight;
-    use gpu_style::motion::contact::foot_joints;
-    use gpu_style::train::transfer::FootSlip;
-    let be = cpu();
-    let template = gpu_style::motion::synth::template_clip().unwrap();
-    let clip = synth_clip(SynthStyle::Neutral, 40, 42);
-    let (n, t, f) = (1, 3, 12 * template.skeleton.len());
-    let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
-    let slip =
-        FootSlip::new(&be, &template.skeleton, &norm, foot_joints(&template.skeleton)).unwrap();
+    let case = SlipCase::new();
+    let (be, slip) = (&case.be, &case.slip);
+    let (n, t, f) = (1, SLIP_FRAMES, case.f);
     let noise = common::random(4, n * t * f, -0.05, 0.05);
-    let hip_of = |start: usize| clip.features.hip[3 * start..3 * (start + t)].to_vec();
-    let window = |start: usize| -> Vec<f32> {
-        clip.features.motion[start * f..(start + t) * f]
-            .chunks(f)
-            .flat_map(|row| {
-                let mut r = row.to_vec();
-                norm.normalise(&mut r);
-                r
-            })
-            .zip(&noise)
-            .map(|(x, e)| x + e)
-            .collect()
-    };
+    let (window, hip_of) = (|start| case.window(start, &noise), |start| case.hip(start));
     let heights_of = |x: &[f32], hip: &[f32]| {
-        slip.slip(&be, &be.from_slice(x, &[n, t, f]).unwrap(), hip).unwrap().1
+        slip.slip(be, &be.from_slice(x, &[n, t, f]).unwrap(), hip).unwrap().1
     };
     // a window where some foot joint skims the floor band (0 < y < H) in the frames weighed
     let in_band = |h: &[f32]| h[..4 * (t - 1)].iter().filter(|&&y| y > 0.2 && y < 2.3).count();
-    let start = (0..clip.features.hip.len() / 3 - t)
+    let start = (0..case.clip.features.hip.len() / 3 - t)
         .max_by_key(|&s| in_band(&heights_of(&window(s), &hip_of(s))))
         .unwrap();
     let (x0, hip) = (window(start), hip_of(start));
@@ -373,11 +391,11 @@ fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
     // the term holds Σ W fixed: as a function of x its loss is Σ W(x)·|d(x)| / Σ W(x0)
     let run = |x: &[f32]| {
         let m = be.from_slice(x, &[n, t, f]).unwrap();
-        let l = slip.planting_by_contact(&be, &m, &hip, &p, 1.0, 1.0).unwrap().0;
+        let l = slip.planting_by_contact(be, &m, &hip, &p, 1.0, 1.0).unwrap().0;
         vec![(be.to_vec(&l).unwrap()[0] as f64 * total(x) / total0) as f32]
     };
     let grad = |lift| {
-        be.to_vec(&slip.planting_by_contact(&be, &m0, &hip, &p, 1.0, lift).unwrap().1).unwrap()
+        be.to_vec(&slip.planting_by_contact(be, &m0, &hip, &p, 1.0, lift).unwrap().1).unwrap()
     };
     let (lifted, held) = (grad(1.0), grad(0.0));
     // the FK runs in f32, so its loss carries ~1e-5 of noise: a step of 1e-3 would read it as
