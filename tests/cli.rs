@@ -252,6 +252,18 @@ fn bad_training_settings_are_refused_before_any_work() {
             vec!["train", "manifold", "--cpu", "--batch", "0"],
             "'0' for '--batch <BATCH>': must be at least 1",
         ),
+        (
+            vec!["train", "transfer", "--cpu", "--contact-loss=-1"],
+            "must be finite and not negative",
+        ),
+        (
+            vec!["train", "transfer", "--cpu", "--style-loss", "nan"],
+            "must be finite and not negative",
+        ),
+        (
+            vec!["train", "transfer", "--cpu", "--foot-lift-loss", "0.1"],
+            "give --foot-planting-loss too",
+        ),
         (vec!["synth", "--frames", "0", "-o", "x.bvh"], "must be at least 1"),
         (vec!["synth", "--turn", "nan", "-o", "x.bvh"], "--turn NaN"),
     ] {

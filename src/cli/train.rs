@@ -279,6 +279,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
         }
         TrainModel::Transfer(args) => {
             check_learning_rate(args.lr)?;
+            args.loss_weights()?;
             let (clips, template, source, credit) = args.data.load(args.seed)?;
             let set = TransferSet::new(clips, template, source, credit)?;
             eprintln!(
@@ -478,6 +479,35 @@ fn train_manifold<B: Backend>(
     Ok(())
 }
 
+impl GeneratorTrainArgs {
+    /// The loss weights, checked (before any data is read).
+    fn loss_weights(&self) -> Result<LossWeights> {
+        let weights = [
+            self.foot_planting_loss,
+            self.foot_lift_loss,
+            self.contact_loss,
+            self.latent_cycle_loss,
+            self.style_loss.unwrap_or(0.0),
+        ];
+        anyhow::ensure!(
+            weights.iter().all(|w| w.is_finite() && *w >= 0.0),
+            "loss weights must be finite and not negative"
+        );
+        anyhow::ensure!(
+            self.foot_lift_loss == 0.0 || self.foot_planting_loss > 0.0,
+            "--foot-lift-loss weighs a gradient of the foot-planting term: give --foot-planting-loss too"
+        );
+        Ok(LossWeights {
+            style: self.style_loss,
+            contact: self.contact_loss,
+            foot_planting: self.foot_planting_loss,
+            foot_lift: self.foot_lift_loss,
+            latent_cycle: self.latent_cycle_loss,
+            ..Default::default()
+        })
+    }
+}
+
 fn train_transfer<B: Backend>(
     be: &B,
     set: &TransferSet,
@@ -519,21 +549,7 @@ fn train_transfer<B: Backend>(
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
-    anyhow::ensure!(
-        args.foot_planting_loss >= 0.0
-            && args.foot_lift_loss >= 0.0
-            && args.contact_loss >= 0.0
-            && args.latent_cycle_loss >= 0.0,
-        "loss weights must not be negative"
-    );
-    let weights = LossWeights {
-        style: args.style_loss,
-        contact: args.contact_loss,
-        foot_planting: args.foot_planting_loss,
-        foot_lift: args.foot_lift_loss,
-        latent_cycle: args.latent_cycle_loss,
-        ..Default::default()
-    };
+    let weights = args.loss_weights()?;
     let models =
         TransferModels::build(be, &set.template, &config, &manifold, &contact_net, args.seed)?;
     let models = TrainingModels::new(be, models, &set.template.skeleton)?;
