@@ -2,7 +2,8 @@
 # The README's transfer figures: held-out Bandai test walks as content, on the Bandai rig and
 # retargeted onto the CMU skeleton of Debian's assimp-testmodels at 120 fps, each with three
 # held-out style clips of other styles; every output raw (--no-foot-lock) and as shipped (the
-# default lock), measured by `gpu-style analyze output` from the BVH files alone.
+# default lock), measured by `gpu-style analyze output` from the BVH files alone, with Fv split
+# into its parts while planted and in the air (a foot that skims the floor in its swing).
 #   scripts/transfer-report.sh BANDAI_DATA_DIR OUT_DIR [extra transfer options...]
 # Then contact control: each content as its own style, with each style clip as --contact.
 # Prints the tables (medians and worst values per rig) and writes OUT_DIR/report.json; what
@@ -60,6 +61,10 @@ for f in sorted(glob.glob(os.path.join(out, "[bc][am]*_raw.json")) + glob.glob(o
     o, c, a = d["clips"]["output"], d["clips"]["content"], d["output_against"]["trajectory"]
     rows.setdefault((rig, mode), []).append({
         "fv_ratio": o["fv"] / max(c["fv"], 1e-9),
+        "fv_planted": o["fv_planted"],
+        "fv_in_air": o["fv_in_air"],
+        "content_fv_planted": c["fv_planted"],
+        "content_fv_in_air": c["fv_in_air"],
         "xz_cm": a["hips_xz_error_cm"],
         "facing_deg": a["facing_error_deg"],
         "hips_height_cm": a["hips_height_difference_cm"],
@@ -79,11 +84,12 @@ for (rig, mode), rs in sorted(rows.items()):
             "mean": statistics.mean(r[k] for r in rs),
             "worst": max((r[k] for r in rs), key=abs)} for k in keys} | {"pairs": len(rs)}
 json.dump(report, open(os.path.join(out, "report.json"), "w"), indent=1)
-print("| rig, output | pairs | Fv / content: median (worst) | hips XZ cm | facing ° | hips height cm | foot pitch ° | toe height cm | stance (content) | steps/s: output / content / style |")
-print("|---|---|---|---|---|---|---|---|---|---|")
+print("| rig, output | pairs | Fv / content: median (worst) | Fv planted + in the air, cm/frame: output (content) | hips XZ cm | facing ° | hips height cm | foot pitch ° | toe height cm | stance (content) | steps/s: output / content / style |")
+print("|---|---|---|---|---|---|---|---|---|---|---|")
 for name, r in report.items():
     m = lambda k: r[k]["mean"]
     print(f"| {name} | {r['pairs']} | {r['fv_ratio']['median']:.2f}× ({r['fv_ratio']['worst']:.2f}) | "
+          f"{m('fv_planted'):.2f} + {m('fv_in_air'):.2f} ({m('content_fv_planted'):.2f} + {m('content_fv_in_air'):.2f}) | "
           f"{m('xz_cm'):.2f} ({r['xz_cm']['worst']:.2f}) | {m('facing_deg'):.2f} | {m('hips_height_cm'):+.2f} | "
           f"{m('pitch_deg'):+.1f} | {m('toe_height_cm'):+.2f} | {m('stance'):.2f} ({m('content_stance'):.2f}) | "
           f"{m('steps_per_s'):.2f} / {m('content_steps_per_s'):.2f} / {m('style_steps_per_s'):.2f} |")

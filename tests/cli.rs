@@ -233,6 +233,34 @@ fn the_first_run_with_a_driver_says_it_is_compiling_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `analyze output`, the source of the README's transfer figures, on a clip against itself:
+/// it follows itself exactly, and Fv's planted and in-the-air parts add up to it.
+#[test]
+fn analyze_output_of_a_clip_against_itself_follows_it_exactly() {
+    let dir = scratch("analyze-self");
+    let clip = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/clips/synth_neutral.bvh");
+    let clip = clip.to_str().unwrap();
+    let o = gpu_style(&dir, &["analyze", "output", clip, "--content", clip, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let (out, content) = (&d["clips"]["output"], &d["clips"]["content"]);
+    assert_eq!(out, content, "the same clip measures the same");
+    let fv = out["fv"].as_f64().unwrap();
+    let parts = out["fv_planted"].as_f64().unwrap() + out["fv_in_air"].as_f64().unwrap();
+    assert!(fv > 0.0 && (parts - fv).abs() < 1e-9, "Fv {fv}, its parts {parts}");
+    for source in ["content", "trajectory"] {
+        let f = &d["output_against"][source];
+        for key in ["hips_xz_error_cm", "facing_error_deg", "hips_height_difference_cm"] {
+            assert_eq!(f[key].as_f64(), Some(0.0), "{source}: {key}");
+        }
+        assert_eq!(f["stance_difference"], serde_json::json!([0.0, 0.0]), "{source}");
+        let c = &f["contact_changes"];
+        assert!(c["matched"].as_u64().unwrap() > 0, "{source}: the walk changes contact");
+        assert!(c["matched"] == c["predicted"] && c["matched"] == c["truth"], "{source}: {c}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn bad_training_settings_are_refused_before_any_work() {
     let dir = scratch("bad-settings");

@@ -1,6 +1,6 @@
 //! Fv and the trajectory errors on constructed cases with known answers.
 use glam::{DQuat, DVec3};
-use gpu_style::eval::motion_metrics::{foot_skating, trajectory_error};
+use gpu_style::eval::motion_metrics::{foot_skating, foot_skating_parts, trajectory_error};
 use gpu_style::motion::clip::Pose;
 use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
 
@@ -34,6 +34,27 @@ fn foot_skating_counts_sliding_feet_on_the_floor_only() {
     // above H nothing counts; standing still scores 0
     assert_eq!(foot_skating(s, &poses_with_feet(s, 11, 3.0, 1.0)).counted, 0);
     assert_eq!(foot_skating(s, &poses_with_feet(s, 11, 0.0, 0.0)).fv(), 0.0);
+}
+
+#[test]
+fn fv_splits_into_planted_and_in_the_air_parts_that_add_up() {
+    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 10, 1)
+        .unwrap();
+    let clip = gpu_style::motion::clip::Clip::from_bvh(&c.bvh, None, "synth").unwrap();
+    let s = &clip.skeleton;
+    // every foot joint slides 1 cm a frame on the floor; the left foot is planted for the
+    // first 4 of the 10 counted frames, the right one throughout
+    let poses = poses_with_feet(s, 11, 0.0, 1.0);
+    let contacts: Vec<[bool; 2]> = (0..11).map(|t| [t < 4, true]).collect();
+    let [planted, in_air] = foot_skating_parts(s, &poses, &contacts);
+    let fv = foot_skating(s, &poses).fv();
+    assert!((planted + in_air - fv).abs() < 1e-12, "{planted} + {in_air} against Fv {fv}");
+    // 40 terms of 1 cm: 2 · 4 (left, planted) + 2 · 10 (right) planted, 2 · 6 in the air
+    assert!((planted - 28.0 / 40.0).abs() < 1e-12, "planted part {planted}");
+    assert!((in_air - 12.0 / 40.0).abs() < 1e-12, "in-the-air part {in_air}");
+    // feet above Fv's band count in neither part
+    let high = poses_with_feet(s, 11, 3.0, 1.0);
+    assert_eq!(foot_skating_parts(s, &high, &contacts), [0.0, 0.0]);
 }
 
 #[test]

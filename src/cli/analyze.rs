@@ -136,16 +136,18 @@ fn output(args: OutputArgs) -> Result<()> {
     }
     let pitch = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}°"));
     let cm = |p: Option<f64>| p.map_or("-".to_string(), |p| format!("{p:.1}"));
-    println!("| clip | frames (30 fps) | stance L / R | steps/s | Fv cm/frame | planted foot pitch L / R | planted toe height cm L / R | hips height cm |");
+    println!("| clip | frames (30 fps) | stance L / R | steps/s | Fv cm/frame: planted + in the air | planted foot pitch L / R | planted toe height cm L / R | hips height cm |");
     println!("|---|---|---|---|---|---|---|---|");
     for (name, s) in &clips {
         println!(
-            "| {name} | {} | {:.3} / {:.3} | {:.2} | {:.3} | {} / {} | {} / {} | {:.1} |",
+            "| {name} | {} | {:.3} / {:.3} | {:.2} | {:.3}: {:.3} + {:.3} | {} / {} | {} / {} | {:.1} |",
             s.frames,
             s.stance[0],
             s.stance[1],
             s.steps_per_s,
             s.fv,
+            s.fv_planted,
+            s.fv_in_air,
             pitch(s.planted_foot_pitch_deg[0]),
             pitch(s.planted_foot_pitch_deg[1]),
             cm(s.planted_toe_height_cm[0]),

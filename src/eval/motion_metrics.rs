@@ -43,22 +43,45 @@ pub fn skating_weight(height_cm: f64) -> f64 {
     (2.0 - 2f64.powf(height_cm / SKATING_HEIGHT_CM)).clamp(0.0, 1.0)
 }
 
-/// Fv terms of one clip's global poses (cm, floor at 0).
-pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
+/// Every term Fv counts, of one clip's global poses (cm, floor at 0): (frame t, foot 0 left or
+/// 1 right, the joint's weighted horizontal slide from t to t + 1), for the ankle and toe of
+/// each foot wherever the weight is above 0.
+fn skating_terms<'a>(
+    s: &Skeleton,
+    poses: &'a [Pose],
+) -> impl Iterator<Item = (usize, usize, f64)> + 'a {
     let joints =
         [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
-    let mut out = Skating::default();
-    for t in 0..poses.len().saturating_sub(1) {
-        for &j in &joints {
+    (0..poses.len().saturating_sub(1)).flat_map(move |t| {
+        joints.into_iter().enumerate().filter_map(move |(k, j)| {
             let (a, b) = (poses[t].positions[j], poses[t + 1].positions[j]);
             let w = skating_weight(a.y);
-            if w > 0.0 {
-                out.weighted_slide_cm += ((b.x - a.x).powi(2) + (b.z - a.z).powi(2)).sqrt() * w;
-                out.counted += 1;
-            }
-        }
+            (w > 0.0).then(|| (t, k / 2, ((b.x - a.x).powi(2) + (b.z - a.z).powi(2)).sqrt() * w))
+        })
+    })
+}
+
+/// Fv terms of one clip's global poses (cm, floor at 0).
+pub fn foot_skating(s: &Skeleton, poses: &[Pose]) -> Skating {
+    let mut out = Skating::default();
+    for (_, _, slide) in skating_terms(s, poses) {
+        out.weighted_slide_cm += slide;
+        out.counted += 1;
     }
     out
+}
+
+/// Fv in two parts that add up to it: the terms of frames where the foot is planted by
+/// `contacts` (per frame, left and right), and those where it is in the air but low enough
+/// to count (a foot that skims the floor in its swing, as a shuffle does).
+pub fn foot_skating_parts(s: &Skeleton, poses: &[Pose], contacts: &[[bool; 2]]) -> [f64; 2] {
+    let (mut parts, mut counted) = ([0f64; 2], 0usize);
+    for (t, foot, slide) in skating_terms(s, poses) {
+        let planted = contacts.get(t).is_some_and(|c| c[foot]);
+        parts[if planted { 0 } else { 1 }] += slide;
+        counted += 1;
+    }
+    parts.map(|p| if counted == 0 { 0.0 } else { p / counted as f64 })
 }
 
 /// (mean XZ distance in cm, mean |angle difference| in radians) between two hip signals of the

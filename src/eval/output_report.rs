@@ -4,7 +4,7 @@
 //! (`motion::contact`).
 //!
 //! Per clip ([`MotionStats`]): stance per foot, steps per second (contact onsets of both feet),
-//! Fv (`motion_metrics`), the foot bone's pitch (ankle → toe) averaged over the frames where
+//! Fv (`motion_metrics`) and its parts while planted and in the air, the foot bone's pitch (ankle → toe) averaged over the frames where
 //! that foot is down, the mean hips height, and the hips' horizontal path.
 //!
 //! Between an output and a source ([`Follow`]), frame by frame or with the source time-warped
@@ -15,7 +15,7 @@
 use serde::Serialize;
 
 use crate::eval::contact_pr::{contact_pr, PrCounts};
-use crate::eval::motion_metrics::foot_skating;
+use crate::eval::motion_metrics::{foot_skating, foot_skating_parts};
 use crate::motion::clip::{Clip, Pose};
 use crate::motion::contact::{foot_contacts, stance_stats};
 use crate::motion::features::{facing_yaw, prepare, PIPELINE_FPS};
@@ -50,6 +50,10 @@ pub struct MotionStats {
     pub steps_per_s: f64,
     /// foot skating, cm per frame at 30 fps
     pub fv: f64,
+    /// Fv's part from frames where the foot is planted, and from frames where it is in the
+    /// air but within Fv's 2.5 cm of the floor; they add up to `fv`
+    pub fv_planted: f64,
+    pub fv_in_air: f64,
     /// per foot: the mean ankle → toe pitch (degrees, negative: toe below the ankle) over the
     /// frames where that foot is down; None where it never is
     pub planted_foot_pitch_deg: [Option<f64>; 2],
@@ -91,12 +95,15 @@ pub fn motion_stats(m: &Measured) -> MotionStats {
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     });
     let hips = m.hips();
+    let [fv_planted, fv_in_air] = foot_skating_parts(s, &m.poses, &m.contacts);
     MotionStats {
         planted_toe_height_cm,
         frames: m.poses.len(),
         stance: [stats[0].0, stats[1].0],
         steps_per_s: (stats[0].1 + stats[1].1) as f64 / seconds.max(1e-9),
         fv: foot_skating(s, &m.poses).fv(),
+        fv_planted,
+        fv_in_air,
         planted_foot_pitch_deg,
         mean_hips_height_cm: hips.iter().map(|h| h.y).sum::<f64>() / hips.len().max(1) as f64,
     }
