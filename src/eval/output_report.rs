@@ -4,8 +4,9 @@
 //! (`motion::contact`).
 //!
 //! Per clip ([`MotionStats`]): stance per foot, steps per second (contact onsets of both feet),
-//! Fv (`motion_metrics`) and its parts while planted and in the air, the foot bone's pitch (ankle → toe) averaged over the frames where
-//! that foot is down, the mean hips height, and the hips' horizontal path.
+//! Fv (`motion_metrics`) and its parts while planted and in the air, the foot bone's pitch
+//! (ankle → toe) averaged over the frames where that foot is down, the mean hips height, and
+//! the hips' horizontal path.
 //!
 //! Between an output and a source ([`Follow`]), frame by frame or with the source time-warped
 //! onto the output's frames (frame f reads the source's frame f·(n_source − 1)/(n_output − 1),
