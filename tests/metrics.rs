@@ -18,12 +18,17 @@ fn poses_with_feet(
         .collect()
 }
 
-#[test]
-fn foot_skating_counts_sliding_feet_on_the_floor_only() {
+/// The synthetic walk's skeleton, whose foot joints the constructed poses move.
+fn synthetic_skeleton() -> gpu_style::motion::skeleton::Skeleton {
     let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 10, 1)
         .unwrap();
-    let clip = gpu_style::motion::clip::Clip::from_bvh(&c.bvh, None, "synth").unwrap();
-    let s = &clip.skeleton;
+    gpu_style::motion::clip::Clip::from_bvh(&c.bvh, None, "synth").unwrap().skeleton
+}
+
+#[test]
+fn foot_skating_counts_sliding_feet_on_the_floor_only() {
+    let skeleton = synthetic_skeleton();
+    let s = &skeleton;
     // every foot joint slides 1 cm per frame on the floor: weight 1, Fv = 1
     let on_floor = foot_skating(s, &poses_with_feet(s, 11, 0.0, 1.0));
     assert_eq!(on_floor.counted, 10 * 4);
@@ -38,10 +43,8 @@ fn foot_skating_counts_sliding_feet_on_the_floor_only() {
 
 #[test]
 fn fv_splits_into_planted_and_in_the_air_parts_that_add_up() {
-    let c = synth::generate(SynthStyle::Neutral, GaitParams::for_style(SynthStyle::Neutral), 10, 1)
-        .unwrap();
-    let clip = gpu_style::motion::clip::Clip::from_bvh(&c.bvh, None, "synth").unwrap();
-    let s = &clip.skeleton;
+    let skeleton = synthetic_skeleton();
+    let s = &skeleton;
     // every foot joint slides 1 cm a frame on the floor; the left foot is planted for the
     // first 4 of the 10 counted frames, the right one throughout
     let poses = poses_with_feet(s, 11, 0.0, 1.0);
