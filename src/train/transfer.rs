@@ -26,7 +26,9 @@
 //!     as the rotation-based reconstruction that Fv and Eq. 2 measure places them), weighted by
 //!     the larger of f_δ's contact probability of that foot from the case's own output hip and
 //!     Fv's height weight of the joint, both held fixed (so the term cannot be lowered by moving
-//!     the contacts); this pulls z towards the decoder's planted feet at the timing Eq. 3 sets;
+//!     the contacts); this pulls z towards the decoder's planted feet at the timing Eq. 3 sets.
+//!     With `foot_lift` (off by default) the gradient also runs through the height weight where
+//!     it is the larger, so a foot in the air that skims the floor is lifted as well as slowed;
 //!   latent cycle (off by default; not in the paper): for every case, L1 between z and the
 //!     frozen encoder's μ of the motion z decodes to, μ held fixed. Cases 1 and 2 have no
 //!     target for their motion, and their z drifts off the latents the encoder gives real
