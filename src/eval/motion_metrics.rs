@@ -43,6 +43,16 @@ pub fn skating_weight(height_cm: f64) -> f64 {
     (2.0 - 2f64.powf(height_cm / SKATING_HEIGHT_CM)).clamp(0.0, 1.0)
 }
 
+/// d/dy of [`skating_weight`]: −ln 2 / H · 2^{y/H} on the floor band 0 < y < H, 0 outside it
+/// (the clamp). The generator's foot lift follows it (`train::transfer::FootSlip`).
+pub fn skating_weight_slope(height_cm: f64) -> f64 {
+    if height_cm > 0.0 && height_cm < SKATING_HEIGHT_CM {
+        -std::f64::consts::LN_2 / SKATING_HEIGHT_CM * 2f64.powf(height_cm / SKATING_HEIGHT_CM)
+    } else {
+        0.0
+    }
+}
+
 /// Every term Fv counts, of one clip's global poses (cm, floor at 0): (frame t, foot 0 left or
 /// 1 right, the joint's weighted horizontal slide from t to t + 1), for the ankle and toe of
 /// each foot wherever the weight is above 0.

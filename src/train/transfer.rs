@@ -40,6 +40,7 @@ use std::path::{Path, PathBuf};
 use super::checkpoint;
 use crate::backend::{expect_shape, Activation, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
+use crate::eval::motion_metrics;
 use crate::models::bundle::{FrozenFingerprints, TransferConfig, TransferModels};
 use crate::motion::clip::Clip;
 use crate::motion::dataset::ProcessedClip;
@@ -496,24 +497,17 @@ impl<B: Backend> FootSlip<B> {
             .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
         {
             let y = heights[(i * t + f) * 4 + joint] as f64;
-            let h = crate::eval::motion_metrics::skating_weight(y);
+            let h = motion_metrics::skating_weight(y);
             let contact = p[(i * 2 + joint / 2) * t + f] as f64;
             w.push(contact.max(h) as f32);
-            dw_dy.push(if h > contact { skating_weight_slope(y) as f32 } else { 0.0 });
+            dw_dy.push(if h > contact {
+                motion_metrics::skating_weight_slope(y) as f32
+            } else {
+                0.0
+            });
         }
         let lift = (lift > 0.0).then_some((dw_dy.as_slice(), lift));
         self.planting_of(be, &d, &cache, &w, lift, weight)
-    }
-}
-
-/// d/dy of Fv's height weight clamp(2 − 2^{y/H}, 0, 1): −ln 2 / H · 2^{y/H} on the floor band
-/// 0 < y < H, 0 outside it (the clamp).
-fn skating_weight_slope(height_cm: f64) -> f64 {
-    use crate::eval::motion_metrics::SKATING_HEIGHT_CM as H;
-    if height_cm > 0.0 && height_cm < H {
-        -std::f64::consts::LN_2 / H * 2f64.powf(height_cm / H)
-    } else {
-        0.0
     }
 }
 

@@ -187,32 +187,25 @@ fn texture_plan(
     let first_fit = |len: usize, split: &dyn Fn(usize) -> MatmulDims| {
         (2..=layers.min(len)).filter(|c| len.is_multiple_of(*c)).map(split).find(fits)
     };
-    let by_rows = (ta == Transpose::No)
-        .then(|| {
-            first_fit(d.m, &|c| MatmulDims {
-                batch: c,
-                m: d.m / c,
-                a_broadcast: false,
-                b_broadcast: true,
-                ..*d
-            })
+    match (ta, tb) {
+        (Transpose::No, _) => first_fit(d.m, &|c| MatmulDims {
+            batch: c,
+            m: d.m / c,
+            a_broadcast: false,
+            b_broadcast: true,
+            ..*d
         })
-        .flatten()
-        .map(|rows| (rows, flags));
-    by_rows.or_else(|| {
-        (ta == Transpose::Yes && tb == Transpose::No)
-            .then(|| {
-                first_fit(d.k, &|c| MatmulDims {
-                    batch: c,
-                    k: d.k / c,
-                    a_broadcast: false,
-                    b_broadcast: false,
-                    ..*d
-                })
-            })
-            .flatten()
-            .map(|depth| (depth, flags | FLAG_SUM_BATCH))
-    })
+        .map(|rows| (rows, flags)),
+        (Transpose::Yes, Transpose::No) => first_fit(d.k, &|c| MatmulDims {
+            batch: c,
+            k: d.k / c,
+            a_broadcast: false,
+            b_broadcast: false,
+            ..*d
+        })
+        .map(|depth| (depth, flags | FLAG_SUM_BATCH)),
+        _ => None,
+    }
 }
 
 /// Writes op(X) (rows × cols, element (i, p) at x[b·batch_stride + i·row_stride + p·col_stride])
