@@ -18,13 +18,14 @@
 //! with the content's own frames as the reference poses, before it is written.
 use std::borrow::Cow;
 
-use crate::backend::Backend;
+use crate::backend::{expect_shape, Backend, TensorMeta};
 use crate::error::{Error, Result};
 use crate::models::bundle::TransferModels;
+use crate::models::foot_slip::FootSlip;
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::contact::{
-    debounce, foot_contacts, foot_contacts_by, ContactThresholds, MIN_PHASE_FRAMES,
+    debounce, foot_contacts, foot_contacts_by, foot_joints, ContactThresholds, MIN_PHASE_FRAMES,
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::foot_lock::{
@@ -72,14 +73,50 @@ pub struct Weights {
     pub style: f32,
     pub contact: f32,
     pub trajectory: f32,
-    /// Not in the paper, 0 there: the share of the generator's latent z that is replaced by
-    /// the manifold encoder's reading (μ) of the motion z decodes to, before the final decode
-    /// (see [`project_latent`]). It trades style strength for feet that follow the hip.
-    pub projection: f32,
+    /// What is done to the generator's latent before its final decode.
+    pub latent: LatentOptions,
     /// Which hip signal the output is decoded along and walks.
     pub path: PathSource,
     /// How a contact clip's timeline is laid over the content's length.
     pub contact_timing: ContactTiming,
+}
+
+/// What inference does to the generator's latent z before the final decode, neither in the
+/// paper (both off there).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LatentOptions {
+    /// The share of z replaced by the manifold encoder's reading (μ) of the motion z decodes
+    /// to ([`project_latent`]). It trades style strength for feet that follow the hip.
+    pub projection: f32,
+    /// Steps of [`refine_latent`], which holds the decoded feet still through the contact
+    /// source's stances.
+    pub refine_steps: u32,
+    /// How firmly refinement holds the rest of the decoded motion to the unrefined decode.
+    pub refine_hold: f32,
+}
+
+impl LatentOptions {
+    /// ", latent re-encoded ×0.5, refined 10 steps at hold 5" (empty for the paper's).
+    pub fn describe(&self) -> String {
+        let mut out = String::new();
+        if self.projection > 0.0 {
+            out += &format!(", latent re-encoded ×{}", self.projection);
+        }
+        if self.refine_steps > 0 {
+            out += &format!(
+                ", latent refined {} steps at hold {}",
+                self.refine_steps, self.refine_hold
+            );
+        }
+        out
+    }
+
+    /// The paper's: z as the generator makes it.
+    pub const PAPER: LatentOptions =
+        LatentOptions { projection: 0.0, refine_steps: 0, refine_hold: REFINE_HOLD };
+    /// `gpu-style transfer`'s: refined by [`REFINE_STEPS`] at [`REFINE_HOLD`].
+    pub const DEFAULT: LatentOptions =
+        LatentOptions { projection: 0.0, refine_steps: REFINE_STEPS, refine_hold: REFINE_HOLD };
 }
 
 /// How a contact clip's timeline is laid over the content's length (contact control).
@@ -128,13 +165,13 @@ impl PathSource {
 
 impl Weights {
     /// Each factor at its source's weight, the generator's latent and path as they are (the
-    /// paper's).
+    /// paper's: [`LatentOptions::PAPER`]).
     pub const fn new(style: f32, contact: f32, trajectory: f32) -> Self {
         Weights {
             style,
             contact,
             trajectory,
-            projection: 0.0,
+            latent: LatentOptions::PAPER,
             path: PathSource::Generator,
             contact_timing: ContactTiming::Warp,
         }
@@ -145,11 +182,17 @@ impl Weights {
             ("style", self.style),
             ("contact", self.contact),
             ("trajectory", self.trajectory),
-            ("projection", self.projection),
+            ("projection", self.latent.projection),
         ] {
             if !(0.0..=1.0).contains(&w) || !w.is_finite() {
                 return Err(Error::Invalid(format!("--{name}-weight {w} is outside [0, 1]")));
             }
+        }
+        let hold = self.latent.refine_hold;
+        if !(hold >= 0.0 && hold.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "--refine-hold {hold} must be a finite number of at least 0"
+            )));
         }
         Ok(())
     }
@@ -180,6 +223,9 @@ struct GeneratorInput {
     style: Vec<f32>,
     /// whether the contact windows are the content's own (no contact clip)
     own_contact: bool,
+    /// per window [2, T]: 1 where the contact source's timeline has the foot down (for
+    /// [`refine_latent`]; empty without refinement)
+    planted: Vec<f32>,
     start: features::RootStart,
 }
 
@@ -246,6 +292,24 @@ fn generator_input<B: Backend>(
         contact_motion.extend(motion_window(src.contact.map_or(&content, |c| &c.features), s));
         trajectory_hip.extend(hip_window(src.trajectory.map_or(&content, |c| &c.features), s));
     }
+    let planted = if w.latent.refine_steps > 0 {
+        let timeline = contact_source_timeline(src, frames, w);
+        let looped: Vec<f32> = (0..content.frames)
+            .flat_map(|f| timeline[f % frames].map(|down| if down { 1.0 } else { 0.0 }))
+            .collect();
+        // [T, 2] rows of each window, stored [2, T]
+        starts
+            .iter()
+            .flat_map(|&s| {
+                let rows = looped_rows(&looped, 2, s, t);
+                (0..2)
+                    .flat_map(|k| (0..t).map(|f| rows[f * 2 + k]).collect::<Vec<_>>())
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let style_code = clip_style_code(be, m, &src.style.features, &motion_window)?;
     let style = (0..n).flat_map(|_| style_code.iter().copied()).collect();
     // walking the sources' path, the output starts where that path does: the trajectory
@@ -277,8 +341,21 @@ fn generator_input<B: Backend>(
         trajectory_hip,
         style,
         own_contact: src.contact.is_none(),
+        planted,
         start,
     })
+}
+
+/// The contact source's timeline over the content's `frames` (30 fps): the content's own
+/// contact labels, or with a contact clip at a contact weight above 0 contact control's
+/// [`contact_timeline`] (what foot locking's default source puts the feet through).
+fn contact_source_timeline(src: &Sources, frames: usize, w: Weights) -> Vec<[bool; 2]> {
+    let labels = |c: &PreparedClip| foot_contacts(&c.clip.skeleton, &c.clip.poses());
+    let content = labels(src.content);
+    match src.contact.filter(|_| w.contact > 0.0) {
+        Some(c) => contact_timeline(&content, &labels(c), frames, w.contact, w.contact_timing),
+        None => content,
+    }
 }
 
 /// Windows of one forward pass at most: bounds the pass's buffers on any device (the largest,
@@ -334,7 +411,15 @@ fn generate<B: Backend>(
         };
         let motion = match &generated.motion {
             Some(direct) => direct.clone(),
-            None => project_latent(be, &m.manifold, &path, &generated.z, w.projection)?,
+            None if w.latent.refine_steps > 0 => {
+                let z = &generated.z;
+                let z = reencoded_latent(be, &m.manifold, &path, z, w.latent.projection)?;
+                let planted = gather(|i| &i.planted);
+                let (steps, hold) = (w.latent.refine_steps, w.latent.refine_hold);
+                let z = refine_latent(be, m, &path, &z, &planted, steps, hold)?;
+                m.manifold.decode(be, &path, &z)?.0
+            }
+            None => project_latent(be, &m.manifold, &path, &generated.z, w.latent.projection)?,
         };
         let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
         let (mut motion_at, mut hip_at) = (0, 0);
@@ -421,14 +506,100 @@ pub fn project_latent<B: Backend>(
     z: &B::Tensor,
     share: f32,
 ) -> Result<B::Tensor> {
-    let (y, _) = manifold.decode(be, hip, z)?;
-    if share == 0.0 {
-        return Ok(y);
-    }
-    let (mu, _, _) = manifold.encode(be, &y)?;
-    let z = be.add_scaled(z, &be.add_scaled(&mu, z, -1.0)?, share)?;
-    Ok(manifold.decode(be, hip, &z)?.0)
+    Ok(manifold.decode(be, hip, &reencoded_latent(be, manifold, hip, z, share)?)?.0)
 }
+
+/// z' = z + share·(μ(D(h, z)) − z) of [`project_latent`]: z itself at share 0.
+pub fn reencoded_latent<B: Backend>(
+    be: &B,
+    manifold: &crate::models::manifold::Manifold<B>,
+    hip: &B::Tensor,
+    z: &B::Tensor,
+    share: f32,
+) -> Result<B::Tensor> {
+    if share == 0.0 {
+        return Ok(z.clone());
+    }
+    let (y, _) = manifold.decode(be, hip, z)?;
+    let (mu, _, _) = manifold.encode(be, &y)?;
+    be.add_scaled(z, &be.add_scaled(&mu, z, -1.0)?, share)
+}
+
+/// The decoded feet held still through the contact source's stances: `steps` of Adam on the
+/// latent z (through the frozen decoder, along `hip`), against the foot-planting term
+/// ([`FootSlip::planting_with`]: each foot joint's mean slip over the floor while `planted`
+/// [N, 2, T] has its foot down) plus `hold` times the mean squared change of the decoded
+/// motion from z's own decode (in the manifold's normalisation), so that only what planting
+/// needs moves. Returns the refined z.
+///
+/// Why: the decoder's legs follow the hip only roughly for latents the generator makes, so a
+/// planted foot creeps and one that should be down skims the floor. Foot locking fixes the
+/// feet after the fact, by IK; this finds the nearest latent whose own decode plants them,
+/// so the output stays a motion of the manifold. Measured on the Bandai test split with the
+/// shipped generator (docs/results.md): 10 steps at hold 5 lowered style 1.0's raw Fv from
+/// 0.81 to 0.65 cm a frame, raised contact P/R from 0.780 / 0.735 to 0.849 / 0.825, and cost
+/// SA 0.890 → 0.862 and FMD 123 → 131; without the hold the style was lost (30 steps:
+/// SA 0.60, FMD 257 on 30 pairs).
+#[allow(clippy::too_many_arguments)]
+pub fn refine_latent<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    hip: &B::Tensor,
+    z: &B::Tensor,
+    planted: &[f32],
+    steps: u32,
+    hold: f32,
+) -> Result<B::Tensor> {
+    let (n, t) = (hip.shape()[0], hip.shape()[1]);
+    expect_shape("latent refinement", "planted", &[planted.len()], &[n * 2 * t])?;
+    if t < 2 || planted.iter().all(|&p| p == 0.0) {
+        return Ok(z.clone());
+    }
+    let feet = foot_joints(&m.skeleton);
+    let slip = FootSlip::new(be, &m.skeleton, &m.norms.0, feet)?;
+    let mut hip_cm = be.to_vec(hip)?;
+    for row in hip_cm.chunks_mut(3) {
+        m.norms.1.denormalise(row);
+    }
+    // per foot joint (ankle, toe of each foot) and frame t → t + 1, the slip's layout
+    let weights: Vec<f32> = (0..n)
+        .flat_map(|i| (0..4).flat_map(move |j| (0..t - 1).map(move |f| (i, j, f))))
+        .map(|(i, j, f)| planted[(i * 2 + j / 2) * t + f])
+        .collect();
+    let shape = z.shape().to_vec();
+    let mut latent = be.to_vec(z)?;
+    let (mut mean, mut square) = (vec![0f32; latent.len()], vec![0f32; latent.len()]);
+    let mut unrefined: Option<B::Tensor> = None;
+    for step in 1..=steps as i32 {
+        let (y, cache) = m.manifold.decode(be, hip, &be.from_slice(&latent, &shape)?)?;
+        let (_, mut dy) = slip.planting_with(be, &y, &hip_cm, &weights, 1.0)?;
+        match &unrefined {
+            Some(y0) => dy = be.add(&dy, &be.mse_backward(&y, y0, hold)?)?,
+            None => unrefined = Some(y),
+        }
+        let (_, dz) = m.manifold.decode_backward(be, &cache, &dy)?;
+        let g = be.to_vec(&dz)?;
+        if g.iter().any(|v| !v.is_finite()) {
+            return Err(Error::NonFinite("latent refinement: a non-finite gradient".into()));
+        }
+        // Adam (β 0.9, 0.999) on the host: z is a few thousand numbers
+        let (c1, c2) = (1.0 - 0.9f32.powi(step), 1.0 - 0.999f32.powi(step));
+        for k in 0..latent.len() {
+            mean[k] = 0.9 * mean[k] + 0.1 * g[k];
+            square[k] = 0.999 * square[k] + 0.001 * g[k] * g[k];
+            latent[k] -= REFINE_LEARNING_RATE * (mean[k] / c1) / ((square[k] / c2).sqrt() + 1e-8);
+        }
+    }
+    be.from_slice(&latent, &shape)
+}
+
+/// Adam's step on z in [`refine_latent`]: the manifold's latents have a unit-order spread, and
+/// at 0.1 ten steps reach the hold's balance (30 steps at 0.03 lowered Fv 3% further).
+const REFINE_LEARNING_RATE: f32 = 0.1;
+
+/// `transfer`'s default refinement: [`refine_latent`]'s steps and hold.
+pub const REFINE_STEPS: u32 = 10;
+pub const REFINE_HOLD: f32 = 5.0;
 
 /// The style clip's code: the style encoder's time-averaged code of every window covering the
 /// clip, averaged, so the whole clip sets the style rather than one window of it (the encoder

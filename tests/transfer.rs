@@ -146,7 +146,7 @@ fn generator_step_gpu_matches_cpu() {
 use gpu_style::motion::clip::Clip;
 use gpu_style::motion::synth::{self, GaitParams, SynthStyle};
 use gpu_style::motion::windows::cover;
-use gpu_style::transfer::{stylise_features, PreparedClip, Sources, Weights};
+use gpu_style::transfer::{stylise_features, LatentOptions, PreparedClip, Sources, Weights};
 
 fn synth_clip(style: SynthStyle, frames: usize, seed: u64) -> PreparedClip {
     let c = synth::generate(style, GaitParams::for_style(style), frames, seed).unwrap();
@@ -231,8 +231,8 @@ fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
     // FK of the rotations and the clip's own hip signal give each foot joint's world
     // displacement; the velocity features store it directly (a turning, limping clip, so that
     // the yaw term and uneven steps count)
+    use gpu_style::models::foot_slip::FootSlip;
     use gpu_style::motion::contact::foot_joints;
-    use gpu_style::train::transfer::FootSlip;
     let be = cpu();
     let mut p = GaitParams::for_style(SynthStyle::Limping);
     p.turn_rate = 25f64.to_radians();
@@ -266,7 +266,7 @@ fn foot_slip_of_a_clips_own_motion_is_what_its_velocity_features_store() {
 /// ill-conditioned rotations and feet metres apart) while the feet still move.
 struct SlipCase {
     be: CpuBackend,
-    slip: gpu_style::train::transfer::FootSlip<CpuBackend>,
+    slip: gpu_style::models::foot_slip::FootSlip<CpuBackend>,
     clip: PreparedClip,
     norm: NormStats,
     /// features per frame
@@ -284,7 +284,7 @@ impl SlipCase {
         let clip = synth_clip(SynthStyle::Neutral, 40, 42);
         let f = 12 * template.skeleton.len();
         let norm = NormStats::compute(clip.features.motion.chunks(f), f, 3);
-        let slip = gpu_style::train::transfer::FootSlip::new(
+        let slip = gpu_style::models::foot_slip::FootSlip::new(
             &be,
             &template.skeleton,
             &norm,
@@ -1113,7 +1113,7 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
         &no_contacts,
         None,
         None,
-        0.0,
+        LatentOptions::PAPER,
         &mut |done, total| {
             calls += 1;
             assert!(done <= total);
@@ -1144,6 +1144,56 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
         pr.precision().is_finite() && pr != PrCounts::default(),
         "the contents have Eq. 2 contacts to measure against"
     );
+}
+
+#[test]
+fn refinement_plants_the_decoded_feet_through_the_contents_stances() {
+    use gpu_style::eval::motion_metrics::foot_skating_parts;
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::transfer::{decode_cm, REFINE_HOLD, REFINE_STEPS};
+    let (m, content) = shipped();
+    let be = gpu();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let style = PreparedClip::new(
+        "old",
+        Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap(),
+    );
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let stances = foot_contacts(&content.clip.skeleton, &content.clip.poses());
+    assert!(stances.iter().any(|c| c[0]) && stances.iter().any(|c| c[1]));
+    // (slide through the content's stances, slide elsewhere, mean joint position), cm
+    let run = |latent: LatentOptions| {
+        let f = stylise_features(be, &m, &src, Weights { latent, ..Weights::new(1.0, 0.0, 0.0) })
+            .unwrap();
+        let out = decode_cm(&content, &f, Reconstruction::Rotation);
+        let poses = out.poses();
+        let [planted, swinging] = foot_skating_parts(&out.skeleton, &poses, &stances);
+        (planted, swinging, poses)
+    };
+    let (paper_planted, _, paper_poses) = run(LatentOptions::PAPER);
+    let (planted, _, poses) = run(LatentOptions::DEFAULT);
+    eprintln!("planted slide {paper_planted:.4} -> {planted:.4}");
+    assert!(
+        planted < 0.85 * paper_planted,
+        "refinement ({REFINE_STEPS} steps at hold {REFINE_HOLD}) left the stances sliding {planted:.3} against the paper output's {paper_planted:.3}"
+    );
+    // the hold keeps the rest of the body: the head moves little
+    let head = m.skeleton.role(gpu_style::motion::skeleton::Role::Head);
+    let moved = paper_poses
+        .iter()
+        .zip(&poses)
+        .map(|(a, b)| (a.positions[head] - b.positions[head]).length())
+        .sum::<f64>()
+        / poses.len() as f64;
+    eprintln!("head moved {moved:.3} cm");
+    assert!(moved < 3.0, "refinement moved the head {moved:.2} cm on average");
+    // a negative hold is refused, naming the flag
+    let bad = LatentOptions { refine_hold: -1.0, ..LatentOptions::DEFAULT };
+    let e = stylise_features(be, &m, &src, Weights { latent: bad, ..Weights::new(1.0, 0.0, 0.0) })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--refine-hold -1"), "{e}");
 }
 
 #[test]
@@ -1198,10 +1248,17 @@ fn projection_pulls_an_off_manifold_latent_back_to_what_the_encoder_reads() {
     assert!(after < 0.5 * before, "re-encoding left the latent {after} from the encoder's reading of its decode (the pushed latent: {before})");
     // out of [0, 1] is refused, naming the flag
     let src = Sources { content: &content, style: &content, contact: None, trajectory: None };
-    let e =
-        stylise_features(be, &m, &src, Weights { projection: 1.5, ..Weights::new(1.0, 1.0, 1.0) })
-            .unwrap_err()
-            .to_string();
+    let e = stylise_features(
+        be,
+        &m,
+        &src,
+        Weights {
+            latent: LatentOptions { projection: 1.5, ..LatentOptions::PAPER },
+            ..Weights::new(1.0, 1.0, 1.0)
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("--projection-weight 1.5 is outside [0, 1]"), "{e}");
 }
 

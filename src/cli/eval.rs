@@ -47,10 +47,10 @@ pub struct TransferEvalArgs {
     /// contact-source, contact-net, decoded or either.
     #[arg(long, default_value = "contact-source")]
     lock_source: String,
-    /// Measure with this share of the generator's latent re-encoded through the manifold
-    /// (`gpu-style transfer --projection-weight`; 0, the paper's output, by default).
-    #[arg(long, default_value_t = 0.0)]
-    projection_weight: f32,
+    /// The latent as `gpu-style transfer` treats it (the same options and defaults);
+    /// `--refine-steps 0` measures the paper's output.
+    #[command(flatten)]
+    latent: super::transfer::LatentArgs,
     /// Measure on every clip of --data, not only the held-out split (for folders that are not
     /// the training data).
     #[arg(long)]
@@ -358,11 +358,8 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
         Some(_) => format!("outputs foot-locked through {} contacts", args.lock_source),
         None => "outputs without foot locking".to_string(),
     };
-    let lock_label = if args.projection_weight > 0.0 {
-        format!("{lock_label}, latents re-encoded at projection weight {}", args.projection_weight)
-    } else {
-        lock_label
-    };
+    let latent = args.latent.options();
+    let lock_label = format!("{lock_label}{}", latent.describe());
     let clips = &held.clips;
     if !compared.is_empty() {
         let mut measured = Vec::new();
@@ -377,7 +374,7 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
                 &held,
                 &pairs,
                 lock,
-                args.projection_weight,
+                latent,
                 &mut |_, _| bar.inc(1),
             )?;
             bar.finish();
@@ -436,16 +433,9 @@ fn eval_transfer(target: &super::Target, mut args: TransferEvalArgs) -> Result<(
         .chain([transfer_table::MANIFOLD_REFERENCE_ROW])
         .collect();
     let bar = super::progress::Progress::new((rows.len() * pairs.len()) as u64, "transfers");
-    let table = judges.measure(
-        &gpu,
-        &models,
-        &rows,
-        &held,
-        &pairs,
-        lock,
-        args.projection_weight,
-        &mut |_, _| bar.inc(1),
-    )?;
+    let table =
+        judges
+            .measure(&gpu, &models, &rows, &held, &pairs, lock, latent, &mut |_, _| bar.inc(1))?;
     bar.finish();
     println!(
         "{} (step {}, trained on {}) on {} held-out clips of {}, {} transfers per row, {}, {:.0} s",

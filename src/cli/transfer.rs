@@ -64,11 +64,8 @@ pub struct TransferArgs {
     /// 0 keeps the content's own path, 1 takes the trajectory clip's.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     trajectory_weight: f32,
-    /// Not in the paper: the share of the generator's latent replaced by the manifold
-    /// encoder's reading of the motion it decodes to. Higher keeps the feet with the hip (less
-    /// gliding) and weakens the style; 0 (the default) is the paper's output.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    projection_weight: f32,
+    #[command(flatten)]
+    latent: LatentArgs,
     /// Which path the output walks: source (the content's, blended towards the trajectory
     /// clip's by --trajectory-weight, followed exactly; the default) or generator (the paper's:
     /// the trajectory CNN's reading of that blend, which may drift from it).
@@ -107,6 +104,38 @@ pub struct TransferArgs {
 }
 
 /// A clip as the pipeline reads it (cm, 30 fps, floor at 0), with its file's units, floor and rate.
+/// What inference does to the generator's latent before the final decode
+/// (`transfer::LatentOptions`); `transfer` and `eval transfer` take the same options with the
+/// same defaults, so that eval measures what transfer writes.
+#[derive(clap::Args, Clone, Debug)]
+pub(crate) struct LatentArgs {
+    /// Not in the paper: the share of the generator's latent replaced by the manifold
+    /// encoder's reading of the motion it decodes to. Higher keeps the feet with the hip (less
+    /// gliding) and weakens the style; 0 (the default) leaves the latent as it is.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    projection_weight: f32,
+    /// Not in the paper: steps of latent refinement, which hold the decoded feet still through
+    /// the contact source's stances by moving the latent (through the frozen decoder) to the
+    /// nearest one whose decode plants them. 0 gives the paper's output.
+    #[arg(long, default_value_t = transfer::REFINE_STEPS)]
+    refine_steps: u32,
+    /// How firmly refinement holds the rest of the motion to the unrefined decode (the mean
+    /// squared change of the decoded features, against the feet's slip in cm a frame). Lower
+    /// plants the feet better and keeps less of the style.
+    #[arg(long, default_value_t = transfer::REFINE_HOLD, allow_negative_numbers = true)]
+    refine_hold: f32,
+}
+
+impl LatentArgs {
+    pub(crate) fn options(&self) -> transfer::LatentOptions {
+        transfer::LatentOptions {
+            projection: self.projection_weight,
+            refine_steps: self.refine_steps,
+            refine_hold: self.refine_hold,
+        }
+    }
+}
+
 pub(crate) fn read(path: &Path, map: Option<&Path>) -> Result<PreparedClip> {
     let mapping = map.map(read_mapping).transpose()?;
     let clip = Clip::read(path, mapping.as_ref())?;
@@ -192,7 +221,7 @@ fn go<B: Backend>(be: &B, args: &TransferArgs) -> Result<()> {
         style: args.style_weight,
         contact: args.contact_weight,
         trajectory: args.trajectory_weight,
-        projection: args.projection_weight,
+        latent: args.latent.options(),
         path: transfer::PathSource::parse(&args.path)?,
         contact_timing: transfer::ContactTiming::parse(&args.contact_timing)?,
     };
@@ -321,7 +350,7 @@ fn transfer_one<B: Backend>(
         weights.contact,
         job.trajectory.as_ref().unwrap_or(content).name,
         weights.trajectory,
-        if weights.projection > 0.0 { format!(", latent re-encoded ×{}", weights.projection) } else { String::new() },
+        weights.latent.describe(),
         model.display(),
         meta.step,
         started.elapsed().as_secs_f64(),

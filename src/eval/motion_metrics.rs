@@ -44,7 +44,7 @@ pub fn skating_weight(height_cm: f64) -> f64 {
 }
 
 /// d/dy of [`skating_weight`]: −ln 2 / H · 2^{y/H} on the floor band 0 < y < H, 0 outside it
-/// (the clamp). The generator's foot lift follows it (`train::transfer::FootSlip`).
+/// (the clamp). The generator's foot lift follows it (`models::foot_slip::FootSlip`).
 pub fn skating_weight_slope(height_cm: f64) -> f64 {
     if height_cm > 0.0 && height_cm < SKATING_HEIGHT_CM {
         -std::f64::consts::LN_2 / SKATING_HEIGHT_CM * 2f64.powf(height_cm / SKATING_HEIGHT_CM)

@@ -16,7 +16,7 @@ use crate::motion::skeleton::RoleMapping;
 use crate::motion::windows::NormStats;
 use crate::nn::checkpoint::{self, CheckpointMeta};
 use crate::rng::Rng;
-use crate::transfer::{LockSource, PreparedClip};
+use crate::transfer::{LatentOptions, LockSource, PreparedClip};
 
 /// The shipped style classifier, used when no other is given and it is present.
 pub const SHIPPED_CLASSIFIER: &str = "models/classifier_bandai.safetensors";
@@ -133,7 +133,7 @@ impl<B: Backend> Judges<B> {
         held: &HeldOut,
         pairs: &[(usize, usize)],
         foot_lock: Option<LockSource>,
-        projection: f32,
+        latent: LatentOptions,
         progress: &mut dyn FnMut(usize, usize),
     ) -> Result<Table> {
         // the generator's own f_δ reads h in cm per frame: no body measure needed
@@ -164,7 +164,7 @@ impl<B: Backend> Judges<B> {
             &f_delta,
             probe,
             foot_lock,
-            projection,
+            latent,
             progress,
         )
     }

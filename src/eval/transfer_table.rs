@@ -27,8 +27,8 @@ use crate::motion::foot_lock::{mean_hips_height, resting_toe_height, StanceGeome
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
-    decode_cm, path_hips_height, put_feet, stylise_features, ContactTiming, LockSource, PathSource,
-    PreparedClip, Sources, Weights,
+    decode_cm, path_hips_height, put_feet, stylise_features, ContactTiming, LatentOptions,
+    LockSource, PathSource, PreparedClip, Sources, Weights,
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -111,7 +111,7 @@ pub fn evaluate<B: Backend>(
     contact_of_hip: &dyn Fn(&[f32]) -> Result<Vec<[bool; 2]>>,
     probe: Option<(StyleProbe, &[Option<usize>], usize)>,
     foot_lock: Option<LockSource>,
-    projection: f32,
+    latent: LatentOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<Table> {
     let (total, mut done) = (rows_wanted.len() * pairs.len(), 0);
@@ -170,7 +170,7 @@ pub fn evaluate<B: Backend>(
                 style,
                 contact,
                 trajectory,
-                projection,
+                latent,
                 path: PathSource::Generator,
                 contact_timing: ContactTiming::Own,
             };

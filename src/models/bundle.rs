@@ -27,6 +27,8 @@ pub struct TransferModels<B: Backend> {
     pub contact_norm: NormStats,
     /// index of the hips joint, whose features are zeroed in the encoders' inputs
     pub hips: usize,
+    /// the skeleton the networks were trained on
+    pub skeleton: crate::motion::skeleton::Skeleton,
     /// a pose on the model's skeleton (cm, floor at 0) that clips on other skeletons are
     /// retargeted from; None for checkpoints without one
     pub reference: Option<Clip>,
@@ -57,6 +59,7 @@ impl<B: Backend> TransferModels<B> {
             norms,
             contact_norm,
             hips: skeleton.role(Role::Hips),
+            skeleton: skeleton.clone(),
             reference,
         })
     }
