@@ -29,8 +29,8 @@ use crate::motion::contact::{
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::foot_lock::{
-    clear_swing, drive_feet, lock_feet, mean_hips_height, resting_toe_height, StanceGeometry,
-    Stands,
+    clear_swing, drive_feet, level_feet_like, lock_feet, mean_hips_height, resting_toe_height,
+    StanceGeometry, Stands,
 };
 use crate::motion::retarget::retarget;
 use crate::motion::windows::{blend_windows, cover, looped_rows};
@@ -1036,7 +1036,9 @@ fn finish_clip<B: Backend>(
     }
     let out = decode_cm(&on.content, &f, method);
     let Some(source) = foot_lock else {
-        return Ok(back_onto_content(src.content, out));
+        let mut on_content = onto_content_rig(src.content, out);
+        level_feet_like(&mut on_content, &src.content.clip.poses());
+        return Ok(in_content_units(src.content, on_content));
     };
     let (skeleton, poses) = (&src.content.clip.skeleton, src.content.clip.poses());
     let contact = src

@@ -572,3 +572,49 @@ fn contact_phases_are_the_runs_of_each_foot() {
     assert_eq!(phases(&c, 1), vec![3..6]);
     assert!(phases(&[], 0).is_empty());
 }
+
+#[test]
+fn feet_shift_apart_by_a_constant_height_and_level_like_another_clip() {
+    use gpu_style::motion::foot_lock::{ankle_ground_levels, level_feet_like, shift_feet_apart};
+    // the right shin 2% longer, as CMU's right leg is (levelling is only done for unequal legs)
+    let mut raw = synth_clip(synth::SynthStyle::Neutral, 90);
+    let ankle = raw.skeleton.role(Role::RightAnkle);
+    raw.skeleton.offsets[ankle] *= 1.04;
+    let (clip, poses, ..) = features::prepare(raw);
+    let s = clip.skeleton.clone();
+    let before = ankle_ground_levels(&s, &poses);
+    let mut shifted = clip.clone();
+    shift_feet_apart(&mut shifted, 0.8);
+    let moved = shifted.poses();
+    // every frame: the left foot 0.8 cm up, the right 0.8 cm down, the foot's pitch and the
+    // body above the legs unchanged
+    let (hips, head) = (s.role(Role::Hips), s.role(Role::Head));
+    for (a, b) in poses.iter().zip(&moved) {
+        for (ankle, toe, dy) in
+            [(Role::LeftAnkle, Role::LeftToe, 0.8), (Role::RightAnkle, Role::RightToe, -0.8)]
+        {
+            let (ja, jt) = (s.role(ankle), s.role(toe));
+            let d = b.positions[ja] - a.positions[ja];
+            assert!((d - DVec3::Y * dy).length() < 1e-6, "{ankle:?} moved {d:?}");
+            let (fa, fb) = (a.positions[jt] - a.positions[ja], b.positions[jt] - b.positions[ja]);
+            assert!(fa.angle_between(fb) < 1e-6, "{toe:?} turned");
+        }
+        assert!((a.positions[hips] - b.positions[hips]).length() < 1e-9);
+        assert!((a.positions[head] - b.positions[head]).length() < 1e-9);
+    }
+    let after = ankle_ground_levels(&s, &moved);
+    assert!(((after[0] - after[1]) - (before[0] - before[1]) - 1.6).abs() < 1e-6);
+    // levelled like the original: shifted back by the same amount, to the original's levels
+    let shift = level_feet_like(&mut shifted, &poses);
+    assert!((shift + 0.8).abs() < 1e-6, "shift {shift}");
+    let back = ankle_ground_levels(&s, &shifted.poses());
+    assert!((back[0] - before[0]).abs() < 1e-6 && (back[1] - before[1]).abs() < 1e-6);
+    // within the tolerance nothing moves, nor on equal legs
+    let mut near = clip.clone();
+    shift_feet_apart(&mut near, 0.2);
+    assert_eq!(level_feet_like(&mut near, &poses), 0.0);
+    let (equal, equal_poses, ..) = features::prepare(synth_clip(synth::SynthStyle::Neutral, 90));
+    let mut apart = equal.clone();
+    shift_feet_apart(&mut apart, 0.8);
+    assert_eq!(level_feet_like(&mut apart, &equal_poses), 0.0);
+}

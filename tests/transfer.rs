@@ -1635,3 +1635,41 @@ fn the_default_lock_stands_the_feet_through_the_contents_phases_on_another_rig()
     assert!(fv_out <= fv_in, "Fv {fv_out:.3} against the content's {fv_in:.3}");
     assert!((hips_out - hips_in).abs() <= 3.0, "hips {hips_out:.1} cm against {hips_in:.1}");
 }
+
+#[test]
+fn a_raw_output_on_a_rig_with_unequal_legs_keeps_the_contents_feet_level() {
+    // CMU's right leg is 2% longer than its left. The synthetic neutral walk carried onto that
+    // rig stands 2 cm lower on its right foot; levelled (as a capture on that rig stands), it
+    // is the content. Retargeting scales each ankle by its own leg's ratio, so the network,
+    // which decodes level feet, would come back with one foot below the content's floor and
+    // the other above it: the raw output's feet are set level as the content's are.
+    use gpu_style::motion::features::{prepare, Reconstruction};
+    use gpu_style::motion::foot_lock::{ankle_ground_levels, shift_feet_apart};
+    use gpu_style::transfer::transfer;
+    let Some((m, carried, _)) = neutral_walk_on_the_cmu_rig() else { return };
+    let [l, r] = ankle_ground_levels(&carried.clip.skeleton, &carried.clip.poses());
+    assert!((l - r).abs() > 1.0, "the carried walk's ankles stand {:.2} cm apart", l - r);
+    let mut level = carried.clip.clone();
+    shift_feet_apart(&mut level, -(l - r) / 2.0);
+    let content = PreparedClip::new("level neutral on cmu", level);
+    let [cl, cr] = ankle_ground_levels(&content.clip.skeleton, &content.clip.poses());
+    assert!((cl - cr).abs() < 0.1, "levelled: {cl:.2} and {cr:.2} cm");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let style = PreparedClip::new(
+        "old",
+        Clip::read(&root.join("assets/clips/synth_old.bvh"), None).unwrap(),
+    );
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let out =
+        transfer(gpu(), &m, &src, Weights::new(1.0, 1.0, 1.0), Reconstruction::Rotation, None)
+            .unwrap();
+    let (out, poses, ..) = prepare(out);
+    let [ol, or] = ankle_ground_levels(&out.skeleton, &poses);
+    eprintln!("raw output's ankles {ol:.2} and {or:.2} cm, the content's {cl:.2} and {cr:.2}");
+    assert!(
+        ((ol - or) - (cl - cr)).abs() <= 0.5,
+        "the output's ankles stand {:.2} cm apart, the content's {:.2}",
+        ol - or,
+        cl - cr
+    );
+}

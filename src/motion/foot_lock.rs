@@ -789,3 +789,70 @@ fn heel_off(
     }
     best
 }
+
+/// Each ankle's ground level (its 5th-percentile height, `contact::ground_level`), left and
+/// right, of poses in cm with the floor at 0.
+pub fn ankle_ground_levels(s: &Skeleton, poses: &[Pose]) -> [f64; 2] {
+    [Role::LeftAnkle, Role::RightAnkle].map(|r| super::contact::ground_level(poses, s.role(r)))
+}
+
+/// Moves each foot of `clip` (cm, floor at 0) by a constant height, the left up by `shift` and
+/// the right down by it, through two-bone IK on every frame (the foot's pitch kept); where a
+/// leg cannot reach, it straightens towards the goal.
+pub fn shift_feet_apart(clip: &mut Clip, shift: f64) {
+    let s = clip.skeleton.clone();
+    let legs = [
+        ([Role::LeftHip, Role::LeftKnee, Role::LeftAnkle, Role::LeftToe], shift),
+        ([Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe], -shift),
+    ];
+    for f in 0..clip.frames() {
+        for (leg, dy) in legs {
+            let pose = super::clip::fk(&s, &clip.rotations[f], &clip.translations[f]);
+            let joints = leg.map(|r| s.role(r));
+            let up = DVec3::Y * dy;
+            let (ankle, toe) = (pose.positions[joints[2]], pose.positions[joints[3]]);
+            reach(&s, &pose, &mut clip.rotations[f], joints, ankle + up, Some(toe + up), None);
+        }
+    }
+}
+
+/// A difference between two clips' left-minus-right ankle ground levels below this (cm) is left
+/// alone by [`level_feet_like`]: a symmetric rig's feet read 0.0–0.2 cm apart.
+pub const FEET_LEVEL_TOLERANCE_CM: f64 = 0.5;
+
+/// Legs differing by less than this share of their mean length count as equal in
+/// [`level_feet_like`].
+pub const UNEQUAL_LEGS: f64 = 0.005;
+
+/// On a skeleton whose legs differ in length by [`UNEQUAL_LEGS`] or more, sets the two feet of
+/// `clip` (cm, floor at 0) at the heights relative to each other that
+/// `content` (the same skeleton, same units) holds its own at, the mean of the two kept:
+/// [`shift_feet_apart`] by half the difference of their left-minus-right ankle ground levels.
+/// Returns the shift (cm, left up), 0 where the difference is within [`FEET_LEVEL_TOLERANCE_CM`]
+/// or the legs are equal.
+///
+/// Why only there: an ankle's ground level also moves with the foot's pitch at stance, which is
+/// style (Bandai's elderly outputs stand 0.5 cm higher on one ankle than the content), and only
+/// unequal legs give retargeting a floor offset to leave. Why at all: on a rig whose legs differ in length (CMU's right leg is 2% longer), retargeting scales
+/// each ankle from its hip by its own leg's ratio, so that the way back is exact. A content
+/// standing level on both feet then reaches the model's skeleton with one foot 1 cm up and the
+/// other 1 cm down, and the network, which has only seen level feet, decodes them level; on the
+/// way back the longer leg's foot lands 1 cm below the content's floor and the shorter one 1 cm
+/// above it, through every frame (measured: ankles 2.0 cm apart against the content's 0.0).
+pub fn level_feet_like(clip: &mut Clip, content: &[Pose]) -> f64 {
+    let s = &clip.skeleton;
+    let leg = |hip: Role, ankle: Role| s.path_length(s.role(hip), s.role(ankle));
+    let (left, right) =
+        (leg(Role::LeftHip, Role::LeftAnkle), leg(Role::RightHip, Role::RightAnkle));
+    if (left - right).abs() < UNEQUAL_LEGS * 0.5 * (left + right) {
+        return 0.0;
+    }
+    let [cl, cr] = ankle_ground_levels(s, content);
+    let [ol, or] = ankle_ground_levels(s, &clip.poses());
+    let shift = ((cl - cr) - (ol - or)) / 2.0;
+    if !shift.is_finite() || 2.0 * shift.abs() < FEET_LEVEL_TOLERANCE_CM {
+        return 0.0;
+    }
+    shift_feet_apart(clip, shift);
+    shift
+}
