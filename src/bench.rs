@@ -424,8 +424,13 @@ pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> 
 }
 
 /// Milliseconds to stylise a 10 s clip (300 frames at 30 fps): features in, blended features
-/// out (windows, generator, frozen decoder, readback), with the small presets, random weights.
-pub fn transfer_clip_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
+/// out (windows, generator, frozen decoder, readback), with the small presets, random weights;
+/// the latent treated as `latent` says (`LatentOptions::DEFAULT` is what `transfer` does).
+pub fn transfer_clip_ms<B: Backend>(
+    be: &B,
+    budget: f64,
+    latent: crate::transfer::LatentOptions,
+) -> Result<f64> {
     use crate::motion::synth::{self, GaitParams, SynthStyle};
     use crate::transfer::{stylise_features, PreparedClip, Sources, Weights};
     let m = transfer_models(be)?;
@@ -439,7 +444,8 @@ pub fn transfer_clip_ms<B: Backend>(be: &B, budget: f64) -> Result<f64> {
     let (content, style) = (clip(SynthStyle::Neutral, 1)?, clip(SynthStyle::Proud, 2)?);
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
     let s = seconds_per_call(be, budget, 20, || {
-        stylise_features(be, &m, &src, Weights::new(1.0, 1.0, 1.0)).map(|_| ())
+        stylise_features(be, &m, &src, Weights { latent, ..Weights::new(1.0, 1.0, 1.0) })
+            .map(|_| ())
     })?;
     Ok(s * 1e3)
 }

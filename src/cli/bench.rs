@@ -746,11 +746,14 @@ pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
         let c = bench::transfer_train_step_ms(&cpu, pairs, cpu_budget)?;
         models.push(ModelFigure { model: "style-transfer generator", what: format!("training step, {pairs} pairs = {} windows × 64 frames through generator, frozen decoder and f_δ, AdamW", 3 * pairs), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: (3 * pairs * 64) as f64 / (g / 1e3), gpu_over_pytorch_time: None });
     }
-    {
-        say("transfer of a 10 s clip");
-        let g = bench::transfer_clip_ms(&gpu, budget)?;
-        let c = bench::transfer_clip_ms(&cpu, cpu_budget)?;
-        models.push(ModelFigure { model: "style transfer", what: "a 10 s clip (300 frames, 9 windows of 64): generator + frozen decoder, features in, blended features out".into(), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: 300.0 / (g / 1e3), gpu_over_pytorch_time: None });
+    for (latent, what) in [
+        (gpu_style::transfer::LatentOptions::PAPER, "generator + frozen decoder (the paper's latent)"),
+        (gpu_style::transfer::LatentOptions::DEFAULT, "generator, latent refinement (transfer's default: 10 decoder passes forward and back) and decoder"),
+    ] {
+        say(&format!("transfer of a 10 s clip: {what}"));
+        let g = bench::transfer_clip_ms(&gpu, budget, latent)?;
+        let c = bench::transfer_clip_ms(&cpu, cpu_budget, latent)?;
+        models.push(ModelFigure { model: "style transfer", what: format!("a 10 s clip (300 frames, 9 windows of 64): {what}, features in, blended features out"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: 300.0 / (g / 1e3), gpu_over_pytorch_time: None });
     }
     let (start, data, library) = if args.models_only {
         (None, None, None)

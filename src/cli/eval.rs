@@ -40,7 +40,8 @@ pub struct TransferEvalArgs {
     #[arg(long)]
     classifier: Option<PathBuf>,
     /// Measure foot-locked outputs (as `gpu-style transfer` writes them by default); without
-    /// it, the network's own output as the paper measures it.
+    /// it, the output before any lock (with the latent refined as `transfer` does, unless
+    /// `--refine-steps 0`: then the network's own output as the paper measures it).
     #[arg(long)]
     foot_lock: bool,
     /// Which contact timeline --foot-lock puts the feet through (as `transfer --lock-source`):
