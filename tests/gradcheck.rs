@@ -66,6 +66,16 @@ fn matmul_backward_via_linear() {
     check("linear dx", &x0, &r, |x| run(x, &w0, &b0), &v(&dx));
     check("linear dW", &w0, &r, |w| run(&x0, w, &b0), &v(&lin.weight.grad));
     check("linear db", &b0, &r, |bias| run(&x0, &w0, bias), &v(&lin.bias.grad));
+    // frozen: the same input gradient, and the parameters' gradients left as they were
+    let (dw, db) = (v(&lin.weight.grad), v(&lin.bias.grad));
+    lin.freeze(true);
+    let frozen_dx = lin.backward(&b, &cache, &tensor(&r, &[2, 7, 3])).unwrap();
+    assert_eq!(v(&frozen_dx), v(&dx));
+    assert_eq!((v(&lin.weight.grad), v(&lin.bias.grad)), (dw.clone(), db.clone()));
+    lin.freeze(false);
+    lin.backward(&b, &cache, &tensor(&r, &[2, 7, 3])).unwrap();
+    let doubled: Vec<f32> = dw.iter().map(|g| 2.0 * g).collect();
+    common::assert_close("linear dW after unfreezing", &v(&lin.weight.grad), &doubled, 1e-6, 1e-6);
 }
 
 #[test]

@@ -14,6 +14,7 @@ use crate::motion::skeleton::Role;
 use crate::motion::windows::NormStats;
 use crate::nn::checkpoint::CheckpointMeta;
 use crate::nn::weights;
+use crate::nn::ParamSet;
 
 /// A trained generator with the frozen networks it runs through: what `transfer` and `eval`
 /// load, and what training wraps (`train::transfer::TrainingModels`).
@@ -52,6 +53,10 @@ impl<B: Backend> TransferModels<B> {
                 contact_net.config.input, contact_net.config.hip_units
             )));
         }
+        // only ever read here: inference and the generator's training backpropagate through
+        // them for the input gradients alone
+        manifold.freeze(true);
+        contact_net.freeze(true);
         Ok(TransferModels {
             generator,
             manifold,

@@ -52,8 +52,10 @@ impl<B: Backend> Linear<B> {
         let (_, d_out) = self.dims();
         let rows = dy.numel() / d_out;
         let dy2 = be.reshape(dy, &[rows, d_out])?;
-        be.matmul_accumulate(&dy2, Transpose::Yes, &cache.x, Transpose::No, &self.weight.grad)?;
-        be.sum_outer_inner(&dy2, rows, d_out, 1, &self.bias.grad, true)?;
+        if !self.weight.is_frozen() {
+            be.matmul_accumulate(&dy2, Transpose::Yes, &cache.x, Transpose::No, &self.weight.grad)?;
+            be.sum_outer_inner(&dy2, rows, d_out, 1, &self.bias.grad, true)?;
+        }
         let dx = be.matmul(&dy2, Transpose::No, &self.weight.value, Transpose::No, None)?;
         be.reshape(&dx, &cache.input_shape)
     }

@@ -8,6 +8,10 @@ pub struct Param<B: Backend> {
     pub name: String,
     pub value: B::Tensor,
     pub grad: B::Tensor,
+    /// Set for the weights of a network that is only ever read (the frozen manifold and f_δ
+    /// behind the generator): backward passes then skip this gradient's products (a linear
+    /// layer's dW), which nothing would read.
+    frozen: std::sync::atomic::AtomicBool,
 }
 
 impl<B: Backend> Param<B> {
@@ -17,7 +21,17 @@ impl<B: Backend> Param<B> {
         data: &[f32],
         shape: &[usize],
     ) -> Result<Self> {
-        Ok(Param { name: name.into(), value: be.from_slice(data, shape)?, grad: be.zeros(shape)? })
+        Ok(Param {
+            name: name.into(),
+            value: be.from_slice(data, shape)?,
+            grad: be.zeros(shape)?,
+            frozen: false.into(),
+        })
+    }
+
+    /// Whether backward passes skip this parameter's gradient ([`ParamSet::freeze`]).
+    pub fn is_frozen(&self) -> bool {
+        self.frozen.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// PyTorch's default init for conv and linear layers: U(−1/√fan_in, 1/√fan_in).
@@ -46,6 +60,14 @@ pub trait ParamSet<B: Backend> {
         let mut v = Vec::new();
         self.visit_params(&mut |p| v.push(p));
         v
+    }
+
+    /// Marks every parameter as frozen (or not): backward passes still return the input
+    /// gradients but no longer add to these parameters' gradients, which stay as they are.
+    fn freeze(&self, frozen: bool) {
+        for p in self.params() {
+            p.frozen.store(frozen, std::sync::atomic::Ordering::Relaxed);
+        }
     }
 
     fn zero_grads(&self, be: &B) -> Result<()> {

@@ -63,6 +63,9 @@ impl<B: Backend> PositionalEmbedding<B> {
     /// dL/dx = dy; a learned table also gets Σ_batch dy added to its gradient.
     pub fn backward(&self, be: &B, dy: &B::Tensor) -> Result<B::Tensor> {
         if let PositionalEmbedding::Learned(p) = self {
+            if p.is_frozen() {
+                return Ok(dy.clone());
+            }
             let s = dy.shape();
             let grad = be.reshape(&p.grad, &[s[1] * s[2]])?;
             be.sum_outer_inner(dy, s[0], s[1] * s[2], 1, &grad, true)?;
