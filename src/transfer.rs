@@ -536,11 +536,10 @@ pub fn reencoded_latent<B: Backend>(
 /// planted foot creeps and one that should be down skims the floor. Foot locking fixes the
 /// feet after the fact, by IK; this finds the nearest latent whose own decode plants them,
 /// so the output stays a motion of the manifold. Measured on the Bandai test split with the
-/// shipped generator (docs/results.md): 10 steps at hold 5 lowered style 1.0's raw Fv from
-/// 0.81 to 0.65 cm a frame, raised contact P/R from 0.780 / 0.735 to 0.849 / 0.825, and cost
-/// SA 0.890 → 0.862 and FMD 123 → 131; without the hold the style was lost (30 steps:
-/// SA 0.60, FMD 257 on 30 pairs).
-#[allow(clippy::too_many_arguments)]
+/// shipped generator (docs/results.md, "Latent refinement"): 10 steps at hold 5 lowered style
+/// 1.0's raw Fv from 0.81 to 0.60 cm a frame, raised contact P/R from 0.780 / 0.735 to 0.885 /
+/// 0.864, and cost SA 0.890 → 0.872 and FMD 123 → 134; without the hold the style was lost
+/// (SA 0.60, FMD 257 on 30 pairs).
 pub fn refine_latent<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
@@ -593,8 +592,9 @@ pub fn refine_latent<B: Backend>(
     be.from_slice(&latent, &shape)
 }
 
-/// Adam's step on z in [`refine_latent`]: the manifold's latents have a unit-order spread, and
-/// at 0.1 ten steps reach the hold's balance (30 steps at 0.03 lowered Fv 3% further).
+/// Adam's step on z in [`refine_latent`], against latents of a unit-order spread. The steps
+/// stop before the hold's balance: on 30 held-out pairs at hold 5, 5, 10 and 20 steps gave Fv
+/// 0.84, 0.81 and 0.88 (unrefined 1.31), SA 0.867, 0.867 and 0.900 (docs/results.md).
 const REFINE_LEARNING_RATE: f32 = 0.1;
 
 /// `transfer`'s default refinement: [`refine_latent`]'s steps and hold.
