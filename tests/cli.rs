@@ -148,7 +148,7 @@ fn bad_input_ends_in_a_named_error() {
         10,
         "the output keeps the content's 10 frames"
     );
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 6] = [
         (
             &["transfer", "--cpu", "-o", "no-such-folder/out.bvh"],
             "the folder no-such-folder does not exist",
@@ -156,6 +156,8 @@ fn bad_input_ends_in_a_named_error() {
         (&["transfer", "--cpu", "--content", "missing.bvh"], "missing.bvh"),
         (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),
         (&["transfer", "--cpu", "--style-weight", "1.5"], "[0, 1]"),
+        (&["transfer", "--cpu", "--refine-hold", "-1"], "--refine-hold -1"),
+        (&["transfer", "--cpu", "--refine-steps", "-3"], "--refine-steps"),
     ];
     for (args, named) in cases {
         let o = gpu_style(&dir, args);

@@ -117,7 +117,7 @@ pub(crate) struct LatentArgs {
     /// Not in the paper: steps of latent refinement, which hold the decoded feet still through
     /// the contact source's stances by moving the latent (through the frozen decoder) to the
     /// nearest one whose decode plants them. 0 gives the paper's output.
-    #[arg(long, default_value_t = transfer::REFINE_STEPS)]
+    #[arg(long, default_value_t = transfer::REFINE_STEPS, allow_negative_numbers = true)]
     refine_steps: u32,
     /// How firmly refinement holds the rest of the motion to the unrefined decode (the mean
     /// squared change of the decoded features, against the feet's slip in cm a frame). Lower
