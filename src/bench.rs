@@ -402,8 +402,7 @@ pub fn transfer_train_step_ms<B: Backend>(be: &B, pairs: usize, budget: f64) -> 
     use crate::train::transfer::{
         draw_pairs, step_data, LossWeights, TrainingModels, TransferWindow,
     };
-    let skeleton = crate::motion::synth::template_clip()?.skeleton;
-    let m = TrainingModels::new(be, transfer_models(be)?, &skeleton)?;
+    let m = TrainingModels::new(be, transfer_models(be)?)?;
     let f = m.generator.config.features();
     let mut rng = Rng::new(14);
     let windows: Vec<TransferWindow> = (0..8)

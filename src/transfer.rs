@@ -411,15 +411,16 @@ fn generate<B: Backend>(
         };
         let motion = match &generated.motion {
             Some(direct) => direct.clone(),
-            None if w.latent.refine_steps > 0 => {
+            None => {
                 let z = &generated.z;
-                let z = reencoded_latent(be, &m.manifold, &path, z, w.latent.projection)?;
-                let planted = gather(|i| &i.planted);
-                let (steps, hold) = (w.latent.refine_steps, w.latent.refine_hold);
-                let z = refine_latent(be, m, &path, &z, &planted, steps, hold)?;
+                let mut z = reencoded_latent(be, &m.manifold, &path, z, w.latent.projection)?;
+                if w.latent.refine_steps > 0 {
+                    let planted = gather(|i| &i.planted);
+                    let (steps, hold) = (w.latent.refine_steps, w.latent.refine_hold);
+                    z = refine_latent(be, m, &path, &z, &planted, steps, hold)?;
+                }
                 m.manifold.decode(be, &path, &z)?.0
             }
-            None => project_latent(be, &m.manifold, &path, &generated.z, w.latent.projection)?,
         };
         let (motion, hip) = (be.to_vec(&motion)?, be.to_vec(&path)?);
         let (mut motion_at, mut hip_at) = (0, 0);

@@ -67,7 +67,7 @@ fn models<B: Backend>(be: &B, direct: bool, frame_level: bool) -> TrainingModels
         None,
     )
     .unwrap();
-    TrainingModels::new(be, bundle, &template.skeleton).unwrap()
+    TrainingModels::new(be, bundle).unwrap()
 }
 
 fn windows(j: usize) -> Vec<TransferWindow> {

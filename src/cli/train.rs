@@ -279,7 +279,7 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
         }
         TrainModel::Transfer(args) => {
             check_learning_rate(args.lr)?;
-            args.loss_weights()?;
+            let weights = args.loss_weights()?;
             let (clips, template, source, credit) = args.data.load(args.seed)?;
             let set = TransferSet::new(clips, template, source, credit)?;
             eprintln!(
@@ -290,11 +290,11 @@ pub fn run(target: &super::Target, model: TrainModel) -> Result<()> {
                 set.template.skeleton.len()
             );
             if target.cpu() {
-                train_transfer(&CpuBackend::new(), &set, &args, LossScale::off())
+                train_transfer(&CpuBackend::new(), &set, &args, weights, LossScale::off())
             } else {
                 let gpu = target.gpu()?;
                 let loss_scale = loss_scale_for(&gpu);
-                train_transfer(&gpu, &set, &args, loss_scale)
+                train_transfer(&gpu, &set, &args, weights, loss_scale)
             }
         }
         TrainModel::Classifier(args) => {
@@ -512,6 +512,7 @@ fn train_transfer<B: Backend>(
     be: &B,
     set: &TransferSet,
     args: &GeneratorTrainArgs,
+    weights: LossWeights,
     loss_scale: LossScale,
 ) -> Result<()> {
     eprintln!("device: {}", be.device_name());
@@ -549,10 +550,9 @@ fn train_transfer<B: Backend>(
     };
     config.direct_output = args.direct;
     config.frame_level = mc.frame_level;
-    let weights = args.loss_weights()?;
     let models =
         TransferModels::build(be, &set.template, &config, &manifold, &contact_net, args.seed)?;
-    let models = TrainingModels::new(be, models, &set.template.skeleton)?;
+    let models = TrainingModels::new(be, models)?;
     let tc = TransferConfig {
         generator: config,
         joint_names: set.template.skeleton.names.clone(),

@@ -806,8 +806,9 @@ pub fn shift_feet_apart(clip: &mut Clip, shift: f64) {
         ([Role::RightHip, Role::RightKnee, Role::RightAnkle, Role::RightToe], -shift),
     ];
     for f in 0..clip.frames() {
+        // one pose serves both legs: each leg's IK turns only its own joints
+        let pose = super::clip::fk(&s, &clip.rotations[f], &clip.translations[f]);
         for (leg, dy) in legs {
-            let pose = super::clip::fk(&s, &clip.rotations[f], &clip.translations[f]);
             let joints = leg.map(|r| s.role(r));
             let up = DVec3::Y * dy;
             let (ankle, toe) = (pose.positions[joints[2]], pose.positions[joints[3]]);

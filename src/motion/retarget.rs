@@ -41,8 +41,7 @@ use glam::{DQuat, DVec3};
 
 use super::bvh::Channel;
 use super::clip::{fk, Clip, Pose};
-use super::contact::ground_level;
-use super::foot_lock::{frame, reach, HINGE_SHOWN_RAD};
+use super::foot_lock::{ankle_ground_levels, frame, reach, HINGE_SHOWN_RAD};
 use super::skeleton::{Role, Skeleton};
 
 /// Limb bones aimed along the source's, parents first. The shins and forearms are not: knees
@@ -126,7 +125,7 @@ impl FootRest {
             (s.role(Role::LeftAnkle), s.role(Role::LeftToe)),
             (s.role(Role::RightAnkle), s.role(Role::RightToe)),
         ];
-        let levels = feet.map(|(a, _)| ground_level(poses, a));
+        let levels = ankle_ground_levels(s, poses);
         let lowest = levels[0].min(levels[1]);
         let standing: Vec<usize> =
             (0..2).filter(|&k| levels[k] <= lowest + STANDING_BAND_CM).collect();

@@ -286,15 +286,11 @@ impl<B: Backend> std::ops::Deref for TrainingModels<B> {
 }
 
 impl<B: Backend> TrainingModels<B> {
-    /// `models` on `skeleton` (the one it was built on) with the losses' extras.
-    pub fn new(
-        be: &B,
-        models: TransferModels<B>,
-        skeleton: &crate::motion::skeleton::Skeleton,
-    ) -> Result<Self> {
-        let feet = crate::motion::contact::foot_joints(skeleton);
+    /// `models` with the losses' extras, on the skeleton the models were built on.
+    pub fn new(be: &B, models: TransferModels<B>) -> Result<Self> {
+        let feet = crate::motion::contact::foot_joints(&models.skeleton);
         let foot_velocity = FootVelocityContacts::new(be, feet, &models.norms.0)?;
-        let foot_slip = FootSlip::new(be, skeleton, &models.norms.0, feet)?;
+        let foot_slip = FootSlip::new(be, &models.skeleton, &models.norms.0, feet)?;
         Ok(TrainingModels { models, foot_velocity, foot_slip })
     }
 
