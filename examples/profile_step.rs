@@ -1,5 +1,6 @@
 //! Per-kernel GPU time of one model's training step, from timestamp queries: where a step's time
-//! goes, for kernel work. `cargo run --release --example profile_step -- contact|manifold|transfer`
+//! goes, for kernel work. `cargo run --release --example profile_step -- contact|manifold|transfer|refine`
+//! (`refine`: a 10 s clip's transfer with the default latent refinement, not a training step)
 use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
 
 fn main() -> anyhow::Result<()> {
@@ -9,6 +10,11 @@ fn main() -> anyhow::Result<()> {
         match model.as_str() {
             "manifold" => gpu_style::bench::manifold_train_step_ms(be, 16, budget),
             "transfer" => gpu_style::bench::transfer_train_step_ms(be, 8, budget),
+            "refine" => gpu_style::bench::transfer_clip_ms(
+                be,
+                budget,
+                gpu_style::transfer::LatentOptions::DEFAULT,
+            ),
             _ => gpu_style::bench::contact_train_step_ms(be, 64, 60, budget),
         }
     };

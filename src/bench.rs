@@ -122,7 +122,7 @@ pub fn conv_gflops<B: Backend>(
     let s = seconds_per_call(be, budget, 50, || {
         let (_, saved) = be.conv1d_saving(&x, &w, Some(&bias), spec)?;
         if backward {
-            be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, &dw, Some(&db))?;
+            be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw), Some(&db))?;
         }
         Ok(())
     })?;

@@ -140,7 +140,7 @@ fn conv1d_backward() {
                 &tensor(&w0, &[cout, cin, k]),
                 &tensor(&r, &[bs, cout, time]),
                 spec,
-                &dw,
+                Some(&dw),
                 Some(&db),
             )
             .unwrap();

@@ -41,8 +41,12 @@ impl<B: Backend> Conv1d<B> {
     }
 
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, Conv1dCache<B>)> {
-        let (y, saved) =
-            be.conv1d_saving(x, &self.weight.value, Some(&self.bias.value), self.spec)?;
+        // frozen weights need no columns of x in the backward: nothing is kept for it
+        let (y, saved) = if self.weight.is_frozen() {
+            (be.conv1d(x, &self.weight.value, Some(&self.bias.value), self.spec)?, None)
+        } else {
+            be.conv1d_saving(x, &self.weight.value, Some(&self.bias.value), self.spec)?
+        };
         Ok((y, Conv1dCache { x: x.clone(), saved }))
     }
 
@@ -53,8 +57,8 @@ impl<B: Backend> Conv1d<B> {
             &self.weight.value,
             dy,
             self.spec,
-            &self.weight.grad,
-            Some(&self.bias.grad),
+            (!self.weight.is_frozen()).then_some(&self.weight.grad),
+            (!self.bias.is_frozen()).then_some(&self.bias.grad),
         )
     }
 }

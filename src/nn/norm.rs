@@ -34,8 +34,7 @@ impl<B: Backend> LayerNorm<B> {
             &c.mean,
             &c.rstd,
             dy,
-            &self.gamma.grad,
-            &self.beta.grad,
+            (!self.gamma.is_frozen()).then_some((&self.gamma.grad, &self.beta.grad)),
         )
     }
 }

@@ -21,9 +21,13 @@ fn conv_case<B: Backend>(
     let dy = t(be, 33, &[b, cout, time]);
     let dw = t(be, 34, &[cout, cin, k]); // non-zero: backward must add into it
     let db = t(be, 35, &[cout]);
-    let dx = be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, &dw, Some(&db)).unwrap();
+    let dx = be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw), Some(&db)).unwrap();
     let (dw_again, db_again) = (t(be, 34, &[cout, cin, k]), t(be, 35, &[cout]));
-    let dx_again = be.conv1d_backward(&x, None, &w, &dy, spec, &dw_again, Some(&db_again)).unwrap();
+    let dx_again =
+        be.conv1d_backward(&x, None, &w, &dy, spec, Some(&dw_again), Some(&db_again)).unwrap();
+    // frozen weights: the same input gradient, with no weight or bias gradient computed
+    let dx_frozen = be.conv1d_backward(&x, None, &w, &dy, spec, None, None).unwrap();
+    assert_eq!(read(be, &dx_frozen), read(be, &dx_again), "conv1d dx without dw and db");
     vec![
         read(be, &y),
         read(be, &y_nobias),

@@ -10,7 +10,10 @@ fn layer_norm_case<B: Backend>(be: &B, rows: usize, d: usize) -> Vec<Vec<f32>> {
     let (y, mean, rstd) = be.layer_norm(&x, &g, &b, 1e-5).unwrap();
     let dy = tr(be, 4, &[rows, d], -1.0, 1.0);
     let (dg, db) = (tr(be, 5, &[d], -1.0, 1.0), tr(be, 6, &[d], -1.0, 1.0));
-    let dx = be.layer_norm_backward(&x, &g, &mean, &rstd, &dy, &dg, &db).unwrap();
+    let dx = be.layer_norm_backward(&x, &g, &mean, &rstd, &dy, Some((&dg, &db))).unwrap();
+    // frozen γ and β: the same input gradient, without the parameter sums
+    let dx_frozen = be.layer_norm_backward(&x, &g, &mean, &rstd, &dy, None).unwrap();
+    assert_eq!(read(be, &dx), read(be, &dx_frozen), "layer norm dx with and without γ, β grads");
     [y, mean, rstd, dx, dg, db].iter().map(|x| read(be, x)).collect()
 }
 
@@ -75,8 +78,7 @@ fn layer_norm_backward_matches_finite_differences() {
             &mean,
             &rstd,
             &c(&r, &[rows, d]),
-            &dg,
-            &db,
+            Some((&dg, &db)),
         )
         .unwrap();
     check("layer_norm dx", &x0, &r, |x| ln(x, &g0, &b0), &be.to_vec(&dx).unwrap());

@@ -46,17 +46,19 @@ impl Conv1dOps for CpuBackend {
         w: &CpuTensor,
         dy: &CpuTensor,
         spec: Conv1dSpec,
-        dw: &CpuTensor,
+        dw: Option<&CpuTensor>,
         dbias: Option<&CpuTensor>,
     ) -> Result<CpuTensor> {
         let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
         expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
-        expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
+        if let Some(dw) = dw {
+            expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
+        }
         let (xv, wv, gv) = (x.read().clone(), w.read().clone(), dy.read().clone());
         let half = (d.kernel / 2) as isize;
         let mut dx = vec![0.0f32; xv.len()];
         {
-            let mut dwv = dw.write_guard();
+            let mut dwv = dw.map(|dw| dw.write_guard());
             // Scatter form: the transpose of the forward's gather, one term per (b, o, t, c, k).
             for b in 0..d.batch {
                 for o in 0..d.c_out {
@@ -69,7 +71,9 @@ impl Conv1dOps for CpuBackend {
                                     let wi = (o * d.c_in + c) * d.kernel + k;
                                     let xi = (b * d.c_in + c) * d.time + s;
                                     dx[xi] += wv[wi] * g;
-                                    dwv[wi] += xv[xi] * g;
+                                    if let Some(dwv) = dwv.as_mut() {
+                                        dwv[wi] += xv[xi] * g;
+                                    }
                                 }
                             }
                         }

@@ -36,12 +36,15 @@ impl NormOps for CpuBackend {
         mean: &CpuTensor,
         rstd: &CpuTensor,
         dy: &CpuTensor,
-        dgamma: &CpuTensor,
-        dbeta: &CpuTensor,
+        param_grads: Option<(&CpuTensor, &CpuTensor)>,
     ) -> Result<CpuTensor> {
         let (rows, d) =
-            layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), dgamma.shape())?;
+            layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), gamma.shape())?;
         expect_shape("layer_norm_backward", "dy", dy.shape(), x.shape())?;
+        if let Some((dgamma, dbeta)) = param_grads {
+            expect_shape("layer_norm_backward", "dgamma", dgamma.shape(), &[d])?;
+            expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
+        }
         expect_shape("layer_norm_backward", "mean", mean.shape(), &[rows])?;
         let (xv, g, mv, sv, gy) = (
             x.read().clone(),
@@ -51,7 +54,7 @@ impl NormOps for CpuBackend {
             dy.read().clone(),
         );
         let mut dx = vec![0f32; xv.len()];
-        let (mut dg, mut db) = (dgamma.write_guard(), dbeta.write_guard());
+        let mut grads = param_grads.map(|(dg, db)| (dg.write_guard(), db.write_guard()));
         for r in 0..rows {
             let xhat: Vec<f32> = (0..d).map(|k| (xv[r * d + k] - mv[r]) * sv[r]).collect();
             let dxhat: Vec<f32> = (0..d).map(|k| gy[r * d + k] * g[k]).collect();
@@ -60,10 +63,13 @@ impl NormOps for CpuBackend {
                 dxhat.iter().zip(&xhat).map(|(a, b)| a * b).sum::<f32>() / d as f32;
             for k in 0..d {
                 dx[r * d + k] = sv[r] * (dxhat[k] - mean_dxhat - xhat[k] * mean_dxhat_xhat);
-                dg[k] += gy[r * d + k] * xhat[k];
-                db[k] += gy[r * d + k];
+                if let Some((dg, db)) = grads.as_mut() {
+                    dg[k] += gy[r * d + k] * xhat[k];
+                    db[k] += gy[r * d + k];
+                }
             }
         }
+        drop(grads);
         Ok(self.tensor(dx, x.shape()))
     }
 

@@ -61,7 +61,8 @@ pub trait Conv1dOps: TensorOps {
     ) -> Result<(Self::Tensor, Option<Self::Tensor>)> {
         Ok((self.conv1d(x, w, bias, spec)?, None))
     }
-    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`. `saved` is what
+    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`, each where given (`None`
+    /// for frozen weights, whose gradients then are not computed). `saved` is what
     /// `conv1d_saving` returned for this x and spec, if anything.
     #[allow(clippy::too_many_arguments)]
     fn conv1d_backward(
@@ -71,7 +72,7 @@ pub trait Conv1dOps: TensorOps {
         w: &Self::Tensor,
         dy: &Self::Tensor,
         spec: Conv1dSpec,
-        dw: &Self::Tensor,
+        dw: Option<&Self::Tensor>,
         dbias: Option<&Self::Tensor>,
     ) -> Result<Self::Tensor>;
 }

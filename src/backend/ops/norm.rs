@@ -16,8 +16,8 @@ pub trait NormOps: TensorOps {
         beta: &Self::Tensor,
         eps: f32,
     ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
-    /// Returns dL/dx and adds dL/dγ, dL/dβ into `dgamma`, `dbeta`.
-    #[allow(clippy::too_many_arguments)]
+    /// Returns dL/dx and, where `param_grads` is (dgamma, dbeta), adds dL/dγ and dL/dβ into
+    /// them; `None` for frozen γ and β, whose column sums then are not computed.
     fn layer_norm_backward(
         &self,
         x: &Self::Tensor,
@@ -25,8 +25,7 @@ pub trait NormOps: TensorOps {
         mean: &Self::Tensor,
         rstd: &Self::Tensor,
         dy: &Self::Tensor,
-        dgamma: &Self::Tensor,
-        dbeta: &Self::Tensor,
+        param_grads: Option<(&Self::Tensor, &Self::Tensor)>,
     ) -> Result<Self::Tensor>;
 
     /// x [B, T, C]; returns (x̂, mean [B, C], rstd [B, C]).

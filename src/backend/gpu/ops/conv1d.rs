@@ -34,16 +34,22 @@ fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> Conv1dParams {
     }
 }
 
-/// The column buffer [Cin·K, B·T] when it fits one binding, else None (use the direct kernels).
+/// Whether the convolution is lowered to matmul: its column buffer [Cin·K, B·T] fits one
+/// binding (and the adapter's kernel choice lowers convolutions).
+fn lowers(be: &GpuBackend, d: &Conv1dDims) -> bool {
+    let n = d.batch * d.time * d.c_in * d.kernel;
+    (n * 4) as u64 <= be.limits().max_storage_buffer_binding_size && be.kernels().conv_as_matmul
+}
+
+/// The column buffer [Cin·K, B·T] where the convolution [`lowers`], else None (use the direct
+/// kernels).
 fn im2col(
     be: &GpuBackend,
     x: &GpuTensor,
     d: &Conv1dDims,
     spec: Conv1dSpec,
 ) -> Result<Option<GpuTensor>> {
-    let n = d.batch * d.time * d.c_in * d.kernel;
-    if (n * 4) as u64 > be.limits().max_storage_buffer_binding_size || !be.kernels().conv_as_matmul
-    {
+    if !lowers(be, d) {
         return Ok(None);
     }
     let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
@@ -115,35 +121,41 @@ impl Conv1dOps for GpuBackend {
         w: &GpuTensor,
         dy: &GpuTensor,
         spec: Conv1dSpec,
-        dw: &GpuTensor,
+        dw: Option<&GpuTensor>,
         dbias: Option<&GpuTensor>,
     ) -> Result<GpuTensor> {
         let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
         expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
-        expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
+        if let Some(dw) = dw {
+            expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
+        }
         let p = params(&d, spec, false);
         if let Some(db) = dbias {
             expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
             self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
         }
-        let cols = match saved {
-            Some(cols) => {
-                expect_shape(
-                    "conv1d_backward",
-                    "saved columns",
-                    cols.shape(),
-                    &[d.c_in * d.kernel, d.batch * d.time],
-                )?;
-                Some(cols.clone())
-            }
-            None => im2col(self, x, &d, spec)?,
-        };
-        if let Some(cols) = cols {
+        if lowers(self, &d) {
             let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
-            let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
             let dy2 = swap01(self, dy)?;
             let dy2 = self.reshape(&dy2, &[d.c_out, d.batch * d.time])?;
-            self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
+            // dw needs the columns of x: the forward's where it kept them; frozen weights
+            // need neither
+            if let Some(dw) = dw {
+                let cols = match saved {
+                    Some(cols) => {
+                        expect_shape(
+                            "conv1d_backward",
+                            "saved columns",
+                            cols.shape(),
+                            &[d.c_in * d.kernel, d.batch * d.time],
+                        )?;
+                        cols.clone()
+                    }
+                    None => im2col(self, x, &d, spec)?.expect("the convolution lowers"),
+                };
+                let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
+                self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
+            }
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             let dx = self.empty(x.shape(), "conv1d dx")?;
             self.launch(
@@ -164,12 +176,14 @@ impl Conv1dOps for GpuBackend {
             &[(2, w.buffer()), (4, dy.buffer()), (5, dx.buffer())],
             grid_1d(d.batch * d.c_in * d.time, 64),
         )?;
-        self.launch(
-            &KernelId::new("conv1d", "conv1d_backward_weight"),
-            &p,
-            &[(1, x.buffer()), (4, dy.buffer()), (5, dw.buffer())],
-            grid_1d(d.c_out * d.c_in * d.kernel, 64),
-        )?;
+        if let Some(dw) = dw {
+            self.launch(
+                &KernelId::new("conv1d", "conv1d_backward_weight"),
+                &p,
+                &[(1, x.buffer()), (4, dy.buffer()), (5, dw.buffer())],
+                grid_1d(d.c_out * d.c_in * d.kernel, 64),
+            )?;
+        }
         Ok(dx)
     }
 }

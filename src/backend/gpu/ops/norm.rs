@@ -45,14 +45,16 @@ impl NormOps for GpuBackend {
         mean: &GpuTensor,
         rstd: &GpuTensor,
         dy: &GpuTensor,
-        dgamma: &GpuTensor,
-        dbeta: &GpuTensor,
+        param_grads: Option<(&GpuTensor, &GpuTensor)>,
     ) -> Result<GpuTensor> {
         let (rows, d) =
-            layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), dgamma.shape())?;
+            layer_norm_dims("layer_norm_backward", x.shape(), gamma.shape(), gamma.shape())?;
         expect_shape("layer_norm_backward", "dy", dy.shape(), x.shape())?;
         expect_shape("layer_norm_backward", "mean", mean.shape(), &[rows])?;
-        expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
+        if let Some((dgamma, dbeta)) = param_grads {
+            expect_shape("layer_norm_backward", "dgamma", dgamma.shape(), &[d])?;
+            expect_shape("layer_norm_backward", "dbeta", dbeta.shape(), &[d])?;
+        }
         let p = NormParams { rows: rows as u32, d: d as u32, ..Default::default() };
         let dx = self.empty(x.shape(), "layer_norm dx")?;
         let (entry, _) =
@@ -70,6 +72,7 @@ impl NormOps for GpuBackend {
             ],
             grid_1d(rows, 64),
         )?;
+        let Some((dgamma, dbeta)) = param_grads else { return Ok(dx) };
         // one invocation per column, or per four
         let (entry, per_invocation) =
             vec4_rows_entry("layer_norm_backward_params", "layer_norm_backward_params4", d);
