@@ -157,6 +157,7 @@ fn bad_input_ends_in_a_named_error() {
         (&["transfer", "--cpu", "--content", "cut.bvh"], "cut.bvh"),
         (&["transfer", "--cpu", "--style-weight", "1.5"], "[0, 1]"),
         (&["transfer", "--cpu", "--refine-hold", "-1"], "--refine-hold -1"),
+        (&["transfer", "--cpu", "--refine-lift", "-0.5"], "--refine-lift -0.5"),
         (&["transfer", "--cpu", "--refine-steps", "-3"], "--refine-steps"),
     ];
     for (args, named) in cases {

@@ -1147,7 +1147,7 @@ fn eval_reference_row_is_the_manifolds_own_reconstruction_of_each_content() {
 }
 
 #[test]
-fn refinement_plants_the_decoded_feet_through_the_contents_stances() {
+fn refinement_lowers_fv_and_keeps_the_body() {
     use gpu_style::eval::motion_metrics::foot_skating_parts;
     use gpu_style::motion::contact::foot_contacts;
     use gpu_style::motion::features::Reconstruction;
@@ -1171,12 +1171,15 @@ fn refinement_plants_the_decoded_feet_through_the_contents_stances() {
         let [planted, swinging] = foot_skating_parts(&out.skeleton, &poses, &stances);
         (planted, swinging, poses)
     };
-    let (paper_planted, _, paper_poses) = run(LatentOptions::PAPER);
-    let (planted, _, poses) = run(LatentOptions::DEFAULT);
-    eprintln!("planted slide {paper_planted:.4} -> {planted:.4}");
+    let (paper_planted, paper_swinging, paper_poses) = run(LatentOptions::PAPER);
+    let (planted, swinging, poses) = run(LatentOptions::DEFAULT);
+    eprintln!("planted slide {paper_planted:.4} -> {planted:.4}, swinging {paper_swinging:.4} -> {swinging:.4}");
+    // on this synthetic model's fast slides (3–4 cm a frame) ten steps at the default hold
+    // take off less than on real motion (the next test); Fv still falls
+    let (fv, paper_fv) = (planted + swinging, paper_planted + paper_swinging);
     assert!(
-        planted < 0.85 * paper_planted,
-        "refinement ({REFINE_STEPS} steps at hold {REFINE_HOLD}) left the stances sliding {planted:.3} against the paper output's {paper_planted:.3}"
+        fv < 0.97 * paper_fv,
+        "refinement ({REFINE_STEPS} steps at hold {REFINE_HOLD}) left Fv at {fv:.3} against the paper output's {paper_fv:.3}"
     );
     // the hold keeps the rest of the body: the head moves little
     let head = m.skeleton.role(gpu_style::motion::skeleton::Role::Head);
@@ -1194,6 +1197,67 @@ fn refinement_plants_the_decoded_feet_through_the_contents_stances() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("--refine-hold -1"), "{e}");
+    let bad = LatentOptions { refine_lift: f32::NAN, ..LatentOptions::DEFAULT };
+    let e = stylise_features(be, &m, &src, Weights { latent: bad, ..Weights::new(1.0, 0.0, 0.0) })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--refine-lift NaN"), "{e}");
+}
+
+/// Refinement on real motion: a held-out Bandai walk in the style of a shuffling walk
+/// (elderly), through the shipped Bandai models. The slide through the content's stances
+/// falls against the paper's output; Fv's part in the air (feet skimming the floor between
+/// stances) falls against refinement without the lift, and Fv with it.
+#[test]
+fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
+    use gpu_style::eval::motion_metrics::foot_skating_parts;
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::transfer::decode_cm;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let Some(dir) = gpu_style::motion::dataset::shared_bandai(root).unwrap() else {
+        eprintln!("NOTE: ../shared has no Bandai data; the lift check did not run");
+        return;
+    };
+    // both in the test split (FNV-1a of the file name % 10 == 0): no model saw them
+    let clip = |name: &str| {
+        let path = dir.join(format!("dataset-2_{name}.bvh"));
+        PreparedClip::new(name, Clip::read(&path, None).unwrap())
+    };
+    let (content, style) = (clip("walk_feminine_009"), clip("walk_elderly_005"));
+    let (m, _, _) = gpu_style::models::bundle::load(
+        gpu(),
+        &root.join("models/transfer_bandai.safetensors"),
+        &content.clip,
+        None,
+        None,
+    )
+    .unwrap();
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    let stances = foot_contacts(&content.clip.skeleton, &content.clip.poses());
+    // Fv's parts (planted, in the air) by the content's stances
+    let parts = |latent: LatentOptions| {
+        let f =
+            stylise_features(gpu(), &m, &src, Weights { latent, ..Weights::new(1.0, 0.0, 0.0) })
+                .unwrap();
+        let out = decode_cm(&content, &f, Reconstruction::Rotation);
+        foot_skating_parts(&out.skeleton, &out.poses(), &stances)
+    };
+    let [paper_planted, _] = parts(LatentOptions::PAPER);
+    let [unlifted_planted, unlifted] =
+        parts(LatentOptions { refine_lift: 0.0, ..LatentOptions::DEFAULT });
+    let [planted, lifted] = parts(LatentOptions::DEFAULT);
+    let (unlifted_fv, fv) = (unlifted_planted + unlifted, planted + lifted);
+    eprintln!("planted slide {paper_planted:.3} unrefined, {planted:.3} refined; Fv {unlifted_fv:.3} -> {fv:.3} with the lift, its part in the air {unlifted:.3} -> {lifted:.3}");
+    assert!(
+        planted < 0.85 * paper_planted,
+        "refinement left the stances sliding {planted:.3} against the paper output's {paper_planted:.3}"
+    );
+    assert!(
+        lifted < 0.8 * unlifted,
+        "the lift left Fv's part in the air at {lifted:.3}, against {unlifted:.3} without it"
+    );
+    assert!(fv < unlifted_fv, "the lift raised Fv: {fv:.3} against {unlifted_fv:.3}");
 }
 
 #[test]

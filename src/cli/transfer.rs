@@ -124,6 +124,11 @@ pub(crate) struct LatentArgs {
     /// plants the feet better and keeps less of the style.
     #[arg(long, default_value_t = transfer::REFINE_HOLD, allow_negative_numbers = true)]
     refine_hold: f32,
+    /// How hard refinement lifts a foot that skims the floor while the contact source has it in
+    /// the air (the gradient through Fv's height weight, against its slip). 0 only holds the
+    /// feet still; higher lifts the swing and changes more of a shuffling style.
+    #[arg(long, default_value_t = transfer::REFINE_LIFT, allow_negative_numbers = true)]
+    refine_lift: f32,
 }
 
 impl LatentArgs {
@@ -132,6 +137,7 @@ impl LatentArgs {
             projection: self.projection_weight,
             refine_steps: self.refine_steps,
             refine_hold: self.refine_hold,
+            refine_lift: self.refine_lift,
         }
     }
 }
