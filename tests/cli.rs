@@ -148,7 +148,7 @@ fn bad_input_ends_in_a_named_error() {
         10,
         "the output keeps the content's 10 frames"
     );
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 7] = [
         (
             &["transfer", "--cpu", "-o", "no-such-folder/out.bvh"],
             "the folder no-such-folder does not exist",
