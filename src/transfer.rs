@@ -234,6 +234,9 @@ struct GeneratorInput {
     /// per window [2, T]: 1 where the contact source's timeline has the foot down (for
     /// [`refine_latent`]; empty without refinement)
     planted: Vec<f32>,
+    /// per window [4]: how much higher (cm) each foot joint stands on the content's own rig
+    /// than on the model's ([`FootHeights::raised`]; for [`refine_latent`])
+    raised: Vec<f32>,
     start: features::RootStart,
 }
 
@@ -242,6 +245,7 @@ fn generator_input<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     src: &Sources,
+    raised: [f32; 4],
     w: Weights,
 ) -> Result<GeneratorInput> {
     w.check()?;
@@ -350,6 +354,7 @@ fn generator_input<B: Backend>(
         style,
         own_contact: src.contact.is_none(),
         planted,
+        raised: (0..n).flat_map(|_| raised).collect(),
         start,
     })
 }
@@ -423,8 +428,8 @@ fn generate<B: Backend>(
                 let z = &generated.z;
                 let mut z = reencoded_latent(be, &m.manifold, &path, z, w.latent.projection)?;
                 if w.latent.refine_steps > 0 {
-                    let planted = gather(|i| &i.planted);
-                    z = refine_latent(be, m, &path, &z, &planted, &w.latent)?;
+                    let (planted, raised) = (gather(|i| &i.planted), gather(|i| &i.raised));
+                    z = refine_latent(be, m, &path, &z, &planted, &raised, &w.latent)?;
                 }
                 m.manifold.decode(be, &path, &z)?.0
             }
@@ -477,7 +482,19 @@ pub fn stylise_features<B: Backend>(
     src: &Sources,
     w: Weights,
 ) -> Result<Features> {
-    let input = generator_input(be, m, src, w)?;
+    stylise_raised(be, m, src, [0.0; 4], w)
+}
+
+/// [`stylise_features`] with the content's feet standing `raised` cm higher on its own rig
+/// than on the model's ([`raised_feet`]).
+fn stylise_raised<B: Backend>(
+    be: &B,
+    m: &TransferModels<B>,
+    src: &Sources,
+    raised: [f32; 4],
+    w: Weights,
+) -> Result<Features> {
+    let input = generator_input(be, m, src, raised, w)?;
     let generated = generate(be, m, &[&input], w)?.pop().expect("one result per input");
     Ok(generated_features(m, &input, generated))
 }
@@ -539,7 +556,8 @@ pub fn reencoded_latent<B: Backend>(
 /// joint's mean slip over the floor, weighed by the larger of `planted` [N, 2, T] and Fv's
 /// height weight of the joint, the weights held fixed), with the gradient through the height
 /// weight times `options.refine_lift` where that weight is the larger (a foot in the air that
-/// skims the floor is lifted as well as slowed), plus `options.refine_hold` times the mean
+/// skims the floor is lifted as well as slowed; each foot joint's height read `raised` [N, 4]
+/// cm higher, as it will stand on the content's own rig), plus `options.refine_hold` times the mean
 /// squared change of the decoded motion from z's own decode (in the manifold's normalisation),
 /// so that only what the feet need moves. Returns the refined z.
 ///
@@ -558,6 +576,7 @@ pub fn refine_latent<B: Backend>(
     hip: &B::Tensor,
     z: &B::Tensor,
     planted: &[f32],
+    raised: &[f32],
     options: &LatentOptions,
 ) -> Result<B::Tensor> {
     let (steps, hold, lift) = (options.refine_steps, options.refine_hold, options.refine_lift);
@@ -578,7 +597,8 @@ pub fn refine_latent<B: Backend>(
     let mut unrefined: Option<B::Tensor> = None;
     for step in 1..=steps as i32 {
         let (y, cache) = m.manifold.decode(be, hip, &be.from_slice(&latent, &shape)?)?;
-        let (_, mut dy) = slip.planting_by_contact(be, &y, &hip_cm, planted, 1.0, lift)?;
+        let (_, mut dy) =
+            slip.planting_by_contact_raised(be, &y, &hip_cm, planted, Some(raised), 1.0, lift)?;
         match &unrefined {
             Some(y0) => dy = be.add(&dy, &be.mse_backward(&y, y0, hold)?)?,
             None => unrefined = Some(y),
@@ -987,6 +1007,36 @@ pub fn output_contacts<B: Backend>(
     Ok(contacts)
 }
 
+/// How much higher (cm) each foot joint (left ankle, left toe, right ankle, right toe) stands
+/// on a clip's own rig than on the model's, in the clip retargeted there (`on_model`): the
+/// median over the frames where the clip has that foot planted. The output goes back through
+/// the same retargeting, so its feet stand this much higher on the user's rig than the decoder
+/// puts them, and latent refinement lifts the swing by Fv's height weight as it will stand
+/// there.
+///
+/// Why: on a rig whose legs differ in length (CMU's right leg is 2% longer), retargeting scales
+/// each ankle by its own leg's ratio, and a clip carried from a rig with equal legs stands its
+/// longer leg's foot about 1 cm lower there; that foot's toe then skims the floor through every
+/// swing of the output although the model's skeleton has it clear.
+pub fn raised_feet(own: &Clip, on_model: &Clip) -> [f32; 4] {
+    let (own_poses, model_poses) = (own.poses(), on_model.poses());
+    let planted = foot_contacts(&own.skeleton, &own_poses);
+    let (own_feet, model_feet) = (foot_joints(&own.skeleton), foot_joints(&on_model.skeleton));
+    std::array::from_fn(|k| {
+        let mut above: Vec<f64> = (0..own_poses.len().min(model_poses.len()))
+            .filter(|&f| planted[f][k / 2])
+            .map(|f| {
+                own_poses[f].positions[own_feet[k]].y - model_poses[f].positions[model_feet[k]].y
+            })
+            .collect();
+        if above.is_empty() {
+            return 0.0;
+        }
+        above.sort_by(f64::total_cmp);
+        above[above.len() / 2] as f32
+    })
+}
+
 /// The sources of one transfer on the model's skeleton: retargeted from its reference pose
 /// where they are on another, and the trajectory scaled to match.
 struct OnModel<'a> {
@@ -994,6 +1044,8 @@ struct OnModel<'a> {
     style: Cow<'a, PreparedClip>,
     contact: Option<Cow<'a, PreparedClip>>,
     trajectory: Option<Cow<'a, PreparedClip>>,
+    /// how much higher the content's feet stand on its own rig than on the model's
+    raised: [f32; 4],
 }
 
 impl<'a> OnModel<'a> {
@@ -1019,7 +1071,11 @@ impl<'a> OnModel<'a> {
             }
             (_, t, _) => t.map(Cow::Borrowed),
         };
-        OnModel { content, style, contact, trajectory }
+        let raised = match &content {
+            Cow::Owned(on_model) => raised_feet(&src.content.clip, &on_model.clip),
+            Cow::Borrowed(_) => [0.0; 4],
+        };
+        OnModel { content, style, contact, trajectory, raised }
     }
 
     fn sources(&self) -> Sources<'_> {
@@ -1092,7 +1148,7 @@ pub fn transfer<B: Backend>(
     foot_lock: Option<LockSource>,
 ) -> Result<Clip> {
     let on = OnModel::new(m, src);
-    let f = stylise_features(be, m, &on.sources(), w)?;
+    let f = stylise_raised(be, m, &on.sources(), on.raised, w)?;
     finish_clip(be, m, src, &on, f, w, method, foot_lock)
 }
 
@@ -1109,7 +1165,7 @@ pub fn transfer_many<B: Backend>(
 ) -> Vec<Result<Clip>> {
     let on: Vec<OnModel> = sets.iter().map(|s| OnModel::new(m, s)).collect();
     let inputs: Vec<Result<GeneratorInput>> =
-        on.iter().map(|o| generator_input(be, m, &o.sources(), w)).collect();
+        on.iter().map(|o| generator_input(be, m, &o.sources(), o.raised, w)).collect();
     let ready: Vec<&GeneratorInput> = inputs.iter().filter_map(|i| i.as_ref().ok()).collect();
     let mut generated = match generate(be, m, &ready, w) {
         Ok(g) => g.into_iter().map(Ok).collect::<Vec<_>>(),

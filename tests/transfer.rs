@@ -1701,6 +1701,23 @@ fn the_default_lock_stands_the_feet_through_the_contents_phases_on_another_rig()
 }
 
 #[test]
+fn refinement_reads_the_feet_as_they_stand_on_the_contents_rig() {
+    // The synthetic neutral walk carried onto CMU's rig, whose right leg is 2% longer, stands
+    // its right foot lower there than on the model's skeleton, relative to the left: refinement
+    // lifts the swing by those heights (`transfer::raised_feet`). On the model's own rig there
+    // is nothing to add.
+    use gpu_style::transfer::{onto_model, raised_feet};
+    let Some((m, carried, _)) = neutral_walk_on_the_cmu_rig() else { return };
+    let on_model = onto_model(&m, &carried);
+    let [l_ankle, l_toe, r_ankle, r_toe] = raised_feet(&carried.clip, &on_model.clip);
+    eprintln!("raised: ankles {l_ankle:.2}, {r_ankle:.2}; toes {l_toe:.2}, {r_toe:.2} cm");
+    assert!(l_ankle - r_ankle > 1.0, "ankles raised {l_ankle:.2} (left), {r_ankle:.2} (right)");
+    assert!(l_toe - r_toe > 1.0, "toes raised {l_toe:.2} (left), {r_toe:.2} (right)");
+    let (_, neutral) = shipped();
+    assert_eq!(raised_feet(&neutral.clip, &neutral.clip), [0.0; 4]);
+}
+
+#[test]
 fn a_raw_output_on_a_rig_with_unequal_legs_keeps_the_contents_feet_level() {
     // CMU's right leg is 2% longer than its left. The synthetic neutral walk carried onto that
     // rig stands 2 cm lower on its right foot; levelled (as a capture on that rig stands), it

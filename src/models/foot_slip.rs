@@ -280,14 +280,36 @@ impl<B: Backend> FootSlip<B> {
         weight: f32,
         lift: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
+        self.planting_by_contact_raised(be, motion, hip_cm, p, None, weight, lift)
+    }
+
+    /// [`planting_by_contact`](Self::planting_by_contact) with each foot joint's height read
+    /// `raised` [N, 4] cm higher (per item, in the order of `feet`) before its height weight:
+    /// where the output will stand on another rig, whose retargeting puts one foot lower than
+    /// the other, the height weight is that of the foot as it will stand there.
+    #[allow(clippy::too_many_arguments)]
+    pub fn planting_by_contact_raised(
+        &self,
+        be: &B,
+        motion: &B::Tensor,
+        hip_cm: &[f32],
+        p: &[f32],
+        raised: Option<&[f32]>,
+        weight: f32,
+        lift: f32,
+    ) -> Result<(B::Tensor, B::Tensor)> {
         let (n, t) = (motion.shape()[0], motion.shape()[1]);
         expect_shape("foot planting", "contact", &[p.len()], &[n * 2 * t])?;
+        if let Some(r) = raised {
+            expect_shape("foot planting", "raised heights", &[r.len()], &[n * 4])?;
+        }
         let (d, heights, cache) = self.slip(be, motion, hip_cm)?;
         let (mut w, mut dw_dy) = (Vec::new(), Vec::new());
         for (i, joint, f) in (0..n)
             .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
         {
-            let y = heights[(i * t + f) * 4 + joint] as f64;
+            let y = (heights[(i * t + f) * 4 + joint] + raised.map_or(0.0, |r| r[i * 4 + joint]))
+                as f64;
             let h = motion_metrics::skating_weight(y);
             let contact = p[(i * 2 + joint / 2) * t + f] as f64;
             w.push(contact.max(h) as f32);
