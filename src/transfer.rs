@@ -235,7 +235,7 @@ struct GeneratorInput {
     /// [`refine_latent`]; empty without refinement)
     planted: Vec<f32>,
     /// per window [4]: how much higher (cm) each foot joint stands on the content's own rig
-    /// than on the model's ([`FootHeights::raised`]; for [`refine_latent`])
+    /// than on the model's ([`raised_feet`]; for [`refine_latent`])
     raised: Vec<f32>,
     start: features::RootStart,
 }

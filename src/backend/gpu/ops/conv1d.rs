@@ -11,7 +11,7 @@ use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, SAVED_COLUMNS_MAX_BYT
 use crate::backend::{
     expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
 };
-use crate::error::Result;
+use crate::error::{Error, Result};
 
 super::uniform!(Conv1dParams mirrors "conv1d"::"Params" {
     batch: u32, c_in: u32, c_out: u32, time: u32, kernel: u32, dilation: u32,
@@ -151,7 +151,11 @@ impl Conv1dOps for GpuBackend {
                         )?;
                         cols.clone()
                     }
-                    None => im2col(self, x, &d, spec)?.expect("the convolution lowers"),
+                    None => im2col(self, x, &d, spec)?.ok_or_else(|| {
+                        Error::Invalid(
+                            "conv1d_backward: the columns of a lowered convolution".into(),
+                        )
+                    })?,
                 };
                 let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
                 self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
