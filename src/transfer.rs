@@ -598,7 +598,7 @@ pub fn refine_latent<B: Backend>(
     for step in 1..=steps as i32 {
         let (y, cache) = m.manifold.decode(be, hip, &be.from_slice(&latent, &shape)?)?;
         let (_, mut dy) =
-            slip.planting_by_contact_raised(be, &y, &hip_cm, planted, Some(raised), 1.0, lift)?;
+            slip.planting_by_contact(be, &y, &hip_cm, planted, Some(raised), 1.0, lift)?;
         match &unrefined {
             Some(y0) => dy = be.add(&dy, &be.mse_backward(&y, y0, hold)?)?,
             None => unrefined = Some(y),

@@ -391,11 +391,11 @@ fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
     // the term holds Σ W fixed: as a function of x its loss is Σ W(x)·|d(x)| / Σ W(x0)
     let run = |x: &[f32]| {
         let m = be.from_slice(x, &[n, t, f]).unwrap();
-        let l = slip.planting_by_contact(be, &m, &hip, &p, 1.0, 1.0).unwrap().0;
+        let l = slip.planting_by_contact(be, &m, &hip, &p, None, 1.0, 1.0).unwrap().0;
         vec![(be.to_vec(&l).unwrap()[0] as f64 * total(x) / total0) as f32]
     };
     let grad = |lift| {
-        be.to_vec(&slip.planting_by_contact(be, &m0, &hip, &p, 1.0, lift).unwrap().1).unwrap()
+        be.to_vec(&slip.planting_by_contact(be, &m0, &hip, &p, None, 1.0, lift).unwrap().1).unwrap()
     };
     let (lifted, held) = (grad(1.0), grad(0.0));
     // the FK runs in f32, so its loss carries ~1e-5 of noise: a step of 1e-3 would read it as

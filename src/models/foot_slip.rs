@@ -260,7 +260,7 @@ impl<B: Backend> FootSlip<B> {
         for row in hip_cm.chunks_mut(3) {
             hip_norm.denormalise(row);
         }
-        self.planting_by_contact(be, motion, &hip_cm, &be.to_vec(contact)?, weight, lift)
+        self.planting_by_contact(be, motion, &hip_cm, &be.to_vec(contact)?, None, weight, lift)
     }
 
     /// [`planting`](Self::planting) with the hip in cm/frame and f_δ's contact probabilities
@@ -270,25 +270,12 @@ impl<B: Backend> FootSlip<B> {
     /// runs through h(y), times `lift`: such a foot is lifted as well as slowed, as Fv counts
     /// it. Fv of the slow styles is mostly such feet (docs/results.md). p stays fixed, so a
     /// planted foot cannot escape the term by rising, and Σ W is held fixed, so no foot is
-    /// pushed down to count more.
-    pub fn planting_by_contact(
-        &self,
-        be: &B,
-        motion: &B::Tensor,
-        hip_cm: &[f32],
-        p: &[f32],
-        weight: f32,
-        lift: f32,
-    ) -> Result<(B::Tensor, B::Tensor)> {
-        self.planting_by_contact_raised(be, motion, hip_cm, p, None, weight, lift)
-    }
-
-    /// [`planting_by_contact`](Self::planting_by_contact) with each foot joint's height read
-    /// `raised` [N, 4] cm higher (per item, in the order of `feet`) before its height weight:
-    /// where the output will stand on another rig, whose retargeting puts one foot lower than
-    /// the other, the height weight is that of the foot as it will stand there.
+    /// pushed down to count more. Where given, `raised` [N, 4] (cm, per item, in the order of
+    /// `feet`) is added to each foot joint's height before its height weight: where the output
+    /// will stand on another rig, whose retargeting puts one foot lower than the other, the
+    /// weight is that of the foot as it will stand there.
     #[allow(clippy::too_many_arguments)]
-    pub fn planting_by_contact_raised(
+    pub fn planting_by_contact(
         &self,
         be: &B,
         motion: &B::Tensor,
