@@ -21,7 +21,7 @@ use std::borrow::Cow;
 use crate::backend::{expect_shape, Backend, TensorMeta};
 use crate::error::{Error, Result};
 use crate::models::bundle::TransferModels;
-use crate::models::foot_slip::FootSlip;
+use crate::models::foot_slip::{FootHeights, FootSlip};
 use crate::models::generator::Blend;
 use crate::motion::clip::Clip;
 use crate::motion::contact::{
@@ -29,11 +29,11 @@ use crate::motion::contact::{
 };
 use crate::motion::features::{self, Features, Reconstruction, FEATURES_PER_JOINT};
 use crate::motion::foot_lock::{
-    clear_swing, drive_feet, level_feet_like, lock_feet, mean_hips_height, resting_toe_height,
-    StanceGeometry, Stands,
+    clear_swing, drive_feet, level_feet_like, lock_feet, mean_hips_height, raise_body,
+    resting_toe_height, StanceGeometry, Stands,
 };
 use crate::motion::retarget::retarget;
-use crate::motion::windows::{blend_windows, cover, looped_rows};
+use crate::motion::windows::{blend_totals, blend_weight, blend_windows, cover, looped_rows};
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
 /// it takes to put a result back where the input was.
@@ -231,12 +231,12 @@ struct GeneratorInput {
     style: Vec<f32>,
     /// whether the contact windows are the content's own (no contact clip)
     own_contact: bool,
-    /// per window [2, T]: 1 where the contact source's timeline has the foot down (for
+    /// [2, looped frames]: 1 where the contact source's timeline has the foot down (for
     /// [`refine_latent`]; empty without refinement)
     planted: Vec<f32>,
-    /// per window [4]: how much higher (cm) each foot joint stands on the content's own rig
-    /// than on the model's ([`raised_feet`]; for [`refine_latent`])
-    raised: Vec<f32>,
+    /// how much higher (cm) each foot joint stands on the content's own rig than on the
+    /// model's ([`raised_feet`]; for [`refine_latent`])
+    raised: [f32; 4],
     start: features::RootStart,
 }
 
@@ -306,17 +306,10 @@ fn generator_input<B: Backend>(
     }
     let planted = if w.latent.refine_steps > 0 {
         let timeline = contact_source_timeline(src, frames, w);
-        let looped: Vec<f32> = (0..content.frames)
-            .flat_map(|f| timeline[f % frames].map(|down| if down { 1.0 } else { 0.0 }))
-            .collect();
-        // [T, 2] rows of each window, stored [2, T]
-        starts
-            .iter()
-            .flat_map(|&s| {
-                let rows = looped_rows(&looped, 2, s, t);
-                (0..2)
-                    .flat_map(|k| (0..t).map(|f| rows[f * 2 + k]).collect::<Vec<_>>())
-                    .collect::<Vec<_>>()
+        (0..2)
+            .flat_map(|foot| {
+                let timeline = &timeline;
+                (0..content.frames).map(move |f| if timeline[f % frames][foot] { 1.0 } else { 0.0 })
             })
             .collect()
     } else {
@@ -354,7 +347,7 @@ fn generator_input<B: Backend>(
         style,
         own_contact: src.contact.is_none(),
         planted,
-        raised: (0..n).flat_map(|_| raised).collect(),
+        raised,
         start,
     })
 }
@@ -428,8 +421,15 @@ fn generate<B: Backend>(
                 let z = &generated.z;
                 let mut z = reencoded_latent(be, &m.manifold, &path, z, w.latent.projection)?;
                 if w.latent.refine_steps > 0 {
-                    let (planted, raised) = (gather(|i| &i.planted), gather(|i| &i.raised));
-                    z = refine_latent(be, m, &path, &z, &planted, &raised, &w.latent)?;
+                    let clips: Vec<RefinedClip> = pass
+                        .iter()
+                        .map(|i| RefinedClip {
+                            starts: &i.starts,
+                            planted: &i.planted,
+                            raised: i.raised,
+                        })
+                        .collect();
+                    z = refine_latent(be, m, &path, &z, &clips, &w.latent)?;
                 }
                 m.manifold.decode(be, &path, &z)?.0
             }
@@ -550,16 +550,29 @@ pub fn reencoded_latent<B: Backend>(
     be.add_scaled(z, &be.add_scaled(&mu, z, -1.0)?, share)
 }
 
+/// One clip's windows in [`refine_latent`]'s batch, and what refinement reads over its frames.
+pub struct RefinedClip<'a> {
+    /// its windows' first frames; its windows follow those of the clips before it in the batch
+    pub starts: &'a [usize],
+    /// [2, frames] over the clip's frames (looped to at least one window): 1 where the contact
+    /// source's timeline has the foot down
+    pub planted: &'a [f32],
+    /// how much higher (cm) each foot joint stands on the content's own rig than on the model's
+    /// ([`raised_feet`])
+    pub raised: [f32; 4],
+}
+
 /// The decoded feet held still through the contact source's stances and kept off the floor
 /// between them: `options.refine_steps` of Adam on the latent z (through the frozen decoder,
-/// along `hip`) against the foot-planting term ([`FootSlip::planting_by_contact`]: each foot
-/// joint's mean slip over the floor, weighed by the larger of `planted` [N, 2, T] and Fv's
-/// height weight of the joint, the weights held fixed), with the gradient through the height
-/// weight times `options.refine_lift` where that weight is the larger (a foot in the air that
-/// skims the floor is lifted as well as slowed; each foot joint's height read `raised` [N, 4]
-/// cm higher, as it will stand on the content's own rig), plus `options.refine_hold` times the mean
-/// squared change of the decoded motion from z's own decode (in the manifold's normalisation),
-/// so that only what the feet need moves. Returns the refined z.
+/// along `hip`) against the foot-planting term of each clip as it will be written
+/// ([`clip_planting`]: its windows blended into its frames, each foot joint's mean slip over
+/// the floor weighed by the larger of `planted` and Fv's height weight of the joint, read from
+/// the clip's own floor and `raised` cm higher, as it will stand on the content's own rig; the
+/// weights held fixed, with the gradient through the height weight times
+/// `options.refine_lift` where that weight is the larger, so a foot in the air that skims the
+/// floor is lifted as well as slowed), plus `options.refine_hold` times the mean squared change
+/// of the decoded motion from z's own decode (in the manifold's normalisation), so that only
+/// what the feet need moves. `clips` lays out the batch's windows. Returns the refined z.
 ///
 /// Why: the decoder's legs follow the hip only roughly for latents the generator makes, so a
 /// planted foot creeps, and a swinging foot skims the floor (most of the slow styles' Fv).
@@ -567,22 +580,35 @@ pub fn reencoded_latent<B: Backend>(
 /// decode plants and lifts them, so the output stays a motion of the manifold. Measured on the
 /// Bandai test split with the shipped generator (docs/results.md, "Latent refinement"): 10
 /// steps at hold 15 and lift 2 lowered style 1.0's raw Fv from 0.81 to 0.42 cm a frame (the
-/// held-out clips' own: 0.50) and raised contact P/R from 0.780 / 0.735 to 0.823 / 0.799, at
-/// SA 0.890 → 0.881 and FMD 123 → 131; without the hold the style was lost (SA 0.60, FMD 257
-/// on 30 pairs), and planting alone (lift 0, hold 5) gave Fv 0.60 at SA 0.872 and FMD 134.
+/// held-out clips' own: 0.50) and raised contact P/R from 0.780 / 0.735 to 0.824 / 0.808, at
+/// SA 0.890 → 0.872 and FMD 123 → 136; without the hold the style was lost (SA 0.60, FMD 257
+/// on 30 pairs).
 pub fn refine_latent<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     hip: &B::Tensor,
     z: &B::Tensor,
-    planted: &[f32],
-    raised: &[f32],
+    clips: &[RefinedClip],
     options: &LatentOptions,
 ) -> Result<B::Tensor> {
     let (steps, hold, lift) = (options.refine_steps, options.refine_hold, options.refine_lift);
-    let (n, t) = (hip.shape()[0], hip.shape()[1]);
-    expect_shape("latent refinement", "planted", &[planted.len()], &[n * 2 * t])?;
-    if t < 2 || planted.iter().all(|&p| p == 0.0) {
+    let (n, t, f) = (hip.shape()[0], hip.shape()[1], m.generator.config.features());
+    let windows: usize = clips.iter().map(|c| c.starts.len()).sum();
+    expect_shape("latent refinement", "clips' windows", &[windows], &[n])?;
+    for c in clips {
+        let frames = c.planted.len() / 2;
+        if c.planted.len() % 2 != 0 || c.starts.iter().any(|&s| s + t > frames) {
+            return Err(Error::shape(
+                "latent refinement",
+                format!(
+                    "{} planted values do not cover windows at {:?}",
+                    c.planted.len(),
+                    c.starts
+                ),
+            ));
+        }
+    }
+    if t < 2 || clips.iter().all(|c| c.planted.iter().all(|&p| p == 0.0)) {
         return Ok(z.clone());
     }
     let feet = foot_joints(&m.skeleton);
@@ -597,8 +623,30 @@ pub fn refine_latent<B: Backend>(
     let mut unrefined: Option<B::Tensor> = None;
     for step in 1..=steps as i32 {
         let (y, cache) = m.manifold.decode(be, hip, &be.from_slice(&latent, &shape)?)?;
-        let (_, mut dy) =
-            slip.planting_by_contact(be, &y, &hip_cm, planted, Some(raised), 1.0, lift)?;
+        let decoded = be.to_vec(&y)?;
+        let mut d_decoded = vec![0f32; decoded.len()];
+        let mut first = 0;
+        for c in clips {
+            let (rows, k) = (first * t..(first + c.starts.len()) * t, c.starts.len());
+            let motion = |x: &[f32]| x[rows.start * f..rows.end * f].to_vec();
+            // the hold's gradient is a mean over the whole batch: each clip's term is scaled by
+            // its share of the windows, so a clip's balance does not depend on its pass-mates
+            let d = clip_planting(
+                be,
+                &slip,
+                c,
+                &motion(&decoded),
+                &hip_cm[rows.start * 3..rows.end * 3],
+                (t, f),
+                lift,
+            )?;
+            let share = k as f32 / n as f32;
+            for (a, b) in d_decoded[rows.start * f..rows.end * f].iter_mut().zip(d) {
+                *a += share * b;
+            }
+            first += k;
+        }
+        let mut dy = be.from_slice(&d_decoded, y.shape())?;
         match &unrefined {
             Some(y0) => dy = be.add(&dy, &be.mse_backward(&y, y0, hold)?)?,
             None => unrefined = Some(y),
@@ -617,6 +665,57 @@ pub fn refine_latent<B: Backend>(
         }
     }
     be.from_slice(&latent, &shape)
+}
+
+/// The gradient [k, T, F] against one clip's decoded windows `motion` (normalised, along
+/// `hip_cm` [k, T, 3] in cm/frame) of [`FootSlip::planting_by_contact`] on the clip as it will
+/// be written: the windows blended into its frames ([`blend_windows`]), planted where
+/// `clip.planted` says, heights read from the blended clip's own floor, `clip.raised` higher.
+/// The blend is linear, so each window gets the blend's gradient at each of its frames times
+/// its share of that frame's blend weight.
+///
+/// Why the blend and not each window: neighbouring windows decode the same frames with feet
+/// apart (a median 4.7 cm, 90th percentile 11 cm, on a held-out Bandai walk in the elderly
+/// style), and the blend's weights move from one to the other through the overlap, so a foot
+/// that stands still in each window slides in the output. Planting each window alone left that
+/// slide; planting the blend removes it (that walk's raw Fv 0.34 → 0.28 cm a frame, against
+/// the content's 0.21).
+fn clip_planting<B: Backend>(
+    be: &B,
+    slip: &FootSlip<B>,
+    clip: &RefinedClip,
+    motion: &[f32],
+    hip_cm: &[f32],
+    (t, f): (usize, usize),
+    lift: f32,
+) -> Result<Vec<f32>> {
+    let frames = clip.planted.len() / 2;
+    let blended = blend_windows(clip.starts, frames, t, f, motion);
+    // the windows read the same path where they overlap: the blend is that path
+    let hip = blend_windows(clip.starts, frames, t, 3, hip_cm);
+    let heights = FootHeights { raised: Some(&clip.raised), own_floor: true };
+    let (_, d) = slip.planting_by_contact(
+        be,
+        &be.from_slice(&blended, &[1, frames, f])?,
+        &hip,
+        clip.planted,
+        heights,
+        1.0,
+        lift,
+    )?;
+    let d = be.to_vec(&d)?;
+    let totals = blend_totals(clip.starts, frames, t);
+    let mut out = vec![0f32; motion.len()];
+    for (i, &s) in clip.starts.iter().enumerate() {
+        for k in 0..t {
+            let share = (blend_weight(k, t) / totals[s + k]) as f32;
+            let (to, from) = ((i * t + k) * f, (s + k) * f);
+            for (o, g) in out[to..to + f].iter_mut().zip(&d[from..from + f]) {
+                *o = share * g;
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Adam's step on z in [`refine_latent`], against latents of a unit-order spread. The steps
@@ -1107,6 +1206,7 @@ fn finish_clip<B: Backend>(
     let Some(source) = foot_lock else {
         let mut on_content = onto_content_rig(src.content, out);
         level_feet_like(&mut on_content, &src.content.clip.poses());
+        onto_own_floor(&mut on_content);
         return Ok(in_content_units(src.content, on_content));
     };
     let (skeleton, poses) = (&src.content.clip.skeleton, src.content.clip.poses());
@@ -1135,6 +1235,21 @@ fn finish_clip<B: Backend>(
         Some(hips_height),
     );
     Ok(in_content_units(src.content, on_content))
+}
+
+/// A raw output (cm, the content's floor at 0) moved up or down as a whole so that its own
+/// floor, found as any clip's is ([`Clip::floor_height`]), lies on the content's.
+///
+/// Why: without foot locking nothing else puts the decoded body on the floor, and the
+/// decoder's floor is not the content's: refined raw outputs stood 0.4–0.6 cm above it
+/// (held-out Bandai walks), a floor offset the content does not have, and one that any measure
+/// which finds the floor from the clip takes away before it counts the skating feet.
+pub fn onto_own_floor(clip: &mut Clip) {
+    let mut poses = clip.poses();
+    let floor = clip.floor_height(&poses);
+    if floor.is_finite() && floor != 0.0 {
+        raise_body(clip, &mut poses, -floor);
+    }
 }
 
 /// Stylise and return the clip (see the module's docs); `foot_lock` pins the feet during the

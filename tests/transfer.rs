@@ -391,11 +391,36 @@ fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
     // the term holds Σ W fixed: as a function of x its loss is Σ W(x)·|d(x)| / Σ W(x0)
     let run = |x: &[f32]| {
         let m = be.from_slice(x, &[n, t, f]).unwrap();
-        let l = slip.planting_by_contact(be, &m, &hip, &p, None, 1.0, 1.0).unwrap().0;
+        let l = slip
+            .planting_by_contact(
+                be,
+                &m,
+                &hip,
+                &p,
+                gpu_style::models::foot_slip::FootHeights::default(),
+                1.0,
+                1.0,
+            )
+            .unwrap()
+            .0;
         vec![(be.to_vec(&l).unwrap()[0] as f64 * total(x) / total0) as f32]
     };
     let grad = |lift| {
-        be.to_vec(&slip.planting_by_contact(be, &m0, &hip, &p, None, 1.0, lift).unwrap().1).unwrap()
+        be.to_vec(
+            &slip
+                .planting_by_contact(
+                    be,
+                    &m0,
+                    &hip,
+                    &p,
+                    gpu_style::models::foot_slip::FootHeights::default(),
+                    1.0,
+                    lift,
+                )
+                .unwrap()
+                .1,
+        )
+        .unwrap()
     };
     let (lifted, held) = (grad(1.0), grad(0.0));
     // the FK runs in f32, so its loss carries ~1e-5 of noise: a step of 1e-3 would read it as
@@ -1258,6 +1283,61 @@ fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
         "the lift left Fv's part in the air at {lifted:.3}, against {unlifted:.3} without it"
     );
     assert!(fv < unlifted_fv, "the lift raised Fv: {fv:.3} against {unlifted_fv:.3}");
+}
+
+/// A raw output as written, read back as any clip is (its own floor found from its feet): on a
+/// held-out Bandai walk in a shuffling style, it stands on the content's floor, and its feet
+/// skate at most 1.5× the content's (the transfer target). Refinement plants the feet of the
+/// windows' blend, which is what is written: planting each window alone left this pair at 1.58×
+/// (neighbouring windows put a standing foot apart, and the blend slides it across).
+#[test]
+fn a_raw_output_stands_on_the_contents_floor_and_skates_at_most_half_again_as_much() {
+    use gpu_style::eval::motion_metrics::foot_skating;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::transfer::transfer;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let Some(dir) = gpu_style::motion::dataset::shared_bandai(root).unwrap() else {
+        eprintln!("NOTE: ../shared has no Bandai data; the raw output check did not run");
+        return;
+    };
+    // both in the test split (FNV-1a of the file name % 10 == 0): no model saw them
+    let clip = |name: &str| {
+        let path = dir.join(format!("dataset-2_{name}.bvh"));
+        PreparedClip::new(name, Clip::read(&path, None).unwrap())
+    };
+    let (content, style) = (clip("walk_feminine_009"), clip("walk_elderly_005"));
+    let (m, _, _) = gpu_style::models::bundle::load(
+        gpu(),
+        &root.join("models/transfer_bandai.safetensors"),
+        &content.clip,
+        None,
+        None,
+    )
+    .unwrap();
+    let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
+    // as `gpu-style transfer --no-foot-lock` runs by default
+    let w = Weights {
+        latent: LatentOptions::DEFAULT,
+        path: gpu_style::transfer::PathSource::Source,
+        ..Weights::new(1.0, 1.0, 1.0)
+    };
+    let raw = transfer(gpu(), &m, &src, w, Reconstruction::Rotation, None).unwrap();
+    let written = PreparedClip::new("raw output", raw);
+    let fv = |c: &PreparedClip| foot_skating(&c.clip.skeleton, &c.clip.poses()).fv();
+    let (out, own) = (fv(&written), fv(&content));
+    eprintln!(
+        "floor {:.3} cm (content {:.3}); Fv {out:.3} against the content's {own:.3} ({:.2}×)",
+        written.floor,
+        content.floor,
+        out / own
+    );
+    assert!(
+        (written.floor - content.floor).abs() < 0.05,
+        "the raw output's own floor is {:.3} cm, the content's {:.3}",
+        written.floor,
+        content.floor
+    );
+    assert!(out <= 1.5 * own, "raw Fv {out:.3} against the content's {own:.3}");
 }
 
 #[test]

@@ -27,8 +27,8 @@ use crate::motion::foot_lock::{mean_hips_height, resting_toe_height, StanceGeome
 use crate::motion::windows::looped_rows;
 use crate::reconstruct::reconstruct;
 use crate::transfer::{
-    decode_cm, path_hips_height, put_feet, stylise_features, ContactTiming, LatentOptions,
-    LockSource, PathSource, PreparedClip, Sources, Weights,
+    decode_cm, onto_own_floor, path_hips_height, put_feet, stylise_features, ContactTiming,
+    LatentOptions, LockSource, PathSource, PreparedClip, Sources, Weights,
 };
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -211,6 +211,9 @@ pub fn evaluate<B: Backend>(
                     resting_toes[ci],
                     Some(hips),
                 );
+            } else if factor != Factor::ManifoldReconstruction {
+                // a raw output stands on its own floor, as `gpu-style transfer` writes it
+                onto_own_floor(&mut cm);
             }
             let poses = cm.poses();
             fv.add(foot_skating(&cm.skeleton, &poses));

@@ -5,6 +5,7 @@
 use crate::backend::{expect_shape, Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
 use crate::eval::motion_metrics;
+use crate::motion::clip::floor_of_lows;
 use crate::motion::windows::NormStats;
 use crate::nn::kinematics::{FkCache, ForwardKinematics};
 
@@ -30,6 +31,50 @@ pub struct FootSlip<B: Backend> {
 /// Below this slip (cm/frame) the foot-planting term's gradient d/|d| is taken as d/floor, so
 /// a foot standing still does not get an unbounded pull.
 pub const SLIP_GRADIENT_FLOOR_CM: f32 = 1e-3;
+
+/// Where [`FootSlip::planting_by_contact`] reads each foot joint's height from, for Fv's height
+/// weight. The default: FK heights above the decoder's floor (y = 0), as training sees them.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FootHeights<'a> {
+    /// [N, 4] cm added to each foot joint's height (per item, in the order of `feet`): where the
+    /// output will stand on another rig, whose retargeting puts one foot lower than the other,
+    /// the weight is that of the foot as it will stand there (`transfer::raised_feet`).
+    pub raised: Option<&'a [f32]>,
+    /// Heights above each item's own floor: the 5th percentile of its lowest foot joint per
+    /// frame (`motion::clip::floor_of_lows`, as a clip's floor is found), held fixed.
+    ///
+    /// Why: the output is written on its own floor, and Fv is measured there. Read above y = 0,
+    /// the lift was met by raising every foot of a window together: raw outputs stood 0.4–0.6 cm
+    /// above their own floor, and put back on it, their swings skimmed as before (2 held-out
+    /// Bandai walks in the exhausted style: Fv 0.43 and 0.44 on their own floor; read from it,
+    /// 0.29 and 0.30, against the contents' 0.21 and 0.25).
+    pub own_floor: bool,
+}
+
+impl FootHeights<'_> {
+    /// Each foot joint's height [N, T, 4] as the weight reads it, from the FK heights [N, T, 4].
+    fn read(&self, fk: &[f32], n: usize, t: usize) -> Vec<f64> {
+        let mut y: Vec<f64> = fk
+            .chunks(4 * t)
+            .enumerate()
+            .flat_map(|(i, item)| {
+                item.chunks(4).flat_map(move |frame| {
+                    (0..4).map(move |j| {
+                        frame[j] as f64 + self.raised.map_or(0.0, |r| r[i * 4 + j] as f64)
+                    })
+                })
+            })
+            .collect();
+        if self.own_floor {
+            for item in y.chunks_mut(4 * t).take(n) {
+                let lows = item.chunks(4).map(|f| f.iter().copied().fold(f64::INFINITY, f64::min));
+                let floor = floor_of_lows(lows.collect());
+                item.iter_mut().for_each(|v| *v -= floor);
+            }
+        }
+        y
+    }
+}
 
 /// (item, slot, frame) of every element of a slip [N, 8, T − 1], in memory order.
 fn slip_slots(n: usize, t: usize) -> impl Iterator<Item = (usize, usize, usize)> {
@@ -260,7 +305,15 @@ impl<B: Backend> FootSlip<B> {
         for row in hip_cm.chunks_mut(3) {
             hip_norm.denormalise(row);
         }
-        self.planting_by_contact(be, motion, &hip_cm, &be.to_vec(contact)?, None, weight, lift)
+        self.planting_by_contact(
+            be,
+            motion,
+            &hip_cm,
+            &be.to_vec(contact)?,
+            FootHeights::default(),
+            weight,
+            lift,
+        )
     }
 
     /// [`planting`](Self::planting) with the hip in cm/frame and f_δ's contact probabilities
@@ -270,10 +323,8 @@ impl<B: Backend> FootSlip<B> {
     /// runs through h(y), times `lift`: such a foot is lifted as well as slowed, as Fv counts
     /// it. Fv of the slow styles is mostly such feet (docs/results.md). p stays fixed, so a
     /// planted foot cannot escape the term by rising, and Σ W is held fixed, so no foot is
-    /// pushed down to count more. Where given, `raised` [N, 4] (cm, per item, in the order of
-    /// `feet`) is added to each foot joint's height before its height weight: where the output
-    /// will stand on another rig, whose retargeting puts one foot lower than the other, the
-    /// weight is that of the foot as it will stand there.
+    /// pushed down to count more. `heights` says where each height is read from: the decoder's
+    /// floor, or each item's own, and raised for another rig ([`FootHeights`]).
     #[allow(clippy::too_many_arguments)]
     pub fn planting_by_contact(
         &self,
@@ -281,22 +332,22 @@ impl<B: Backend> FootSlip<B> {
         motion: &B::Tensor,
         hip_cm: &[f32],
         p: &[f32],
-        raised: Option<&[f32]>,
+        heights: FootHeights<'_>,
         weight: f32,
         lift: f32,
     ) -> Result<(B::Tensor, B::Tensor)> {
         let (n, t) = (motion.shape()[0], motion.shape()[1]);
         expect_shape("foot planting", "contact", &[p.len()], &[n * 2 * t])?;
-        if let Some(r) = raised {
+        if let Some(r) = heights.raised {
             expect_shape("foot planting", "raised heights", &[r.len()], &[n * 4])?;
         }
-        let (d, heights, cache) = self.slip(be, motion, hip_cm)?;
+        let (d, fk_heights, cache) = self.slip(be, motion, hip_cm)?;
+        let y = heights.read(&fk_heights, n, t);
         let (mut w, mut dw_dy) = (Vec::new(), Vec::new());
         for (i, joint, f) in (0..n)
             .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
         {
-            let y = (heights[(i * t + f) * 4 + joint] + raised.map_or(0.0, |r| r[i * 4 + joint]))
-                as f64;
+            let y = y[(i * t + f) * 4 + joint];
             let h = motion_metrics::skating_weight(y);
             let contact = p[(i * 2 + joint / 2) * t + f] as f64;
             w.push(contact.max(h) as f32);

@@ -171,12 +171,12 @@ impl Clip {
         let s = &self.skeleton;
         let feet =
             [Role::LeftAnkle, Role::LeftToe, Role::RightAnkle, Role::RightToe].map(|r| s.role(r));
-        let mut lows: Vec<f64> = poses
-            .iter()
-            .map(|p| feet.iter().map(|&j| p.positions[j].y).fold(f64::INFINITY, f64::min))
-            .collect();
-        lows.sort_by(f64::total_cmp);
-        lows[(lows.len() as f64 * 0.05) as usize]
+        floor_of_lows(
+            poses
+                .iter()
+                .map(|p| feet.iter().map(|&j| p.positions[j].y).fold(f64::INFINITY, f64::min))
+                .collect(),
+        )
     }
 
     /// Back from the pipeline's rate to a file's `fps` and `frames`: [`Clip::resample`], then the
@@ -228,6 +228,16 @@ impl Clip {
         }
         Clip { rotations, translations, fps, ..self.clone() }
     }
+}
+
+/// The floor under a clip from its lowest foot joint's height in each frame ([`Clip::floor_height`]):
+/// the 5th percentile, so a few frames of noise or a foot through the floor do not set it.
+pub fn floor_of_lows(mut lows: Vec<f64>) -> f64 {
+    if lows.is_empty() {
+        return 0.0;
+    }
+    lows.sort_by(f64::total_cmp);
+    lows[(lows.len() as f64 * 0.05) as usize]
 }
 
 /// Global positions and rotations from local ones; parents precede children in every skeleton.

@@ -29,9 +29,26 @@ pub fn looped_rows(data: &[f32], width: usize, start: usize, n: usize) -> Vec<f3
         .collect()
 }
 
+/// Frame `k`'s weight in a window of `len` frames when [`blend_windows`] blends it with its
+/// neighbours: triangular, highest mid-window, so seams do not show.
+pub fn blend_weight(k: usize, len: usize) -> f64 {
+    (k.min(len - 1 - k) + 1) as f64
+}
+
+/// The total [`blend_weight`] on each of `frames` frames from windows of `len` at `starts`.
+pub fn blend_totals(starts: &[usize], frames: usize, len: usize) -> Vec<f64> {
+    let mut total = vec![0f64; frames];
+    for &s in starts {
+        for k in 0..len {
+            total[s + k] += blend_weight(k, len);
+        }
+    }
+    total
+}
+
 /// Blends per-window outputs `values` ([windows, len, width], window i starting at
 /// `starts[i]`) into one sequence [frames, width], each frame a weighted mean of the windows
-/// that hold it, with triangular weights (highest mid-window) so seams do not show.
+/// that hold it, with [`blend_weight`]'s triangular weights.
 pub fn blend_windows(
     starts: &[usize],
     frames: usize,
@@ -42,7 +59,7 @@ pub fn blend_windows(
     let (mut acc, mut weight) = (vec![0f64; frames * width], vec![0f64; frames]);
     for (i, &s) in starts.iter().enumerate() {
         for k in 0..len {
-            let w = (k.min(len - 1 - k) + 1) as f64;
+            let w = blend_weight(k, len);
             let row = &values[(i * len + k) * width..(i * len + k + 1) * width];
             for (a, v) in acc[(s + k) * width..(s + k + 1) * width].iter_mut().zip(row) {
                 *a += w * *v as f64;
