@@ -33,7 +33,9 @@ use crate::motion::foot_lock::{
     resting_toe_height, StanceGeometry, Stands,
 };
 use crate::motion::retarget::retarget;
-use crate::motion::windows::{blend_totals, blend_weight, blend_windows, cover, looped_rows};
+use crate::motion::windows::{
+    blend_totals, blend_weight, blend_windows, cover, looped_rows, NormStats,
+};
 
 /// A clip ready for the generator: at 30 fps in cm with the floor at 0, its features, and what
 /// it takes to put a result back where the input was.
@@ -234,9 +236,9 @@ struct GeneratorInput {
     /// [2, looped frames]: 1 where the contact source's timeline has the foot down (for
     /// [`refine_latent`]; empty without refinement)
     planted: Vec<f32>,
-    /// how much higher (cm) each foot joint stands on the content's own rig than on the
-    /// model's ([`raised_feet`]; for [`refine_latent`])
-    raised: [f32; 4],
+    /// the content's own rig, where it is not the model's ([`WrittenRig`]; for
+    /// [`refine_latent`])
+    written: Option<WrittenRig>,
     start: features::RootStart,
 }
 
@@ -245,7 +247,7 @@ fn generator_input<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     src: &Sources,
-    raised: [f32; 4],
+    written: Option<WrittenRig>,
     w: Weights,
 ) -> Result<GeneratorInput> {
     w.check()?;
@@ -347,7 +349,7 @@ fn generator_input<B: Backend>(
         style,
         own_contact: src.contact.is_none(),
         planted,
-        raised,
+        written,
         start,
     })
 }
@@ -426,7 +428,8 @@ fn generate<B: Backend>(
                         .map(|i| RefinedClip {
                             starts: &i.starts,
                             planted: &i.planted,
-                            raised: i.raised,
+                            written: i.written.as_ref(),
+                            start: i.start,
                         })
                         .collect();
                     z = refine_latent(be, m, &path, &z, &clips, &w.latent)?;
@@ -482,19 +485,18 @@ pub fn stylise_features<B: Backend>(
     src: &Sources,
     w: Weights,
 ) -> Result<Features> {
-    stylise_raised(be, m, src, [0.0; 4], w)
+    stylise_on(be, m, src, None, w)
 }
 
-/// [`stylise_features`] with the content's feet standing `raised` cm higher on its own rig
-/// than on the model's ([`raised_feet`]).
-fn stylise_raised<B: Backend>(
+/// [`stylise_features`] of a content that will be written on `written`'s rig.
+fn stylise_on<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     src: &Sources,
-    raised: [f32; 4],
+    written: Option<WrittenRig>,
     w: Weights,
 ) -> Result<Features> {
-    let input = generator_input(be, m, src, raised, w)?;
+    let input = generator_input(be, m, src, written, w)?;
     let generated = generate(be, m, &[&input], w)?.pop().expect("one result per input");
     Ok(generated_features(m, &input, generated))
 }
@@ -557,17 +559,18 @@ pub struct RefinedClip<'a> {
     /// [2, frames] over the clip's frames (looped to at least one window): 1 where the contact
     /// source's timeline has the foot down
     pub planted: &'a [f32],
-    /// how much higher (cm) each foot joint stands on the content's own rig than on the model's
-    /// ([`raised_feet`])
-    pub raised: [f32; 4],
+    /// the rig it will be written on, where that is not the model's
+    pub written: Option<&'a WrittenRig>,
+    /// where its root starts (the features' start)
+    pub start: features::RootStart,
 }
 
 /// The decoded feet held still through the contact source's stances and kept off the floor
 /// between them: `options.refine_steps` of Adam on the latent z (through the frozen decoder,
 /// along `hip`) against the foot-planting term of each clip as it will be written
 /// ([`clip_planting`]: its windows blended into its frames, each foot joint's mean slip over
-/// the floor weighed by the larger of `planted` and Fv's height weight of the joint, read from
-/// the clip's own floor and `raised` cm higher, as it will stand on the content's own rig; the
+/// the floor weighed by the larger of `planted` and Fv's height weight of the joint, its height
+/// read as it will stand when written, on its own floor and on the content's own rig; the
 /// weights held fixed, with the gradient through the height weight times
 /// `options.refine_lift` where that weight is the larger, so a foot in the air that skims the
 /// floor is lifted as well as slowed), plus `options.refine_hold` times the mean squared change
@@ -637,6 +640,7 @@ pub fn refine_latent<B: Backend>(
                 c,
                 &motion(&decoded),
                 &hip_cm[rows.start * 3..rows.end * 3],
+                &m.norms.0,
                 (t, f),
                 lift,
             )?;
@@ -670,7 +674,8 @@ pub fn refine_latent<B: Backend>(
 /// The gradient [k, T, F] against one clip's decoded windows `motion` (normalised, along
 /// `hip_cm` [k, T, 3] in cm/frame) of [`FootSlip::planting_by_contact`] on the clip as it will
 /// be written: the windows blended into its frames ([`blend_windows`]), planted where
-/// `clip.planted` says, heights read from the blended clip's own floor, `clip.raised` higher.
+/// `clip.planted` says, heights read as the clip will stand when written: above its own floor,
+/// and on another rig through [`WrittenRig::raised`].
 /// The blend is linear, so each window gets the blend's gradient at each of its frames times
 /// its share of that frame's blend weight.
 ///
@@ -686,6 +691,7 @@ fn clip_planting<B: Backend>(
     clip: &RefinedClip,
     motion: &[f32],
     hip_cm: &[f32],
+    norm: &NormStats,
     (t, f): (usize, usize),
     lift: f32,
 ) -> Result<Vec<f32>> {
@@ -693,7 +699,16 @@ fn clip_planting<B: Backend>(
     let blended = blend_windows(clip.starts, frames, t, f, motion);
     // the windows read the same path where they overlap: the blend is that path
     let hip = blend_windows(clip.starts, frames, t, 3, hip_cm);
-    let heights = FootHeights { raised: Some(&clip.raised), own_floor: true };
+    let raised = clip.written.map(|rig| {
+        let mut motion = blended.clone();
+        motion.chunks_mut(f).for_each(|row| norm.denormalise(row));
+        let joints = f / FEATURES_PER_JOINT;
+        rig.raised(&Features { frames, joints, motion, hip: hip.clone(), start: clip.start })
+    });
+    let heights = match &raised {
+        Some(r) => FootHeights { raised: Some(r), own_floor: false },
+        None => FootHeights { raised: None, own_floor: true },
+    };
     let (_, d) = slip.planting_by_contact(
         be,
         &be.from_slice(&blended, &[1, frames, f])?,
@@ -1106,34 +1121,54 @@ pub fn output_contacts<B: Backend>(
     Ok(contacts)
 }
 
-/// How much higher (cm) each foot joint (left ankle, left toe, right ankle, right toe) stands
-/// on a clip's own rig than on the model's, in the clip retargeted there (`on_model`): the
-/// median over the frames where the clip has that foot planted. The output goes back through
-/// the same retargeting, so its feet stand this much higher on the user's rig than the decoder
-/// puts them, and latent refinement lifts the swing by Fv's height weight as it will stand
-/// there.
-///
-/// Why: on a rig whose legs differ in length (CMU's right leg is 2% longer), retargeting scales
-/// each ankle by its own leg's ratio, and a clip carried from a rig with equal legs stands its
-/// longer leg's foot about 1 cm lower there; that foot's toe then skims the floor through every
-/// swing of the output although the model's skeleton has it clear.
-pub fn raised_feet(own: &Clip, on_model: &Clip) -> [f32; 4] {
-    let (own_poses, model_poses) = (own.poses(), on_model.poses());
-    let planted = foot_contacts(&own.skeleton, &own_poses);
-    let (own_feet, model_feet) = (foot_joints(&own.skeleton), foot_joints(&on_model.skeleton));
-    std::array::from_fn(|k| {
-        let mut above: Vec<f64> = (0..own_poses.len().min(model_poses.len()))
-            .filter(|&f| planted[f][k / 2])
-            .map(|f| {
-                own_poses[f].positions[own_feet[k]].y - model_poses[f].positions[model_feet[k]].y
+/// The rig a retargeted content's output is written on, for reading the decoded feet as they
+/// will stand there ([`WrittenRig::raised`]).
+#[derive(Clone)]
+pub struct WrittenRig {
+    /// the content on its own rig (cm, 30 fps, floor at 0)
+    own: PreparedClip,
+    own_poses: Vec<crate::motion::clip::Pose>,
+    /// the content retargeted onto the model's skeleton: the decoder's template
+    on_model: Clip,
+}
+
+impl WrittenRig {
+    pub fn new(own: &PreparedClip, on_model: &Clip) -> WrittenRig {
+        WrittenRig { own_poses: own.clip.poses(), own: own.clone(), on_model: on_model.clone() }
+    }
+
+    /// [frames, 4]: how much higher each foot joint (left ankle, left toe, right ankle, right
+    /// toe) of `f` (features on the model's skeleton, cm) stands above the floor of the raw
+    /// output as written on the content's rig (decoded, retargeted there, its feet set level as
+    /// the content's and put on its own floor, as [`transfer`] writes it) than above y = 0 on
+    /// the model's skeleton.
+    ///
+    /// Why frame by frame: retargeting moves each foot joint by an amount that changes with the
+    /// foot's pitch. A Bandai walk carried onto CMU's rig (the right leg 2% longer) stands its
+    /// right toe level with the model skeleton's at stance, but in the swing, with the toe
+    /// pitched down, that toe passes lower there: the carried walk's own Fv is almost all that
+    /// toe's on CMU's rig (0.33 cm a frame) and little of it on the model's skeleton (0.04).
+    /// One offset per joint, read at stance, lifted each swing where the model's skeleton has
+    /// it, not where the output's will be (6 CMU-rig pairs, raw Fv / content: median 1.40×,
+    /// worst 1.76×; read frame by frame, 1.26× and 1.72×).
+    pub fn raised(&self, f: &Features) -> Vec<f32> {
+        let decoded = features::decode(f, &self.on_model, Reconstruction::Rotation);
+        let model_poses = decoded.poses();
+        let mut written = onto_content_rig(&self.own, decoded);
+        level_feet_like(&mut written, &self.own_poses);
+        onto_own_floor(&mut written);
+        let poses = written.poses();
+        let (own_feet, model_feet) =
+            (foot_joints(&written.skeleton), foot_joints(&self.on_model.skeleton));
+        (0..f.frames)
+            .flat_map(|t| {
+                let (a, b) = (&poses[t], &model_poses[t]);
+                (0..4).map(move |k| {
+                    (a.positions[own_feet[k]].y - b.positions[model_feet[k]].y) as f32
+                })
             })
-            .collect();
-        if above.is_empty() {
-            return 0.0;
-        }
-        above.sort_by(f64::total_cmp);
-        above[above.len() / 2] as f32
-    })
+            .collect()
+    }
 }
 
 /// The sources of one transfer on the model's skeleton: retargeted from its reference pose
@@ -1143,8 +1178,8 @@ struct OnModel<'a> {
     style: Cow<'a, PreparedClip>,
     contact: Option<Cow<'a, PreparedClip>>,
     trajectory: Option<Cow<'a, PreparedClip>>,
-    /// how much higher the content's feet stand on its own rig than on the model's
-    raised: [f32; 4],
+    /// the content's own rig, where it is retargeted to the model's
+    written: Option<WrittenRig>,
 }
 
 impl<'a> OnModel<'a> {
@@ -1170,11 +1205,11 @@ impl<'a> OnModel<'a> {
             }
             (_, t, _) => t.map(Cow::Borrowed),
         };
-        let raised = match &content {
-            Cow::Owned(on_model) => raised_feet(&src.content.clip, &on_model.clip),
-            Cow::Borrowed(_) => [0.0; 4],
+        let written = match &content {
+            Cow::Owned(on_model) => Some(WrittenRig::new(src.content, &on_model.clip)),
+            Cow::Borrowed(_) => None,
         };
-        OnModel { content, style, contact, trajectory, raised }
+        OnModel { content, style, contact, trajectory, written }
     }
 
     fn sources(&self) -> Sources<'_> {
@@ -1263,7 +1298,7 @@ pub fn transfer<B: Backend>(
     foot_lock: Option<LockSource>,
 ) -> Result<Clip> {
     let on = OnModel::new(m, src);
-    let f = stylise_raised(be, m, &on.sources(), on.raised, w)?;
+    let f = stylise_on(be, m, &on.sources(), on.written.clone(), w)?;
     finish_clip(be, m, src, &on, f, w, method, foot_lock)
 }
 
@@ -1280,7 +1315,7 @@ pub fn transfer_many<B: Backend>(
 ) -> Vec<Result<Clip>> {
     let on: Vec<OnModel> = sets.iter().map(|s| OnModel::new(m, s)).collect();
     let inputs: Vec<Result<GeneratorInput>> =
-        on.iter().map(|o| generator_input(be, m, &o.sources(), o.raised, w)).collect();
+        on.iter().map(|o| generator_input(be, m, &o.sources(), o.written.clone(), w)).collect();
     let ready: Vec<&GeneratorInput> = inputs.iter().filter_map(|i| i.as_ref().ok()).collect();
     let mut generated = match generate(be, m, &ready, w) {
         Ok(g) => g.into_iter().map(Ok).collect::<Vec<_>>(),

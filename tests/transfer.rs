@@ -1783,18 +1783,46 @@ fn the_default_lock_stands_the_feet_through_the_contents_phases_on_another_rig()
 #[test]
 fn refinement_reads_the_feet_as_they_stand_on_the_contents_rig() {
     // The synthetic neutral walk carried onto CMU's rig, whose right leg is 2% longer, stands
-    // its right foot lower there than on the model's skeleton, relative to the left: refinement
-    // lifts the swing by those heights (`transfer::raised_feet`). On the model's own rig there
-    // is nothing to add.
-    use gpu_style::transfer::{onto_model, raised_feet};
+    // its right foot lower there than on the model's skeleton, relative to the left. Refinement
+    // reads each decoded foot joint's height as it will stand when written on that rig
+    // (`WrittenRig::raised`): for the content's own features, the model skeleton's heights plus
+    // those offsets are the content's own heights, frame by frame.
+    use gpu_style::motion::contact::{foot_contacts, foot_joints};
+    use gpu_style::transfer::{onto_model, WrittenRig};
     let Some((m, carried, _)) = neutral_walk_on_the_cmu_rig() else { return };
     let on_model = onto_model(&m, &carried);
-    let [l_ankle, l_toe, r_ankle, r_toe] = raised_feet(&carried.clip, &on_model.clip);
-    eprintln!("raised: ankles {l_ankle:.2}, {r_ankle:.2}; toes {l_toe:.2}, {r_toe:.2} cm");
+    let raised = WrittenRig::new(&carried, &on_model.clip).raised(&on_model.features);
+    let (own, model) = (carried.clip.poses(), on_model.clip.poses());
+    let (own_feet, model_feet) =
+        (foot_joints(&carried.clip.skeleton), foot_joints(&on_model.clip.skeleton));
+    assert_eq!(raised.len(), own.len() * 4);
+    let mut errors: Vec<f64> = (0..own.len())
+        .flat_map(|t| (0..4).map(move |k| (t, k)))
+        .map(|(t, k)| {
+            let read = model[t].positions[model_feet[k]].y + raised[t * 4 + k] as f64;
+            (read - own[t].positions[own_feet[k]].y).abs()
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    let (median, p95) = (errors[errors.len() / 2], errors[errors.len() * 95 / 100]);
+    eprintln!(
+        "heights read against the content's own: median {median:.3}, 95th percentile {p95:.3} cm"
+    );
+    assert!(median < 0.3 && p95 < 1.0, "median {median:.3}, 95th percentile {p95:.3} cm");
+    // at stance the right foot stands lower against the left than on the model's skeleton
+    let planted = foot_contacts(&carried.clip.skeleton, &own);
+    let stance_median = |k: usize| {
+        let mut v: Vec<f32> =
+            (0..own.len()).filter(|&t| planted[t][k / 2]).map(|t| raised[t * 4 + k]).collect();
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    let [l_ankle, l_toe, r_ankle, r_toe] = [0, 1, 2, 3].map(stance_median);
+    eprintln!(
+        "raised at stance: ankles {l_ankle:.2}, {r_ankle:.2}; toes {l_toe:.2}, {r_toe:.2} cm"
+    );
     assert!(l_ankle - r_ankle > 1.0, "ankles raised {l_ankle:.2} (left), {r_ankle:.2} (right)");
     assert!(l_toe - r_toe > 1.0, "toes raised {l_toe:.2} (left), {r_toe:.2} (right)");
-    let (_, neutral) = shipped();
-    assert_eq!(raised_feet(&neutral.clip, &neutral.clip), [0.0; 4]);
 }
 
 #[test]

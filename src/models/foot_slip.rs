@@ -36,9 +36,9 @@ pub const SLIP_GRADIENT_FLOOR_CM: f32 = 1e-3;
 /// weight. The default: FK heights above the decoder's floor (y = 0), as training sees them.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct FootHeights<'a> {
-    /// [N, 4] cm added to each foot joint's height (per item, in the order of `feet`): where the
-    /// output will stand on another rig, whose retargeting puts one foot lower than the other,
-    /// the weight is that of the foot as it will stand there (`transfer::raised_feet`).
+    /// [N, T, 4] cm added to each foot joint's height (per item and frame, in the order of
+    /// `feet`): where the output will be written on another rig, the weight is that of the foot
+    /// as it will stand there (`transfer::WrittenRig::raised`).
     pub raised: Option<&'a [f32]>,
     /// Heights above each item's own floor: the 5th percentile of its lowest foot joint per
     /// frame (`motion::clip::floor_of_lows`, as a clip's floor is found), held fixed.
@@ -53,20 +53,13 @@ pub struct FootHeights<'a> {
 
 impl FootHeights<'_> {
     /// Each foot joint's height [N, T, 4] as the weight reads it, from the FK heights [N, T, 4].
-    fn read(&self, fk: &[f32], n: usize, t: usize) -> Vec<f64> {
-        let mut y: Vec<f64> = fk
-            .chunks(4 * t)
-            .enumerate()
-            .flat_map(|(i, item)| {
-                item.chunks(4).flat_map(move |frame| {
-                    (0..4).map(move |j| {
-                        frame[j] as f64 + self.raised.map_or(0.0, |r| r[i * 4 + j] as f64)
-                    })
-                })
-            })
-            .collect();
+    fn read(&self, fk: &[f32], t: usize) -> Vec<f64> {
+        let mut y: Vec<f64> = match self.raised {
+            Some(r) => fk.iter().zip(r).map(|(&y, &r)| y as f64 + r as f64).collect(),
+            None => fk.iter().map(|&y| y as f64).collect(),
+        };
         if self.own_floor {
-            for item in y.chunks_mut(4 * t).take(n) {
+            for item in y.chunks_mut(4 * t) {
                 let lows = item.chunks(4).map(|f| f.iter().copied().fold(f64::INFINITY, f64::min));
                 let floor = floor_of_lows(lows.collect());
                 item.iter_mut().for_each(|v| *v -= floor);
@@ -339,10 +332,10 @@ impl<B: Backend> FootSlip<B> {
         let (n, t) = (motion.shape()[0], motion.shape()[1]);
         expect_shape("foot planting", "contact", &[p.len()], &[n * 2 * t])?;
         if let Some(r) = heights.raised {
-            expect_shape("foot planting", "raised heights", &[r.len()], &[n * 4])?;
+            expect_shape("foot planting", "raised heights", &[r.len()], &[n * t * 4])?;
         }
         let (d, fk_heights, cache) = self.slip(be, motion, hip_cm)?;
-        let y = heights.read(&fk_heights, n, t);
+        let y = heights.read(&fk_heights, t);
         let (mut w, mut dw_dy) = (Vec::new(), Vec::new());
         for (i, joint, f) in (0..n)
             .flat_map(|i| (0..4).flat_map(move |joint| (0..t - 1).map(move |f| (i, joint, f))))
