@@ -1139,9 +1139,8 @@ impl WrittenRig {
 
     /// [frames, 4]: how much higher each foot joint (left ankle, left toe, right ankle, right
     /// toe) of `f` (features on the model's skeleton, cm) stands above the floor of the raw
-    /// output as written on the content's rig (decoded, retargeted there, its feet set level as
-    /// the content's and put on its own floor, as [`transfer`] writes it) than above y = 0 on
-    /// the model's skeleton.
+    /// output as written on the content's rig ([`raw_on_content_rig`]) than above y = 0 on the
+    /// model's skeleton.
     ///
     /// Why frame by frame: retargeting moves each foot joint by an amount that changes with the
     /// foot's pitch. A Bandai walk carried onto CMU's rig (the right leg 2% longer) stands its
@@ -1154,9 +1153,7 @@ impl WrittenRig {
     pub fn raised(&self, f: &Features) -> Vec<f32> {
         let decoded = features::decode(f, &self.on_model, Reconstruction::Rotation);
         let model_poses = decoded.poses();
-        let mut written = onto_content_rig(&self.own, decoded);
-        level_feet_like(&mut written, &self.own_poses);
-        onto_own_floor(&mut written);
+        let written = raw_on_content_rig(&self.own, &self.own_poses, decoded);
         let poses = written.poses();
         let (own_feet, model_feet) =
             (foot_joints(&written.skeleton), foot_joints(&self.on_model.skeleton));
@@ -1239,10 +1236,8 @@ fn finish_clip<B: Backend>(
     }
     let out = decode_cm(&on.content, &f, method);
     let Some(source) = foot_lock else {
-        let mut on_content = onto_content_rig(src.content, out);
-        level_feet_like(&mut on_content, &src.content.clip.poses());
-        onto_own_floor(&mut on_content);
-        return Ok(in_content_units(src.content, on_content));
+        let raw = raw_on_content_rig(src.content, &src.content.clip.poses(), out);
+        return Ok(in_content_units(src.content, raw));
     };
     let (skeleton, poses) = (&src.content.clip.skeleton, src.content.clip.poses());
     let contact = src
@@ -1270,6 +1265,20 @@ fn finish_clip<B: Backend>(
         Some(hips_height),
     );
     Ok(in_content_units(src.content, on_content))
+}
+
+/// A raw output decoded on the model's skeleton (cm, 30 fps, floor at 0) as `transfer` writes
+/// it on the content's rig: retargeted there, its feet set level as the content's stand
+/// (`content_poses`, [`level_feet_like`]) and put on the content's floor ([`onto_own_floor`]).
+fn raw_on_content_rig(
+    content: &PreparedClip,
+    content_poses: &[crate::motion::clip::Pose],
+    decoded: Clip,
+) -> Clip {
+    let mut raw = onto_content_rig(content, decoded);
+    level_feet_like(&mut raw, content_poses);
+    onto_own_floor(&mut raw);
+    raw
 }
 
 /// A raw output (cm, the content's floor at 0) moved up or down as a whole so that its own
