@@ -1229,22 +1229,17 @@ fn refinement_lowers_fv_and_keeps_the_body() {
     assert!(e.contains("--refine-lift NaN"), "{e}");
 }
 
-/// Refinement on real motion: a held-out Bandai walk in the style of a shuffling walk
-/// (elderly), through the shipped Bandai models. The slide through the content's stances
-/// falls against the paper's output; Fv's part in the air (feet skimming the floor between
-/// stances) falls against refinement without the lift, and Fv with it.
-#[test]
-fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
-    use gpu_style::eval::motion_metrics::foot_skating_parts;
-    use gpu_style::motion::contact::foot_contacts;
-    use gpu_style::motion::features::Reconstruction;
-    use gpu_style::transfer::decode_cm;
+/// The shipped Bandai models, and a held-out Bandai walk with a held-out walk in the elderly
+/// style (a shuffling one), both in the test split (FNV-1a of the file name % 10 == 0): no
+/// model saw them. None, with a note naming `check`, where ../shared has no Bandai data.
+fn held_out_bandai_walk_in_the_elderly_style(
+    check: &str,
+) -> Option<(TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedClip, PreparedClip)> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let Some(dir) = gpu_style::motion::dataset::shared_bandai(root).unwrap() else {
-        eprintln!("NOTE: ../shared has no Bandai data; the lift check did not run");
-        return;
+        eprintln!("NOTE: ../shared has no Bandai data; {check} did not run");
+        return None;
     };
-    // both in the test split (FNV-1a of the file name % 10 == 0): no model saw them
     let clip = |name: &str| {
         let path = dir.join(format!("dataset-2_{name}.bvh"));
         PreparedClip::new(name, Clip::read(&path, None).unwrap())
@@ -1258,6 +1253,23 @@ fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
         None,
     )
     .unwrap();
+    Some((m, content, style))
+}
+
+/// Refinement on real motion: a held-out Bandai walk in the style of a shuffling walk
+/// (elderly), through the shipped Bandai models. The slide through the content's stances
+/// falls against the paper's output; Fv's part in the air (feet skimming the floor between
+/// stances) falls against refinement without the lift, and Fv with it.
+#[test]
+fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
+    use gpu_style::eval::motion_metrics::foot_skating_parts;
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::Reconstruction;
+    use gpu_style::transfer::decode_cm;
+    let Some((m, content, style)) = held_out_bandai_walk_in_the_elderly_style("the lift check")
+    else {
+        return;
+    };
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
     let stances = foot_contacts(&content.clip.skeleton, &content.clip.poses());
     // Fv's parts (planted, in the air) by the content's stances
@@ -1295,25 +1307,11 @@ fn a_raw_output_stands_on_the_contents_floor_and_skates_at_most_half_again_as_mu
     use gpu_style::eval::motion_metrics::foot_skating;
     use gpu_style::motion::features::Reconstruction;
     use gpu_style::transfer::transfer;
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let Some(dir) = gpu_style::motion::dataset::shared_bandai(root).unwrap() else {
-        eprintln!("NOTE: ../shared has no Bandai data; the raw output check did not run");
+    let Some((m, content, style)) =
+        held_out_bandai_walk_in_the_elderly_style("the raw output check")
+    else {
         return;
     };
-    // both in the test split (FNV-1a of the file name % 10 == 0): no model saw them
-    let clip = |name: &str| {
-        let path = dir.join(format!("dataset-2_{name}.bvh"));
-        PreparedClip::new(name, Clip::read(&path, None).unwrap())
-    };
-    let (content, style) = (clip("walk_feminine_009"), clip("walk_elderly_005"));
-    let (m, _, _) = gpu_style::models::bundle::load(
-        gpu(),
-        &root.join("models/transfer_bandai.safetensors"),
-        &content.clip,
-        None,
-        None,
-    )
-    .unwrap();
     let src = Sources { content: &content, style: &style, contact: None, trajectory: None };
     // as `gpu-style transfer --no-foot-lock` runs by default
     let w = Weights {
