@@ -582,7 +582,7 @@ pub struct RefinedClip<'a> {
 /// Foot locking fixes the feet after the fact, by IK; this finds the nearest latent whose own
 /// decode plants and lifts them, so the output stays a motion of the manifold. Measured on the
 /// Bandai test split with the shipped generator (docs/results.md, "Latent refinement"): 10
-/// steps at hold 15 and lift 2 lowered style 1.0's raw Fv from 0.81 to 0.42 cm a frame (the
+/// steps at hold 15 and lift 2 lowered style 1.0's raw Fv from 0.72 to 0.42 cm a frame (the
 /// held-out clips' own: 0.50) and raised contact P/R from 0.780 / 0.735 to 0.824 / 0.808, at
 /// SA 0.890 → 0.872 and FMD 123 → 136; without the hold the style was lost (SA 0.60, FMD 257
 /// on 30 pairs).
