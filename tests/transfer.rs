@@ -364,6 +364,44 @@ fn foot_planting_matches_finite_differences_and_counts_only_weighted_joints() {
     assert_close("one joint", &[only], &[length(1, 1)], 1e-5, 1e-5);
 }
 
+/// Heights read above each item's own floor (`FootHeights::own_floor`, as refinement reads
+/// them) do not move with the body: the whole body standing 1.5 cm higher gives the same term
+/// and gradient, where read above the decoder's floor it lifts skimming feet out of Fv's band.
+#[test]
+fn foot_heights_above_their_own_floor_do_not_move_with_the_body() {
+    use gpu_style::models::foot_slip::FootHeights;
+    let case = SlipCase::new();
+    let (be, slip) = (&case.be, &case.slip);
+    let (n, t, f) = (1, SLIP_FRAMES, case.f);
+    let hip = case.hip(10);
+    let x = be.from_slice(&case.window(10, &common::random(6, n * t * f, -0.05, 0.05)), &[n, t, f]);
+    let x = x.unwrap();
+    let heights = slip.slip(be, &x, &hip).unwrap().1;
+    assert!(
+        heights[..4 * (t - 1)].iter().any(|&y| y > 0.0 && y < 2.0),
+        "the window has a foot joint in the floor band: {heights:?}"
+    );
+    // every foot in the air by f_δ: each weight is Fv's height weight
+    let p = vec![0f32; n * 2 * t];
+    let up = vec![1.5f32; n * t * 4];
+    let term = |h: FootHeights| {
+        let (l, d) = slip.planting_by_contact(be, &x, &hip, &p, h, 1.0, 1.0).unwrap();
+        (be.to_vec(&l).unwrap(), be.to_vec(&d).unwrap())
+    };
+    let own = |raised| FootHeights { raised, own_floor: true };
+    let decoders = |raised| FootHeights { raised, own_floor: false };
+    let ((l0, d0), (l1, d1)) = (term(own(None)), term(own(Some(&up))));
+    assert_close("own floor, loss", &l1, &l0, 1e-5, 1e-6);
+    assert_close("own floor, gradient", &d1, &d0, 1e-4, 1e-6);
+    let ((l2, _), (l3, _)) = (term(decoders(None)), term(decoders(Some(&up))));
+    assert!(
+        (l2[0] - l3[0]).abs() > 1e-4,
+        "above the decoder's floor a raised body reads otherwise: {} against {}",
+        l3[0],
+        l2[0]
+    );
+}
+
 #[test]
 fn foot_lift_matches_finite_differences_and_lifts_skimming_feet() {
     use gpu_style::eval::motion_metrics::skating_weight;
