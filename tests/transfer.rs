@@ -1267,10 +1267,11 @@ fn refinement_lowers_fv_and_keeps_the_body() {
     assert!(e.contains("--refine-lift NaN"), "{e}");
 }
 
-/// The shipped Bandai models, and a held-out Bandai walk with a held-out walk in the elderly
-/// style (a shuffling one), both in the test split (FNV-1a of the file name % 10 == 0): no
-/// model saw them. None, with a note naming `check`, where ../shared has no Bandai data.
-fn held_out_bandai_walk_in_the_elderly_style(
+/// The shipped Bandai models, and a held-out Bandai walk (feminine_009) with a held-out walk
+/// of another style, both in the test split (FNV-1a of the file name % 10 == 0): no model saw
+/// them. None, with a note naming `check`, where ../shared has no Bandai data.
+fn held_out_bandai_walk_and(
+    other: &str,
     check: &str,
 ) -> Option<(TransferModels<gpu_style::backend::gpu::GpuBackend>, PreparedClip, PreparedClip)> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -1282,7 +1283,7 @@ fn held_out_bandai_walk_in_the_elderly_style(
         let path = dir.join(format!("dataset-2_{name}.bvh"));
         PreparedClip::new(name, Clip::read(&path, None).unwrap())
     };
-    let (content, style) = (clip("walk_feminine_009"), clip("walk_elderly_005"));
+    let (content, style) = (clip("walk_feminine_009"), clip(other));
     let (m, _, _) = gpu_style::models::bundle::load(
         gpu(),
         &root.join("models/transfer_bandai.safetensors"),
@@ -1304,7 +1305,7 @@ fn refinement_plants_the_feet_through_stances_and_lifts_them_between() {
     use gpu_style::motion::contact::foot_contacts;
     use gpu_style::motion::features::Reconstruction;
     use gpu_style::transfer::decode_cm;
-    let Some((m, content, style)) = held_out_bandai_walk_in_the_elderly_style("the lift check")
+    let Some((m, content, style)) = held_out_bandai_walk_and("walk_elderly_005", "the lift check")
     else {
         return;
     };
@@ -1346,7 +1347,7 @@ fn a_raw_output_stands_on_the_contents_floor_and_skates_at_most_half_again_as_mu
     use gpu_style::motion::features::Reconstruction;
     use gpu_style::transfer::transfer;
     let Some((m, content, style)) =
-        held_out_bandai_walk_in_the_elderly_style("the raw output check")
+        held_out_bandai_walk_and("walk_elderly_005", "the raw output check")
     else {
         return;
     };
@@ -1609,6 +1610,50 @@ fn the_contact_clips_timeline_is_followed() {
         off_locked < off_free,
         "following the contact clip's timeline should bring the stance nearer to it"
     );
+}
+
+/// Contact control on real motion: a held-out Bandai walk as its own style, with the timing of
+/// a held-out walk in the active style. Each foot's stance is within the target's 0.05 of the
+/// contact clip's (time-warped), and the state changes match it. A driven swing whose least
+/// rise stopped at 3 cm under a slowly rising profile held the toe for a frame, and the labels
+/// ran that foot's stances on past the timeline's (0.055).
+#[test]
+fn contact_control_follows_a_real_contact_clip_on_each_foot() {
+    use gpu_style::eval::contact_pr::contact_pr;
+    use gpu_style::motion::contact::foot_contacts;
+    use gpu_style::motion::features::{prepare, Reconstruction};
+    use gpu_style::transfer::{time_warp, transfer, LockSource};
+    let Some((m, content, contact)) =
+        held_out_bandai_walk_and("walk_active_020", "the contact-control check")
+    else {
+        return;
+    };
+    let src =
+        Sources { content: &content, style: &content, contact: Some(&contact), trajectory: None };
+    // as `gpu-style transfer --contact` runs by default
+    let w = Weights {
+        latent: LatentOptions::DEFAULT,
+        path: gpu_style::transfer::PathSource::Source,
+        ..Weights::new(1.0, 1.0, 1.0)
+    };
+    let out =
+        transfer(gpu(), &m, &src, w, Reconstruction::Rotation, Some(LockSource::ContactSource))
+            .unwrap();
+    let (prepared, poses, ..) = prepare(out);
+    let labels = foot_contacts(&prepared.skeleton, &poses);
+    let timeline =
+        time_warp(&foot_contacts(&contact.clip.skeleton, &contact.clip.poses()), labels.len());
+    let stance =
+        |c: &[[bool; 2]], k: usize| c.iter().filter(|x| x[k]).count() as f64 / c.len() as f64;
+    let pr = contact_pr(&labels, &timeline);
+    for k in 0..2 {
+        let (out, want) = (stance(&labels, k), stance(&timeline, k));
+        eprintln!("foot {k}: stance {out:.3} against the contact clip's {want:.3}");
+        assert!((out - want).abs() <= 0.05, "foot {k}: stance {out:.3} against {want:.3}");
+    }
+    let (p, r) = (pr.precision(), pr.recall());
+    eprintln!("contact changes P {p:.3} R {r:.3}");
+    assert!(p >= 0.8 && r >= 0.8, "contact changes matched with P {p:.3} R {r:.3}");
 }
 
 #[test]

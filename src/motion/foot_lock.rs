@@ -689,15 +689,21 @@ pub fn drive_feet(
         let swing = &geometry.swing[k];
         // from `a` (at frame `from`) to `b` (at frame `to`), by the geometry's profile: frame
         // `from` is still at `a`, so the foot's first moving frame is the one after a phase's
-        // last. The rise is at least a ramp from either end at SWING_LEAVE_CM_PER_S up to
-        // MIN_SWING_LIFT_CM, so that the foot visibly leaves the floor in the swing's first
-        // frame and reaches it only in the next phase's, however slowly the profile starts
+        // last. The rise is at least a ramp from either end at SWING_LEAVE_CM_PER_S, so that
+        // the foot visibly leaves the floor in the swing's first frame and reaches it only in
+        // the next phase's, however slowly the profile starts. The ramp climbs to the
+        // profile's own peak (at least MIN_SWING_LIFT_CM): stopped at 3 cm below a profile
+        // that was still rising slowly, a toe held its height for a frame while it barely
+        // moved ahead, the contact labels read that frame as a stand and filled the frames
+        // before it, and the stance ran up to 3 frames past the timeline's (a contact-control
+        // foot 0.055 past its clip's stance on a held-out Bandai walk; 0.004 climbing on)
         let ramp = SWING_LEAVE_CM_PER_S / clip.fps;
         let travel = |a: [DVec3; 2], b: [DVec3; 2], from: usize, to: usize, f: usize| {
             let u = ((f - from) as f64 / (to - from).max(1) as f64).clamp(0.0, 1.0);
-            let floor_rise =
-                (ramp * (f - from).min(to.saturating_sub(f)) as f64).min(MIN_SWING_LIFT_CM);
+            let leaving = ramp * (f - from).min(to.saturating_sub(f)) as f64;
             [0, 1].map(|j| {
+                let peak = swing[j].rise_cm.iter().copied().fold(MIN_SWING_LIFT_CM, f64::max);
+                let floor_rise = leaving.min(peak);
                 let (progress, rise) = swing[j].at(u);
                 let flat = a[j].lerp(b[j], progress);
                 DVec3::new(flat.x, a[j].y + (b[j].y - a[j].y) * u + rise.max(floor_rise), flat.z)
