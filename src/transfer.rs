@@ -623,32 +623,35 @@ pub fn refine_latent<B: Backend>(
     let shape = z.shape().to_vec();
     let mut latent = be.to_vec(z)?;
     let (mut mean, mut square) = (vec![0f32; latent.len()], vec![0f32; latent.len()]);
+    // each clip's rows of the batch, path and blend weights: the same at every step
+    let mut first = 0;
+    let blends: Vec<ClipBlend> = clips
+        .iter()
+        .map(|c| {
+            let rows = first * t..(first + c.starts.len()) * t;
+            first += c.starts.len();
+            let frames = c.planted.len() / 2;
+            ClipBlend {
+                // the windows read the same path where they overlap: the blend is that path
+                hip: blend_windows(c.starts, frames, t, 3, &hip_cm[rows.start * 3..rows.end * 3]),
+                totals: blend_totals(c.starts, frames, t),
+                // the hold's gradient is a mean over the whole batch: each clip's term is
+                // scaled by its share of the windows, so a clip's balance does not depend on
+                // its pass-mates
+                share: c.starts.len() as f32 / n as f32,
+                rows,
+            }
+        })
+        .collect();
     let mut unrefined: Option<B::Tensor> = None;
     for step in 1..=steps as i32 {
         let (y, cache) = m.manifold.decode(be, hip, &be.from_slice(&latent, &shape)?)?;
         let decoded = be.to_vec(&y)?;
         let mut d_decoded = vec![0f32; decoded.len()];
-        let mut first = 0;
-        for c in clips {
-            let (rows, k) = (first * t..(first + c.starts.len()) * t, c.starts.len());
-            let motion = |x: &[f32]| x[rows.start * f..rows.end * f].to_vec();
-            // the hold's gradient is a mean over the whole batch: each clip's term is scaled by
-            // its share of the windows, so a clip's balance does not depend on its pass-mates
-            let d = clip_planting(
-                be,
-                &slip,
-                c,
-                &motion(&decoded),
-                &hip_cm[rows.start * 3..rows.end * 3],
-                &m.norms.0,
-                (t, f),
-                lift,
-            )?;
-            let share = k as f32 / n as f32;
-            for (a, b) in d_decoded[rows.start * f..rows.end * f].iter_mut().zip(d) {
-                *a += share * b;
-            }
-            first += k;
+        for (c, b) in clips.iter().zip(&blends) {
+            let rows = b.rows.start * f..b.rows.end * f;
+            let (motion, d) = (&decoded[rows.clone()], &mut d_decoded[rows]);
+            clip_planting(be, &slip, c, b, motion, &m.norms.0, (t, f), lift, d)?;
         }
         let mut dy = be.from_slice(&d_decoded, y.shape())?;
         match &unrefined {
@@ -671,9 +674,21 @@ pub fn refine_latent<B: Backend>(
     be.from_slice(&latent, &shape)
 }
 
-/// The gradient [k, T, F] against one clip's decoded windows `motion` (normalised, along
-/// `hip_cm` [k, T, 3] in cm/frame) of [`FootSlip::planting_by_contact`] on the clip as it will
-/// be written: the windows blended into its frames ([`blend_windows`]), planted where
+/// One clip's place in [`refine_latent`]'s batch and what its blend needs at every step.
+struct ClipBlend {
+    /// its windows' rows of the batch (window-frames)
+    rows: std::ops::Range<usize>,
+    /// its path over its frames (cm/frame, rad/frame), blended as the motion is
+    hip: Vec<f32>,
+    /// each frame's total blend weight ([`blend_totals`])
+    totals: Vec<f64>,
+    /// its share of the batch's windows
+    share: f32,
+}
+
+/// Adds to `d` [k, T, F] `blend.share` times the gradient against one clip's decoded windows
+/// `motion` (normalised) of [`FootSlip::planting_by_contact`] on the clip as it will be
+/// written: the windows blended into its frames ([`blend_windows`]), planted where
 /// `clip.planted` says, heights read as the clip will stand when written: above its own floor,
 /// and on another rig through [`WrittenRig::raised`].
 /// The blend is linear, so each window gets the blend's gradient at each of its frames times
@@ -685,52 +700,50 @@ pub fn refine_latent<B: Backend>(
 /// that stands still in each window slides in the output. Planting each window alone left that
 /// slide; planting the blend removes it (that walk's raw Fv 0.34 → 0.28 cm a frame, against
 /// the content's 0.21).
+#[allow(clippy::too_many_arguments)]
 fn clip_planting<B: Backend>(
     be: &B,
     slip: &FootSlip<B>,
     clip: &RefinedClip,
+    blend: &ClipBlend,
     motion: &[f32],
-    hip_cm: &[f32],
     norm: &NormStats,
     (t, f): (usize, usize),
     lift: f32,
-) -> Result<Vec<f32>> {
+    d: &mut [f32],
+) -> Result<()> {
     let frames = clip.planted.len() / 2;
     let blended = blend_windows(clip.starts, frames, t, f, motion);
-    // the windows read the same path where they overlap: the blend is that path
-    let hip = blend_windows(clip.starts, frames, t, 3, hip_cm);
     let raised = clip.written.map(|rig| {
         let mut motion = blended.clone();
         motion.chunks_mut(f).for_each(|row| norm.denormalise(row));
-        let joints = f / FEATURES_PER_JOINT;
-        rig.raised(&Features { frames, joints, motion, hip: hip.clone(), start: clip.start })
+        let (joints, hip) = (f / FEATURES_PER_JOINT, blend.hip.clone());
+        rig.raised(&Features { frames, joints, motion, hip, start: clip.start })
     });
     let heights = match &raised {
         Some(r) => FootHeights { raised: Some(r), own_floor: false },
         None => FootHeights { raised: None, own_floor: true },
     };
-    let (_, d) = slip.planting_by_contact(
+    let (_, g) = slip.planting_by_contact(
         be,
         &be.from_slice(&blended, &[1, frames, f])?,
-        &hip,
+        &blend.hip,
         clip.planted,
         heights,
         1.0,
         lift,
     )?;
-    let d = be.to_vec(&d)?;
-    let totals = blend_totals(clip.starts, frames, t);
-    let mut out = vec![0f32; motion.len()];
+    let g = be.to_vec(&g)?;
     for (i, &s) in clip.starts.iter().enumerate() {
         for k in 0..t {
-            let share = (blend_weight(k, t) / totals[s + k]) as f32;
+            let share = blend.share * (blend_weight(k, t) / blend.totals[s + k]) as f32;
             let (to, from) = ((i * t + k) * f, (s + k) * f);
-            for (o, g) in out[to..to + f].iter_mut().zip(&d[from..from + f]) {
-                *o = share * g;
+            for (o, g) in d[to..to + f].iter_mut().zip(&g[from..from + f]) {
+                *o += share * g;
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Adam's step on z in [`refine_latent`], against latents of a unit-order spread. The steps

@@ -698,12 +698,12 @@ pub fn drive_feet(
         // before it, and the stance ran up to 3 frames past the timeline's (a contact-control
         // foot 0.055 past its clip's stance on a held-out Bandai walk; 0.004 climbing on)
         let ramp = SWING_LEAVE_CM_PER_S / clip.fps;
+        let peak = swing.map(|j| j.rise_cm.iter().copied().fold(MIN_SWING_LIFT_CM, f64::max));
         let travel = |a: [DVec3; 2], b: [DVec3; 2], from: usize, to: usize, f: usize| {
             let u = ((f - from) as f64 / (to - from).max(1) as f64).clamp(0.0, 1.0);
             let leaving = ramp * (f - from).min(to.saturating_sub(f)) as f64;
             [0, 1].map(|j| {
-                let peak = swing[j].rise_cm.iter().copied().fold(MIN_SWING_LIFT_CM, f64::max);
-                let floor_rise = leaving.min(peak);
+                let floor_rise = leaving.min(peak[j]);
                 let (progress, rise) = swing[j].at(u);
                 let flat = a[j].lerp(b[j], progress);
                 DVec3::new(flat.x, a[j].y + (b[j].y - a[j].y) * u + rise.max(floor_rise), flat.z)
