@@ -97,6 +97,31 @@ fn retargeted_bones_point_along_the_source() {
     assert!(worst < 0.01, "a bone is {worst}° off the source's");
 }
 
+/// CMU's right leg is 2% longer than its left, and captures on that rig keep the pelvis level
+/// over it: 01_01's standing first frame puts the right ankle 1.7 cm below the left. A walk on
+/// a skeleton with equal legs, carried there, stands its feet the same way (each leg scaled by
+/// its own ratio), so outputs written on the rig stand as its captures do. Levelling the ankles
+/// instead was tried and broke the round trip (docs/results.md).
+#[test]
+fn a_walk_carried_onto_unequal_legs_stands_its_feet_as_the_rigs_captures_do() {
+    let Some(reference) = cmu_reference() else { return };
+    let ankles = [Role::LeftAnkle, Role::RightAnkle].map(|r| reference.skeleton.role(r));
+    let standing = reference.poses();
+    let capture_gap = standing[0].positions[ankles[0]].y - standing[0].positions[ankles[1]].y;
+    let carried = retarget(&synthetic_walk(), &reference);
+    let poses = carried.poses();
+    let lowest = |j: usize| poses.iter().map(|p| p.positions[j].y).fold(f64::INFINITY, f64::min);
+    let carried_gap = lowest(ankles[0]) - lowest(ankles[1]);
+    eprintln!(
+        "left ankle above the right: the capture's standing frame {capture_gap:.2} cm, the carried walk's lowest {carried_gap:.2} cm"
+    );
+    assert!(capture_gap > 1.0, "01_01's first frame stands its ankles {capture_gap:.2} cm apart");
+    assert!(
+        (carried_gap - capture_gap).abs() < 0.6,
+        "the carried walk's lowest ankles are {carried_gap:.2} cm apart, the capture's {capture_gap:.2}"
+    );
+}
+
 #[test]
 fn retargeting_keeps_the_foot_contacts() {
     let Some(reference) = cmu_reference() else { return };
