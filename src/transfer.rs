@@ -17,6 +17,7 @@
 //! so planted feet stay planted); a retargeted content's output is retargeted back onto the content's skeleton,
 //! with the content's own frames as the reference poses, before it is written.
 use std::borrow::Cow;
+use std::sync::Arc;
 
 use crate::backend::{expect_shape, Backend, TensorMeta};
 use crate::error::{Error, Result};
@@ -237,8 +238,8 @@ struct GeneratorInput {
     /// [`refine_latent`]; empty without refinement)
     planted: Vec<f32>,
     /// the content's own rig, where it is not the model's ([`WrittenRig`]; for
-    /// [`refine_latent`])
-    written: Option<WrittenRig>,
+    /// [`refine_latent`]), shared with the [`OnModel`] it came from
+    written: Option<Arc<WrittenRig>>,
     start: features::RootStart,
 }
 
@@ -247,7 +248,7 @@ fn generator_input<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     src: &Sources,
-    written: Option<WrittenRig>,
+    written: Option<Arc<WrittenRig>>,
     w: Weights,
 ) -> Result<GeneratorInput> {
     w.check()?;
@@ -428,7 +429,7 @@ fn generate<B: Backend>(
                         .map(|i| RefinedClip {
                             starts: &i.starts,
                             planted: &i.planted,
-                            written: i.written.as_ref(),
+                            written: i.written.as_deref(),
                             start: i.start,
                         })
                         .collect();
@@ -493,7 +494,7 @@ fn stylise_on<B: Backend>(
     be: &B,
     m: &TransferModels<B>,
     src: &Sources,
-    written: Option<WrittenRig>,
+    written: Option<Arc<WrittenRig>>,
     w: Weights,
 ) -> Result<Features> {
     let input = generator_input(be, m, src, written, w)?;
@@ -1136,7 +1137,6 @@ pub fn output_contacts<B: Backend>(
 
 /// The rig a retargeted content's output is written on, for reading the decoded feet as they
 /// will stand there ([`WrittenRig::raised`]).
-#[derive(Clone)]
 pub struct WrittenRig {
     /// the content on its own rig (cm, 30 fps, floor at 0)
     own: PreparedClip,
@@ -1188,8 +1188,9 @@ struct OnModel<'a> {
     style: Cow<'a, PreparedClip>,
     contact: Option<Cow<'a, PreparedClip>>,
     trajectory: Option<Cow<'a, PreparedClip>>,
-    /// the content's own rig, where it is retargeted to the model's
-    written: Option<WrittenRig>,
+    /// the content's own rig, where it is retargeted to the model's (shared, not copied, by
+    /// the generator inputs made from these sources)
+    written: Option<Arc<WrittenRig>>,
 }
 
 impl<'a> OnModel<'a> {
@@ -1216,7 +1217,7 @@ impl<'a> OnModel<'a> {
             (_, t, _) => t.map(Cow::Borrowed),
         };
         let written = match &content {
-            Cow::Owned(on_model) => Some(WrittenRig::new(src.content, &on_model.clip)),
+            Cow::Owned(on_model) => Some(Arc::new(WrittenRig::new(src.content, &on_model.clip))),
             Cow::Borrowed(_) => None,
         };
         OnModel { content, style, contact, trajectory, written }
