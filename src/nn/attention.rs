@@ -3,7 +3,7 @@
 //! P = softmax(Q·Kᵀ/√(D/H), masked), O = P·V; heads merged and projected by W_o.
 use super::linear::{Linear, LinearCache};
 use super::param::{Param, ParamSet};
-use crate::backend::{Backend, KeyMask, TensorMeta, Transpose};
+use crate::backend::{Backend, TensorMeta};
 use crate::error::{Error, Result};
 use crate::rng::Rng;
 
@@ -21,13 +21,12 @@ pub struct AttentionCache<B: Backend> {
     k_in: LinearCache<B>,
     v_in: LinearCache<B>,
     out_in: LinearCache<B>,
-    /// [B·H, Tq, dh], [B·H, Tk, dh], [B·H, Tk, dh]
+    /// the projections [B, Tq, D], [B, Tk, D], [B, Tk, D]
     q: B::Tensor,
     k: B::Tensor,
     v: B::Tensor,
     /// attention weights [B·H, Tq, Tk]
     probs: B::Tensor,
-    dims: (usize, usize, usize), // batch, Tq, Tk
 }
 
 impl<B: Backend> MultiHeadAttention<B> {
@@ -48,20 +47,6 @@ impl<B: Backend> MultiHeadAttention<B> {
 
     fn width(&self) -> usize {
         self.q.weight.shape()[0]
-    }
-
-    /// [B, T, D] → [B·H, T, dh]
-    fn split(&self, be: &B, x: &B::Tensor, b: usize, t: usize) -> Result<B::Tensor> {
-        let (h, d) = (self.heads, self.width());
-        let x4 = be.reshape(x, &[b, t, h, d / h])?;
-        be.reshape(&be.swap_axes12(&x4)?, &[b * h, t, d / h])
-    }
-
-    /// [B·H, T, dh] → [B, T, D]
-    fn merge(&self, be: &B, x: &B::Tensor, b: usize, t: usize) -> Result<B::Tensor> {
-        let (h, d) = (self.heads, self.width());
-        let x4 = be.reshape(x, &[b, h, t, d / h])?;
-        be.reshape(&be.swap_axes12(&x4)?, &[b, t, d])
     }
 
     fn scale(&self) -> f32 {
@@ -92,18 +77,12 @@ impl<B: Backend> MultiHeadAttention<B> {
                 ),
             ));
         }
-        let (b, tq, tk) = (sq[0], sq[1], skv[1]);
         let (q, q_in) = self.q.forward(be, x_q)?;
         let (k, k_in) = self.k.forward(be, x_kv)?;
         let (v, v_in) = self.v.forward(be, x_kv)?;
-        let (q, k, v) =
-            (self.split(be, &q, b, tq)?, self.split(be, &k, b, tk)?, self.split(be, &v, b, tk)?);
-        let scores = be.matmul(&q, Transpose::No, &k, Transpose::Yes, None)?;
-        let mask = key_mask.map(|m| KeyMask { mask: m, rows_per_item: self.heads * tq });
-        let probs = be.softmax(&scores, self.scale(), mask)?;
-        let o = be.matmul(&probs, Transpose::No, &v, Transpose::No, None)?;
-        let (y, out_in) = self.out.forward(be, &self.merge(be, &o, b, tq)?)?;
-        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, probs, dims: (b, tq, tk) }))
+        let (o, probs) = be.head_attention(&q, &k, &v, self.heads, self.scale(), key_mask)?;
+        let (y, out_in) = self.out.forward(be, &o)?;
+        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, probs }))
     }
 
     /// Adds every parameter's gradient; returns (dL/dx_q, dL/dx_kv). For self-attention add them.
@@ -113,17 +92,12 @@ impl<B: Backend> MultiHeadAttention<B> {
         c: &AttentionCache<B>,
         dy: &B::Tensor,
     ) -> Result<(B::Tensor, B::Tensor)> {
-        let (b, tq, tk) = c.dims;
-        let d_merged = self.out.backward(be, &c.out_in, dy)?;
-        let d_o = self.split(be, &d_merged, b, tq)?;
-        let d_probs = be.matmul(&d_o, Transpose::No, &c.v, Transpose::Yes, None)?;
-        let d_v = be.matmul(&c.probs, Transpose::Yes, &d_o, Transpose::No, None)?;
-        let d_scores = be.softmax_backward(&c.probs, &d_probs, self.scale())?;
-        let d_q = be.matmul(&d_scores, Transpose::No, &c.k, Transpose::No, None)?;
-        let d_k = be.matmul(&d_scores, Transpose::Yes, &c.q, Transpose::No, None)?;
-        let dx_q = self.q.backward(be, &c.q_in, &self.merge(be, &d_q, b, tq)?)?;
-        let dx_k = self.k.backward(be, &c.k_in, &self.merge(be, &d_k, b, tk)?)?;
-        let dx_v = self.v.backward(be, &c.v_in, &self.merge(be, &d_v, b, tk)?)?;
+        let d_o = self.out.backward(be, &c.out_in, dy)?;
+        let (d_q, d_k, d_v) =
+            be.head_attention_backward(&c.q, &c.k, &c.v, &c.probs, &d_o, self.heads, self.scale())?;
+        let dx_q = self.q.backward(be, &c.q_in, &d_q)?;
+        let dx_k = self.k.backward(be, &c.k_in, &d_k)?;
+        let dx_v = self.v.backward(be, &c.v_in, &d_v)?;
         Ok((dx_q, be.add(&dx_k, &dx_v)?))
     }
 }

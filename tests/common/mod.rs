@@ -34,6 +34,7 @@ pub fn gpu_simple_kernels() -> &'static GpuBackend {
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
             f16_matmul: false,
+            fused_attention: false,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -52,6 +53,7 @@ pub fn gpu_tiled_kernels() -> &'static GpuBackend {
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
             f16_matmul: false,
+            fused_attention: false,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -70,6 +72,7 @@ pub fn gpu_texture_kernels() -> &'static GpuBackend {
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
             f16_matmul: false,
+            fused_attention: true,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")
@@ -87,6 +90,7 @@ pub fn gpu_autotuned() -> &'static GpuBackend {
             texture_min_work: 0,
             narrow_on_buffer_kernels: false,
             f16_matmul: false,
+            fused_attention: true,
         };
         GpuBackend::new(&GpuOptions { kernels: Some(kernels), ..Default::default() })
             .expect("GPU tests need a Vulkan adapter")

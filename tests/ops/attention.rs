@@ -224,3 +224,49 @@ fn transformer_block_backward_matches_finite_differences() {
     fd_check("block dx", 1e-2, &x0, &r, |x| run(x, &m0), &be.to_vec(&dx).unwrap());
     fd_check("block dmemory", 1e-2, &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
 }
+
+/// O, P and the three input gradients of `head_attention` on random projections, masked and
+/// not (item i keeps the keys before Tk − i).
+fn head_attention_case<B: Backend>(
+    be: &B,
+    (b, tq, tk, d, h): (usize, usize, usize, usize, usize),
+) -> Vec<Vec<f32>> {
+    let (q, k, v) = (t(be, 30, &[b, tq, d]), t(be, 31, &[b, tk, d]), t(be, 32, &[b, tk, d]));
+    let d_out = t(be, 33, &[b, tq, d]);
+    let m = mask(be, b, tk);
+    let mut out = Vec::new();
+    for key_mask in [None, Some(&m)] {
+        let (o, p) = be.head_attention(&q, &k, &v, h, 0.6, key_mask).unwrap();
+        let (dq, dk, dv) = be.head_attention_backward(&q, &k, &v, &p, &d_out, h, 0.6).unwrap();
+        out.extend([o, p, dq, dk, dv].iter().map(|x| be.to_vec(x).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn fused_head_attention_matches_the_composed_ops() {
+    // head widths 4 ..= 32 (DH4 1 ..= 8: both register halves), Tq ≠ Tk, lengths that are no
+    // multiple of the 8 lanes (and Tk = 12, 80: the vec4 rows of P), one head and several, all
+    // keys masked (item 2 of 3 with Tk = 2);
+    // (2, 80, 80, 64, 4) has the small manifold's sequence and head width
+    let shapes = [
+        (3, 5, 2, 8, 2),
+        (2, 6, 12, 16, 2),
+        (2, 5, 3, 8, 2),
+        (3, 9, 13, 16, 4),
+        (3, 17, 8, 32, 1),
+        (2, 8, 11, 40, 2),
+        (3, 3, 9, 64, 2),
+        (2, 80, 80, 64, 4),
+    ];
+    for shape in shapes {
+        let want = head_attention_case(&cpu(), shape);
+        for (name, be) in [("fused", gpu()), ("composed", gpu_simple_kernels())] {
+            let names = ["o", "p", "dq", "dk", "dv"];
+            for (i, (g, c)) in head_attention_case(be, shape).iter().zip(&want).enumerate() {
+                let what = format!("{name} {shape:?} {}{}", names[i % 5], ["", " masked"][i / 5]);
+                assert_close(&what, g, c, 1e-4, 1e-5);
+            }
+        }
+    }
+}

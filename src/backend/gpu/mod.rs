@@ -226,6 +226,7 @@ impl GpuBackend {
             let mut k = KernelChoice::for_adapter(&info);
             k.matmul = opts.matmul.unwrap_or(k.matmul);
             k.conv_as_matmul &= !opts.direct_conv;
+            k.fused_attention &= !opts.composed_attention;
             k.f16_matmul = opts.f16_matmul;
             k
         });

@@ -5,10 +5,11 @@ use std::path::PathBuf;
 use super::{KernelChoice, MatmulChoice};
 
 /// The environment variables read here, with what each does (printed by the README).
-pub const VARIABLES: [(&str, &str); 10] = [
+pub const VARIABLES: [(&str, &str); 11] = [
     ("GPU_STYLE_DEVICE", "adapter to use: an index or part of a name from `gpu-style devices`"),
     ("GPU_STYLE_MATMUL", "matmul kernel: scalar, vec4, tiled, texture or autotune (default: by adapter type)"),
     ("GPU_STYLE_DIRECT_CONV", "1: direct conv1d kernels instead of im2col + matmul"),
+    ("GPU_STYLE_COMPOSED_ATTENTION", "1: attention as batched matmuls and a softmax instead of the fused kernels of CPU-type adapters"),
     ("GPU_STYLE_F16", "matmul: matmuls (and conv1d, attention through them) in f16 storage, f32 sums, where the adapter has SHADER_F16"),
     ("GPU_STYLE_SYNC", "1: wait for the device after every op (to find a failing kernel)"),
     ("GPU_STYLE_BOUNDS_CHECKS", "1: compile kernels with the shader compiler's bounds checks"),
@@ -26,12 +27,14 @@ pub struct GpuOptions {
     /// Skip the on-disk Vulkan pipeline cache (for measuring cold starts).
     pub no_disk_cache: bool,
     /// Kernel variants; None picks them for the adapter (see [`KernelChoice::for_adapter`]),
-    /// with `matmul` and `direct_conv` applied.
+    /// with `matmul`, `direct_conv` and `composed_attention` applied.
     pub kernels: Option<KernelChoice>,
     /// A matmul kernel forced over the adapter's choice.
     pub matmul: Option<MatmulChoice>,
     /// Direct conv1d kernels instead of im2col + matmul.
     pub direct_conv: bool,
+    /// Attention as batched matmuls and a softmax, where the adapter's choice fuses it.
+    pub composed_attention: bool,
     /// Matmuls in f16 storage with f32 sums, where the adapter has SHADER_F16.
     pub f16_matmul: bool,
     /// Wait for the device after every op, so that an error names its kernel.
@@ -83,6 +86,7 @@ impl GpuOptions {
             kernels: None,
             matmul,
             direct_conv: set("GPU_STYLE_DIRECT_CONV"),
+            composed_attention: set("GPU_STYLE_COMPOSED_ATTENTION"),
             f16_matmul: std::env::var("GPU_STYLE_F16").is_ok_and(|v| {
                 let on = v.split(',').any(|op| op.trim() == "matmul");
                 if !on && !v.is_empty() && v != "0" {

@@ -17,6 +17,7 @@ pub const PRELUDE: &str = include_str!("../../../wgsl/prelude.wgsl");
 pub const SHADERS: &[(&str, &str)] = &[
     ("activation", include_str!("../../../wgsl/activation.wgsl")),
     ("attention", include_str!("../../../wgsl/attention.wgsl")),
+    ("attention_fused", include_str!("../../../wgsl/attention_fused.wgsl")),
     ("conv1d", include_str!("../../../wgsl/conv1d.wgsl")),
     ("elementwise", include_str!("../../../wgsl/elementwise.wgsl")),
     ("graph", include_str!("../../../wgsl/graph.wgsl")),

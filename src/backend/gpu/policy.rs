@@ -37,6 +37,12 @@ pub struct KernelChoice {
     /// f32 being the reference: GPU_STYLE_F16=matmul turns it on where the adapter has
     /// SHADER_F16 ([`GpuOptions`](super::GpuOptions)' `f16_matmul`).
     pub f16_matmul: bool,
+    /// Multi-head attention's core as three fused kernels (wgsl/attention_fused.wgsl) where the
+    /// adapter has 8-lane subgroups and the head width is at most 32, instead of batched
+    /// matmuls with a softmax between them. On by default on CPU-type adapters, where the
+    /// composed form's per-head packs and passes cost more than its products
+    /// (GPU_STYLE_FUSED_ATTENTION=0 turns it off); GPUs keep the composed form.
+    pub fused_attention: bool,
 }
 
 impl KernelChoice {
@@ -57,6 +63,7 @@ impl KernelChoice {
             texture_min_work: TEXTURE_MIN_WORK,
             narrow_on_buffer_kernels: true,
             f16_matmul: false,
+            fused_attention: cpu_type,
         }
     }
 }

@@ -1,7 +1,11 @@
-//! The pieces of attention that are not matmuls: a numerically stable softmax over the last
-//! dimension with scale and key-padding mask, and its backward. (Heads are split and merged
-//! with `LayoutOps::swap_axes12`; scores and outputs are batched matmuls.)
-use super::super::TensorOps;
+//! Attention: a numerically stable softmax over the last dimension with scale and key-padding
+//! mask, and its backward; and the multi-head core on [B, T, D] projections
+//! ([`AttentionOps::head_attention`]), which every backend can run as its composition
+//! ([`composed_head_attention`]: heads split and merged with `LayoutOps::swap_axes12`, scores
+//! and outputs as batched matmuls) and a backend may fuse.
+use super::super::{TensorMeta, TensorOps};
+use super::layout::LayoutOps;
+use super::matmul::{MatmulOps, Transpose};
 use crate::error::{Error, Result};
 
 /// A key-padding mask: [batch, keys], 1 for a real key and 0 for padding, and how many
@@ -11,7 +15,7 @@ pub struct KeyMask<'a, T> {
     pub rows_per_item: usize,
 }
 
-pub trait AttentionOps: TensorOps {
+pub trait AttentionOps: TensorOps + MatmulOps + LayoutOps {
     /// y = softmax(scale·x) over the last dimension, masked keys getting 0. A row whose keys are
     /// all masked is all 0 (not NaN).
     fn softmax(
@@ -27,6 +31,137 @@ pub trait AttentionOps: TensorOps {
         dy: &Self::Tensor,
         scale: f32,
     ) -> Result<Self::Tensor>;
+
+    /// The core of multi-head attention on projections q [B, Tq, D] and k, v [B, Tk, D], split
+    /// into `heads` heads of width dh = D / heads: per head P = softmax(scale·Q·Kᵀ) with the
+    /// key-padding mask [B, Tk] (1 keeps a key), O = P·V. Returns O merged back to [B, Tq, D]
+    /// and P [B·heads, Tq, Tk], which the backward reads.
+    fn head_attention(
+        &self,
+        q: &Self::Tensor,
+        k: &Self::Tensor,
+        v: &Self::Tensor,
+        heads: usize,
+        scale: f32,
+        key_mask: Option<&Self::Tensor>,
+    ) -> Result<(Self::Tensor, Self::Tensor)>
+    where
+        Self: Sized,
+    {
+        composed_head_attention(self, q, k, v, heads, scale, key_mask)
+    }
+
+    /// The gradients (dq, dk, dv) of [`Self::head_attention`], shaped as q, k and v, from its
+    /// inputs, its P and dL/dO [B, Tq, D].
+    #[allow(clippy::too_many_arguments)]
+    fn head_attention_backward(
+        &self,
+        q: &Self::Tensor,
+        k: &Self::Tensor,
+        v: &Self::Tensor,
+        probs: &Self::Tensor,
+        d_out: &Self::Tensor,
+        heads: usize,
+        scale: f32,
+    ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>
+    where
+        Self: Sized,
+    {
+        composed_head_attention_backward(self, q, k, v, probs, d_out, heads, scale)
+    }
+}
+
+/// (batch, Tq, Tk, D) of a head attention, checking the shapes and that D splits into heads.
+pub fn head_attention_dims(
+    q: &[usize],
+    k: &[usize],
+    v: &[usize],
+    heads: usize,
+) -> Result<(usize, usize, usize, usize)> {
+    let fits = q.len() == 3
+        && k.len() == 3
+        && k == v
+        && q[0] == k[0]
+        && q[2] == k[2]
+        && heads > 0
+        && q[2].is_multiple_of(heads);
+    if !fits {
+        return Err(Error::shape(
+            "head_attention",
+            format!("q {q:?}, k {k:?} and v {v:?} must be [B, T, D] with one B and D, D a multiple of {heads} heads"),
+        ));
+    }
+    Ok((q[0], q[1], k[1], q[2]))
+}
+
+/// [B, T, D] → [B·H, T, D/H]
+fn split_heads<B: LayoutOps>(be: &B, x: &B::Tensor, heads: usize) -> Result<B::Tensor> {
+    let s = x.shape().to_vec();
+    let x4 = be.reshape(x, &[s[0], s[1], heads, s[2] / heads])?;
+    be.reshape(&be.swap_axes12(&x4)?, &[s[0] * heads, s[1], s[2] / heads])
+}
+
+/// [B·H, T, dh] → [B, T, H·dh]
+fn merge_heads<B: LayoutOps>(be: &B, x: &B::Tensor, heads: usize) -> Result<B::Tensor> {
+    let s = x.shape().to_vec();
+    let x4 = be.reshape(x, &[s[0] / heads, heads, s[1], s[2]])?;
+    be.reshape(&be.swap_axes12(&x4)?, &[s[0] / heads, s[1], heads * s[2]])
+}
+
+/// [`AttentionOps::head_attention`] from the backend's own ops: heads split, scores and outputs
+/// as batched matmuls, the masked softmax between them.
+pub fn composed_head_attention<B: AttentionOps>(
+    be: &B,
+    q: &B::Tensor,
+    k: &B::Tensor,
+    v: &B::Tensor,
+    heads: usize,
+    scale: f32,
+    key_mask: Option<&B::Tensor>,
+) -> Result<(B::Tensor, B::Tensor)> {
+    let (_, tq, _, _) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
+    let (qh, kh, vh) =
+        (split_heads(be, q, heads)?, split_heads(be, k, heads)?, split_heads(be, v, heads)?);
+    let scores = be.matmul(&qh, Transpose::No, &kh, Transpose::Yes, None)?;
+    let mask = key_mask.map(|m| KeyMask { mask: m, rows_per_item: heads * tq });
+    let probs = be.softmax(&scores, scale, mask)?;
+    let o = be.matmul(&probs, Transpose::No, &vh, Transpose::No, None)?;
+    Ok((merge_heads(be, &o, heads)?, probs))
+}
+
+/// [`AttentionOps::head_attention_backward`] from the backend's own ops.
+#[allow(clippy::too_many_arguments)]
+pub fn composed_head_attention_backward<B: AttentionOps>(
+    be: &B,
+    q: &B::Tensor,
+    k: &B::Tensor,
+    v: &B::Tensor,
+    probs: &B::Tensor,
+    d_out: &B::Tensor,
+    heads: usize,
+    scale: f32,
+) -> Result<(B::Tensor, B::Tensor, B::Tensor)> {
+    let (b, tq, tk, _) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
+    super::super::expect_shape(
+        "head_attention_backward",
+        "probs",
+        probs.shape(),
+        &[b * heads, tq, tk],
+    )?;
+    super::super::expect_shape("head_attention_backward", "d_out", d_out.shape(), q.shape())?;
+    let (qh, kh, vh) =
+        (split_heads(be, q, heads)?, split_heads(be, k, heads)?, split_heads(be, v, heads)?);
+    let d_o = split_heads(be, d_out, heads)?;
+    let d_probs = be.matmul(&d_o, Transpose::No, &vh, Transpose::Yes, None)?;
+    let d_v = be.matmul(probs, Transpose::Yes, &d_o, Transpose::No, None)?;
+    let d_scores = be.softmax_backward(probs, &d_probs, scale)?;
+    let d_q = be.matmul(&d_scores, Transpose::No, &kh, Transpose::No, None)?;
+    let d_k = be.matmul(&d_scores, Transpose::Yes, &qh, Transpose::No, None)?;
+    Ok((
+        merge_heads(be, &d_q, heads)?,
+        merge_heads(be, &d_k, heads)?,
+        merge_heads(be, &d_v, heads)?,
+    ))
 }
 
 /// (rows, length) of a softmax, checking the mask.

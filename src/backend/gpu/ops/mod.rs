@@ -81,6 +81,7 @@ pub fn uniform_layouts() -> Vec<UniformLayout> {
     vec![
         layout_of::<activation::ActivationParams>(),
         layout_of::<attention::AttentionParams>(),
+        layout_of::<attention::FusedAttentionParams>(),
         layout_of::<conv1d::Conv1dParams>(),
         layout_of::<elementwise::ElementwiseParams>(),
         layout_of::<graph::GraphParams>(),
