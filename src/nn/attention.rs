@@ -1,9 +1,10 @@
 //! Multi-head attention (self and cross) with a key-padding mask, over any backend.
 //! Q = x_q·W_qᵀ, K = x_kv·W_kᵀ, V = x_kv·W_vᵀ, split into H heads of D/H; per head
-//! P = softmax(Q·Kᵀ/√(D/H), masked), O = P·V; heads merged and projected by W_o.
+//! P = softmax(Q·Kᵀ/√(D/H), masked), O = P·V (the backend's `head_attention`); heads merged
+//! and projected by W_o.
 use super::linear::{Linear, LinearCache};
 use super::param::{Param, ParamSet};
-use crate::backend::{Backend, TensorMeta};
+use crate::backend::{Backend, HeadAttention, TensorMeta};
 use crate::error::{Error, Result};
 use crate::rng::Rng;
 
@@ -21,12 +22,14 @@ pub struct AttentionCache<B: Backend> {
     k_in: LinearCache<B>,
     v_in: LinearCache<B>,
     out_in: LinearCache<B>,
-    /// the projections [B, Tq, D], [B, Tk, D], [B, Tk, D]
+    /// the projections [B, Tq, D], [B, Tk, D], [B, Tk, D], the key mask
     q: B::Tensor,
     k: B::Tensor,
     v: B::Tensor,
-    /// attention weights [B·H, Tq, Tk]
-    probs: B::Tensor,
+    key_mask: Option<B::Tensor>,
+    /// the heads' output [B, Tq, D], and what `head_attention` saved for its backward
+    o: B::Tensor,
+    saved: B::Tensor,
 }
 
 impl<B: Backend> MultiHeadAttention<B> {
@@ -80,9 +83,17 @@ impl<B: Backend> MultiHeadAttention<B> {
         let (q, q_in) = self.q.forward(be, x_q)?;
         let (k, k_in) = self.k.forward(be, x_kv)?;
         let (v, v_in) = self.v.forward(be, x_kv)?;
-        let (o, probs) = be.head_attention(&q, &k, &v, self.heads, self.scale(), key_mask)?;
+        let (o, saved) = be.head_attention(&HeadAttention {
+            q: &q,
+            k: &k,
+            v: &v,
+            key_mask,
+            heads: self.heads,
+            scale: self.scale(),
+        })?;
         let (y, out_in) = self.out.forward(be, &o)?;
-        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, probs }))
+        let key_mask = key_mask.cloned();
+        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, key_mask, o, saved }))
     }
 
     /// Adds every parameter's gradient; returns (dL/dx_q, dL/dx_kv). For self-attention add them.
@@ -93,8 +104,15 @@ impl<B: Backend> MultiHeadAttention<B> {
         dy: &B::Tensor,
     ) -> Result<(B::Tensor, B::Tensor)> {
         let d_o = self.out.backward(be, &c.out_in, dy)?;
-        let (d_q, d_k, d_v) =
-            be.head_attention_backward(&c.q, &c.k, &c.v, &c.probs, &d_o, self.heads, self.scale())?;
+        let inputs = HeadAttention {
+            q: &c.q,
+            k: &c.k,
+            v: &c.v,
+            key_mask: c.key_mask.as_ref(),
+            heads: self.heads,
+            scale: self.scale(),
+        };
+        let (d_q, d_k, d_v) = be.head_attention_backward(&inputs, &c.o, &c.saved, &d_o)?;
         let dx_q = self.q.backward(be, &c.q_in, &d_q)?;
         let dx_k = self.k.backward(be, &c.k_in, &d_k)?;
         let dx_v = self.v.backward(be, &c.v_in, &d_v)?;

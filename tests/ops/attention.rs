@@ -3,7 +3,7 @@
 //! mask) GPU against CPU on output and every gradient, and against finite differences.
 use crate::common::*;
 use gpu_style::backend::prelude::*;
-use gpu_style::backend::KeyMask;
+use gpu_style::backend::{HeadAttention, KeyMask};
 use gpu_style::nn::attention::MultiHeadAttention;
 use gpu_style::nn::ParamSet;
 use gpu_style::rng::Rng;
@@ -225,7 +225,7 @@ fn transformer_block_backward_matches_finite_differences() {
     fd_check("block dmemory", 1e-2, &m0, &r, |m| run(&x0, m), &be.to_vec(&dm.unwrap()).unwrap());
 }
 
-/// O, P and the three input gradients of `head_attention` on random projections, masked and
+/// O and the three input gradients of `head_attention` on random projections, masked and
 /// not (item i keeps the keys before Tk − i).
 fn head_attention_case<B: Backend>(
     be: &B,
@@ -236,9 +236,10 @@ fn head_attention_case<B: Backend>(
     let m = mask(be, b, tk);
     let mut out = Vec::new();
     for key_mask in [None, Some(&m)] {
-        let (o, p) = be.head_attention(&q, &k, &v, h, 0.6, key_mask).unwrap();
-        let (dq, dk, dv) = be.head_attention_backward(&q, &k, &v, &p, &d_out, h, 0.6).unwrap();
-        out.extend([o, p, dq, dk, dv].iter().map(|x| be.to_vec(x).unwrap()));
+        let x = HeadAttention { q: &q, k: &k, v: &v, key_mask, heads: h, scale: 0.6 };
+        let (o, saved) = be.head_attention(&x).unwrap();
+        let (dq, dk, dv) = be.head_attention_backward(&x, &o, &saved, &d_out).unwrap();
+        out.extend([o, dq, dk, dv].iter().map(|x| be.to_vec(x).unwrap()));
     }
     out
 }
@@ -246,8 +247,7 @@ fn head_attention_case<B: Backend>(
 #[test]
 fn fused_head_attention_matches_the_composed_ops() {
     // head widths 4 ..= 32 (DH4 1 ..= 8: both register halves), Tq ≠ Tk, lengths that are no
-    // multiple of the 8 lanes (and Tk = 12, 80: the vec4 rows of P), one head and several, all
-    // keys masked (item 2 of 3 with Tk = 2);
+    // multiple of the 8 lanes, one head and several, all keys masked (item 2 of 3 with Tk = 2);
     // (2, 80, 80, 64, 4) has the small manifold's sequence and head width
     let shapes = [
         (3, 5, 2, 8, 2),
@@ -262,9 +262,9 @@ fn fused_head_attention_matches_the_composed_ops() {
     for shape in shapes {
         let want = head_attention_case(&cpu(), shape);
         for (name, be) in [("fused", gpu()), ("composed", gpu_simple_kernels())] {
-            let names = ["o", "p", "dq", "dk", "dv"];
+            let names = ["o", "dq", "dk", "dv"];
             for (i, (g, c)) in head_attention_case(be, shape).iter().zip(&want).enumerate() {
-                let what = format!("{name} {shape:?} {}{}", names[i % 5], ["", " masked"][i / 5]);
+                let what = format!("{name} {shape:?} {}{}", names[i % 4], ["", " masked"][i / 4]);
                 assert_close(&what, g, c, 1e-4, 1e-5);
             }
         }

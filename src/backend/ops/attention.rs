@@ -32,43 +32,47 @@ pub trait AttentionOps: TensorOps + MatmulOps + LayoutOps {
         scale: f32,
     ) -> Result<Self::Tensor>;
 
-    /// The core of multi-head attention on projections q [B, Tq, D] and k, v [B, Tk, D], split
-    /// into `heads` heads of width dh = D / heads: per head P = softmax(scale·Q·Kᵀ) with the
-    /// key-padding mask [B, Tk] (1 keeps a key), O = P·V. Returns O merged back to [B, Tq, D]
-    /// and P [B·heads, Tq, Tk], which the backward reads.
+    /// The core of multi-head attention ([`HeadAttention`]): per head P = softmax(scale·Q·Kᵀ)
+    /// over the kept keys, O = P·V. Returns O merged back to [B, Tq, D] and what the backward
+    /// needs beside the inputs and O: P [B·heads, Tq, Tk] where the backend composes the ops, a
+    /// smaller summary where it fuses them (the GPU's log-sum-exp of each row, [B·heads, Tq]).
     fn head_attention(
         &self,
-        q: &Self::Tensor,
-        k: &Self::Tensor,
-        v: &Self::Tensor,
-        heads: usize,
-        scale: f32,
-        key_mask: Option<&Self::Tensor>,
+        x: &HeadAttention<'_, Self::Tensor>,
     ) -> Result<(Self::Tensor, Self::Tensor)>
     where
         Self: Sized,
     {
-        composed_head_attention(self, q, k, v, heads, scale, key_mask)
+        composed_head_attention(self, x)
     }
 
     /// The gradients (dq, dk, dv) of [`Self::head_attention`], shaped as q, k and v, from its
-    /// inputs, its P and dL/dO [B, Tq, D].
-    #[allow(clippy::too_many_arguments)]
+    /// inputs, its output O, what it saved, and dL/dO [B, Tq, D].
     fn head_attention_backward(
         &self,
-        q: &Self::Tensor,
-        k: &Self::Tensor,
-        v: &Self::Tensor,
-        probs: &Self::Tensor,
+        x: &HeadAttention<'_, Self::Tensor>,
+        out: &Self::Tensor,
+        saved: &Self::Tensor,
         d_out: &Self::Tensor,
-        heads: usize,
-        scale: f32,
     ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>
     where
         Self: Sized,
     {
-        composed_head_attention_backward(self, q, k, v, probs, d_out, heads, scale)
+        let _ = out;
+        composed_head_attention_backward(self, x, saved, d_out)
     }
+}
+
+/// The inputs of multi-head attention's core: projections q [B, Tq, D] and k, v [B, Tk, D],
+/// split into `heads` heads of width D / heads, the key-padding mask [B, Tk] (1 keeps a key),
+/// and the scale of the scores (1/√(D/heads) in the models).
+pub struct HeadAttention<'a, T> {
+    pub q: &'a T,
+    pub k: &'a T,
+    pub v: &'a T,
+    pub key_mask: Option<&'a T>,
+    pub heads: usize,
+    pub scale: f32,
 }
 
 /// (batch, Tq, Tk, D) of a head attention, checking the shapes and that D splits into heads.
@@ -112,13 +116,9 @@ fn merge_heads<B: LayoutOps>(be: &B, x: &B::Tensor, heads: usize) -> Result<B::T
 /// as batched matmuls, the masked softmax between them.
 pub fn composed_head_attention<B: AttentionOps>(
     be: &B,
-    q: &B::Tensor,
-    k: &B::Tensor,
-    v: &B::Tensor,
-    heads: usize,
-    scale: f32,
-    key_mask: Option<&B::Tensor>,
+    x: &HeadAttention<'_, B::Tensor>,
 ) -> Result<(B::Tensor, B::Tensor)> {
+    let HeadAttention { q, k, v, key_mask, heads, scale } = *x;
     let (_, tq, _, _) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
     let (qh, kh, vh) =
         (split_heads(be, q, heads)?, split_heads(be, k, heads)?, split_heads(be, v, heads)?);
@@ -129,18 +129,14 @@ pub fn composed_head_attention<B: AttentionOps>(
     Ok((merge_heads(be, &o, heads)?, probs))
 }
 
-/// [`AttentionOps::head_attention_backward`] from the backend's own ops.
-#[allow(clippy::too_many_arguments)]
+/// [`AttentionOps::head_attention_backward`] from the backend's own ops and the forward's P.
 pub fn composed_head_attention_backward<B: AttentionOps>(
     be: &B,
-    q: &B::Tensor,
-    k: &B::Tensor,
-    v: &B::Tensor,
+    x: &HeadAttention<'_, B::Tensor>,
     probs: &B::Tensor,
     d_out: &B::Tensor,
-    heads: usize,
-    scale: f32,
 ) -> Result<(B::Tensor, B::Tensor, B::Tensor)> {
+    let HeadAttention { q, k, v, heads, scale, .. } = *x;
     let (b, tq, tk, _) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
     super::super::expect_shape(
         "head_attention_backward",

@@ -5,7 +5,7 @@ use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::attention::{
     composed_head_attention, composed_head_attention_backward, head_attention_dims, softmax_dims,
-    AttentionOps, KeyMask,
+    AttentionOps, HeadAttention, KeyMask,
 };
 use crate::backend::{expect_same_numel, expect_shape, TensorMeta};
 use crate::error::Result;
@@ -21,18 +21,38 @@ super::uniform!(FusedAttentionParams mirrors "attention_fused"::"Params" {
     _pad: u32,
 });
 
-/// The head width / 4 where the fused kernels run this attention: the adapter's kernel choice
-/// takes them and has 8-lane subgroups, dh is a multiple of 4 and at most 32 (the kernels hold a
-/// row in registers), and no sequence is empty.
-fn fused_dh4(be: &GpuBackend, d: usize, heads: usize, tq: usize, tk: usize) -> Option<u32> {
-    let dh = d / heads;
-    (be.kernels().fused_attention
+/// The fused kernels' uniform and head width / 4 where they run this attention: the adapter's
+/// kernel choice takes them and has 8-lane subgroups, dh is a multiple of 4 and at most 32 (the
+/// kernels hold a row in registers), and no sequence is empty. None: compose the ops.
+fn fused_params(
+    be: &GpuBackend,
+    x: &HeadAttention<'_, GpuTensor>,
+) -> Result<Option<(FusedAttentionParams, u32)>> {
+    let (b, tq, tk, d) = head_attention_dims(x.q.shape(), x.k.shape(), x.v.shape(), x.heads)?;
+    let dh = d / x.heads;
+    let fused = be.kernels().fused_attention
         && be.subgroup_is(8)
         && dh.is_multiple_of(4)
-        && (4..=32).contains(&dh)
+        && dh <= 32
         && tq > 0
-        && tk > 0)
-        .then_some((dh / 4) as u32)
+        && tk > 0;
+    if !fused {
+        return Ok(None);
+    }
+    if let Some(m) = x.key_mask {
+        expect_shape("head_attention", "key mask", m.shape(), &[b, tk])?;
+    }
+    let params = FusedAttentionParams {
+        batch: b as u32,
+        tq: tq as u32,
+        tk: tk as u32,
+        heads: x.heads as u32,
+        d4: (d / 4) as u32,
+        has_mask: x.key_mask.is_some() as u32,
+        scale: x.scale,
+        _pad: 0,
+    };
+    Ok(Some((params, (dh / 4) as u32)))
 }
 
 impl AttentionOps for GpuBackend {
@@ -74,111 +94,84 @@ impl AttentionOps for GpuBackend {
         Ok(dx)
     }
 
-    fn head_attention(
-        &self,
-        q: &GpuTensor,
-        k: &GpuTensor,
-        v: &GpuTensor,
-        heads: usize,
-        scale: f32,
-        key_mask: Option<&GpuTensor>,
-    ) -> Result<(GpuTensor, GpuTensor)> {
-        let (b, tq, tk, d) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
-        let Some(dh4) = fused_dh4(self, d, heads, tq, tk) else {
-            return composed_head_attention(self, q, k, v, heads, scale, key_mask);
+    fn head_attention(&self, x: &HeadAttention<'_, GpuTensor>) -> Result<(GpuTensor, GpuTensor)> {
+        let Some((params, dh4)) = fused_params(self, x)? else {
+            return composed_head_attention(self, x);
         };
-        if let Some(m) = key_mask {
-            expect_shape("head_attention", "key mask", m.shape(), &[b, tk])?;
-        }
-        let probs = self.empty(&[b * heads, tq, tk], "attention weights")?;
-        let o = self.empty(q.shape(), "attention output")?;
-        let params = FusedAttentionParams {
-            batch: b as u32,
-            tq: tq as u32,
-            tk: tk as u32,
-            heads: heads as u32,
-            d4: (d / 4) as u32,
-            has_mask: key_mask.is_some() as u32,
-            scale,
-            _pad: 0,
-        };
+        let (o, lse) = (
+            self.empty(x.q.shape(), "attention output")?,
+            self.empty(
+                &[(params.batch * params.heads) as usize, params.tq as usize],
+                "attention log-sum-exp",
+            )?,
+        );
         self.launch(
-            &KernelId::new("attention_fused", "head_attention_forward")
-                .with("DH4", dh4 as f64)
-                .with("TK4", tk.is_multiple_of(4) as u8 as f64),
+            &KernelId::new("attention_fused", "head_attention_forward").with("DH4", dh4 as f64),
             &params,
             &[
-                (1, q.buffer()),
-                (2, k.buffer()),
-                (4, key_mask.map_or(self.placeholder(), |m| m.buffer())),
-                (3, v.buffer()),
-                (5, probs.buffer()),
-                (6, o.buffer()),
+                (1, x.q.buffer()),
+                (2, x.k.buffer()),
+                (3, x.v.buffer()),
+                (4, x.key_mask.map_or(self.placeholder(), |m| m.buffer())),
+                (5, o.buffer()),
+                (6, lse.buffer()),
             ],
-            [tq.div_ceil(8) as u32, (b * heads) as u32, 1],
+            [params.tq.div_ceil(8), params.batch * params.heads, 1],
         )?;
-        Ok((o, probs))
+        Ok((o, lse))
     }
 
     fn head_attention_backward(
         &self,
-        q: &GpuTensor,
-        k: &GpuTensor,
-        v: &GpuTensor,
-        probs: &GpuTensor,
+        x: &HeadAttention<'_, GpuTensor>,
+        out: &GpuTensor,
+        saved: &GpuTensor,
         d_out: &GpuTensor,
-        heads: usize,
-        scale: f32,
     ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
-        let (b, tq, tk, d) = head_attention_dims(q.shape(), k.shape(), v.shape(), heads)?;
-        let Some(dh4) = fused_dh4(self, d, heads, tq, tk) else {
-            return composed_head_attention_backward(self, q, k, v, probs, d_out, heads, scale);
+        let Some((params, dh4)) = fused_params(self, x)? else {
+            return composed_head_attention_backward(self, x, saved, d_out);
         };
-        expect_shape("head_attention_backward", "probs", probs.shape(), &[b * heads, tq, tk])?;
-        expect_shape("head_attention_backward", "d_out", d_out.shape(), q.shape())?;
-        let params = FusedAttentionParams {
-            batch: b as u32,
-            tq: tq as u32,
-            tk: tk as u32,
-            heads: heads as u32,
-            d4: (d / 4) as u32,
-            has_mask: 0,
-            scale,
-            _pad: 0,
-        };
-        let d_scores = self.empty(probs.shape(), "attention score gradients")?;
+        let op = "head_attention_backward";
+        let rows = (params.batch * params.heads) as usize;
+        expect_shape(op, "saved log-sum-exp", saved.shape(), &[rows, params.tq as usize])?;
+        expect_shape(op, "output", out.shape(), x.q.shape())?;
+        expect_shape(op, "d_out", d_out.shape(), x.q.shape())?;
         let (dq, dk, dv) = (
-            self.empty(q.shape(), "attention dq")?,
-            self.empty(k.shape(), "attention dk")?,
-            self.empty(v.shape(), "attention dv")?,
+            self.empty(x.q.shape(), "attention dq")?,
+            self.empty(x.k.shape(), "attention dk")?,
+            self.empty(x.v.shape(), "attention dv")?,
         );
+        let mask = x.key_mask.map_or(self.placeholder(), |m| m.buffer());
         self.launch(
-            &KernelId::new("attention_fused", "head_attention_backward_q")
-                .with("DH4", dh4 as f64)
-                .with("TK4", tk.is_multiple_of(4) as u8 as f64),
+            &KernelId::new("attention_fused", "head_attention_backward_q").with("DH4", dh4 as f64),
             &params,
             &[
-                (2, k.buffer()),
-                (3, v.buffer()),
-                (7, probs.buffer()),
-                (8, d_out.buffer()),
-                (9, d_scores.buffer()),
+                (1, x.q.buffer()),
+                (2, x.k.buffer()),
+                (3, x.v.buffer()),
+                (4, mask),
+                (7, out.buffer()),
+                (8, saved.buffer()),
+                (9, d_out.buffer()),
                 (11, dq.buffer()),
             ],
-            [tq.div_ceil(8) as u32, (b * heads) as u32, 1],
+            [params.tq.div_ceil(8), params.batch * params.heads, 1],
         )?;
         self.launch(
             &KernelId::new("attention_fused", "head_attention_backward_kv").with("DH4", dh4 as f64),
             &params,
             &[
-                (1, q.buffer()),
-                (8, d_out.buffer()),
-                (14, probs.buffer()),
-                (15, d_scores.buffer()),
+                (1, x.q.buffer()),
+                (2, x.k.buffer()),
+                (3, x.v.buffer()),
+                (4, mask),
+                (7, out.buffer()),
+                (8, saved.buffer()),
+                (9, d_out.buffer()),
                 (12, dk.buffer()),
                 (13, dv.buffer()),
             ],
-            [tk.div_ceil(8) as u32, (b * heads) as u32, 1],
+            [params.tk.div_ceil(8), params.batch * params.heads, 1],
         )?;
         Ok((dq, dk, dv))
     }
