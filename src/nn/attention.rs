@@ -103,6 +103,22 @@ impl<B: Backend> MultiHeadAttention<B> {
         c: &AttentionCache<B>,
         dy: &B::Tensor,
     ) -> Result<(B::Tensor, B::Tensor)> {
+        let (dx_q, dx_kv) = (be.zeros(c.q_in_shape())?, be.zeros(c.kv_input_shape())?);
+        self.backward_into(be, c, dy, &dx_q, &dx_kv)?;
+        Ok((dx_q, dx_kv))
+    }
+
+    /// [`Self::backward`] adding dL/dx_q into `dx_q` and dL/dx_kv into `dx_kv` (the same tensor
+    /// for self-attention, or a residual's gradient): the projections' input gradients are
+    /// summed by their matmuls, with no add passes.
+    pub fn backward_into(
+        &self,
+        be: &B,
+        c: &AttentionCache<B>,
+        dy: &B::Tensor,
+        dx_q: &B::Tensor,
+        dx_kv: &B::Tensor,
+    ) -> Result<()> {
         let d_o = self.out.backward(be, &c.out_in, dy)?;
         let inputs = HeadAttention {
             q: &c.q,
@@ -113,10 +129,19 @@ impl<B: Backend> MultiHeadAttention<B> {
             scale: self.scale(),
         };
         let (d_q, d_k, d_v) = be.head_attention_backward(&inputs, &c.o, &c.saved, &d_o)?;
-        let dx_q = self.q.backward(be, &c.q_in, &d_q)?;
-        let dx_k = self.k.backward(be, &c.k_in, &d_k)?;
-        let dx_v = self.v.backward(be, &c.v_in, &d_v)?;
-        Ok((dx_q, be.add(&dx_k, &dx_v)?))
+        self.q.backward_into(be, &c.q_in, &d_q, dx_q)?;
+        self.k.backward_into(be, &c.k_in, &d_k, dx_kv)?;
+        self.v.backward_into(be, &c.v_in, &d_v, dx_kv)
+    }
+}
+
+impl<B: Backend> AttentionCache<B> {
+    fn q_in_shape(&self) -> &[usize] {
+        self.q_in.input_shape()
+    }
+    /// The shape of the keys' and values' input (the memory of a cross-attention).
+    pub fn kv_input_shape(&self) -> &[usize] {
+        self.k_in.input_shape()
     }
 }
 

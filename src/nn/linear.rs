@@ -15,6 +15,13 @@ pub struct LinearCache<B: Backend> {
     input_shape: Vec<usize>,
 }
 
+impl<B: Backend> LinearCache<B> {
+    /// The shape of the input the forward saw.
+    pub fn input_shape(&self) -> &[usize] {
+        &self.input_shape
+    }
+}
+
 impl<B: Backend> Linear<B> {
     pub fn new(be: &B, name: &str, d_in: usize, d_out: usize, rng: &mut Rng) -> Result<Self> {
         Ok(Linear {
@@ -47,8 +54,8 @@ impl<B: Backend> Linear<B> {
         Ok((be.reshape(&y, &out_shape)?, LinearCache { x: x2, input_shape: shape }))
     }
 
-    /// dW += dyᵀ·x, db += Σ_rows dy; returns dx = dy·W.
-    pub fn backward(&self, be: &B, cache: &LinearCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+    /// dW += dyᵀ·x, db += Σ_rows dy; returns dy as [rows, out].
+    fn backward_params(&self, be: &B, cache: &LinearCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         let (_, d_out) = self.dims();
         let rows = dy.numel() / d_out;
         let dy2 = be.reshape(dy, &[rows, d_out])?;
@@ -56,8 +63,35 @@ impl<B: Backend> Linear<B> {
             be.matmul_accumulate(&dy2, Transpose::Yes, &cache.x, Transpose::No, &self.weight.grad)?;
             be.sum_outer_inner(&dy2, rows, d_out, 1, &self.bias.grad, true)?;
         }
+        Ok(dy2)
+    }
+
+    /// dW += dyᵀ·x, db += Σ_rows dy; returns dx = dy·W.
+    pub fn backward(&self, be: &B, cache: &LinearCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        let dy2 = self.backward_params(be, cache, dy)?;
         let dx = be.matmul(&dy2, Transpose::No, &self.weight.value, Transpose::No, None)?;
         be.reshape(&dx, &cache.input_shape)
+    }
+
+    /// [`Self::backward`] with dx = dy·W added into `dx_sum` (shaped as the input) instead of
+    /// returned: where several branches' gradients meet (a residual, q, k and v of one input),
+    /// the matmul sums them and no add pass runs.
+    pub fn backward_into(
+        &self,
+        be: &B,
+        cache: &LinearCache<B>,
+        dy: &B::Tensor,
+        dx_sum: &B::Tensor,
+    ) -> Result<()> {
+        if dx_sum.shape() != cache.input_shape.as_slice() {
+            return Err(Error::shape(
+                "linear backward",
+                format!("dx sum {:?} is not the input's {:?}", dx_sum.shape(), cache.input_shape),
+            ));
+        }
+        let dy2 = self.backward_params(be, cache, dy)?;
+        let dx2 = be.reshape(dx_sum, &[dy2.shape()[0], self.dims().0])?;
+        be.matmul_accumulate(&dy2, Transpose::No, &self.weight.value, Transpose::No, &dx2)
     }
 }
 

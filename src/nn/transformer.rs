@@ -103,22 +103,24 @@ impl<B: Backend> TransformerBlock<B> {
         dy: &B::Tensor,
     ) -> Result<(B::Tensor, Option<B::Tensor>)> {
         // y = LN(h + FF(h)): the residual carries d_sum straight back, FF adds its own part
+        // (each branch's input gradient is summed into the residual's by its last matmul)
         let d_sum = self.ff_norm.backward(be, &c.ff_norm, dy)?;
         let d_f = self.ff_out.backward(be, &c.ff_out, &d_sum)?;
         let d_f = GELU.backward(be, &c.gelu, &d_f)?;
-        let d_f = self.ff_in.backward(be, &c.ff_in, &d_f)?;
-        let mut d_h = be.add(&d_sum, &d_f)?;
+        self.ff_in.backward_into(be, &c.ff_in, &d_f, &d_sum)?;
+        let mut d_h = d_sum;
         let mut d_memory = None;
         if let (Some((att, norm)), Some((ac, nc))) = (&self.cross_attn, &c.cross_attn) {
             let d_sum = norm.backward(be, nc, &d_h)?;
-            let (d_q, d_mem) = att.backward(be, ac, &d_sum)?;
-            d_h = be.add(&d_sum, &d_q)?;
+            let d_mem = be.zeros(ac.kv_input_shape())?;
+            att.backward_into(be, ac, &d_sum, &d_sum, &d_mem)?;
+            d_h = d_sum;
             d_memory = Some(d_mem);
         }
         if let (Some((att, norm)), Some((ac, nc))) = (&self.self_attn, &c.self_attn) {
             let d_sum = norm.backward(be, nc, &d_h)?;
-            let (d_q, d_kv) = att.backward(be, ac, &d_sum)?;
-            d_h = be.add(&be.add(&d_sum, &d_q)?, &d_kv)?;
+            att.backward_into(be, ac, &d_sum, &d_sum, &d_sum)?;
+            d_h = d_sum;
         }
         Ok((d_h, d_memory))
     }
