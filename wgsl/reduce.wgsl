@@ -38,10 +38,11 @@ fn sum_outer_inner(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups
     y[m] = acc;
 }
 
-// First pass of a column sum over many rows (inner = 1, few columns), where one invocation per
-// column would leave the work to one or two workgroups, that is one or two threads of a
-// CPU-type adapter: y[c·mid + m] = Σ x[o, m] over the rows o of chunk c (P.chunk rows each).
-// The launcher then sums the chunks with sum_outer_inner. P.n holds the number of chunks.
+// First pass of a sum over the outer and inner axes with few columns (a bias gradient over rows,
+// or over batch and time), where one invocation per column would leave the work to one or two
+// workgroups, that is one or two threads of a CPU-type adapter: y[c·mid + m] = Σ x[o, m, i]
+// over the rows o of chunk c (P.chunk rows each) and every i. The launcher then sums the chunks
+// with sum_outer_inner. P.n holds the number of chunks.
 @compute @workgroup_size(64)
 fn sum_rows_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let g = linear_index(wg, nwg, lid, WG);
@@ -50,7 +51,10 @@ fn sum_rows_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
     let c = g / P.mid;
     let end = min((c + 1u) * P.chunk, P.outer);
     var acc = 0.0;
-    for (var o = c * P.chunk; o < end; o++) { acc += term(x[o * P.mid + m]); }
+    for (var o = c * P.chunk; o < end; o++) {
+        let base = (o * P.mid + m) * P.inner;
+        for (var i = 0u; i < P.inner; i++) { acc += term(x[base + i]); }
+    }
     y[g] = acc;
 }
 

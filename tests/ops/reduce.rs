@@ -25,8 +25,19 @@ fn reductions_and_their_backward() {
         compare(&format!("sum n{n}"), reduce_case(gpu(), n), reduce_case(&cpu(), n), 1e-4, 1e-3);
     }
     // many rows of few columns (bias gradients) sum in row chunks first: 1280×64 in 16 chunks,
-    // 1000×3 in 15 (the last one short)
-    for (o, m, i) in [(1, 1, 1), (7, 33, 1), (3, 5, 257), (33, 1, 7), (1280, 64, 1), (1000, 3, 1)] {
+    // 1000×3 in 15 (the last one short); with inner > 1 (a conv's bias over batch and time)
+    // 3×5×257 in 3, f_δ's 64×32×60 in 32, 50×7×9 in 7 (the last one short)
+    let cases = [
+        (1, 1, 1),
+        (7, 33, 1),
+        (3, 5, 257),
+        (33, 1, 7),
+        (1280, 64, 1),
+        (1000, 3, 1),
+        (64, 32, 60),
+        (50, 7, 9),
+    ];
+    for (o, m, i) in cases {
         compare(
             &format!("sum_outer_inner {o}x{m}x{i}"),
             reduce_axes_case(gpu(), o, m, i),

@@ -15,7 +15,7 @@ pub(crate) const FLAG_ACCUMULATE: u32 = 1;
 pub(crate) const FLAG_SQUARE: u32 = 2;
 /// A full sum runs as this many fixed chunks, then one sum of the partials.
 const PARTIALS: usize = 1024;
-/// Column sums over rows run as chunks of at least this many rows, with at most
+/// Column sums run as chunks of at least this many terms a column (rows × inner), with at most
 /// [`COLUMN_SUM_INVOCATIONS`] invocations in the first pass.
 const ROWS_PER_CHUNK_MIN: usize = 64;
 const COLUMN_SUM_INVOCATIONS: usize = 1024;
@@ -115,17 +115,21 @@ impl ReduceOps for GpuBackend {
             return sum_all_into(self, x, out, 1.0, if accumulate { FLAG_ACCUMULATE } else { 0 });
         }
         let flags = if accumulate { FLAG_ACCUMULATE } else { 0 };
-        // A column sum (a bias gradient) over many rows with few columns: per-column invocations
-        // would fit in one or two workgroups, so sum chunks of rows first, then the chunks.
-        let chunks = (outer / ROWS_PER_CHUNK_MIN).min(COLUMN_SUM_INVOCATIONS / mid.max(1));
-        if inner == 1 && chunks >= 2 {
+        // A column sum (a bias gradient) over many rows, or over batch and time, with few
+        // columns: per-column invocations would fit in one or two workgroups, so sum chunks of
+        // rows first, then the chunks. f_δ's conv bias gradients ([64, 32, 60]: 3,840 terms a
+        // column) took 0.28 ms a dispatch in one workgroup.
+        let chunks = (outer * inner / ROWS_PER_CHUNK_MIN)
+            .min(COLUMN_SUM_INVOCATIONS / mid.max(1))
+            .min(outer);
+        if chunks >= 2 {
             let chunk = outer.div_ceil(chunks);
             let chunks = outer.div_ceil(chunk);
             let partials = self.empty(&[chunks, mid], "column-sum partials")?;
             let p1 = ReduceParams {
                 outer: outer as u32,
                 mid: mid as u32,
-                inner: 1,
+                inner: inner as u32,
                 flags: 0,
                 n: chunks as u32,
                 chunk: chunk as u32,
