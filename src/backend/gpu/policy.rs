@@ -41,7 +41,7 @@ pub struct KernelChoice {
     /// adapter has 8-lane subgroups and the head width is at most 32, instead of batched
     /// matmuls with a softmax between them. On by default on CPU-type adapters, where the
     /// composed form's per-head packs and passes cost more than its products
-    /// (GPU_STYLE_FUSED_ATTENTION=0 turns it off); GPUs keep the composed form.
+    /// (GPU_STYLE_COMPOSED_ATTENTION=1 turns it off); GPUs keep the composed form.
     pub fused_attention: bool,
 }
 
@@ -51,15 +51,20 @@ impl KernelChoice {
     /// than they save there); GPUs get the workgroup-memory tiles. Conv-as-matmul measured about
     /// 3.4× the direct conv at f_δ's shapes on lavapipe ([`GpuOptions`]' `matmul` and
     /// `direct_conv`, from GPU_STYLE_MATMUL and GPU_STYLE_DIRECT_CONV, override). On CPU-type adapters each
-    /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run at most 1024
-    /// workgroups that loop (about 2× on a 4M-element add); GPUs get one invocation per element.
+    /// workgroup costs about 1.5 µs to schedule, so elementwise kernels run a few workgroups per
+    /// driver thread that loop ([`cpu_elementwise_workgroups`]); GPUs get one invocation per
+    /// element.
     pub fn for_adapter(info: &wgpu::AdapterInfo) -> Self {
         let cpu_type = info.device_type == wgpu::DeviceType::Cpu;
         let matmul = if cpu_type { MatmulChoice::Texture } else { MatmulChoice::Tiled };
         KernelChoice {
             matmul,
             conv_as_matmul: true,
-            elementwise_max_workgroups: if cpu_type { 1024 } else { u32::MAX },
+            elementwise_max_workgroups: if cpu_type {
+                cpu_elementwise_workgroups()
+            } else {
+                u32::MAX
+            },
             texture_min_work: TEXTURE_MIN_WORK,
             narrow_on_buffer_kernels: true,
             f16_matmul: false,
@@ -73,3 +78,18 @@ impl KernelChoice {
 /// both operands costs more than the faster loop saves); from 64×128×128 on the texture kernel
 /// wins (5.1 against 4.6 GFLOP/s, 15 against 5 at 1920×256×256, 19.5 against 5.5 at 1024³).
 pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
+
+/// The most workgroups an elementwise kernel gets on a CPU-type adapter: 8 per thread the driver
+/// runs workgroups on (lavapipe: `LP_NUM_THREADS`, by default one per core), so that every
+/// thread has work and each workgroup loops over many elements. On 2 cores (lavapipe,
+/// 2026-12-24, `examples/dispatch_probe`, five rounds) an add of f_δ's activations (122,880
+/// floats) took 0.33–0.50 ms with up to 1024 workgroups and 0.16–0.27 with 16, a 1M-element add
+/// 1.2–2.3 and 0.97–1.9 ms.
+pub fn cpu_elementwise_workgroups() -> u32 {
+    let threads = std::env::var("LP_NUM_THREADS")
+        .ok()
+        .and_then(|v| v.parse::<u32>().ok())
+        .filter(|&t| t > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(4, |n| n.get() as u32));
+    8 * threads
+}
