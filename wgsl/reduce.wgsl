@@ -58,6 +58,28 @@ fn sum_rows_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgrou
     y[g] = acc;
 }
 
+// sum_rows_partials four columns at a time, where inner = 1 and mid is a multiple of 4 (the
+// models' bias gradients): vec4 loads along the row, a quarter of the per-lane loads, which are
+// what a column sum costs on lavapipe. P.n holds the number of chunks.
+@group(0) @binding(1) var<storage, read> x4: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> y4: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn sum_rows_partials4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let g = linear_index(wg, nwg, lid, WG);
+    let mid4 = P.mid / 4u;
+    if (g >= P.n * mid4) { return; }
+    let m4 = g % mid4;
+    let c = g / mid4;
+    let end = min((c + 1u) * P.chunk, P.outer);
+    var acc = vec4<f32>(0.0);
+    for (var o = c * P.chunk; o < end; o++) {
+        let v = x4[o * mid4 + m4];
+        acc += select(v, v * v, vec4<bool>((P.flags & 2u) != 0u));
+    }
+    y4[g] = acc;
+}
+
 // First pass of a full sum: y[g] = Σ x[g·chunk .. min((g+1)·chunk, n)] for g < outer
 @compute @workgroup_size(64)
 fn sum_partials(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {

@@ -24,8 +24,9 @@ fn reductions_and_their_backward() {
     for n in [1, 7, 33, 257, 5000, 100_003] {
         compare(&format!("sum n{n}"), reduce_case(gpu(), n), reduce_case(&cpu(), n), 1e-4, 1e-3);
     }
-    // many rows of few columns (bias gradients) sum in row chunks first: 1280×64 in 16 chunks,
-    // 1000×3 in 15 (the last one short); with inner > 1 (a conv's bias over batch and time)
+    // many rows of few columns (bias gradients) sum in row chunks first: 1280×64 in 20 chunks
+    // of four columns at a time, 1000×3 in 15 (the last one short), 19456×12 (the per-joint
+    // linears) in 304 of four columns; with inner > 1 (a conv's bias over batch and time)
     // 3×5×257 in 3, f_δ's 64×32×60 in 32, 50×7×9 in 7 (the last one short)
     let cases = [
         (1, 1, 1),
@@ -36,6 +37,7 @@ fn reductions_and_their_backward() {
         (1000, 3, 1),
         (64, 32, 60),
         (50, 7, 9),
+        (19456, 12, 1),
     ];
     for (o, m, i) in cases {
         compare(

@@ -118,9 +118,13 @@ impl ReduceOps for GpuBackend {
         // A column sum (a bias gradient) over many rows, or over batch and time, with few
         // columns: per-column invocations would fit in one or two workgroups, so sum chunks of
         // rows first, then the chunks. f_δ's conv bias gradients ([64, 32, 60]: 3,840 terms a
-        // column) took 0.28 ms a dispatch in one workgroup.
+        // column) took 0.28 ms a dispatch in one workgroup. Rows are read four columns at a
+        // time where they can (sum_rows_partials4): a quarter of the invocations per chunk, so
+        // up to four times the chunks.
+        let by4 = inner == 1 && mid.is_multiple_of(4);
+        let per_chunk = if by4 { mid / 4 } else { mid };
         let chunks = (outer * inner / ROWS_PER_CHUNK_MIN)
-            .min(COLUMN_SUM_INVOCATIONS / mid.max(1))
+            .min(COLUMN_SUM_INVOCATIONS / per_chunk.max(1))
             .min(outer);
         if chunks >= 2 {
             let chunk = outer.div_ceil(chunks);
@@ -137,10 +141,10 @@ impl ReduceOps for GpuBackend {
                 _pad: 0,
             };
             self.launch(
-                &kernel("sum_rows_partials"),
+                &kernel(if by4 { "sum_rows_partials4" } else { "sum_rows_partials" }),
                 &p1,
                 &[(1, x.buffer()), (2, partials.buffer())],
-                grid_1d(chunks * mid, 64),
+                grid_1d(chunks * per_chunk, 64),
             )?;
             let p2 = ReduceParams {
                 outer: chunks as u32,
