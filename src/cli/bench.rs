@@ -48,6 +48,103 @@ pub struct BenchArgs {
     /// Where PyTorch runs the paper manifold: cpu, or cuda (with its peak memory).
     #[arg(long, default_value = "cpu")]
     torch_device: String,
+    /// Rounds of the three target figures against PyTorch (f_δ step, manifold step, 1024³
+    /// matmul), ours and PyTorch's in turn; the report gives each round and the medians.
+    /// 1 with --quick.
+    #[arg(long, default_value_t = 3)]
+    target_rounds: usize,
+}
+
+/// One of the figures with a target against PyTorch, measured in rounds that alternate ours and
+/// PyTorch's on the same cores: this machine's speed drifts by tens of percent over minutes,
+/// and a single pair of timings moved the f_δ ratio from 2.9× to 5.3× between two runs.
+#[derive(Serialize)]
+struct TargetFigure {
+    what: &'static str,
+    unit: &'static str,
+    /// medians over the rounds
+    ours: f64,
+    pytorch: f64,
+    /// the median of the rounds' ratios ours / PyTorch's (times: lower is better; throughput:
+    /// higher is better)
+    ratio: f64,
+    target: &'static str,
+    /// (ours, PyTorch's) in each round
+    rounds: Vec<[f64; 2]>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The target figures in `rounds` rounds, each running the PyTorch baseline and then ours.
+fn target_figures(
+    args: &BenchArgs,
+    gpu: &GpuBackend,
+    rounds: usize,
+    budget: f64,
+) -> std::result::Result<Vec<TargetFigure>, String> {
+    let (batch, frames) = (64, 60);
+    let size = if args.quick { 512 } else { 1024 };
+    use gpu_style::backend::Transpose;
+    let square = ("square", size, size, size, Transpose::No, Transpose::No);
+    let mut per_round: [Vec<[f64; 2]>; 3] = Default::default();
+    for _ in 0..rounds.max(1) {
+        let t = run_torch(args, gpu, batch, frames)?;
+        let key = |k: &str| t.get(k).and_then(|v| v.as_f64()).ok_or(format!("PyTorch gave no {k}"));
+        let torch_matmul = t["matmul_gflops"][size.to_string()]
+            .as_f64()
+            .ok_or(format!("PyTorch gave no matmul at {size}³"))?;
+        let ours = [
+            bench::contact_train_step_ms(gpu, batch, frames, budget * 2.0),
+            bench::manifold_train_step_ms(gpu, MANIFOLD_BATCH, budget * 2.0),
+            bench::matmul_gflops(gpu, &square, budget),
+        ];
+        let theirs = [key("contact_train_step_ms")?, key("manifold_train_step_ms")?, torch_matmul];
+        for (i, (o, t)) in ours.into_iter().zip(theirs).enumerate() {
+            per_round[i].push([o.map_err(|e| e.to_string())?, t]);
+        }
+    }
+    let figure = |i: usize, what, unit, target| {
+        let r = &per_round[i];
+        TargetFigure {
+            what,
+            unit,
+            ours: median(r.iter().map(|x| x[0]).collect()),
+            pytorch: median(r.iter().map(|x| x[1]).collect()),
+            ratio: median(r.iter().map(|x| x[0] / x[1]).collect()),
+            target,
+            rounds: r.clone(),
+        }
+    };
+    Ok(vec![
+        figure(0, "f_δ training step, batch 64 × 60 frames: ours / PyTorch's time", "ms", "≤ 2"),
+        figure(
+            1,
+            "manifold training step, batch 16 × 64 frames: ours / PyTorch's time",
+            "ms",
+            "≤ 2.5",
+        ),
+        figure(
+            2,
+            if args.quick {
+                "matmul 512³: ours / PyTorch's throughput"
+            } else {
+                "matmul 1024³: ours / PyTorch's throughput"
+            },
+            "GFLOP/s",
+            "≥ 0.5",
+        ),
+    ])
 }
 
 #[derive(Serialize)]
@@ -112,6 +209,8 @@ struct Report {
     kernel_variants: KernelChoice,
     kernels: Vec<KernelFigure>,
     models: Vec<ModelFigure>,
+    /// the figures with targets against PyTorch, in alternating rounds (absent without it)
+    targets: Option<Vec<TargetFigure>>,
     start: Option<Vec<StartFigure>>,
     data: Option<DataFigure>,
     library: Option<LibraryFigure>,
@@ -755,6 +854,14 @@ pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
         let c = bench::transfer_clip_ms(&cpu, cpu_budget, latent)?;
         models.push(ModelFigure { model: "style transfer", what: format!("a 10 s clip (300 frames, 9 windows of 64): {what}, features in, blended features out"), gpu_ms: g, cpu_reference_ms: c, pytorch_ms: None, gpu_frames_per_s: 300.0 / (g / 1e3), gpu_over_pytorch_time: None });
     }
+    let targets = match &torch {
+        Ok(_) => {
+            let rounds = if args.quick { 1 } else { args.target_rounds };
+            say(&format!("the target figures against PyTorch, {rounds} rounds"));
+            Some(target_figures(&args, &gpu, rounds, budget).map_err(|e| anyhow::anyhow!(e))?)
+        }
+        Err(_) => None,
+    };
     let (start, data, library) = if args.models_only {
         (None, None, None)
     } else {
@@ -778,6 +885,7 @@ pub fn run(target: &super::Target, args: BenchArgs) -> Result<()> {
         kernel_variants: gpu.kernels(),
         kernels,
         models,
+        targets,
         start,
         data,
         library,
@@ -848,6 +956,19 @@ fn print_table(r: &Report) {
         println!(
             "library: {} clips of {:.0} s: one process {:.1} s ({:.2} clips/s), one process per clip {:.1} s ({:.2} clips/s): {:.2}× faster batched",
             l.clips, l.seconds_per_clip, l.batched_s, l.batched_clips_per_s, l.one_process_per_clip_s, l.one_process_per_clip_clips_per_s, l.batched_over_one_process_per_clip
+        );
+    }
+    for t in r.targets.iter().flatten() {
+        let rounds: Vec<String> = t.rounds.iter().map(|[o, p]| format!("{o:.1}/{p:.1}")).collect();
+        println!(
+            "target: {}: {:.2} (target {}), medians {:.1} / {:.1} {}; rounds {}",
+            t.what,
+            t.ratio,
+            t.target,
+            t.ours,
+            t.pytorch,
+            t.unit,
+            rounds.join(", ")
         );
     }
     match (&r.pytorch, &r.pytorch_skipped) {
