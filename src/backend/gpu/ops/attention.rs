@@ -142,37 +142,29 @@ impl AttentionOps for GpuBackend {
             self.empty(x.v.shape(), "attention dv")?,
         );
         let mask = x.key_mask.map_or(self.placeholder(), |m| m.buffer());
-        self.launch(
-            &KernelId::new("attention_fused", "head_attention_backward_q").with("DH4", dh4 as f64),
-            &params,
-            &[
-                (1, x.q.buffer()),
-                (2, x.k.buffer()),
-                (3, x.v.buffer()),
-                (4, mask),
-                (7, out.buffer()),
-                (8, saved.buffer()),
-                (9, d_out.buffer()),
-                (11, dq.buffer()),
-            ],
-            [params.tq.div_ceil(8), params.batch * params.heads, 1],
-        )?;
-        self.launch(
-            &KernelId::new("attention_fused", "head_attention_backward_kv").with("DH4", dh4 as f64),
-            &params,
-            &[
-                (1, x.q.buffer()),
-                (2, x.k.buffer()),
-                (3, x.v.buffer()),
-                (4, mask),
-                (7, out.buffer()),
-                (8, saved.buffer()),
-                (9, d_out.buffer()),
-                (12, dk.buffer()),
-                (13, dv.buffer()),
-            ],
-            [params.tk.div_ceil(8), params.batch * params.heads, 1],
-        )?;
+        // both kernels read every input: dQ by query rows, dK and dV by key rows
+        let inputs = [
+            (1, x.q.buffer()),
+            (2, x.k.buffer()),
+            (3, x.v.buffer()),
+            (4, mask),
+            (7, out.buffer()),
+            (8, saved.buffer()),
+            (9, d_out.buffer()),
+        ];
+        let kernels = [
+            ("head_attention_backward_q", params.tq, vec![(11, dq.buffer())]),
+            ("head_attention_backward_kv", params.tk, vec![(12, dk.buffer()), (13, dv.buffer())]),
+        ];
+        for (entry, rows, outputs) in kernels {
+            let bindings: Vec<_> = inputs.iter().copied().chain(outputs).collect();
+            self.launch(
+                &KernelId::new("attention_fused", entry).with("DH4", dh4 as f64),
+                &params,
+                &bindings,
+                [rows.div_ceil(8), params.batch * params.heads, 1],
+            )?;
+        }
         Ok((dq, dk, dv))
     }
 }
