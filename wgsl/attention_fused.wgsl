@@ -50,6 +50,9 @@ override DH4: u32 = 4u;
 @group(0) @binding(7) var<storage, read> o4: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read> lse: array<f32>;
 @group(0) @binding(9) var<storage, read> do4: array<vec4<f32>>;
+// Δ = dO·O of each query row [B·H, Tq]: backward_q writes it, backward_kv reads it
+@group(0) @binding(10) var<storage, read_write> delta_out: array<f32>;
+@group(0) @binding(14) var<storage, read> delta: array<f32>;
 // backward_q: dQ; backward_kv: dK and dV
 @group(0) @binding(11) var<storage, read_write> dq4: array<vec4<f32>>;
 @group(0) @binding(12) var<storage, read_write> dk4: array<vec4<f32>>;
@@ -286,7 +289,8 @@ fn dq_step(dq: Row, q: Row, d_o: Row, l: f32, delta: f32, k_mine: Row, v_mine: R
     return row_axpy(dq, d_score, k);
 }
 
-// dQ for the lane's query row, with Δ = Σ_s P·(dO·V_s) = dO·O.
+// dQ for the lane's query row, with Δ = Σ_s P·(dO·V_s) = dO·O, which it also stores for
+// backward_kv (one float a row, where backward_kv would load O's row for each).
 @compute @workgroup_size(8, 1, 1)
 fn head_attention_backward_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let lane = lid.x;
@@ -315,7 +319,10 @@ fn head_attention_backward_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(loc
         dq = dq_step(dq, q, d_o, l, delta, k_mine, v_mine, kept_mine, 6u);
         dq = dq_step(dq, q, d_o, l, delta, k_mine, v_mine, kept_mine, 7u);
     }
-    if (t < P.tq) { store_dq(row, dq); }
+    if (t < P.tq) {
+        store_dq(row, dq);
+        delta_out[item * P.tq + t] = delta;
+    }
 }
 
 // The dK and dV sums of the lane's key row.
@@ -354,7 +361,7 @@ fn head_attention_backward_kv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(lo
         let q_mine = load_q(at);
         let do_mine = load_do(at);
         let l_mine = lse[item * P.tq + tc];
-        let delta_mine = row_dot(do_mine, load_o(at));
+        let delta_mine = delta[item * P.tq + tc];
         g = kv_step(g, k, v, kept, q_mine, do_mine, l_mine, delta_mine, t0, 0u);
         g = kv_step(g, k, v, kept, q_mine, do_mine, l_mine, delta_mine, t0 + 1u, 1u);
         g = kv_step(g, k, v, kept, q_mine, do_mine, l_mine, delta_mine, t0 + 2u, 2u);

@@ -142,19 +142,27 @@ impl AttentionOps for GpuBackend {
             self.empty(x.v.shape(), "attention dv")?,
         );
         let mask = x.key_mask.map_or(self.placeholder(), |m| m.buffer());
-        // both kernels read every input: dQ by query rows, dK and dV by key rows
+        let delta = self.empty(saved.shape(), "attention dO·O")?;
+        // dQ by query rows (and each row's Δ = dO·O), then dK and dV by key rows
         let inputs = [
             (1, x.q.buffer()),
             (2, x.k.buffer()),
             (3, x.v.buffer()),
             (4, mask),
-            (7, out.buffer()),
             (8, saved.buffer()),
             (9, d_out.buffer()),
         ];
         let kernels = [
-            ("head_attention_backward_q", params.tq, vec![(11, dq.buffer())]),
-            ("head_attention_backward_kv", params.tk, vec![(12, dk.buffer()), (13, dv.buffer())]),
+            (
+                "head_attention_backward_q",
+                params.tq,
+                vec![(7, out.buffer()), (10, delta.buffer()), (11, dq.buffer())],
+            ),
+            (
+                "head_attention_backward_kv",
+                params.tk,
+                vec![(14, delta.buffer()), (12, dk.buffer()), (13, dv.buffer())],
+            ),
         ];
         for (entry, rows, outputs) in kernels {
             let bindings: Vec<_> = inputs.iter().copied().chain(outputs).collect();
