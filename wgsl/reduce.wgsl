@@ -23,6 +23,10 @@ fn term(v: f32) -> f32 {
     return select(v, v * v, (P.flags & 2u) != 0u);
 }
 
+fn term4(v: vec4<f32>) -> vec4<f32> {
+    return select(v, v * v, vec4<bool>((P.flags & 2u) != 0u));
+}
+
 // y[m] (+)= s · Σ_{o,i} x[o, m, i] for x viewed as [outer, mid, inner]
 @compute @workgroup_size(64)
 fn sum_outer_inner(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -74,8 +78,7 @@ fn sum_rows_partials4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgro
     let end = min((c + 1u) * P.chunk, P.outer);
     var acc = vec4<f32>(0.0);
     for (var o = c * P.chunk; o < end; o++) {
-        let v = x4[o * mid4 + m4];
-        acc += select(v, v * v, vec4<bool>((P.flags & 2u) != 0u));
+        acc += term4(x4[o * mid4 + m4]);
     }
     y4[g] = acc;
 }

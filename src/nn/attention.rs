@@ -27,8 +27,7 @@ pub struct AttentionCache<B: Backend> {
     k: B::Tensor,
     v: B::Tensor,
     key_mask: Option<B::Tensor>,
-    /// the heads' output [B, Tq, D], and what `head_attention` saved for its backward
-    o: B::Tensor,
+    /// what `head_attention` saved for its backward (its output O is `out_in`'s input)
     saved: B::Tensor,
 }
 
@@ -93,7 +92,7 @@ impl<B: Backend> MultiHeadAttention<B> {
         })?;
         let (y, out_in) = self.out.forward(be, &o)?;
         let key_mask = key_mask.cloned();
-        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, key_mask, o, saved }))
+        Ok((y, AttentionCache { q_in, k_in, v_in, out_in, q, k, v, key_mask, saved }))
     }
 
     /// Adds every parameter's gradient; returns (dL/dx_q, dL/dx_kv). For self-attention add them.
@@ -128,7 +127,8 @@ impl<B: Backend> MultiHeadAttention<B> {
             heads: self.heads,
             scale: self.scale(),
         };
-        let (d_q, d_k, d_v) = be.head_attention_backward(&inputs, &c.o, &c.saved, &d_o)?;
+        let o = c.out_in.input(be)?;
+        let (d_q, d_k, d_v) = be.head_attention_backward(&inputs, &o, &c.saved, &d_o)?;
         self.q.backward_into(be, &c.q_in, &d_q, dx_q)?;
         self.k.backward_into(be, &c.k_in, &d_k, dx_kv)?;
         self.v.backward_into(be, &c.v_in, &d_v, dx_kv)

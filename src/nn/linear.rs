@@ -20,6 +20,11 @@ impl<B: Backend> LinearCache<B> {
     pub fn input_shape(&self) -> &[usize] {
         &self.input_shape
     }
+
+    /// The input the forward saw, in its shape.
+    pub fn input(&self, be: &B) -> Result<B::Tensor> {
+        be.reshape(&self.x, &self.input_shape)
+    }
 }
 
 impl<B: Backend> Linear<B> {
