@@ -68,8 +68,21 @@ pub trait TensorOps {
     fn fill(&self, t: &Self::Tensor, value: f32) -> Result<()>;
     /// Overwrites the tensor's contents; `data.len()` must equal its numel.
     fn write(&self, t: &Self::Tensor, data: &[f32]) -> Result<()>;
+    /// Copies `len` elements of `src`, from element `src_start` on, into `dst` from element
+    /// `dst_start` on.
+    fn copy_range(
+        &self,
+        src: &Self::Tensor,
+        src_start: usize,
+        dst: &Self::Tensor,
+        dst_start: usize,
+        len: usize,
+    ) -> Result<()>;
     /// Copies the contents of `src` into `dst` (same numel).
-    fn copy(&self, src: &Self::Tensor, dst: &Self::Tensor) -> Result<()>;
+    fn copy(&self, src: &Self::Tensor, dst: &Self::Tensor) -> Result<()> {
+        expect_same_numel("copy", &[src.numel()], &[dst.numel()])?;
+        self.copy_range(src, 0, dst, 0, src.numel())
+    }
     /// Reads a tensor back to the host. On the GPU this submits the pending work and waits.
     fn to_vec(&self, t: &Self::Tensor) -> Result<Vec<f32>>;
     /// Gives the same data a new shape with the same numel (no copy).
@@ -144,6 +157,28 @@ pub fn expect_same_numel(op: &'static str, a: &[usize], b: &[usize]) -> Result<u
         ));
     }
     Ok(na)
+}
+
+/// Checks that `len` elements from `src_start` lie inside a source of `src_numel` elements, and
+/// from `dst_start` inside a destination of `dst_numel` ([`TensorOps::copy_range`]).
+pub fn check_copy_range(
+    src_numel: usize,
+    src_start: usize,
+    dst_numel: usize,
+    dst_start: usize,
+    len: usize,
+) -> Result<()> {
+    let inside =
+        |start: usize, numel: usize| start.checked_add(len).is_some_and(|end| end <= numel);
+    if !inside(src_start, src_numel) || !inside(dst_start, dst_numel) {
+        return Err(crate::error::Error::shape(
+            "copy_range",
+            format!(
+                "{len} elements from {src_start} of {src_numel} into {dst_start} of {dst_numel}"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Every op trait, for `use gpu_style::backend::prelude::*`.

@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::backend::{Backend, TensorMeta};
+use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::nn::checkpoint::{meta_of, CheckpointMeta, META_KEY};
 use crate::nn::weights::{self, HostTensor};
@@ -33,16 +33,16 @@ pub fn save<B: Backend>(
     }
     let mut extra = Vec::new();
     if let Some(opt) = opt {
-        for (p, (m, v)) in model.params().iter().zip(opt.moments()) {
+        for (p, (m, v)) in model.params().iter().zip(opt.moments_host(be)?) {
             extra.push(HostTensor {
                 name: format!("adamw.m.{}", p.name),
-                shape: m.shape().to_vec(),
-                data: be.to_vec(m)?,
+                shape: p.shape().to_vec(),
+                data: m,
             });
             extra.push(HostTensor {
                 name: format!("adamw.v.{}", p.name),
-                shape: v.shape().to_vec(),
-                data: be.to_vec(v)?,
+                shape: p.shape().to_vec(),
+                data: v,
             });
         }
     }

@@ -67,3 +67,28 @@ fn layout_shape_errors_name_the_op() {
         .contains("concat_last"));
     assert!(g.slice_last(&x, 3, 2).unwrap_err().to_string().contains("slice_last"));
 }
+
+fn copy_range_case<B: Backend>(be: &B) -> Vec<Vec<f32>> {
+    let src = t(be, 32, &[37]);
+    let dst = t(be, 33, &[50]);
+    be.copy_range(&src, 5, &dst, 11, 29).unwrap();
+    be.copy_range(&src, 0, &dst, 0, 0).unwrap();
+    // within one tensor, the ranges apart
+    be.copy_range(&dst, 40, &dst, 0, 10).unwrap();
+    vec![read(be, &dst), read(be, &src)]
+}
+
+#[test]
+fn copy_range_copies_a_span_and_refuses_one_past_either_end() {
+    compare("copy_range", copy_range_case(gpu()), copy_range_case(&cpu()), 0.0, 0.0);
+    let host = copy_range_case(&cpu());
+    let (src, dst0) = (random(32, 37, -1.0, 1.0), random(33, 50, -1.0, 1.0));
+    assert_eq!(host[0][11..40], src[5..34]);
+    assert_eq!(host[0][..10], host[0][40..50]);
+    assert_eq!(host[0][10], dst0[10]);
+    let (a, b) = (t(gpu(), 34, &[8]), t(gpu(), 35, &[8]));
+    for (from, to, len) in [(1, 0, 8), (0, 1, 8), (usize::MAX, 0, 2)] {
+        let err = gpu().copy_range(&a, from, &b, to, len).unwrap_err().to_string();
+        assert!(err.contains("copy_range"), "{err}");
+    }
+}

@@ -1,6 +1,6 @@
 //! AdamW and gradient clipping by global norm, GPU against CPU.
 use crate::common::*;
-use gpu_style::backend::{AdamWHyper, Backend, ElementwiseOps, TensorOps};
+use gpu_style::backend::{AdamWHyper, Backend, ElementwiseOps, OptimOps, TensorMeta, TensorOps};
 
 /// Three steps on gradients multiplied by `loss_scale`, read back at `grad_scale`.
 fn adamw_case<B: Backend>(be: &B, n: usize, loss_scale: f32, grad_scale: f32) -> Vec<Vec<f32>> {
@@ -110,4 +110,93 @@ fn a_scaled_step_with_overflowed_gradients_is_skipped_and_the_scale_lowered() {
         floor.update(f32::NAN).unwrap();
     }
     assert_eq!(floor.update(f32::NAN), None);
+}
+
+/// Three params of different sizes, stepped three times by the optimiser, which updates them
+/// all in one launch over moments stored end to end, with clipping at `clip`.
+fn optimiser_case<B: Backend>(be: &B, clip: Option<f32>) -> Vec<Vec<f32>> {
+    use gpu_style::nn::{Param, ParamSet};
+    use gpu_style::optim::{adamw::AdamWConfig, AdamW};
+    struct Three<B: Backend>([Param<B>; 3]);
+    impl<B: Backend> ParamSet<B> for Three<B> {
+        fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
+            self.0.iter().for_each(f)
+        }
+    }
+    let shapes: [&[usize]; 3] = [&[7, 33], &[257], &[1]];
+    let params = shapes.map(|s| {
+        let n = s.iter().product();
+        Param::from_vec(be, "w", &random(90 + n as u64, n, -1.0, 1.0), s).unwrap()
+    });
+    let model = Three(params);
+    let mut opt =
+        AdamW::new(be, &model, AdamWConfig { clip_norm: clip, ..AdamWConfig::new(1e-2, 1e-2) })
+            .unwrap();
+    for step in 0..3u64 {
+        for (i, p) in model.0.iter().enumerate() {
+            be.write(&p.grad, &random(100 + 10 * step + i as u64, p.value.numel(), -2.0, 2.0))
+                .unwrap();
+        }
+        opt.step(be, &model).unwrap();
+    }
+    let mut out: Vec<Vec<f32>> = model.0.iter().map(|p| read(be, &p.value)).collect();
+    for (m, v) in opt.moments_host(be).unwrap() {
+        out.extend([m, v]);
+    }
+    out
+}
+
+/// The same three params stepped one at a time by `adamw_step`, clipped by `clip_grad_norm`
+/// over their separate gradients: what the one launch must equal.
+fn per_param_case(clip: Option<f32>) -> Vec<Vec<f32>> {
+    let be = cpu();
+    let shapes: [usize; 3] = [7 * 33, 257, 1];
+    let p: Vec<_> = shapes
+        .iter()
+        .map(|&n| be.from_slice(&random(90 + n as u64, n, -1.0, 1.0), &[n]).unwrap())
+        .collect();
+    let mv: Vec<_> =
+        shapes.iter().map(|&n| (be.zeros(&[n]).unwrap(), be.zeros(&[n]).unwrap())).collect();
+    for step in 0..3u64 {
+        let g: Vec<_> = shapes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| {
+                be.from_slice(&random(100 + 10 * step + i as u64, n, -2.0, 2.0), &[n]).unwrap()
+            })
+            .collect();
+        if let Some(max) = clip {
+            be.clip_grad_norm(&g.iter().collect::<Vec<_>>(), max).unwrap();
+        }
+        let h = AdamWHyper::at_step(1e-2, 1e-2, 0.9, 0.999, 1e-8, step + 1);
+        for ((p, g), (m, v)) in p.iter().zip(&g).zip(&mv) {
+            be.adamw_step(p, g, m, v, &h).unwrap();
+        }
+    }
+    let mut out: Vec<Vec<f32>> = p.iter().map(|p| read(&be, p)).collect();
+    for (m, v) in &mv {
+        out.extend([read(&be, m), read(&be, v)]);
+    }
+    out
+}
+
+#[test]
+fn the_optimiser_steps_every_param_in_one_launch_as_one_at_a_time() {
+    for clip in [None, Some(0.5)] {
+        let reference = per_param_case(clip);
+        compare(
+            &format!("optimiser cpu, clip {clip:?}"),
+            optimiser_case(&cpu(), clip),
+            reference.clone(),
+            1e-5,
+            1e-6,
+        );
+        compare(
+            &format!("optimiser gpu, clip {clip:?}"),
+            optimiser_case(gpu(), clip),
+            reference,
+            1e-4,
+            1e-6,
+        );
+    }
 }

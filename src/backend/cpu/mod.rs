@@ -18,7 +18,7 @@ mod temporal;
 use std::cell::{Ref, RefCell, RefMut};
 use std::rc::Rc;
 
-use super::{expect_same_numel, TensorMeta, TensorOps};
+use super::{check_copy_range, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 pub use activation::activation_scalar;
@@ -97,10 +97,18 @@ impl TensorOps for CpuBackend {
         Ok(())
     }
 
-    fn copy(&self, src: &CpuTensor, dst: &CpuTensor) -> Result<()> {
-        expect_same_numel("copy", &[src.numel()], &[dst.numel()])?;
-        let s = src.read().clone();
-        dst.write_guard().copy_from_slice(&s);
+    fn copy_range(
+        &self,
+        src: &CpuTensor,
+        src_start: usize,
+        dst: &CpuTensor,
+        dst_start: usize,
+        len: usize,
+    ) -> Result<()> {
+        check_copy_range(src.numel(), src_start, dst.numel(), dst_start, len)?;
+        // read out first: src and dst may be the same tensor
+        let s = src.read()[src_start..src_start + len].to_vec();
+        dst.write_guard()[dst_start..dst_start + len].copy_from_slice(&s);
         Ok(())
     }
 

@@ -26,7 +26,7 @@ use std::sync::{Arc, Mutex};
 use pipelines::{KernelId, PipelineCache};
 use pool::{BufferPool, PooledBuffer};
 
-use super::{expect_same_numel, TensorMeta, TensorOps};
+use super::{check_copy_range, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 #[derive(Clone)]
@@ -384,7 +384,13 @@ impl GpuBackend {
             .map_err(|e| Error::Gpu { context: "staging an upload".into(), detail: e.to_string() })?
             .copy_from_slice(bytes);
         staging.unmap();
-        pending.push(Command::Copy { src: staging, dst: dst.clone(), size: bytes.len() as u64 });
+        pending.push(Command::Copy {
+            src: staging,
+            src_offset: 0,
+            dst: dst.clone(),
+            dst_offset: 0,
+            size: bytes.len() as u64,
+        });
         Ok(())
     }
 
@@ -399,7 +405,13 @@ impl GpuBackend {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        self.record(Command::Copy { src: t.buffer().clone(), dst: readback.clone(), size })?;
+        self.record(Command::Copy {
+            src: t.buffer().clone(),
+            src_offset: 0,
+            dst: readback.clone(),
+            dst_offset: 0,
+            size,
+        })?;
         self.submit_pending()?;
         let slice = readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -481,12 +493,30 @@ impl TensorOps for GpuBackend {
         self.upload(t.buffer(), data)
     }
 
-    fn copy(&self, src: &GpuTensor, dst: &GpuTensor) -> Result<()> {
-        expect_same_numel("copy", &[src.numel()], &[dst.numel()])?;
+    fn copy_range(
+        &self,
+        src: &GpuTensor,
+        src_start: usize,
+        dst: &GpuTensor,
+        dst_start: usize,
+        len: usize,
+    ) -> Result<()> {
+        check_copy_range(src.numel(), src_start, dst.numel(), dst_start, len)?;
+        if len == 0 {
+            return Ok(());
+        }
+        if src.buffer() == dst.buffer() {
+            // a copy command may not read and write one buffer: go through a scratch one
+            let scratch = self.empty(&[len], "copy_range scratch")?;
+            self.copy_range(src, src_start, &scratch, 0, len)?;
+            return self.copy_range(&scratch, 0, dst, dst_start, len);
+        }
         self.record(Command::Copy {
             src: src.buffer().clone(),
+            src_offset: (src_start * 4) as u64,
             dst: dst.buffer().clone(),
-            size: (src.numel() * 4) as u64,
+            dst_offset: (dst_start * 4) as u64,
+            size: (len * 4) as u64,
         })
     }
 

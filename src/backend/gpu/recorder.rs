@@ -14,9 +14,13 @@ pub(super) enum Command {
         groups: [u32; 3],
         kernel: String,
     },
+    /// `size` bytes from `src` at `src_offset` to `dst` at `dst_offset` (offsets and size in
+    /// bytes, multiples of 4).
     Copy {
         src: wgpu::Buffer,
+        src_offset: u64,
         dst: wgpu::Buffer,
+        dst_offset: u64,
         size: u64,
     },
     Clear {
@@ -215,8 +219,8 @@ impl GpuBackend {
                         i += 1;
                     }
                 }
-                Command::Copy { src, dst, size } => {
-                    enc.copy_buffer_to_buffer(src, 0, dst, 0, *size);
+                Command::Copy { src, src_offset, dst, dst_offset, size } => {
+                    enc.copy_buffer_to_buffer(src, *src_offset, dst, *dst_offset, *size);
                     i += 1;
                 }
                 Command::Clear { dst, size } => {
