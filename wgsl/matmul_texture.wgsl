@@ -124,6 +124,11 @@ struct Params {
 // C as vec4s: storage buffers come in 256-byte granules (the buffer pool), so a C whose length is
 // no multiple of 4 still ends inside its buffer's last vec4
 @group(0) @binding(4) var<storage, read_write> c4: array<vec4<f32>>;
+// With ROW_SUMS: s[i] += Σ_k op(A)(i, k), the row sums of A beside the product. A weight
+// gradient dW = dyᵀ·x gets its bias gradient Σ_rows dy this way from the A values it fetches
+// anyway, instead of from a column-sum pass of its own (two launches per bias on lavapipe).
+@group(0) @binding(5) var<storage, read_write> row_sums_out: array<f32>;
+override ROW_SUMS: bool = false;
 
 // Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is
 // op(A)(y + i, 4x .. 4x+3); for B, column q is op(B)(y + q, 4x .. 4x+3).
@@ -224,6 +229,9 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     // acc_g holds rows row0 + 4g .. row0 + 4g + 3
     var acc0 = mat4x4<f32>(); var acc1 = mat4x4<f32>(); var acc2 = mat4x4<f32>(); var acc3 = mat4x4<f32>();
     var acc4 = mat4x4<f32>(); var acc5 = mat4x4<f32>(); var acc6 = mat4x4<f32>(); var acc7 = mat4x4<f32>();
+    // this lane's share of the row sums of op(A) (ROW_SUMS): sums_g holds rows row0 + 4g .. +3
+    var sums0 = vec4<f32>(); var sums1 = vec4<f32>(); var sums2 = vec4<f32>(); var sums3 = vec4<f32>();
+    var sums4 = vec4<f32>(); var sums5 = vec4<f32>(); var sums6 = vec4<f32>(); var sums7 = vec4<f32>();
     for (var bz = 0u; bz < batches; bz++) {
         let item = select(wid.z, bz, sum_batch);
         let la = item * P.a_layer_step;
@@ -238,6 +246,10 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             let a5 = a_block(p + lane, row0 + 20u, la);
             let a6 = a_block(p + lane, row0 + 24u, la);
             let a7 = a_block(p + lane, row0 + 28u, la);
+            if (ROW_SUMS) {
+                sums0 += row_sums4(a0); sums1 += row_sums4(a1); sums2 += row_sums4(a2); sums3 += row_sums4(a3);
+                sums4 += row_sums4(a4); sums5 += row_sums4(a5); sums6 += row_sums4(a6); sums7 += row_sums4(a7);
+            }
             for (var j = 0u; j < LANES; j++) {
                 let b = b_block(p + j, col_texel, lb);
                 // column i of the product: Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
@@ -273,4 +285,34 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         }
         store_rows(row0 + 4u * g, col, acc, c_base);
     }
+    // Every column tile computes the same sums; the first writes them. Rows of a batch item
+    // (a tall product split into row chunks) follow the items before it.
+    if (ROW_SUMS && wid.x == 0u) {
+        let row_base = select(wid.z, 0u, sum_batch) * P.m + row0;
+        for (var g = 0u; g < groups; g++) {
+            var part = sums0;
+            switch g {
+                case 1u: { part = sums1; }
+                case 2u: { part = sums2; }
+                case 3u: { part = sums3; }
+                case 4u: { part = sums4; }
+                case 5u: { part = sums5; }
+                case 6u: { part = sums6; }
+                case 7u: { part = sums7; }
+                default: {}
+            }
+            let total = subgroupAdd(part);
+            // lane i < 4 writes row 4g + i
+            let r = 4u * g + lane;
+            if (lane < 4u && row0 + r < P.m) {
+                row_sums_out[row_base + r] += total[lane];
+            }
+        }
+    }
+}
+
+// Σ over the 4 k of each column (one row of op(A) each) of an A block.
+fn row_sums4(a: mat4x4<f32>) -> vec4<f32> {
+    let one = vec4<f32>(1.0);
+    return vec4(dot(a[0], one), dot(a[1], one), dot(a[2], one), dot(a[3], one));
 }

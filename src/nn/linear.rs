@@ -65,8 +65,15 @@ impl<B: Backend> Linear<B> {
         let rows = dy.numel() / d_out;
         let dy2 = be.reshape(dy, &[rows, d_out])?;
         if !self.weight.is_frozen() {
-            be.matmul_accumulate(&dy2, Transpose::Yes, &cache.x, Transpose::No, &self.weight.grad)?;
-            be.sum_outer_inner(&dy2, rows, d_out, 1, &self.bias.grad, true)?;
+            // dW += dyᵀ·x, and db += Σ_rows dy: the row sums of dyᵀ
+            be.matmul_accumulate_row_sums(
+                &dy2,
+                Transpose::Yes,
+                &cache.x,
+                Transpose::No,
+                &self.weight.grad,
+                &self.bias.grad,
+            )?;
         }
         Ok(dy2)
     }

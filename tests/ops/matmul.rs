@@ -477,3 +477,78 @@ fn texture_matmul_runs_products_too_tall_or_deep_for_one_texture_in_chunks() {
         1e-3,
     );
 }
+
+/// C += op(A)·op(B) with the row sums of op(A) added into a non-zero s.
+fn row_sums_case<B: Backend>(
+    be: &B,
+    a_shape: &[usize],
+    ta: Transpose,
+    b_shape: &[usize],
+    tb: Transpose,
+    c_shape: &[usize],
+) -> Vec<Vec<f32>> {
+    let (a, b) = (t(be, 11, a_shape), t(be, 12, b_shape));
+    let m =
+        if ta == Transpose::No { a_shape[a_shape.len() - 2] } else { a_shape[a_shape.len() - 1] };
+    let (c, sums) = (t(be, 13, c_shape), t(be, 14, &[m]));
+    be.matmul_accumulate_row_sums(&a, ta, &b, tb, &c, &sums).unwrap();
+    vec![read(be, &c), read(be, &sums)]
+}
+
+#[test]
+fn matmul_row_sums_match_the_reference_on_every_kernel() {
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    use gpu_style::backend::{MatmulOps, TensorOps};
+    use Transpose::*;
+    // (a, ta, b, tb, c): a linear layer's weight gradient (dyᵀ·x) and a lowered convolution's
+    // (dy·colsᵀ), awkward and copyable sizes, and a batch summed into one C
+    let cases: Vec<(Vec<usize>, Transpose, Vec<usize>, Transpose, Vec<usize>)> = vec![
+        (vec![70, 45], Yes, vec![70, 36], No, vec![45, 36]),
+        (vec![128, 64], Yes, vec![128, 64], No, vec![64, 64]),
+        (vec![45, 70], No, vec![36, 70], Yes, vec![45, 36]),
+        (vec![32, 256], No, vec![160, 256], Yes, vec![32, 160]),
+        (vec![33, 20], No, vec![20, 40], No, vec![33, 40]),
+        (vec![4, 70, 9], Yes, vec![4, 70, 66], No, vec![9, 66]),
+    ];
+    for (label, be) in [
+        ("default", gpu()),
+        ("simple", gpu_simple_kernels()),
+        ("tiled", gpu_tiled_kernels()),
+        ("texture", gpu_texture_kernels()),
+    ] {
+        for (a, ta, b, tb, c) in &cases {
+            compare(
+                &format!("row sums ({label}) {a:?} {ta:?} · {b:?} {tb:?}"),
+                row_sums_case(be, a, *ta, b, *tb, c),
+                row_sums_case(&cpu(), a, *ta, b, *tb, c),
+                RTOL,
+                ATOL,
+            );
+        }
+    }
+    // on lavapipe the texture kernel sums them, also for products split into chunks, and
+    // ignores the stale rows past M of a copied A
+    let be = GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap();
+    if be.adapter_info().subgroup_max_size != 8 {
+        eprintln!("NOTE: no 8-lane subgroups; the texture kernel's row sums do not apply");
+        return;
+    }
+    let nan = be.from_slice(&vec![f32::NAN; 64 * 64], &[64, 64]).unwrap();
+    be.matmul(&nan, No, &nan, No, None).unwrap();
+    let long = 3 * be.limits().max_texture_dimension_2d as usize;
+    for (a, ta, b, tb, c) in [
+        (vec![40, 64], No, vec![64, 40], No, vec![40, 40]),
+        (vec![long, 24], Yes, vec![long, 12], No, vec![24, 12]),
+    ] {
+        be.enable_profiling().unwrap();
+        let name = format!("texture row sums {a:?} {ta:?} · {b:?} {tb:?}");
+        let out = row_sums_case(&be, &a, ta, &b, tb, &c);
+        compare(&name, out, row_sums_case(&cpu(), &a, ta, &b, tb, &c), RTOL, 1e-3);
+        let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+        assert!(kernels.iter().any(|k| k.contains("ROW_SUMS=1")), "{name}: {kernels:?}");
+    }
+}

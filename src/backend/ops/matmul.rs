@@ -1,6 +1,6 @@
 //! Matrix multiply with optional transposes, batch and bias: the forward of `Linear` and, with
 //! the transposes, both halves of its backward.
-use super::super::TensorOps;
+use super::super::{ReduceOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,6 +52,57 @@ pub trait MatmulOps: TensorOps {
         tb: Transpose,
         c: &Self::Tensor,
     ) -> Result<()>;
+
+    /// [`Self::matmul_accumulate`], and `sums += ` the row sums of op(A) (M elements; summed
+    /// over a batched A's items too): the weight gradient dW = dyᵀ·x of a linear layer with its
+    /// bias gradient Σ_rows dy. The GPU's texture kernel sums the A values it fetches for the
+    /// product, where a column-sum pass would cost two more launches.
+    fn matmul_accumulate_row_sums(
+        &self,
+        a: &Self::Tensor,
+        ta: Transpose,
+        b: &Self::Tensor,
+        tb: Transpose,
+        c: &Self::Tensor,
+        sums: &Self::Tensor,
+    ) -> Result<()>
+    where
+        Self: ReduceOps,
+    {
+        let d = matmul_dims("matmul_accumulate_row_sums", a.shape(), ta, b.shape(), tb)?;
+        expect_row_sums(&d, sums.shape())?;
+        self.matmul_accumulate(a, ta, b, tb, c)?;
+        add_row_sums(self, a, ta, &d, sums)
+    }
+}
+
+/// `sums += ` the row sums of op(A), by a column-sum pass: [`MatmulOps::matmul_accumulate_row_sums`]
+/// where no kernel sums them beside the product.
+pub fn add_row_sums<B: ReduceOps + ?Sized>(
+    be: &B,
+    a: &B::Tensor,
+    ta: Transpose,
+    d: &MatmulDims,
+    sums: &B::Tensor,
+) -> Result<()> {
+    let items = if d.a_broadcast { 1 } else { d.batch };
+    match ta {
+        // A is [.., M, K]: sum its last axis
+        Transpose::No => be.sum_outer_inner(a, items, d.m, d.k, sums, true),
+        // A is [.., K, M]: sum all but its last
+        Transpose::Yes => be.sum_outer_inner(a, items * d.k, d.m, 1, sums, true),
+    }
+}
+
+/// Checks the row-sum target of [`MatmulOps::matmul_accumulate_row_sums`]: M elements.
+pub fn expect_row_sums(d: &MatmulDims, sums: &[usize]) -> Result<()> {
+    if sums != [d.m] {
+        return Err(Error::shape(
+            "matmul_accumulate_row_sums",
+            format!("row sums {sums:?} for a product of {} rows", d.m),
+        ));
+    }
+    Ok(())
 }
 
 /// Shape check shared by every backend. Returns the sizes, or an error naming both shapes.

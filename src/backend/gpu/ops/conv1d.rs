@@ -132,9 +132,13 @@ impl Conv1dOps for GpuBackend {
         let p = params(&d, spec, false);
         if let Some(db) = dbias {
             expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
+        }
+        let lowered = lowers(self, &d);
+        // a lowered convolution's weight gradient sums the bias gradient beside it
+        if let (Some(db), false) = (dbias, lowered && dw.is_some()) {
             self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
         }
-        if lowers(self, &d) {
+        if lowered {
             let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
             let dy2 = swap01(self, dy)?;
             let dy2 = self.reshape(&dy2, &[d.c_out, d.batch * d.time])?;
@@ -158,7 +162,20 @@ impl Conv1dOps for GpuBackend {
                     })?,
                 };
                 let dw2 = self.reshape(dw, &[d.c_out, d.c_in * d.kernel])?;
-                self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?;
+                // dW += dy·colsᵀ, and db += Σ_(b, t) dy: the row sums of dy as [Cout, B·T]
+                match dbias {
+                    Some(db) => self.matmul_accumulate_row_sums(
+                        &dy2,
+                        Transpose::No,
+                        &cols,
+                        Transpose::Yes,
+                        &dw2,
+                        db,
+                    )?,
+                    None => {
+                        self.matmul_accumulate(&dy2, Transpose::No, &cols, Transpose::Yes, &dw2)?
+                    }
+                }
             }
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             let dx = self.empty(x.shape(), "conv1d dx")?;

@@ -10,7 +10,8 @@ use super::super::MatmulChoice;
 use super::super::{GpuBackend, GpuTensor, Resource, ScratchTexture, ScratchTextures};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{
-    check_accumulate_target, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps, Transpose,
+    add_row_sums, check_accumulate_target, expect_row_sums, matmul_dims, matmul_out_shape,
+    MatmulDims, MatmulOps, Transpose,
 };
 use crate::backend::{expect_shape, TensorMeta};
 use crate::error::{Error, Result};
@@ -308,6 +309,7 @@ fn record_texture(
     bias: Option<&GpuTensor>,
     c: &GpuTensor,
     flags: u32,
+    row_sums: Option<&GpuTensor>,
 ) -> Result<()> {
     let Some((d, flags)) = texture_plan(be, d, ta, tb, flags) else {
         return Err(Error::shape(
@@ -399,7 +401,8 @@ fn record_texture(
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
     let id = KernelId::new("matmul_texture", "matmul_texture")
         .with("A_KMAJOR", a_kmajor as u8 as f64)
-        .with("B_NMAJOR", b_nmajor as u8 as f64);
+        .with("B_NMAJOR", b_nmajor as u8 as f64)
+        .with("ROW_SUMS", row_sums.is_some() as u8 as f64);
     be.launch_resources(
         &id,
         &params,
@@ -408,6 +411,9 @@ fn record_texture(
             (2, Resource::Texture(&b_tex.view)),
             (3, Resource::Buffer(bias_buf)),
             (4, Resource::Buffer(c.buffer())),
+            // unused without ROW_SUMS: C stands in (a read-write binding, as the placeholder
+            // bound read-only for the bias may not be)
+            (5, Resource::Buffer(row_sums.map_or(c.buffer(), |t| t.buffer()))),
         ],
         groups,
     )
@@ -452,10 +458,24 @@ pub(crate) fn record(
     c: &GpuTensor,
     flags: u32,
 ) -> Result<()> {
+    let variant = chosen_variant(be, d, ta, tb, a, b, flags)?;
+    record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
+}
+
+/// The kernel that runs this product here.
+fn chosen_variant(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    flags: u32,
+) -> Result<Variant> {
     if d.batch > 65535 && flags & FLAG_SUM_BATCH == 0 {
         return Err(Error::shape("matmul", format!("batch {} exceeds 65535", d.batch)));
     }
-    let variant = match be.kernels().matmul {
+    Ok(match be.kernels().matmul {
         _ if be.kernels().f16_matmul => Variant::F16,
         MatmulChoice::Scalar => Variant::Scalar,
         MatmulChoice::Vec4 if vec4_ok(d, ta) => Variant::Vec4,
@@ -463,8 +483,7 @@ pub(crate) fn record(
         MatmulChoice::Tiled => Variant::Tiled,
         MatmulChoice::Texture => texture_choice(be, d, ta, tb, flags),
         MatmulChoice::Autotune => tuned_variant(be, d, ta, tb, a, b, flags)?,
-    };
-    record_variant(be, variant, d, ta, tb, a, b, bias, c, flags)
+    })
 }
 
 /// The kernel under [`MatmulChoice::Texture`]: for enough work, a narrow product's buffer kernel
@@ -610,7 +629,7 @@ fn record_variant(
 ) -> Result<()> {
     match variant {
         Variant::Vec4 => return record_vec4(be, d, ta, tb, a, b, bias, c, flags),
-        Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags),
+        Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags, None),
         _ => {}
     }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
@@ -702,6 +721,30 @@ impl MatmulOps for GpuBackend {
         let sum_batch = check_accumulate_target("matmul_accumulate", &d, c.shape())?;
         let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
         record(self, &d, ta, tb, a, b, None, c, flags)
+    }
+
+    fn matmul_accumulate_row_sums(
+        &self,
+        a: &GpuTensor,
+        ta: Transpose,
+        b: &GpuTensor,
+        tb: Transpose,
+        c: &GpuTensor,
+        sums: &GpuTensor,
+    ) -> Result<()> {
+        let d = matmul_dims("matmul_accumulate_row_sums", a.shape(), ta, b.shape(), tb)?;
+        expect_row_sums(&d, sums.shape())?;
+        let sum_batch = check_accumulate_target("matmul_accumulate_row_sums", &d, c.shape())?;
+        let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
+        let variant = chosen_variant(self, &d, ta, tb, a, b, flags)?;
+        // the texture kernel sums each A item once into one set of rows: one C from one A, or
+        // a batch summed into one C with an A per item
+        let one_c = d.batch == 1 || (sum_batch && !d.a_broadcast);
+        if variant == Variant::Texture && one_c {
+            return record_texture(self, &d, ta, tb, a, b, None, c, flags, Some(sums));
+        }
+        record_variant(self, variant, &d, ta, tb, a, b, None, c, flags)?;
+        add_row_sums(self, a, ta, &d, sums)
     }
 }
 
