@@ -145,3 +145,29 @@ fn layer_norm_backward_params4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(nu
     dgamma4[k] = dgamma4[k] + g;
     dbeta4[k] = dbeta4[k] + bsum;
 }
+
+// layer_norm_forward4 of x = a + r (a residual into its norm), which it also stores: one pass
+// fewer than an add followed by the norm. Four columns at a time, d a multiple of 4.
+@group(0) @binding(9) var<storage, read> residual4: array<vec4<f32>>;
+@group(0) @binding(10) var<storage, read_write> sum4_out: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn add_layer_norm_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let r = linear_index(wg, nwg, lid, WG);
+    if (r >= P.rows) { return; }
+    let d4 = P.d / 4u;
+    let base = r * d4;
+    var acc = vec4<f32>(0.0);
+    for (var k = 0u; k < d4; k++) {
+        let v = x4[base + k] + residual4[base + k];
+        sum4_out[base + k] = v;
+        acc += v;
+    }
+    let m = sum4(acc) / f32(P.d);
+    var vacc = vec4<f32>(0.0);
+    for (var k = 0u; k < d4; k++) { let c = sum4_out[base + k] - vec4<f32>(m); vacc += c * c; }
+    let s = 1.0 / sqrt(sum4(vacc) / f32(P.d) + P.eps);
+    for (var k = 0u; k < d4; k++) { y4[base + k] = (sum4_out[base + k] - vec4<f32>(m)) * s * gamma4[k] + beta_or_dy4[k]; }
+    mean[r] = m;
+    rstd[r] = s;
+}

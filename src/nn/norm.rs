@@ -27,6 +27,17 @@ impl<B: Backend> LayerNorm<B> {
         let (y, mean, rstd) = be.layer_norm(x, &self.gamma.value, &self.beta.value, self.eps)?;
         Ok((y, LayerNormCache { x: x.clone(), mean, rstd }))
     }
+    /// The norm of a + r (a residual connection): [`NormOps::add_layer_norm`].
+    pub fn forward_sum(
+        &self,
+        be: &B,
+        a: &B::Tensor,
+        r: &B::Tensor,
+    ) -> Result<(B::Tensor, LayerNormCache<B>)> {
+        let (x, y, mean, rstd) =
+            be.add_layer_norm(a, r, &self.gamma.value, &self.beta.value, self.eps)?;
+        Ok((y, LayerNormCache { x, mean, rstd }))
+    }
     pub fn backward(&self, be: &B, c: &LayerNormCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         be.layer_norm_backward(
             &c.x,

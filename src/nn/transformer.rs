@@ -70,7 +70,7 @@ impl<B: Backend> TransformerBlock<B> {
         let self_attn = match &self.self_attn {
             Some((att, norm)) => {
                 let (a, ac) = att.forward(be, &h, &h, key_mask)?;
-                let (y, nc) = norm.forward(be, &be.add(&h, &a)?)?;
+                let (y, nc) = norm.forward_sum(be, &h, &a)?;
                 h = y;
                 Some((ac, nc))
             }
@@ -82,7 +82,7 @@ impl<B: Backend> TransformerBlock<B> {
                     Error::Invalid("a cross-attention block needs a memory".into())
                 })?;
                 let (a, ac) = att.forward(be, &h, mem, None)?;
-                let (y, nc) = norm.forward(be, &be.add(&h, &a)?)?;
+                let (y, nc) = norm.forward_sum(be, &h, &a)?;
                 h = y;
                 Some((ac, nc))
             }
@@ -91,7 +91,7 @@ impl<B: Backend> TransformerBlock<B> {
         let (f, ff_in) = self.ff_in.forward(be, &h)?;
         let (f, gelu) = GELU.forward(be, &f)?;
         let (f, ff_out) = self.ff_out.forward(be, &f)?;
-        let (y, ff_norm) = self.ff_norm.forward(be, &be.add(&h, &f)?)?;
+        let (y, ff_norm) = self.ff_norm.forward_sum(be, &h, &f)?;
         Ok((y, BlockCache { self_attn, cross_attn, ff_in, gelu, ff_out, ff_norm }))
     }
 

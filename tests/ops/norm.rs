@@ -117,3 +117,31 @@ fn layer_norm_shape_errors_name_the_op() {
         .to_string();
     assert!(msg.contains("layer_norm") && msg.contains("[3, 4]"), "{msg}");
 }
+
+fn add_layer_norm_case<B: Backend>(be: &B, rows: usize, d: usize) -> Vec<Vec<f32>> {
+    let a = tr(be, 30, &[rows, d], -2.0, 2.0);
+    let r = tr(be, 31, &[rows, d], -1.0, 1.0);
+    let g = tr(be, 32, &[d], 0.5, 1.5);
+    let b = tr(be, 33, &[d], -0.5, 0.5);
+    let (sum, y, mean, rstd) = be.add_layer_norm(&a, &r, &g, &b, 1e-5).unwrap();
+    // the norm of the sum, as the unfused ops give it
+    let (y2, mean2, rstd2) = be.layer_norm(&be.add(&a, &r).unwrap(), &g, &b, 1e-5).unwrap();
+    assert_close("fused y", &read(be, &y), &read(be, &y2), 1e-5, 1e-6);
+    assert_close("fused mean", &read(be, &mean), &read(be, &mean2), 1e-5, 1e-6);
+    assert_close("fused rstd", &read(be, &rstd), &read(be, &rstd2), 1e-5, 1e-6);
+    [sum, y, mean, rstd].iter().map(|x| read(be, x)).collect()
+}
+
+#[test]
+fn residual_add_into_layer_norm_matches_the_add_then_the_norm() {
+    // d a multiple of 4 runs the fused kernel; 6 columns the two ops
+    for (rows, d) in [(70, 64), (5, 4), (9, 6)] {
+        compare(
+            &format!("add_layer_norm {rows}x{d}"),
+            add_layer_norm_case(gpu(), rows, d),
+            add_layer_norm_case(&cpu(), rows, d),
+            RTOL,
+            ATOL,
+        );
+    }
+}

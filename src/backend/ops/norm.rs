@@ -4,7 +4,7 @@
 //! Instance norm over time, non-affine (as Motion Puzzle's): x is [B, T, C], each (b, c) is
 //! normalised over its T frames; mean and rstd [B, C] are cached. AdaIN then applies a
 //! per-item scale and shift from the style code: y = x̂·(1 + γ[b, c]) + β[b, c].
-use super::super::TensorOps;
+use super::super::{ElementwiseOps, TensorOps};
 use crate::error::{Error, Result};
 
 pub trait NormOps: TensorOps {
@@ -16,6 +16,25 @@ pub trait NormOps: TensorOps {
         beta: &Self::Tensor,
         eps: f32,
     ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+    /// The layer norm of a + r, a residual connection into its norm, with the sum returned
+    /// too (the norm's input, which its backward reads): (a + r, y, mean, rstd). The GPU adds
+    /// in the norm's kernel, where a separate add would be one more launch and pass.
+    #[allow(clippy::type_complexity)]
+    fn add_layer_norm(
+        &self,
+        a: &Self::Tensor,
+        r: &Self::Tensor,
+        gamma: &Self::Tensor,
+        beta: &Self::Tensor,
+        eps: f32,
+    ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor, Self::Tensor)>
+    where
+        Self: ElementwiseOps,
+    {
+        let sum = self.add(a, r)?;
+        let (y, mean, rstd) = self.layer_norm(&sum, gamma, beta, eps)?;
+        Ok((sum, y, mean, rstd))
+    }
     /// Returns dL/dx and, where `param_grads` is (dgamma, dbeta), adds dL/dγ and dL/dβ into
     /// them; `None` for frozen γ and β, whose column sums then are not computed.
     fn layer_norm_backward(

@@ -3,7 +3,7 @@ use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::norm::layer_norm_dims;
-use crate::backend::{expect_shape, NormOps, TensorMeta};
+use crate::backend::{expect_shape, ElementwiseOps, NormOps, TensorMeta};
 use crate::error::Result;
 
 super::uniform!(NormParams mirrors "norm"::"Params" { rows: u32, d: u32, eps: f32, _pad: u32 });
@@ -36,6 +36,44 @@ impl NormOps for GpuBackend {
             grid_1d(rows, 64),
         )?;
         Ok((y, mean, rstd))
+    }
+
+    fn add_layer_norm(
+        &self,
+        a: &GpuTensor,
+        r: &GpuTensor,
+        gamma: &GpuTensor,
+        beta: &GpuTensor,
+        eps: f32,
+    ) -> Result<(GpuTensor, GpuTensor, GpuTensor, GpuTensor)> {
+        let (rows, d) = layer_norm_dims("add_layer_norm", a.shape(), gamma.shape(), beta.shape())?;
+        expect_shape("add_layer_norm", "residual", r.shape(), a.shape())?;
+        if !d.is_multiple_of(4) {
+            let sum = self.add(a, r)?;
+            let (y, mean, rstd) = self.layer_norm(&sum, gamma, beta, eps)?;
+            return Ok((sum, y, mean, rstd));
+        }
+        let sum = self.empty(a.shape(), "add_layer_norm sum")?;
+        let y = self.empty(a.shape(), "layer_norm output")?;
+        let (mean, rstd) =
+            (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
+        let p = NormParams { rows: rows as u32, d: d as u32, eps, _pad: 0 };
+        self.launch(
+            &KernelId::new("norm", "add_layer_norm_forward4"),
+            &p,
+            &[
+                (1, a.buffer()),
+                (2, gamma.buffer()),
+                (3, beta.buffer()),
+                (4, y.buffer()),
+                (5, mean.buffer()),
+                (6, rstd.buffer()),
+                (9, r.buffer()),
+                (10, sum.buffer()),
+            ],
+            grid_1d(rows, 64),
+        )?;
+        Ok((sum, y, mean, rstd))
     }
 
     fn layer_norm_backward(
