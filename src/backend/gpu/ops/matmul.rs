@@ -718,8 +718,7 @@ impl MatmulOps for GpuBackend {
         c: &GpuTensor,
     ) -> Result<()> {
         let d = matmul_dims("matmul_accumulate", a.shape(), ta, b.shape(), tb)?;
-        let sum_batch = check_accumulate_target("matmul_accumulate", &d, c.shape())?;
-        let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
+        let (flags, _) = accumulate_flags("matmul_accumulate", &d, c)?;
         record(self, &d, ta, tb, a, b, None, c, flags)
     }
 
@@ -734,8 +733,7 @@ impl MatmulOps for GpuBackend {
     ) -> Result<()> {
         let d = matmul_dims("matmul_accumulate_row_sums", a.shape(), ta, b.shape(), tb)?;
         expect_row_sums(&d, sums.shape())?;
-        let sum_batch = check_accumulate_target("matmul_accumulate_row_sums", &d, c.shape())?;
-        let flags = FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 };
+        let (flags, sum_batch) = accumulate_flags("matmul_accumulate_row_sums", &d, c)?;
         let variant = chosen_variant(self, &d, ta, tb, a, b, flags)?;
         // the texture kernel sums each A item once into one set of rows: one C from one A, or
         // a batch summed into one C with an A per item
@@ -746,6 +744,13 @@ impl MatmulOps for GpuBackend {
         record_variant(self, variant, &d, ta, tb, a, b, None, c, flags)?;
         add_row_sums(self, a, ta, &d, sums)
     }
+}
+
+/// The flags of C += op(A)·op(B) into `c`, and whether C sums the batch (a 2-D C under a
+/// batched product).
+fn accumulate_flags(op: &'static str, d: &MatmulDims, c: &GpuTensor) -> Result<(u32, bool)> {
+    let sum_batch = check_accumulate_target(op, d, c.shape())?;
+    Ok((FLAG_ACCUMULATE | if sum_batch && d.batch > 1 { FLAG_SUM_BATCH } else { 0 }, sum_batch))
 }
 
 /// `C = op(A)·op(B) + bias[row]` for the convolution lowering: bias indexed by the row of C
