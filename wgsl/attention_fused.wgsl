@@ -238,14 +238,42 @@ struct Online {
     o: Row,
 }
 
-// One key into the online softmax: where the maximum grows, the sums so far are rescaled.
-fn online_step(st: Online, q: Row, k_mine: Row, v_mine: Row, kept_mine: u32, j: u32) -> Online {
+// Key j's score for the lane's query row, or −3.4e38 where the key does not take part.
+fn score_of(q: Row, k_mine: Row, kept_mine: u32, j: u32) -> f32 {
     let kept = subgroupShuffle(kept_mine, j) != 0u;
-    let score = P.scale * row_dot(q, row_from_lane(k_mine, j));
-    let m = select(st.m, max(st.m, score), kept);
+    return select(-3.4e38, P.scale * row_dot(q, row_from_lane(k_mine, j)), kept);
+}
+
+// Key j into the sums at the block's maximum m: exp(score − m), and its V row weighted by it.
+fn online_add(st: Online, score: f32, v_mine: Row, j: u32) -> Online {
+    let e = select(0.0, exp(score - st.m), score > -3.4e38);
+    return Online(st.m, st.l + e, row_axpy(st.o, e, row_from_lane(v_mine, j)));
+}
+
+// The 8 keys the lanes loaded into the online softmax, as FlashAttention-2 does: their scores
+// first, then one rescale of the sums to the new maximum, not one per key (a multiply of O's
+// row and an exp fewer per key).
+fn online_block(st: Online, q: Row, k_mine: Row, v_mine: Row, kept_mine: u32) -> Online {
+    let s0 = score_of(q, k_mine, kept_mine, 0u);
+    let s1 = score_of(q, k_mine, kept_mine, 1u);
+    let s2 = score_of(q, k_mine, kept_mine, 2u);
+    let s3 = score_of(q, k_mine, kept_mine, 3u);
+    let s4 = score_of(q, k_mine, kept_mine, 4u);
+    let s5 = score_of(q, k_mine, kept_mine, 5u);
+    let s6 = score_of(q, k_mine, kept_mine, 6u);
+    let s7 = score_of(q, k_mine, kept_mine, 7u);
+    let m = max(st.m, max(max(max(s0, s1), max(s2, s3)), max(max(s4, s5), max(s6, s7))));
     let c = exp(st.m - m);
-    let e = select(0.0, exp(score - m), kept);
-    return Online(m, st.l * c + e, row_axpy(row_scale(st.o, c), e, row_from_lane(v_mine, j)));
+    var next = Online(m, st.l * c, row_scale(st.o, c));
+    next = online_add(next, s0, v_mine, 0u);
+    next = online_add(next, s1, v_mine, 1u);
+    next = online_add(next, s2, v_mine, 2u);
+    next = online_add(next, s3, v_mine, 3u);
+    next = online_add(next, s4, v_mine, 4u);
+    next = online_add(next, s5, v_mine, 5u);
+    next = online_add(next, s6, v_mine, 6u);
+    next = online_add(next, s7, v_mine, 7u);
+    return next;
 }
 
 @compute @workgroup_size(8, 1, 1)
@@ -262,14 +290,7 @@ fn head_attention_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_
         let k_mine = load_k(at);
         let v_mine = load_v(at);
         let kept_mine = select(0u, 1u, key_kept(b, s0 + lane));
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 0u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 1u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 2u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 3u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 4u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 5u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 6u);
-        st = online_step(st, q, k_mine, v_mine, kept_mine, 7u);
+        st = online_block(st, q, k_mine, v_mine, kept_mine);
     }
     if (t < P.tq) {
         // a row whose keys are all masked is all 0, as in the composed softmax, and its L is
