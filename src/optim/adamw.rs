@@ -27,30 +27,72 @@ pub struct AdamW<B: Backend> {
     pub config: AdamWConfig,
     /// Steps taken so far; the next step is `step + 1`.
     pub step: u64,
-    /// First and second moments of every param, end to end in the order of the model's
-    /// params, so that a step is one AdamW launch rather than one per param: lavapipe spends
-    /// about 0.05 ms on each launch, and a small manifold has 113 params.
-    m: B::Tensor,
-    v: B::Tensor,
-    /// The params' shapes, in order: the layout of `m` and `v`.
+    /// The params in launch groups, in the order of the model's params, with their moments.
+    groups: Vec<MomentGroup<B>>,
+    /// The params' shapes, in order.
     shapes: Vec<Vec<usize>>,
 }
+
+/// Params that one AdamW launch updates, and their first and second moments end to end. A
+/// launch costs lavapipe 42–50 µs whatever its size, and a small manifold has 113 params, most of
+/// them biases and norms of a few hundred values: those are gathered into groups (their values
+/// and gradients copied next to one another, a copy command each, and the values copied back),
+/// while a param of [`OWN_LAUNCH`] values or more has a launch of its own on its own buffers.
+/// The gathered copies stay within [`GROUP_MAX`] values, so they add little to the peak memory.
+struct MomentGroup<B: Backend> {
+    /// The group's params: indices into the model's params.
+    params: std::ops::Range<usize>,
+    m: B::Tensor,
+    v: B::Tensor,
+}
+
+/// Params of at least this many values take a launch of their own.
+const OWN_LAUNCH: usize = 1 << 16;
+/// The most values a gathered group holds.
+const GROUP_MAX: usize = 1 << 20;
 
 impl<B: Backend> AdamW<B> {
     pub fn new(be: &B, model: &impl ParamSet<B>, config: AdamWConfig) -> Result<Self> {
         let shapes: Vec<Vec<usize>> = model.params().iter().map(|p| p.shape().to_vec()).collect();
-        // one element at least: a zero-sized device buffer is not allowed
-        let total = shapes.iter().map(|s| s.iter().product::<usize>()).sum::<usize>().max(1);
-        Ok(AdamW { config, step: 0, m: be.zeros(&[total])?, v: be.zeros(&[total])?, shapes })
+        let numel = |i: usize| shapes[i].iter().product::<usize>();
+        let mut groups = Vec::new();
+        let mut start = 0;
+        while start < shapes.len() {
+            let mut end = start + 1;
+            if numel(start) < OWN_LAUNCH {
+                let mut total = numel(start);
+                while end < shapes.len()
+                    && numel(end) < OWN_LAUNCH
+                    && total + numel(end) <= GROUP_MAX
+                {
+                    total += numel(end);
+                    end += 1;
+                }
+            }
+            // a param alone has moments of its shape (the AdamW launch runs on its own
+            // buffers); a group's are flat, one element at least (no zero-sized buffers)
+            let shape = if end == start + 1 {
+                shapes[start].clone()
+            } else {
+                vec![(start..end).map(numel).sum::<usize>().max(1)]
+            };
+            groups.push(MomentGroup {
+                params: start..end,
+                m: be.zeros(&shape)?,
+                v: be.zeros(&shape)?,
+            });
+            start = end;
+        }
+        Ok(AdamW { config, step: 0, groups, shapes })
     }
 
     /// Clips (if configured) and applies one step. Returns the (norm, coefficient) tensor of the
     /// clip when clipping is on; it stays on the device until read.
     pub fn step(&mut self, be: &B, model: &impl ParamSet<B>) -> Result<Option<B::Tensor>> {
         let params = self.checked_params(model)?;
-        let grads = self.gather(be, params.iter().map(|p| &p.grad))?;
+        let grads = self.gather_grads(be, &params)?;
         let clip = match self.config.clip_norm {
-            Some(max) => Some(be.clip_grad_norm(&[&grads], max)?),
+            Some(max) => Some(be.clip_grad_norm(&grads.iter().collect::<Vec<_>>(), max)?),
             None => None,
         };
         self.apply(be, &params, &grads, 1.0)?;
@@ -73,9 +115,9 @@ impl<B: Backend> AdamW<B> {
         }
         let params = self.checked_params(model)?;
         let s = loss_scale.scale;
-        let grads = self.gather(be, params.iter().map(|p| &p.grad))?;
+        let grads = self.gather_grads(be, &params)?;
         let max = self.config.clip_norm.map_or(f32::MAX, |m| m * s);
-        let norm = be.to_vec(&be.clip_grad_norm(&[&grads], max)?)?[0];
+        let norm = be.to_vec(&be.clip_grad_norm(&grads.iter().collect::<Vec<_>>(), max)?)?[0];
         match loss_scale.update(norm) {
             Some(true) => {
                 self.apply(be, &params, &grads, 1.0 / s)?;
@@ -104,27 +146,20 @@ impl<B: Backend> AdamW<B> {
         Ok(params)
     }
 
-    /// The tensors (one per param, in order) copied end to end into one, in the moments' layout.
-    fn gather<'a>(&self, be: &B, tensors: impl Iterator<Item = &'a B::Tensor>) -> Result<B::Tensor>
-    where
-        B::Tensor: 'a,
-    {
-        let flat = be.zeros(&[self.m.numel()])?;
-        let mut at = 0;
-        for t in tensors {
-            be.copy_range(t, 0, &flat, at, t.numel())?;
-            at += t.numel();
-        }
-        Ok(flat)
+    /// Each group's gradients: a param's own, or the group's copied end to end.
+    fn gather_grads(&self, be: &B, params: &[&Param<B>]) -> Result<Vec<B::Tensor>> {
+        self.groups
+            .iter()
+            .map(|g| gather(be, &params[g.params.clone()], |p| &p.grad, &g.m))
+            .collect()
     }
 
-    /// One AdamW launch over every param at once: the values are gathered next to their
-    /// gradients and moments, updated, and copied back.
+    /// One AdamW launch per group; a gathered group's values are copied back to their params.
     fn apply(
         &mut self,
         be: &B,
         params: &[&Param<B>],
-        grads: &B::Tensor,
+        grads: &[B::Tensor],
         grad_scale: f32,
     ) -> Result<()> {
         self.step += 1;
@@ -133,30 +168,34 @@ impl<B: Backend> AdamW<B> {
             grad_scale,
             ..AdamWHyper::at_step(c.lr, c.weight_decay, c.beta1, c.beta2, c.eps, self.step)
         };
-        let values = self.gather(be, params.iter().map(|p| &p.value))?;
-        be.adamw_step(&values, grads, &self.m, &self.v, &h)?;
-        let mut at = 0;
-        for p in params {
-            be.copy_range(&values, at, &p.value, 0, p.value.numel())?;
-            at += p.value.numel();
+        for (g, grads) in self.groups.iter().zip(grads) {
+            let members = &params[g.params.clone()];
+            let values = gather(be, members, |p| &p.value, &g.m)?;
+            be.adamw_step(&values, grads, &g.m, &g.v, &h)?;
+            if members.len() > 1 {
+                let mut at = 0;
+                for p in members {
+                    be.copy_range(&values, at, &p.value, 0, p.value.numel())?;
+                    at += p.value.numel();
+                }
+            }
         }
         Ok(())
     }
 
     /// The moments of each param, in the order of the model's params (for checkpoints).
     pub fn moments_host(&self, be: &B) -> Result<Vec<(Vec<f32>, Vec<f32>)>> {
-        let (m, v) = (be.to_vec(&self.m)?, be.to_vec(&self.v)?);
-        let mut at = 0;
-        Ok(self
-            .shapes
-            .iter()
-            .map(|s| {
+        let mut out = Vec::with_capacity(self.shapes.len());
+        for g in &self.groups {
+            let (m, v) = (be.to_vec(&g.m)?, be.to_vec(&g.v)?);
+            let mut at = 0;
+            for s in &self.shapes[g.params.clone()] {
                 let n = s.iter().product::<usize>();
-                let pair = (m[at..at + n].to_vec(), v[at..at + n].to_vec());
+                out.push((m[at..at + n].to_vec(), v[at..at + n].to_vec()));
                 at += n;
-                pair
-            })
-            .collect())
+            }
+        }
+        Ok(out)
     }
 
     /// Restores moments read from a checkpoint (same order and shapes as the params).
@@ -168,8 +207,6 @@ impl<B: Backend> AdamW<B> {
                 self.shapes.len()
             )));
         }
-        let (mut m, mut v) =
-            (Vec::with_capacity(self.m.numel()), Vec::with_capacity(self.v.numel()));
         for (s, (md, vd)) in self.shapes.iter().zip(data) {
             let n = s.iter().product::<usize>();
             if md.len() != n || vd.len() != n {
@@ -177,15 +214,39 @@ impl<B: Backend> AdamW<B> {
                     "checkpoint moment sizes do not match the model".into(),
                 ));
             }
-            m.extend_from_slice(md);
-            v.extend_from_slice(vd);
         }
-        // the one-element floor of a model without params
-        m.resize(self.m.numel(), 0.0);
-        v.resize(self.v.numel(), 0.0);
-        be.write(&self.m, &m)?;
-        be.write(&self.v, &v)?;
+        for g in &self.groups {
+            let pairs = &data[g.params.clone()];
+            let mut m: Vec<f32> = pairs.iter().flat_map(|(m, _)| m.iter().copied()).collect();
+            let mut v: Vec<f32> = pairs.iter().flat_map(|(_, v)| v.iter().copied()).collect();
+            // the one-element floor of a group without values
+            m.resize(g.m.numel(), 0.0);
+            v.resize(g.v.numel(), 0.0);
+            be.write(&g.m, &m)?;
+            be.write(&g.v, &v)?;
+        }
         self.step = step;
         Ok(())
     }
+}
+
+/// The tensor `of` each param of a group: a single param's own, or all of them copied end to
+/// end into one of the group's moments' size.
+fn gather<B: Backend>(
+    be: &B,
+    members: &[&Param<B>],
+    of: impl Fn(&Param<B>) -> &B::Tensor,
+    like: &B::Tensor,
+) -> Result<B::Tensor> {
+    if let [p] = members {
+        return Ok(of(p).clone());
+    }
+    let flat = be.zeros(&[like.numel()])?;
+    let mut at = 0;
+    for p in members {
+        let t = of(p);
+        be.copy_range(t, 0, &flat, at, t.numel())?;
+        at += t.numel();
+    }
+    Ok(flat)
 }

@@ -112,23 +112,24 @@ fn a_scaled_step_with_overflowed_gradients_is_skipped_and_the_scale_lowered() {
     assert_eq!(floor.update(f32::NAN), None);
 }
 
-/// Three params of different sizes, stepped three times by the optimiser, which updates them
-/// all in one launch over moments stored end to end, with clipping at `clip`.
+/// Four params of different sizes, stepped three times by the optimiser with clipping at
+/// `clip`: the large one in a launch of its own, the two small ones after it gathered into one
+/// launch over moments stored end to end, and the first alone.
 fn optimiser_case<B: Backend>(be: &B, clip: Option<f32>) -> Vec<Vec<f32>> {
     use gpu_style::nn::{Param, ParamSet};
     use gpu_style::optim::{adamw::AdamWConfig, AdamW};
-    struct Three<B: Backend>([Param<B>; 3]);
-    impl<B: Backend> ParamSet<B> for Three<B> {
+    struct Four<B: Backend>([Param<B>; 4]);
+    impl<B: Backend> ParamSet<B> for Four<B> {
         fn visit_params<'a>(&'a self, f: &mut dyn FnMut(&'a Param<B>)) {
             self.0.iter().for_each(f)
         }
     }
-    let shapes: [&[usize]; 3] = [&[7, 33], &[257], &[1]];
+    let shapes: [&[usize]; 4] = [&[7, 33], &[257, 256], &[257], &[1]];
     let params = shapes.map(|s| {
         let n = s.iter().product();
         Param::from_vec(be, "w", &random(90 + n as u64, n, -1.0, 1.0), s).unwrap()
     });
-    let model = Three(params);
+    let model = Four(params);
     let mut opt =
         AdamW::new(be, &model, AdamWConfig { clip_norm: clip, ..AdamWConfig::new(1e-2, 1e-2) })
             .unwrap();
@@ -146,11 +147,11 @@ fn optimiser_case<B: Backend>(be: &B, clip: Option<f32>) -> Vec<Vec<f32>> {
     out
 }
 
-/// The same three params stepped one at a time by `adamw_step`, clipped by `clip_grad_norm`
-/// over their separate gradients: what the one launch must equal.
+/// The same four params stepped one at a time by `adamw_step`, clipped by `clip_grad_norm`
+/// over their separate gradients: what the grouped launches must equal.
 fn per_param_case(clip: Option<f32>) -> Vec<Vec<f32>> {
     let be = cpu();
-    let shapes: [usize; 3] = [7 * 33, 257, 1];
+    let shapes: [usize; 4] = [7 * 33, 257 * 256, 257, 1];
     let p: Vec<_> = shapes
         .iter()
         .map(|&n| be.from_slice(&random(90 + n as u64, n, -1.0, 1.0), &[n]).unwrap())
@@ -181,7 +182,7 @@ fn per_param_case(clip: Option<f32>) -> Vec<Vec<f32>> {
 }
 
 #[test]
-fn the_optimiser_steps_every_param_in_one_launch_as_one_at_a_time() {
+fn the_optimiser_steps_params_in_grouped_launches_as_one_at_a_time() {
     for clip in [None, Some(0.5)] {
         let reference = per_param_case(clip);
         compare(
