@@ -271,41 +271,30 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     // unrolled copies of store_rows made up nine tenths of this kernel's LLVM IR and most of
     // its 15 s first compile. The loop costs only the accumulator selection.
     let groups = min(TILE / 4u, (P.m - min(row0, P.m) + 3u) / 4u);
+    // Every column tile computes the same row sums; the first writes them. Rows of a batch
+    // item (a tall product split into row chunks) follow the items before it.
+    let write_sums = ROW_SUMS && wid.x == 0u;
+    let sums_base = select(wid.z, 0u, sum_batch) * P.m + row0;
     for (var g = 0u; g < groups; g++) {
         var acc = acc0;
+        var part = sums0;
         switch g {
-            case 1u: { acc = acc1; }
-            case 2u: { acc = acc2; }
-            case 3u: { acc = acc3; }
-            case 4u: { acc = acc4; }
-            case 5u: { acc = acc5; }
-            case 6u: { acc = acc6; }
-            case 7u: { acc = acc7; }
+            case 1u: { acc = acc1; part = sums1; }
+            case 2u: { acc = acc2; part = sums2; }
+            case 3u: { acc = acc3; part = sums3; }
+            case 4u: { acc = acc4; part = sums4; }
+            case 5u: { acc = acc5; part = sums5; }
+            case 6u: { acc = acc6; part = sums6; }
+            case 7u: { acc = acc7; part = sums7; }
             default: {}
         }
         store_rows(row0 + 4u * g, col, acc, c_base);
-    }
-    // Every column tile computes the same sums; the first writes them. Rows of a batch item
-    // (a tall product split into row chunks) follow the items before it.
-    if (ROW_SUMS && wid.x == 0u) {
-        let row_base = select(wid.z, 0u, sum_batch) * P.m + row0;
-        for (var g = 0u; g < groups; g++) {
-            var part = sums0;
-            switch g {
-                case 1u: { part = sums1; }
-                case 2u: { part = sums2; }
-                case 3u: { part = sums3; }
-                case 4u: { part = sums4; }
-                case 5u: { part = sums5; }
-                case 6u: { part = sums6; }
-                case 7u: { part = sums7; }
-                default: {}
-            }
+        if (write_sums) {
             let total = subgroupAdd(part);
             // lane i < 4 writes row 4g + i
             let r = 4u * g + lane;
             if (lane < 4u && row0 + r < P.m) {
-                row_sums_out[row_base + r] += total[lane];
+                row_sums_out[sums_base + r] += total[lane];
             }
         }
     }

@@ -31,9 +31,7 @@ pub trait NormOps: TensorOps {
     where
         Self: ElementwiseOps,
     {
-        let sum = self.add(a, r)?;
-        let (y, mean, rstd) = self.layer_norm(&sum, gamma, beta, eps)?;
-        Ok((sum, y, mean, rstd))
+        add_then_layer_norm(self, a, r, gamma, beta, eps)
     }
     /// Returns dL/dx and, where `param_grads` is (dgamma, dbeta), adds dL/dγ and dL/dβ into
     /// them; `None` for frozen γ and β, whose column sums then are not computed.
@@ -74,6 +72,21 @@ pub trait NormOps: TensorOps {
         gamma: &Self::Tensor,
         dy: &Self::Tensor,
     ) -> Result<(Self::Tensor, Self::Tensor, Self::Tensor)>;
+}
+
+/// [`NormOps::add_layer_norm`] as two ops: the add, then the norm of the sum.
+#[allow(clippy::type_complexity)]
+pub fn add_then_layer_norm<B: NormOps + ElementwiseOps + ?Sized>(
+    be: &B,
+    a: &B::Tensor,
+    r: &B::Tensor,
+    gamma: &B::Tensor,
+    beta: &B::Tensor,
+    eps: f32,
+) -> Result<(B::Tensor, B::Tensor, B::Tensor, B::Tensor)> {
+    let sum = be.add(a, r)?;
+    let (y, mean, rstd) = be.layer_norm(&sum, gamma, beta, eps)?;
+    Ok((sum, y, mean, rstd))
 }
 
 /// (B, T, C) of an instance norm or AdaIN call; `per_item` shapes must be [B, C].

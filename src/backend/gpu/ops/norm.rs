@@ -2,8 +2,8 @@
 use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::ops::norm::layer_norm_dims;
-use crate::backend::{expect_shape, ElementwiseOps, NormOps, TensorMeta};
+use crate::backend::ops::norm::{add_then_layer_norm, layer_norm_dims};
+use crate::backend::{expect_shape, NormOps, TensorMeta};
 use crate::error::Result;
 
 super::uniform!(NormParams mirrors "norm"::"Params" { rows: u32, d: u32, eps: f32, _pad: u32 });
@@ -49,9 +49,7 @@ impl NormOps for GpuBackend {
         let (rows, d) = layer_norm_dims("add_layer_norm", a.shape(), gamma.shape(), beta.shape())?;
         expect_shape("add_layer_norm", "residual", r.shape(), a.shape())?;
         if !d.is_multiple_of(4) {
-            let sum = self.add(a, r)?;
-            let (y, mean, rstd) = self.layer_norm(&sum, gamma, beta, eps)?;
-            return Ok((sum, y, mean, rstd));
+            return add_then_layer_norm(self, a, r, gamma, beta, eps);
         }
         let sum = self.empty(a.shape(), "add_layer_norm sum")?;
         let y = self.empty(a.shape(), "layer_norm output")?;
