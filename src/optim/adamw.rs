@@ -34,8 +34,8 @@ pub struct AdamW<B: Backend> {
 }
 
 /// Params that one AdamW launch updates, and their first and second moments end to end. A
-/// launch costs lavapipe 42–50 µs whatever its size, and the small manifold has 113 params of
-/// at most a few thousand values. Small params are therefore gathered into groups: their values
+/// launch costs lavapipe 42–50 µs whatever its size, and the small manifold has 113 params,
+/// every one under 65,536 values. Small params are therefore gathered into groups: their values
 /// and gradients are copied next to one another (a copy command each, about 2 µs), updated in
 /// one launch, and the values copied back. A param of [`OWN_LAUNCH`] values or more has a
 /// launch of its own on its own buffers. The gathered copies stay within [`GROUP_MAX`] values,
