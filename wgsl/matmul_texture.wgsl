@@ -246,7 +246,8 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
             let a5 = a_block(p + lane, row0 + 20u, la);
             let a6 = a_block(p + lane, row0 + 24u, la);
             let a7 = a_block(p + lane, row0 + 28u, la);
-            if (ROW_SUMS) {
+            // only the first column tile writes the row sums, so only it adds them up
+            if (ROW_SUMS && wid.x == 0u) {
                 sums0 += row_sums4(a0); sums1 += row_sums4(a1); sums2 += row_sums4(a2); sums3 += row_sums4(a3);
                 sums4 += row_sums4(a4); sums5 += row_sums4(a5); sums6 += row_sums4(a6); sums7 += row_sums4(a7);
             }
@@ -271,8 +272,8 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     // unrolled copies of store_rows made up nine tenths of this kernel's LLVM IR and most of
     // its 15 s first compile. The loop costs only the accumulator selection.
     let groups = min(TILE / 4u, (P.m - min(row0, P.m) + 3u) / 4u);
-    // Every column tile computes the same row sums; the first writes them. Rows of a batch
-    // item (a tall product split into row chunks) follow the items before it.
+    // The first column tile writes the row sums. Rows of a batch item (a tall product split
+    // into row chunks) follow the items before it.
     let write_sums = ROW_SUMS && wid.x == 0u;
     let sums_base = select(wid.z, 0u, sum_batch) * P.m + row0;
     for (var g = 0u; g < groups; g++) {

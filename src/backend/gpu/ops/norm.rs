@@ -8,6 +8,36 @@ use crate::error::Result;
 
 super::uniform!(NormParams mirrors "norm"::"Params" { rows: u32, d: u32, eps: f32, _pad: u32 });
 
+/// Launches a layer-norm forward entry on `x` [rows, d] with any `extra` bindings (the residual
+/// and the sum of `add_layer_norm_forward4`): (y, mean, rstd).
+#[allow(clippy::too_many_arguments)]
+fn layer_norm_forward(
+    be: &GpuBackend,
+    entry: &'static str,
+    x: &GpuTensor,
+    gamma: &GpuTensor,
+    beta: &GpuTensor,
+    eps: f32,
+    (rows, d): (usize, usize),
+    extra: &[(u32, &wgpu::Buffer)],
+) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
+    let y = be.empty(x.shape(), "layer_norm output")?;
+    let (mean, rstd) =
+        (be.empty(&[rows], "layer_norm mean")?, be.empty(&[rows], "layer_norm rstd")?);
+    let p = NormParams { rows: rows as u32, d: d as u32, eps, _pad: 0 };
+    let mut bindings = vec![
+        (1, x.buffer()),
+        (2, gamma.buffer()),
+        (3, beta.buffer()),
+        (4, y.buffer()),
+        (5, mean.buffer()),
+        (6, rstd.buffer()),
+    ];
+    bindings.extend_from_slice(extra);
+    be.launch(&KernelId::new("norm", entry), &p, &bindings, grid_1d(rows, 64))?;
+    Ok((y, mean, rstd))
+}
+
 impl NormOps for GpuBackend {
     fn layer_norm(
         &self,
@@ -16,26 +46,9 @@ impl NormOps for GpuBackend {
         beta: &GpuTensor,
         eps: f32,
     ) -> Result<(GpuTensor, GpuTensor, GpuTensor)> {
-        let (rows, d) = layer_norm_dims("layer_norm", x.shape(), gamma.shape(), beta.shape())?;
-        let y = self.empty(x.shape(), "layer_norm output")?;
-        let (mean, rstd) =
-            (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
-        let p = NormParams { rows: rows as u32, d: d as u32, eps, _pad: 0 };
-        let (entry, _) = vec4_rows_entry("layer_norm_forward", "layer_norm_forward4", d);
-        self.launch(
-            &KernelId::new("norm", entry),
-            &p,
-            &[
-                (1, x.buffer()),
-                (2, gamma.buffer()),
-                (3, beta.buffer()),
-                (4, y.buffer()),
-                (5, mean.buffer()),
-                (6, rstd.buffer()),
-            ],
-            grid_1d(rows, 64),
-        )?;
-        Ok((y, mean, rstd))
+        let dims = layer_norm_dims("layer_norm", x.shape(), gamma.shape(), beta.shape())?;
+        let (entry, _) = vec4_rows_entry("layer_norm_forward", "layer_norm_forward4", dims.1);
+        layer_norm_forward(self, entry, x, gamma, beta, eps, dims, &[])
     }
 
     fn add_layer_norm(
@@ -46,31 +59,15 @@ impl NormOps for GpuBackend {
         beta: &GpuTensor,
         eps: f32,
     ) -> Result<(GpuTensor, GpuTensor, GpuTensor, GpuTensor)> {
-        let (rows, d) = layer_norm_dims("add_layer_norm", a.shape(), gamma.shape(), beta.shape())?;
+        let dims = layer_norm_dims("add_layer_norm", a.shape(), gamma.shape(), beta.shape())?;
         expect_shape("add_layer_norm", "residual", r.shape(), a.shape())?;
-        if !d.is_multiple_of(4) {
+        if !dims.1.is_multiple_of(4) {
             return add_then_layer_norm(self, a, r, gamma, beta, eps);
         }
         let sum = self.empty(a.shape(), "add_layer_norm sum")?;
-        let y = self.empty(a.shape(), "layer_norm output")?;
-        let (mean, rstd) =
-            (self.empty(&[rows], "layer_norm mean")?, self.empty(&[rows], "layer_norm rstd")?);
-        let p = NormParams { rows: rows as u32, d: d as u32, eps, _pad: 0 };
-        self.launch(
-            &KernelId::new("norm", "add_layer_norm_forward4"),
-            &p,
-            &[
-                (1, a.buffer()),
-                (2, gamma.buffer()),
-                (3, beta.buffer()),
-                (4, y.buffer()),
-                (5, mean.buffer()),
-                (6, rstd.buffer()),
-                (9, r.buffer()),
-                (10, sum.buffer()),
-            ],
-            grid_1d(rows, 64),
-        )?;
+        let extra = [(9, r.buffer()), (10, sum.buffer())];
+        let (y, mean, rstd) =
+            layer_norm_forward(self, "add_layer_norm_forward4", a, gamma, beta, eps, dims, &extra)?;
         Ok((sum, y, mean, rstd))
     }
 
