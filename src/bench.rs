@@ -5,7 +5,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::backend::prelude::*;
-use crate::backend::{Conv1dSpec, Padding, Transpose};
+use crate::backend::{Conv1dSpec, InputGrad, Padding, Transpose};
 use crate::error::Result;
 use crate::models::{ContactNet, ContactNetConfig};
 use crate::optim::adamw::AdamWConfig;
@@ -112,7 +112,7 @@ pub fn conv_gflops<B: Backend>(
     backward: bool,
     budget: f64,
 ) -> Result<f64> {
-    let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
+    let spec = Conv1dSpec::new(Padding::Reflect);
     let x = random_tensor(be, &[batch, cin, time], 3)?;
     let w = random_tensor(be, &[cout, cin, k], 4)?;
     let bias = random_tensor(be, &[cout], 5)?;
@@ -122,7 +122,16 @@ pub fn conv_gflops<B: Backend>(
     let s = seconds_per_call(be, budget, 50, || {
         let (_, saved) = be.conv1d_saving(&x, &w, Some(&bias), spec)?;
         if backward {
-            be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw), Some(&db))?;
+            be.conv1d_backward(
+                &x,
+                saved.as_ref(),
+                &w,
+                &dy,
+                spec,
+                Some(&dw),
+                Some(&db),
+                InputGrad::New,
+            )?;
         }
         Ok(())
     })?;

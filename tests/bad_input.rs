@@ -35,10 +35,7 @@ fn conv1d_bad_shapes_are_errors() {
         .contains("even"));
     // reflect padding wider than the clip
     let wide = g.zeros(&[4, 3, 31]).unwrap();
-    let msg = g
-        .conv1d(&x, &wide, None, Conv1dSpec { padding: Padding::Reflect, dilation: 1 })
-        .unwrap_err()
-        .to_string();
+    let msg = g.conv1d(&x, &wide, None, Conv1dSpec::new(Padding::Reflect)).unwrap_err().to_string();
     assert!(msg.contains("reflect"), "{msg}");
 }
 

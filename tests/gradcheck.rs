@@ -8,7 +8,7 @@ mod common;
 use common::{fd_check, random};
 use gpu_style::backend::cpu::CpuBackend;
 use gpu_style::backend::prelude::*;
-use gpu_style::backend::{Activation, Conv1dSpec, Padding, Transpose};
+use gpu_style::backend::{Activation, Conv1dSpec, InputGrad, Padding, Transpose};
 use gpu_style::models::{ContactNet, ContactNetConfig};
 use gpu_style::nn::{Linear, ParamSet};
 use gpu_style::rng::Rng;
@@ -116,7 +116,7 @@ fn conv1d_backward() {
         (Padding::Reflect, 2, 3, 9),
         (Padding::Zero, 3, 5, 8),
     ] {
-        let spec = Conv1dSpec { padding, dilation };
+        let spec = Conv1dSpec { dilation, ..Conv1dSpec::new(padding) };
         let (bs, cin, cout) = (2, 3, 2);
         let x0 = random(10, bs * cin * time, -1.0, 1.0);
         let w0 = random(11, cout * cin * k, -1.0, 1.0);
@@ -142,7 +142,9 @@ fn conv1d_backward() {
                 spec,
                 Some(&dw),
                 Some(&db),
+                InputGrad::New,
             )
+            .unwrap()
             .unwrap();
         let name = format!("conv1d {spec:?} k{k}");
         check(&format!("{name} dx"), &x0, &r, |x| run(x, &w0, &b0), &v(&dx));

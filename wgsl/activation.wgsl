@@ -69,6 +69,14 @@ fn activation_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgr
     }
 }
 
+// skip + act(x), skip bound in dy's place: a residual block's output in one pass
+@compute @workgroup_size(64)
+fn add_activation_forward4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {
+        out4[i] = dy4[i] + act_value(x4[i]);
+    }
+}
+
 @compute @workgroup_size(64)
 fn activation_backward(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     for (var i = linear_index(wg, nwg, lid, WG); i < P.n; i += index_stride(nwg, WG)) {

@@ -1,5 +1,5 @@
 // Temporal convolution over [batch, channels, time], stride 1, "same" length, zero or reflect
-// padding, optional dilation. Forward and both backward halves side by side; the bias gradient is
+// padding, optional dilation; the lowering (im2col, col2im) also reads [channels, batch, time]. Forward and both backward halves side by side; the bias gradient is
 // a reduction (reduce.wgsl). Launcher: src/backend/gpu/ops/conv1d.rs.
 // Reference: src/backend/cpu/conv1d.rs; the padding rule mirrors ops/conv1d.rs::source_index.
 
@@ -11,7 +11,7 @@ struct Params {
     kernel: u32,
     dilation: u32,
     padding: u32, // 0 zero, 1 reflect
-    flags: u32,   // 1: has bias
+    flags: u32,   // 1: has bias; 2: x and dx are [C, B, T] (im2col, col2im); 4: col2im adds into dx
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -30,6 +30,13 @@ const WG: u32 = 64u;
 // Offset of kernel tap k from the centre, in frames.
 fn tap_offset(k: u32) -> i32 {
     return (i32(k) - i32(P.kernel / 2u)) * i32(P.dilation);
+}
+
+// Where the frames of batch item bi, input channel c start in x (and dx): [B, C, T], or [C, B, T]
+// with flag 2 (ops/conv1d.rs::ConvLayout).
+fn x_row_start(bi: u32, c: u32) -> u32 {
+    if ((P.flags & 2u) != 0u) { return (c * P.batch + bi) * P.time; }
+    return (bi * P.c_in + c) * P.time;
 }
 
 // Frame that padded position i reads, or -1 for a zero.
@@ -129,8 +136,13 @@ fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
     if (idx >= P.batch * P.c_in) { return; }
     let bi = idx % P.batch;
     let c = idx / P.batch;
-    let out_row = (bi * P.c_in + c) * P.time;
-    for (var su = 0u; su < P.time; su++) { out[out_row + su] = col2im_frame(c, bi, i32(su)); }
+    let out_row = x_row_start(bi, c);
+    let add_into = (P.flags & 4u) != 0u;
+    for (var su = 0u; su < P.time; su++) {
+        var v = col2im_frame(c, bi, i32(su));
+        if (add_into) { v += out[out_row + su]; }
+        out[out_row + su] = v;
+    }
 }
 
 // Invocation idx of im2col: row c·K + k of the columns for batch item b (idx = (c·K + k)·B + b),
@@ -141,7 +153,7 @@ fn im2col_row(idx: u32) -> Im2colRow {
     let bi = idx % P.batch;
     let ck = idx / P.batch;
     let c = ck / P.kernel;
-    return Im2colRow(tap_offset(ck % P.kernel), (bi * P.c_in + c) * P.time, ck * P.batch * P.time + bi * P.time);
+    return Im2colRow(tap_offset(ck % P.kernel), x_row_start(bi, c), ck * P.batch * P.time + bi * P.time);
 }
 
 // One invocation per (row c·K + k, batch item), looping over time: on CPU-type adapters integer
@@ -245,6 +257,11 @@ fn col2im_group_by_frame(c: u32, bi: u32, g: u32) -> vec4<f32> {
     return vec4(col2im_frame(c, bi, s0), col2im_frame(c, bi, s0 + 1), col2im_frame(c, bi, s0 + 2), col2im_frame(c, bi, s0 + 3));
 }
 
+// col2im4's store of four frames of dx: written, or added into dx (flag 4).
+fn col2im_store4(at: u32, v: vec4<f32>) {
+    if ((P.flags & 4u) != 0u) { out4[at] = out4[at] + v; } else { out4[at] = v; }
+}
+
 @compute @workgroup_size(64)
 fn col2im4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let idx = linear_index(wg, nwg, lid, WG);
@@ -252,14 +269,14 @@ fn col2im4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
     let bi = idx % P.batch;
     let c = idx / P.batch;
     let bt_len = P.batch * P.time;
-    let out4_row = (bi * P.c_in + c) * P.time / 4u;
+    let out4_row = x_row_start(bi, c) / 4u;
     let groups = i32(P.time / 4u);
     // groups of frames s0 .. s0+3 with s0 > reach and s0 + 3 < T - 1 - reach (reach: the widest
     // tap offset) read only t = s - off inside the clip and no reflected position
     let reach = i32(P.kernel / 2u) * i32(P.dilation);
     let g_lo = u32(clamp(floor_div4(reach) + 1, 0, groups));
     let g_hi = u32(clamp(floor_div4(i32(P.time) - 5 - reach) + 1, i32(g_lo), groups));
-    for (var g = 0u; g < g_lo; g++) { out4[out4_row + g] = col2im_group_by_frame(c, bi, g); }
+    for (var g = 0u; g < g_lo; g++) { col2im_store4(out4_row + g, col2im_group_by_frame(c, bi, g)); }
     for (var g = g_lo; g < g_hi; g++) {
         var acc = vec4<f32>(0.0);
         for (var k = 0u; k < P.kernel; k++) {
@@ -269,7 +286,7 @@ fn col2im4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
             let r = mod4(-off);
             acc += shift4(dy4[a], dy4[a + select(0u, 1u, r != 0u)], r);
         }
-        out4[out4_row + g] = acc;
+        col2im_store4(out4_row + g, acc);
     }
-    for (var g = g_hi; g < u32(groups); g++) { out4[out4_row + g] = col2im_group_by_frame(c, bi, g); }
+    for (var g = g_hi; g < u32(groups); g++) { col2im_store4(out4_row + g, col2im_group_by_frame(c, bi, g)); }
 }

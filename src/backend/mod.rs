@@ -13,7 +13,7 @@ pub mod ops;
 
 pub use ops::activation::{Activation, ActivationOps};
 pub use ops::attention::{AttentionOps, HeadAttention, KeyMask};
-pub use ops::conv1d::{Conv1dOps, Conv1dSpec, Padding};
+pub use ops::conv1d::{Conv1dOps, Conv1dSpec, ConvLayout, InputGrad, Padding};
 pub use ops::elementwise::ElementwiseOps;
 pub use ops::graph::GraphOps;
 pub use ops::kinematics::KinematicsOps;

@@ -46,7 +46,7 @@ const RELU: ActivationLayer = ActivationLayer(Activation::Relu);
 impl<B: Backend> StyleClassifier<B> {
     pub fn new(be: &B, config: ClassifierConfig, seed: u64) -> Result<Self> {
         let mut rng = Rng::new(seed);
-        let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
+        let spec = Conv1dSpec::new(Padding::Reflect);
         let (f, c, e) = (config.features, config.channels, config.embedding);
         Ok(StyleClassifier {
             convs: [

@@ -2,7 +2,7 @@
 //! [B, 2, T]. Five temporal convolutions with 32 hidden channels and kernels 11, 5, 5, 5, 1; the
 //! first and last are plain, the middle three residual (h ← h + ReLU(conv(h))); ReLU in hidden
 //! layers, HardSigmoid at the output. Smaller configs of the same shape serve as the test net.
-use crate::backend::{Activation, Backend, Conv1dSpec, Padding};
+use crate::backend::{Activation, Backend, Conv1dSpec, ConvLayout, InputGrad, Padding};
 use crate::error::{Error, Result};
 use crate::motion::windows::NormStats;
 use crate::nn::activation::ActivationCache;
@@ -271,10 +271,13 @@ impl ContactNetConfig {
     pub fn reads_raw_hip(&self) -> bool {
         self.input == ContactInput::Hip && self.hip_units == HipUnits::CmPerFrame
     }
+    /// The layers run channel-major ([C, B, T]): their products read and write that layout, so
+    /// no layer transposes its input or output, and the 1-wide last layer reads its input as
+    /// its column buffer.
     fn spec(&self) -> Conv1dSpec {
         Conv1dSpec {
-            padding: if self.reflect_padding { Padding::Reflect } else { Padding::Zero },
-            dilation: 1,
+            layout: ConvLayout::ChannelMajor,
+            ..Conv1dSpec::new(if self.reflect_padding { Padding::Reflect } else { Padding::Zero })
         }
     }
 }
@@ -337,19 +340,21 @@ impl<B: Backend> ContactNet<B> {
         Ok(ContactNet { config, first, residual, last })
     }
 
+    /// hip [B, C, T] → contacts [B, 2, T].
     pub fn forward(&self, be: &B, hip: &B::Tensor) -> Result<(B::Tensor, ContactNetCache<B>)> {
-        let (h, first) = self.first.forward(be, hip)?;
+        let (h, first) = self.first.forward(be, &be.swap_leading2(hip)?)?;
         let (mut h, first_relu) = RELU.forward(be, &h)?;
         let mut residual = Vec::with_capacity(self.residual.len());
         for layer in &self.residual {
             let (branch, conv_cache) = layer.forward(be, &h)?;
-            let (branch, relu_cache) = RELU.forward(be, &branch)?;
-            h = be.add(&h, &branch)?;
+            let (sum, relu_cache) = RELU.forward_added(be, &h, &branch)?;
+            h = sum;
             residual.push((conv_cache, relu_cache));
         }
         let (logits, last) = self.last.forward(be, &h)?;
         let (contacts, output_sigmoid) = HARD_SIGMOID.forward(be, &logits)?;
-        Ok((contacts, ContactNetCache { first, first_relu, residual, last, output_sigmoid }))
+        let cache = ContactNetCache { first, first_relu, residual, last, output_sigmoid };
+        Ok((be.swap_leading2(&contacts)?, cache))
     }
 
     /// Adds every parameter's gradient; returns dL/dhip.
@@ -359,15 +364,31 @@ impl<B: Backend> ContactNet<B> {
         cache: &ContactNetCache<B>,
         d_contacts: &B::Tensor,
     ) -> Result<B::Tensor> {
-        let d = HARD_SIGMOID.backward(be, &cache.output_sigmoid, d_contacts)?;
-        let mut d = self.last.backward(be, &cache.last, &d)?;
+        let d_hip = self.backward_to(be, cache, d_contacts, InputGrad::New)?.ok_or_else(|| {
+            Error::Invalid("the contact net's backward returned no dL/dhip".into())
+        })?;
+        be.swap_leading2(&d_hip)
+    }
+
+    /// Adds every parameter's gradient, and dL/dhip (channel-major) as `d_hip` asks: training
+    /// f_δ itself skips it, the generator's training needs it.
+    fn backward_to(
+        &self,
+        be: &B,
+        cache: &ContactNetCache<B>,
+        d_contacts: &B::Tensor,
+        d_hip: InputGrad<'_, B::Tensor>,
+    ) -> Result<Option<B::Tensor>> {
+        let d = be.swap_leading2(d_contacts)?;
+        let d = HARD_SIGMOID.backward(be, &cache.output_sigmoid, &d)?;
+        let d = self.last.backward(be, &cache.last, &d)?;
         for (layer, (conv_cache, relu_cache)) in self.residual.iter().zip(&cache.residual).rev() {
+            // h + ReLU(conv(h)): the branch's input gradient is added into the skip's
             let d_branch = RELU.backward(be, relu_cache, &d)?;
-            let d_branch = layer.backward(be, conv_cache, &d_branch)?;
-            d = be.add(&d, &d_branch)?;
+            layer.backward_into(be, conv_cache, &d_branch, InputGrad::AddTo(&d))?;
         }
         let d = RELU.backward(be, &cache.first_relu, &d)?;
-        self.first.backward(be, &cache.first, &d)
+        self.first.backward_into(be, &cache.first, &d, d_hip)
     }
 
     /// One training step against contact labels with binary cross-entropy, recorded without any
@@ -396,7 +417,7 @@ impl<B: Backend> ContactNet<B> {
         let (pred, cache) = self.forward(be, hip)?;
         let loss = be.bce(&pred, labels)?;
         let d_pred = be.bce_backward(&pred, labels, loss_scale.scale)?;
-        self.backward(be, &cache, &d_pred)?;
+        self.backward_to(be, &cache, &d_pred, InputGrad::Skip)?;
         let applied = opt.step_scaled(be, self, loss_scale)?;
         Ok((loss, applied))
     }

@@ -261,7 +261,7 @@ struct TrajectoryBlockCache<B: Backend> {
 
 impl<B: Backend> TrajectoryBlock<B> {
     fn new(be: &B, name: &str, c_in: usize, c: usize, rng: &mut Rng) -> Result<Self> {
-        let spec = Conv1dSpec { padding: Padding::Reflect, dilation: 1 };
+        let spec = Conv1dSpec::new(Padding::Reflect);
         Ok(TrajectoryBlock {
             linear: Conv1d::new(be, &format!("{name}.linear"), c_in, c, 1, spec, rng)?,
             residual: [0, 1, 2]

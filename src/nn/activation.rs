@@ -17,6 +17,15 @@ impl ActivationLayer {
     ) -> Result<(B::Tensor, ActivationCache<B>)> {
         Ok((be.activation(self.0, x)?, ActivationCache { x: x.clone() }))
     }
+    /// `skip + act(x)`, and the cache of act(x) (dL/dskip is dL/dy itself).
+    pub fn forward_added<B: Backend>(
+        &self,
+        be: &B,
+        skip: &B::Tensor,
+        x: &B::Tensor,
+    ) -> Result<(B::Tensor, ActivationCache<B>)> {
+        Ok((be.add_activation(self.0, skip, x)?, ActivationCache { x: x.clone() }))
+    }
     pub fn backward<B: Backend>(
         &self,
         be: &B,

@@ -1,6 +1,8 @@
-//! Temporal convolution layer over [batch, channels, time].
+//! Temporal convolution layer over [batch, channels, time] (or [channels, batch, time], as its
+//! spec's layout says).
 use super::param::{Param, ParamSet};
-use crate::backend::{Backend, Conv1dSpec};
+use crate::backend::{Backend, Conv1dSpec, InputGrad};
+use crate::error::Error;
 use crate::error::Result;
 use crate::rng::Rng;
 
@@ -50,7 +52,21 @@ impl<B: Backend> Conv1d<B> {
         Ok((y, Conv1dCache { x: x.clone(), saved }))
     }
 
+    /// Adds the parameters' gradients; returns dL/dx.
     pub fn backward(&self, be: &B, cache: &Conv1dCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
+        self.backward_into(be, cache, dy, InputGrad::New)?
+            .ok_or_else(|| Error::Invalid("conv1d_backward returned no dx".into()))
+    }
+
+    /// Adds the parameters' gradients, and dL/dx as `dx` asks (returned only for
+    /// [`InputGrad::New`]).
+    pub fn backward_into(
+        &self,
+        be: &B,
+        cache: &Conv1dCache<B>,
+        dy: &B::Tensor,
+        dx: InputGrad<'_, B::Tensor>,
+    ) -> Result<Option<B::Tensor>> {
         be.conv1d_backward(
             &cache.x,
             cache.saved.as_ref(),
@@ -59,6 +75,7 @@ impl<B: Backend> Conv1d<B> {
             self.spec,
             (!self.weight.is_frozen()).then_some(&self.weight.grad),
             (!self.bias.is_frozen()).then_some(&self.bias.grad),
+            dx,
         )
     }
 }

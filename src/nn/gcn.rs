@@ -276,7 +276,7 @@ impl<B: Backend> NodeTemporalConv<B> {
                 c_in,
                 c_out,
                 kernel,
-                Conv1dSpec { padding: Padding::Reflect, dilation: 1 },
+                Conv1dSpec::new(Padding::Reflect),
                 rng,
             )?,
         })

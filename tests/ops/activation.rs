@@ -1,4 +1,5 @@
-//! ReLU, LeakyReLU, GELU, HardSigmoid, forward and backward, GPU against CPU.
+//! ReLU, LeakyReLU, GELU, HardSigmoid, forward and backward, and added to a residual skip, GPU
+//! against CPU.
 use crate::common::*;
 use gpu_style::backend::{Activation, Backend};
 
@@ -10,7 +11,13 @@ fn activation_case<B: Backend>(be: &B, act: Activation) -> Vec<Vec<f32>> {
     let dy = t(be, 21, &[n]);
     let y = be.activation(act, &x).unwrap();
     let dx = be.activation_backward(act, &x, &dy).unwrap();
-    vec![read(be, &y), read(be, &dx)]
+    // skip + act(x): a length of whole vec4s (the fused pass) and one that is not (the fallback)
+    assert!(n.is_multiple_of(4));
+    let skip = t(be, 22, &[n]);
+    let added = be.add_activation(act, &skip, &x).unwrap();
+    let (x_odd, skip_odd) = (t(be, 23, &[n - 1]), t(be, 24, &[n - 1]));
+    let added_odd = be.add_activation(act, &skip_odd, &x_odd).unwrap();
+    vec![read(be, &y), read(be, &dx), read(be, &added), read(be, &added_odd)]
 }
 
 #[test]

@@ -1,6 +1,7 @@
-//! conv1d (direct and im2col), forward and backward, GPU against CPU.
+//! conv1d (direct and im2col), forward and backward, in both layouts and every input-gradient
+//! mode, GPU against CPU.
 use crate::common::*;
-use gpu_style::backend::{Backend, Conv1dOps, Conv1dSpec, Padding};
+use gpu_style::backend::{Backend, Conv1dOps, Conv1dSpec, ConvLayout, InputGrad, Padding};
 
 fn conv_case<B: Backend>(
     be: &B,
@@ -11,24 +12,52 @@ fn conv_case<B: Backend>(
     k: usize,
     spec: Conv1dSpec,
 ) -> Vec<Vec<f32>> {
-    let x = t(be, 30, &[b, cin, time]);
+    let x_shape = spec.layout.shape(b, cin, time);
+    let x = t(be, 30, &x_shape);
     let w = t(be, 31, &[cout, cin, k]);
     let bias = t(be, 32, &[cout]);
     let y = be.conv1d(&x, &w, Some(&bias), spec).unwrap();
     let y_nobias = be.conv1d(&x, &w, None, spec).unwrap();
     // the training forward, and the backward both from what it saved and from x alone
     let (y_saving, saved) = be.conv1d_saving(&x, &w, Some(&bias), spec).unwrap();
-    let dy = t(be, 33, &[b, cout, time]);
+    let dy = t(be, 33, &spec.layout.shape(b, cout, time));
     let dw = t(be, 34, &[cout, cin, k]); // non-zero: backward must add into it
     let db = t(be, 35, &[cout]);
-    let dx = be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw), Some(&db)).unwrap();
+    let new = InputGrad::New;
+    let dx = be
+        .conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw), Some(&db), new)
+        .unwrap()
+        .expect("InputGrad::New returns dx");
     let (dw_again, db_again) = (t(be, 34, &[cout, cin, k]), t(be, 35, &[cout]));
-    let dx_again =
-        be.conv1d_backward(&x, None, &w, &dy, spec, Some(&dw_again), Some(&db_again)).unwrap();
+    let dx_again = be
+        .conv1d_backward(&x, None, &w, &dy, spec, Some(&dw_again), Some(&db_again), new)
+        .unwrap()
+        .unwrap();
     // frozen weights: the same input gradient, with no weight or bias gradient computed
-    let dx_frozen = be.conv1d_backward(&x, None, &w, &dy, spec, None, None).unwrap();
+    let dx_frozen = be.conv1d_backward(&x, None, &w, &dy, spec, None, None, new).unwrap().unwrap();
     assert_eq!(read(be, &dx_frozen), read(be, &dx_again), "conv1d dx without dw and db");
+    // dx added into a non-zero tensor, and skipped: the weight gradients as before either way
+    let dx_sum = t(be, 36, &x_shape);
+    let (dw_add, db_add) = (t(be, 34, &[cout, cin, k]), t(be, 35, &[cout]));
+    let add = InputGrad::AddTo(&dx_sum);
+    let returned =
+        be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw_add), Some(&db_add), add);
+    assert!(returned.unwrap().is_none(), "InputGrad::AddTo returns nothing");
+    let (dw_skip, db_skip) = (t(be, 34, &[cout, cin, k]), t(be, 35, &[cout]));
+    let skip = InputGrad::Skip;
+    let returned =
+        be.conv1d_backward(&x, saved.as_ref(), &w, &dy, spec, Some(&dw_skip), Some(&db_skip), skip);
+    assert!(returned.unwrap().is_none(), "InputGrad::Skip returns nothing");
+    for (what, got, want) in [
+        ("dw with dx added", &dw_add, &dw),
+        ("db with dx added", &db_add, &db),
+        ("dw with dx skipped", &dw_skip, &dw),
+        ("db with dx skipped", &db_skip, &db),
+    ] {
+        assert_eq!(read(be, got), read(be, want), "conv1d {what}");
+    }
     vec![
+        read(be, &dx_sum),
         read(be, &y),
         read(be, &y_nobias),
         read(be, &y_saving),
@@ -43,8 +72,9 @@ fn conv_case<B: Backend>(
 
 #[test]
 fn conv1d_forward_and_backward() {
-    let zero = |d| Conv1dSpec { padding: Padding::Zero, dilation: d };
-    let reflect = |d| Conv1dSpec { padding: Padding::Reflect, dilation: d };
+    let zero = |d| Conv1dSpec { dilation: d, ..Conv1dSpec::new(Padding::Zero) };
+    let reflect = |d| Conv1dSpec { dilation: d, ..Conv1dSpec::new(Padding::Reflect) };
+    let channel_major = |s: Conv1dSpec| Conv1dSpec { layout: ConvLayout::ChannelMajor, ..s };
     let cases = [
         (1, 1, 1, 1, 1, zero(1)),
         (1, 1, 1, 1, 3, zero(1)),
@@ -63,6 +93,14 @@ fn conv1d_forward_and_backward() {
         (2, 3, 2, 16, 11, zero(1)),
         (1, 2, 2, 4, 7, reflect(1)),
         (2, 3, 4, 40, 3, reflect(5)),
+        // channel-major: f_δ's layers (a 1-wide last layer reads x as its columns), a length
+        // that is no multiple of 4, zero padding with dilation
+        (2, 3, 32, 60, 11, channel_major(reflect(1))),
+        (2, 32, 32, 60, 5, channel_major(reflect(1))),
+        (2, 32, 2, 60, 1, channel_major(reflect(1))),
+        (3, 7, 4, 33, 5, channel_major(zero(2))),
+        (2, 5, 3, 33, 1, channel_major(zero(1))),
+        (3, 7, 4, 32, 5, channel_major(zero(2))),
     ];
     // the lowered convolution keeps its columns for the backward (compared above against the
     // backward that lowers x again); the direct kernels have none to keep

@@ -14,7 +14,13 @@ fn layout_case<B: Backend>(be: &B, rows: usize, da: usize, db: usize) -> Vec<Vec
     let x = tr(be, 33, &[rows, 1, da], -1.0, 1.0);
     let pe = be.reshape(&pe, &[1, da]).unwrap();
     let y = be.add_broadcast(&x, &pe).unwrap();
-    [c, back_a, back_b, padded, y].iter().map(|x| read(be, x)).collect()
+    // [rows, da, db] → [da, rows, db] and back: the two conv layouts
+    let x3 = tr(be, 34, &[rows, da, db], -1.0, 1.0);
+    let swapped = be.swap_leading2(&x3).unwrap();
+    assert_eq!(swapped.shape(), &[da, rows, db]);
+    let back = be.swap_leading2(&swapped).unwrap();
+    assert_eq!(read(be, &back), read(be, &x3), "swap_leading2 twice");
+    [c, back_a, back_b, padded, y, swapped].iter().map(|x| read(be, x)).collect()
 }
 
 #[test]

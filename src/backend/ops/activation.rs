@@ -1,5 +1,6 @@
 //! Pointwise activations. Backward takes the forward's input x (the cached activation).
 use super::super::TensorOps;
+use super::elementwise::ElementwiseOps;
 use crate::error::Result;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -33,8 +34,18 @@ impl Activation {
     }
 }
 
-pub trait ActivationOps: TensorOps {
+pub trait ActivationOps: TensorOps + ElementwiseOps {
     fn activation(&self, act: Activation, x: &Self::Tensor) -> Result<Self::Tensor>;
+    /// `skip + act(x)`, a residual block's output, in one pass where the backend can. Its
+    /// backward is the activation's, with dL/dskip = dL/dy.
+    fn add_activation(
+        &self,
+        act: Activation,
+        skip: &Self::Tensor,
+        x: &Self::Tensor,
+    ) -> Result<Self::Tensor> {
+        self.add(skip, &self.activation(act, x)?)
+    }
     /// dL/dx from the forward input x and dL/dy.
     fn activation_backward(
         &self,

@@ -1,4 +1,5 @@
-//! Temporal 1-D convolution over [batch, channels, time], stride 1, "same" output length.
+//! Temporal 1-D convolution over [batch, channels, time] (or [channels, batch, time]), stride 1,
+//! "same" output length.
 use super::super::TensorOps;
 use crate::error::{Error, Result};
 
@@ -18,17 +19,81 @@ impl Padding {
     }
 }
 
+/// How a convolution's input and output are laid out.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ConvLayout {
+    /// [batch, channels, time], PyTorch's.
+    #[default]
+    BatchMajor,
+    /// [channels, batch, time]: the layout a lowered convolution's product reads and writes
+    /// (columns b·T + t), so a stack of convolutions in it runs no transposes between layers,
+    /// and a 1-wide kernel needs no column buffer at all.
+    ChannelMajor,
+}
+
+impl ConvLayout {
+    /// Where the frames of (batch item b, channel c) start, for `batch` items of `channels`.
+    pub fn row_start(
+        self,
+        b: usize,
+        c: usize,
+        batch: usize,
+        channels: usize,
+        time: usize,
+    ) -> usize {
+        match self {
+            ConvLayout::BatchMajor => (b * channels + c) * time,
+            ConvLayout::ChannelMajor => (c * batch + b) * time,
+        }
+    }
+    /// The shape of `batch` items of `channels` over `time` frames.
+    pub fn shape(self, batch: usize, channels: usize, time: usize) -> [usize; 3] {
+        match self {
+            ConvLayout::BatchMajor => [batch, channels, time],
+            ConvLayout::ChannelMajor => [channels, batch, time],
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Conv1dSpec {
     pub padding: Padding,
     pub dilation: usize,
+    pub layout: ConvLayout,
+}
+
+impl Conv1dSpec {
+    /// Dilation 1, batch-major.
+    pub fn new(padding: Padding) -> Self {
+        Conv1dSpec { padding, dilation: 1, layout: ConvLayout::BatchMajor }
+    }
 }
 
 impl Default for Conv1dSpec {
     fn default() -> Self {
-        Conv1dSpec { padding: Padding::Zero, dilation: 1 }
+        Conv1dSpec::new(Padding::Zero)
     }
 }
+
+/// What `conv1d_backward` does with dL/dx.
+#[derive(Debug)]
+pub enum InputGrad<'a, T> {
+    /// Returns it as a new tensor.
+    New,
+    /// Adds it into this tensor (x's shape) and returns nothing: a residual block's gradient
+    /// sums its branch and its skip this way without an add of its own.
+    AddTo(&'a T),
+    /// Computes none (the first layer of a net, whose input needs no gradient).
+    Skip,
+}
+
+// by hand: a derive would ask T: Copy, and only the reference is copied
+impl<T> Clone for InputGrad<'_, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for InputGrad<'_, T> {}
 
 /// Resolved sizes of a conv1d call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -41,7 +106,8 @@ pub struct Conv1dDims {
 }
 
 pub trait Conv1dOps: TensorOps {
-    /// x [B, Cin, T], w [Cout, Cin, K] (K odd), bias [Cout] → y [B, Cout, T].
+    /// x [B, Cin, T], w [Cout, Cin, K] (K odd), bias [Cout] → y [B, Cout, T]; x [Cin, B, T] →
+    /// y [Cout, B, T] with `spec.layout` channel-major.
     fn conv1d(
         &self,
         x: &Self::Tensor,
@@ -61,9 +127,10 @@ pub trait Conv1dOps: TensorOps {
     ) -> Result<(Self::Tensor, Option<Self::Tensor>)> {
         Ok((self.conv1d(x, w, bias, spec)?, None))
     }
-    /// Returns dL/dx and adds dL/dw into `dw` and dL/dbias into `dbias`, each where given (`None`
-    /// for frozen weights, whose gradients then are not computed). `saved` is what
-    /// `conv1d_saving` returned for this x and spec, if anything.
+    /// dL/dx as `dx` asks (returned for [`InputGrad::New`], else None), and adds dL/dw into `dw`
+    /// and dL/dbias into `dbias`, each where given (`None` for frozen weights, whose gradients
+    /// then are not computed). `saved` is what `conv1d_saving` returned for this x and spec, if
+    /// anything.
     #[allow(clippy::too_many_arguments)]
     fn conv1d_backward(
         &self,
@@ -74,7 +141,8 @@ pub trait Conv1dOps: TensorOps {
         spec: Conv1dSpec,
         dw: Option<&Self::Tensor>,
         dbias: Option<&Self::Tensor>,
-    ) -> Result<Self::Tensor>;
+        dx: InputGrad<'_, Self::Tensor>,
+    ) -> Result<Option<Self::Tensor>>;
 }
 
 /// The largest im2col column buffer a training forward keeps for its backward (16 MiB). Keeping
@@ -92,10 +160,17 @@ pub fn conv1d_dims(
 ) -> Result<Conv1dDims> {
     let bad = |why: String| Error::shape(op, format!("x {x:?}, w {w:?}: {why}"));
     if x.len() != 3 || w.len() != 3 {
-        return Err(bad("x must be [B, Cin, T] and w [Cout, Cin, K]".into()));
+        return Err(bad(match spec.layout {
+            ConvLayout::BatchMajor => "x must be [B, Cin, T] and w [Cout, Cin, K]".into(),
+            ConvLayout::ChannelMajor => "x must be [Cin, B, T] and w [Cout, Cin, K]".into(),
+        }));
     }
-    if x[1] != w[1] {
-        return Err(bad(format!("x has {} channels, w expects {}", x[1], w[1])));
+    let (batch, c_in) = match spec.layout {
+        ConvLayout::BatchMajor => (x[0], x[1]),
+        ConvLayout::ChannelMajor => (x[1], x[0]),
+    };
+    if c_in != w[1] {
+        return Err(bad(format!("x has {c_in} channels, w expects {}", w[1])));
     }
     if w[2].is_multiple_of(2) {
         return Err(bad(format!("kernel size {} is even; only odd sizes keep the length", w[2])));
@@ -113,7 +188,7 @@ pub fn conv1d_dims(
     if x.iter().chain(w.iter()).any(|&d| d == 0) {
         return Err(bad("empty tensor".into()));
     }
-    Ok(Conv1dDims { batch: x[0], c_in: x[1], c_out: w[0], time: x[2], kernel: w[2] })
+    Ok(Conv1dDims { batch, c_in, c_out: w[0], time: x[2], kernel: w[2] })
 }
 
 /// Where padded position `i` (may be negative or past the end) reads from, or None for a zero.

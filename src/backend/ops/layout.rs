@@ -33,6 +33,16 @@ pub trait LayoutOps: TensorOps {
         let y = self.swap_axes12(&self.reshape(x, &[s[0], s[1], s[2], 1])?)?;
         self.reshape(&y, &[s[0], s[2], s[1]])
     }
+    /// [A, B, C] → [B, A, C]: between the batch-major [B, C, T] and channel-major [C, B, T]
+    /// conv layouts (`ConvLayout`). Its backward is the same call on the gradient.
+    fn swap_leading2(&self, x: &Self::Tensor) -> Result<Self::Tensor> {
+        let s = x.shape().to_vec();
+        if s.len() != 3 {
+            return Err(Error::shape("swap_leading2", format!("expected a 3-D tensor, got {s:?}")));
+        }
+        let y = self.swap_axes12(&self.reshape(x, &[1, s[0], s[1], s[2]])?)?;
+        self.reshape(&y, &[s[1], s[0], s[2]])
+    }
 }
 
 /// (rows, Da, Db) for a concat.

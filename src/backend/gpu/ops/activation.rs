@@ -3,7 +3,7 @@
 use super::super::{GpuBackend, GpuTensor};
 use super::vec4_entry;
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::{expect_same_numel, Activation, ActivationOps, TensorMeta};
+use crate::backend::{expect_same_numel, Activation, ActivationOps, ElementwiseOps, TensorMeta};
 use crate::error::Result;
 
 super::uniform!(ActivationParams mirrors "activation"::"Params" { n: u32, slope: f32, _pad0: u32, _pad1: u32 });
@@ -23,6 +23,27 @@ impl ActivationOps for GpuBackend {
             &p,
             &[(1, x.buffer()), (3, y.buffer())],
             self.grid_elementwise(count),
+        )?;
+        Ok(y)
+    }
+
+    fn add_activation(
+        &self,
+        act: Activation,
+        skip: &GpuTensor,
+        x: &GpuTensor,
+    ) -> Result<GpuTensor> {
+        let n = expect_same_numel("add_activation", skip.shape(), x.shape())?;
+        if !n.is_multiple_of(4) {
+            return self.add(skip, &self.activation(act, x)?);
+        }
+        let y = self.empty(x.shape(), "add_activation output")?;
+        let p = ActivationParams { n: (n / 4) as u32, slope: act.slope(), ..Default::default() };
+        self.launch(
+            &kernel("add_activation_forward4", act),
+            &p,
+            &[(1, x.buffer()), (2, skip.buffer()), (3, y.buffer())],
+            self.grid_elementwise(n / 4),
         )?;
         Ok(y)
     }

@@ -9,7 +9,8 @@ use super::matmul::matmul_row_bias;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, SAVED_COLUMNS_MAX_BYTES};
 use crate::backend::{
-    expect_shape, Conv1dOps, Conv1dSpec, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
+    expect_shape, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad, MatmulOps,
+    ReduceOps, TensorMeta, TensorOps, Transpose,
 };
 use crate::error::{Error, Result};
 
@@ -17,11 +18,19 @@ super::uniform!(Conv1dParams mirrors "conv1d"::"Params" {
     batch: u32, c_in: u32, c_out: u32, time: u32, kernel: u32, dilation: u32,
     /// 0 zero, 1 reflect
     padding: u32,
-    /// 1: has bias
+    /// 1: has bias; 2: x and dx channel-major (im2col, col2im); 4: col2im adds into dx
     flags: u32,
 });
 
-fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> Conv1dParams {
+const FLAG_BIAS: u32 = 1;
+const FLAG_CHANNEL_MAJOR: u32 = 2;
+const FLAG_ADD_INTO: u32 = 4;
+
+fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
+    let layout = match spec.layout {
+        ConvLayout::BatchMajor => 0,
+        ConvLayout::ChannelMajor => FLAG_CHANNEL_MAJOR,
+    };
     Conv1dParams {
         batch: d.batch as u32,
         c_in: d.c_in as u32,
@@ -30,7 +39,7 @@ fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> Conv1dParams {
         kernel: d.kernel as u32,
         dilation: spec.dilation as u32,
         padding: spec.padding.kernel_id(),
-        flags: has_bias as u32,
+        flags: flags | layout,
     }
 }
 
@@ -39,6 +48,11 @@ fn params(d: &Conv1dDims, spec: Conv1dSpec, has_bias: bool) -> Conv1dParams {
 fn lowers(be: &GpuBackend, d: &Conv1dDims) -> bool {
     let n = d.batch * d.time * d.c_in * d.kernel;
     (n * 4) as u64 <= be.limits().max_storage_buffer_binding_size && be.kernels().conv_as_matmul
+}
+
+/// Whether channel-major x is its own column buffer: a 1-wide kernel reads each frame itself.
+fn x_is_columns(d: &Conv1dDims, spec: Conv1dSpec) -> bool {
+    d.kernel == 1 && spec.layout == ConvLayout::ChannelMajor
 }
 
 /// The column buffer [Cin·K, B·T] where the convolution [`lowers`], else None (use the direct
@@ -52,14 +66,23 @@ fn im2col(
     if !lowers(be, d) {
         return Ok(None);
     }
-    let cols = be.empty(&[d.c_in * d.kernel, d.batch * d.time], "conv1d columns")?;
+    let shape = [d.c_in * d.kernel, d.batch * d.time];
+    if x_is_columns(d, spec) {
+        return Ok(Some(be.reshape(x, &shape)?));
+    }
+    let cols = be.empty(&shape, "conv1d columns")?;
     be.launch(
         &KernelId::new("conv1d", if d.time.is_multiple_of(4) { "im2col4" } else { "im2col" }),
-        &params(d, spec, false),
+        &params(d, spec, 0),
         &[(1, x.buffer()), (5, cols.buffer())],
         grid_1d(d.batch * d.c_in * d.kernel, 64),
     )?;
     Ok(Some(cols))
+}
+
+/// The spec's convolution in the batch-major layout, for the direct kernels.
+fn batch_major(spec: Conv1dSpec) -> Conv1dSpec {
+    Conv1dSpec { layout: ConvLayout::BatchMajor, ..spec }
 }
 
 /// The forward, and the im2col columns where it lowered x to them.
@@ -77,17 +100,43 @@ fn conv1d_forward(
     if let Some(cols) = im2col(be, x, &d, spec)? {
         let w2 = be.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
         let y = matmul_row_bias(be, &w2, Transpose::No, &cols, Transpose::No, bias)?;
-        return Ok((swap01(be, &be.reshape(&y, &[d.c_out, d.batch, d.time])?)?, Some(cols)));
+        let y = be.reshape(&y, &[d.c_out, d.batch, d.time])?;
+        let y = match spec.layout {
+            ConvLayout::BatchMajor => swap01(be, &y)?,
+            ConvLayout::ChannelMajor => y,
+        };
+        return Ok((y, Some(cols)));
+    }
+    if spec.layout == ConvLayout::ChannelMajor {
+        // the direct kernel reads batch-major x: transpose around it
+        let (y, _) = conv1d_forward(be, &swap01(be, x)?, w, bias, batch_major(spec))?;
+        return Ok((swap01(be, &y)?, None));
     }
     let y = be.empty(&[d.batch, d.c_out, d.time], "conv1d output")?;
     let bias_buf = bias.map_or(be.placeholder(), |b| b.buffer());
     be.launch(
         &KernelId::new("conv1d", "conv1d_forward"),
-        &params(&d, spec, bias.is_some()),
+        &params(&d, spec, if bias.is_some() { FLAG_BIAS } else { 0 }),
         &[(1, x.buffer()), (2, w.buffer()), (3, bias_buf), (5, y.buffer())],
         grid_1d(d.batch * d.c_out * d.time, 64),
     )?;
     Ok((y, None))
+}
+
+/// Where dx goes: a new tensor (false), or the one given to add into (true).
+fn dx_target(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    mode: InputGrad<'_, GpuTensor>,
+) -> Result<Option<(GpuTensor, bool)>> {
+    Ok(match mode {
+        InputGrad::New => Some((be.empty(x.shape(), "conv1d dx")?, false)),
+        InputGrad::AddTo(t) => {
+            expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
+            Some((t.clone(), true))
+        }
+        InputGrad::Skip => None,
+    })
 }
 
 impl Conv1dOps for GpuBackend {
@@ -123,24 +172,60 @@ impl Conv1dOps for GpuBackend {
         spec: Conv1dSpec,
         dw: Option<&GpuTensor>,
         dbias: Option<&GpuTensor>,
-    ) -> Result<GpuTensor> {
+        dx_mode: InputGrad<'_, GpuTensor>,
+    ) -> Result<Option<GpuTensor>> {
         let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
-        expect_shape("conv1d_backward", "dy", dy.shape(), &[d.batch, d.c_out, d.time])?;
+        let y_shape = spec.layout.shape(d.batch, d.c_out, d.time);
+        expect_shape("conv1d_backward", "dy", dy.shape(), &y_shape)?;
         if let Some(dw) = dw {
             expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
         }
-        let p = params(&d, spec, false);
         if let Some(db) = dbias {
             expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
         }
         let lowered = lowers(self, &d);
+        if !lowered && spec.layout == ConvLayout::ChannelMajor {
+            // the direct kernels read batch-major tensors: transpose around them
+            let dx = self.conv1d_backward(
+                &swap01(self, x)?,
+                None,
+                w,
+                &swap01(self, dy)?,
+                batch_major(spec),
+                dw,
+                dbias,
+                match dx_mode {
+                    InputGrad::Skip => InputGrad::Skip,
+                    _ => InputGrad::New,
+                },
+            )?;
+            let Some(dx) = dx else { return Ok(None) };
+            let dx = swap01(self, &dx)?;
+            if let InputGrad::AddTo(t) = dx_mode {
+                expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
+                self.accumulate(t, &dx, 1.0)?;
+                return Ok(None);
+            }
+            return Ok(Some(dx));
+        }
         // a lowered convolution's weight gradient sums the bias gradient beside it
         if let (Some(db), false) = (dbias, lowered && dw.is_some()) {
-            self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?;
+            match spec.layout {
+                ConvLayout::BatchMajor => {
+                    self.sum_outer_inner(dy, d.batch, d.c_out, d.time, db, true)?
+                }
+                ConvLayout::ChannelMajor => {
+                    self.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?
+                }
+            }
         }
         if lowered {
             let w2 = self.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
-            let dy2 = swap01(self, dy)?;
+            // dy as [Cout, B·T], the product's layout
+            let dy2 = match spec.layout {
+                ConvLayout::BatchMajor => swap01(self, dy)?,
+                ConvLayout::ChannelMajor => dy.clone(),
+            };
             let dy2 = self.reshape(&dy2, &[d.c_out, d.batch * d.time])?;
             // dw needs the columns of x: the forward's where it kept them; frozen weights
             // need neither
@@ -177,26 +262,50 @@ impl Conv1dOps for GpuBackend {
                     }
                 }
             }
+            if x_is_columns(&d, spec) {
+                // dcols = Wᵀ·dy is dx itself
+                let cols_shape = [d.c_in, d.batch * d.time];
+                return match dx_mode {
+                    InputGrad::New => {
+                        let dx = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
+                        Ok(Some(self.reshape(&dx, x.shape())?))
+                    }
+                    InputGrad::AddTo(t) => {
+                        expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
+                        let into = self.reshape(t, &cols_shape)?;
+                        self.matmul_accumulate(&w2, Transpose::Yes, &dy2, Transpose::No, &into)?;
+                        Ok(None)
+                    }
+                    InputGrad::Skip => Ok(None),
+                };
+            }
+            let Some((dx, add_into)) = dx_target(self, x, dx_mode)? else { return Ok(None) };
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
-            let dx = self.empty(x.shape(), "conv1d dx")?;
             self.launch(
                 &KernelId::new(
                     "conv1d",
                     if d.time.is_multiple_of(4) { "col2im4" } else { "col2im" },
                 ),
-                &p,
+                &params(&d, spec, if add_into { FLAG_ADD_INTO } else { 0 }),
                 &[(4, dcols.buffer()), (5, dx.buffer())],
                 grid_1d(d.batch * d.c_in, 64),
             )?;
-            return Ok(dx);
+            return Ok((!add_into).then_some(dx));
         }
-        let dx = self.empty(x.shape(), "conv1d dx")?;
-        self.launch(
-            &KernelId::new("conv1d", "conv1d_backward_input"),
-            &p,
-            &[(2, w.buffer()), (4, dy.buffer()), (5, dx.buffer())],
-            grid_1d(d.batch * d.c_in * d.time, 64),
-        )?;
+        let p = params(&d, spec, 0);
+        let target = dx_target(self, x, dx_mode)?;
+        if let Some((dx, add_into)) = &target {
+            let out = if *add_into { self.empty(x.shape(), "conv1d dx")? } else { dx.clone() };
+            self.launch(
+                &KernelId::new("conv1d", "conv1d_backward_input"),
+                &p,
+                &[(2, w.buffer()), (4, dy.buffer()), (5, out.buffer())],
+                grid_1d(d.batch * d.c_in * d.time, 64),
+            )?;
+            if *add_into {
+                self.accumulate(dx, &out, 1.0)?;
+            }
+        }
         if let Some(dw) = dw {
             self.launch(
                 &KernelId::new("conv1d", "conv1d_backward_weight"),
@@ -205,6 +314,6 @@ impl Conv1dOps for GpuBackend {
                 grid_1d(d.c_out * d.c_in * d.kernel, 64),
             )?;
         }
-        Ok(dx)
+        Ok(target.and_then(|(dx, add_into)| (!add_into).then_some(dx)))
     }
 }

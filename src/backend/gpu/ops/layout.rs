@@ -102,6 +102,10 @@ impl LayoutOps for GpuBackend {
         )?;
         Ok(y)
     }
+    fn swap_leading2(&self, x: &GpuTensor) -> Result<GpuTensor> {
+        swap01(self, x)
+    }
+
     fn swap_axes12(&self, x: &GpuTensor) -> Result<GpuTensor> {
         let s = x.shape();
         if s.len() != 4 {
