@@ -11,7 +11,15 @@ struct Params {
     kernel: u32,
     dilation: u32,
     padding: u32, // 0 zero, 1 reflect
-    flags: u32,   // 1: has bias; 2: x and dx are [C, B, T] (im2col, col2im); 4: col2im adds into dx
+    flags: u32,   // 1: has bias; 2: x and dx are [C, B, T]; 4: col2im and fold_borders add into dx;
+                  // 8: im2col takes the taps mirrored (k reads the offset of K-1-k)
+    // im2col writes out_time frames per row, frame t reading source frame t + in_shift + offset;
+    // fold_borders reads rows of out_time frames, frame s at s + in_shift. The forward's im2col
+    // has out_time = time and in_shift = 0.
+    out_time: u32,
+    in_shift: i32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -153,7 +161,9 @@ fn im2col_row(idx: u32) -> Im2colRow {
     let bi = idx % P.batch;
     let ck = idx / P.batch;
     let c = ck / P.kernel;
-    return Im2colRow(tap_offset(ck % P.kernel), x_row_start(bi, c), ck * P.batch * P.time + bi * P.time);
+    var k = ck % P.kernel;
+    if ((P.flags & 8u) != 0u) { k = P.kernel - 1u - k; }
+    return Im2colRow(P.in_shift + tap_offset(k), x_row_start(bi, c), ck * P.batch * P.out_time + bi * P.out_time);
 }
 
 // One invocation per (row c·K + k, batch item), looping over time: on CPU-type adapters integer
@@ -163,7 +173,7 @@ fn im2col(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let idx = linear_index(wg, nwg, lid, WG);
     if (idx >= P.batch * P.c_in * P.kernel) { return; }
     let row = im2col_row(idx);
-    for (var t = 0u; t < P.time; t++) {
+    for (var t = 0u; t < P.out_time; t++) {
         let s = source_frame(i32(t) + row.off);
         var v = 0.0;
         if (s >= 0) { v = x[row.x_row + u32(s)]; }
@@ -214,7 +224,7 @@ fn im2col4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
     let off = row.off;
     let x_row = row.x_row;
     let out_row = row.out_row;
-    let groups = i32(P.time / 4u);
+    let groups = i32(P.out_time / 4u);
     // groups whose frames 4g + off .. 4g + off + 3 all lie inside the clip: g_lo <= g < g_hi
     let g_lo = u32(clamp(-floor_div4(off), 0, groups));
     let g_hi = u32(clamp(floor_div4(i32(P.time) - 4 - off) + 1, i32(g_lo), groups));
@@ -289,4 +299,66 @@ fn col2im4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
         col2im_store4(out4_row + g, acc);
     }
     for (var g = g_hi; g < u32(groups); g++) { col2im_store4(out4_row + g, col2im_group_by_frame(c, bi, g)); }
+}
+
+// The input gradient of a lowered convolution from the transposed product (ops/conv1d.rs):
+// e = Wᵀ-as-[Cin, Cout·K] times the columns of dy with mirrored taps, over the padded frames
+// -reach .. T-1+reach (row r of e holds padded frame r + in_shift, in_shift = -reach, rows of
+// out_time frames, channel-major). Frame s of dx gathers e at s itself and, with reflect
+// padding, at the mirrored padded frames -s and 2(T-1) - s that read it. One invocation per
+// (channel, batch item); frame groups away from the borders read e with two aligned vec4s.
+fn fold_frame(e_row: u32, s: i32) -> f32 {
+    let t_len = i32(P.time);
+    let reach = -P.in_shift;
+    var sum = dy_at(e_row + u32(s + reach));
+    if (P.padding == 1u) {
+        if (s > 0 && s <= reach) { sum += dy_at(e_row + u32(reach - s)); }
+        if (s < t_len - 1 && s >= t_len - 1 - reach) { sum += dy_at(e_row + u32(2 * (t_len - 1) - s + reach)); }
+    }
+    return sum;
+}
+
+@compute @workgroup_size(64)
+fn fold_borders(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in) { return; }
+    let bi = idx % P.batch;
+    let c = idx / P.batch;
+    let e_row = (c * P.batch + bi) * P.out_time;
+    let out_row = x_row_start(bi, c);
+    let add_into = (P.flags & 4u) != 0u;
+    for (var su = 0u; su < P.time; su++) {
+        var v = fold_frame(e_row, i32(su));
+        if (add_into) { v += out[out_row + su]; }
+        out[out_row + su] = v;
+    }
+}
+
+fn fold_group_by_frame(e_row: u32, g: u32) -> vec4<f32> {
+    let s0 = i32(4u * g);
+    return vec4(fold_frame(e_row, s0), fold_frame(e_row, s0 + 1), fold_frame(e_row, s0 + 2), fold_frame(e_row, s0 + 3));
+}
+
+// T and out_time multiples of 4.
+@compute @workgroup_size(64)
+fn fold_borders4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in) { return; }
+    let bi = idx % P.batch;
+    let c = idx / P.batch;
+    let e_row = (c * P.batch + bi) * P.out_time;
+    let out4_row = x_row_start(bi, c) / 4u;
+    let groups = i32(P.time / 4u);
+    let reach = -P.in_shift;
+    // groups of frames s0 .. s0+3 with s0 > reach and s0 + 3 < T - 1 - reach read e only at s + reach
+    let g_lo = u32(clamp(floor_div4(reach) + 1, 0, groups));
+    let g_hi = u32(clamp(floor_div4(i32(P.time) - 5 - reach) + 1, i32(g_lo), groups));
+    let q = floor_div4(reach);
+    let r = mod4(reach);
+    for (var g = 0u; g < g_lo; g++) { col2im_store4(out4_row + g, fold_group_by_frame(e_row, g)); }
+    for (var g = g_lo; g < g_hi; g++) {
+        let a = u32(i32(e_row / 4u + g) + q);
+        col2im_store4(out4_row + g, shift4(dy4[a], dy4[a + select(0u, 1u, r != 0u)], r));
+    }
+    for (var g = g_hi; g < u32(groups); g++) { col2im_store4(out4_row + g, fold_group_by_frame(e_row, g)); }
 }

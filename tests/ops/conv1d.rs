@@ -101,6 +101,14 @@ fn conv1d_forward_and_backward() {
         (3, 7, 4, 33, 5, channel_major(zero(2))),
         (2, 5, 3, 33, 1, channel_major(zero(1))),
         (3, 7, 4, 32, 5, channel_major(zero(2))),
+        // 32 input channels or more: the input gradient through the transposed product, in
+        // both layouts, with T a multiple of 4 or not, dilation, a reach of most of the clip
+        (2, 32, 8, 60, 5, zero(1)),
+        (2, 40, 3, 33, 3, reflect(2)),
+        (1, 32, 4, 30, 7, channel_major(reflect(1))),
+        (2, 32, 5, 33, 5, channel_major(zero(3))),
+        (1, 32, 2, 8, 7, reflect(1)),
+        (1, 33, 2, 12, 11, channel_major(reflect(1))),
     ];
     // the lowered convolution keeps its columns for the backward (compared above against the
     // backward that lowers x again); the direct kernels have none to keep

@@ -7,7 +7,7 @@ use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::layout::swap01;
 use super::matmul::matmul_row_bias;
 use crate::backend::gpu::pipelines::KernelId;
-use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, SAVED_COLUMNS_MAX_BYTES};
+use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES};
 use crate::backend::{
     expect_shape, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad, MatmulOps,
     ReduceOps, TensorMeta, TensorOps, Transpose,
@@ -18,13 +18,18 @@ super::uniform!(Conv1dParams mirrors "conv1d"::"Params" {
     batch: u32, c_in: u32, c_out: u32, time: u32, kernel: u32, dilation: u32,
     /// 0 zero, 1 reflect
     padding: u32,
-    /// 1: has bias; 2: x and dx channel-major (im2col, col2im); 4: col2im adds into dx
+    /// 1: has bias; 2: x and dx channel-major; 4: col2im and fold_borders add into dx; 8:
+    /// im2col mirrors the taps
     flags: u32,
+    /// im2col's frames per output row and the shift of its source frames; fold_borders' frames
+    /// per input row and where frame 0 sits in it
+    out_time: u32, in_shift: i32, _pad0: u32, _pad1: u32,
 });
 
 const FLAG_BIAS: u32 = 1;
 const FLAG_CHANNEL_MAJOR: u32 = 2;
 const FLAG_ADD_INTO: u32 = 4;
+const FLAG_MIRRORED_TAPS: u32 = 8;
 
 fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
     let layout = match spec.layout {
@@ -40,6 +45,8 @@ fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
         dilation: spec.dilation as u32,
         padding: spec.padding.kernel_id(),
         flags: flags | layout,
+        out_time: d.time as u32,
+        ..Default::default()
     }
 }
 
@@ -78,6 +85,79 @@ fn im2col(
         grid_1d(d.batch * d.c_in * d.kernel, 64),
     )?;
     Ok(Some(cols))
+}
+
+/// Whether dL/dx goes through the transposed product (`input_grad_transposed`) rather than
+/// dcols = Wᵀ·dy and col2im: where Cin fills a 32-row tile of the texture kernel, the product
+/// [Cin, Cout·K]·[Cout·K, B·(T + 2·reach)] has K times fewer rows of output than dcols
+/// [Cin·K, Cout]·[Cout, B·T] for about the same work. Measured on lavapipe (f_δ's residual
+/// layers, 32 channels, K = 5, B·T = 3840): the dcols product took 3.3 ms in a step's profile
+/// against 1.75 ms for the forward-shaped one, and col2im 2.0 ms.
+fn transposed_input_grad(be: &GpuBackend, d: &Conv1dDims, spec: Conv1dSpec) -> bool {
+    let ext = extended_frames(d, spec);
+    let cols = (d.c_out * d.kernel * d.batch * ext * 4) as u64;
+    d.kernel > 1 && d.c_in >= 32 && cols <= be.limits().max_storage_buffer_binding_size
+}
+
+/// The padded frames -reach .. T-1+reach that the transposed product covers, rounded up to a
+/// multiple of 4 where T is one (the four-frame kernels' rows then start on vec4 boundaries).
+fn extended_frames(d: &Conv1dDims, spec: Conv1dSpec) -> usize {
+    let ext = d.time + 2 * (d.kernel / 2) * spec.dilation;
+    if d.time.is_multiple_of(4) {
+        ext.next_multiple_of(4)
+    } else {
+        ext
+    }
+}
+
+/// dL/dx of a lowered convolution as a convolution of dy: e = W'·cols'(dy), with W' = w as
+/// [Cin, Cout·K] (w with its two leading axes swapped) and cols' the zero-padded columns of dy
+/// with mirrored taps over the padded frames -reach .. T-1+reach; then frame s of dx gathers e
+/// at s and, with reflect padding, at the padded frames that read s (`fold_borders`).
+fn input_grad_transposed(
+    be: &GpuBackend,
+    d: &Conv1dDims,
+    spec: Conv1dSpec,
+    w: &GpuTensor,
+    dy: &GpuTensor,
+    dx: &GpuTensor,
+    add_into: bool,
+) -> Result<()> {
+    let reach = ((d.kernel / 2) * spec.dilation) as i32;
+    let ext = extended_frames(d, spec);
+    let four = d.time.is_multiple_of(4);
+    let layout = params(d, spec, 0).flags;
+    // dy's columns: dy has Cout channels, read with zero padding
+    let cols = be.empty(&[d.c_out * d.kernel, d.batch * ext], "conv1d transposed columns")?;
+    let dy_dims = Conv1dDims { c_in: d.c_out, c_out: d.c_in, ..*d };
+    let im2col_params = Conv1dParams {
+        padding: Padding::Zero.kernel_id(),
+        flags: layout | FLAG_MIRRORED_TAPS,
+        out_time: ext as u32,
+        in_shift: -reach,
+        ..params(&dy_dims, spec, 0)
+    };
+    be.launch(
+        &KernelId::new("conv1d", if four { "im2col4" } else { "im2col" }),
+        &im2col_params,
+        &[(1, dy.buffer()), (5, cols.buffer())],
+        grid_1d(d.batch * d.c_out * d.kernel, 64),
+    )?;
+    let w_swapped = swap01(be, w)?;
+    let w_t = be.reshape(&w_swapped, &[d.c_in, d.c_out * d.kernel])?;
+    let e = be.matmul(&w_t, Transpose::No, &cols, Transpose::No, None)?;
+    let fold_params = Conv1dParams {
+        flags: layout | if add_into { FLAG_ADD_INTO } else { 0 },
+        out_time: ext as u32,
+        in_shift: -reach,
+        ..params(d, spec, 0)
+    };
+    be.launch(
+        &KernelId::new("conv1d", if four { "fold_borders4" } else { "fold_borders" }),
+        &fold_params,
+        &[(4, e.buffer()), (5, dx.buffer())],
+        grid_1d(d.batch * d.c_in, 64),
+    )
 }
 
 /// The spec's convolution in the batch-major layout, for the direct kernels.
@@ -280,6 +360,10 @@ impl Conv1dOps for GpuBackend {
                 };
             }
             let Some((dx, add_into)) = dx_target(self, x, dx_mode)? else { return Ok(None) };
+            if transposed_input_grad(self, &d, spec) {
+                input_grad_transposed(self, &d, spec, w, dy, &dx, add_into)?;
+                return Ok((!add_into).then_some(dx));
+            }
             let dcols = self.matmul(&w2, Transpose::Yes, &dy2, Transpose::No, None)?;
             self.launch(
                 &KernelId::new(
