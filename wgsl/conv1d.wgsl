@@ -238,6 +238,61 @@ fn im2col4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: v
     for (var g = g_hi; g < u32(groups); g++) { out4[out_row / 4u + g] = im2col_group_by_frame(x_row, g, off); }
 }
 
+// im2col4 with all K taps of one (channel, batch item) in one invocation, for kernel sizes known
+// when the pipeline is made (TAPS, DILATION, MIRRORED: the transposed product's columns, source
+// frames shifted by -reach and taps mirrored). Each frame group loads the few vec4s that its K
+// taps read once into a window, where im2col4 loads two per tap: lavapipe loads per lane, so
+// the loads, not the copies, are what an im2col costs there.
+override TAPS: u32 = 1u;
+override DILATION: u32 = 1u;
+override MIRRORED: bool = false;
+// the window's size: the launcher uses this entry point for taps at most 4·(WINDOW - 2) frames
+// apart (ops/conv1d.rs, IM2COL_WINDOW_FRAMES)
+const WINDOW: u32 = 8u;
+
+fn tap_offset_fixed(k: u32) -> i32 {
+    let reach = i32(TAPS / 2u) * i32(DILATION);
+    let kk = select(k, TAPS - 1u - k, MIRRORED);
+    return (i32(kk) - i32(TAPS / 2u)) * i32(DILATION) - select(0, reach, MIRRORED);
+}
+
+@compute @workgroup_size(64)
+fn im2col4_taps(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= P.batch * P.c_in) { return; }
+    let bi = idx % P.batch;
+    let c = idx / P.batch;
+    let x_row = x_row_start(bi, c);
+    let groups = i32(P.out_time / 4u);
+    let tap_rows4 = P.batch * P.out_time / 4u; // between the rows of consecutive taps
+    let out0 = (c * TAPS * P.batch * P.out_time + bi * P.out_time) / 4u;
+    // the lowest and highest offsets bound the groups that every tap reads inside the clip
+    let off_lo = min(tap_offset_fixed(0u), tap_offset_fixed(TAPS - 1u));
+    let off_hi = max(tap_offset_fixed(0u), tap_offset_fixed(TAPS - 1u));
+    let g_lo = u32(clamp(-floor_div4(off_lo), 0, groups));
+    let g_hi = u32(clamp(floor_div4(i32(P.time) - 4 - off_hi) + 1, i32(g_lo), groups));
+    let q_lo = floor_div4(off_lo);
+    // vec4s a0 .. a0 + span - 1: the highest tap reads the vec4 after its first only when it
+    // starts inside one (a window never reads past the clip)
+    let span = u32(floor_div4(off_hi) - q_lo) + select(1u, 2u, mod4(off_hi) != 0u);
+    for (var g = 0u; g < g_lo; g++) {
+        for (var k = 0u; k < TAPS; k++) { out4[out0 + k * tap_rows4 + g] = im2col_group_by_frame(x_row, g, tap_offset_fixed(k)); }
+    }
+    for (var g = g_lo; g < g_hi; g++) {
+        var win: array<vec4<f32>, WINDOW>;
+        let a0 = u32(i32(x_row / 4u + g) + q_lo);
+        for (var i = 0u; i < min(span, WINDOW); i++) { win[i] = x4[a0 + i]; }
+        for (var k = 0u; k < TAPS; k++) {
+            let off = tap_offset_fixed(k);
+            let w = u32(floor_div4(off) - q_lo);
+            out4[out0 + k * tap_rows4 + g] = shift4(win[w], win[min(w + 1u, WINDOW - 1u)], mod4(off));
+        }
+    }
+    for (var g = g_hi; g < u32(groups); g++) {
+        for (var k = 0u; k < TAPS; k++) { out4[out0 + k * tap_rows4 + g] = im2col_group_by_frame(x_row, g, tap_offset_fixed(k)); }
+    }
+}
+
 // Frame s of col2im's output for channel c of batch item bi, by the per-frame gather.
 fn col2im_frame(c: u32, bi: u32, s: i32) -> f32 {
     let t_len = i32(P.time);

@@ -78,13 +78,40 @@ fn im2col(
         return Ok(Some(be.reshape(x, &shape)?));
     }
     let cols = be.empty(&shape, "conv1d columns")?;
-    be.launch(
-        &KernelId::new("conv1d", if d.time.is_multiple_of(4) { "im2col4" } else { "im2col" }),
-        &params(d, spec, 0),
-        &[(1, x.buffer()), (5, cols.buffer())],
-        grid_1d(d.batch * d.c_in * d.kernel, 64),
-    )?;
+    launch_im2col(be, x, &cols, d, spec, params(d, spec, 0))?;
     Ok(Some(cols))
+}
+
+/// The widest tap span (frames from the first tap to the last) that `im2col4_taps` takes: its
+/// window holds WINDOW = 8 vec4s.
+const IM2COL_WINDOW_FRAMES: usize = 24;
+
+/// Records im2col of `x` into `cols` with `p` (the forward's, or the transposed product's with
+/// its shifted, mirrored taps): all of a row's taps in one invocation where T and the output
+/// length are multiples of 4 and the taps fit its window, else one invocation per tap.
+fn launch_im2col(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    cols: &GpuTensor,
+    d: &Conv1dDims,
+    spec: Conv1dSpec,
+    p: Conv1dParams,
+) -> Result<()> {
+    let four = d.time.is_multiple_of(4) && p.out_time.is_multiple_of(4);
+    let bindings = [(1, x.buffer()), (5, cols.buffer())];
+    if four && (d.kernel - 1) * spec.dilation <= IM2COL_WINDOW_FRAMES {
+        let id = KernelId::new("conv1d", "im2col4_taps")
+            .with("TAPS", d.kernel as f64)
+            .with("DILATION", spec.dilation as f64)
+            .with("MIRRORED", (p.flags & FLAG_MIRRORED_TAPS != 0) as u8 as f64);
+        return be.launch(&id, &p, &bindings, grid_1d(d.batch * d.c_in, 64));
+    }
+    be.launch(
+        &KernelId::new("conv1d", if four { "im2col4" } else { "im2col" }),
+        &p,
+        &bindings,
+        grid_1d(d.batch * d.c_in * d.kernel, 64),
+    )
 }
 
 /// Whether dL/dx goes through the transposed product (`input_grad_transposed`) rather than
@@ -137,12 +164,7 @@ fn input_grad_transposed(
         in_shift: -reach,
         ..params(&dy_dims, spec, 0)
     };
-    be.launch(
-        &KernelId::new("conv1d", if four { "im2col4" } else { "im2col" }),
-        &im2col_params,
-        &[(1, dy.buffer()), (5, cols.buffer())],
-        grid_1d(d.batch * d.c_out * d.kernel, 64),
-    )?;
+    launch_im2col(be, dy, &cols, &dy_dims, spec, im2col_params)?;
     let w_swapped = swap01(be, w)?;
     let w_t = be.reshape(&w_swapped, &[d.c_in, d.c_out * d.kernel])?;
     let e = be.matmul(&w_t, Transpose::No, &cols, Transpose::No, None)?;
