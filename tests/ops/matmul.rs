@@ -325,7 +325,7 @@ fn texture_matmuls_from_several_threads_do_not_share_packed_operands() {
 #[test]
 fn texture_matmul_copied_operands_ignore_stale_padding() {
     // A copied operand leaves its texture's rows past M (or past N) as the previous matmul of
-    // that texture size left them. Fill the textures with NaN through a full-size matmul first:
+    // that texture size left them, and an untransposed B zeroes its rows past K. Fill the textures with NaN through a full-size matmul first:
     // a result that read those rows would be NaN.
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::{MatmulOps, TensorOps};
@@ -356,6 +356,20 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
             ATOL,
         );
     }
+    // K = 33 padded to 64: untransposed B (n = 64) is copied and its padding rows 33..64
+    // zeroed, where the NaN product left NaN (NaN · 0 would still be NaN)
+    let nan = be.from_slice(&vec![f32::NAN; 64 * 64], &[64, 64]).unwrap();
+    be.matmul(&nan, No, &nan, No, None).unwrap();
+    let (m, k, n) = (40, 33, 64);
+    let out = matmul_case(&be, &[m, k], No, &[k, n], No, Some(n));
+    assert!(out.iter().flatten().all(|v| v.is_finite()), "stale K padding of a copied B reached C");
+    compare(
+        "after NaN, K padded",
+        out,
+        matmul_case(&cpu(), &[m, k], No, &[k, n], No, Some(n)),
+        RTOL,
+        ATOL,
+    );
 }
 
 #[test]

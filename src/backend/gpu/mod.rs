@@ -322,19 +322,22 @@ impl GpuBackend {
         self.scratch_textures().bytes
     }
 
-    /// Records a copy of a row-major tensor into a texture (see [`Command::CopyToTexture`]).
+    /// Records a copy of a row-major tensor into a texture from its row `origin_y` on (see
+    /// [`Command::CopyToTexture`]).
     pub(crate) fn copy_to_texture(
         &self,
         src: &GpuTensor,
         dst: &wgpu::Texture,
         bytes_per_row: u32,
         extent: [u32; 3],
+        origin_y: u32,
     ) -> Result<()> {
         self.record(Command::CopyToTexture {
             src: src.buffer().clone(),
             dst: dst.clone(),
             bytes_per_row,
             extent,
+            origin_y,
         })
     }
 

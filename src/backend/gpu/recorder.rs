@@ -27,13 +27,14 @@ pub(super) enum Command {
         dst: wgpu::Buffer,
         size: u64,
     },
-    /// A row-major buffer into a texture: `extent` texels of 16 bytes, `bytes_per_row` a
-    /// multiple of 256.
+    /// A row-major buffer into a texture from its row `origin_y` on: `extent` texels of 16
+    /// bytes, `bytes_per_row` a multiple of 256.
     CopyToTexture {
         src: wgpu::Buffer,
         dst: wgpu::Texture,
         bytes_per_row: u32,
         extent: [u32; 3],
+        origin_y: u32,
     },
 }
 
@@ -227,7 +228,7 @@ impl GpuBackend {
                     enc.clear_buffer(dst, 0, Some(*size));
                     i += 1;
                 }
-                Command::CopyToTexture { src, dst, bytes_per_row, extent } => {
+                Command::CopyToTexture { src, dst, bytes_per_row, extent, origin_y } => {
                     enc.copy_buffer_to_texture(
                         wgpu::TexelCopyBufferInfo {
                             buffer: src,
@@ -240,7 +241,7 @@ impl GpuBackend {
                         wgpu::TexelCopyTextureInfo {
                             texture: dst,
                             mip_level: 0,
-                            origin: wgpu::Origin3d::ZERO,
+                            origin: wgpu::Origin3d { x: 0, y: *origin_y, z: 0 },
                             aspect: wgpu::TextureAspect::All,
                         },
                         wgpu::Extent3d {

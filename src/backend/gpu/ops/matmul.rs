@@ -13,7 +13,7 @@ use crate::backend::ops::matmul::{
     add_row_sums, check_accumulate_target, expect_row_sums, matmul_dims, matmul_out_shape,
     MatmulDims, MatmulOps, Transpose,
 };
-use crate::backend::{expect_shape, TensorMeta};
+use crate::backend::{expect_shape, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 super::uniform!(
@@ -258,10 +258,11 @@ fn copyable(row_floats: u32) -> bool {
 }
 
 /// How an operand reaches its texture: a copy of its stored rows (`rows` rows of `texels`
-/// texels, row-major, layer after layer), or a pack pass of op(X) (`rows` × `cols`, element
-/// (i, p) at i·row_stride + p·col_stride).
+/// texels, row-major, layer after layer; the texture's rows from `rows` to its height zeroed
+/// where `zero_rest`), or a pack pass of op(X) (`rows` × `cols`, element (i, p) at
+/// i·row_stride + p·col_stride).
 enum Fill {
-    Copy { texels: u32, rows: u32 },
+    Copy { texels: u32, rows: u32, zero_rest: bool },
     Pack { rows: u32, cols: u32, row_stride: u32, col_stride: u32 },
 }
 
@@ -276,8 +277,21 @@ fn fill_texture(
 ) -> Result<ScratchTexture> {
     let tex = textures.get(be, slot, extent[0], extent[1], extent[2])?;
     match fill {
-        Fill::Copy { texels, rows } => {
-            be.copy_to_texture(x, &tex.texture, texels * 16, [texels, rows, extent[2]])?
+        Fill::Copy { texels, rows, zero_rest } => {
+            be.copy_to_texture(x, &tex.texture, texels * 16, [texels, rows, extent[2]], 0)?;
+            let pad = extent[1] - rows;
+            if zero_rest && pad > 0 {
+                // from a cleared buffer: a memset and a memcpy on lavapipe, where a pack pass
+                // loads every element lane by lane
+                let zeros = be.zeros(&[(texels * 4 * pad * extent[2]) as usize])?;
+                be.copy_to_texture(
+                    &zeros,
+                    &tex.texture,
+                    texels * 16,
+                    [texels, pad, extent[2]],
+                    rows,
+                )?;
+            }
         }
         Fill::Pack { rows, cols, row_stride, col_stride } => {
             pack(be, x, rows, cols, row_stride, col_stride, rows * cols, extent, &tex.view)?
@@ -294,8 +308,10 @@ fn fill_texture(
 /// - B transposed (op(B) = Bᵀ, B stored N × K): copied in the B_NMAJOR layout.
 ///
 /// A copy leaves the texture's padding as it was, so it is used only where K needs no padding
-/// (stale K padding in both operands could multiply garbage into C); stale rows past M or
-/// columns past N reach only the rows and columns of C that are not stored. The backward
+/// (stale K padding in both operands could multiply garbage into C), except for untransposed B,
+/// whose K padding rows the copy zeroes (A is then packed, with zeros in its K padding: f_δ's
+/// first convolution, K = 33, packed its [33, 3840] columns in 0.96 ms of a loaded step); stale
+/// rows past M or columns past N reach only the rows and columns of C that are not stored. The backward
 /// matmuls (dX = dY·Wᵀ, dW = Xᵀ·dY) are the transposed cases, so at the models' sizes no
 /// operand is packed.
 #[allow(clippy::too_many_arguments)]
@@ -323,7 +339,8 @@ fn record_texture(
     let side = be.limits().max_texture_dimension_2d;
     let k_unpadded = k == t.kp;
     let a_copy = k_unpadded && copyable(if ta == Transpose::No { k } else { m });
-    let b_copy = k_unpadded
+    // untransposed B is copied with its K padding zeroed (`Fill::Copy::zero_rest`)
+    let b_copy = (k_unpadded || tb == Transpose::No)
         && copyable(if tb == Transpose::No { n } else { k })
         && (tb == Transpose::No || t.np <= side);
     let a_kmajor = a_copy && ta == Transpose::Yes;
@@ -340,7 +357,7 @@ fn record_texture(
             0,
             a,
             [t.mp / 4, t.kp, t.a_layers],
-            Fill::Copy { texels: m / 4, rows: k },
+            Fill::Copy { texels: m / 4, rows: k, zero_rest: false },
         )?,
         (false, true) => fill_texture(
             be,
@@ -348,7 +365,7 @@ fn record_texture(
             0,
             a,
             [t.kp / 4, t.mp, t.a_layers],
-            Fill::Copy { texels: k / 4, rows: m },
+            Fill::Copy { texels: k / 4, rows: m, zero_rest: false },
         )?,
         (false, false) => fill_texture(
             be,
@@ -366,7 +383,7 @@ fn record_texture(
             1,
             b,
             [t.kp / 4, t.np, t.b_layers],
-            Fill::Copy { texels: k / 4, rows: n },
+            Fill::Copy { texels: k / 4, rows: n, zero_rest: false },
         )?,
         (false, true) => fill_texture(
             be,
@@ -374,7 +391,7 @@ fn record_texture(
             1,
             b,
             [t.np / 4, t.kp, t.b_layers],
-            Fill::Copy { texels: n / 4, rows: k },
+            Fill::Copy { texels: n / 4, rows: k, zero_rest: true },
         )?,
         (false, false) => fill_texture(
             be,
