@@ -1,6 +1,7 @@
 // Temporal convolution over [batch, channels, time], stride 1, "same" length, zero or reflect
-// padding, optional dilation; the lowering (im2col, col2im) also reads [channels, batch, time]. Forward and both backward halves side by side; the bias gradient is
-// a reduction (reduce.wgsl). Launcher: src/backend/gpu/ops/conv1d.rs.
+// padding, optional dilation; the lowering to matmul (im2col, col2im, fold_borders) also reads
+// and writes [channels, batch, time]. Forward and both backward halves side by side; the bias
+// gradient is a reduction (reduce.wgsl). Launcher: src/backend/gpu/ops/conv1d.rs.
 // Reference: src/backend/cpu/conv1d.rs; the padding rule mirrors ops/conv1d.rs::source_index.
 
 struct Params {

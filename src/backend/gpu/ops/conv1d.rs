@@ -31,11 +31,15 @@ const FLAG_CHANNEL_MAJOR: u32 = 2;
 const FLAG_ADD_INTO: u32 = 4;
 const FLAG_MIRRORED_TAPS: u32 = 8;
 
-fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
-    let layout = match spec.layout {
+/// The flag that tells the kernels x's layout.
+fn layout_flag(spec: Conv1dSpec) -> u32 {
+    match spec.layout {
         ConvLayout::BatchMajor => 0,
         ConvLayout::ChannelMajor => FLAG_CHANNEL_MAJOR,
-    };
+    }
+}
+
+fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
     Conv1dParams {
         batch: d.batch as u32,
         c_in: d.c_in as u32,
@@ -44,7 +48,7 @@ fn params(d: &Conv1dDims, spec: Conv1dSpec, flags: u32) -> Conv1dParams {
         kernel: d.kernel as u32,
         dilation: spec.dilation as u32,
         padding: spec.padding.kernel_id(),
-        flags: flags | layout,
+        flags: flags | layout_flag(spec),
         out_time: d.time as u32,
         ..Default::default()
     }
@@ -153,13 +157,12 @@ fn input_grad_transposed(
     let reach = ((d.kernel / 2) * spec.dilation) as i32;
     let ext = extended_frames(d, spec);
     let four = d.time.is_multiple_of(4);
-    let layout = params(d, spec, 0).flags;
     // dy's columns: dy has Cout channels, read with zero padding
     let cols = be.empty(&[d.c_out * d.kernel, d.batch * ext], "conv1d transposed columns")?;
     let dy_dims = Conv1dDims { c_in: d.c_out, c_out: d.c_in, ..*d };
     let im2col_params = Conv1dParams {
         padding: Padding::Zero.kernel_id(),
-        flags: layout | FLAG_MIRRORED_TAPS,
+        flags: layout_flag(spec) | FLAG_MIRRORED_TAPS,
         out_time: ext as u32,
         in_shift: -reach,
         ..params(&dy_dims, spec, 0)
@@ -169,7 +172,7 @@ fn input_grad_transposed(
     let w_t = be.reshape(&w_swapped, &[d.c_in, d.c_out * d.kernel])?;
     let e = be.matmul(&w_t, Transpose::No, &cols, Transpose::No, None)?;
     let fold_params = Conv1dParams {
-        flags: layout | if add_into { FLAG_ADD_INTO } else { 0 },
+        flags: layout_flag(spec) | if add_into { FLAG_ADD_INTO } else { 0 },
         out_time: ext as u32,
         in_shift: -reach,
         ..params(d, spec, 0)
