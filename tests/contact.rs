@@ -88,14 +88,17 @@ fn short_options(out: &std::path::Path) -> TrainOptions {
         batch: 32,
         max_steps: Some(250),
         out: out.to_path_buf(),
-        optimiser: AdamWConfig::new(3e-3, 1e-2),
+        // clipped: unclipped, 3e-3 diverged on some seeds (P/R from 0.34 to 0.93 over seeds
+        // 1 to 6); clipped at 1.0 with 1e-3, seeds 1 to 6 read P 0.83 to 0.93, R 0.79 to 0.90
+        optimiser: AdamWConfig { clip_norm: Some(1.0), ..AdamWConfig::new(1e-3, 1e-2) },
         log_every: 25,
         ..Default::default()
     }
 }
 
-/// 250 steps of batch 32 on the built-in synthetic set (lr 3e-3) must reach contact precision
-/// and recall of at least 0.6 on its held-out clips (measured: about 0.8).
+/// 250 steps of batch 32 on the built-in synthetic set (lr 1e-3, gradients clipped at 1.0) must
+/// reach contact precision and recall of at least 0.6 on its held-out clips (measured: 0.79 to
+/// 0.93 over seeds 1 to 6, so a change of rounding does not decide the outcome).
 #[test]
 fn short_synthetic_training_learns_and_resumes() {
     let dir = std::env::temp_dir().join(format!("gpu-style-contact-{}", std::process::id()));
@@ -294,8 +297,8 @@ fn reverse_averaged_contacts_read_a_clip_and_its_reversal_alike() {
 /// scaling, f32 weights and moments, learns as the same run in f32 does: 250 steps at lr 1e-3
 /// on the built-in synthetic set at the size `train contact` uses, the mean training loss of
 /// the last 50 steps within 15% of the f32 run's and held-out P/R within 0.1 (measured: loss
-/// 0.313 against 0.300, P/R 0.770 / 0.760 against 0.786 / 0.774; without the loss scaling
-/// 0.349 and 0.524 / 0.520).
+/// 0.275 against 0.285, P/R 0.801 / 0.790 against 0.739 / 0.725; an earlier build without the
+/// loss scaling read 0.349 and 0.524 / 0.520).
 #[test]
 fn f16_training_with_loss_scaling_learns_as_f32_does() {
     use gpu_style::optim::LossScale;
