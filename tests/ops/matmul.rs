@@ -21,6 +21,30 @@ fn matmul_case<B: Backend>(
 }
 
 #[test]
+fn narrow_products_with_long_k_split_k_and_match_the_reference() {
+    // an output of one workgroup's tile and K of 1024 or more: partial products over chunks of
+    // K, summed (f_δ's last layer's weight gradient, 2 × 3840 × 32 with B transposed), with and
+    // without bias (a bias keeps the one-pass kernel), every transpose, K that only 8 or 4
+    // chunks divide
+    use Transpose::*;
+    for (m, k, n) in [(2, 3840, 32), (5, 1032, 7), (32, 2048, 32), (3, 1028, 3)] {
+        for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+            let a_shape = if ta == No { [m, k] } else { [k, m] };
+            let b_shape = if tb == No { [k, n] } else { [n, k] };
+            for bias in [None, Some(n)] {
+                compare(
+                    &format!("split K {m}×{k}×{n} {ta:?}{tb:?} bias {bias:?}"),
+                    matmul_case(gpu(), &a_shape, ta, &b_shape, tb, bias),
+                    matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, bias),
+                    RTOL,
+                    1e-3,
+                );
+            }
+        }
+    }
+}
+
+#[test]
 fn matmul_all_transposes_awkward_shapes() {
     use Transpose::*;
     // unaligned sizes take the scalar kernel; multiples of 4 that are no multiple of the vec4

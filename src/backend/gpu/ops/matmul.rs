@@ -13,7 +13,7 @@ use crate::backend::ops::matmul::{
     add_row_sums, check_accumulate_target, expect_row_sums, matmul_dims, matmul_out_shape,
     MatmulDims, MatmulOps, Transpose,
 };
-use crate::backend::{expect_shape, TensorMeta, TensorOps};
+use crate::backend::{expect_shape, ReduceOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 super::uniform!(
@@ -644,6 +644,9 @@ fn record_variant(
     c: &GpuTensor,
     flags: u32,
 ) -> Result<()> {
+    if let Some(chunks) = split_k_chunks(d, variant, flags) {
+        return record_split_k(be, d, ta, tb, a, b, c, flags, chunks);
+    }
     match variant {
         Variant::Vec4 => return record_vec4(be, d, ta, tb, a, b, bias, c, flags),
         Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags, None),
@@ -691,6 +694,66 @@ fn record_variant(
         &[(1, a.buffer()), (2, b.buffer()), (3, bias_buf), (4, c.buffer())],
         groups,
     )
+}
+
+/// The chunks of K a buffer kernel's product runs in, where its C is at most one workgroup's
+/// tile and K is long: a narrow layer's weight gradient (dW = dyᵀ·x over every frame of a batch,
+/// f_δ's last layer: [2 × 3840]·[3840 × 32]) otherwise runs in one workgroup, which lavapipe
+/// gives to one thread. None for other products, for bias and row-bias flags, and for batches.
+fn split_k_chunks(d: &MatmulDims, variant: Variant, flags: u32) -> Option<usize> {
+    let tile = (TILE * WG_SIDE) as usize;
+    let plain = flags & !FLAG_ACCUMULATE == 0;
+    let buffer_kernel = matches!(variant, Variant::Scalar | Variant::Vec4);
+    if !plain || !buffer_kernel || d.batch != 1 || d.m > tile || d.n > tile || d.k < 1024 {
+        return None;
+    }
+    [16, 8, 4].into_iter().find(|&c| d.k.is_multiple_of(c) && d.k / c >= 128)
+}
+
+/// C (+)= op(A)·op(B) as `chunks` partial products over equal chunks of K (a batch of the
+/// scalar kernel, whose strides pick each chunk out of A and B), summed into C.
+#[allow(clippy::too_many_arguments)]
+fn record_split_k(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    c: &GpuTensor,
+    flags: u32,
+    chunks: usize,
+) -> Result<()> {
+    let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
+    let kc = k / chunks as u32;
+    // op(A)(i, p) = a[i·row + p·col] and op(B)(p, j) = b[p·row + j·col] in the whole operands;
+    // chunk s starts at p = s·kc
+    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
+    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let params = MatmulParams {
+        m,
+        n,
+        k: kc,
+        flags: 0,
+        a_row_stride: a_row,
+        a_col_stride: a_col,
+        b_row_stride: b_row,
+        b_col_stride: b_col,
+        a_batch_stride: kc * a_col,
+        b_batch_stride: kc * b_row,
+        c_batch_stride: m * n,
+        batch: chunks as u32,
+    };
+    let partials = be.empty(&[chunks, d.m, d.n], "split-K partial products")?;
+    let per_group = TILE * WG_SIDE;
+    be.launch(
+        &KernelId::new("matmul", "matmul"),
+        &params,
+        &[(1, a.buffer()), (2, b.buffer()), (3, be.placeholder()), (4, partials.buffer())],
+        [n.div_ceil(per_group), m.div_ceil(per_group), chunks as u32],
+    )?;
+    let c_flat = be.reshape(c, &[d.m * d.n])?;
+    be.sum_outer_inner(&partials, chunks, d.m * d.n, 1, &c_flat, flags & FLAG_ACCUMULATE != 0)
 }
 
 /// An f16 copy of `x` (two values to a 32-bit word), for the f16 matmul.
