@@ -295,10 +295,10 @@ fn reverse_averaged_contacts_read_a_clip_and_its_reversal_alike() {
 
 /// f_δ trained with f16 matmuls (both operands rounded to f16, f32 sums) and dynamic loss
 /// scaling, f32 weights and moments, learns as the same run in f32 does: 250 steps at lr 1e-3
-/// on the built-in synthetic set at the size `train contact` uses, the mean training loss of
-/// the last 50 steps within 15% of the f32 run's and held-out P/R within 0.1 (measured: loss
-/// 0.275 against 0.285, P/R 0.801 / 0.790 against 0.739 / 0.725; an earlier build without the
-/// loss scaling read 0.349 and 0.524 / 0.520).
+/// with gradients clipped at 1.0 on the built-in synthetic set at the size `train contact`
+/// uses, the mean training loss of the last 50 steps within 15% of the f32 run's and held-out
+/// P/R within 0.1 (measured over seeds 1 to 4: losses within 5% of each other, P within 0.034;
+/// unclipped, the f32 run alone moved by 0.11 in P with a change of summation order).
 #[test]
 fn f16_training_with_loss_scaling_learns_as_f32_does() {
     use gpu_style::optim::LossScale;
@@ -314,7 +314,6 @@ fn f16_training_with_loss_scaling_learns_as_f32_does() {
         let opts = TrainOptions {
             loss_scale,
             log_every: 1,
-            optimiser: AdamWConfig::new(1e-3, 1e-2),
             ..short_options(&dir.join(name))
         };
         let mut losses = Vec::new();
