@@ -311,11 +311,7 @@ fn f16_training_with_loss_scaling_learns_as_f32_does() {
     std::fs::create_dir_all(&dir).unwrap();
     let set = ContactSet::synthetic(24, 4).unwrap();
     let run = |be: &gpu_style::backend::gpu::GpuBackend, loss_scale, name: &str| {
-        let opts = TrainOptions {
-            loss_scale,
-            log_every: 1,
-            ..short_options(&dir.join(name))
-        };
+        let opts = TrainOptions { loss_scale, log_every: 1, ..short_options(&dir.join(name)) };
         let mut losses = Vec::new();
         let report = contact::train(be, &set, &opts, |p| {
             if let contact::Progress::Step { loss, .. } = p {
