@@ -146,12 +146,12 @@ fn col2im(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: ve
     let bi = idx % P.batch;
     let c = idx / P.batch;
     let out_row = x_row_start(bi, c);
-    let add_into = (P.flags & 4u) != 0u;
-    for (var su = 0u; su < P.time; su++) {
-        var v = col2im_frame(c, bi, i32(su));
-        if (add_into) { v += out[out_row + su]; }
-        out[out_row + su] = v;
-    }
+    for (var su = 0u; su < P.time; su++) { col2im_store(out_row + su, col2im_frame(c, bi, i32(su))); }
+}
+
+// col2im's and fold_borders' store of one frame of dx: written, or added into dx (flag 4).
+fn col2im_store(at: u32, v: f32) {
+    if ((P.flags & 4u) != 0u) { out[at] = out[at] + v; } else { out[at] = v; }
 }
 
 // Invocation idx of im2col: row c·K + k of the columns for batch item b (idx = (c·K + k)·B + b),
@@ -382,12 +382,7 @@ fn fold_borders(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) n
     let c = idx / P.batch;
     let e_row = (c * P.batch + bi) * P.out_time;
     let out_row = x_row_start(bi, c);
-    let add_into = (P.flags & 4u) != 0u;
-    for (var su = 0u; su < P.time; su++) {
-        var v = fold_frame(e_row, i32(su));
-        if (add_into) { v += out[out_row + su]; }
-        out[out_row + su] = v;
-    }
+    for (var su = 0u; su < P.time; su++) { col2im_store(out_row + su, fold_frame(e_row, i32(su))); }
 }
 
 fn fold_group_by_frame(e_row: u32, g: u32) -> vec4<f32> {

@@ -2,8 +2,7 @@
 //! spec's layout says).
 use super::param::{Param, ParamSet};
 use crate::backend::{Backend, Conv1dSpec, InputGrad};
-use crate::error::Error;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::rng::Rng;
 
 pub struct Conv1d<B: Backend> {

@@ -236,10 +236,7 @@ fn dx_target(
 ) -> Result<Option<(GpuTensor, bool)>> {
     Ok(match mode {
         InputGrad::New => Some((be.empty(x.shape(), "conv1d dx")?, false)),
-        InputGrad::AddTo(t) => {
-            expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
-            Some((t.clone(), true))
-        }
+        InputGrad::AddTo(t) => Some((t.clone(), true)),
         InputGrad::Skip => None,
     })
 }
@@ -288,6 +285,9 @@ impl Conv1dOps for GpuBackend {
         if let Some(db) = dbias {
             expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
         }
+        if let InputGrad::AddTo(into) = dx_mode {
+            expect_shape("conv1d_backward", "dx", into.shape(), x.shape())?;
+        }
         let lowered = lowers(self, &d);
         if !lowered && spec.layout == ConvLayout::ChannelMajor {
             // the direct kernels read batch-major tensors: transpose around them
@@ -307,7 +307,6 @@ impl Conv1dOps for GpuBackend {
             let Some(dx) = dx else { return Ok(None) };
             let dx = swap01(self, &dx)?;
             if let InputGrad::AddTo(t) = dx_mode {
-                expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
                 self.accumulate(t, &dx, 1.0)?;
                 return Ok(None);
             }
@@ -376,7 +375,6 @@ impl Conv1dOps for GpuBackend {
                         Ok(Some(self.reshape(&dx, x.shape())?))
                     }
                     InputGrad::AddTo(t) => {
-                        expect_shape("conv1d_backward", "dx", t.shape(), x.shape())?;
                         let into = self.reshape(t, &cols_shape)?;
                         self.matmul_accumulate(&w2, Transpose::Yes, &dy2, Transpose::No, &into)?;
                         Ok(None)

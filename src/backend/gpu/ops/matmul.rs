@@ -72,6 +72,14 @@ const FLAG_ROW_BIAS: u32 = 8;
 const FLAG_VEC4_TALL: u32 = 16;
 
 /// Whether the vec4 kernel (wgsl/matmul_vec4.wgsl) can run these sizes.
+/// The row and column strides of op(A) and op(B) in their stored row-major operands, for an
+/// M×K by K×N product: op(A)(i, p) = a[i·row + p·col] and op(B)(p, j) = b[p·row + j·col].
+fn operand_strides(ta: Transpose, tb: Transpose, m: u32, n: u32, k: u32) -> [(u32, u32); 2] {
+    let a = if ta == Transpose::No { (k, 1) } else { (1, m) };
+    let b = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    [a, b]
+}
+
 fn vec4_ok(d: &MatmulDims, ta: Transpose) -> bool {
     d.k.is_multiple_of(4) && d.n.is_multiple_of(4) && (ta == Transpose::No || d.m.is_multiple_of(4))
 }
@@ -347,9 +355,7 @@ fn record_texture(
     let b_nmajor = b_copy && tb == Transpose::Yes;
     // held until the dispatch is recorded
     let mut textures = be.scratch_textures();
-    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col]
-    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
     let a_tex = match (a_kmajor, a_copy) {
         (true, _) => fill_texture(
             be,
@@ -653,9 +659,7 @@ fn record_variant(
         _ => {}
     }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
-    // op(A)(i, p) = a[i·row + p·col]; op(B)(p, j) = b[p·row + j·col].
-    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
     let a_batch = if d.a_broadcast { 0 } else { m * k };
     let b_batch = if d.b_broadcast { 0 } else { k * n };
     let params = MatmulParams {
@@ -726,10 +730,8 @@ fn record_split_k(
 ) -> Result<()> {
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
     let kc = k / chunks as u32;
-    // op(A)(i, p) = a[i·row + p·col] and op(B)(p, j) = b[p·row + j·col] in the whole operands;
-    // chunk s starts at p = s·kc
-    let (a_row, a_col) = if ta == Transpose::No { (k, 1) } else { (1, m) };
-    let (b_row, b_col) = if tb == Transpose::No { (n, 1) } else { (1, k) };
+    // strides in the whole operands; chunk s starts at p = s·kc
+    let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
     let params = MatmulParams {
         m,
         n,
