@@ -15,11 +15,17 @@
 //
 // One workgroup is one subgroup of 8 lanes. In the forward and in `head_attention_backward_q`
 // lane l owns query row t = 8·wid.x + l of item wid.y = b·H + h; in `head_attention_backward_kv`
-// it owns key row s. The rows the lanes iterate over (keys, or queries) are loaded 8 at a time,
-// one per lane, and subgroupShuffle hands each lane's row to all the others: on lavapipe a
-// storage load whose address differs across lanes is a per-lane loop, and a shuffle by a constant
-// lane is one permute. Lanes past the last row run along (clamped to it) so that every shuffle
-// has all 8 lanes, and store nothing.
+// it owns key row s. The rows the lanes iterate over (keys and values, or queries and dO) are
+// loaded 8 at a time, one per lane, and subgroupShuffle hands each lane's row to all the others:
+// a shuffle by a constant lane is one permute on lavapipe. Lanes past the last row run along
+// (clamped to it) so that every shuffle has all 8 lanes, and store nothing.
+//
+// The iterated rows come from textures that the launcher fills from the [B, T, D] tensors (a
+// copy where rows are a multiple of 256 bytes): lavapipe loads a storage-buffer vec4 whose
+// address differs across lanes one lane at a time, with a bounds check and a branch each, and
+// fetches a texel for all 8 lanes in one call. The forward took 2.65 units of a same-profile
+// matmul where it took 4.44 with buffer loads (docs/benchmarks.md, "Attention's iterated rows
+// from textures").
 
 const LANES: u32 = 8u;
 
@@ -57,6 +63,11 @@ override DH4: u32 = 4u;
 @group(0) @binding(11) var<storage, read_write> dq4: array<vec4<f32>>;
 @group(0) @binding(12) var<storage, read_write> dk4: array<vec4<f32>>;
 @group(0) @binding(13) var<storage, read_write> dv4: array<vec4<f32>>;
+
+// The iterated rows: layer b, texel (c, t) holds columns 4c .. 4c+3 of row t. The forward and
+// backward_q read K and V here, backward_kv Q and dO.
+@group(0) @binding(15) var rows_a: texture_storage_2d_array<rgba32float, read>;
+@group(0) @binding(16) var rows_b: texture_storage_2d_array<rgba32float, read>;
 
 // One head's row: columns 4c .. 4c+3 in lo[c] (c < 4) and hi[c - 4]. Named matrices rather than
 // an array: lavapipe keeps a dynamically indexed array in memory. Columns past dh stay zero.
@@ -129,6 +140,20 @@ fn load_do(at: u32) -> Row {
     if (DH4 > 5u) { r.hi[1] = do4[at + 5u]; }
     if (DH4 > 6u) { r.hi[2] = do4[at + 6u]; }
     if (DH4 > 7u) { r.hi[3] = do4[at + 7u]; }
+    return r;
+}
+
+// Row t of batch item b from an iterated-rows texture, the head's columns from texel col on.
+fn load_texture_row(tex: texture_storage_2d_array<rgba32float, read>, b: u32, t: u32, col: u32) -> Row {
+    var r = Row();
+    r.lo[0] = textureLoad(tex, vec2<u32>(col, t), b);
+    if (DH4 > 1u) { r.lo[1] = textureLoad(tex, vec2<u32>(col + 1u, t), b); }
+    if (DH4 > 2u) { r.lo[2] = textureLoad(tex, vec2<u32>(col + 2u, t), b); }
+    if (DH4 > 3u) { r.lo[3] = textureLoad(tex, vec2<u32>(col + 3u, t), b); }
+    if (DH4 > 4u) { r.hi[0] = textureLoad(tex, vec2<u32>(col + 4u, t), b); }
+    if (DH4 > 5u) { r.hi[1] = textureLoad(tex, vec2<u32>(col + 5u, t), b); }
+    if (DH4 > 6u) { r.hi[2] = textureLoad(tex, vec2<u32>(col + 6u, t), b); }
+    if (DH4 > 7u) { r.hi[3] = textureLoad(tex, vec2<u32>(col + 7u, t), b); }
     return r;
 }
 
@@ -286,9 +311,9 @@ fn head_attention_forward(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_
     let q = load_q((b * P.tq + min(t, P.tq - 1u)) * P.d4 + col);
     var st = Online(-3.4e38, 0.0, Row());
     for (var s0 = 0u; s0 < P.tk; s0 += LANES) {
-        let at = (b * P.tk + min(s0 + lane, P.tk - 1u)) * P.d4 + col;
-        let k_mine = load_k(at);
-        let v_mine = load_v(at);
+        let sc = min(s0 + lane, P.tk - 1u);
+        let k_mine = load_texture_row(rows_a, b, sc, col);
+        let v_mine = load_texture_row(rows_b, b, sc, col);
         let kept_mine = select(0u, 1u, key_kept(b, s0 + lane));
         st = online_block(st, q, k_mine, v_mine, kept_mine);
     }
@@ -327,9 +352,9 @@ fn head_attention_backward_q(@builtin(workgroup_id) wid: vec3<u32>, @builtin(loc
     let l = lse[item * P.tq + tc];
     var dq = Row();
     for (var s0 = 0u; s0 < P.tk; s0 += LANES) {
-        let at = (b * P.tk + min(s0 + lane, P.tk - 1u)) * P.d4 + col;
-        let k_mine = load_k(at);
-        let v_mine = load_v(at);
+        let sc = min(s0 + lane, P.tk - 1u);
+        let k_mine = load_texture_row(rows_a, b, sc, col);
+        let v_mine = load_texture_row(rows_b, b, sc, col);
         let kept_mine = select(0u, 1u, key_kept(b, s0 + lane));
         dq = dq_step(dq, q, d_o, l, delta, k_mine, v_mine, kept_mine, 0u);
         dq = dq_step(dq, q, d_o, l, delta, k_mine, v_mine, kept_mine, 1u);
@@ -378,9 +403,8 @@ fn head_attention_backward_kv(@builtin(workgroup_id) wid: vec3<u32>, @builtin(lo
     var g = KeyGrads(Row(), Row());
     for (var t0 = 0u; t0 < P.tq; t0 += LANES) {
         let tc = min(t0 + lane, P.tq - 1u);
-        let at = (b * P.tq + tc) * P.d4 + col;
-        let q_mine = load_q(at);
-        let do_mine = load_do(at);
+        let q_mine = load_texture_row(rows_a, b, tc, col);
+        let do_mine = load_texture_row(rows_b, b, tc, col);
         let l_mine = lse[item * P.tq + tc];
         let delta_mine = delta[item * P.tq + tc];
         g = kv_step(g, k, v, kept, q_mine, do_mine, l_mine, delta_mine, t0, 0u);

@@ -1,6 +1,7 @@
 //! Launcher for wgsl/attention.wgsl (the softmax) and wgsl/attention_fused.wgsl (the multi-head
 //! core in three kernels, on adapters with 8-lane subgroups).
-use super::super::{grid_1d, GpuBackend, GpuTensor};
+use super::super::{grid_1d, GpuBackend, GpuTensor, Resource};
+use super::matmul::rows_texture;
 use super::vec4_rows_entry;
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::attention::{
@@ -11,6 +12,10 @@ use crate::backend::{expect_same_numel, expect_shape, TensorMeta};
 use crate::error::Result;
 
 super::uniform!(AttentionParams mirrors "attention"::"Params" { rows: u32, len: u32, scale: f32, rows_per_item: u32 });
+
+/// Scratch-texture slots of the fused kernels' iterated rows (the matmul's operands use 0 and 1).
+const ROWS_A_SLOT: u8 = 2;
+const ROWS_B_SLOT: u8 = 3;
 
 super::uniform!(FusedAttentionParams mirrors "attention_fused"::"Params" {
     batch: u32, tq: u32, tk: u32, heads: u32,
@@ -23,19 +28,25 @@ super::uniform!(FusedAttentionParams mirrors "attention_fused"::"Params" {
 
 /// The fused kernels' uniform and head width / 4 where they run this attention: the adapter's
 /// kernel choice takes them and has 8-lane subgroups, dh is a multiple of 4 and at most 32 (the
-/// kernels hold a row in registers), and no sequence is empty. None: compose the ops.
+/// kernels hold a row in registers), no sequence is empty, and the batch and lengths fit the
+/// iterated-rows textures (a layer per item). None: compose the ops.
 fn fused_params(
     be: &GpuBackend,
     x: &HeadAttention<'_, GpuTensor>,
 ) -> Result<Option<(FusedAttentionParams, u32)>> {
     let (b, tq, tk, d) = head_attention_dims(x.q.shape(), x.k.shape(), x.v.shape(), x.heads)?;
     let dh = d / x.heads;
+    let limits = be.limits();
+    let side = limits.max_texture_dimension_2d as usize;
     let fused = be.kernels().fused_attention
         && be.subgroup_is(8)
         && dh.is_multiple_of(4)
         && dh <= 32
         && tq > 0
-        && tk > 0;
+        && tk > 0
+        && tq.max(tk) <= side
+        && d / 4 <= side
+        && b <= limits.max_texture_array_layers as usize;
     if !fused {
         return Ok(None);
     }
@@ -105,16 +116,21 @@ impl AttentionOps for GpuBackend {
                 "attention log-sum-exp",
             )?,
         );
-        self.launch(
+        // held until the dispatch is recorded, as for the matmul's operands
+        let mut textures = self.scratch_textures();
+        let keys = [params.batch, params.tk, 4 * params.d4];
+        let k_rows = rows_texture(self, &mut textures, ROWS_A_SLOT, x.k, keys)?;
+        let v_rows = rows_texture(self, &mut textures, ROWS_B_SLOT, x.v, keys)?;
+        self.launch_resources(
             &KernelId::new("attention_fused", "head_attention_forward").with("DH4", dh4 as f64),
             &params,
             &[
-                (1, x.q.buffer()),
-                (2, x.k.buffer()),
-                (3, x.v.buffer()),
-                (4, x.key_mask.map_or(self.placeholder(), |m| m.buffer())),
-                (5, o.buffer()),
-                (6, lse.buffer()),
+                (1, Resource::Buffer(x.q.buffer())),
+                (4, Resource::Buffer(x.key_mask.map_or(self.placeholder(), |m| m.buffer()))),
+                (5, Resource::Buffer(o.buffer())),
+                (6, Resource::Buffer(lse.buffer())),
+                (15, Resource::Texture(&k_rows.view)),
+                (16, Resource::Texture(&v_rows.view)),
             ],
             [params.tq.div_ceil(8), params.batch * params.heads, 1],
         )?;
@@ -141,38 +157,52 @@ impl AttentionOps for GpuBackend {
             self.empty(x.k.shape(), "attention dk")?,
             self.empty(x.v.shape(), "attention dv")?,
         );
-        let mask = x.key_mask.map_or(self.placeholder(), |m| m.buffer());
+        let mask = Resource::Buffer(x.key_mask.map_or(self.placeholder(), |m| m.buffer()));
         let delta = self.empty(saved.shape(), "attention dO·O")?;
-        // dQ by query rows (and each row's Δ = dO·O), then dK and dV by key rows
-        let inputs = [
-            (1, x.q.buffer()),
-            (2, x.k.buffer()),
-            (3, x.v.buffer()),
-            (4, mask),
-            (8, saved.buffer()),
-            (9, d_out.buffer()),
-        ];
-        let kernels = [
-            (
-                "head_attention_backward_q",
-                params.tq,
-                vec![(7, out.buffer()), (10, delta.buffer()), (11, dq.buffer())],
-            ),
-            (
-                "head_attention_backward_kv",
-                params.tk,
-                vec![(14, delta.buffer()), (12, dk.buffer()), (13, dv.buffer())],
-            ),
-        ];
-        for (entry, rows, outputs) in kernels {
-            let bindings: Vec<_> = inputs.iter().copied().chain(outputs).collect();
-            self.launch(
-                &KernelId::new("attention_fused", entry).with("DH4", dh4 as f64),
-                &params,
-                &bindings,
-                [rows.div_ceil(8), params.batch * params.heads, 1],
-            )?;
-        }
+        let buf = Resource::Buffer;
+        let keys = [params.batch, params.tk, 4 * params.d4];
+        let queries = [params.batch, params.tq, 4 * params.d4];
+        let groups = |rows: u32| [rows.div_ceil(8), params.batch * params.heads, 1];
+        let mut textures = self.scratch_textures();
+        // dQ by query rows (and each row's Δ = dO·O), iterating over K and V
+        let k_rows = rows_texture(self, &mut textures, ROWS_A_SLOT, x.k, keys)?;
+        let v_rows = rows_texture(self, &mut textures, ROWS_B_SLOT, x.v, keys)?;
+        self.launch_resources(
+            &KernelId::new("attention_fused", "head_attention_backward_q").with("DH4", dh4 as f64),
+            &params,
+            &[
+                (1, buf(x.q.buffer())),
+                (4, mask),
+                (7, buf(out.buffer())),
+                (8, buf(saved.buffer())),
+                (9, buf(d_out.buffer())),
+                (10, buf(delta.buffer())),
+                (11, buf(dq.buffer())),
+                (15, Resource::Texture(&k_rows.view)),
+                (16, Resource::Texture(&v_rows.view)),
+            ],
+            groups(params.tq),
+        )?;
+        // then dK and dV by key rows, iterating over Q and dO
+        let mask = Resource::Buffer(x.key_mask.map_or(self.placeholder(), |m| m.buffer()));
+        let q_rows = rows_texture(self, &mut textures, ROWS_A_SLOT, x.q, queries)?;
+        let do_rows = rows_texture(self, &mut textures, ROWS_B_SLOT, d_out, queries)?;
+        self.launch_resources(
+            &KernelId::new("attention_fused", "head_attention_backward_kv").with("DH4", dh4 as f64),
+            &params,
+            &[
+                (2, buf(x.k.buffer())),
+                (3, buf(x.v.buffer())),
+                (4, mask),
+                (8, buf(saved.buffer())),
+                (12, buf(dk.buffer())),
+                (13, buf(dv.buffer())),
+                (14, buf(delta.buffer())),
+                (15, Resource::Texture(&q_rows.view)),
+                (16, Resource::Texture(&do_rows.view)),
+            ],
+            groups(params.tk),
+        )?;
         Ok((dq, dk, dv))
     }
 }

@@ -259,6 +259,26 @@ fn pack(
     )
 }
 
+/// A row-major [layers, rows, row_floats] tensor in scratch texture `slot`: texel (c, t) of
+/// layer l holds floats 4c .. 4c+3 of row t, by a copy where rows are a multiple of 256 bytes,
+/// else by a pack pass (`row_floats` a multiple of 4). Attention's fused kernels read the rows
+/// they iterate over this way.
+pub(crate) fn rows_texture(
+    be: &GpuBackend,
+    textures: &mut ScratchTextures,
+    slot: u8,
+    x: &GpuTensor,
+    [layers, rows, row_floats]: [u32; 3],
+) -> Result<ScratchTexture> {
+    let texels = row_floats / 4;
+    let fill = if copyable(row_floats) {
+        Fill::Copy { texels, rows, zero_rest: false }
+    } else {
+        Fill::Pack { rows, cols: row_floats, row_stride: row_floats, col_stride: 1 }
+    };
+    fill_texture(be, textures, slot, x, [texels, rows, layers], fill)
+}
+
 /// Whether a row-major tensor with rows of `row_floats` can be copied straight into a texture:
 /// a copy's rows must be a multiple of 256 bytes.
 fn copyable(row_floats: u32) -> bool {
