@@ -23,9 +23,8 @@
 // The iterated rows come from textures that the launcher fills from the [B, T, D] tensors (a
 // copy where rows are a multiple of 256 bytes): lavapipe loads a storage-buffer vec4 whose
 // address differs across lanes one lane at a time, with a bounds check and a branch each, and
-// fetches a texel for all 8 lanes in one call. The forward took 2.65 units of a same-profile
-// matmul where it took 4.44 with buffer loads (docs/benchmarks.md, "Attention's iterated rows
-// from textures").
+// fetches a texel for all 8 lanes in one call. The three kernels took a third less time so
+// (docs/benchmarks.md, "Attention's iterated rows from textures").
 
 const LANES: u32 = 8u;
 
