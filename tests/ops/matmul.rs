@@ -1,5 +1,6 @@
 //! matmul, every kernel variant (scalar, vec4, tiled, texture, autotuned, f16), GPU against CPU.
 use crate::common::*;
+use gpu_style::backend::gpu::GpuTensor;
 use gpu_style::backend::{Backend, TensorMeta, Transpose};
 
 fn matmul_case<B: Backend>(
@@ -391,6 +392,53 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
         "after NaN, K padded",
         out,
         matmul_case(&cpu(), &[m, k], No, &[k, n], No, Some(n)),
+        RTOL,
+        ATOL,
+    );
+}
+
+#[test]
+fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
+    // Consecutive products that read one buffer the same way share its texture: the second
+    // records no copy of it. A product that writes into the operand ends that.
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    use gpu_style::backend::prelude::*;
+    let be = GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap();
+    if be.adapter_info().subgroup_min_size != 8 {
+        return; // the texture kernel runs only with 8-lane subgroups
+    }
+    let no = Transpose::No;
+    let (x0, w1, w2) = (t(&be, 1, &[64, 64]), t(&be, 2, &[64, 64]), t(&be, 3, &[64, 64]));
+    let x = be.matmul(&x0, no, &w1, no, None).unwrap();
+    let commands = |f: &dyn Fn() -> GpuTensor| {
+        let before = be.commands_recorded();
+        let y = f();
+        (y, be.commands_recorded() - before)
+    };
+    // x·w2 copies both operands; x·w1 then copies only w1 (and dispatches)
+    let (y1, first) = commands(&|| be.matmul(&x, no, &w2, no, None).unwrap());
+    let (y2, second) = commands(&|| be.matmul(&x, no, &w1, no, None).unwrap());
+    assert_eq!((first, second), (3, 2), "x's texture was not reused by the second product");
+    // x += x·w1 writes x while reading it, so the next product copies x again
+    be.matmul_accumulate(&x, no, &w1, no, &x).unwrap();
+    let (y3, third) = commands(&|| be.matmul(&x, no, &w2, no, None).unwrap());
+    assert_eq!(third, 3, "a product that wrote x left its old texture in use");
+    let c = cpu();
+    let (cx0, cw1, cw2) = (t(&c, 1, &[64, 64]), t(&c, 2, &[64, 64]), t(&c, 3, &[64, 64]));
+    let cx = c.matmul(&cx0, no, &cw1, no, None).unwrap();
+    let cx_updated = c.add(&cx, &c.matmul(&cx, no, &cw1, no, None).unwrap()).unwrap();
+    compare(
+        "reused operand textures",
+        vec![read(&be, &y1), read(&be, &y2), read(&be, &y3)],
+        vec![
+            read(&c, &c.matmul(&cx, no, &cw2, no, None).unwrap()),
+            read(&c, &c.matmul(&cx, no, &cw1, no, None).unwrap()),
+            read(&c, &c.matmul(&cx_updated, no, &cw2, no, None).unwrap()),
+        ],
         RTOL,
         ATOL,
     );

@@ -61,6 +61,8 @@ struct Context {
     pool: BufferPool,
     pipelines: PipelineCache,
     pending: Mutex<Vec<Command>>,
+    /// Commands recorded so far (never reset by a submission).
+    recorded: std::sync::atomic::AtomicU64,
     /// Uniform buffers by content: shapes repeat every training step, so these are made once.
     uniforms: Mutex<HashMap<Vec<u32>, wgpu::Buffer>>,
     /// Bound where a kernel's optional input (e.g. a bias) is absent.
@@ -124,6 +126,44 @@ pub(crate) enum Resource<'a> {
 pub(crate) struct ScratchTextures {
     by_size: HashMap<(u8, u32, u32, u32), ScratchTexture>,
     bytes: u64,
+    /// What the last texture matmul filled its A and B textures with (`ops::matmul`).
+    pub(crate) last_fills: [Option<LastFill>; 2],
+}
+
+/// A matmul operand's texture and how it was filled: from which buffer, at what extent, by
+/// which fill, and the recorder's command count right after the dispatch that read it.
+pub(crate) struct LastFill {
+    pub(crate) texture: ScratchTexture,
+    buffer: wgpu::Buffer,
+    extent: [u32; 3],
+    fill: ops::matmul::Fill,
+    recorded: u64,
+}
+
+impl LastFill {
+    pub(crate) fn new(
+        texture: ScratchTexture,
+        x: &GpuTensor,
+        extent: [u32; 3],
+        fill: ops::matmul::Fill,
+        recorded: u64,
+    ) -> Self {
+        LastFill { texture, buffer: x.buffer().clone(), extent, fill, recorded }
+    }
+
+    /// Whether the texture holds `x` filled this way and nothing was recorded since.
+    pub(crate) fn holds(
+        &self,
+        x: &GpuTensor,
+        extent: [u32; 3],
+        fill: &ops::matmul::Fill,
+        recorded_now: u64,
+    ) -> bool {
+        self.recorded == recorded_now
+            && self.buffer == *x.buffer()
+            && self.extent == extent
+            && self.fill == *fill
+    }
 }
 
 impl ScratchTextures {
@@ -152,7 +192,9 @@ impl ScratchTextures {
         }
         let bytes = width as u64 * height as u64 * layers as u64 * 16;
         if self.bytes + bytes > SCRATCH_TEXTURE_BUDGET {
-            *self = ScratchTextures::default();
+            // the last fills keep their textures alive, so they stay valid
+            let last_fills = std::mem::take(&mut self.last_fills);
+            *self = ScratchTextures { last_fills, ..ScratchTextures::default() };
         }
         let device = &be.ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
@@ -246,6 +288,7 @@ impl GpuBackend {
                 pool,
                 pipelines,
                 pending: Mutex::default(),
+                recorded: Default::default(),
                 uniforms: Mutex::default(),
                 placeholder,
                 sync_each_op,

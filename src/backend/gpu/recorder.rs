@@ -64,6 +64,11 @@ impl GpuBackend {
         buf
     }
 
+    /// How many commands (dispatches and copies) have been recorded on this backend so far.
+    pub fn commands_recorded(&self) -> u64 {
+        self.ctx.recorded.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
     /// Records one dispatch of `id` with its uniform and storage bindings.
     pub(crate) fn launch(
         &self,
@@ -140,6 +145,7 @@ impl GpuBackend {
     }
 
     pub(super) fn record(&self, cmd: Command) -> Result<()> {
+        self.ctx.recorded.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         if let (Some(seen), Command::Dispatch { kernel, .. }) = (&self.ctx.first_dispatch_log, &cmd)
         {
             if seen.lock().unwrap().insert(kernel.clone()) {

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use super::super::autotune::bucket;
 use super::super::MatmulChoice;
-use super::super::{GpuBackend, GpuTensor, Resource, ScratchTexture, ScratchTextures};
+use super::super::{GpuBackend, GpuTensor, LastFill, Resource, ScratchTexture, ScratchTextures};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{
     add_row_sums, check_accumulate_target, expect_row_sums, matmul_dims, matmul_out_shape,
@@ -289,7 +289,8 @@ fn copyable(row_floats: u32) -> bool {
 /// texels, row-major, layer after layer; the texture's rows from `rows` to its height zeroed
 /// where `zero_rest`), or a pack pass of op(X) (`rows` × `cols`, element (i, p) at
 /// i·row_stride + p·col_stride).
-enum Fill {
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Fill {
     Copy { texels: u32, rows: u32, zero_rest: bool },
     Pack { rows: u32, cols: u32, row_stride: u32, col_stride: u32 },
 }
@@ -376,58 +377,35 @@ fn record_texture(
     // held until the dispatch is recorded
     let mut textures = be.scratch_textures();
     let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
-    let a_tex = match (a_kmajor, a_copy) {
-        (true, _) => fill_texture(
-            be,
-            &mut textures,
-            0,
-            a,
-            [t.mp / 4, t.kp, t.a_layers],
-            Fill::Copy { texels: m / 4, rows: k, zero_rest: false },
-        )?,
-        (false, true) => fill_texture(
-            be,
-            &mut textures,
-            0,
-            a,
-            [t.kp / 4, t.mp, t.a_layers],
-            Fill::Copy { texels: k / 4, rows: m, zero_rest: false },
-        )?,
-        (false, false) => fill_texture(
-            be,
-            &mut textures,
-            0,
-            a,
+    let (a_extent, a_fill) = match (a_kmajor, a_copy) {
+        (true, _) => {
+            ([t.mp / 4, t.kp, t.a_layers], Fill::Copy { texels: m / 4, rows: k, zero_rest: false })
+        }
+        (false, true) => {
+            ([t.kp / 4, t.mp, t.a_layers], Fill::Copy { texels: k / 4, rows: m, zero_rest: false })
+        }
+        (false, false) => (
             [t.kp / 4, t.mp, t.a_layers],
             Fill::Pack { rows: m, cols: k, row_stride: a_row, col_stride: a_col },
-        )?,
+        ),
     };
-    let b_tex = match (b_nmajor, b_copy) {
-        (true, _) => fill_texture(
-            be,
-            &mut textures,
-            1,
-            b,
-            [t.kp / 4, t.np, t.b_layers],
-            Fill::Copy { texels: k / 4, rows: n, zero_rest: false },
-        )?,
-        (false, true) => fill_texture(
-            be,
-            &mut textures,
-            1,
-            b,
-            [t.np / 4, t.kp, t.b_layers],
-            Fill::Copy { texels: n / 4, rows: k, zero_rest: true },
-        )?,
-        (false, false) => fill_texture(
-            be,
-            &mut textures,
-            1,
-            b,
+    let (b_extent, b_fill) = match (b_nmajor, b_copy) {
+        (true, _) => {
+            ([t.kp / 4, t.np, t.b_layers], Fill::Copy { texels: k / 4, rows: n, zero_rest: false })
+        }
+        (false, true) => {
+            ([t.np / 4, t.kp, t.b_layers], Fill::Copy { texels: n / 4, rows: k, zero_rest: true })
+        }
+        (false, false) => (
             [t.np / 4, t.kp, t.b_layers],
             Fill::Pack { rows: k, cols: n, row_stride: b_row, col_stride: b_col },
-        )?,
+        ),
     };
+    // whether nothing was recorded since the previous texture matmul's dispatch, so that its
+    // textures still hold what it filled them with
+    let unchanged_since = be.commands_recorded();
+    let a_tex = reuse_or_fill(be, &mut textures, 0, a, a_extent, a_fill, unchanged_since)?;
+    let b_tex = reuse_or_fill(be, &mut textures, 1, b, b_extent, b_fill, unchanged_since)?;
     let sum_batch = flags & FLAG_SUM_BATCH != 0;
     let params = MatmulTextureParams {
         m,
@@ -442,6 +420,7 @@ fn record_texture(
     let groups =
         [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
+    let before_dispatch = be.commands_recorded();
     let id = KernelId::new("matmul_texture", "matmul_texture")
         .with("A_KMAJOR", a_kmajor as u8 as f64)
         .with("B_NMAJOR", b_nmajor as u8 as f64)
@@ -459,7 +438,42 @@ fn record_texture(
             (5, Resource::Buffer(row_sums.map_or(c.buffer(), |t| t.buffer()))),
         ],
         groups,
-    )
+    )?;
+    // Kept for the next product unless another thread recorded a command beside this dispatch,
+    // or this dispatch writes the operand's buffer (as C or the row sums).
+    let after = before_dispatch + 1;
+    let keep = |x: &GpuTensor| {
+        be.commands_recorded() == after
+            && x.buffer() != c.buffer()
+            && row_sums.is_none_or(|r| x.buffer() != r.buffer())
+    };
+    textures.last_fills = [
+        keep(a).then(|| LastFill::new(a_tex, a, a_extent, a_fill, after)),
+        keep(b).then(|| LastFill::new(b_tex, b, b_extent, b_fill, after)),
+    ];
+    Ok(())
+}
+
+/// Scratch texture `slot` filled from `x`, or the one the previous texture matmul filled the
+/// same way from the same buffer where nothing was recorded in between (`unchanged_since`:
+/// the recorder's count now). A linear layer's backward reads dy in the same texture layout for
+/// dW = dyᵀ·x and then dX = dy·W, and a self-attention's three projections read x alike, so
+/// the second copy of the operand is skipped (a memcpy on lavapipe, with its workers idle).
+fn reuse_or_fill(
+    be: &GpuBackend,
+    textures: &mut ScratchTextures,
+    slot: usize,
+    x: &GpuTensor,
+    extent: [u32; 3],
+    fill: Fill,
+    unchanged_since: u64,
+) -> Result<ScratchTexture> {
+    if let Some(last) = &textures.last_fills[slot] {
+        if last.holds(x, extent, &fill, unchanged_since) {
+            return Ok(last.texture.clone());
+        }
+    }
+    fill_texture(be, textures, slot as u8, x, extent, fill)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
