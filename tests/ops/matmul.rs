@@ -400,7 +400,8 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
 #[test]
 fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
     // Consecutive products that read one buffer the same way share its texture: the second
-    // records no copy of it. A product that writes into the operand ends that.
+    // records no copy of it. A product that writes into the operand, or an upload into it,
+    // ends that.
     use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::prelude::*;
     let be = GpuBackend::new(&GpuOptions {
@@ -427,17 +428,26 @@ fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
     be.matmul_accumulate(&x, no, &w1, no, &x).unwrap();
     let (y3, third) = commands(&|| be.matmul(&x, no, &w2, no, None).unwrap());
     assert_eq!(third, 3, "a product that wrote x left its old texture in use");
+    // so does an upload into x, even with nothing queued (a direct write, not a command)
+    be.finish().unwrap();
+    let new_x = (0..64 * 64).map(|i| ((i % 13) as f32 - 6.0) / 8.0).collect::<Vec<_>>();
+    be.write(&x, &new_x).unwrap();
+    let y4 = be.matmul(&x, no, &w2, no, None).unwrap();
     let c = cpu();
     let (cx0, cw1, cw2) = (t(&c, 1, &[64, 64]), t(&c, 2, &[64, 64]), t(&c, 3, &[64, 64]));
     let cx = c.matmul(&cx0, no, &cw1, no, None).unwrap();
     let cx_updated = c.add(&cx, &c.matmul(&cx, no, &cw1, no, None).unwrap()).unwrap();
     compare(
         "reused operand textures",
-        vec![read(&be, &y1), read(&be, &y2), read(&be, &y3)],
+        vec![read(&be, &y1), read(&be, &y2), read(&be, &y3), read(&be, &y4)],
         vec![
             read(&c, &c.matmul(&cx, no, &cw2, no, None).unwrap()),
             read(&c, &c.matmul(&cx, no, &cw1, no, None).unwrap()),
             read(&c, &c.matmul(&cx_updated, no, &cw2, no, None).unwrap()),
+            read(
+                &c,
+                &c.matmul(&c.from_slice(&new_x, &[64, 64]).unwrap(), no, &cw2, no, None).unwrap(),
+            ),
         ],
         RTOL,
         ATOL,

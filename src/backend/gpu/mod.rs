@@ -411,6 +411,9 @@ impl GpuBackend {
             return Ok(());
         }
         let mut pending = self.ctx.pending.lock().unwrap();
+        // counted as a command: a texture matmul must not reuse a texture filled from `dst`
+        // before this write (`ops::matmul::reuse_or_fill`)
+        self.ctx.recorded.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         if pending.is_empty() {
             // Runs at the start of the next submission, which is in order when nothing is queued
             // (the lock keeps another thread from queueing before this write is staged).

@@ -64,7 +64,8 @@ impl GpuBackend {
         buf
     }
 
-    /// How many commands (dispatches and copies) have been recorded on this backend so far.
+    /// How many commands (dispatches and copies) have been recorded on this backend so far, with
+    /// each upload into an existing buffer counted as one.
     pub fn commands_recorded(&self) -> u64 {
         self.ctx.recorded.load(std::sync::atomic::Ordering::SeqCst)
     }
