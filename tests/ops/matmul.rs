@@ -3,6 +3,17 @@ use crate::common::*;
 use gpu_style::backend::gpu::GpuTensor;
 use gpu_style::backend::{Backend, TensorMeta, Transpose};
 
+/// A backend of the test's own with the texture kernel forced (`gpu_texture_kernels`'s
+/// choice), for tests that look at its scratch textures or its recorded commands.
+fn own_texture_backend() -> gpu_style::backend::gpu::GpuBackend {
+    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
+    GpuBackend::new(&GpuOptions {
+        kernels: Some(gpu_texture_kernels().kernels()),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
 fn matmul_case<B: Backend>(
     be: &B,
     a_shape: &[usize],
@@ -352,14 +363,9 @@ fn texture_matmul_copied_operands_ignore_stale_padding() {
     // A copied operand leaves its texture's rows past M (or past N) as the previous matmul of
     // that texture size left them, and an untransposed B zeroes its rows past K. Fill the textures with NaN through a full-size matmul first:
     // a result that read those rows would be NaN.
-    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::{MatmulOps, TensorOps};
     use Transpose::*;
-    let be = GpuBackend::new(&GpuOptions {
-        kernels: Some(gpu_texture_kernels().kernels()),
-        ..Default::default()
-    })
-    .unwrap();
+    let be = own_texture_backend();
     for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
         let nan = be.from_slice(&vec![f32::NAN; 64 * 64], &[64, 64]).unwrap();
         be.matmul(&nan, ta, &nan, tb, None).unwrap();
@@ -402,13 +408,8 @@ fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
     // Consecutive products that read one buffer the same way share its texture: the second
     // records no copy of it. A product that writes into the operand, or an upload into it,
     // ends that.
-    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::prelude::*;
-    let be = GpuBackend::new(&GpuOptions {
-        kernels: Some(gpu_texture_kernels().kernels()),
-        ..Default::default()
-    })
-    .unwrap();
+    let be = own_texture_backend();
     if be.adapter_info().subgroup_min_size != 8 {
         return; // the texture kernel runs only with 8-lane subgroups
     }
@@ -458,12 +459,7 @@ fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
 fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
     // Clips of many lengths must not each get their own packed-operand textures: sides round
     // up to powers of two, so lengths 70..=90 share one pair, and every result stays right.
-    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
-    let be = GpuBackend::new(&GpuOptions {
-        kernels: Some(gpu_texture_kernels().kernels()),
-        ..Default::default()
-    })
-    .unwrap();
+    let be = own_texture_backend();
     let mut after_first = None;
     for frames in 70..=90 {
         let out = matmul_case(&be, &[32, 96], Transpose::No, &[96, frames], Transpose::No, None);
@@ -534,12 +530,7 @@ fn texture_matmul_runs_products_too_tall_or_deep_for_one_texture_in_chunks() {
     // A product whose rows (or K) exceed the adapter's texture side runs on the texture kernel
     // as a batch of chunks: rows split into layers against one B (with bias and the += path),
     // or K split into layers that the kernel sums (A transposed, as in a weight gradient).
-    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
-    let be = GpuBackend::new(&GpuOptions {
-        kernels: Some(gpu_texture_kernels().kernels()),
-        ..Default::default()
-    })
-    .unwrap();
+    let be = own_texture_backend();
     let info = be.adapter_info();
     if !(info.subgroup_min_size == 8 && info.subgroup_max_size == 8) {
         eprintln!("NOTE: {} has no 8-lane subgroups; the texture matmul does not apply", info.name);
@@ -593,7 +584,6 @@ fn row_sums_case<B: Backend>(
 
 #[test]
 fn matmul_row_sums_match_the_reference_on_every_kernel() {
-    use gpu_style::backend::gpu::{GpuBackend, GpuOptions};
     use gpu_style::backend::{MatmulOps, TensorOps};
     use Transpose::*;
     // (a, ta, b, tb, c): a linear layer's weight gradient (dyᵀ·x) and a lowered convolution's
@@ -624,11 +614,7 @@ fn matmul_row_sums_match_the_reference_on_every_kernel() {
     }
     // on lavapipe the texture kernel sums them, also for products split into chunks, and
     // ignores the stale rows past M of a copied A
-    let be = GpuBackend::new(&GpuOptions {
-        kernels: Some(gpu_texture_kernels().kernels()),
-        ..Default::default()
-    })
-    .unwrap();
+    let be = own_texture_backend();
     if be.adapter_info().subgroup_max_size != 8 {
         eprintln!("NOTE: no 8-lane subgroups; the texture kernel's row sums do not apply");
         return;

@@ -110,6 +110,7 @@ fn buffer_resources<'a>(bindings: Bindings<'a>) -> Vec<(u32, Resource<'a>)> {
 }
 
 /// One binding of a kernel that also reads or writes textures.
+#[derive(Clone, Copy)]
 pub(crate) enum Resource<'a> {
     Buffer(&'a wgpu::Buffer),
     Texture(&'a wgpu::TextureView),

@@ -184,7 +184,6 @@ impl AttentionOps for GpuBackend {
             groups(params.tq),
         )?;
         // then dK and dV by key rows, iterating over Q and dO
-        let mask = Resource::Buffer(x.key_mask.map_or(self.placeholder(), |m| m.buffer()));
         let q_rows = rows_texture(self, &mut textures, ROWS_A_SLOT, x.q, queries)?;
         let do_rows = rows_texture(self, &mut textures, ROWS_B_SLOT, d_out, queries)?;
         self.launch_resources(

@@ -270,13 +270,17 @@ pub(crate) fn rows_texture(
     x: &GpuTensor,
     [layers, rows, row_floats]: [u32; 3],
 ) -> Result<ScratchTexture> {
-    let texels = row_floats / 4;
-    let fill = if copyable(row_floats) {
-        Fill::Copy { texels, rows, zero_rest: false }
-    } else {
-        Fill::Pack { rows, cols: row_floats, row_stride: row_floats, col_stride: 1 }
-    };
-    fill_texture(be, textures, slot, x, [texels, rows, layers], fill)
+    let (extent, fill) = OperandPlan {
+        rows,
+        cols: row_floats,
+        padded: [rows, row_floats, layers],
+        transposed_layout: false,
+        copy: copyable(row_floats),
+        zero_rest: false,
+        strides: (row_floats, 1),
+    }
+    .fill();
+    fill_texture(be, textures, slot, x, extent, fill)
 }
 
 /// Whether a row-major tensor with rows of `row_floats` can be copied straight into a texture:
@@ -377,30 +381,27 @@ fn record_texture(
     // held until the dispatch is recorded
     let mut textures = be.scratch_textures();
     let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
-    let (a_extent, a_fill) = match (a_kmajor, a_copy) {
-        (true, _) => {
-            ([t.mp / 4, t.kp, t.a_layers], Fill::Copy { texels: m / 4, rows: k, zero_rest: false })
-        }
-        (false, true) => {
-            ([t.kp / 4, t.mp, t.a_layers], Fill::Copy { texels: k / 4, rows: m, zero_rest: false })
-        }
-        (false, false) => (
-            [t.kp / 4, t.mp, t.a_layers],
-            Fill::Pack { rows: m, cols: k, row_stride: a_row, col_stride: a_col },
-        ),
-    };
-    let (b_extent, b_fill) = match (b_nmajor, b_copy) {
-        (true, _) => {
-            ([t.kp / 4, t.np, t.b_layers], Fill::Copy { texels: k / 4, rows: n, zero_rest: false })
-        }
-        (false, true) => {
-            ([t.np / 4, t.kp, t.b_layers], Fill::Copy { texels: n / 4, rows: k, zero_rest: true })
-        }
-        (false, false) => (
-            [t.np / 4, t.kp, t.b_layers],
-            Fill::Pack { rows: k, cols: n, row_stride: b_row, col_stride: b_col },
-        ),
-    };
+    // op(A) is m × k; op(B) is laid out as k × n (texel (x, k) = op(B)(k, 4x ..))
+    let (a_extent, a_fill) = OperandPlan {
+        rows: m,
+        cols: k,
+        padded: [t.mp, t.kp, t.a_layers],
+        transposed_layout: a_kmajor,
+        copy: a_copy,
+        zero_rest: false,
+        strides: (a_row, a_col),
+    }
+    .fill();
+    let (b_extent, b_fill) = OperandPlan {
+        rows: k,
+        cols: n,
+        padded: [t.kp, t.np, t.b_layers],
+        transposed_layout: b_nmajor,
+        copy: b_copy,
+        zero_rest: true,
+        strides: (b_row, b_col),
+    }
+    .fill();
     // whether nothing was recorded since the previous texture matmul's dispatch, so that its
     // textures still hold what it filled them with
     let unchanged_since = be.commands_recorded();
@@ -452,6 +453,43 @@ fn record_texture(
         keep(b).then(|| LastFill::new(b_tex, b, b_extent, b_fill, after)),
     ];
     Ok(())
+}
+
+/// How one texture-matmul operand reaches its texture. The operand is `rows` × `cols` in the
+/// kernel's default layout (texel (x, r) = (r, 4x ..)): op(A) as m × k, op(B) as k × n.
+/// `padded` is [rows, cols, layers] rounded to the tile.
+struct OperandPlan {
+    rows: u32,
+    cols: u32,
+    padded: [u32; 3],
+    /// the A_KMAJOR / B_NMAJOR layout (texel (x, c) = (4x .., c)): always a copy
+    transposed_layout: bool,
+    copy: bool,
+    /// whether a default-layout copy zeroes the rows past `rows` (untransposed B's K padding)
+    zero_rest: bool,
+    /// the pack pass's (row, col) strides in the stored operand
+    strides: (u32, u32),
+}
+
+impl OperandPlan {
+    /// The texture's extent and its fill.
+    fn fill(&self) -> ([u32; 3], Fill) {
+        let [rows_p, cols_p, layers] = self.padded;
+        let (rows, cols) = (self.rows, self.cols);
+        if self.transposed_layout {
+            return (
+                [rows_p / 4, cols_p, layers],
+                Fill::Copy { texels: rows / 4, rows: cols, zero_rest: false },
+            );
+        }
+        let fill = if self.copy {
+            Fill::Copy { texels: cols / 4, rows, zero_rest: self.zero_rest }
+        } else {
+            let (row_stride, col_stride) = self.strides;
+            Fill::Pack { rows, cols, row_stride, col_stride }
+        };
+        ([cols_p / 4, rows_p, layers], fill)
+    }
 }
 
 /// Scratch texture `slot` filled from `x`, or the one the previous texture matmul filled the
