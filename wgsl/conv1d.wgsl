@@ -413,3 +413,124 @@ fn fold_borders4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) 
     }
     for (var g = g_hi; g < u32(groups); g++) { col2im_store4(out4_row + g, fold_group_by_frame(e_row, g)); }
 }
+
+// ---- Implicit convolution (launcher: `implicit` in src/backend/gpu/ops/conv1d.rs) ----
+// Channel-major x [C, B, T] in a strided layout: texel u of batch item b holds frames u, u+S,
+// u+2S, u+3S of that item (S = T / 4), with `halo` texels before frame group 0 and after the
+// last, holding the frames a tap shifted past the group reads (the neighbouring quarter's, or
+// padding at the clip's ends). The texture matmul reads it at each tap's shift in place of
+// im2col's columns, which hold every frame K times; this holds it 1 + 2·halo / S times.
+
+struct StridedParams {
+    channels: u32,
+    batch: u32,
+    time: u32,
+    item_cols: u32,       // S: an item's frame t is component t / S of its texel t % S
+    item_texels: u32,     // texels per item: S + 2·halo
+    halo: u32,
+    margin: u32,          // stride_pack: zero texels before item 0
+    row_texels: u32,      // stride_pack: texels per channel (zero past the last item)
+    padding: u32,         // stride_pack: frames before 0 and past T-1 are 0 zero, 1 reflected
+    flags: u32,           // unstride: 1 add into dst; 2 fold the reflected frames back (the
+                          // input gradient of reflect padding)
+    reach: u32,           // unstride with flag 2: the padded frames on each side
+    inv_item_texels: f32, // stride_pack: 1 / item_texels (texel → item without a division)
+}
+
+@group(0) @binding(0) var<uniform> SP: StridedParams;
+
+// x [C, B, T] (binding 1) → out4 [C, row_texels] (binding 5), one texel per invocation.
+@compute @workgroup_size(64)
+fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let c = gid.y;
+    if (i >= SP.row_texels || c >= SP.channels) { return; }
+    var v = vec4<f32>(0.0);
+    if (i >= SP.margin) {
+        let j = i - SP.margin;
+        let b = u32((f32(j) + 0.5) * SP.inv_item_texels);
+        if (b < SP.batch) {
+            let u = i32(j - b * SP.item_texels) - i32(SP.halo);
+            let row = (c * SP.batch + b) * SP.time;
+            let t_end = i32(SP.time);
+            for (var q = 0; q < 4; q++) {
+                var t = q * i32(SP.item_cols) + u;
+                if (SP.padding == 1u) { t = select(select(t, 2 * (t_end - 1) - t, t >= t_end), -t, t < 0); }
+                if (t >= 0 && t < t_end) { v[q] = x[row + u32(t)]; }
+            }
+        }
+    }
+    out4[c * SP.row_texels + i] = v;
+}
+
+// e at frame group u_e (halo included) and quarter q of item b, channel c: e is a product's
+// C [channels, 4 · batch · item_texels] over the strided layout (binding 4).
+fn strided_e(c: u32, b: u32, q: u32, u_e: u32) -> f32 {
+    return dy[((c * SP.batch + b) * SP.item_texels + u_e) * 4u + q];
+}
+
+// Frames 4g .. 4g+3 of e's item b, channel c, with the reflected frames folded back where
+// `fold`: frame t also gathers e at -t (1 ≤ t ≤ reach) and at 2(T-1) - t (T-1-reach ≤ t ≤ T-2).
+fn unstride_group(c: u32, b: u32, g: u32, fold: bool) -> vec4<f32> {
+    var v = vec4<f32>(0.0);
+    let s = SP.item_cols;
+    let last = SP.time - 1u;
+    for (var i = 0u; i < 4u; i++) {
+        let t = 4u * g + i;
+        // t / s without a division (lavapipe divides lane by lane): t < T = 4s
+        let q = u32(t >= s) + u32(t >= 2u * s) + u32(t >= 3u * s);
+        v[i] = strided_e(c, b, q, t - q * s + SP.halo);
+        if (fold) {
+            if (t >= 1u && t <= SP.reach) { v[i] += strided_e(c, b, 0u, SP.halo - t); }
+            if (t + 1u + SP.reach >= last + 1u && t + 1u <= last) {
+                v[i] += strided_e(c, b, 3u, 2u * last - t - 3u * s + SP.halo);
+            }
+        }
+    }
+    return v;
+}
+
+fn unstride_store(at: u32, v: vec4<f32>) {
+    if ((SP.flags & 1u) != 0u) { out4[at] += v; } else { out4[at] = v; }
+}
+
+// e (binding 4) → out4 [C, B, T] (binding 5), one (channel, item) row per invocation; T a
+// multiple of 4, so S = T / 4 and the frame groups of 4 frames are the strided layout's quarters
+// in order. The groups that read reflected frames run in loops of their own (lavapipe runs both
+// sides of a branch that is not uniform).
+@compute @workgroup_size(64)
+fn unstride(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let idx = linear_index(wg, nwg, lid, WG);
+    if (idx >= SP.channels * SP.batch) { return; }
+    let b = idx % SP.batch;
+    let c = idx / SP.batch;
+    let out_row = idx * (SP.time / 4u);
+    let groups = SP.time / 4u;
+    if ((SP.flags & 2u) == 0u) {
+        for (var g = 0u; g < groups; g++) { unstride_store(out_row + g, unstride_group(c, b, g, false)); }
+        return;
+    }
+    // groups with no frame in 1 ..= reach or T-1-reach ..= T-2
+    let g_lo = min(SP.reach / 4u + 1u, groups);
+    let g_hi = max(g_lo, select(0u, (SP.time - 1u - SP.reach) / 4u, SP.time >= 1u + SP.reach));
+    for (var g = 0u; g < g_lo; g++) { unstride_store(out_row + g, unstride_group(c, b, g, true)); }
+    for (var g = g_lo; g < g_hi; g++) { unstride_store(out_row + g, unstride_group(c, b, g, false)); }
+    for (var g = g_hi; g < groups; g++) { unstride_store(out_row + g, unstride_group(c, b, g, true)); }
+}
+
+// The weights as the implicit product's A, taps-major (flags 16: w [O, C, K] → [O, K, C];
+// flags 32: the input gradient's, [C, K, O] with the taps mirrored), and back (flags 64: dw
+// [O, C, K] += the product's [O, K, C]). One (o, c) per invocation, over its K taps: a grid of
+// C × O, as lavapipe divides lane by lane.
+@compute @workgroup_size(64)
+fn weight_taps(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = gid.x;
+    let o = gid.y;
+    if (c >= P.c_in || o >= P.c_out) { return; }
+    for (var k = 0u; k < P.kernel; k++) {
+        let at = (o * P.c_in + c) * P.kernel + k;
+        if ((P.flags & 16u) != 0u) { out[(o * P.kernel + k) * P.c_in + c] = w[at]; }
+        if ((P.flags & 32u) != 0u) { out[(c * P.kernel + (P.kernel - 1u - k)) * P.c_out + o] = w[at]; }
+        if ((P.flags & 64u) != 0u) { out[at] += dy[(o * P.kernel + k) * P.c_in + c]; }
+    }
+}

@@ -112,6 +112,26 @@ struct Params {
     a_layer_step: u32, // 0 when one A serves every batch item
     b_layer_step: u32,
     c_batch_stride: u32,
+    // Implicit convolutions (src/backend/gpu/ops/conv1d.rs, `implicit`): B is a strided texture
+    // of the convolution's input (texel (x, c) of batch item b holds channel c at frames u,
+    // u+S, u+2S, u+3S of that item, with a halo of frames around each item), read at the
+    // positions each tap shifts to, in place of im2col's columns. Every other product has
+    // item_cols = tap_texels = tap_rows = 0xFFFFFFFF and the rest 0, which makes every position
+    // below the plain one.
+    item_cols: u32,     // column texels of C per batch item (S)
+    item_texels: u32,   // texels per batch item in B's texture
+    pos_offset: u32,    // B's texel for item 0, column texel 0, tap 0
+    tap_texels: u32,    // A's k texels per tap (Cin / 4, a multiple of LANES)
+    tap_rows: u32,      // B's rows per tap (Cin)
+    tap_step: u32,      // texels between taps (the dilation)
+    inv_item_cols: f32, // 1 / item_cols: a k texel → batch item without a division
+    // The weight gradient's A (B_NMAJOR): dy in the same strided layout, k texel kt (frame
+    // group kt % S of item kt / S) at texel item · a_item_texels + group + a_pos_offset. Other
+    // products: a_item_texels = a_pos_offset = 0, A's texel kt itself.
+    a_item_texels: u32,
+    a_pos_offset: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -156,10 +176,12 @@ fn a_block(kt: u32, row: u32, layer: u32) -> mat4x4<f32> {
     return four_rows(a_tex, kt, row, layer);
 }
 
-// op(B) at k = 4·kt .. 4·kt+3 and columns 4·ct .. 4·ct+3: column q is op(B)(4·kt + q, 4·ct .. +3).
-fn b_block(kt: u32, ct: u32, layer: u32) -> mat4x4<f32> {
-    if (B_NMAJOR) { return transpose(four_rows(b_tex, kt, 4u * ct, layer)); }
-    return four_rows(b_tex, ct, 4u * kt, layer);
+// op(B) at k = 4·kt .. 4·kt+3 and columns 4·ct .. 4·ct+3 (column q is op(B)(4·kt + q, 4·ct .. +3)),
+// from B's texel column x and first row y: x = ct, y = 4·kt by default; x = kt, y = 4·ct with
+// B_NMAJOR; shifted per tap for an implicit convolution.
+fn b_block(x: u32, y: u32, layer: u32) -> mat4x4<f32> {
+    if (B_NMAJOR) { return transpose(four_rows(b_tex, x, y, layer)); }
+    return four_rows(b_tex, x, y, layer);
 }
 
 // acc + b · a, column by column as chains of multiply-adds into the accumulator (column i:
@@ -232,27 +254,57 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     // this lane's share of the row sums of op(A) (ROW_SUMS): sums_g holds rows row0 + 4g .. +3
     var sums0 = vec4<f32>(); var sums1 = vec4<f32>(); var sums2 = vec4<f32>(); var sums3 = vec4<f32>();
     var sums4 = vec4<f32>(); var sums5 = vec4<f32>(); var sums6 = vec4<f32>(); var sums7 = vec4<f32>();
+    // Where this lane's B texels lie. Default layout: its column texel, which for an implicit
+    // convolution is frame group u of batch item `conv_item`, at B's texel for that item and u.
+    let conv_item = col_texel / P.item_cols;
+    let lane_x = conv_item * P.item_texels + (col_texel - conv_item * P.item_cols) + P.pos_offset;
+    // B_NMAJOR: this lane's 4 columns of C, which for an implicit convolution's weight gradient
+    // are channels lane_row .. +3 of tap lane_tap (C's columns are taps-major)
+    let lane_tap = (4u * col_texel) / P.tap_rows;
+    let lane_row = 4u * col_texel - lane_tap * P.tap_rows;
+    let lane_shift = lane_tap * P.tap_step;
     for (var bz = 0u; bz < batches; bz++) {
         let item = select(wid.z, bz, sum_batch);
         let la = item * P.a_layer_step;
         let lb = item * P.b_layer_step;
         for (var p = 0u; p < P.k_texels; p += LANES) {
-            // this lane's 4 k (texel p + lane) for all 32 rows
-            let a0 = a_block(p + lane, row0, la);
-            let a1 = a_block(p + lane, row0 + 4u, la);
-            let a2 = a_block(p + lane, row0 + 8u, la);
-            let a3 = a_block(p + lane, row0 + 12u, la);
-            let a4 = a_block(p + lane, row0 + 16u, la);
-            let a5 = a_block(p + lane, row0 + 20u, la);
-            let a6 = a_block(p + lane, row0 + 24u, la);
-            let a7 = a_block(p + lane, row0 + 28u, la);
+            // default layout: the tap of k texels p .. p+7 (one tap: tap_texels is a multiple of
+            // LANES) shifts B's column and starts its rows over
+            let tap = p / P.tap_texels;
+            let b_x = lane_x + tap * P.tap_step;
+            let b_y = 4u * p - tap * P.tap_rows;
+            // B_NMAJOR: k texel p's batch item and frame group (no division: lavapipe divides
+            // lane by lane), then one step per j
+            var k_item = u32((f32(p) + 0.5) * P.inv_item_cols);
+            var k_group = p - k_item * P.item_cols;
+            // this lane's 4 k (texel p + lane) for all 32 rows, at its texel of a strided A
+            let a_kt = p + lane;
+            let a_item = u32((f32(a_kt) + 0.5) * P.inv_item_cols);
+            let a_x = a_item * P.a_item_texels + (a_kt - a_item * P.item_cols) + P.a_pos_offset;
+            let a0 = a_block(a_x, row0, la);
+            let a1 = a_block(a_x, row0 + 4u, la);
+            let a2 = a_block(a_x, row0 + 8u, la);
+            let a3 = a_block(a_x, row0 + 12u, la);
+            let a4 = a_block(a_x, row0 + 16u, la);
+            let a5 = a_block(a_x, row0 + 20u, la);
+            let a6 = a_block(a_x, row0 + 24u, la);
+            let a7 = a_block(a_x, row0 + 28u, la);
             // only the first column tile writes the row sums, so only it adds them up
             if (ROW_SUMS && wid.x == 0u) {
                 sums0 += row_sums4(a0); sums1 += row_sums4(a1); sums2 += row_sums4(a2); sums3 += row_sums4(a3);
                 sums4 += row_sums4(a4); sums5 += row_sums4(a5); sums6 += row_sums4(a6); sums7 += row_sums4(a7);
             }
             for (var j = 0u; j < LANES; j++) {
-                let b = b_block(p + j, col_texel, lb);
+                var b: mat4x4<f32>;
+                if (B_NMAJOR) {
+                    b = b_block(k_item * P.item_texels + k_group + P.pos_offset + lane_shift, lane_row, lb);
+                    k_group += 1u;
+                    let next_item = k_group == P.item_cols;
+                    k_group = select(k_group, 0u, next_item);
+                    k_item = select(k_item, k_item + 1u, next_item);
+                } else {
+                    b = b_block(b_x, b_y + 4u * j, lb);
+                }
                 // column i of the product: Σ_q op(B)(k + q, cols) · op(A)(row i, k + q)
                 acc0 = multiply_add(acc0, b, from_lane(a0, j));
                 acc1 = multiply_add(acc1, b, from_lane(a1, j));

@@ -109,6 +109,13 @@ fn conv1d_forward_and_backward() {
         (2, 32, 5, 33, 5, channel_major(zero(3))),
         (1, 32, 2, 8, 7, reflect(1)),
         (1, 33, 2, 12, 11, channel_major(reflect(1))),
+        // channel-major with 32 or 64 channels in and out and T a multiple of 4: the implicit
+        // convolution (strided x read at each tap's shift), with zero and reflect padding,
+        // dilation, a reach of most of the clip
+        (3, 32, 64, 16, 3, channel_major(zero(2))),
+        (1, 64, 32, 8, 7, channel_major(reflect(1))),
+        (2, 32, 32, 12, 9, channel_major(zero(1))),
+        (2, 32, 32, 20, 5, channel_major(reflect(2))),
     ];
     // the lowered convolution keeps its columns for the backward (compared above against the
     // backward that lowers x again); the direct kernels have none to keep

@@ -1,12 +1,15 @@
 //! Launcher for wgsl/conv1d.wgsl. Convolutions are lowered to matmul through a column buffer
 //! (im2col) wherever that buffer fits one storage binding: the matmul kernels run several times
 //! faster than the direct kernels (measured on lavapipe: 0.44 GFLOP/s direct at f_δ's shapes).
-//! The direct kernels remain for inputs too large to lower. The bias gradient is a reduction over
+//! On the texture matmul, channel-major convolutions with 32-channel multiples skip the column
+//! buffer: the product reads x itself at each tap's shift (`implicit`). The direct kernels
+//! remain for inputs too large to lower. The bias gradient is a reduction over
 //! batch and time.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::layout::swap01;
-use super::matmul::matmul_row_bias;
+use super::matmul::{matmul_row_bias, record_conv_texture, ConvOperand, ConvWeights};
 use crate::backend::gpu::pipelines::KernelId;
+use crate::backend::gpu::MatmulChoice;
 use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES};
 use crate::backend::{
     expect_shape, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad, MatmulOps,
@@ -185,6 +188,302 @@ fn input_grad_transposed(
     )
 }
 
+super::uniform!(StridedParams mirrors "conv1d"::"StridedParams" {
+    channels: u32, batch: u32, time: u32,
+    /// S = T / 4: frame t of an item is component t / S of its texel t % S
+    item_cols: u32,
+    /// S + 2·halo
+    item_texels: u32,
+    halo: u32,
+    /// stride_pack: zero texels before item 0, texels per channel, 0 zero / 1 reflect padding
+    margin: u32, row_texels: u32, padding: u32,
+    /// unstride: 1 add into dst, 2 fold the reflected frames back
+    flags: u32,
+    reach: u32,
+    inv_item_texels: f32,
+});
+
+const UNSTRIDE_ADD_INTO: u32 = 1;
+const UNSTRIDE_FOLD: u32 = 2;
+const WEIGHTS_TAPS_MAJOR: u32 = 16;
+const WEIGHTS_TRANSPOSED_MIRRORED: u32 = 32;
+const WEIGHTS_ADD_BACK: u32 = 64;
+
+/// Implicit convolution: the texture matmul reads x through a strided texture at each tap's
+/// shift (wgsl/conv1d.wgsl, `stride_pack`; `ConvOperand` in ./matmul.rs) instead of from
+/// im2col's columns, which hold every frame K times and cost lavapipe a per-lane store for
+/// each. Texel u of batch item b holds frames u, u+S, u+2S, u+3S (S = T/4), so a tap's shift
+/// of the four frames a lane of the kernel reads is a shift of whole texels. Taken for
+/// channel-major convolutions on the texture kernel where each product's taps fill whole steps
+/// of its k loop (Cin and Cout multiples of 32) and T is a multiple of 4: f_δ's residual layers.
+fn implicit(be: &GpuBackend, d: &Conv1dDims, spec: Conv1dSpec) -> bool {
+    let reach = (d.kernel / 2) * spec.dilation;
+    spec.layout == ConvLayout::ChannelMajor
+        && d.kernel > 1
+        && d.c_in.is_multiple_of(32)
+        && d.c_out.is_multiple_of(32)
+        && d.time.is_multiple_of(4)
+        && reach < d.time
+        && be.subgroup_is(super::matmul::TEXTURE_LANES)
+        && be.kernels().conv_as_matmul
+        && be.kernels().matmul == MatmulChoice::Texture
+        && !be.kernels().f16_matmul
+        && [Geometry::forward(d, spec).row_texels, Geometry::input_grad(d, spec).1.row_texels]
+            .iter()
+            .all(|&w| w <= be.limits().max_texture_dimension_2d)
+}
+
+/// A strided layout of [channels, B, T] (see `implicit`): items of `item_texels` texels, frame
+/// group 0 of item b at texel margin + b·item_texels + halo.
+#[derive(Clone, Copy, Debug)]
+struct Geometry {
+    item_cols: u32,
+    item_texels: u32,
+    halo: u32,
+    row_texels: u32,
+}
+
+impl Geometry {
+    fn new(batch: usize, time: usize, halo: usize, slack_items: usize) -> Geometry {
+        let s = time / 4;
+        let item_texels = s + 2 * halo;
+        Geometry {
+            item_cols: s as u32,
+            item_texels: item_texels as u32,
+            halo: halo as u32,
+            // rows of a multiple of 16 texels (256 bytes), so that a copy fills the texture
+            row_texels: ((batch + slack_items) * item_texels).next_multiple_of(16) as u32,
+        }
+    }
+    /// x's, for the forward and the weight gradient: a halo of the taps' reach. The weight
+    /// gradient's k loop runs over the frame groups padded to a multiple of 8 texels, so x has
+    /// zero items past the last for those k (zero in dy) to read.
+    fn forward(d: &Conv1dDims, spec: Conv1dSpec) -> Geometry {
+        let reach = (d.kernel / 2) * spec.dilation;
+        Geometry::new(d.batch, d.time, reach, 7usize.div_ceil(d.time / 4) + 1)
+    }
+    /// The input gradient as a convolution of dy: its output (over the padded frames where
+    /// reflect padding folds them back) and dy's layout, whose halo covers the output's and the
+    /// taps' reach.
+    fn input_grad(d: &Conv1dDims, spec: Conv1dSpec) -> (Geometry, Geometry) {
+        let reach = (d.kernel / 2) * spec.dilation;
+        let out_halo = if spec.padding == Padding::Reflect { reach } else { 0 };
+        let k_slack = 7usize.div_ceil(d.time / 4) + 1;
+        (
+            Geometry::new(d.batch, d.time, out_halo, 0),
+            Geometry::new(d.batch, d.time, out_halo + reach, k_slack),
+        )
+    }
+    /// The kernel's `pos_offset` for an output with halo `out_halo` read from this layout: the
+    /// texel that the first tap reads for item 0's frame group 0 (this halo, less the output's,
+    /// less the reach to the first tap).
+    fn pos_offset(&self, out_halo: u32, first_tap: u32) -> u32 {
+        self.halo - out_halo - first_tap
+    }
+}
+
+/// x [channels, B, T] (channel-major) in strided layout `g`, as [channels, row_texels · 4].
+fn stride_pack(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    channels: usize,
+    d: &Conv1dDims,
+    g: Geometry,
+    padding: Padding,
+) -> Result<GpuTensor> {
+    let out = be.empty(&[channels, g.row_texels as usize * 4], "conv1d strided input")?;
+    let p = StridedParams {
+        channels: channels as u32,
+        batch: d.batch as u32,
+        time: d.time as u32,
+        item_cols: g.item_cols,
+        item_texels: g.item_texels,
+        halo: g.halo,
+        row_texels: g.row_texels,
+        padding: padding.kernel_id(),
+        inv_item_texels: 1.0 / g.item_texels as f32,
+        ..Default::default()
+    };
+    be.launch(
+        &KernelId::new("conv1d", "stride_pack"),
+        &p,
+        &[(1, x.buffer()), (5, out.buffer())],
+        [g.row_texels.div_ceil(64), channels as u32, 1],
+    )?;
+    Ok(out)
+}
+
+/// A product's output e [channels, 4 · B · item_texels] over strided layout `g` (no margin)
+/// into dst [channels, B, T], added where `add_into`, with the reflected frames folded back
+/// where `fold_reach` is Some.
+fn unstride(
+    be: &GpuBackend,
+    e: &GpuTensor,
+    channels: usize,
+    d: &Conv1dDims,
+    g: Geometry,
+    fold_reach: Option<usize>,
+    dst: &GpuTensor,
+    add_into: bool,
+) -> Result<()> {
+    let p = StridedParams {
+        channels: channels as u32,
+        batch: d.batch as u32,
+        time: d.time as u32,
+        item_cols: g.item_cols,
+        item_texels: g.item_texels,
+        halo: g.halo,
+        flags: if add_into { UNSTRIDE_ADD_INTO } else { 0 }
+            | if fold_reach.is_some() { UNSTRIDE_FOLD } else { 0 },
+        reach: fold_reach.unwrap_or(0) as u32,
+        ..Default::default()
+    };
+    be.launch(
+        &KernelId::new("conv1d", "unstride"),
+        &p,
+        &[(4, e.buffer()), (5, dst.buffer())],
+        grid_1d(channels * d.batch, 64),
+    )
+}
+
+/// Records wgsl/conv1d.wgsl's `weight_taps` from `src` into `dst` (`mode`: w [Cout, Cin, K] →
+/// taps-major [Cout, K, Cin], → the input gradient's [Cin, K, Cout] with mirrored taps, or a
+/// taps-major weight gradient added back into dw [Cout, Cin, K]).
+fn weight_taps(
+    be: &GpuBackend,
+    d: &Conv1dDims,
+    src: &GpuTensor,
+    dst: &GpuTensor,
+    mode: u32,
+) -> Result<()> {
+    let p = Conv1dParams {
+        c_in: d.c_in as u32,
+        c_out: d.c_out as u32,
+        kernel: d.kernel as u32,
+        flags: mode,
+        ..Default::default()
+    };
+    // the kernel reads its source at binding 2 or 4, by mode
+    be.launch(
+        &KernelId::new("conv1d", "weight_taps"),
+        &p,
+        &[(2, src.buffer()), (4, src.buffer()), (5, dst.buffer())],
+        [(d.c_in as u32).div_ceil(64), d.c_out as u32, 1],
+    )
+}
+
+/// w rearranged into the implicit product's A (`weight_taps`' first two modes).
+fn weights_as_product(
+    be: &GpuBackend,
+    d: &Conv1dDims,
+    w: &GpuTensor,
+    mode: u32,
+) -> Result<GpuTensor> {
+    let out = be.empty(&[d.c_out * d.c_in * d.kernel], "conv1d taps-major weights")?;
+    weight_taps(be, d, w, &out, mode)?;
+    Ok(out)
+}
+
+/// The implicit forward: y [Cout, B, T] and x in its strided layout, kept for the backward.
+fn implicit_forward(
+    be: &GpuBackend,
+    x: &GpuTensor,
+    w: &GpuTensor,
+    bias: Option<&GpuTensor>,
+    d: &Conv1dDims,
+    spec: Conv1dSpec,
+) -> Result<(GpuTensor, GpuTensor)> {
+    let g = Geometry::forward(d, spec);
+    let x_strided = stride_pack(be, x, d.c_in, d, g, spec.padding)?;
+    let a = weights_as_product(be, d, w, WEIGHTS_TAPS_MAJOR)?;
+    let n = 4 * d.batch * g.item_cols as usize;
+    let e = be.empty(&[d.c_out, n], "conv1d strided output")?;
+    let reach = ((d.kernel / 2) * spec.dilation) as u32;
+    let b = ConvOperand {
+        x: &x_strided,
+        rows: d.c_in as u32,
+        row_texels: g.row_texels,
+        item_cols: g.item_cols,
+        item_texels: g.item_texels,
+        pos_offset: g.pos_offset(0, reach),
+        tap_step: spec.dilation as u32,
+    };
+    let dims = [d.c_out as u32, (d.kernel * d.c_in) as u32, n as u32];
+    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, bias, &e, None)?;
+    let y = be.empty(&[d.c_out, d.batch, d.time], "conv1d output")?;
+    let out_g = Geometry { halo: 0, item_texels: g.item_cols, ..g };
+    unstride(be, &e, d.c_out, d, out_g, None, &y, false)?;
+    Ok((y, x_strided))
+}
+
+/// The implicit backward: dW (+ db) from dy and x's strided layout, and dx as a convolution of
+/// dy with the mirrored, transposed weights.
+#[allow(clippy::too_many_arguments)]
+fn implicit_backward(
+    be: &GpuBackend,
+    x_strided: &GpuTensor,
+    w: &GpuTensor,
+    dy: &GpuTensor,
+    d: &Conv1dDims,
+    spec: Conv1dSpec,
+    dw: Option<&GpuTensor>,
+    dbias: Option<&GpuTensor>,
+    dx: Option<(&GpuTensor, bool)>,
+) -> Result<()> {
+    let reach = ((d.kernel / 2) * spec.dilation) as u32;
+    let last_tap = ((d.kernel - 1 - d.kernel / 2) * spec.dilation) as u32;
+    let dilation = spec.dilation as u32;
+    // dy in the input gradient's strided layout, which the weight gradient reads too
+    let (out_g, dy_g) = Geometry::input_grad(d, spec);
+    let dy_strided = stride_pack(be, dy, d.c_out, d, dy_g, Padding::Zero)?;
+    if let Some(dw) = dw {
+        // dW [Cout, K, Cin] = dy · (x at each tap's shift)ᵀ, summed over the frame groups
+        let g = Geometry::forward(d, spec);
+        let b = ConvOperand {
+            x: x_strided,
+            rows: d.c_in as u32,
+            row_texels: g.row_texels,
+            item_cols: g.item_cols,
+            item_texels: g.item_texels,
+            pos_offset: g.pos_offset(0, reach),
+            tap_step: dilation,
+        };
+        let a = ConvWeights::StridedDy {
+            dy: &dy_strided,
+            row_texels: dy_g.row_texels,
+            item_texels: dy_g.item_texels,
+            pos_offset: dy_g.halo,
+        };
+        let n = d.kernel * d.c_in;
+        let dw_taps = be.empty(&[d.c_out, n], "conv1d taps-major weight gradient")?;
+        let k_texels = (d.batch as u32 * g.item_cols).next_multiple_of(8);
+        let dims = [d.c_out as u32, 4 * k_texels, n as u32];
+        record_conv_texture(be, a, dims, &b, None, &dw_taps, dbias)?;
+        weight_taps(be, d, &dw_taps, dw, WEIGHTS_ADD_BACK)?;
+    } else if let Some(db) = dbias {
+        be.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?;
+    }
+    let Some((dx, add_into)) = dx else { return Ok(()) };
+    // e over the output's frames (and the padded ones reflect padding folds back) =
+    // Σ_taps W'·dy at the mirrored taps' shifts, dy zero outside its frames
+    let a = weights_as_product(be, d, w, WEIGHTS_TRANSPOSED_MIRRORED)?;
+    let b = ConvOperand {
+        x: &dy_strided,
+        rows: d.c_out as u32,
+        row_texels: dy_g.row_texels,
+        item_cols: out_g.item_texels,
+        item_texels: dy_g.item_texels,
+        pos_offset: dy_g.pos_offset(out_g.halo, last_tap),
+        tap_step: dilation,
+    };
+    let n = 4 * d.batch * out_g.item_texels as usize;
+    let e = be.empty(&[d.c_in, n], "conv1d strided input gradient")?;
+    let dims = [d.c_in as u32, (d.kernel * d.c_out) as u32, n as u32];
+    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None)?;
+    let fold = (spec.padding == Padding::Reflect).then_some(reach as usize);
+    unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into)
+}
+
 /// The spec's convolution in the batch-major layout, for the direct kernels.
 fn batch_major(spec: Conv1dSpec) -> Conv1dSpec {
     Conv1dSpec { layout: ConvLayout::BatchMajor, ..spec }
@@ -201,6 +500,10 @@ fn conv1d_forward(
     let d = conv1d_dims("conv1d", x.shape(), w.shape(), spec)?;
     if let Some(b) = bias {
         expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
+    }
+    if implicit(be, &d, spec) {
+        let (y, x_strided) = implicit_forward(be, x, w, bias, &d, spec)?;
+        return Ok((y, Some(x_strided)));
     }
     if let Some(cols) = im2col(be, x, &d, spec)? {
         let w2 = be.reshape(w, &[d.c_out, d.c_in * d.kernel])?;
@@ -287,6 +590,35 @@ impl Conv1dOps for GpuBackend {
         }
         if let InputGrad::AddTo(into) = dx_mode {
             expect_shape("conv1d_backward", "dx", into.shape(), x.shape())?;
+        }
+        if implicit(self, &d, spec) {
+            // the forward's strided x where it kept it (the implicit forward's `saved`)
+            let x_strided = match (dw, saved) {
+                (None, _) => None,
+                (Some(_), Some(s)) => {
+                    let g = Geometry::forward(&d, spec);
+                    let want = [d.c_in, g.row_texels as usize * 4];
+                    expect_shape("conv1d_backward", "saved strided input", s.shape(), &want)?;
+                    Some(s.clone())
+                }
+                (Some(_), None) => Some(stride_pack(
+                    self,
+                    x,
+                    d.c_in,
+                    &d,
+                    Geometry::forward(&d, spec),
+                    spec.padding,
+                )?),
+            };
+            let target = dx_target(self, x, dx_mode)?;
+            let dx = target.as_ref().map(|(t, add_into)| (t, *add_into));
+            match (&x_strided, dw) {
+                (Some(xs), Some(dw)) => {
+                    implicit_backward(self, xs, w, dy, &d, spec, Some(dw), dbias, dx)?
+                }
+                _ => implicit_backward(self, x, w, dy, &d, spec, None, dbias, dx)?,
+            }
+            return Ok(target.and_then(|(dx, add_into)| (!add_into).then_some(dx)));
         }
         let lowered = lowers(self, &d);
         if !lowered && spec.layout == ConvLayout::ChannelMajor {

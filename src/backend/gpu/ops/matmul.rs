@@ -49,7 +49,44 @@ super::uniform!(MatmulTextureParams mirrors "matmul_texture"::"Params" {
     a_layer_step: u32,
     b_layer_step: u32,
     c_batch_stride: u32,
+    /// An implicit convolution's B (`ConvOperand`); `NOT_A_CONVOLUTION` for every other product
+    item_cols: u32,
+    item_texels: u32,
+    pos_offset: u32,
+    tap_texels: u32,
+    tap_rows: u32,
+    tap_step: u32,
+    inv_item_cols: f32,
+    a_item_texels: u32,
+    a_pos_offset: u32,
+    _pad0: u32,
+    _pad1: u32,
 });
+
+impl MatmulTextureParams {
+    /// The convolution fields of a product that is not one: every B position the plain one.
+    const NOT_A_CONVOLUTION: MatmulTextureParams = MatmulTextureParams {
+        m: 0,
+        n: 0,
+        k_texels: 0,
+        flags: 0,
+        batch: 0,
+        a_layer_step: 0,
+        b_layer_step: 0,
+        c_batch_stride: 0,
+        item_cols: u32::MAX,
+        item_texels: 0,
+        pos_offset: 0,
+        tap_texels: u32::MAX,
+        tap_rows: u32::MAX,
+        tap_step: 0,
+        inv_item_cols: 0.0,
+        a_item_texels: 0,
+        a_pos_offset: 0,
+        _pad0: 0,
+        _pad1: 0,
+    };
+}
 
 super::uniform!(
     /// op(X)(i, p) = x[layer · batch_stride + i · row_stride + p · col_stride], packed into a
@@ -128,7 +165,7 @@ fn record_vec4(
 }
 
 /// The texture kernel's subgroup width, output tile side and K padding (wgsl/matmul_texture.wgsl).
-const TEXTURE_LANES: u32 = 8;
+pub(crate) const TEXTURE_LANES: u32 = 8;
 const TEXTURE_TILE: u32 = 32;
 const TEXTURE_K_STEP: u32 = 4 * TEXTURE_LANES;
 
@@ -417,9 +454,42 @@ fn record_texture(
         a_layer_step: (!d.a_broadcast) as u32,
         b_layer_step: (!d.b_broadcast) as u32,
         c_batch_stride: m * n,
+        ..MatmulTextureParams::NOT_A_CONVOLUTION
     };
     let groups =
         [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
+    let operands = [(a, a_tex, a_extent, a_fill), (b, b_tex, b_extent, b_fill)];
+    dispatch_texture(
+        be,
+        &mut textures,
+        [a_kmajor, b_nmajor],
+        &params,
+        groups,
+        operands,
+        bias,
+        c,
+        row_sums,
+    )
+}
+
+/// One texture operand: its tensor, the texture it was filled into, and how.
+type FilledOperand<'a> = (&'a GpuTensor, ScratchTexture, [u32; 3], Fill);
+
+/// Records the texture kernel's dispatch over filled operands, and keeps each operand's fill for
+/// the next product (`reuse_or_fill`) unless another thread recorded a command beside this
+/// dispatch, or this dispatch writes the operand's buffer (as C or the row sums).
+#[allow(clippy::too_many_arguments)]
+fn dispatch_texture(
+    be: &GpuBackend,
+    textures: &mut ScratchTextures,
+    [a_kmajor, b_nmajor]: [bool; 2],
+    params: &MatmulTextureParams,
+    groups: [u32; 3],
+    [(a, a_tex, a_extent, a_fill), (b, b_tex, b_extent, b_fill)]: [FilledOperand<'_>; 2],
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    row_sums: Option<&GpuTensor>,
+) -> Result<()> {
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
     let before_dispatch = be.commands_recorded();
     let id = KernelId::new("matmul_texture", "matmul_texture")
@@ -428,7 +498,7 @@ fn record_texture(
         .with("ROW_SUMS", row_sums.is_some() as u8 as f64);
     be.launch_resources(
         &id,
-        &params,
+        params,
         &[
             (1, Resource::Texture(&a_tex.view)),
             (2, Resource::Texture(&b_tex.view)),
@@ -440,8 +510,6 @@ fn record_texture(
         ],
         groups,
     )?;
-    // Kept for the next product unless another thread recorded a command beside this dispatch,
-    // or this dispatch writes the operand's buffer (as C or the row sums).
     let after = before_dispatch + 1;
     let keep = |x: &GpuTensor| {
         be.commands_recorded() == after
@@ -453,6 +521,121 @@ fn record_texture(
         keep(b).then(|| LastFill::new(b_tex, b, b_extent, b_fill, after)),
     ];
     Ok(())
+}
+
+/// B of an implicit convolution's product (`conv1d::implicit`): a strided buffer
+/// [rows, row_texels · 4] of the convolution's input (wgsl/conv1d.wgsl, `stride_pack`), copied
+/// into a texture of row_texels × rows texels, and where C's columns and each tap read it.
+pub(crate) struct ConvOperand<'a> {
+    pub x: &'a GpuTensor,
+    /// channels (Cin): each tap's k rows
+    pub rows: u32,
+    pub row_texels: u32,
+    /// column texels of C per batch item (the forward), or k texels of A per item (the weight
+    /// gradient)
+    pub item_cols: u32,
+    /// texels per batch item in x
+    pub item_texels: u32,
+    /// x's texel for item 0, group 0, tap 0
+    pub pos_offset: u32,
+    /// texels between taps (the dilation)
+    pub tap_step: u32,
+}
+
+/// The A of an implicit convolution's product.
+pub(crate) enum ConvWeights<'a> {
+    /// The forward's and the input gradient's: the weights taps-major, [m, k] row-major.
+    Taps(&'a GpuTensor),
+    /// The weight gradient's: dy [m, row_texels · 4] in a strided layout (`ConvOperand`'s
+    /// fields), whose k texels are the frame groups of the forward's output, item by item.
+    StridedDy { dy: &'a GpuTensor, row_texels: u32, item_texels: u32, pos_offset: u32 },
+}
+
+/// An implicit convolution's product on the texture kernel: C [m, n] = A [m, k] · op(B).
+/// `ConvWeights::Taps`: C's column texels are the output's frame groups, item by item (the
+/// forward, and the input gradient as a convolution of dy). `ConvWeights::StridedDy`: C
+/// [m, taps · rows] is the weight gradient taps-major (B_NMAJOR), and `row_sums` gets Σ_k A,
+/// the bias gradient.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn record_conv_texture(
+    be: &GpuBackend,
+    a: ConvWeights<'_>,
+    [m, k, n]: [u32; 3],
+    b: &ConvOperand<'_>,
+    bias: Option<&GpuTensor>,
+    c: &GpuTensor,
+    row_sums: Option<&GpuTensor>,
+) -> Result<()> {
+    let weight_gradient = matches!(a, ConvWeights::StridedDy { .. });
+    let round = |v: u32, to: u32| v.div_ceil(to) * to;
+    let (kp, mp, np) = (round(k, TEXTURE_K_STEP), round(m, TEXTURE_TILE), round(n, TEXTURE_TILE));
+    let side = be.limits().max_texture_dimension_2d;
+    if !be.subgroup_is(TEXTURE_LANES) || kp / 4 > side || mp > side || b.row_texels > side {
+        // (a strided A's rows are checked with B's: `conv1d::implicit`)
+        return Err(Error::shape(
+            "conv1d",
+            format!("implicit product {m}×{k}×{n} exceeds the texture limits"),
+        ));
+    }
+    let mut textures = be.scratch_textures();
+    let (a, (a_extent, a_fill), a_item_texels, a_pos_offset) = match a {
+        ConvWeights::Taps(w) => {
+            let plan = OperandPlan {
+                rows: m,
+                cols: k,
+                padded: [mp, kp, 1],
+                transposed_layout: false,
+                copy: k == kp && copyable(k),
+                zero_rest: false,
+                strides: (k, 1),
+            };
+            (w, plan.fill(), 0, 0)
+        }
+        ConvWeights::StridedDy { dy, row_texels, item_texels, pos_offset } => {
+            let fill = Fill::Copy { texels: row_texels, rows: m, zero_rest: false };
+            (dy, ([row_texels, mp, 1], fill), item_texels, pos_offset)
+        }
+    };
+    let b_extent = [b.row_texels, b.rows, 1];
+    let b_fill = Fill::Copy { texels: b.row_texels, rows: b.rows, zero_rest: false };
+    let unchanged_since = be.commands_recorded();
+    let a_tex = reuse_or_fill(be, &mut textures, 0, a, a_extent, a_fill, unchanged_since)?;
+    let b_tex = reuse_or_fill(be, &mut textures, 1, b.x, b_extent, b_fill, unchanged_since)?;
+    let params = MatmulTextureParams {
+        m,
+        n,
+        k_texels: kp / 4,
+        flags: if bias.is_some() { FLAG_BIAS | FLAG_ROW_BIAS } else { 0 },
+        batch: 1,
+        a_layer_step: 0,
+        b_layer_step: 0,
+        c_batch_stride: m * n,
+        item_cols: b.item_cols,
+        item_texels: b.item_texels,
+        pos_offset: b.pos_offset,
+        tap_texels: if weight_gradient { u32::MAX } else { b.rows / 4 },
+        tap_rows: b.rows,
+        tap_step: b.tap_step,
+        // k texels are frame groups only in the weight gradient
+        inv_item_cols: if weight_gradient { 1.0 / b.item_cols as f32 } else { 0.0 },
+        a_item_texels,
+        a_pos_offset,
+        _pad0: 0,
+        _pad1: 0,
+    };
+    let groups = [np / 4 / TEXTURE_LANES, mp / TEXTURE_TILE, 1];
+    let operands = [(a, a_tex, a_extent, a_fill), (b.x, b_tex, b_extent, b_fill)];
+    dispatch_texture(
+        be,
+        &mut textures,
+        [false, weight_gradient],
+        &params,
+        groups,
+        operands,
+        bias,
+        c,
+        row_sums,
+    )
 }
 
 /// How one texture-matmul operand reaches its texture. The operand is `rows` × `cols` in the

@@ -83,6 +83,7 @@ pub fn uniform_layouts() -> Vec<UniformLayout> {
         layout_of::<attention::AttentionParams>(),
         layout_of::<attention::FusedAttentionParams>(),
         layout_of::<conv1d::Conv1dParams>(),
+        layout_of::<conv1d::StridedParams>(),
         layout_of::<elementwise::ElementwiseParams>(),
         layout_of::<graph::GraphParams>(),
         layout_of::<instance_norm::InstanceNormParams>(),
