@@ -14,7 +14,8 @@ struct Params {
     padding: u32, // 0 zero, 1 reflect
     flags: u32,   // 1: has bias; 2: x and dx are [C, B, T]; 4: col2im and fold_borders add into dx;
                   // 8: im2col takes the taps mirrored (k reads the offset of K-1-k)
-    // im2col writes out_time frames per row, frame t reading source frame t + in_shift + offset;
+    // im2col writes out_time frames per row, frame t reading source frame t + in_shift + offset
+    // (weight_taps: out_time floats per row of its output);
     // fold_borders reads rows of out_time frames, frame s at s + in_shift. The forward's im2col
     // has out_time = time and in_shift = 0.
     out_time: u32,
@@ -520,7 +521,8 @@ fn unstride(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
 
 // The weights as the implicit product's A, taps-major (flags 16: w [O, C, K] → [O, K, C];
 // flags 32: the input gradient's, [C, K, O] with the taps mirrored), and back (flags 64: dw
-// [O, C, K] += the product's [O, K, C]). One (o, c) per invocation, over its K taps: a grid of
+// [O, C, K] += the product's [O, K, C]). The first two write rows of out_time floats (a
+// multiple of 64, so that they are copied into the matmul's texture). One (o, c) per invocation, over its K taps: a grid of
 // C × O, as lavapipe divides lane by lane.
 @compute @workgroup_size(64)
 fn weight_taps(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -529,8 +531,8 @@ fn weight_taps(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (c >= P.c_in || o >= P.c_out) { return; }
     for (var k = 0u; k < P.kernel; k++) {
         let at = (o * P.c_in + c) * P.kernel + k;
-        if ((P.flags & 16u) != 0u) { out[(o * P.kernel + k) * P.c_in + c] = w[at]; }
-        if ((P.flags & 32u) != 0u) { out[(c * P.kernel + (P.kernel - 1u - k)) * P.c_out + o] = w[at]; }
+        if ((P.flags & 16u) != 0u) { out[o * P.out_time + k * P.c_in + c] = w[at]; }
+        if ((P.flags & 32u) != 0u) { out[c * P.out_time + (P.kernel - 1u - k) * P.c_out + o] = w[at]; }
         if ((P.flags & 64u) != 0u) { out[at] += dy[(o * P.kernel + k) * P.c_in + c]; }
     }
 }

@@ -116,6 +116,7 @@ fn conv1d_forward_and_backward() {
         (1, 64, 32, 8, 7, channel_major(reflect(1))),
         (2, 32, 32, 12, 9, channel_major(zero(1))),
         (2, 32, 32, 20, 5, channel_major(reflect(2))),
+        (1, 32, 32, 64, 5, channel_major(reflect(2))),
     ];
     // the lowered convolution keeps its columns for the backward (compared above against the
     // backward that lowers x again); the direct kernels have none to keep

@@ -355,12 +355,14 @@ fn weight_taps(
     src: &GpuTensor,
     dst: &GpuTensor,
     mode: u32,
+    row_floats: u32,
 ) -> Result<()> {
     let p = Conv1dParams {
         c_in: d.c_in as u32,
         c_out: d.c_out as u32,
         kernel: d.kernel as u32,
         flags: mode,
+        out_time: row_floats,
         ..Default::default()
     };
     // the kernel reads its source at binding 2 or 4, by mode
@@ -372,15 +374,22 @@ fn weight_taps(
     )
 }
 
-/// w rearranged into the implicit product's A (`weight_taps`' first two modes).
+/// w rearranged into the implicit product's A (`weight_taps`' first two modes), in rows of
+/// K·(channels) floats padded to a multiple of 64, which are copied into the matmul's texture
+/// (the padding is never read).
 fn weights_as_product(
     be: &GpuBackend,
     d: &Conv1dDims,
     w: &GpuTensor,
     mode: u32,
 ) -> Result<GpuTensor> {
-    let out = be.empty(&[d.c_out * d.c_in * d.kernel], "conv1d taps-major weights")?;
-    weight_taps(be, d, w, &out, mode)?;
+    let (rows, k) = match mode {
+        WEIGHTS_TAPS_MAJOR => (d.c_out, d.kernel * d.c_in),
+        _ => (d.c_in, d.kernel * d.c_out),
+    };
+    let row = k.next_multiple_of(64);
+    let out = be.empty(&[rows, row], "conv1d taps-major weights")?;
+    weight_taps(be, d, w, &out, mode, row as u32)?;
     Ok(out)
 }
 
@@ -459,7 +468,7 @@ fn implicit_backward(
         let k_texels = (d.batch as u32 * g.item_cols).next_multiple_of(8);
         let dims = [d.c_out as u32, 4 * k_texels, n as u32];
         record_conv_texture(be, a, dims, &b, None, &dw_taps, dbias)?;
-        weight_taps(be, d, &dw_taps, dw, WEIGHTS_ADD_BACK)?;
+        weight_taps(be, d, &dw_taps, dw, WEIGHTS_ADD_BACK, 0)?;
     } else if let Some(db) = dbias {
         be.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?;
     }

@@ -544,7 +544,8 @@ pub(crate) struct ConvOperand<'a> {
 
 /// The A of an implicit convolution's product.
 pub(crate) enum ConvWeights<'a> {
-    /// The forward's and the input gradient's: the weights taps-major, [m, k] row-major.
+    /// The forward's and the input gradient's: the weights taps-major, [m, row] row-major with
+    /// rows of k floats padded to a multiple of 64.
     Taps(&'a GpuTensor),
     /// The weight gradient's: dy [m, row_texels · 4] in a strided layout (`ConvOperand`'s
     /// fields), whose k texels are the frame groups of the forward's output, item by item.
@@ -580,16 +581,10 @@ pub(crate) fn record_conv_texture(
     let mut textures = be.scratch_textures();
     let (a, (a_extent, a_fill), a_item_texels, a_pos_offset) = match a {
         ConvWeights::Taps(w) => {
-            let plan = OperandPlan {
-                rows: m,
-                cols: k,
-                padded: [mp, kp, 1],
-                transposed_layout: false,
-                copy: k == kp && copyable(k),
-                zero_rest: false,
-                strides: (k, 1),
-            };
-            (w, plan.fill(), 0, 0)
+            // rows of a multiple of 64 floats, copied whole (the kernel reads k texels only)
+            let texels = (w.shape()[1] / 4) as u32;
+            let fill = Fill::Copy { texels, rows: m, zero_rest: false };
+            (w, ([texels, mp, 1], fill), 0, 0)
         }
         ConvWeights::StridedDy { dy, row_texels, item_texels, pos_offset } => {
             let fill = Fill::Copy { texels: row_texels, rows: m, zero_rest: false };
