@@ -116,22 +116,31 @@ struct Params {
     // of the convolution's input (texel (x, c) of batch item b holds channel c at frames u,
     // u+S, u+2S, u+3S of that item, with a halo of frames around each item), read at the
     // positions each tap shifts to, in place of im2col's columns. Every other product has
-    // item_cols = tap_texels = tap_rows = 0xFFFFFFFF and the rest 0, which makes every position
-    // below the plain one.
-    item_cols: u32,     // column texels of C per batch item (S)
-    item_texels: u32,   // texels per batch item in B's texture
-    pos_offset: u32,    // B's texel for item 0, column texel 0, tap 0
-    tap_texels: u32,    // A's k texels per tap (Cin / 4, a multiple of LANES)
-    tap_rows: u32,      // B's rows per tap (Cin)
-    tap_step: u32,      // texels between taps (the dilation)
-    inv_item_cols: f32, // 1 / item_cols: a k texel → batch item without a division
-    // The weight gradient's A (B_NMAJOR): dy in the same strided layout, k texel kt (frame
-    // group kt % S of item kt / S) at texel item · a_item_texels + group + a_pos_offset. Other
-    // products: a_item_texels = a_pos_offset = 0, A's texel kt itself.
+    // item_cols = tap_rows = 0xFFFFFFFF and the rest 0, which makes every position below the
+    // plain one.
+    item_cols: u32,      // column texels of C per batch item (S)
+    item_texels: u32,    // texels per batch item in B's texture
+    pos_offset: u32,     // B's texel for item 0, column texel 0, tap 0
+    tap_rows: u32,       // B's rows per tap (Cin)
+    tap_step: u32,       // texels between taps (the dilation)
+    inv_item_cols: f32,  // 1 / item_cols
+    // The weight gradient's A (B_NMAJOR): dy in a strided layout, k texel kt (frame group
+    // kt % S of item kt / S) at texel item · a_item_texels + group + a_pos_offset. The other
+    // convolution products have a_item_texels = item_cols, A's texel kt itself.
     a_item_texels: u32,
     a_pos_offset: u32,
+    inv_tap_texels: f32, // 1 / A's k texels per tap (Cin / 4, a multiple of LANES)
+    inv_tap_rows: f32,   // 1 / tap_rows
     _pad0: u32,
     _pad1: u32,
+}
+
+// ⌊n / d⌋ from n and 1/d, and 0 where 1/d is 0 (every product but a convolution's), with no
+// division: lavapipe divides lane by lane, and divisions here cost the manifold's small-K
+// products 5-8% of their time. Exact for n < 2^21; n is at most 4 × 16,384 here (textures are at
+// most 16,384 texels a side).
+fn quotient(n: u32, inv_d: f32) -> u32 {
+    return u32((f32(n) + 0.5) * inv_d);
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -256,11 +265,11 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
     var sums4 = vec4<f32>(); var sums5 = vec4<f32>(); var sums6 = vec4<f32>(); var sums7 = vec4<f32>();
     // Where this lane's B texels lie. Default layout: its column texel, which for an implicit
     // convolution is frame group u of batch item `conv_item`, at B's texel for that item and u.
-    let conv_item = col_texel / P.item_cols;
+    let conv_item = quotient(col_texel, P.inv_item_cols);
     let lane_x = conv_item * P.item_texels + (col_texel - conv_item * P.item_cols) + P.pos_offset;
     // B_NMAJOR: this lane's 4 columns of C, which for an implicit convolution's weight gradient
     // are channels lane_row .. +3 of tap lane_tap (C's columns are taps-major)
-    let lane_tap = (4u * col_texel) / P.tap_rows;
+    let lane_tap = quotient(4u * col_texel, P.inv_tap_rows);
     let lane_row = 4u * col_texel - lane_tap * P.tap_rows;
     let lane_shift = lane_tap * P.tap_step;
     for (var bz = 0u; bz < batches; bz++) {
@@ -270,16 +279,16 @@ fn matmul_texture(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocati
         for (var p = 0u; p < P.k_texels; p += LANES) {
             // default layout: the tap of k texels p .. p+7 (one tap: tap_texels is a multiple of
             // LANES) shifts B's column and starts its rows over
-            let tap = p / P.tap_texels;
+            let tap = quotient(p, P.inv_tap_texels);
             let b_x = lane_x + tap * P.tap_step;
             let b_y = 4u * p - tap * P.tap_rows;
             // B_NMAJOR: k texel p's batch item and frame group (no division: lavapipe divides
             // lane by lane), then one step per j
-            var k_item = u32((f32(p) + 0.5) * P.inv_item_cols);
+            var k_item = quotient(p, P.inv_item_cols);
             var k_group = p - k_item * P.item_cols;
             // this lane's 4 k (texel p + lane) for all 32 rows, at its texel of a strided A
             let a_kt = p + lane;
-            let a_item = u32((f32(a_kt) + 0.5) * P.inv_item_cols);
+            let a_item = quotient(a_kt, P.inv_item_cols);
             let a_x = a_item * P.a_item_texels + (a_kt - a_item * P.item_cols) + P.a_pos_offset;
             let a0 = a_block(a_x, row0, la);
             let a1 = a_block(a_x, row0 + 4u, la);

@@ -53,12 +53,13 @@ super::uniform!(MatmulTextureParams mirrors "matmul_texture"::"Params" {
     item_cols: u32,
     item_texels: u32,
     pos_offset: u32,
-    tap_texels: u32,
     tap_rows: u32,
     tap_step: u32,
     inv_item_cols: f32,
     a_item_texels: u32,
     a_pos_offset: u32,
+    inv_tap_texels: f32,
+    inv_tap_rows: f32,
     _pad0: u32,
     _pad1: u32,
 });
@@ -77,12 +78,13 @@ impl MatmulTextureParams {
         item_cols: u32::MAX,
         item_texels: 0,
         pos_offset: 0,
-        tap_texels: u32::MAX,
         tap_rows: u32::MAX,
         tap_step: 0,
         inv_item_cols: 0.0,
         a_item_texels: 0,
         a_pos_offset: 0,
+        inv_tap_texels: 0.0,
+        inv_tap_rows: 0.0,
         _pad0: 0,
         _pad1: 0,
     };
@@ -584,7 +586,8 @@ pub(crate) fn record_conv_texture(
             // rows of a multiple of 64 floats, copied whole (the kernel reads k texels only)
             let texels = (w.shape()[1] / 4) as u32;
             let fill = Fill::Copy { texels, rows: m, zero_rest: false };
-            (w, ([texels, mp, 1], fill), 0, 0)
+            // k texel kt at texel kt (the identity in the kernel's item mapping)
+            (w, ([texels, mp, 1], fill), b.item_cols, 0)
         }
         ConvWeights::StridedDy { dy, row_texels, item_texels, pos_offset } => {
             let fill = Fill::Copy { texels: row_texels, rows: m, zero_rest: false };
@@ -608,13 +611,13 @@ pub(crate) fn record_conv_texture(
         item_cols: b.item_cols,
         item_texels: b.item_texels,
         pos_offset: b.pos_offset,
-        tap_texels: if weight_gradient { u32::MAX } else { b.rows / 4 },
         tap_rows: b.rows,
         tap_step: b.tap_step,
-        // k texels are frame groups only in the weight gradient
-        inv_item_cols: if weight_gradient { 1.0 / b.item_cols as f32 } else { 0.0 },
+        inv_item_cols: 1.0 / b.item_cols as f32,
         a_item_texels,
         a_pos_offset,
+        inv_tap_texels: if weight_gradient { 0.0 } else { 4.0 / b.rows as f32 },
+        inv_tap_rows: 1.0 / b.rows as f32,
         _pad0: 0,
         _pad1: 0,
     };
