@@ -429,13 +429,13 @@ struct StridedParams {
     item_cols: u32,       // S: an item's frame t is component t / S of its texel t % S
     item_texels: u32,     // texels per item: S + 2·halo
     halo: u32,
-    margin: u32,          // stride_pack: zero texels before item 0
     row_texels: u32,      // stride_pack: texels per channel (zero past the last item)
     padding: u32,         // stride_pack: frames before 0 and past T-1 are 0 zero, 1 reflected
     flags: u32,           // unstride: 1 add into dst; 2 fold the reflected frames back (the
                           // input gradient of reflect padding)
     reach: u32,           // unstride with flag 2: the padded frames on each side
     inv_item_texels: f32, // stride_pack: 1 / item_texels (texel → item without a division)
+    _pad0: u32,
 }
 
 @group(0) @binding(0) var<uniform> SP: StridedParams;
@@ -447,18 +447,16 @@ fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = gid.y;
     if (i >= SP.row_texels || c >= SP.channels) { return; }
     var v = vec4<f32>(0.0);
-    if (i >= SP.margin) {
-        let j = i - SP.margin;
-        let b = u32((f32(j) + 0.5) * SP.inv_item_texels);
-        if (b < SP.batch) {
-            let u = i32(j - b * SP.item_texels) - i32(SP.halo);
-            let row = (c * SP.batch + b) * SP.time;
-            let t_end = i32(SP.time);
-            for (var q = 0; q < 4; q++) {
-                var t = q * i32(SP.item_cols) + u;
-                if (SP.padding == 1u) { t = select(select(t, 2 * (t_end - 1) - t, t >= t_end), -t, t < 0); }
-                if (t >= 0 && t < t_end) { v[q] = x[row + u32(t)]; }
-            }
+    // the item without a division (lavapipe divides lane by lane): exact for i < 2^21
+    let b = u32((f32(i) + 0.5) * SP.inv_item_texels);
+    if (b < SP.batch) {
+        let u = i32(i - b * SP.item_texels) - i32(SP.halo);
+        let row = (c * SP.batch + b) * SP.time;
+        let t_end = i32(SP.time);
+        for (var q = 0; q < 4; q++) {
+            var t = q * i32(SP.item_cols) + u;
+            if (SP.padding == 1u) { t = select(select(t, 2 * (t_end - 1) - t, t >= t_end), -t, t < 0); }
+            if (t >= 0 && t < t_end) { v[q] = x[row + u32(t)]; }
         }
     }
     out4[c * SP.row_texels + i] = v;

@@ -195,12 +195,13 @@ super::uniform!(StridedParams mirrors "conv1d"::"StridedParams" {
     /// S + 2·halo
     item_texels: u32,
     halo: u32,
-    /// stride_pack: zero texels before item 0, texels per channel, 0 zero / 1 reflect padding
-    margin: u32, row_texels: u32, padding: u32,
+    /// stride_pack: texels per channel, 0 zero / 1 reflect padding
+    row_texels: u32, padding: u32,
     /// unstride: 1 add into dst, 2 fold the reflected frames back
     flags: u32,
     reach: u32,
     inv_item_texels: f32,
+    _pad0: u32,
 });
 
 const UNSTRIDE_ADD_INTO: u32 = 1;
@@ -234,7 +235,7 @@ fn implicit(be: &GpuBackend, d: &Conv1dDims, spec: Conv1dSpec) -> bool {
 }
 
 /// A strided layout of [channels, B, T] (see `implicit`): items of `item_texels` texels, frame
-/// group 0 of item b at texel margin + b·item_texels + halo.
+/// group 0 of item b at texel b·item_texels + halo.
 #[derive(Clone, Copy, Debug)]
 struct Geometry {
     item_cols: u32,
@@ -313,7 +314,7 @@ fn stride_pack(
     Ok(out)
 }
 
-/// A product's output e [channels, 4 · B · item_texels] over strided layout `g` (no margin)
+/// A product's output e [channels, 4 · B · item_texels] over strided layout `g`
 /// into dst [channels, B, T], added where `add_into`, with the reflected frames folded back
 /// where `fold_reach` is Some.
 fn unstride(
