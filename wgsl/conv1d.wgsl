@@ -447,8 +447,7 @@ fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = gid.y;
     if (i >= SP.row_texels || c >= SP.channels) { return; }
     var v = vec4<f32>(0.0);
-    // the item without a division (lavapipe divides lane by lane): exact for i < 2^21
-    let b = u32((f32(i) + 0.5) * SP.inv_item_texels);
+    let b = quotient(i, SP.inv_item_texels);
     if (b < SP.batch) {
         let u = i32(i - b * SP.item_texels) - i32(SP.halo);
         let row = (c * SP.batch + b) * SP.time;

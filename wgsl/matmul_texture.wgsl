@@ -123,7 +123,8 @@ struct Params {
     pos_offset: u32,     // B's texel for item 0, column texel 0, tap 0
     tap_rows: u32,       // B's rows per tap (Cin)
     tap_step: u32,       // texels between taps (the dilation)
-    inv_item_cols: f32,  // 1 / item_cols
+    inv_item_cols: f32,  // 1 / item_cols (prelude's `quotient`: divisions, which lavapipe runs
+                         // lane by lane, cost the manifold's small-K products 5-8% of their time)
     // The weight gradient's A (B_NMAJOR): dy in a strided layout, k texel kt (frame group
     // kt % S of item kt / S) at texel item · a_item_texels + group + a_pos_offset. The other
     // convolution products have a_item_texels = item_cols, A's texel kt itself.
@@ -133,14 +134,6 @@ struct Params {
     inv_tap_rows: f32,   // 1 / tap_rows
     _pad0: u32,
     _pad1: u32,
-}
-
-// ⌊n / d⌋ from n and 1/d, and 0 where 1/d is 0 (every product but a convolution's), with no
-// division: lavapipe divides lane by lane, and divisions here cost the manifold's small-K
-// products 5-8% of their time. Exact for n < 2^21; n is at most 4 × 16,384 here (textures are at
-// most 16,384 texels a side).
-fn quotient(n: u32, inv_d: f32) -> u32 {
-    return u32((f32(n) + 0.5) * inv_d);
 }
 
 @group(0) @binding(0) var<uniform> P: Params;

@@ -15,3 +15,9 @@ fn linear_index(wg: vec3<u32>, nwg: vec3<u32>, lid: u32, size: u32) -> u32 {
 fn index_stride(nwg: vec3<u32>, size: u32) -> u32 {
     return nwg.x * nwg.y * size;
 }
+
+// ⌊n / d⌋ from n and 1/d, and 0 where 1/d is 0, with no division: lavapipe divides lane by lane.
+// Exact for n < 2^21 (the launchers' sizes: textures are at most 16,384 texels a side).
+fn quotient(n: u32, inv_d: f32) -> u32 {
+    return u32((f32(n) + 0.5) * inv_d);
+}

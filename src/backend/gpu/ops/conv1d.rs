@@ -133,10 +133,15 @@ fn transposed_input_grad(be: &GpuBackend, d: &Conv1dDims, spec: Conv1dSpec) -> b
     d.kernel > 1 && d.c_in >= 32 && cols <= be.limits().max_storage_buffer_binding_size
 }
 
+/// Frames from an output frame to its first tap's (and, the kernel being odd, to its last's).
+fn reach(d: &Conv1dDims, spec: Conv1dSpec) -> usize {
+    (d.kernel / 2) * spec.dilation
+}
+
 /// The padded frames -reach .. T-1+reach that the transposed product covers, rounded up to a
 /// multiple of 4 where T is one (the four-frame kernels' rows then start on vec4 boundaries).
 fn extended_frames(d: &Conv1dDims, spec: Conv1dSpec) -> usize {
-    let ext = d.time + 2 * (d.kernel / 2) * spec.dilation;
+    let ext = d.time + 2 * reach(d, spec);
     if d.time.is_multiple_of(4) {
         ext.next_multiple_of(4)
     } else {
@@ -157,7 +162,7 @@ fn input_grad_transposed(
     dx: &GpuTensor,
     add_into: bool,
 ) -> Result<()> {
-    let reach = ((d.kernel / 2) * spec.dilation) as i32;
+    let reach = reach(d, spec) as i32;
     let ext = extended_frames(d, spec);
     let four = d.time.is_multiple_of(4);
     // dy's columns: dy has Cout channels, read with zero padding
@@ -218,13 +223,12 @@ const WEIGHTS_ADD_BACK: u32 = 64;
 /// channel-major convolutions on the texture kernel where each product's taps fill whole steps
 /// of its k loop (Cin and Cout multiples of 32) and T is a multiple of 4: f_δ's residual layers.
 fn implicit(be: &GpuBackend, d: &Conv1dDims, spec: Conv1dSpec) -> bool {
-    let reach = (d.kernel / 2) * spec.dilation;
     spec.layout == ConvLayout::ChannelMajor
         && d.kernel > 1
         && d.c_in.is_multiple_of(32)
         && d.c_out.is_multiple_of(32)
         && d.time.is_multiple_of(4)
-        && reach < d.time
+        && reach(d, spec) < d.time
         && be.subgroup_is(super::matmul::TEXTURE_LANES)
         && be.kernels().conv_as_matmul
         && be.kernels().matmul == MatmulChoice::Texture
@@ -260,19 +264,21 @@ impl Geometry {
     /// gradient's k loop runs over the frame groups padded to a multiple of 8 texels, so x has
     /// zero items past the last for those k (zero in dy) to read.
     fn forward(d: &Conv1dDims, spec: Conv1dSpec) -> Geometry {
-        let reach = (d.kernel / 2) * spec.dilation;
-        Geometry::new(d.batch, d.time, reach, 7usize.div_ceil(d.time / 4) + 1)
+        Geometry::new(d.batch, d.time, reach(d, spec), Geometry::k_spare_items(d))
+    }
+    /// The zero items past the last that the weight gradient's k loop reads.
+    fn k_spare_items(d: &Conv1dDims) -> usize {
+        7usize.div_ceil(d.time / 4) + 1
     }
     /// The input gradient as a convolution of dy: its output (over the padded frames where
     /// reflect padding folds them back) and dy's layout, whose halo covers the output's and the
     /// taps' reach.
     fn input_grad(d: &Conv1dDims, spec: Conv1dSpec) -> (Geometry, Geometry) {
-        let reach = (d.kernel / 2) * spec.dilation;
+        let reach = reach(d, spec);
         let out_halo = if spec.padding == Padding::Reflect { reach } else { 0 };
-        let k_slack = 7usize.div_ceil(d.time / 4) + 1;
         (
             Geometry::new(d.batch, d.time, out_halo, 0),
-            Geometry::new(d.batch, d.time, out_halo + reach, k_slack),
+            Geometry::new(d.batch, d.time, out_halo + reach, Geometry::k_spare_items(d)),
         )
     }
     /// The kernel's `pos_offset` for an output with halo `out_halo` read from this layout: the
@@ -280,6 +286,41 @@ impl Geometry {
     /// less the reach to the first tap).
     fn pos_offset(&self, out_halo: u32, first_tap: u32) -> u32 {
         self.halo - out_halo - first_tap
+    }
+    /// `x` in this layout as the implicit product's B, for C's columns in items of
+    /// `out_cols` frame groups with halo `out_halo`.
+    fn operand<'a>(
+        &self,
+        x: &'a GpuTensor,
+        rows: usize,
+        out_cols: u32,
+        out_halo: u32,
+        d: &Conv1dDims,
+        spec: Conv1dSpec,
+    ) -> ConvOperand<'a> {
+        ConvOperand {
+            x,
+            rows: rows as u32,
+            row_texels: self.row_texels,
+            item_cols: out_cols,
+            item_texels: self.item_texels,
+            pos_offset: self.pos_offset(out_halo, reach(d, spec) as u32),
+            tap_step: spec.dilation as u32,
+        }
+    }
+    /// The strided kernels' uniform for `channels` rows of this layout.
+    fn params(&self, channels: usize, d: &Conv1dDims) -> StridedParams {
+        StridedParams {
+            channels: channels as u32,
+            batch: d.batch as u32,
+            time: d.time as u32,
+            item_cols: self.item_cols,
+            item_texels: self.item_texels,
+            halo: self.halo,
+            row_texels: self.row_texels,
+            inv_item_texels: 1.0 / self.item_texels as f32,
+            ..Default::default()
+        }
     }
 }
 
@@ -293,18 +334,7 @@ fn stride_pack(
     padding: Padding,
 ) -> Result<GpuTensor> {
     let out = be.empty(&[channels, g.row_texels as usize * 4], "conv1d strided input")?;
-    let p = StridedParams {
-        channels: channels as u32,
-        batch: d.batch as u32,
-        time: d.time as u32,
-        item_cols: g.item_cols,
-        item_texels: g.item_texels,
-        halo: g.halo,
-        row_texels: g.row_texels,
-        padding: padding.kernel_id(),
-        inv_item_texels: 1.0 / g.item_texels as f32,
-        ..Default::default()
-    };
+    let p = StridedParams { padding: padding.kernel_id(), ..g.params(channels, d) };
     be.launch(
         &KernelId::new("conv1d", "stride_pack"),
         &p,
@@ -328,16 +358,10 @@ fn unstride(
     add_into: bool,
 ) -> Result<()> {
     let p = StridedParams {
-        channels: channels as u32,
-        batch: d.batch as u32,
-        time: d.time as u32,
-        item_cols: g.item_cols,
-        item_texels: g.item_texels,
-        halo: g.halo,
         flags: if add_into { UNSTRIDE_ADD_INTO } else { 0 }
             | if fold_reach.is_some() { UNSTRIDE_FOLD } else { 0 },
         reach: fold_reach.unwrap_or(0) as u32,
-        ..Default::default()
+        ..g.params(channels, d)
     };
     be.launch(
         &KernelId::new("conv1d", "unstride"),
@@ -408,30 +432,22 @@ fn implicit_forward(
     let a = weights_as_product(be, d, w, WEIGHTS_TAPS_MAJOR)?;
     let n = 4 * d.batch * g.item_cols as usize;
     let e = be.empty(&[d.c_out, n], "conv1d strided output")?;
-    let reach = ((d.kernel / 2) * spec.dilation) as u32;
-    let b = ConvOperand {
-        x: &x_strided,
-        rows: d.c_in as u32,
-        row_texels: g.row_texels,
-        item_cols: g.item_cols,
-        item_texels: g.item_texels,
-        pos_offset: g.pos_offset(0, reach),
-        tap_step: spec.dilation as u32,
-    };
+    let b = g.operand(&x_strided, d.c_in, g.item_cols, 0, d, spec);
     let dims = [d.c_out as u32, (d.kernel * d.c_in) as u32, n as u32];
     record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, bias, &e, None)?;
     let y = be.empty(&[d.c_out, d.batch, d.time], "conv1d output")?;
-    let out_g = Geometry { halo: 0, item_texels: g.item_cols, ..g };
-    unstride(be, &e, d.c_out, d, out_g, None, &y, false)?;
+    unstride(be, &e, d.c_out, d, Geometry::new(d.batch, d.time, 0, 0), None, &y, false)?;
     Ok((y, x_strided))
 }
 
-/// The implicit backward: dW (+ db) from dy and x's strided layout, and dx as a convolution of
-/// dy with the mirrored, transposed weights.
+/// The implicit backward: dW (+ db) from dy and x's strided layout (`saved`, the implicit
+/// forward's, or packed again from x), and dx as a convolution of dy with the mirrored,
+/// transposed weights.
 #[allow(clippy::too_many_arguments)]
 fn implicit_backward(
     be: &GpuBackend,
-    x_strided: &GpuTensor,
+    x: &GpuTensor,
+    saved: Option<&GpuTensor>,
     w: &GpuTensor,
     dy: &GpuTensor,
     d: &Conv1dDims,
@@ -440,24 +456,29 @@ fn implicit_backward(
     dbias: Option<&GpuTensor>,
     dx: Option<(&GpuTensor, bool)>,
 ) -> Result<()> {
-    let reach = ((d.kernel / 2) * spec.dilation) as u32;
-    let last_tap = ((d.kernel - 1 - d.kernel / 2) * spec.dilation) as u32;
-    let dilation = spec.dilation as u32;
+    if dw.is_none() {
+        if let Some(db) = dbias {
+            be.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?;
+        }
+        if dx.is_none() {
+            return Ok(());
+        }
+    }
     // dy in the input gradient's strided layout, which the weight gradient reads too
     let (out_g, dy_g) = Geometry::input_grad(d, spec);
     let dy_strided = stride_pack(be, dy, d.c_out, d, dy_g, Padding::Zero)?;
     if let Some(dw) = dw {
         // dW [Cout, K, Cin] = dy · (x at each tap's shift)ᵀ, summed over the frame groups
         let g = Geometry::forward(d, spec);
-        let b = ConvOperand {
-            x: x_strided,
-            rows: d.c_in as u32,
-            row_texels: g.row_texels,
-            item_cols: g.item_cols,
-            item_texels: g.item_texels,
-            pos_offset: g.pos_offset(0, reach),
-            tap_step: dilation,
+        let x_strided = match saved {
+            Some(s) => {
+                let want = [d.c_in, g.row_texels as usize * 4];
+                expect_shape("conv1d_backward", "saved strided input", s.shape(), &want)?;
+                s.clone()
+            }
+            None => stride_pack(be, x, d.c_in, d, g, spec.padding)?,
         };
+        let b = g.operand(&x_strided, d.c_in, g.item_cols, 0, d, spec);
         let a = ConvWeights::StridedDy {
             dy: &dy_strided,
             row_texels: dy_g.row_texels,
@@ -466,31 +487,21 @@ fn implicit_backward(
         };
         let n = d.kernel * d.c_in;
         let dw_taps = be.empty(&[d.c_out, n], "conv1d taps-major weight gradient")?;
-        let k_texels = (d.batch as u32 * g.item_cols).next_multiple_of(8);
-        let dims = [d.c_out as u32, 4 * k_texels, n as u32];
+        // k: the frame groups (the kernel pads them to its k step; dy is zero past them)
+        let dims = [d.c_out as u32, 4 * d.batch as u32 * g.item_cols, n as u32];
         record_conv_texture(be, a, dims, &b, None, &dw_taps, dbias)?;
         weight_taps(be, d, &dw_taps, dw, WEIGHTS_ADD_BACK, 0)?;
-    } else if let Some(db) = dbias {
-        be.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?;
     }
     let Some((dx, add_into)) = dx else { return Ok(()) };
     // e over the output's frames (and the padded ones reflect padding folds back) =
     // Σ_taps W'·dy at the mirrored taps' shifts, dy zero outside its frames
     let a = weights_as_product(be, d, w, WEIGHTS_TRANSPOSED_MIRRORED)?;
-    let b = ConvOperand {
-        x: &dy_strided,
-        rows: d.c_out as u32,
-        row_texels: dy_g.row_texels,
-        item_cols: out_g.item_texels,
-        item_texels: dy_g.item_texels,
-        pos_offset: dy_g.pos_offset(out_g.halo, last_tap),
-        tap_step: dilation,
-    };
+    let b = dy_g.operand(&dy_strided, d.c_out, out_g.item_texels, out_g.halo, d, spec);
     let n = 4 * d.batch * out_g.item_texels as usize;
     let e = be.empty(&[d.c_in, n], "conv1d strided input gradient")?;
     let dims = [d.c_in as u32, (d.kernel * d.c_out) as u32, n as u32];
     record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None)?;
-    let fold = (spec.padding == Padding::Reflect).then_some(reach as usize);
+    let fold = (spec.padding == Padding::Reflect).then_some(reach(d, spec));
     unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into)
 }
 
@@ -602,32 +613,9 @@ impl Conv1dOps for GpuBackend {
             expect_shape("conv1d_backward", "dx", into.shape(), x.shape())?;
         }
         if implicit(self, &d, spec) {
-            // the forward's strided x where it kept it (the implicit forward's `saved`)
-            let x_strided = match (dw, saved) {
-                (None, _) => None,
-                (Some(_), Some(s)) => {
-                    let g = Geometry::forward(&d, spec);
-                    let want = [d.c_in, g.row_texels as usize * 4];
-                    expect_shape("conv1d_backward", "saved strided input", s.shape(), &want)?;
-                    Some(s.clone())
-                }
-                (Some(_), None) => Some(stride_pack(
-                    self,
-                    x,
-                    d.c_in,
-                    &d,
-                    Geometry::forward(&d, spec),
-                    spec.padding,
-                )?),
-            };
             let target = dx_target(self, x, dx_mode)?;
             let dx = target.as_ref().map(|(t, add_into)| (t, *add_into));
-            match (&x_strided, dw) {
-                (Some(xs), Some(dw)) => {
-                    implicit_backward(self, xs, w, dy, &d, spec, Some(dw), dbias, dx)?
-                }
-                _ => implicit_backward(self, x, w, dy, &d, spec, None, dbias, dx)?,
-            }
+            implicit_backward(self, x, saved, w, dy, &d, spec, dw, dbias, dx)?;
             return Ok(target.and_then(|(dx, add_into)| (!add_into).then_some(dx)));
         }
         let lowered = lowers(self, &d);
