@@ -24,35 +24,14 @@ struct Params {
 
 const WG: u32 = 64u;
 
-// Abramowitz & Stegun 7.1.26, |error| < 1.5e-7; the CPU reference uses the same polynomial.
-fn erf_approx(v: f32) -> f32 {
-    let t = 1.0 / (1.0 + 0.3275911 * abs(v));
-    let poly = ((((1.0614054 * t - 1.4531521) * t + 1.4214138) * t - 0.28449674) * t + 0.2548296) * t;
-    let r = 1.0 - poly * exp(-v * v);
-    return select(r, -r, v < 0.0);
-}
-
-fn erf_approx4(v: vec4<f32>) -> vec4<f32> {
-    return vec4<f32>(erf_approx(v.x), erf_approx(v.y), erf_approx(v.z), erf_approx(v.w));
-}
-
-// Four values at once; the scalar entry points use lane x.
+// The activations themselves (erf_approx, activation_value, activation_derivative) are in
+// wgsl/prelude.wgsl, shared with the texture matmul's fused epilogue.
 fn act_value(v: vec4<f32>) -> vec4<f32> {
-    if (ACT == 0u) { return max(v, vec4<f32>(0.0)); }
-    if (ACT == 1u) { return select(P.slope * v, v, v > vec4<f32>(0.0)); }
-    if (ACT == 2u) { return v * 0.5 * (1.0 + erf_approx4(v * 0.70710678)); }
-    return clamp(v + 3.0, vec4<f32>(0.0), vec4<f32>(6.0)) / 6.0;
+    return activation_value(ACT, P.slope, v);
 }
 
 fn act_derivative(v: vec4<f32>) -> vec4<f32> {
-    if (ACT == 0u) { return select(vec4<f32>(0.0), vec4<f32>(1.0), v > vec4<f32>(0.0)); }
-    if (ACT == 1u) { return select(vec4<f32>(P.slope), vec4<f32>(1.0), v > vec4<f32>(0.0)); }
-    if (ACT == 2u) {
-        let cdf = 0.5 * (1.0 + erf_approx4(v * 0.70710678));
-        let pdf = exp(-0.5 * v * v) * 0.3989423;
-        return cdf + v * pdf;
-    }
-    return select(vec4<f32>(0.0), vec4<f32>(1.0 / 6.0), v > vec4<f32>(-3.0) & v < vec4<f32>(3.0));
+    return activation_derivative(ACT, P.slope, v);
 }
 
 @compute @workgroup_size(64)

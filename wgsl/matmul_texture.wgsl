@@ -132,7 +132,7 @@ struct Params {
     a_pos_offset: u32,
     inv_tap_texels: f32, // 1 / A's k texels per tap (Cin / 4, a multiple of LANES)
     inv_tap_rows: f32,   // 1 / tap_rows
-    _pad0: u32,
+    act_slope: f32,      // the epilogue's LeakyReLU slope
     _pad1: u32,
 }
 
@@ -151,6 +151,17 @@ struct Params {
 // anyway, instead of from a column-sum pass of its own (two launches per bias on lavapipe).
 @group(0) @binding(5) var<storage, read_write> row_sums_out: array<f32>;
 override ROW_SUMS: bool = false;
+
+// A linear layer's activation fused into the store of C (where N is a multiple of 4; the
+// launcher composes the ops otherwise), so that no activation pass reads C back and stores it
+// again, which on lavapipe costs a per-lane load and store of every element (the manifold's
+// feed-forward GELU, [1280 × 256]: 0.75 ms forward and 1.0 ms backward a dispatch). EPILOGUE 1:
+// C is the pre-activation z, and act_io gets act(z) (the layer's output). EPILOGUE 2: act_io
+// holds z, and C = (the product) ⊙ act'(z), the gradient at z of the product taken as
+// dL/dact(z). EPILOGUE_ACT is the activation's id (wgsl/prelude.wgsl, `activation_value`).
+override EPILOGUE: u32 = 0u;
+override EPILOGUE_ACT: u32 = 0u;
+@group(0) @binding(6) var<storage, read_write> act_io: array<vec4<f32>>;
 
 // Texels (x, y) .. (x, y+3) of one layer as the columns of a matrix: for A, column i is
 // op(A)(y + i, 4x .. 4x+3); for B, column q is op(B)(y + q, 4x .. 4x+3).
@@ -224,6 +235,8 @@ fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
             var v = acc[i] + bias_cols;
             if ((P.flags & 1u) != 0u && by_row) { v += vec4(bias[r]); }
             if ((P.flags & 2u) != 0u) { v += c4[at]; }
+            if (EPILOGUE == 1u) { act_io[at] = activation_value(EPILOGUE_ACT, P.act_slope, v); }
+            if (EPILOGUE == 2u) { v *= activation_derivative(EPILOGUE_ACT, P.act_slope, act_io[at]); }
             c4[at] = v;
         }
         return;

@@ -60,10 +60,15 @@ fn layer_norm_backward_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_
     }
 }
 
-// dγ[k] += Σ_r dy·x̂, dβ[k] += Σ_r dy
-@compute @workgroup_size(64)
+// dγ[k] += Σ_r dy·x̂, dβ[k] += Σ_r dy, in workgroups of PARAMS_WG columns: a CPU-type adapter
+// runs each workgroup on one thread, and the models' norms have 16 to 64 columns, which in one
+// workgroup of 64 left every other thread idle (lavapipe, the manifold step: 0.34 ms a dispatch
+// in one workgroup of 16 vec4 columns).
+const PARAMS_WG: u32 = 8u;
+
+@compute @workgroup_size(8)
 fn layer_norm_backward_params(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let k = linear_index(wg, nwg, lid, WG);
+    let k = linear_index(wg, nwg, lid, PARAMS_WG);
     if (k >= P.d) { return; }
     var g = 0.0;
     var bsum = 0.0;
@@ -130,9 +135,9 @@ fn layer_norm_backward_input4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(8)
 fn layer_norm_backward_params4(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let k = linear_index(wg, nwg, lid, WG);
+    let k = linear_index(wg, nwg, lid, PARAMS_WG);
     let d4 = P.d / 4u;
     if (k >= d4) { return; }
     var g = vec4<f32>(0.0);

@@ -9,6 +9,17 @@ pub struct ActivationCache<B: Backend> {
     x: B::Tensor,
 }
 
+impl<B: Backend> ActivationCache<B> {
+    /// The cache of an activation whose input was `x` (a fused op's pre-activation).
+    pub(crate) fn of_input(x: B::Tensor) -> Self {
+        ActivationCache { x }
+    }
+    /// The activation's input.
+    pub(crate) fn input(&self) -> &B::Tensor {
+        &self.x
+    }
+}
+
 impl ActivationLayer {
     pub fn forward<B: Backend>(
         &self,

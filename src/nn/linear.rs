@@ -1,4 +1,5 @@
 //! y = x·Wᵀ + b over the last dimension, W stored [out, in] as in PyTorch.
+use super::activation::{ActivationCache, ActivationLayer};
 use super::param::{Param, ParamSet};
 use crate::backend::{Backend, TensorMeta, Transpose};
 use crate::error::{Error, Result};
@@ -40,13 +41,7 @@ impl<B: Backend> Linear<B> {
     }
 
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, LinearCache<B>)> {
-        let (d_in, d_out) = self.dims();
-        let shape = x.shape().to_vec();
-        if shape.last() != Some(&d_in) {
-            return Err(Error::shape("linear", format!("input {shape:?} does not end in {d_in}")));
-        }
-        let rows = x.numel() / d_in;
-        let x2 = be.reshape(x, &[rows, d_in])?;
+        let (x2, out_shape, cache) = self.flatten_input(be, x)?;
         let y = be.matmul(
             &x2,
             Transpose::No,
@@ -54,9 +49,46 @@ impl<B: Backend> Linear<B> {
             Transpose::Yes,
             Some(&self.bias.value),
         )?;
+        Ok((be.reshape(&y, &out_shape)?, cache))
+    }
+
+    /// `act(x·Wᵀ + b)` in one product where the backend fuses them
+    /// ([`crate::backend::MatmulOps::matmul_activation`]), with both layers' caches.
+    pub fn forward_activation(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+        act: ActivationLayer,
+    ) -> Result<(B::Tensor, LinearCache<B>, ActivationCache<B>)> {
+        let (x2, out_shape, cache) = self.flatten_input(be, x)?;
+        let (z, y) = be.matmul_activation(
+            &x2,
+            Transpose::No,
+            &self.weight.value,
+            Transpose::Yes,
+            Some(&self.bias.value),
+            act.0,
+        )?;
+        let z = be.reshape(&z, &out_shape)?;
+        Ok((be.reshape(&y, &out_shape)?, cache, ActivationCache::of_input(z)))
+    }
+
+    /// x as [rows, in], the output's shape, and the cache of x.
+    fn flatten_input(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+    ) -> Result<(B::Tensor, Vec<usize>, LinearCache<B>)> {
+        let (d_in, d_out) = self.dims();
+        let shape = x.shape().to_vec();
+        if shape.last() != Some(&d_in) {
+            return Err(Error::shape("linear", format!("input {shape:?} does not end in {d_in}")));
+        }
+        let rows = x.numel() / d_in;
+        let x2 = be.reshape(x, &[rows, d_in])?;
         let mut out_shape = shape.clone();
         *out_shape.last_mut().unwrap() = d_out;
-        Ok((be.reshape(&y, &out_shape)?, LinearCache { x: x2, input_shape: shape }))
+        Ok((x2.clone(), out_shape, LinearCache { x: x2, input_shape: shape }))
     }
 
     /// dW += dyᵀ·x, db += Σ_rows dy; returns dy as [rows, out].
@@ -83,6 +115,31 @@ impl<B: Backend> Linear<B> {
         let dy2 = self.backward_params(be, cache, dy)?;
         let dx = be.matmul(&dy2, Transpose::No, &self.weight.value, Transpose::No, None)?;
         be.reshape(&dx, &cache.input_shape)
+    }
+
+    /// [`Self::backward`] of a layer whose input was `act(z)` (`act_cache`, from
+    /// [`Self::forward_activation`] or an [`ActivationLayer`]): returns dL/dz, with act' applied
+    /// as the product dy·W is stored where the backend fuses them
+    /// ([`crate::backend::MatmulOps::matmul_activation_grad`]).
+    pub fn backward_activation(
+        &self,
+        be: &B,
+        cache: &LinearCache<B>,
+        dy: &B::Tensor,
+        act: ActivationLayer,
+        act_cache: &ActivationCache<B>,
+    ) -> Result<B::Tensor> {
+        let dy2 = self.backward_params(be, cache, dy)?;
+        let z2 = be.reshape(act_cache.input(), &[dy2.shape()[0], self.dims().0])?;
+        let dz = be.matmul_activation_grad(
+            &dy2,
+            Transpose::No,
+            &self.weight.value,
+            Transpose::No,
+            &z2,
+            act.0,
+        )?;
+        be.reshape(&dz, &cache.input_shape)
     }
 
     /// [`Self::backward`] with dx = dy·W added into `dx_sum` (shaped as the input) instead of

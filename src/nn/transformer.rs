@@ -88,8 +88,7 @@ impl<B: Backend> TransformerBlock<B> {
             }
             None => None,
         };
-        let (f, ff_in) = self.ff_in.forward(be, &h)?;
-        let (f, gelu) = GELU.forward(be, &f)?;
+        let (f, ff_in, gelu) = self.ff_in.forward_activation(be, &h, GELU)?;
         let (f, ff_out) = self.ff_out.forward(be, &f)?;
         let (y, ff_norm) = self.ff_norm.forward_sum(be, &h, &f)?;
         Ok((y, BlockCache { self_attn, cross_attn, ff_in, gelu, ff_out, ff_norm }))
@@ -105,8 +104,7 @@ impl<B: Backend> TransformerBlock<B> {
         // y = LN(h + FF(h)): the residual carries d_sum straight back, FF adds its own part
         // (each branch's input gradient is summed into the residual's by its last matmul)
         let d_sum = self.ff_norm.backward(be, &c.ff_norm, dy)?;
-        let d_f = self.ff_out.backward(be, &c.ff_out, &d_sum)?;
-        let d_f = GELU.backward(be, &c.gelu, &d_f)?;
+        let d_f = self.ff_out.backward_activation(be, &c.ff_out, &d_sum, GELU, &c.gelu)?;
         self.ff_in.backward_into(be, &c.ff_in, &d_f, &d_sum)?;
         let mut d_h = d_sum;
         let mut d_memory = None;

@@ -634,3 +634,58 @@ fn matmul_row_sums_match_the_reference_on_every_kernel() {
         assert!(kernels.iter().any(|k| k.contains("ROW_SUMS=1")), "{name}: {kernels:?}");
     }
 }
+
+/// (z, act(z)) of x·Wᵀ + b by `matmul_activation`, and `matmul_activation_grad`'s
+/// (dy·W) ⊙ act'(z) for that z.
+fn activation_epilogue_case<B: Backend>(
+    be: &B,
+    act: gpu_style::backend::Activation,
+    rows: usize,
+    d_in: usize,
+    d_out: usize,
+) -> Vec<Vec<f32>> {
+    let (x, w, bias) = (t(be, 21, &[rows, d_in]), t(be, 22, &[d_out, d_in]), t(be, 23, &[d_out]));
+    let (z, y) =
+        be.matmul_activation(&x, Transpose::No, &w, Transpose::Yes, Some(&bias), act).unwrap();
+    // the gradient of a second layer [d_out → d_in] reading y: dy [rows, d_in] · W2 [d_in, d_out]
+    let (dy, w2) = (t(be, 24, &[rows, d_in]), t(be, 25, &[d_in, d_out]));
+    let dz = be.matmul_activation_grad(&dy, Transpose::No, &w2, Transpose::No, &z, act).unwrap();
+    vec![read(be, &z), read(be, &y), read(be, &dz)]
+}
+
+#[test]
+fn activation_epilogues_match_the_reference_and_fuse_on_the_texture_kernel() {
+    use gpu_style::backend::Activation;
+    let acts =
+        [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu, Activation::HardSigmoid];
+    // (rows, d_in, d_out): a feed-forward layer's shape, one off every tile, and d_out no
+    // multiple of 4 (composed: the epilogue sits in the kernel's vec4 store)
+    let shapes = [(128, 64, 256), (70, 33, 36), (40, 24, 9)];
+    for (label, be) in
+        [("default", gpu()), ("simple", gpu_simple_kernels()), ("texture", gpu_texture_kernels())]
+    {
+        for act in acts {
+            for (rows, d_in, d_out) in shapes {
+                compare(
+                    &format!("activation epilogue ({label}) {act:?} {rows}×{d_in}→{d_out}"),
+                    activation_epilogue_case(be, act, rows, d_in, d_out),
+                    activation_epilogue_case(&cpu(), act, rows, d_in, d_out),
+                    RTOL,
+                    ATOL,
+                );
+            }
+        }
+    }
+    // on lavapipe the fused products run, and no activation pass beside them
+    let be = own_texture_backend();
+    if be.adapter_info().subgroup_max_size != 8 {
+        eprintln!("NOTE: no 8-lane subgroups; the texture kernel's epilogues do not apply");
+        return;
+    }
+    be.enable_profiling().unwrap();
+    activation_epilogue_case(&be, Activation::Gelu, 128, 64, 256);
+    let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+    assert!(kernels.iter().any(|k| k.contains("EPILOGUE=1")), "{kernels:?}");
+    assert!(kernels.iter().any(|k| k.contains("EPILOGUE=2")), "{kernels:?}");
+    assert!(!kernels.iter().any(|k| k.starts_with("activation::")), "{kernels:?}");
+}

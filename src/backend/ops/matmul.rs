@@ -1,6 +1,6 @@
 //! Matrix multiply with optional transposes, batch and bias: the forward of `Linear` and, with
 //! the transposes, both halves of its backward.
-use super::super::{ReduceOps, TensorMeta, TensorOps};
+use super::super::{Activation, ActivationOps, ReduceOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -74,6 +74,74 @@ pub trait MatmulOps: TensorOps {
         self.matmul_accumulate(a, ta, b, tb, c)?;
         add_row_sums(self, a, ta, &d, sums)
     }
+
+    /// `z = op(A)·op(B) (+ bias)` and `y = act(z)`, returned as (z, y): a linear layer and the
+    /// activation after it, whose backward needs z. The GPU's texture kernel stores y beside z,
+    /// where an activation pass would load z back and store y again.
+    #[allow(clippy::too_many_arguments)]
+    fn matmul_activation(
+        &self,
+        a: &Self::Tensor,
+        ta: Transpose,
+        b: &Self::Tensor,
+        tb: Transpose,
+        bias: Option<&Self::Tensor>,
+        act: Activation,
+    ) -> Result<(Self::Tensor, Self::Tensor)>
+    where
+        Self: ActivationOps,
+    {
+        matmul_activation_composed(self, a, ta, b, tb, bias, act)
+    }
+
+    /// `dz = (op(A)·op(B)) ⊙ act'(z)`: the gradient at z of y = act(z) where op(A)·op(B) is
+    /// dL/dy (the input gradient dy·W of the linear layer that reads y). The GPU's texture
+    /// kernel applies act' as it stores the product, in place of an activation-backward pass.
+    #[allow(clippy::too_many_arguments)]
+    fn matmul_activation_grad(
+        &self,
+        a: &Self::Tensor,
+        ta: Transpose,
+        b: &Self::Tensor,
+        tb: Transpose,
+        z: &Self::Tensor,
+        act: Activation,
+    ) -> Result<Self::Tensor>
+    where
+        Self: ActivationOps,
+    {
+        matmul_activation_grad_composed(self, a, ta, b, tb, z, act)
+    }
+}
+
+/// [`MatmulOps::matmul_activation`] as a product and then an activation pass: the CPU
+/// reference's, and the GPU's where its kernel cannot fuse them.
+pub fn matmul_activation_composed<B: MatmulOps + ActivationOps + ?Sized>(
+    be: &B,
+    a: &B::Tensor,
+    ta: Transpose,
+    b: &B::Tensor,
+    tb: Transpose,
+    bias: Option<&B::Tensor>,
+    act: Activation,
+) -> Result<(B::Tensor, B::Tensor)> {
+    let z = be.matmul(a, ta, b, tb, bias)?;
+    let y = be.activation(act, &z)?;
+    Ok((z, y))
+}
+
+/// [`MatmulOps::matmul_activation_grad`] as a product and then an activation-backward pass.
+pub fn matmul_activation_grad_composed<B: MatmulOps + ActivationOps + ?Sized>(
+    be: &B,
+    a: &B::Tensor,
+    ta: Transpose,
+    b: &B::Tensor,
+    tb: Transpose,
+    z: &B::Tensor,
+    act: Activation,
+) -> Result<B::Tensor> {
+    let dy = be.matmul(a, ta, b, tb, None)?;
+    be.activation_backward(act, z, &dy)
 }
 
 /// `sums += ` the row sums of op(A), by a column-sum pass: [`MatmulOps::matmul_accumulate_row_sums`]

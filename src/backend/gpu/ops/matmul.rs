@@ -10,10 +10,11 @@ use super::super::MatmulChoice;
 use super::super::{GpuBackend, GpuTensor, LastFill, Resource, ScratchTexture, ScratchTextures};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::ops::matmul::{
-    add_row_sums, check_accumulate_target, expect_row_sums, matmul_dims, matmul_out_shape,
-    MatmulDims, MatmulOps, Transpose,
+    add_row_sums, check_accumulate_target, expect_row_sums, matmul_activation_composed,
+    matmul_activation_grad_composed, matmul_dims, matmul_out_shape, MatmulDims, MatmulOps,
+    Transpose,
 };
-use crate::backend::{expect_shape, ReduceOps, TensorMeta, TensorOps};
+use crate::backend::{expect_shape, Activation, ReduceOps, TensorMeta, TensorOps};
 use crate::error::{Error, Result};
 
 super::uniform!(
@@ -60,7 +61,8 @@ super::uniform!(MatmulTextureParams mirrors "matmul_texture"::"Params" {
     a_pos_offset: u32,
     inv_tap_texels: f32,
     inv_tap_rows: f32,
-    _pad0: u32,
+    /// the epilogue's LeakyReLU slope ([`Epilogue`])
+    act_slope: f32,
     _pad1: u32,
 });
 
@@ -85,9 +87,38 @@ impl MatmulTextureParams {
         a_pos_offset: 0,
         inv_tap_texels: 0.0,
         inv_tap_rows: 0.0,
-        _pad0: 0,
+        act_slope: 0.0,
         _pad1: 0,
     };
+}
+
+/// What the texture kernel does to C as it stores it (its EPILOGUE constant): a linear layer's
+/// activation fused into the product, forward or backward ([`MatmulOps::matmul_activation`],
+/// [`MatmulOps::matmul_activation_grad`]).
+#[derive(Clone, Copy)]
+pub(crate) enum Epilogue<'a> {
+    None,
+    /// C is z; `y` gets act(z).
+    Activation {
+        act: Activation,
+        y: &'a GpuTensor,
+    },
+    /// C = (the product) ⊙ act'(z).
+    ActivationGrad {
+        act: Activation,
+        z: &'a GpuTensor,
+    },
+}
+
+impl Epilogue<'_> {
+    /// The EPILOGUE constant, the activation and the act_io binding's tensor.
+    fn parts(&self) -> Option<(u32, Activation, &GpuTensor)> {
+        match *self {
+            Epilogue::None => None,
+            Epilogue::Activation { act, y } => Some((1, act, y)),
+            Epilogue::ActivationGrad { act, z } => Some((2, act, z)),
+        }
+    }
 }
 
 super::uniform!(
@@ -398,6 +429,7 @@ fn record_texture(
     c: &GpuTensor,
     flags: u32,
     row_sums: Option<&GpuTensor>,
+    epilogue: Epilogue<'_>,
 ) -> Result<()> {
     let Some((d, flags)) = texture_plan(be, d, ta, tb, flags) else {
         return Err(Error::shape(
@@ -456,6 +488,7 @@ fn record_texture(
         a_layer_step: (!d.a_broadcast) as u32,
         b_layer_step: (!d.b_broadcast) as u32,
         c_batch_stride: m * n,
+        act_slope: epilogue.parts().map_or(0.0, |(_, act, _)| act.slope()),
         ..MatmulTextureParams::NOT_A_CONVOLUTION
     };
     let groups =
@@ -471,6 +504,7 @@ fn record_texture(
         bias,
         c,
         row_sums,
+        epilogue,
     )
 }
 
@@ -491,13 +525,20 @@ fn dispatch_texture(
     bias: Option<&GpuTensor>,
     c: &GpuTensor,
     row_sums: Option<&GpuTensor>,
+    epilogue: Epilogue<'_>,
 ) -> Result<()> {
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
     let before_dispatch = be.commands_recorded();
-    let id = KernelId::new("matmul_texture", "matmul_texture")
+    let mut id = KernelId::new("matmul_texture", "matmul_texture")
         .with("A_KMAJOR", a_kmajor as u8 as f64)
         .with("B_NMAJOR", b_nmajor as u8 as f64)
         .with("ROW_SUMS", row_sums.is_some() as u8 as f64);
+    // products without an epilogue keep the pipelines (and ids) they had
+    if let Some((mode, act, _)) = epilogue.parts() {
+        id = id.with("EPILOGUE", mode as f64).with("EPILOGUE_ACT", act.kernel_id() as f64);
+    }
+    // unused without an epilogue: C stands in, as for the row sums
+    let act_io = epilogue.parts().map_or(c.buffer(), |(_, _, t)| t.buffer());
     be.launch_resources(
         &id,
         params,
@@ -509,6 +550,7 @@ fn dispatch_texture(
             // unused without ROW_SUMS: C stands in (a read-write binding, as the placeholder
             // bound read-only for the bias may not be)
             (5, Resource::Buffer(row_sums.map_or(c.buffer(), |t| t.buffer()))),
+            (6, Resource::Buffer(act_io)),
         ],
         groups,
     )?;
@@ -517,6 +559,7 @@ fn dispatch_texture(
         be.commands_recorded() == after
             && x.buffer() != c.buffer()
             && row_sums.is_none_or(|r| x.buffer() != r.buffer())
+            && !matches!(epilogue, Epilogue::Activation { y, .. } if x.buffer() == y.buffer())
     };
     textures.last_fills = [
         keep(a).then(|| LastFill::new(a_tex, a, a_extent, a_fill, after)),
@@ -618,7 +661,7 @@ pub(crate) fn record_conv_texture(
         a_pos_offset,
         inv_tap_texels: if weight_gradient { 0.0 } else { 4.0 / b.rows as f32 },
         inv_tap_rows: 1.0 / b.rows as f32,
-        _pad0: 0,
+        act_slope: 0.0,
         _pad1: 0,
     };
     let groups = [np / 4 / TEXTURE_LANES, mp / TEXTURE_TILE, 1];
@@ -633,6 +676,7 @@ pub(crate) fn record_conv_texture(
         bias,
         c,
         row_sums,
+        Epilogue::None,
     )
 }
 
@@ -908,7 +952,9 @@ fn record_variant(
     }
     match variant {
         Variant::Vec4 => return record_vec4(be, d, ta, tb, a, b, bias, c, flags),
-        Variant::Texture => return record_texture(be, d, ta, tb, a, b, bias, c, flags, None),
+        Variant::Texture => {
+            return record_texture(be, d, ta, tb, a, b, bias, c, flags, None, Epilogue::None)
+        }
         _ => {}
     }
     let (m, n, k) = (d.m as u32, d.n as u32, d.k as u32);
@@ -1074,11 +1120,87 @@ impl MatmulOps for GpuBackend {
         // a batch summed into one C with an A per item
         let one_c = d.batch == 1 || (sum_batch && !d.a_broadcast);
         if variant == Variant::Texture && one_c {
-            return record_texture(self, &d, ta, tb, a, b, None, c, flags, Some(sums));
+            return record_texture(
+                self,
+                &d,
+                ta,
+                tb,
+                a,
+                b,
+                None,
+                c,
+                flags,
+                Some(sums),
+                Epilogue::None,
+            );
         }
         record_variant(self, variant, &d, ta, tb, a, b, None, c, flags)?;
         add_row_sums(self, a, ta, &d, sums)
     }
+
+    fn matmul_activation(
+        &self,
+        a: &GpuTensor,
+        ta: Transpose,
+        b: &GpuTensor,
+        tb: Transpose,
+        bias: Option<&GpuTensor>,
+        act: Activation,
+    ) -> Result<(GpuTensor, GpuTensor)> {
+        let d = matmul_dims("matmul_activation", a.shape(), ta, b.shape(), tb)?;
+        if let Some(bias) = bias {
+            expect_shape("matmul_activation", "bias", bias.shape(), &[d.n])?;
+        }
+        let flags = if bias.is_some() { FLAG_BIAS } else { 0 };
+        if !fuses_epilogue(self, &d, ta, tb, a, b, flags)? {
+            return matmul_activation_composed(self, a, ta, b, tb, bias, act);
+        }
+        let shape = matmul_out_shape(a.shape(), b.shape(), &d);
+        let z = self.empty(&shape, "matmul output (pre-activation)")?;
+        let y = self.empty(&shape, "matmul output (activated)")?;
+        let epilogue = Epilogue::Activation { act, y: &y };
+        record_texture(self, &d, ta, tb, a, b, bias, &z, flags, None, epilogue)?;
+        Ok((z, y))
+    }
+
+    fn matmul_activation_grad(
+        &self,
+        a: &GpuTensor,
+        ta: Transpose,
+        b: &GpuTensor,
+        tb: Transpose,
+        z: &GpuTensor,
+        act: Activation,
+    ) -> Result<GpuTensor> {
+        let d = matmul_dims("matmul_activation_grad", a.shape(), ta, b.shape(), tb)?;
+        let shape = matmul_out_shape(a.shape(), b.shape(), &d);
+        expect_shape("matmul_activation_grad", "z", z.shape(), &shape)?;
+        if !fuses_epilogue(self, &d, ta, tb, a, b, 0)? {
+            return matmul_activation_grad_composed(self, a, ta, b, tb, z, act);
+        }
+        let dz = self.empty(&shape, "matmul activation gradient")?;
+        let epilogue = Epilogue::ActivationGrad { act, z };
+        record_texture(self, &d, ta, tb, a, b, None, &dz, 0, None, epilogue)?;
+        Ok(dz)
+    }
+}
+
+/// Whether this product runs on the texture kernel with an activation epilogue: the kernel
+/// chosen for it is the texture kernel, and N is a multiple of 4 (the epilogue sits in the
+/// kernel's vec4 store of C).
+fn fuses_epilogue(
+    be: &GpuBackend,
+    d: &MatmulDims,
+    ta: Transpose,
+    tb: Transpose,
+    a: &GpuTensor,
+    b: &GpuTensor,
+    flags: u32,
+) -> Result<bool> {
+    Ok(d.n.is_multiple_of(4)
+        && !be.kernels().f16_matmul
+        && chosen_variant(be, d, ta, tb, a, b, flags)? == Variant::Texture
+        && split_k_chunks(d, Variant::Texture, flags).is_none())
 }
 
 /// The flags of C += op(A)·op(B) into `c`, and whether C sums the batch (a 2-D C under a

@@ -106,7 +106,7 @@ impl NormOps for GpuBackend {
             grid_1d(rows, 64),
         )?;
         let Some((dgamma, dbeta)) = param_grads else { return Ok(dx) };
-        // one invocation per column, or per four
+        // one invocation per column, or per four, in workgroups of 8 (the kernels' PARAMS_WG)
         let (entry, per_invocation) =
             vec4_rows_entry("layer_norm_backward_params", "layer_norm_backward_params4", d);
         self.launch(
@@ -120,7 +120,7 @@ impl NormOps for GpuBackend {
                 (7, dgamma.buffer()),
                 (8, dbeta.buffer()),
             ],
-            grid_1d(d / per_invocation, 64),
+            grid_1d(d / per_invocation, 8),
         )?;
         Ok(dx)
     }
