@@ -133,7 +133,13 @@ struct Params {
     inv_tap_texels: f32, // 1 / A's k texels per tap (Cin / 4, a multiple of LANES)
     inv_tap_rows: f32,   // 1 / tap_rows
     act_slope: f32,      // the epilogue's LeakyReLU slope
-    _pad1: u32,
+    // A_FLAT / B_FLAT: the operand's stored rows (row_texels texels each, `rows` of them), in
+    // the flat layout below
+    a_flat_texels: u32,
+    a_flat_rows: u32,
+    b_flat_texels: u32,
+    b_flat_rows: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> P: Params;
@@ -183,18 +189,54 @@ fn four_rows(t: texture_storage_2d_array<rgba32float, read>, x: u32, y: u32, lay
 override A_KMAJOR: bool = false;
 override B_NMAJOR: bool = false;
 
+// The flat layout (A_FLAT, B_FLAT; unbatched operands whose stored rows are no multiple of 64
+// floats, such as the pose features' 228): the operand's buffer copied as it is into rows of
+// FLAT_WIDTH texels, so texel (x, y) of its stored layout (rows of row_texels texels) is flat
+// texel y·row_texels + x. A copy needs rows of 256 bytes, and the pack pass it replaces
+// stores every texel lane by lane (the manifold's [1024 × 228] operands: about 1.2 ms a pack).
+// Texels past the stored rows' ends read as zero: the K padding, and rows or columns past M or
+// N (which the kernel does not store).
+override A_FLAT: bool = false;
+override B_FLAT: bool = false;
+const FLAT_WIDTH: u32 = 16u;
+
+fn flat_texel(t: texture_storage_2d_array<rgba32float, read>, x: u32, y: u32, row_texels: u32, rows: u32) -> vec4<f32> {
+    let f = y * row_texels + x;
+    let v = textureLoad(t, vec2<u32>(f % FLAT_WIDTH, f / FLAT_WIDTH), 0);
+    return select(vec4<f32>(0.0), v, x < row_texels && y < rows);
+}
+
+// written out rather than a loop: lavapipe keeps loops rolled and masked
+fn flat_rows(t: texture_storage_2d_array<rgba32float, read>, x: u32, y: u32, row_texels: u32, rows: u32) -> mat4x4<f32> {
+    return mat4x4<f32>(
+        flat_texel(t, x, y, row_texels, rows),
+        flat_texel(t, x, y + 1u, row_texels, rows),
+        flat_texel(t, x, y + 2u, row_texels, rows),
+        flat_texel(t, x, y + 3u, row_texels, rows));
+}
+
+fn a_rows(x: u32, y: u32, layer: u32) -> mat4x4<f32> {
+    if (A_FLAT) { return flat_rows(a_tex, x, y, P.a_flat_texels, P.a_flat_rows); }
+    return four_rows(a_tex, x, y, layer);
+}
+
+fn b_rows(x: u32, y: u32, layer: u32) -> mat4x4<f32> {
+    if (B_FLAT) { return flat_rows(b_tex, x, y, P.b_flat_texels, P.b_flat_rows); }
+    return four_rows(b_tex, x, y, layer);
+}
+
 // Rows row .. row+3 of op(A) at k = 4·kt .. 4·kt+3: column i is op(A)(row + i, 4·kt .. +3).
 fn a_block(kt: u32, row: u32, layer: u32) -> mat4x4<f32> {
-    if (A_KMAJOR) { return transpose(four_rows(a_tex, row / 4u, 4u * kt, layer)); }
-    return four_rows(a_tex, kt, row, layer);
+    if (A_KMAJOR) { return transpose(a_rows(row / 4u, 4u * kt, layer)); }
+    return a_rows(kt, row, layer);
 }
 
 // op(B) at k = 4·kt .. 4·kt+3 and columns 4·ct .. 4·ct+3 (column q is op(B)(4·kt + q, 4·ct .. +3)),
 // from B's texel column x and first row y: x = ct, y = 4·kt by default; x = kt, y = 4·ct with
 // B_NMAJOR; shifted per tap for an implicit convolution.
 fn b_block(x: u32, y: u32, layer: u32) -> mat4x4<f32> {
-    if (B_NMAJOR) { return transpose(four_rows(b_tex, x, y, layer)); }
-    return four_rows(b_tex, x, y, layer);
+    if (B_NMAJOR) { return transpose(b_rows(x, y, layer)); }
+    return b_rows(x, y, layer);
 }
 
 // acc + b · a, column by column as chains of multiply-adds into the accumulator (column i:

@@ -275,7 +275,8 @@ fn texture_matmul_is_the_kernel_that_runs_on_lavapipe() {
     );
     let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
     assert!(kernels.iter().any(|k| k.contains("matmul_texture::matmul_texture")), "{kernels:?}");
-    assert!(kernels.iter().any(|k| k.contains("matmul_texture::pack")), "{kernels:?}");
+    // rows of 12 floats: read in the flat layout, no pack pass
+    assert!(kernels.iter().any(|k| k.contains("_FLAT=1")), "{kernels:?}");
 }
 
 #[test]
@@ -457,10 +458,12 @@ fn texture_matmul_reuses_an_operand_texture_only_while_nothing_changed() {
 
 #[test]
 fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
-    // Clips of many lengths must not each get their own packed-operand textures: sides round
-    // up to powers of two, so lengths 70..=90 share one pair, and every result stays right.
+    // Clips of many lengths must not each get their own operand textures: sides round up to
+    // powers of two, so lengths 70..=90 share a few (B's rows of 72, 76, .. 88 floats are read
+    // in the flat layout, whose textures are 16 texels wide and 128 or 256 high), and every
+    // result stays right.
     let be = own_texture_backend();
-    let mut after_first = None;
+    let mut sizes = std::collections::BTreeSet::new();
     for frames in 70..=90 {
         let out = matmul_case(&be, &[32, 96], Transpose::No, &[96, frames], Transpose::No, None);
         compare(
@@ -475,12 +478,9 @@ fn texture_matmul_scratch_textures_are_shared_by_nearby_shapes() {
             bytes > 0 || be.adapter_info().subgroup_min_size != 8,
             "the texture kernel did not run"
         );
-        assert_eq!(
-            *after_first.get_or_insert(bytes),
-            bytes,
-            "frames {frames}: scratch textures grew"
-        );
+        sizes.insert(bytes);
     }
+    assert!(sizes.len() <= 3, "scratch textures grew with the length: {sizes:?}");
 }
 
 #[test]
@@ -688,4 +688,47 @@ fn activation_epilogues_match_the_reference_and_fuse_on_the_texture_kernel() {
     assert!(kernels.iter().any(|k| k.contains("EPILOGUE=1")), "{kernels:?}");
     assert!(kernels.iter().any(|k| k.contains("EPILOGUE=2")), "{kernels:?}");
     assert!(!kernels.iter().any(|k| k.starts_with("activation::")), "{kernels:?}");
+}
+
+#[test]
+fn texture_matmul_reads_unaligned_rows_in_the_flat_layout() {
+    // Operands whose stored rows are a multiple of 4 floats but not of 64 (the pose features'
+    // 228) are copied whole into rows of 16 texels and read flat, every transpose, where the
+    // textures hold NaN from a larger product before: a read past a stored row's end (the K
+    // padding) or past the last row would reach C.
+    use gpu_style::backend::{MatmulOps, TensorOps};
+    use Transpose::*;
+    let be = own_texture_backend();
+    if be.adapter_info().subgroup_max_size != 8 {
+        eprintln!("NOTE: no 8-lane subgroups; the texture kernel's flat layout does not apply");
+        return;
+    }
+    // (m, k, n): the manifold's input projection and its gradients' shapes, and ones whose
+    // operands end inside a flat row
+    for (m, k, n) in [(300, 228, 64), (64, 300, 228), (228, 64, 300), (36, 44, 52)] {
+        for (ta, tb) in [(No, No), (No, Yes), (Yes, No), (Yes, Yes)] {
+            let nan = be.from_slice(&vec![f32::NAN; 512 * 512], &[512, 512]).unwrap();
+            be.matmul(&nan, No, &nan, No, None).unwrap();
+            let a_shape = if ta == No { [m, k] } else { [k, m] };
+            let b_shape = if tb == No { [k, n] } else { [n, k] };
+            be.enable_profiling().unwrap();
+            let name = format!("flat {m}×{k}×{n} {ta:?}{tb:?}");
+            let out = matmul_case(&be, &a_shape, ta, &b_shape, tb, Some(n));
+            assert!(out.iter().flatten().all(|v| v.is_finite()), "{name}: stale texels reached C");
+            compare(
+                &name,
+                out,
+                matmul_case(&cpu(), &a_shape, ta, &b_shape, tb, Some(n)),
+                RTOL,
+                ATOL,
+            );
+            let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+            // stored rows: A's k or m floats, B's n or k; those of 64 are copied as they are
+            let a_row = if ta == No { k } else { m };
+            let b_row = if tb == No { n } else { k };
+            let flat = !a_row.is_multiple_of(64) || !b_row.is_multiple_of(64);
+            assert_eq!(kernels.iter().any(|k| k.contains("_FLAT=1")), flat, "{name}: {kernels:?}");
+            assert!(!kernels.iter().any(|k| k.contains("::pack")), "{name}: {kernels:?}");
+        }
+    }
 }

@@ -63,7 +63,12 @@ super::uniform!(MatmulTextureParams mirrors "matmul_texture"::"Params" {
     inv_tap_rows: f32,
     /// the epilogue's LeakyReLU slope ([`Epilogue`])
     act_slope: f32,
-    _pad1: u32,
+    /// A flat operand's stored rows ([`FlatOperand`]): texels per row, and rows
+    a_flat_texels: u32,
+    a_flat_rows: u32,
+    b_flat_texels: u32,
+    b_flat_rows: u32,
+    _pad2: u32,
 });
 
 impl MatmulTextureParams {
@@ -88,7 +93,11 @@ impl MatmulTextureParams {
         inv_tap_texels: 0.0,
         inv_tap_rows: 0.0,
         act_slope: 0.0,
-        _pad1: 0,
+        a_flat_texels: 0,
+        a_flat_rows: 0,
+        b_flat_texels: 0,
+        b_flat_rows: 0,
+        _pad2: 0,
     };
 }
 
@@ -346,6 +355,7 @@ pub(crate) fn rows_texture(
         padded: [rows, row_floats, layers],
         transposed_layout: false,
         copy: copyable(row_floats),
+        flat: None,
         zero_rest: false,
         strides: (row_floats, 1),
     }
@@ -447,8 +457,13 @@ fn record_texture(
     let b_copy = (k_unpadded || tb == Transpose::No)
         && copyable(if tb == Transpose::No { n } else { k })
         && (tb == Transpose::No || t.np <= side);
-    let a_kmajor = a_copy && ta == Transpose::Yes;
-    let b_nmajor = b_copy && tb == Transpose::Yes;
+    // stored as [M, K] or [K, M], and [K, N] or [N, K]
+    let a_stored = if ta == Transpose::No { (m, k) } else { (k, m) };
+    let b_stored = if tb == Transpose::No { (k, n) } else { (n, k) };
+    let a_flat = (!a_copy).then(|| FlatOperand::of(be, a, t.a_layers, a_stored)).flatten();
+    let b_flat = (!b_copy).then(|| FlatOperand::of(be, b, t.b_layers, b_stored)).flatten();
+    let a_kmajor = (a_copy || a_flat.is_some()) && ta == Transpose::Yes;
+    let b_nmajor = (b_copy || b_flat.is_some()) && tb == Transpose::Yes;
     // held until the dispatch is recorded
     let mut textures = be.scratch_textures();
     let [(a_row, a_col), (b_row, b_col)] = operand_strides(ta, tb, m, n, k);
@@ -459,6 +474,7 @@ fn record_texture(
         padded: [t.mp, t.kp, t.a_layers],
         transposed_layout: a_kmajor,
         copy: a_copy,
+        flat: a_flat,
         zero_rest: false,
         strides: (a_row, a_col),
     }
@@ -469,6 +485,7 @@ fn record_texture(
         padded: [t.kp, t.np, t.b_layers],
         transposed_layout: b_nmajor,
         copy: b_copy,
+        flat: b_flat,
         zero_rest: true,
         strides: (b_row, b_col),
     }
@@ -489,15 +506,23 @@ fn record_texture(
         b_layer_step: (!d.b_broadcast) as u32,
         c_batch_stride: m * n,
         act_slope: epilogue.parts().map_or(0.0, |(_, act, _)| act.slope()),
+        a_flat_texels: a_flat.map_or(0, |f| f.row_texels),
+        a_flat_rows: a_flat.map_or(0, |f| f.rows),
+        b_flat_texels: b_flat.map_or(0, |f| f.row_texels),
+        b_flat_rows: b_flat.map_or(0, |f| f.rows),
         ..MatmulTextureParams::NOT_A_CONVOLUTION
     };
     let groups =
         [t.np / 4 / TEXTURE_LANES, t.mp / TEXTURE_TILE, if sum_batch { 1 } else { d.batch as u32 }];
     let operands = [(a, a_tex, a_extent, a_fill), (b, b_tex, b_extent, b_fill)];
+    let layouts = [
+        OperandLayout { transposed: a_kmajor, flat: a_flat.is_some() },
+        OperandLayout { transposed: b_nmajor, flat: b_flat.is_some() },
+    ];
     dispatch_texture(
         be,
         &mut textures,
-        [a_kmajor, b_nmajor],
+        layouts,
         &params,
         groups,
         operands,
@@ -506,6 +531,53 @@ fn record_texture(
         row_sums,
         epilogue,
     )
+}
+
+/// How the texture kernel reads an operand: in the A_KMAJOR / B_NMAJOR layout of a transposed
+/// one, and in the flat layout ([`FlatOperand`]).
+#[derive(Clone, Copy)]
+struct OperandLayout {
+    transposed: bool,
+    flat: bool,
+}
+
+/// The texture kernel's flat layout's width in texels (wgsl/matmul_texture.wgsl, FLAT_WIDTH):
+/// rows of 256 bytes, which a buffer-to-texture copy needs and the buffer pool allocates in.
+const FLAT_WIDTH: u32 = 16;
+
+/// An operand read in the flat layout (A_FLAT, B_FLAT in wgsl/matmul_texture.wgsl): its buffer
+/// copied as it is into rows of [`FLAT_WIDTH`] texels, where its stored rows are no multiple of
+/// 256 bytes (the pose features' 228 floats) and would otherwise go through a pack pass.
+#[derive(Clone, Copy, Debug)]
+struct FlatOperand {
+    /// texels per stored row
+    row_texels: u32,
+    /// stored rows
+    rows: u32,
+}
+
+impl FlatOperand {
+    /// The flat layout of `x`, stored as `(rows, row_floats)`, where it applies: one layer, rows
+    /// of a multiple of 4 floats, a texture height within the adapter's limit, and a buffer
+    /// that holds the last flat row whole (the pool's buffers are multiples of 256 bytes).
+    fn of(
+        be: &GpuBackend,
+        x: &GpuTensor,
+        layers: u32,
+        (rows, row_floats): (u32, u32),
+    ) -> Option<Self> {
+        let height = (rows as u64 * (row_floats / 4) as u64).div_ceil(FLAT_WIDTH as u64);
+        let fits = layers == 1
+            && row_floats.is_multiple_of(4)
+            && height <= be.limits().max_texture_dimension_2d as u64
+            && x.buffer().size() >= height * FLAT_WIDTH as u64 * 16;
+        fits.then_some(FlatOperand { row_texels: row_floats / 4, rows })
+    }
+
+    /// The flat texture's height.
+    fn height(&self) -> u32 {
+        (self.rows * self.row_texels).div_ceil(FLAT_WIDTH)
+    }
 }
 
 /// One texture operand: its tensor, the texture it was filled into, and how.
@@ -518,7 +590,7 @@ type FilledOperand<'a> = (&'a GpuTensor, ScratchTexture, [u32; 3], Fill);
 fn dispatch_texture(
     be: &GpuBackend,
     textures: &mut ScratchTextures,
-    [a_kmajor, b_nmajor]: [bool; 2],
+    [a_layout, b_layout]: [OperandLayout; 2],
     params: &MatmulTextureParams,
     groups: [u32; 3],
     [(a, a_tex, a_extent, a_fill), (b, b_tex, b_extent, b_fill)]: [FilledOperand<'_>; 2],
@@ -530,10 +602,16 @@ fn dispatch_texture(
     let bias_buf = bias.map_or(be.placeholder(), |t| t.buffer());
     let before_dispatch = be.commands_recorded();
     let mut id = KernelId::new("matmul_texture", "matmul_texture")
-        .with("A_KMAJOR", a_kmajor as u8 as f64)
-        .with("B_NMAJOR", b_nmajor as u8 as f64)
+        .with("A_KMAJOR", a_layout.transposed as u8 as f64)
+        .with("B_NMAJOR", b_layout.transposed as u8 as f64)
         .with("ROW_SUMS", row_sums.is_some() as u8 as f64);
-    // products without an epilogue keep the pipelines (and ids) they had
+    // products with neither keep the pipelines (and ids) they had
+    if a_layout.flat {
+        id = id.with("A_FLAT", 1.0);
+    }
+    if b_layout.flat {
+        id = id.with("B_FLAT", 1.0);
+    }
     if let Some((mode, act, _)) = epilogue.parts() {
         id = id.with("EPILOGUE", mode as f64).with("EPILOGUE_ACT", act.kernel_id() as f64);
     }
@@ -661,15 +739,18 @@ pub(crate) fn record_conv_texture(
         a_pos_offset,
         inv_tap_texels: if weight_gradient { 0.0 } else { 4.0 / b.rows as f32 },
         inv_tap_rows: 1.0 / b.rows as f32,
-        act_slope: 0.0,
-        _pad1: 0,
+        ..MatmulTextureParams::NOT_A_CONVOLUTION
     };
     let groups = [np / 4 / TEXTURE_LANES, mp / TEXTURE_TILE, 1];
     let operands = [(a, a_tex, a_extent, a_fill), (b.x, b_tex, b_extent, b_fill)];
+    let layouts = [
+        OperandLayout { transposed: false, flat: false },
+        OperandLayout { transposed: weight_gradient, flat: false },
+    ];
     dispatch_texture(
         be,
         &mut textures,
-        [false, weight_gradient],
+        layouts,
         &params,
         groups,
         operands,
@@ -690,6 +771,8 @@ struct OperandPlan {
     /// the A_KMAJOR / B_NMAJOR layout (texel (x, c) = (4x .., c)): always a copy
     transposed_layout: bool,
     copy: bool,
+    /// the flat layout: also a copy
+    flat: Option<FlatOperand>,
     /// whether a default-layout copy zeroes the rows past `rows` (untransposed B's K padding)
     zero_rest: bool,
     /// the pack pass's (row, col) strides in the stored operand
@@ -701,6 +784,13 @@ impl OperandPlan {
     fn fill(&self) -> ([u32; 3], Fill) {
         let [rows_p, cols_p, layers] = self.padded;
         let (rows, cols) = (self.rows, self.cols);
+        if let Some(flat) = self.flat {
+            let height = flat.height();
+            return (
+                [FLAT_WIDTH, height, 1],
+                Fill::Copy { texels: FLAT_WIDTH, rows: height, zero_rest: false },
+            );
+        }
         if self.transposed_layout {
             return (
                 [rows_p / 4, cols_p, layers],
