@@ -7,6 +7,7 @@ pub const NO_DRIVER_HELP: &str = "no Vulkan adapter found: install a Vulkan driv
 `scripts/install-deps.sh` (installs Mesa's lavapipe) or `sudo apt-get install mesa-vulkan-drivers libvulkan1`";
 
 pub fn instance() -> wgpu::Instance {
+    super::policy::configure_lavapipe_threads();
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = wgpu::Backends::VULKAN;
     // No validation layers unless asked for through WGPU_* variables: they are slow and rarely
@@ -115,6 +116,10 @@ pub fn list_report() -> Result<String> {
             f.contains(wgpu::Features::TIMESTAMP_QUERY),
             f.contains(wgpu::Features::PIPELINE_CACHE),
         );
+        if info.device_type == wgpu::DeviceType::Cpu {
+            let threads = std::env::var("LP_NUM_THREADS").unwrap_or_else(|_| "unset".into());
+            out += &format!("   worker threads {threads} (LP_NUM_THREADS)\n");
+        }
     }
     Ok(out)
 }

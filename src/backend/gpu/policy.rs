@@ -79,9 +79,41 @@ impl KernelChoice {
 /// wins (5.1 against 4.6 GFLOP/s, 15 against 5 at 1920×256×256, 19.5 against 5.5 at 1024³).
 pub const TEXTURE_MIN_WORK: u64 = 1 << 19;
 
+/// lavapipe's worker threads per core, set through `LP_NUM_THREADS` before the first Vulkan
+/// instance where the user has not set it ([`configure_lavapipe_threads`]; Mesa's own default is
+/// one per core). lavapipe hands each worker one contiguous share of a dispatch's workgroups, and
+/// the dispatch ends with its slowest share, so with one worker per core a core that is busy
+/// with anything else (lavapipe's queue thread, our recording, another process, a host that
+/// takes the virtual CPU away) stalls every dispatch; with more workers than cores the OS
+/// scheduler balances the shares across the cores. Measured on lavapipe (2 cores, 2026-12-25,
+/// `examples/profile_step`, alternating rounds): the f_δ step with 2 threads 33.0–44.9 ms
+/// (median 41.9, eight rounds) against 23.8–30.0 (25.4) with 6; 4, 6, 8 and 12 threads within
+/// noise of one another (three rounds); the manifold step 154–226 ms with 2 against 144–162 with
+/// 6 (three rounds). At quiet moments the counts are even (f_δ 24.7 against 23.1 ms).
+pub const LAVAPIPE_THREADS_PER_CORE: usize = 3;
+
+/// The most workers [`configure_lavapipe_threads`] asks for, on machines with many cores (not
+/// measured there).
+const LAVAPIPE_MAX_THREADS: usize = 32;
+
+/// Sets `LP_NUM_THREADS` to [`LAVAPIPE_THREADS_PER_CORE`] per core unless it is set already:
+/// lavapipe reads it when Vulkan enumerates its device, so this runs before every instance is
+/// created (`device::instance`), once per process, under a lock that keeps two first instances
+/// from racing on the environment. Other drivers ignore the variable.
+pub fn configure_lavapipe_threads() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("LP_NUM_THREADS").is_none() {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let threads = (LAVAPIPE_THREADS_PER_CORE * cores).min(LAVAPIPE_MAX_THREADS);
+            std::env::set_var("LP_NUM_THREADS", threads.to_string());
+        }
+    });
+}
+
 /// The most workgroups an elementwise kernel gets on a CPU-type adapter: 8 per thread the driver
-/// runs workgroups on (lavapipe: `LP_NUM_THREADS`, by default one per core), so that every
-/// thread has work and each workgroup loops over many elements. On 2 cores (lavapipe,
+/// runs workgroups on (lavapipe: `LP_NUM_THREADS`, which [`configure_lavapipe_threads`] sets),
+/// so that every thread has work and each workgroup loops over many elements. On 2 cores (lavapipe,
 /// 2026-12-24, `examples/dispatch_probe`, five rounds) an add of f_δ's activations (122,880
 /// floats) took 0.33–0.50 ms with up to 1024 workgroups and 0.16–0.27 with 16, a 1M-element add
 /// 1.2–2.3 and 0.97–1.9 ms.
