@@ -41,9 +41,9 @@ impl<B: Backend> Linear<B> {
     }
 
     pub fn forward(&self, be: &B, x: &B::Tensor) -> Result<(B::Tensor, LinearCache<B>)> {
-        let (x2, out_shape, cache) = self.flatten_input(be, x)?;
+        let (out_shape, cache) = self.flatten_input(be, x)?;
         let y = be.matmul(
-            &x2,
+            &cache.x,
             Transpose::No,
             &self.weight.value,
             Transpose::Yes,
@@ -60,9 +60,9 @@ impl<B: Backend> Linear<B> {
         x: &B::Tensor,
         act: ActivationLayer,
     ) -> Result<(B::Tensor, LinearCache<B>, ActivationCache<B>)> {
-        let (x2, out_shape, cache) = self.flatten_input(be, x)?;
+        let (out_shape, cache) = self.flatten_input(be, x)?;
         let (z, y) = be.matmul_activation(
-            &x2,
+            &cache.x,
             Transpose::No,
             &self.weight.value,
             Transpose::Yes,
@@ -73,12 +73,8 @@ impl<B: Backend> Linear<B> {
         Ok((be.reshape(&y, &out_shape)?, cache, ActivationCache::of_input(z)))
     }
 
-    /// x as [rows, in], the output's shape, and the cache of x.
-    fn flatten_input(
-        &self,
-        be: &B,
-        x: &B::Tensor,
-    ) -> Result<(B::Tensor, Vec<usize>, LinearCache<B>)> {
+    /// The output's shape, and the cache of x (x as [rows, in], which the product reads).
+    fn flatten_input(&self, be: &B, x: &B::Tensor) -> Result<(Vec<usize>, LinearCache<B>)> {
         let (d_in, d_out) = self.dims();
         let shape = x.shape().to_vec();
         if shape.last() != Some(&d_in) {
@@ -88,7 +84,7 @@ impl<B: Backend> Linear<B> {
         let x2 = be.reshape(x, &[rows, d_in])?;
         let mut out_shape = shape.clone();
         *out_shape.last_mut().unwrap() = d_out;
-        Ok((x2.clone(), out_shape, LinearCache { x: x2, input_shape: shape }))
+        Ok((out_shape, LinearCache { x: x2, input_shape: shape }))
     }
 
     /// dW += dyᵀ·x, db += Σ_rows dy; returns dy as [rows, out].
