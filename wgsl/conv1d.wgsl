@@ -517,10 +517,11 @@ fn unstride(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: 
 }
 
 // The weights as the implicit product's A, taps-major (flags 16: w [O, C, K] → [O, K, C];
-// flags 32: the input gradient's, [C, K, O] with the taps mirrored), and back (flags 64: dw
-// [O, C, K] += the product's [O, K, C]). The first two write rows of out_time floats (a
-// multiple of 64, so that they are copied into the matmul's texture). One (o, c) per invocation, over its K taps: a grid of
-// C × O, as lavapipe divides lane by lane.
+// flags 32: the input gradient's, [C, K, O] with the taps mirrored), in rows of out_time floats
+// (a multiple of 64, so that they are copied into the matmul's texture). The weight gradient
+// needs no pass back: the texture matmul's store adds it into dw [O, C, K] (EPILOGUE 3 in
+// wgsl/matmul_texture.wgsl). One (o, c) per invocation, over its K taps: a grid of C × O, as
+// lavapipe divides lane by lane.
 @compute @workgroup_size(64)
 fn weight_taps(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = gid.x;
@@ -530,6 +531,5 @@ fn weight_taps(@builtin(global_invocation_id) gid: vec3<u32>) {
         let at = (o * P.c_in + c) * P.kernel + k;
         if ((P.flags & 16u) != 0u) { out[o * P.out_time + k * P.c_in + c] = w[at]; }
         if ((P.flags & 32u) != 0u) { out[c * P.out_time + (P.kernel - 1u - k) * P.c_out + o] = w[at]; }
-        if ((P.flags & 64u) != 0u) { out[at] += dy[(o * P.kernel + k) * P.c_in + c]; }
     }
 }

@@ -165,6 +165,9 @@ override ROW_SUMS: bool = false;
 // C is the pre-activation z, and act_io gets act(z) (the layer's output). EPILOGUE 2: act_io
 // holds z, and C = (the product) ⊙ act'(z), the gradient at z of the product taken as
 // dL/dact(z). EPILOGUE_ACT is the activation's id (wgsl/prelude.wgsl, `activation_value`).
+// EPILOGUE 3: an implicit convolution's weight gradient, whose columns are taps-major (column
+// tap · tap_rows + channel), added into C as a convolution's dw [m, tap_rows, taps], so that
+// no pass rearranges it (wgsl/conv1d.wgsl's weight_taps, a launch a layer).
 override EPILOGUE: u32 = 0u;
 override EPILOGUE_ACT: u32 = 0u;
 @group(0) @binding(6) var<storage, read_write> act_io: array<vec4<f32>>;
@@ -262,6 +265,18 @@ fn from_lane(m: mat4x4<f32>, j: u32) -> mat4x4<f32> {
 // is one vec4 store (and one vec4 load when accumulating): lavapipe stores lane by lane, about
 // as fast for a vec4 as for a float, and in products with small K (f_δ's convolutions: M = 32,
 // K = 160) the stores of C are most of a workgroup's time.
+// EPILOGUE 3: columns col .. col+3 of row r (one tap: tap_rows is a multiple of 4) added into
+// dw [m, tap_rows, taps] at channels ch .. ch+3 of that tap.
+fn add_taps_major(r: u32, col: u32, v: vec4<f32>) {
+    let tap = quotient(col, P.inv_tap_rows);
+    let ch = col - tap * P.tap_rows;
+    let taps = quotient(P.n, P.inv_tap_rows);
+    for (var q = 0u; q < 4u; q++) {
+        let idx = (r * P.tap_rows + ch + q) * taps + tap;
+        c4[idx / 4u][idx % 4u] += v[q];
+    }
+}
+
 fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
     let by_row = (P.flags & 8u) != 0u;
     if (P.n % 4u == 0u) {
@@ -276,6 +291,7 @@ fn store_rows(row: u32, col: u32, acc: mat4x4<f32>, c_base: u32) {
             let at = (c_base + r * P.n + col) / 4u;
             var v = acc[i] + bias_cols;
             if ((P.flags & 1u) != 0u && by_row) { v += vec4(bias[r]); }
+            if (EPILOGUE == 3u) { add_taps_major(r, col, v); continue; }
             if ((P.flags & 2u) != 0u) { v += c4[at]; }
             if (EPILOGUE == 1u) { act_io[at] = activation_value(EPILOGUE_ACT, P.act_slope, v); }
             if (EPILOGUE == 2u) { v *= activation_derivative(EPILOGUE_ACT, P.act_slope, act_io[at]); }

@@ -7,7 +7,7 @@
 //! batch and time.
 use super::super::{grid_1d, GpuBackend, GpuTensor};
 use super::layout::swap01;
-use super::matmul::{matmul_row_bias, record_conv_texture, ConvOperand, ConvWeights};
+use super::matmul::{matmul_row_bias, record_conv_texture, ConvOperand, ConvWeights, Epilogue};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::gpu::MatmulChoice;
 use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES};
@@ -213,7 +213,6 @@ const UNSTRIDE_ADD_INTO: u32 = 1;
 const UNSTRIDE_FOLD: u32 = 2;
 const WEIGHTS_TAPS_MAJOR: u32 = 16;
 const WEIGHTS_TRANSPOSED_MIRRORED: u32 = 32;
-const WEIGHTS_ADD_BACK: u32 = 64;
 
 /// Implicit convolution: the texture matmul reads x through a strided texture at each tap's
 /// shift (wgsl/conv1d.wgsl, `stride_pack`; `ConvOperand` in ./matmul.rs) instead of from
@@ -371,37 +370,10 @@ fn unstride(
     )
 }
 
-/// Records wgsl/conv1d.wgsl's `weight_taps` from `src` into `dst` (`mode`: w [Cout, Cin, K] →
-/// taps-major [Cout, K, Cin], → the input gradient's [Cin, K, Cout] with mirrored taps, or a
-/// taps-major weight gradient added back into dw [Cout, Cin, K]).
-fn weight_taps(
-    be: &GpuBackend,
-    d: &Conv1dDims,
-    src: &GpuTensor,
-    dst: &GpuTensor,
-    mode: u32,
-    row_floats: u32,
-) -> Result<()> {
-    let p = Conv1dParams {
-        c_in: d.c_in as u32,
-        c_out: d.c_out as u32,
-        kernel: d.kernel as u32,
-        flags: mode,
-        out_time: row_floats,
-        ..Default::default()
-    };
-    // the kernel reads its source at binding 2 or 4, by mode
-    be.launch(
-        &KernelId::new("conv1d", "weight_taps"),
-        &p,
-        &[(2, src.buffer()), (4, src.buffer()), (5, dst.buffer())],
-        [(d.c_in as u32).div_ceil(64), d.c_out as u32, 1],
-    )
-}
-
-/// w rearranged into the implicit product's A (`weight_taps`' first two modes), in rows of
-/// K·(channels) floats padded to a multiple of 64, which are copied into the matmul's texture
-/// (the padding is never read).
+/// w [Cout, Cin, K] rearranged into the implicit product's A by wgsl/conv1d.wgsl's
+/// `weight_taps` (`mode`: taps-major [Cout, K, Cin] for the forward, or the input gradient's
+/// [Cin, K, Cout] with the taps mirrored), in rows of K·(channels) floats padded to a multiple of
+/// 64, which are copied into the matmul's texture (the padding is never read).
 fn weights_as_product(
     be: &GpuBackend,
     d: &Conv1dDims,
@@ -414,7 +386,20 @@ fn weights_as_product(
     };
     let row = k.next_multiple_of(64);
     let out = be.empty(&[rows, row], "conv1d taps-major weights")?;
-    weight_taps(be, d, w, &out, mode, row as u32)?;
+    let p = Conv1dParams {
+        c_in: d.c_in as u32,
+        c_out: d.c_out as u32,
+        kernel: d.kernel as u32,
+        flags: mode,
+        out_time: row as u32,
+        ..Default::default()
+    };
+    be.launch(
+        &KernelId::new("conv1d", "weight_taps"),
+        &p,
+        &[(2, w.buffer()), (5, out.buffer())],
+        [(d.c_in as u32).div_ceil(64), d.c_out as u32, 1],
+    )?;
     Ok(out)
 }
 
@@ -434,7 +419,7 @@ fn implicit_forward(
     let e = be.empty(&[d.c_out, n], "conv1d strided output")?;
     let b = g.operand(&x_strided, d.c_in, g.item_cols, 0, d, spec);
     let dims = [d.c_out as u32, (d.kernel * d.c_in) as u32, n as u32];
-    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, bias, &e, None)?;
+    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, bias, &e, None, Epilogue::None)?;
     let y = be.empty(&[d.c_out, d.batch, d.time], "conv1d output")?;
     unstride(be, &e, d.c_out, d, Geometry::new(d.batch, d.time, 0, 0), None, &y, false)?;
     Ok((y, x_strided))
@@ -485,12 +470,11 @@ fn implicit_backward(
             item_texels: dy_g.item_texels,
             pos_offset: dy_g.halo,
         };
+        // the product [Cout, K·Cin] is taps-major; its store adds it into dw [Cout, Cin, K]
         let n = d.kernel * d.c_in;
-        let dw_taps = be.empty(&[d.c_out, n], "conv1d taps-major weight gradient")?;
         // k: the frame groups (the kernel pads them to its k step; dy is zero past them)
         let dims = [d.c_out as u32, 4 * d.batch as u32 * g.item_cols, n as u32];
-        record_conv_texture(be, a, dims, &b, None, &dw_taps, dbias)?;
-        weight_taps(be, d, &dw_taps, dw, WEIGHTS_ADD_BACK, 0)?;
+        record_conv_texture(be, a, dims, &b, None, dw, dbias, Epilogue::AddTapsMajor)?;
     }
     let Some((dx, add_into)) = dx else { return Ok(()) };
     // e over the output's frames (and the padded ones reflect padding folds back) =
@@ -500,7 +484,7 @@ fn implicit_backward(
     let n = 4 * d.batch * out_g.item_texels as usize;
     let e = be.empty(&[d.c_in, n], "conv1d strided input gradient")?;
     let dims = [d.c_in as u32, (d.kernel * d.c_out) as u32, n as u32];
-    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None)?;
+    record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None, Epilogue::None)?;
     let fold = (spec.padding == Padding::Reflect).then_some(reach(d, spec));
     unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into)
 }

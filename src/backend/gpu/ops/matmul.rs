@@ -103,7 +103,8 @@ impl MatmulTextureParams {
 
 /// What the texture kernel does to C as it stores it (its EPILOGUE constant): a linear layer's
 /// activation fused into the product, forward or backward ([`MatmulOps::matmul_activation`],
-/// [`MatmulOps::matmul_activation_grad`]).
+/// [`MatmulOps::matmul_activation_grad`]), or an implicit convolution's taps-major weight
+/// gradient added into dw's own layout.
 #[derive(Clone, Copy)]
 pub(crate) enum Epilogue<'a> {
     None,
@@ -117,15 +118,26 @@ pub(crate) enum Epilogue<'a> {
         act: Activation,
         z: &'a GpuTensor,
     },
+    /// The product's columns, taps-major ([K, Cin]), added into C = dw [Cout, Cin, K].
+    AddTapsMajor,
 }
 
 impl Epilogue<'_> {
-    /// The EPILOGUE constant, the activation and the act_io binding's tensor.
-    fn parts(&self) -> Option<(u32, Activation, &GpuTensor)> {
+    /// The EPILOGUE constant.
+    fn mode(&self) -> u32 {
+        match self {
+            Epilogue::None => 0,
+            Epilogue::Activation { .. } => 1,
+            Epilogue::ActivationGrad { .. } => 2,
+            Epilogue::AddTapsMajor => 3,
+        }
+    }
+    /// The activation and the act_io binding's tensor, for the activation epilogues.
+    fn activation(&self) -> Option<(Activation, &GpuTensor)> {
         match *self {
-            Epilogue::None => None,
-            Epilogue::Activation { act, y } => Some((1, act, y)),
-            Epilogue::ActivationGrad { act, z } => Some((2, act, z)),
+            Epilogue::Activation { act, y } => Some((act, y)),
+            Epilogue::ActivationGrad { act, z } => Some((act, z)),
+            Epilogue::None | Epilogue::AddTapsMajor => None,
         }
     }
 }
@@ -505,7 +517,7 @@ fn record_texture(
         a_layer_step: (!d.a_broadcast) as u32,
         b_layer_step: (!d.b_broadcast) as u32,
         c_batch_stride: m * n,
-        act_slope: epilogue.parts().map_or(0.0, |(_, act, _)| act.slope()),
+        act_slope: epilogue.activation().map_or(0.0, |(act, _)| act.slope()),
         a_flat_texels: a_flat.map_or(0, |f| f.row_texels),
         a_flat_rows: a_flat.map_or(0, |f| f.rows),
         b_flat_texels: b_flat.map_or(0, |f| f.row_texels),
@@ -612,11 +624,14 @@ fn dispatch_texture(
     if b_layout.flat {
         id = id.with("B_FLAT", 1.0);
     }
-    if let Some((mode, act, _)) = epilogue.parts() {
-        id = id.with("EPILOGUE", mode as f64).with("EPILOGUE_ACT", act.kernel_id() as f64);
+    if epilogue.mode() != 0 {
+        id = id.with("EPILOGUE", epilogue.mode() as f64);
     }
-    // unused without an epilogue: C stands in, as for the row sums
-    let act_io = epilogue.parts().map_or(c.buffer(), |(_, _, t)| t.buffer());
+    if let Some((act, _)) = epilogue.activation() {
+        id = id.with("EPILOGUE_ACT", act.kernel_id() as f64);
+    }
+    // unused without an activation epilogue: C stands in, as for the row sums
+    let act_io = epilogue.activation().map_or(c.buffer(), |(_, t)| t.buffer());
     be.launch_resources(
         &id,
         params,
@@ -689,6 +704,7 @@ pub(crate) fn record_conv_texture(
     bias: Option<&GpuTensor>,
     c: &GpuTensor,
     row_sums: Option<&GpuTensor>,
+    epilogue: Epilogue<'_>,
 ) -> Result<()> {
     let weight_gradient = matches!(a, ConvWeights::StridedDy { .. });
     let round = |v: u32, to: u32| v.div_ceil(to) * to;
@@ -757,7 +773,7 @@ pub(crate) fn record_conv_texture(
         bias,
         c,
         row_sums,
-        Epilogue::None,
+        epilogue,
     )
 }
 
