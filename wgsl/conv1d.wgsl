@@ -435,10 +435,18 @@ struct StridedParams {
                           // input gradient of reflect padding)
     reach: u32,           // unstride with flag 2: the padded frames on each side
     inv_item_texels: f32, // stride_pack: 1 / item_texels (texel → item without a division)
-    _pad0: u32,
+    act_slope: f32,       // unstride with RESIDUAL: the LeakyReLU slope
 }
 
 @group(0) @binding(0) var<uniform> SP: StridedParams;
+
+// unstride with RESIDUAL (a residual branch, `conv1d_residual_saving`): beside y, sum4_out gets
+// skip + act(y), skip at binding 1 in y's layout, where an add-activation pass would load y
+// back (f_δ's residual layers: 0.5 ms a pass on lavapipe). RESIDUAL_ACT: the activation's id
+// (wgsl/prelude.wgsl, `activation_value`).
+override RESIDUAL: bool = false;
+override RESIDUAL_ACT: u32 = 0u;
+@group(0) @binding(6) var<storage, read_write> sum4_out: array<vec4<f32>>;
 
 // x [C, B, T] (binding 1) → out4 [C, row_texels] (binding 5), one texel per invocation.
 @compute @workgroup_size(64)
@@ -490,6 +498,7 @@ fn unstride_group(c: u32, b: u32, g: u32, fold: bool) -> vec4<f32> {
 
 fn unstride_store(at: u32, v: vec4<f32>) {
     if ((SP.flags & 1u) != 0u) { out4[at] += v; } else { out4[at] = v; }
+    if (RESIDUAL) { sum4_out[at] = x4[at] + activation_value(RESIDUAL_ACT, SP.act_slope, v); }
 }
 
 // e (binding 4) → out4 [C, B, T] (binding 5), one (channel, item) row per invocation; T a

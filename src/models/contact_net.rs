@@ -346,8 +346,7 @@ impl<B: Backend> ContactNet<B> {
         let (mut h, first_relu) = RELU.forward(be, &h)?;
         let mut residual = Vec::with_capacity(self.residual.len());
         for layer in &self.residual {
-            let (branch, conv_cache) = layer.forward(be, &h)?;
-            let (sum, relu_cache) = RELU.forward_added(be, &h, &branch)?;
+            let (sum, conv_cache, relu_cache) = layer.forward_residual(be, &h, RELU)?;
             h = sum;
             residual.push((conv_cache, relu_cache));
         }

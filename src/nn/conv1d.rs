@@ -1,5 +1,6 @@
 //! Temporal convolution layer over [batch, channels, time] (or [channels, batch, time], as its
 //! spec's layout says).
+use super::activation::{ActivationCache, ActivationLayer};
 use super::param::{Param, ParamSet};
 use crate::backend::{Backend, Conv1dSpec, InputGrad};
 use crate::error::{Error, Result};
@@ -49,6 +50,30 @@ impl<B: Backend> Conv1d<B> {
             be.conv1d_saving(x, &self.weight.value, Some(&self.bias.value), self.spec)?
         };
         Ok((y, Conv1dCache { x: x.clone(), saved }))
+    }
+
+    /// A residual branch: `x + act(conv(x))` (Cin = Cout), with the convolution's and the
+    /// activation's caches; the backend forms the sum as it lays the convolution's output out
+    /// where it can ([`crate::backend::Conv1dOps::conv1d_residual_saving`]).
+    pub fn forward_residual(
+        &self,
+        be: &B,
+        x: &B::Tensor,
+        act: ActivationLayer,
+    ) -> Result<(B::Tensor, Conv1dCache<B>, ActivationCache<B>)> {
+        if self.weight.is_frozen() {
+            let (y, cache) = self.forward(be, x)?;
+            let (sum, act_cache) = act.forward_added(be, x, &y)?;
+            return Ok((sum, cache, act_cache));
+        }
+        let (y, sum, saved) = be.conv1d_residual_saving(
+            x,
+            &self.weight.value,
+            Some(&self.bias.value),
+            self.spec,
+            act.0,
+        )?;
+        Ok((sum, Conv1dCache { x: x.clone(), saved }, ActivationCache::of_input(y)))
     }
 
     /// Adds the parameters' gradients; returns dL/dx.

@@ -143,3 +143,78 @@ fn conv1d_forward_and_backward() {
         }
     }
 }
+
+/// y, x + act(y) and the backward through both of `conv1d_residual_saving` (Cin = Cout).
+fn residual_case<B: Backend>(
+    be: &B,
+    act: gpu_style::backend::Activation,
+    b: usize,
+    c: usize,
+    time: usize,
+    k: usize,
+    spec: Conv1dSpec,
+) -> Vec<Vec<f32>> {
+    use gpu_style::backend::TensorMeta;
+    let x = t(be, 40, &spec.layout.shape(b, c, time));
+    let (w, bias) = (t(be, 41, &[c, c, k]), t(be, 42, &[c]));
+    let (y, sum, saved) = be.conv1d_residual_saving(&x, &w, Some(&bias), spec, act).unwrap();
+    // the backward of sum = x + act(y) from d_sum: dy = d_sum ⊙ act'(y), dx = d_sum + conv'(dy)
+    let d_sum = t(be, 43, sum.shape());
+    let dy = be.activation_backward(act, &y, &d_sum).unwrap();
+    let (dw, db) = (t(be, 44, &[c, c, k]), t(be, 45, &[c]));
+    // dx starts as d_sum (the skip's gradient: the same values, in a tensor of its own)
+    let dx_sum = t(be, 43, sum.shape());
+    be.conv1d_backward(
+        &x,
+        saved.as_ref(),
+        &w,
+        &dy,
+        spec,
+        Some(&dw),
+        Some(&db),
+        InputGrad::AddTo(&dx_sum),
+    )
+    .unwrap();
+    vec![read(be, &y), read(be, &sum), read(be, &dw), read(be, &db), read(be, &dx_sum)]
+}
+
+#[test]
+fn residual_convolutions_match_the_composition() {
+    // f_δ's residual layers (implicit on lavapipe, where the sum is formed as y is unstrided),
+    // zero padding with dilation, and a length that is no multiple of 4 (composed everywhere)
+    use gpu_style::backend::Activation;
+    let cm =
+        |p, d| Conv1dSpec { dilation: d, layout: ConvLayout::ChannelMajor, ..Conv1dSpec::new(p) };
+    let cases = [
+        (2, 32, 60, 5, cm(Padding::Reflect, 1)),
+        (3, 32, 16, 3, cm(Padding::Zero, 2)),
+        (2, 32, 33, 5, cm(Padding::Reflect, 1)),
+    ];
+    for act in [Activation::Relu, Activation::LeakyRelu(0.2), Activation::Gelu] {
+        for (label, be) in [("default", gpu()), ("direct", gpu_simple_kernels())] {
+            for (b, c, time, k, spec) in cases {
+                compare(
+                    &format!("residual conv ({label}) {act:?} b{b} c{c} t{time} k{k} {spec:?}"),
+                    residual_case(be, act, b, c, time, k, spec),
+                    residual_case(&cpu(), act, b, c, time, k, spec),
+                    RTOL,
+                    1e-4,
+                );
+            }
+        }
+    }
+    // on lavapipe the implicit layers run no add-activation pass
+    let be = gpu_style::backend::gpu::GpuBackend::new(&Default::default()).unwrap();
+    if be.adapter_info().subgroup_max_size != 8 {
+        eprintln!("NOTE: no 8-lane subgroups; the implicit convolutions do not apply");
+        return;
+    }
+    be.enable_profiling().unwrap();
+    let (x, w) = (t(&be, 40, &[32, 2, 60]), t(&be, 41, &[32, 32, 5]));
+    let (_, sum, _) =
+        be.conv1d_residual_saving(&x, &w, None, cases[0].4, Activation::Relu).unwrap();
+    read(&be, &sum);
+    let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
+    assert!(kernels.iter().any(|k| k.contains("unstride,RESIDUAL=1")), "{kernels:?}");
+    assert!(!kernels.iter().any(|k| k.starts_with("activation::")), "{kernels:?}");
+}

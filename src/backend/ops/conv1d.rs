@@ -1,6 +1,6 @@
 //! Temporal 1-D convolution over [batch, channels, time] (or [channels, batch, time]), stride 1,
 //! "same" output length.
-use super::super::TensorOps;
+use super::super::{Activation, ActivationOps, TensorOps};
 use crate::error::{Error, Result};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -127,6 +127,22 @@ pub trait Conv1dOps: TensorOps {
     ) -> Result<(Self::Tensor, Option<Self::Tensor>)> {
         Ok((self.conv1d(x, w, bias, spec)?, None))
     }
+    /// [`Self::conv1d_saving`] of a residual branch with Cin = Cout: y = conv(x) and
+    /// x + act(y), returned as (y, sum, saved). The GPU's implicit convolutions form the sum as
+    /// they lay y out, where an add-activation pass would load y back.
+    fn conv1d_residual_saving(
+        &self,
+        x: &Self::Tensor,
+        w: &Self::Tensor,
+        bias: Option<&Self::Tensor>,
+        spec: Conv1dSpec,
+        act: Activation,
+    ) -> Result<(Self::Tensor, Self::Tensor, Option<Self::Tensor>)>
+    where
+        Self: ActivationOps,
+    {
+        conv1d_residual_composed(self, x, w, bias, spec, act)
+    }
     /// dL/dx as `dx` asks (returned for [`InputGrad::New`], else None), and adds dL/dw into `dw`
     /// and dL/dbias into `dbias`, each where given (`None` for frozen weights, whose gradients
     /// then are not computed). `saved` is what `conv1d_saving` returned for this x and spec, if
@@ -143,6 +159,21 @@ pub trait Conv1dOps: TensorOps {
         dbias: Option<&Self::Tensor>,
         dx: InputGrad<'_, Self::Tensor>,
     ) -> Result<Option<Self::Tensor>>;
+}
+
+/// [`Conv1dOps::conv1d_residual_saving`] as the convolution and then an add-activation pass: the
+/// CPU reference's, and the GPU's where the convolution is not implicit.
+pub fn conv1d_residual_composed<B: Conv1dOps + ActivationOps + ?Sized>(
+    be: &B,
+    x: &B::Tensor,
+    w: &B::Tensor,
+    bias: Option<&B::Tensor>,
+    spec: Conv1dSpec,
+    act: Activation,
+) -> Result<(B::Tensor, B::Tensor, Option<B::Tensor>)> {
+    let (y, saved) = be.conv1d_saving(x, w, bias, spec)?;
+    let sum = be.add_activation(act, x, &y)?;
+    Ok((y, sum, saved))
 }
 
 /// The largest im2col column buffer a training forward keeps for its backward (16 MiB). Keeping

@@ -10,10 +10,12 @@ use super::layout::swap01;
 use super::matmul::{matmul_row_bias, record_conv_texture, ConvOperand, ConvWeights, Epilogue};
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::gpu::MatmulChoice;
-use crate::backend::ops::conv1d::{conv1d_dims, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES};
+use crate::backend::ops::conv1d::{
+    conv1d_dims, conv1d_residual_composed, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES,
+};
 use crate::backend::{
-    expect_shape, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad, MatmulOps,
-    ReduceOps, TensorMeta, TensorOps, Transpose,
+    expect_shape, Activation, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad,
+    MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
 };
 use crate::error::{Error, Result};
 
@@ -206,7 +208,8 @@ super::uniform!(StridedParams mirrors "conv1d"::"StridedParams" {
     flags: u32,
     reach: u32,
     inv_item_texels: f32,
-    _pad0: u32,
+    /// unstride with a residual sum: the LeakyReLU slope
+    act_slope: f32,
 });
 
 const UNSTRIDE_ADD_INTO: u32 = 1;
@@ -343,9 +346,19 @@ fn stride_pack(
     Ok(out)
 }
 
+/// A residual branch's sum, formed as its convolution's output y is unstrided:
+/// `sum` = `skip` + act(y), skip and sum shaped as y.
+#[derive(Clone, Copy)]
+struct ResidualSum<'a> {
+    skip: &'a GpuTensor,
+    act: Activation,
+    sum: &'a GpuTensor,
+}
+
 /// A product's output e [channels, 4 · B · item_texels] over strided layout `g`
 /// into dst [channels, B, T], added where `add_into`, with the reflected frames folded back
-/// where `fold_reach` is Some.
+/// where `fold_reach` is Some, and a residual sum beside it where `residual` is Some.
+#[allow(clippy::too_many_arguments)]
 fn unstride(
     be: &GpuBackend,
     e: &GpuTensor,
@@ -355,17 +368,26 @@ fn unstride(
     fold_reach: Option<usize>,
     dst: &GpuTensor,
     add_into: bool,
+    residual: Option<ResidualSum<'_>>,
 ) -> Result<()> {
     let p = StridedParams {
         flags: if add_into { UNSTRIDE_ADD_INTO } else { 0 }
             | if fold_reach.is_some() { UNSTRIDE_FOLD } else { 0 },
         reach: fold_reach.unwrap_or(0) as u32,
+        act_slope: residual.map_or(0.0, |r| r.act.slope()),
         ..g.params(channels, d)
     };
+    let mut id = KernelId::new("conv1d", "unstride");
+    if let Some(r) = residual {
+        id = id.with("RESIDUAL", 1.0).with("RESIDUAL_ACT", r.act.kernel_id() as f64);
+    }
+    // the skip and the sum are in every unstride pipeline's layout: without them e and dst
+    // stand in (read-only and read-write bindings, as those are)
+    let (skip, sum) = residual.map_or((e, dst), |r| (r.skip, r.sum));
     be.launch(
-        &KernelId::new("conv1d", "unstride"),
+        &id,
         &p,
-        &[(4, e.buffer()), (5, dst.buffer())],
+        &[(1, skip.buffer()), (4, e.buffer()), (5, dst.buffer()), (6, sum.buffer())],
         grid_1d(channels * d.batch, 64),
     )
 }
@@ -403,7 +425,8 @@ fn weights_as_product(
     Ok(out)
 }
 
-/// The implicit forward: y [Cout, B, T] and x in its strided layout, kept for the backward.
+/// The implicit forward: y [Cout, B, T] and x in its strided layout, kept for the backward;
+/// with `residual`, its sum beside y.
 fn implicit_forward(
     be: &GpuBackend,
     x: &GpuTensor,
@@ -411,6 +434,7 @@ fn implicit_forward(
     bias: Option<&GpuTensor>,
     d: &Conv1dDims,
     spec: Conv1dSpec,
+    residual: Option<ResidualSum<'_>>,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let g = Geometry::forward(d, spec);
     let x_strided = stride_pack(be, x, d.c_in, d, g, spec.padding)?;
@@ -421,7 +445,8 @@ fn implicit_forward(
     let dims = [d.c_out as u32, (d.kernel * d.c_in) as u32, n as u32];
     record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, bias, &e, None, Epilogue::None)?;
     let y = be.empty(&[d.c_out, d.batch, d.time], "conv1d output")?;
-    unstride(be, &e, d.c_out, d, Geometry::new(d.batch, d.time, 0, 0), None, &y, false)?;
+    let g_out = Geometry::new(d.batch, d.time, 0, 0);
+    unstride(be, &e, d.c_out, d, g_out, None, &y, false, residual)?;
     Ok((y, x_strided))
 }
 
@@ -486,7 +511,7 @@ fn implicit_backward(
     let dims = [d.c_in as u32, (d.kernel * d.c_out) as u32, n as u32];
     record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None, Epilogue::None)?;
     let fold = (spec.padding == Padding::Reflect).then_some(reach(d, spec));
-    unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into)
+    unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into, None)
 }
 
 /// The spec's convolution in the batch-major layout, for the direct kernels.
@@ -507,7 +532,7 @@ fn conv1d_forward(
         expect_shape("conv1d", "bias", b.shape(), &[d.c_out])?;
     }
     if implicit(be, &d, spec) {
-        let (y, x_strided) = implicit_forward(be, x, w, bias, &d, spec)?;
+        let (y, x_strided) = implicit_forward(be, x, w, bias, &d, spec, None)?;
         return Ok((y, Some(x_strided)));
     }
     if let Some(cols) = im2col(be, x, &d, spec)? {
@@ -571,6 +596,27 @@ impl Conv1dOps for GpuBackend {
         let saved =
             cols.filter(|c| c.shape().iter().product::<usize>() * 4 <= SAVED_COLUMNS_MAX_BYTES);
         Ok((y, saved))
+    }
+
+    fn conv1d_residual_saving(
+        &self,
+        x: &GpuTensor,
+        w: &GpuTensor,
+        bias: Option<&GpuTensor>,
+        spec: Conv1dSpec,
+        act: Activation,
+    ) -> Result<(GpuTensor, GpuTensor, Option<GpuTensor>)> {
+        let d = conv1d_dims("conv1d_residual_saving", x.shape(), w.shape(), spec)?;
+        if let Some(b) = bias {
+            expect_shape("conv1d_residual_saving", "bias", b.shape(), &[d.c_out])?;
+        }
+        if !(implicit(self, &d, spec) && d.c_in == d.c_out) {
+            return conv1d_residual_composed(self, x, w, bias, spec, act);
+        }
+        let sum = self.empty(x.shape(), "residual sum")?;
+        let residual = ResidualSum { skip: x, act, sum: &sum };
+        let (y, x_strided) = implicit_forward(self, x, w, bias, &d, spec, Some(residual))?;
+        Ok((y, sum, Some(x_strided)))
     }
 
     fn conv1d_backward(
