@@ -435,7 +435,7 @@ struct StridedParams {
                           // input gradient of reflect padding)
     reach: u32,           // unstride with flag 2: the padded frames on each side
     inv_item_texels: f32, // stride_pack: 1 / item_texels (texel → item without a division)
-    act_slope: f32,       // unstride with RESIDUAL: the LeakyReLU slope
+    act_slope: f32,       // unstride with RESIDUAL, stride_pack with THROUGH: the LeakyReLU slope
 }
 
 @group(0) @binding(0) var<uniform> SP: StridedParams;
@@ -448,6 +448,13 @@ override RESIDUAL: bool = false;
 override RESIDUAL_ACT: u32 = 0u;
 @group(0) @binding(6) var<storage, read_write> sum4_out: array<vec4<f32>>;
 
+// stride_pack with THROUGH (a residual branch's backward, `conv1d_backward_through`): x is
+// dL/d act(z), and each value is multiplied by act'(z), z at binding 2 in x's layout, so that
+// dy = x ⊙ act'(z) needs no pass of its own. THROUGH_ACT: the activation's id.
+override THROUGH: bool = false;
+override THROUGH_ACT: u32 = 0u;
+@group(0) @binding(2) var<storage, read> through_z: array<f32>;
+
 // x [C, B, T] (binding 1) → out4 [C, row_texels] (binding 5), one texel per invocation.
 @compute @workgroup_size(64)
 fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -455,6 +462,7 @@ fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = gid.y;
     if (i >= SP.row_texels || c >= SP.channels) { return; }
     var v = vec4<f32>(0.0);
+    var z = vec4<f32>(0.0);
     let b = quotient(i, SP.inv_item_texels);
     if (b < SP.batch) {
         let u = i32(i - b * SP.item_texels) - i32(SP.halo);
@@ -463,9 +471,14 @@ fn stride_pack(@builtin(global_invocation_id) gid: vec3<u32>) {
         for (var q = 0; q < 4; q++) {
             var t = q * i32(SP.item_cols) + u;
             if (SP.padding == 1u) { t = select(select(t, 2 * (t_end - 1) - t, t >= t_end), -t, t < 0); }
-            if (t >= 0 && t < t_end) { v[q] = x[row + u32(t)]; }
+            if (t >= 0 && t < t_end) {
+                v[q] = x[row + u32(t)];
+                if (THROUGH) { z[q] = through_z[row + u32(t)]; }
+            }
         }
     }
+    // frames outside the clip stay 0 (0 · act'(0))
+    if (THROUGH) { v *= activation_derivative(THROUGH_ACT, SP.act_slope, z); }
     out4[c * SP.row_texels + i] = v;
 }
 

@@ -383,8 +383,14 @@ impl<B: Backend> ContactNet<B> {
         let d = self.last.backward(be, &cache.last, &d)?;
         for (layer, (conv_cache, relu_cache)) in self.residual.iter().zip(&cache.residual).rev() {
             // h + ReLU(conv(h)): the branch's input gradient is added into the skip's
-            let d_branch = RELU.backward(be, relu_cache, &d)?;
-            layer.backward_into(be, conv_cache, &d_branch, InputGrad::AddTo(&d))?;
+            layer.backward_residual_into(
+                be,
+                conv_cache,
+                &d,
+                RELU,
+                relu_cache,
+                InputGrad::AddTo(&d),
+            )?;
         }
         let d = RELU.backward(be, &cache.first_relu, &d)?;
         self.first.backward_into(be, &cache.first, &d, d_hip)

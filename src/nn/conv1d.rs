@@ -76,6 +76,31 @@ impl<B: Backend> Conv1d<B> {
         Ok((sum, Conv1dCache { x: x.clone(), saved }, ActivationCache::of_input(y)))
     }
 
+    /// [`Self::backward_into`] of a residual branch from `d` = dL/d(the sum), through the
+    /// activation whose cache [`Self::forward_residual`] returned
+    /// ([`crate::backend::Conv1dOps::conv1d_backward_through`]).
+    pub fn backward_residual_into(
+        &self,
+        be: &B,
+        cache: &Conv1dCache<B>,
+        d: &B::Tensor,
+        act: ActivationLayer,
+        act_cache: &ActivationCache<B>,
+        dx: InputGrad<'_, B::Tensor>,
+    ) -> Result<Option<B::Tensor>> {
+        be.conv1d_backward_through(
+            &cache.x,
+            cache.saved.as_ref(),
+            &self.weight.value,
+            d,
+            (act.0, act_cache.input()),
+            self.spec,
+            (!self.weight.is_frozen()).then_some(&self.weight.grad),
+            (!self.bias.is_frozen()).then_some(&self.bias.grad),
+            dx,
+        )
+    }
+
     /// Adds the parameters' gradients; returns dL/dx.
     pub fn backward(&self, be: &B, cache: &Conv1dCache<B>, dy: &B::Tensor) -> Result<B::Tensor> {
         self.backward_into(be, cache, dy, InputGrad::New)?

@@ -144,7 +144,8 @@ fn conv1d_forward_and_backward() {
     }
 }
 
-/// y, x + act(y) and the backward through both of `conv1d_residual_saving` (Cin = Cout).
+/// y, x + act(y) of `conv1d_residual_saving` (Cin = Cout), and `conv1d_backward_through` from
+/// an upstream gradient.
 fn residual_case<B: Backend>(
     be: &B,
     act: gpu_style::backend::Activation,
@@ -160,15 +161,15 @@ fn residual_case<B: Backend>(
     let (y, sum, saved) = be.conv1d_residual_saving(&x, &w, Some(&bias), spec, act).unwrap();
     // the backward of sum = x + act(y) from d_sum: dy = d_sum ⊙ act'(y), dx = d_sum + conv'(dy)
     let d_sum = t(be, 43, sum.shape());
-    let dy = be.activation_backward(act, &y, &d_sum).unwrap();
     let (dw, db) = (t(be, 44, &[c, c, k]), t(be, 45, &[c]));
-    // dx starts as d_sum (the skip's gradient: the same values, in a tensor of its own)
+    // dx starts as d_sum (the skip's gradient), into which the branch's is added, as f_δ does
     let dx_sum = t(be, 43, sum.shape());
-    be.conv1d_backward(
+    be.conv1d_backward_through(
         &x,
         saved.as_ref(),
         &w,
-        &dy,
+        &d_sum,
+        (act, &y),
         spec,
         Some(&dw),
         Some(&db),
@@ -203,18 +204,17 @@ fn residual_convolutions_match_the_composition() {
             }
         }
     }
-    // on lavapipe the implicit layers run no add-activation pass
+    // on lavapipe the implicit layers run no activation pass, forward or backward
     let be = gpu_style::backend::gpu::GpuBackend::new(&Default::default()).unwrap();
     if be.adapter_info().subgroup_max_size != 8 {
         eprintln!("NOTE: no 8-lane subgroups; the implicit convolutions do not apply");
         return;
     }
     be.enable_profiling().unwrap();
-    let (x, w) = (t(&be, 40, &[32, 2, 60]), t(&be, 41, &[32, 32, 5]));
-    let (_, sum, _) =
-        be.conv1d_residual_saving(&x, &w, None, cases[0].4, Activation::Relu).unwrap();
-    read(&be, &sum);
+    let out = residual_case(&be, Activation::Relu, 2, 32, 60, 5, cases[0].4);
+    assert!(out.iter().flatten().all(|v| v.is_finite()));
     let kernels: Vec<String> = be.profile_report().into_iter().map(|k| k.kernel).collect();
     assert!(kernels.iter().any(|k| k.contains("unstride,RESIDUAL=1")), "{kernels:?}");
+    assert!(kernels.iter().any(|k| k.contains("stride_pack,THROUGH=1")), "{kernels:?}");
     assert!(!kernels.iter().any(|k| k.starts_with("activation::")), "{kernels:?}");
 }

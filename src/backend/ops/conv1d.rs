@@ -143,6 +143,29 @@ pub trait Conv1dOps: TensorOps {
     {
         conv1d_residual_composed(self, x, w, bias, spec, act)
     }
+    /// [`Self::conv1d_backward`] with dy = d ⊙ act'(z): the backward of a residual branch
+    /// x + act(z), z = conv(x) ([`Self::conv1d_residual_saving`]), from d = dL/d(the sum). The
+    /// GPU's implicit convolutions apply act' as they lay dy out for their products, where an
+    /// activation-backward pass would store dy first.
+    #[allow(clippy::too_many_arguments)]
+    fn conv1d_backward_through(
+        &self,
+        x: &Self::Tensor,
+        saved: Option<&Self::Tensor>,
+        w: &Self::Tensor,
+        d: &Self::Tensor,
+        (act, z): (Activation, &Self::Tensor),
+        spec: Conv1dSpec,
+        dw: Option<&Self::Tensor>,
+        dbias: Option<&Self::Tensor>,
+        dx: InputGrad<'_, Self::Tensor>,
+    ) -> Result<Option<Self::Tensor>>
+    where
+        Self: ActivationOps,
+    {
+        let dy = self.activation_backward(act, z, d)?;
+        self.conv1d_backward(x, saved, w, &dy, spec, dw, dbias, dx)
+    }
     /// dL/dx as `dx` asks (returned for [`InputGrad::New`], else None), and adds dL/dw into `dw`
     /// and dL/dbias into `dbias`, each where given (`None` for frozen weights, whose gradients
     /// then are not computed). `saved` is what `conv1d_saving` returned for this x and spec, if

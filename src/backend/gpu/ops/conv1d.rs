@@ -14,8 +14,8 @@ use crate::backend::ops::conv1d::{
     conv1d_dims, conv1d_residual_composed, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES,
 };
 use crate::backend::{
-    expect_shape, Activation, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad,
-    MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
+    expect_shape, Activation, ActivationOps, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps,
+    InputGrad, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
 };
 use crate::error::{Error, Result};
 
@@ -327,6 +327,8 @@ impl Geometry {
 }
 
 /// x [channels, B, T] (channel-major) in strided layout `g`, as [channels, row_texels · 4].
+/// With `through` = (act, z), x ⊙ act'(z) in that layout (z shaped as x): dy of a residual
+/// branch from dL/d(the sum).
 fn stride_pack(
     be: &GpuBackend,
     x: &GpuTensor,
@@ -334,13 +336,24 @@ fn stride_pack(
     d: &Conv1dDims,
     g: Geometry,
     padding: Padding,
+    through: Option<(Activation, &GpuTensor)>,
 ) -> Result<GpuTensor> {
     let out = be.empty(&[channels, g.row_texels as usize * 4], "conv1d strided input")?;
-    let p = StridedParams { padding: padding.kernel_id(), ..g.params(channels, d) };
+    let p = StridedParams {
+        padding: padding.kernel_id(),
+        act_slope: through.map_or(0.0, |(act, _)| act.slope()),
+        ..g.params(channels, d)
+    };
+    let mut id = KernelId::new("conv1d", "stride_pack");
+    if let Some((act, _)) = through {
+        id = id.with("THROUGH", 1.0).with("THROUGH_ACT", act.kernel_id() as f64);
+    }
+    // z is in every stride_pack pipeline's layout: without it x stands in
+    let z = through.map_or(x, |(_, z)| z);
     be.launch(
-        &KernelId::new("conv1d", "stride_pack"),
+        &id,
         &p,
-        &[(1, x.buffer()), (5, out.buffer())],
+        &[(1, x.buffer()), (2, z.buffer()), (5, out.buffer())],
         [g.row_texels.div_ceil(64), channels as u32, 1],
     )?;
     Ok(out)
@@ -437,7 +450,7 @@ fn implicit_forward(
     residual: Option<ResidualSum<'_>>,
 ) -> Result<(GpuTensor, GpuTensor)> {
     let g = Geometry::forward(d, spec);
-    let x_strided = stride_pack(be, x, d.c_in, d, g, spec.padding)?;
+    let x_strided = stride_pack(be, x, d.c_in, d, g, spec.padding, None)?;
     let a = weights_as_product(be, d, w, WEIGHTS_TAPS_MAJOR)?;
     let n = 4 * d.batch * g.item_cols as usize;
     let e = be.empty(&[d.c_out, n], "conv1d strided output")?;
@@ -452,7 +465,8 @@ fn implicit_forward(
 
 /// The implicit backward: dW (+ db) from dy and x's strided layout (`saved`, the implicit
 /// forward's, or packed again from x), and dx as a convolution of dy with the mirrored,
-/// transposed weights.
+/// transposed weights. With `through` = (act, z), dy is the given one ⊙ act'(z), formed as it
+/// is laid out; that needs dw (without it the bias gradient sums dy itself).
 #[allow(clippy::too_many_arguments)]
 fn implicit_backward(
     be: &GpuBackend,
@@ -465,7 +479,11 @@ fn implicit_backward(
     dw: Option<&GpuTensor>,
     dbias: Option<&GpuTensor>,
     dx: Option<(&GpuTensor, bool)>,
+    through: Option<(Activation, &GpuTensor)>,
 ) -> Result<()> {
+    if through.is_some() && dw.is_none() {
+        return Err(Error::Invalid("implicit_backward through an activation needs dw".into()));
+    }
     if dw.is_none() {
         if let Some(db) = dbias {
             be.sum_outer_inner(dy, 1, d.c_out, d.batch * d.time, db, true)?;
@@ -476,7 +494,7 @@ fn implicit_backward(
     }
     // dy in the input gradient's strided layout, which the weight gradient reads too
     let (out_g, dy_g) = Geometry::input_grad(d, spec);
-    let dy_strided = stride_pack(be, dy, d.c_out, d, dy_g, Padding::Zero)?;
+    let dy_strided = stride_pack(be, dy, d.c_out, d, dy_g, Padding::Zero, through)?;
     if let Some(dw) = dw {
         // dW [Cout, K, Cin] = dy · (x at each tap's shift)ᵀ, summed over the frame groups
         let g = Geometry::forward(d, spec);
@@ -486,7 +504,7 @@ fn implicit_backward(
                 expect_shape("conv1d_backward", "saved strided input", s.shape(), &want)?;
                 s.clone()
             }
-            None => stride_pack(be, x, d.c_in, d, g, spec.padding)?,
+            None => stride_pack(be, x, d.c_in, d, g, spec.padding, None)?,
         };
         let b = g.operand(&x_strided, d.c_in, g.item_cols, 0, d, spec);
         let a = ConvWeights::StridedDy {
@@ -512,6 +530,36 @@ fn implicit_backward(
     record_conv_texture(be, ConvWeights::Taps(&a), dims, &b, None, &e, None, Epilogue::None)?;
     let fold = (spec.padding == Padding::Reflect).then_some(reach(d, spec));
     unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into, None)
+}
+
+/// The tensors of a backward, for its shape checks.
+struct BackwardTensors<'a> {
+    x: &'a GpuTensor,
+    w: &'a GpuTensor,
+    dy: &'a GpuTensor,
+    dw: Option<&'a GpuTensor>,
+    dbias: Option<&'a GpuTensor>,
+    dx: InputGrad<'a, GpuTensor>,
+}
+
+/// The backward's dims, after checking every gradient's shape against x, w and the spec.
+fn backward_dims(
+    op: &'static str,
+    t: &BackwardTensors<'_>,
+    spec: Conv1dSpec,
+) -> Result<Conv1dDims> {
+    let d = conv1d_dims(op, t.x.shape(), t.w.shape(), spec)?;
+    expect_shape(op, "dy", t.dy.shape(), &spec.layout.shape(d.batch, d.c_out, d.time))?;
+    if let Some(dw) = t.dw {
+        expect_shape(op, "dw", dw.shape(), t.w.shape())?;
+    }
+    if let Some(db) = t.dbias {
+        expect_shape(op, "dbias", db.shape(), &[d.c_out])?;
+    }
+    if let InputGrad::AddTo(into) = t.dx {
+        expect_shape(op, "dx", into.shape(), t.x.shape())?;
+    }
+    Ok(d)
 }
 
 /// The spec's convolution in the batch-major layout, for the direct kernels.
@@ -619,6 +667,32 @@ impl Conv1dOps for GpuBackend {
         Ok((y, sum, Some(x_strided)))
     }
 
+    fn conv1d_backward_through(
+        &self,
+        x: &GpuTensor,
+        saved: Option<&GpuTensor>,
+        w: &GpuTensor,
+        d_sum: &GpuTensor,
+        (act, z): (Activation, &GpuTensor),
+        spec: Conv1dSpec,
+        dw: Option<&GpuTensor>,
+        dbias: Option<&GpuTensor>,
+        dx_mode: InputGrad<'_, GpuTensor>,
+    ) -> Result<Option<GpuTensor>> {
+        let grads = BackwardTensors { x, w, dy: d_sum, dw, dbias, dx: dx_mode };
+        let d = backward_dims("conv1d_backward_through", &grads, spec)?;
+        expect_shape("conv1d_backward_through", "z", z.shape(), d_sum.shape())?;
+        if !(implicit(self, &d, spec) && dw.is_some()) {
+            let dy = self.activation_backward(act, z, d_sum)?;
+            return self.conv1d_backward(x, saved, w, &dy, spec, dw, dbias, dx_mode);
+        }
+        let target = dx_target(self, x, dx_mode)?;
+        let dx = target.as_ref().map(|(t, add_into)| (t, *add_into));
+        let through = Some((act, z));
+        implicit_backward(self, x, saved, w, d_sum, &d, spec, dw, dbias, dx, through)?;
+        Ok(target.and_then(|(dx, add_into)| (!add_into).then_some(dx)))
+    }
+
     fn conv1d_backward(
         &self,
         x: &GpuTensor,
@@ -630,22 +704,12 @@ impl Conv1dOps for GpuBackend {
         dbias: Option<&GpuTensor>,
         dx_mode: InputGrad<'_, GpuTensor>,
     ) -> Result<Option<GpuTensor>> {
-        let d = conv1d_dims("conv1d_backward", x.shape(), w.shape(), spec)?;
-        let y_shape = spec.layout.shape(d.batch, d.c_out, d.time);
-        expect_shape("conv1d_backward", "dy", dy.shape(), &y_shape)?;
-        if let Some(dw) = dw {
-            expect_shape("conv1d_backward", "dw", dw.shape(), w.shape())?;
-        }
-        if let Some(db) = dbias {
-            expect_shape("conv1d_backward", "dbias", db.shape(), &[d.c_out])?;
-        }
-        if let InputGrad::AddTo(into) = dx_mode {
-            expect_shape("conv1d_backward", "dx", into.shape(), x.shape())?;
-        }
+        let grads = BackwardTensors { x, w, dy, dw, dbias, dx: dx_mode };
+        let d = backward_dims("conv1d_backward", &grads, spec)?;
         if implicit(self, &d, spec) {
             let target = dx_target(self, x, dx_mode)?;
             let dx = target.as_ref().map(|(t, add_into)| (t, *add_into));
-            implicit_backward(self, x, saved, w, dy, &d, spec, dw, dbias, dx)?;
+            implicit_backward(self, x, saved, w, dy, &d, spec, dw, dbias, dx, None)?;
             return Ok(target.and_then(|(dx, add_into)| (!add_into).then_some(dx)));
         }
         let lowered = lowers(self, &d);
