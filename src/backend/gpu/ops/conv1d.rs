@@ -532,6 +532,12 @@ fn implicit_backward(
     unstride(be, &e, d.c_in, d, out_g, fold, dx, add_into, None)
 }
 
+/// Whether a forward keeps `cols` (im2col's columns or the implicit form's strided x) for its
+/// backward: at most [`SAVED_COLUMNS_MAX_BYTES`].
+fn fits_saved(cols: &GpuTensor) -> bool {
+    cols.shape().iter().product::<usize>() * 4 <= SAVED_COLUMNS_MAX_BYTES
+}
+
 /// The tensors of a backward, for its shape checks.
 struct BackwardTensors<'a> {
     x: &'a GpuTensor,
@@ -641,9 +647,7 @@ impl Conv1dOps for GpuBackend {
         spec: Conv1dSpec,
     ) -> Result<(GpuTensor, Option<GpuTensor>)> {
         let (y, cols) = conv1d_forward(self, x, w, bias, spec)?;
-        let saved =
-            cols.filter(|c| c.shape().iter().product::<usize>() * 4 <= SAVED_COLUMNS_MAX_BYTES);
-        Ok((y, saved))
+        Ok((y, cols.filter(fits_saved)))
     }
 
     fn conv1d_residual_saving(
@@ -664,7 +668,7 @@ impl Conv1dOps for GpuBackend {
         let sum = self.empty(x.shape(), "residual sum")?;
         let residual = ResidualSum { skip: x, act, sum: &sum };
         let (y, x_strided) = implicit_forward(self, x, w, bias, &d, spec, Some(residual))?;
-        Ok((y, sum, Some(x_strided)))
+        Ok((y, sum, Some(x_strided).filter(fits_saved)))
     }
 
     fn conv1d_backward_through(
