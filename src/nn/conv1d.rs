@@ -95,10 +95,19 @@ impl<B: Backend> Conv1d<B> {
             d,
             (act.0, act_cache.input()),
             self.spec,
-            (!self.weight.is_frozen()).then_some(&self.weight.grad),
-            (!self.bias.is_frozen()).then_some(&self.bias.grad),
+            self.weight_grad(),
+            self.bias_grad(),
             dx,
         )
+    }
+
+    /// The gradients the backward adds into: None for frozen parameters, whose gradients are
+    /// not computed.
+    fn weight_grad(&self) -> Option<&B::Tensor> {
+        (!self.weight.is_frozen()).then_some(&self.weight.grad)
+    }
+    fn bias_grad(&self) -> Option<&B::Tensor> {
+        (!self.bias.is_frozen()).then_some(&self.bias.grad)
     }
 
     /// Adds the parameters' gradients; returns dL/dx.
@@ -122,8 +131,8 @@ impl<B: Backend> Conv1d<B> {
             &self.weight.value,
             dy,
             self.spec,
-            (!self.weight.is_frozen()).then_some(&self.weight.grad),
-            (!self.bias.is_frozen()).then_some(&self.bias.grad),
+            self.weight_grad(),
+            self.bias_grad(),
             dx,
         )
     }

@@ -163,8 +163,7 @@ pub trait Conv1dOps: TensorOps {
     where
         Self: ActivationOps,
     {
-        let dy = self.activation_backward(act, z, d)?;
-        self.conv1d_backward(x, saved, w, &dy, spec, dw, dbias, dx)
+        conv1d_backward_through_composed(self, x, saved, w, d, (act, z), spec, dw, dbias, dx)
     }
     /// dL/dx as `dx` asks (returned for [`InputGrad::New`], else None), and adds dL/dw into `dw`
     /// and dL/dbias into `dbias`, each where given (`None` for frozen weights, whose gradients
@@ -197,6 +196,26 @@ pub fn conv1d_residual_composed<B: Conv1dOps + ActivationOps + ?Sized>(
     let (y, saved) = be.conv1d_saving(x, w, bias, spec)?;
     let sum = be.add_activation(act, x, &y)?;
     Ok((y, sum, saved))
+}
+
+/// [`Conv1dOps::conv1d_backward_through`] as an activation-backward pass and then the
+/// convolution's backward: the CPU reference's, and the GPU's where the convolution is not
+/// implicit.
+#[allow(clippy::too_many_arguments)]
+pub fn conv1d_backward_through_composed<B: Conv1dOps + ActivationOps + ?Sized>(
+    be: &B,
+    x: &B::Tensor,
+    saved: Option<&B::Tensor>,
+    w: &B::Tensor,
+    d: &B::Tensor,
+    (act, z): (Activation, &B::Tensor),
+    spec: Conv1dSpec,
+    dw: Option<&B::Tensor>,
+    dbias: Option<&B::Tensor>,
+    dx: InputGrad<'_, B::Tensor>,
+) -> Result<Option<B::Tensor>> {
+    let dy = be.activation_backward(act, z, d)?;
+    be.conv1d_backward(x, saved, w, &dy, spec, dw, dbias, dx)
 }
 
 /// The largest im2col column buffer a training forward keeps for its backward (16 MiB). Keeping

@@ -11,11 +11,12 @@ use super::matmul::{matmul_row_bias, record_conv_texture, ConvOperand, ConvWeigh
 use crate::backend::gpu::pipelines::KernelId;
 use crate::backend::gpu::MatmulChoice;
 use crate::backend::ops::conv1d::{
-    conv1d_dims, conv1d_residual_composed, Conv1dDims, Padding, SAVED_COLUMNS_MAX_BYTES,
+    conv1d_backward_through_composed, conv1d_dims, conv1d_residual_composed, Conv1dDims, Padding,
+    SAVED_COLUMNS_MAX_BYTES,
 };
 use crate::backend::{
-    expect_shape, Activation, ActivationOps, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps,
-    InputGrad, MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
+    expect_shape, Activation, Conv1dOps, Conv1dSpec, ConvLayout, ElementwiseOps, InputGrad,
+    MatmulOps, ReduceOps, TensorMeta, TensorOps, Transpose,
 };
 use crate::error::{Error, Result};
 
@@ -687,8 +688,10 @@ impl Conv1dOps for GpuBackend {
         let d = backward_dims("conv1d_backward_through", &grads, spec)?;
         expect_shape("conv1d_backward_through", "z", z.shape(), d_sum.shape())?;
         if !(implicit(self, &d, spec) && dw.is_some()) {
-            let dy = self.activation_backward(act, z, d_sum)?;
-            return self.conv1d_backward(x, saved, w, &dy, spec, dw, dbias, dx_mode);
+            let through = (act, z);
+            return conv1d_backward_through_composed(
+                self, x, saved, w, d_sum, through, spec, dw, dbias, dx_mode,
+            );
         }
         let target = dx_target(self, x, dx_mode)?;
         let dx = target.as_ref().map(|(t, add_into)| (t, *add_into));

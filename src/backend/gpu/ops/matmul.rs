@@ -578,17 +578,18 @@ impl FlatOperand {
         layers: u32,
         (rows, row_floats): (u32, u32),
     ) -> Option<Self> {
-        let height = (rows as u64 * (row_floats / 4) as u64).div_ceil(FLAT_WIDTH as u64);
+        let flat = FlatOperand { row_texels: row_floats / 4, rows };
+        let height = flat.height();
         let fits = layers == 1
             && row_floats.is_multiple_of(4)
             && height <= be.limits().max_texture_dimension_2d as u64
             && x.buffer().size() >= height * FLAT_WIDTH as u64 * 16;
-        fits.then_some(FlatOperand { row_texels: row_floats / 4, rows })
+        fits.then_some(flat)
     }
 
-    /// The flat texture's height.
-    fn height(&self) -> u32 {
-        (self.rows * self.row_texels).div_ceil(FLAT_WIDTH)
+    /// The flat texture's height (within the adapter's limit for a [`Self::of`]).
+    fn height(&self) -> u64 {
+        (self.rows as u64 * self.row_texels as u64).div_ceil(FLAT_WIDTH as u64)
     }
 }
 
@@ -801,7 +802,7 @@ impl OperandPlan {
         let [rows_p, cols_p, layers] = self.padded;
         let (rows, cols) = (self.rows, self.cols);
         if let Some(flat) = self.flat {
-            let height = flat.height();
+            let height = flat.height() as u32;
             return (
                 [FLAT_WIDTH, height, 1],
                 Fill::Copy { texels: FLAT_WIDTH, rows: height, zero_rest: false },
@@ -1292,8 +1293,8 @@ impl MatmulOps for GpuBackend {
 }
 
 /// Whether this product runs on the texture kernel with an activation epilogue: the kernel
-/// chosen for it is the texture kernel, and N is a multiple of 4 (the epilogue sits in the
-/// kernel's vec4 store of C).
+/// chosen for it is the texture kernel (never under f16 matmuls), and N is a multiple of 4 (the
+/// epilogue sits in the kernel's vec4 store of C).
 fn fuses_epilogue(
     be: &GpuBackend,
     d: &MatmulDims,
@@ -1303,10 +1304,7 @@ fn fuses_epilogue(
     b: &GpuTensor,
     flags: u32,
 ) -> Result<bool> {
-    Ok(d.n.is_multiple_of(4)
-        && !be.kernels().f16_matmul
-        && chosen_variant(be, d, ta, tb, a, b, flags)? == Variant::Texture
-        && split_k_chunks(d, Variant::Texture, flags).is_none())
+    Ok(d.n.is_multiple_of(4) && chosen_variant(be, d, ta, tb, a, b, flags)? == Variant::Texture)
 }
 
 /// The flags of C += op(A)·op(B) into `c`, and whether C sums the batch (a 2-D C under a
